@@ -1,0 +1,1 @@
+//! `dmp`: see the module docs once implemented.

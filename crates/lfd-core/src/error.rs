@@ -1,0 +1,124 @@
+//! The one error type of lfd-core.
+//!
+//! The Python bindings map [`LfdError`] once: [`LfdError::InvalidParameter`],
+//! [`LfdError::Shape`], [`LfdError::NonFinite`] and [`LfdError::Format`] become `ValueError`,
+//! [`LfdError::LinAlg`] becomes `lfd.LinAlgError`, [`LfdError::Convergence`] becomes
+//! `lfd.ConvergenceError` and [`LfdError::Interrupted`] becomes `KeyboardInterrupt`.
+
+use thiserror::Error;
+
+/// Result alias used throughout lfd-core.
+pub type Result<T, E = LfdError> = std::result::Result<T, E>;
+
+/// Everything that can go wrong in lfd-core.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum LfdError {
+    /// A parameter or argument has a value outside its domain.
+    #[error("invalid `{name}`: {reason}")]
+    InvalidParameter {
+        /// The argument's name as the user spells it (e.g. `n_components`).
+        name: String,
+        /// What is wrong and what to do.
+        reason: String,
+    },
+    /// An array has the wrong shape.
+    #[error("`{name}` has shape {got}, expected {expected}")]
+    Shape {
+        /// The argument's name.
+        name: String,
+        /// The expected shape, e.g. `(n, 3)`.
+        expected: String,
+        /// The shape that was given.
+        got: String,
+    },
+    /// An array contains NaN or infinite values.
+    #[error("`{name}` contains NaN or infinite values; clean or drop those samples first")]
+    NonFinite {
+        /// The argument's name.
+        name: String,
+    },
+    /// A factorisation failed (a covariance is not positive definite, a system is singular).
+    #[error("linear algebra failure in {context}: {reason}")]
+    LinAlg {
+        /// Where it happened, e.g. `gmm M-step, component 2`.
+        context: String,
+        /// What it means and what to do (e.g. increase `reg_covar`).
+        reason: String,
+    },
+    /// An iterative method stopped without meeting its criterion, or produced non-finite values.
+    #[error("{context} did not converge after {iterations} iterations: {reason}")]
+    Convergence {
+        /// The method, e.g. `MPC step 17`.
+        context: String,
+        /// Iterations performed.
+        iterations: usize,
+        /// Why it stopped and what to try.
+        reason: String,
+    },
+    /// A model file or dictionary could not be read.
+    #[error("model format: {0}")]
+    Format(String),
+    /// The computation was cancelled by the caller (e.g. Ctrl-C from Python).
+    #[error("interrupted by the caller")]
+    Interrupted,
+}
+
+impl LfdError {
+    /// Shorthand for [`LfdError::InvalidParameter`].
+    pub fn invalid(name: impl Into<String>, reason: impl Into<String>) -> Self {
+        LfdError::InvalidParameter {
+            name: name.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// Shorthand for [`LfdError::Shape`].
+    pub fn shape(
+        name: impl Into<String>,
+        expected: impl Into<String>,
+        got: impl Into<String>,
+    ) -> Self {
+        LfdError::Shape {
+            name: name.into(),
+            expected: expected.into(),
+            got: got.into(),
+        }
+    }
+
+    /// Shorthand for [`LfdError::NonFinite`].
+    pub fn non_finite(name: impl Into<String>) -> Self {
+        LfdError::NonFinite { name: name.into() }
+    }
+
+    /// Shorthand for [`LfdError::LinAlg`].
+    pub fn linalg(context: impl Into<String>, reason: impl Into<String>) -> Self {
+        LfdError::LinAlg {
+            context: context.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Fails with [`LfdError::NonFinite`] if any value is NaN or infinite.
+pub fn check_finite<'a>(name: &str, values: impl IntoIterator<Item = &'a f64>) -> Result<()> {
+    if values.into_iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(LfdError::non_finite(name))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_the_argument() {
+        let e = LfdError::invalid("n_components", "must be at least 1");
+        assert_eq!(e.to_string(), "invalid `n_components`: must be at least 1");
+        let e = LfdError::shape("X", "(n, 3)", "(10, 2)");
+        assert!(e.to_string().contains("`X`"));
+        assert!(check_finite("X", &[1.0, f64::NAN]).is_err());
+        assert!(check_finite("X", &[1.0, 2.0]).is_ok());
+    }
+}

@@ -1,0 +1,1 @@
+//! `frame`: see the module docs once implemented.

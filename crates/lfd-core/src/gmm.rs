@@ -1,0 +1,1 @@
+//! `gmm`: see the module docs once implemented.

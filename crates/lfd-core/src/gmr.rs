@@ -1,0 +1,1 @@
+//! `gmr`: see the module docs once implemented.

@@ -1,0 +1,1 @@
+//! `io`: see the module docs once implemented.

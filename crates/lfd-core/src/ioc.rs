@@ -1,0 +1,1 @@
+//! `ioc`: see the module docs once implemented.

@@ -1,0 +1,1 @@
+//! `kmeans`: see the module docs once implemented.

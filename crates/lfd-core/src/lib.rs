@@ -1,0 +1,34 @@
+//! # lfd-core
+//!
+//! The pure-Rust core of **lfd**, an implementation of Ghalamzan, Paxton, Hager and Bascetta,
+//! *An Incremental Approach to Learning Generalizable Robot Tasks from Human Demonstration*
+//! (ICRA 2015): learning from demonstration in three tiers.
+//!
+//! 1. **Mimic** ([`gmm`], [`gmr`]): a Gaussian mixture over (time, position) points of all
+//!    demonstrations, and Gaussian mixture regression for the noise-free nominal path.
+//! 2. **Imitate** ([`dmp`]): a dynamic movement primitive that carries the nominal path to a new
+//!    start, goal and duration.
+//! 3. **Emulate** ([`reward`], [`frame`], [`mpc`], [`ioc`]): a reward learnt by inverse optimal
+//!    control and a receding-horizon MPC that plans with it around new obstacles.
+//!
+//! [`task`] puts the three tiers together; [`io`] is the versioned model format.
+//! Every fallible function returns [`error::LfdError`]; nothing here panics on bad input.
+
+pub mod error;
+pub mod linalg;
+
+pub mod gmm;
+pub mod gmr;
+pub mod kmeans;
+
+pub mod dmp;
+
+pub mod frame;
+pub mod ioc;
+pub mod mpc;
+pub mod reward;
+
+pub mod io;
+pub mod task;
+
+pub use error::{LfdError, Result};

@@ -1,0 +1,1 @@
+//! `mpc`: see the module docs once implemented.

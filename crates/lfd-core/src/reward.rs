@@ -1,0 +1,1 @@
+//! `reward`: see the module docs once implemented.

@@ -1,0 +1,1 @@
+//! `task`: see the module docs once implemented.

@@ -1,0 +1,41 @@
+//! Array conversions between numpy (row-major) and nalgebra (column-major).
+//! Shape checks that need the argument's name happen here so that errors say which argument.
+
+#![allow(dead_code)]
+
+use nalgebra::{DMatrix, DVector};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+
+/// A (rows, cols) numpy array as an nalgebra matrix (copying, row-major to column-major).
+pub fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
+    let shape = a.shape();
+    let (r, c) = (shape[0], shape[1]);
+    match a.as_slice() {
+        Ok(s) => DMatrix::from_row_slice(r, c, s),
+        Err(_) => {
+            let v = a.as_array();
+            DMatrix::from_fn(r, c, |i, j| v[[i, j]])
+        }
+    }
+}
+
+/// A 1-D numpy array as an nalgebra vector.
+pub fn vector(a: &PyReadonlyArray1<'_, f64>) -> DVector<f64> {
+    let v = a.as_array();
+    DVector::from_iterator(v.len(), v.iter().cloned())
+}
+
+/// An nalgebra matrix as a new (rows, cols) numpy array.
+pub fn to_array2<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
+    let rows: Vec<Vec<f64>> = m.row_iter().map(|r| r.iter().cloned().collect()).collect();
+    if rows.is_empty() {
+        return PyArray2::zeros(py, [0, m.ncols()], false);
+    }
+    PyArray2::from_vec2(py, &rows).expect("rows of equal length")
+}
+
+/// An nalgebra vector as a new 1-D numpy array.
+pub fn to_array1<'py>(py: Python<'py>, v: &DVector<f64>) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, v.as_slice())
+}

@@ -1,0 +1,7 @@
+//! Bindings of lfd-core's `ioc` (filled in with the concept).
+
+use pyo3::prelude::*;
+
+pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+    Ok(())
+}

@@ -1,0 +1,38 @@
+"""lfd: learning robot tasks from a few noisy human demonstrations.
+
+An implementation of Ghalamzan, Paxton, Hager and Bascetta, "An Incremental Approach to Learning
+Generalizable Robot Tasks from Human Demonstration" (ICRA 2015), with a Rust core:
+
+- mimic: :class:`GaussianMixture` and :func:`nominal_path` (GMM/GMR),
+- imitate: :class:`DMP`,
+- emulate: :class:`Reward`, :class:`MPC`, :func:`plan` and :class:`IOC`,
+- all three: :class:`TaskModel`.
+"""
+
+from . import dmp as _dmp
+from . import gmm as _gmm  # noqa: I001
+from . import ioc as _ioc
+from . import mpc as _mpc
+from . import task as _task
+from ._core import __version__
+from .demo import Demo, Obstacle
+from .dmp import *  # noqa: F403
+from .errors import ConvergenceError, LfdError, LinAlgError
+from .gmm import *  # noqa: F403
+from .ioc import *  # noqa: F403
+from .mpc import *  # noqa: F403
+from .task import *  # noqa: F403
+
+__all__ = [
+    "__version__",
+    "Demo",
+    "Obstacle",
+    "LfdError",
+    "LinAlgError",
+    "ConvergenceError",
+    *_gmm.__all__,
+    *_dmp.__all__,
+    *_mpc.__all__,
+    *_ioc.__all__,
+    *_task.__all__,
+]

@@ -1,0 +1,112 @@
+"""Demonstrations and the objects in their environments."""
+
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+
+__all__ = ["Obstacle", "Demo"]
+
+
+class Obstacle:
+    """A static object of a named class in a demonstration's environment.
+
+    Parameters
+    ----------
+    position : array_like, shape (p,)
+        Position of the object's centre, in the same frame and units as the demonstrations.
+    cls : str
+        The object's class (e.g. ``"marker"``, ``"cup"``). The emulate tier learns one response
+        (one diagonal :math:`R_c^{-1}`) per class.
+    """
+
+    __slots__ = ("position", "cls")
+
+    def __init__(self, position, cls: str):
+        if not isinstance(cls, str):
+            raise TypeError(f"`cls` must be a str, got {type(cls).__name__}")
+        if not cls:
+            raise ValueError("`cls` must be a non-empty class name")
+        pos = np.array(position, dtype=float).reshape(-1) if np.ndim(position) <= 1 else None
+        if pos is None:
+            raise ValueError(f"`position` must be a 1-D point, got an array of ndim {np.ndim(position)}")
+        if pos.size not in (2, 3):
+            raise ValueError(f"`position` must have 2 or 3 coordinates, got {pos.size}")
+        if not np.all(np.isfinite(pos)):
+            raise ValueError("`position` contains NaN or infinite values")
+        pos.setflags(write=False)
+        self.position = pos
+        self.cls = cls
+
+    def __repr__(self) -> str:
+        return f"Obstacle(position={self.position.tolist()!r}, cls={self.cls!r})"
+
+    def __eq__(self, other) -> bool:
+        return (
+            isinstance(other, Obstacle)
+            and self.cls == other.cls
+            and np.array_equal(self.position, other.position)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.cls, tuple(self.position.tolist())))
+
+    def __reduce__(self):
+        return (Obstacle, (self.position.copy(), self.cls))
+
+
+class Demo:
+    """One demonstration: a sampled path and the obstacles present while it was recorded.
+
+    Parameters
+    ----------
+    points : array_like, shape (T, p)
+        Positions at T equally spaced sample times, p = 2 or 3.
+    obstacles : sequence of Obstacle, optional
+        Objects of the demonstration's environment; each has p coordinates.
+    """
+
+    __slots__ = ("points", "obstacles")
+
+    def __init__(self, points, obstacles: Iterable[Obstacle] = ()):
+        pts = np.array(points, dtype=float)
+        if pts.ndim != 2:
+            raise ValueError(f"`points` must be a 2-D array of shape (T, p), got ndim {pts.ndim}")
+        if pts.shape[1] not in (2, 3):
+            raise ValueError(f"`points` must have p = 2 or 3 columns, got shape {pts.shape}")
+        if pts.shape[0] < 2:
+            raise ValueError(f"`points` needs at least 2 samples, got {pts.shape[0]}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("`points` contains NaN or infinite values")
+        obs = tuple(obstacles)
+        for o in obs:
+            if not isinstance(o, Obstacle):
+                raise TypeError(f"`obstacles` must hold lfd.Obstacle objects, got {type(o).__name__}")
+            if o.position.size != pts.shape[1]:
+                raise ValueError(
+                    f"`obstacles`: obstacle {o!r} has {o.position.size} coordinates, "
+                    f"the demo has p = {pts.shape[1]}"
+                )
+        pts.setflags(write=False)
+        self.points = pts
+        self.obstacles: Sequence[Obstacle] = obs
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples T."""
+        return self.points.shape[0]
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension p."""
+        return self.points.shape[1]
+
+    def __len__(self) -> int:
+        return self.points.shape[0]
+
+    def __repr__(self) -> str:
+        return f"Demo(T={self.n_samples}, p={self.dim}, obstacles={list(self.obstacles)!r})"
+
+    def __reduce__(self):
+        return (Demo, (self.points.copy(), self.obstacles))

@@ -1,0 +1,3 @@
+"""lfd.dmp (filled in with the concept)."""
+
+__all__: list = []

@@ -1,0 +1,14 @@
+"""lfd's exception classes.
+
+Bad values and shapes raise the built-in :class:`ValueError` (or :class:`TypeError` for wrong
+types), always naming the argument. Numerical failures raise lfd's own classes:
+
+- :class:`LfdError`: base class of lfd's numerical errors.
+- :class:`LinAlgError`: a factorisation failed (e.g. a covariance is not positive definite;
+  increase ``reg_covar``).
+- :class:`ConvergenceError`: an iterative method did not converge or produced non-finite values.
+"""
+
+from ._core import ConvergenceError, LfdError, LinAlgError
+
+__all__ = ["LfdError", "LinAlgError", "ConvergenceError"]

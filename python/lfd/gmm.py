@@ -1,0 +1,3 @@
+"""lfd.gmm (filled in with the concept)."""
+
+__all__: list = []

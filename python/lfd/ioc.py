@@ -1,0 +1,3 @@
+"""lfd.ioc (filled in with the concept)."""
+
+__all__: list = []

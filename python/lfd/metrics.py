@@ -1,0 +1,3 @@
+"""lfd.metrics (filled in with the concept)."""
+
+__all__: list = []

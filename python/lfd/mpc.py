@@ -1,0 +1,3 @@
+"""lfd.mpc (filled in with the concept)."""
+
+__all__: list = []

@@ -1,0 +1,3 @@
+"""lfd.scenarios (filled in with the concept)."""
+
+__all__: list = []

@@ -1,0 +1,3 @@
+"""lfd.task (filled in with the concept)."""
+
+__all__: list = []
