@@ -44,6 +44,27 @@ impl SplitMix64 {
     }
 }
 
+/// Runs `f` on a rayon pool of `n_threads` threads (`None`: the global pool, sized by
+/// `RAYON_NUM_THREADS` or the number of cores). Results of lfd's parallel code do not depend on
+/// the thread count: per-item results are collected in order and reduced serially.
+pub fn with_threads<R: Send>(
+    n_threads: Option<usize>,
+    f: impl FnOnce() -> R + Send,
+) -> crate::Result<R> {
+    match n_threads {
+        None => Ok(f()),
+        Some(0) => Err(crate::LfdError::invalid(
+            "n_threads",
+            "must be at least 1 (or None for all cores)",
+        )),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map(|pool| pool.install(f))
+            .map_err(|e| crate::LfdError::invalid("n_threads", e.to_string())),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
