@@ -2,9 +2,10 @@
 
 import pickle
 
-import lfd
 import numpy as np
 import pytest
+
+import lfd
 
 
 def test_exception_hierarchy():
