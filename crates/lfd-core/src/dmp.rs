@@ -1,1 +1,1306 @@
-//! `dmp`: see the module docs once implemented.
+//! `dmp`: discrete Dynamic Movement Primitives, the imitate tier.
+//!
+//! A DMP carries a demonstrated path to a new start, goal and duration. For every dimension
+//! `d` (the dimensions are independent, coupled only through the shared phase):
+//!
+//! ```text
+//! canonical system   tau * ds/dt = -alpha_s * s,           s(0) = 1
+//! transformation     tau * dz/dt = alpha_z * (beta_z * (g - y) - z) + h(s),   tau * dy/dt = z
+//! forcing            F(s) = s * sum_i psi_i(s) w_i / sum_i psi_i(s),   psi_i(s) = exp(-h_i (s - c_i)^2)
+//! ```
+//!
+//! with `h(s)` chosen by the [`Formulation`]:
+//!
+//! * [`Formulation::Ijspeert2002`] (`"2002"`, the paper's): `h(s) = F(s) * (g - y0)`;
+//! * [`Formulation::Pastor2013`] (`"2013"`, Pastor et al. 2009 / Ijspeert et al. 2013 with the
+//!   goal-shift term): `h(s) = F(s) - alpha_z * beta_z * (g - y0) * s`, well behaved when the goal
+//!   moves close to the start;
+//! * [`Formulation::Plain`] (`"plain"`, movement_primitives' default): `h(s) = F(s)`.
+//!
+//! The phase is integrated in closed form, `s(t) = exp(-alpha_s t / tau)`. Centres `c_i` are the
+//! phases of `n_basis` equally spaced times in `[0, tau]`; widths follow from `overlap` (each
+//! Gaussian has the value `overlap` at its neighbour's centre) unless given.
+//!
+//! **Learning** ([`Dmp::fit`]): the target forcing `tau^2 ydd - alpha_z (beta_z (g - y) - tau yd)`
+//! (plus `alpha_z beta_z (g - y0) s` for 2013, divided by `g - y0` for 2002) is fitted by locally
+//! weighted regression ([`Regression::Lwr`], Schaal et al. 2002) or by global ridge least squares
+//! on the normalised features ([`Regression::LeastSquares`], as movement_primitives does).
+//! Velocities and accelerations default to finite differences (central inside, one-sided at the
+//! ends, like `numpy.gradient`), the final velocity and acceleration set to zero.
+//!
+//! **The 2002 form when `g == y0`**: a dimension whose demonstrated amplitude `|g - y0|` is at most
+//! `1e-6` times the path's extent (its largest per-dimension range) is *degenerate*: its forcing is
+//! learnt and applied unscaled (factor 1 instead of `g - y0`), so the demonstrated excursion is
+//! reproduced as is in that dimension (translated with the start) instead of dividing by zero.
+//! A new goal equal to the new start in a non-degenerate dimension gives a zero forcing term
+//! there (the dimension moves straight to its goal), as the 2002 definition says.
+//!
+//! **Rollout** ([`Dmp::rollout`]): Euler (semi-implicit, the phase taken at the end of each
+//! sub-step, like pydmps and movement_primitives) or classical RK4, with `substeps` equal
+//! sub-steps per output step. [`Integrator::Rk4Mp`] reproduces movement_primitives' RK4 step
+//! exactly, including its evaluation of the forcing term one step late (at `t_{k+1}`,
+//! `t_{k+1} + h/2`, `t_{k+1} + h` for the step from `t_k` to `t_{k+1}`); it exists for parity only.
+//! Many rollouts sharing a duration and step share one forcing profile and run in parallel
+//! ([`Dmp::rollout_batch`]).
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::{LfdError, Result};
+
+/// Basis activations whose exponent exceeds the smallest one by more than this contribute less
+/// than `exp(-40) ~ 4e-18` relative to the largest and are skipped.
+const EXP_CUTOFF: f64 = 40.0;
+
+/// A 2002 dimension is degenerate when `|g - y0| <= DEGENERATE_AMPLITUDE * extent`.
+pub const DEGENERATE_AMPLITUDE: f64 = 1e-6;
+
+/// Largest number of integration sub-steps of one rollout (guards against absurd allocations).
+pub const MAX_TOTAL_SUBSTEPS: usize = 100_000_000;
+
+/// Which transformation system (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Formulation {
+    /// Ijspeert, Nakanishi and Schaal 2002: the forcing term scaled by `g - y0` (the paper's).
+    #[serde(rename = "2002")]
+    Ijspeert2002,
+    /// Pastor et al. 2009 / Ijspeert et al. 2013: unscaled forcing and the `-alpha_z beta_z (g - y0) s` term.
+    #[serde(rename = "2013")]
+    Pastor2013,
+    /// Unscaled forcing, no goal-shift term (movement_primitives with `smooth_scaling=False`).
+    #[serde(rename = "plain")]
+    Plain,
+}
+
+impl Formulation {
+    /// Parses `"2002"`, `"2013"` or `"plain"`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "2002" => Ok(Formulation::Ijspeert2002),
+            "2013" => Ok(Formulation::Pastor2013),
+            "plain" => Ok(Formulation::Plain),
+            _ => Err(LfdError::invalid(
+                "formulation",
+                format!("must be \"2013\", \"2002\" or \"plain\", got {s:?}"),
+            )),
+        }
+    }
+
+    /// The name accepted by [`Formulation::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Formulation::Ijspeert2002 => "2002",
+            Formulation::Pastor2013 => "2013",
+            Formulation::Plain => "plain",
+        }
+    }
+}
+
+/// How the transformation system is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Integrator {
+    /// Semi-implicit Euler: `v += h a(t + h)`, then `y += h v`.
+    #[serde(rename = "euler")]
+    Euler,
+    /// Classical fourth-order Runge-Kutta.
+    #[serde(rename = "rk4")]
+    Rk4,
+    /// movement_primitives' RK4 step (forcing evaluated one step late); for parity only.
+    #[serde(rename = "rk4-mp")]
+    Rk4Mp,
+}
+
+impl Integrator {
+    /// Parses `"euler"`, `"rk4"` or `"rk4-mp"`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "euler" => Ok(Integrator::Euler),
+            "rk4" => Ok(Integrator::Rk4),
+            "rk4-mp" => Ok(Integrator::Rk4Mp),
+            _ => Err(LfdError::invalid(
+                "integrator",
+                format!("must be \"euler\", \"rk4\" or \"rk4-mp\", got {s:?}"),
+            )),
+        }
+    }
+
+    /// The name accepted by [`Integrator::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Integrator::Euler => "euler",
+            Integrator::Rk4 => "rk4",
+            Integrator::Rk4Mp => "rk4-mp",
+        }
+    }
+}
+
+/// How the weights are learnt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Regression {
+    /// Locally weighted regression: each weight its own weighted fit,
+    /// `w_i = sum_k psi_i s_k f_k / (sum_k psi_i s_k^2 + ridge)`.
+    #[serde(rename = "lwr")]
+    Lwr,
+    /// Global ridge least squares on the normalised features:
+    /// `w = (X^T X + ridge I)^-1 X^T f` (pseudo-inverse when singular).
+    #[serde(rename = "ls")]
+    LeastSquares,
+}
+
+impl Regression {
+    /// Parses `"lwr"` or `"ls"`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "lwr" => Ok(Regression::Lwr),
+            "ls" => Ok(Regression::LeastSquares),
+            _ => Err(LfdError::invalid(
+                "regression",
+                format!("must be \"lwr\" or \"ls\", got {s:?}"),
+            )),
+        }
+    }
+
+    /// The name accepted by [`Regression::parse`].
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Regression::Lwr => "lwr",
+            Regression::LeastSquares => "ls",
+        }
+    }
+}
+
+/// Validated DMP hyper-parameters. Build with [`DmpParams::default`] or [`DmpParams::new`] and
+/// the `with_*` setters; every setter checks its value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DmpParams {
+    n_basis: usize,
+    formulation: Formulation,
+    alpha_z: f64,
+    beta_z: f64,
+    alpha_s: f64,
+    overlap: f64,
+    widths: Option<Vec<f64>>,
+    integrator: Integrator,
+    substeps: usize,
+    regression: Regression,
+    ridge: f64,
+}
+
+impl Default for DmpParams {
+    /// The defaults: `n_basis = 100`, `formulation = 2013`, `alpha_z = 25`,
+    /// `beta_z = alpha_z / 4 = 6.25` (critically damped), `alpha_s = -ln(0.01)` (the phase falls to
+    /// 0.01 at the end of the movement), `overlap = 0.5`, widths from the overlap,
+    /// `integrator = rk4`, `substeps = 1`, `regression = lwr`, `ridge = 0`.
+    fn default() -> Self {
+        DmpParams {
+            n_basis: 100,
+            formulation: Formulation::Pastor2013,
+            alpha_z: 25.0,
+            beta_z: 6.25,
+            alpha_s: -(0.01f64.ln()),
+            overlap: 0.5,
+            widths: None,
+            integrator: Integrator::Rk4,
+            substeps: 1,
+            regression: Regression::Lwr,
+            ridge: 0.0,
+        }
+    }
+}
+
+fn positive(name: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(LfdError::invalid(
+            name,
+            format!("must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+impl DmpParams {
+    /// The defaults with `n_basis` basis functions.
+    pub fn new(n_basis: usize) -> Result<Self> {
+        DmpParams::default().with_n_basis(n_basis)
+    }
+
+    /// Number of Gaussian basis functions per dimension (>= 1). Resets explicit widths whose
+    /// length no longer matches.
+    pub fn with_n_basis(mut self, n_basis: usize) -> Result<Self> {
+        if n_basis < 1 {
+            return Err(LfdError::invalid("n_basis", "must be at least 1, got 0"));
+        }
+        if n_basis > 100_000 {
+            return Err(LfdError::invalid(
+                "n_basis",
+                format!("must be at most 100000, got {n_basis}"),
+            ));
+        }
+        if self.widths.as_ref().is_some_and(|w| w.len() != n_basis) {
+            self.widths = None;
+        }
+        self.n_basis = n_basis;
+        Ok(self)
+    }
+
+    /// The transformation system.
+    pub fn with_formulation(mut self, f: Formulation) -> Self {
+        self.formulation = f;
+        self
+    }
+
+    /// Spring gain `alpha_z > 0`.
+    pub fn with_alpha_z(mut self, v: f64) -> Result<Self> {
+        self.alpha_z = positive("alpha_z", v)?;
+        Ok(self)
+    }
+
+    /// Damping ratio gain `beta_z > 0` (`alpha_z / 4` is critically damped).
+    pub fn with_beta_z(mut self, v: f64) -> Result<Self> {
+        self.beta_z = positive("beta_z", v)?;
+        Ok(self)
+    }
+
+    /// Phase decay `alpha_s > 0`: `s(tau) = exp(-alpha_s)`.
+    pub fn with_alpha_s(mut self, v: f64) -> Result<Self> {
+        self.alpha_s = positive("alpha_s", v)?;
+        Ok(self)
+    }
+
+    /// Value in `(0, 1)` each Gaussian takes at its neighbour's centre (sets the widths
+    /// `h_i = -ln(overlap) / (c_{i+1} - c_i)^2`, the last one copying its neighbour's).
+    pub fn with_overlap(mut self, v: f64) -> Result<Self> {
+        if !(v.is_finite() && v > 0.0 && v < 1.0) {
+            return Err(LfdError::invalid(
+                "overlap",
+                format!("must lie strictly between 0 and 1, got {v}"),
+            ));
+        }
+        self.overlap = v;
+        Ok(self)
+    }
+
+    /// Explicit widths `h_i > 0` (one per basis function), or `None` for widths from `overlap`.
+    pub fn with_widths(mut self, widths: Option<Vec<f64>>) -> Result<Self> {
+        if let Some(w) = &widths {
+            if w.len() != self.n_basis {
+                return Err(LfdError::shape(
+                    "widths",
+                    format!("({},)", self.n_basis),
+                    format!("({},)", w.len()),
+                ));
+            }
+            if w.iter().any(|&h| !(h.is_finite() && h > 0.0)) {
+                return Err(LfdError::invalid(
+                    "widths",
+                    "every width must be a finite number > 0",
+                ));
+            }
+        }
+        self.widths = widths;
+        Ok(self)
+    }
+
+    /// The integration scheme.
+    pub fn with_integrator(mut self, i: Integrator) -> Self {
+        self.integrator = i;
+        self
+    }
+
+    /// Integration sub-steps per output step (>= 1).
+    pub fn with_substeps(mut self, n: usize) -> Result<Self> {
+        if n < 1 {
+            return Err(LfdError::invalid("substeps", "must be at least 1, got 0"));
+        }
+        self.substeps = n;
+        Ok(self)
+    }
+
+    /// The regression method.
+    pub fn with_regression(mut self, r: Regression) -> Self {
+        self.regression = r;
+        self
+    }
+
+    /// Ridge (Tikhonov) coefficient `>= 0`.
+    pub fn with_ridge(mut self, v: f64) -> Result<Self> {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(LfdError::invalid(
+                "ridge",
+                format!("must be a finite number >= 0, got {v}"),
+            ));
+        }
+        self.ridge = v;
+        Ok(self)
+    }
+
+    /// Re-checks every field (used after deserialisation).
+    pub fn validate(&self) -> Result<()> {
+        let p = DmpParams::default()
+            .with_n_basis(self.n_basis)?
+            .with_alpha_z(self.alpha_z)?
+            .with_beta_z(self.beta_z)?
+            .with_alpha_s(self.alpha_s)?
+            .with_overlap(self.overlap)?
+            .with_widths(self.widths.clone())?
+            .with_substeps(self.substeps)?
+            .with_ridge(self.ridge)?;
+        let _ = p;
+        Ok(())
+    }
+
+    /// Number of basis functions.
+    pub fn n_basis(&self) -> usize {
+        self.n_basis
+    }
+    /// The transformation system.
+    pub fn formulation(&self) -> Formulation {
+        self.formulation
+    }
+    /// Spring gain.
+    pub fn alpha_z(&self) -> f64 {
+        self.alpha_z
+    }
+    /// Damper gain.
+    pub fn beta_z(&self) -> f64 {
+        self.beta_z
+    }
+    /// Phase decay.
+    pub fn alpha_s(&self) -> f64 {
+        self.alpha_s
+    }
+    /// Neighbour overlap of the Gaussians.
+    pub fn overlap(&self) -> f64 {
+        self.overlap
+    }
+    /// Explicit widths, if any.
+    pub fn widths(&self) -> Option<&[f64]> {
+        self.widths.as_deref()
+    }
+    /// The integrator.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+    /// Sub-steps per output step.
+    pub fn substeps(&self) -> usize {
+        self.substeps
+    }
+    /// The regression method.
+    pub fn regression(&self) -> Regression {
+        self.regression
+    }
+    /// Ridge coefficient.
+    pub fn ridge(&self) -> f64 {
+        self.ridge
+    }
+
+    /// Basis centres `c_i = exp(-alpha_s i / (n - 1))` (`[1]` for one basis function).
+    pub fn centers(&self) -> Vec<f64> {
+        let n = self.n_basis;
+        if n == 1 {
+            return vec![1.0];
+        }
+        (0..n)
+            .map(|i| (-self.alpha_s * i as f64 / (n - 1) as f64).exp())
+            .collect()
+    }
+
+    /// Basis widths: the explicit ones, or from `overlap` (1 for a single basis function, whose
+    /// normalised activation is 1 whatever its width).
+    pub fn basis_widths(&self) -> Vec<f64> {
+        if let Some(w) = &self.widths {
+            return w.clone();
+        }
+        let c = self.centers();
+        let n = c.len();
+        if n == 1 {
+            return vec![1.0];
+        }
+        let lo = -self.overlap.ln();
+        let mut h: Vec<f64> = (0..n - 1).map(|i| lo / (c[i + 1] - c[i]).powi(2)).collect();
+        h.push(h[n - 2]);
+        h
+    }
+}
+
+/// Gaussian basis functions in phase, evaluated normalised and truncated (see [`EXP_CUTOFF`]).
+#[derive(Debug, Clone)]
+struct Basis {
+    c: Vec<f64>,
+    h: Vec<f64>,
+}
+
+impl Basis {
+    /// Writes `psi_i(s) / sum_j psi_j(s)` into `out` (zero outside the returned index range
+    /// `lo..hi`, which holds every non-negligible activation). Stable for any widths: the
+    /// exponents are shifted by their minimum (log-sum-exp).
+    fn normalised(&self, s: f64, e: &mut [f64], out: &mut [f64]) -> (usize, usize) {
+        let n = self.c.len();
+        let mut emin = f64::INFINITY;
+        for i in 0..n {
+            let d = s - self.c[i];
+            let v = self.h[i] * d * d;
+            e[i] = v;
+            if v < emin {
+                emin = v;
+            }
+        }
+        let mut lo = n;
+        let mut hi = 0;
+        let mut sum = 0.0;
+        for i in 0..n {
+            let x = e[i] - emin;
+            if x <= EXP_CUTOFF {
+                let p = (-x).exp();
+                out[i] = p;
+                sum += p;
+                if i < lo {
+                    lo = i;
+                }
+                hi = i + 1;
+            } else {
+                out[i] = 0.0;
+            }
+        }
+        let inv = 1.0 / sum;
+        for v in &mut out[lo..hi] {
+            *v *= inv;
+        }
+        (lo, hi)
+    }
+}
+
+/// A fitted discrete DMP for any number of dimensions. Serialisable (serde): the task model
+/// stores it as is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dmp {
+    params: DmpParams,
+    /// Weights, one row of `n_basis` per dimension.
+    weights: Vec<Vec<f64>>,
+    /// Demonstrated start `y0`.
+    start: Vec<f64>,
+    /// Demonstrated goal `g` (the last sample).
+    goal: Vec<f64>,
+    /// The demonstration's velocity at its first sample (finite differences or given).
+    start_velocity: Vec<f64>,
+    /// 2002 form: dimensions whose demonstrated amplitude `g - y0` is (near) zero.
+    degenerate: Vec<bool>,
+    /// Sample spacing of the demonstration.
+    dt: f64,
+    /// Number of demonstrated samples.
+    n_samples: usize,
+}
+
+/// A rolled-out trajectory: `n_steps` samples of `dim` coordinates, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    /// Number of samples.
+    pub n_steps: usize,
+    /// Number of dimensions.
+    pub dim: usize,
+    /// Sample times, `t_k = k * t_end / (n_steps - 1)`.
+    pub t: Vec<f64>,
+    /// Positions, `y[k * dim + d]`.
+    pub y: Vec<f64>,
+    /// Velocities.
+    pub yd: Vec<f64>,
+    /// Accelerations (the transformation system evaluated at each sample's state and time).
+    pub ydd: Vec<f64>,
+}
+
+/// Where a rollout goes and for how long. `None` fields take the demonstration's values.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RolloutSpec {
+    /// New start (default: the demonstrated start).
+    pub start: Option<Vec<f64>>,
+    /// New goal (default: the demonstrated goal).
+    pub goal: Option<Vec<f64>>,
+    /// Movement duration `tau` (default: the demonstration's, `(n_samples - 1) dt`).
+    pub duration: Option<f64>,
+    /// Number of output samples on `[0, t_end]` (default: the demonstration's sample spacing
+    /// scaled by `duration / demo duration`, i.e. `n_samples` when `t_end == duration`).
+    pub n_steps: Option<usize>,
+    /// End of the integration (default: `duration`); later values let the system settle.
+    pub t_end: Option<f64>,
+    /// Initial velocity (default: zero, a movement from rest).
+    pub start_velocity: Option<Vec<f64>>,
+}
+
+fn check_vec(name: &str, v: &[f64], dim: usize) -> Result<()> {
+    if v.len() != dim {
+        return Err(LfdError::shape(
+            name,
+            format!("({dim},)"),
+            format!("({},)", v.len()),
+        ));
+    }
+    crate::error::check_finite(name, v)
+}
+
+/// `numpy.gradient` of a column sampled at `dt`: central differences inside, first-order
+/// one-sided differences at the two ends. `x` is row-major `(n, dim)`.
+fn gradient(x: &[f64], n: usize, dim: usize, dt: f64) -> Vec<f64> {
+    let mut g = vec![0.0; n * dim];
+    for d in 0..dim {
+        g[d] = (x[dim + d] - x[d]) / dt;
+        g[(n - 1) * dim + d] = (x[(n - 1) * dim + d] - x[(n - 2) * dim + d]) / dt;
+        for k in 1..n - 1 {
+            g[k * dim + d] = (x[(k + 1) * dim + d] - x[(k - 1) * dim + d]) / 2.0 / dt;
+        }
+    }
+    g
+}
+
+/// The time grid and forcing profile one rollout configuration needs, shared by every rollout
+/// with the same duration and steps.
+struct Profile {
+    tau: f64,
+    /// Output step and integration step.
+    substeps: usize,
+    n_steps: usize,
+    h: f64,
+    /// Number of grid points per integration step in `s` and `f` (2 for RK4: half steps).
+    per: usize,
+    /// Phase on the grid.
+    s: Vec<f64>,
+    /// Unscaled forcing `F_d(s)` on the grid, row-major `(grid, dim)`.
+    f: Vec<f64>,
+    t_end: f64,
+}
+
+impl Dmp {
+    /// Learns a DMP from `path` (row-major `(n, dim)`, `n >= 2`) sampled every `dt`.
+    /// `velocities` / `accelerations` (same shape) replace the finite differences.
+    pub fn fit(
+        params: &DmpParams,
+        path: &[f64],
+        n: usize,
+        dim: usize,
+        dt: f64,
+        velocities: Option<&[f64]>,
+        accelerations: Option<&[f64]>,
+    ) -> Result<Dmp> {
+        params.validate()?;
+        if dim < 1 {
+            return Err(LfdError::shape(
+                "path",
+                "(n, d) with d >= 1",
+                format!("({n}, 0)"),
+            ));
+        }
+        if n < 2 {
+            return Err(LfdError::invalid(
+                "path",
+                format!("needs at least 2 samples, got {n}"),
+            ));
+        }
+        if path.len() != n * dim {
+            return Err(LfdError::shape(
+                "path",
+                format!("({n}, {dim})"),
+                format!("{} values", path.len()),
+            ));
+        }
+        crate::error::check_finite("path", path)?;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(LfdError::invalid(
+                "dt",
+                format!("must be a finite number > 0, got {dt}"),
+            ));
+        }
+        let tau = (n - 1) as f64 * dt;
+        if !(tau.is_finite() && tau > 0.0) {
+            return Err(LfdError::invalid(
+                "dt",
+                "the path's duration (n - 1) * dt overflows",
+            ));
+        }
+        for (name, v) in [("velocities", velocities), ("accelerations", accelerations)] {
+            if let Some(v) = v {
+                if v.len() != n * dim {
+                    return Err(LfdError::shape(
+                        name,
+                        format!("({n}, {dim})"),
+                        format!("{} values", v.len()),
+                    ));
+                }
+                crate::error::check_finite(name, v)?;
+            }
+        }
+        let vel = match velocities {
+            Some(v) => v.to_vec(),
+            None => {
+                let mut v = gradient(path, n, dim, dt);
+                v[(n - 1) * dim..].iter_mut().for_each(|x| *x = 0.0);
+                v
+            }
+        };
+        let acc = match accelerations {
+            Some(a) => a.to_vec(),
+            None => {
+                let mut a = gradient(&vel, n, dim, dt);
+                a[(n - 1) * dim..].iter_mut().for_each(|x| *x = 0.0);
+                a
+            }
+        };
+        let start: Vec<f64> = path[..dim].to_vec();
+        let goal: Vec<f64> = path[(n - 1) * dim..].to_vec();
+        let extent = (0..dim)
+            .map(|d| {
+                let (lo, hi) = (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| {
+                    let x = path[k * dim + d];
+                    (lo.min(x), hi.max(x))
+                });
+                hi - lo
+            })
+            .fold(0.0, f64::max);
+        let degenerate: Vec<bool> = (0..dim)
+            .map(|d| {
+                params.formulation == Formulation::Ijspeert2002
+                    && (goal[d] - start[d]).abs() <= DEGENERATE_AMPLITUDE * extent
+            })
+            .collect();
+
+        let (az, bz) = (params.alpha_z, params.beta_z);
+        let phase: Vec<f64> = (0..n)
+            .map(|k| (-params.alpha_s * k as f64 / (n - 1) as f64).exp())
+            .collect();
+        // Target forcing, row-major (n, dim).
+        let mut target = vec![0.0; n * dim];
+        for k in 0..n {
+            for d in 0..dim {
+                let i = k * dim + d;
+                let mut f = tau * tau * acc[i] - az * (bz * (goal[d] - path[i]) - tau * vel[i]);
+                match params.formulation {
+                    Formulation::Pastor2013 => f += az * bz * (goal[d] - start[d]) * phase[k],
+                    Formulation::Ijspeert2002 if !degenerate[d] => f /= goal[d] - start[d],
+                    _ => {}
+                }
+                target[i] = f;
+            }
+        }
+        let basis = Basis {
+            c: params.centers(),
+            h: params.basis_widths(),
+        };
+        let weights = match params.regression {
+            Regression::Lwr => lwr(&basis, &phase, &target, dim, params.ridge),
+            Regression::LeastSquares => least_squares(&basis, &phase, &target, dim, params.ridge)?,
+        };
+        if weights.iter().flatten().any(|w| !w.is_finite()) {
+            return Err(LfdError::linalg(
+                "DMP weight regression",
+                "the weights are not finite; set ridge > 0 or use fewer basis functions",
+            ));
+        }
+        Ok(Dmp {
+            params: params.clone(),
+            weights,
+            start_velocity: vel[..dim].to_vec(),
+            start,
+            goal,
+            degenerate,
+            dt,
+            n_samples: n,
+        })
+    }
+
+    /// The hyper-parameters.
+    pub fn params(&self) -> &DmpParams {
+        &self.params
+    }
+    /// Number of dimensions.
+    pub fn dim(&self) -> usize {
+        self.start.len()
+    }
+    /// Weights, one row per dimension.
+    pub fn weights(&self) -> &[Vec<f64>] {
+        &self.weights
+    }
+    /// Demonstrated start.
+    pub fn start(&self) -> &[f64] {
+        &self.start
+    }
+    /// Demonstrated goal.
+    pub fn goal(&self) -> &[f64] {
+        &self.goal
+    }
+    /// The demonstration's initial velocity.
+    pub fn start_velocity(&self) -> &[f64] {
+        &self.start_velocity
+    }
+    /// 2002 form: the dimensions whose forcing is applied unscaled (demonstrated `g == y0`).
+    pub fn degenerate(&self) -> &[bool] {
+        &self.degenerate
+    }
+    /// Sample spacing of the demonstration.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// Number of demonstrated samples.
+    pub fn n_samples(&self) -> usize {
+        self.n_samples
+    }
+    /// The demonstration's duration `(n_samples - 1) dt`.
+    pub fn duration(&self) -> f64 {
+        (self.n_samples - 1) as f64 * self.dt
+    }
+
+    fn basis(&self) -> Basis {
+        Basis {
+            c: self.params.centers(),
+            h: self.params.basis_widths(),
+        }
+    }
+
+    /// Unscaled forcing `F_d(s) = s sum_i psi_i(s) w_di / sum_i psi_i(s)` at each phase in `s`,
+    /// row-major `(len, dim)`.
+    pub fn forcing(&self, s: &[f64]) -> Result<Vec<f64>> {
+        crate::error::check_finite("s", s)?;
+        Ok(self.forcing_unchecked(&self.basis(), s))
+    }
+
+    fn forcing_unchecked(&self, basis: &Basis, s: &[f64]) -> Vec<f64> {
+        let nb = basis.c.len();
+        let dim = self.dim();
+        let mut e = vec![0.0; nb];
+        let mut psi = vec![0.0; nb];
+        let mut out = vec![0.0; s.len() * dim];
+        for (j, &sj) in s.iter().enumerate() {
+            let (lo, hi) = basis.normalised(sj, &mut e, &mut psi);
+            for d in 0..dim {
+                let w = &self.weights[d];
+                let mut acc = 0.0;
+                for i in lo..hi {
+                    acc += psi[i] * w[i];
+                }
+                out[j * dim + d] = sj * acc;
+            }
+        }
+        out
+    }
+
+    fn profile(&self, spec: &RolloutSpec) -> Result<Profile> {
+        let tau = match spec.duration {
+            Some(t) => positive("duration", t)?,
+            None => self.duration(),
+        };
+        let t_end = match spec.t_end {
+            Some(t) => positive("t_end", t)?,
+            None => tau,
+        };
+        let n_steps = match spec.n_steps {
+            Some(n) if n < 2 => {
+                return Err(LfdError::invalid(
+                    "n_steps",
+                    format!("must be at least 2, got {n}"),
+                ))
+            }
+            Some(n) => n,
+            None => {
+                let steps = ((self.n_samples - 1) as f64 * t_end / tau).round();
+                if !(steps.is_finite() && steps < MAX_TOTAL_SUBSTEPS as f64) {
+                    return Err(LfdError::invalid(
+                        "t_end",
+                        "t_end / duration is too large for the default n_steps; give n_steps",
+                    ));
+                }
+                (steps as usize).max(1) + 1
+            }
+        };
+        let substeps = self.params.substeps;
+        let total = (n_steps - 1).checked_mul(substeps);
+        let total = match total {
+            Some(t) if t <= MAX_TOTAL_SUBSTEPS => t,
+            _ => {
+                return Err(LfdError::invalid(
+                    "n_steps",
+                    format!("(n_steps - 1) * substeps must be at most {MAX_TOTAL_SUBSTEPS}"),
+                ))
+            }
+        };
+        let h = t_end / (n_steps - 1) as f64 / substeps as f64;
+        let (per, extra) = match self.params.integrator {
+            Integrator::Euler => (1, 0),
+            Integrator::Rk4 => (2, 0),
+            Integrator::Rk4Mp => (2, 2),
+        };
+        let grid = total * per + 1 + extra;
+        let a_s = self.params.alpha_s;
+        let s: Vec<f64> = (0..grid)
+            .map(|j| {
+                let t = j as f64 * h / per as f64;
+                (-a_s * t / tau).exp()
+            })
+            .collect();
+        let f = self.forcing_unchecked(&self.basis(), &s);
+        Ok(Profile {
+            tau,
+            substeps,
+            n_steps,
+            h,
+            per,
+            s,
+            f,
+            t_end,
+        })
+    }
+
+    fn resolve(&self, name: &str, v: &Option<Vec<f64>>, default: &[f64]) -> Result<Vec<f64>> {
+        match v {
+            Some(v) => {
+                check_vec(name, v, self.dim())?;
+                Ok(v.clone())
+            }
+            None => Ok(default.to_vec()),
+        }
+    }
+
+    /// Rolls the DMP out to a new start, goal and duration (see [`RolloutSpec`]).
+    pub fn rollout(&self, spec: &RolloutSpec) -> Result<Trajectory> {
+        let start = self.resolve("start", &spec.start, &self.start)?;
+        let goal = self.resolve("goal", &spec.goal, &self.goal)?;
+        let zeros = vec![0.0; self.dim()];
+        let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
+        let prof = self.profile(spec)?;
+        self.integrate(&prof, &start, &goal, &v0)
+    }
+
+    /// Rolls out one trajectory per row of `starts` / `goals` (row-major `(batch, dim)`), in
+    /// parallel on `n_threads` threads (`None`: rayon's global pool). Every rollout shares the
+    /// duration, steps and forcing profile; results are in input order and do not depend on the
+    /// thread count. `spec.start` / `spec.goal` are ignored.
+    pub fn rollout_batch(
+        &self,
+        starts: &[f64],
+        goals: &[f64],
+        batch: usize,
+        spec: &RolloutSpec,
+        n_threads: Option<usize>,
+    ) -> Result<Vec<Trajectory>> {
+        let dim = self.dim();
+        for (name, v) in [("starts", starts), ("goals", goals)] {
+            if v.len() != batch * dim {
+                return Err(LfdError::shape(
+                    name,
+                    format!("({batch}, {dim})"),
+                    format!("{} values", v.len()),
+                ));
+            }
+            crate::error::check_finite(name, v)?;
+        }
+        let zeros = vec![0.0; dim];
+        let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
+        let prof = self.profile(spec)?;
+        let out: Vec<Result<Trajectory>> = crate::linalg::with_threads(n_threads, || {
+            (0..batch)
+                .into_par_iter()
+                .map(|b| {
+                    self.integrate(
+                        &prof,
+                        &starts[b * dim..(b + 1) * dim],
+                        &goals[b * dim..(b + 1) * dim],
+                        &v0,
+                    )
+                })
+                .collect()
+        })?;
+        out.into_iter().collect()
+    }
+
+    fn integrate(
+        &self,
+        p: &Profile,
+        start: &[f64],
+        goal: &[f64],
+        v0: &[f64],
+    ) -> Result<Trajectory> {
+        let dim = self.dim();
+        let n = p.n_steps;
+        let (az, bz, tau) = (self.params.alpha_z, self.params.beta_z, p.tau);
+        let inv_tau2 = 1.0 / (tau * tau);
+        let mut y = vec![0.0; n * dim];
+        let mut yd = vec![0.0; n * dim];
+        let mut ydd = vec![0.0; n * dim];
+        let grid_per_out = p.substeps * p.per;
+        for d in 0..dim {
+            let (g, y0) = (goal[d], start[d]);
+            // h(s) = k F(s) - shift s
+            let k = match self.params.formulation {
+                Formulation::Ijspeert2002 if !self.degenerate[d] => g - y0,
+                _ => 1.0,
+            };
+            let shift = match self.params.formulation {
+                Formulation::Pastor2013 => az * bz * (g - y0),
+                _ => 0.0,
+            };
+            let acc = |yy: f64, vv: f64, j: usize| -> f64 {
+                (az * (bz * (g - yy) - tau * vv) + k * p.f[j * dim + d] - shift * p.s[j]) * inv_tau2
+            };
+            let (mut yy, mut vv) = (y0, v0[d]);
+            let h = p.h;
+            let off = match self.params.integrator {
+                Integrator::Rk4Mp => 2,
+                _ => 0,
+            };
+            y[d] = yy;
+            yd[d] = vv;
+            ydd[d] = acc(yy, vv, 0);
+            for out in 1..n {
+                for m in 0..p.substeps {
+                    let step = (out - 1) * p.substeps + m;
+                    match self.params.integrator {
+                        Integrator::Euler => {
+                            let a = acc(yy, vv, step + 1);
+                            vv += h * a;
+                            yy += h * vv;
+                        }
+                        Integrator::Rk4 | Integrator::Rk4Mp => {
+                            let j = 2 * step + off;
+                            let hh = 0.5 * h;
+                            let k0 = acc(yy, vv, j);
+                            let c1 = vv + hh * k0;
+                            let k1 = acc(yy + hh * vv, c1, j + 1);
+                            let c2 = vv + hh * k1;
+                            let k2 = acc(yy + hh * c1, c2, j + 1);
+                            let c3 = vv + h * k2;
+                            let k3 = acc(yy + h * c2, c3, j + 2);
+                            yy += h * (vv + h / 6.0 * (k0 + k1 + k2));
+                            vv += h / 6.0 * (k0 + 2.0 * k1 + 2.0 * k2 + k3);
+                        }
+                    }
+                }
+                let i = out * dim + d;
+                y[i] = yy;
+                yd[i] = vv;
+                ydd[i] = acc(yy, vv, out * grid_per_out);
+            }
+        }
+        if y.iter().chain(&yd).chain(&ydd).any(|v| !v.is_finite()) {
+            return Err(LfdError::Convergence {
+                context: "DMP rollout".into(),
+                iterations: (n - 1) * p.substeps,
+                reason: "the integration diverged (non-finite state): the step is too large for \
+                         the duration; increase n_steps or substeps"
+                    .into(),
+            });
+        }
+        let t = (0..n)
+            .map(|k| k as f64 * p.t_end / (n - 1) as f64)
+            .collect();
+        Ok(Trajectory {
+            n_steps: n,
+            dim,
+            t,
+            y,
+            yd,
+            ydd,
+        })
+    }
+
+    /// Serialises to the stable JSON form (`{"params": ..., "weights": ..., ...}`).
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string(self).map_err(|e| LfdError::Format(e.to_string()))
+    }
+
+    /// Reads the form written by [`Dmp::to_json`], checking every field.
+    pub fn from_json(s: &str) -> Result<Dmp> {
+        let m: Dmp = serde_json::from_str(s).map_err(|e| LfdError::Format(e.to_string()))?;
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// Checks the consistency of a deserialised model.
+    pub fn validate(&self) -> Result<()> {
+        self.params
+            .validate()
+            .map_err(|e| LfdError::Format(format!("params: {e}")))?;
+        let dim = self.start.len();
+        let bad = |what: &str| Err(LfdError::Format(format!("DMP: {what}")));
+        if dim == 0 {
+            return bad("start must have at least one coordinate");
+        }
+        if self.goal.len() != dim
+            || self.start_velocity.len() != dim
+            || self.degenerate.len() != dim
+        {
+            return bad("start, goal, start_velocity and degenerate must have the same length");
+        }
+        if self.weights.len() != dim || self.weights.iter().any(|w| w.len() != self.params.n_basis)
+        {
+            return bad("weights must have one row of n_basis values per dimension");
+        }
+        let all = self
+            .start
+            .iter()
+            .chain(&self.goal)
+            .chain(&self.start_velocity)
+            .chain(self.weights.iter().flatten());
+        if all.into_iter().any(|v| !v.is_finite()) {
+            return bad("values must be finite");
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return bad("dt must be > 0");
+        }
+        if self.n_samples < 2 {
+            return bad("n_samples must be at least 2");
+        }
+        Ok(())
+    }
+}
+
+/// Locally weighted regression, one independent weighted fit per basis function and dimension.
+/// The activations of each basis are rescaled to peak 1 over the samples (which leaves the
+/// weights unchanged for `ridge = 0` and keeps the denominator away from underflow).
+fn lwr(basis: &Basis, s: &[f64], target: &[f64], dim: usize, ridge: f64) -> Vec<Vec<f64>> {
+    let nb = basis.c.len();
+    let mut w = vec![vec![0.0; nb]; dim];
+    let mut num = vec![0.0; dim];
+    for i in 0..nb {
+        let (c, h) = (basis.c[i], basis.h[i]);
+        let emin = s
+            .iter()
+            .map(|&sk| h * (sk - c) * (sk - c))
+            .fold(f64::INFINITY, f64::min);
+        num.iter_mut().for_each(|x| *x = 0.0);
+        let mut den = 0.0;
+        for (k, &sk) in s.iter().enumerate() {
+            let x = h * (sk - c) * (sk - c) - emin;
+            if x > EXP_CUTOFF {
+                continue;
+            }
+            let p = (-x).exp() * sk;
+            den += p * sk;
+            for d in 0..dim {
+                num[d] += p * target[k * dim + d];
+            }
+        }
+        for d in 0..dim {
+            w[d][i] = num[d] / (den + ridge);
+        }
+    }
+    w
+}
+
+/// Ridge least squares on the features `x_ki = s_k psi_i(s_k) / sum_j psi_j(s_k)`: Cholesky of
+/// `X^T X + ridge I`, or its pseudo-inverse (singular values below `1e-15` of the largest
+/// dropped, as `numpy.linalg.pinv`) when that is not positive definite.
+fn least_squares(
+    basis: &Basis,
+    s: &[f64],
+    target: &[f64],
+    dim: usize,
+    ridge: f64,
+) -> Result<Vec<Vec<f64>>> {
+    let nb = basis.c.len();
+    let mut gram = nalgebra::DMatrix::<f64>::zeros(nb, nb);
+    let mut rhs = nalgebra::DMatrix::<f64>::zeros(nb, dim);
+    let mut e = vec![0.0; nb];
+    let mut psi = vec![0.0; nb];
+    for (k, &sk) in s.iter().enumerate() {
+        let (lo, hi) = basis.normalised(sk, &mut e, &mut psi);
+        for v in &mut psi[lo..hi] {
+            *v *= sk;
+        }
+        for a in lo..hi {
+            let xa = psi[a];
+            // Upper triangle only; mirrored below.
+            for b in a..hi {
+                gram[(a, b)] += xa * psi[b];
+            }
+            for d in 0..dim {
+                rhs[(a, d)] += xa * target[k * dim + d];
+            }
+        }
+    }
+    for a in 0..nb {
+        for b in 0..a {
+            gram[(a, b)] = gram[(b, a)];
+        }
+        gram[(a, a)] += ridge;
+    }
+    let sol = match gram.clone().cholesky() {
+        Some(ch) => ch.solve(&rhs),
+        None => {
+            let svd = gram.svd(true, true);
+            let smax = svd.singular_values.max();
+            let pinv = svd
+                .pseudo_inverse(1e-15 * smax)
+                .map_err(|e| LfdError::linalg("DMP least squares", e.to_string()))?;
+            pinv * rhs
+        }
+    };
+    Ok((0..dim)
+        .map(|d| (0..nb).map(|i| sol[(i, d)]).collect())
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn path(n: usize) -> (Vec<f64>, f64) {
+        let dt = 1.0 / (n - 1) as f64;
+        let mut p = Vec::with_capacity(2 * n);
+        for k in 0..n {
+            let t = k as f64 * dt;
+            // Starts at rest: the DMP starts from rest by default.
+            p.push((std::f64::consts::PI * t).sin().powi(2) + t * t * (3.0 - 2.0 * t));
+            p.push(t * t * (1.0 - t) * 4.0 - 0.3 * (5.0 * t * t).cos());
+        }
+        (p, dt)
+    }
+
+    #[test]
+    fn params_validate_with_named_errors() {
+        let e = DmpParams::new(0).unwrap_err();
+        assert!(e.to_string().contains("`n_basis`"));
+        for (name, r) in [
+            ("alpha_z", DmpParams::default().with_alpha_z(-1.0).err()),
+            ("beta_z", DmpParams::default().with_beta_z(f64::NAN).err()),
+            ("alpha_s", DmpParams::default().with_alpha_s(0.0).err()),
+            ("overlap", DmpParams::default().with_overlap(1.0).err()),
+            ("ridge", DmpParams::default().with_ridge(-1e-3).err()),
+            ("substeps", DmpParams::default().with_substeps(0).err()),
+            (
+                "widths",
+                DmpParams::new(3)
+                    .unwrap()
+                    .with_widths(Some(vec![1.0]))
+                    .err(),
+            ),
+        ] {
+            assert!(
+                r.expect(name).to_string().contains(&format!("`{name}`")),
+                "{name}"
+            );
+        }
+        assert!(Formulation::parse("1999").is_err());
+        assert_eq!(Integrator::parse("rk4-mp").unwrap(), Integrator::Rk4Mp);
+    }
+
+    #[test]
+    fn basis_matches_the_overlap_definition() {
+        let p = DmpParams::new(5).unwrap().with_overlap(0.8).unwrap();
+        let (c, h) = (p.centers(), p.basis_widths());
+        assert!((c[0] - 1.0).abs() < 1e-15 && (c[4] - 0.01).abs() < 1e-15);
+        for i in 0..4 {
+            let v = (-h[i] * (c[i + 1] - c[i]).powi(2)).exp();
+            assert!((v - 0.8).abs() < 1e-12);
+        }
+        assert_eq!(h[4], h[3]);
+        // Normalised activations sum to one, even far outside the centres with huge widths.
+        let b = Basis {
+            c: c.clone(),
+            h: vec![1e12; 5],
+        };
+        let (mut e, mut out) = (vec![0.0; 5], vec![0.0; 5]);
+        for s in [1.0, 0.5, 0.0, -3.0] {
+            b.normalised(s, &mut e, &mut out);
+            assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn reproduces_a_smooth_path_and_reaches_the_goal() {
+        let (p, dt) = path(501);
+        // (regression, RMSE bound): least squares fits far closer than LWR's local averages.
+        for (reg, bound) in [(Regression::Lwr, 1e-2), (Regression::LeastSquares, 1e-3)] {
+            let params = DmpParams::new(60).unwrap().with_regression(reg);
+            let m = Dmp::fit(&params, &p, 501, 2, dt, None, None).unwrap();
+            let tr = m.rollout(&RolloutSpec::default()).unwrap();
+            let rmse = (tr
+                .y
+                .iter()
+                .zip(&p)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                / 501.0)
+                .sqrt();
+            assert!(rmse < bound, "{reg:?}: rmse {rmse}");
+            let settle = m
+                .rollout(&RolloutSpec {
+                    t_end: Some(4.0),
+                    ..Default::default()
+                })
+                .unwrap();
+            let last = settle.n_steps - 1;
+            for d in 0..2 {
+                assert!((settle.y[last * 2 + d] - m.goal()[d]).abs() < 1e-3);
+                assert!(settle.yd[last * 2 + d].abs() < 1e-2);
+            }
+        }
+    }
+
+    #[test]
+    fn batch_equals_single_rollouts_for_any_thread_count() {
+        let (p, dt) = path(201);
+        let m = Dmp::fit(&DmpParams::new(30).unwrap(), &p, 201, 2, dt, None, None).unwrap();
+        let starts = [0.0, 0.0, 1.0, -1.0, 2.0, 0.5];
+        let goals = [1.0, 1.0, 0.0, 0.0, -1.0, 3.0];
+        let spec = RolloutSpec::default();
+        let one = m.rollout_batch(&starts, &goals, 3, &spec, Some(1)).unwrap();
+        let two = m.rollout_batch(&starts, &goals, 3, &spec, Some(2)).unwrap();
+        assert_eq!(one, two);
+        for b in 0..3 {
+            let single = m
+                .rollout(&RolloutSpec {
+                    start: Some(starts[2 * b..2 * b + 2].to_vec()),
+                    goal: Some(goals[2 * b..2 * b + 2].to_vec()),
+                    ..Default::default()
+                })
+                .unwrap();
+            assert_eq!(single, one[b]);
+        }
+    }
+
+    #[test]
+    fn bad_input_is_an_error_not_a_panic() {
+        let (p, dt) = path(50);
+        let params = DmpParams::new(10).unwrap();
+        let mut bad = p.clone();
+        bad[7] = f64::NAN;
+        assert!(matches!(
+            Dmp::fit(&params, &bad, 50, 2, dt, None, None),
+            Err(LfdError::NonFinite { .. })
+        ));
+        assert!(Dmp::fit(&params, &p[..2], 1, 2, dt, None, None).is_err());
+        assert!(Dmp::fit(&params, &p, 50, 2, 0.0, None, None).is_err());
+        let m = Dmp::fit(&params, &p, 50, 2, dt, None, None).unwrap();
+        let e = m
+            .rollout(&RolloutSpec {
+                goal: Some(vec![1.0]),
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("`goal`"));
+        let e = m
+            .rollout(&RolloutSpec {
+                duration: Some(-1.0),
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("`duration`"));
+        // A far too coarse step diverges: a ConvergenceError, not inf/NaN.
+        let e = m
+            .rollout(&RolloutSpec {
+                n_steps: Some(200),
+                t_end: Some(1e5),
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(matches!(e, LfdError::Convergence { .. }));
+    }
+
+    #[test]
+    fn json_round_trip_is_exact_and_checked() {
+        let (p, dt) = path(80);
+        let m = Dmp::fit(&DmpParams::new(12).unwrap(), &p, 80, 2, dt, None, None).unwrap();
+        let s = m.to_json().unwrap();
+        assert_eq!(Dmp::from_json(&s).unwrap(), m);
+        let broken = s.replace("\"n_basis\":12", "\"n_basis\":13");
+        assert!(matches!(Dmp::from_json(&broken), Err(LfdError::Format(_))));
+        assert!(matches!(Dmp::from_json("{}"), Err(LfdError::Format(_))));
+    }
+}
