@@ -1,3 +1,394 @@
-"""lfd.dmp (filled in with the concept)."""
+r"""The imitate tier: discrete Dynamic Movement Primitives.
 
-__all__: list = []
+A DMP learnt from a (nominal) path carries it to a new start, goal and duration. For every
+dimension, with phase :math:`s`, position :math:`y` and scaled velocity :math:`z = \tau \dot y`:
+
+.. math::
+
+    \tau \dot s = -\alpha_s s, \qquad
+    \tau \dot z = \alpha_z (\beta_z (g - y) - z) + h(s), \qquad
+    \tau \dot y = z,
+
+    F(s) = s \, \frac{\sum_i \psi_i(s) w_i}{\sum_i \psi_i(s)}, \qquad
+    \psi_i(s) = \exp(-h_i (s - c_i)^2),
+
+and the forcing :math:`h(s)` of the chosen formulation:
+
+- ``"2013"`` (Pastor et al. 2009; Ijspeert et al. 2013): :math:`h = F(s) - \alpha_z\beta_z (g - y_0) s`.
+  Well behaved when the goal moves close to the start. The default.
+- ``"2002"`` (Ijspeert, Nakanishi and Schaal 2002, the paper's): :math:`h = F(s)\,(g - y_0)`.
+  A dimension whose demonstrated :math:`|g - y_0|` is at most ``1e-6`` times the path's extent is
+  *degenerate* (``degenerate_``): its forcing is learnt and applied unscaled, so its demonstrated
+  excursion is kept (translated with the start) instead of dividing by zero. A new goal equal to
+  the new start in a regular dimension gives :math:`h = 0` there (a straight move).
+- ``"plain"``: :math:`h = F(s)` (movement_primitives' default, ``smooth_scaling=False``).
+
+References
+----------
+A. J. Ijspeert, J. Nakanishi, S. Schaal, "Movement imitation with nonlinear dynamical systems in
+humanoid robots", ICRA 2002. P. Pastor, H. Hoffmann, T. Asfour, S. Schaal, "Learning and
+generalization of motor skills by learning from demonstration", ICRA 2009. A. J. Ijspeert et al.,
+"Dynamical movement primitives: learning attractor models for motor behaviors", Neural
+Computation 25(2), 2013.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+
+import numpy as np
+
+from . import _core
+
+__all__ = ["DMP"]
+
+_FORMAT = "lfd.DMP"
+_VERSION = 1
+_PARAM_NAMES = (
+    "n_basis", "formulation", "alpha_z", "beta_z", "alpha_s", "overlap", "widths",
+    "integrator", "substeps", "regression", "ridge",
+)  # fmt: skip
+
+
+def _int(name, v, allow_none=False):
+    if v is None and allow_none:
+        return None
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+        raise TypeError(f"`{name}` must be an int, got {type(v).__name__}")
+    return int(v)
+
+
+def _real(name, v, allow_none=False):
+    if v is None and allow_none:
+        return None
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise TypeError(f"`{name}` must be a real number, got {type(v).__name__}")
+    return float(v)
+
+
+def _str(name, v):
+    if not isinstance(v, str):
+        raise TypeError(f"`{name}` must be a str, got {type(v).__name__}")
+    return v
+
+
+def _array(name, v, ndim):
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"`{name}` must be an array of numbers: {e}") from None
+    allowed = ndim if isinstance(ndim, tuple) else (ndim,)
+    if a.ndim not in allowed:
+        want = " or ".join(f"{k}-D" for k in allowed)
+        raise ValueError(f"`{name}` must be a {want} array, got ndim {a.ndim} (shape {a.shape})")
+    return np.ascontiguousarray(a)
+
+
+class DMP:
+    r"""Discrete Dynamic Movement Primitive for any number of dimensions.
+
+    Parameters
+    ----------
+    n_basis : int, default 100
+        Gaussian basis functions per dimension (>= 1). Centres :math:`c_i = e^{-\alpha_s i/(n-1)}`
+        are the phases of equally spaced times.
+    formulation : {"2013", "2002", "plain"}, default "2013"
+        Transformation system (see the module docstring).
+    alpha_z : float, default 25
+        Spring gain :math:`\alpha_z > 0`.
+    beta_z : float, optional
+        Damper gain :math:`\beta_z > 0`; default :math:`\alpha_z / 4` (critically damped).
+    alpha_s : float, optional
+        Phase decay :math:`\alpha_s > 0`; default :math:`-\ln 0.01` (the phase is 0.01 at the end).
+    overlap : float, default 0.5
+        Value in (0, 1) each Gaussian takes at its neighbour's centre; sets the widths
+        :math:`h_i = -\ln(\text{overlap}) / (c_{i+1} - c_i)^2` (the last copies its neighbour).
+    widths : array_like, shape (n_basis,), optional
+        Explicit widths :math:`h_i > 0` instead of ``overlap``.
+    integrator : {"rk4", "euler", "rk4-mp"}, default "rk4"
+        Classical RK4; semi-implicit Euler (phase at the end of each sub-step); or
+        movement_primitives' RK4 step, which evaluates the forcing term one step late (parity only).
+    substeps : int, default 1
+        Integration sub-steps per output step.
+    regression : {"lwr", "ls"}, default "lwr"
+        Locally weighted regression (each weight its own weighted fit,
+        :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`), or global ridge
+        least squares on the normalised features (closer fits, but larger weights that extrapolate
+        badly past the end of the movement).
+    ridge : float, default 0
+        Ridge coefficient (>= 0).
+    n_threads : int, optional
+        Threads for :meth:`rollout_batch` (default: all cores, or ``RAYON_NUM_THREADS``).
+
+    Attributes
+    ----------
+    weights_ : ndarray, shape (d, n_basis)
+    centers_, widths_ : ndarray, shape (n_basis,)
+    start_, goal_ : ndarray, shape (d,)
+        Demonstrated start :math:`y_0` and goal :math:`g` (first and last samples).
+    start_velocity_ : ndarray, shape (d,)
+        The demonstration's initial velocity.
+    degenerate_ : ndarray of bool, shape (d,)
+        2002 form: dimensions whose forcing is unscaled because the demo has :math:`g = y_0`.
+    dt_, duration_ : float
+        Demonstrated sample spacing and duration :math:`(n - 1)\,dt`.
+    n_samples_, n_dims_ : int
+    """
+
+    def __init__(
+        self,
+        n_basis=100,
+        formulation="2013",
+        alpha_z=25.0,
+        beta_z=None,
+        alpha_s=None,
+        overlap=0.5,
+        widths=None,
+        integrator="rk4",
+        substeps=1,
+        regression="lwr",
+        ridge=0.0,
+        n_threads=None,
+    ):
+        self.n_basis = _int("n_basis", n_basis)
+        self.formulation = _str("formulation", formulation)
+        self.alpha_z = _real("alpha_z", alpha_z)
+        beta_z = _real("beta_z", beta_z, allow_none=True)
+        self.beta_z = self.alpha_z / 4.0 if beta_z is None else beta_z
+        alpha_s = _real("alpha_s", alpha_s, allow_none=True)
+        self.alpha_s = -math.log(0.01) if alpha_s is None else alpha_s
+        self.overlap = _real("overlap", overlap)
+        self.widths = None if widths is None else [float(x) for x in _array("widths", widths, 1)]
+        self.integrator = _str("integrator", integrator)
+        self.substeps = _int("substeps", substeps)
+        self.regression = _str("regression", regression)
+        self.ridge = _real("ridge", ridge)
+        n_threads = _int("n_threads", n_threads, allow_none=True)
+        if n_threads is not None and n_threads < 1:
+            raise ValueError(f"`n_threads` must be at least 1 (or None for all cores), got {n_threads}")
+        self.n_threads = n_threads
+        _core.dmp_check_params(**self._core_params())
+        self._model = None
+
+    @classmethod
+    def movement_primitives_compatible(cls, n_basis=10, smooth_scaling=False, n_threads=None):
+        """The DMP of ``movement_primitives.dmp.DMP`` (v0.9) with its defaults.
+
+        Its formulation (``"2013"`` with ``smooth_scaling``, else ``"plain"``), gains
+        (:math:`\\alpha_z = 25, \\beta_z = 6.25`, :math:`\\alpha_s = -\\ln 0.01`), basis (overlap 0.8),
+        fit (ridge least squares, pseudo-inverse) and RK4 step (``"rk4-mp"``): ``rollout()``
+        equals its ``open_loop()`` after ``imitate(T, Y)`` with ``T = arange(n) * dt``.
+        """
+        return cls(
+            n_basis=n_basis,
+            formulation="2013" if smooth_scaling else "plain",
+            alpha_z=25.0,
+            beta_z=6.25,
+            alpha_s=-math.log(0.01),
+            overlap=0.8,
+            integrator="rk4-mp",
+            substeps=1,
+            regression="ls",
+            ridge=0.0,
+            n_threads=n_threads,
+        )
+
+    def _core_params(self):
+        return {k: getattr(self, k) for k in _PARAM_NAMES}
+
+    def get_params(self) -> dict:
+        """The hyper-parameters as a dict (JSON-able)."""
+        return {**self._core_params(), "n_threads": self.n_threads}
+
+    # ---- learning ------------------------------------------------------------------------
+
+    def fit(self, path, dt, velocities=None, accelerations=None) -> DMP:
+        """Learn the weights from a path sampled every ``dt``.
+
+        Parameters
+        ----------
+        path : array_like, shape (n, d) or (n,)
+            Positions at times :math:`t_k = k\\,dt`, :math:`n \\ge 2`; the first sample is the start
+            :math:`y_0`, the last the goal :math:`g`.
+        dt : float
+            Sample spacing (> 0).
+        velocities, accelerations : array_like, shape like ``path``, optional
+            Replace the finite differences (central inside, one-sided at the ends; the final
+            velocity and acceleration are set to zero).
+
+        Returns
+        -------
+        self
+        """
+        p = self._path("path", path)
+        dt = _real("dt", dt)
+        v = None if velocities is None else self._path("velocities", velocities)
+        a = None if accelerations is None else self._path("accelerations", accelerations)
+        self._model = _core.dmp_fit(p, dt, v, a, **self._core_params())
+        return self
+
+    @staticmethod
+    def _path(name, x):
+        a = _array(name, x, (1, 2))
+        return a.reshape(-1, 1) if a.ndim == 1 else a
+
+    def _fitted(self):
+        if self._model is None:
+            raise RuntimeError("this DMP is not fitted yet: call fit(path, dt) first")
+        return self._model
+
+    # ---- rollouts ------------------------------------------------------------------------
+
+    def _spec(self, duration, n_steps, t_end, start_velocity):
+        return dict(
+            duration=_real("duration", duration, allow_none=True),
+            n_steps=_int("n_steps", n_steps, allow_none=True),
+            t_end=_real("t_end", t_end, allow_none=True),
+            start_velocity=None if start_velocity is None else _array("start_velocity", start_velocity, 1),
+        )
+
+    def rollout(
+        self, start=None, goal=None, duration=None, n_steps=None, *, t_end=None, start_velocity=None,
+        return_times=False,
+    ):  # fmt: skip
+        r"""Integrate the DMP from ``start`` to ``goal`` over ``duration``.
+
+        Parameters
+        ----------
+        start, goal : array_like, shape (d,), optional
+            New :math:`y_0` and :math:`g` (default: the demonstrated ones).
+        duration : float, optional
+            Movement duration :math:`\tau > 0` (default: the demonstration's); a new value
+            replays the same path at another speed.
+        n_steps : int, optional
+            Samples on :math:`[0, t_{end}]` (>= 2; default: the demonstration's spacing scaled by
+            :math:`\tau / \tau_{demo}`, i.e. ``n_samples_`` when ``t_end == duration``).
+        t_end : float, optional
+            End of the integration (default: ``duration``); later values let the system settle
+            at the goal.
+        start_velocity : array_like, shape (d,), optional
+            Initial velocity (default: zero, a start from rest).
+        return_times : bool, default False
+            Also return the sample times (as the first element).
+
+        Returns
+        -------
+        y, yd, ydd : ndarray, shape (n_steps, d)
+            Positions, velocities and accelerations (the transformation system evaluated at each
+            sample's state and time).
+        """
+        m = self._fitted()
+        s = None if start is None else _array("start", start, 1)
+        g = None if goal is None else _array("goal", goal, 1)
+        y, yd, ydd, t = m.rollout(s, g, **self._spec(duration, n_steps, t_end, start_velocity))
+        return (t, y, yd, ydd) if return_times else (y, yd, ydd)
+
+    def rollout_batch(self, starts, goals, duration=None, n_steps=None, *, t_end=None, start_velocity=None):
+        """Roll out one trajectory per (start, goal) row, in parallel (the GIL released).
+
+        Parameters
+        ----------
+        starts, goals : array_like, shape (batch, d)
+        duration, n_steps, t_end, start_velocity
+            As in :meth:`rollout`, shared by every rollout.
+
+        Returns
+        -------
+        y, yd, ydd : ndarray, shape (batch, n_steps, d)
+            Equal to the single rollouts, whatever the thread count.
+        """
+        m = self._fitted()
+        s = _array("starts", starts, 2)
+        g = _array("goals", goals, 2)
+        y, yd, ydd, _ = m.rollout_batch(
+            s, g, **self._spec(duration, n_steps, t_end, start_velocity), n_threads=self.n_threads
+        )
+        return y, yd, ydd
+
+    def forcing(self, s):
+        r"""The learnt, unscaled forcing :math:`F_d(s) = s \sum_i \psi_i w_{di} / \sum_i \psi_i`.
+
+        Parameters
+        ----------
+        s : array_like, shape (m,)
+            Phases.
+
+        Returns
+        -------
+        ndarray, shape (m, d)
+        """
+        return self._fitted().forcing(_array("s", s, 1))
+
+    def phase(self, t, duration=None):
+        r"""The phase :math:`s(t) = \exp(-\alpha_s t / \tau)` (``duration`` defaults to the demo's)."""
+        tau = self._fitted().duration if duration is None else _real("duration", duration)
+        if not tau > 0:
+            raise ValueError(f"`duration` must be > 0, got {tau}")
+        return np.exp(-self.alpha_s * np.asarray(t, dtype=float) / tau)
+
+    # ---- fitted attributes ---------------------------------------------------------------
+
+    weights_ = property(lambda self: self._fitted().weights, doc="Weights, shape (d, n_basis).")
+    centers_ = property(lambda self: self._fitted().centers, doc="Basis centres in phase.")
+    widths_ = property(lambda self: self._fitted().widths, doc="Basis widths h_i.")
+    start_ = property(lambda self: self._fitted().start, doc="Demonstrated start y0.")
+    goal_ = property(lambda self: self._fitted().goal, doc="Demonstrated goal g.")
+    start_velocity_ = property(lambda self: self._fitted().start_velocity, doc="Demo initial velocity.")
+    degenerate_ = property(
+        lambda self: np.array(self._fitted().degenerate, dtype=bool),
+        doc="2002 form: dimensions with demonstrated g == y0 (unscaled forcing).",
+    )
+    dt_ = property(lambda self: self._fitted().dt, doc="Demonstrated sample spacing.")
+    duration_ = property(lambda self: self._fitted().duration, doc="Demonstrated duration (n - 1) dt.")
+    n_samples_ = property(lambda self: self._fitted().n_samples, doc="Demonstrated sample count.")
+    n_dims_ = property(lambda self: self._fitted().dim, doc="Number of dimensions d.")
+
+    @property
+    def is_fitted(self) -> bool:
+        """Whether :meth:`fit` has been called."""
+        return self._model is not None
+
+    # ---- persistence ---------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """A stable, JSON-able form: ``{"format", "version", "params", "model"}``.
+
+        ``model`` is ``None`` before :meth:`fit`; otherwise it holds the weights, demonstrated
+        start, goal, start velocity, degenerate flags, ``dt`` and ``n_samples`` (and the
+        parameters the model was fitted with).
+        """
+        model = None if self._model is None else json.loads(self._model.to_json())
+        return {"format": _FORMAT, "version": _VERSION, "params": self.get_params(), "model": model}
+
+    @classmethod
+    def from_dict(cls, d) -> DMP:
+        """Rebuild a DMP from :meth:`to_dict`'s form (ValueError if it is malformed)."""
+        if not isinstance(d, dict):
+            raise TypeError(f"`d` must be a dict, got {type(d).__name__}")
+        if d.get("format") != _FORMAT:
+            raise ValueError(f"`d` is not an lfd.DMP dict (format {d.get('format')!r})")
+        if d.get("version") != _VERSION:
+            raise ValueError(f"`d` has unsupported version {d.get('version')!r} (expected {_VERSION})")
+        params = d.get("params")
+        if not isinstance(params, dict) or set(params) != {*_PARAM_NAMES, "n_threads"}:
+            raise ValueError(f"`d['params']` must hold exactly the keys {[*_PARAM_NAMES, 'n_threads']}")
+        obj = cls(**params)
+        model = d.get("model")
+        if model is not None:
+            obj._model = _core.DmpModel.from_json(json.dumps(model))
+            fitted = json.loads(obj._model.to_json())["params"]
+            if fitted != obj._core_params():
+                raise ValueError("`d['model']` was fitted with other parameters than `d['params']`")
+        return obj
+
+    def __reduce__(self):
+        return (DMP.from_dict, (self.to_dict(),))
+
+    def __repr__(self) -> str:
+        state = "fitted" if self.is_fitted else "not fitted"
+        return (
+            f"DMP(n_basis={self.n_basis}, formulation={self.formulation!r}, "
+            f"integrator={self.integrator!r}, regression={self.regression!r}; {state})"
+        )

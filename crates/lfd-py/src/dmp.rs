@@ -1,7 +1,375 @@
-//! Bindings of lfd-core's `dmp` (filled in with the concept).
+//! Bindings of lfd-core's `dmp`: `_core.dmp_fit(...)` returns a `_core.DmpModel`.
 
+use lfd_core::dmp::{Dmp, DmpParams, Formulation, Integrator, Regression, RolloutSpec, Trajectory};
+use lfd_core::LfdError;
+use numpy::ndarray::{Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::PyUntypedArrayMethods;
 use pyo3::prelude::*;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+use crate::error::PyLfdError;
+
+fn count(name: &str, v: i64) -> Result<usize, LfdError> {
+    usize::try_from(v).map_err(|_| LfdError::invalid(name, format!("must be at least 1, got {v}")))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn build_params(
+    n_basis: i64,
+    formulation: &str,
+    alpha_z: f64,
+    beta_z: f64,
+    alpha_s: f64,
+    overlap: f64,
+    widths: Option<Vec<f64>>,
+    integrator: &str,
+    substeps: i64,
+    regression: &str,
+    ridge: f64,
+) -> Result<DmpParams, LfdError> {
+    DmpParams::new(count("n_basis", n_basis)?)?
+        .with_formulation(Formulation::parse(formulation)?)
+        .with_alpha_z(alpha_z)?
+        .with_beta_z(beta_z)?
+        .with_alpha_s(alpha_s)?
+        .with_overlap(overlap)?
+        .with_widths(widths)?
+        .with_integrator(Integrator::parse(integrator)?)
+        .with_substeps(count("substeps", substeps)?)?
+        .with_regression(Regression::parse(regression)?)
+        .with_ridge(ridge)
+}
+
+/// Checks DMP hyper-parameters (raises ValueError naming the first bad one).
+#[pyfunction]
+#[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge))]
+#[allow(clippy::too_many_arguments)]
+fn dmp_check_params(
+    n_basis: i64,
+    formulation: &str,
+    alpha_z: f64,
+    beta_z: f64,
+    alpha_s: f64,
+    overlap: f64,
+    widths: Option<Vec<f64>>,
+    integrator: &str,
+    substeps: i64,
+    regression: &str,
+    ridge: f64,
+) -> PyResult<()> {
+    build_params(
+        n_basis,
+        formulation,
+        alpha_z,
+        beta_z,
+        alpha_s,
+        overlap,
+        widths,
+        integrator,
+        substeps,
+        regression,
+        ridge,
+    )
+    .map_err(PyLfdError)?;
+    Ok(())
+}
+
+fn rows(a: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize, usize) {
+    let shape = a.shape();
+    let v: Vec<f64> = match a.as_slice() {
+        Ok(s) => s.to_vec(),
+        Err(_) => a.as_array().iter().cloned().collect(),
+    };
+    (v, shape[0], shape[1])
+}
+
+fn vec1(a: Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
+    a.map(|a| a.as_array().iter().cloned().collect())
+}
+
+/// Learns a DMP from `path` (n, d) sampled every `dt`.
+#[pyfunction]
+#[pyo3(signature = (path, dt, velocities=None, accelerations=None, *, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge))]
+#[allow(clippy::too_many_arguments)]
+fn dmp_fit(
+    py: Python<'_>,
+    path: PyReadonlyArray2<'_, f64>,
+    dt: f64,
+    velocities: Option<PyReadonlyArray2<'_, f64>>,
+    accelerations: Option<PyReadonlyArray2<'_, f64>>,
+    n_basis: i64,
+    formulation: &str,
+    alpha_z: f64,
+    beta_z: f64,
+    alpha_s: f64,
+    overlap: f64,
+    widths: Option<Vec<f64>>,
+    integrator: &str,
+    substeps: i64,
+    regression: &str,
+    ridge: f64,
+) -> PyResult<PyDmp> {
+    let params = build_params(
+        n_basis,
+        formulation,
+        alpha_z,
+        beta_z,
+        alpha_s,
+        overlap,
+        widths,
+        integrator,
+        substeps,
+        regression,
+        ridge,
+    )
+    .map_err(PyLfdError)?;
+    let (p, n, d) = rows(&path);
+    let vel = velocities.as_ref().map(rows);
+    let acc = accelerations.as_ref().map(rows);
+    for (name, a) in [("velocities", &vel), ("accelerations", &acc)] {
+        if let Some((_, r, c)) = a {
+            if (*r, *c) != (n, d) {
+                return Err(PyLfdError(LfdError::shape(
+                    name,
+                    format!("({n}, {d}) like path"),
+                    format!("({r}, {c})"),
+                ))
+                .into());
+            }
+        }
+    }
+    let inner = py
+        .detach(|| {
+            Dmp::fit(
+                &params,
+                &p,
+                n,
+                d,
+                dt,
+                vel.as_ref().map(|v| v.0.as_slice()),
+                acc.as_ref().map(|v| v.0.as_slice()),
+            )
+        })
+        .map_err(PyLfdError)?;
+    Ok(PyDmp { inner })
+}
+
+/// A fitted DMP (the core model behind `lfd.DMP`).
+#[pyclass(module = "lfd._core", name = "DmpModel", frozen)]
+pub struct PyDmp {
+    inner: Dmp,
+}
+
+type Arrays2<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+type Arrays3<'py> = (
+    Bound<'py, PyArray3<f64>>,
+    Bound<'py, PyArray3<f64>>,
+    Bound<'py, PyArray3<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
+fn arr2(py: Python<'_>, n: usize, d: usize, v: Vec<f64>) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    let a = Array2::from_shape_vec((n, d), v)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok(a.into_pyarray(py))
+}
+
+impl PyDmp {
+    fn spec(
+        &self,
+        duration: Option<f64>,
+        n_steps: Option<i64>,
+        t_end: Option<f64>,
+        start_velocity: Option<Vec<f64>>,
+    ) -> Result<RolloutSpec, LfdError> {
+        let n_steps = match n_steps {
+            Some(n) => Some(usize::try_from(n).map_err(|_| {
+                LfdError::invalid("n_steps", format!("must be at least 2, got {n}"))
+            })?),
+            None => None,
+        };
+        Ok(RolloutSpec {
+            start: None,
+            goal: None,
+            duration,
+            n_steps,
+            t_end,
+            start_velocity,
+        })
+    }
+}
+
+#[pymethods]
+impl PyDmp {
+    /// Rolls out to a new start / goal / duration: (y, yd, ydd, t).
+    #[pyo3(signature = (start=None, goal=None, duration=None, n_steps=None, t_end=None, start_velocity=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn rollout<'py>(
+        &self,
+        py: Python<'py>,
+        start: Option<PyReadonlyArray1<'py, f64>>,
+        goal: Option<PyReadonlyArray1<'py, f64>>,
+        duration: Option<f64>,
+        n_steps: Option<i64>,
+        t_end: Option<f64>,
+        start_velocity: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Arrays2<'py>> {
+        let mut spec = self
+            .spec(duration, n_steps, t_end, vec1(start_velocity))
+            .map_err(PyLfdError)?;
+        spec.start = vec1(start);
+        spec.goal = vec1(goal);
+        let tr: Trajectory = py
+            .detach(|| self.inner.rollout(&spec))
+            .map_err(PyLfdError)?;
+        let (n, d) = (tr.n_steps, tr.dim);
+        Ok((
+            arr2(py, n, d, tr.y)?,
+            arr2(py, n, d, tr.yd)?,
+            arr2(py, n, d, tr.ydd)?,
+            PyArray1::from_vec(py, tr.t),
+        ))
+    }
+
+    /// One rollout per row of `starts` / `goals` (batch, d), in parallel: (Y, YD, YDD, t).
+    #[pyo3(signature = (starts, goals, duration=None, n_steps=None, t_end=None, start_velocity=None, n_threads=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn rollout_batch<'py>(
+        &self,
+        py: Python<'py>,
+        starts: PyReadonlyArray2<'py, f64>,
+        goals: PyReadonlyArray2<'py, f64>,
+        duration: Option<f64>,
+        n_steps: Option<i64>,
+        t_end: Option<f64>,
+        start_velocity: Option<PyReadonlyArray1<'py, f64>>,
+        n_threads: Option<usize>,
+    ) -> PyResult<Arrays3<'py>> {
+        let spec = self
+            .spec(duration, n_steps, t_end, vec1(start_velocity))
+            .map_err(PyLfdError)?;
+        let (s, bs, ds) = rows(&starts);
+        let (g, bg, dg) = rows(&goals);
+        let dim = self.inner.dim();
+        if ds != dim {
+            let e = LfdError::shape("starts", format!("(batch, {dim})"), format!("({bs}, {ds})"));
+            return Err(PyLfdError(e).into());
+        }
+        if (bg, dg) != (bs, ds) {
+            let e = LfdError::shape("goals", format!("({bs}, {dim}) like starts"), format!("({bg}, {dg})"));
+            return Err(PyLfdError(e).into());
+        }
+        let (trs, n) = py
+            .detach(|| -> Result<(Vec<Trajectory>, usize), LfdError> {
+                let trs = self.inner.rollout_batch(&s, &g, bs, &spec, n_threads)?;
+                let n = match trs.first() {
+                    Some(t) => t.n_steps,
+                    None => self.inner.rollout(&spec)?.n_steps,
+                };
+                Ok((trs, n))
+            })
+            .map_err(PyLfdError)?;
+        let t = match trs.first() {
+            Some(tr) => tr.t.clone(),
+            None => self.inner.rollout(&spec).map_err(PyLfdError)?.t,
+        };
+        let mut y = Vec::with_capacity(bs * n * dim);
+        let mut yd = Vec::with_capacity(bs * n * dim);
+        let mut ydd = Vec::with_capacity(bs * n * dim);
+        for tr in trs {
+            y.extend_from_slice(&tr.y);
+            yd.extend_from_slice(&tr.yd);
+            ydd.extend_from_slice(&tr.ydd);
+        }
+        let a3 = |v: Vec<f64>| -> PyResult<Bound<'py, PyArray3<f64>>> {
+            let a = Array3::from_shape_vec((bs, n, dim), v)
+                .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+            Ok(a.into_pyarray(py))
+        };
+        Ok((a3(y)?, a3(yd)?, a3(ydd)?, PyArray1::from_vec(py, t)))
+    }
+
+    /// Unscaled forcing F_d(s) at the phases `s`: (len(s), d).
+    fn forcing<'py>(
+        &self,
+        py: Python<'py>,
+        s: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let s: Vec<f64> = s.as_array().iter().cloned().collect();
+        let f = self.inner.forcing(&s).map_err(PyLfdError)?;
+        arr2(py, s.len(), self.inner.dim(), f)
+    }
+
+    /// Weights (d, n_basis).
+    #[getter]
+    fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let w = self.inner.weights();
+        let nb = self.inner.params().n_basis();
+        arr2(py, w.len(), nb, w.iter().flatten().cloned().collect())
+    }
+    #[getter]
+    fn centers<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.params().centers())
+    }
+    #[getter]
+    fn widths<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.params().basis_widths())
+    }
+    #[getter]
+    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.start())
+    }
+    #[getter]
+    fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.goal())
+    }
+    #[getter]
+    fn start_velocity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.start_velocity())
+    }
+    #[getter]
+    fn degenerate(&self) -> Vec<bool> {
+        self.inner.degenerate().to_vec()
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt()
+    }
+    #[getter]
+    fn n_samples(&self) -> usize {
+        self.inner.n_samples()
+    }
+    #[getter]
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    #[getter]
+    fn duration(&self) -> f64 {
+        self.inner.duration()
+    }
+
+    /// The stable JSON form of the model.
+    fn to_json(&self) -> PyResult<String> {
+        Ok(self.inner.to_json().map_err(PyLfdError)?)
+    }
+
+    /// Reads the form written by `to_json` (ValueError when malformed).
+    #[staticmethod]
+    fn from_json(s: &str) -> PyResult<PyDmp> {
+        Ok(PyDmp {
+            inner: Dmp::from_json(s).map_err(PyLfdError)?,
+        })
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyDmp>()?;
+    m.add_function(wrap_pyfunction!(dmp_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(dmp_check_params, m)?)?;
     Ok(())
 }
