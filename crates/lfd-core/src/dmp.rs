@@ -435,6 +435,7 @@ impl Basis {
     /// Writes `psi_i(s) / sum_j psi_j(s)` into `out` (zero outside the returned index range
     /// `lo..hi`, which holds every non-negligible activation). Stable for any widths: the
     /// exponents are shifted by their minimum (log-sum-exp).
+    #[allow(clippy::needless_range_loop)]
     fn normalised(&self, s: f64, e: &mut [f64], out: &mut [f64]) -> (usize, usize) {
         let n = self.c.len();
         let mut emin = f64::INFINITY;
@@ -572,6 +573,7 @@ struct Profile {
 impl Dmp {
     /// Learns a DMP from `path` (row-major `(n, dim)`, `n >= 2`) sampled every `dt`.
     /// `velocities` / `accelerations` (same shape) replace the finite differences.
+    #[allow(clippy::needless_range_loop)]
     pub fn fit(
         params: &DmpParams,
         path: &[f64],
@@ -1053,6 +1055,7 @@ impl Dmp {
 /// Locally weighted regression, one independent weighted fit per basis function and dimension.
 /// The activations of each basis are rescaled to peak 1 over the samples (which leaves the
 /// weights unchanged for `ridge = 0` and keeps the denominator away from underflow).
+#[allow(clippy::needless_range_loop)]
 fn lwr(basis: &Basis, s: &[f64], target: &[f64], dim: usize, ridge: f64) -> Vec<Vec<f64>> {
     let nb = basis.c.len();
     let mut w = vec![vec![0.0; nb]; dim];

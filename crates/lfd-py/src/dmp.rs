@@ -3,8 +3,8 @@
 use lfd_core::dmp::{Dmp, DmpParams, Formulation, Integrator, Regression, RolloutSpec, Trajectory};
 use lfd_core::LfdError;
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use numpy::PyUntypedArrayMethods;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use crate::error::PyLfdError;
@@ -261,7 +261,11 @@ impl PyDmp {
             return Err(PyLfdError(e).into());
         }
         if (bg, dg) != (bs, ds) {
-            let e = LfdError::shape("goals", format!("({bs}, {dim}) like starts"), format!("({bg}, {dg})"));
+            let e = LfdError::shape(
+                "goals",
+                format!("({bs}, {dim}) like starts"),
+                format!("({bg}, {dg})"),
+            );
             return Err(PyLfdError(e).into());
         }
         let (trs, n) = py

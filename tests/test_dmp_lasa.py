@@ -1,0 +1,88 @@
+"""Must-show 1: reproduction of LASA shapes by the default DMP (2013 form, 100 basis functions, LWR).
+
+For every shape of ``LASA_SHAPES`` (14), learnt from the mean of its 7 demos and from its first demo,
+a rollout to the same start and goal:
+
+- reproduces the path with RMSE below 0.5% of the path's extent (largest per-coordinate range),
+  started with the demo's own initial velocity (several LASA demos, e.g. CShape, start moving; a
+  DMP started from rest lags them at first, see ``test_rest_start``);
+- run on to three durations (``t_end = 3 tau``), ends within 0.1% of the extent of the goal with a
+  speed below 0.1% of extent / tau (at ``t = tau`` it is where the demo is, and LASA demos arrive at
+  the goal at up to 16 mm/s, so "at rest" can only hold once the system has settled).
+
+The numbers per shape are printed by ``python tests/test_dmp_lasa.py`` and listed in docs/imitate.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import LASA_SHAPES, lasa_demos
+
+import lfd
+
+RMSE_FRACTION = 0.005  # of the path's extent
+END_FRACTION = 1e-3  # of the extent (position) and of extent / tau (speed), after t_end = 3 tau
+
+
+def cases(name):
+    demos = lasa_demos(name)
+    mean = np.mean([d[0] for d in demos], axis=0)
+    mean_dt = float(np.mean([d[2] for d in demos]))
+    return {"mean": (mean, mean_dt), "demo0": (demos[0][0], demos[0][2])}
+
+
+def measure(pos, dt, **kw):
+    """(rmse/extent from rest, rmse/extent with the demo's start velocity, end error, end speed,
+    end error after 3 tau, end speed after 3 tau), lengths in the data's units (mm)."""
+    extent = np.ptp(pos, axis=0).max()
+    m = lfd.DMP(**kw).fit(pos, dt)
+    y0, _, _ = m.rollout()
+    y, yd, _ = m.rollout(start_velocity=m.start_velocity_)
+    ys, yds, _ = m.rollout(start_velocity=m.start_velocity_, t_end=3 * m.duration_)
+    rmse = lambda a: float(np.sqrt(np.mean(np.sum((a - pos) ** 2, axis=1))) / extent)  # noqa: E731
+    return dict(
+        extent=extent,
+        tau=m.duration_,
+        rmse_rest=rmse(y0),
+        rmse=rmse(y),
+        end=float(np.linalg.norm(y[-1] - pos[-1])),
+        end_speed=float(np.linalg.norm(yd[-1])),
+        settled=float(np.linalg.norm(ys[-1] - pos[-1])),
+        settled_speed=float(np.linalg.norm(yds[-1])),
+    )
+
+
+@pytest.mark.parametrize("name", LASA_SHAPES)
+def test_reproduces_lasa_shape(name):
+    assert len(LASA_SHAPES) >= 10
+    for case, (pos, dt) in cases(name).items():
+        r = measure(pos, dt)
+        assert r["rmse"] < RMSE_FRACTION, (name, case, r)
+        assert r["settled"] < END_FRACTION * r["extent"], (name, case, r)
+        assert r["settled_speed"] < END_FRACTION * r["extent"] / r["tau"], (name, case, r)
+
+
+def test_rest_start():
+    """Shapes whose demos start (nearly) at rest are reproduced from rest as well; a shape that
+    starts at speed (CShape demo 0 starts at 20 mm/s) is not, and the start velocity fixes it."""
+    for name in ("Angle", "JShape", "PShape", "Sine", "Worm"):
+        pos, dt = cases(name)["demo0"]
+        assert measure(pos, dt)["rmse_rest"] < RMSE_FRACTION, name
+    pos, dt = cases("CShape")["demo0"]
+    r = measure(pos, dt)
+    assert r["rmse_rest"] > 2 * RMSE_FRACTION and r["rmse"] < RMSE_FRACTION
+
+
+if __name__ == "__main__":  # the per-shape table of docs/imitate.md
+    print(
+        f"{'shape':10} {'case':5} {'extent':>7} {'RMSE rest':>10} {'RMSE v0':>8} "
+        f"{'|y(T)-g|':>9} {'|yd(T)|':>8} {'|y(3T)-g|':>10} {'|yd(3T)|':>9}"
+    )
+    for name in LASA_SHAPES:
+        for case, (pos, dt) in cases(name).items():
+            r = measure(pos, dt)
+            print(
+                f"{name:10} {case:5} {r['extent']:7.2f} {100 * r['rmse_rest']:9.3f}% {100 * r['rmse']:7.3f}% "
+                f"{r['end']:9.2e} {r['end_speed']:8.2e} {r['settled']:10.2e} {r['settled_speed']:9.2e}"
+            )
