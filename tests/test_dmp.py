@@ -8,9 +8,9 @@ import pickle
 
 import numpy as np
 import pytest
-from conftest import lasa_demos
 
 import lfd
+from conftest import lasa_demos
 
 
 @pytest.fixture(scope="module")
@@ -292,8 +292,8 @@ def test_bad_parameters_and_derivatives(demo):
         (dict(formulation="1999"), "formulation"), (dict(integrator="leapfrog"), "integrator"),
         (dict(regression="svm"), "regression"), (dict(overlap=1.5), "overlap"),
         (dict(alpha_z=0.0), "alpha_z"), (dict(beta_z=-1.0), "beta_z"), (dict(alpha_s=np.inf), "alpha_s"),
-        (dict(ridge=-1.0), "ridge"), (dict(substeps=0), "substeps"), (dict(n_basis=3, widths=[1.0]), "widths"),
-        (dict(n_threads=0), "n_threads"),
+        (dict(ridge=-1.0), "ridge"), (dict(substeps=0), "substeps"),
+        (dict(n_basis=3, widths=[1.0]), "widths"), (dict(n_threads=0), "n_threads"),
     ]:  # fmt: skip
         with pytest.raises(ValueError, match=f"`{name}`"):
             lfd.DMP(**kw)

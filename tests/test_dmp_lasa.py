@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import LASA_SHAPES, lasa_demos
 
 import lfd
+from conftest import LASA_SHAPES, lasa_demos
 
 RMSE_FRACTION = 0.005  # of the path's extent
 END_FRACTION = 1e-3  # of the extent (position) and of extent / tau (speed), after t_end = 3 tau

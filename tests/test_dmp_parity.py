@@ -19,9 +19,9 @@ import math
 
 import numpy as np
 import pytest
-from conftest import LASA_SHAPES, lasa_demos
 
 import lfd
+from conftest import LASA_SHAPES, lasa_demos
 
 mp_dmp = pytest.importorskip("movement_primitives.dmp")
 
@@ -31,7 +31,9 @@ TOL = 1e-6
 def mp_rollout(pos, dt, n_basis, smooth, start=None, goal=None, step="rk4-cython", int_dt=0.001):
     n = len(pos)
     t = np.arange(n) * dt
-    d = mp_dmp.DMP(2, execution_time=t[-1], dt=dt, n_weights_per_dim=n_basis, smooth_scaling=smooth, int_dt=int_dt)
+    d = mp_dmp.DMP(
+        2, execution_time=t[-1], dt=dt, n_weights_per_dim=n_basis, smooth_scaling=smooth, int_dt=int_dt
+    )
     d.imitate(t, pos)
     if start is not None:
         d.configure(start_y=start, goal_y=goal)

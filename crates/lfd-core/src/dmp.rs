@@ -55,6 +55,9 @@ const EXP_CUTOFF: f64 = 40.0;
 /// A 2002 dimension is degenerate when `|g - y0| <= DEGENERATE_AMPLITUDE * extent`.
 pub const DEGENERATE_AMPLITUDE: f64 = 1e-6;
 
+/// Rollouts of a batch integrated together as interleaved lanes.
+const CHUNK: usize = 8;
+
 /// Largest number of integration sub-steps of one rollout (guards against absurd allocations).
 pub const MAX_TOTAL_SUBSTEPS: usize = 100_000_000;
 
@@ -438,37 +441,74 @@ impl Basis {
     #[allow(clippy::needless_range_loop)]
     fn normalised(&self, s: f64, e: &mut [f64], out: &mut [f64]) -> (usize, usize) {
         let n = self.c.len();
-        let mut emin = f64::INFINITY;
-        for i in 0..n {
-            let d = s - self.c[i];
-            let v = self.h[i] * d * d;
-            e[i] = v;
-            if v < emin {
-                emin = v;
-            }
+        // Exponents (a vectorisable loop), then their minimum.
+        for ((ei, &c), &h) in e.iter_mut().zip(&self.c).zip(&self.h) {
+            let d = s - c;
+            *ei = h * d * d;
         }
-        let mut lo = n;
-        let mut hi = 0;
-        let mut sum = 0.0;
-        for i in 0..n {
-            let x = e[i] - emin;
-            if x <= EXP_CUTOFF {
-                let p = (-x).exp();
-                out[i] = p;
-                sum += p;
-                if i < lo {
-                    lo = i;
-                }
-                hi = i + 1;
-            } else {
-                out[i] = 0.0;
-            }
+        let emin = e[..n].iter().cloned().fold(f64::INFINITY, f64::min);
+        // The contiguous index range holding every activation within the cut-off.
+        let lim = emin + EXP_CUTOFF;
+        let lo = e[..n].iter().position(|&v| v <= lim).unwrap_or(0);
+        let hi = n - e[..n].iter().rev().position(|&v| v <= lim).unwrap_or(0);
+        // Inside the range a few activations may still lie beyond the cut-off (explicit
+        // widths): they are set to zero like those outside it. No reduction in this loop, so
+        // that it vectorises.
+        for (o, &ei) in out[lo..hi].iter_mut().zip(&e[lo..hi]) {
+            let x = ei - emin;
+            *o = if x <= EXP_CUTOFF { exp_neg(x) } else { 0.0 };
         }
+        let sum: f64 = out[lo..hi].iter().sum();
         let inv = 1.0 / sum;
         for v in &mut out[lo..hi] {
             *v *= inv;
         }
+        out[..lo].iter_mut().for_each(|v| *v = 0.0);
+        out[hi..n].iter_mut().for_each(|v| *v = 0.0);
         (lo, hi)
+    }
+}
+
+/// `exp(-x)` for `x >= 0` (NaN is not expected), branch-free and vectorisable: `x = k ln2 + r` with `|r| <= ln2 / 2`
+/// (Cody-Waite split of ln 2), `exp(-r)` by its Taylor polynomial of degree 13 (truncation error
+/// below `3e-18`), scaled by `2^-k` through the exponent bits. Relative error a few ulp;
+/// arguments above 700 give 0 (the true value is below 1e-304).
+#[inline(always)]
+fn exp_neg(x: f64) -> f64 {
+    // ln 2 split into a high part with a short mantissa (so that k * LN2_HI is exact) and the rest.
+    let ln2_hi = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    let ln2_lo = f64::from_bits(0x3dea_39ef_3579_3c76);
+    const INV_LN2: f64 = std::f64::consts::LOG2_E;
+    // Round-to-nearest by the 1.5 * 2^52 trick (no libm call, vectorisable); the integer k
+    // is read from the low bits of the shifted sum.
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let big = x > 700.0;
+    let x = if big { 700.0 } else { x };
+    let shifted = x * INV_LN2 + MAGIC;
+    let k = shifted - MAGIC;
+    let k_int = shifted.to_bits().wrapping_sub(MAGIC.to_bits());
+    let r = (x - k * ln2_hi) - k * ln2_lo; // |r| <= ~0.347
+    let r = -r;
+    // Horner form of sum_{j <= 13} r^j / j!
+    let mut p = 1.0 / 6_227_020_800.0;
+    p = p * r + 1.0 / 479_001_600.0;
+    p = p * r + 1.0 / 39_916_800.0;
+    p = p * r + 1.0 / 3_628_800.0;
+    p = p * r + 1.0 / 362_880.0;
+    p = p * r + 1.0 / 40_320.0;
+    p = p * r + 1.0 / 5_040.0;
+    p = p * r + 1.0 / 720.0;
+    p = p * r + 1.0 / 120.0;
+    p = p * r + 1.0 / 24.0;
+    p = p * r + 1.0 / 6.0;
+    p = p * r + 0.5;
+    p = p * r + 1.0;
+    p = p * r + 1.0;
+    let scale = f64::from_bits(1023u64.wrapping_sub(k_int) << 52);
+    if big {
+        0.0
+    } else {
+        p * scale
     }
 }
 
@@ -666,7 +706,7 @@ impl Dmp {
 
         let (az, bz) = (params.alpha_z, params.beta_z);
         let phase: Vec<f64> = (0..n)
-            .map(|k| (-params.alpha_s * k as f64 / (n - 1) as f64).exp())
+            .map(|k| exp_neg(params.alpha_s * k as f64 / (n - 1) as f64))
             .collect();
         // Target forcing, row-major (n, dim).
         let mut target = vec![0.0; n * dim];
@@ -833,7 +873,7 @@ impl Dmp {
         let s: Vec<f64> = (0..grid)
             .map(|j| {
                 let t = j as f64 * h / per as f64;
-                (-a_s * t / tau).exp()
+                exp_neg(a_s * t / tau)
             })
             .collect();
         let f = self.forcing_unchecked(&self.basis(), &s);
@@ -866,7 +906,9 @@ impl Dmp {
         let zeros = vec![0.0; self.dim()];
         let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
         let prof = self.profile(spec)?;
-        self.integrate(&prof, &start, &goal, &v0)
+        self.integrate_chunk(&prof, &[(&start, &goal)], &v0)
+            .pop()
+            .unwrap_or_else(|| Err(LfdError::invalid("start", "no rollout was made")))
     }
 
     /// Rolls out one trajectory per row of `starts` / `goals` (row-major `(batch, dim)`), in
@@ -895,110 +937,157 @@ impl Dmp {
         let zeros = vec![0.0; dim];
         let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
         let prof = self.profile(spec)?;
-        let out: Vec<Result<Trajectory>> = crate::linalg::with_threads(n_threads, || {
-            (0..batch)
-                .into_par_iter()
-                .map(|b| {
-                    self.integrate(
-                        &prof,
-                        &starts[b * dim..(b + 1) * dim],
-                        &goals[b * dim..(b + 1) * dim],
-                        &v0,
-                    )
-                })
+        let chunks: Vec<Vec<(&[f64], &[f64])>> = (0..batch)
+            .map(|b| {
+                (
+                    &starts[b * dim..(b + 1) * dim],
+                    &goals[b * dim..(b + 1) * dim],
+                )
+            })
+            .collect::<Vec<_>>()
+            .chunks(CHUNK)
+            .map(|c| c.to_vec())
+            .collect();
+        let out: Vec<Vec<Result<Trajectory>>> = crate::linalg::with_threads(n_threads, || {
+            chunks
+                .par_iter()
+                .map(|c| self.integrate_chunk(&prof, c, &v0))
                 .collect()
         })?;
+        let out: Vec<Result<Trajectory>> = out.into_iter().flatten().collect();
         out.into_iter().collect()
     }
 
-    fn integrate(
+    /// Integrates several rollouts at once: their (rollout, dimension) pairs are interleaved
+    /// lanes of one loop, which hides the latency of each lane's dependent chain. Every lane does
+    /// the same operations in the same order whatever its neighbours, so results do not depend
+    /// on how rollouts are grouped.
+    fn integrate_chunk(
         &self,
         p: &Profile,
-        start: &[f64],
-        goal: &[f64],
+        items: &[(&[f64], &[f64])],
         v0: &[f64],
-    ) -> Result<Trajectory> {
+    ) -> Vec<Result<Trajectory>> {
         let dim = self.dim();
+        let nl = items.len() * dim;
         let n = p.n_steps;
         let (az, bz, tau) = (self.params.alpha_z, self.params.beta_z, p.tau);
         let inv_tau2 = 1.0 / (tau * tau);
-        let mut y = vec![0.0; n * dim];
-        let mut yd = vec![0.0; n * dim];
-        let mut ydd = vec![0.0; n * dim];
-        let grid_per_out = p.substeps * p.per;
-        for d in 0..dim {
-            let (g, y0) = (goal[d], start[d]);
-            // h(s) = k F(s) - shift s
-            let k = match self.params.formulation {
-                Formulation::Ijspeert2002 if !self.degenerate[d] => g - y0,
-                _ => 1.0,
-            };
-            let shift = match self.params.formulation {
-                Formulation::Pastor2013 => az * bz * (g - y0),
-                _ => 0.0,
-            };
-            let acc = |yy: f64, vv: f64, j: usize| -> f64 {
-                (az * (bz * (g - yy) - tau * vv) + k * p.f[j * dim + d] - shift * p.s[j]) * inv_tau2
-            };
-            let (mut yy, mut vv) = (y0, v0[d]);
-            let h = p.h;
-            let off = match self.params.integrator {
-                Integrator::Rk4Mp => 2,
-                _ => 0,
-            };
-            y[d] = yy;
-            yd[d] = vv;
-            ydd[d] = acc(yy, vv, 0);
-            for out in 1..n {
-                for m in 0..p.substeps {
-                    let step = (out - 1) * p.substeps + m;
-                    match self.params.integrator {
-                        Integrator::Euler => {
-                            let a = acc(yy, vv, step + 1);
-                            vv += h * a;
-                            yy += h * vv;
+        // Per lane: goal, forcing scale k and goal-shift coefficient, h(s) = k F(s) - shift s.
+        let mut g = vec![0.0; nl];
+        let mut kf = vec![0.0; nl];
+        let mut sh = vec![0.0; nl];
+        let mut dl = vec![0usize; nl];
+        let mut y = vec![0.0; nl];
+        let mut v = vec![0.0; nl];
+        for (b, (st, go)) in items.iter().enumerate() {
+            for d in 0..dim {
+                let l = b * dim + d;
+                g[l] = go[d];
+                kf[l] = match self.params.formulation {
+                    Formulation::Ijspeert2002 if !self.degenerate[d] => go[d] - st[d],
+                    _ => 1.0,
+                };
+                sh[l] = match self.params.formulation {
+                    Formulation::Pastor2013 => az * bz * (go[d] - st[d]),
+                    _ => 0.0,
+                };
+                dl[l] = d;
+                y[l] = st[d];
+                v[l] = v0[d];
+            }
+        }
+        let acc = |l: usize, yy: f64, vv: f64, f: &[f64], s: f64| -> f64 {
+            (az * (bz * (g[l] - yy) - tau * vv) + kf[l] * f[dl[l]] - sh[l] * s) * inv_tau2
+        };
+        let frow = |j: usize| &p.f[j * dim..(j + 1) * dim];
+        let mut out_y = vec![vec![0.0; n * dim]; items.len()];
+        let mut out_yd = vec![vec![0.0; n * dim]; items.len()];
+        let mut out_ydd = vec![vec![0.0; n * dim]; items.len()];
+        let record = |out: usize,
+                      y: &[f64],
+                      v: &[f64],
+                      oy: &mut [Vec<f64>],
+                      oyd: &mut [Vec<f64>],
+                      oydd: &mut [Vec<f64>]| {
+            let j = out * p.substeps * p.per;
+            let (f, s) = (frow(j), p.s[j]);
+            for l in 0..nl {
+                let (b, d) = (l / dim, l % dim);
+                oy[b][out * dim + d] = y[l];
+                oyd[b][out * dim + d] = v[l];
+                oydd[b][out * dim + d] = acc(l, y[l], v[l], f, s);
+            }
+        };
+        record(0, &y, &v, &mut out_y, &mut out_yd, &mut out_ydd);
+        let h = p.h;
+        let hh = 0.5 * h;
+        let h6 = h / 6.0;
+        let off = match self.params.integrator {
+            Integrator::Rk4Mp => 2,
+            _ => 0,
+        };
+        for out in 1..n {
+            for m in 0..p.substeps {
+                let step = (out - 1) * p.substeps + m;
+                match self.params.integrator {
+                    Integrator::Euler => {
+                        let (f, s) = (frow(step + 1), p.s[step + 1]);
+                        for l in 0..nl {
+                            let a = acc(l, y[l], v[l], f, s);
+                            v[l] += h * a;
+                            y[l] += h * v[l];
                         }
-                        Integrator::Rk4 | Integrator::Rk4Mp => {
-                            let j = 2 * step + off;
-                            let hh = 0.5 * h;
-                            let k0 = acc(yy, vv, j);
+                    }
+                    Integrator::Rk4 | Integrator::Rk4Mp => {
+                        let j = 2 * step + off;
+                        let (f0, s0) = (frow(j), p.s[j]);
+                        let (f1, s1) = (frow(j + 1), p.s[j + 1]);
+                        let (f2, s2) = (frow(j + 2), p.s[j + 2]);
+                        for l in 0..nl {
+                            let (yy, vv) = (y[l], v[l]);
+                            let k0 = acc(l, yy, vv, f0, s0);
                             let c1 = vv + hh * k0;
-                            let k1 = acc(yy + hh * vv, c1, j + 1);
+                            let k1 = acc(l, yy + hh * vv, c1, f1, s1);
                             let c2 = vv + hh * k1;
-                            let k2 = acc(yy + hh * c1, c2, j + 1);
+                            let k2 = acc(l, yy + hh * c1, c2, f1, s1);
                             let c3 = vv + h * k2;
-                            let k3 = acc(yy + h * c2, c3, j + 2);
-                            yy += h * (vv + h / 6.0 * (k0 + k1 + k2));
-                            vv += h / 6.0 * (k0 + 2.0 * k1 + 2.0 * k2 + k3);
+                            let k3 = acc(l, yy + h * c2, c3, f2, s2);
+                            y[l] = yy + h * (vv + h6 * (k0 + k1 + k2));
+                            v[l] = vv + h6 * (k0 + 2.0 * k1 + 2.0 * k2 + k3);
                         }
                     }
                 }
-                let i = out * dim + d;
-                y[i] = yy;
-                yd[i] = vv;
-                ydd[i] = acc(yy, vv, out * grid_per_out);
             }
+            record(out, &y, &v, &mut out_y, &mut out_yd, &mut out_ydd);
         }
-        if y.iter().chain(&yd).chain(&ydd).any(|v| !v.is_finite()) {
-            return Err(LfdError::Convergence {
-                context: "DMP rollout".into(),
-                iterations: (n - 1) * p.substeps,
-                reason: "the integration diverged (non-finite state): the step is too large for \
-                         the duration; increase n_steps or substeps"
-                    .into(),
-            });
-        }
-        let t = (0..n)
+        let t: Vec<f64> = (0..n)
             .map(|k| k as f64 * p.t_end / (n - 1) as f64)
             .collect();
-        Ok(Trajectory {
-            n_steps: n,
-            dim,
-            t,
-            y,
-            yd,
-            ydd,
-        })
+        out_y
+            .into_iter()
+            .zip(out_yd)
+            .zip(out_ydd)
+            .map(|((y, yd), ydd)| {
+                if y.iter().chain(&yd).chain(&ydd).any(|v| !v.is_finite()) {
+                    return Err(LfdError::Convergence {
+                        context: "DMP rollout".into(),
+                        iterations: (n - 1) * p.substeps,
+                        reason: "the integration diverged (non-finite state): the step is too \
+                                 large for the duration; increase n_steps or substeps"
+                            .into(),
+                    });
+                }
+                Ok(Trajectory {
+                    n_steps: n,
+                    dim,
+                    t: t.clone(),
+                    y,
+                    yd,
+                    ydd,
+                })
+            })
+            .collect()
     }
 
     /// Serialises to the stable JSON form (`{"params": ..., "weights": ..., ...}`).
@@ -1057,26 +1146,36 @@ impl Dmp {
 /// weights unchanged for `ridge = 0` and keeps the denominator away from underflow).
 #[allow(clippy::needless_range_loop)]
 fn lwr(basis: &Basis, s: &[f64], target: &[f64], dim: usize, ridge: f64) -> Vec<Vec<f64>> {
+    // The phases decrease strictly along the samples, so the samples near a centre are found by
+    // binary search: the smallest exponent is at one of the two samples around the centre and
+    // the samples within the cut-off form one contiguous range.
     let nb = basis.c.len();
     let mut w = vec![vec![0.0; nb]; dim];
     let mut num = vec![0.0; dim];
+    let sq = |x: f64| x * x;
     for i in 0..nb {
         let (c, h) = (basis.c[i], basis.h[i]);
-        let emin = s
+        let at = s.partition_point(|&v| v > c);
+        let emin = [at.wrapping_sub(1), at]
             .iter()
-            .map(|&sk| h * (sk - c) * (sk - c))
+            .filter_map(|&k| s.get(k))
+            .map(|&sk| h * sq(sk - c))
             .fold(f64::INFINITY, f64::min);
+        let r = ((EXP_CUTOFF + emin) / h).sqrt();
+        let k_lo = s.partition_point(|&v| v > c + r);
+        let k_hi = s.partition_point(|&v| v >= c - r);
         num.iter_mut().for_each(|x| *x = 0.0);
         let mut den = 0.0;
-        for (k, &sk) in s.iter().enumerate() {
-            let x = h * (sk - c) * (sk - c) - emin;
+        for k in k_lo..k_hi {
+            let sk = s[k];
+            let x = h * sq(sk - c) - emin;
             if x > EXP_CUTOFF {
                 continue;
             }
-            let p = (-x).exp() * sk;
+            let p = exp_neg(x) * sk;
             den += p * sk;
-            for d in 0..dim {
-                num[d] += p * target[k * dim + d];
+            for (nd, &t) in num.iter_mut().zip(&target[k * dim..(k + 1) * dim]) {
+                *nd += p * t;
             }
         }
         for d in 0..dim {
@@ -1097,30 +1196,44 @@ fn least_squares(
     ridge: f64,
 ) -> Result<Vec<Vec<f64>>> {
     let nb = basis.c.len();
+    // X^T X and X^T f accumulated over blocks of samples with dense matrix products
+    // (matrixmultiply), each restricted to the window of basis indices active in the block.
+    const BLOCK: usize = 64;
     let mut gram = nalgebra::DMatrix::<f64>::zeros(nb, nb);
     let mut rhs = nalgebra::DMatrix::<f64>::zeros(nb, dim);
+    let mut xt = nalgebra::DMatrix::<f64>::zeros(nb, BLOCK); // one column per sample
+    let mut ft = nalgebra::DMatrix::<f64>::zeros(BLOCK, dim);
     let mut e = vec![0.0; nb];
     let mut psi = vec![0.0; nb];
-    for (k, &sk) in s.iter().enumerate() {
-        let (lo, hi) = basis.normalised(sk, &mut e, &mut psi);
-        for v in &mut psi[lo..hi] {
-            *v *= sk;
-        }
-        for a in lo..hi {
-            let xa = psi[a];
-            // Upper triangle only; mirrored below.
-            for b in a..hi {
-                gram[(a, b)] += xa * psi[b];
+    for k0 in (0..s.len()).step_by(BLOCK) {
+        let k1 = (k0 + BLOCK).min(s.len());
+        let bs = k1 - k0;
+        let (mut wlo, mut whi) = (nb, 0);
+        xt.fill(0.0);
+        for k in k0..k1 {
+            let sk = s[k];
+            let (lo, hi) = basis.normalised(sk, &mut e, &mut psi);
+            let mut col = xt.column_mut(k - k0);
+            for i in lo..hi {
+                col[i] = psi[i] * sk;
             }
+            wlo = wlo.min(lo);
+            whi = whi.max(hi);
             for d in 0..dim {
-                rhs[(a, d)] += xa * target[k * dim + d];
+                ft[(k - k0, d)] = target[k * dim + d];
             }
         }
+        if wlo >= whi {
+            continue;
+        }
+        let m = whi - wlo;
+        let xs = xt.view((wlo, 0), (m, bs));
+        let xs_t = xs.transpose();
+        gram.view_mut((wlo, wlo), (m, m)).gemm(1.0, &xs, &xs_t, 1.0);
+        rhs.view_mut((wlo, 0), (m, dim))
+            .gemm(1.0, &xs, &ft.view((0, 0), (bs, dim)), 1.0);
     }
     for a in 0..nb {
-        for b in 0..a {
-            gram[(a, b)] = gram[(b, a)];
-        }
         gram[(a, a)] += ridge;
     }
     let sol = match gram.clone().cholesky() {
@@ -1181,6 +1294,19 @@ mod tests {
         }
         assert!(Formulation::parse("1999").is_err());
         assert_eq!(Integrator::parse("rk4-mp").unwrap(), Integrator::Rk4Mp);
+    }
+
+    #[test]
+    fn exp_neg_matches_std_exp() {
+        assert_eq!(exp_neg(0.0), 1.0);
+        let mut worst: f64 = 0.0;
+        for i in 0..200_000 {
+            let x = i as f64 * 700.0 / 200_000.0 + 1e-7 * (i % 7) as f64;
+            let (a, b) = (exp_neg(x), (-x).exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 1e-15, "relative error {worst}");
+        assert_eq!(exp_neg(800.0), 0.0);
     }
 
     #[test]
