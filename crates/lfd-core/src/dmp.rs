@@ -1012,11 +1012,14 @@ impl Dmp {
                       oydd: &mut [Vec<f64>]| {
             let j = out * p.substeps * p.per;
             let (f, s) = (frow(j), p.s[j]);
-            for l in 0..nl {
-                let (b, d) = (l / dim, l % dim);
-                oy[b][out * dim + d] = y[l];
-                oyd[b][out * dim + d] = v[l];
-                oydd[b][out * dim + d] = acc(l, y[l], v[l], f, s);
+            for b in 0..oy.len() {
+                let o = out * dim;
+                for d in 0..dim {
+                    let l = b * dim + d;
+                    oy[b][o + d] = y[l];
+                    oyd[b][o + d] = v[l];
+                    oydd[b][o + d] = acc(l, y[l], v[l], f, s);
+                }
             }
         };
         record(0, &y, &v, &mut out_y, &mut out_yd, &mut out_ydd);
