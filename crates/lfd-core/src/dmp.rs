@@ -435,8 +435,9 @@ struct Basis {
 }
 
 impl Basis {
-    /// Writes `psi_i(s) / sum_j psi_j(s)` into `out` (zero outside the returned index range
-    /// `lo..hi`, which holds every non-negligible activation). Stable for any widths: the
+    /// Writes `psi_i(s) / sum_j psi_j(s)` into `out[lo..hi]` and returns that index range, which
+    /// holds every non-negligible activation (the rest of `out` is left as it was: callers read
+    /// only `lo..hi`). Stable for any widths: the
     /// exponents are shifted by their minimum (log-sum-exp).
     #[allow(clippy::needless_range_loop)]
     fn normalised(&self, s: f64, e: &mut [f64], out: &mut [f64]) -> (usize, usize) {
@@ -463,8 +464,6 @@ impl Basis {
         for v in &mut out[lo..hi] {
             *v *= inv;
         }
-        out[..lo].iter_mut().for_each(|v| *v = 0.0);
-        out[hi..n].iter_mut().for_each(|v| *v = 0.0);
         (lo, hi)
     }
 }
@@ -1329,8 +1328,9 @@ mod tests {
         };
         let (mut e, mut out) = (vec![0.0; 5], vec![0.0; 5]);
         for s in [1.0, 0.5, 0.0, -3.0] {
-            b.normalised(s, &mut e, &mut out);
-            assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            let (lo, hi) = b.normalised(s, &mut e, &mut out);
+            assert!(lo < hi);
+            assert!((out[lo..hi].iter().sum::<f64>() - 1.0).abs() < 1e-12);
         }
     }
 
