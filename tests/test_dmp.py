@@ -303,10 +303,17 @@ def test_bad_parameters_and_derivatives(demo):
         lfd.DMP(10).fit(demo[0], demo[1], velocities=np.zeros((5, 2)))
 
 
-def test_divergent_step_is_a_convergence_error(demo):
+def test_coarse_output_steps_are_refined(demo):
+    """rk4 / euler take enough sub-steps for h <= tau / 50 (default gains): a 3-sample rollout
+    ends where the 1000-sample one does. rk4-mp keeps one step, and far too coarse a step
+    diverges: lfd.ConvergenceError, never inf/NaN."""
     m = fitted(demo, n_basis=10)
+    fine = m.rollout(n_steps=1001, t_end=2 * m.duration_)[0]
+    coarse = m.rollout(n_steps=3, t_end=2 * m.duration_)[0]
+    np.testing.assert_allclose(coarse[-1], fine[-1], rtol=0, atol=1e-6)
+    mp = fitted(demo, n_basis=10, integrator="rk4-mp")
     with pytest.raises(lfd.ConvergenceError):
-        m.rollout(n_steps=200, t_end=1e5)
+        mp.rollout(n_steps=200, t_end=1e5)
 
 
 def test_not_fitted():

@@ -111,7 +111,9 @@ class DMP:
         Classical RK4; semi-implicit Euler (phase at the end of each sub-step); or
         movement_primitives' RK4 step, which evaluates the forcing term one step late (parity only).
     substeps : int, default 1
-        Integration sub-steps per output step.
+        Minimum integration sub-steps per output step. ``"rk4"`` and ``"euler"`` take more when
+        needed for :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`
+        (:math:`h \le \tau / 50` with the default gains); ``"rk4-mp"`` takes exactly ``substeps``.
     regression : {"lwr", "ls"}, default "lwr"
         Locally weighted regression (each weight its own weighted fit,
         :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`), or global ridge

@@ -37,7 +37,8 @@
 //!
 //! **Rollout** ([`Dmp::rollout`]): Euler (semi-implicit, the phase taken at the end of each
 //! sub-step, like pydmps and movement_primitives) or classical RK4, with `substeps` equal
-//! sub-steps per output step. [`Integrator::Rk4Mp`] reproduces movement_primitives' RK4 step
+//! sub-steps per output step (more when the output step is coarse, so that the step stays below
+//! `tau / 50` with the default gains). [`Integrator::Rk4Mp`] reproduces movement_primitives' RK4 step
 //! exactly, including its evaluation of the forcing term one step late (at `t_{k+1}`,
 //! `t_{k+1} + h/2`, `t_{k+1} + h` for the step from `t_k` to `t_{k+1}`); it exists for parity only.
 //! Many rollouts sharing a duration and step share one forcing profile and run in parallel
@@ -311,7 +312,8 @@ impl DmpParams {
         self
     }
 
-    /// Integration sub-steps per output step (>= 1).
+    /// Minimum integration sub-steps per output step (>= 1; `euler` / `rk4` take more when the
+    /// output step is coarse, see `Dmp::rollout`).
     pub fn with_substeps(mut self, n: usize) -> Result<Self> {
         if n < 1 {
             return Err(LfdError::invalid("substeps", "must be at least 1, got 0"));
@@ -850,7 +852,7 @@ impl Dmp {
                 (steps as usize).max(1) + 1
             }
         };
-        let substeps = self.params.substeps;
+        let substeps = self.min_substeps(t_end / (n_steps - 1) as f64 / tau);
         let total = (n_steps - 1).checked_mul(substeps);
         let total = match total {
             Some(t) if t <= MAX_TOTAL_SUBSTEPS => t,
@@ -888,6 +890,26 @@ impl Dmp {
         })
     }
 
+    /// Sub-steps per output step for an output step of `ratio * tau`: at least `substeps`, and
+    /// for `euler` / `rk4` enough that `h |lambda|_max <= 0.5`, where
+    /// `|lambda|_max = max(alpha_z, sqrt(alpha_z beta_z)) / tau` bounds the transformation
+    /// system's eigenvalues (`h <= tau / 50` with the default gains). `rk4-mp` keeps
+    /// movement_primitives' single step.
+    fn min_substeps(&self, ratio: f64) -> usize {
+        let p = &self.params;
+        if p.integrator == Integrator::Rk4Mp {
+            return p.substeps;
+        }
+        let lam = p.alpha_z.max((p.alpha_z * p.beta_z).sqrt());
+        let need = (ratio * lam / 0.5 - 1e-9).ceil(); // tolerate rounding at exact multiples
+        if need.is_finite() && need > p.substeps as f64 {
+            // Huge values are caught by the MAX_TOTAL_SUBSTEPS check of the caller.
+            need.min(MAX_TOTAL_SUBSTEPS as f64 + 1.0) as usize
+        } else {
+            p.substeps
+        }
+    }
+
     fn resolve(&self, name: &str, v: &Option<Vec<f64>>, default: &[f64]) -> Result<Vec<f64>> {
         match v {
             Some(v) => {
@@ -898,7 +920,9 @@ impl Dmp {
         }
     }
 
-    /// Rolls the DMP out to a new start, goal and duration (see [`RolloutSpec`]).
+    /// Rolls the DMP out to a new start, goal and duration (see [`RolloutSpec`]). `euler` and
+    /// `rk4` take at least `substeps` sub-steps per output step, more when needed for
+    /// `h max(alpha_z, sqrt(alpha_z beta_z)) / tau <= 0.5`; `rk4-mp` takes exactly `substeps`.
     pub fn rollout(&self, spec: &RolloutSpec) -> Result<Trajectory> {
         let start = self.resolve("start", &spec.start, &self.start)?;
         let goal = self.resolve("goal", &spec.goal, &self.goal)?;
@@ -1414,8 +1438,31 @@ mod tests {
             })
             .unwrap_err();
         assert!(e.to_string().contains("`duration`"));
-        // A far too coarse step diverges: a ConvergenceError, not inf/NaN.
-        let e = m
+        // rk4 refines a coarse output step by itself ...
+        let coarse = RolloutSpec {
+            n_steps: Some(3),
+            ..Default::default()
+        };
+        let fine = RolloutSpec {
+            n_steps: Some(51), // h = tau / 50 without sub-steps, as the coarse grid's
+            ..Default::default()
+        };
+        let (a, b) = (m.rollout(&coarse).unwrap(), m.rollout(&fine).unwrap());
+        for d in 0..2 {
+            assert!((a.y[2 * 2 + d] - b.y[50 * 2 + d]).abs() < 1e-12);
+        }
+        // ... rk4-mp does not: a far too coarse step diverges, a ConvergenceError, not inf/NaN.
+        let mp = Dmp::fit(
+            &params.clone().with_integrator(Integrator::Rk4Mp),
+            &p,
+            50,
+            2,
+            dt,
+            None,
+            None,
+        )
+        .unwrap();
+        let e = mp
             .rollout(&RolloutSpec {
                 n_steps: Some(200),
                 t_end: Some(1e5),
