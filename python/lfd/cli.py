@@ -1,33 +1,594 @@
-"""The ``lfd`` command line."""
+"""The ``lfd`` command line.
+
+Commands
+--------
+``lfd demo [corridor|sweep]``
+    The whole pipeline on built-in scenario data (:mod:`lfd.scenarios`): fits a task model on the
+    training demos, prints the results table (training and test ``MSE_R``, ``MSE_av``, ``Pr``, the
+    learnt theta against the truth, the fit time, and the tiers side by side on the test
+    environments) and writes a figure (``--figure PATH``, default ``lfd-demo-<scenario>.png``).
+``lfd fit DEMOS -o MODEL``
+    Fit a task model on a task file (JSON or ``.npz``, see :mod:`lfd.io`) and save it (JSON).
+``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o PATH.csv [--plot PNG]``
+    Plan the task for a new start, goal and obstacles; write the path as CSV.
+``lfd plot MODEL [-o PNG]``
+    Draw what a model learnt: its nominal path and its reward around example obstacles.
+
+Long fits show a progress bar on stderr; Ctrl-C stops a fit cleanly (exit status 130). Every error
+(missing file, bad JSON, wrong shapes, unknown class, bad arguments) prints one line
+``lfd: error: ...`` on stderr and exits with status 1 (2 for bad arguments), without a traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
+import time
+from typing import Optional, Sequence
 
-__all__ = ["main"]
+import numpy as np
+
+__all__ = ["main", "build_parser"]
+
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+_POINT_OPTIONS = ("--start", "--goal", "--obstacle")
+_NEGATIVE = re.compile(r"^-[0-9.]")
+
+
+class _UsageError(Exception):
+    """A bad command line (argparse's errors, raised instead of printing usage and exiting)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # noqa: D401 - argparse's hook
+        raise _UsageError(f"{message} (see '{self.prog} --help')")
+
+
+class _Progress:
+    """A progress bar on stderr for ``fit(callback=...)``: iteration, loss and elapsed time.
+
+    On a terminal the bar is redrawn in place; otherwise one line is written per iteration.
+    """
+
+    def __init__(self, total: Optional[int], stream=None, enabled: bool = True, width: int = 24):
+        self.total = total
+        self.stream = sys.stderr if stream is None else stream
+        self.enabled = enabled
+        self.width = width
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.iteration = 0
+        self.loss = float("nan")
+        self.t0 = time.perf_counter()
+        self._drawn = False
+
+    def __call__(self, iteration, loss):
+        self.iteration = int(iteration)
+        self.loss = float(loss)
+        if not self.enabled:
+            return None
+        elapsed = time.perf_counter() - self.t0
+        if self.total:
+            done = min(self.iteration, self.total)
+            filled = int(round(self.width * done / self.total))
+            bar = "[" + "#" * filled + "." * (self.width - filled) + "] "
+            count = f"iteration {self.iteration}/{self.total}"
+        else:
+            bar, count = "", f"iteration {self.iteration}"
+        text = f"fit {bar}{count}  loss {self.loss:.6g}  {elapsed:.1f} s"
+        if self.tty:
+            self.stream.write("\r" + text + "\033[K")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+        self._drawn = True
+        return None
+
+    def close(self):
+        if self.enabled and self.tty and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+        self._drawn = False
+
+
+# --------------------------------------------------------------------------------------------------
+# argument values
+
+
+def _point(text: str, what: str, dim: Optional[int] = None) -> np.ndarray:
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = np.array([float(p) for p in parts], dtype=float)
+    except ValueError:
+        raise ValueError(f"{what}: expected comma-separated numbers like 0.1,0.2, got {text!r}") from None
+    if values.size not in (2, 3):
+        raise ValueError(f"{what}: expected 2 or 3 coordinates, got {values.size} in {text!r}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{what}: coordinates must be finite, got {text!r}")
+    if dim is not None and values.size != dim:
+        raise ValueError(f"{what}: the model is {dim}-D, got {values.size} coordinates in {text!r}")
+    return values
+
+
+def _obstacles(texts: Sequence[str], dim: Optional[int] = None) -> list:
+    import lfd
+
+    out = []
+    for text in texts or ():
+        cls, sep, coords = str(text).rpartition(":")
+        if not sep or not cls:
+            raise ValueError(f"--obstacle: expected CLASS:X,Y (e.g. marker:0.1,0.02), got {text!r}")
+        out.append(lfd.Obstacle(_point(coords, f"--obstacle {text!r}", dim), cls))
+    return out
+
+
+def _names(text: Optional[str]) -> Optional[list]:
+    if text is None:
+        return None
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    if not names:
+        raise ValueError(f"--classes: expected comma-separated class names, got {text!r}")
+    return names
+
+
+def _bounds(text: Optional[str]):
+    if text is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--d-bounds: expected D_MIN,D_MAX (e.g. -0.02,0.02), got {text!r}") from None
+    return (lo, hi)
+
+
+def _load_model(path: str):
+    import lfd
+
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path}: no such model file")
+    if os.path.isdir(path):
+        raise IsADirectoryError(f"{path}: is a directory, not a model file")
+    return lfd.TaskModel.load(path)
+
+
+def _plt():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    return plt
+
+
+def _need_plt(what: str):
+    plt = _plt()
+    if plt is None:
+        raise ImportError(f"{what} needs matplotlib: pip install 'lfd[plot]'")
+    return plt
+
+
+def _save(fig, path: str) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"{path}: the folder {directory} does not exist")
+    fig.savefig(path, dpi=100)
+
+
+# --------------------------------------------------------------------------------------------------
+# commands
+
+
+def _theta_lines(rows) -> list:
+    lines = [
+        f"{'theta':24} {'learnt':>12}" + (f" {'truth':>12}" if any(t is not None for _, _, t in rows) else "")
+    ]
+    for name, v, t in rows:
+        lines.append(f"{name:24} {v:12.1f}" + ("" if t is None else f" {t:12.1f}"))
+    return lines
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    import lfd
+    from . import experiments
 
-    print(f"lfd {lfd.__version__}")
+    t_start = time.perf_counter()
+    progress = _Progress(None, enabled=not args.quiet)
+    try:
+        exp = experiments.run(args.scenario, seed=args.seed, coupling=False, callback=progress)
+    finally:
+        progress.close()
+    print(f"lfd demo: {experiments.format_results(exp)}")
+    print()
+    print(experiments.format_baselines(exp))
+    print("(the movement_primitives coupling baseline: python -m lfd.experiments " + args.scenario + ")")
+    if args.no_figure:
+        pass
+    else:
+        path = args.figure or f"lfd-demo-{args.scenario}.png"
+        plt = _plt()
+        if plt is None:
+            print("note: matplotlib is not installed, no figure written (pip install 'lfd[plot]')")
+        else:
+            fig = demo_figure(exp)
+            _save(fig, path)
+            plt.close(fig)
+            print(f"figure: {path}")
+    print(f"total time: {time.perf_counter() - t_start:.1f} s")
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="lfd", description="Learning from demonstration (mimic, imitate, emulate)."
+def demo_figure(exp):
+    """The demo's figure: the paper's Fig. 4a, 4b, 5 and 7c-d for one experiment, in one image."""
+    from . import plot
+
+    plt = _need_plt("the demo figure")
+    sc, model = exp.scenario, exp.model
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.6))
+    plot.demos_and_nominal(sc.train, sc.test, model.nominal_, ax=axes[0, 0])
+    axes[0, 0].set_title("(a) demonstrations and the GMR nominal path")
+    k = 0
+    env = list(sc.test[k].obstacles)
+    plot.reward_map(
+        model.reward_,
+        model.nominal_for(model.start_, exp.test_goals[k]),
+        env,
+        path=exp.test_paths[k],
+        ax=axes[0, 1],
     )
-    sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="run the whole pipeline on built-in data and print the results")
+    axes[0, 1].set_title("(b) learnt reward and optimal path, test environment 1")
+    plot.precision_bars(exp.train["pr"], exp.test["pr"], ax=axes[1, 0])
+    axes[1, 0].set_title("(c) precision Pr of each reproduced demo")
+    cases = [
+        (path, model.nominal_for(model.start_, g), model.goal_ if g is None else g, list(d.obstacles))
+        for path, g, d in zip(exp.test_paths, exp.test_goals, sc.test)
+    ]
+    plot.generated_paths(cases, ax=axes[1, 1])
+    axes[1, 1].set_title("(d) generated paths, test goals and obstacles")
+    fig.suptitle(f"lfd demo: {exp.name}")
+    fig.tight_layout()
+    return fig
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    import lfd
+
+    from . import io
+
+    demos = io.load_demos(args.demos)
+    mpc_kw = {"horizon": args.horizon, "lag": args.lag}
+    if args.u_max is not None:
+        mpc_kw["u_max"] = args.u_max
+    if args.walls is not None and args.d_bounds is not None:
+        raise _UsageError("give --walls or --d-bounds, not both (see 'lfd fit --help')")
+    if args.walls is not None:
+        if not args.walls > 0:
+            raise ValueError(f"--walls: must be a positive distance, got {args.walls}")
+        mpc_kw["d_bounds"] = (-args.walls, args.walls)
+    elif args.d_bounds is not None:
+        mpc_kw["d_bounds"] = _bounds(args.d_bounds)
+    mpc = lfd.MPC(**mpc_kw)
+    model = lfd.TaskModel(
+        n_components=args.components,
+        exclude_radius=args.exclude_radius,
+        n_samples=args.samples,
+        mpc=mpc,
+        classes=_names(args.classes),
+        n_starts=args.starts,
+        max_iter=args.max_iter,
+        seed=args.seed,
+        n_threads=args.threads,
+    )
+    out_dir = os.path.dirname(os.path.abspath(args.output))
+    if not os.path.isdir(out_dir):
+        raise FileNotFoundError(f"{args.output}: the folder {out_dir} does not exist")
+    n_obs = sum(len(d.obstacles) for d in demos)
+    print(f"fitting {len(demos)} demos ({n_obs} obstacles) from {args.demos}")
+    progress = _Progress(args.max_iter, enabled=not args.quiet)
+    t0 = time.perf_counter()
+    try:
+        model.fit(demos, callback=progress)
+    except KeyboardInterrupt:
+        progress.close()
+        raise _Interrupted(
+            f"the fit was stopped at IOC iteration {progress.iteration} (loss {progress.loss:.6g}); "
+            f"no model written"
+        ) from None
+    progress.close()
+    seconds = time.perf_counter() - t0
+    model.save(args.output)
+    rep = getattr(model, "report_", None) or {}
+    print(f"classes: {', '.join(model.classes_) if model.classes_ else '(none)'}")
+    for line in _theta_lines(_theta_rows(model)):
+        print(line)
+    extra = []
+    if "iterations" in rep:
+        extra.append(f"{rep['iterations']} IOC iterations")
+    if "loss" in rep:
+        extra.append(f"loss {float(rep['loss']):.6g}")
+    if "termination" in rep:
+        extra.append(str(rep["termination"]))
+    print(f"fit time {seconds:.2f} s" + (f" ({', '.join(extra)})" if extra else ""))
+    print(f"model written to {args.output}")
+    return 0
+
+
+class _Interrupted(Exception):
+    """Ctrl-C during a long computation (exit status 130)."""
+
+
+def _theta_rows(model):
+    from .experiments import theta_table
+
+    return theta_table(model)
+
+
+def _write_csv(path: str, points: np.ndarray) -> None:
+    header = ",".join("xyz"[: points.shape[1]])
+    if path == "-":
+        np.savetxt(sys.stdout, points, delimiter=",", header=header, comments="", fmt="%.17g")
+        return
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise FileNotFoundError(f"{path}: the folder {directory} does not exist")
+    np.savetxt(path, points, delimiter=",", header=header, comments="", fmt="%.17g")
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    model = _load_model(args.model)
+    dim = int(np.asarray(model.nominal_).shape[1])
+    start = None if args.start is None else _point(args.start, "--start", dim)
+    goal = None if args.goal is None else _point(args.goal, "--goal", dim)
+    obstacles = _obstacles(args.obstacle, dim)
+    if args.plot is not None:
+        plt = _need_plt("--plot")
+    path = np.asarray(model.reproduce(start=start, goal=goal, obstacles=obstacles), dtype=float)
+    _write_csv(args.output, path)
+    info = sys.stderr if args.output == "-" else sys.stdout
+    if args.output != "-":
+        print(f"path of {path.shape[0]} points written to {args.output}", file=info)
+    if args.plot is not None:
+        from . import plot
+
+        s = model.start_ if start is None else start
+        g = model.goal_ if goal is None else goal
+        fig, ax = plt.subplots(figsize=(7, 5))
+        plot.reward_map(model.reward_, model.nominal_for(s, g), obstacles, path=path, ax=ax)
+        ax.set_title("reproduced path on the learnt reward")
+        fig.tight_layout()
+        _save(fig, args.plot)
+        plt.close(fig)
+        print(f"figure: {args.plot}", file=info)
+    return 0
+
+
+def _example_obstacles(model) -> list:
+    """One obstacle of each learnt class beside the nominal path (for ``lfd plot``)."""
+    import lfd
+
+    nominal = np.asarray(model.nominal_, dtype=float)
+    classes = list(model.classes_)
+    if not classes:
+        return []
+    extent = float(np.max(np.ptp(nominal, axis=0)))
+    out = []
+    for i, c in enumerate(classes):
+        k = int(round((i + 1) / (len(classes) + 1) * (nominal.shape[0] - 1)))
+        k = min(max(k, 1), nominal.shape[0] - 2)
+        tangent = nominal[k + 1] - nominal[k - 1]
+        tangent = tangent / max(np.linalg.norm(tangent), 1e-300)
+        if nominal.shape[1] == 2:
+            normal = np.array([-tangent[1], tangent[0]])
+        else:
+            axis = np.eye(3)[int(np.argmin(np.abs(tangent)))]
+            normal = axis - tangent * float(axis @ tangent)
+            normal /= np.linalg.norm(normal)
+        side = 1.0 if i % 2 == 0 else -1.0
+        out.append(lfd.Obstacle(nominal[k] + side * 0.02 * extent * normal, c))
+    return out
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from . import io, plot
+
+    model = _load_model(args.model)
+    dim = int(np.asarray(model.nominal_).shape[1])
+    plt = _need_plt("lfd plot")
+    demos = io.load_demos(args.demos) if args.demos else []
+    obstacles = _obstacles(args.obstacle, dim) if args.obstacle else _example_obstacles(model)
+    path = np.asarray(model.reproduce(obstacles=obstacles), dtype=float)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    nominal = np.asarray(model.nominal_, dtype=float)
+    ax = axes[0]
+    if demos:
+        plot.demos_and_nominal(demos, [], nominal, ax=ax)
+    else:
+        ax.plot(*(nominal[:, :2] * 100).T, "-", color="black", lw=3, label="GMR nominal")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [cm]")
+        ax.set_ylabel("y [cm]")
+    cov = getattr(model, "nominal_cov_", None)
+    if cov is not None and nominal.shape[1] == 2:
+        # the GMR spread across the path: +-2 sigma along the normal, sigma^2 = n^T Sigma_t n
+        tangent = np.gradient(nominal, axis=0)
+        tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
+        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+        sd = np.sqrt(np.maximum(np.einsum("ti,tij,tj->t", normal, np.asarray(cov, dtype=float), normal), 0.0))
+        band = np.vstack([nominal + 2 * sd[:, None] * normal, (nominal - 2 * sd[:, None] * normal)[::-1]])
+        ax.fill(*(band * 100).T, color="grey", alpha=0.35, lw=0, label="GMR ±2σ across the path")
+        ax.legend(loc="best", fontsize=8)
+    ax.set_title("nominal path (mimic)")
+    plot.reward_map(model.reward_, nominal, obstacles, path=path, ax=axes[1])
+    where = "given" if args.obstacle else "example"
+    axes[1].set_title(f"learnt reward, {where} obstacles: {', '.join(o.cls for o in obstacles) or 'none'}")
+    fig.tight_layout()
+    out = args.output or (os.path.splitext(args.model)[0] + ".png")
+    _save(fig, out)
+    plt.close(fig)
+    print(f"figure: {out}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------
+# parser and entry point
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``lfd`` argument parser (its errors raise instead of exiting; see :func:`main`)."""
+    p = _Parser(prog="lfd", description="Learning from demonstration (mimic, imitate, emulate).")
+    p.add_argument("--version", action="store_true", help="print lfd's version and exit")
+    p.add_argument("--traceback", action="store_true", help="show the traceback of unexpected errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    d = sub.add_parser(
+        "demo",
+        help="run the whole pipeline on built-in data and print the results",
+        description="Fit a task model on a built-in scenario and print the results table.",
+    )
+    d.add_argument(
+        "scenario",
+        nargs="?",
+        default="corridor",
+        choices=("corridor", "sweep"),
+        help="corridor (da Vinci pick and place, default) or sweep (UR5 sweeping)",
+    )
+    d.add_argument("--figure", metavar="PATH", help="figure file (default lfd-demo-<scenario>.png)")
+    d.add_argument("--no-figure", action="store_true", help="do not write the figure")
+    d.add_argument("--seed", type=int, default=0, help="seed of the scenario and the model (default 0)")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_cmd_demo)
+
+    f = sub.add_parser(
+        "fit",
+        help="fit a task model on a task file and save it",
+        description="Fit a task model (mimic, imitate, emulate) on demonstrations.",
+    )
+    f.add_argument("demos", metavar="DEMOS", help="task file: JSON (format lfd-demos) or .npz")
+    f.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
+    f.add_argument("--components", type=int, default=4, help="GMM components (default 4)")
+    f.add_argument(
+        "--exclude-radius",
+        type=float,
+        default=0.0,
+        help="leave demo points closer than this to their obstacles out of the GMM (default 0)",
+    )
+    f.add_argument("--samples", type=int, default=None, help="common length T (default: the first demo's)")
+    f.add_argument("--classes", default=None, help="obstacle classes to learn, comma-separated (default all)")
+    f.add_argument("--horizon", type=int, default=10, help="MPC horizon (default 10)")
+    f.add_argument("--lag", type=float, default=0.5, help="MPC first-order lag (default 0.5)")
+    f.add_argument("--walls", type=float, default=None, help="offset bounds +-W about the nominal path")
+    f.add_argument("--d-bounds", default=None, metavar="LO,HI", help="offset bounds (d_min, d_max)")
+    f.add_argument("--u-max", type=float, default=None, help="command bound (default unbounded)")
+    f.add_argument("--starts", type=int, default=1, help="IOC starts (default 1)")
+    f.add_argument("--max-iter", type=int, default=100, help="IOC iterations (default 100)")
+    f.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    f.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
+    f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.set_defaults(func=_cmd_fit)
+
+    r = sub.add_parser(
+        "reproduce",
+        help="plan the task for a new start, goal and obstacles",
+        description="Plan a path with a saved model and write it as CSV.",
+    )
+    r.add_argument("model", metavar="MODEL", help="model file (from lfd fit)")
+    r.add_argument("--start", metavar="X,Y", help="start point (default: the model's)")
+    r.add_argument("--goal", metavar="X,Y", help="goal point (default: the model's)")
+    r.add_argument(
+        "--obstacle",
+        action="append",
+        default=[],
+        metavar="CLASS:X,Y",
+        help="an obstacle of a learnt class (repeat for more)",
+    )
+    r.add_argument("-o", "--output", default="-", metavar="PATH.csv", help="CSV file (default: stdout)")
+    r.add_argument("--plot", metavar="PNG", help="also draw the path on the learnt reward")
+    r.set_defaults(func=_cmd_reproduce)
+
+    g = sub.add_parser(
+        "plot", help="draw what a model learnt", description="Draw a model's nominal path and reward."
+    )
+    g.add_argument("model", metavar="MODEL", help="model file (from lfd fit)")
+    g.add_argument("-o", "--output", metavar="PNG", help="figure file (default: MODEL with .png)")
+    g.add_argument("--demos", metavar="DEMOS", help="also draw these demonstrations (task file)")
+    g.add_argument(
+        "--obstacle",
+        action="append",
+        default=[],
+        metavar="CLASS:X,Y",
+        help="obstacles of the reward map (default: one example per learnt class)",
+    )
+    g.set_defaults(func=_cmd_plot)
     return p
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+def _join_negative_points(argv: list) -> list:
+    """``--start -0.1,0.2`` -> ``--start=-0.1,0.2`` (argparse would take the value for an option)."""
+    out = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in _POINT_OPTIONS and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _message(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    text = str(exc)
+    if isinstance(exc, KeyError):
+        text = f"missing key {text}"
+    return text or type(exc).__name__
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the command line; returns the exit status (0 success, 1 error, 2 bad arguments, 130 Ctrl-C)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    show_traceback = "--traceback" in argv
+    try:
+        args = build_parser().parse_args(_join_negative_points(argv))
+        if args.version:
+            import lfd
+
+            print(f"lfd {lfd.__version__}")
+            return 0
+        if args.command is None:
+            raise _UsageError("a command is required: demo, fit, reproduce or plot (see 'lfd --help')")
+        return int(args.func(args) or 0)
+    except _UsageError as e:
+        print(f"lfd: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_USAGE
+    except _Interrupted as e:
+        print(f"lfd: interrupted: {_one_line(e)}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:
+        print("lfd: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_ERROR
+    except Exception as e:  # every error is one line; --traceback shows the details
+        if show_traceback:
+            raise
+        from .errors import LfdError
+
+        known = (OSError, ValueError, TypeError, ImportError, LfdError)
+        prefix = "" if isinstance(e, known) else f"unexpected {type(e).__name__}: "
+        hint = "" if isinstance(e, known) else " (rerun with --traceback for details)"
+        print(f"lfd: error: {prefix}{_one_line(_message(e))}{hint}", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

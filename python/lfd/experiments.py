@@ -1,0 +1,382 @@
+r"""The paper's two experiments (section V), reproduced on the built-in scenarios, with baselines.
+
+``python -m lfd.experiments corridor`` (the da Vinci pick and place between two walls) or
+``python -m lfd.experiments sweep`` (the UR5 sweep into a moved dustpan around markers and cups)
+generates the scenario's demonstrations (:mod:`lfd.scenarios`), fits :class:`lfd.TaskModel` on the
+training demos, and prints
+
+1. the results table: :math:`\mathrm{MSE}_R`, :math:`\mathrm{MSE}_{av}` and :math:`Pr` (section V)
+   on the training and the test demos, the learnt :math:`\theta` against the truth that made the
+   demos, and the fit time;
+2. the baseline table: on the held-out *test* environments, the test :math:`\mathrm{MSE}_R` and mean
+   :math:`Pr` of the GMR nominal path alone, the DMP alone, a DMP with movement_primitives'
+   obstacle-avoidance coupling term (tuned on the training demos), and lfd's full model
+   (:mod:`lfd.baselines`).
+
+Errors are in mm² (the scenarios are in metres). For each test demo :math:`d` the reference start is
+the model's (the GMR path's) start and the goal is the environment's: the moved dustpan in the sweep,
+the learnt goal in the corridor (whose goal does not move). :math:`Pr_d = (\mathrm{MSE}_{av,d} -
+\mathrm{MSE}_d) / \mathrm{MSE}_{av,d} \times 100` with :math:`\mathrm{MSE}_{av,d}` the error of the DMP
+nominal path for that start and goal (so the DMP row has Pr = 0 by definition); a table entry is the
+mean over the demos.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+__all__ = [
+    "SCENARIOS",
+    "MODEL_SETTINGS",
+    "Experiment",
+    "make_scenario",
+    "fit_model",
+    "run",
+    "baseline_table",
+    "format_results",
+    "format_baselines",
+    "theta_table",
+    "main",
+]
+
+#: The scenarios of :mod:`lfd.scenarios` that the experiments know.
+SCENARIOS = ("corridor", "sweep")
+
+#: TaskModel settings of each experiment (the MPC comes from the scenario: its walls are known).
+MODEL_SETTINGS = {
+    "corridor": {"n_components": 4, "exclude_radius": 0.03},
+    "sweep": {"n_components": 4, "exclude_radius": 0.03},
+}
+
+MM2 = 1.0e6  # m^2 -> mm^2
+
+
+@dataclass
+class Experiment:
+    """The outcome of :func:`run`.
+
+    Attributes
+    ----------
+    name : str
+    scenario : lfd.scenarios.Scenario
+    model : lfd.TaskModel
+        Fitted on ``scenario.train``.
+    fit_seconds : float
+        Wall time of ``model.fit``.
+    train_goals, test_goals : list
+        The goal given for each demo (``None``: the model's).
+    train, test : dict
+        ``model.score`` of the training and test demos: ``mse_r``, ``mse_av``, ``pr`` (per demo,
+        m² and %).
+    test_paths : list of numpy.ndarray (T, p)
+        lfd's reproduction of each test environment.
+    baselines : list of dict
+        Rows of the baseline table (see :func:`baseline_table`); empty if not computed.
+    coupling : dict or None
+        The coupling baseline's grid search (:func:`lfd.baselines.tune_coupling`), or ``None``.
+    notes : list of str
+    """
+
+    name: str
+    scenario: object
+    model: object
+    fit_seconds: float
+    train_goals: list
+    test_goals: list
+    train: dict
+    test: dict
+    test_paths: list
+    baselines: list = field(default_factory=list)
+    coupling: Optional[dict] = None
+    notes: list = field(default_factory=list)
+
+
+def _check_name(name) -> str:
+    if not isinstance(name, str):
+        raise TypeError(f"`name` must be a str, got {type(name).__name__}")
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}: expected one of {', '.join(SCENARIOS)}")
+    return name
+
+
+def make_scenario(name: str, seed: int = 0):
+    """The built-in scenario ``name`` (``"corridor"`` or ``"sweep"``) with its default sizes."""
+    from . import scenarios
+
+    return getattr(scenarios, _check_name(name))(seed)
+
+
+def fit_model(scenario, seed: int = 0, callback: Optional[Callable] = None, **overrides):
+    """Fit :class:`lfd.TaskModel` on the scenario's training demos with :data:`MODEL_SETTINGS`.
+
+    Parameters
+    ----------
+    scenario : lfd.scenarios.Scenario
+    seed : int, default 0
+    callback : callable, optional
+        ``callback(iteration, loss)`` of :meth:`lfd.TaskModel.fit` (a progress bar).
+    **overrides
+        Other TaskModel settings (they replace the defaults).
+
+    Returns
+    -------
+    (lfd.TaskModel, float)
+        The fitted model and the fit's wall time in seconds.
+    """
+    import lfd
+
+    settings = dict(MODEL_SETTINGS[_check_name(scenario.name)])
+    settings.update(mpc=scenario.mpc, classes=list(scenario.classes), seed=seed)
+    settings.update(overrides)
+    model = lfd.TaskModel(**settings)
+    t0 = time.perf_counter()
+    model.fit(list(scenario.train), callback=callback)
+    return model, time.perf_counter() - t0
+
+
+def _goals(scenario, which: str) -> list:
+    demos = scenario.train if which == "train" else scenario.test
+    if which == "test" and scenario.name == "sweep":
+        return [np.asarray(g, dtype=float) for g in scenario.test_goals]
+    return [None] * len(demos)
+
+
+def run(
+    name: str,
+    seed: int = 0,
+    *,
+    baselines: bool = True,
+    coupling: bool = True,
+    quick: bool = False,
+    callback: Optional[Callable] = None,
+) -> Experiment:
+    """Reproduce one experiment: scenario, fit, scores, and (optionally) the baseline table.
+
+    Parameters
+    ----------
+    name : {"corridor", "sweep"}
+    seed : int, default 0
+        Seed of the scenario and of the model.
+    baselines : bool, default True
+        Compute the baseline table.
+    coupling : bool, default True
+        Include the DMP + coupling baseline (skipped with a note if movement_primitives is missing).
+    quick : bool, default False
+        A smaller grid for the coupling baseline's search (gamma in {10, 100, 1000}, beta 20/pi).
+    callback : callable, optional
+        Passed to :meth:`lfd.TaskModel.fit`.
+
+    Returns
+    -------
+    Experiment
+    """
+    sc = make_scenario(name, seed)
+    model, seconds = fit_model(sc, seed=seed, callback=callback)
+    train_goals = _goals(sc, "train")
+    test_goals = _goals(sc, "test")
+    train = model.score(list(sc.train))
+    test = model.score(list(sc.test), goals=test_goals)
+    paths = model.reproduce_batch(
+        [model.start_] * len(sc.test),
+        [model.goal_ if g is None else g for g in test_goals],
+        sc.environments("test"),
+    )
+    exp = Experiment(
+        name=sc.name,
+        scenario=sc,
+        model=model,
+        fit_seconds=seconds,
+        train_goals=train_goals,
+        test_goals=test_goals,
+        train={k: np.asarray(v, dtype=float) for k, v in train.items()},
+        test={k: np.asarray(v, dtype=float) for k, v in test.items()},
+        test_paths=[np.asarray(p, dtype=float) for p in paths],
+    )
+    if baselines:
+        exp.baselines = baseline_table(exp, coupling=coupling, quick=quick)
+    return exp
+
+
+def _pr(mse: np.ndarray, mse_av: np.ndarray) -> np.ndarray:
+    return (mse_av - mse) / mse_av * 100.0
+
+
+def _per_demo_mse(paths, demos) -> np.ndarray:
+    return np.array([np.mean(np.sum((np.asarray(y) - d.points) ** 2, axis=1)) for y, d in zip(paths, demos)])
+
+
+def baseline_table(exp: Experiment, coupling: bool = True, quick: bool = False) -> list:
+    """The baseline table of an experiment, on its test environments.
+
+    Returns
+    -------
+    list of dict
+        One row per method, in the order GMR nominal, DMP, DMP + coupling (if available), lfd, with
+        ``method``, ``mse_r`` (mean test MSE, mm²), ``pr`` (mean test Pr, %), ``mse_r_demo`` (per
+        demo, mm²), ``train_mse_r`` (mean training MSE, mm²) and ``note``.
+    """
+    from . import baselines as bl
+
+    sc, model = exp.scenario, exp.model
+    test, train = list(sc.test), list(sc.train)
+    starts_te = [model.start_] * len(test)
+    goals_te = [model.goal_ if g is None else g for g in exp.test_goals]
+    starts_tr = [model.start_] * len(train)
+    goals_tr = [model.goal_] * len(train)
+    mse_av_te = exp.test["mse_av"]
+    mse_av_tr = exp.train["mse_av"]
+
+    def row(method, te_paths, tr_paths, note=""):
+        te = _per_demo_mse(te_paths, test)
+        tr = _per_demo_mse(tr_paths, train)
+        return {
+            "method": method,
+            "mse_r": float(np.mean(te)) * MM2,
+            "pr": float(np.mean(_pr(te, mse_av_te))),
+            "mse_r_demo": te * MM2,
+            "train_mse_r": float(np.mean(tr)) * MM2,
+            "train_pr": float(np.mean(_pr(tr, mse_av_tr))),
+            "note": note,
+        }
+
+    rows = [
+        row(
+            "GMR nominal (mimic)",
+            bl.nominal_paths(model.nominal_, len(test)),
+            bl.nominal_paths(model.nominal_, len(train)),
+            "the same path everywhere",
+        )
+    ]
+    dmp_te = bl.dmp_paths(model, starts_te, goals_te)
+    dmp_tr = bl.dmp_paths(model, starts_tr, goals_tr)
+    rows.append(row("DMP (mimic + imitate)", dmp_te, dmp_tr, "new start/goal, no obstacles"))
+    if coupling and bl.coupling_available():
+        base = bl.CouplingDMP(model.nominal_)
+        v_tr = [(y[1] - y[0]) / base.dt for y in dmp_tr]
+        v_te = [(y[1] - y[0]) / base.dt for y in dmp_te]
+        grid = (
+            {"gammas": (10.0, 100.0, 1000.0), "betas": (20.0 / np.pi,)}
+            if quick
+            else {"gammas": bl.COUPLING_GAMMAS, "betas": bl.COUPLING_BETAS}
+        )
+        tuned = bl.tune_coupling(base, train, starts_tr, goals_tr, v_tr, **grid)
+        exp.coupling = tuned
+        te_paths = [
+            base.rollout(s, g, d.obstacles, gamma=tuned["gamma"], beta=tuned["beta"], start_velocity=v)
+            for d, s, g, v in zip(test, starts_te, goals_te, v_te)
+        ]
+        tr_paths = [
+            base.rollout(s, g, d.obstacles, gamma=tuned["gamma"], beta=tuned["beta"], start_velocity=v)
+            for d, s, g, v in zip(train, starts_tr, goals_tr, v_tr)
+        ]
+        rows.append(
+            row(
+                "DMP + coupling (movement_primitives)",
+                te_paths,
+                tr_paths,
+                f"gamma={tuned['gamma']:g}, beta={tuned['beta']:.3g} (grid search on training)",
+            )
+        )
+    elif coupling:
+        exp.notes.append("DMP + coupling row skipped: movement_primitives is not installed")
+    lfd_tr = model.reproduce_batch(starts_tr, goals_tr, sc.environments("train"))
+    rows.append(row("lfd (GMR + DMP + IOC/MPC)", exp.test_paths, lfd_tr, "learnt reward, MPC"))
+    return rows
+
+
+def theta_table(model, truth=None) -> list:
+    """(name, learnt, true) for every component of theta: Q, then R_c^-1 of each class.
+
+    Parameters
+    ----------
+    model : lfd.TaskModel
+    truth : lfd.Reward, optional
+        The reward that made the demos (``None``: the true column is left empty).
+    """
+    axes = "xyz"
+    r = model.reward_
+    out = []
+    for i, v in enumerate(np.asarray(r.Q, dtype=float)):
+        t = None if truth is None else float(np.asarray(truth.Q, dtype=float)[i])
+        out.append((f"Q_{axes[i]}", float(v), t))
+    for c in r.classes:
+        for i, v in enumerate(np.asarray(r.R_inv[c], dtype=float)):
+            t = None
+            if truth is not None and c in truth.R_inv:
+                t = float(np.asarray(truth.R_inv[c], dtype=float)[i])
+            out.append((f"R_inv[{c}]_{axes[i]}", float(v), t))
+    return out
+
+
+def format_results(exp: Experiment) -> str:
+    """The results table: train/test MSE_R, MSE_av, Pr; learnt theta against the truth; fit time."""
+    sc, model = exp.scenario, exp.model
+    rep = getattr(model, "report_", None) or {}
+    lines = [
+        f"{exp.name}: {len(sc.train)} training and {len(sc.test)} test demos, T = {sc.n_samples}, "
+        f"classes {', '.join(sc.classes)}, seed {sc.metadata.get('seed', 0)}",
+        f"fit: {exp.fit_seconds:.2f} s"
+        + (f", {rep['iterations']} IOC iterations" if "iterations" in rep else "")
+        + (f", {rep['forward_solves']} forward solves" if "forward_solves" in rep else ""),
+        "",
+        f"{'demos':10} {'MSE_R [mm^2]':>13} {'MSE_av [mm^2]':>14} {'Pr [%]':>8}",
+    ]
+    for label, s in (("training", exp.train), ("test", exp.test)):
+        lines.append(
+            f"{label:10} {np.mean(s['mse_r']) * MM2:13.3f} {np.mean(s['mse_av']) * MM2:14.3f} "
+            f"{np.mean(s['pr']):8.1f}"
+        )
+    lines += ["", f"{'theta':20} {'learnt':>10} {'truth':>10}"]
+    for name, v, t in theta_table(model, sc.reward):
+        lines.append(f"{name:20} {v:10.1f} {'' if t is None else f'{t:10.1f}':>10}")
+    return "\n".join(lines)
+
+
+def format_baselines(exp: Experiment) -> str:
+    """The baseline table (test environments) as text."""
+    lines = [
+        f"{exp.name}: test environments ({len(exp.scenario.test)} demos, all with obstacles)",
+        f"{'method':38} {'test MSE_R [mm^2]':>18} {'test Pr [%]':>12} {'train MSE_R':>12}  note",
+    ]
+    for r in exp.baselines:
+        lines.append(
+            f"{r['method']:38} {r['mse_r']:18.3f} {r['pr']:12.1f} {r['train_mse_r']:12.3f}  {r['note']}"
+        )
+    best = min(exp.baselines, key=lambda r: r["mse_r"]) if exp.baselines else None
+    if best is not None:
+        lines.append(f"lowest test MSE_R: {best['method']}")
+    lines += [f"note: {n}" for n in exp.notes]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    """``python -m lfd.experiments corridor|sweep [--seed N] [--quick] [--no-coupling]``."""
+    ap = argparse.ArgumentParser(
+        prog="python -m lfd.experiments",
+        description="Reproduce the paper's experiments on the built-in scenarios, with baselines.",
+    )
+    ap.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="corridor and/or sweep (default both)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the scenario and of the model (default 0)")
+    ap.add_argument("--quick", action="store_true", help="a smaller grid for the coupling baseline")
+    ap.add_argument("--no-coupling", action="store_true", help="skip the movement_primitives baseline")
+    args = ap.parse_args(argv)
+    for name in args.scenarios:
+        if name not in SCENARIOS:
+            ap.error(f"unknown scenario {name!r} (choose from {', '.join(SCENARIOS)})")
+    for name in args.scenarios or SCENARIOS:
+        exp = run(name, seed=args.seed, coupling=not args.no_coupling, quick=args.quick)
+        print(format_results(exp))
+        print()
+        print(format_baselines(exp))
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
