@@ -1,0 +1,334 @@
+"""The ``lfd`` command line, run as a subprocess: every command, bad files and bad arguments."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import lfd
+from lfd import io
+
+ENV = dict(os.environ, PYTHONUNBUFFERED="1", RAYON_NUM_THREADS=os.environ.get("RAYON_NUM_THREADS", "2"))
+
+
+def _lfd_command() -> list:
+    exe = pathlib.Path(sys.executable).parent / ("lfd.exe" if os.name == "nt" else "lfd")
+    if exe.exists():
+        return [str(exe)]
+    found = shutil.which("lfd")
+    return [found] if found else [sys.executable, "-m", "lfd.cli"]
+
+
+LFD = _lfd_command()
+
+
+def run(*args, cwd=None, timeout=120, prefix=None):
+    cmd = (prefix or LFD) + [str(a) for a in args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, timeout=timeout, env=ENV)
+
+
+def assert_one_line_error(res, *needles, code=None):
+    assert res.returncode != 0, res.stdout
+    if code is not None:
+        assert res.returncode == code, (res.returncode, res.stderr)
+    assert "Traceback" not in res.stderr and "Traceback" not in res.stdout
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("lfd: error: "), lines[0]
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+# --------------------------------------------------------------------------------------------------
+# fixtures: a task file from the corridor scenario, and a model fitted by `lfd fit`
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return lfd.scenarios.corridor(0)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, scenario):
+    d = tmp_path_factory.mktemp("cli")
+    io.save_demos(d / "demos.json", scenario.train)
+    io.save_demos(d / "demos.npz", scenario.train)
+    return d
+
+
+@pytest.fixture(scope="module")
+def fitted(files):
+    res = run(
+        "fit", files / "demos.json", "-o", files / "model.json", "--exclude-radius", "0.03", "--walls", "0.02"
+    )
+    assert res.returncode == 0, res.stderr
+    return res
+
+
+def test_entry_point_is_installed():
+    assert pathlib.Path(LFD[0]).name.startswith("lfd") or LFD[1:] == ["-m", "lfd.cli"]
+    res = run("--version")
+    assert res.returncode == 0 and res.stdout.strip() == f"lfd {lfd.__version__}"
+
+
+def test_help_lists_the_commands():
+    res = run("--help")
+    assert res.returncode == 0
+    for c in ("demo", "fit", "reproduce", "plot"):
+        assert c in res.stdout
+
+
+# --------------------------------------------------------------------------------------------------
+# lfd demo
+
+
+def test_demo_prints_the_results_and_writes_the_figure(tmp_path):
+    res = run("demo", "corridor", "--figure", tmp_path / "demo.png", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    out = res.stdout
+    for needle in (
+        "MSE_R [mm^2]",
+        "MSE_av [mm^2]",
+        "Pr [%]",
+        "training",
+        "test",
+        "theta",
+        "truth",
+        "Q_x",
+        "R_inv[marker]_y",
+        "fit:",
+        "lfd (GMR + DMP + IOC/MPC)",
+        "figure:",
+    ):
+        assert needle in out, needle
+    png = (tmp_path / "demo.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) < 400_000
+    # the learnt theta is printed beside the truth the demos were made with
+    rows = {ln.split()[0]: ln.split()[1:] for ln in out.splitlines() if ln.startswith(("Q_", "R_inv"))}
+    assert float(rows["Q_x"][1]) == 200.0 and float(rows["R_inv[marker]_y"][1]) == 8576.3
+    assert "iteration" in res.stderr  # the progress bar
+
+
+def test_demo_without_matplotlib_skips_the_figure(tmp_path):
+    code = "import sys; sys.modules['matplotlib'] = None; from lfd.cli import main; sys.exit(main())"
+    res = run("demo", "sweep", "--quiet", cwd=tmp_path, prefix=[sys.executable, "-c", code])
+    assert res.returncode == 0, res.stderr
+    assert "matplotlib is not installed" in res.stdout and "R_inv[cup]_x" in res.stdout
+    assert not list(tmp_path.iterdir())
+
+
+def test_demo_bad_arguments():
+    assert_one_line_error(run("demo", "kitchen"), "invalid choice", "kitchen", code=2)
+    assert_one_line_error(run("demo", "--seed", "x"), "--seed", code=2)
+
+
+# --------------------------------------------------------------------------------------------------
+# lfd fit
+
+
+def test_fit_writes_a_loadable_model(files, fitted, scenario):
+    model = lfd.TaskModel.load(files / "model.json")
+    assert model.classes_ == ("marker",)
+    assert "model written to" in fitted.stdout and "R_inv[marker]_x" in fitted.stdout
+    assert "iteration" in fitted.stderr and "loss" in fitted.stderr
+    # the same as fitting in Python with the same settings
+    ref = lfd.TaskModel(exclude_radius=0.03, mpc=lfd.MPC(d_bounds=(-0.02, 0.02))).fit(list(scenario.train))
+    np.testing.assert_array_equal(model.reward_.theta, ref.reward_.theta)
+    np.testing.assert_array_equal(model.nominal_, ref.nominal_)
+
+
+def test_fit_from_npz_gives_the_same_model(files, fitted):
+    res = run(
+        "fit",
+        files / "demos.npz",
+        "-o",
+        files / "model_npz.json",
+        "--exclude-radius",
+        "0.03",
+        "--walls",
+        "0.02",
+        "--quiet",
+    )
+    assert res.returncode == 0, res.stderr
+    assert "iteration" not in res.stderr
+    a = lfd.TaskModel.load(files / "model.json")
+    b = lfd.TaskModel.load(files / "model_npz.json")
+    np.testing.assert_array_equal(a.reward_.theta, b.reward_.theta)
+
+
+def test_fit_bad_files(tmp_path, scenario):
+    assert_one_line_error(run("fit", tmp_path / "nope.json", "-o", tmp_path / "m.json"), "nope.json", code=1)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "lfd-demos", "version": 1, "demos": [')
+    assert_one_line_error(run("fit", bad, "-o", tmp_path / "m.json"), "not valid JSON", code=1)
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"hello": 1}))
+    assert_one_line_error(run("fit", other, "-o", tmp_path / "m.json"), "not an lfd task file", code=1)
+    shapes = tmp_path / "shapes.json"
+    shapes.write_text(
+        json.dumps({"format": "lfd-demos", "version": 1, "demos": [{"points": [1.0, 2.0, 3.0]}]})
+    )
+    assert_one_line_error(run("fit", shapes, "-o", tmp_path / "m.json"), "demo 0", "points", code=1)
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"PK\x03\x04 this is not a zip archive")
+    assert_one_line_error(run("fit", junk, "-o", tmp_path / "m.json"), "junk.npz", code=1)
+    io.save_demos(tmp_path / "d.json", scenario.train[:3])
+    assert_one_line_error(run("fit", tmp_path / "d.json", "-o", tmp_path / "no" / "m.json"), "does not exist")
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_fit_bad_arguments(tmp_path, files):
+    assert_one_line_error(run("fit", files / "demos.json"), "-o", code=2)
+    assert_one_line_error(
+        run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--components", "x"),
+        "--components",
+        code=2,
+    )
+    assert_one_line_error(
+        run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--components", "0"),
+        "n_components",
+        code=1,
+    )
+    assert_one_line_error(
+        run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--frobnicate"), "--frobnicate", code=2
+    )
+    assert_one_line_error(
+        run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--classes", "cup"), "cup"
+    )
+    assert_one_line_error(run("fit"), "DEMOS", code=2)
+    assert_one_line_error(run(), "command", code=2)
+    assert_one_line_error(run("bake"), "bake", code=2)
+
+
+def test_ctrl_c_stops_a_fit_cleanly(tmp_path, files):
+    out = tmp_path / "m.json"
+    proc = subprocess.Popen(
+        LFD + ["fit", str(files / "demos.json"), "-o", str(out), "--starts", "16", "--max-iter", "1000"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+    seen = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        seen.append(line)
+        if "iteration" in line:
+            break
+    assert seen and "iteration" in seen[-1], "".join(seen)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (proc.returncode, stderr)
+    assert "Traceback" not in stderr
+    last = [ln for ln in stderr.splitlines() if ln.strip()][-1]
+    assert last.startswith("lfd: interrupted: the fit was stopped at IOC iteration") and "no model" in last
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# lfd reproduce
+
+
+def test_reproduce_writes_the_models_path(tmp_path, files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    obstacle = lfd.Obstacle([0.12, -0.008], "marker")
+    res = run(
+        "reproduce",
+        files / "model.json",
+        "--start",
+        "0.002,-0.001",
+        "--goal",
+        "0.255,0.004",
+        "--obstacle",
+        "marker:0.12,-0.008",
+        "-o",
+        tmp_path / "path.csv",
+        "--plot",
+        tmp_path / "p.png",
+    )
+    assert res.returncode == 0, res.stderr
+    got = np.loadtxt(tmp_path / "path.csv", delimiter=",", skiprows=1)
+    assert (tmp_path / "path.csv").read_text().splitlines()[0] == "x,y"
+    want = model.reproduce(start=[0.002, -0.001], goal=[0.255, 0.004], obstacles=[obstacle])
+    np.testing.assert_array_equal(got, want)  # %.17g round-trips exactly
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_reproduce_to_stdout_with_negative_coordinates(files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    res = run("reproduce", files / "model.json", "--obstacle", "marker:0.1,-0.01", "--start", "-0.001,0.0")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0] == "x,y"
+    got = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+    want = model.reproduce(start=[-0.001, 0.0], obstacles=[lfd.Obstacle([0.1, -0.01], "marker")])
+    np.testing.assert_array_equal(got, want)
+
+
+def test_reproduce_bad_input(tmp_path, files, fitted):
+    m = files / "model.json"
+    assert_one_line_error(run("reproduce", tmp_path / "none.json"), "none.json", code=1)
+    assert_one_line_error(run("reproduce", m, "--obstacle", "cup:0.1,0.0"), "cup", code=1)
+    assert_one_line_error(run("reproduce", m, "--start", "a,b"), "--start", code=1)
+    assert_one_line_error(run("reproduce", m, "--goal", "0.1,0.2,0.3"), "--goal", "2-D", code=1)
+    assert_one_line_error(run("reproduce", m, "--obstacle", "0.1,0.2"), "CLASS:X,Y", code=1)
+    assert_one_line_error(run("reproduce", m, "--start"), "--start", code=2)
+    broken = tmp_path / "broken.json"
+    broken.write_text(m.read_text()[:200])
+    assert_one_line_error(run("reproduce", broken), "model file", code=1)
+    future = tmp_path / "future.json"
+    data = json.loads(m.read_text())
+    data["version"] = 99
+    future.write_text(json.dumps(data))
+    assert_one_line_error(run("reproduce", future), "99", code=1)
+
+
+def test_reproduce_plot_without_matplotlib(tmp_path, files, fitted):
+    code = "import sys; sys.modules['matplotlib'] = None; from lfd.cli import main; sys.exit(main())"
+    res = run(
+        "reproduce",
+        files / "model.json",
+        "-o",
+        tmp_path / "p.csv",
+        "--plot",
+        tmp_path / "p.png",
+        prefix=[sys.executable, "-c", code],
+    )
+    assert_one_line_error(res, "matplotlib", code=1)
+    assert not (tmp_path / "p.csv").exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# lfd plot
+
+
+def test_plot_writes_a_figure(tmp_path, files, fitted):
+    res = run("plot", files / "model.json", "-o", tmp_path / "model.png", "--demos", files / "demos.json")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "model.png").read_bytes()[:4] == b"\x89PNG"
+    shutil.copy(files / "model.json", tmp_path / "m.json")
+    res = run("plot", tmp_path / "m.json", "--obstacle", "marker:0.1,0.005")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "m.png").exists()
+
+
+def test_plot_bad_input(tmp_path, files, fitted):
+    assert_one_line_error(run("plot", tmp_path / "none.json"), "none.json", code=1)
+    assert_one_line_error(run("plot", files / "demos.json"), "model file", code=1)
+    assert_one_line_error(
+        run("plot", files / "model.json", "-o", tmp_path / "no" / "f.png"), "does not exist"
+    )
+    assert_one_line_error(run("plot"), "MODEL", code=2)
