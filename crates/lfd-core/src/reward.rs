@@ -1,1 +1,554 @@
-//! `reward`: see the module docs once implemented.
+//! `reward`: the learnt reward of the emulate tier, the paper's eq. (5).
+//!
+//! ```text
+//! R(x; theta, E) = -(x - xN)^T Q (x - xN) - sum_j exp(-(x - O_j)^T Rinv_{c(j)} (x - O_j))
+//! ```
+//!
+//! `xN` is the nominal point, `O_j` the obstacles of environment `E`, `c(j)` the class of obstacle
+//! `j`; `Q` and every `Rinv_c` are diagonal with positive entries (stored as their diagonals).
+//! The parameter vector of inverse optimal control is
+//! `theta = log([diag Q, diag Rinv_{c_1}, ..., diag Rinv_{c_K}])` (`p (1 + K)` values, classes in
+//! the order given).
+//!
+//! Everything here is analytic: value, gradient and Hessian in `x`, the gradient in `theta` and
+//! the mixed derivative `d(grad_x R)/d theta`. With `u = x - xN`, `delta_j = x - O_j`,
+//! `e_j = exp(-delta_j^T Rinv delta_j)`:
+//!
+//! ```text
+//! grad_x R   = -2 Q u + 2 sum_j e_j Rinv delta_j
+//! hess_x R   = -2 Q + sum_j e_j (2 Rinv - 4 Rinv delta_j delta_j^T Rinv)
+//! dR/dlog q_i      = -q_i u_i^2
+//! dR/dlog r_{c,i}  =  sum_{j in c} e_j r_{c,i} delta_{j,i}^2
+//! d grad_x R / dlog q_i     = -2 q_i u_i e_i
+//! d grad_x R / dlog r_{c,i} =  sum_{j in c} 2 e_j r_{c,i} delta_{j,i} (e_i - delta_{j,i} Rinv delta_j)
+//! ```
+//! (`e_i` the i-th unit vector).
+
+use crate::error::{check_finite, LfdError, Result};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// An obstacle of a named class at a position (`p` coordinates).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Obstacle {
+    /// Centre of the object.
+    pub position: Vec<f64>,
+    /// Its class; the reward must have an `Rinv` for it.
+    pub class: String,
+}
+
+impl Obstacle {
+    /// An obstacle of class `class` at `position`.
+    pub fn new(position: Vec<f64>, class: impl Into<String>) -> Self {
+        Obstacle {
+            position,
+            class: class.into(),
+        }
+    }
+}
+
+/// An obstacle with its class resolved to an index into [`Reward::classes`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Resolved {
+    pub pos: [f64; 3],
+    pub class: usize,
+}
+
+/// The reward of eq. (5): diagonal `Q` and one diagonal `Rinv` per obstacle class.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reward {
+    q: Vec<f64>,
+    classes: Vec<String>,
+    r_inv: Vec<Vec<f64>>,
+}
+
+fn check_positive(name: &str, v: &[f64]) -> Result<()> {
+    check_finite(name, v)?;
+    if let Some(x) = v.iter().find(|&&x| x <= 0.0) {
+        return Err(LfdError::invalid(
+            name,
+            format!("entries must be positive, got {x}"),
+        ));
+    }
+    Ok(())
+}
+
+impl Reward {
+    /// A reward with diagonal `q` (`p = 2` or `3` entries) and `(class, diag Rinv_c)` pairs.
+    ///
+    /// # Errors
+    /// `InvalidParameter` for non-positive or non-finite entries, an empty or repeated class
+    /// name, or a diagonal of the wrong length (named `Q` or `R_inv[<class>]`).
+    pub fn new(q: Vec<f64>, classes: Vec<(String, Vec<f64>)>) -> Result<Self> {
+        let p = q.len();
+        if !(p == 2 || p == 3) {
+            return Err(LfdError::shape("Q", "(2,) or (3,)", format!("({p},)")));
+        }
+        check_positive("Q", &q)?;
+        let mut names = Vec::with_capacity(classes.len());
+        let mut r_inv = Vec::with_capacity(classes.len());
+        for (name, r) in classes {
+            let arg = format!("R_inv[{name:?}]");
+            if name.is_empty() {
+                return Err(LfdError::invalid("R_inv", "class names must be non-empty"));
+            }
+            if names.contains(&name) {
+                return Err(LfdError::invalid(
+                    "R_inv",
+                    format!("class {name:?} given twice"),
+                ));
+            }
+            if r.len() != p {
+                return Err(LfdError::shape(
+                    arg,
+                    format!("({p},)"),
+                    format!("({},)", r.len()),
+                ));
+            }
+            check_positive(&arg, &r)?;
+            names.push(name);
+            r_inv.push(r);
+        }
+        Ok(Reward {
+            q,
+            classes: names,
+            r_inv,
+        })
+    }
+
+    /// The reward of `theta = log([diag Q, diag Rinv_c ...])` for `classes` in that order.
+    pub fn from_theta(theta: &[f64], classes: &[String], p: usize) -> Result<Self> {
+        if !(p == 2 || p == 3) {
+            return Err(LfdError::invalid("p", format!("must be 2 or 3, got {p}")));
+        }
+        let n = p * (1 + classes.len());
+        if theta.len() != n {
+            return Err(LfdError::shape(
+                "theta",
+                format!("({n},) = p * (1 + number of classes)"),
+                format!("({},)", theta.len()),
+            ));
+        }
+        check_finite("theta", theta)?;
+        let ex: Vec<f64> = theta.iter().map(|t| t.exp()).collect();
+        let q = ex[..p].to_vec();
+        let cl = classes
+            .iter()
+            .enumerate()
+            .map(|(c, name)| (name.clone(), ex[p * (c + 1)..p * (c + 2)].to_vec()))
+            .collect();
+        Reward::new(q, cl).map_err(|e| match e {
+            LfdError::InvalidParameter { reason, .. } => LfdError::invalid("theta", reason),
+            e => e,
+        })
+    }
+
+    /// Spatial dimension `p`.
+    pub fn dim(&self) -> usize {
+        self.q.len()
+    }
+
+    /// Diagonal of `Q`.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Class names in order.
+    pub fn classes(&self) -> &[String] {
+        &self.classes
+    }
+
+    /// Diagonal of `Rinv` of class number `c`.
+    pub fn r_inv(&self, c: usize) -> &[f64] {
+        &self.r_inv[c]
+    }
+
+    /// Index of a class by name.
+    pub fn class_index(&self, name: &str) -> Option<usize> {
+        self.classes.iter().position(|c| c == name)
+    }
+
+    /// Number of parameters `p (1 + K)`.
+    pub fn n_theta(&self) -> usize {
+        self.dim() * (1 + self.classes.len())
+    }
+
+    /// `theta = log([diag Q, diag Rinv_c ...])`.
+    pub fn theta(&self) -> Vec<f64> {
+        self.q
+            .iter()
+            .chain(self.r_inv.iter().flatten())
+            .map(|v| v.ln())
+            .collect()
+    }
+
+    /// Checks the obstacles against the reward (dimension, finiteness, known class) and
+    /// resolves their classes. `name` is the argument named in errors.
+    pub(crate) fn resolve(&self, name: &str, obstacles: &[Obstacle]) -> Result<Vec<Resolved>> {
+        let p = self.dim();
+        obstacles
+            .iter()
+            .enumerate()
+            .map(|(j, o)| {
+                if o.position.len() != p {
+                    return Err(LfdError::shape(
+                        format!("{name}[{j}].position"),
+                        format!("({p},)"),
+                        format!("({},)", o.position.len()),
+                    ));
+                }
+                check_finite(name, &o.position)?;
+                let class = self.class_index(&o.class).ok_or_else(|| {
+                    LfdError::invalid(
+                        name,
+                        format!(
+                            "obstacle {j} has class {:?}, for which the reward has no R_inv \
+                             (classes: {:?})",
+                            o.class, self.classes
+                        ),
+                    )
+                })?;
+                let mut pos = [0.0; 3];
+                pos[..p].copy_from_slice(&o.position);
+                Ok(Resolved { pos, class })
+            })
+            .collect()
+    }
+
+    fn check_point(&self, name: &str, x: &[f64]) -> Result<()> {
+        let p = self.dim();
+        if x.len() != p {
+            return Err(LfdError::shape(
+                name,
+                format!("({p},)"),
+                format!("({},)", x.len()),
+            ));
+        }
+        check_finite(name, x)
+    }
+
+    fn prepare(&self, x: &[f64], nominal: &[f64], obstacles: &[Obstacle]) -> Result<Vec<Resolved>> {
+        self.check_point("x", x)?;
+        self.check_point("nominal_point", nominal)?;
+        self.resolve("obstacles", obstacles)
+    }
+
+    /// `R(x)` at a point `x` with nominal point `nominal`.
+    pub fn value(&self, x: &[f64], nominal: &[f64], obstacles: &[Obstacle]) -> Result<f64> {
+        let obs = self.prepare(x, nominal, obstacles)?;
+        Ok(self.value_resolved(x, nominal, &obs))
+    }
+
+    /// `grad_x R` (`p` entries).
+    pub fn gradient(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obstacles: &[Obstacle],
+    ) -> Result<DVector<f64>> {
+        let obs = self.prepare(x, nominal, obstacles)?;
+        Ok(self.gradient_resolved(x, nominal, &obs))
+    }
+
+    /// `hess_x R` (`p x p`).
+    pub fn hessian(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obstacles: &[Obstacle],
+    ) -> Result<DMatrix<f64>> {
+        let obs = self.prepare(x, nominal, obstacles)?;
+        Ok(self.hessian_resolved(x, nominal, &obs))
+    }
+
+    /// `dR/dtheta` (`n_theta` entries, theta the log-parameters).
+    pub fn theta_gradient(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obstacles: &[Obstacle],
+    ) -> Result<DVector<f64>> {
+        let obs = self.prepare(x, nominal, obstacles)?;
+        Ok(self.theta_gradient_resolved(x, nominal, &obs))
+    }
+
+    /// The mixed derivative `d(grad_x R)/dtheta` (`p x n_theta`).
+    pub fn mixed(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obstacles: &[Obstacle],
+    ) -> Result<DMatrix<f64>> {
+        let obs = self.prepare(x, nominal, obstacles)?;
+        Ok(self.mixed_resolved(x, nominal, &obs))
+    }
+
+    /// `delta_j = x - O_j`, `Rinv delta_j` and `e_j` of one obstacle.
+    fn bump(&self, x: &[f64], o: &Resolved) -> ([f64; 3], [f64; 3], f64) {
+        let r = &self.r_inv[o.class];
+        let mut d = [0.0; 3];
+        let mut rd = [0.0; 3];
+        let mut quad = 0.0;
+        for i in 0..self.dim() {
+            d[i] = x[i] - o.pos[i];
+            rd[i] = r[i] * d[i];
+            quad += d[i] * rd[i];
+        }
+        (d, rd, (-quad).exp())
+    }
+
+    pub(crate) fn value_resolved(&self, x: &[f64], nominal: &[f64], obs: &[Resolved]) -> f64 {
+        let mut v = 0.0;
+        for i in 0..self.dim() {
+            let u = x[i] - nominal[i];
+            v -= self.q[i] * u * u;
+        }
+        for o in obs {
+            v -= self.bump(x, o).2;
+        }
+        v
+    }
+
+    pub(crate) fn gradient_resolved(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obs: &[Resolved],
+    ) -> DVector<f64> {
+        let p = self.dim();
+        let mut g = DVector::from_fn(p, |i, _| -2.0 * self.q[i] * (x[i] - nominal[i]));
+        for o in obs {
+            let (_, rd, e) = self.bump(x, o);
+            for i in 0..p {
+                g[i] += 2.0 * e * rd[i];
+            }
+        }
+        g
+    }
+
+    pub(crate) fn hessian_resolved(
+        &self,
+        x: &[f64],
+        _nominal: &[f64],
+        obs: &[Resolved],
+    ) -> DMatrix<f64> {
+        let p = self.dim();
+        let mut h = DMatrix::from_fn(p, p, |i, k| if i == k { -2.0 * self.q[i] } else { 0.0 });
+        for o in obs {
+            let (_, rd, e) = self.bump(x, o);
+            let r = &self.r_inv[o.class];
+            for i in 0..p {
+                h[(i, i)] += 2.0 * e * r[i];
+                for k in 0..p {
+                    h[(i, k)] -= 4.0 * e * rd[i] * rd[k];
+                }
+            }
+        }
+        h
+    }
+
+    pub(crate) fn theta_gradient_resolved(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obs: &[Resolved],
+    ) -> DVector<f64> {
+        let p = self.dim();
+        let mut g = DVector::zeros(self.n_theta());
+        for i in 0..p {
+            let u = x[i] - nominal[i];
+            g[i] = -self.q[i] * u * u;
+        }
+        for o in obs {
+            let (d, rd, e) = self.bump(x, o);
+            let base = p * (1 + o.class);
+            for i in 0..p {
+                g[base + i] += e * rd[i] * d[i];
+            }
+        }
+        g
+    }
+
+    pub(crate) fn mixed_resolved(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obs: &[Resolved],
+    ) -> DMatrix<f64> {
+        let p = self.dim();
+        let mut m = DMatrix::zeros(p, self.n_theta());
+        for i in 0..p {
+            m[(i, i)] = -2.0 * self.q[i] * (x[i] - nominal[i]);
+        }
+        for o in obs {
+            let (d, rd, e) = self.bump(x, o);
+            let base = p * (1 + o.class);
+            for i in 0..p {
+                // column log r_i: 2 e r_i d_i (e_i - d_i Rinv d)
+                let s = 2.0 * e * rd[i];
+                for k in 0..p {
+                    m[(k, base + i)] -= s * d[i] * rd[k];
+                }
+                m[(i, base + i)] += s;
+            }
+        }
+        m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn reward(p: usize) -> Reward {
+        let q = vec![200.0, 150.0, 120.0][..p].to_vec();
+        Reward::new(
+            q,
+            vec![
+                ("marker".into(), vec![475.8, 8576.3, 1000.0][..p].to_vec()),
+                ("cup".into(), vec![3000.0, 900.0, 2000.0][..p].to_vec()),
+            ],
+        )
+        .unwrap()
+    }
+
+    fn obstacles(p: usize, pos: &[f64]) -> Vec<Obstacle> {
+        vec![
+            Obstacle::new(pos[..p].to_vec(), "marker"),
+            Obstacle::new(pos[3..3 + p].to_vec(), "cup"),
+            Obstacle::new(pos[6..6 + p].to_vec(), "marker"),
+        ]
+    }
+
+    #[test]
+    fn value_matches_the_formula() {
+        let r = reward(2);
+        let x = [0.01, 0.02];
+        let xn = [0.0, 0.0];
+        let obs = vec![Obstacle::new(vec![0.0, 0.03], "marker")];
+        let expected =
+            -(200.0 * 1e-4 + 150.0 * 4e-4) - (-(475.8 * 1e-4 + 8576.3 * 1e-4) as f64).exp();
+        let v = r.value(&x, &xn, &obs).unwrap();
+        assert!((v - expected).abs() < 1e-14);
+    }
+
+    #[test]
+    fn theta_round_trips() {
+        let r = reward(3);
+        let th = r.theta();
+        assert_eq!(th.len(), 9);
+        let r2 = Reward::from_theta(&th, r.classes(), 3).unwrap();
+        for (a, b) in r.q().iter().zip(r2.q()) {
+            assert!((a - b).abs() < 1e-12 * a);
+        }
+        assert!(Reward::from_theta(&th[..8], r.classes(), 3).is_err());
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let e = Reward::new(vec![1.0, -1.0], vec![]).unwrap_err();
+        assert!(e.to_string().contains("`Q`"), "{e}");
+        let e = Reward::new(vec![1.0, f64::NAN], vec![]).unwrap_err();
+        assert!(e.to_string().contains("`Q`"), "{e}");
+        let e = Reward::new(vec![1.0, 1.0], vec![("cup".into(), vec![1.0, 0.0])]).unwrap_err();
+        assert!(e.to_string().contains("R_inv[\"cup\"]"), "{e}");
+        let e = Reward::new(vec![1.0, 1.0], vec![("cup".into(), vec![1.0])]).unwrap_err();
+        assert!(e.to_string().contains("R_inv[\"cup\"]"), "{e}");
+        let r = reward(2);
+        let e = r
+            .value(
+                &[0.0, 0.0],
+                &[0.0, 0.0],
+                &[Obstacle::new(vec![0.0, 0.0], "box")],
+            )
+            .unwrap_err();
+        assert!(e.to_string().contains("`obstacles`") && e.to_string().contains("box"));
+        assert!(r.value(&[0.0], &[0.0, 0.0], &[]).is_err());
+    }
+
+    /// Central differences of `f` at `x` with step `h`.
+    fn central(f: &dyn Fn(&[f64]) -> f64, x: &[f64], h: f64) -> Vec<f64> {
+        (0..x.len())
+            .map(|i| {
+                let mut a = x.to_vec();
+                let mut b = x.to_vec();
+                a[i] += h;
+                b[i] -= h;
+                (f(&a) - f(&b)) / (2.0 * h)
+            })
+            .collect()
+    }
+
+    fn close(a: f64, b: f64, rel: f64, abs: f64) -> bool {
+        (a - b).abs() <= abs + rel * a.abs().max(b.abs())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// Gradient and Hessian in x against central differences: step 1e-6 (m), tolerance
+        /// 1e-6 relative + 1e-6 absolute (the values are O(1) to O(1e3)).
+        #[test]
+        fn x_derivatives_match_central_differences(
+            p in 2usize..=3,
+            x in proptest::collection::vec(-0.05f64..0.05, 3),
+            xn in proptest::collection::vec(-0.05f64..0.05, 3),
+            pos in proptest::collection::vec(-0.05f64..0.05, 9),
+        ) {
+            let r = reward(p);
+            let obs = obstacles(p, &pos);
+            let xn = &xn[..p];
+            let x = &x[..p];
+            let f = |y: &[f64]| r.value(y, xn, &obs).unwrap();
+            let g = r.gradient(x, xn, &obs).unwrap();
+            let fd = central(&f, x, 1e-6);
+            for i in 0..p {
+                prop_assert!(close(g[i], fd[i], 1e-6, 1e-6), "grad {i}: {} vs {}", g[i], fd[i]);
+            }
+            let h = r.hessian(x, xn, &obs).unwrap();
+            for k in 0..p {
+                let gk = |y: &[f64]| r.gradient(y, xn, &obs).unwrap()[k];
+                let fd = central(&gk, x, 1e-6);
+                for i in 0..p {
+                    prop_assert!(close(h[(k, i)], fd[i], 1e-6, 1e-4),
+                        "hess ({k},{i}): {} vs {}", h[(k, i)], fd[i]);
+                }
+            }
+        }
+
+        /// Derivatives in theta (log-parameters) and the mixed derivative d(grad_x R)/dtheta,
+        /// against central differences in theta: step 1e-6, tolerance 1e-6 relative + 1e-7
+        /// absolute (value derivatives) / 1e-5 absolute (gradient derivatives).
+        #[test]
+        fn theta_derivatives_match_central_differences(
+            p in 2usize..=3,
+            x in proptest::collection::vec(-0.05f64..0.05, 3),
+            xn in proptest::collection::vec(-0.05f64..0.05, 3),
+            pos in proptest::collection::vec(-0.05f64..0.05, 9),
+        ) {
+            let r = reward(p);
+            let classes = r.classes().to_vec();
+            let obs = obstacles(p, &pos);
+            let xn = &xn[..p];
+            let x = &x[..p];
+            let th = r.theta();
+            let at = |t: &[f64]| Reward::from_theta(t, &classes, p).unwrap();
+            let f = |t: &[f64]| at(t).value(x, xn, &obs).unwrap();
+            let g = r.theta_gradient(x, xn, &obs).unwrap();
+            let fd = central(&f, &th, 1e-6);
+            for i in 0..th.len() {
+                prop_assert!(close(g[i], fd[i], 1e-6, 1e-7), "dtheta {i}: {} vs {}", g[i], fd[i]);
+            }
+            let m = r.mixed(x, xn, &obs).unwrap();
+            for k in 0..p {
+                let gk = |t: &[f64]| at(t).gradient(x, xn, &obs).unwrap()[k];
+                let fd = central(&gk, &th, 1e-6);
+                for i in 0..th.len() {
+                    prop_assert!(close(m[(k, i)], fd[i], 1e-6, 1e-5),
+                        "mixed ({k},{i}): {} vs {}", m[(k, i)], fd[i]);
+                }
+            }
+        }
+    }
+}
