@@ -14,6 +14,8 @@
 //!   `tau_0` (Gram-Schmidt against `tau_0`); the second column is `tau_t x n_t`. Such a frame does
 //!   not twist about the tangent: its angular velocity has no tangential component.
 
+// Index loops over small fixed-size arrays mirror the formulas in the module docs.
+#![allow(clippy::needless_range_loop)]
 use crate::error::{check_finite, LfdError, Result};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};

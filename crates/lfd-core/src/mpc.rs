@@ -39,6 +39,8 @@
 //! (`H_FF dU_F = -(d grad_F J/dtheta + d grad_F J/dd_t dd_t/dtheta)`, bounds held fixed), carried
 //! forward through `dd_{t+1}/dtheta = A dd_t/dtheta + B du_t/dtheta`.
 
+// Index loops over small fixed-size arrays mirror the formulas in the module docs.
+#![allow(clippy::needless_range_loop)]
 use crate::error::{check_finite, LfdError, Result};
 use crate::frame::Frame;
 use crate::reward::{Obstacle, Reward};
@@ -1378,7 +1380,7 @@ impl Planner {
             iterations,
             converged,
         };
-        let sens = want_sens.then(|| PathSensitivity {
+        let sens = want_sens.then_some(PathSensitivity {
             p,
             n_theta,
             data: sens,

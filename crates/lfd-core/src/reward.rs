@@ -24,6 +24,8 @@
 //! ```
 //! (`e_i` the i-th unit vector).
 
+// Index loops over small fixed-size arrays mirror the formulas in the module docs.
+#![allow(clippy::needless_range_loop)]
 use crate::error::{check_finite, LfdError, Result};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -427,8 +429,7 @@ mod tests {
         let x = [0.01, 0.02];
         let xn = [0.0, 0.0];
         let obs = vec![Obstacle::new(vec![0.0, 0.03], "marker")];
-        let expected =
-            -(200.0 * 1e-4 + 150.0 * 4e-4) - (-(475.8 * 1e-4 + 8576.3 * 1e-4) as f64).exp();
+        let expected = -(200.0 * 1e-4 + 150.0 * 4e-4) - f64::exp(-(475.8 * 1e-4 + 8576.3 * 1e-4));
         let v = r.value(&x, &xn, &obs).unwrap();
         assert!((v - expected).abs() < 1e-14);
     }

@@ -479,8 +479,8 @@ fn batch_plans_are_the_serial_plans_in_order() {
         .collect();
     let rw = reward_scaled(1.0);
     let params = MpcParams::default();
-    let one = plan_batch(&[nom.clone()], &envs, &rw, &params, Some(1)).unwrap();
-    let two = plan_batch(&[nom.clone()], &envs, &rw, &params, Some(2)).unwrap();
+    let one = plan_batch(std::slice::from_ref(&nom), &envs, &rw, &params, Some(1)).unwrap();
+    let two = plan_batch(std::slice::from_ref(&nom), &envs, &rw, &params, Some(2)).unwrap();
     for (i, env) in envs.iter().enumerate() {
         let serial = plan(&nom, env, &rw, &params).unwrap();
         assert_eq!(one[i], serial);
