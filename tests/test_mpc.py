@@ -4,10 +4,11 @@ import pickle
 import threading
 import time
 
-import lfd
 import numpy as np
 import pytest
 from scipy.optimize import minimize
+
+import lfd
 
 REWARD = lfd.Reward(Q=[200.0, 200.0], R_inv={"marker": [475.8, 8576.3]})
 

@@ -2,9 +2,10 @@
 
 import pickle
 
-import lfd
 import numpy as np
 import pytest
+
+import lfd
 
 RINV = {"marker": [475.8, 8576.3, 1200.0], "cup": [3000.0, 900.0, 2000.0]}
 
