@@ -1,1 +1,948 @@
-//! `gmr`: see the module docs once implemented.
+//! Gaussian mixture regression (GMR) and the mimic tier's nominal path.
+//!
+//! **GMR** (Calinon's GMM/GMR, the paper's reference [3]; Sung 2004): split every component of a
+//! fitted [`GaussianMixture`] into input dimensions `I` and output dimensions `O`,
+//!
+//! ```text
+//! mu_k = [mu_I; mu_O],   Sigma_k = [[S_II, S_IO], [S_OI, S_OO]].
+//! ```
+//!
+//! Given an input `x`, the conditional distribution of the output is the mixture
+//! `sum_k h_k(x) N(m_k(x), S_k)` with
+//!
+//! ```text
+//! h_k(x) = pi_k N(x; mu_I, S_II) / sum_l pi_l N(x; mu_I,l, S_II,l)   (in log space)
+//! m_k(x) = mu_O + S_OI S_II^{-1} (x - mu_I)
+//! S_k    = S_OO - S_OI S_II^{-1} S_IO.
+//! ```
+//!
+//! [`Gmr::predict`] returns its mean `m(x) = sum_k h_k m_k` and covariance
+//! `C(x) = sum_k h_k (S_k + (m_k - m)(m_k - m)^T)` (the law of total covariance) for a batch of
+//! inputs. With `S_II = L L^T` and `B = L^{-1} S_IO`, the gain is `S_OI S_II^{-1} = B^T L^{-1}` and
+//! `S_k = S_OO - B^T B`, symmetric by construction.
+//!
+//! **Nominal path** (paper Sec. III and V-A): the demonstrations are resampled to a common
+//! length `T` (linear interpolation in normalised time), stacked as `(t, x)` points with
+//! `t_j = j / (T - 1)`, points closer than `exclude_radius` to an obstacle of their demonstration
+//! get weight 0 (they "do not represent the underlying nominal path"), a `K`-component GMM is
+//! fitted (k-means initialisation) and GMR conditions it on `t` at the `T` sample times.
+
+// The kernels index several fixed-size arrays with the same loop counters, SIMD-style.
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+use crate::gmm::{self, lanes, GaussianMixture, GmmParams, Lanes, LANES};
+use crate::{LfdError, Result};
+
+/// The conditional mean and covariance of a batch of `n` GMR queries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Regression {
+    /// Number of queries.
+    pub n: usize,
+    /// Output dimension `d_out`.
+    pub d_out: usize,
+    /// Means, row-major `(n, d_out)`.
+    pub mean: Vec<f64>,
+    /// Covariances, row-major `(n, d_out, d_out)`.
+    pub cov: Vec<f64>,
+}
+
+impl Regression {
+    /// The means as an `n x d_out` matrix.
+    pub fn mean_matrix(&self) -> DMatrix<f64> {
+        DMatrix::from_row_slice(self.n, self.d_out, &self.mean)
+    }
+    /// The covariance of query `i`.
+    pub fn cov_matrix(&self, i: usize) -> DMatrix<f64> {
+        let o = self.d_out;
+        DMatrix::from_row_slice(o, o, &self.cov[i * o * o..(i + 1) * o * o])
+    }
+}
+
+/// A mixture prepared for regression on a fixed set of input dimensions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gmr {
+    in_dims: Vec<usize>,
+    out_dims: Vec<usize>,
+    k: usize,
+    /// `ln pi_k + ln det L^{-1} - d_in / 2 ln 2 pi` per component.
+    lnorm: Vec<f64>,
+    /// Input means, `K x d_in`.
+    mu_in: Vec<f64>,
+    /// `L^{-1}` of `S_II`, `K x d_in x d_in` (lower triangular, row-major).
+    m_in: Vec<f64>,
+    /// Output means, `K x d_out`.
+    mu_out: Vec<f64>,
+    /// Gains `S_OI S_II^{-1}`, `K x d_out x d_in`.
+    gain: Vec<f64>,
+    /// Conditional covariances `S_k`, `K x d_out x d_out`.
+    ccov: Vec<f64>,
+}
+
+/// Queries per parallel chunk.
+const QCHUNK: usize = gmm::CHUNK;
+
+impl Gmr {
+    /// Prepares `mixture` for conditioning on `in_dims` (distinct indices below `d`, at least one
+    /// dimension left as output). Fails with [`LfdError::InvalidParameter`] naming `in_dims`.
+    pub fn new(mixture: &GaussianMixture, in_dims: &[usize]) -> Result<Self> {
+        let d = mixture.dim();
+        if in_dims.is_empty() {
+            return Err(LfdError::invalid(
+                "in_dims",
+                "give at least one input dimension",
+            ));
+        }
+        for (a, &i) in in_dims.iter().enumerate() {
+            if i >= d {
+                return Err(LfdError::invalid(
+                    "in_dims",
+                    format!("dimension {i} is out of range for a mixture of dimension {d}"),
+                ));
+            }
+            if in_dims[..a].contains(&i) {
+                return Err(LfdError::invalid(
+                    "in_dims",
+                    format!("dimension {i} is repeated"),
+                ));
+            }
+        }
+        let out_dims: Vec<usize> = (0..d).filter(|j| !in_dims.contains(j)).collect();
+        if out_dims.is_empty() {
+            return Err(LfdError::invalid(
+                "in_dims",
+                "every dimension is an input; leave at least one output dimension",
+            ));
+        }
+        let (di, dout, k) = (in_dims.len(), out_dims.len(), mixture.n_components());
+        let mut g = Gmr {
+            in_dims: in_dims.to_vec(),
+            out_dims: out_dims.clone(),
+            k,
+            lnorm: vec![0.0; k],
+            mu_in: vec![0.0; k * di],
+            m_in: vec![0.0; k * di * di],
+            mu_out: vec![0.0; k * dout],
+            gain: vec![0.0; k * dout * di],
+            ccov: vec![0.0; k * dout * dout],
+        };
+        for c in 0..k {
+            let cov = &mixture.covariances()[c];
+            let s_ii = DMatrix::from_fn(di, di, |a, b| cov[(in_dims[a], in_dims[b])]);
+            let s_io = DMatrix::from_fn(di, dout, |a, b| cov[(in_dims[a], out_dims[b])]);
+            let s_oo = DMatrix::from_fn(dout, dout, |a, b| cov[(out_dims[a], out_dims[b])]);
+            let l = gmm::cholesky_checked(&s_ii)
+                .map_err(|r| LfdError::linalg(format!("GMR, input block of component {c}"), r))?;
+            let m = l
+                .solve_lower_triangular(&DMatrix::identity(di, di))
+                .ok_or_else(|| {
+                    LfdError::linalg(
+                        format!("GMR, input block of component {c}"),
+                        "singular factor",
+                    )
+                })?;
+            let b = &m * &s_io; // di x dout
+            let gain = b.transpose() * &m; // dout x di
+            let s = &s_oo - b.transpose() * &b;
+            let mut logdet = 0.0;
+            for a in 0..di {
+                logdet += m[(a, a)].ln();
+                g.mu_in[c * di + a] = mixture.means()[(c, in_dims[a])];
+                for bb in 0..=a {
+                    g.m_in[c * di * di + a * di + bb] = m[(a, bb)];
+                }
+            }
+            g.lnorm[c] =
+                mixture.weights()[c].ln() + logdet - 0.5 * di as f64 * 1.837_877_066_409_345_3;
+            for a in 0..dout {
+                g.mu_out[c * dout + a] = mixture.means()[(c, out_dims[a])];
+                for bb in 0..di {
+                    g.gain[c * dout * di + a * di + bb] = gain[(a, bb)];
+                }
+                for bb in 0..dout {
+                    // symmetrise against rounding
+                    g.ccov[c * dout * dout + a * dout + bb] = 0.5 * (s[(a, bb)] + s[(bb, a)]);
+                }
+            }
+        }
+        Ok(g)
+    }
+
+    /// Input dimensions.
+    pub fn in_dims(&self) -> &[usize] {
+        &self.in_dims
+    }
+    /// Output dimensions (the others, in increasing order).
+    pub fn out_dims(&self) -> &[usize] {
+        &self.out_dims
+    }
+
+    /// Conditional mean and covariance for every row of `x_in` (`n x d_in`), computed in
+    /// parallel over fixed chunks of queries (the result does not depend on the threads).
+    pub fn predict(&self, x_in: &DMatrix<f64>) -> Result<Regression> {
+        let di = self.in_dims.len();
+        if x_in.ncols() != di {
+            return Err(LfdError::shape(
+                "X_in",
+                format!("(n, {di})"),
+                format!("({}, {})", x_in.nrows(), x_in.ncols()),
+            ));
+        }
+        crate::error::check_finite("X_in", x_in.iter())?;
+        let n = x_in.nrows();
+        let dout = self.out_dims.len();
+        let n_chunks = n.div_ceil(QCHUNK);
+        let one = |ch: usize| self.predict_chunk(x_in, ch * QCHUNK, ((ch + 1) * QCHUNK).min(n));
+        // one thread: stay on the caller's thread (same chunks, same results, no hand-off)
+        let parts: Vec<(Vec<f64>, Vec<f64>)> = if n_chunks == 1 || rayon::current_num_threads() == 1
+        {
+            (0..n_chunks).map(one).collect()
+        } else {
+            (0..n_chunks).into_par_iter().map(one).collect()
+        };
+        let mut mean = Vec::with_capacity(n * dout);
+        let mut cov = Vec::with_capacity(n * dout * dout);
+        for (m, c) in parts {
+            mean.extend_from_slice(&m);
+            cov.extend_from_slice(&c);
+        }
+        Ok(Regression {
+            n,
+            d_out: dout,
+            mean,
+            cov,
+        })
+    }
+
+    fn predict_chunk(&self, x: &DMatrix<f64>, c0: usize, c1: usize) -> (Vec<f64>, Vec<f64>) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if gmm::has_avx512() {
+                // SAFETY: the CPU supports AVX-512F (checked at run time); the function performs
+                // only ordinary safe operations, compiled with wider vectors.
+                return unsafe { self.predict_chunk_avx512(x, c0, c1) };
+            }
+            if gmm::has_avx2_fma() {
+                // SAFETY: as above, for AVX2.
+                return unsafe { self.predict_chunk_avx2(x, c0, c1) };
+            }
+        }
+        self.predict_chunk_impl(x, c0, c1)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn predict_chunk_avx512(
+        &self,
+        x: &DMatrix<f64>,
+        c0: usize,
+        c1: usize,
+    ) -> (Vec<f64>, Vec<f64>) {
+        self.predict_chunk_impl(x, c0, c1)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn predict_chunk_avx2(
+        &self,
+        x: &DMatrix<f64>,
+        c0: usize,
+        c1: usize,
+    ) -> (Vec<f64>, Vec<f64>) {
+        self.predict_chunk_impl(x, c0, c1)
+    }
+
+    /// Component `c`'s conditional mean `m_k(x) = mu_O + G (x - mu_I)`, output dimension `a`.
+    #[inline(always)]
+    fn comp_mean(&self, xs: &[&[f64]], m: usize, c: usize, a: usize, out: &mut [f64; QCHUNK]) {
+        let (di, dout) = (self.in_dims.len(), self.out_dims.len());
+        out[..m].fill(self.mu_out[c * dout + a]);
+        for (b, xb) in xs.iter().enumerate() {
+            let (g, mu) = (
+                self.gain[c * dout * di + a * di + b],
+                self.mu_in[c * di + b],
+            );
+            for (o, xi) in out[..m].iter_mut().zip(xb.iter()) {
+                *o += g * (xi - mu);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn predict_chunk_impl(&self, x: &DMatrix<f64>, c0: usize, c1: usize) -> (Vec<f64>, Vec<f64>) {
+        macro_rules! fixed {
+            ($($i:literal, $o:literal);*) => {
+                match (self.in_dims.len(), self.out_dims.len()) {
+                    $(($i, $o) => self.predict_chunk_fixed::<$i, $o>(x, c0, c1),)*
+                    _ => self.predict_chunk_dyn(x, c0, c1),
+                }
+            };
+        }
+        fixed!(1, 1; 1, 2; 1, 3; 2, 1; 2, 2; 2, 3; 3, 1; 3, 2; 3, 3)
+    }
+
+    /// `m_k(x)` for a block of lanes (fixed dimensions).
+    #[inline(always)]
+    fn comp_mean_lanes<const DI: usize, const DO: usize>(
+        &self,
+        c: usize,
+        xv: &[Lanes; DI],
+    ) -> [Lanes; DO] {
+        let mut mk = [[0.0; LANES]; DO];
+        for (a, ma) in mk.iter_mut().enumerate() {
+            let mu_o = self.mu_out[c * DO + a];
+            for v in ma.iter_mut() {
+                *v = mu_o;
+            }
+            for (bb, xb) in xv.iter().enumerate() {
+                let (g, mu) = (
+                    self.gain[c * DO * DI + a * DI + bb],
+                    self.mu_in[c * DI + bb],
+                );
+                for t in 0..LANES {
+                    ma[t] += g * (xb[t] - mu);
+                }
+            }
+        }
+        mk
+    }
+
+    /// One chunk for fixed small dimensions: blocks of `LANES` queries held in registers through
+    /// all components.
+    #[inline(always)]
+    fn predict_chunk_fixed<const DI: usize, const DO: usize>(
+        &self,
+        x: &DMatrix<f64>,
+        c0: usize,
+        c1: usize,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let k = self.k;
+        let n = x.nrows();
+        let data = x.as_slice();
+        let m = c1 - c0;
+        let mp = m.div_ceil(LANES) * LANES;
+        let nb = (mp / LANES).min(QCHUNK / LANES);
+        let mut xb = [[0.0; QCHUNK]; DI];
+        for (a, row) in xb.iter_mut().enumerate() {
+            let col = &data[a * n + c0..a * n + c1];
+            row[..m].copy_from_slice(col);
+            let first = col[0];
+            row[m..mp].fill(first);
+        }
+        let mut lp = vec![[0.0; QCHUNK]; k];
+        for (c, row) in lp.iter_mut().enumerate() {
+            let ln = self.lnorm[c];
+            for b in 0..nb {
+                let mut q = [0.0; LANES];
+                for a in 0..DI {
+                    let mut y = [0.0; LANES];
+                    for (bb, xr) in xb.iter().enumerate().take(a + 1) {
+                        let (mab, mu) = (
+                            self.m_in[c * DI * DI + a * DI + bb],
+                            self.mu_in[c * DI + bb],
+                        );
+                        let xv = lanes(xr, b);
+                        for t in 0..LANES {
+                            y[t] += mab * (xv[t] - mu);
+                        }
+                    }
+                    for t in 0..LANES {
+                        q[t] += y[t] * y[t];
+                    }
+                }
+                let mut o = [0.0; LANES];
+                for t in 0..LANES {
+                    o[t] = ln - 0.5 * q[t];
+                }
+                gmm::store(row, b, o);
+            }
+        }
+        let mut mx = [0.0; QCHUNK];
+        let mut s = [0.0; QCHUNK];
+        gmm::normalise_chunk::<false>(nb, &mut lp, &mut mx, &mut s);
+        let mut mean_out = vec![0.0; mp * DO];
+        let mut cov_out = vec![0.0; mp * DO * DO];
+        for b in 0..nb {
+            let sb = lanes(&s, b);
+            let mut inv = [0.0; LANES];
+            for t in 0..LANES {
+                inv[t] = 1.0 / sb[t];
+            }
+            let mut xv = [[0.0; LANES]; DI];
+            for a in 0..DI {
+                xv[a] = lanes(&xb[a], b);
+            }
+            // one pass over the components, around the first component's mean m_0 (which keeps
+            // the cancellation in sum h e e^T - ebar ebar^T small): e_k = m_k - m_0,
+            // mean = m_0 + sum_k h_k e_k, cov = sum_k h_k (S_k + e_k e_k^T) - ebar ebar^T.
+            let m0 = self.comp_mean_lanes::<DI, DO>(0, &xv);
+            let mut ebar = [[0.0; LANES]; DO];
+            let mut cov = [[[0.0; LANES]; DO]; DO];
+            for (c, row) in lp.iter().enumerate() {
+                let e = lanes(row, b);
+                let mut h = [0.0; LANES];
+                for t in 0..LANES {
+                    h[t] = e[t] * inv[t];
+                }
+                let mut mk = self.comp_mean_lanes::<DI, DO>(c, &xv);
+                for a in 0..DO {
+                    for t in 0..LANES {
+                        mk[a][t] -= m0[a][t];
+                        ebar[a][t] += h[t] * mk[a][t];
+                    }
+                }
+                for a in 0..DO {
+                    for bb in 0..=a {
+                        let sab = self.ccov[c * DO * DO + a * DO + bb];
+                        for t in 0..LANES {
+                            cov[a][bb][t] += h[t] * (sab + mk[a][t] * mk[bb][t]);
+                        }
+                    }
+                }
+            }
+            let mut mean = [[0.0; LANES]; DO];
+            for a in 0..DO {
+                for t in 0..LANES {
+                    mean[a][t] = m0[a][t] + ebar[a][t];
+                }
+                for bb in 0..=a {
+                    for t in 0..LANES {
+                        cov[a][bb][t] -= ebar[a][t] * ebar[bb][t];
+                    }
+                }
+            }
+            for t in 0..LANES {
+                let i = b * LANES + t;
+                for a in 0..DO {
+                    mean_out[i * DO + a] = mean[a][t];
+                    for bb in 0..=a {
+                        cov_out[i * DO * DO + a * DO + bb] = cov[a][bb][t];
+                        cov_out[i * DO * DO + bb * DO + a] = cov[a][bb][t];
+                    }
+                }
+            }
+        }
+        mean_out.truncate(m * DO);
+        cov_out.truncate(m * DO * DO);
+        (mean_out, cov_out)
+    }
+
+    /// One chunk of queries for any dimensions, structure-of-arrays: every inner loop runs over
+    /// the queries of the chunk (contiguous), so that it vectorises.
+    fn predict_chunk_dyn(&self, x: &DMatrix<f64>, c0: usize, c1: usize) -> (Vec<f64>, Vec<f64>) {
+        let (k, di, dout) = (self.k, self.in_dims.len(), self.out_dims.len());
+        let n = x.nrows();
+        let data = x.as_slice();
+        let m = c1 - c0;
+        let xs: Vec<&[f64]> = (0..di).map(|a| &data[a * n + c0..a * n + c1]).collect();
+        // log h_k (unnormalised), then h_k, per component
+        let mut lp = vec![[0.0; QCHUNK]; k];
+        let mut y = [0.0; QCHUNK];
+        let mut q = [0.0; QCHUNK];
+        for (c, row) in lp.iter_mut().enumerate() {
+            let row = &mut row[..m];
+            q[..m].fill(0.0);
+            for a in 0..di {
+                y[..m].fill(0.0);
+                for (b, xb) in xs.iter().enumerate().take(a + 1) {
+                    let (mab, mu) = (self.m_in[c * di * di + a * di + b], self.mu_in[c * di + b]);
+                    for (yi, xi) in y[..m].iter_mut().zip(xb.iter()) {
+                        *yi += mab * (xi - mu);
+                    }
+                }
+                for (qi, yi) in q[..m].iter_mut().zip(&y[..m]) {
+                    *qi += yi * yi;
+                }
+            }
+            let ln = self.lnorm[c];
+            for (o, qi) in row.iter_mut().zip(&q[..m]) {
+                *o = ln - 0.5 * qi;
+            }
+        }
+        let mut mx = [f64::NEG_INFINITY; QCHUNK];
+        for row in &lp {
+            for (v, l) in mx[..m].iter_mut().zip(&row[..m]) {
+                *v = if *l > *v { *l } else { *v };
+            }
+        }
+        let mut s = [0.0; QCHUNK];
+        for row in lp.iter_mut() {
+            for ((l, v), si) in row[..m].iter_mut().zip(&mx[..m]).zip(s[..m].iter_mut()) {
+                let e = gmm::fexp_neg(*l - *v);
+                *l = e;
+                *si += e;
+            }
+        }
+        for si in s[..m].iter_mut() {
+            *si = 1.0 / *si;
+        }
+        for row in lp.iter_mut() {
+            for (l, si) in row[..m].iter_mut().zip(&s[..m]) {
+                *l *= si;
+            }
+        }
+        // component means m_k (kept) and their mixture m = sum_k h_k m_k
+        let mut mean = vec![[0.0; QCHUNK]; dout];
+        let mut mk = vec![[0.0; QCHUNK]; k * dout];
+        for (c, h) in lp.iter().enumerate() {
+            for (a, ma) in mean.iter_mut().enumerate() {
+                let v = &mut mk[c * dout + a];
+                self.comp_mean(&xs, m, c, a, v);
+                for ((o, hi), vi) in ma[..m].iter_mut().zip(&h[..m]).zip(&v[..m]) {
+                    *o += hi * vi;
+                }
+            }
+        }
+        // covariances sum_k h_k (S_k + e_k e_k^T), e_k = m_k - m (lower triangle)
+        let mut cov = vec![[0.0; QCHUNK]; dout * dout];
+        for (c, h) in lp.iter().enumerate() {
+            for a in 0..dout {
+                for (v, mv) in mk[c * dout + a][..m].iter_mut().zip(&mean[a][..m]) {
+                    *v -= mv;
+                }
+            }
+            for a in 0..dout {
+                for b in 0..=a {
+                    let sab = self.ccov[c * dout * dout + a * dout + b];
+                    let (ea, eb) = (&mk[c * dout + a], &mk[c * dout + b]);
+                    for (((o, hi), va), vb) in cov[a * dout + b][..m]
+                        .iter_mut()
+                        .zip(&h[..m])
+                        .zip(&ea[..m])
+                        .zip(&eb[..m])
+                    {
+                        *o += hi * (sab + va * vb);
+                    }
+                }
+            }
+        }
+        let mut mean_out = vec![0.0; m * dout];
+        let mut cov_out = vec![0.0; m * dout * dout];
+        for i in 0..m {
+            for a in 0..dout {
+                mean_out[i * dout + a] = mean[a][i];
+                for b in 0..=a {
+                    let v = cov[a * dout + b][i];
+                    cov_out[i * dout * dout + a * dout + b] = v;
+                    cov_out[i * dout * dout + b * dout + a] = v;
+                }
+            }
+        }
+        (mean_out, cov_out)
+    }
+}
+
+/// Conditions `mixture` on `in_dims` at every row of `x_in`; see [`Gmr`].
+pub fn regress(
+    mixture: &GaussianMixture,
+    in_dims: &[usize],
+    x_in: &DMatrix<f64>,
+) -> Result<Regression> {
+    Gmr::new(mixture, in_dims)?.predict(x_in)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Nominal path
+// ---------------------------------------------------------------------------------------------
+
+/// Resamples a path of `T_d >= 2` samples (rows of `points`, equally spaced in time) to `t >= 2`
+/// samples by linear interpolation in normalised time: sample `j` sits at `s = j (T_d - 1)/(t - 1)`
+/// of the original index axis. The index arithmetic is exact, so `t = T_d` returns the input.
+pub fn resample(points: &DMatrix<f64>, t: usize) -> Result<DMatrix<f64>> {
+    let (td, p) = points.shape();
+    if td < 2 {
+        return Err(LfdError::shape(
+            "demos",
+            "(T >= 2, p)",
+            format!("({td}, {p})"),
+        ));
+    }
+    if t < 2 {
+        return Err(LfdError::invalid(
+            "n_samples",
+            format!("must be at least 2, got {t}"),
+        ));
+    }
+    let mut out = DMatrix::zeros(t, p);
+    for j in 0..t {
+        let num = j * (td - 1);
+        let i0 = (num / (t - 1)).min(td - 1);
+        let rem = num - i0 * (t - 1);
+        if rem == 0 {
+            for c in 0..p {
+                out[(j, c)] = points[(i0, c)];
+            }
+        } else {
+            let f = rem as f64 / (t - 1) as f64;
+            for c in 0..p {
+                out[(j, c)] = (1.0 - f) * points[(i0, c)] + f * points[(i0 + 1, c)];
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Validated parameters of [`nominal_path`].
+///
+/// Defaults (set in [`NominalParams::new`]): the GMM of [`GmmParams::new`] (k-means
+/// initialisation, `reg_covar = 1e-6`, `tol = 1e-3`, `max_iter = 100`, `seed = 0`),
+/// `exclude_radius = 0` (no point is left out), `n_samples = None` (the first demo's length).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NominalParams {
+    gmm: GmmParams,
+    exclude_radius: f64,
+    n_samples: Option<usize>,
+}
+
+impl NominalParams {
+    /// Parameters with a `n_components`-component mixture (the paper uses 4).
+    pub fn new(n_components: usize) -> Result<Self> {
+        Ok(NominalParams {
+            gmm: GmmParams::new(n_components)?,
+            exclude_radius: 0.0,
+            n_samples: None,
+        })
+    }
+    /// Points closer than this (Euclidean) to an obstacle of their demo get weight 0
+    /// (finite, `>= 0`).
+    pub fn with_exclude_radius(mut self, r: f64) -> Result<Self> {
+        if !(r.is_finite() && r >= 0.0) {
+            return Err(LfdError::invalid(
+                "exclude_radius",
+                format!("must be finite and >= 0, got {r}"),
+            ));
+        }
+        self.exclude_radius = r;
+        Ok(self)
+    }
+    /// Common length `T` of the resampled demos (`>= 2`; `None`: the first demo's length).
+    pub fn with_n_samples(mut self, n: Option<usize>) -> Result<Self> {
+        if let Some(t) = n {
+            if t < 2 {
+                return Err(LfdError::invalid(
+                    "n_samples",
+                    format!("must be at least 2, got {t}"),
+                ));
+            }
+        }
+        self.n_samples = n;
+        Ok(self)
+    }
+    /// Seed of the GMM fit.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.gmm = self.gmm.with_seed(seed);
+        self
+    }
+    /// Replaces the GMM parameters (the number of components included).
+    pub fn with_gmm(mut self, gmm: GmmParams) -> Self {
+        self.gmm = gmm;
+        self
+    }
+    /// GMM parameters.
+    pub fn gmm(&self) -> &GmmParams {
+        &self.gmm
+    }
+    /// Exclusion radius.
+    pub fn exclude_radius(&self) -> f64 {
+        self.exclude_radius
+    }
+    /// Common length, if fixed.
+    pub fn n_samples(&self) -> Option<usize> {
+        self.n_samples
+    }
+}
+
+/// The mimic tier's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NominalPath {
+    /// Normalised sample times `t_j = j / (T - 1)`, length `T`.
+    pub times: DVector<f64>,
+    /// GMR mean at each time, `T x p`.
+    pub mean: DMatrix<f64>,
+    /// GMR covariance at each time, `T` matrices `p x p`.
+    pub cov: Vec<DMatrix<f64>>,
+    /// The fitted mixture over `(t, x)`, dimension `1 + p`.
+    pub mixture: GaussianMixture,
+    /// Whether EM converged.
+    pub converged: bool,
+    /// EM iterations.
+    pub n_iter: usize,
+    /// Points left out (weight 0) because they were near an obstacle.
+    pub n_excluded: usize,
+    /// All stacked points (`number of demos * T`).
+    pub n_points: usize,
+}
+
+/// The nominal path of a set of demonstrations (see the module docs).
+///
+/// `demos`: `D >= 1` paths, each `T_d x p` (`T_d >= 2`, the same `p` for all). `obstacles`:
+/// either empty (no obstacles) or one list per demo of obstacle positions (length `p`).
+pub fn nominal_path(
+    demos: &[DMatrix<f64>],
+    obstacles: &[Vec<DVector<f64>>],
+    params: &NominalParams,
+) -> Result<NominalPath> {
+    if demos.is_empty() {
+        return Err(LfdError::invalid(
+            "demos",
+            "give at least one demonstration",
+        ));
+    }
+    let p = demos[0].ncols();
+    if p == 0 {
+        return Err(LfdError::shape(
+            "demos",
+            "(T, p >= 1)",
+            format!("({}, 0)", demos[0].nrows()),
+        ));
+    }
+    for (i, d) in demos.iter().enumerate() {
+        if d.ncols() != p {
+            return Err(LfdError::invalid(
+                "demos",
+                format!("demo {i} has dimension {}, demo 0 has {p}", d.ncols()),
+            ));
+        }
+        if d.nrows() < 2 {
+            return Err(LfdError::invalid(
+                "demos",
+                format!("demo {i} has {} samples; at least 2 are needed", d.nrows()),
+            ));
+        }
+        crate::error::check_finite("demos", d.iter())?;
+    }
+    if !obstacles.is_empty() && obstacles.len() != demos.len() {
+        return Err(LfdError::invalid(
+            "obstacles",
+            format!(
+                "give one obstacle list per demo ({}), got {}",
+                demos.len(),
+                obstacles.len()
+            ),
+        ));
+    }
+    for list in obstacles {
+        for o in list {
+            if o.len() != p {
+                return Err(LfdError::shape(
+                    "obstacles",
+                    format!("({p},)"),
+                    format!("({},)", o.len()),
+                ));
+            }
+            crate::error::check_finite("obstacles", o.iter())?;
+        }
+    }
+    let t = params.n_samples.unwrap_or(demos[0].nrows());
+    let times = DVector::from_fn(t, |j, _| j as f64 / (t - 1) as f64);
+    let n_points = demos.len() * t;
+    let mut x = DMatrix::zeros(n_points, 1 + p);
+    let mut w = vec![1.0; n_points];
+    let r2 = params.exclude_radius * params.exclude_radius;
+    for (di, demo) in demos.iter().enumerate() {
+        let rs = resample(demo, t)?;
+        for j in 0..t {
+            let row = di * t + j;
+            x[(row, 0)] = times[j];
+            for c in 0..p {
+                x[(row, 1 + c)] = rs[(j, c)];
+            }
+            if params.exclude_radius > 0.0 {
+                if let Some(list) = obstacles.get(di) {
+                    let near = list
+                        .iter()
+                        .any(|o| (0..p).map(|c| (rs[(j, c)] - o[c]).powi(2)).sum::<f64>() < r2);
+                    if near {
+                        w[row] = 0.0;
+                    }
+                }
+            }
+        }
+    }
+    let n_excluded = w.iter().filter(|&&v| v <= 0.0).count();
+    if n_excluded == n_points {
+        return Err(LfdError::invalid(
+            "exclude_radius",
+            "every point is within exclude_radius of an obstacle; lower it",
+        ));
+    }
+    let fit = gmm::fit(
+        &x,
+        if n_excluded > 0 { Some(&w) } else { None },
+        &params.gmm,
+    )
+    .map_err(|e| match e {
+        LfdError::InvalidParameter { name, reason } if name == "n_components" && n_excluded > 0 => {
+            LfdError::invalid(
+                "n_components",
+                format!("{reason} (after leaving out {n_excluded} points within exclude_radius)"),
+            )
+        }
+        other => other,
+    })?;
+    let tq = DMatrix::from_column_slice(t, 1, times.as_slice());
+    let reg =
+        crate::linalg::with_threads(params.gmm.n_threads(), || regress(&fit.mixture, &[0], &tq))??;
+    Ok(NominalPath {
+        times,
+        mean: reg.mean_matrix(),
+        cov: (0..t).map(|i| reg.cov_matrix(i)).collect(),
+        mixture: fit.mixture,
+        converged: fit.converged,
+        n_iter: fit.n_iter,
+        n_excluded,
+        n_points,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gmm::CovarianceType;
+
+    fn single(mu: &[f64], cov: DMatrix<f64>) -> GaussianMixture {
+        let d = mu.len();
+        GaussianMixture::new(
+            DVector::from_element(1, 1.0),
+            DMatrix::from_row_slice(1, d, mu),
+            vec![cov],
+            CovarianceType::Full,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn single_gaussian_is_the_closed_form() {
+        let a = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, -0.1, 0.3, 1.0, 0.2, -0.1, 0.2, 0.5]);
+        let cov = &a * a.transpose() + DMatrix::identity(3, 3) * 0.1;
+        let mu = [0.5, -1.0, 2.0];
+        let g = single(&mu, cov.clone());
+        let x = DMatrix::from_row_slice(3, 1, &[0.0, 1.0, -2.0]);
+        let r = regress(&g, &[0], &x).unwrap();
+        let s11 = cov[(0, 0)];
+        for i in 0..3 {
+            for a in 0..2 {
+                let m = mu[1 + a] + cov[(1 + a, 0)] / s11 * (x[(i, 0)] - mu[0]);
+                assert!((r.mean[i * 2 + a] - m).abs() < 1e-13);
+                for b in 0..2 {
+                    let c = cov[(1 + a, 1 + b)] - cov[(1 + a, 0)] * cov[(0, 1 + b)] / s11;
+                    assert!((r.cov[i * 4 + a * 2 + b] - c).abs() < 1e-13);
+                }
+            }
+        }
+        // two inputs
+        let x2 = DMatrix::from_row_slice(2, 2, &[0.1, 0.2, -1.0, 3.0]);
+        let r2 = regress(&g, &[2, 0], &x2).unwrap();
+        assert_eq!(r2.d_out, 1);
+        let s_ii =
+            DMatrix::from_row_slice(2, 2, &[cov[(2, 2)], cov[(2, 0)], cov[(0, 2)], cov[(0, 0)]]);
+        let s_oi = DMatrix::from_row_slice(1, 2, &[cov[(1, 2)], cov[(1, 0)]]);
+        let gain = &s_oi * s_ii.clone().try_inverse().unwrap();
+        for i in 0..2 {
+            let dx = DVector::from_vec(vec![x2[(i, 0)] - mu[2], x2[(i, 1)] - mu[0]]);
+            let m = mu[1] + (&gain * dx)[0];
+            assert!((r2.mean[i] - m).abs() < 1e-12);
+            let c = cov[(1, 1)] - (&gain * s_oi.transpose())[(0, 0)];
+            assert!((r2.cov[i] - c).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_dims_are_errors() {
+        let g = single(&[0.0, 0.0], DMatrix::identity(2, 2));
+        for dims in [vec![], vec![2], vec![0, 0], vec![0, 1]] {
+            assert!(
+                matches!(Gmr::new(&g, &dims), Err(LfdError::InvalidParameter { ref name, .. }) if name == "in_dims")
+            );
+        }
+        let gm = Gmr::new(&g, &[1]).unwrap();
+        assert!(matches!(
+            gm.predict(&DMatrix::zeros(3, 2)),
+            Err(LfdError::Shape { .. })
+        ));
+        assert!(matches!(
+            gm.predict(&DMatrix::from_element(3, 1, f64::NAN)),
+            Err(LfdError::NonFinite { .. })
+        ));
+    }
+
+    #[test]
+    fn resample_is_exact_on_equal_length_and_linear_otherwise() {
+        let pts = DMatrix::from_fn(11, 2, |i, j| (i * i) as f64 + j as f64);
+        assert_eq!(resample(&pts, 11).unwrap(), pts);
+        let r = resample(&pts, 21).unwrap();
+        for j in 0..21 {
+            let s = j as f64 / 2.0;
+            let (i0, f) = (s.floor() as usize, s - s.floor());
+            let v = if f > 0.0 {
+                (1.0 - f) * pts[(i0, 0)] + f * pts[(i0 + 1, 0)]
+            } else {
+                pts[(i0, 0)]
+            };
+            assert!((r[(j, 0)] - v).abs() < 1e-12);
+        }
+        assert_eq!(r[(20, 1)], pts[(10, 1)]);
+    }
+
+    #[test]
+    fn nominal_of_identical_straight_demos_is_the_line() {
+        let demos: Vec<DMatrix<f64>> = (0..3)
+            .map(|k| {
+                DMatrix::from_fn(50 + 10 * k, 2, |i, j| {
+                    let s = i as f64 / (49 + 10 * k) as f64;
+                    if j == 0 {
+                        2.0 * s
+                    } else {
+                        1.0 - s
+                    }
+                })
+            })
+            .collect();
+        let np = nominal_path(&demos, &[], &NominalParams::new(3).unwrap()).unwrap();
+        assert_eq!(np.mean.nrows(), 50);
+        for j in 0..50 {
+            let s = j as f64 / 49.0;
+            assert!(
+                (np.mean[(j, 0)] - 2.0 * s).abs() < 1e-3,
+                "{j}: {}",
+                np.mean[(j, 0)]
+            );
+            assert!((np.mean[(j, 1)] - (1.0 - s)).abs() < 1e-3);
+        }
+        // exclusion: an obstacle near the middle of demo 0 leaves its points out
+        let obs = vec![vec![DVector::from_vec(vec![1.0, 0.5])], vec![], vec![]];
+        let np2 = nominal_path(
+            &demos,
+            &obs,
+            &NominalParams::new(3)
+                .unwrap()
+                .with_exclude_radius(0.1)
+                .unwrap(),
+        )
+        .unwrap();
+        assert!(np2.n_excluded > 0 && np2.n_excluded < 50);
+        let all = nominal_path(
+            &demos,
+            &obs,
+            &NominalParams::new(3)
+                .unwrap()
+                .with_exclude_radius(100.0)
+                .unwrap(),
+        );
+        assert!(all.is_ok(), "only demo 0 has the obstacle");
+        let obs_all = vec![vec![DVector::from_vec(vec![1.0, 0.5])]; 3];
+        let e = nominal_path(
+            &demos,
+            &obs_all,
+            &NominalParams::new(3)
+                .unwrap()
+                .with_exclude_radius(100.0)
+                .unwrap(),
+        );
+        assert!(
+            matches!(e, Err(LfdError::InvalidParameter { ref name, .. }) if name == "exclude_radius")
+        );
+    }
+}
