@@ -669,6 +669,8 @@ pub struct NominalPath {
     pub converged: bool,
     /// EM iterations.
     pub n_iter: usize,
+    /// The EM lower bounds (mean log-likelihood before each M-step), see [`gmm::GmmFit`].
+    pub lower_bounds: Vec<f64>,
     /// Points left out (weight 0) because they were near an obstacle.
     pub n_excluded: usize,
     /// All stacked points (`number of demos * T`).
@@ -792,6 +794,7 @@ pub fn nominal_path(
         mixture: fit.mixture,
         converged: fit.converged,
         n_iter: fit.n_iter,
+        lower_bounds: fit.lower_bounds,
         n_excluded,
         n_points,
     })
