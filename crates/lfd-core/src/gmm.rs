@@ -840,7 +840,7 @@ pub(crate) fn fexp_neg(x: f64) -> f64 {
 
 /// `a * b + c`, fused (one rounding) when `F` (only in kernels compiled with FMA enabled).
 #[inline(always)]
-fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
+pub(crate) fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
     if F {
         a.mul_add(b, c)
     } else {

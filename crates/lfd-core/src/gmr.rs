@@ -193,20 +193,23 @@ impl Gmr {
         crate::error::check_finite("X_in", x_in.iter())?;
         let n = x_in.nrows();
         let dout = self.out_dims.len();
-        let n_chunks = n.div_ceil(QCHUNK);
-        let one = |ch: usize| self.predict_chunk(x_in, ch * QCHUNK, ((ch + 1) * QCHUNK).min(n));
-        // one thread: stay on the caller's thread (same chunks, same results, no hand-off)
-        let parts: Vec<(Vec<f64>, Vec<f64>)> = if n_chunks == 1 || rayon::current_num_threads() == 1
-        {
-            (0..n_chunks).map(one).collect()
-        } else {
-            (0..n_chunks).into_par_iter().map(one).collect()
+        let mut mean = vec![0.0; n * dout];
+        let mut cov = vec![0.0; n * dout * dout];
+        let (sm, sc) = (QCHUNK * dout, QCHUNK * dout * dout);
+        let one = |(ch, (m, c)): (usize, (&mut [f64], &mut [f64]))| {
+            self.predict_chunk(x_in, ch * QCHUNK, ((ch + 1) * QCHUNK).min(n), m, c)
         };
-        let mut mean = Vec::with_capacity(n * dout);
-        let mut cov = Vec::with_capacity(n * dout * dout);
-        for (m, c) in parts {
-            mean.extend_from_slice(&m);
-            cov.extend_from_slice(&c);
+        if n <= QCHUNK || rayon::current_num_threads() == 1 {
+            // one thread: stay on the caller's thread (same chunks, same results, no hand-off)
+            mean.chunks_mut(sm)
+                .zip(cov.chunks_mut(sc))
+                .enumerate()
+                .for_each(one);
+        } else {
+            mean.par_chunks_mut(sm)
+                .zip(cov.par_chunks_mut(sc))
+                .enumerate()
+                .for_each(one);
         }
         Ok(Regression {
             n,
@@ -216,67 +219,70 @@ impl Gmr {
         })
     }
 
-    fn predict_chunk(&self, x: &DMatrix<f64>, c0: usize, c1: usize) -> (Vec<f64>, Vec<f64>) {
+    /// Rows `c0..c1` into `mean` (`m x d_out`) and `cov` (`m x d_out x d_out`), row-major.
+    fn predict_chunk(
+        &self,
+        x: &DMatrix<f64>,
+        c0: usize,
+        c1: usize,
+        mean: &mut [f64],
+        cov: &mut [f64],
+    ) {
         #[cfg(target_arch = "x86_64")]
         {
             if gmm::has_avx512() {
-                // SAFETY: the CPU supports AVX-512F (checked at run time); the function performs
-                // only ordinary safe operations, compiled with wider vectors.
-                return unsafe { self.predict_chunk_avx512(x, c0, c1) };
+                // SAFETY: the CPU supports AVX-512F and FMA (checked at run time); the function
+                // performs only ordinary safe operations, compiled with wider vectors.
+                return unsafe { self.predict_chunk_avx512(x, c0, c1, mean, cov) };
             }
             if gmm::has_avx2_fma() {
-                // SAFETY: as above, for AVX2.
-                return unsafe { self.predict_chunk_avx2(x, c0, c1) };
+                // SAFETY: as above, for AVX2 and FMA.
+                return unsafe { self.predict_chunk_avx2(x, c0, c1, mean, cov) };
             }
         }
-        self.predict_chunk_impl(x, c0, c1)
+        self.predict_chunk_impl::<false>(x, c0, c1, mean, cov)
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
+    #[target_feature(enable = "avx512f,fma")]
     unsafe fn predict_chunk_avx512(
         &self,
         x: &DMatrix<f64>,
         c0: usize,
         c1: usize,
-    ) -> (Vec<f64>, Vec<f64>) {
-        self.predict_chunk_impl(x, c0, c1)
+        mean: &mut [f64],
+        cov: &mut [f64],
+    ) {
+        self.predict_chunk_impl::<true>(x, c0, c1, mean, cov)
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn predict_chunk_avx2(
         &self,
         x: &DMatrix<f64>,
         c0: usize,
         c1: usize,
-    ) -> (Vec<f64>, Vec<f64>) {
-        self.predict_chunk_impl(x, c0, c1)
-    }
-
-    /// Component `c`'s conditional mean `m_k(x) = mu_O + G (x - mu_I)`, output dimension `a`.
-    #[inline(always)]
-    fn comp_mean(&self, xs: &[&[f64]], m: usize, c: usize, a: usize, out: &mut [f64; QCHUNK]) {
-        let (di, dout) = (self.in_dims.len(), self.out_dims.len());
-        out[..m].fill(self.mu_out[c * dout + a]);
-        for (b, xb) in xs.iter().enumerate() {
-            let (g, mu) = (
-                self.gain[c * dout * di + a * di + b],
-                self.mu_in[c * di + b],
-            );
-            for (o, xi) in out[..m].iter_mut().zip(xb.iter()) {
-                *o += g * (xi - mu);
-            }
-        }
+        mean: &mut [f64],
+        cov: &mut [f64],
+    ) {
+        self.predict_chunk_impl::<true>(x, c0, c1, mean, cov)
     }
 
     #[inline(always)]
-    fn predict_chunk_impl(&self, x: &DMatrix<f64>, c0: usize, c1: usize) -> (Vec<f64>, Vec<f64>) {
+    fn predict_chunk_impl<const F: bool>(
+        &self,
+        x: &DMatrix<f64>,
+        c0: usize,
+        c1: usize,
+        mean: &mut [f64],
+        cov: &mut [f64],
+    ) {
         macro_rules! fixed {
             ($($i:literal, $o:literal);*) => {
                 match (self.in_dims.len(), self.out_dims.len()) {
-                    $(($i, $o) => self.predict_chunk_fixed::<$i, $o>(x, c0, c1),)*
-                    _ => self.predict_chunk_dyn(x, c0, c1),
+                    $(($i, $o) => self.predict_chunk_fixed::<$i, $o, F>(x, c0, c1, mean, cov),)*
+                    _ => self.predict_chunk_dyn(x, c0, c1, mean, cov),
                 }
             };
         }
@@ -285,7 +291,7 @@ impl Gmr {
 
     /// `m_k(x)` for a block of lanes (fixed dimensions).
     #[inline(always)]
-    fn comp_mean_lanes<const DI: usize, const DO: usize>(
+    fn comp_mean_lanes<const DI: usize, const DO: usize, const F: bool>(
         &self,
         c: usize,
         xv: &[Lanes; DI],
@@ -302,7 +308,7 @@ impl Gmr {
                     self.mu_in[c * DI + bb],
                 );
                 for t in 0..LANES {
-                    ma[t] += g * (xb[t] - mu);
+                    ma[t] = gmm::madd::<F>(g, xb[t] - mu, ma[t]);
                 }
             }
         }
@@ -312,12 +318,14 @@ impl Gmr {
     /// One chunk for fixed small dimensions: blocks of `LANES` queries held in registers through
     /// all components.
     #[inline(always)]
-    fn predict_chunk_fixed<const DI: usize, const DO: usize>(
+    fn predict_chunk_fixed<const DI: usize, const DO: usize, const F: bool>(
         &self,
         x: &DMatrix<f64>,
         c0: usize,
         c1: usize,
-    ) -> (Vec<f64>, Vec<f64>) {
+        mean_out: &mut [f64],
+        cov_out: &mut [f64],
+    ) {
         let k = self.k;
         let n = x.nrows();
         let data = x.as_slice();
@@ -345,25 +353,23 @@ impl Gmr {
                         );
                         let xv = lanes(xr, b);
                         for t in 0..LANES {
-                            y[t] += mab * (xv[t] - mu);
+                            y[t] = gmm::madd::<F>(mab, xv[t] - mu, y[t]);
                         }
                     }
                     for t in 0..LANES {
-                        q[t] += y[t] * y[t];
+                        q[t] = gmm::madd::<F>(y[t], y[t], q[t]);
                     }
                 }
                 let mut o = [0.0; LANES];
                 for t in 0..LANES {
-                    o[t] = ln - 0.5 * q[t];
+                    o[t] = gmm::madd::<F>(-0.5, q[t], ln);
                 }
                 gmm::store(row, b, o);
             }
         }
         let mut mx = [0.0; QCHUNK];
         let mut s = [0.0; QCHUNK];
-        gmm::normalise_chunk::<false>(nb, &mut lp, &mut mx, &mut s);
-        let mut mean_out = vec![0.0; mp * DO];
-        let mut cov_out = vec![0.0; mp * DO * DO];
+        gmm::normalise_chunk::<F>(nb, &mut lp, &mut mx, &mut s);
         for b in 0..nb {
             let sb = lanes(&s, b);
             let mut inv = [0.0; LANES];
@@ -377,61 +383,60 @@ impl Gmr {
             // one pass over the components, around the first component's mean m_0 (which keeps
             // the cancellation in sum h e e^T - ebar ebar^T small): e_k = m_k - m_0,
             // mean = m_0 + sum_k h_k e_k, cov = sum_k h_k (S_k + e_k e_k^T) - ebar ebar^T.
-            let m0 = self.comp_mean_lanes::<DI, DO>(0, &xv);
+            let m0 = self.comp_mean_lanes::<DI, DO, F>(0, &xv);
             let mut ebar = [[0.0; LANES]; DO];
-            let mut cov = [[[0.0; LANES]; DO]; DO];
+            let mut cv = [[[0.0; LANES]; DO]; DO];
             for (c, row) in lp.iter().enumerate() {
                 let e = lanes(row, b);
                 let mut h = [0.0; LANES];
                 for t in 0..LANES {
                     h[t] = e[t] * inv[t];
                 }
-                let mut mk = self.comp_mean_lanes::<DI, DO>(c, &xv);
+                let mut mk = self.comp_mean_lanes::<DI, DO, F>(c, &xv);
                 for a in 0..DO {
                     for t in 0..LANES {
                         mk[a][t] -= m0[a][t];
-                        ebar[a][t] += h[t] * mk[a][t];
+                        ebar[a][t] = gmm::madd::<F>(h[t], mk[a][t], ebar[a][t]);
                     }
                 }
                 for a in 0..DO {
                     for bb in 0..=a {
                         let sab = self.ccov[c * DO * DO + a * DO + bb];
                         for t in 0..LANES {
-                            cov[a][bb][t] += h[t] * (sab + mk[a][t] * mk[bb][t]);
+                            cv[a][bb][t] = gmm::madd::<F>(
+                                h[t],
+                                gmm::madd::<F>(mk[a][t], mk[bb][t], sab),
+                                cv[a][bb][t],
+                            );
                         }
                     }
                 }
             }
-            let mut mean = [[0.0; LANES]; DO];
-            for a in 0..DO {
-                for t in 0..LANES {
-                    mean[a][t] = m0[a][t] + ebar[a][t];
-                }
-                for bb in 0..=a {
-                    for t in 0..LANES {
-                        cov[a][bb][t] -= ebar[a][t] * ebar[bb][t];
-                    }
-                }
-            }
-            for t in 0..LANES {
+            let lim = (m - b * LANES).min(LANES);
+            for t in 0..lim {
                 let i = b * LANES + t;
                 for a in 0..DO {
-                    mean_out[i * DO + a] = mean[a][t];
+                    mean_out[i * DO + a] = m0[a][t] + ebar[a][t];
                     for bb in 0..=a {
-                        cov_out[i * DO * DO + a * DO + bb] = cov[a][bb][t];
-                        cov_out[i * DO * DO + bb * DO + a] = cov[a][bb][t];
+                        let v = cv[a][bb][t] - ebar[a][t] * ebar[bb][t];
+                        cov_out[i * DO * DO + a * DO + bb] = v;
+                        cov_out[i * DO * DO + bb * DO + a] = v;
                     }
                 }
             }
         }
-        mean_out.truncate(m * DO);
-        cov_out.truncate(m * DO * DO);
-        (mean_out, cov_out)
     }
 
     /// One chunk of queries for any dimensions, structure-of-arrays: every inner loop runs over
     /// the queries of the chunk (contiguous), so that it vectorises.
-    fn predict_chunk_dyn(&self, x: &DMatrix<f64>, c0: usize, c1: usize) -> (Vec<f64>, Vec<f64>) {
+    fn predict_chunk_dyn(
+        &self,
+        x: &DMatrix<f64>,
+        c0: usize,
+        c1: usize,
+        mean_out: &mut [f64],
+        cov_out: &mut [f64],
+    ) {
         let (k, di, dout) = (self.k, self.in_dims.len(), self.out_dims.len());
         let n = x.nrows();
         let data = x.as_slice();
@@ -518,8 +523,6 @@ impl Gmr {
                 }
             }
         }
-        let mut mean_out = vec![0.0; m * dout];
-        let mut cov_out = vec![0.0; m * dout * dout];
         for i in 0..m {
             for a in 0..dout {
                 mean_out[i * dout + a] = mean[a][i];
@@ -530,7 +533,22 @@ impl Gmr {
                 }
             }
         }
-        (mean_out, cov_out)
+    }
+
+    /// Component `c`'s conditional mean `m_k(x) = mu_O + G (x - mu_I)`, output dimension `a`.
+    #[inline(always)]
+    fn comp_mean(&self, xs: &[&[f64]], m: usize, c: usize, a: usize, out: &mut [f64; QCHUNK]) {
+        let (di, dout) = (self.in_dims.len(), self.out_dims.len());
+        out[..m].fill(self.mu_out[c * dout + a]);
+        for (b, xb) in xs.iter().enumerate() {
+            let (g, mu) = (
+                self.gain[c * dout * di + a * di + b],
+                self.mu_in[c * di + b],
+            );
+            for (o, xi) in out[..m].iter_mut().zip(xb.iter()) {
+                *o += g * (xi - mu);
+            }
+        }
     }
 }
 

@@ -3,22 +3,30 @@
 //! Argument checking of types and shapes happens in `python/lfd/gmm.py`; here arrays are
 //! converted, the GIL is released around the computation and core errors are mapped once.
 
-use lfd_core::gmm::{
-    CovarianceType, GaussianMixture, GmmParams, InitCovariances, InitMethod,
-};
-use lfd_core::gmr::{self, NominalParams};
+use lfd_core::gmm::{CovarianceType, GaussianMixture, GmmParams, InitCovariances, InitMethod};
+use lfd_core::gmr::{self, Gmr, NominalParams};
 use lfd_core::kmeans::{self as core_kmeans, KMeansParams};
 use lfd_core::linalg::with_threads;
 use nalgebra::{DMatrix, DVector};
 use numpy::ndarray::{Array2, Array3};
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
-    PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
+    PyReadonlyArray3, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
+use std::sync::{Arc, Mutex};
 
 use crate::convert::{matrix, vector};
 use crate::error::to_py;
+
+/// A `(n, d)` numpy array as an nalgebra matrix; one column (a common GMR query) is a copy.
+fn matrix_q(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
+    let s = a.shape();
+    match a.as_slice() {
+        Ok(v) if s[1] == 1 => DMatrix::from_column_slice(s[0], 1, v),
+        _ => matrix(a),
+    }
+}
 
 /// A `(K, d, d)` numpy array as `K` nalgebra matrices.
 fn matrices(a: &PyReadonlyArray3<'_, f64>) -> Vec<DMatrix<f64>> {
@@ -38,7 +46,12 @@ fn array3<'py>(py: Python<'py>, ms: &[DMatrix<f64>]) -> Bound<'py, PyArray3<f64>
     Array3::from_shape_fn((ms.len(), r, c), |(k, i, j)| ms[k][(i, j)]).into_pyarray(py)
 }
 
-fn flat2<'py>(py: Python<'py>, v: Vec<f64>, r: usize, c: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn flat2<'py>(
+    py: Python<'py>,
+    v: Vec<f64>,
+    r: usize,
+    c: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     Array2::from_shape_vec((r, c), v)
         .map(|a| a.into_pyarray(py))
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
@@ -60,6 +73,29 @@ fn flat3<'py>(
 #[pyclass(module = "lfd._core", name = "Mixture", frozen)]
 pub struct PyMixture {
     pub inner: GaussianMixture,
+    /// The last GMR preparation (the mixture is immutable, so it stays valid).
+    gmr_cache: Mutex<Option<Arc<Gmr>>>,
+}
+
+impl PyMixture {
+    pub fn new(inner: GaussianMixture) -> Self {
+        PyMixture {
+            inner,
+            gmr_cache: Mutex::new(None),
+        }
+    }
+
+    fn gmr(&self, in_dims: &[usize]) -> lfd_core::Result<Arc<Gmr>> {
+        let mut cache = self.gmr_cache.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(g) = cache.as_ref() {
+            if g.in_dims() == in_dims {
+                return Ok(g.clone());
+            }
+        }
+        let g = Arc::new(Gmr::new(&self.inner, in_dims)?);
+        *cache = Some(g.clone());
+        Ok(g)
+    }
 }
 
 #[pymethods]
@@ -79,7 +115,7 @@ impl PyMixture {
             matrices(&covariances),
             t,
         ))?;
-        Ok(PyMixture { inner })
+        Ok(PyMixture::new(inner))
     }
 
     #[getter]
@@ -170,14 +206,18 @@ impl PyMixture {
         in_dims: Vec<usize>,
         n_threads: Option<usize>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>)> {
-        let x = matrix(&x_in);
-        let r = py.detach(|| with_threads(n_threads, || gmr::regress(&self.inner, &in_dims, &x)));
-        let r = to_py(to_py(r)?)?;
+        let x = matrix_q(&x_in);
+        let r = py.detach(|| {
+            let g = self.gmr(&in_dims)?;
+            with_threads(n_threads, || g.predict(&x))?
+        });
+        let r = to_py(r)?;
         let (n, o) = (r.n, r.d_out);
         Ok((flat2(py, r.mean, n, o)?, flat3(py, r.cov, n, o, o)?))
     }
 
     /// `(X (n, d), labels (n,))`, grouped by component.
+    #[allow(clippy::type_complexity)]
     fn sample<'py>(
         &self,
         py: Python<'py>,
@@ -198,9 +238,10 @@ impl PyMixture {
     /// A mixture from [`PyMixture::to_json`]'s output (validated).
     #[staticmethod]
     fn from_json(s: &str) -> PyResult<Self> {
-        let inner: GaussianMixture = serde_json::from_str(s)
-            .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("invalid mixture JSON: {e}")))?;
-        Ok(PyMixture { inner })
+        let inner: GaussianMixture = serde_json::from_str(s).map_err(|e| {
+            pyo3::exceptions::PyValueError::new_err(format!("invalid mixture JSON: {e}"))
+        })?;
+        Ok(PyMixture::new(inner))
     }
 }
 
@@ -257,7 +298,7 @@ fn fit_gmm(
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
     let fit = to_py(py.detach(|| params.fit(&x, w.as_deref())))?;
     Ok((
-        PyMixture { inner: fit.mixture },
+        PyMixture::new(fit.mixture),
         fit.converged,
         fit.n_iter,
         fit.lower_bound,
@@ -277,7 +318,12 @@ fn kmeans<'py>(
     seed: u64,
     max_iter: usize,
     tol: f64,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<i64>>, f64, usize)> {
+) -> PyResult<(
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    f64,
+    usize,
+)> {
     let p = to_py(
         KMeansParams::new(n_clusters)
             .and_then(|p| p.with_max_iter(max_iter))
@@ -288,7 +334,12 @@ fn kmeans<'py>(
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
     let km = to_py(py.detach(|| core_kmeans::kmeans(&x, w.as_deref(), &p)))?;
     let labels: Vec<i64> = km.labels.iter().map(|&l| l as i64).collect();
-    Ok((array2(py, &km.centers), PyArray1::from_vec(py, labels), km.inertia, km.n_iter))
+    Ok((
+        array2(py, &km.centers),
+        PyArray1::from_vec(py, labels),
+        km.inertia,
+        km.n_iter,
+    ))
 }
 
 /// The nominal path: `(times (T,), mean (T, p), cov (T, p, p), Mixture, converged, n_iter,
@@ -336,7 +387,7 @@ fn nominal_path<'py>(
         PyArray1::from_slice(py, np.times.as_slice()),
         array2(py, &np.mean),
         array3(py, &np.cov),
-        PyMixture { inner: np.mixture },
+        PyMixture::new(np.mixture),
         np.converged,
         np.n_iter,
         np.lower_bounds,
