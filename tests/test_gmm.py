@@ -15,8 +15,16 @@ from conftest import lasa_txy
 from sklearn.cluster import KMeans
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture as SkGMM
+from threadpoolctl import threadpool_limits
 
 SHAPES = ("GShape", "Sshape", "Worm")
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    """scikit-learn's BLAS threads are erratic on small shared machines (timing only)."""
+    with threadpool_limits(1):
+        yield
 
 
 def _close(a, b, rtol):

@@ -9,6 +9,14 @@ import numpy as np
 import pytest
 from conftest import lasa_txy
 from gmr import GMM
+from threadpoolctl import threadpool_limits
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    """numpy's BLAS threads are erratic on small shared machines (timing only)."""
+    with threadpool_limits(1):
+        yield
 
 
 def _fit(shape, k, seed=0):
