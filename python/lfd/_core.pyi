@@ -1,5 +1,7 @@
 """Type stubs of the compiled extension module ``lfd._core`` (hand-written)."""
 
+import numpy as np
+from numpy.typing import NDArray
 
 __version__: str
 
@@ -8,6 +10,83 @@ class LinAlgError(LfdError): ...
 class ConvergenceError(LfdError): ...
 
 # ---- gmm / gmr -------------------------------------------------------------
+
+class Mixture:
+    """A fitted Gaussian mixture (immutable); the arrays are copies."""
+
+    def __init__(
+        self,
+        weights: NDArray[np.float64],
+        means: NDArray[np.float64],
+        covariances: NDArray[np.float64],
+        covariance_type: str = "full",
+    ) -> None: ...
+    @property
+    def covariance_type(self) -> str: ...
+    @property
+    def n_components(self) -> int: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def weights(self) -> NDArray[np.float64]: ...
+    @property
+    def means(self) -> NDArray[np.float64]: ...
+    @property
+    def covariances(self) -> NDArray[np.float64]: ...  # (K, d, d), also for "diag"
+    @property
+    def precisions(self) -> NDArray[np.float64]: ...
+    @property
+    def precisions_cholesky(self) -> NDArray[np.float64]: ...
+    def n_parameters(self) -> int: ...
+    def score_samples(self, x: NDArray[np.float64], n_threads: int | None = None) -> NDArray[np.float64]: ...
+    def predict_proba(self, x: NDArray[np.float64], n_threads: int | None = None) -> NDArray[np.float64]: ...
+    def weighted_log_prob(
+        self, x: NDArray[np.float64], n_threads: int | None = None
+    ) -> NDArray[np.float64]: ...
+    def regress(
+        self, x_in: NDArray[np.float64], in_dims: list[int], n_threads: int | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def sample(self, n_samples: int, seed: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]: ...
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(s: str) -> Mixture: ...
+
+def fit_gmm(
+    x: NDArray[np.float64],
+    sample_weight: NDArray[np.float64] | None,
+    n_components: int,
+    covariance_type: str,
+    tol: float,
+    reg_covar: float,
+    max_iter: int,
+    n_init: int,
+    init_params: str,
+    weights_init: NDArray[np.float64] | None,
+    means_init: NDArray[np.float64] | None,
+    covariances_init: NDArray[np.float64] | None,
+    precisions_init: NDArray[np.float64] | None,
+    seed: int,
+    n_threads: int | None,
+) -> tuple[Mixture, bool, int, float, list[float]]: ...
+def kmeans(
+    x: NDArray[np.float64],
+    n_clusters: int,
+    sample_weight: NDArray[np.float64] | None = None,
+    seed: int = 0,
+    max_iter: int = 300,
+    tol: float = 1e-4,
+) -> tuple[NDArray[np.float64], NDArray[np.int64], float, int]: ...
+def nominal_path(
+    demos: list[NDArray[np.float64]],
+    obstacles: list[list[NDArray[np.float64]]],
+    n_components: int,
+    exclude_radius: float,
+    seed: int,
+    n_samples: int | None,
+    n_threads: int | None,
+) -> tuple[
+    NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], Mixture, bool, int, list[float], int
+]: ...
 
 
 # ---- dmp -------------------------------------------------------------------
