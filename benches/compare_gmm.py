@@ -18,6 +18,7 @@ import io
 import warnings
 
 import numpy as np
+
 from compare import median_time
 
 
@@ -35,9 +36,10 @@ N_ITER = 100
 
 
 def _em_rows(X, shape, k, rep_lfd, rep_peer):
-    import lfd
     from gmr import GMM
     from sklearn.mixture import GaussianMixture as SkGMM
+
+    import lfd
 
     n = X.shape[0]
     g0 = lfd.GaussianMixture(k, max_iter=0, seed=0).fit(X)

@@ -8,14 +8,15 @@ import json
 import pickle
 import warnings
 
-import lfd
 import numpy as np
 import pytest
-from conftest import lasa_txy
 from sklearn.cluster import KMeans
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture as SkGMM
 from threadpoolctl import threadpool_limits
+
+import lfd
+from conftest import lasa_txy
 
 SHAPES = ("GShape", "Sshape", "Worm")
 

@@ -4,9 +4,10 @@ ValueError for values and shapes, TypeError for types, lfd.LinAlgError for numer
 (A Rust panic would surface as pyo3's PanicException, which is not a ValueError.)
 """
 
-import lfd
 import numpy as np
 import pytest
+
+import lfd
 from conftest import lasa_txy
 
 

@@ -4,12 +4,13 @@ References: the ``gmr`` package (means via ``predict``, per-component conditiona
 ``condition``), the conditional of a single Gaussian, and the law of total covariance.
 """
 
-import lfd
 import numpy as np
 import pytest
-from conftest import lasa_txy
 from gmr import GMM
 from threadpoolctl import threadpool_limits
+
+import lfd
+from conftest import lasa_txy
 
 
 @pytest.fixture(autouse=True)

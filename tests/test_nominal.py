@@ -7,9 +7,10 @@ obstacles recovers the underlying nominal path better.
 
 import pickle
 
-import lfd
 import numpy as np
 import pytest
+
+import lfd
 from conftest import lasa_demos
 
 
