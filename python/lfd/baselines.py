@@ -48,12 +48,17 @@ __all__ = [
     "tune_coupling",
     "COUPLING_GAMMAS",
     "COUPLING_BETAS",
+    "QUICK_GAMMAS",
+    "QUICK_BETAS",
 ]
 
 #: Default grid of the coupling term's gain ``gamma`` (movement_primitives' default is 1000).
 COUPLING_GAMMAS = (3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 #: Default grid of the coupling term's angular decay ``beta`` (movement_primitives' default 20/pi).
-COUPLING_BETAS = (2.0, 20.0 / np.pi, 12.0)
+COUPLING_BETAS = (1.0, 2.0, 4.0, 20.0 / np.pi, 12.0)
+#: The small grid of ``quick`` runs (the tests).
+QUICK_GAMMAS = (10.0, 30.0, 100.0)
+QUICK_BETAS = (2.0, 4.0)
 
 
 def coupling_available() -> bool:
@@ -162,6 +167,9 @@ class CouplingDMP:
     n_weights_per_dim : int, default 50
     int_dt : float, default 0.001
         Internal Euler step (seconds, for an execution time of 1 s).
+    smooth_scaling : bool, default True
+        movement_primitives' Pastor et al. (2009) form, the same as lfd.DMP's default
+        ``formulation="2013"`` (``False``: its plain form, lfd's ``"plain"``).
 
     Raises
     ------
@@ -169,7 +177,9 @@ class CouplingDMP:
         If movement_primitives is not installed.
     """
 
-    def __init__(self, nominal, n_weights_per_dim: int = 50, int_dt: float = 0.001):
+    def __init__(
+        self, nominal, n_weights_per_dim: int = 50, int_dt: float = 0.001, smooth_scaling: bool = True
+    ):
         if not coupling_available():
             raise ImportError(
                 "the DMP + coupling baseline needs movement_primitives: pip install movement-primitives"
@@ -192,6 +202,7 @@ class CouplingDMP:
             dt=self.dt,
             n_weights_per_dim=int(n_weights_per_dim),
             int_dt=float(int_dt),
+            smooth_scaling=bool(smooth_scaling),
         )
         self._dmp.imitate(np.linspace(0.0, 1.0, self.n_samples), y)
         self.start = y[0].copy()

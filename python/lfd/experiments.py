@@ -168,7 +168,8 @@ def run(
     coupling : bool, default True
         Include the DMP + coupling baseline (skipped with a note if movement_primitives is missing).
     quick : bool, default False
-        A smaller grid for the coupling baseline's search (gamma in {10, 100, 1000}, beta 20/pi).
+        A smaller grid for the coupling baseline's search (:data:`lfd.baselines.QUICK_GAMMAS` and
+        ``QUICK_BETAS`` instead of ``COUPLING_GAMMAS`` and ``COUPLING_BETAS``).
     callback : callable, optional
         Passed to :meth:`lfd.TaskModel.fit`.
 
@@ -257,11 +258,14 @@ def baseline_table(exp: Experiment, coupling: bool = True, quick: bool = False) 
     dmp_tr = bl.dmp_paths(model, starts_tr, goals_tr)
     rows.append(row("DMP (mimic + imitate)", dmp_te, dmp_tr, "new start/goal, no obstacles"))
     if coupling and bl.coupling_available():
-        base = bl.CouplingDMP(model.nominal_)
+        form = model.dmp_.get_params().get("formulation", "2013")
+        base = bl.CouplingDMP(model.nominal_, smooth_scaling=form == "2013")
+        if form == "2002":
+            exp.notes.append("movement_primitives has no 2002 DMP form: the coupled DMP uses its plain form")
         v_tr = [(y[1] - y[0]) / base.dt for y in dmp_tr]
         v_te = [(y[1] - y[0]) / base.dt for y in dmp_te]
         grid = (
-            {"gammas": (10.0, 100.0, 1000.0), "betas": (20.0 / np.pi,)}
+            {"gammas": bl.QUICK_GAMMAS, "betas": bl.QUICK_BETAS}
             if quick
             else {"gammas": bl.COUPLING_GAMMAS, "betas": bl.COUPLING_BETAS}
         )
