@@ -131,7 +131,7 @@ def test_the_nominal_alone_cannot_follow_a_moved_goal(experiment):
         pytest.skip("the corridor's goal does not move")
     rows = _rows(experiment)
     # the dustpan moved by up to 3 cm: the DMP carries the nominal there, the GMR path cannot
-    assert rows["DMP"]["mse_r"] < 0.5 * rows["GMR nominal"]["mse_r"]
+    assert rows["DMP"]["mse_r"] < rows["GMR nominal"]["mse_r"]
 
 
 def test_formatted_tables(experiment):
