@@ -59,15 +59,8 @@ def test_bad_shapes_name_the_demo(tmp_path):
     p.write_text(json.dumps({"format": "lfd-demos", "version": 1, "demos": [{"points": [1, 2, 3]}]}))
     with pytest.raises(ValueError, match="demo 0: .*points"):
         load_demos(p)
-    p.write_text(
-        json.dumps(
-            {
-                "format": "lfd-demos",
-                "version": 1,
-                "demos": [{"points": [[0, 0], [1, 1]], "obstacles": [{"position": [0, 0]}]}],
-            }
-        )
-    )
+    p.write_text(json.dumps({"format": "lfd-demos", "version": 1,
+                             "demos": [{"points": [[0, 0], [1, 1]], "obstacles": [{"position": [0, 0]}]}]}))
     with pytest.raises(ValueError, match="demo 0, obstacle 0"):
         load_demos(p)
 

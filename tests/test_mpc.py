@@ -149,7 +149,6 @@ def test_3d_paths_and_a_frame_that_does_not_twist():
     gram = np.einsum("tpi,tpj->tij", N, N)
     np.testing.assert_allclose(gram, np.broadcast_to(np.eye(2), gram.shape), atol=1e-13)
     np.testing.assert_allclose(np.einsum("tpi,tp->ti", N, tan), 0.0, atol=1e-13)
-
     # discrete twist about the tangent, (r_{t+1}.s_t - s_{t+1}.r_t)/2 summed along the path: ~0 for
     # a rotation-minimising frame; the same measure on the Frenet frame gives its total twist,
     # torsion * length = b / sqrt(a^2 + b^2) * 3 = 1.114 rad

@@ -84,7 +84,6 @@ def test_theta_derivatives_equal_central_differences(p):
             return ref_value(rr.Q, rr.R_inv, x, xn, obs)
 
         np.testing.assert_allclose(r.theta_gradient(x, xn, obs), central(val, th, 1e-6), rtol=1e-6, atol=1e-8)
-
         def grad(t, x=x, xn=xn, obs=obs):
             return lfd.Reward.from_theta(t, classes).gradient(x, xn, obs)
 
