@@ -193,6 +193,12 @@ def _theta_lines(rows) -> list:
     return lines
 
 
+def lfd_version() -> str:
+    import lfd
+
+    return f"lfd {lfd.__version__}"
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from . import experiments
 
@@ -202,7 +208,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         exp = experiments.run(args.scenario, seed=args.seed, coupling=False, callback=progress)
     finally:
         progress.close()
-    print(f"lfd demo: {experiments.format_results(exp)}")
+    print(f"lfd demo ({lfd_version()}): the whole pipeline on the built-in {args.scenario} scenario")
+    print(experiments.format_results(exp))
     print()
     print(experiments.format_baselines(exp))
     print("(the movement_primitives coupling baseline: python -m lfd.experiments " + args.scenario + ")")

@@ -117,11 +117,12 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
     values = np.array([reward.value(x, nominal[k], obstacles) for x, k in zip(pts, nearest)])
     cs = ax.contourf(gx * scale, gy * scale, values.reshape(gx.shape), levels=30, cmap="hot")
     ax.figure.colorbar(cs, ax=ax, label="reward R(x)")
-    ax.plot(*(nominal * scale).T, "--", color="white", lw=1, label="nominal")
+    ax.plot(*(nominal * scale).T, "--", color="black", lw=1.2, label="nominal")
     if path is not None:
         ax.plot(*(np.asarray(path) * scale).T, "-", color="cyan", lw=2, label="optimal path")
     for o in obstacles:
-        ax.plot(*(np.asarray(o.position) * scale), "o", color=CLASS_COLOURS.get(o.cls, "tab:purple"), ms=6)
+        colour = CLASS_COLOURS.get(o.cls, "tab:purple")
+        ax.plot(*(np.asarray(o.position) * scale), "o", color=colour, ms=7, mec="black")
     ax.set_aspect("equal")
     ax.set_xlabel("x [cm]" if scale == 100.0 else "x")
     ax.set_ylabel("y [cm]" if scale == 100.0 else "y")
