@@ -194,8 +194,8 @@ def test_threads_give_identical_results():
         np.testing.assert_allclose(getattr(a, attr), getattr(b, attr), rtol=1e-12, atol=0)
         np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr))
     np.testing.assert_array_equal(a.score_samples(X), b.score_samples(X))
-    ma, ca = a.regress(np.linspace(0, 1, 777))
-    mb, cb = b.regress(np.linspace(0, 1, 777))
+    ma, ca = a.regress(np.linspace(0, 1, 20_001))  # large enough to run in parallel
+    mb, cb = b.regress(np.linspace(0, 1, 20_001))
     np.testing.assert_array_equal(ma, mb)
     np.testing.assert_array_equal(ca, cb)
 

@@ -83,6 +83,8 @@ pub struct Gmr {
 
 /// Queries per parallel chunk.
 const QCHUNK: usize = gmm::CHUNK;
+/// Query-component pairs below which a batch runs on the caller's thread.
+const PAR_MIN_WORK: usize = 32_768;
 
 impl Gmr {
     /// Prepares `mixture` for conditioning on `in_dims` (distinct indices below `d`, at least one
@@ -199,8 +201,9 @@ impl Gmr {
         let one = |(ch, (m, c)): (usize, (&mut [f64], &mut [f64]))| {
             self.predict_chunk(x_in, ch * QCHUNK, ((ch + 1) * QCHUNK).min(n), m, c)
         };
-        if n <= QCHUNK || rayon::current_num_threads() == 1 {
-            // one thread: stay on the caller's thread (same chunks, same results, no hand-off)
+        if n * self.k < PAR_MIN_WORK || rayon::current_num_threads() == 1 {
+            // small batches or one thread: stay on the caller's thread (same chunks, same
+            // results; a hand-off to the pool costs more than it saves below ~20 us of work)
             mean.chunks_mut(sm)
                 .zip(cov.chunks_mut(sc))
                 .enumerate()
@@ -867,6 +870,35 @@ mod tests {
             assert!((r2.mean[i] - m).abs() < 1e-12);
             let c = cov[(1, 1)] - (&gain * s_oi.transpose())[(0, 0)];
             assert!((r2.cov[i] - c).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn threads_do_not_change_the_regression() {
+        let mut rng = crate::linalg::SplitMix64::new(3);
+        let x = DMatrix::from_fn(3000, 3, |i, j| {
+            let t = (i % 500) as f64 / 499.0;
+            [t, (4.0 * t).sin(), t * t][j] + 0.05 * rng.next_normal()
+        });
+        let g = GmmParams::new(6).unwrap().fit(&x, None).unwrap().mixture;
+        let q = DMatrix::from_fn(20_000, 1, |i, _| i as f64 / 19_999.0);
+        let gm = Gmr::new(&g, &[0]).unwrap();
+        let one = crate::linalg::with_threads(Some(1), || gm.predict(&q))
+            .unwrap()
+            .unwrap();
+        let two = crate::linalg::with_threads(Some(2), || gm.predict(&q))
+            .unwrap()
+            .unwrap();
+        assert_eq!(one, two);
+        // and the fixed-dimension kernel agrees with the generic one
+        let mut mean = vec![0.0; 100 * 2];
+        let mut cov = vec![0.0; 100 * 4];
+        gm.predict_chunk_dyn(&q, 0, 100, &mut mean, &mut cov);
+        for i in 0..200 {
+            assert!((mean[i] - one.mean[i]).abs() < 1e-12);
+        }
+        for i in 0..400 {
+            assert!((cov[i] - one.cov[i]).abs() < 1e-12);
         }
     }
 
