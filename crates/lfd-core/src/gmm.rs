@@ -1273,6 +1273,7 @@ fn estep_chunk_fixed<const D: usize>(
 ) -> Vec<f64> {
     #[cfg(target_arch = "x86_64")]
     {
+        #[cfg(lfd_avx512)]
         if has_avx512() {
             // SAFETY: as below, for AVX-512F.
             return unsafe { estep_chunk_avx512::<D>(p, x, w, c0, c1) };
@@ -1298,7 +1299,7 @@ unsafe fn estep_chunk_avx2<const D: usize>(
     estep_chunk_fixed_impl::<D, true>(p, x, w, c0, c1)
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", lfd_avx512))]
 #[target_feature(enable = "avx512f,fma")]
 unsafe fn estep_chunk_avx512<const D: usize>(
     p: &Prepared,
@@ -1310,7 +1311,7 @@ unsafe fn estep_chunk_avx512<const D: usize>(
     estep_chunk_fixed_impl::<D, true>(p, x, w, c0, c1)
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", lfd_avx512))]
 pub(crate) fn has_avx512() -> bool {
     use std::sync::OnceLock;
     static HAS: OnceLock<bool> = OnceLock::new();

@@ -233,6 +233,7 @@ impl Gmr {
     ) {
         #[cfg(target_arch = "x86_64")]
         {
+            #[cfg(lfd_avx512)]
             if gmm::has_avx512() {
                 // SAFETY: the CPU supports AVX-512F and FMA (checked at run time); the function
                 // performs only ordinary safe operations, compiled with wider vectors.
@@ -246,7 +247,7 @@ impl Gmr {
         self.predict_chunk_impl::<false>(x, c0, c1, mean, cov)
     }
 
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", lfd_avx512))]
     #[target_feature(enable = "avx512f,fma")]
     unsafe fn predict_chunk_avx512(
         &self,
