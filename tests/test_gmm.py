@@ -280,3 +280,39 @@ def test_from_parameters_builds_the_given_mixture():
         lfd.GaussianMixture.from_parameters([0.5, 0.6], m, C)
     with pytest.raises(ValueError, match="covariances"):
         lfd.GaussianMixture.from_parameters(w, m, C[:, :1, :1])
+
+
+_SIMD_SCRIPT = """
+import sys
+import numpy as np
+import lfd
+X = np.load(sys.argv[1])
+g = lfd.GaussianMixture(6, max_iter=25, tol=0.0, seed=1).fit(X)
+mean, cov = g.regress(np.linspace(0.0, 1.0, 300))
+np.savez(sys.argv[2], lb=g.lower_bounds_, means=g.means_, cov=g.covariances_, gm=mean, gc=cov,
+         kernels=lfd._core.simd_kernels())
+"""
+
+
+def test_simd_code_paths_agree(tmp_path):
+    """The kernels are compiled for baseline x86-64, AVX2+FMA and AVX-512 (run-time dispatch,
+    capped by LFD_SIMD): AVX2 and AVX-512 give identical results, the baseline (no FMA) agrees
+    to rounding."""
+    import os
+    import subprocess
+    import sys
+
+    X = lasa_txy("Worm")
+    np.save(tmp_path / "X.npy", X)
+    out = {}
+    for level in ("none", "avx2", "avx512"):
+        env = dict(os.environ, LFD_SIMD=level)
+        subprocess.run([sys.executable, "-c", _SIMD_SCRIPT, str(tmp_path / "X.npy"), str(tmp_path / level)],
+                       env=env, check=True)  # fmt: skip
+        out[level] = np.load(tmp_path / f"{level}.npz")
+    assert str(out["none"]["kernels"]) == "baseline"
+    for key in ("lb", "means", "cov", "gm", "gc"):
+        np.testing.assert_array_equal(out["avx2"][key], out["avx512"][key])
+        _close(out["none"][key], out["avx512"][key], 1e-11)
+    if str(out["avx2"]["kernels"]) == "avx2":  # the CPU has AVX2 + FMA: the paths really differ
+        assert not np.array_equal(out["none"]["lb"], out["avx2"]["lb"])

@@ -53,6 +53,7 @@ class Mixture:
     @staticmethod
     def from_json(s: str) -> Mixture: ...
 
+def simd_kernels() -> str: ...
 def fit_gmm(
     x: NDArray[np.float64],
     sample_weight: NDArray[np.float64] | None,

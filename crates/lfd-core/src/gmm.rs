@@ -1311,22 +1311,55 @@ unsafe fn estep_chunk_avx512<const D: usize>(
     estep_chunk_fixed_impl::<D, true>(p, x, w, c0, c1)
 }
 
+/// The widest kernels to use: 0 baseline, 1 AVX2 + FMA, 2 AVX-512F + FMA. Detected once from
+/// the CPU, and capped by the environment variable `LFD_SIMD` (`none`, `avx2`, `avx512`), which
+/// lets one machine run (and compare) every code path.
+#[cfg(target_arch = "x86_64")]
+fn simd_level() -> u8 {
+    use std::sync::OnceLock;
+    static LEVEL: OnceLock<u8> = OnceLock::new();
+    *LEVEL.get_or_init(|| {
+        let fma = std::is_x86_feature_detected!("fma");
+        let cpu = if cfg!(lfd_avx512) && fma && std::is_x86_feature_detected!("avx512f") {
+            2
+        } else if fma && std::is_x86_feature_detected!("avx2") {
+            1
+        } else {
+            0
+        };
+        let cap = match std::env::var("LFD_SIMD").as_deref() {
+            Ok("none") => 0,
+            Ok("avx2") => 1,
+            _ => 2,
+        };
+        cpu.min(cap)
+    })
+}
+
+/// The kernels in use: `"avx512"`, `"avx2"` (with FMA) or `"baseline"`.
+pub fn simd_kernels() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        match simd_level() {
+            2 => "avx512",
+            1 => "avx2",
+            _ => "baseline",
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        "baseline"
+    }
+}
+
 #[cfg(all(target_arch = "x86_64", lfd_avx512))]
 pub(crate) fn has_avx512() -> bool {
-    use std::sync::OnceLock;
-    static HAS: OnceLock<bool> = OnceLock::new();
-    *HAS.get_or_init(|| {
-        std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma")
-    })
+    simd_level() >= 2
 }
 
 #[cfg(target_arch = "x86_64")]
 pub(crate) fn has_avx2_fma() -> bool {
-    use std::sync::OnceLock;
-    static HAS: OnceLock<bool> = OnceLock::new();
-    *HAS.get_or_init(|| {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-    })
+    simd_level() >= 1
 }
 
 /// The E-step of one chunk for any dimension (straightforward loops, the same arithmetic).

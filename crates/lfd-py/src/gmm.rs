@@ -395,8 +395,15 @@ fn nominal_path<'py>(
     ))
 }
 
+/// The mixture kernels in use: `"avx512"`, `"avx2"` or `"baseline"` (capped by `LFD_SIMD`).
+#[pyfunction]
+fn simd_kernels() -> &'static str {
+    lfd_core::gmm::simd_kernels()
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyMixture>()?;
+    m.add_function(wrap_pyfunction!(simd_kernels, m)?)?;
     m.add_function(wrap_pyfunction!(fit_gmm, m)?)?;
     m.add_function(wrap_pyfunction!(kmeans, m)?)?;
     m.add_function(wrap_pyfunction!(nominal_path, m)?)?;
