@@ -58,9 +58,7 @@ def _diag(v) -> np.ndarray:
 
 def reward_from(reward) -> TrueReward:
     """Read ``Q`` and ``R_inv`` (diagonals or diagonal matrices) from any reward-like object."""
-    return TrueReward(
-        Q=_diag(reward.Q), R_inv={str(c): _diag(v) for c, v in dict(reward.R_inv).items()}
-    )
+    return TrueReward(Q=_diag(reward.Q), R_inv={str(c): _diag(v) for c, v in dict(reward.R_inv).items()})
 
 
 def settings_from(mpc) -> Settings:

@@ -155,7 +155,7 @@ def test_sweep_cup_passes_closer_than_marker():
         for o in d.obstacles:
             clear[o.cls].append(np.min(np.linalg.norm(c - o.position, axis=1)))
     assert max(clear["cup"]) < min(clear["marker"]), clear
-    for d, c, nom in zip(sc.train + sc.test, sc.train_paths + sc.test_paths, _nominals(sc)):
+    for c, nom in zip(sc.train_paths + sc.test_paths, _nominals(sc)):
         dev = np.linalg.norm(c - nom, axis=1)
         assert 5e-3 <= dev.max() <= 0.06
         assert dev[-1] <= 0.25e-3 and dev[:5].max() < 1e-3

@@ -51,7 +51,7 @@ from .errors import ConvergenceError
 __all__ = ["Scenario", "corridor", "sweep", "time_profile", "goal_scaled"]
 
 # Acceptance of an obstacle layout (metres).
-_JUMP_TOL = 2.5e-3
+_JUMP_TOL = 5.0e-3
 _FLIP_SHIFT = 1.0e-3
 _FLIP_TOL = 4.0e-3
 _RETURN_TOL = 0.25e-3
@@ -62,7 +62,7 @@ CORRIDOR_Q = (200.0, 200.0)
 CORRIDOR_R_INV = {"marker": (475.8, 8576.3)}
 #: Ground truth of the sweep.
 SWEEP_Q = (200.0, 200.0)
-SWEEP_R_INV = {"marker": (700.0, 900.0), "cup": (5000.0, 4000.0)}
+SWEEP_R_INV = {"marker": (500.0, 700.0), "cup": (2500.0, 3500.0)}
 #: Mismatch mode: (clearance, half-length along the path) of each class's detour, metres.
 CORRIDOR_DETOUR = {"marker": (0.020, 0.075)}
 SWEEP_DETOUR = {"marker": (0.045, 0.070), "cup": (0.028, 0.050)}
@@ -211,7 +211,8 @@ def _place(nominal: np.ndarray, normals: np.ndarray, spec: list) -> _Layout:
 
 def _shifted(layout: _Layout, normals: np.ndarray, delta: float) -> list:
     return [
-        Obstacle(o.position + delta * normals[idx], o.cls) for o, (idx, _) in zip(layout.obstacles, layout.anchors)
+        Obstacle(o.position + delta * normals[idx], o.cls)
+        for o, (idx, _) in zip(layout.obstacles, layout.anchors)
     ]
 
 
@@ -267,7 +268,9 @@ def _generate_layouts(slots: list, reward, mpc, rejected: dict) -> list:
                 still.append(i)
         open_ = still
     if open_:
-        raise ConvergenceError(f"no acceptable obstacle layout found for {len(open_)} demos; widen the ranges")
+        raise ConvergenceError(
+            f"no acceptable obstacle layout found for {len(open_)} demos; widen the ranges"
+        )
     return out
 
 
@@ -293,7 +296,11 @@ def _check_common(seed, n_train, n_test, n_samples, noise):
     for name, v, lo in (("n_train", n_train, 1), ("n_test", n_test, 0)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"`{name}` must be an integer >= {lo}, got {v!r}")
-    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or not 100 <= n_samples <= 400:
+    if (
+        isinstance(n_samples, bool)
+        or not isinstance(n_samples, (int, np.integer))
+        or not 100 <= n_samples <= 400
+    ):
         raise ValueError(f"`n_samples` must be an integer in [100, 400], got {n_samples!r}")
     if not np.isfinite(noise) or not 0.0 <= float(noise) <= 0.01:
         raise ValueError(f"`noise` must be in [0, 0.01] metres, got {noise!r}")
@@ -404,7 +411,11 @@ def corridor(
     import lfd
 
     _check_common(seed, n_train, n_test, n_samples, noise)
-    for name, v, lo, hi in (("length", length, 0.15, 0.5), ("bend", bend, 0.0, 0.03), ("walls", walls, 0.015, 0.1)):
+    for name, v, lo, hi in (
+        ("length", length, 0.15, 0.5),
+        ("bend", bend, 0.0, 0.03),
+        ("walls", walls, 0.015, 0.1),
+    ):
         if not np.isfinite(v) or not lo <= float(v) <= hi:
             raise ValueError(f"`{name}` must be in [{lo}, {hi}], got {v!r}")
     T = int(n_samples)
@@ -447,8 +458,8 @@ def sweep(
     n_samples: int = 150,
     noise: float = 0.002,
     mismatch: bool = False,
-    goal: Optional[tuple] = (0.40, 0.12),
-    goal_shift: tuple = (0.03, 0.04),
+    goal: Optional[tuple] = (0.34, 0.11),
+    goal_shift: tuple = (0.03, 0.03),
 ) -> Scenario:
     r"""The UR5 sweep into a dustpan (the paper's second experiment).
 
@@ -485,8 +496,16 @@ def sweep(
     if g.shape != (2,) or not np.all(np.isfinite(g)) or g[0] < 0.2 or abs(g[1]) < 0.03:
         raise ValueError(f"`goal` must be (x >= 0.2, |y| >= 0.03), got {goal!r}")
     gs = np.asarray(goal_shift, dtype=float).reshape(-1)
-    if gs.shape != (2,) or np.any(~np.isfinite(gs)) or np.any(gs < 0) or gs[0] > 0.5 * g[0] or gs[1] > 0.5 * abs(g[1]):
-        raise ValueError(f"`goal_shift` must be two non-negative values up to half the goal, got {goal_shift!r}")
+    if (
+        gs.shape != (2,)
+        or np.any(~np.isfinite(gs))
+        or np.any(gs < 0)
+        or gs[0] > 0.5 * g[0]
+        or gs[1] > 0.5 * abs(g[1])
+    ):
+        raise ValueError(
+            f"`goal_shift` must be two non-negative values up to half the goal, got {goal_shift!r}"
+        )
     T = int(n_samples)
     h = time_profile(T)
     start = np.zeros(2)
@@ -505,7 +524,7 @@ def sweep(
         else:
             g_test = g + goal_rng.uniform(-1.0, 1.0, size=2) * gs
             nominals.append(goal_scaled(nominal, g_test))
-    ranges = {"marker": (0.005, 0.025), "cup": (0.004, 0.018)}
+    ranges = {"marker": (0.008, 0.028), "cup": (0.005, 0.020)}
 
     def drawer(i: int):
         first = "marker" if i % 2 == 0 else "cup"
@@ -516,11 +535,11 @@ def sweep(
         def draw():
             if two:
                 spec = []
-                for cls, (a, b), sd in ((first, (0.28, 0.40), side), (other, (0.60, 0.72), -side)):
+                for cls, (a, b), sd in ((first, (0.34, 0.42), side), (other, (0.60, 0.68), -side)):
                     idx = int(round(layout_rng.uniform(a, b) * (T - 1)))
                     spec.append((cls, idx, sd * layout_rng.uniform(*ranges[cls])))
                 return spec
-            idx = int(round(layout_rng.uniform(0.35, 0.65) * (T - 1)))
+            idx = int(round(layout_rng.uniform(0.38, 0.62) * (T - 1)))
             return [(first, idx, side * layout_rng.uniform(*ranges[first]))]
 
         return draw
