@@ -16,8 +16,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from baseline_mpc import TrueReward, plan
 from scipy.optimize import minimize
+
+from baseline_mpc import TrueReward, plan
 
 __all__ = ["theta_of", "reward_of", "loss", "fit"]
 

@@ -12,9 +12,12 @@ timed against (``benches/compare_mpc.py``). It follows ``docs/emulate-spec.md`` 
   minimised by scipy's L-BFGS-B in the box ``[max(-u_max, d_min), min(u_max, d_max)]`` (lag form)
   or ``[-u_max, u_max]`` (user A, B), warm-started from the previous solution shifted by one and
   clipped into the box; a step is converged when the projected gradient's infinity norm is below
-  ``tol``.
+  ``tol``; at a stationary point with negative curvature (a saddle, e.g. an obstacle exactly on a
+  straight path) a step along the most negative curvature direction (signed to descend, ties towards
+  positive offsets), then L-BFGS-B again.
 
-The cost gradient is analytic (adjoint recursion through the offset dynamics); everything else is
+The offsets over the horizon are the linear map ``D = P d_t + M U``; the cost's gradient
+``M^T dJ/dD`` and Hessian ``M^T (d^2 J/dD^2) M`` are analytic; everything else is
 plain numpy. No lfd code is used here, so that the comparison is independent.
 """
 
@@ -25,6 +28,9 @@ from typing import Optional
 
 import numpy as np
 from scipy.optimize import minimize
+
+#: At most this many negative-curvature escapes per step (as lfd).
+_MAX_ESCAPES = 4
 
 __all__ = ["Settings", "TrueReward", "frame", "settings_from", "reward_from", "plan", "mpc_step"]
 
@@ -142,17 +148,32 @@ class _Problem:
             if st.d_bounds is not None:
                 raise ValueError("`d_bounds` cannot be combined with a user A, B")
         self.lo, self.hi = lo, hi
+        self._cache: dict = {}
+
+    def _maps(self, H: int):
+        """``D = P d_t + M U`` over a horizon of H steps (stacked offsets and commands)."""
+        if H not in self._cache:
+            m = self.m
+            P = np.zeros((H * m, m))
+            M = np.zeros((H * m, H * m))
+            Ak = np.eye(m)
+            powers = [np.eye(m)]
+            for _ in range(H):
+                powers.append(self.A @ powers[-1])
+            for k in range(H):
+                Ak = powers[k + 1]
+                P[k * m : (k + 1) * m] = Ak
+                for j in range(k + 1):
+                    M[k * m : (k + 1) * m, j * m : (j + 1) * m] = powers[k - j] @ self.B
+            self._cache[H] = (P, M)
+        return self._cache[H]
 
     def cost_grad(self, uflat: np.ndarray, t: int, d_t: np.ndarray):
         """``J(U)`` and its gradient for the step at t with current offset ``d_t``."""
         m = self.m
-        U = uflat.reshape(-1, m)
-        H = U.shape[0]
-        D = np.empty((H, m))
-        d = d_t
-        for k in range(H):
-            d = self.A @ d + self.B @ U[k]
-            D[k] = d
+        H = uflat.size // m
+        P, M = self._maps(H)
+        D = (P @ d_t + M @ uflat).reshape(H, m)
         Nk = self.N[t + 1 : t + 1 + H]  # (H, p, m)
         dx = np.einsum("kpm,km->kp", Nk, D)  # x - xN
         x = self.xn[t + 1 : t + 1 + H] + dx
@@ -163,13 +184,64 @@ class _Problem:
             e = np.exp(-np.sum(self.Ri * r * r, axis=2))  # (H, J)
             J += float(np.sum(e))
             gx -= 2.0 * np.einsum("kj,jp,kjp->kp", e, self.Ri, r)
-        gd = np.einsum("kpm,kp->km", Nk, gx)
-        gu = np.empty((H, m))
-        lam = np.zeros(m)
-        for k in range(H - 1, -1, -1):
-            lam = gd[k] + self.A.T @ lam
-            gu[k] = self.B.T @ lam
-        return J, gu.reshape(-1)
+        gd = np.einsum("kpm,kp->km", Nk, gx).reshape(-1)
+        return J, M.T @ gd
+
+    def hessian(self, uflat: np.ndarray, t: int, d_t: np.ndarray) -> np.ndarray:
+        """The exact Hessian of ``J`` in U: ``M^T blockdiag(N_k^T (d^2 c / dx^2) N_k) M``."""
+        m = self.m
+        H = uflat.size // m
+        P, M = self._maps(H)
+        D = (P @ d_t + M @ uflat).reshape(H, m)
+        Nk = self.N[t + 1 : t + 1 + H]
+        x = self.xn[t + 1 : t + 1 + H] + np.einsum("kpm,km->kp", Nk, D)
+        hx = np.zeros((H, self.p, self.p))
+        hx[:, range(self.p), range(self.p)] = 2.0 * self.q
+        if self.O.shape[0]:
+            r = x[:, None, :] - self.O[None, :, :]
+            e = np.exp(-np.sum(self.Ri * r * r, axis=2))
+            w = self.Ri[None, :, :] * r  # Rinv r, (H, J, p)
+            hx += np.einsum("kj,kjp,kjq->kpq", 4.0 * e, w, w)
+            hx[:, range(self.p), range(self.p)] -= 2.0 * np.einsum("kj,jp->kp", e, self.Ri)
+        hd = np.einsum("kpm,kpq,kqn->kmn", Nk, hx, Nk)
+        Hd = np.zeros((H * m, H * m))
+        for k in range(H):
+            Hd[k * m : (k + 1) * m, k * m : (k + 1) * m] = hd[k]
+        return M.T @ Hd @ M
+
+    def escape(self, u: np.ndarray, t: int, d_t: np.ndarray) -> Optional[np.ndarray]:
+        """At a stationary point: a step along the most negative curvature of the free variables.
+
+        The spec's rule: sign to descend, ties broken towards positive offsets; Armijo backtracking.
+        Returns the new point, or None at a local minimum.
+        """
+        H = u.size // self.m
+        lo = np.tile(self.lo, H)
+        hi = np.tile(self.hi, H)
+        f, g = self.cost_grad(u, t, d_t)
+        at_lo = (u - lo <= 1e-12 * (1.0 + np.abs(lo))) & (g > 0)
+        at_hi = (hi - u <= 1e-12 * (1.0 + np.abs(hi))) & (g < 0)
+        free = np.flatnonzero(~(at_lo | at_hi))
+        if free.size == 0:
+            return None
+        w, V = np.linalg.eigh(self.hessian(u, t, d_t)[np.ix_(free, free)])
+        lmin = w[0]
+        if not lmin < -1e-10 * np.max(np.abs(w)):
+            return None
+        v = V[:, 0]
+        gv = float(g[free] @ v)
+        flip = gv > 0 if abs(gv) > 1e-12 * (1.0 + np.max(np.abs(g[free]))) else v.sum() < 0
+        if flip:
+            v = -v
+        alpha = 2.0 / np.sqrt(-lmin)
+        for _ in range(40):
+            trial = u.copy()
+            trial[free] = np.clip(u[free] + alpha * v, lo[free], hi[free])
+            moved = float(np.sum((trial - u) ** 2))
+            if self.cost_grad(trial, t, d_t)[0] < f - 1e-4 * (-lmin) * moved:
+                return trial
+            alpha *= 0.5
+        return None
 
     def box(self, H: int):
         return list(zip(np.tile(self.lo, H), np.tile(self.hi, H)))
@@ -184,20 +256,26 @@ class _Problem:
         H = U0.shape[0]
         lo = np.tile(self.lo, H)
         hi = np.tile(self.hi, H)
-        x0 = np.clip(U0.reshape(-1), lo, hi)
-        res = minimize(
-            self.cost_grad,
-            x0,
-            args=(t, d_t),
-            jac=True,
-            method="L-BFGS-B",
-            bounds=self.box(H),
-            options={"maxiter": self.max_iter, "gtol": self.tol, "ftol": 0.0, "maxcor": 10},
-        )
-        u = res.x
+        u = np.clip(U0.reshape(-1), lo, hi)
+        nit = nfev = 0
+        for _ in range(1 + _MAX_ESCAPES):
+            res = minimize(
+                self.cost_grad,
+                u,
+                args=(t, d_t),
+                jac=True,
+                method="L-BFGS-B",
+                bounds=self.box(H),
+                options={"maxiter": self.max_iter, "gtol": self.tol, "ftol": 0.0, "maxcor": 10},
+            )
+            u, nit, nfev = res.x, nit + int(res.nit), nfev + int(res.nfev)
+            moved = self.escape(u, t, d_t)
+            if moved is None:
+                break
+            u = moved
         _, g = self.cost_grad(u, t, d_t)
         pg = self.projected_grad_norm(u, g, H)
-        return u.reshape(H, self.m), int(res.nit), pg < self.tol, int(res.nfev)
+        return u.reshape(H, self.m), nit, pg < self.tol, nfev
 
 
 def plan(nominal, obstacles, reward, mpc=None) -> dict:

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 import baseline_ioc
 import lfd
-import numpy as np
 from lfd import scenarios
 
 

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from functools import partial
 
+import numpy as np
+
 import baseline_mpc
 import lfd
-import numpy as np
 from compare import median_time
 from lfd import scenarios
 

@@ -1,8 +1,9 @@
 """lfd.metrics: the MSE and precision of the paper's section V against direct computations."""
 
-import lfd
 import numpy as np
 import pytest
+
+import lfd
 from lfd import metrics
 
 

@@ -2,9 +2,10 @@
 
 from functools import lru_cache
 
-import lfd
 import numpy as np
 import pytest
+
+import lfd
 from lfd import scenarios
 
 
@@ -15,10 +16,15 @@ def _scen(name, seed=0, noise=0.002, mismatch=False):
 
 def _offsets(path, nominal):
     """Signed offset along the left normal (2-D) of each point of a path from its nominal."""
-    tau = np.gradient(nominal, axis=0)
-    tau /= np.linalg.norm(tau, axis=1, keepdims=True)
-    n = np.column_stack([-tau[:, 1], tau[:, 0]])
+    n = np.asarray(lfd.path_normals(nominal))[:, :, 0]
     return np.sum((path - nominal) * n, axis=1)
+
+
+def _side(point, nominal):
+    """Signed normal offset of a point from the nearest sample of the nominal path."""
+    n = np.asarray(lfd.path_normals(nominal))[:, :, 0]
+    k = int(np.argmin(np.linalg.norm(nominal - point, axis=1)))
+    return float((point - nominal[k]) @ n[k])
 
 
 def _nominals(sc):
@@ -118,7 +124,7 @@ def test_corridor_marker_deflects_substantially_and_returns():
         o = d.obstacles[0].position
         x_obs.append(o[0])
         # substantial: 9 to 20 mm, away from the obstacle (the side it is not on)
-        side = np.sign(_offsets(np.array([o]), sc.nominal[[np.argmin(np.abs(sc.nominal[:, 0] - o[0]))]])[0])
+        side = np.sign(_side(o, sc.nominal))
         k = int(np.argmax(np.abs(off)))
         assert 9e-3 <= abs(off[k]) <= 20e-3 + 1e-12
         assert np.sign(off[k]) == -side
@@ -130,8 +136,8 @@ def test_corridor_marker_deflects_substantially_and_returns():
         assert np.max(np.abs(off[:5])) < 1e-3
         # within the walls (offset bounds) and no side switch (no jump of several mm in one step)
         assert off.min() >= lo - 1e-12 and off.max() <= hi + 1e-12
+        # (the acceptance allows jumps up to 5 mm; the corridor's paths stay far below)
         assert np.max(np.abs(np.diff(off))) <= 2.5e-3
-    assert sc.metadata["acceptance"]["jump_tol"] == 2.5e-3
 
 
 def test_corridor_influence_radius_closed_form():
@@ -159,7 +165,7 @@ def test_sweep_cup_passes_closer_than_marker():
         dev = np.linalg.norm(c - nom, axis=1)
         assert 5e-3 <= dev.max() <= 0.06
         assert dev[-1] <= 0.25e-3 and dev[:5].max() < 1e-3
-        assert np.max(np.abs(np.diff(_offsets(c, nom)))) <= 2.5e-3
+        assert np.max(np.abs(np.diff(_offsets(c, nom)))) <= sc.metadata["acceptance"]["jump_tol"]
 
 
 @pytest.mark.parametrize("name", ["corridor", "sweep"])
@@ -169,9 +175,7 @@ def test_accepted_sides_are_stable(name):
     noms = _nominals(sc)
     envs, bases, ref = [], [], []
     for d, c, nom in zip(sc.train + sc.test, sc.train_paths + sc.test_paths, noms):
-        tau = np.gradient(nom, axis=0)
-        tau /= np.linalg.norm(tau, axis=1, keepdims=True)
-        n = np.column_stack([-tau[:, 1], tau[:, 0]])
+        n = np.asarray(lfd.path_normals(nom))[:, :, 0]
         for delta in (1e-3, -1e-3):
             moved = []
             for o in d.obstacles:
@@ -212,12 +216,14 @@ def test_goal_scaled_is_what_a_2002_dmp_does():
     dmp = pydmps.dmp_discrete.DMPs_discrete(n_dmps=2, n_bfs=50, dt=1.0 / T)
     dmp.imitate_path(y_des=sc.nominal.T.copy())
     y0, _, _ = dmp.rollout(timesteps=T)
+    ends = (sc.nominal[:1], sc.nominal[-1:])  # the DMP's start and goal
     for g in sc.test_goals:
         dmp.reset_state()
         dmp.goal = np.array(g, dtype=float)
         y, _, _ = dmp.rollout(timesteps=T)
-        # the DMP's rollout to the new goal is its own reproduction, goal-scaled
-        np.testing.assert_allclose(y, scenarios.goal_scaled(y0, g), rtol=0, atol=1e-12)
+        # the DMP's rollout to the new goal is its own reproduction scaled from its start and goal
+        scaled = scenarios.goal_scaled(np.vstack([ends[0], y0, ends[1]]), g)[1:-1]
+        np.testing.assert_allclose(y, scaled, rtol=0, atol=1e-12)
     np.testing.assert_allclose(scenarios.goal_scaled(sc.nominal, sc.goal), sc.nominal, rtol=0, atol=1e-15)
 
 

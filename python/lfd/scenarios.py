@@ -4,14 +4,16 @@ The paper's data is not public; these generators rebuild its two experiments wit
 truth, so that the emulate tier (the reward, the MPC and the inverse optimal control) can be checked
 against it.
 
-- :func:`corridor`: the da Vinci pick and place. A gently curved path about 22 cm long, running
-  along x between two walls (offset bounds of the MPC, :math:`\pm 25` mm about the nominal path),
-  one obstacle of class ``marker`` per demo at various positions near the path. Ground truth
+- :func:`corridor`: the da Vinci pick and place. A gently curved path 26 cm long (a bend of 6 mm),
+  running along x between two walls (offset bounds of the MPC, :math:`\pm 20` mm about the nominal
+  path), one obstacle of class ``marker`` per demo near the middle of the path. Ground truth
   :math:`Q = \mathrm{diag}(200, 200)`, :math:`R_{marker}^{-1} = \mathrm{diag}(475.8, 8576.3)`
-  (the values the paper learnt). 12 demos, 8 for training and 4 for testing.
-- :func:`sweep`: the UR5 sweeping into a dustpan. A curved path about 42 cm long from the start to
-  the dustpan, classes ``marker`` (keep far) and ``cup`` (may pass closer), one or two obstacles
-  per demo; the test environments have a moved dustpan (goal) and new obstacles.
+  (the values the paper learnt). 12 demos of 120 samples, 8 for training and 4 for testing.
+- :func:`sweep`: the UR5 sweeping into a dustpan. A parabola about 36 cm long from the start to the
+  dustpan, classes ``marker`` (keep far: :math:`R^{-1} = \mathrm{diag}(500, 700)`) and ``cup``
+  (may pass closer: :math:`\mathrm{diag}(2500, 3500)`), :math:`Q = \mathrm{diag}(200, 200)`, one or
+  two obstacles per demo, 12 demos of 150 samples; the test environments have a moved dustpan
+  (goal) and new obstacles.
 
 Every demo is the closed-loop MPC path with the true reward around the true nominal path
 (:func:`lfd.plan`), plus human-like noise: smooth, time-correlated noise whose RMS is drawn per demo
@@ -23,7 +25,8 @@ response), in the same layouts.
 
 Obstacle layouts are drawn at random and rejected when the true path is ill-posed there:
 
-- a *side switch*: the offset jumps by more than ``2.5 mm`` in one step,
+- a *side switch*: the offset jumps by more than 5 mm in one step (the largest step along the
+  nominal paths is about 3 mm),
 - a near-*bifurcation*: moving every obstacle by 1 mm along the path's normal (either way) moves
   the path by more than 4 mm somewhere (the chosen side is not stable),
 - no *return*: the path has not come back to within 0.25 mm of the nominal at the end.
@@ -34,8 +37,11 @@ changing ``noise`` or ``mismatch`` does not move the obstacles. Everything is de
 Why these sizes. With the corridor's truth, an obstacle on the path makes the nominal point a
 maximum of the cost along the normal wherever :math:`r_x\,\Delta x^2 < \ln(r_y / q_y)`, that is
 within :math:`|\Delta x| < 8.9` cm of it (the paper's "about 9 cm"), and the clearance is about
-2 cm. A path must extend 11 cm or more beyond the obstacle to come back to the nominal, hence a
-22 cm corridor with the obstacles between 38% and 50% of the way.
+2 cm. Beyond that radius the path still responds linearly to the obstacle's tail: it takes about
+12 cm to come back within 0.25 mm. Hence 26 cm, with the obstacles between 44% and 52% of the
+arc length, so that every path leaves the start without a kink and is back on the nominal before
+the goal. The sides alternate from demo to demo so that the average of the demos (the GMR
+nominal) stays within a few mm of the true nominal path.
 """
 
 from __future__ import annotations
@@ -313,7 +319,7 @@ def _noisy(rng: np.random.Generator, clean: np.ndarray, noise: float, n_samples:
     return pts, rms, offset
 
 
-def _finish(name, seed, noise, mismatch, reward, mpc, classes, slots_out, nominals, goals, n_train,
+def _finish(name, seed, noise, mismatch, reward, mpc, classes, slots_out, nominals, n_train,
             walls, detour_table, start, rejected, extra) -> Scenario:  # fmt: skip
     noise_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
     n_samples = nominals[0].shape[0]
@@ -385,10 +391,10 @@ def corridor(
     Nominal path :math:`x^N(\tau) = (L\,h(\tau),\; b \sin(\pi h(\tau)))` with :math:`h` the
     :func:`time_profile`, :math:`L` = ``length``, :math:`b` = ``bend``. Walls: offset bounds
     :math:`\pm` ``walls`` along the path's normal (``lfd.MPC(d_bounds=(-walls, walls))``, lag 0.5,
-    horizon 10). One ``marker`` per demo, anchored at a nominal sample between 38% and 50% of the
-    way, offset along the normal by 3 to 14 mm; the side alternates from demo to demo (half of the
-    training demos and half of the test demos on each side, so that their average stays near the
-    nominal path).
+    horizon 10). One ``marker`` per demo, anchored at the nominal sample nearest to a uniform
+    fraction in [0.44, 0.52] of the arc length, offset along the normal by 4 to 14 mm; the side
+    alternates from demo to demo (half of the training demos and half of the test demos on each
+    side, so that their average stays near the nominal path).
 
     Parameters
     ----------
@@ -401,7 +407,7 @@ def corridor(
         demo, whole-demo offset of standard deviation ``0.5 * noise``); 0 for exact model paths.
     mismatch : bool, default False
         Demos from a smooth detour of clearance 20 mm and half-length 7.5 cm instead of the model.
-    length, bend, walls : float, default 0.22, 0.008, 0.025
+    length, bend, walls : float, default 0.26, 0.006, 0.02
         Path length along x, the bend's amplitude and the wall half-width, metres.
 
     Returns
@@ -444,7 +450,7 @@ def corridor(
     rejected: dict = {}
     out = _generate_layouts(slots, reward, mpc, rejected)
     return _finish(
-        "corridor", seed, noise, mismatch, reward, mpc, ["marker"], out, [nominal] * n, None, n_train,
+        "corridor", seed, noise, mismatch, reward, mpc, ["marker"], out, [nominal] * n, n_train,
         wall_bounds, CORRIDOR_DETOUR, nominal[0], rejected,
         {"length": float(length), "bend": float(bend)},
     )  # fmt: skip
@@ -466,9 +472,9 @@ def sweep(
     Nominal path from the start (0, 0) to the dustpan g: :math:`x^N(\tau) = g \odot (h(\tau),
     h(\tau)^2)` (a parabola leaving along x), with :math:`h` the :func:`time_profile`. MPC: lag 0.5,
     horizon 10, no bounds. Classes ``marker`` (keep far) and ``cup`` (may pass closer); every third
-    demo has two obstacles (one of each class, at 28-40% and 60-72% of the way), the others one
-    (between 35% and 65%), classes and sides alternating; offsets along the normal of 5 to 25 mm
-    (marker) and 4 to 18 mm (cup). The test environments move the dustpan by up to
+    demo has two obstacles (one of each class, at 34-42% and 60-68% of the samples, on opposite
+    sides), the others one (between 38% and 62%), classes and sides alternating; offsets along the
+    normal of 8 to 28 mm (marker) and 5 to 20 mm (cup). The test environments move the dustpan by up to
     ``goal_shift`` in x and y (their nominal is :func:`goal_scaled`) and have new obstacles.
 
     Parameters
@@ -548,6 +554,6 @@ def sweep(
     rejected: dict = {}
     out = _generate_layouts(slots, reward, mpc, rejected)
     return _finish(
-        "sweep", seed, noise, mismatch, reward, mpc, ["marker", "cup"], out, nominals, None, n_train,
+        "sweep", seed, noise, mismatch, reward, mpc, ["marker", "cup"], out, nominals, n_train,
         None, SWEEP_DETOUR, start, rejected, {"goal_shift": tuple(gs.tolist())},
     )  # fmt: skip
