@@ -55,7 +55,7 @@ def run(quick: bool) -> list:
         t_base = median_time(partial(baseline_mpc.plan, nominal, obs, reward, mpc), repeat=1 if quick else 3)
         iters = int(np.sum(ours.iterations))
         b_iters = int(base["iterations"].sum())
-        note = f"same path: max gap {gap:.1e} m; L-BFGS iterations lfd {iters}, baseline {b_iters}"
+        note = f"same path: max gap {gap:.1e} m; solver iterations lfd {iters}, baseline {b_iters}"
         rows.append(dict(task="plan 200 steps", case=f"{n_obs} obstacles", lfd_s=t_lfd,
                          peer="scipy L-BFGS-B", peer_s=t_base, note=note))  # fmt: skip
         steps = T_PLAN - 1

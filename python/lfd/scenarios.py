@@ -69,6 +69,20 @@ CORRIDOR_R_INV = {"marker": (475.8, 8576.3)}
 #: Ground truth of the sweep.
 SWEEP_Q = (200.0, 200.0)
 SWEEP_R_INV = {"marker": (500.0, 700.0), "cup": (2500.0, 3500.0)}
+#: The sweep's obstacle patterns ((class, side), ...) in the order of the training demos: every class
+#: on both sides, alone and paired (so that the demos' average stays near the nominal path).
+_SWEEP_PATTERNS = (
+    (("marker", 1.0),),
+    (("marker", -1.0),),
+    (("cup", 1.0),),
+    (("cup", -1.0),),
+    (("marker", 1.0), ("cup", -1.0)),
+    (("marker", -1.0), ("cup", 1.0)),
+    (("cup", 1.0), ("marker", -1.0)),
+    (("cup", -1.0), ("marker", 1.0)),
+)
+#: The patterns of the four test environments (cycled beyond four).
+_SWEEP_TEST_ORDER = (0, 3, 5, 6)
 #: Mismatch mode: (clearance, half-length along the path) of each class's detour, metres.
 CORRIDOR_DETOUR = {"marker": (0.020, 0.075)}
 SWEEP_DETOUR = {"marker": (0.045, 0.070), "cup": (0.028, 0.050)}
@@ -471,11 +485,13 @@ def sweep(
 
     Nominal path from the start (0, 0) to the dustpan g: :math:`x^N(\tau) = g \odot (h(\tau),
     h(\tau)^2)` (a parabola leaving along x), with :math:`h` the :func:`time_profile`. MPC: lag 0.5,
-    horizon 10, no bounds. Classes ``marker`` (keep far) and ``cup`` (may pass closer); every third
-    demo has two obstacles (one of each class, at 34-42% and 60-68% of the samples, on opposite
-    sides), the others one (between 38% and 62%), classes and sides alternating; offsets along the
-    normal of 8 to 28 mm (marker) and 5 to 20 mm (cup). The test environments move the dustpan by up to
-    ``goal_shift`` in x and y (their nominal is :func:`goal_scaled`) and have new obstacles.
+    horizon 10, no bounds. Classes ``marker`` (keep far) and ``cup`` (may pass closer). The training
+    demos cycle through eight patterns: each class alone on either side of the path (anchored
+    between 38% and 62% of the samples), and the four ordered pairs of one marker and one cup on
+    opposite sides (at 34-42% and 60-68%); the test environments use one marker, one cup and two
+    pairs. Offsets along the normal of 8 to 28 mm (marker) and 5 to 20 mm (cup). The test
+    environments move the dustpan by up to ``goal_shift`` in x and y (their nominal is
+    :func:`goal_scaled`) and have new obstacles.
 
     Parameters
     ----------
@@ -533,20 +549,16 @@ def sweep(
     ranges = {"marker": (0.008, 0.028), "cup": (0.005, 0.020)}
 
     def drawer(i: int):
-        first = "marker" if i % 2 == 0 else "cup"
-        other = "cup" if first == "marker" else "marker"
-        side = 1.0 if i % 4 in (0, 3) else -1.0
-        two = i % 3 == 2
+        k = i % len(_SWEEP_PATTERNS) if i < n_train else _SWEEP_TEST_ORDER[(i - n_train) % 4]
+        pattern = _SWEEP_PATTERNS[k]
 
         def draw():
-            if two:
-                spec = []
-                for cls, (a, b), sd in ((first, (0.34, 0.42), side), (other, (0.60, 0.68), -side)):
-                    idx = int(round(layout_rng.uniform(a, b) * (T - 1)))
-                    spec.append((cls, idx, sd * layout_rng.uniform(*ranges[cls])))
-                return spec
-            idx = int(round(layout_rng.uniform(0.38, 0.62) * (T - 1)))
-            return [(first, idx, side * layout_rng.uniform(*ranges[first]))]
+            windows = [(0.38, 0.62)] if len(pattern) == 1 else [(0.34, 0.42), (0.60, 0.68)]
+            spec = []
+            for (cls, side), (a, b) in zip(pattern, windows):
+                idx = int(round(layout_rng.uniform(a, b) * (T - 1)))
+                spec.append((cls, idx, side * layout_rng.uniform(*ranges[cls])))
+            return spec
 
         return draw
 
