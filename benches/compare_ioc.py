@@ -27,6 +27,9 @@ def _start(sc):
 
 
 def run(quick: bool) -> list:
+    if not hasattr(lfd, "IOC"):
+        print("compare_ioc: lfd.IOC is not available in this build; section skipped")
+        return []
     rows = []
     budget = 20.0 if quick else 90.0
     for name in ("corridor", "sweep"):
