@@ -1,3 +1,373 @@
-"""lfd.ioc (filled in with the concept)."""
+r"""Inverse optimal control: learn the reward of the emulate tier from demonstrations (eq. 6).
 
-__all__: list = []
+.. math::
+
+    \theta^* = \arg\min_\theta L(\theta), \qquad
+    L(\theta) = \sum_d \sum_i \lVert \bar x_{\theta, E_d}(i) - x_d(i) \rVert^2,
+
+with :math:`\bar x_{\theta,E_d}` the closed-loop MPC path (:func:`lfd.plan`) in demo d's
+environment around the nominal path, and :math:`\theta = \log([\mathrm{diag}\,Q,
+\mathrm{diag}\,R^{-1}_{c_1}, \dots])`. The gradient is exact: implicit differentiation of every
+MPC step's optimality conditions (active bounds held fixed), carried forward through the offset
+dynamics. The optimiser is argmin's L-BFGS from one or more seeded starts; the forward solves of
+all demos run in parallel in Rust with the GIL released.
+
+Reference: Ghalamzan, Paxton, Hager, Bascetta, ICRA 2015, section III-B.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from . import _core
+from .demo import Demo
+from .mpc import MPC, Reward, _is_int, _is_real, _path
+
+__all__ = ["IOC", "IOCReport"]
+
+
+class IOCReport:
+    """What :meth:`IOC.fit` did, and how well the data determine each parameter.
+
+    Attributes
+    ----------
+    components : tuple of str
+        Names of the entries of theta: ``Q[0]``, ``Q[1]``, ..., ``R_inv["marker"][0]``, ...
+    iterations : list of dict
+        Every L-BFGS iteration of every start: ``start``, ``iteration``, ``loss``,
+        ``grad_norm``, ``n_forward`` (forward solves so far), ``elapsed`` (s), ``theta``.
+    loss_history : ndarray
+        The losses of ``iterations``.
+    starts : list of dict
+        Per start: ``init``, ``theta``, ``loss``, ``iterations``, ``n_forward``,
+        ``termination``, ``wall_time``.
+    best_start : int
+    theta : ndarray
+        The fitted log-parameters.
+    loss, grad_norm : float
+        :math:`L` and :math:`\\lVert \\nabla L \\rVert` at ``theta``.
+    n_forward : int
+        Forward solves (MPC plans of one demo) in total.
+    termination : str
+        Why the winning start stopped.
+    wall_time : float
+        Seconds for the whole fit.
+    rms_residual : float
+        Root-mean-square residual per coordinate at the solution (units of the demos).
+    gn_eigenvalues : ndarray, shape (P,)
+        Eigenvalues of the Gauss-Newton matrix :math:`J^\\top J` at the solution, descending
+        (:math:`J` the Jacobian of all residuals with respect to theta).
+    gn_eigenvectors : ndarray, shape (P, P)
+        Matching eigenvectors (columns).
+    sensitivity : ndarray, shape (P,)
+        Profile sensitivity :math:`s_k = 1/\\sqrt{(J^\\top J)^{-1}_{kk}}`: how much the paths move
+        (root of the summed squared change) per unit change of :math:`\\theta_k` once the other
+        components re-adjust.
+    relative_sensitivity : ndarray, shape (P,)
+        :math:`s_k / \\sqrt{\\lambda_{\\max}}`.
+    std_error : ndarray, shape (P,)
+        Approximate standard error of each log-parameter,
+        ``rms_residual * sqrt((J^T J)^-1_kk)`` (meaningful for noisy demos).
+    well_determined : ndarray of bool, shape (P,)
+        ``relative_sensitivity >= identifiability_threshold``; the other components are barely
+        constrained by these demos (e.g. ``Q[0]`` on a path running along x) and should not be
+        trusted.
+    """
+
+    def __init__(self, d: dict):
+        self.components = tuple(d["components"])
+        self.iterations = list(d["iterations"])
+        self.loss_history = np.array([it["loss"] for it in self.iterations], dtype=float)
+        self.starts = list(d["starts"])
+        for key in (
+            "best_start", "theta", "loss", "grad_norm", "n_forward", "termination", "wall_time",
+            "rms_residual", "gn_eigenvalues", "gn_eigenvectors", "sensitivity",
+            "relative_sensitivity", "std_error", "well_determined",
+        ):  # fmt: skip
+            setattr(self, key, d[key])
+
+    @property
+    def n_iterations(self) -> int:
+        """L-BFGS iterations over all starts."""
+        return len(self.iterations)
+
+    def summary(self) -> str:
+        """A printable table of the fit and of each component's determination."""
+        lines = [
+            f"IOC fit: loss {self.loss:.6g}, |grad| {self.grad_norm:.3g}, {self.n_iterations} iterations, "
+            f"{self.n_forward} forward solves, {self.wall_time:.3f} s, {self.termination}",
+            f"{'component':22} {'value':>12} {'rel. sens.':>11} {'std err':>9}  determined",
+        ]
+        for k, name in enumerate(self.components):
+            lines.append(
+                f"{name:22} {np.exp(self.theta[k]):12.5g} {self.relative_sensitivity[k]:11.3g} "
+                f"{self.std_error[k]:9.3g}  {'yes' if self.well_determined[k] else 'NO (flagged)'}"
+            )
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (
+            f"IOCReport(loss={self.loss:.6g}, iterations={self.n_iterations}, n_forward={self.n_forward}, "
+            f"termination={self.termination!r})"
+        )
+
+
+def _demos(demos, p: int | None = None):
+    if isinstance(demos, Demo):
+        raise TypeError("`demos` must be a sequence of lfd.Demo, got a single Demo")
+    if isinstance(demos, (str, bytes)) or not isinstance(demos, Sequence):
+        raise TypeError(f"`demos` must be a sequence of lfd.Demo, got {type(demos).__name__}")
+    if len(demos) == 0:
+        raise ValueError("`demos` is empty: give at least one demonstration")
+    out = []
+    for i, d in enumerate(demos):
+        if not isinstance(d, Demo):
+            raise TypeError(f"`demos[{i}]` must be an lfd.Demo, got {type(d).__name__}")
+        if p is not None and d.dim != p:
+            raise ValueError(f"`demos[{i}]` has p = {d.dim}, the nominal path has p = {p}")
+        pos = np.array([o.position for o in d.obstacles], dtype=float).reshape(len(d.obstacles), d.dim)
+        out.append((np.ascontiguousarray(d.points), pos, [o.cls for o in d.obstacles]))
+    return out
+
+
+def _nominals(nominal, n_demos: int):
+    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and np.ndim(nominal[0]) == 2:
+        noms = [_path(n, f"nominal[{i}]") for i, n in enumerate(nominal)]
+        if len(noms) != n_demos:
+            raise ValueError(f"`nominal`: give one path or one per demo ({n_demos}), got {len(noms)}")
+    else:
+        noms = [_path(nominal, "nominal")]
+    return noms
+
+
+class IOC:
+    r"""Inverse optimal control of the emulate tier's reward (eq. 6).
+
+    Parameters
+    ----------
+    classes : sequence of str
+        Obstacle classes whose :math:`R_c^{-1}` is learnt (every class present in the demos;
+        each must appear in at least one demo, otherwise it is not identifiable and ``fit``
+        raises ValueError naming ``classes``).
+    mpc : lfd.MPC, optional
+        The planner whose closed-loop paths are fitted (default ``lfd.MPC()``).
+    n_starts : int, default 1
+        Starts of L-BFGS: the first from ``init``, the others perturbed from it in log space
+        (normal, standard deviation ``start_spread``), seeded by ``seed``. The best loss wins.
+    seed : int, default 0
+    max_iter : int, default 100
+        L-BFGS iterations per start.
+    gradient : {"exact", "fd"}, default "exact"
+        Implicit differentiation of the MPC path, or central differences (step ``fd_step`` in
+        log space; ``2 P`` extra forward solves per demo and evaluation).
+    init : lfd.Reward or array_like, optional
+        Starting reward or log-parameters. Default: from the clearance the demos show (for each
+        class the smallest obstacle-demo distance :math:`c`, :math:`r = 3/c^2`,
+        :math:`q = \mathrm{geomean}(r)\,e^{-3}`, from :math:`r c^2 = \ln(r/q)`).
+    n_threads : int, optional
+        Threads of the parallel forward solves (default all cores). Results do not depend on it.
+    first_step : float, default 0.3
+        Length of the first L-BFGS step in log space (the loss is scaled per start so that the
+        steepest-descent step has this length), keeping it out of the flat regions of the loss.
+    start_spread : float, default 0.5
+    fd_step : float, default 1e-5
+    gtol : float, default 1e-9
+        Stop when the gradient norm falls below ``gtol`` times the start's gradient norm.
+    identifiability_threshold : float, default 1e-2
+        Components with a relative profile sensitivity below it are flagged in the report.
+
+    Attributes
+    ----------
+    reward_ : lfd.Reward
+        The fitted reward (after :meth:`fit`).
+    report_ : lfd.IOCReport
+        Per-iteration loss, forward solves, gradient norm, termination, wall time and the
+        determination of each component.
+    """
+
+    def __init__(
+        self,
+        classes,
+        mpc: MPC | None = None,
+        n_starts: int = 1,
+        seed: int = 0,
+        max_iter: int = 100,
+        gradient: str = "exact",
+        init=None,
+        n_threads: int | None = None,
+        first_step: float = 0.3,
+        start_spread: float = 0.5,
+        fd_step: float = 1e-5,
+        gtol: float = 1e-9,
+        identifiability_threshold: float = 1e-2,
+    ):
+        if isinstance(classes, str) or not isinstance(classes, Sequence):
+            raise TypeError("`classes` must be a sequence of class names")
+        classes = list(classes)
+        if not classes:
+            raise ValueError("`classes` is empty: give at least one obstacle class to learn")
+        for c in classes:
+            if not isinstance(c, str):
+                raise TypeError(f"`classes` must hold str, got {type(c).__name__}")
+        if len(set(classes)) != len(classes):
+            raise ValueError(f"`classes` has repeated names: {classes}")
+        if mpc is None:
+            mpc = MPC()
+        if not isinstance(mpc, MPC):
+            raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
+        for name, v in (("n_starts", n_starts), ("seed", seed), ("max_iter", max_iter)):
+            if not _is_int(v):
+                raise TypeError(f"`{name}` must be an int, got {type(v).__name__}")
+        if n_starts < 1:
+            raise ValueError(f"invalid `n_starts`: must be at least 1, got {n_starts}")
+        if max_iter < 1:
+            raise ValueError(f"invalid `max_iter`: must be at least 1, got {max_iter}")
+        if seed < 0:
+            raise ValueError(f"invalid `seed`: must be >= 0, got {seed}")
+        if gradient not in ("exact", "fd"):
+            raise ValueError(f"invalid `gradient`: expected 'exact' or 'fd', got {gradient!r}")
+        if n_threads is not None and (not _is_int(n_threads) or n_threads < 1):
+            raise ValueError(f"`n_threads` must be a positive int or None, got {n_threads!r}")
+        for name, v in (
+            ("first_step", first_step), ("start_spread", start_spread), ("fd_step", fd_step),
+            ("gtol", gtol), ("identifiability_threshold", identifiability_threshold),
+        ):  # fmt: skip
+            if not _is_real(v):
+                raise TypeError(f"`{name}` must be a float, got {type(v).__name__}")
+            if not np.isfinite(v) or v < 0 or (v == 0 and name != "start_spread"):
+                raise ValueError(f"invalid `{name}`: must be positive and finite, got {v}")
+        self.classes = tuple(classes)
+        self.mpc = mpc
+        self.n_starts = int(n_starts)
+        self.seed = int(seed)
+        self.max_iter = int(max_iter)
+        self.gradient = gradient
+        self.init = init
+        self.n_threads = n_threads
+        self.first_step = float(first_step)
+        self.start_spread = float(start_spread)
+        self.fd_step = float(fd_step)
+        self.gtol = float(gtol)
+        self.identifiability_threshold = float(identifiability_threshold)
+
+    def _init_theta(self, p: int):
+        init = self.init
+        if init is None:
+            return None
+        if isinstance(init, Reward):
+            missing = [c for c in self.classes if c not in init.R_inv]
+            if missing:
+                raise ValueError(f"`init` has no R_inv for the classes {missing}")
+            if init.dim != p:
+                raise ValueError(f"`init` has p = {init.dim}, the demos have p = {p}")
+            return np.log(np.concatenate([init.Q, *[init.R_inv[c] for c in self.classes]])).tolist()
+        th = np.asarray(init, dtype=float) if not isinstance(init, (str, bytes)) else None
+        if th is None or th.ndim != 1:
+            raise TypeError("`init` must be an lfd.Reward or a 1-D array of log-parameters")
+        n = p * (1 + len(self.classes))
+        if th.size != n:
+            raise ValueError(f"`init` must have p (1 + K) = {n} log-parameters, got {th.size}")
+        if not np.all(np.isfinite(th)):
+            raise ValueError("`init` contains NaN or infinite values")
+        return th.tolist()
+
+    def _settings(self, p: int, gradient: str | None = None) -> dict:
+        return {
+            "n_starts": self.n_starts,
+            "seed": self.seed,
+            "max_iter": self.max_iter,
+            "gradient": gradient or self.gradient,
+            "init": self._init_theta(p),
+            "n_threads": self.n_threads,
+            "first_step": self.first_step,
+            "start_spread": self.start_spread,
+            "fd_step": self.fd_step,
+            "gtol": self.gtol,
+            "identifiability_threshold": self.identifiability_threshold,
+        }
+
+    def _prepare(self, demos, nominal):
+        dm = _demos(demos)
+        noms = _nominals(nominal, len(dm))
+        p = noms[0].shape[1]
+        for i, d in enumerate(dm):
+            if d[0].shape[1] != p:
+                raise ValueError(f"`demos[{i}]` has p = {d[0].shape[1]}, the nominal path has p = {p}")
+        return dm, noms, p
+
+    def fit(self, demos, nominal, callback=None) -> Reward:
+        """Fits :math:`Q` and each class's :math:`R_c^{-1}` to the demos.
+
+        Parameters
+        ----------
+        demos : sequence of lfd.Demo
+            Each with the nominal's T samples (resample first) and its obstacles; every obstacle
+            class must be in ``classes``.
+        nominal : array_like (T, p), or a list of them (one per demo)
+            The nominal path(s) the MPC plans around (e.g. from GMR).
+        callback : callable, optional
+            Called after every L-BFGS iteration with a dict (``start``, ``iteration``, ``loss``,
+            ``grad_norm``, ``n_forward``, ``elapsed``, ``theta``), on the calling thread with the
+            GIL held only for the call. Returning True stops the fit (the best point so far is
+            kept); an exception propagates. Ctrl-C interrupts between iterations
+            (KeyboardInterrupt).
+
+        Returns
+        -------
+        lfd.Reward
+            Also stored as ``reward_``; the report is ``report_``.
+        """
+        if callback is not None and not callable(callback):
+            raise TypeError(f"`callback` must be callable or None, got {type(callback).__name__}")
+        dm, noms, p = self._prepare(demos, nominal)
+        theta, rep = _core.ioc_fit(
+            dm, noms, list(self.classes), self.mpc._core(), self._settings(p), callback
+        )
+        self.reward_ = Reward.from_theta(theta, list(self.classes))
+        self.report_ = IOCReport(rep)
+        return self.reward_
+
+    def loss(self, reward, demos, nominal, gradient: str | None = None):
+        """The loss :math:`L`, its gradient in theta and :math:`J^\\top J` for a given reward.
+
+        Parameters
+        ----------
+        reward : lfd.Reward or array_like
+            A reward with every class of ``classes``, or log-parameters theta.
+        demos, nominal : as in :meth:`fit`
+        gradient : {"exact", "fd"}, optional
+            Overrides the instance's ``gradient``.
+
+        Returns
+        -------
+        loss : float
+        grad : ndarray, shape (P,)
+        jtj : ndarray, shape (P, P)
+        """
+        if gradient is not None and gradient not in ("exact", "fd"):
+            raise ValueError(f"invalid `gradient`: expected 'exact' or 'fd', got {gradient!r}")
+        dm, noms, p = self._prepare(demos, nominal)
+        saved = self.init
+        try:
+            self.init = reward
+            theta = self._init_theta(p)
+        finally:
+            self.init = saved
+        if theta is None:
+            raise TypeError("`reward` must be an lfd.Reward or log-parameters")
+        settings = self._settings(p, gradient)
+        settings["init"] = None
+        return _core.ioc_evaluate(
+            np.asarray(theta, dtype=float), dm, noms, list(self.classes), self.mpc._core(), settings
+        )
+
+    def initial_theta(self, demos, nominal) -> np.ndarray:
+        """The clearance-based starting log-parameters used when ``init`` is None."""
+        dm, noms, _ = self._prepare(demos, nominal)
+        return _core.ioc_initial_theta(dm, noms, list(self.classes))
+
+    def __repr__(self) -> str:
+        return f"IOC(classes={list(self.classes)!r}, n_starts={self.n_starts}, seed={self.seed})"
+

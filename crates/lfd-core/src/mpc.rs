@@ -529,6 +529,12 @@ fn mtm(a: &[f64; 4], b: &[f64; 4], m: usize) -> [f64; 4] {
     c
 }
 
+/// Whether `u` sits on the (finite) bound `b`, within `rel (1 + |b|)`.
+#[inline]
+fn at_bound(u: f64, b: f64, rel: f64) -> bool {
+    b.is_finite() && (u - b).abs() <= rel * (1.0 + b.abs())
+}
+
 /// In-place Cholesky factorisation (lower, row-major `n x n`); false if not positive definite.
 fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
@@ -1094,8 +1100,8 @@ impl Planner {
         for i in 0..n {
             let (lo, hi) = self.bounds(i);
             let g = ws.g[i];
-            let at_lo = u[i] - lo <= 1e-12 * (1.0 + lo.abs()) && g > 0.0;
-            let at_hi = hi - u[i] <= 1e-12 * (1.0 + hi.abs()) && g < 0.0;
+            let at_lo = at_bound(u[i], lo, 1e-12) && g > 0.0;
+            let at_hi = at_bound(u[i], hi, 1e-12) && g < 0.0;
             if !(at_lo || at_hi) {
                 ws.free.push(i);
             }
@@ -1505,7 +1511,7 @@ impl Planner {
         ws.free.clear();
         for (i, &ui) in u.iter().enumerate().take(n) {
             let (lo, hi) = self.bounds(i);
-            let at = ui - lo <= 1e-13 * (1.0 + lo.abs()) || hi - ui <= 1e-13 * (1.0 + hi.abs());
+            let at = at_bound(ui, lo, 1e-13) || at_bound(ui, hi, 1e-13);
             if !at {
                 ws.free.push(i);
             }

@@ -1,7 +1,7 @@
 //! Behaviour of the receding-horizon MPC (issue 4, must-show 2-5) and of its path derivatives.
 
 use lfd_core::linalg::SplitMix64;
-use lfd_core::mpc::{plan, plan_batch, MpcParams, Planner, StepSolver};
+use lfd_core::mpc::{plan, plan_batch, MpcParams, Plan, Planner, StepSolver};
 use lfd_core::reward::{Obstacle, Reward};
 use lfd_core::LfdError;
 use nalgebra::DMatrix;
@@ -591,7 +591,43 @@ fn bad_input_is_rejected_with_the_argument_named() {
     assert!(name(plan(&nan, &[], &rw, &p).unwrap_err()).contains("`nominal`"));
 }
 
-/// dx/dtheta of the closed-loop path (implicit differentiation) against central differences.
+/// Largest error of dx/dtheta (implicit differentiation) against central differences of the
+/// closed-loop path, relative to the largest derivative of each component.
+fn path_derivative_error(
+    nom: &DMatrix<f64>,
+    obs: &[Obstacle],
+    rw: &Reward,
+    params: &MpcParams,
+) -> (f64, Plan) {
+    let (p, sens) = Planner::new(nom, obs, rw, params)
+        .unwrap()
+        .run_with_sensitivity()
+        .unwrap();
+    let theta = rw.theta();
+    let classes = rw.classes().to_vec();
+    let dim = nom.ncols();
+    let h = 1e-5;
+    let mut max_rel = 0.0f64;
+    for k in 0..theta.len() {
+        let path_at = |delta: f64| {
+            let mut th = theta.clone();
+            th[k] += delta;
+            let r = Reward::from_theta(&th, &classes, dim).unwrap();
+            plan(nom, obs, &r, params).unwrap().path
+        };
+        let fd = (path_at(h) - path_at(-h)) / (2.0 * h);
+        let col_scale = fd.amax();
+        assert!(col_scale > 1e-6, "component {k} has no effect");
+        for t in 0..nom.nrows() {
+            let d = sens.at(t);
+            for i in 0..dim {
+                max_rel = max_rel.max((d[(i, k)] - fd[(t, i)]).abs() / col_scale);
+            }
+        }
+    }
+    (max_rel, p)
+}
+
 #[test]
 fn path_derivatives_match_central_differences() {
     let nom = curved(100);
@@ -607,41 +643,42 @@ fn path_derivatives_match_central_differences() {
         marker(0.06, 0.014),
         Obstacle::new(vec![0.13, -0.012], "cup"),
     ];
-    let params = MpcParams::default()
-        .with_tol(1e-12)
-        .unwrap()
+    let tight = MpcParams::default().with_tol(1e-12).unwrap();
+    // walls active
+    let walls = tight
+        .clone()
         .with_d_bounds(Some((vec![-0.006], vec![0.05])))
         .unwrap();
-    let (p, sens) = Planner::new(&nom, &obs, &rw, &params)
-        .unwrap()
-        .run_with_sensitivity()
-        .unwrap();
+    let (err, p) = path_derivative_error(&nom, &obs, &rw, &walls);
     assert!(
         p.offsets.min() <= -0.006 + 1e-12,
         "the wall should be active"
     );
-    let theta = rw.theta();
-    let classes = rw.classes().to_vec();
-    let h = 1e-5;
-    let mut max_rel = 0.0f64;
-    for k in 0..theta.len() {
-        let path_at = |delta: f64| {
-            let mut th = theta.clone();
-            th[k] += delta;
-            let r = Reward::from_theta(&th, &classes, 2).unwrap();
-            plan(&nom, &obs, &r, &params).unwrap().path
-        };
-        let fd = (path_at(h) - path_at(-h)) / (2.0 * h);
-        let col_scale = fd.amax().max(1e-12);
-        for t in 0..nom.nrows() {
-            let d = sens.at(t);
-            for i in 0..2 {
-                let err = (d[(i, k)] - fd[(t, i)]).abs() / col_scale;
-                max_rel = max_rel.max(err);
-            }
+    assert!(err < 1e-5, "walls: max relative error {err}");
+    // unbounded
+    let (err, _) = path_derivative_error(&nom, &obs, &rw, &tight);
+    assert!(err < 1e-5, "unbounded: max relative error {err}");
+    // 3-D, unbounded, around a helix
+    let t_len = 120;
+    let helix = DMatrix::from_fn(t_len, 3, |t, k| {
+        let s = 2.0 * t as f64 / (t_len - 1) as f64;
+        match k {
+            0 => 0.06 * s.cos(),
+            1 => 0.06 * s.sin(),
+            _ => 0.03 * s,
         }
-    }
-    assert!(max_rel < 1e-5, "max relative error {max_rel}");
+    });
+    let rw3 = Reward::new(
+        vec![200.0, 150.0, 250.0],
+        vec![("cup".into(), vec![3000.0, 2000.0, 4000.0])],
+    )
+    .unwrap();
+    let o: Vec<f64> = (0..3)
+        .map(|k| helix[(50, k)] * if k < 2 { 0.92 } else { 1.0 })
+        .collect();
+    let (err, p) = path_derivative_error(&helix, &[Obstacle::new(o, "cup")], &rw3, &tight);
+    assert!(p.offsets.amax() > 0.003);
+    assert!(err < 1e-5, "3-D: max relative error {err}");
 }
 
 /// An obstacle exactly on a straight path: the gradient is zero by symmetry, the planner leaves
