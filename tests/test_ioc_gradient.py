@@ -68,7 +68,8 @@ def test_exact_gradient_equals_central_differences(case):
         nom, demos, mpc = corridor(5, seed=2, walls=walls)
         truth, classes = CORRIDOR_TRUTH, ["marker"]
     if case == "corridor_walls_active":
-        assert min(np.abs(lfd.plan(nom, d.obstacles, truth, mpc).offsets).max() for d in demos) >= 0.006 - 1e-12
+        reach = [np.abs(lfd.plan(nom, d.obstacles, truth, mpc).offsets).max() for d in demos]
+        assert min(reach) >= 0.006 - 1e-12  # every demo touches a wall
     rng = np.random.default_rng(3)
     ioc = lfd.IOC(classes, mpc=mpc)
     for _ in range(2):

@@ -171,6 +171,30 @@ def plan_batch(
 
 
 # ---- ioc -------------------------------------------------------------------
+# Demos as (points (T, p), obstacle positions (n, p), obstacle classes); nominals as a list of
+# one (T, p) array or one per demo; settings as the dict of lfd.IOC._settings().
+
+def ioc_fit(
+    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    nominals: list[np.ndarray],
+    classes: list[str],
+    mpc: dict,
+    settings: dict,
+    callback: Any = None,
+) -> tuple[np.ndarray, dict]: ...
+def ioc_evaluate(
+    theta: np.ndarray,
+    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    nominals: list[np.ndarray],
+    classes: list[str],
+    mpc: dict,
+    settings: dict,
+) -> tuple[float, np.ndarray, np.ndarray]: ...
+def ioc_initial_theta(
+    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    nominals: list[np.ndarray],
+    classes: list[str],
+) -> np.ndarray: ...
 
 
 # ---- task / io -------------------------------------------------------------

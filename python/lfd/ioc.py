@@ -88,6 +88,14 @@ class IOCReport:
         ):  # fmt: skip
             setattr(self, key, d[key])
 
+    def to_dict(self) -> dict:
+        """All fields as a plain dict (arrays as lists)."""
+        out = {}
+        for k, v in vars(self).items():
+            out[k] = v.tolist() if isinstance(v, np.ndarray) else v
+        out["n_iterations"] = self.n_iterations
+        return out
+
     @property
     def n_iterations(self) -> int:
         """L-BFGS iterations over all starts."""

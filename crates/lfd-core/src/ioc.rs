@@ -671,7 +671,7 @@ fn clearance_init(data: &Data<'_>) -> Vec<f64> {
     let log_q = r.iter().map(|v| v.ln()).sum::<f64>() / r.len() as f64 - KAPPA;
     let mut theta = vec![log_q; p];
     for rc in r {
-        theta.extend(std::iter::repeat(rc.ln()).take(p));
+        theta.resize(theta.len() + p, rc.ln());
     }
     theta
 }
@@ -681,13 +681,16 @@ fn clearance_init(data: &Data<'_>) -> Vec<f64> {
 /// [`LfdError::Interrupted`]) to abort it.
 pub type Progress = Box<dyn FnMut(&Iteration) -> Result<bool> + Send>;
 
+/// The last evaluation: theta's bits, loss, gradient.
+type Cache = Option<(Vec<u64>, f64, Vec<f64>)>;
+
 /// State shared by the loss wrapper and the observer of one fit.
 struct FitState {
     n_forward: AtomicUsize,
     /// Best evaluated point of the current start: (loss, theta).
     best: Mutex<(f64, Vec<f64>)>,
     /// Last evaluation: theta bits, loss, gradient.
-    cache: Mutex<Option<(Vec<u64>, f64, Vec<f64>)>>,
+    cache: Mutex<Cache>,
     records: Mutex<Vec<Iteration>>,
     callback: Mutex<Option<Progress>>,
     stop: Mutex<Option<StopReason>>,
