@@ -232,3 +232,19 @@ def test_bad_input_is_rejected_clearly():
         lfd.IOC(["marker"], first_step=0.0)
     with pytest.raises(TypeError, match="`mpc`"):
         lfd.IOC(["marker"], mpc={})
+
+
+@pytest.mark.parametrize("name", ["corridor", "sweep"])
+@pytest.mark.parametrize("noise", [0.0, 0.002])
+def test_exact_gradient_on_the_scenarios(name, noise):
+    """Issue 5, must-show 1 on lfd.scenarios (training demos, true nominal, start off the truth)."""
+    from lfd import scenarios
+
+    sc = getattr(scenarios, name)(0, noise=noise)
+    ioc = lfd.IOC(list(sc.classes), mpc=sc.mpc)
+    rng = np.random.default_rng(11)
+    theta = sc.reward.theta + rng.normal(0.0, 0.3, sc.reward.theta.size)
+    loss, g, _ = ioc.loss(theta, list(sc.train), sc.nominal)
+    loss_fd, g_fd, _ = ioc.loss(theta, list(sc.train), sc.nominal, gradient="fd")
+    assert loss == loss_fd > 0
+    assert rel_err(g, g_fd) < 1e-4, (g, g_fd)

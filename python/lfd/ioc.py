@@ -260,25 +260,24 @@ class IOC:
         self.gtol = float(gtol)
         self.identifiability_threshold = float(identifiability_threshold)
 
-    def _init_theta(self, p: int):
-        init = self.init
+    def _init_theta(self, p: int, init=None, name: str = "init"):
         if init is None:
             return None
         if isinstance(init, Reward):
             missing = [c for c in self.classes if c not in init.R_inv]
             if missing:
-                raise ValueError(f"`init` has no R_inv for the classes {missing}")
+                raise ValueError(f"`{name}` has no R_inv for the classes {missing}")
             if init.dim != p:
-                raise ValueError(f"`init` has p = {init.dim}, the demos have p = {p}")
+                raise ValueError(f"`{name}` has p = {init.dim}, the demos have p = {p}")
             return np.log(np.concatenate([init.Q, *[init.R_inv[c] for c in self.classes]])).tolist()
         th = np.asarray(init, dtype=float) if not isinstance(init, (str, bytes)) else None
         if th is None or th.ndim != 1:
-            raise TypeError("`init` must be an lfd.Reward or a 1-D array of log-parameters")
+            raise TypeError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters")
         n = p * (1 + len(self.classes))
         if th.size != n:
-            raise ValueError(f"`init` must have p (1 + K) = {n} log-parameters, got {th.size}")
+            raise ValueError(f"`{name}` must have p (1 + K) = {n} log-parameters, got {th.size}")
         if not np.all(np.isfinite(th)):
-            raise ValueError("`init` contains NaN or infinite values")
+            raise ValueError(f"`{name}` contains NaN or infinite values")
         return th.tolist()
 
     def _settings(self, p: int, gradient: str | None = None) -> dict:
@@ -287,7 +286,7 @@ class IOC:
             "seed": self.seed,
             "max_iter": self.max_iter,
             "gradient": gradient or self.gradient,
-            "init": self._init_theta(p),
+            "init": self._init_theta(p, self.init),
             "n_threads": self.n_threads,
             "first_step": self.first_step,
             "start_spread": self.start_spread,
@@ -357,14 +356,9 @@ class IOC:
         if gradient is not None and gradient not in ("exact", "fd"):
             raise ValueError(f"invalid `gradient`: expected 'exact' or 'fd', got {gradient!r}")
         dm, noms, p = self._prepare(demos, nominal)
-        saved = self.init
-        try:
-            self.init = reward
-            theta = self._init_theta(p)
-        finally:
-            self.init = saved
-        if theta is None:
+        if reward is None:
             raise TypeError("`reward` must be an lfd.Reward or log-parameters")
+        theta = self._init_theta(p, reward, "reward")
         settings = self._settings(p, gradient)
         settings["init"] = None
         return _core.ioc_evaluate(
