@@ -1,1 +1,233 @@
-//! `io`: see the module docs once implemented.
+//! `io`: the versioned JSON format of a [`TaskModel`], read and written with serde.
+//!
+//! ```json
+//! {
+//!   "format": "lfd-task-model",
+//!   "version": 1,
+//!   "lfd_version": "0.1.0",
+//!   "dim": 2,
+//!   "params": { "n_components": 4, "exclude_radius": 0.0, "n_samples": null, "seed": 0,
+//!               "dmp": {...}, "mpc": {...}, "classes": null, "ioc": {...} },
+//!   "mixture": { "covariance_type": "full", "weights": [...], "means": [[...]],
+//!                "covariances": [[[...]]] },
+//!   "nominal": [[x, y], ...],                 // T rows
+//!   "nominal_cov": [[[...], [...]], ...],     // T matrices p x p
+//!   "dmp": { "params": {...}, "weights": [[...]], "start": [...], "goal": [...], ... },
+//!   "reward": { "Q": [...], "R_inv": [{"class": "marker", "diag": [...]}, ...] },
+//!   "report": {...}                           // the IOC report, as written
+//! }
+//! ```
+//! Floats are written with the shortest representation that reads back to the same bits, so a
+//! saved and loaded model reproduces bit for bit. A reader refuses other formats, other
+//! versions and inconsistent contents with [`LfdError::Format`].
+
+use crate::dmp::Dmp;
+use crate::error::{LfdError, Result};
+use crate::gmm::GaussianMixture;
+use crate::reward::Reward;
+use crate::task::{TaskModel, TaskParams};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// The `format` field of a model file.
+pub const MODEL_FORMAT: &str = "lfd-task-model";
+/// The `version` this build reads and writes.
+pub const MODEL_VERSION: u64 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct ClassResponse {
+    class: String,
+    diag: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct RewardFile {
+    #[serde(rename = "Q")]
+    q: Vec<f64>,
+    #[serde(rename = "R_inv")]
+    r_inv: Vec<ClassResponse>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFile {
+    format: String,
+    version: u64,
+    lfd_version: String,
+    dim: usize,
+    params: TaskParams,
+    mixture: GaussianMixture,
+    nominal: Vec<Vec<f64>>,
+    nominal_cov: Vec<Vec<Vec<f64>>>,
+    dmp: Dmp,
+    reward: RewardFile,
+    report: serde_json::Value,
+}
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    m.row_iter().map(|r| r.iter().cloned().collect()).collect()
+}
+
+fn matrix(name: &str, r: &[Vec<f64>], ncols: usize) -> Result<DMatrix<f64>> {
+    if r.iter().any(|row| row.len() != ncols) {
+        return Err(LfdError::Format(format!(
+            "`{name}`: every row must have {ncols} values"
+        )));
+    }
+    let flat: Vec<f64> = r.iter().flatten().cloned().collect();
+    crate::error::check_finite(name, &flat)
+        .map_err(|_| LfdError::Format(format!("`{name}` holds NaN or infinite values")))?;
+    Ok(DMatrix::from_row_slice(r.len(), ncols, &flat))
+}
+
+/// The model as a JSON string (the format of the module docs).
+pub fn to_json(model: &TaskModel) -> Result<String> {
+    let file = ModelFile {
+        format: MODEL_FORMAT.to_string(),
+        version: MODEL_VERSION,
+        lfd_version: env!("CARGO_PKG_VERSION").to_string(),
+        dim: model.dim(),
+        params: model.params.clone(),
+        mixture: model.mixture.clone(),
+        nominal: rows(&model.nominal),
+        nominal_cov: model.nominal_cov.iter().map(rows).collect(),
+        dmp: model.dmp.clone(),
+        reward: RewardFile {
+            q: model.reward.q().to_vec(),
+            r_inv: model
+                .reward
+                .classes()
+                .iter()
+                .enumerate()
+                .map(|(c, name)| ClassResponse {
+                    class: name.clone(),
+                    diag: model.reward.r_inv(c).to_vec(),
+                })
+                .collect(),
+        },
+        report: model.report.clone(),
+    };
+    serde_json::to_string(&file)
+        .map_err(|e| LfdError::Format(format!("cannot write the model: {e}")))
+}
+
+/// Reads a model from JSON. With `expect_classes`, a model whose learnt classes differ (as a
+/// set) is refused.
+pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel> {
+    let value: serde_json::Value =
+        serde_json::from_str(s).map_err(|e| LfdError::Format(format!("not valid JSON ({e})")))?;
+    let format = value.get("format").and_then(|v| v.as_str());
+    if format != Some(MODEL_FORMAT) {
+        return Err(LfdError::Format(format!(
+            "not an lfd task model (expected \"format\": \"{MODEL_FORMAT}\")"
+        )));
+    }
+    match value.get("version").and_then(|v| v.as_u64()) {
+        Some(MODEL_VERSION) => {}
+        other => {
+            return Err(LfdError::Format(format!(
+                "model format version {} is not supported (this lfd reads version {MODEL_VERSION})",
+                other.map_or_else(|| "(missing)".to_string(), |v| v.to_string())
+            )))
+        }
+    }
+    let file: ModelFile = serde_json::from_value(value)
+        .map_err(|e| LfdError::Format(format!("corrupted model file: {e}")))?;
+    let p = file.dim;
+    if !(p == 2 || p == 3) {
+        return Err(LfdError::Format(format!("`dim` must be 2 or 3, got {p}")));
+    }
+    let nominal = matrix("nominal", &file.nominal, p)?;
+    let t = nominal.nrows();
+    if t < 2 {
+        return Err(LfdError::Format("`nominal` needs at least 2 rows".into()));
+    }
+    if file.nominal_cov.len() != t {
+        return Err(LfdError::Format(format!(
+            "`nominal_cov` has {} matrices, `nominal` {t} rows",
+            file.nominal_cov.len()
+        )));
+    }
+    let nominal_cov = file
+        .nominal_cov
+        .iter()
+        .map(|c| {
+            if c.len() != p {
+                return Err(LfdError::Format(format!(
+                    "`nominal_cov`: every matrix must be {p} x {p}"
+                )));
+            }
+            matrix("nominal_cov", c, p)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if file.mixture.dim() != p + 1 {
+        return Err(LfdError::Format(format!(
+            "`mixture` has dimension {}, expected 1 + dim = {}",
+            file.mixture.dim(),
+            p + 1
+        )));
+    }
+    file.dmp
+        .validate()
+        .map_err(|e| LfdError::Format(format!("`dmp`: {e}")))?;
+    if file.dmp.dim() != p {
+        return Err(LfdError::Format(format!(
+            "`dmp` has dimension {}, expected {p}",
+            file.dmp.dim()
+        )));
+    }
+    let reward = Reward::new(
+        file.reward.q,
+        file.reward
+            .r_inv
+            .into_iter()
+            .map(|c| (c.class, c.diag))
+            .collect(),
+    )
+    .map_err(|e| LfdError::Format(format!("`reward`: {e}")))?;
+    if reward.dim() != p {
+        return Err(LfdError::Format(format!(
+            "`reward` has dimension {}, expected {p}",
+            reward.dim()
+        )));
+    }
+    if let Some(expected) = expect_classes {
+        let mut a: Vec<&String> = expected.iter().collect();
+        let mut b: Vec<&String> = reward.classes().iter().collect();
+        a.sort();
+        b.sort();
+        if a != b {
+            return Err(LfdError::Format(format!(
+                "the model was saved with classes {:?}, expected {:?}",
+                reward.classes(),
+                expected
+            )));
+        }
+    }
+    Ok(TaskModel {
+        params: file.params,
+        mixture: file.mixture,
+        nominal,
+        nominal_cov,
+        dmp: file.dmp,
+        reward,
+        report: file.report,
+    })
+}
+
+/// Writes the model to `path`.
+pub fn save(model: &TaskModel, path: &std::path::Path) -> Result<()> {
+    let s = to_json(model)?;
+    std::fs::write(path, s)
+        .map_err(|e| LfdError::Format(format!("cannot write {}: {e}", path.display())))
+}
+
+/// Reads a model from `path` (see [`from_json`]).
+pub fn load(path: &std::path::Path, expect_classes: Option<&[String]>) -> Result<TaskModel> {
+    let s = std::fs::read_to_string(path)
+        .map_err(|e| LfdError::Format(format!("cannot read {}: {e}", path.display())))?;
+    from_json(&s, expect_classes).map_err(|e| match e {
+        LfdError::Format(m) => LfdError::Format(format!("{}: {m}", path.display())),
+        e => e,
+    })
+}

@@ -1,1 +1,531 @@
-//! `task`: see the module docs once implemented.
+//! `task`: the three tiers as one model.
+//!
+//! [`TaskModel::fit`] runs
+//! 1. **mimic**: [`crate::gmr::nominal_path`] over all demos (resampled to a common length `T`,
+//!    points near an obstacle of their demo left out), the GMR nominal path `xN` (`T x p`);
+//! 2. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
+//! 3. **emulate**: inverse optimal control ([`crate::ioc`]) of the reward around `xN`, with the
+//!    demos resampled to `T`.
+//!
+//! [`TaskModel::reproduce`] carries the nominal path to a new start and goal with the DMP
+//! ([`TaskModel::nominal_for`]) and plans around new obstacles with the learnt reward
+//! ([`crate::mpc::plan`]). [`crate::io`] reads and writes the model as versioned JSON.
+
+use crate::dmp::{Dmp, DmpParams, RolloutSpec};
+use crate::error::{LfdError, Result};
+use crate::gmm::GaussianMixture;
+use crate::gmr::{nominal_path, resample, NominalParams};
+use crate::ioc::{IocParams, Progress};
+use crate::mpc::{plan, MpcParams, Plan};
+use crate::reward::{Obstacle, Reward};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// One demonstration: `T x p` positions and the obstacles of its environment (the task model
+/// resamples demos of other lengths to the nominal's `T`).
+pub use crate::ioc::Demo;
+
+/// Validated settings of a [`TaskModel`]. Defaults (set in [`TaskParams::default`]):
+/// `n_components = 4` (the paper's K), `exclude_radius = 0` (no point left out),
+/// `n_samples = None` (the first demo's length), `seed = 0`, the DMP defaults of
+/// [`DmpParams::default`], the MPC defaults of [`MpcParams::default`], `classes = None` (every
+/// class seen in the demos, sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other
+/// defaults of [`IocParams::new`], `n_threads = None` (all cores).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskParams {
+    n_components: usize,
+    exclude_radius: f64,
+    n_samples: Option<usize>,
+    seed: u64,
+    dmp: DmpParams,
+    mpc: MpcParams,
+    classes: Option<Vec<String>>,
+    n_starts: usize,
+    max_iter: usize,
+    n_threads: Option<usize>,
+}
+
+impl Default for TaskParams {
+    fn default() -> Self {
+        TaskParams {
+            n_components: 4,
+            exclude_radius: 0.0,
+            n_samples: None,
+            seed: 0,
+            dmp: DmpParams::default(),
+            mpc: MpcParams::default(),
+            classes: None,
+            n_starts: 1,
+            max_iter: 100,
+            n_threads: None,
+        }
+    }
+}
+
+impl TaskParams {
+    /// Number of GMM components (`>= 1`).
+    pub fn with_n_components(mut self, k: usize) -> Result<Self> {
+        if k < 1 {
+            return Err(LfdError::invalid(
+                "n_components",
+                format!("must be at least 1, got {k}"),
+            ));
+        }
+        self.n_components = k;
+        Ok(self)
+    }
+    /// Radius around each obstacle within which demo points are left out of the GMM.
+    pub fn with_exclude_radius(mut self, r: f64) -> Result<Self> {
+        if !(r.is_finite() && r >= 0.0) {
+            return Err(LfdError::invalid(
+                "exclude_radius",
+                format!("must be finite and >= 0, got {r}"),
+            ));
+        }
+        self.exclude_radius = r;
+        Ok(self)
+    }
+    /// Common length `T` of the resampled demos (`>= 3`, or `None`: the first demo's length).
+    pub fn with_n_samples(mut self, n: Option<usize>) -> Result<Self> {
+        if let Some(t) = n {
+            if t < 3 {
+                return Err(LfdError::invalid(
+                    "n_samples",
+                    format!("must be at least 3, got {t}"),
+                ));
+            }
+        }
+        self.n_samples = n;
+        Ok(self)
+    }
+    /// Seed of every random choice (GMM initialisation, IOC starting points).
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// DMP settings.
+    pub fn with_dmp(mut self, dmp: DmpParams) -> Result<Self> {
+        dmp.validate()?;
+        self.dmp = dmp;
+        Ok(self)
+    }
+    /// MPC settings.
+    pub fn with_mpc(mut self, mpc: MpcParams) -> Self {
+        self.mpc = mpc;
+        self
+    }
+    /// IOC starting points (`>= 1`).
+    pub fn with_n_starts(mut self, n: usize) -> Result<Self> {
+        if n < 1 {
+            return Err(LfdError::invalid(
+                "n_starts",
+                format!("must be at least 1, got {n}"),
+            ));
+        }
+        self.n_starts = n;
+        Ok(self)
+    }
+    /// IOC iterations per start (`>= 1`).
+    pub fn with_max_iter(mut self, n: usize) -> Result<Self> {
+        if n < 1 {
+            return Err(LfdError::invalid(
+                "max_iter",
+                format!("must be at least 1, got {n}"),
+            ));
+        }
+        self.max_iter = n;
+        Ok(self)
+    }
+    /// Threads of the parallel parts (`None`: all cores).
+    pub fn with_n_threads(mut self, n: Option<usize>) -> Result<Self> {
+        if n == Some(0) {
+            return Err(LfdError::invalid(
+                "n_threads",
+                "must be at least 1 (or None)",
+            ));
+        }
+        self.n_threads = n;
+        Ok(self)
+    }
+    /// Classes to learn (non-empty names, no repeats), or `None` for every class in the demos.
+    pub fn with_classes(mut self, classes: Option<Vec<String>>) -> Result<Self> {
+        if let Some(c) = &classes {
+            for (i, name) in c.iter().enumerate() {
+                if name.is_empty() {
+                    return Err(LfdError::invalid(
+                        "classes",
+                        "class names must be non-empty",
+                    ));
+                }
+                if c[..i].contains(name) {
+                    return Err(LfdError::invalid(
+                        "classes",
+                        format!("class {name:?} given twice"),
+                    ));
+                }
+            }
+        }
+        self.classes = classes;
+        Ok(self)
+    }
+    /// Number of GMM components.
+    pub fn n_components(&self) -> usize {
+        self.n_components
+    }
+    /// Exclusion radius of the mimic tier.
+    pub fn exclude_radius(&self) -> f64 {
+        self.exclude_radius
+    }
+    /// Common length of the resampled demos, if fixed.
+    pub fn n_samples(&self) -> Option<usize> {
+        self.n_samples
+    }
+    /// Seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// DMP settings.
+    pub fn dmp(&self) -> &DmpParams {
+        &self.dmp
+    }
+    /// MPC settings.
+    pub fn mpc(&self) -> &MpcParams {
+        &self.mpc
+    }
+    /// The IOC settings for `classes`.
+    pub fn ioc(&self, classes: Vec<String>) -> Result<IocParams> {
+        IocParams::new(classes)?
+            .with_mpc(self.mpc.clone())
+            .with_n_starts(self.n_starts)?
+            .with_max_iter(self.max_iter)?
+            .with_seed(self.seed)
+            .with_n_threads(self.n_threads)
+    }
+    /// Classes to learn, if given.
+    pub fn classes(&self) -> Option<&[String]> {
+        self.classes.as_deref()
+    }
+}
+
+/// Per-demo scores of section V of the paper.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scores {
+    /// `MSE_R`: mean squared distance between the reproduction and the demo, per demo.
+    pub mse_r: Vec<f64>,
+    /// `MSE_av`: mean squared distance between the nominal path and the demo, per demo.
+    pub mse_av: Vec<f64>,
+    /// `Pr = (MSE_av - MSE_R) / MSE_av * 100`, per demo.
+    pub pr: Vec<f64>,
+}
+
+/// A fitted task model: the nominal path and its mixture, the DMP and the learnt reward.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskModel {
+    /// The settings it was fitted with.
+    pub params: TaskParams,
+    /// The GMM over `(t, x)`.
+    pub mixture: GaussianMixture,
+    /// The GMR nominal path, `T x p`.
+    pub nominal: DMatrix<f64>,
+    /// The GMR covariance at each sample.
+    pub nominal_cov: Vec<DMatrix<f64>>,
+    /// The DMP learnt from the nominal path.
+    pub dmp: Dmp,
+    /// The learnt reward (classes in theta's order).
+    pub reward: Reward,
+    /// The IOC report, as JSON (kept as is in the model file).
+    pub report: serde_json::Value,
+}
+
+fn squared_distance_mean(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    (a - b).iter().map(|v| v * v).sum::<f64>() / a.nrows() as f64
+}
+
+/// The classes that the demos show, sorted and unique.
+fn classes_in(demos: &[Demo]) -> Vec<String> {
+    let mut c: Vec<String> = demos
+        .iter()
+        .flat_map(|d| d.obstacles.iter().map(|o| o.class.clone()))
+        .collect();
+    c.sort();
+    c.dedup();
+    c
+}
+
+impl TaskModel {
+    /// Fits the three tiers to `demos` (see the module docs). `progress` is called after each
+    /// IOC iteration (see [`crate::ioc::fit`]).
+    pub fn fit(
+        demos: &[Demo],
+        params: &TaskParams,
+        progress: Option<Progress>,
+    ) -> Result<TaskModel> {
+        if demos.is_empty() {
+            return Err(LfdError::invalid(
+                "demos",
+                "give at least one demonstration",
+            ));
+        }
+        let p = demos[0].points.ncols();
+        if !(p == 2 || p == 3) {
+            return Err(LfdError::shape(
+                "demos",
+                "(T, 2) or (T, 3) points",
+                format!("(T, {p})"),
+            ));
+        }
+        for (i, d) in demos.iter().enumerate() {
+            if d.points.ncols() != p {
+                return Err(LfdError::invalid(
+                    "demos",
+                    format!(
+                        "demo {i} has dimension {}, demo 0 has {p}",
+                        d.points.ncols()
+                    ),
+                ));
+            }
+            for o in &d.obstacles {
+                if o.position.len() != p {
+                    return Err(LfdError::invalid(
+                        "demos",
+                        format!(
+                            "demo {i}: an obstacle of class {:?} has {} coordinates, the demo {p}",
+                            o.class,
+                            o.position.len()
+                        ),
+                    ));
+                }
+            }
+        }
+        let classes = match params.classes() {
+            Some(c) => c.to_vec(),
+            None => classes_in(demos),
+        };
+
+        // 1. Mimic.
+        let nparams = NominalParams::new(params.n_components)?
+            .with_exclude_radius(params.exclude_radius)?
+            .with_n_samples(params.n_samples)?
+            .with_seed(params.seed);
+        let points: Vec<DMatrix<f64>> = demos.iter().map(|d| d.points.clone()).collect();
+        let obstacles: Vec<Vec<DVector<f64>>> = demos
+            .iter()
+            .map(|d| {
+                d.obstacles
+                    .iter()
+                    .map(|o| DVector::from_vec(o.position.clone()))
+                    .collect()
+            })
+            .collect();
+        let nominal = nominal_path(&points, &obstacles, &nparams)?;
+        let t = nominal.mean.nrows();
+
+        // 2. Imitate: the DMP of the nominal path over a unit duration.
+        let flat: Vec<f64> = nominal
+            .mean
+            .row_iter()
+            .flat_map(|r| r.iter().cloned().collect::<Vec<_>>())
+            .collect();
+        let dmp = Dmp::fit(&params.dmp, &flat, t, p, 1.0 / (t - 1) as f64, None, None)?;
+
+        // 3. Emulate: IOC around the nominal path, with the demos at the nominal's length.
+        let ioc_demos: Vec<Demo> = demos
+            .iter()
+            .map(|d| Ok(Demo::new(resample(&d.points, t)?, d.obstacles.clone())))
+            .collect::<Result<_>>()?;
+        let (reward, report) = crate::ioc::fit(
+            &ioc_demos,
+            std::slice::from_ref(&nominal.mean),
+            &params.ioc(classes)?,
+            progress,
+        )?;
+        let report = serde_json::to_value(&report)
+            .map_err(|e| LfdError::Format(format!("IOC report: {e}")))?;
+        Ok(TaskModel {
+            params: params.clone(),
+            mixture: nominal.mixture,
+            nominal: nominal.mean,
+            nominal_cov: nominal.cov,
+            dmp,
+            reward,
+            report,
+        })
+    }
+
+    /// Spatial dimension `p`.
+    pub fn dim(&self) -> usize {
+        self.nominal.ncols()
+    }
+
+    /// Number of samples `T` of the nominal path (and of every reproduction).
+    pub fn n_samples(&self) -> usize {
+        self.nominal.nrows()
+    }
+
+    /// Start of the nominal path.
+    pub fn start(&self) -> Vec<f64> {
+        self.nominal.row(0).iter().cloned().collect()
+    }
+
+    /// Goal of the nominal path.
+    pub fn goal(&self) -> Vec<f64> {
+        self.nominal
+            .row(self.n_samples() - 1)
+            .iter()
+            .cloned()
+            .collect()
+    }
+
+    fn check_point(&self, name: &str, v: &[f64]) -> Result<()> {
+        if v.len() != self.dim() {
+            return Err(LfdError::shape(
+                name,
+                format!("({},)", self.dim()),
+                format!("({},)", v.len()),
+            ));
+        }
+        crate::error::check_finite(name, v)
+    }
+
+    /// The nominal path carried to `start` and `goal` by the DMP (`T x p`). With neither given,
+    /// or both equal to the nominal's own (within `1e-12`), it is the GMR nominal path itself.
+    pub fn nominal_for(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<DMatrix<f64>> {
+        let own_start = self.start();
+        let own_goal = self.goal();
+        let s = start.unwrap_or(&own_start);
+        let g = goal.unwrap_or(&own_goal);
+        self.check_point("start", s)?;
+        self.check_point("goal", g)?;
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12);
+        if same(s, &own_start) && same(g, &own_goal) {
+            return Ok(self.nominal.clone());
+        }
+        let spec = RolloutSpec {
+            start: Some(s.to_vec()),
+            goal: Some(g.to_vec()),
+            duration: Some(1.0),
+            n_steps: Some(self.n_samples()),
+            ..RolloutSpec::default()
+        };
+        let tr = self.dmp.rollout(&spec)?;
+        Ok(DMatrix::from_row_slice(tr.n_steps, tr.dim, &tr.y))
+    }
+
+    /// Checks that every obstacle has a learnt class and the model's dimension.
+    fn check_obstacles(&self, name: &str, obstacles: &[Obstacle]) -> Result<()> {
+        for o in obstacles {
+            if self.reward.class_index(&o.class).is_none() {
+                return Err(LfdError::invalid(
+                    name,
+                    format!(
+                        "the model has learnt no response to class {:?} (it knows {:?})",
+                        o.class,
+                        self.reward.classes()
+                    ),
+                ));
+            }
+            self.check_point(name, &o.position)?;
+        }
+        Ok(())
+    }
+
+    /// Plans the task from `start` to `goal` (default: the nominal's) around `obstacles`.
+    pub fn reproduce(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        obstacles: &[Obstacle],
+    ) -> Result<Plan> {
+        self.check_obstacles("obstacles", obstacles)?;
+        let nominal = self.nominal_for(start, goal)?;
+        plan(&nominal, obstacles, &self.reward, &self.params.mpc)
+    }
+
+    /// [`TaskModel::reproduce`] for many (start, goal, environment) triples in parallel
+    /// (`n_threads = None`: rayon's global pool). Results are in input order.
+    pub fn reproduce_batch(
+        &self,
+        starts: &[Vec<f64>],
+        goals: &[Vec<f64>],
+        environments: &[Vec<Obstacle>],
+        n_threads: Option<usize>,
+    ) -> Result<Vec<Plan>> {
+        use rayon::prelude::*;
+        let n = environments.len();
+        for (name, v) in [("starts", starts.len()), ("goals", goals.len())] {
+            if v != n {
+                return Err(LfdError::invalid(
+                    name,
+                    format!("give one per environment ({n}), got {v}"),
+                ));
+            }
+        }
+        for (i, env) in environments.iter().enumerate() {
+            self.check_obstacles(&format!("environments[{i}]"), env)?;
+        }
+        let results: Vec<Result<Plan>> = crate::linalg::with_threads(n_threads, || {
+            (0..n)
+                .into_par_iter()
+                .map(|i| self.reproduce(Some(&starts[i]), Some(&goals[i]), &environments[i]))
+                .collect()
+        })?;
+        results.into_iter().collect()
+    }
+
+    /// Section V's scores of `demos` (each resampled to `T`): the reproduction in each demo's
+    /// environment from the nominal's start to `goals[i]` (default: the nominal's goal).
+    pub fn score(&self, demos: &[Demo], goals: Option<&[Vec<f64>]>) -> Result<Scores> {
+        if demos.is_empty() {
+            return Err(LfdError::invalid(
+                "demos",
+                "give at least one demonstration",
+            ));
+        }
+        if let Some(g) = goals {
+            if g.len() != demos.len() {
+                return Err(LfdError::invalid(
+                    "goals",
+                    format!("give one goal per demo ({}), got {}", demos.len(), g.len()),
+                ));
+            }
+        }
+        let t = self.n_samples();
+        let start = self.start();
+        let own_goal = self.goal();
+        let mut scores = Scores {
+            mse_r: Vec::with_capacity(demos.len()),
+            mse_av: Vec::with_capacity(demos.len()),
+            pr: Vec::with_capacity(demos.len()),
+        };
+        let starts: Vec<Vec<f64>> = vec![start; demos.len()];
+        let goal_list: Vec<Vec<f64>> = match goals {
+            Some(g) => g.to_vec(),
+            None => vec![own_goal; demos.len()],
+        };
+        let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
+        let plans = self.reproduce_batch(&starts, &goal_list, &envs, self.params.n_threads)?;
+        for (i, (d, pl)) in demos.iter().zip(&plans).enumerate() {
+            if d.points.ncols() != self.dim() {
+                return Err(LfdError::invalid(
+                    "demos",
+                    format!(
+                        "demo {i} has dimension {}, the model {}",
+                        d.points.ncols(),
+                        self.dim()
+                    ),
+                ));
+            }
+            let pts = resample(&d.points, t)?;
+            let nominal = self.nominal_for(Some(&starts[i]), Some(&goal_list[i]))?;
+            let r = squared_distance_mean(&pl.path, &pts);
+            let av = squared_distance_mean(&nominal, &pts);
+            scores.mse_r.push(r);
+            scores.mse_av.push(av);
+            // A demo that is the nominal path itself (MSE_av = 0) leaves nothing to improve: Pr = 0.
+            scores
+                .pr
+                .push(if av > 0.0 { (av - r) / av * 100.0 } else { 0.0 });
+        }
+        Ok(scores)
+    }
+}

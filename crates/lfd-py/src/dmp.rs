@@ -377,3 +377,36 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dmp_check_params, m)?)?;
     Ok(())
 }
+
+/// Core DMP settings from the keyword dict of `lfd.DMP` (its `_core_params()`), for the task
+/// model's bindings.
+pub fn params_from_kwargs(d: &Bound<'_, pyo3::types::PyDict>) -> PyResult<DmpParams> {
+    fn item<'py, T: pyo3::conversion::FromPyObjectOwned<'py>>(
+        d: &Bound<'py, pyo3::types::PyDict>,
+        key: &str,
+    ) -> PyResult<T> {
+        match d.get_item(key)? {
+            Some(v) => v.extract::<T>().map_err(|e| {
+                let e: PyErr = e.into();
+                pyo3::exceptions::PyTypeError::new_err(format!("`dmp.{key}`: {e}"))
+            }),
+            None => Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "`dmp`: missing setting `{key}`"
+            ))),
+        }
+    }
+    Ok(build_params(
+        item(d, "n_basis")?,
+        &item::<String>(d, "formulation")?,
+        item(d, "alpha_z")?,
+        item(d, "beta_z")?,
+        item(d, "alpha_s")?,
+        item(d, "overlap")?,
+        item(d, "widths")?,
+        &item::<String>(d, "integrator")?,
+        item(d, "substeps")?,
+        &item::<String>(d, "regression")?,
+        item(d, "ridge")?,
+    )
+    .map_err(PyLfdError)?)
+}

@@ -1,7 +1,285 @@
-//! Bindings of lfd-core's `task` (filled in with the concept).
+//! Bindings of lfd-core's `task` and `io`: the core object behind `lfd.TaskModel`.
+//!
+//! Demos come as a list of `(points (T, p), obstacle positions (n, p), obstacle classes)`, the
+//! DMP settings as the keyword dict of `lfd.DMP`, the MPC settings as the dict of `lfd.MPC`.
 
+use crate::convert::{matrix, to_array2};
+use crate::error::{to_py, PyLfdError};
+use crate::mpc::{mpc_from, obstacles_from, plan_to_dict};
+use lfd_core::io;
+use lfd_core::ioc::{Iteration, Progress};
+use lfd_core::reward::Obstacle;
+use lfd_core::task::{Demo, TaskModel, TaskParams};
+use lfd_core::LfdError;
+use numpy::{PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use std::sync::{Arc, Mutex};
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+type PyDemo<'py> = (
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    Vec<String>,
+);
+
+fn demos_from(demos: Vec<PyDemo<'_>>) -> PyResult<Vec<Demo>> {
+    demos
+        .iter()
+        .map(|(pts, pos, cls)| {
+            Ok(Demo {
+                points: matrix(pts),
+                obstacles: obstacles_from(pos, cls)?,
+            })
+        })
+        .collect()
+}
+
+fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
+    v.as_ref().map(|a| a.as_array().iter().cloned().collect())
+}
+
+/// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
+/// each IOC iteration with the GIL held; returning `False` (or Ctrl-C) stops the fit.
+#[pyfunction]
+#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, ioc, callback=None))]
+#[allow(clippy::too_many_arguments)]
+fn task_fit(
+    py: Python<'_>,
+    demos: Vec<PyDemo<'_>>,
+    n_components: usize,
+    exclude_radius: f64,
+    n_samples: Option<usize>,
+    seed: u64,
+    dmp: &Bound<'_, PyDict>,
+    mpc: &Bound<'_, PyDict>,
+    classes: Option<Vec<String>>,
+    ioc: &Bound<'_, PyDict>,
+    callback: Option<Py<PyAny>>,
+) -> PyResult<PyTaskModel> {
+    let demos = demos_from(demos)?;
+    let dmp_params = crate::dmp::params_from_kwargs(dmp)?;
+    let get = |key: &str| -> PyResult<Option<usize>> {
+        match ioc.get_item(key)? {
+            Some(v) if !v.is_none() => Ok(Some(v.extract::<usize>().map_err(|e| {
+                let e: PyErr = e.into();
+                pyo3::exceptions::PyTypeError::new_err(format!("`{key}`: {e}"))
+            })?)),
+            _ => Ok(None),
+        }
+    };
+    let mut params = to_py(
+        TaskParams::default()
+            .with_n_components(n_components)
+            .and_then(|p| p.with_exclude_radius(exclude_radius))
+            .and_then(|p| p.with_n_samples(n_samples))
+            .and_then(|p| p.with_dmp(dmp_params))
+            .and_then(|p| p.with_classes(classes))
+            .and_then(|p| p.with_n_threads(get("n_threads").ok().flatten())),
+    )?
+    .with_seed(seed)
+    .with_mpc(mpc_from(mpc)?);
+    if let Some(n) = get("n_starts")? {
+        params = to_py(params.with_n_starts(n))?;
+    }
+    if let Some(n) = get("max_iter")? {
+        params = to_py(params.with_max_iter(n))?;
+    }
+
+    // The callback runs with the GIL taken only for it; a Python error in it (KeyboardInterrupt
+    // from Ctrl-C included) stops the fit and is raised afterwards.
+    let failure: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
+    let sink = Arc::clone(&failure);
+    let progress: Progress = Box::new(move |it: &Iteration| {
+        Python::attach(|py| {
+            let stop = |e: PyErr| {
+                if let Ok(mut f) = sink.lock() {
+                    *f = Some(e);
+                }
+                Ok(false)
+            };
+            if let Err(e) = py.check_signals() {
+                return stop(e);
+            }
+            match &callback {
+                None => Ok(true),
+                Some(cb) => match cb.call1(py, (it.iteration, it.loss)) {
+                    // Only an explicit `False` stops; None (or anything else) goes on.
+                    Ok(r) => Ok(!r.bind(py).is(&pyo3::types::PyBool::new(py, false))),
+                    Err(e) => stop(e),
+                },
+            }
+        })
+    });
+    let result = py.detach(|| TaskModel::fit(&demos, &params, Some(progress)));
+    if let Some(e) = failure.lock().ok().and_then(|mut f| f.take()) {
+        return Err(e);
+    }
+    Ok(PyTaskModel {
+        inner: result.map_err(PyLfdError)?,
+    })
+}
+
+/// A fitted task model (the core behind `lfd.TaskModel`).
+#[pyclass(module = "lfd._core", name = "TaskModelCore", frozen)]
+pub struct PyTaskModel {
+    inner: TaskModel,
+}
+
+#[pymethods]
+impl PyTaskModel {
+    fn nominal<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
+        to_array2(py, &self.inner.nominal)
+    }
+
+    fn nominal_cov<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let rows: Vec<Vec<Vec<f64>>> = self
+            .inner
+            .nominal_cov
+            .iter()
+            .map(|m| m.row_iter().map(|r| r.iter().cloned().collect()).collect())
+            .collect();
+        Ok(PyArray3::from_vec3(py, &rows)?)
+    }
+
+    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.start())
+    }
+
+    fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.goal())
+    }
+
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    fn n_samples(&self) -> usize {
+        self.inner.n_samples()
+    }
+
+    /// `(Q (p,), classes, R_inv (K, p))`.
+    fn reward<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (
+        Bound<'py, PyArray1<f64>>,
+        Vec<String>,
+        Bound<'py, numpy::PyArray2<f64>>,
+    ) {
+        let r = &self.inner.reward;
+        let k = r.classes().len();
+        let rows: Vec<f64> = (0..k).flat_map(|c| r.r_inv(c).to_vec()).collect();
+        let m = nalgebra::DMatrix::from_row_slice(k, r.dim(), &rows);
+        (
+            PyArray1::from_slice(py, r.q()),
+            r.classes().to_vec(),
+            to_array2(py, &m),
+        )
+    }
+
+    fn mixture_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.inner.mixture)
+            .map_err(|e| PyLfdError(LfdError::Format(e.to_string())).into())
+    }
+
+    fn dmp_json(&self) -> PyResult<String> {
+        to_py(self.inner.dmp.to_json())
+    }
+
+    fn report_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.inner.report)
+            .map_err(|e| PyLfdError(LfdError::Format(e.to_string())).into())
+    }
+
+    #[pyo3(signature = (start=None, goal=None))]
+    fn nominal_for<'py>(
+        &self,
+        py: Python<'py>,
+        start: Option<PyReadonlyArray1<'py, f64>>,
+        goal: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let (s, g) = (point(&start), point(&goal));
+        let m = py.detach(|| self.inner.nominal_for(s.as_deref(), g.as_deref()));
+        Ok(to_array2(py, &to_py(m)?))
+    }
+
+    #[pyo3(signature = (start, goal, positions, classes))]
+    fn reproduce<'py>(
+        &self,
+        py: Python<'py>,
+        start: Option<PyReadonlyArray1<'py, f64>>,
+        goal: Option<PyReadonlyArray1<'py, f64>>,
+        positions: PyReadonlyArray2<'py, f64>,
+        classes: Vec<String>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let obstacles = obstacles_from(&positions, &classes)?;
+        let (s, g) = (point(&start), point(&goal));
+        let plan = py.detach(|| self.inner.reproduce(s.as_deref(), g.as_deref(), &obstacles));
+        plan_to_dict(py, &to_py(plan)?)
+    }
+
+    #[pyo3(signature = (starts, goals, environments, n_threads=None))]
+    fn reproduce_batch<'py>(
+        &self,
+        py: Python<'py>,
+        starts: PyReadonlyArray2<'py, f64>,
+        goals: PyReadonlyArray2<'py, f64>,
+        environments: Vec<(PyReadonlyArray2<'py, f64>, Vec<String>)>,
+        n_threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        let rows = |a: &PyReadonlyArray2<'py, f64>| -> Vec<Vec<f64>> {
+            matrix(a)
+                .row_iter()
+                .map(|r| r.iter().cloned().collect())
+                .collect()
+        };
+        let (s, g) = (rows(&starts), rows(&goals));
+        let envs: Vec<Vec<Obstacle>> = environments
+            .iter()
+            .map(|(p, c)| obstacles_from(p, c))
+            .collect::<PyResult<_>>()?;
+        let plans = py.detach(|| self.inner.reproduce_batch(&s, &g, &envs, n_threads));
+        let out = PyList::empty(py);
+        for p in to_py(plans)? {
+            out.append(plan_to_dict(py, &p)?)?;
+        }
+        Ok(out)
+    }
+
+    /// `(mse_r, mse_av, pr)` per demo.
+    #[pyo3(signature = (demos, goals=None))]
+    fn score<'py>(
+        &self,
+        py: Python<'py>,
+        demos: Vec<PyDemo<'py>>,
+        goals: Option<PyReadonlyArray2<'py, f64>>,
+    ) -> PyResult<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+        let demos = demos_from(demos)?;
+        let goals: Option<Vec<Vec<f64>>> = goals.map(|g| {
+            matrix(&g)
+                .row_iter()
+                .map(|r| r.iter().cloned().collect())
+                .collect()
+        });
+        let s = py.detach(|| self.inner.score(&demos, goals.as_deref()));
+        let s = to_py(s)?;
+        Ok((s.mse_r, s.mse_av, s.pr))
+    }
+
+    fn to_json(&self, py: Python<'_>) -> PyResult<String> {
+        to_py(py.detach(|| io::to_json(&self.inner)))
+    }
+
+    #[staticmethod]
+    #[pyo3(signature = (s, expect_classes=None))]
+    fn from_json(py: Python<'_>, s: &str, expect_classes: Option<Vec<String>>) -> PyResult<Self> {
+        let m = py.detach(|| io::from_json(s, expect_classes.as_deref()));
+        Ok(PyTaskModel { inner: to_py(m)? })
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(task_fit, m)?)?;
+    m.add_class::<PyTaskModel>()?;
     Ok(())
 }
