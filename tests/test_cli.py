@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import io
+from lfd import io, scenarios
 
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", RAYON_NUM_THREADS=os.environ.get("RAYON_NUM_THREADS", "2"))
 
@@ -55,7 +55,7 @@ def assert_one_line_error(res, *needles, code=None):
 
 @pytest.fixture(scope="module")
 def scenario():
-    return lfd.scenarios.corridor(0)
+    return scenarios.corridor(0)
 
 
 @pytest.fixture(scope="module")
@@ -291,7 +291,7 @@ def test_reproduce_bad_input(tmp_path, files, fitted):
     assert_one_line_error(run("reproduce", m, "--start"), "--start", code=2)
     broken = tmp_path / "broken.json"
     broken.write_text(m.read_text()[:200])
-    assert_one_line_error(run("reproduce", broken), "model file", code=1)
+    assert_one_line_error(run("reproduce", broken), "broken.json", "not valid JSON", code=1)
     future = tmp_path / "future.json"
     data = json.loads(m.read_text())
     data["version"] = 99
@@ -330,7 +330,7 @@ def test_plot_writes_a_figure(tmp_path, files, fitted):
 
 def test_plot_bad_input(tmp_path, files, fitted):
     assert_one_line_error(run("plot", tmp_path / "none.json"), "none.json", code=1)
-    assert_one_line_error(run("plot", files / "demos.json"), "model file", code=1)
+    assert_one_line_error(run("plot", files / "demos.json"), "demos.json", "not an lfd task model", code=1)
     assert_one_line_error(
         run("plot", files / "model.json", "-o", tmp_path / "no" / "f.png"), "does not exist"
     )

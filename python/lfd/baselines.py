@@ -7,11 +7,12 @@ The experiments (:mod:`lfd.experiments`) compare, on the held-out test environme
   obstacles);
 - **DMP** (:func:`dmp_paths`): mimic + imitate, the DMP that carries :math:`\zeta^N` to the start
   and goal of each environment, ignoring its obstacles;
-- **DMP + coupling** (:class:`CouplingDMP`): a ``movement_primitives.dmp.DMP`` learnt from
-  :math:`\zeta^N`, with one ``CouplingTermObstacleAvoidance2D`` (Hoffmann et al. 2009's steering
-  angle term; ``...3D`` for 3-D data) per obstacle, summed; its ``gamma`` and ``beta`` are chosen by
-  a grid search on the *training* demonstrations (:func:`tune_coupling`), the way lfd's reward is
-  learnt from them, to be fair;
+- **DMP + coupling** (:class:`CouplingDMP`): a ``movement_primitives.dmp.DMP`` that imitates the
+  same DMP nominal path as lfd plans around (the model's path for the environment's start and
+  goal), with one ``CouplingTermObstacleAvoidance2D`` (Hoffmann et al. 2009's steering angle term;
+  ``...3D`` for 3-D data) per obstacle, summed: the two differ only in how they respond to the
+  obstacles. Its ``gamma`` and ``beta`` are chosen by a grid search on the *training*
+  demonstrations (:func:`tune_coupling`), the way lfd's reward is learnt from them, to be fair;
 - **lfd**: the full model (:class:`lfd.TaskModel`: the DMP nominal path, then the MPC with the
   reward learnt by inverse optimal control).
 
@@ -33,7 +34,7 @@ generation: automatic real-time goal adaptation and obstacle avoidance", ICRA 20
 from __future__ import annotations
 
 import importlib.util
-from typing import Optional, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -281,27 +282,24 @@ class CouplingDMP:
 
 
 def tune_coupling(
-    baseline: CouplingDMP,
+    baseline,
     demos: Sequence[Demo],
-    starts: Optional[Sequence] = None,
-    goals: Optional[Sequence] = None,
-    start_velocities: Optional[Sequence] = None,
     gammas: Sequence[float] = COUPLING_GAMMAS,
     betas: Sequence[float] = COUPLING_BETAS,
 ) -> dict:
     """Choose the coupling term's ``gamma`` and ``beta`` by a grid search on training demos.
 
-    Every (gamma, beta) of the grid is scored by the mean MSE (:func:`mean_mse`) of the
-    coupled DMP paths in the demos' environments against the demos; the lowest wins (ties: the
-    first in grid order, gamma-major). A pair whose rollout diverges scores infinity.
+    Every (gamma, beta) of the grid is scored by the mean MSE (:func:`mean_mse`) of the coupled
+    DMP paths in the demos' environments against the demos; the lowest wins (ties: the first in
+    grid order, gamma-major). A pair whose rollout diverges scores infinity.
 
     Parameters
     ----------
-    baseline : CouplingDMP
+    baseline : CouplingDMP or sequence of CouplingDMP
+        The coupled DMP, or one per demo (e.g. each imitating the nominal path of its demo's start
+        and goal); each rolls out from its own start to its own goal.
     demos : sequence of lfd.Demo
         The training demonstrations (their points have the baseline's T samples).
-    starts, goals, start_velocities : sequence of array_like (p,) or None, optional
-        Per demo; default the baseline's own.
     gammas, betas : sequence of float
         The grid.
 
@@ -314,12 +312,9 @@ def tune_coupling(
     if not demos:
         raise ValueError("`demos` is empty")
     n = len(demos)
-    starts = [None] * n if starts is None else list(starts)
-    goals = [None] * n if goals is None else list(goals)
-    vels = [None] * n if start_velocities is None else list(start_velocities)
-    for name, v in (("starts", starts), ("goals", goals), ("start_velocities", vels)):
-        if len(v) != n:
-            raise ValueError(f"`{name}` has {len(v)} entries but `demos` has {n}")
+    bases = [baseline] * n if isinstance(baseline, CouplingDMP) else list(baseline)
+    if len(bases) != n or not all(isinstance(b, CouplingDMP) for b in bases):
+        raise ValueError(f"`baseline` must be a CouplingDMP or {n} of them (one per demo)")
     if not len(gammas) or not len(betas):
         raise ValueError("the grid (`gammas`, `betas`) is empty")
     from .errors import ConvergenceError
@@ -330,8 +325,7 @@ def tune_coupling(
         for beta in betas:
             try:
                 paths = [
-                    baseline.rollout(s, g, d.obstacles, gamma=gamma, beta=beta, start_velocity=v)
-                    for d, s, g, v in zip(demos, starts, goals, vels)
+                    b.rollout(obstacles=d.obstacles, gamma=gamma, beta=beta) for b, d in zip(bases, demos)
                 ]
                 score = mean_mse(paths, demos)
             except ConvergenceError:

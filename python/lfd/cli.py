@@ -184,15 +184,6 @@ def _save(fig, path: str) -> None:
 # commands
 
 
-def _theta_lines(rows) -> list:
-    lines = [
-        f"{'theta':24} {'learnt':>12}" + (f" {'truth':>12}" if any(t is not None for _, _, t in rows) else "")
-    ]
-    for name, v, t in rows:
-        lines.append(f"{name:24} {v:12.1f}" + ("" if t is None else f" {t:12.1f}"))
-    return lines
-
-
 def lfd_version() -> str:
     import lfd
 
@@ -308,30 +299,20 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     progress.close()
     seconds = time.perf_counter() - t0
     model.save(args.output)
+    from .experiments import fit_summary, theta_lines, theta_table
+
     rep = getattr(model, "report_", None) or {}
     print(f"classes: {', '.join(model.classes_) if model.classes_ else '(none)'}")
-    for line in _theta_lines(_theta_rows(model)):
+    for line in theta_lines(theta_table(model)):
         print(line)
-    extra = []
-    if "iterations" in rep:
-        extra.append(f"{rep['iterations']} IOC iterations")
-    if "loss" in rep:
-        extra.append(f"loss {float(rep['loss']):.6g}")
-    if "termination" in rep:
-        extra.append(str(rep["termination"]))
-    print(f"fit time {seconds:.2f} s" + (f" ({', '.join(extra)})" if extra else ""))
+    loss = f", loss {float(rep['loss']):.6g}" if "loss" in rep else ""
+    print(f"fit time {seconds:.2f} s ({fit_summary(rep)}{loss})")
     print(f"model written to {args.output}")
     return 0
 
 
 class _Interrupted(Exception):
     """Ctrl-C during a long computation (exit status 130)."""
-
-
-def _theta_rows(model):
-    from .experiments import theta_table
-
-    return theta_table(model)
 
 
 def _write_csv(path: str, points: np.ndarray) -> None:

@@ -42,6 +42,8 @@ __all__ = [
     "format_results",
     "format_baselines",
     "theta_table",
+    "theta_lines",
+    "fit_summary",
     "main",
 ]
 
@@ -49,9 +51,12 @@ __all__ = [
 SCENARIOS = ("corridor", "sweep")
 
 #: TaskModel settings of each experiment (the MPC comes from the scenario: its walls are known).
+#: The DMP has the paper's form (Ijspeert et al. 2002, its reference [1]: the forcing term scales
+#: with ``g - y0``), ``lfd.DMP(formulation="2002")``; K = 4 as in the paper; points within 3 cm of
+#: an obstacle are left out of the GMM (section V-A).
 MODEL_SETTINGS = {
-    "corridor": {"n_components": 4, "exclude_radius": 0.03},
-    "sweep": {"n_components": 4, "exclude_radius": 0.03},
+    "corridor": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "2002"},
+    "sweep": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "2002"},
 }
 
 MM2 = 1.0e6  # m^2 -> mm^2
@@ -132,6 +137,7 @@ def fit_model(scenario, seed: int = 0, callback: Optional[Callable] = None, **ov
     import lfd
 
     settings = dict(MODEL_SETTINGS[_check_name(scenario.name)])
+    settings["dmp"] = lfd.DMP(formulation=settings.pop("dmp_formulation"))
     settings.update(mpc=scenario.mpc, classes=list(scenario.classes), seed=seed)
     settings.update(overrides)
     model = lfd.TaskModel(**settings)
@@ -182,7 +188,8 @@ def run(
     train_goals = _goals(sc, "train")
     test_goals = _goals(sc, "test")
     train = model.score(list(sc.train))
-    test = model.score(list(sc.test), goals=test_goals)
+    given = [g for g in test_goals if g is not None]
+    test = model.score(list(sc.test), goals=np.array(given) if given else None)
     paths = model.reproduce_batch(
         [model.start_] * len(sc.test),
         [model.goal_ if g is None else g for g in test_goals],
@@ -258,26 +265,22 @@ def baseline_table(exp: Experiment, coupling: bool = True, quick: bool = False) 
     dmp_tr = bl.dmp_paths(model, starts_tr, goals_tr)
     rows.append(row("DMP (mimic + imitate)", dmp_te, dmp_tr, "new start/goal, no obstacles"))
     if coupling and bl.coupling_available():
-        form = model.dmp_.get_params().get("formulation", "2013")
-        base = bl.CouplingDMP(model.nominal_, smooth_scaling=form == "2013")
-        if form == "2002":
-            exp.notes.append("movement_primitives has no 2002 DMP form: the coupled DMP uses its plain form")
-        v_tr = [(y[1] - y[0]) / base.dt for y in dmp_tr]
-        v_te = [(y[1] - y[0]) / base.dt for y in dmp_te]
+        # the coupled DMP imitates the same DMP nominal path as lfd plans around, per environment
+        base_tr = bl.CouplingDMP(dmp_tr[0])
+        bases_te = [bl.CouplingDMP(y) for y in dmp_te]
         grid = (
             {"gammas": bl.QUICK_GAMMAS, "betas": bl.QUICK_BETAS}
             if quick
             else {"gammas": bl.COUPLING_GAMMAS, "betas": bl.COUPLING_BETAS}
         )
-        tuned = bl.tune_coupling(base, train, starts_tr, goals_tr, v_tr, **grid)
+        tuned = bl.tune_coupling(base_tr, train, **grid)
         exp.coupling = tuned
         te_paths = [
-            base.rollout(s, g, d.obstacles, gamma=tuned["gamma"], beta=tuned["beta"], start_velocity=v)
-            for d, s, g, v in zip(test, starts_te, goals_te, v_te)
+            b.rollout(obstacles=d.obstacles, gamma=tuned["gamma"], beta=tuned["beta"])
+            for b, d in zip(bases_te, test)
         ]
         tr_paths = [
-            base.rollout(s, g, d.obstacles, gamma=tuned["gamma"], beta=tuned["beta"], start_velocity=v)
-            for d, s, g, v in zip(train, starts_tr, goals_tr, v_tr)
+            base_tr.rollout(obstacles=d.obstacles, gamma=tuned["gamma"], beta=tuned["beta"]) for d in train
         ]
         rows.append(
             row(
@@ -295,27 +298,68 @@ def baseline_table(exp: Experiment, coupling: bool = True, quick: bool = False) 
 
 
 def theta_table(model, truth=None) -> list:
-    """(name, learnt, true) for every component of theta: Q, then R_c^-1 of each class.
+    """(name, learnt, true, well determined) for every component of theta: Q, then each R_c^-1.
 
     Parameters
     ----------
     model : lfd.TaskModel
     truth : lfd.Reward, optional
         The reward that made the demos (``None``: the true column is left empty).
+
+    Returns
+    -------
+    list of (str, float, float or None, bool or None)
+        The last entry is the IOC report's ``well_determined`` flag of the component (``None`` if
+        the report has none): ``False`` when the loss barely depends on it (e.g. ``Q_x`` on a path
+        along x, whose offsets are all along y).
     """
     axes = "xyz"
     r = model.reward_
+    rep = getattr(model, "report_", None) or {}
+    flags = list(rep.get("well_determined", []))
     out = []
     for i, v in enumerate(np.asarray(r.Q, dtype=float)):
         t = None if truth is None else float(np.asarray(truth.Q, dtype=float)[i])
-        out.append((f"Q_{axes[i]}", float(v), t))
+        out.append([f"Q_{axes[i]}", float(v), t])
     for c in r.classes:
         for i, v in enumerate(np.asarray(r.R_inv[c], dtype=float)):
             t = None
             if truth is not None and c in truth.R_inv:
                 t = float(np.asarray(truth.R_inv[c], dtype=float)[i])
-            out.append((f"R_inv[{c}]_{axes[i]}", float(v), t))
-    return out
+            out.append([f"R_inv[{c}]_{axes[i]}", float(v), t])
+    for k, row in enumerate(out):
+        row.append(bool(flags[k]) if len(flags) == len(out) else None)
+    return [tuple(row) for row in out]
+
+
+def theta_lines(rows) -> list:
+    """The theta table as text lines (learnt, truth if known, determined if known)."""
+    has_truth = any(t is not None for _, _, t, _ in rows)
+    has_flag = any(f is not None for _, _, _, f in rows)
+    head = f"{'theta':20} {'learnt':>10}" + (f" {'truth':>10}" if has_truth else "")
+    lines = [head + ("  determined" if has_flag else "")]
+    for name, v, t, f in rows:
+        line = f"{name:20} {v:10.4g}" if abs(v) < 0.1 else f"{name:20} {v:10.1f}"
+        if has_truth:
+            line += f" {'' if t is None else f'{t:10.1f}':>10}"
+        if has_flag:
+            line += "  " + ("yes" if f else "no (the loss hardly depends on it)" if f is not None else "")
+        lines.append(line)
+    return lines
+
+
+def fit_summary(report) -> str:
+    """``"71 IOC iterations, 1234 forward solves, converged"`` from a TaskModel's ``report_``."""
+    rep = report or {}
+    parts = []
+    its = rep.get("iterations")
+    if its is not None:
+        parts.append(f"{len(its) if isinstance(its, (list, tuple)) else int(its)} IOC iterations")
+    if "n_forward" in rep:
+        parts.append(f"{int(rep['n_forward'])} forward solves")
+    if "termination" in rep:
+        parts.append(str(rep["termination"]))
+    return ", ".join(parts)
 
 
 def format_results(exp: Experiment) -> str:
@@ -325,9 +369,7 @@ def format_results(exp: Experiment) -> str:
     lines = [
         f"{exp.name}: {len(sc.train)} training and {len(sc.test)} test demos, T = {sc.n_samples}, "
         f"classes {', '.join(sc.classes)}, seed {sc.metadata.get('seed', 0)}",
-        f"fit: {exp.fit_seconds:.2f} s"
-        + (f", {rep['iterations']} IOC iterations" if "iterations" in rep else "")
-        + (f", {rep['forward_solves']} forward solves" if "forward_solves" in rep else ""),
+        f"fit: {exp.fit_seconds:.2f} s" + (f" ({fit_summary(rep)})" if fit_summary(rep) else ""),
         "",
         f"{'demos':10} {'MSE_R [mm^2]':>13} {'MSE_av [mm^2]':>14} {'Pr [%]':>8}",
     ]
@@ -336,9 +378,7 @@ def format_results(exp: Experiment) -> str:
             f"{label:10} {np.mean(s['mse_r']) * MM2:13.3f} {np.mean(s['mse_av']) * MM2:14.3f} "
             f"{np.mean(s['pr']):8.1f}"
         )
-    lines += ["", f"{'theta':20} {'learnt':>10} {'truth':>10}"]
-    for name, v, t in theta_table(model, sc.reward):
-        lines.append(f"{name:20} {v:10.1f} {'' if t is None else f'{t:10.1f}':>10}")
+    lines += [""] + theta_lines(theta_table(model, sc.reward))
     return "\n".join(lines)
 
 
