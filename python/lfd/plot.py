@@ -116,7 +116,10 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
     nearest = np.argmin(((pts[:, None, :] - nominal[None, :, :]) ** 2).sum(-1), axis=1)
     values = np.array([reward.value(x, nominal[k], obstacles) for x, k in zip(pts, nearest)])
     cs = ax.contourf(gx * scale, gy * scale, values.reshape(gx.shape), levels=30, cmap="hot")
-    ax.figure.colorbar(cs, ax=ax, label="reward R(x)")
+    from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+    cax = make_axes_locatable(ax).append_axes("right", size="3%", pad=0.08)  # as tall as the map
+    ax.figure.colorbar(cs, cax=cax, label="reward R(x)")
     ax.plot(*(nominal * scale).T, "--", color="black", lw=1.2, label="nominal")
     if path is not None:
         ax.plot(*(np.asarray(path) * scale).T, "-", color="cyan", lw=2, label="optimal path")
