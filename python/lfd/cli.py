@@ -222,34 +222,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def demo_figure(exp):
     """The demo's figure: the paper's Fig. 4a, 4b, 5 and 7c-d for one experiment, in one image."""
-    from . import plot
+    from .experiments import summary_figure
 
-    plt = _need_plt("the demo figure")
-    sc, model = exp.scenario, exp.model
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.6))
-    plot.demos_and_nominal(sc.train, sc.test, model.nominal_, ax=axes[0, 0])
-    axes[0, 0].set_title("(a) demonstrations and the GMR nominal path")
-    k = 0
-    env = list(sc.test[k].obstacles)
-    plot.reward_map(
-        model.reward_,
-        model.nominal_for(model.start_, exp.test_goals[k]),
-        env,
-        path=exp.test_paths[k],
-        ax=axes[0, 1],
-    )
-    axes[0, 1].set_title("(b) learnt reward and optimal path, test environment 1")
-    plot.precision_bars(exp.train["pr"], exp.test["pr"], ax=axes[1, 0])
-    axes[1, 0].set_title("(c) precision Pr of each reproduced demo")
-    cases = [
-        (path, model.nominal_for(model.start_, g), model.goal_ if g is None else g, list(d.obstacles))
-        for path, g, d in zip(exp.test_paths, exp.test_goals, sc.test)
-    ]
-    plot.generated_paths(cases, ax=axes[1, 1])
-    axes[1, 1].set_title("(d) generated paths, test goals and obstacles")
-    fig.suptitle(f"lfd demo: {exp.name}")
-    fig.tight_layout()
-    return fig
+    _need_plt("the demo figure")
+    return summary_figure(exp)
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:

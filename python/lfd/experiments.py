@@ -44,6 +44,11 @@ __all__ = [
     "theta_table",
     "theta_lines",
     "fit_summary",
+    "draw_demos",
+    "draw_reward",
+    "draw_precision",
+    "draw_generated",
+    "summary_figure",
     "main",
 ]
 
@@ -397,6 +402,110 @@ def format_baselines(exp: Experiment) -> str:
         lines.append(f"lowest test MSE_R: {best['method']}")
     lines += [f"note: {n}" for n in exp.notes]
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------------
+# figures (matplotlib, imported only here)
+
+#: Titles of the scenarios in the figures.
+TITLES = {"corridor": "corridor (da Vinci pick and place)", "sweep": "sweep (UR5 sweeping into a dustpan)"}
+
+
+def _legend_below(ax, ncol: int = 5) -> None:
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=ncol, fontsize=8, frameon=False)
+
+
+def _walls(ax, sc) -> None:
+    """The corridor's walls: the MPC's offset bounds about the true nominal path (2-D only)."""
+    from .mpc import path_normals
+
+    walls = sc.metadata.get("walls")
+    nominal = np.asarray(sc.nominal, dtype=float)
+    if walls is None or nominal.shape[1] != 2:
+        return
+    normal = path_normals(nominal)[:, :, 0]
+    for k, w in enumerate(walls):
+        edge = (nominal + w * normal) * 100
+        ax.plot(*edge.T, "-", color="dimgrey", lw=2.5, label="walls" if k == 0 else None)
+
+
+def draw_demos(exp: Experiment, ax) -> None:
+    """The demonstrations, their obstacles and the GMR nominal path (the paper's Fig. 4a)."""
+    from . import plot
+
+    sc = exp.scenario
+    plot.demos_and_nominal(sc.train, sc.test, exp.model.nominal_, ax=ax)
+    _walls(ax, sc)
+    _legend_below(ax, ncol=6)
+    ax.set_title(f"{exp.name}: demonstrations and GMR nominal path")
+
+
+def richest_test_environment(exp: Experiment) -> int:
+    """Index of the first test environment with the most obstacles."""
+    return int(np.argmax([len(d.obstacles) for d in exp.scenario.test]))
+
+
+def draw_reward(exp: Experiment, ax, k: Optional[int] = None) -> None:
+    """The learnt reward in test environment ``k`` with the optimal path and the demo (Fig. 4b)."""
+    from . import plot
+
+    sc, model = exp.scenario, exp.model
+    k = richest_test_environment(exp) if k is None else int(k)
+    nominal_k = model.nominal_for(model.start_, exp.test_goals[k])
+    plot.reward_map(model.reward_, nominal_k, list(sc.test[k].obstacles), path=exp.test_paths[k], ax=ax)
+    ax.plot(*(sc.test[k].points * 100).T, "--", color="tab:blue", lw=1.2, label="test demo")
+    _walls(ax, sc)
+    _legend_below(ax)
+    ax.set_title(f"{exp.name}: learnt reward and optimal path (test environment {k + 1})")
+
+
+def draw_precision(exp: Experiment, ax) -> None:
+    """The precision Pr of every reproduced training and test demo (Fig. 5)."""
+    from . import plot
+
+    plot.precision_bars(exp.train["pr"], exp.test["pr"], ax=ax)
+    ax.set_title(f"{exp.name}: precision Pr of the reproduced paths")
+
+
+def draw_generated(exp: Experiment, ax) -> None:
+    """Paths generated for the test goals and obstacles, with their DMP nominal (Fig. 7c-d)."""
+    from . import plot
+
+    sc, model = exp.scenario, exp.model
+    cases = [
+        (path, model.nominal_for(model.start_, g), model.goal_ if g is None else g, list(d.obstacles))
+        for path, g, d in zip(exp.test_paths, exp.test_goals, sc.test)
+    ]
+    plot.generated_paths(cases, ax=ax)
+    _walls(ax, sc)
+    _legend_below(ax, ncol=7)
+    what = "new goals and obstacles" if exp.name == "sweep" else "new obstacles"
+    ax.set_title(f"{exp.name}: generated paths for {what} (dotted: DMP nominal)")
+
+
+def summary_figure(exp: Experiment):
+    """Fig. 4a, 4b, 5 and 7c-d of one experiment in one figure (``lfd demo``'s figure).
+
+    A long, narrow path (the corridor) gets four stacked panels, the others a 2 x 2 grid.
+    """
+    import matplotlib.pyplot as plt
+
+    nominal = np.asarray(exp.model.nominal_, dtype=float)
+    extent = np.ptp(nominal[:, :2], axis=0)
+    wide = extent[0] > 5.0 * max(extent[1], 1e-12) or extent[1] > 5.0 * max(extent[0], 1e-12)
+    if wide:
+        fig, axes = plt.subplots(4, 1, figsize=(10, 13.5), gridspec_kw={"height_ratios": [1, 1, 1.3, 1]})
+        panels = [axes[0], axes[1], axes[3], axes[2]]
+    else:
+        fig, axes = plt.subplots(2, 2, figsize=(14, 10))
+        panels = [axes[0, 0], axes[0, 1], axes[1, 1], axes[1, 0]]
+    draw_demos(exp, panels[0])
+    draw_reward(exp, panels[1])
+    draw_generated(exp, panels[2])
+    draw_precision(exp, panels[3])
+    fig.suptitle(f"lfd demo: {TITLES[exp.name]}")
+    fig.tight_layout()
+    return fig
 
 
 def main(argv=None) -> int:
