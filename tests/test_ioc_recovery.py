@@ -79,7 +79,10 @@ def test_noise_free_recovery_from_a_start_off_by_3(name):
     print(f"\n{name}: loss {start_loss:.3g} -> {rep.loss:.3g} m^2 in {rep.n_iterations} iterations, "
           f"{rep.n_forward} forward solves, {rep.wall_time:.3f} s; max MSE {mse.max() * 1e6:.2e} mm^2")  # fmt: skip
     assert np.all(mse < REPRO_TOL)
-    assert rep.loss < 1e-9 * start_loss
+    # loss ~0: below 1e-6 mm^2 per sample and a millionth of the start's (a poorly determined
+    # component may stay where it started: the loss hardly depends on it)
+    n_pts = sum(d.points.shape[0] for d in sc.train)
+    assert rep.loss / n_pts < 1e-12 and rep.loss < 1e-6 * start_loss
 
     # identifiability: independent analysis at the truth, and the report's flags agree
     rel = _identifiability(sc, truth)

@@ -104,10 +104,12 @@ def test_human_like_noise(name):
         # the whole-demo offset is the mean error (the smooth part has zero mean per coordinate)
         np.testing.assert_allclose(e.mean(axis=0), off, rtol=0, atol=1e-15)
         smooth = e - off
-        rms = np.sqrt(np.mean(smooth**2, axis=0))
+        rms = np.sqrt(np.mean(np.sum(smooth**2, axis=1)))
         np.testing.assert_allclose(rms, meta["noise_rms"][k], rtol=1e-12)
         assert 1e-3 <= meta["noise_rms"][k] <= 3e-3
-        assert np.all(np.abs(off) < 5e-3)
+        # equal share per coordinate; a small offset of the whole demo
+        np.testing.assert_allclose(np.sqrt(np.mean(smooth**2, axis=0)), rms / np.sqrt(2), rtol=1e-12)
+        assert np.all(np.abs(off) < 2.5e-3)
         # time-correlated: the lag-1 autocorrelation of each coordinate is close to 1
         for j in range(2):
             s = smooth[:, j]

@@ -16,9 +16,10 @@ against it.
   (goal) and new obstacles.
 
 Every demo is the closed-loop MPC path with the true reward around the true nominal path
-(:func:`lfd.plan`), plus human-like noise: smooth, time-correlated noise whose RMS is drawn per demo
-in ``[0.5, 1.5] * noise`` (1 to 3 mm by default) and a constant offset of the whole demo (standard
-deviation ``0.5 * noise`` per coordinate). ``noise=0`` gives the exact model paths. With
+(:func:`lfd.plan`), plus human-like noise: smooth, time-correlated noise (white noise through a
+Gaussian filter of standard deviation T/15 samples) whose RMS distance from the clean path is drawn
+per demo in ``[0.5, 1.5] * noise`` (1 to 3 mm by default), and a constant offset of the whole demo
+(standard deviation ``0.25 * noise`` per coordinate, 0.5 mm by default). ``noise=0`` gives the exact model paths. With
 ``mismatch=True`` the demos do not come from the model: each obstacle causes a smooth detour with a
 class-specific clearance and length (a compactly supported bump, not the model's Gaussian
 response), in the same layouts.
@@ -58,8 +59,8 @@ __all__ = ["Scenario", "corridor", "sweep", "time_profile", "goal_scaled"]
 
 # Acceptance of an obstacle layout (metres).
 _JUMP_TOL = 5.0e-3
-_FLIP_SHIFT = 1.0e-3
-_FLIP_TOL = 4.0e-3
+_FLIP_SHIFT = 3.0e-3
+_FLIP_TOL = 8.0e-3
 _RETURN_TOL = 0.25e-3
 _MAX_ROUNDS = 50
 
@@ -202,7 +203,8 @@ def _arc_length(path: np.ndarray) -> np.ndarray:
 
 
 def _smooth_noise(rng: np.random.Generator, n: int, p: int, rms: float, corr: float) -> np.ndarray:
-    """Gaussian-filtered white noise (n, p), scaled to RMS ``rms`` per coordinate."""
+    """Gaussian-filtered white noise (n, p) of zero mean and RMS norm ``rms`` (``rms / sqrt(p)`` per
+    coordinate)."""
     if rms <= 0.0:
         return np.zeros((n, p))
     half = int(np.ceil(4.0 * corr))
@@ -210,7 +212,7 @@ def _smooth_noise(rng: np.random.Generator, n: int, p: int, rms: float, corr: fl
     white = rng.standard_normal((n + 2 * half, p))
     out = np.column_stack([np.convolve(white[:, j], k, mode="valid") for j in range(p)])
     out -= out.mean(axis=0)
-    out *= rms / np.sqrt(np.mean(out**2, axis=0))
+    out *= (rms / np.sqrt(p)) / np.sqrt(np.mean(out**2, axis=0))
     return out
 
 
@@ -328,7 +330,7 @@ def _check_common(seed, n_train, n_test, n_samples, noise):
 
 def _noisy(rng: np.random.Generator, clean: np.ndarray, noise: float, n_samples: int):
     rms = float(rng.uniform(0.5, 1.5) * noise)
-    offset = rng.normal(0.0, 0.5 * noise, size=clean.shape[1]) if noise > 0 else np.zeros(clean.shape[1])
+    offset = rng.normal(0.0, 0.25 * noise, size=clean.shape[1]) if noise > 0 else np.zeros(clean.shape[1])
     pts = clean + _smooth_noise(rng, clean.shape[0], clean.shape[1], rms, corr=n_samples / 15.0) + offset
     return pts, rms, offset
 
@@ -417,8 +419,9 @@ def corridor(
     n_samples : int, default 120
         T, the same for every demo (100 to 400).
     noise : float, default 0.002
-        Scale of the human-like noise in metres (smooth noise of RMS ``[0.5, 1.5] * noise`` per
-        demo, whole-demo offset of standard deviation ``0.5 * noise``); 0 for exact model paths.
+        Scale of the human-like noise in metres (smooth noise of RMS norm ``[0.5, 1.5] * noise``
+        per demo, whole-demo offset of standard deviation ``0.25 * noise`` per coordinate); 0 for
+        exact model paths.
     mismatch : bool, default False
         Demos from a smooth detour of clearance 20 mm and half-length 7.5 cm instead of the model.
     length, bend, walls : float, default 0.26, 0.006, 0.02
@@ -546,7 +549,7 @@ def sweep(
         else:
             g_test = g + goal_rng.uniform(-1.0, 1.0, size=2) * gs
             nominals.append(goal_scaled(nominal, g_test))
-    ranges = {"marker": (0.008, 0.028), "cup": (0.005, 0.020)}
+    ranges = {"marker": (0.012, 0.030), "cup": (0.012, 0.024)}
 
     def drawer(i: int):
         k = i % len(_SWEEP_PATTERNS) if i < n_train else _SWEEP_TEST_ORDER[(i - n_train) % 4]
