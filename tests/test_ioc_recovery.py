@@ -77,7 +77,8 @@ def test_noise_free_recovery_from_a_start_off_by_3(name):
     mse = metrics.mse(repro, list(sc.train))
     start_loss = rep.loss_history[0]
     print(f"\n{name}: loss {start_loss:.3g} -> {rep.loss:.3g} m^2 in {rep.n_iterations} iterations, "
-          f"{rep.n_forward} forward solves, {rep.wall_time:.3f} s; max MSE {mse.max() * 1e6:.2e} mm^2")  # fmt: skip
+          f"{rep.n_forward} forward solves, {rep.wall_time:.3f} s; "
+          f"max MSE {mse.max() * 1e6:.2e} mm^2")  # fmt: skip
     assert np.all(mse < REPRO_TOL)
     # loss ~0: below 1e-6 mm^2 per sample and a millionth of the start's (a poorly determined
     # component may stay where it started: the loss hardly depends on it)

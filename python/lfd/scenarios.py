@@ -17,12 +17,12 @@ against it.
 
 Every demo is the closed-loop MPC path with the true reward around the true nominal path
 (:func:`lfd.plan`), plus human-like noise: smooth, time-correlated noise (white noise through a
-Gaussian filter of standard deviation T/15 samples) whose RMS distance from the clean path is drawn
-per demo in ``[0.5, 1.5] * noise`` (1 to 3 mm by default), and a constant offset of the whole demo
-(standard deviation ``0.25 * noise`` per coordinate, 0.5 mm by default). ``noise=0`` gives the exact model paths. With
-``mismatch=True`` the demos do not come from the model: each obstacle causes a smooth detour with a
-class-specific clearance and length (a compactly supported bump, not the model's Gaussian
-response), in the same layouts.
+Gaussian filter of standard deviation T/15 samples) whose RMS distance from the clean path is
+drawn per demo in ``[0.5, 1.5] * noise`` (1 to 3 mm by default), and a constant offset of the
+whole demo (standard deviation ``0.25 * noise`` per coordinate, 0.5 mm by default).
+``noise=0`` gives the exact model paths. With ``mismatch=True`` the demos do not come from the
+model: each obstacle causes a smooth detour with a class-specific clearance and length (a
+compactly supported bump, not the model's Gaussian response), in the same layouts.
 
 Obstacle layouts are drawn at random and rejected when the true path is ill-posed there:
 
