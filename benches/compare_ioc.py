@@ -31,17 +31,23 @@ def run(quick: bool) -> list:
         print("compare_ioc: lfd.IOC is not available in this build; section skipped")
         return []
     rows = []
-    budget = 20.0 if quick else 90.0
+    budget = 20.0 if quick else 120.0
     for name in ("corridor", "sweep"):
         sc = getattr(scenarios, name)(0)
         init = _start(sc)
         ioc = lfd.IOC(classes=list(sc.classes), mpc=sc.mpc, n_starts=1, seed=0, init=init)
+        # the same loss first: lfd's and the baseline's eq. 6 at the start
+        l_lfd = ioc.loss(init, list(sc.train), sc.nominal)[0]
+        l_base = baseline_ioc.loss(baseline_ioc.theta_of(init, sc.classes), list(sc.train), sc.nominal,
+                                   list(sc.classes), sc.mpc)  # fmt: skip
+        if abs(l_lfd - l_base) > 1e-6 * abs(l_base):
+            raise AssertionError(f"{name}: lfd loss {l_lfd!r} != baseline loss {l_base!r} at the start")
         t0 = time.perf_counter()
         fitted = ioc.fit(list(sc.train), sc.nominal)
         t_lfd = time.perf_counter() - t0
         rep = ioc.report_
-        its = int(rep["iterations"]) if "iterations" in rep else len(rep["loss"]) - 1
-        solves = int(rep["forward_solves"])
+        its = int(rep.n_iterations)
+        solves = int(rep.n_forward)
         base = baseline_ioc.fit(list(sc.train), sc.nominal, list(sc.classes), init, mpc=sc.mpc,
                                 max_iter=200, max_time=budget)  # fmt: skip
         per_it = base["seconds"] / max(base["iterations"], 1)
@@ -51,9 +57,13 @@ def run(quick: bool) -> list:
         else:
             t_base = base["seconds"]
             how = f"whole fit: {base['iterations']} iterations"
-        theta_gap = float(np.max(np.abs(np.asarray(fitted.theta) - base["theta"])))
-        note = (f"lfd {its} it, {solves} solves, loss {rep['loss'][-1]:.3g}; baseline {how}, "
-                f"{base['forward_solves']} solves; |dtheta| {theta_gap:.2g}")  # fmt: skip
+        if base["stopped_early"]:
+            agree = f"same start loss {l_lfd:.6g}"
+        else:
+            gap = float(np.max(np.abs(np.asarray(fitted.theta) - base["theta"])))
+            agree = f"same start loss; final |dtheta| {gap:.2g}"
+        note = (f"lfd {its} it, {solves} solves, loss {rep.loss:.3g}; baseline {how}, "
+                f"{base['forward_solves']} solves; {agree}")  # fmt: skip
         rows.append(dict(task="IOC fit (8 demos)", case=name, lfd_s=t_lfd, peer="scipy L-BFGS-B + FD",
                          peer_s=t_base, note=note))  # fmt: skip
         rows.append(dict(task="IOC per iteration", case=name, lfd_s=t_lfd / max(its, 1),
