@@ -58,15 +58,15 @@ fn task_fit(
 ) -> PyResult<PyTaskModel> {
     let demos = demos_from(demos)?;
     let dmp_params = crate::dmp::params_from_kwargs(dmp)?;
-    let get = |key: &str| -> PyResult<Option<usize>> {
-        match ioc.get_item(key)? {
-            Some(v) if !v.is_none() => Ok(Some(v.extract::<usize>().map_err(|e| {
-                let e: PyErr = e.into();
-                pyo3::exceptions::PyTypeError::new_err(format!("`{key}`: {e}"))
-            })?)),
-            _ => Ok(None),
-        }
-    };
+    let get =
+        |key: &str| -> PyResult<Option<usize>> {
+            match ioc.get_item(key)? {
+                Some(v) if !v.is_none() => Ok(Some(v.extract::<usize>().map_err(|e| {
+                    pyo3::exceptions::PyTypeError::new_err(format!("`{key}`: {e}"))
+                })?)),
+                _ => Ok(None),
+            }
+        };
     let mut params = to_py(
         TaskParams::default()
             .with_n_components(n_components)
@@ -104,7 +104,7 @@ fn task_fit(
                 None => Ok(true),
                 Some(cb) => match cb.call1(py, (it.iteration, it.loss)) {
                     // Only an explicit `False` stops; None (or anything else) goes on.
-                    Ok(r) => Ok(!r.bind(py).is(&pyo3::types::PyBool::new(py, false))),
+                    Ok(r) => Ok(!r.bind(py).is(pyo3::types::PyBool::new(py, false))),
                     Err(e) => stop(e),
                 },
             }
