@@ -126,12 +126,15 @@ def test_table_agrees_with_the_model_scores(experiment):
     np.testing.assert_allclose(rows["lfd"]["pr"], np.mean(experiment.test["pr"]), rtol=1e-9)
 
 
-def test_the_nominal_alone_cannot_follow_a_moved_goal(experiment):
-    if experiment.name != "sweep":
-        pytest.skip("the corridor's goal does not move")
+def test_the_dmp_follows_a_moved_goal_and_the_nominal_does_not(experiment):
     rows = _rows(experiment)
-    # the dustpan moved by up to 3 cm: the DMP carries the nominal there, the GMR path cannot
-    assert rows["DMP"]["mse_r"] < rows["GMR nominal"]["mse_r"]
+    dmp, gmr = rows["DMP"]["mse_r"], rows["GMR nominal"]["mse_r"]
+    if experiment.name == "sweep":
+        # the dustpan moved by up to 3 cm: the DMP carries the nominal there, the GMR path cannot
+        assert dmp < gmr
+    else:
+        # the corridor's start and goal do not move: the DMP path is the GMR path (within 5%)
+        assert abs(dmp - gmr) < 0.05 * gmr
 
 
 def test_formatted_tables(experiment):
