@@ -136,3 +136,27 @@ def test_bad_arguments(fitted):
         lfd.TaskModel(mpc="fast")
     with pytest.raises(ValueError, match="environments"):
         m.reproduce_batch(m.start_, m.goal_, [[lfd.Obstacle([0.1, 0.0], "cup")]])
+
+
+def test_a_model_saved_in_python_plans_identically_in_rust(fitted, tmp_path):
+    """The Rust core reads the Python-saved file and plans bit for bit the same path."""
+    import os
+    import shutil
+    import subprocess
+
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    if shutil.which("cargo") is None or not os.path.exists(os.path.join(root, "Cargo.toml")):
+        pytest.skip("needs cargo and the source tree")
+    _, m = fitted
+    path = tmp_path / "model.json"
+    m.save(path)
+    goal = m.goal_ + np.array([0.01, 0.005])
+    obs = [lfd.Obstacle([0.09, 0.01], "marker")]
+    args = ["--goal", ",".join(repr(float(v)) for v in goal), "--obstacle", "marker:0.09,0.01"]
+    out = subprocess.run(
+        ["cargo", "run", "-q", "-p", "lfd-core", "--example", "reproduce", "--", str(path), *args],
+        cwd=root, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rust = np.array([[float(v) for v in line.split(",")] for line in out.stdout.strip().splitlines()])
+    assert np.array_equal(rust, m.reproduce(goal=goal, obstacles=obs))

@@ -14,7 +14,8 @@
 //!   "nominal_cov": [[[...], [...]], ...],     // T matrices p x p
 //!   "dmp": { "params": {...}, "weights": [[...]], "start": [...], "goal": [...], ... },
 //!   "reward": { "Q": [...], "R_inv": [{"class": "marker", "diag": [...]}, ...] },
-//!   "report": {...}                           // the IOC report, as written
+//!   "report": {...},                          // the IOC report, as written
+//!   "python": {...}                           // optional: lfd.TaskModel's settings (Python only)
 //! }
 //! ```
 //! Floats are written with the shortest representation that reads back to the same bits, so a
@@ -62,6 +63,10 @@ struct ModelFile {
     dmp: Dmp,
     reward: RewardFile,
     report: serde_json::Value,
+    /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
+    /// them out of the model and ignores them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    python: Option<serde_json::Value>,
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
@@ -106,6 +111,7 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
                 .collect(),
         },
         report: model.report.clone(),
+        python: None,
     };
     serde_json::to_string(&file)
         .map_err(|e| LfdError::Format(format!("cannot write the model: {e}")))
