@@ -95,16 +95,16 @@ fn task_fit(
                 if let Ok(mut f) = sink.lock() {
                     *f = Some(e);
                 }
-                Ok(false)
+                Ok(true)
             };
             if let Err(e) = py.check_signals() {
                 return stop(e);
             }
             match &callback {
-                None => Ok(true),
+                None => Ok(false),
                 Some(cb) => match cb.call1(py, (it.iteration, it.loss)) {
                     // Only an explicit `False` stops; None (or anything else) goes on.
-                    Ok(r) => Ok(!r.bind(py).is(pyo3::types::PyBool::new(py, false))),
+                    Ok(r) => Ok(r.bind(py).is(pyo3::types::PyBool::new(py, false))),
                     Err(e) => stop(e),
                 },
             }
