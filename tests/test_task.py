@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import lfd
+import lfd.scenarios
 
 
 def _demos(n=4, T=80, seed=0):
@@ -160,3 +161,43 @@ def test_a_model_saved_in_python_plans_identically_in_rust(fitted, tmp_path):
     assert out.returncode == 0, out.stderr
     rust = np.array([[float(v) for v in line.split(",")] for line in out.stdout.strip().splitlines()])
     assert np.array_equal(rust, m.reproduce(goal=goal, obstacles=obs))
+
+
+@pytest.fixture(scope="module")
+def corridor_model():
+    sc = lfd.scenarios.corridor(seed=0)
+    return sc, lfd.TaskModel(mpc=sc.mpc, exclude_radius=0.03).fit(sc.train)
+
+
+def test_corridor_model_beats_the_nominal_path_on_unseen_environments(corridor_model):
+    """Section V on the paper's first experiment: precision on the held-out test demos."""
+    sc, m = corridor_model
+    assert m.classes_ == ("marker",)
+    test = m.score(sc.test)
+    assert np.all(test["pr"] > 0), test["pr"]
+    assert test["pr"].mean() > 50.0, test["pr"]
+    # The reproduction error is a fraction of the nominal path's own error on every demo.
+    assert np.all(test["mse_r"] < 0.5 * test["mse_av"])
+    # The learnt response to the marker is within a factor 1.5 of the truth in the
+    # well-determined component (across the path: y), the one the demos constrain.
+    assert m.reward_.R_inv["marker"][1] == pytest.approx(sc.reward.R_inv["marker"][1], rel=0.5)
+
+
+def test_fit_reports_progress_and_a_false_callback_stops(corridor_model):
+    sc, m = corridor_model
+    assert len(m.report_["iterations"]) > 5
+    seen = []
+    model = lfd.TaskModel(mpc=sc.mpc, exclude_radius=0.03)
+    model.fit(sc.train[:4], callback=lambda i, loss: seen.append(loss))
+    assert len(seen) > 1 and seen[-1] <= seen[0]
+    calls = []
+
+    def stop_at_3(i, loss):
+        calls.append(i)
+        return i < 3
+
+    stopped = lfd.TaskModel(mpc=sc.mpc).fit(sc.train[:4], callback=stop_at_3)
+    assert calls == [1, 2, 3]
+    assert len(stopped.report_["iterations"]) == 3  # stopped there, keeping the best point so far
+    with pytest.raises(ZeroDivisionError):
+        lfd.TaskModel(mpc=sc.mpc).fit(sc.train[:4], callback=lambda i, loss: 1 / 0)

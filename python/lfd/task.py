@@ -200,8 +200,9 @@ class TaskModel:
             Demonstrations with the obstacles of their environments; different lengths are
             resampled to a common T by linear interpolation in normalised time.
         callback : callable, optional
-            ``callback(iteration, loss)`` after each IOC iteration; return ``False`` to stop
-            (raises :class:`KeyboardInterrupt`). Ctrl-C stops the fit the same way.
+            ``callback(iteration, loss)`` after each IOC iteration, with the GIL held only for
+            the call; return ``False`` to stop the fit there (the best point so far is kept). An
+            exception in it propagates; Ctrl-C raises :class:`KeyboardInterrupt`.
 
         Returns
         -------
