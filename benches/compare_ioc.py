@@ -31,7 +31,7 @@ def run(quick: bool) -> list:
         print("compare_ioc: lfd.IOC is not available in this build; section skipped")
         return []
     rows = []
-    budget = 20.0 if quick else 120.0
+    budget = 20.0 if quick else 60.0
     for name in ("corridor", "sweep"):
         sc = getattr(scenarios, name)(0)
         init = _start(sc)
