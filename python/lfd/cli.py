@@ -177,7 +177,7 @@ def _save(fig, path: str) -> None:
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
         raise FileNotFoundError(f"{path}: the folder {directory} does not exist")
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -365,8 +365,14 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     demos = io.load_demos(args.demos) if args.demos else []
     obstacles = _obstacles(args.obstacle, dim) if args.obstacle else _example_obstacles(model)
     path = np.asarray(model.reproduce(obstacles=obstacles), dtype=float)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    from .experiments import _legend_below
+
     nominal = np.asarray(model.nominal_, dtype=float)
+    extent = np.ptp(nominal[:, :2], axis=0)
+    if max(extent) > 5.0 * max(min(extent), 1e-12):  # long and narrow: one panel above the other
+        fig, axes = plt.subplots(2, 1, figsize=(10, 6.2))
+    else:
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
     ax = axes[0]
     if demos:
         plot.demos_and_nominal(demos, [], nominal, ax=ax)
@@ -384,9 +390,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         sd = np.sqrt(np.maximum(np.einsum("ti,tij,tj->t", normal, np.asarray(cov, dtype=float), normal), 0.0))
         band = np.vstack([nominal + 2 * sd[:, None] * normal, (nominal - 2 * sd[:, None] * normal)[::-1]])
         ax.fill(*(band * 100).T, color="grey", alpha=0.35, lw=0, label="GMR ±2σ across the path")
-        ax.legend(loc="best", fontsize=8)
+    _legend_below(ax)
     ax.set_title("nominal path (mimic)")
     plot.reward_map(model.reward_, nominal, obstacles, path=path, ax=axes[1])
+    _legend_below(axes[1])
     where = "given" if args.obstacle else "example"
     axes[1].set_title(f"learnt reward, {where} obstacles: {', '.join(o.cls for o in obstacles) or 'none'}")
     fig.tight_layout()
