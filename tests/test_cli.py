@@ -93,7 +93,7 @@ def test_help_lists_the_commands():
 
 
 def test_demo_prints_the_results_and_writes_the_figure(tmp_path):
-    res = run("demo", "corridor", "--figure", tmp_path / "demo.png", cwd=tmp_path)
+    res = run("demo", cwd=tmp_path)  # corridor by default, the figure in the current folder
     assert res.returncode == 0, res.stderr
     out = res.stdout
     for needle in (
@@ -111,7 +111,7 @@ def test_demo_prints_the_results_and_writes_the_figure(tmp_path):
         "figure:",
     ):
         assert needle in out, needle
-    png = (tmp_path / "demo.png").read_bytes()
+    png = (tmp_path / "lfd-demo-corridor.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) < 400_000
     # the learnt theta is printed beside the truth the demos were made with
     rows = {ln.split()[0]: ln.split()[1:] for ln in out.splitlines() if ln.startswith(("Q_", "R_inv"))}
@@ -127,9 +127,54 @@ def test_demo_without_matplotlib_skips_the_figure(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_demo_bad_arguments():
+def test_demo_bad_arguments(tmp_path):
     assert_one_line_error(run("demo", "kitchen"), "invalid choice", "kitchen", code=2)
     assert_one_line_error(run("demo", "--seed", "x"), "--seed", code=2)
+    res = run("demo", "--quiet", "--figure", tmp_path / "no" / "demo.png")
+    assert_one_line_error(res, "demo.png", "does not exist", code=1)
+
+
+class _Stream:
+    def __init__(self, tty):
+        self.tty, self.text = tty, ""
+
+    def isatty(self):
+        return self.tty
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_progress_bar_on_a_terminal_and_in_a_log():
+    from lfd.cli import _Progress
+
+    term = _Stream(True)
+    bar = _Progress(10, stream=term)
+    for i, loss in ((1, 0.5), (2, 0.25), (5, 0.125)):
+        assert bar(i, loss) is None  # never stops the fit
+    bar.close()
+    frames = term.text.split("\r")[1:]
+    assert len(frames) == 3 and term.text.endswith("\n")
+    assert "[############............] iteration 5/10  loss 0.125" in frames[-1]
+    log = _Stream(False)
+    bar = _Progress(None, stream=log)
+    bar(1, 0.5)
+    bar(2, 0.25)
+    bar.close()
+    lines = log.text.splitlines()
+    assert [ln.split("  ")[:2] for ln in lines] == [
+        ["fit iteration 1", "loss 0.5"],
+        ["fit iteration 2", "loss 0.25"],
+    ]
+    assert "\r" not in log.text
+    quiet = _Stream(True)
+    bar = _Progress(10, stream=quiet, enabled=False)
+    bar(1, 0.5)
+    bar.close()
+    assert quiet.text == "" and bar.iteration == 1 and bar.loss == 0.5
 
 
 # --------------------------------------------------------------------------------------------------

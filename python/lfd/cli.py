@@ -194,6 +194,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from . import experiments
 
     t_start = time.perf_counter()
+    figure = None if args.no_figure else (args.figure or f"lfd-demo-{args.scenario}.png")
+    if figure is not None:
+        folder = os.path.dirname(os.path.abspath(figure))
+        if not os.path.isdir(folder):  # before the fit, not after it
+            raise FileNotFoundError(f"{figure}: the folder {folder} does not exist")
     progress = _Progress(None, enabled=not args.quiet)
     try:
         exp = experiments.run(args.scenario, seed=args.seed, coupling=False, callback=progress)
@@ -204,10 +209,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print()
     print(experiments.format_baselines(exp))
     print("(the movement_primitives coupling baseline: python -m lfd.experiments " + args.scenario + ")")
-    if args.no_figure:
-        pass
-    else:
-        path = args.figure or f"lfd-demo-{args.scenario}.png"
+    if figure is not None:
+        path = figure
         plt = _plt()
         if plt is None:
             print("note: matplotlib is not installed, no figure written (pip install 'lfd[plot]')")
