@@ -63,25 +63,16 @@ impl Default for TaskParams {
 }
 
 impl TaskParams {
-    /// Number of GMM components (`>= 1`).
+    /// Number of GMM components (`>= 1`; checked as [`NominalParams::new`] does).
     pub fn with_n_components(mut self, k: usize) -> Result<Self> {
-        if k < 1 {
-            return Err(LfdError::invalid(
-                "n_components",
-                format!("must be at least 1, got {k}"),
-            ));
-        }
+        NominalParams::new(k)?;
         self.n_components = k;
         Ok(self)
     }
-    /// Radius around each obstacle within which demo points are left out of the GMM.
+    /// Radius around each obstacle within which demo points are left out of the GMM (finite,
+    /// `>= 0`; checked as [`NominalParams::with_exclude_radius`] does).
     pub fn with_exclude_radius(mut self, r: f64) -> Result<Self> {
-        if !(r.is_finite() && r >= 0.0) {
-            return Err(LfdError::invalid(
-                "exclude_radius",
-                format!("must be finite and >= 0, got {r}"),
-            ));
-        }
+        NominalParams::new(1)?.with_exclude_radius(r)?;
         self.exclude_radius = r;
         Ok(self)
     }
