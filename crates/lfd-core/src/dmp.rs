@@ -232,9 +232,7 @@ impl DmpParams {
     /// Number of Gaussian basis functions per dimension (>= 1). Resets explicit widths whose
     /// length no longer matches.
     pub fn with_n_basis(mut self, n_basis: usize) -> Result<Self> {
-        if n_basis < 1 {
-            return Err(LfdError::invalid("n_basis", "must be at least 1, got 0"));
-        }
+        crate::error::check_at_least("n_basis", n_basis, 1)?;
         if n_basis > 100_000 {
             return Err(LfdError::invalid(
                 "n_basis",
@@ -315,9 +313,7 @@ impl DmpParams {
     /// Minimum integration sub-steps per output step (>= 1; `euler` / `rk4` take more when the
     /// output step is coarse, see `Dmp::rollout`).
     pub fn with_substeps(mut self, n: usize) -> Result<Self> {
-        if n < 1 {
-            return Err(LfdError::invalid("substeps", "must be at least 1, got 0"));
-        }
+        crate::error::check_at_least("substeps", n, 1)?;
         self.substeps = n;
         Ok(self)
     }

@@ -108,6 +108,29 @@ pub fn check_finite<'a>(name: &str, values: impl IntoIterator<Item = &'a f64>) -
     }
 }
 
+/// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value >= min` (the count
+/// checks of the validated parameter types).
+pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
+    if value < min {
+        return Err(LfdError::invalid(
+            name,
+            format!("must be at least {min}, got {value}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Fails unless a thread count is `None` (all cores) or at least 1.
+pub fn check_threads(n_threads: Option<usize>) -> Result<()> {
+    if n_threads == Some(0) {
+        return Err(LfdError::invalid(
+            "n_threads",
+            "must be at least 1 (or None for all cores)",
+        ));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -120,5 +143,13 @@ mod tests {
         assert!(e.to_string().contains("`X`"));
         assert!(check_finite("X", &[1.0, f64::NAN]).is_err());
         assert!(check_finite("X", &[1.0, 2.0]).is_ok());
+        let e = check_at_least("horizon", 0, 1).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid `horizon`: must be at least 1, got 0"
+        );
+        assert!(check_at_least("horizon", 1, 1).is_ok());
+        assert!(check_threads(Some(0)).is_err());
+        assert!(check_threads(None).is_ok() && check_threads(Some(2)).is_ok());
     }
 }

@@ -206,9 +206,7 @@ impl GmmParams {
 
     /// Number of initialisations (`>= 1`); the fit with the highest final lower bound is kept.
     pub fn with_n_init(mut self, n_init: usize) -> Result<Self> {
-        if n_init < 1 {
-            return Err(LfdError::invalid("n_init", "must be at least 1"));
-        }
+        crate::error::check_at_least("n_init", n_init, 1)?;
         self.n_init = n_init;
         Ok(self)
     }
@@ -292,21 +290,14 @@ impl GmmParams {
 
     /// Threads of the fit (`None`: rayon's global pool; `Some(0)` is rejected).
     pub fn with_n_threads(mut self, n_threads: Option<usize>) -> Result<Self> {
-        if n_threads == Some(0) {
-            return Err(LfdError::invalid(
-                "n_threads",
-                "must be at least 1 (or None for all cores)",
-            ));
-        }
+        crate::error::check_threads(n_threads)?;
         self.n_threads = n_threads;
         Ok(self)
     }
 
     /// Maximum Lloyd iterations of the k-means initialisation (`>= 1`).
     pub fn with_kmeans_max_iter(mut self, it: usize) -> Result<Self> {
-        if it < 1 {
-            return Err(LfdError::invalid("kmeans_max_iter", "must be at least 1"));
-        }
+        crate::error::check_at_least("kmeans_max_iter", it, 1)?;
         self.kmeans_max_iter = it;
         Ok(self)
     }

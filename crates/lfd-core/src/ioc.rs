@@ -146,9 +146,7 @@ impl IocParams {
     }
     /// Number of seeded starts (`>= 1`).
     pub fn with_n_starts(mut self, n: usize) -> Result<Self> {
-        if n < 1 {
-            return Err(LfdError::invalid("n_starts", "must be at least 1"));
-        }
+        crate::error::check_at_least("n_starts", n, 1)?;
         self.n_starts = n;
         Ok(self)
     }
@@ -159,9 +157,7 @@ impl IocParams {
     }
     /// L-BFGS iteration cap per start (`>= 1`).
     pub fn with_max_iter(mut self, n: usize) -> Result<Self> {
-        if n < 1 {
-            return Err(LfdError::invalid("max_iter", "must be at least 1"));
-        }
+        crate::error::check_at_least("max_iter", n, 1)?;
         self.max_iter = n;
         Ok(self)
     }
@@ -211,12 +207,7 @@ impl IocParams {
     }
     /// Threads of the parallel forward solves (`None`: all cores).
     pub fn with_n_threads(mut self, n: Option<usize>) -> Result<Self> {
-        if n == Some(0) {
-            return Err(LfdError::invalid(
-                "n_threads",
-                "must be at least 1 (or None)",
-            ));
-        }
+        crate::error::check_threads(n)?;
         self.n_threads = n;
         Ok(self)
     }

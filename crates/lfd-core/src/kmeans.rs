@@ -38,9 +38,7 @@ pub struct KMeansParams {
 impl KMeansParams {
     /// Parameters for `n_clusters >= 1` clusters with the defaults above.
     pub fn new(n_clusters: usize) -> Result<Self> {
-        if n_clusters < 1 {
-            return Err(LfdError::invalid("n_clusters", "must be at least 1"));
-        }
+        crate::error::check_at_least("n_clusters", n_clusters, 1)?;
         Ok(KMeansParams {
             n_clusters,
             max_iter: 300,
@@ -51,9 +49,7 @@ impl KMeansParams {
 
     /// Maximum number of Lloyd iterations (at least 1).
     pub fn with_max_iter(mut self, max_iter: usize) -> Result<Self> {
-        if max_iter < 1 {
-            return Err(LfdError::invalid("max_iter", "must be at least 1"));
-        }
+        crate::error::check_at_least("max_iter", max_iter, 1)?;
         self.max_iter = max_iter;
         Ok(self)
     }

@@ -51,12 +51,9 @@ pub fn with_threads<R: Send>(
     n_threads: Option<usize>,
     f: impl FnOnce() -> R + Send,
 ) -> crate::Result<R> {
+    crate::error::check_threads(n_threads)?;
     match n_threads {
         None => Ok(f()),
-        Some(0) => Err(crate::LfdError::invalid(
-            "n_threads",
-            "must be at least 1 (or None for all cores)",
-        )),
         Some(n) => rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build()

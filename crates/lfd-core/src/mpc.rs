@@ -122,9 +122,7 @@ fn spectral_radius(a: &DMatrix<f64>) -> Option<f64> {
 impl MpcParams {
     /// Prediction horizon `Tp >= 1`.
     pub fn with_horizon(mut self, horizon: usize) -> Result<Self> {
-        if horizon < 1 {
-            return Err(LfdError::invalid("horizon", "must be at least 1"));
-        }
+        crate::error::check_at_least("horizon", horizon, 1)?;
         self.horizon = horizon;
         Ok(self)
     }
@@ -234,9 +232,7 @@ impl MpcParams {
 
     /// Iteration cap of each step's solver (`>= 1`).
     pub fn with_max_iter(mut self, max_iter: usize) -> Result<Self> {
-        if max_iter < 1 {
-            return Err(LfdError::invalid("max_iter", "must be at least 1"));
-        }
+        crate::error::check_at_least("max_iter", max_iter, 1)?;
         self.max_iter = max_iter;
         Ok(self)
     }

@@ -107,34 +107,19 @@ impl TaskParams {
     }
     /// IOC starting points (`>= 1`).
     pub fn with_n_starts(mut self, n: usize) -> Result<Self> {
-        if n < 1 {
-            return Err(LfdError::invalid(
-                "n_starts",
-                format!("must be at least 1, got {n}"),
-            ));
-        }
+        crate::error::check_at_least("n_starts", n, 1)?;
         self.n_starts = n;
         Ok(self)
     }
     /// IOC iterations per start (`>= 1`).
     pub fn with_max_iter(mut self, n: usize) -> Result<Self> {
-        if n < 1 {
-            return Err(LfdError::invalid(
-                "max_iter",
-                format!("must be at least 1, got {n}"),
-            ));
-        }
+        crate::error::check_at_least("max_iter", n, 1)?;
         self.max_iter = n;
         Ok(self)
     }
     /// Threads of the parallel parts (`None`: all cores).
     pub fn with_n_threads(mut self, n: Option<usize>) -> Result<Self> {
-        if n == Some(0) {
-            return Err(LfdError::invalid(
-                "n_threads",
-                "must be at least 1 (or None)",
-            ));
-        }
+        crate::error::check_threads(n)?;
         self.n_threads = n;
         Ok(self)
     }
