@@ -1046,7 +1046,7 @@ impl Planner {
                     decrease += ws.g[i] * (ws.trial[i] - u[i]);
                 }
                 let trial = std::mem::take(&mut ws.trial);
-                let ft = self.eval(t, h, dt, &trial, ws, 0);
+                let ft = self.eval(t, h, dt, &trial[..n], ws, 0);
                 ws.trial = trial;
                 if ft <= f + ARMIJO * decrease.min(0.0) && (decrease < 0.0 || ft < f) {
                     accepted = true;
@@ -1057,14 +1057,14 @@ impl Planner {
                     // be verified on the cost; accept it if it reduces the projected gradient.
                     let trial = std::mem::take(&mut ws.trial);
                     let mut g_old = std::mem::take(&mut ws.step);
-                    g_old.copy_from_slice(&ws.g[..n]);
-                    self.eval(t, h, dt, &trial, ws, 1);
-                    let pg_new = self.projected_gradient(&trial, &ws.g[..n]);
+                    g_old[..n].copy_from_slice(&ws.g[..n]);
+                    self.eval(t, h, dt, &trial[..n], ws, 1);
+                    let pg_new = self.projected_gradient(&trial[..n], &ws.g[..n]);
                     ws.trial = trial;
                     if pg_new < pg {
                         accepted = true;
                     } else {
-                        ws.g[..n].copy_from_slice(&g_old);
+                        ws.g[..n].copy_from_slice(&g_old[..n]);
                     }
                     ws.step = g_old;
                     break;
@@ -1150,7 +1150,7 @@ impl Planner {
                 moved += (ws.trial[i] - u[i]).powi(2);
             }
             let trial = std::mem::take(&mut ws.trial);
-            let ft = self.eval(t, h, dt, &trial, ws, 0);
+            let ft = self.eval(t, h, dt, &trial[..n], ws, 0);
             ws.trial = trial;
             if ft < f - ARMIJO * (-lmin) * moved {
                 u.copy_from_slice(&ws.trial[..n]);

@@ -710,3 +710,58 @@ fn obstacle_on_the_path_picks_a_side_deterministically() {
         assert!((&up2.offsets - &up.offsets).amax() < 1e-6);
     }
 }
+
+/// Regression: with a tolerance below the cost's rounding, the Newton step's "flat" branch
+/// copied a full-length scratch buffer into a shortened horizon near the end of the path
+/// (`copy_from_slice` length mismatch, a panic). 2-D (the reported case) and 3-D.
+#[test]
+fn a_tiny_tolerance_near_the_end_of_the_path_plans_without_panicking() {
+    let t_len = 25;
+    let nom = DMatrix::from_fn(t_len, 2, |t, k| {
+        let s = t as f64 / (t_len - 1) as f64;
+        if k == 0 {
+            0.26 * s
+        } else {
+            0.006 * (std::f64::consts::PI * s).sin()
+        }
+    });
+    let o = [nom[(12, 0)], nom[(12, 1)] + 0.003];
+    let params = MpcParams::default()
+        .with_horizon(10)
+        .unwrap()
+        .with_tol(1e-16)
+        .unwrap();
+    for solver in [StepSolver::ProjectedNewton, StepSolver::Lbfgs] {
+        let p = plan(
+            &nom,
+            &[marker(o[0], o[1])],
+            &reward_scaled(1.0),
+            &params.clone().with_solver(solver),
+        )
+        .unwrap();
+        assert_eq!(p.path.nrows(), t_len);
+        assert!(p.path.iter().all(|v| v.is_finite()));
+    }
+    // 3-D: a path along x with a small bump in y and z, the obstacle next to it.
+    let nom3 = DMatrix::from_fn(t_len, 3, |t, k| {
+        let s = t as f64 / (t_len - 1) as f64;
+        match k {
+            0 => 0.26 * s,
+            1 => 0.006 * (std::f64::consts::PI * s).sin(),
+            _ => 0.004 * (std::f64::consts::PI * s).sin(),
+        }
+    });
+    let rw3 = Reward::new(
+        vec![200.0, 200.0, 200.0],
+        vec![("marker".into(), vec![475.8, 8576.3, 8576.3])],
+    )
+    .unwrap();
+    for t_obs in [12, 20, 23] {
+        let o3 = Obstacle::new(
+            vec![nom3[(t_obs, 0)], nom3[(t_obs, 1)] + 0.003, nom3[(t_obs, 2)]],
+            "marker",
+        );
+        let p = plan(&nom3, &[o3], &rw3, &params).unwrap();
+        assert!(p.path.iter().all(|v| v.is_finite()));
+    }
+}
