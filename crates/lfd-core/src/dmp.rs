@@ -446,6 +446,16 @@ impl Basis {
             *ei = h * d * d;
         }
         let emin = e[..n].iter().cloned().fold(f64::INFINITY, f64::min);
+        if !emin.is_finite() {
+            // s so far from every centre that every exponent overflows: the nearest basis
+            // function (in h_i (s - c_i)^2, compared without squaring) takes all the weight.
+            let near = (0..n)
+                .map(|i| (i, self.h[i].sqrt() * (s - self.c[i]).abs()))
+                .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
+                .0;
+            out[near] = 1.0;
+            return (near, near + 1);
+        }
         // The contiguous index range holding every activation within the cut-off.
         let lim = emin + EXP_CUTOFF;
         let lo = e[..n].iter().position(|&v| v <= lim).unwrap_or(0);
@@ -508,6 +518,9 @@ fn exp_neg(x: f64) -> f64 {
         p * scale
     }
 }
+
+/// Rollouts poll their cancellation hook every this many output steps.
+pub const CANCEL_STEPS: usize = 4096;
 
 /// A fitted discrete DMP for any number of dimensions. Serialisable (serde): the task model
 /// stores it as is.
@@ -797,7 +810,15 @@ impl Dmp {
     /// row-major `(len, dim)`.
     pub fn forcing(&self, s: &[f64]) -> Result<Vec<f64>> {
         crate::error::check_finite("s", s)?;
-        Ok(self.forcing_unchecked(&self.basis(), s))
+        let f = self.forcing_unchecked(&self.basis(), s);
+        if f.iter().any(|v| !v.is_finite()) {
+            return Err(LfdError::invalid(
+                "s",
+                "the forcing term overflows at this phase (|s| is far outside the movement's \
+                 phase range (0, 1])",
+            ));
+        }
+        Ok(f)
     }
 
     fn forcing_unchecked(&self, basis: &Basis, s: &[f64]) -> Vec<f64> {
@@ -867,12 +888,23 @@ impl Dmp {
         };
         let grid = total * per + 1 + extra;
         let a_s = self.params.alpha_s;
-        let s: Vec<f64> = (0..grid)
-            .map(|j| {
-                let t = j as f64 * h / per as f64;
-                exp_neg(a_s * t / tau)
-            })
-            .collect();
+        // The phase and forcing grid and the output (y, yd, ydd, t) are sized by n_steps:
+        // reserve them up front so that a request too large fails with LfdError::Memory.
+        let dim = self.dim();
+        let need = crate::error::checked_len::<f64>("n_steps", grid, 1 + dim)?.checked_add(
+            crate::error::checked_len::<f64>("n_steps", n_steps, 3 * dim + 1)?,
+        );
+        let need = need.ok_or_else(|| LfdError::Memory {
+            what: "n_steps".into(),
+            bytes: usize::MAX,
+        })?;
+        crate::error::check_alloc("n_steps", need.saturating_mul(8))?;
+        let mut s: Vec<f64> = Vec::new();
+        crate::error::try_reserve_for(&mut s, "n_steps (the phase grid)", grid)?;
+        s.extend((0..grid).map(|j| {
+            let t = j as f64 * h / per as f64;
+            exp_neg(a_s * t / tau)
+        }));
         let f = self.forcing_unchecked(&self.basis(), &s);
         Ok(Profile {
             tau,
@@ -920,12 +952,23 @@ impl Dmp {
     /// `rk4` take at least `substeps` sub-steps per output step, more when needed for
     /// `h max(alpha_z, sqrt(alpha_z beta_z)) / tau <= 0.5`; `rk4-mp` takes exactly `substeps`.
     pub fn rollout(&self, spec: &RolloutSpec) -> Result<Trajectory> {
+        self.rollout_with_cancel(spec, &crate::error::never)
+    }
+
+    /// [`Dmp::rollout`] with a cancellation hook, polled every [`CANCEL_STEPS`] output steps.
+    /// The buffers a rollout needs (forcing grid and output) are checked up front: a `n_steps`
+    /// too large to allocate fails with [`LfdError::Memory`] before any work.
+    pub fn rollout_with_cancel(
+        &self,
+        spec: &RolloutSpec,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Trajectory> {
         let start = self.resolve("start", &spec.start, &self.start)?;
         let goal = self.resolve("goal", &spec.goal, &self.goal)?;
         let zeros = vec![0.0; self.dim()];
         let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
         let prof = self.profile(spec)?;
-        self.integrate_chunk(&prof, &[(&start, &goal)], &v0)
+        self.integrate_chunk(&prof, &[(&start, &goal)], &v0, cancel)
             .pop()
             .unwrap_or_else(|| Err(LfdError::invalid("start", "no rollout was made")))
     }
@@ -941,6 +984,20 @@ impl Dmp {
         batch: usize,
         spec: &RolloutSpec,
         n_threads: Option<usize>,
+    ) -> Result<Vec<Trajectory>> {
+        self.rollout_batch_with_cancel(starts, goals, batch, spec, n_threads, &crate::error::never)
+    }
+
+    /// [`Dmp::rollout_batch`] with a cancellation hook (polled by every rollout every
+    /// [`CANCEL_STEPS`] output steps).
+    pub fn rollout_batch_with_cancel(
+        &self,
+        starts: &[f64],
+        goals: &[f64],
+        batch: usize,
+        spec: &RolloutSpec,
+        n_threads: Option<usize>,
+        cancel: crate::error::Cancel<'_>,
     ) -> Result<Vec<Trajectory>> {
         let dim = self.dim();
         for (name, v) in [("starts", starts), ("goals", goals)] {
@@ -970,7 +1027,7 @@ impl Dmp {
         let out: Vec<Vec<Result<Trajectory>>> = crate::linalg::with_threads(n_threads, || {
             chunks
                 .par_iter()
-                .map(|c| self.integrate_chunk(&prof, c, &v0))
+                .map(|c| self.integrate_chunk(&prof, c, &v0, cancel))
                 .collect()
         })?;
         let out: Vec<Result<Trajectory>> = out.into_iter().flatten().collect();
@@ -986,6 +1043,7 @@ impl Dmp {
         p: &Profile,
         items: &[(&[f64], &[f64])],
         v0: &[f64],
+        cancel: crate::error::Cancel<'_>,
     ) -> Vec<Result<Trajectory>> {
         let dim = self.dim();
         let nl = items.len() * dim;
@@ -1020,9 +1078,15 @@ impl Dmp {
             (az * (bz * (g[l] - yy) - tau * vv) + kf[l] * f[dl[l]] - sh[l] * s) * inv_tau2
         };
         let frow = |j: usize| &p.f[j * dim..(j + 1) * dim];
-        let mut out_y = vec![vec![0.0; n * dim]; items.len()];
-        let mut out_yd = vec![vec![0.0; n * dim]; items.len()];
-        let mut out_ydd = vec![vec![0.0; n * dim]; items.len()];
+        let buffers = || -> Result<Vec<Vec<f64>>> {
+            (0..items.len())
+                .map(|_| crate::error::try_zeros("n_steps (the rollout)", n * dim))
+                .collect()
+        };
+        let (mut out_y, mut out_yd, mut out_ydd) = match (buffers(), buffers(), buffers()) {
+            (Ok(a), Ok(b), Ok(c)) => (a, b, c),
+            (Err(e), _, _) | (_, Err(e), _) | (_, _, Err(e)) => return vec![Err(e)],
+        };
         let record = |out: usize,
                       y: &[f64],
                       v: &[f64],
@@ -1050,6 +1114,9 @@ impl Dmp {
             _ => 0,
         };
         for out in 1..n {
+            if out.is_multiple_of(CANCEL_STEPS) && cancel() {
+                return vec![Err(LfdError::Interrupted)];
+            }
             for m in 0..p.substeps {
                 let step = (out - 1) * p.substeps + m;
                 match self.params.integrator {
@@ -1221,7 +1288,12 @@ fn least_squares(
     // X^T X and X^T f accumulated over blocks of samples with dense matrix products
     // (matrixmultiply), each restricted to the window of basis indices active in the block.
     const BLOCK: usize = 64;
-    let mut gram = nalgebra::DMatrix::<f64>::zeros(nb, nb);
+    // The Gram matrix, a copy for its Cholesky factor and (if that fails) the SVD's factors:
+    // refuse a n_basis whose buffers cannot be allocated before any work.
+    let what = "n_basis (the least-squares Gram matrix)";
+    let nb2 = crate::error::checked_len::<f64>(what, nb, nb)?;
+    crate::error::check_alloc(what, nb2.saturating_mul(8 * 4))?;
+    let mut gram = nalgebra::DMatrix::from_vec(nb, nb, crate::error::try_zeros(what, nb2)?);
     let mut rhs = nalgebra::DMatrix::<f64>::zeros(nb, dim);
     let mut xt = nalgebra::DMatrix::<f64>::zeros(nb, BLOCK); // one column per sample
     let mut ft = nalgebra::DMatrix::<f64>::zeros(BLOCK, dim);

@@ -3,7 +3,12 @@
 //! The Python bindings map [`LfdError`] once: [`LfdError::InvalidParameter`],
 //! [`LfdError::Shape`], [`LfdError::NonFinite`] and [`LfdError::Format`] become `ValueError`,
 //! [`LfdError::LinAlg`] becomes `lfd.LinAlgError`, [`LfdError::Convergence`] becomes
-//! `lfd.ConvergenceError` and [`LfdError::Interrupted`] becomes `KeyboardInterrupt`.
+//! `lfd.ConvergenceError`, [`LfdError::Memory`] becomes `MemoryError` and
+//! [`LfdError::Interrupted`] becomes `KeyboardInterrupt`.
+//!
+//! Long computations take a [`Cancel`] hook that they poll between chunks of work (an EM
+//! iteration, an MPC step, a block of samples or of integration steps); when it returns true
+//! they stop with [`LfdError::Interrupted`]. The Python bindings set it from Ctrl-C.
 
 use thiserror::Error;
 
@@ -58,6 +63,14 @@ pub enum LfdError {
     /// A model file or dictionary could not be read.
     #[error("model format: {0}")]
     Format(String),
+    /// A buffer the request needs could not be allocated (or is larger than the address space).
+    #[error("cannot allocate {bytes} bytes for {what}; ask for less")]
+    Memory {
+        /// What the buffer is for, naming the argument that sized it (e.g. `n_samples`).
+        what: String,
+        /// The size requested, in bytes (saturated at `usize::MAX`).
+        bytes: usize,
+    },
     /// The computation was cancelled by the caller (e.g. Ctrl-C from Python).
     #[error("interrupted by the caller")]
     Interrupted,
@@ -120,15 +133,81 @@ pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
     Ok(())
 }
 
-/// Fails unless a thread count is `None` (all cores) or at least 1.
+/// The largest thread count accepted anywhere (`n_threads`): more threads than this only cost
+/// memory and scheduling on any machine lfd targets.
+pub const MAX_THREADS: usize = 256;
+
+/// Fails unless a thread count is `None` (all cores) or in `1 ..= MAX_THREADS` (256).
 pub fn check_threads(n_threads: Option<usize>) -> Result<()> {
-    if n_threads == Some(0) {
-        return Err(LfdError::invalid(
+    match n_threads {
+        Some(0) => Err(LfdError::invalid(
             "n_threads",
             "must be at least 1 (or None for all cores)",
-        ));
+        )),
+        Some(n) if n > MAX_THREADS => Err(LfdError::invalid(
+            "n_threads",
+            format!("must be at most {MAX_THREADS}, got {n}"),
+        )),
+        _ => Ok(()),
     }
-    Ok(())
+}
+
+/// A zero-filled buffer of `n` values, or [`LfdError::Memory`] naming `what` if `n` values
+/// cannot be allocated (size overflow or a failed reservation: never an abort).
+pub fn try_zeros<T: Clone + Default>(what: &str, n: usize) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    try_reserve_for(&mut v, what, n)?;
+    v.resize(n, T::default());
+    Ok(v)
+}
+
+/// Fails with [`LfdError::Memory`] naming `what` if `bytes` cannot be reserved now (the
+/// reservation is released at once and never touched: a cheap probe, before a computation
+/// that will allocate that much in several buffers, so that it fails before any work).
+pub fn check_alloc(what: &str, bytes: usize) -> Result<()> {
+    let mut probe: Vec<u8> = Vec::new();
+    try_reserve_for(&mut probe, what, bytes)
+}
+
+/// Reserves room for `n` more values in `v`, or [`LfdError::Memory`] naming `what`.
+pub fn try_reserve_for<T>(v: &mut Vec<T>, what: &str, n: usize) -> Result<()> {
+    v.try_reserve_exact(n).map_err(|_| LfdError::Memory {
+        what: what.to_string(),
+        bytes: n.saturating_mul(std::mem::size_of::<T>()),
+    })
+}
+
+/// Fails with [`LfdError::Memory`] naming `what` unless `a * b` values of `T` fit in the address
+/// space (the product is checked; use before sizing a buffer by a product of arguments).
+pub fn checked_len<T>(what: &str, a: usize, b: usize) -> Result<usize> {
+    a.checked_mul(b)
+        .filter(|n| {
+            n.checked_mul(std::mem::size_of::<T>())
+                .is_some_and(|b| b <= isize::MAX as usize)
+        })
+        .ok_or_else(|| LfdError::Memory {
+            what: what.to_string(),
+            bytes: a.saturating_mul(b).saturating_mul(std::mem::size_of::<T>()),
+        })
+}
+
+/// A cancellation hook: long computations call it between chunks of work and stop with
+/// [`LfdError::Interrupted`] when it returns true. It must be cheap (an atomic load).
+pub type Cancel<'a> = &'a (dyn Fn() -> bool + Sync);
+
+/// The hook that never cancels.
+pub fn never() -> bool {
+    false
+}
+
+/// `Err(Interrupted)` if `cancel` asks to stop.
+#[inline]
+pub fn poll(cancel: Cancel<'_>) -> Result<()> {
+    if cancel() {
+        Err(LfdError::Interrupted)
+    } else {
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -151,5 +230,14 @@ mod tests {
         assert!(check_at_least("horizon", 1, 1).is_ok());
         assert!(check_threads(Some(0)).is_err());
         assert!(check_threads(None).is_ok() && check_threads(Some(2)).is_ok());
+        assert!(check_threads(Some(MAX_THREADS)).is_ok());
+        assert!(check_threads(Some(MAX_THREADS + 1)).is_err());
+        assert!(matches!(
+            try_zeros::<f64>("n_samples", usize::MAX / 4),
+            Err(LfdError::Memory { .. })
+        ));
+        assert_eq!(try_zeros::<f64>("x", 3).unwrap(), vec![0.0; 3]);
+        assert!(checked_len::<f64>("x", usize::MAX, 2).is_err());
+        assert!(poll(&never).is_ok() && poll(&|| true).is_err());
     }
 }

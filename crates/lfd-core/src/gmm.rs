@@ -343,6 +343,17 @@ impl GmmParams {
     pub fn fit(&self, x: &DMatrix<f64>, sample_weight: Option<&[f64]>) -> Result<GmmFit> {
         fit(x, sample_weight, self)
     }
+
+    /// [`GmmParams::fit`] with a cancellation hook polled once per EM iteration (see
+    /// [`fit_with_cancel`]).
+    pub fn fit_with_cancel(
+        &self,
+        x: &DMatrix<f64>,
+        sample_weight: Option<&[f64]>,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<GmmFit> {
+        fit_with_cancel(x, sample_weight, self, cancel)
+    }
 }
 
 fn init_cov_parts(c: &InitCovariances) -> (&'static str, &Vec<DMatrix<f64>>) {
@@ -409,6 +420,16 @@ fn prepare(
             .ok_or_else(|| {
                 LfdError::linalg(context(c), format!("singular Cholesky factor; {advice}"))
             })?;
+        let mmax = m.amax();
+        if !(mmax * mmax * d as f64).is_finite() {
+            return Err(LfdError::linalg(
+                context(c),
+                format!(
+                    "the precision (inverse covariance) overflows: the covariance is too close \
+                     to singular for double precision; {advice}"
+                ),
+            ));
+        }
         let mut logdet = 0.0;
         for j in 0..d {
             mu[c * d + j] = means[(c, j)];
@@ -674,8 +695,52 @@ impl GaussianMixture {
             }
             out
         });
-        let flat: Vec<f64> = chunks.into_iter().flatten().collect();
+        let mut flat: Vec<f64> = chunks.into_iter().flatten().collect();
+        for i in 0..n {
+            let row = &mut flat[i * k..(i + 1) * k];
+            if row.iter().any(|v| v.is_nan()) {
+                self.far_proba(x, i, row);
+            }
+        }
         Ok(DMatrix::from_row_slice(n, k, &flat))
+    }
+
+    /// Responsibilities of a sample so far from every component that all its log-densities
+    /// underflow to `-inf` (the squared Mahalanobis distance overflows): there the terms that
+    /// do not grow with the distance are negligible, so the component(s) with the smallest
+    /// distance, compared through `ln` of the distance computed with scaling, take all the
+    /// probability (shared equally between exact ties).
+    fn far_proba(&self, x: &DMatrix<f64>, i: usize, out: &mut [f64]) {
+        let (k, d) = (self.n_components(), self.dim());
+        let p = &self.prepared;
+        let mut ln_dist = vec![f64::INFINITY; k];
+        for (c, ld) in ln_dist.iter_mut().enumerate() {
+            if self.weights[c] <= 0.0 || self.weights[c].is_nan() {
+                continue;
+            }
+            // y = L^{-1} (x - mu), then ln |y|^2 with the largest |y_j| factored out
+            let y: Vec<f64> = (0..d)
+                .map(|j| {
+                    (0..=j)
+                        .map(|l| p.prec[c * d * d + j * d + l] * (x[(i, l)] - p.mu[c * d + l]))
+                        .sum::<f64>()
+                })
+                .collect();
+            let big = y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if big.is_finite() && big > 0.0 {
+                let s: f64 = y.iter().map(|v| (v / big) * (v / big)).sum();
+                *ld = 2.0 * big.ln() + s.ln();
+            }
+        }
+        let best = ln_dist.iter().cloned().fold(f64::INFINITY, f64::min);
+        let ties = ln_dist.iter().filter(|&&v| v == best).count();
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = if ln_dist[c] == best {
+                1.0 / ties as f64
+            } else {
+                0.0
+            };
+        }
     }
 
     /// The most probable component of every sample.
@@ -727,10 +792,35 @@ impl GaussianMixture {
     /// does): the number per component is multinomial with the weights, each sample
     /// `mu_k + L_k z` with `z` standard normal. Deterministic given `seed`.
     pub fn sample(&self, n: usize, seed: u64) -> Result<(DMatrix<f64>, Vec<usize>)> {
+        let (x, labels) = self.sample_rows(n, seed, &crate::error::never)?;
+        Ok((DMatrix::from_row_slice(n, self.dim(), &x), labels))
+    }
+
+    /// [`GaussianMixture::sample`] with the samples as one row-major buffer (`n d` values)
+    /// and a cancellation hook polled every [`SAMPLE_BLOCK`] samples. The buffers are reserved
+    /// up front: a request that cannot be allocated fails with [`LfdError::Memory`] naming
+    /// `n_samples` before any work.
+    pub fn sample_rows(
+        &self,
+        n: usize,
+        seed: u64,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<(Vec<f64>, Vec<usize>)> {
         if n < 1 {
             return Err(LfdError::invalid("n_samples", "must be at least 1"));
         }
         let (k, d) = (self.n_components(), self.dim());
+        let len = crate::error::checked_len::<f64>("n_samples (the samples)", n, d)?;
+        let mut x: Vec<f64> = Vec::new();
+        crate::error::try_reserve_for(&mut x, "n_samples (the samples)", len)?;
+        let mut labels: Vec<usize> = Vec::new();
+        crate::error::try_reserve_for(&mut labels, "n_samples (the labels)", n)?;
+        let chols = (0..k)
+            .map(|c| {
+                cholesky_checked(&self.covariances[c])
+                    .map_err(|r| LfdError::linalg(format!("sample, component {c}"), r))
+            })
+            .collect::<Result<Vec<_>>>()?;
         let mut rng = SplitMix64::new(seed);
         let mut cum = Vec::with_capacity(k);
         let mut acc = 0.0;
@@ -739,30 +829,34 @@ impl GaussianMixture {
             cum.push(acc);
         }
         let mut counts = vec![0usize; k];
-        for _ in 0..n {
+        for i in 0..n {
+            if i.is_multiple_of(SAMPLE_BLOCK) {
+                crate::error::poll(cancel)?;
+            }
             let u = rng.next_f64() * acc;
             let c = cum.partition_point(|&v| v <= u).min(k - 1);
             counts[c] += 1;
         }
-        let mut x = DMatrix::zeros(n, d);
-        let mut labels = Vec::with_capacity(n);
-        let mut i = 0;
         for (c, &cnt) in counts.iter().enumerate() {
-            let l = cholesky_checked(&self.covariances[c])
-                .map_err(|r| LfdError::linalg(format!("sample, component {c}"), r))?;
+            let l = &chols[c];
             for _ in 0..cnt {
+                if labels.len().is_multiple_of(SAMPLE_BLOCK) {
+                    crate::error::poll(cancel)?;
+                }
                 let z = DVector::from_fn(d, |_, _| rng.next_normal());
-                let v = &l * z;
+                let v = l * z;
                 for j in 0..d {
-                    x[(i, j)] = self.means[(c, j)] + v[j];
+                    x.push(self.means[(c, j)] + v[j]);
                 }
                 labels.push(c);
-                i += 1;
             }
         }
         Ok((x, labels))
     }
 }
+
+/// [`GaussianMixture::sample_rows`] polls its cancellation hook every this many samples.
+pub const SAMPLE_BLOCK: usize = 1 << 16;
 
 fn check_symmetric(name: &str, covs: &[DMatrix<f64>], t: CovarianceType) -> Result<()> {
     for (c, m) in covs.iter().enumerate() {
@@ -1577,6 +1671,17 @@ fn advice(reg: f64) -> String {
 /// covariance is not positive definite, [`LfdError::Convergence`] when the likelihood becomes
 /// non-finite.
 pub fn fit(x: &DMatrix<f64>, sample_weight: Option<&[f64]>, params: &GmmParams) -> Result<GmmFit> {
+    fit_with_cancel(x, sample_weight, params, &crate::error::never)
+}
+
+/// [`fit`] with a cancellation hook, polled before every EM iteration (one poll per pass over
+/// the data, nothing inside the E-step): [`LfdError::Interrupted`] when it returns true.
+pub fn fit_with_cancel(
+    x: &DMatrix<f64>,
+    sample_weight: Option<&[f64]>,
+    params: &GmmParams,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<GmmFit> {
     let (n, d) = x.shape();
     if n == 0 || d == 0 {
         return Err(LfdError::shape(
@@ -1621,7 +1726,7 @@ pub fn fit(x: &DMatrix<f64>, sample_weight: Option<&[f64]>, params: &GmmParams) 
         Some(c) => Some(init_covariances(c, d, params.covariance_type)?),
     };
     crate::linalg::with_threads(params.n_threads, || {
-        fit_inner(&xc, wc.as_deref(), params, init_covs.as_deref())
+        fit_inner(&xc, wc.as_deref(), params, init_covs.as_deref(), cancel)
     })?
 }
 
@@ -1665,6 +1770,7 @@ fn fit_inner(
     w: Option<&[f64]>,
     params: &GmmParams,
     init_covs: Option<&[DMatrix<f64>]>,
+    cancel: crate::error::Cancel<'_>,
 ) -> Result<GmmFit> {
     let (n, d) = x.shape();
     let k = params.n_components;
@@ -1704,6 +1810,7 @@ fn fit_inner(
         let mut converged = false;
         let mut n_iter = 0;
         for it in 1..=params.max_iter {
+            crate::error::poll(cancel)?;
             n_iter = it;
             let prev = lower_bound;
             let (ll, stats) = estep(&prepared, x, w, false);

@@ -214,12 +214,89 @@ impl Gmr {
                 .enumerate()
                 .for_each(one);
         }
+        for i in 0..n {
+            let (mr, cr) = (
+                &mut mean[i * dout..(i + 1) * dout],
+                &mut cov[i * dout * dout..(i + 1) * dout * dout],
+            );
+            if mr.iter().chain(cr.iter()).any(|v| !v.is_finite()) {
+                self.far_row(x_in, i, mr, cr)?;
+            }
+        }
         Ok(Regression {
             n,
             d_out: dout,
             mean,
             cov,
         })
+    }
+
+    /// The regression at a query so far from every component that all responsibilities
+    /// underflow (`0 / 0`): the component(s) nearest in Mahalanobis distance, compared through
+    /// `ln` of the distance computed with scaling, take all the weight (shared equally between
+    /// exact ties). Fails naming `X_in` if even that overflows.
+    fn far_row(&self, x: &DMatrix<f64>, i: usize, mean: &mut [f64], cov: &mut [f64]) -> Result<()> {
+        let (k, di, dout) = (self.k, self.in_dims.len(), self.out_dims.len());
+        let ln_dist: Vec<f64> = (0..k)
+            .map(|c| {
+                if self.lnorm[c] == f64::NEG_INFINITY {
+                    return f64::INFINITY;
+                }
+                let y: Vec<f64> = (0..di)
+                    .map(|a| {
+                        (0..=a)
+                            .map(|b| {
+                                self.m_in[c * di * di + a * di + b]
+                                    * (x[(i, b)] - self.mu_in[c * di + b])
+                            })
+                            .sum::<f64>()
+                    })
+                    .collect();
+                let big = y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                if !big.is_finite() {
+                    return f64::INFINITY;
+                }
+                if big == 0.0 {
+                    return f64::NEG_INFINITY;
+                }
+                let s: f64 = y.iter().map(|v| (v / big) * (v / big)).sum();
+                2.0 * big.ln() + s.ln()
+            })
+            .collect();
+        let best = ln_dist.iter().cloned().fold(f64::INFINITY, f64::min);
+        let near: Vec<usize> = (0..k).filter(|&c| ln_dist[c] == best).collect();
+        let h = 1.0 / near.len() as f64;
+        let comp_mean = |c: usize, a: usize| -> f64 {
+            let mut v = self.mu_out[c * dout + a];
+            for b in 0..di {
+                v += self.gain[c * dout * di + a * di + b] * (x[(i, b)] - self.mu_in[c * di + b]);
+            }
+            v
+        };
+        for (a, m) in mean.iter_mut().enumerate() {
+            *m = near.iter().map(|&c| h * comp_mean(c, a)).sum();
+        }
+        for a in 0..dout {
+            for b in 0..dout {
+                cov[a * dout + b] = near
+                    .iter()
+                    .map(|&c| {
+                        let (ea, eb) = (comp_mean(c, a) - mean[a], comp_mean(c, b) - mean[b]);
+                        h * (self.ccov[c * dout * dout + a * dout + b] + ea * eb)
+                    })
+                    .sum();
+            }
+        }
+        if best == f64::INFINITY || mean.iter().chain(cov.iter()).any(|v| !v.is_finite()) {
+            return Err(LfdError::invalid(
+                "X_in",
+                format!(
+                    "query {i} is too far from every component for double precision (its \
+                     regression overflows)"
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Rows `c0..c1` into `mean` (`m x d_out`) and `cov` (`m x d_out x d_out`), row-major.
@@ -587,7 +664,8 @@ pub fn resample(points: &DMatrix<f64>, t: usize) -> Result<DMatrix<f64>> {
             format!("must be at least 2, got {t}"),
         ));
     }
-    let mut out = DMatrix::zeros(t, p);
+    let len = crate::error::checked_len::<f64>("n_samples", t, p)?;
+    let mut out = DMatrix::from_vec(t, p, crate::error::try_zeros("n_samples", len)?);
     for j in 0..t {
         let num = j * (td - 1);
         let i0 = (num / (t - 1)).min(td - 1);
@@ -708,6 +786,18 @@ pub fn nominal_path(
     obstacles: &[Vec<DVector<f64>>],
     params: &NominalParams,
 ) -> Result<NominalPath> {
+    nominal_path_with_cancel(demos, obstacles, params, &crate::error::never)
+}
+
+/// [`nominal_path`] with a cancellation hook (polled between EM iterations). The stacked
+/// `(t, x)` points (`D T (1 + p)` values) are reserved up front: a `n_samples` that cannot be
+/// allocated fails with [`LfdError::Memory`].
+pub fn nominal_path_with_cancel(
+    demos: &[DMatrix<f64>],
+    obstacles: &[Vec<DVector<f64>>],
+    params: &NominalParams,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<NominalPath> {
     if demos.is_empty() {
         return Err(LfdError::invalid(
             "demos",
@@ -760,10 +850,12 @@ pub fn nominal_path(
         }
     }
     let t = params.n_samples.unwrap_or(demos[0].nrows());
+    let n_points = crate::error::checked_len::<f64>("n_samples", demos.len(), t)?;
+    let len = crate::error::checked_len::<f64>("n_samples", n_points, 1 + p)?;
+    let mut x = DMatrix::from_vec(n_points, 1 + p, crate::error::try_zeros("n_samples", len)?);
+    let mut w = crate::error::try_zeros::<f64>("n_samples", n_points)?;
+    w.fill(1.0);
     let times = DVector::from_fn(t, |j, _| j as f64 / (t - 1) as f64);
-    let n_points = demos.len() * t;
-    let mut x = DMatrix::zeros(n_points, 1 + p);
-    let mut w = vec![1.0; n_points];
     let r2 = params.exclude_radius * params.exclude_radius;
     for (di, demo) in demos.iter().enumerate() {
         let rs = resample(demo, t)?;
@@ -792,10 +884,11 @@ pub fn nominal_path(
             "every point is within exclude_radius of an obstacle; lower it",
         ));
     }
-    let fit = gmm::fit(
+    let fit = gmm::fit_with_cancel(
         &x,
         if n_excluded > 0 { Some(&w) } else { None },
         &params.gmm,
+        cancel,
     )
     .map_err(|e| match e {
         LfdError::InvalidParameter { name, reason } if name == "n_components" && n_excluded > 0 => {

@@ -85,6 +85,25 @@ fn matrix(name: &str, r: &[Vec<f64>], ncols: usize) -> Result<DMatrix<f64>> {
     Ok(DMatrix::from_row_slice(r.len(), ncols, &flat))
 }
 
+/// A GMR covariance read from a file must be symmetric positive semi-definite: symmetric to
+/// `1e-9` of its largest entry, no eigenvalue below `-1e-9` times the largest.
+fn check_covariance(c: &DMatrix<f64>) -> Result<()> {
+    let scale = c.amax();
+    let bad = |why: &str| {
+        Err(LfdError::Format(format!(
+            "`nominal_cov`: a matrix is {why}"
+        )))
+    };
+    if (c - c.transpose()).amax() > 1e-9 * scale {
+        return bad("not symmetric");
+    }
+    let eig = c.clone().symmetric_eigen().eigenvalues;
+    if eig.iter().any(|&l| l < -1e-9 * scale) {
+        return bad("not positive semi-definite (a negative eigenvalue)");
+    }
+    Ok(())
+}
+
 /// The model as a JSON string (the format of the module docs).
 pub fn to_json(model: &TaskModel) -> Result<String> {
     let file = ModelFile {
@@ -163,7 +182,9 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
                     "`nominal_cov`: every matrix must be {p} x {p}"
                 )));
             }
-            matrix("nominal_cov", c, p)
+            let m = matrix("nominal_cov", c, p)?;
+            check_covariance(&m)?;
+            Ok(m)
         })
         .collect::<Result<Vec<_>>>()?;
     if file.mixture.dim() != p + 1 {

@@ -51,6 +51,8 @@ use serde::{Deserialize, Serialize};
 const PRUNE_EXPONENT: f64 = 80.0;
 /// Armijo constant of the line searches.
 const ARMIJO: f64 = 1e-4;
+/// The largest prediction horizon accepted by [`MpcParams::with_horizon`].
+pub const MAX_HORIZON: usize = 1000;
 /// At most this many negative-curvature escapes per step.
 const MAX_ESCAPES: usize = 4;
 
@@ -82,7 +84,11 @@ pub enum Dynamics {
 
 /// Validated MPC settings. Defaults (set in [`MpcParams::default`]): `horizon = 10`,
 /// lag `a = 0.5`, no command or offset bounds, `max_iter = 100`, `tol = 1e-8`, projected Newton.
+///
+/// Deserialisation (a model file's `params.mpc`) goes through the same `with_*` setters, so a
+/// file can hold nothing a builder would refuse (e.g. `horizon = 0`, `tol = -1`, `d_min > d_max`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MpcParamsRepr")]
 pub struct MpcParams {
     horizon: usize,
     dynamics: Dynamics,
@@ -107,6 +113,51 @@ impl Default for MpcParams {
     }
 }
 
+/// The serialised form of [`MpcParams`], checked by [`MpcParams::try_from`].
+#[derive(Deserialize)]
+struct MpcParamsRepr {
+    horizon: usize,
+    dynamics: Dynamics,
+    u_max: Option<f64>,
+    d_bounds: Option<(Vec<f64>, Vec<f64>)>,
+    max_iter: usize,
+    tol: f64,
+    solver: StepSolver,
+}
+
+impl TryFrom<MpcParamsRepr> for MpcParams {
+    type Error = LfdError;
+    fn try_from(r: MpcParamsRepr) -> Result<Self> {
+        let p = MpcParams::default()
+            .with_horizon(r.horizon)?
+            .with_u_max(r.u_max)?
+            .with_d_bounds(r.d_bounds)?
+            .with_max_iter(r.max_iter)?
+            .with_tol(r.tol)?
+            .with_solver(r.solver);
+        match r.dynamics {
+            Dynamics::Lag(lag) => p.with_lag(lag),
+            Dynamics::Linear { k, a, b } => {
+                let n = k.checked_mul(k).filter(|&n| n > 0);
+                if n.is_none() || n != Some(a.len()) || n != Some(b.len()) {
+                    return Err(LfdError::invalid(
+                        "dynamics",
+                        format!(
+                            "A and B must hold k * k values for k = {k}, got {} and {}",
+                            a.len(),
+                            b.len()
+                        ),
+                    ));
+                }
+                p.with_linear(
+                    &DMatrix::from_row_slice(k, k, &a),
+                    &DMatrix::from_row_slice(k, k, &b),
+                )
+            }
+        }
+    }
+}
+
 /// Spectral radius of a square matrix (None if the Schur decomposition fails).
 fn spectral_radius(a: &DMatrix<f64>) -> Option<f64> {
     let schur = a.clone().try_schur(f64::EPSILON, 10_000)?;
@@ -120,9 +171,18 @@ fn spectral_radius(a: &DMatrix<f64>) -> Option<f64> {
 }
 
 impl MpcParams {
-    /// Prediction horizon `Tp >= 1`.
+    /// Prediction horizon `1 <= Tp <= MAX_HORIZON` (1000). Each step's Newton system has
+    /// `Tp m` unknowns (dense `(Tp m)^2` Hessian, cubic factorisation), so longer horizons
+    /// cost memory and time without changing the plan of any path lfd targets; the horizon is
+    /// also cut to the samples left (`min(Tp, T - 1 - t)`).
     pub fn with_horizon(mut self, horizon: usize) -> Result<Self> {
         crate::error::check_at_least("horizon", horizon, 1)?;
+        if horizon > MAX_HORIZON {
+            return Err(LfdError::invalid(
+                "horizon",
+                format!("must be at most {MAX_HORIZON}, got {horizon}"),
+            ));
+        }
         self.horizon = horizon;
         Ok(self)
     }
@@ -1269,13 +1329,20 @@ impl Planner {
 
     /// The closed-loop plan.
     pub fn run(&self) -> Result<Plan> {
-        Ok(self.run_inner(false, None)?.0)
+        Ok(self.run_inner(false, None, &crate::error::never)?.0)
+    }
+
+    /// [`Planner::run`] with a cancellation hook, polled once per MPC step.
+    pub fn run_with_cancel(&self, cancel: crate::error::Cancel<'_>) -> Result<Plan> {
+        Ok(self.run_inner(false, None, cancel)?.0)
     }
 
     /// The closed-loop plan and every step's full solution (`d_t` is `plan.offsets[t]`).
     pub fn run_detailed(&self) -> Result<(Plan, Vec<StepSolution>)> {
         let mut steps = Vec::with_capacity(self.len() - 1);
-        let plan = self.run_inner(false, Some(&mut steps))?.0;
+        let plan = self
+            .run_inner(false, Some(&mut steps), &crate::error::never)?
+            .0;
         Ok((plan, steps))
     }
 
@@ -1285,7 +1352,7 @@ impl Planner {
     /// [`LfdError::LinAlg`] if a step's reduced Hessian is not positive definite at the
     /// solution (the step's optimum is not strict, so its derivative is undefined).
     pub fn run_with_sensitivity(&self) -> Result<(Plan, PathSensitivity)> {
-        let (plan, sens) = self.run_inner(true, None)?;
+        let (plan, sens) = self.run_inner(true, None, &crate::error::never)?;
         let sens = sens.ok_or_else(|| LfdError::linalg("MPC sensitivity", "not computed"))?;
         Ok((plan, sens))
     }
@@ -1294,6 +1361,7 @@ impl Planner {
         &self,
         want_sens: bool,
         mut steps: Option<&mut Vec<StepSolution>>,
+        cancel: crate::error::Cancel<'_>,
     ) -> Result<(Plan, Option<PathSensitivity>)> {
         let m = self.cfg.m;
         let p = self.p;
@@ -1322,6 +1390,7 @@ impl Planner {
         };
         let mut n_prev = 0;
         for t in 0..t_len - 1 {
+            crate::error::poll(cancel)?;
             let h = self.step_horizon(t);
             let n = h * m;
             if t > 0 {
@@ -1582,6 +1651,17 @@ pub fn plan(
     Planner::new(nominal, obstacles, reward, params)?.run()
 }
 
+/// [`plan`] with a cancellation hook, polled once per MPC step.
+pub fn plan_with_cancel(
+    nominal: &DMatrix<f64>,
+    obstacles: &[Obstacle],
+    reward: &Reward,
+    params: &MpcParams,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<Plan> {
+    Planner::new(nominal, obstacles, reward, params)?.run_with_cancel(cancel)
+}
+
 /// Plans for many environments in parallel (rayon; `n_threads = None`: the global pool).
 /// `nominals` holds one path shared by all environments or one per environment. Results are in
 /// the order of `environments`; the first failing environment (in that order) gives the error.
@@ -1591,6 +1671,25 @@ pub fn plan_batch(
     reward: &Reward,
     params: &MpcParams,
     n_threads: Option<usize>,
+) -> Result<Vec<Plan>> {
+    plan_batch_with_cancel(
+        nominals,
+        environments,
+        reward,
+        params,
+        n_threads,
+        &crate::error::never,
+    )
+}
+
+/// [`plan_batch`] with a cancellation hook, polled once per MPC step by every plan.
+pub fn plan_batch_with_cancel(
+    nominals: &[DMatrix<f64>],
+    environments: &[Vec<Obstacle>],
+    reward: &Reward,
+    params: &MpcParams,
+    n_threads: Option<usize>,
+    cancel: crate::error::Cancel<'_>,
 ) -> Result<Vec<Plan>> {
     use rayon::prelude::*;
     if nominals.len() != 1 && nominals.len() != environments.len() {
@@ -1613,7 +1712,7 @@ pub fn plan_batch(
                 } else {
                     &nominals[i]
                 };
-                plan(nom, env, reward, params).map_err(|e| match e {
+                plan_with_cancel(nom, env, reward, params, cancel).map_err(|e| match e {
                     LfdError::InvalidParameter { name, reason } if name == "obstacles" => {
                         LfdError::invalid(format!("environments[{i}]"), reason)
                     }

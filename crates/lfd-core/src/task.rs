@@ -16,7 +16,7 @@ use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmr::{nominal_path, resample, NominalParams};
 use crate::ioc::{IocParams, Progress};
-use crate::mpc::{plan, MpcParams, Plan};
+use crate::mpc::{MpcParams, Plan};
 use crate::reward::{Obstacle, Reward};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -31,7 +31,11 @@ pub use crate::ioc::Demo;
 /// [`DmpParams::default`], the MPC defaults of [`MpcParams::default`], `classes = None` (every
 /// class seen in the demos, sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other
 /// defaults of [`IocParams::new`], `n_threads = None` (all cores).
+///
+/// Deserialisation (a model file's `params`) goes through the same `with_*` setters (and the
+/// nested DMP and MPC settings through theirs), so a file can hold nothing a builder refuses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "TaskParamsRepr")]
 pub struct TaskParams {
     n_components: usize,
     exclude_radius: f64,
@@ -43,6 +47,38 @@ pub struct TaskParams {
     n_starts: usize,
     max_iter: usize,
     n_threads: Option<usize>,
+}
+
+/// The serialised form of [`TaskParams`], checked by [`TaskParams::try_from`].
+#[derive(Deserialize)]
+struct TaskParamsRepr {
+    n_components: usize,
+    exclude_radius: f64,
+    n_samples: Option<usize>,
+    seed: u64,
+    dmp: DmpParams,
+    mpc: MpcParams,
+    classes: Option<Vec<String>>,
+    n_starts: usize,
+    max_iter: usize,
+    n_threads: Option<usize>,
+}
+
+impl TryFrom<TaskParamsRepr> for TaskParams {
+    type Error = LfdError;
+    fn try_from(r: TaskParamsRepr) -> Result<Self> {
+        TaskParams::default()
+            .with_n_components(r.n_components)?
+            .with_exclude_radius(r.exclude_radius)?
+            .with_n_samples(r.n_samples)?
+            .with_seed(r.seed)
+            .with_dmp(r.dmp)?
+            .with_mpc(r.mpc)
+            .with_classes(r.classes)?
+            .with_n_starts(r.n_starts)?
+            .with_max_iter(r.max_iter)?
+            .with_n_threads(r.n_threads)
+    }
 }
 
 impl Default for TaskParams {
@@ -366,6 +402,15 @@ impl TaskModel {
     /// The nominal path carried to `start` and `goal` by the DMP (`T x p`). With neither given,
     /// or both equal to the nominal's own (within `1e-12`), it is the GMR nominal path itself.
     pub fn nominal_for(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<DMatrix<f64>> {
+        self.nominal_for_with_cancel(start, goal, &crate::error::never)
+    }
+
+    fn nominal_for_with_cancel(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<DMatrix<f64>> {
         let own_start = self.start();
         let own_goal = self.goal();
         let s = start.unwrap_or(&own_start);
@@ -383,7 +428,7 @@ impl TaskModel {
             n_steps: Some(self.n_samples()),
             ..RolloutSpec::default()
         };
-        let tr = self.dmp.rollout(&spec)?;
+        let tr = self.dmp.rollout_with_cancel(&spec, cancel)?;
         Ok(DMatrix::from_row_slice(tr.n_steps, tr.dim, &tr.y))
     }
 
@@ -412,9 +457,20 @@ impl TaskModel {
         goal: Option<&[f64]>,
         obstacles: &[Obstacle],
     ) -> Result<Plan> {
+        self.reproduce_with_cancel(start, goal, obstacles, &crate::error::never)
+    }
+
+    /// [`TaskModel::reproduce`] with a cancellation hook (polled once per MPC step).
+    pub fn reproduce_with_cancel(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        obstacles: &[Obstacle],
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Plan> {
         self.check_obstacles("obstacles", obstacles)?;
-        let nominal = self.nominal_for(start, goal)?;
-        plan(&nominal, obstacles, &self.reward, &self.params.mpc)
+        let nominal = self.nominal_for_with_cancel(start, goal, cancel)?;
+        crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &self.params.mpc, cancel)
     }
 
     /// [`TaskModel::reproduce`] for many (start, goal, environment) triples in parallel
@@ -425,6 +481,25 @@ impl TaskModel {
         goals: &[Vec<f64>],
         environments: &[Vec<Obstacle>],
         n_threads: Option<usize>,
+    ) -> Result<Vec<Plan>> {
+        self.reproduce_batch_with_cancel(
+            starts,
+            goals,
+            environments,
+            n_threads,
+            &crate::error::never,
+        )
+    }
+
+    /// [`TaskModel::reproduce_batch`] with a cancellation hook (polled once per MPC step by
+    /// every plan).
+    pub fn reproduce_batch_with_cancel(
+        &self,
+        starts: &[Vec<f64>],
+        goals: &[Vec<f64>],
+        environments: &[Vec<Obstacle>],
+        n_threads: Option<usize>,
+        cancel: crate::error::Cancel<'_>,
     ) -> Result<Vec<Plan>> {
         use rayon::prelude::*;
         let n = environments.len();
@@ -438,11 +513,20 @@ impl TaskModel {
         }
         for (i, env) in environments.iter().enumerate() {
             self.check_obstacles(&format!("environments[{i}]"), env)?;
+            self.check_point(&format!("starts[{i}]"), &starts[i])?;
+            self.check_point(&format!("goals[{i}]"), &goals[i])?;
         }
         let results: Vec<Result<Plan>> = crate::linalg::with_threads(n_threads, || {
             (0..n)
                 .into_par_iter()
-                .map(|i| self.reproduce(Some(&starts[i]), Some(&goals[i]), &environments[i]))
+                .map(|i| {
+                    self.reproduce_with_cancel(
+                        Some(&starts[i]),
+                        Some(&goals[i]),
+                        &environments[i],
+                        cancel,
+                    )
+                })
                 .collect()
         })?;
         results.into_iter().collect()

@@ -5,7 +5,57 @@
 
 use nalgebra::{DMatrix, DVector};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::conversion::FromPyObjectOwned;
+use pyo3::exceptions::{PyOverflowError, PyValueError};
 use pyo3::prelude::*;
+
+/// An integer argument (`usize`, `u64`, ...): like `T`, except that a Python int out of `T`'s
+/// range (negative, or >= 2^64) is kept and reported by [`Int::get`] as a `ValueError` naming
+/// the argument, where pyo3 would raise `OverflowError`. Non-integers still raise `TypeError`.
+pub struct Int<T>(std::result::Result<T, String>);
+
+impl<'a, 'py, T: FromPyObjectOwned<'py>> FromPyObject<'a, 'py> for Int<T> {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        match obj.extract::<T>() {
+            Ok(v) => Ok(Int(Ok(v))),
+            Err(e) => {
+                let e: PyErr = e.into();
+                if e.is_instance_of::<PyOverflowError>(obj.py()) {
+                    let repr = obj
+                        .repr()
+                        .map(|r| r.to_string())
+                        .unwrap_or_else(|_| "?".into());
+                    Ok(Int(Err(repr)))
+                } else {
+                    Err(e)
+                }
+            }
+        }
+    }
+}
+
+impl<T> Int<T> {
+    /// A default value (for `#[pyo3(signature = ...)]`).
+    pub const fn new(v: T) -> Self {
+        Int(Ok(v))
+    }
+
+    /// The value, or `ValueError` naming `name` if it was out of range.
+    pub fn get(self, name: &str) -> PyResult<T> {
+        self.0.map_err(|v| {
+            PyValueError::new_err(format!(
+                "invalid `{name}`: {v} is out of range (give a non-negative integer below 2**64, \
+                 within the documented limits)"
+            ))
+        })
+    }
+}
+
+/// [`Int::get`] of an optional argument.
+pub fn opt_int<T>(v: Option<Int<T>>, name: &str) -> PyResult<Option<T>> {
+    v.map(|v| v.get(name)).transpose()
+}
 
 /// A (rows, cols) numpy array as an nalgebra matrix (copying, row-major to column-major).
 pub fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {

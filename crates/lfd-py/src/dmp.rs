@@ -7,7 +7,8 @@ use numpy::PyUntypedArrayMethods;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::error::PyLfdError;
+use crate::convert::{opt_int, Int};
+use crate::error::{run, run_interruptible, PyLfdError};
 
 fn count(name: &str, v: i64) -> Result<usize, LfdError> {
     usize::try_from(v).map_err(|_| LfdError::invalid(name, format!("must be at least 1, got {v}")))
@@ -45,7 +46,7 @@ fn build_params(
 #[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge))]
 #[allow(clippy::too_many_arguments)]
 fn dmp_check_params(
-    n_basis: i64,
+    n_basis: Int<i64>,
     formulation: &str,
     alpha_z: f64,
     beta_z: f64,
@@ -53,10 +54,11 @@ fn dmp_check_params(
     overlap: f64,
     widths: Option<Vec<f64>>,
     integrator: &str,
-    substeps: i64,
+    substeps: Int<i64>,
     regression: &str,
     ridge: f64,
 ) -> PyResult<()> {
+    let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
     build_params(
         n_basis,
         formulation,
@@ -97,7 +99,7 @@ fn dmp_fit(
     dt: f64,
     velocities: Option<PyReadonlyArray2<'_, f64>>,
     accelerations: Option<PyReadonlyArray2<'_, f64>>,
-    n_basis: i64,
+    n_basis: Int<i64>,
     formulation: &str,
     alpha_z: f64,
     beta_z: f64,
@@ -105,10 +107,11 @@ fn dmp_fit(
     overlap: f64,
     widths: Option<Vec<f64>>,
     integrator: &str,
-    substeps: i64,
+    substeps: Int<i64>,
     regression: &str,
     ridge: f64,
 ) -> PyResult<PyDmp> {
+    let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
     let params = build_params(
         n_basis,
         formulation,
@@ -138,19 +141,17 @@ fn dmp_fit(
             }
         }
     }
-    let inner = py
-        .detach(|| {
-            Dmp::fit(
-                &params,
-                &p,
-                n,
-                d,
-                dt,
-                vel.as_ref().map(|v| v.0.as_slice()),
-                acc.as_ref().map(|v| v.0.as_slice()),
-            )
-        })
-        .map_err(PyLfdError)?;
+    let inner = run(py, || {
+        Dmp::fit(
+            &params,
+            &p,
+            n,
+            d,
+            dt,
+            vel.as_ref().map(|v| v.0.as_slice()),
+            acc.as_ref().map(|v| v.0.as_slice()),
+        )
+    })?;
     Ok(PyDmp { inner })
 }
 
@@ -215,18 +216,18 @@ impl PyDmp {
         start: Option<PyReadonlyArray1<'py, f64>>,
         goal: Option<PyReadonlyArray1<'py, f64>>,
         duration: Option<f64>,
-        n_steps: Option<i64>,
+        n_steps: Option<Int<i64>>,
         t_end: Option<f64>,
         start_velocity: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<Arrays2<'py>> {
+        let n_steps = opt_int(n_steps, "n_steps")?;
         let mut spec = self
             .spec(duration, n_steps, t_end, vec1(start_velocity))
             .map_err(PyLfdError)?;
         spec.start = vec1(start);
         spec.goal = vec1(goal);
-        let tr: Trajectory = py
-            .detach(|| self.inner.rollout(&spec))
-            .map_err(PyLfdError)?;
+        let tr: Trajectory =
+            run_interruptible(py, |cancel| self.inner.rollout_with_cancel(&spec, cancel))?;
         let (n, d) = (tr.n_steps, tr.dim);
         Ok((
             arr2(py, n, d, tr.y)?,
@@ -245,11 +246,13 @@ impl PyDmp {
         starts: PyReadonlyArray2<'py, f64>,
         goals: PyReadonlyArray2<'py, f64>,
         duration: Option<f64>,
-        n_steps: Option<i64>,
+        n_steps: Option<Int<i64>>,
         t_end: Option<f64>,
         start_velocity: Option<PyReadonlyArray1<'py, f64>>,
-        n_threads: Option<usize>,
+        n_threads: Option<Int<usize>>,
     ) -> PyResult<Arrays3<'py>> {
+        let n_steps = opt_int(n_steps, "n_steps")?;
+        let n_threads = opt_int(n_threads, "n_threads")?;
         let spec = self
             .spec(duration, n_steps, t_end, vec1(start_velocity))
             .map_err(PyLfdError)?;
@@ -268,23 +271,35 @@ impl PyDmp {
             );
             return Err(PyLfdError(e).into());
         }
-        let (trs, n) = py
-            .detach(|| -> Result<(Vec<Trajectory>, usize), LfdError> {
-                let trs = self.inner.rollout_batch(&s, &g, bs, &spec, n_threads)?;
-                let n = match trs.first() {
-                    Some(t) => t.n_steps,
-                    None => self.inner.rollout(&spec)?.n_steps,
+        let (trs, t) = run_interruptible(
+            py,
+            |cancel| -> Result<(Vec<Trajectory>, Vec<f64>), LfdError> {
+                let trs = self
+                    .inner
+                    .rollout_batch_with_cancel(&s, &g, bs, &spec, n_threads, cancel)?;
+                let t = match trs.first() {
+                    Some(t) => t.t.clone(),
+                    None => self.inner.rollout_with_cancel(&spec, cancel)?.t,
                 };
-                Ok((trs, n))
-            })
-            .map_err(PyLfdError)?;
-        let t = match trs.first() {
-            Some(tr) => tr.t.clone(),
-            None => self.inner.rollout(&spec).map_err(PyLfdError)?.t,
+                Ok((trs, t))
+            },
+        )?;
+        let n = t.len();
+        let len = crate::error::to_py(lfd_core::error::checked_len::<f64>(
+            "n_steps (the batch)",
+            bs,
+            n * dim,
+        ))?;
+        let buf = || -> PyResult<Vec<f64>> {
+            let mut v = Vec::new();
+            crate::error::to_py(lfd_core::error::try_reserve_for(
+                &mut v,
+                "n_steps (the batch)",
+                len,
+            ))?;
+            Ok(v)
         };
-        let mut y = Vec::with_capacity(bs * n * dim);
-        let mut yd = Vec::with_capacity(bs * n * dim);
-        let mut ydd = Vec::with_capacity(bs * n * dim);
+        let (mut y, mut yd, mut ydd) = (buf()?, buf()?, buf()?);
         for tr in trs {
             y.extend_from_slice(&tr.y);
             yd.extend_from_slice(&tr.yd);
@@ -305,7 +320,7 @@ impl PyDmp {
         s: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let s: Vec<f64> = s.as_array().iter().cloned().collect();
-        let f = self.inner.forcing(&s).map_err(PyLfdError)?;
+        let f = run(py, || self.inner.forcing(&s))?;
         arr2(py, s.len(), self.inner.dim(), f)
     }
 
@@ -396,7 +411,7 @@ pub fn params_from_kwargs(d: &Bound<'_, pyo3::types::PyDict>) -> PyResult<DmpPar
         }
     }
     Ok(build_params(
-        item(d, "n_basis")?,
+        item::<Int<i64>>(d, "n_basis")?.get("dmp.n_basis")?,
         &item::<String>(d, "formulation")?,
         item(d, "alpha_z")?,
         item(d, "beta_z")?,
@@ -404,7 +419,7 @@ pub fn params_from_kwargs(d: &Bound<'_, pyo3::types::PyDict>) -> PyResult<DmpPar
         item(d, "overlap")?,
         item(d, "widths")?,
         &item::<String>(d, "integrator")?,
-        item(d, "substeps")?,
+        item::<Int<i64>>(d, "substeps")?.get("dmp.substeps")?,
         &item::<String>(d, "regression")?,
         item(d, "ridge")?,
     )

@@ -1,9 +1,20 @@
-//! The single mapping from [`LfdError`] to Python exceptions.
+//! The single mapping from [`LfdError`] to Python exceptions, and the one way the bindings call
+//! the core: [`run`] (GIL released, panics caught) and [`run_interruptible`] (the same, plus
+//! Ctrl-C: the computation runs on a worker thread while this thread polls for signals).
+//!
+//! A panic in the core is a bug, but it must not reach Python as pyo3's `PanicException` (a
+//! `BaseException` that `except Exception` misses): both helpers turn it into `lfd.LfdError`
+//! with the panic message.
 
+use lfd_core::error::Cancel;
 use lfd_core::LfdError;
 use pyo3::create_exception;
-use pyo3::exceptions::{PyException, PyKeyboardInterrupt, PyValueError};
+use pyo3::exceptions::{PyException, PyKeyboardInterrupt, PyMemoryError, PyValueError};
 use pyo3::prelude::*;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
 
 create_exception!(
     _core,
@@ -43,6 +54,7 @@ impl From<PyLfdError> for PyErr {
             | LfdError::Format(_) => PyValueError::new_err(msg),
             LfdError::LinAlg { .. } => LinAlgError::new_err(msg),
             LfdError::Convergence { .. } => ConvergenceError::new_err(msg),
+            LfdError::Memory { .. } => PyMemoryError::new_err(msg),
             LfdError::Interrupted => PyKeyboardInterrupt::new_err(msg),
         }
     }
@@ -52,6 +64,86 @@ impl From<PyLfdError> for PyErr {
 #[allow(dead_code)]
 pub fn to_py<T>(r: lfd_core::Result<T>) -> PyResult<T> {
     r.map_err(|e| PyErr::from(PyLfdError(e)))
+}
+
+/// `lfd.LfdError` carrying a caught panic's message.
+fn panic_error(payload: Box<dyn std::any::Any + Send>) -> PyErr {
+    let msg = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    LfdError_::new_err(format!(
+        "internal error in lfd's core (please report it): {msg}"
+    ))
+}
+
+/// Runs a core call with the GIL released; a panic becomes `lfd.LfdError`, a core error its
+/// Python exception.
+pub fn run<T: Send>(py: Python<'_>, f: impl FnOnce() -> lfd_core::Result<T> + Send) -> PyResult<T> {
+    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+        Ok(r) => to_py(r),
+        Err(p) => Err(panic_error(p)),
+    }
+}
+
+/// Runs a core call with the GIL released and panics caught (as `lfd.LfdError`), returning the
+/// core's own result for the caller to inspect (the IOC and task fits, whose progress
+/// callbacks take the GIL and check for signals themselves).
+pub fn run_raw<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce() -> lfd_core::Result<T> + Send,
+) -> PyResult<lfd_core::Result<T>> {
+    py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+        .map_err(panic_error)
+}
+
+/// How often [`run_interruptible`] looks for Ctrl-C while the core works.
+const SIGNAL_POLL: Duration = Duration::from_millis(20);
+
+/// Runs a long core call on a worker thread with the GIL released, while this thread checks
+/// for signals every 20 ms (`py.check_signals`, which only sees Ctrl-C on Python's main
+/// thread). On a signal the core's [`Cancel`] hook turns true, the core stops at its next poll
+/// (between chunks of work) and the signal's exception (KeyboardInterrupt) is raised. A panic
+/// becomes `lfd.LfdError`.
+pub fn run_interruptible<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce(Cancel<'_>) -> lfd_core::Result<T> + Send,
+) -> PyResult<T> {
+    let stop = AtomicBool::new(false);
+    let mut signal: Option<PyErr> = None;
+    let out = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (tx, rx) = mpsc::channel::<()>();
+            let stop = &stop;
+            let worker = scope.spawn(move || {
+                let hook = || stop.load(Ordering::Relaxed);
+                let r = catch_unwind(AssertUnwindSafe(|| f(&hook)));
+                let _ = tx.send(());
+                r
+            });
+            while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(SIGNAL_POLL) {
+                if signal.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        signal = Some(e);
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                }
+            }
+            worker.join().unwrap_or_else(Err)
+        })
+    });
+    match out {
+        Err(p) => Err(panic_error(p)),
+        Ok(Err(LfdError::Interrupted)) if signal.is_some() => Err(signal.take().unwrap()),
+        Ok(r) => {
+            // A signal that arrived as the core finished is still raised (as Python would).
+            if let Some(e) = signal {
+                return Err(e);
+            }
+            to_py(r)
+        }
+    }
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -16,8 +16,8 @@ use numpy::{
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 
-use crate::convert::{matrix, vector};
-use crate::error::to_py;
+use crate::convert::{matrix, opt_int, vector, Int};
+use crate::error::{run, run_interruptible, to_py};
 
 /// A `(n, d)` numpy array as an nalgebra matrix; one column (a common GMR query) is a copy.
 fn matrix_q(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
@@ -163,11 +163,14 @@ impl PyMixture {
         &self,
         py: Python<'py>,
         x: PyReadonlyArray2<'py, f64>,
-        n_threads: Option<usize>,
+        n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = matrix(&x);
-        let r = py.detach(|| with_threads(n_threads, || self.inner.score_samples(&x)));
-        let v = to_py(to_py(r)?)?;
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        let r = run(py, || {
+            with_threads(n_threads, || self.inner.score_samples(&x))?
+        });
+        let v = r?;
         Ok(PyArray1::from_slice(py, v.as_slice()))
     }
 
@@ -176,11 +179,14 @@ impl PyMixture {
         &self,
         py: Python<'py>,
         x: PyReadonlyArray2<'py, f64>,
-        n_threads: Option<usize>,
+        n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let x = matrix(&x);
-        let r = py.detach(|| with_threads(n_threads, || self.inner.predict_proba(&x)));
-        Ok(array2(py, &to_py(to_py(r)?)?))
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        let r = run(py, || {
+            with_threads(n_threads, || self.inner.predict_proba(&x))?
+        });
+        Ok(array2(py, &r?))
     }
 
     #[pyo3(signature = (x, n_threads = None))]
@@ -188,11 +194,14 @@ impl PyMixture {
         &self,
         py: Python<'py>,
         x: PyReadonlyArray2<'py, f64>,
-        n_threads: Option<usize>,
+        n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let x = matrix(&x);
-        let r = py.detach(|| with_threads(n_threads, || self.inner.weighted_log_prob(&x)));
-        Ok(array2(py, &to_py(to_py(r)?)?))
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        let r = run(py, || {
+            with_threads(n_threads, || self.inner.weighted_log_prob(&x))?
+        });
+        Ok(array2(py, &r?))
     }
 
     /// GMR: `(mean (n, d_out), cov (n, d_out, d_out))` conditioned on `in_dims` at the rows
@@ -204,14 +213,14 @@ impl PyMixture {
         py: Python<'py>,
         x_in: PyReadonlyArray2<'py, f64>,
         in_dims: Vec<usize>,
-        n_threads: Option<usize>,
+        n_threads: Option<Int<usize>>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>)> {
         let x = matrix_q(&x_in);
-        let r = py.detach(|| {
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        let r = run(py, || {
             let g = self.gmr(&in_dims)?;
             with_threads(n_threads, || g.predict(&x))?
-        });
-        let r = to_py(r)?;
+        })?;
         let (n, o) = (r.n, r.d_out);
         Ok((flat2(py, r.mean, n, o)?, flat3(py, r.cov, n, o, o)?))
     }
@@ -221,12 +230,16 @@ impl PyMixture {
     fn sample<'py>(
         &self,
         py: Python<'py>,
-        n_samples: usize,
-        seed: u64,
+        n_samples: Int<usize>,
+        seed: Int<u64>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<i64>>)> {
-        let (x, labels) = to_py(self.inner.sample(n_samples, seed))?;
+        let (n, seed) = (n_samples.get("n_samples")?, seed.get("seed")?);
+        let d = self.inner.dim();
+        // GIL released, Ctrl-C answered every SAMPLE_BLOCK samples, buffers reserved up front
+        // (MemoryError naming n_samples); the row-major buffer becomes the array without a copy.
+        let (x, labels) = run_interruptible(py, |cancel| self.inner.sample_rows(n, seed, cancel))?;
         let labels: Vec<i64> = labels.into_iter().map(|l| l as i64).collect();
-        Ok((array2(py, &x), PyArray1::from_vec(py, labels)))
+        Ok((flat2(py, x, n, d)?, PyArray1::from_vec(py, labels)))
     }
 
     /// The mixture as JSON (`{covariance_type, weights, means, covariances}`).
@@ -256,20 +269,25 @@ fn fit_gmm(
     py: Python<'_>,
     x: PyReadonlyArray2<'_, f64>,
     sample_weight: Option<PyReadonlyArray1<'_, f64>>,
-    n_components: usize,
+    n_components: Int<usize>,
     covariance_type: &str,
     tol: f64,
     reg_covar: f64,
-    max_iter: usize,
-    n_init: usize,
+    max_iter: Int<usize>,
+    n_init: Int<usize>,
     init_params: &str,
     weights_init: Option<PyReadonlyArray1<'_, f64>>,
     means_init: Option<PyReadonlyArray2<'_, f64>>,
     covariances_init: Option<PyReadonlyArray3<'_, f64>>,
     precisions_init: Option<PyReadonlyArray3<'_, f64>>,
-    seed: u64,
-    n_threads: Option<usize>,
+    seed: Int<u64>,
+    n_threads: Option<Int<usize>>,
 ) -> PyResult<(PyMixture, bool, usize, f64, Vec<f64>)> {
+    let n_components = n_components.get("n_components")?;
+    let max_iter = max_iter.get("max_iter")?;
+    let n_init = n_init.get("n_init")?;
+    let seed = seed.get("seed")?;
+    let n_threads = opt_int(n_threads, "n_threads")?;
     let cinit = match (covariances_init, precisions_init) {
         (Some(c), None) => Some(InitCovariances::Covariances(matrices(&c))),
         (None, Some(p)) => Some(InitCovariances::Precisions(matrices(&p))),
@@ -296,7 +314,9 @@ fn fit_gmm(
     )?;
     let x = matrix(&x);
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-    let fit = to_py(py.detach(|| params.fit(&x, w.as_deref())))?;
+    let fit = run_interruptible(py, |cancel| {
+        params.fit_with_cancel(&x, w.as_deref(), cancel)
+    })?;
     Ok((
         PyMixture::new(fit.mixture),
         fit.converged,
@@ -308,15 +328,15 @@ fn fit_gmm(
 
 /// Weighted k-means: `(centers (K, d), labels (n,), inertia, n_iter)`.
 #[pyfunction]
-#[pyo3(signature = (x, n_clusters, sample_weight = None, seed = 0, max_iter = 300, tol = 1e-4))]
+#[pyo3(signature = (x, n_clusters, sample_weight = None, seed = Int::new(0), max_iter = Int::new(300), tol = 1e-4))]
 #[allow(clippy::type_complexity)]
 fn kmeans<'py>(
     py: Python<'py>,
     x: PyReadonlyArray2<'py, f64>,
-    n_clusters: usize,
+    n_clusters: Int<usize>,
     sample_weight: Option<PyReadonlyArray1<'py, f64>>,
-    seed: u64,
-    max_iter: usize,
+    seed: Int<u64>,
+    max_iter: Int<usize>,
     tol: f64,
 ) -> PyResult<(
     Bound<'py, PyArray2<f64>>,
@@ -324,6 +344,8 @@ fn kmeans<'py>(
     f64,
     usize,
 )> {
+    let (n_clusters, seed) = (n_clusters.get("n_clusters")?, seed.get("seed")?);
+    let max_iter = max_iter.get("max_iter")?;
     let p = to_py(
         KMeansParams::new(n_clusters)
             .and_then(|p| p.with_max_iter(max_iter))
@@ -332,7 +354,7 @@ fn kmeans<'py>(
     )?;
     let x = matrix(&x);
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-    let km = to_py(py.detach(|| core_kmeans::kmeans(&x, w.as_deref(), &p)))?;
+    let km = run(py, || core_kmeans::kmeans(&x, w.as_deref(), &p))?;
     let labels: Vec<i64> = km.labels.iter().map(|&l| l as i64).collect();
     Ok((
         array2(py, &km.centers),
@@ -351,11 +373,11 @@ fn nominal_path<'py>(
     py: Python<'py>,
     demos: Vec<PyReadonlyArray2<'py, f64>>,
     obstacles: Vec<Vec<PyReadonlyArray1<'py, f64>>>,
-    n_components: usize,
+    n_components: Int<usize>,
     exclude_radius: f64,
-    seed: u64,
-    n_samples: Option<usize>,
-    n_threads: Option<usize>,
+    seed: Int<u64>,
+    n_samples: Option<Int<usize>>,
+    n_threads: Option<Int<usize>>,
 ) -> PyResult<(
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray2<f64>>,
@@ -366,6 +388,9 @@ fn nominal_path<'py>(
     Vec<f64>,
     usize,
 )> {
+    let (n_components, seed) = (n_components.get("n_components")?, seed.get("seed")?);
+    let n_samples = opt_int(n_samples, "n_samples")?;
+    let n_threads = opt_int(n_threads, "n_threads")?;
     let d: Vec<DMatrix<f64>> = demos.iter().map(matrix).collect();
     let o: Vec<Vec<DVector<f64>>> = obstacles
         .iter()
@@ -382,7 +407,9 @@ fn nominal_path<'py>(
             .and_then(|p| p.with_exclude_radius(exclude_radius))
             .and_then(|p| p.with_n_samples(n_samples)),
     )?;
-    let np = to_py(py.detach(|| gmr::nominal_path(&d, &o, &params)))?;
+    let np = run_interruptible(py, |cancel| {
+        gmr::nominal_path_with_cancel(&d, &o, &params, cancel)
+    })?;
     Ok((
         PyArray1::from_slice(py, np.times.as_slice()),
         array2(py, &np.mean),

@@ -5,7 +5,7 @@
 //! settings as a dict built by `lfd.IOC`.
 
 use crate::convert::{matrix, to_array2};
-use crate::error::{to_py, PyLfdError};
+use crate::error::{run, run_raw, to_py, PyLfdError};
 use crate::mpc::{mpc_from, obstacles_from};
 use lfd_core::ioc::{self, Demo, GradientMode, IocParams, IocReport, Iteration, Progress};
 use lfd_core::LfdError;
@@ -35,7 +35,12 @@ fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyR
         Some(v) if v.is_none() => Ok(None),
         Some(v) => v.extract::<T>().map(Some).map_err(|e| {
             let e: PyErr = e.into();
-            PyTypeError::new_err(format!("`{key}`: {e}"))
+            if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(v.py()) {
+                // an int out of range (e.g. >= 2**64) is a bad value, not a bad type
+                PyValueError::new_err(format!("invalid `{key}`: {e}"))
+            } else {
+                PyTypeError::new_err(format!("`{key}`: {e}"))
+            }
         }),
     }
 }
@@ -190,7 +195,7 @@ fn ioc_fit<'py>(
             }
         })
     });
-    let result = py.detach(move || ioc::fit(&demos, &noms, &params, Some(progress)));
+    let result = run_raw(py, move || ioc::fit(&demos, &noms, &params, Some(progress)))?;
     match result {
         Ok((reward, report)) => Ok((
             PyArray1::from_vec(py, reward.theta()),
@@ -219,7 +224,7 @@ fn ioc_evaluate<'py>(
     let demos = demos_from(&demos)?;
     let noms: Vec<DMatrix<f64>> = nominals.iter().map(matrix).collect();
     let theta: Vec<f64> = theta.as_array().iter().cloned().collect();
-    let ev = to_py(py.detach(|| ioc::evaluate(&theta, &demos, &noms, &params)))?;
+    let ev = run(py, || ioc::evaluate(&theta, &demos, &noms, &params))?;
     Ok((
         ev.loss,
         PyArray1::from_vec(py, ev.gradient),

@@ -4,7 +4,8 @@
 //! obstacles as `(positions (n, p), classes)` and the MPC settings as a dict.
 
 use crate::convert::{matrix, to_array2};
-use crate::error::to_py;
+use crate::convert::{opt_int, Int};
+use crate::error::{run_interruptible, to_py};
 use lfd_core::frame::Frame;
 use lfd_core::mpc::{self, MpcParams, Plan, StepSolver};
 use lfd_core::reward::{Obstacle, Reward};
@@ -61,7 +62,12 @@ fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyR
         Some(v) if v.is_none() => Ok(None),
         Some(v) => v.extract::<T>().map(Some).map_err(|e| {
             let e: PyErr = e.into();
-            PyTypeError::new_err(format!("`{key}`: {e}"))
+            if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(v.py()) {
+                // an int out of range (e.g. >= 2**64) is a bad value, not a bad type
+                PyValueError::new_err(format!("invalid `{key}`: {e}"))
+            } else {
+                PyTypeError::new_err(format!("`{key}`: {e}"))
+            }
         }),
     }
 }
@@ -214,8 +220,10 @@ fn plan<'py>(
     let obs = obstacles_from(&obs_pos, &obs_cls)?;
     let p = mpc_from(params)?;
     let nom = matrix(&nominal);
-    let result = py.detach(|| mpc::plan(&nom, &obs, &rw, &p));
-    plan_to_dict(py, &to_py(result)?)
+    let result = run_interruptible(py, |cancel| {
+        mpc::plan_with_cancel(&nom, &obs, &rw, &p, cancel)
+    })?;
+    plan_to_dict(py, &result)
 }
 
 /// Plans for many environments in parallel (rayon, GIL released).
@@ -230,8 +238,9 @@ fn plan_batch<'py>(
     classes: Vec<String>,
     r_inv: PyReadonlyArray2<'py, f64>,
     params: &Bound<'py, PyDict>,
-    n_threads: Option<usize>,
+    n_threads: Option<Int<usize>>,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let n_threads = opt_int(n_threads, "n_threads")?;
     let rw = reward_from(&q, &classes, &r_inv)?;
     let p = mpc_from(params)?;
     let noms: Vec<DMatrix<f64>> = nominals.iter().map(matrix).collect();
@@ -239,11 +248,10 @@ fn plan_batch<'py>(
         .iter()
         .map(|(pos, cls)| obstacles_from(pos, cls))
         .collect::<PyResult<Vec<_>>>()?;
-    let result = py.detach(|| mpc::plan_batch(&noms, &envs, &rw, &p, n_threads));
-    to_py(result)?
-        .iter()
-        .map(|pl| plan_to_dict(py, pl))
-        .collect()
+    let result = run_interruptible(py, |cancel| {
+        mpc::plan_batch_with_cancel(&noms, &envs, &rw, &p, n_threads, cancel)
+    })?;
+    result.iter().map(|pl| plan_to_dict(py, pl)).collect()
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

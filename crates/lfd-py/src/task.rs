@@ -3,8 +3,8 @@
 //! Demos come as a list of `(points (T, p), obstacle positions (n, p), obstacle classes)`, the
 //! DMP settings as the keyword dict of `lfd.DMP`, the MPC settings as the dict of `lfd.MPC`.
 
-use crate::convert::{matrix, to_array2};
-use crate::error::{to_py, PyLfdError};
+use crate::convert::{matrix, opt_int, to_array2, Int};
+use crate::error::{run, run_interruptible, run_raw, to_py, PyLfdError};
 use crate::mpc::{mpc_from, obstacles_from, plan_to_dict};
 use lfd_core::io;
 use lfd_core::ioc::{Iteration, Progress};
@@ -46,27 +46,32 @@ fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 fn task_fit(
     py: Python<'_>,
     demos: Vec<PyDemo<'_>>,
-    n_components: usize,
+    n_components: Int<usize>,
     exclude_radius: f64,
-    n_samples: Option<usize>,
-    seed: u64,
+    n_samples: Option<Int<usize>>,
+    seed: Int<u64>,
     dmp: &Bound<'_, PyDict>,
     mpc: &Bound<'_, PyDict>,
     classes: Option<Vec<String>>,
     ioc: &Bound<'_, PyDict>,
     callback: Option<Py<PyAny>>,
 ) -> PyResult<PyTaskModel> {
+    let n_components = n_components.get("n_components")?;
+    let n_samples = opt_int(n_samples, "n_samples")?;
+    let seed = seed.get("seed")?;
     let demos = demos_from(demos)?;
     let dmp_params = crate::dmp::params_from_kwargs(dmp)?;
-    let get =
-        |key: &str| -> PyResult<Option<usize>> {
-            match ioc.get_item(key)? {
-                Some(v) if !v.is_none() => Ok(Some(v.extract::<usize>().map_err(|e| {
-                    pyo3::exceptions::PyTypeError::new_err(format!("`{key}`: {e}"))
-                })?)),
-                _ => Ok(None),
-            }
-        };
+    let get = |key: &str| -> PyResult<Option<usize>> {
+        match ioc.get_item(key)? {
+            Some(v) if !v.is_none() => Ok(Some(
+                v.extract::<Int<usize>>()
+                    .map_err(|e| pyo3::exceptions::PyTypeError::new_err(format!("`{key}`: {e}")))?
+                    .get(key)?,
+            )),
+            _ => Ok(None),
+        }
+    };
+    let n_threads = get("n_threads")?;
     let mut params = to_py(
         TaskParams::default()
             .with_n_components(n_components)
@@ -74,7 +79,7 @@ fn task_fit(
             .and_then(|p| p.with_n_samples(n_samples))
             .and_then(|p| p.with_dmp(dmp_params))
             .and_then(|p| p.with_classes(classes))
-            .and_then(|p| p.with_n_threads(get("n_threads").ok().flatten())),
+            .and_then(|p| p.with_n_threads(n_threads)),
     )?
     .with_seed(seed)
     .with_mpc(mpc_from(mpc)?);
@@ -110,7 +115,7 @@ fn task_fit(
             }
         })
     });
-    let result = py.detach(|| TaskModel::fit(&demos, &params, Some(progress)));
+    let result = run_raw(py, || TaskModel::fit(&demos, &params, Some(progress)))?;
     if let Some(e) = failure.lock().ok().and_then(|mut f| f.take()) {
         return Err(e);
     }
@@ -199,8 +204,8 @@ impl PyTaskModel {
         goal: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
         let (s, g) = (point(&start), point(&goal));
-        let m = py.detach(|| self.inner.nominal_for(s.as_deref(), g.as_deref()));
-        Ok(to_array2(py, &to_py(m)?))
+        let m = run(py, || self.inner.nominal_for(s.as_deref(), g.as_deref()))?;
+        Ok(to_array2(py, &m))
     }
 
     #[pyo3(signature = (start, goal, positions, classes))]
@@ -214,8 +219,11 @@ impl PyTaskModel {
     ) -> PyResult<Bound<'py, PyDict>> {
         let obstacles = obstacles_from(&positions, &classes)?;
         let (s, g) = (point(&start), point(&goal));
-        let plan = py.detach(|| self.inner.reproduce(s.as_deref(), g.as_deref(), &obstacles));
-        plan_to_dict(py, &to_py(plan)?)
+        let plan = run_interruptible(py, |cancel| {
+            self.inner
+                .reproduce_with_cancel(s.as_deref(), g.as_deref(), &obstacles, cancel)
+        })?;
+        plan_to_dict(py, &plan)
     }
 
     #[pyo3(signature = (starts, goals, environments, n_threads=None))]
@@ -225,8 +233,9 @@ impl PyTaskModel {
         starts: PyReadonlyArray2<'py, f64>,
         goals: PyReadonlyArray2<'py, f64>,
         environments: Vec<(PyReadonlyArray2<'py, f64>, Vec<String>)>,
-        n_threads: Option<usize>,
+        n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyList>> {
+        let n_threads = opt_int(n_threads, "n_threads")?;
         let rows = |a: &PyReadonlyArray2<'py, f64>| -> Vec<Vec<f64>> {
             matrix(a)
                 .row_iter()
@@ -238,9 +247,12 @@ impl PyTaskModel {
             .iter()
             .map(|(p, c)| obstacles_from(p, c))
             .collect::<PyResult<_>>()?;
-        let plans = py.detach(|| self.inner.reproduce_batch(&s, &g, &envs, n_threads));
+        let plans = run_interruptible(py, |cancel| {
+            self.inner
+                .reproduce_batch_with_cancel(&s, &g, &envs, n_threads, cancel)
+        })?;
         let out = PyList::empty(py);
-        for p in to_py(plans)? {
+        for p in plans {
             out.append(plan_to_dict(py, &p)?)?;
         }
         Ok(out)
@@ -261,20 +273,19 @@ impl PyTaskModel {
                 .map(|r| r.iter().cloned().collect())
                 .collect()
         });
-        let s = py.detach(|| self.inner.score(&demos, goals.as_deref()));
-        let s = to_py(s)?;
+        let s = run(py, || self.inner.score(&demos, goals.as_deref()))?;
         Ok((s.mse_r, s.mse_av, s.pr))
     }
 
     fn to_json(&self, py: Python<'_>) -> PyResult<String> {
-        to_py(py.detach(|| io::to_json(&self.inner)))
+        run(py, || io::to_json(&self.inner))
     }
 
     #[staticmethod]
     #[pyo3(signature = (s, expect_classes=None))]
     fn from_json(py: Python<'_>, s: &str, expect_classes: Option<Vec<String>>) -> PyResult<Self> {
-        let m = py.detach(|| io::from_json(s, expect_classes.as_deref()));
-        Ok(PyTaskModel { inner: to_py(m)? })
+        let m = run(py, || io::from_json(s, expect_classes.as_deref()))?;
+        Ok(PyTaskModel { inner: m })
     }
 }
 
