@@ -21,7 +21,7 @@ from . import task as _task
 from ._core import __version__
 from .demo import Demo, Obstacle
 from .dmp import *  # noqa: F403
-from .errors import ConvergenceError, LfdError, LinAlgError
+from .errors import ConvergenceError, LfdError, LinAlgError, NotFittedError
 from .gmm import *  # noqa: F403
 from .ioc import *  # noqa: F403
 from .mpc import *  # noqa: F403
@@ -34,6 +34,7 @@ __all__ = [
     "LfdError",
     "LinAlgError",
     "ConvergenceError",
+    "NotFittedError",
     *_gmm.__all__,
     *_dmp.__all__,
     *_mpc.__all__,

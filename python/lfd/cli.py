@@ -99,6 +99,30 @@ class _Progress:
 # argument values
 
 
+def _int_arg(lo: int = -(2**63), hi: int = 2**63 - 1):
+    """An argparse ``type``: an integer literal in the 64-bit range ``[lo, hi]``.
+
+    Out of it (or not an integer) is a usage error (exit 2); the range of each setting (e.g.
+    ``--components`` >= 1) is checked by the library (exit 1, naming the setting).
+    """
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"must be between {lo} and {hi}, got {v}")
+        return v
+
+    parse.__name__ = "int"
+    return parse
+
+
+_INT = _int_arg()
+_SEED = _int_arg(0, 2**64 - 1)
+
+
 def _point(text: str, what: str, dim: Optional[int] = None) -> np.ndarray:
     parts = [p.strip() for p in str(text).split(",")]
     try:
@@ -432,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--figure", metavar="PATH", help="figure file (default lfd-demo-<scenario>.png)")
     d.add_argument("--no-figure", action="store_true", help="do not write the figure")
-    d.add_argument("--seed", type=int, default=0, help="seed of the scenario and the model (default 0)")
+    d.add_argument("--seed", type=_SEED, default=0, help="seed of the scenario and the model (default 0)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_cmd_demo)
 
@@ -443,24 +467,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     f.add_argument("demos", metavar="DEMOS", help="task file: JSON (format lfd-demos) or .npz")
     f.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
-    f.add_argument("--components", type=int, default=4, help="GMM components (default 4)")
+    f.add_argument("--components", type=_INT, default=4, help="GMM components (default 4)")
     f.add_argument(
         "--exclude-radius",
         type=float,
         default=0.0,
         help="leave demo points closer than this to their obstacles out of the GMM (default 0)",
     )
-    f.add_argument("--samples", type=int, default=None, help="common length T (default: the first demo's)")
+    f.add_argument("--samples", type=_INT, default=None, help="common length T (default: the first demo's)")
     f.add_argument("--classes", default=None, help="obstacle classes to learn, comma-separated (default all)")
-    f.add_argument("--horizon", type=int, default=10, help="MPC horizon (default 10)")
+    f.add_argument("--horizon", type=_INT, default=10, help="MPC horizon (default 10)")
     f.add_argument("--lag", type=float, default=0.5, help="MPC first-order lag (default 0.5)")
     f.add_argument("--walls", type=float, default=None, help="offset bounds +-W about the nominal path")
     f.add_argument("--d-bounds", default=None, metavar="LO,HI", help="offset bounds (d_min, d_max)")
     f.add_argument("--u-max", type=float, default=None, help="command bound (default unbounded)")
-    f.add_argument("--starts", type=int, default=1, help="IOC starts (default 1)")
-    f.add_argument("--max-iter", type=int, default=100, help="IOC iterations (default 100)")
-    f.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    f.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
+    f.add_argument("--starts", type=_INT, default=1, help="IOC starts (default 1)")
+    f.add_argument("--max-iter", type=_INT, default=100, help="IOC iterations (default 100)")
+    f.add_argument("--seed", type=_SEED, default=0, help="seed (default 0)")
+    f.add_argument("--threads", type=_INT, default=None, help="threads (default: all cores)")
     f.add_argument("--quiet", action="store_true", help="no progress bar")
     f.set_defaults(func=_cmd_fit)
 
@@ -562,6 +586,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         prefix = "" if isinstance(e, known) else f"unexpected {type(e).__name__}: "
         hint = "" if isinstance(e, known) else " (rerun with --traceback for details)"
         print(f"lfd: error: {prefix}{_one_line(_message(e))}{hint}", file=sys.stderr)
+        return EXIT_ERROR
+    except BaseException as e:  # a Rust panic (pyo3's PanicException is a BaseException)
+        if show_traceback or isinstance(e, (SystemExit, GeneratorExit)):
+            raise
+        print(
+            f"lfd: error: internal error ({type(e).__name__}: {_one_line(_message(e))}); "
+            "please report it (rerun with --traceback for details)",
+            file=sys.stderr,
+        )
         return EXIT_ERROR
 
 

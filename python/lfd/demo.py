@@ -6,6 +6,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from . import _check
+
 __all__ = ["Obstacle", "Demo"]
 
 
@@ -28,9 +30,10 @@ class Obstacle:
             raise TypeError(f"`cls` must be a str, got {type(cls).__name__}")
         if not cls:
             raise ValueError("`cls` must be a non-empty class name")
-        pos = np.array(position, dtype=float).reshape(-1) if np.ndim(position) <= 1 else None
-        if pos is None:
-            raise ValueError(f"`position` must be a 1-D point, got an array of ndim {np.ndim(position)}")
+        pos = _check.array("position", position, copy=True)
+        if pos.ndim > 1:
+            raise ValueError(f"`position` must be a 1-D point, got an array of ndim {pos.ndim}")
+        pos = pos.reshape(-1)
         if pos.size not in (2, 3):
             raise ValueError(f"`position` must have 2 or 3 coordinates, got {pos.size}")
         if not np.all(np.isfinite(pos)):
@@ -70,7 +73,7 @@ class Demo:
     __slots__ = ("points", "obstacles")
 
     def __init__(self, points, obstacles: Iterable[Obstacle] = ()):
-        pts = np.array(points, dtype=float)
+        pts = _check.array("points", points, copy=True)
         if pts.ndim != 2:
             raise ValueError(f"`points` must be a 2-D array of shape (T, p), got ndim {pts.ndim}")
         if pts.shape[1] not in (2, 3):
@@ -79,7 +82,12 @@ class Demo:
             raise ValueError(f"`points` needs at least 2 samples, got {pts.shape[0]}")
         if not np.all(np.isfinite(pts)):
             raise ValueError("`points` contains NaN or infinite values")
-        obs = tuple(obstacles)
+        try:
+            obs = tuple(obstacles)
+        except TypeError:
+            raise TypeError(
+                f"`obstacles` must be a sequence of lfd.Obstacle, got {type(obstacles).__name__}"
+            ) from None
         for o in obs:
             if not isinstance(o, Obstacle):
                 raise TypeError(f"`obstacles` must hold lfd.Obstacle objects, got {type(o).__name__}")

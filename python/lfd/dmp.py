@@ -36,11 +36,11 @@ from __future__ import annotations
 
 import json
 import math
-import numbers
 
 import numpy as np
 
-from . import _core
+from . import _check, _core
+from .errors import NotFittedError
 
 __all__ = ["DMP"]
 
@@ -52,38 +52,13 @@ _PARAM_NAMES = (
 )  # fmt: skip
 
 
-def _int(name, v, allow_none=False):
-    if v is None and allow_none:
-        return None
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-        raise TypeError(f"`{name}` must be an int, got {type(v).__name__}")
-    return int(v)
+def _int(name, v, allow_none=False, lo=1):
+    return _check.integer(name, v, lo, optional=allow_none)
 
 
 def _real(name, v, allow_none=False):
-    if v is None and allow_none:
-        return None
-    if isinstance(v, bool) or not isinstance(v, numbers.Real):
-        raise TypeError(f"`{name}` must be a real number, got {type(v).__name__}")
-    return float(v)
-
-
-def _str(name, v):
-    if not isinstance(v, str):
-        raise TypeError(f"`{name}` must be a str, got {type(v).__name__}")
-    return v
-
-
-def _array(name, v, ndim):
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise TypeError(f"`{name}` must be an array of numbers: {e}") from None
-    allowed = ndim if isinstance(ndim, tuple) else (ndim,)
-    if a.ndim not in allowed:
-        want = " or ".join(f"{k}-D" for k in allowed)
-        raise ValueError(f"`{name}` must be a {want} array, got ndim {a.ndim} (shape {a.shape})")
-    return np.ascontiguousarray(a)
+    # range and finiteness are the core's checks (dmp_check_params), with its messages
+    return _check.real(name, v, optional=allow_none, finite=False)
 
 
 class DMP:
@@ -155,17 +130,17 @@ class DMP:
         n_threads=None,
     ):
         self.n_basis = _int("n_basis", n_basis)
-        self.formulation = _str("formulation", formulation)
+        self.formulation = _check.string("formulation", formulation)
         self.alpha_z = _real("alpha_z", alpha_z)
         beta_z = _real("beta_z", beta_z, allow_none=True)
         self.beta_z = self.alpha_z / 4.0 if beta_z is None else beta_z
         alpha_s = _real("alpha_s", alpha_s, allow_none=True)
         self.alpha_s = -math.log(0.01) if alpha_s is None else alpha_s
         self.overlap = _real("overlap", overlap)
-        self.widths = None if widths is None else [float(x) for x in _array("widths", widths, 1)]
-        self.integrator = _str("integrator", integrator)
+        self.widths = None if widths is None else [float(x) for x in _check.array("widths", widths, 1)]
+        self.integrator = _check.string("integrator", integrator)
         self.substeps = _int("substeps", substeps)
-        self.regression = _str("regression", regression)
+        self.regression = _check.string("regression", regression)
         self.ridge = _real("ridge", ridge)
         n_threads = _int("n_threads", n_threads, allow_none=True)
         if n_threads is not None and n_threads < 1:
@@ -233,12 +208,12 @@ class DMP:
 
     @staticmethod
     def _path(name, x):
-        a = _array(name, x, (1, 2))
+        a = _check.array(name, x, (1, 2))
         return a.reshape(-1, 1) if a.ndim == 1 else a
 
     def _fitted(self):
         if self._model is None:
-            raise RuntimeError("this DMP is not fitted yet: call fit(path, dt) first")
+            raise NotFittedError("this DMP is not fitted yet: call fit(path, dt) first")
         return self._model
 
     # ---- rollouts ------------------------------------------------------------------------
@@ -248,7 +223,9 @@ class DMP:
             duration=_real("duration", duration, allow_none=True),
             n_steps=_int("n_steps", n_steps, allow_none=True),
             t_end=_real("t_end", t_end, allow_none=True),
-            start_velocity=None if start_velocity is None else _array("start_velocity", start_velocity, 1),
+            start_velocity=(
+                None if start_velocity is None else _check.array("start_velocity", start_velocity, 1)
+            ),
         )
 
     def rollout(
@@ -282,8 +259,8 @@ class DMP:
             sample's state and time).
         """
         m = self._fitted()
-        s = None if start is None else _array("start", start, 1)
-        g = None if goal is None else _array("goal", goal, 1)
+        s = None if start is None else _check.array("start", start, 1)
+        g = None if goal is None else _check.array("goal", goal, 1)
         y, yd, ydd, t = m.rollout(s, g, **self._spec(duration, n_steps, t_end, start_velocity))
         return (t, y, yd, ydd) if return_times else (y, yd, ydd)
 
@@ -302,8 +279,8 @@ class DMP:
             Equal to the single rollouts, whatever the thread count.
         """
         m = self._fitted()
-        s = _array("starts", starts, 2)
-        g = _array("goals", goals, 2)
+        s = _check.array("starts", starts, 2)
+        g = _check.array("goals", goals, 2)
         y, yd, ydd, _ = m.rollout_batch(
             s, g, **self._spec(duration, n_steps, t_end, start_velocity), n_threads=self.n_threads
         )
@@ -321,14 +298,26 @@ class DMP:
         -------
         ndarray, shape (m, d)
         """
-        return self._fitted().forcing(_array("s", s, 1))
+        return self._fitted().forcing(_check.array("s", s, 1))
 
     def phase(self, t, duration=None):
-        r"""The phase :math:`s(t) = \exp(-\alpha_s t / \tau)` (``duration`` defaults to the demo's)."""
+        r"""The phase :math:`s(t) = \exp(-\alpha_s t / \tau)` (``duration`` defaults to the demo's).
+
+        ``t`` must be finite; ValueError when :math:`-\alpha_s t / \tau` is too large for the
+        phase to be a float (a negative ``t`` with a tiny ``duration``).
+        """
         tau = self._fitted().duration if duration is None else _real("duration", duration)
-        if not tau > 0:
-            raise ValueError(f"`duration` must be > 0, got {tau}")
-        return np.exp(-self.alpha_s * np.asarray(t, dtype=float) / tau)
+        if not (tau > 0 and np.isfinite(tau)):
+            raise ValueError(f"`duration` must be finite and > 0, got {tau}")
+        t = _check.array("t", t, finite=True)
+        with np.errstate(over="ignore"):
+            s = np.exp(-self.alpha_s * t / tau)
+        if not np.all(np.isfinite(s)):
+            raise ValueError(
+                f"`t` / `duration`: the phase exp(-alpha_s t / duration) overflows at "
+                f"t = {float(t.min())!r}, duration = {tau!r} (give t >= 0 or a longer duration)"
+            )
+        return s
 
     # ---- fitted attributes ---------------------------------------------------------------
 

@@ -7,8 +7,16 @@ types), always naming the argument. Numerical failures raise lfd's own classes:
 - :class:`LinAlgError`: a factorisation failed (e.g. a covariance is not positive definite;
   increase ``reg_covar``).
 - :class:`ConvergenceError`: an iterative method did not converge or produced non-finite values.
+
+A method that needs a fitted model raises :class:`NotFittedError` (a :class:`ValueError`, and a
+:class:`RuntimeError` as :class:`lfd.DMP` raised before) when it has not been fitted.
 """
 
 from ._core import ConvergenceError, LfdError, LinAlgError
 
-__all__ = ["LfdError", "LinAlgError", "ConvergenceError"]
+__all__ = ["LfdError", "LinAlgError", "ConvergenceError", "NotFittedError"]
+
+
+class NotFittedError(ValueError, RuntimeError):
+    """A method that needs a fitted model was called before ``fit`` (or ``load``)."""
+

@@ -18,8 +18,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import _core
+from . import _check, _core
 from .demo import Demo
+from .errors import NotFittedError
 
 __all__ = ["GaussianMixture", "NominalPath", "nominal_path"]
 
@@ -32,55 +33,8 @@ _INITS = ("kmeans", "random")
 # ---------------------------------------------------------------------------------------------
 
 
-def _int(name: str, v, lo: int) -> int:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
-        raise TypeError(f"`{name}` must be an int, got {type(v).__name__}")
-    v = int(v)
-    if v < lo:
-        raise ValueError(f"`{name}` must be >= {lo}, got {v}")
-    return v
-
-
-def _real(name: str, v, lo: float = 0.0) -> float:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
-        raise TypeError(f"`{name}` must be a real number, got {type(v).__name__}")
-    v = float(v)
-    if not np.isfinite(v) or v < lo:
-        raise ValueError(f"`{name}` must be finite and >= {lo}, got {v}")
-    return v
-
-
-def _choice(name: str, v, options) -> str:
-    if not isinstance(v, str):
-        raise TypeError(f"`{name}` must be a str, got {type(v).__name__}")
-    if v not in options:
-        raise ValueError(f"`{name}` must be one of {', '.join(map(repr, options))}; got {v!r}")
-    return v
-
-
-def _seed(name: str, v) -> int:
-    v = _int(name, v, 0)
-    if v >= 2**64:
-        raise ValueError(f"`{name}` must be below 2**64, got {v}")
-    return v
-
-
-def _threads(v) -> Optional[int]:
-    return None if v is None else _int("n_threads", v, 1)
-
-
-def _array(name: str, v, ndim=None) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise TypeError(f"`{name}` must be an array of numbers: {e}") from None
-    if ndim is not None and a.ndim not in ((ndim,) if isinstance(ndim, int) else ndim):
-        raise ValueError(f"`{name}` must have ndim {ndim}, got an array of shape {a.shape}")
-    return np.ascontiguousarray(a)
-
-
 def _X(name: str, X, n_features: Optional[int] = None) -> np.ndarray:
-    a = _array(name, X)
+    a = _check.array(name, X)
     if a.ndim != 2:
         raise ValueError(
             f"`{name}` must be a 2-D array of shape (n_samples, n_features), got shape {a.shape}"
@@ -196,22 +150,22 @@ class GaussianMixture:
         seed: int = 0,
         n_threads: Optional[int] = None,
     ):
-        self.n_components = _int("n_components", n_components, 1)
-        self.covariance_type = _choice("covariance_type", covariance_type, _COV_TYPES)
-        self.tol = _real("tol", tol)
-        self.reg_covar = _real("reg_covar", reg_covar)
-        self.max_iter = _int("max_iter", max_iter, 0)
-        self.n_init = _int("n_init", n_init, 1)
-        self.init_params = _choice("init_params", init_params, _INITS)
+        self.n_components = _check.integer("n_components", n_components, 1)
+        self.covariance_type = _check.choice("covariance_type", covariance_type, _COV_TYPES)
+        self.tol = _check.real("tol", tol, 0.0)
+        self.reg_covar = _check.real("reg_covar", reg_covar, 0.0)
+        self.max_iter = _check.integer("max_iter", max_iter, 0)
+        self.n_init = _check.integer("n_init", n_init, 1)
+        self.init_params = _check.choice("init_params", init_params, _INITS)
         if precisions_init is not None and covariances_init is not None:
             raise ValueError("give at most one of `precisions_init` and `covariances_init`")
-        self.weights_init = None if weights_init is None else _array("weights_init", weights_init, 1)
-        self.means_init = None if means_init is None else _array("means_init", means_init, 2)
+        self.weights_init = None if weights_init is None else _check.array("weights_init", weights_init, 1)
+        self.means_init = None if means_init is None else _check.array("means_init", means_init, 2)
         self.precisions_init = (
-            None if precisions_init is None else _array("precisions_init", precisions_init, (2, 3))
+            None if precisions_init is None else _check.array("precisions_init", precisions_init, (2, 3))
         )
         self.covariances_init = (
-            None if covariances_init is None else _array("covariances_init", covariances_init, (2, 3))
+            None if covariances_init is None else _check.array("covariances_init", covariances_init, (2, 3))
         )
         if self.weights_init is not None and self.weights_init.shape != (self.n_components,):
             raise ValueError(
@@ -221,8 +175,8 @@ class GaussianMixture:
             raise ValueError(
                 f"`means_init` must have shape ({self.n_components}, d), got {self.means_init.shape}"
             )
-        self.seed = _seed("seed", seed)
-        self.n_threads = _threads(n_threads)
+        self.seed = _check.seed("seed", seed)
+        self.n_threads = _check.threads("n_threads", n_threads)
         self._mix = None
 
     # ---- fitting ---------------------------------------------------------------------------
@@ -258,7 +212,7 @@ class GaussianMixture:
         n, d = X.shape
         w = None
         if sample_weight is not None:
-            w = _array("sample_weight", sample_weight)
+            w = _check.array("sample_weight", sample_weight)
             if w.shape != (n,):
                 raise ValueError(f"`sample_weight` must have shape ({n},), got {w.shape}")
         k = self.n_components
@@ -318,13 +272,13 @@ class GaussianMixture:
             With ``converged_ = False``, ``n_iter_ = 0`` and an empty ``lower_bounds_`` (no EM
             was run).
         """
-        w = _array("weights", weights, 1)
-        m = _array("means", means, 2)
+        w = _check.array("weights", weights, 1)
+        m = _check.array("means", means, 2)
         k, d = m.shape
         if w.shape != (k,):
             raise ValueError(f"`weights` must have shape ({k},), got {w.shape}")
-        c = _as_full("covariances", _array("covariances", covariances, (2, 3)), k, d,
-                     _choice("covariance_type", covariance_type, _COV_TYPES))  # fmt: skip
+        c = _as_full("covariances", _check.array("covariances", covariances, (2, 3)), k, d,
+                     _check.choice("covariance_type", covariance_type, _COV_TYPES))  # fmt: skip
         gm = cls(k, covariance_type=covariance_type, **kwargs)
         gm._set_fitted(_core.Mixture(w, m, c, covariance_type), False, 0, -np.inf, [])
         return gm
@@ -333,7 +287,7 @@ class GaussianMixture:
 
     def _fitted(self):
         if self._mix is None:
-            raise ValueError("this GaussianMixture is not fitted yet; call fit(X) first")
+            raise NotFittedError("this GaussianMixture is not fitted yet; call fit(X) first")
         return self._mix
 
     def score_samples(self, X) -> np.ndarray:
@@ -385,8 +339,8 @@ class GaussianMixture:
             The component of each sample.
         """
         mix = self._fitted()
-        n = _int("n_samples", n_samples, 1)
-        s = self.seed if seed is None else _seed("seed", seed)
+        n = _check.integer("n_samples", n_samples, 1)
+        s = self.seed if seed is None else _check.seed("seed", seed)
         return mix.sample(n, s)
 
     def regress(self, X_in, in_dims=(0,)):
@@ -418,22 +372,14 @@ class GaussianMixture:
         University (2004); Calinon et al. (2007).
         """
         mix = self._fitted()
-        if isinstance(in_dims, (numbers.Integral, np.integer)) and not isinstance(in_dims, bool):
-            dims = [int(in_dims)]
-        else:
-            try:
-                dims = list(in_dims)
-            except TypeError:
-                raise TypeError(
-                    f"`in_dims` must be an int or a sequence of ints, got {type(in_dims).__name__}"
-                ) from None
-            for v in dims:
-                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Integral, np.integer)):
-                    raise TypeError(f"`in_dims` must hold ints, got {type(v).__name__}")
-            dims = [int(v) for v in dims]
+        if isinstance(in_dims, (numbers.Integral, np.integer)) and not isinstance(in_dims, (bool, np.bool_)):
+            in_dims = [in_dims]
+        elif isinstance(in_dims, (str, bytes)) or not hasattr(in_dims, "__iter__"):
+            raise TypeError(f"`in_dims` must be an int or a sequence of ints, got {type(in_dims).__name__}")
+        dims = [_check.integer("in_dims", v, None) for v in in_dims]
         if any(v < 0 for v in dims):
             raise ValueError(f"`in_dims` must be non-negative, got {dims}")
-        x = _array("X_in", X_in)
+        x = _check.array("X_in", X_in)
         if x.ndim == 1 and len(dims) == 1:
             x = x.reshape(-1, 1)
         if x.ndim != 2 or x.shape[1] != len(dims):
@@ -597,11 +543,11 @@ def nominal_path(
     for i, d in enumerate(ds):
         if d.dim != p:
             raise ValueError(f"`demos`: demo {i} has dimension {d.dim}, demo 0 has {p}")
-    k = _int("n_components", n_components, 1)
-    r = _real("exclude_radius", exclude_radius)
-    s = _seed("seed", seed)
-    t = None if n_samples is None else _int("n_samples", n_samples, 2)
-    nt = _threads(n_threads)
+    k = _check.integer("n_components", n_components, 1)
+    r = _check.real("exclude_radius", exclude_radius, 0.0)
+    s = _check.seed("seed", seed)
+    t = None if n_samples is None else _check.integer("n_samples", n_samples, 2)
+    nt = _check.threads("n_threads", n_threads)
     pts = [np.ascontiguousarray(d.points, dtype=float) for d in ds]
     obs = [[np.asarray(o.position, dtype=float) for o in d.obstacles] for d in ds]
     times, mean, cov, mix, conv, n_iter, lbs, n_exc = _core.nominal_path(pts, obs, k, r, s, t, nt)

@@ -35,26 +35,54 @@ DEMOS_VERSION = 1
 def _demo_from_json(i: int, d) -> Demo:
     if not isinstance(d, dict) or "points" not in d:
         raise ValueError(f"demo {i}: expected an object with a 'points' list")
+    raw = d.get("obstacles", [])
+    if not isinstance(raw, list):
+        raise ValueError(f"demo {i}: 'obstacles' must be a list of objects, got {type(raw).__name__}")
     obstacles = []
-    for j, o in enumerate(d.get("obstacles", [])):
+    for j, o in enumerate(raw):
         if not isinstance(o, dict) or "position" not in o or "class" not in o:
             raise ValueError(f"demo {i}, obstacle {j}: expected an object with 'class' and 'position'")
         try:
             obstacles.append(Obstacle(o["position"], o["class"]))
         except (TypeError, ValueError) as e:
             raise ValueError(f"demo {i}, obstacle {j}: {e}") from None
+    if not isinstance(d["points"], list):
+        raise ValueError(f"demo {i}: 'points' must be a list of points, got {type(d['points']).__name__}")
     try:
         return Demo(d["points"], obstacles)
     except (TypeError, ValueError) as e:
         raise ValueError(f"demo {i}: {e}") from None
 
 
-def _load_json(path: str) -> list[Demo]:
+def read_json(path: str, what: str):
+    """The JSON document in the file ``path`` (``what`` names it in messages).
+
+    Every way a file can be damaged (not UTF-8, truncated, bit flips, nesting too deep for the
+    parser, numbers too long) raises ValueError naming the file.
+    """
+    with open(path, "rb") as f:
+        raw = f.read()
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a {what}: not UTF-8 text (byte {e.start})") from None
+    return parse_json(text, f"{path}: ")
+
+
+def parse_json(text, prefix: str = ""):
+    """``json.loads(text)``, with ValueError (starting with ``prefix``) for every malformed input."""
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
+        raise ValueError(f"{prefix}not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
+    except RecursionError:
+        raise ValueError(f"{prefix}not valid JSON (nested too deeply)") from None
+    except ValueError as e:  # e.g. an integer literal longer than Python's digit limit
+        raise ValueError(f"{prefix}not valid JSON ({e})") from None
+
+
+def _load_json(path: str) -> list[Demo]:
+    data = read_json(path, "task file")
     if not isinstance(data, dict) or data.get("format") != DEMOS_FORMAT:
         raise ValueError(f"{path}: not an lfd task file (expected \"format\": \"{DEMOS_FORMAT}\")")
     if data.get("version") != DEMOS_VERSION:
@@ -65,34 +93,53 @@ def _load_json(path: str) -> list[Demo]:
     demos = data.get("demos")
     if not isinstance(demos, list) or not demos:
         raise ValueError(f"{path}: 'demos' must be a non-empty list")
-    return [_demo_from_json(i, d) for i, d in enumerate(demos)]
+    try:
+        return [_demo_from_json(i, d) for i, d in enumerate(demos)]
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
+def _read_npz(path: str) -> dict:
+    """Every array of the archive, read now (``np.load`` is lazy: damage shows when reading)."""
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not hasattr(z, "files"):
+            raise ValueError("a single .npy array, not an archive")
+        with z:
+            return {name: np.asarray(z[name]) for name in z.files}
+    except Exception as e:  # zipfile.BadZipFile, EOFError, zlib.error, OSError, ValueError, ...
+        raise ValueError(f"{path}: not a readable .npz archive ({type(e).__name__}: {e})") from None
 
 
 def _load_npz(path: str) -> list[Demo]:
-    try:
-        z = np.load(path, allow_pickle=False)
-    except Exception as e:  # numpy raises several types for corrupt archives
-        raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
-    with z:
-        demos = []
-        i = 0
-        while f"points_{i}" in z.files:
-            obstacles = []
-            if f"obstacles_{i}" in z.files:
+    z = _read_npz(path)
+    demos = []
+    i = 0
+    while f"points_{i}" in z:
+        obstacles = []
+        try:
+            if f"obstacles_{i}" in z:
                 pos = np.atleast_2d(z[f"obstacles_{i}"])
-                if f"classes_{i}" not in z.files:
-                    raise ValueError(f"{path}: 'obstacles_{i}' has no matching 'classes_{i}'")
+                if f"classes_{i}" not in z:
+                    raise ValueError(f"'obstacles_{i}' has no matching 'classes_{i}'")
                 cls = np.atleast_1d(z[f"classes_{i}"])
-                if len(cls) != len(pos):
+                if cls.ndim != 1 or cls.dtype.kind not in "US":
                     raise ValueError(
-                        f"{path}: 'classes_{i}' has {len(cls)} entries, 'obstacles_{i}' has {len(pos)}"
+                        f"'classes_{i}' must be a 1-D array of strings, got {cls.dtype} {cls.shape}"
                     )
-                obstacles = [Obstacle(p, str(c)) for p, c in zip(pos, cls)]
-            try:
-                demos.append(Demo(z[f"points_{i}"], obstacles))
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"{path}: demo {i}: {e}") from None
-            i += 1
+                if pos.ndim != 2 or len(cls) != len(pos):
+                    raise ValueError(
+                        f"'classes_{i}' has {len(cls)} entries, 'obstacles_{i}' has shape {pos.shape}"
+                    )
+                for j, (p, c) in enumerate(zip(pos, cls)):
+                    try:
+                        obstacles.append(Obstacle(p, str(c)))
+                    except (TypeError, ValueError) as e:
+                        raise ValueError(f"obstacle {j}: {e}") from None
+            demos.append(Demo(z[f"points_{i}"], obstacles))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: demo {i}: {e}") from None
+        i += 1
     if not demos:
         raise ValueError(f"{path}: no 'points_0' array: not an lfd task archive")
     return demos

@@ -21,9 +21,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import _core
+from . import _check, _core
 from .demo import Demo
-from .mpc import MPC, Reward, _is_int, _is_real, _path
+from .mpc import MPC, Reward, _is_path_like, _path
 
 __all__ = ["IOC", "IOCReport"]
 
@@ -141,7 +141,7 @@ def _demos(demos, p: int | None = None):
 
 
 def _nominals(nominal, n_demos: int):
-    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and np.ndim(nominal[0]) == 2:
+    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and _is_path_like(nominal[0]):
         noms = [_path(n, f"nominal[{i}]") for i, n in enumerate(nominal)]
         if len(noms) != n_demos:
             raise ValueError(f"`nominal`: give one path or one per demo ({n_demos}), got {len(noms)}")
@@ -225,27 +225,19 @@ class IOC:
             mpc = MPC()
         if not isinstance(mpc, MPC):
             raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
-        for name, v in (("n_starts", n_starts), ("seed", seed), ("max_iter", max_iter)):
-            if not _is_int(v):
-                raise TypeError(f"`{name}` must be an int, got {type(v).__name__}")
-        if n_starts < 1:
-            raise ValueError(f"invalid `n_starts`: must be at least 1, got {n_starts}")
-        if max_iter < 1:
-            raise ValueError(f"invalid `max_iter`: must be at least 1, got {max_iter}")
-        if seed < 0:
-            raise ValueError(f"invalid `seed`: must be >= 0, got {seed}")
-        if gradient not in ("exact", "fd"):
-            raise ValueError(f"invalid `gradient`: expected 'exact' or 'fd', got {gradient!r}")
-        if n_threads is not None and (not _is_int(n_threads) or n_threads < 1):
-            raise ValueError(f"`n_threads` must be a positive int or None, got {n_threads!r}")
-        for name, v in (
-            ("first_step", first_step), ("start_spread", start_spread), ("fd_step", fd_step),
-            ("gtol", gtol), ("identifiability_threshold", identifiability_threshold),
-        ):  # fmt: skip
-            if not _is_real(v):
-                raise TypeError(f"`{name}` must be a float, got {type(v).__name__}")
-            if not np.isfinite(v) or v < 0 or (v == 0 and name != "start_spread"):
-                raise ValueError(f"invalid `{name}`: must be positive and finite, got {v}")
+        n_starts = _check.integer("n_starts", n_starts, 1)
+        max_iter = _check.integer("max_iter", max_iter, 1)
+        seed = _check.seed("seed", seed)
+        gradient = _check.choice("gradient", gradient, ("exact", "fd"))
+        n_threads = _check.threads("n_threads", n_threads)
+        start_spread = _check.real("start_spread", start_spread, 0.0)
+        first_step, fd_step, gtol, identifiability_threshold = (
+            _check.real(name, v, 0.0, lo_open=True)
+            for name, v in (
+                ("first_step", first_step), ("fd_step", fd_step), ("gtol", gtol),
+                ("identifiability_threshold", identifiability_threshold),
+            )
+        )  # fmt: skip
         self.classes = tuple(classes)
         self.mpc = mpc
         self.n_starts = int(n_starts)
@@ -270,9 +262,12 @@ class IOC:
             if init.dim != p:
                 raise ValueError(f"`{name}` has p = {init.dim}, the demos have p = {p}")
             return np.log(np.concatenate([init.Q, *[init.R_inv[c] for c in self.classes]])).tolist()
-        th = np.asarray(init, dtype=float) if not isinstance(init, (str, bytes)) else None
-        if th is None or th.ndim != 1:
+        if isinstance(init, (str, bytes)):
             raise TypeError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters")
+        th = _check.array(name, init)
+        if th.ndim != 1:
+            raise ValueError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters, "
+                             f"got shape {th.shape}")
         n = p * (1 + len(self.classes))
         if th.size != n:
             raise ValueError(f"`{name}` must have p (1 + K) = {n} log-parameters, got {th.size}")
@@ -353,8 +348,8 @@ class IOC:
         grad : ndarray, shape (P,)
         jtj : ndarray, shape (P, P)
         """
-        if gradient is not None and gradient not in ("exact", "fd"):
-            raise ValueError(f"invalid `gradient`: expected 'exact' or 'fd', got {gradient!r}")
+        if gradient is not None:
+            gradient = _check.choice("gradient", gradient, ("exact", "fd"))
         dm, noms, p = self._prepare(demos, nominal)
         if reward is None:
             raise TypeError("`reward` must be an lfd.Reward or log-parameters")

@@ -20,28 +20,19 @@ Robot Tasks from Human Demonstration", ICRA 2015, sections III-A and IV.
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from . import _core
+from . import _check, _core
 from .demo import Obstacle
 
 __all__ = ["Reward", "MPC", "Plan", "plan", "plan_batch", "path_normals"]
 
 
-def _float_array(value, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be an array of numbers, got {type(value).__name__}") from None
-    return arr
-
-
 def _diagonal(value, name: str, p: int | None = None) -> np.ndarray:
     """A positive diagonal given as shape (p,) or as a diagonal (p, p) matrix."""
-    arr = _float_array(value, name)
+    arr = _check.array(name, value)
     if arr.ndim == 2:
         if arr.shape[0] != arr.shape[1]:
             raise ValueError(f"`{name}` must be (p,) or a diagonal (p, p) matrix, got shape {arr.shape}")
@@ -65,14 +56,14 @@ def _diagonal(value, name: str, p: int | None = None) -> np.ndarray:
 
 
 def _point(value, name: str, p: int) -> np.ndarray:
-    arr = _float_array(value, name)
+    arr = _check.array(name, value)
     if arr.shape != (p,):
         raise ValueError(f"`{name}` must have shape ({p},), got {arr.shape}")
     return np.ascontiguousarray(arr)
 
 
 def _path(value, name: str, p: int | None = None) -> np.ndarray:
-    arr = _float_array(value, name)
+    arr = _check.array(name, value)
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):
         raise ValueError(f"`{name}` must be a (T, p) array with p = 2 or 3, got shape {arr.shape}")
     if p is not None and arr.shape[1] != p:
@@ -80,6 +71,14 @@ def _path(value, name: str, p: int | None = None) -> np.ndarray:
     if arr.shape[0] < 2:
         raise ValueError(f"`{name}` needs at least 2 samples, got {arr.shape[0]}")
     return np.ascontiguousarray(arr)
+
+
+def _is_path_like(value) -> bool:
+    """Whether ``value`` has two dimensions (one (T, p) path rather than a list of them)."""
+    try:
+        return np.ndim(value) == 2
+    except (TypeError, ValueError):  # ragged nesting
+        return False
 
 
 def _obstacles(obstacles, name: str, p: int) -> tuple[np.ndarray, list[str]]:
@@ -189,7 +188,7 @@ class Reward:
         """
         if isinstance(classes, str) or not isinstance(classes, Sequence):
             raise TypeError("`classes` must be a sequence of class names")
-        th = _float_array(theta, "theta")
+        th = _check.array("theta", theta)
         if th.ndim != 1:
             raise ValueError(f"`theta` must be 1-D, got shape {th.shape}")
         k = len(classes)
@@ -264,14 +263,6 @@ class Reward:
 _SOLVERS = ("newton", "lbfgs")
 
 
-def _is_real(v) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool)
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
-
-
 class MPC:
     r"""Settings of the receding-horizon planner (the paper's eq. 7).
 
@@ -310,29 +301,17 @@ class MPC:
         tol: float = 1e-8,
         solver: str = "newton",
     ):
-        if not _is_int(horizon):
-            raise TypeError(f"`horizon` must be an int, got {type(horizon).__name__}")
-        if not _is_real(lag):
-            raise TypeError(f"`lag` must be a float, got {type(lag).__name__}")
-        if u_max is not None and not _is_real(u_max):
-            raise TypeError(f"`u_max` must be a float or None, got {type(u_max).__name__}")
-        if not _is_int(max_iter):
-            raise TypeError(f"`max_iter` must be an int, got {type(max_iter).__name__}")
-        if not _is_real(tol):
-            raise TypeError(f"`tol` must be a float, got {type(tol).__name__}")
-        if not isinstance(solver, str):
-            raise TypeError(f"`solver` must be a str, got {type(solver).__name__}")
-        if solver not in _SOLVERS:
-            raise ValueError(f"invalid `solver`: expected one of {_SOLVERS}, got {solver!r}")
-        if horizon < 1:
-            raise ValueError(f"invalid `horizon`: must be at least 1, got {horizon}")
-        if max_iter < 1:
-            raise ValueError(f"invalid `max_iter`: must be at least 1, got {max_iter}")
+        horizon = _check.integer("horizon", horizon, 1)
+        lag = _check.real("lag", lag, finite=False)  # its range is the core's check
+        u_max = _check.real("u_max", u_max, optional=True, finite=False)
+        max_iter = _check.integer("max_iter", max_iter, 1)
+        tol = _check.real("tol", tol, finite=False)
+        solver = _check.choice("solver", solver, _SOLVERS)
         if d_bounds is not None:
             if isinstance(d_bounds, (str, bytes)) or not isinstance(d_bounds, Sequence) or len(d_bounds) != 2:
                 raise TypeError("`d_bounds` must be a pair (d_min, d_max)")
-            lo = np.atleast_1d(_float_array(d_bounds[0], "d_bounds")).astype(float)
-            hi = np.atleast_1d(_float_array(d_bounds[1], "d_bounds")).astype(float)
+            lo = np.atleast_1d(_check.array("d_bounds", d_bounds[0])).astype(float)
+            hi = np.atleast_1d(_check.array("d_bounds", d_bounds[1])).astype(float)
             if lo.ndim != 1 or hi.ndim != 1:
                 raise ValueError("`d_bounds`: d_min and d_max must be scalars or 1-D sequences")
             d_bounds = (lo, hi)
@@ -340,8 +319,8 @@ class MPC:
             missing = "A" if A is None else "B"
             raise ValueError(f"`{missing}` is required: give `A` and `B` together")
         if A is not None:
-            A = np.atleast_2d(_float_array(A, "A"))
-            B = np.atleast_2d(_float_array(B, "B"))
+            A = np.atleast_2d(_check.array("A", A))
+            B = np.atleast_2d(_check.array("B", B))
         self.horizon = int(horizon)
         self.lag = float(lag)
         self.u_max = None if u_max is None else float(u_max)
@@ -495,11 +474,10 @@ def plan_batch(nominal, environments, reward: Reward, mpc: MPC | None = None, n_
     """
     reward = _reward(reward)
     mpc = _mpc(mpc)
-    if n_threads is not None and (not _is_int(n_threads) or n_threads < 1):
-        raise ValueError(f"`n_threads` must be a positive int or None, got {n_threads!r}")
+    n_threads = _check.threads("n_threads", n_threads)
     if isinstance(environments, (str, bytes)) or not isinstance(environments, Sequence):
         raise TypeError("`environments` must be a sequence of obstacle lists")
-    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and np.ndim(nominal[0]) == 2:
+    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and _is_path_like(nominal[0]):
         noms = [_path(n, f"nominal[{i}]", reward.dim) for i, n in enumerate(nominal)]
         if len(noms) != len(environments):
             raise ValueError(

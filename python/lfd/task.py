@@ -8,14 +8,25 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from . import _core
+from . import _check, _core
 from .demo import Demo, Obstacle
+from .errors import NotFittedError
+from .io import parse_json
 
 __all__ = ["TaskModel"]
 
 
+def _sequence(v, name: str, what: str) -> list:
+    if isinstance(v, (str, bytes, Obstacle, Demo)):
+        raise TypeError(f"`{name}` must be a sequence of {what}, got {type(v).__name__}")
+    try:
+        return list(v)
+    except TypeError:
+        raise TypeError(f"`{name}` must be a sequence of {what}, got {type(v).__name__}") from None
+
+
 def _obstacle_arrays(obstacles, name: str, p: int):
-    obstacles = list(obstacles)
+    obstacles = _sequence(obstacles, name, "lfd.Obstacle")
     for o in obstacles:
         if not isinstance(o, Obstacle):
             raise TypeError(f"`{name}` must hold lfd.Obstacle objects, got {type(o).__name__}")
@@ -49,7 +60,7 @@ def _demos_arg(demos, name: str = "demos"):
 def _point(v, name: str, p: int):
     if v is None:
         return None
-    a = np.asarray(v, dtype=float)
+    a = _check.array(name, v)
     if a.shape != (p,):
         raise ValueError(f"`{name}` must have shape ({p},), got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -58,7 +69,9 @@ def _point(v, name: str, p: int):
 
 
 def _points(v, name: str, p: int, n: int):
-    a = np.asarray(v, dtype=float)
+    a = _check.array(name, v)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"`{name}` contains NaN or infinite values")
     if a.ndim == 1:
         a = np.broadcast_to(a, (n, a.shape[0]))
     if a.shape != (n, p):
@@ -66,6 +79,74 @@ def _points(v, name: str, p: int, n: int):
     if not np.all(np.isfinite(a)):
         raise ValueError(f"`{name}` contains NaN or infinite values")
     return np.ascontiguousarray(a)
+
+
+def _why(e: BaseException) -> str:
+    return f"missing key {e}" if isinstance(e, KeyError) else str(e) or type(e).__name__
+
+
+def _settings_from_core(params) -> dict:
+    """The constructor's arguments from the core's ``params`` section of a model file."""
+    from .dmp import DMP
+    from .mpc import MPC
+
+    if not isinstance(params, dict) or not isinstance(params.get("mpc"), dict):
+        raise TypeError("'params' and 'params.mpc' must be objects")
+    mpc = params["mpc"]
+    solvers = {"ProjectedNewton": "newton", "Lbfgs": "lbfgs"}
+    if mpc["solver"] not in solvers:
+        raise ValueError(f"unknown solver {mpc['solver']!r}")
+    kw = dict(
+        horizon=mpc["horizon"], u_max=mpc["u_max"], d_bounds=mpc["d_bounds"],
+        max_iter=mpc["max_iter"], tol=mpc["tol"], solver=solvers[mpc["solver"]],
+    )  # fmt: skip
+    dyn = mpc["dynamics"]
+    if not isinstance(dyn, dict) or len(dyn) != 1:
+        raise TypeError("'params.mpc.dynamics' must be {\"Lag\": a} or {\"Linear\": {...}}")
+    if "Lag" in dyn:
+        kw["lag"] = dyn["Lag"]
+    else:
+        lin = dyn["Linear"]
+        k = _check.integer("params.mpc.dynamics.Linear.k", lin["k"], 1, 3)
+        kw["A"] = np.reshape(_check.array("A", lin["a"]), (k, k))
+        kw["B"] = np.reshape(_check.array("B", lin["b"]), (k, k))
+    if not isinstance(params["dmp"], dict):
+        raise TypeError("'params.dmp' must be an object")
+    return dict(
+        n_components=params["n_components"], exclude_radius=params["exclude_radius"],
+        n_samples=params["n_samples"], dmp=DMP(**params["dmp"]), mpc=MPC(**kw),
+        classes=params["classes"], n_starts=params["n_starts"], max_iter=params["max_iter"],
+        seed=params["seed"], n_threads=params["n_threads"],
+    )  # fmt: skip
+
+
+def _comparable(settings: dict) -> dict:
+    """``get_params()`` without what a model file's core section does not record."""
+    out = dict(settings)
+    out["dmp"] = {k: v for k, v in settings["dmp"]["params"].items() if k != "n_threads"}
+    mpc = dict(settings["mpc"])
+    if mpc.get("A") is not None:
+        mpc.pop("lag")  # ignored with user dynamics
+    out["mpc"] = mpc
+    return out
+
+
+def _first_difference(a, b, where: str = "") -> Optional[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{where}.{k}" if where else k)
+            if d is not None:
+                return d
+        return None
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        if len(a) != len(b):
+            return f"{where} ({list(a)!r} != {list(b)!r})"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = _first_difference(x, y, f"{where}[{i}]")
+            if d is not None:
+                return d
+        return None
+    return None if a == b else f"{where} ({a!r} != {b!r})"
 
 
 class TaskModel:
@@ -146,15 +227,9 @@ class TaskModel:
         from .dmp import DMP
         from .mpc import MPC
 
-        if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)):
-            raise TypeError(f"`n_components` must be an int, got {type(n_components).__name__}")
-        if n_components < 1:
-            raise ValueError(f"`n_components` must be at least 1, got {n_components}")
-        exclude_radius = float(exclude_radius)
-        if not (np.isfinite(exclude_radius) and exclude_radius >= 0):
-            raise ValueError(f"`exclude_radius` must be finite and >= 0, got {exclude_radius}")
-        if n_samples is not None and (not isinstance(n_samples, (int, np.integer)) or n_samples < 3):
-            raise ValueError(f"`n_samples` must be an int >= 3 or None, got {n_samples!r}")
+        n_components = _check.integer("n_components", n_components, 1)
+        exclude_radius = _check.real("exclude_radius", exclude_radius, 0.0)
+        n_samples = _check.integer("n_samples", n_samples, 3, optional=True)
         dmp = DMP() if dmp is None else dmp
         if not isinstance(dmp, DMP):
             raise TypeError(f"`dmp` must be an lfd.DMP, got {type(dmp).__name__}")
@@ -162,16 +237,14 @@ class TaskModel:
         if not isinstance(mpc, MPC):
             raise TypeError(f"`mpc` must be an lfd.MPC, got {type(mpc).__name__}")
         if classes is not None:
-            if isinstance(classes, str) or not all(isinstance(c, str) for c in classes):
+            classes = _sequence(classes, "classes", "class names (str)")
+            if not all(isinstance(c, str) for c in classes):
                 raise TypeError("`classes` must be a sequence of class names (str)")
             classes = tuple(classes)
-        for name, v in (("n_starts", n_starts), ("max_iter", max_iter)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"`{name}` must be an int >= 1, got {v!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"`seed` must be a non-negative int, got {seed!r}")
-        if n_threads is not None and (not isinstance(n_threads, (int, np.integer)) or n_threads < 1):
-            raise ValueError(f"`n_threads` must be an int >= 1 or None, got {n_threads!r}")
+        n_starts = _check.integer("n_starts", n_starts, 1)
+        max_iter = _check.integer("max_iter", max_iter, 1)
+        seed = _check.seed("seed", seed)
+        n_threads = _check.threads("n_threads", n_threads)
         self.n_components = int(n_components)
         self.exclude_radius = exclude_radius
         self.n_samples = None if n_samples is None else int(n_samples)
@@ -227,7 +300,7 @@ class TaskModel:
 
     def _fitted(self):
         if self._core is None:
-            raise ValueError("this TaskModel is not fitted yet: call fit first")
+            raise NotFittedError("this TaskModel is not fitted yet: call fit first")
         return self._core
 
     # ---- fitted attributes ----------------------------------------------------------------
@@ -330,7 +403,7 @@ class TaskModel:
         """
         core = self._fitted()
         p = core.dim()
-        environments = list(environments)
+        environments = _sequence(environments, "environments", "obstacle lists")
         n = len(environments)
         envs = [_obstacle_arrays(e, f"environments[{i}]", p) for i, e in enumerate(environments)]
         plans = core.reproduce_batch(
@@ -382,19 +455,31 @@ class TaskModel:
         from .dmp import DMP
         from .mpc import MPC
 
-        try:
-            data = json.loads(s)
-        except json.JSONDecodeError as e:
-            raise ValueError(f"model format: not valid JSON ({e.msg} at line {e.lineno})") from None
+        if isinstance(s, (bytes, bytearray)):
+            try:
+                s = bytes(s).decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise ValueError(f"model format: not UTF-8 text (byte {e.start})") from None
+        if not isinstance(s, str):
+            raise TypeError(f"`s` must be a str, got {type(s).__name__}")
+        data = parse_json(s, "model format: ")
         if not isinstance(data, dict):
             raise ValueError("model format: not an lfd task model")
         py = data.pop("python", None)
-        core = _core.TaskModelCore.from_json(json.dumps(data), None if classes is None else list(classes))
-        if py is None:
-            obj = cls()
-        else:
+        try:
+            core_json = json.dumps(data)
+        except (RecursionError, ValueError) as e:
+            raise ValueError(f"model format: not an lfd task model ({type(e).__name__})") from None
+        core = _core.TaskModelCore.from_json(core_json, None if classes is None else list(classes))
+        # The core's "params" are the settings the model plans with; the "python" section (the
+        # constructor's arguments) must agree with them.
+        try:
+            obj = cls(**_settings_from_core(data["params"]))
+        except (KeyError, TypeError, IndexError, ValueError) as e:
+            raise ValueError(f"model format: corrupted 'params' ({_why(e)})") from None
+        if py is not None:
             try:
-                obj = cls(
+                given = cls(
                     n_components=py["n_components"],
                     exclude_radius=py["exclude_radius"],
                     n_samples=py["n_samples"],
@@ -406,8 +491,15 @@ class TaskModel:
                     seed=py["seed"],
                     n_threads=py["n_threads"],
                 )
-            except (KeyError, TypeError) as e:
-                raise ValueError(f"model format: corrupted settings ({e})") from None
+            except (KeyError, TypeError, IndexError, ValueError) as e:
+                raise ValueError(f"model format: corrupted settings ({_why(e)})") from None
+            where = _first_difference(_comparable(given.get_params()), _comparable(obj.get_params()))
+            if where is not None:
+                raise ValueError(
+                    "model format: corrupted settings: the 'python' section disagrees with 'params' "
+                    f"at {where}"
+                )
+            obj = given
         obj._core = core
         return obj
 
@@ -423,7 +515,7 @@ class TaskModel:
         path = os.fspath(path)
         if not os.path.exists(path):
             raise FileNotFoundError(f"{path}: no such file")
-        with open(path, encoding="utf-8") as f:
+        with open(path, "rb") as f:
             s = f.read()
         try:
             return cls.from_json(s, classes)
