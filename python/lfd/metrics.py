@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _check
 from .demo import Demo
 
 __all__ = ["mse", "mse_r", "mse_av", "precision", "MSE_R", "MSE_av"]
@@ -36,10 +37,7 @@ def _as_points(x, name: str, index: int) -> np.ndarray:
         a = x.points
     else:
         pts = getattr(x, "path", x)  # an lfd.Plan gives its path
-        try:
-            a = np.asarray(pts, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"`{name}`[{index}] must be an array of shape (T, p), a Demo or a Plan") from exc
+        a = _check.array(f"{name}[{index}]", pts)
     if a.ndim != 2 or a.shape[1] not in (2, 3) or a.shape[0] < 1:
         raise ValueError(f"`{name}`[{index}] must have shape (T, p) with p = 2 or 3, got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -53,10 +51,10 @@ def _as_list(x, name: str) -> list:
         return [x]
     if not isinstance(x, np.ndarray):
         try:
-            arr = np.asarray(x, dtype=float)
+            arr = np.asarray(x)
         except (TypeError, ValueError):
             arr = None  # a ragged sequence or a sequence of objects
-        if arr is not None and arr.ndim in (2, 3):
+        if arr is not None and arr.dtype.kind in "biufc" and arr.ndim in (2, 3):
             x = arr
     if isinstance(x, np.ndarray):
         if x.ndim == 2:
