@@ -306,3 +306,28 @@ def test_model_file_wrong_types_are_value_errors(tmp_path, model_json, key, valu
     p.write_text(json.dumps(d))
     with pytest.raises(ValueError, match="m.json: "):
         lfd.TaskModel.load(p)
+
+
+@pytest.mark.parametrize(
+    "section, key, value, needle",
+    [("mpc", "horizon", 0, "`horizon`"), ("mpc", "tol", -1.0, "`tol`"),
+     ("mpc", "d_bounds", [[0.02], [-0.02]], "`d_bounds`"), ("mpc", "dynamics", {"Lag": 1.0}, "`lag`"),
+     ("mpc", "max_iter", 0, "`max_iter`"), (None, "n_components", 0, "`n_components`"),
+     ("dmp", "n_basis", 0, "`n_basis`")],
+)  # fmt: skip
+@pytest.mark.parametrize("with_python_section", [True, False])
+def test_model_file_params_are_validated_on_load(tmp_path, capsys, model_json, section, key, value, needle,
+                                                 with_python_section):  # fmt: skip
+    # these settings made the planner panic (horizon 0, tol < 0, d_min > d_max) when a model file
+    # was edited: loading now builds them through the same checks as the constructors
+    d = json.loads(model_json)
+    (d["params"] if section is None else d["params"][section])[key] = value
+    if not with_python_section:
+        del d["python"]
+    p = tmp_path / "edited.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=f"edited.json: model format: corrupted 'params' .*{needle}"):
+        lfd.TaskModel.load(p)
+    assert main(["reproduce", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("lfd: error: ") and err.count("\n") == 1 and needle in err, err
