@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from _fuzz import arrays, check, examples, paths, reals
 from hypothesis import assume, example, given
-from hypothesis.extra import numpy as hnp
 from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 import lfd
 
@@ -46,14 +46,31 @@ DMP = lfd.DMP(n_basis=15).fit(NOM, dt=0.04)
 
 @examples(60)
 @given(
-    k=sizes(), cov=st.sampled_from(["full", "diag", "spherical", 3]), tol=reals(),
-    reg=reals(), max_iter=sizes(), n_init=sizes(-1, 3), init=st.sampled_from(["kmeans", "random", ""]),
+    k=sizes(),
+    cov=st.sampled_from(["full", "diag", "spherical", 3]),
+    tol=reals(),
+    reg=reals(),
+    max_iter=sizes(),
+    n_init=sizes(-1, 3),
+    init=st.sampled_from(["kmeans", "random", ""]),
     seed=st.one_of(st.integers(0, 5), st.sampled_from([-1, 2**64 - 1, 2**64, True])),
-    threads=opt(sizes(-1, 4)), X=arrays(max_side=12), w=opt(arrays(max_dims=1, max_side=12)),
-)  # fmt: skip
+    threads=opt(sizes(-1, 4)),
+    X=arrays(max_side=12),
+    w=opt(arrays(max_dims=1, max_side=12)),
+)
 def test_gaussian_mixture_fit(k, cov, tol, reg, max_iter, n_init, init, seed, threads, X, w):
-    ok, g = check(lfd.GaussianMixture, k, covariance_type=cov, tol=tol, reg_covar=reg, max_iter=max_iter,
-                  n_init=n_init, init_params=init, seed=seed, n_threads=threads)  # fmt: skip
+    ok, g = check(
+        lfd.GaussianMixture,
+        k,
+        covariance_type=cov,
+        tol=tol,
+        reg_covar=reg,
+        max_iter=max_iter,
+        n_init=n_init,
+        init_params=init,
+        seed=seed,
+        n_threads=threads,
+    )
     if ok:
         ok, g = check(g.fit, X, w)
     if ok:
@@ -85,8 +102,10 @@ def test_gaussian_mixture_sample(n, seed):
 
 
 @examples(60)
-@given(x=arrays(max_dims=2, max_side=6, moderate=True),
-       dims=st.one_of(st.sampled_from([0, 1, (0,), (1,), (0, 1), (), (2,), -1, True, "0", (0, 0)]), sizes()))
+@given(
+    x=arrays(max_dims=2, max_side=6, moderate=True),
+    dims=st.one_of(st.sampled_from([0, 1, (0,), (1,), (0, 1), (), (2,), -1, True, "0", (0, 0)]), sizes()),
+)
 def test_gaussian_mixture_regress_moderate(x, dims):
     check(GMM.regress, x, dims)
 
@@ -101,8 +120,12 @@ def test_gaussian_mixture_regress_extreme(x):
 
 @pytest.mark.xfail(strict=False, reason="rel-core fixes: from_parameters precisions inf for tiny variances")
 @examples(80)
-@given(w=arrays(max_dims=1, max_side=3), m=arrays(max_dims=2, max_side=3), c=arrays(max_side=3),
-       cov=st.sampled_from(["full", "diag", "tied"]))
+@given(
+    w=arrays(max_dims=1, max_side=3),
+    m=arrays(max_dims=2, max_side=3),
+    c=arrays(max_side=3),
+    cov=st.sampled_from(["full", "diag", "tied"]),
+)
 @example(w=np.array([1.0]), m=np.array([[0.0]]), c=np.array([[5e-324]]), cov="diag")
 def test_gaussian_mixture_from_parameters(w, m, c, cov):
     ok, g = check(lfd.GaussianMixture.from_parameters, w, m, c, cov)
@@ -112,9 +135,15 @@ def test_gaussian_mixture_from_parameters(w, m, c, cov):
 
 
 @examples(40)
-@given(demos=st.lists(st.one_of(paths(2, max_len=15), paths(3, max_len=15), arrays(max_side=6)),
-                      min_size=0, max_size=3),
-       k=sizes(), r=reals(), seed=st.sampled_from([0, 3, -1, 2**64]), n=opt(sizes(-1, 30)))
+@given(
+    demos=st.lists(
+        st.one_of(paths(2, max_len=15), paths(3, max_len=15), arrays(max_side=6)), min_size=0, max_size=3
+    ),
+    k=sizes(),
+    r=reals(),
+    seed=st.sampled_from([0, 3, -1, 2**64]),
+    n=opt(sizes(-1, 30)),
+)
 def test_nominal_path(demos, k, r, seed, n):
     ok, res = check(lfd.nominal_path, demos, n_components=k, exclude_radius=r, seed=seed, n_samples=n)
     if ok:
@@ -126,14 +155,31 @@ def test_nominal_path(demos, k, r, seed, n):
 
 @examples(60)
 @given(
-    n_basis=sizes(), form=st.sampled_from(["2013", "2002", "plain", "x"]), az=reals(), bz=opt(reals()),
-    overlap=reals(), integ=st.sampled_from(["rk4", "euler", "rk4-mp", None]), sub=sizes(-1, 4),
-    reg=st.sampled_from(["lwr", "ls", 1]), ridge=reals(), path=st.one_of(paths(2), paths(1), arrays()),
+    n_basis=sizes(),
+    form=st.sampled_from(["2013", "2002", "plain", "x"]),
+    az=reals(),
+    bz=opt(reals()),
+    overlap=reals(),
+    integ=st.sampled_from(["rk4", "euler", "rk4-mp", None]),
+    sub=sizes(-1, 4),
+    reg=st.sampled_from(["lwr", "ls", 1]),
+    ridge=reals(),
+    path=st.one_of(paths(2), paths(1), arrays()),
     dt=st.one_of(st.floats(1e-3, 0.1), st.sampled_from([0.0, -1.0, math.nan, math.inf, 1e-300])),
-)  # fmt: skip
+)
 def test_dmp_fit(n_basis, form, az, bz, overlap, integ, sub, reg, ridge, path, dt):
-    ok, d = check(lfd.DMP, n_basis=n_basis, formulation=form, alpha_z=az, beta_z=bz, overlap=overlap,
-                  integrator=integ, substeps=sub, regression=reg, ridge=ridge)  # fmt: skip
+    ok, d = check(
+        lfd.DMP,
+        n_basis=n_basis,
+        formulation=form,
+        alpha_z=az,
+        beta_z=bz,
+        overlap=overlap,
+        integrator=integ,
+        substeps=sub,
+        regression=reg,
+        ridge=ridge,
+    )
     assume(ok)
     ok, d = check(d.fit, path, dt)
     if ok and isinstance(path, np.ndarray) and path.size and np.all(np.abs(path) < 1e6):
@@ -141,10 +187,14 @@ def test_dmp_fit(n_basis, form, az, bz, overlap, integ, sub, reg, ridge, path, d
 
 
 @examples(80)
-@given(start=opt(arrays(max_dims=1, max_side=3, moderate=True)),
-       goal=opt(arrays(max_dims=1, max_side=3, moderate=True)),
-       duration=opt(spans()), n_steps=opt(sizes(-1, 200)), t_end=opt(spans()),
-       v0=opt(arrays(max_dims=1, max_side=3, moderate=True)))
+@given(
+    start=opt(arrays(max_dims=1, max_side=3, moderate=True)),
+    goal=opt(arrays(max_dims=1, max_side=3, moderate=True)),
+    duration=opt(spans()),
+    n_steps=opt(sizes(-1, 200)),
+    t_end=opt(spans()),
+    v0=opt(arrays(max_dims=1, max_side=3, moderate=True)),
+)
 def test_dmp_rollout(start, goal, duration, n_steps, t_end, v0):
     if duration is not None and t_end is not None and t_end > 50 * duration:
         t_end = duration  # keep the default step count small (sizes are the memory tests' domain)
@@ -152,8 +202,11 @@ def test_dmp_rollout(start, goal, duration, n_steps, t_end, v0):
 
 
 @examples(60)
-@given(starts=arrays(max_dims=2, max_side=4, moderate=True), goals=arrays(max_dims=2, max_side=4, moderate=True),
-       n_steps=opt(sizes(-1, 50)))
+@given(
+    starts=arrays(max_dims=2, max_side=4, moderate=True),
+    goals=arrays(max_dims=2, max_side=4, moderate=True),
+    n_steps=opt(sizes(-1, 50)),
+)
 def test_dmp_rollout_batch(starts, goals, n_steps):
     check(DMP.rollout_batch, starts, goals, n_steps=n_steps)
 
@@ -182,20 +235,24 @@ def test_dmp_phase(t, duration):
 
 
 @examples(80)
-@given(pos=arrays(max_dims=2, max_side=4), cls=st.sampled_from(["cup", "", 3, None, "marker"]),
-       pts=arrays(max_side=6))
+@given(
+    pos=arrays(max_dims=2, max_side=4),
+    cls=st.sampled_from(["cup", "", 3, None, "marker"]),
+    pts=arrays(max_side=6),
+)
 def test_obstacle_and_demo(pos, cls, pts):
     ok, o = check(lfd.Obstacle, pos, cls)
     check(lfd.Demo, pts, [o] if ok else [pos])
 
 
 def positive2():
-    return st.one_of(hnp.arrays(np.float64, (2,), elements=st.floats(1e-3, 1e4)), arrays(max_dims=2, max_side=3))
+    return st.one_of(
+        hnp.arrays(np.float64, (2,), elements=st.floats(1e-3, 1e4)), arrays(max_dims=2, max_side=3)
+    )
 
 
 @examples(80)
-@given(q=positive2(), r=positive2(),
-       x=arrays(shape=(2,), moderate=True), o=arrays(shape=(2,), moderate=True))
+@given(q=positive2(), r=positive2(), x=arrays(shape=(2,), moderate=True), o=arrays(shape=(2,), moderate=True))
 def test_reward_moderate(q, r, x, o):
     ok, rw = check(lfd.Reward, q, {"cup": r})
     ok2, obs = check(lfd.Obstacle, o, "cup")
@@ -218,18 +275,37 @@ def test_reward_extreme(x, o):
 
 def mpcs():
     return st.builds(
-        dict, horizon=sizes(-1, 12), lag=st.one_of(st.floats(0, 0.99), reals()),
-        u_max=opt(reals()), max_iter=sizes(-1, 30),
+        dict,
+        horizon=sizes(-1, 12),
+        lag=st.one_of(st.floats(0, 0.99), reals()),
+        u_max=opt(reals()),
+        max_iter=sizes(-1, 30),
         tol=st.one_of(st.sampled_from([1e-16, 1e-12, 1e-8, 1e-3, 0.0, -1.0, math.nan]), reals()),
         solver=st.sampled_from(["newton", "lbfgs", "bfgs"]),
-        d_bounds=opt(st.sampled_from([(-0.02, 0.02), (0.02, -0.02), (-1.0, 1.0), (0.0, 0.0), (math.nan, 1.0),
-                                      ([-0.01], [0.01]), "x"])),
-    )  # fmt: skip
+        d_bounds=opt(
+            st.sampled_from(
+                [
+                    (-0.02, 0.02),
+                    (0.02, -0.02),
+                    (-1.0, 1.0),
+                    (0.0, 0.0),
+                    (math.nan, 1.0),
+                    ([-0.01], [0.01]),
+                    "x",
+                ]
+            )
+        ),
+    )
 
 
 @examples(60)
-@given(mpc=mpcs(), nominal=st.one_of(st.just(NOM), paths(2, max_len=25), arrays(max_side=6)),
-       at=st.integers(0, 24), dy=st.floats(-0.01, 0.01), cls=st.sampled_from(["marker", "cup", "box"]))
+@given(
+    mpc=mpcs(),
+    nominal=st.one_of(st.just(NOM), paths(2, max_len=25), arrays(max_side=6)),
+    at=st.integers(0, 24),
+    dy=st.floats(-0.01, 0.01),
+    cls=st.sampled_from(["marker", "cup", "box"]),
+)
 def test_plan(mpc, nominal, at, dy, cls):
     ok, m = check(lfd.MPC, **mpc)
     assume(ok)
@@ -248,17 +324,31 @@ def test_plan_batch(mpc, n_env, threads, seed):
 
 
 @examples(25)
-@given(noise=st.floats(0, 0.003), max_iter=sizes(-1, 3), n_starts=sizes(-1, 2),
-       init=opt(st.one_of(arrays(max_dims=1, max_side=6), st.just(REWARD))),
-       grad=st.sampled_from(["exact", "fd", "x"]), seed=st.integers(0, 100))
+@given(
+    noise=st.floats(0, 0.003),
+    max_iter=sizes(-1, 3),
+    n_starts=sizes(-1, 2),
+    init=opt(st.one_of(arrays(max_dims=1, max_side=6), st.just(REWARD))),
+    grad=st.sampled_from(["exact", "fd", "x"]),
+    seed=st.integers(0, 100),
+)
 def test_ioc_fit(noise, max_iter, n_starts, init, grad, seed):
     rng = np.random.default_rng(seed)
     obs = [lfd.Obstacle(NOM[12] + [0.0, 0.004], "marker")]
-    paths_ = [lfd.plan(NOM, obs, REWARD, lfd.MPC(horizon=5)).path + rng.normal(0, noise, NOM.shape)
-              for _ in range(2)]  # fmt: skip
+    paths_ = [
+        lfd.plan(NOM, obs, REWARD, lfd.MPC(horizon=5)).path + rng.normal(0, noise, NOM.shape)
+        for _ in range(2)
+    ]
     demos = [lfd.Demo(p, obs) for p in paths_]
-    ok, ioc = check(lfd.IOC, ["marker"], mpc=lfd.MPC(horizon=5), n_starts=n_starts, max_iter=max_iter,
-                    init=init, gradient=grad)  # fmt: skip
+    ok, ioc = check(
+        lfd.IOC,
+        ["marker"],
+        mpc=lfd.MPC(horizon=5),
+        n_starts=n_starts,
+        max_iter=max_iter,
+        init=init,
+        gradient=grad,
+    )
     if ok:
         check(ioc.fit, demos, NOM)
 
@@ -277,19 +367,35 @@ MODEL = lfd.TaskModel(max_iter=2, mpc=lfd.MPC(horizon=5)).fit(_demos(0))
 
 
 @examples(20)
-@given(k=sizes(-1, 4), r=st.one_of(st.floats(0, 0.01), reals()), n=opt(sizes(-1, 30)),
-       seed=st.integers(0, 50), max_iter=sizes(-1, 2), n_demos=st.integers(1, 3))
+@given(
+    k=sizes(-1, 4),
+    r=st.one_of(st.floats(0, 0.01), reals()),
+    n=opt(sizes(-1, 30)),
+    seed=st.integers(0, 50),
+    max_iter=sizes(-1, 2),
+    n_demos=st.integers(1, 3),
+)
 def test_task_model_fit(k, r, n, seed, max_iter, n_demos):
-    ok, m = check(lfd.TaskModel, n_components=k, exclude_radius=r, n_samples=n, max_iter=max_iter,
-                  mpc=lfd.MPC(horizon=5), seed=seed)  # fmt: skip
+    ok, m = check(
+        lfd.TaskModel,
+        n_components=k,
+        exclude_radius=r,
+        n_samples=n,
+        max_iter=max_iter,
+        mpc=lfd.MPC(horizon=5),
+        seed=seed,
+    )
     if ok:
         check(m.fit, _demos(seed, n_demos))
 
 
 @examples(60)
-@given(start=opt(arrays(max_dims=1, max_side=3, moderate=True)),
-       goal=opt(arrays(max_dims=1, max_side=3, moderate=True)),
-       pos=arrays(shape=(2,), moderate=True), cls=st.sampled_from(["marker", "cup"]))
+@given(
+    start=opt(arrays(max_dims=1, max_side=3, moderate=True)),
+    goal=opt(arrays(max_dims=1, max_side=3, moderate=True)),
+    pos=arrays(shape=(2,), moderate=True),
+    cls=st.sampled_from(["marker", "cup"]),
+)
 def test_task_model_reproduce(start, goal, pos, cls):
     ok, obs = check(lfd.Obstacle, pos, cls)
     check(MODEL.reproduce, start, goal, [obs] if ok else [pos])
@@ -297,8 +403,11 @@ def test_task_model_reproduce(start, goal, pos, cls):
 
 
 @examples(40)
-@given(starts=arrays(max_dims=2, max_side=3, moderate=True), goals=arrays(max_dims=2, max_side=3, moderate=True),
-       n=st.integers(0, 3))
+@given(
+    starts=arrays(max_dims=2, max_side=3, moderate=True),
+    goals=arrays(max_dims=2, max_side=3, moderate=True),
+    n=st.integers(0, 3),
+)
 def test_task_model_reproduce_batch_and_score(starts, goals, n):
     envs = [[lfd.Obstacle(NOM[12] + [0.0, 0.003 * i], "marker")] for i in range(n)]
     check(MODEL.reproduce_batch, starts, goals, envs)
@@ -306,8 +415,10 @@ def test_task_model_reproduce_batch_and_score(starts, goals, n):
 
 
 @examples(40)
-@given(pts=st.lists(arrays(max_side=5, moderate=True), min_size=0, max_size=3),
-       suffix=st.sampled_from([".json", ".npz"]))
+@given(
+    pts=st.lists(arrays(max_side=5, moderate=True), min_size=0, max_size=3),
+    suffix=st.sampled_from([".json", ".npz"]),
+)
 def test_save_and_load_demos(tmp_path_factory, pts, suffix):
     demos = [d for d in (check(lfd.Demo, p) for p in pts) if d[0]]
     path = tmp_path_factory.mktemp("io") / f"d{suffix}"

@@ -24,14 +24,40 @@ _rng = np.random.default_rng(0)
 DEMOS = [lfd.Demo(_base + _rng.normal(0, 1e-3, _base.shape), OBS) for _ in range(2)]
 MODEL = lfd.TaskModel(max_iter=2, mpc=lfd.MPC(horizon=5)).fit(DEMOS)
 MODEL_JSON = MODEL.to_json()
-TASK_JSON = json.dumps({
-    "format": "lfd-demos", "version": 1,
-    "demos": [{"points": d.points.tolist(), "obstacles": [{"class": "marker", "position": OBS[0].position.tolist()}]}
-              for d in DEMOS],
-})  # fmt: skip
+TASK_JSON = json.dumps(
+    {
+        "format": "lfd-demos",
+        "version": 1,
+        "demos": [
+            {
+                "points": d.points.tolist(),
+                "obstacles": [{"class": "marker", "position": OBS[0].position.tolist()}],
+            }
+            for d in DEMOS
+        ],
+    }
+)
 
-ODD_VALUES = [None, True, 0, -1, 2**63, 2**64, 1e308, -1e308, 1e-320, "x", "", [], {}, [[]], [1e308] * 3,
-              {"Lag": 1.0}, [[0.02], [-0.02]], "NaN"]  # fmt: skip
+ODD_VALUES = [
+    None,
+    True,
+    0,
+    -1,
+    2**63,
+    2**64,
+    1e308,
+    -1e308,
+    1e-320,
+    "x",
+    "",
+    [],
+    {},
+    [[]],
+    [1e308] * 3,
+    {"Lag": 1.0},
+    [[0.02], [-0.02]],
+    "NaN",
+]
 
 
 def _with(path, value) -> bytes:
@@ -135,7 +161,9 @@ def _npz_bytes(tmp):
 
 
 @examples(100)
-@given(cut=st.integers(0, 10**6), flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 7)), max_size=4))
+@given(
+    cut=st.integers(0, 10**6), flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 7)), max_size=4)
+)
 def test_mutated_npz_files_load_or_raise_value_error(tmp_path_factory, cut, flips):
     tmp = tmp_path_factory.mktemp("z")
     data = bytearray(_npz_bytes(tmp))
@@ -152,8 +180,26 @@ def test_mutated_npz_files_load_or_raise_value_error(tmp_path_factory, cut, flip
 
 # ---- the command line -----------------------------------------------------------------------------
 
-TOKENS = ["0", "1", "-1", "0.1,0.0", "-0.1,0.2", "nan,0", "inf,1", "1e308,1e308", "marker:0.1,0.004", "cup:0,0",
-          ":0,0", "marker:", "x", "", "18446744073709551616", "99999999999999999999999", "1e999", "--traceback"]  # fmt: skip
+TOKENS = [
+    "0",
+    "1",
+    "-1",
+    "0.1,0.0",
+    "-0.1,0.2",
+    "nan,0",
+    "inf,1",
+    "1e308,1e308",
+    "marker:0.1,0.004",
+    "cup:0,0",
+    ":0,0",
+    "marker:",
+    "x",
+    "",
+    "18446744073709551616",
+    "99999999999999999999999",
+    "1e999",
+    "--traceback",
+]
 
 
 @st.composite
@@ -166,17 +212,39 @@ def argvs(draw, model_path: str, task_path: str):
         return argv + ["-o", "-"]
     if cmd == "fit":
         argv = ["fit", task_path, "-o", model_path + ".out.json", "--quiet", "--max-iter", "1"]
-        for opt in draw(st.lists(st.sampled_from(["--components", "--samples", "--horizon", "--seed", "--threads",
-                                                  "--starts", "--exclude-radius", "--lag", "--walls", "--u-max",
-                                                  "--d-bounds", "--classes"]), max_size=3)):  # fmt: skip
+        for opt in draw(
+            st.lists(
+                st.sampled_from(
+                    [
+                        "--components",
+                        "--samples",
+                        "--horizon",
+                        "--seed",
+                        "--threads",
+                        "--starts",
+                        "--exclude-radius",
+                        "--lag",
+                        "--walls",
+                        "--u-max",
+                        "--d-bounds",
+                        "--classes",
+                    ]
+                ),
+                max_size=3,
+            )
+        ):
             argv += [opt, draw(st.sampled_from(TOKENS))]
         if "--starts" in argv:
             i = argv.index("--starts") + 1
             argv[i] = argv[i] if argv[i] in ("0", "-1", "x", "") else "1"  # keep fits short
         return argv
     if cmd == "demo":  # only argument errors here (a real demo run takes seconds)
-        return ["demo", draw(st.sampled_from(["corridor", "sweep", "nope"])), "--seed",
-                draw(st.sampled_from(["-1", "x", "18446744073709551616", "1e3"]))]  # fmt: skip
+        return [
+            "demo",
+            draw(st.sampled_from(["corridor", "sweep", "nope"])),
+            "--seed",
+            draw(st.sampled_from(["-1", "x", "18446744073709551616", "1e3"])),
+        ]
     return [cmd] + draw(st.lists(st.sampled_from(TOKENS), max_size=3))
 
 
@@ -201,5 +269,8 @@ def test_cli_never_shows_a_traceback(files, data):
     text = err.getvalue()
     if code:
         last = text.strip().splitlines()[-1]
-        assert last.startswith("lfd: error: ") and "unexpected" not in last and "internal" not in last, (argv, text)
+        assert last.startswith("lfd: error: ") and "unexpected" not in last and "internal" not in last, (
+            argv,
+            text,
+        )
         assert "Traceback" not in text

@@ -1,0 +1,185 @@
+"""Threads against serial results, Ctrl-C and memory limits in subprocesses.
+
+- The same call from 4 threads at once returns results bit-identical to the serial call.
+- SIGINT sent during a long call raises KeyboardInterrupt within a generous 10 s (the latency
+  is printed: run with ``-s`` to see it; the target is 0.2 s).
+- Under ``RLIMIT_AS`` (3 GB) a huge request raises MemoryError or ValueError: the interpreter
+  must not abort.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import lfd
+
+NOM = np.column_stack([np.linspace(0, 0.26, 25), 0.006 * np.sin(np.linspace(0, np.pi, 25))])
+REWARD = lfd.Reward([200.0, 200.0], {"marker": [475.8, 8576.3]})
+OBS = [lfd.Obstacle(NOM[12] + [0.0, 0.004], "marker")]
+X = np.random.default_rng(0).normal(size=(400, 3))
+
+
+def _calls():
+    sc = lfd.scenarios.corridor(seed=0)
+    model = lfd.TaskModel(mpc=sc.mpc, max_iter=2, exclude_radius=0.04).fit(sc.train)
+    dmp = lfd.DMP(n_basis=20).fit(NOM, dt=0.04)
+    gmm = lfd.GaussianMixture(3, seed=1).fit(X)
+    return {
+        "gmm_fit": lambda: lfd.GaussianMixture(4, seed=3, n_init=2).fit(X).means_,
+        "gmm_sample": lambda: gmm.sample(500, seed=7)[0],
+        "gmm_regress": lambda: gmm.regress(np.linspace(-2, 2, 50), (0,)),
+        "nominal_path": lambda: lfd.nominal_path(sc.train, seed=2).mean,
+        "dmp_rollout": lambda: dmp.rollout(goal=[0.3, 0.01], n_steps=300),
+        "plan": lambda: lfd.plan(NOM, OBS, REWARD, lfd.MPC(horizon=8)).path,
+        "plan_batch": lambda: [p.path for p in lfd.plan_batch(NOM, [OBS, []], REWARD, n_threads=2)],
+        "reproduce": lambda: model.reproduce(obstacles=sc.test[0].obstacles),
+    }
+
+
+CALLS = _calls()
+
+
+def _same(a, b):
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return np.array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.mark.parametrize("name", sorted(CALLS))
+def test_four_threads_give_the_serial_result_bit_for_bit(name):
+    f = CALLS[name]
+    serial = f()
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda _: f(), range(8)))
+    for r in results:
+        assert _same(r, serial)
+
+
+# ---- Ctrl-C --------------------------------------------------------------------------------------
+
+_LONG_CALLS = {
+    # each runs for minutes if not interrupted
+    "gmm_fit": "lfd.GaussianMixture(8, tol=0.0, max_iter=10**6, seed=0).fit("
+    "np.random.default_rng(0).normal(size=(200_000, 3)))",
+    "dmp_rollout": "lfd.DMP(n_basis=100, substeps=100).fit(np.linspace(0, 1, 50)[:, None] * [1.0, 2.0, 3.0], "
+    "dt=0.02).rollout(n_steps=999_000)",
+    "task_fit": "lfd.TaskModel(mpc=sc.mpc, max_iter=100_000, n_starts=64).fit(sc.train)",
+    "plan_batch": "lfd.plan_batch(LONG_NOM, [[lfd.Obstacle(LONG_NOM[1500] + [0, 0.003], 'marker')]] * 2000, "
+    "lfd.Reward([200., 200.], {'marker': [475.8, 8576.3]}), lfd.MPC(horizon=20))",
+    "nominal_path": "lfd.nominal_path([lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) "
+    "for i in range(20)], n_components=16)",
+}
+_XFAIL_INTERRUPT = {
+    "gmm_fit": "rel-core fixes: GaussianMixture.fit does not check for Ctrl-C",
+    "dmp_rollout": "rel-core fixes: DMP.rollout does not check for Ctrl-C",
+    "plan_batch": "rel-core fixes: plan_batch sees Ctrl-C only when it finishes",
+    "nominal_path": "rel-core fixes: nominal_path sees Ctrl-C only when it finishes",
+}
+
+
+def _child(code: str) -> list:
+    script = textwrap.dedent(
+        f"""
+        import sys, time, numpy as np, lfd
+        sc = lfd.scenarios.corridor(seed=0)
+        LONG_NOM = np.column_stack([np.linspace(0, 1, 3000), 0.01 * np.sin(np.linspace(0, 3, 3000))])
+        print("ready", flush=True)
+        try:
+            {code}
+        except KeyboardInterrupt:
+            print("interrupted", time.monotonic(), flush=True)
+            sys.exit(0)
+        print("finished", flush=True)
+        """
+    )
+    return [sys.executable, "-c", script]
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=_XFAIL_INTERRUPT[n]))
+        if n in _XFAIL_INTERRUPT
+        else n
+        for n in sorted(_LONG_CALLS)
+    ],
+)
+def test_ctrl_c_interrupts_long_calls(name):
+    proc = subprocess.Popen(
+        _child(_LONG_CALLS[name]), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(1.0)  # inside the long call
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"{name}: no KeyboardInterrupt within 10 s of SIGINT")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    words = out.split()
+    assert proc.returncode == 0 and words[:1] == ["interrupted"], (proc.returncode, out, err[-2000:])
+    print(f"\n{name}: KeyboardInterrupt {float(words[1]) - sent:.3f} s after SIGINT")
+
+
+# ---- memory limits -------------------------------------------------------------------------------
+
+_HUGE = {
+    "dmp_ls_basis": "lfd.DMP(n_basis=100_000, regression='ls').fit(np.zeros((1000, 2)) + "
+    "np.linspace(0, 1, 1000)[:, None], dt=0.001)",
+    "dmp_rollout_3d": "lfd.DMP(n_basis=10).fit(np.linspace(0, 1, 30)[:, None] * [1., 2., 3.], dt=0.01)"
+    ".rollout(n_steps=100_000_000)",
+    "gmm_sample": "lfd.GaussianMixture(2, seed=0).fit(np.random.default_rng(0).normal(size=(50, 2)))"
+    ".sample(200_000_000)",
+    "gmm_fit_huge_k": "lfd.GaussianMixture(10**9).fit(np.zeros((10, 2)))",
+    "demo_points": "lfd.Demo(np.zeros((400_000_000, 2)))",
+}
+_XFAIL_MEMORY = {
+    "dmp_ls_basis": "rel-core fixes: DMP ls fit with 100k bases aborts on allocation failure",
+    "dmp_rollout_3d": "rel-core fixes: 3-D rollout of 1e8 steps aborts on allocation failure",
+    "gmm_sample": "rel-core fixes: GaussianMixture.sample aborts on allocation failure",
+}
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS semantics")
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=_XFAIL_MEMORY[n]))
+        if n in _XFAIL_MEMORY
+        else n
+        for n in sorted(_HUGE)
+    ],
+)
+def test_huge_requests_under_a_memory_limit_raise(name):
+    script = textwrap.dedent(
+        f"""
+        import resource
+        resource.setrlimit(resource.RLIMIT_AS, (3 * 2**30, 3 * 2**30))
+        import numpy as np, lfd
+        try:
+            {_HUGE[name]}
+            print("ok")
+        except (MemoryError, ValueError) as e:
+            print(type(e).__name__, str(e)[:200])
+        """
+    )
+    env = dict(os.environ, RAYON_NUM_THREADS="2")
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert proc.returncode == 0, (proc.returncode, proc.stdout, proc.stderr[-2000:])
+    assert proc.stdout.split()[0] in ("ok", "MemoryError", "ValueError"), proc.stdout
