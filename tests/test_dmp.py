@@ -70,8 +70,11 @@ def test_the_transformation_system_holds_at_every_sample(demo):
     """ydd = (alpha_z (beta_z (g - y) - tau yd) + h(s)) / tau^2 with the documented h per form."""
     pos, dt = demo
     start, goal, tau = pos[0] + [2.0, -1.0], pos[-1] + [5.0, 3.0], 1.7
-    for form in ("2013", "2002", "plain"):
-        m = lfd.DMP(30, formulation=form).fit(pos, dt)
+    u, w = pos[-1] - pos[0], goal - start
+    ang = math.atan2(w[1], w[0]) - math.atan2(u[1], u[0])
+    sim = np.linalg.norm(w) / np.linalg.norm(u) * np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
+    for form in ("2013", "2002", "plain", "invariant"):
+        m = lfd.DMP(30, formulation=form, reach_goal=False).fit(pos, dt)
         t, y, yd, ydd = m.rollout(start, goal, duration=tau, return_times=True)
         s = m.phase(t, duration=tau)
         f = m.forcing(s)
@@ -79,6 +82,7 @@ def test_the_transformation_system_holds_at_every_sample(demo):
             "2013": f - 25.0 * 6.25 * (goal - start) * s[:, None],
             "2002": f * (goal - start),
             "plain": f,
+            "invariant": f @ sim.T,
         }[form]
         expect = (25.0 * (6.25 * (goal - y) - tau * yd) + h) / tau**2
         np.testing.assert_allclose(ydd, expect, rtol=1e-9, atol=1e-9 * np.abs(expect).max())
@@ -310,7 +314,9 @@ def test_coarse_output_steps_are_refined(demo):
     m = fitted(demo, n_basis=10)
     fine = m.rollout(n_steps=1001, t_end=2 * m.duration_)[0]
     coarse = m.rollout(n_steps=3, t_end=2 * m.duration_)[0]
-    np.testing.assert_allclose(coarse[-1], fine[-1], rtol=0, atol=1e-6)
+    # 1e-5 of the path's units (extent ~1): past tau the forcing is switched off within ~tau / 6,
+    # which the coarse grid's sub-steps (h = tau / 50) resolve to a few 1e-6.
+    np.testing.assert_allclose(coarse[-1], fine[-1], rtol=0, atol=1e-5)
     mp = fitted(demo, n_basis=10, integrator="rk4-mp")
     with pytest.raises(lfd.ConvergenceError):
         mp.rollout(n_steps=200, t_end=1e5)

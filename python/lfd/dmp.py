@@ -48,8 +48,11 @@ _FORMAT = "lfd.DMP"
 _VERSION = 1
 _PARAM_NAMES = (
     "n_basis", "formulation", "alpha_z", "beta_z", "alpha_s", "overlap", "widths",
-    "integrator", "substeps", "regression", "ridge",
+    "integrator", "substeps", "regression", "ridge", "reach_goal", "rest_at_end",
 )  # fmt: skip
+#: Parameters added after version 1 files were first written, with the value such files get
+#: (their models were fitted with the final velocity set to zero).
+_LATER_PARAMS = {"reach_goal": True, "rest_at_end": True}
 
 
 def _int(name, v, allow_none=False):
@@ -150,9 +153,11 @@ class DMP:
         widths=None,
         integrator="rk4",
         substeps=1,
-        regression="lwr",
-        ridge=0.0,
+        regression="ls",
+        ridge=1e-6,
         n_threads=None,
+        reach_goal=True,
+        rest_at_end=False,
     ):
         self.n_basis = _int("n_basis", n_basis)
         self.formulation = _str("formulation", formulation)
@@ -167,6 +172,12 @@ class DMP:
         self.substeps = _int("substeps", substeps)
         self.regression = _str("regression", regression)
         self.ridge = _real("ridge", ridge)
+        if not isinstance(reach_goal, (bool, np.bool_)):
+            raise TypeError(f"`reach_goal` must be a bool, got {type(reach_goal).__name__}")
+        self.reach_goal = bool(reach_goal)
+        if not isinstance(rest_at_end, (bool, np.bool_)):
+            raise TypeError(f"`rest_at_end` must be a bool, got {type(rest_at_end).__name__}")
+        self.rest_at_end = bool(rest_at_end)
         n_threads = _int("n_threads", n_threads, allow_none=True)
         if n_threads is not None and n_threads < 1:
             raise ValueError(f"`n_threads` must be at least 1 (or None for all cores), got {n_threads}")
@@ -180,8 +191,9 @@ class DMP:
 
         Its formulation (``"2013"`` with ``smooth_scaling``, else ``"plain"``), gains
         (:math:`\\alpha_z = 25, \\beta_z = 6.25`, :math:`\\alpha_s = -\\ln 0.01`), basis (overlap 0.8),
-        fit (ridge least squares, pseudo-inverse) and RK4 step (``"rk4-mp"``): ``rollout()``
-        equals its ``open_loop()`` after ``imitate(T, Y)`` with ``T = arange(n) * dt``.
+        fit (ridge least squares, pseudo-inverse) and RK4 step (``"rk4-mp"``), without lfd's goal
+        correction (``reach_goal=False``): ``rollout()`` equals its ``open_loop()`` after
+        ``imitate(T, Y)`` with ``T = arange(n) * dt``.
         """
         return cls(
             n_basis=n_basis,
@@ -195,6 +207,8 @@ class DMP:
             regression="ls",
             ridge=0.0,
             n_threads=n_threads,
+            reach_goal=False,
+            rest_at_end=True,
         )
 
     def _core_params(self):
@@ -244,11 +258,17 @@ class DMP:
     # ---- rollouts ------------------------------------------------------------------------
 
     def _spec(self, duration, n_steps, t_end, start_velocity):
+        learnt = isinstance(start_velocity, str)
+        if learnt and start_velocity != "learnt":
+            raise ValueError(f'`start_velocity` must be an array, None or "learnt", got {start_velocity!r}')
         return dict(
             duration=_real("duration", duration, allow_none=True),
             n_steps=_int("n_steps", n_steps, allow_none=True),
             t_end=_real("t_end", t_end, allow_none=True),
-            start_velocity=None if start_velocity is None else _array("start_velocity", start_velocity, 1),
+            start_velocity=None
+            if start_velocity is None or learnt
+            else _array("start_velocity", start_velocity, 1),
+            learnt_start_velocity=learnt,
         )
 
     def rollout(
@@ -270,8 +290,12 @@ class DMP:
         t_end : float, optional
             End of the integration (default: ``duration``); later values let the system settle
             at the goal.
-        start_velocity : array_like, shape (d,), optional
-            Initial velocity (default: zero, a start from rest).
+        start_velocity : array_like, shape (d,), or "learnt", optional
+            Initial velocity (default: zero, a start from rest). ``"learnt"``: the demonstrated
+            start velocity carried to the new start and goal like the path
+            (:meth:`transformed_start_velocity`), so that a rollout to the demonstrated start and
+            goal starts as the demonstration does and, for the ``"2002"`` and ``"invariant"``
+            forms, a rollout to a new start and goal is the exact image of the learnt one.
         return_times : bool, default False
             Also return the sample times (as the first element).
 
@@ -279,7 +303,7 @@ class DMP:
         -------
         y, yd, ydd : ndarray, shape (n_steps, d)
             Positions, velocities and accelerations (the transformation system evaluated at each
-            sample's state and time).
+            sample's state and time, plus the goal correction's derivatives when ``reach_goal``).
         """
         m = self._fitted()
         s = None if start is None else _array("start", start, 1)
@@ -294,7 +318,8 @@ class DMP:
         ----------
         starts, goals : array_like, shape (batch, d)
         duration, n_steps, t_end, start_velocity
-            As in :meth:`rollout`, shared by every rollout.
+            As in :meth:`rollout`, shared by every rollout (``"learnt"``: each rollout gets the
+            learnt start velocity carried to its own start and goal).
 
         Returns
         -------
@@ -308,6 +333,27 @@ class DMP:
             s, g, **self._spec(duration, n_steps, t_end, start_velocity), n_threads=self.n_threads
         )
         return y, yd, ydd
+
+    def transformed_start_velocity(self, start=None, goal=None):
+        r"""The demonstrated start velocity carried to a new ``start`` and ``goal``.
+
+        ``"2002"``: :math:`D \dot y_0` with :math:`D = \mathrm{diag}((g' - y_0') / (g - y_0))` (1 in
+        degenerate dimensions); ``"invariant"``: :math:`s R \dot y_0` (the similarity taking
+        :math:`g - y_0` to :math:`g' - y_0'`); ``"2013"`` and ``"plain"``: :math:`\dot y_0` unchanged.
+
+        Parameters
+        ----------
+        start, goal : array_like, shape (d,), optional
+            Default: the demonstrated ones (then the result is ``start_velocity_``).
+
+        Returns
+        -------
+        ndarray, shape (d,)
+        """
+        m = self._fitted()
+        s = None if start is None else _array("start", start, 1)
+        g = None if goal is None else _array("goal", goal, 1)
+        return m.transformed_start_velocity(s, g)
 
     def forcing(self, s):
         r"""The learnt, unscaled forcing :math:`F_d(s) = s \sum_i \psi_i w_{di} / \sum_i \psi_i`.
@@ -374,6 +420,8 @@ class DMP:
         if d.get("version") != _VERSION:
             raise ValueError(f"`d` has unsupported version {d.get('version')!r} (expected {_VERSION})")
         params = d.get("params")
+        if isinstance(params, dict):
+            params = {**{k: v for k, v in _LATER_PARAMS.items() if k not in params}, **params}
         if not isinstance(params, dict) or set(params) != {*_PARAM_NAMES, "n_threads"}:
             raise ValueError(f"`d['params']` must hold exactly the keys {[*_PARAM_NAMES, 'n_threads']}")
         obj = cls(**params)

@@ -74,18 +74,23 @@ pub enum Formulation {
     /// Unscaled forcing, no goal-shift term (movement_primitives with `smooth_scaling=False`).
     #[serde(rename = "plain")]
     Plain,
+    /// Frame-invariant: the forcing vector transformed by the rotation and uniform scale `s R`
+    /// that maps the demonstrated start-to-goal vector to the new one.
+    #[serde(rename = "invariant")]
+    Invariant,
 }
 
 impl Formulation {
-    /// Parses `"2002"`, `"2013"` or `"plain"`.
+    /// Parses `"2002"`, `"2013"`, `"plain"` or `"invariant"`.
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "2002" => Ok(Formulation::Ijspeert2002),
             "2013" => Ok(Formulation::Pastor2013),
             "plain" => Ok(Formulation::Plain),
+            "invariant" => Ok(Formulation::Invariant),
             _ => Err(LfdError::invalid(
                 "formulation",
-                format!("must be \"2013\", \"2002\" or \"plain\", got {s:?}"),
+                format!("must be \"2013\", \"2002\", \"plain\" or \"invariant\", got {s:?}"),
             )),
         }
     }
@@ -96,6 +101,7 @@ impl Formulation {
             Formulation::Ijspeert2002 => "2002",
             Formulation::Pastor2013 => "2013",
             Formulation::Plain => "plain",
+            Formulation::Invariant => "invariant",
         }
     }
 }
@@ -188,13 +194,26 @@ pub struct DmpParams {
     substeps: usize,
     regression: Regression,
     ridge: f64,
+    /// Blend the end error of the integration out over the movement (see the module docs).
+    /// Absent in files written before it existed: on.
+    #[serde(default = "default_true")]
+    reach_goal: bool,
+    /// Set the demonstration's final velocity and acceleration to zero when fitting.
+    /// Absent in files written before it existed: on (those models were fitted so).
+    #[serde(default = "default_true")]
+    rest_at_end: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 impl Default for DmpParams {
     /// The defaults: `n_basis = 100`, `formulation = 2013`, `alpha_z = 25`,
     /// `beta_z = alpha_z / 4 = 6.25` (critically damped), `alpha_s = -ln(0.01)` (the phase falls to
     /// 0.01 at the end of the movement), `overlap = 0.5`, widths from the overlap,
-    /// `integrator = rk4`, `substeps = 1`, `regression = lwr`, `ridge = 0`.
+    /// `integrator = rk4`, `substeps = 1`, `regression = ls`, `ridge = 1e-6`, `reach_goal = true`,
+    /// `rest_at_end = false`.
     fn default() -> Self {
         DmpParams {
             n_basis: 100,
@@ -206,8 +225,10 @@ impl Default for DmpParams {
             widths: None,
             integrator: Integrator::Rk4,
             substeps: 1,
-            regression: Regression::Lwr,
-            ridge: 0.0,
+            regression: Regression::LeastSquares,
+            ridge: 1e-6,
+            reach_goal: true,
+            rest_at_end: false,
         }
     }
 }
@@ -336,6 +357,22 @@ impl DmpParams {
         Ok(self)
     }
 
+    /// Whether rollouts blend their end error out so that they end at the goal (see the module
+    /// docs, "Reaching the goal").
+    pub fn with_reach_goal(mut self, on: bool) -> Self {
+        self.reach_goal = on;
+        self
+    }
+
+    /// Whether [`Dmp::fit`] sets the final velocity and acceleration of the finite differences to
+    /// zero (as movement_primitives and pydmps do) instead of keeping the one-sided differences:
+    /// a demonstration that arrives moving (a GMR nominal path, LASA demos) is then fitted as if
+    /// it stopped in its last sample, and the rollout lags it at the end.
+    pub fn with_rest_at_end(mut self, on: bool) -> Self {
+        self.rest_at_end = on;
+        self
+    }
+
     /// Re-checks every field (used after deserialisation).
     pub fn validate(&self) -> Result<()> {
         let p = DmpParams::default()
@@ -394,6 +431,14 @@ impl DmpParams {
     /// Ridge coefficient.
     pub fn ridge(&self) -> f64 {
         self.ridge
+    }
+    /// Whether rollouts are corrected to end at the goal.
+    pub fn reach_goal(&self) -> bool {
+        self.reach_goal
+    }
+    /// Whether the fit zeroes the final velocity and acceleration.
+    pub fn rest_at_end(&self) -> bool {
+        self.rest_at_end
     }
 
     /// Basis centres `c_i = exp(-alpha_s i / (n - 1))` (`[1]` for one basis function).
@@ -561,8 +606,12 @@ pub struct RolloutSpec {
     pub n_steps: Option<usize>,
     /// End of the integration (default: `duration`); later values let the system settle.
     pub t_end: Option<f64>,
-    /// Initial velocity (default: zero, a movement from rest).
+    /// Initial velocity (default: zero, a movement from rest, unless `learnt_start_velocity`).
     pub start_velocity: Option<Vec<f64>>,
+    /// Start with the demonstrated start velocity carried to the new start and goal
+    /// ([`Dmp::transformed_start_velocity`]) instead of from rest; an error together with
+    /// `start_velocity`.
+    pub learnt_start_velocity: bool,
 }
 
 fn check_vec(name: &str, v: &[f64], dim: usize) -> Result<()> {
@@ -605,6 +654,123 @@ struct Profile {
     /// Unscaled forcing `F_d(s)` on the grid, row-major `(grid, dim)`.
     f: Vec<f64>,
     t_end: f64,
+    /// The integration step that ends at `t = tau`, when the grid holds it.
+    tau_step: Option<usize>,
+}
+
+/// One rollout's start and goal.
+type Item<'a> = (&'a [f64], &'a [f64]);
+
+/// The linear map carrying a demonstration to a new start and goal (see `Dmp::frame_map`).
+enum FrameMap {
+    Identity,
+    Diag(Vec<f64>),
+    /// Row-major `dim x dim`.
+    Full(Vec<f64>),
+}
+
+impl FrameMap {
+    fn apply(&self, x: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; x.len()];
+        self.apply_into(x, &mut out);
+        out
+    }
+
+    fn apply_into(&self, x: &[f64], out: &mut [f64]) {
+        let dim = x.len();
+        match self {
+            FrameMap::Identity => out.copy_from_slice(x),
+            FrameMap::Diag(k) => {
+                for d in 0..dim {
+                    out[d] = k[d] * x[d];
+                }
+            }
+            FrameMap::Full(m) => {
+                for d in 0..dim {
+                    out[d] = (0..dim).map(|e| m[d * dim + e] * x[e]).sum();
+                }
+            }
+        }
+    }
+}
+
+/// The similarity `A = s R` (row-major) with `A u = w`: `s = |w| / |u|` and `R` the minimal
+/// rotation taking the direction of `u` to that of `w` (the rotation in the plane they span,
+/// the identity on its orthogonal complement; for opposite directions a half turn in the plane of
+/// `u` and the coordinate axis least aligned with it). In 1-D, `A = w / u`. `u` must be non-zero.
+pub fn similarity(u: &[f64], w: &[f64]) -> Vec<f64> {
+    let dim = u.len();
+    if dim == 1 {
+        return vec![w[0] / u[0]];
+    }
+    let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let (nu, nw) = (norm(u), norm(w));
+    let scale = nw / nu;
+    let mut m = vec![0.0; dim * dim];
+    for d in 0..dim {
+        m[d * dim + d] = scale;
+    }
+    if nw == 0.0 {
+        return m;
+    }
+    let a: Vec<f64> = u.iter().map(|v| v / nu).collect();
+    let b: Vec<f64> = w.iter().map(|v| v / nw).collect();
+    let c: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+    let mut q: Vec<f64> = b.iter().zip(&a).map(|(y, x)| y - c * x).collect();
+    let nq = norm(&q);
+    let (cos, sin) = if nq > 1e-12 {
+        q.iter_mut().for_each(|v| *v /= nq);
+        (c, nq)
+    } else if c > 0.0 {
+        return m;
+    } else {
+        // Opposite directions: a half turn in the plane of `a` and the least aligned axis.
+        let k = (0..dim)
+            .min_by(|&i, &j| a[i].abs().total_cmp(&a[j].abs()))
+            .unwrap_or(0);
+        q = (0..dim).map(|i| f64::from(i == k) - a[k] * a[i]).collect();
+        let nq = norm(&q);
+        q.iter_mut().for_each(|v| *v /= nq);
+        (-1.0, 0.0)
+    };
+    // R = I + (cos - 1)(a a^T + q q^T) + sin (q a^T - a q^T)
+    for i in 0..dim {
+        for j in 0..dim {
+            let r = (cos - 1.0) * (a[i] * a[j] + q[i] * q[j]) + sin * (q[i] * a[j] - a[i] * q[j]);
+            m[i * dim + j] += scale * r;
+        }
+    }
+    m
+}
+
+/// Weights `(sigma, sigma', sigma'')` of the end error blended into a rollout at time `t`:
+/// 0 in the first half of the movement, then the quintic `sigma = 10 x^3 - 15 x^4 + 6 x^5`,
+/// `x = (t - tau / 2) / (tau / 2)`, up to `tau` (0 with zero slope and curvature at `tau / 2`,
+/// 1 with zero slope and curvature at `tau`), then
+/// `(1 + a x + a^2 x^2 / 2) exp(-a x)`, `x = (t - tau) / tau`, `a = alpha_z / 2` (1 with zero
+/// slope and curvature at `tau`, decaying at the transformation system's own rate).
+fn goal_blend(t: f64, tau: f64, alpha_z: f64) -> [f64; 3] {
+    if t <= 0.5 * tau {
+        [0.0; 3]
+    } else if t <= tau {
+        let w = 0.5 * tau;
+        let x = (t - w) / w;
+        let x2 = x * x;
+        [
+            x2 * x * (10.0 + x * (-15.0 + 6.0 * x)),
+            30.0 * x2 * (1.0 + x * (-2.0 + x)) / w,
+            60.0 * x * (1.0 + x * (-3.0 + 2.0 * x)) / (w * w),
+        ]
+    } else {
+        let a = 0.5 * alpha_z;
+        let x = (t - tau) / tau;
+        let e = (-a * x).exp();
+        [
+            (1.0 + a * x + 0.5 * a * a * x * x) * e,
+            -0.5 * a * a * a * x * x * e / tau,
+            a * a * a * x * (0.5 * a * x - 1.0) * e / (tau * tau),
+        ]
+    }
 }
 
 impl Dmp {
@@ -671,7 +837,9 @@ impl Dmp {
             Some(v) => v.to_vec(),
             None => {
                 let mut v = gradient(path, n, dim, dt);
-                v[(n - 1) * dim..].iter_mut().for_each(|x| *x = 0.0);
+                if params.rest_at_end {
+                    v[(n - 1) * dim..].iter_mut().for_each(|x| *x = 0.0);
+                }
                 v
             }
         };
@@ -679,7 +847,9 @@ impl Dmp {
             Some(a) => a.to_vec(),
             None => {
                 let mut a = gradient(&vel, n, dim, dt);
-                a[(n - 1) * dim..].iter_mut().for_each(|x| *x = 0.0);
+                if params.rest_at_end {
+                    a[(n - 1) * dim..].iter_mut().for_each(|x| *x = 0.0);
+                }
                 a
             }
         };
@@ -694,10 +864,17 @@ impl Dmp {
                 hi - lo
             })
             .fold(0.0, f64::max);
+        let span = (0..dim)
+            .map(|d| (goal[d] - start[d]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         let degenerate: Vec<bool> = (0..dim)
-            .map(|d| {
-                params.formulation == Formulation::Ijspeert2002
-                    && (goal[d] - start[d]).abs() <= DEGENERATE_AMPLITUDE * extent
+            .map(|d| match params.formulation {
+                Formulation::Ijspeert2002 => {
+                    (goal[d] - start[d]).abs() <= DEGENERATE_AMPLITUDE * extent
+                }
+                Formulation::Invariant => span <= DEGENERATE_AMPLITUDE * extent,
+                _ => false,
             })
             .collect();
 
@@ -873,7 +1050,26 @@ impl Dmp {
                 exp_neg(a_s * t / tau)
             })
             .collect();
-        let f = self.forcing_unchecked(&self.basis(), &s);
+        let mut f = self.forcing_unchecked(&self.basis(), &s);
+        if self.params.reach_goal {
+            // Past tau the forcing is switched off smoothly (see "Reaching the goal").
+            let dim = self.dim();
+            for j in 0..grid {
+                let t = j as f64 * h / per as f64;
+                if t > tau {
+                    let gate = goal_blend(t, tau, self.params.alpha_z)[0];
+                    f[j * dim..(j + 1) * dim]
+                        .iter_mut()
+                        .for_each(|v| *v *= gate);
+                }
+            }
+        }
+        let k = (tau / h).round();
+        let tau_step = if k >= 1.0 && k <= total as f64 && (k * h - tau).abs() <= 1e-9 * tau {
+            Some(k as usize)
+        } else {
+            None
+        };
         Ok(Profile {
             tau,
             substeps,
@@ -883,6 +1079,7 @@ impl Dmp {
             s,
             f,
             t_end,
+            tau_step,
         })
     }
 
@@ -916,16 +1113,83 @@ impl Dmp {
         }
     }
 
+    /// The map `A` that carries the demonstration to a new `start` and `goal`: a rollout there
+    /// from the start velocity `A v0` is `start + A (y - y0)` for the learnt rollout `y`
+    /// (exactly, up to rounding, for the `2002` and `invariant` forms; see the module docs).
+    fn frame_map(&self, start: &[f64], goal: &[f64]) -> FrameMap {
+        let dim = self.dim();
+        match self.params.formulation {
+            Formulation::Pastor2013 | Formulation::Plain => FrameMap::Identity,
+            Formulation::Ijspeert2002 => FrameMap::Diag(
+                (0..dim)
+                    .map(|d| {
+                        if self.degenerate[d] {
+                            1.0
+                        } else {
+                            (goal[d] - start[d]) / (self.goal[d] - self.start[d])
+                        }
+                    })
+                    .collect(),
+            ),
+            Formulation::Invariant => {
+                if self.degenerate.iter().all(|&b| b) {
+                    return FrameMap::Identity;
+                }
+                let u: Vec<f64> = (0..dim).map(|d| self.goal[d] - self.start[d]).collect();
+                let w: Vec<f64> = (0..dim).map(|d| goal[d] - start[d]).collect();
+                FrameMap::Full(similarity(&u, &w))
+            }
+        }
+    }
+
+    /// The demonstrated start velocity carried to a new `start` and `goal` (default: the
+    /// demonstrated ones): `D v0` for the 2002 form (`D = diag((g' - y0') / (g - y0))`, 1 in
+    /// degenerate dimensions), `s R v0` for the invariant form, `v0` itself for `2013` and `plain`
+    /// (which move with a translation of start and goal but have no other exact image).
+    pub fn transformed_start_velocity(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+    ) -> Result<Vec<f64>> {
+        let st = self.resolve("start", &start.map(|v| v.to_vec()), &self.start)?;
+        let go = self.resolve("goal", &goal.map(|v| v.to_vec()), &self.goal)?;
+        Ok(self.frame_map(&st, &go).apply(&self.start_velocity))
+    }
+
+    fn start_velocity_for(&self, spec: &RolloutSpec, st: &[f64], go: &[f64]) -> Result<Vec<f64>> {
+        match (&spec.start_velocity, spec.learnt_start_velocity) {
+            (Some(_), true) => Err(LfdError::invalid(
+                "start_velocity",
+                "give either a start velocity or learnt_start_velocity, not both",
+            )),
+            (_, true) => Ok(self.frame_map(st, go).apply(&self.start_velocity)),
+            (v, false) => self.resolve("start_velocity", v, &vec![0.0; self.dim()]),
+        }
+    }
+
+    /// The profile of a probe rollout that ends exactly at `t = tau` (for the goal correction
+    /// of rollouts whose grid does not hold `tau`), or `None` when the grid does.
+    fn probe_profile(&self, p: &Profile) -> Result<Option<Profile>> {
+        if !self.params.reach_goal || p.tau_step.is_some() {
+            return Ok(None);
+        }
+        self.profile(&RolloutSpec {
+            duration: Some(p.tau),
+            ..RolloutSpec::default()
+        })
+        .map(Some)
+    }
+
     /// Rolls the DMP out to a new start, goal and duration (see [`RolloutSpec`]). `euler` and
     /// `rk4` take at least `substeps` sub-steps per output step, more when needed for
     /// `h max(alpha_z, sqrt(alpha_z beta_z)) / tau <= 0.5`; `rk4-mp` takes exactly `substeps`.
     pub fn rollout(&self, spec: &RolloutSpec) -> Result<Trajectory> {
         let start = self.resolve("start", &spec.start, &self.start)?;
         let goal = self.resolve("goal", &spec.goal, &self.goal)?;
-        let zeros = vec![0.0; self.dim()];
-        let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
+        let v0 = self.start_velocity_for(spec, &start, &goal)?;
         let prof = self.profile(spec)?;
-        self.integrate_chunk(&prof, &[(&start, &goal)], &v0)
+        let probe = self.probe_profile(&prof)?;
+        self.integrate_chunk(&prof, probe.as_ref(), &[(&start, &goal)], &v0)
             .pop()
             .unwrap_or_else(|| Err(LfdError::invalid("start", "no rollout was made")))
     }
@@ -933,7 +1197,8 @@ impl Dmp {
     /// Rolls out one trajectory per row of `starts` / `goals` (row-major `(batch, dim)`), in
     /// parallel on `n_threads` threads (`None`: rayon's global pool). Every rollout shares the
     /// duration, steps and forcing profile; results are in input order and do not depend on the
-    /// thread count. `spec.start` / `spec.goal` are ignored.
+    /// thread count. `spec.start` / `spec.goal` are ignored; `learnt_start_velocity` gives each
+    /// rollout the learnt start velocity carried to its own start and goal.
     pub fn rollout_batch(
         &self,
         starts: &[f64],
@@ -953,24 +1218,33 @@ impl Dmp {
             }
             crate::error::check_finite(name, v)?;
         }
-        let zeros = vec![0.0; dim];
-        let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
+        let mut v0 = Vec::with_capacity(batch * dim);
+        for b in 0..batch {
+            let r = b * dim..(b + 1) * dim;
+            v0.extend(self.start_velocity_for(spec, &starts[r.clone()], &goals[r])?);
+        }
         let prof = self.profile(spec)?;
-        let chunks: Vec<Vec<(&[f64], &[f64])>> = (0..batch)
+        let probe = self.probe_profile(&prof)?;
+        let items: Vec<(&[f64], &[f64])> = (0..batch)
             .map(|b| {
                 (
                     &starts[b * dim..(b + 1) * dim],
                     &goals[b * dim..(b + 1) * dim],
                 )
             })
-            .collect::<Vec<_>>()
+            .collect();
+        let chunks: Vec<(usize, &[Item])> = items
             .chunks(CHUNK)
-            .map(|c| c.to_vec())
+            .enumerate()
+            .map(|(i, c)| (i * CHUNK, c))
             .collect();
         let out: Vec<Vec<Result<Trajectory>>> = crate::linalg::with_threads(n_threads, || {
             chunks
                 .par_iter()
-                .map(|c| self.integrate_chunk(&prof, c, &v0))
+                .map(|&(first, c)| {
+                    let v = &v0[first * dim..(first + c.len()) * dim];
+                    self.integrate_chunk(&prof, probe.as_ref(), c, v)
+                })
                 .collect()
         })?;
         let out: Vec<Result<Trajectory>> = out.into_iter().flatten().collect();
@@ -980,10 +1254,14 @@ impl Dmp {
     /// Integrates several rollouts at once: their (rollout, dimension) pairs are interleaved
     /// lanes of one loop, which hides the latency of each lane's dependent chain. Every lane does
     /// the same operations in the same order whatever its neighbours, so results do not depend
-    /// on how rollouts are grouped.
+    /// on how rollouts are grouped. `v0` holds one start velocity per item. With `reach_goal`,
+    /// the end error at `t = tau` (from this grid, or from the `probe` rollout when the grid does
+    /// not hold `tau`) is blended out (see the module docs).
+    #[allow(clippy::needless_range_loop)]
     fn integrate_chunk(
         &self,
         p: &Profile,
+        probe: Option<&Profile>,
         items: &[(&[f64], &[f64])],
         v0: &[f64],
     ) -> Vec<Result<Trajectory>> {
@@ -992,13 +1270,33 @@ impl Dmp {
         let n = p.n_steps;
         let (az, bz, tau) = (self.params.alpha_z, self.params.beta_z, p.tau);
         let inv_tau2 = 1.0 / (tau * tau);
-        // Per lane: goal, forcing scale k and goal-shift coefficient, h(s) = k F(s) - shift s.
+        // Per lane: goal, forcing scale k and goal-shift coefficient, h(s) = k F(s) - shift s,
+        // and the lane's column in the forcing profile (of width `fw`).
         let mut g = vec![0.0; nl];
         let mut kf = vec![0.0; nl];
         let mut sh = vec![0.0; nl];
-        let mut dl = vec![0usize; nl];
+        let mut fl = vec![0usize; nl];
         let mut y = vec![0.0; nl];
         let mut v = vec![0.0; nl];
+        let invariant = self.params.formulation == Formulation::Invariant;
+        // The invariant form's forcing is `s R F(s)`, a profile of its own per rollout.
+        let (fprof, fw): (std::borrow::Cow<[f64]>, usize) = if invariant {
+            let grid = p.s.len();
+            let maps: Vec<FrameMap> = items
+                .iter()
+                .map(|(st, go)| self.frame_map(st, go))
+                .collect();
+            let mut ft = vec![0.0; grid * nl];
+            for j in 0..grid {
+                let src = &p.f[j * dim..(j + 1) * dim];
+                for (b, m) in maps.iter().enumerate() {
+                    m.apply_into(src, &mut ft[j * nl + b * dim..j * nl + (b + 1) * dim]);
+                }
+            }
+            (std::borrow::Cow::Owned(ft), nl)
+        } else {
+            (std::borrow::Cow::Borrowed(&p.f[..]), dim)
+        };
         for (b, (st, go)) in items.iter().enumerate() {
             for d in 0..dim {
                 let l = b * dim + d;
@@ -1011,15 +1309,15 @@ impl Dmp {
                     Formulation::Pastor2013 => az * bz * (go[d] - st[d]),
                     _ => 0.0,
                 };
-                dl[l] = d;
+                fl[l] = if invariant { l } else { d };
                 y[l] = st[d];
-                v[l] = v0[d];
+                v[l] = v0[l];
             }
         }
         let acc = |l: usize, yy: f64, vv: f64, f: &[f64], s: f64| -> f64 {
-            (az * (bz * (g[l] - yy) - tau * vv) + kf[l] * f[dl[l]] - sh[l] * s) * inv_tau2
+            (az * (bz * (g[l] - yy) - tau * vv) + kf[l] * f[fl[l]] - sh[l] * s) * inv_tau2
         };
-        let frow = |j: usize| &p.f[j * dim..(j + 1) * dim];
+        let frow = |j: usize| &fprof[j * fw..(j + 1) * fw];
         let mut out_y = vec![vec![0.0; n * dim]; items.len()];
         let mut out_yd = vec![vec![0.0; n * dim]; items.len()];
         let mut out_ydd = vec![vec![0.0; n * dim]; items.len()];
@@ -1042,6 +1340,12 @@ impl Dmp {
             }
         };
         record(0, &y, &v, &mut out_y, &mut out_yd, &mut out_ydd);
+        let capture = if self.params.reach_goal {
+            p.tau_step
+        } else {
+            None
+        };
+        let mut y_tau = Vec::new();
         let h = p.h;
         let hh = 0.5 * h;
         let h6 = h / 6.0;
@@ -1080,12 +1384,43 @@ impl Dmp {
                         }
                     }
                 }
+                if capture == Some(step + 1) {
+                    y_tau = y.clone();
+                }
             }
             record(out, &y, &v, &mut out_y, &mut out_yd, &mut out_ydd);
         }
         let t: Vec<f64> = (0..n)
             .map(|k| k as f64 * p.t_end / (n - 1) as f64)
             .collect();
+        if self.params.reach_goal {
+            if y_tau.is_empty() {
+                // tau is not on this grid (or beyond its end): a probe rollout ends exactly there.
+                if let Some(pp) = probe {
+                    let probe_items = self.integrate_chunk_raw(pp, items, v0);
+                    for r in probe_items.iter() {
+                        match r {
+                            Ok(tr) => y_tau.extend_from_slice(&tr.y[(tr.n_steps - 1) * dim..]),
+                            Err(_) => y_tau.extend(std::iter::repeat_n(f64::NAN, dim)),
+                        }
+                    }
+                }
+            }
+            if y_tau.len() == nl {
+                let blend: Vec<[f64; 3]> = t.iter().map(|&tk| goal_blend(tk, tau, az)).collect();
+                for b in 0..items.len() {
+                    for d in 0..dim {
+                        let e = g[b * dim + d] - y_tau[b * dim + d];
+                        for (k, w) in blend.iter().enumerate() {
+                            let o = k * dim + d;
+                            out_y[b][o] += w[0] * e;
+                            out_yd[b][o] += w[1] * e;
+                            out_ydd[b][o] += w[2] * e;
+                        }
+                    }
+                }
+            }
+        }
         out_y
             .into_iter()
             .zip(out_yd)
@@ -1112,6 +1447,17 @@ impl Dmp {
             .collect()
     }
 
+    /// [`Dmp::integrate_chunk`] without the goal correction (the probe rollout).
+    fn integrate_chunk_raw(
+        &self,
+        p: &Profile,
+        items: &[(&[f64], &[f64])],
+        v0: &[f64],
+    ) -> Vec<Result<Trajectory>> {
+        let mut plain = self.clone();
+        plain.params.reach_goal = false;
+        plain.integrate_chunk(p, None, items, v0)
+    }
     /// Serialises to the stable JSON form (`{"params": ..., "weights": ..., ...}`).
     pub fn to_json(&self) -> Result<String> {
         serde_json::to_string(self).map_err(|e| LfdError::Format(e.to_string()))

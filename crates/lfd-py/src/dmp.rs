@@ -26,6 +26,8 @@ fn build_params(
     substeps: i64,
     regression: &str,
     ridge: f64,
+    reach_goal: bool,
+    rest_at_end: bool,
 ) -> Result<DmpParams, LfdError> {
     DmpParams::new(count("n_basis", n_basis)?)?
         .with_formulation(Formulation::parse(formulation)?)
@@ -38,11 +40,12 @@ fn build_params(
         .with_substeps(count("substeps", substeps)?)?
         .with_regression(Regression::parse(regression)?)
         .with_ridge(ridge)
+        .map(|p| p.with_reach_goal(reach_goal).with_rest_at_end(rest_at_end))
 }
 
 /// Checks DMP hyper-parameters (raises ValueError naming the first bad one).
 #[pyfunction]
-#[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge))]
+#[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false))]
 #[allow(clippy::too_many_arguments)]
 fn dmp_check_params(
     n_basis: i64,
@@ -56,6 +59,8 @@ fn dmp_check_params(
     substeps: i64,
     regression: &str,
     ridge: f64,
+    reach_goal: bool,
+    rest_at_end: bool,
 ) -> PyResult<()> {
     build_params(
         n_basis,
@@ -69,6 +74,8 @@ fn dmp_check_params(
         substeps,
         regression,
         ridge,
+        reach_goal,
+        rest_at_end,
     )
     .map_err(PyLfdError)?;
     Ok(())
@@ -89,7 +96,7 @@ fn vec1(a: Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 
 /// Learns a DMP from `path` (n, d) sampled every `dt`.
 #[pyfunction]
-#[pyo3(signature = (path, dt, velocities=None, accelerations=None, *, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge))]
+#[pyo3(signature = (path, dt, velocities=None, accelerations=None, *, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false))]
 #[allow(clippy::too_many_arguments)]
 fn dmp_fit(
     py: Python<'_>,
@@ -108,6 +115,8 @@ fn dmp_fit(
     substeps: i64,
     regression: &str,
     ridge: f64,
+    reach_goal: bool,
+    rest_at_end: bool,
 ) -> PyResult<PyDmp> {
     let params = build_params(
         n_basis,
@@ -121,6 +130,8 @@ fn dmp_fit(
         substeps,
         regression,
         ridge,
+        reach_goal,
+        rest_at_end,
     )
     .map_err(PyLfdError)?;
     let (p, n, d) = rows(&path);
@@ -186,6 +197,7 @@ impl PyDmp {
         n_steps: Option<i64>,
         t_end: Option<f64>,
         start_velocity: Option<Vec<f64>>,
+        learnt_start_velocity: bool,
     ) -> Result<RolloutSpec, LfdError> {
         let n_steps = match n_steps {
             Some(n) => Some(usize::try_from(n).map_err(|_| {
@@ -200,6 +212,7 @@ impl PyDmp {
             n_steps,
             t_end,
             start_velocity,
+            learnt_start_velocity,
         })
     }
 }
@@ -207,7 +220,7 @@ impl PyDmp {
 #[pymethods]
 impl PyDmp {
     /// Rolls out to a new start / goal / duration: (y, yd, ydd, t).
-    #[pyo3(signature = (start=None, goal=None, duration=None, n_steps=None, t_end=None, start_velocity=None))]
+    #[pyo3(signature = (start=None, goal=None, duration=None, n_steps=None, t_end=None, start_velocity=None, learnt_start_velocity=false))]
     #[allow(clippy::too_many_arguments)]
     fn rollout<'py>(
         &self,
@@ -218,9 +231,16 @@ impl PyDmp {
         n_steps: Option<i64>,
         t_end: Option<f64>,
         start_velocity: Option<PyReadonlyArray1<'py, f64>>,
+        learnt_start_velocity: bool,
     ) -> PyResult<Arrays2<'py>> {
         let mut spec = self
-            .spec(duration, n_steps, t_end, vec1(start_velocity))
+            .spec(
+                duration,
+                n_steps,
+                t_end,
+                vec1(start_velocity),
+                learnt_start_velocity,
+            )
             .map_err(PyLfdError)?;
         spec.start = vec1(start);
         spec.goal = vec1(goal);
@@ -237,7 +257,7 @@ impl PyDmp {
     }
 
     /// One rollout per row of `starts` / `goals` (batch, d), in parallel: (Y, YD, YDD, t).
-    #[pyo3(signature = (starts, goals, duration=None, n_steps=None, t_end=None, start_velocity=None, n_threads=None))]
+    #[pyo3(signature = (starts, goals, duration=None, n_steps=None, t_end=None, start_velocity=None, n_threads=None, learnt_start_velocity=false))]
     #[allow(clippy::too_many_arguments)]
     fn rollout_batch<'py>(
         &self,
@@ -249,9 +269,16 @@ impl PyDmp {
         t_end: Option<f64>,
         start_velocity: Option<PyReadonlyArray1<'py, f64>>,
         n_threads: Option<usize>,
+        learnt_start_velocity: bool,
     ) -> PyResult<Arrays3<'py>> {
         let spec = self
-            .spec(duration, n_steps, t_end, vec1(start_velocity))
+            .spec(
+                duration,
+                n_steps,
+                t_end,
+                vec1(start_velocity),
+                learnt_start_velocity,
+            )
             .map_err(PyLfdError)?;
         let (s, bs, ds) = rows(&starts);
         let (g, bg, dg) = rows(&goals);
@@ -296,6 +323,22 @@ impl PyDmp {
             Ok(a.into_pyarray(py))
         };
         Ok((a3(y)?, a3(yd)?, a3(ydd)?, PyArray1::from_vec(py, t)))
+    }
+
+    /// The demonstrated start velocity carried to a new start and goal: (d,).
+    #[pyo3(signature = (start=None, goal=None))]
+    fn transformed_start_velocity<'py>(
+        &self,
+        py: Python<'py>,
+        start: Option<PyReadonlyArray1<'py, f64>>,
+        goal: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (s, g) = (vec1(start), vec1(goal));
+        let v = self
+            .inner
+            .transformed_start_velocity(s.as_deref(), g.as_deref())
+            .map_err(PyLfdError)?;
+        Ok(PyArray1::from_vec(py, v))
     }
 
     /// Unscaled forcing F_d(s) at the phases `s`: (len(s), d).
@@ -381,6 +424,15 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// Core DMP settings from the keyword dict of `lfd.DMP` (its `_core_params()`), for the task
 /// model's bindings.
 pub fn params_from_kwargs(d: &Bound<'_, pyo3::types::PyDict>) -> PyResult<DmpParams> {
+    /// A setting added later: optional, with the value `lfd.DMP` gives it by default.
+    fn flag(d: &Bound<'_, pyo3::types::PyDict>, key: &str, default: bool) -> PyResult<bool> {
+        match d.get_item(key)? {
+            Some(v) => v
+                .extract::<bool>()
+                .map_err(|e| pyo3::exceptions::PyTypeError::new_err(format!("`dmp.{key}`: {e}"))),
+            None => Ok(default),
+        }
+    }
     fn item<'py, T: pyo3::conversion::FromPyObjectOwned<'py>>(
         d: &Bound<'py, pyo3::types::PyDict>,
         key: &str,
@@ -407,6 +459,8 @@ pub fn params_from_kwargs(d: &Bound<'_, pyo3::types::PyDict>) -> PyResult<DmpPar
         item(d, "substeps")?,
         &item::<String>(d, "regression")?,
         item(d, "ridge")?,
+        flag(d, "reach_goal", true)?,
+        flag(d, "rest_at_end", false)?,
     )
     .map_err(PyLfdError)?)
 }
