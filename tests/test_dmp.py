@@ -72,7 +72,8 @@ def test_the_transformation_system_holds_at_every_sample(demo):
     start, goal, tau = pos[0] + [2.0, -1.0], pos[-1] + [5.0, 3.0], 1.7
     u, w = pos[-1] - pos[0], goal - start
     ang = math.atan2(w[1], w[0]) - math.atan2(u[1], u[0])
-    sim = np.linalg.norm(w) / np.linalg.norm(u) * np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
+    rot = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
+    sim = np.linalg.norm(w) / np.linalg.norm(u) * rot
     for form in ("2013", "2002", "plain", "invariant"):
         m = lfd.DMP(30, formulation=form, reach_goal=False).fit(pos, dt)
         t, y, yd, ydd = m.rollout(start, goal, duration=tau, return_times=True)

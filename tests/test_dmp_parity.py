@@ -89,8 +89,8 @@ def test_rk4_mp_is_the_late_forcing_step():
     on a 1000-sample LASA demo the difference is small but far above round-off."""
     pos, _, dt = lasa_demos("Angle")[0]
     _, y_ref = mp_rollout(pos, dt, 10, False)
-    kw = dict(n_basis=10, formulation="plain", overlap=0.8, regression="ls", ridge=0.0, alpha_s=-math.log(0.01),
-              reach_goal=False, rest_at_end=True)  # fmt: skip
+    kw = dict(n_basis=10, formulation="plain", overlap=0.8, regression="ls", ridge=0.0,
+              alpha_s=-math.log(0.01), reach_goal=False, rest_at_end=True)  # fmt: skip
     y = lfd.DMP(**kw, integrator="rk4").fit(pos, dt).rollout()[0]
     diff = np.abs(y - y_ref).max()
     assert 1e-3 < diff < 0.5, diff
