@@ -97,12 +97,14 @@ def nominal_path(
 def dmp_check_params(
     *, n_basis: int, formulation: str, alpha_z: float, beta_z: float, alpha_s: float, overlap: float,
     widths: list[float] | None, integrator: str, substeps: int, regression: str, ridge: float,
+    reach_goal: bool = True, rest_at_end: bool = False,
 ) -> None: ...
 def dmp_fit(
     path: np.ndarray, dt: float,
     velocities: np.ndarray | None = None, accelerations: np.ndarray | None = None,
     *, n_basis: int, formulation: str, alpha_z: float, beta_z: float, alpha_s: float, overlap: float,
     widths: list[float] | None, integrator: str, substeps: int, regression: str, ridge: float,
+    reach_goal: bool = True, rest_at_end: bool = False,
 ) -> DmpModel: ...
 
 class DmpModel:
@@ -122,12 +124,17 @@ class DmpModel:
     def rollout(
         self, start: np.ndarray | None = None, goal: np.ndarray | None = None, duration: float | None = None,
         n_steps: int | None = None, t_end: float | None = None, start_velocity: np.ndarray | None = None,
+        learnt_start_velocity: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...  # y, yd, ydd (n, d); t (n,)
     def rollout_batch(
         self, starts: np.ndarray, goals: np.ndarray,
         duration: float | None = None, n_steps: int | None = None, t_end: float | None = None,
         start_velocity: np.ndarray | None = None, n_threads: int | None = None,
+        learnt_start_velocity: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...  # Y, YD, YDD (b, n, d); t (n,)
+    def transformed_start_velocity(
+        self, start: np.ndarray | None = None, goal: np.ndarray | None = None
+    ) -> np.ndarray: ...
     def forcing(self, s: np.ndarray) -> np.ndarray: ...
     def to_json(self) -> str: ...
     @staticmethod

@@ -22,6 +22,25 @@ and the forcing :math:`h(s)` of the chosen formulation:
   excursion is kept (translated with the start) instead of dividing by zero. A new goal equal to
   the new start in a regular dimension gives :math:`h = 0` there (a straight move).
 - ``"plain"``: :math:`h = F(s)` (movement_primitives' default, ``smooth_scaling=False``).
+- ``"invariant"``: :math:`h = s R\,F(s)`, the similarity (rotation and uniform scale; the minimal
+  rotation between the two directions in 3-D) that maps the demonstrated :math:`g - y_0` to the new
+  :math:`g' - y_0'`. No per-coordinate amplitude, so start and goal level in a coordinate are
+  harmless: moving the start or goal by :math:`\delta` moves the path by about :math:`\delta`.
+
+**Images of the learnt rollout.** With ``start_velocity="learnt"`` a rollout starts with the
+demonstrated start velocity carried to the new start and goal. For ``"2002"``
+(:math:`D = \mathrm{diag}((g' - y_0') / (g - y_0))`) and ``"invariant"`` (:math:`A = s R`) the
+rollout to :math:`(y_0', g')` is then exactly :math:`y_0' + A (y - y_0)`, the image of the rollout
+to the demonstrated start and goal; ``"2013"`` and ``"plain"`` keep the velocity unchanged.
+
+**Reaching the goal** (``reach_goal=True``, the default). The end error
+:math:`e = g - y(\tau)` of the integration is blended out over the second half of the movement
+(:math:`y + \sigma(t) e` with the quintic :math:`\sigma` from 0 at :math:`\tau/2` to 1 at
+:math:`\tau`, zero slope and curvature at both ends), and past :math:`\tau` the correction and the
+forcing decay together at the system's own rate; the last sample is the goal to round-off.
+
+**The end of the demonstration** (``rest_at_end=False``, the default): the one-sided differences
+at the last sample are kept, so a path that arrives moving is fitted as it is.
 
 References
 ----------
@@ -97,7 +116,7 @@ class DMP:
     n_basis : int, default 100
         Gaussian basis functions per dimension (>= 1). Centres :math:`c_i = e^{-\alpha_s i/(n-1)}`
         are the phases of equally spaced times.
-    formulation : {"2013", "2002", "plain"}, default "2013"
+    formulation : {"2013", "2002", "plain", "invariant"}, default "2013"
         Transformation system (see the module docstring).
     alpha_z : float, default 25
         Spring gain :math:`\alpha_z > 0`.
@@ -117,15 +136,20 @@ class DMP:
         Minimum integration sub-steps per output step. ``"rk4"`` and ``"euler"`` take more when
         needed for :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`
         (:math:`h \le \tau / 50` with the default gains); ``"rk4-mp"`` takes exactly ``substeps``.
-    regression : {"lwr", "ls"}, default "lwr"
-        Locally weighted regression (each weight its own weighted fit,
-        :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`), or global ridge
-        least squares on the normalised features (closer fits, but larger weights that extrapolate
-        badly past the end of the movement).
-    ridge : float, default 0
+    regression : {"ls", "lwr"}, default "ls"
+        Global ridge least squares on the normalised features (close fits), or locally weighted
+        regression (each weight its own weighted fit,
+        :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`; smoother but
+        10-30x further from the demonstration).
+    ridge : float, default 1e-6
         Ridge coefficient (>= 0).
     n_threads : int, optional
         Threads for :meth:`rollout_batch` (default: all cores, or ``RAYON_NUM_THREADS``).
+    reach_goal : bool, default True
+        Blend the integration's end error out so that rollouts end at their goal (module docstring).
+    rest_at_end : bool, default False
+        Set the final finite-difference velocity and acceleration to zero when fitting (as
+        movement_primitives and pydmps do); by default a path that arrives moving is fitted as is.
 
     Attributes
     ----------

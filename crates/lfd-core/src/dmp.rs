@@ -15,7 +15,42 @@
 //! * [`Formulation::Pastor2013`] (`"2013"`, Pastor et al. 2009 / Ijspeert et al. 2013 with the
 //!   goal-shift term): `h(s) = F(s) - alpha_z * beta_z * (g - y0) * s`, well behaved when the goal
 //!   moves close to the start;
-//! * [`Formulation::Plain`] (`"plain"`, movement_primitives' default): `h(s) = F(s)`.
+//! * [`Formulation::Plain`] (`"plain"`, movement_primitives' default): `h(s) = F(s)`;
+//! * [`Formulation::Invariant`] (`"invariant"`): `h(s) = A F(s)` with the similarity `A = s R`
+//!   ([`similarity`]) that maps the demonstrated start-to-goal vector `g - y0` to the new one
+//!   `g' - y0'`: `s = |g' - y0'| / |g - y0|` and `R` the minimal rotation between the two
+//!   directions (the rotation in the plane they span; in 2-D simply the rotation, in 3-D the one
+//!   about `(g - y0) x (g' - y0')`; in 1-D `A = (g' - y0') / (g - y0)`, the 2002 form). The
+//!   forcing is learnt unscaled (as `plain`). Unlike the 2002 form it does not depend on each
+//!   coordinate's amplitude, so start and goal level in a coordinate are harmless. A demo with
+//!   `|g - y0| <= 1e-6` times its extent has `A = I` (all of `degenerate()` set).
+//!
+//! **Images of the learnt rollout.** The transformation system is linear, so with
+//! `y = y0' + A u`: for `A = D = diag((g' - y0') / (g - y0))` (2002, 1 in degenerate dimensions)
+//! or `A = s R` (invariant), a rollout to `(y0', g')` started with velocity `A v0` is exactly
+//! `y0' + A (y - y0)` where `y` is the rollout to `(y0, g)` started with `v0`. The learnt start
+//! velocity carried so ([`Dmp::transformed_start_velocity`], `RolloutSpec::learnt_start_velocity`)
+//! makes every rollout start as the demonstration does; `2013` and `plain` keep `v0` unchanged
+//! (they commute with translations of start and goal, and have no other exact image).
+//!
+//! **Reaching the goal** (`reach_goal`, default on). Integrated for the duration `tau`, a DMP stops
+//! short of its goal (its phase is still `0.01` and the learnt forcing is not exact). With
+//! `e = g - y(tau)` the end error of the integration, the rollout returned is
+//! `y(t) + sigma(t) e` (and `sigma' e`, `sigma'' e` added to the velocity and acceleration), with
+//! `sigma = 0` on the first half of the movement, the quintic `10 x^3 - 15 x^4 + 6 x^5` of
+//! `x = (t - tau/2) / (tau/2)` on the second half, and past `tau`
+//! `(1 + a x + a^2 x^2 / 2) exp(-a x)`, `x = (t - tau) / tau`, `a = alpha_z / 2` (C2 at `tau/2`
+//! and `tau`). The forcing term is switched off past `tau` with the same factor, so the system
+//! settles at `g` with its own critically damped rate. The rollout is therefore at `g` at
+//! `t = tau` to round-off; the shape changes by at most `|e|` (a few 1e-4 of the extent), the first
+//! half not at all. `e` is transformed like the path (`A e`), so the images above stay exact.
+//! When the output grid does not hold `t = tau` a probe rollout on the default grid gives `e`.
+//!
+//! **The end of the demonstration** (`rest_at_end`, default off): the finite-difference
+//! velocity and acceleration at the last sample are kept (one-sided). A demonstration that arrives
+//! moving (a GMR nominal path, LASA demos) is then fitted as it is; with `rest_at_end` (as
+//! movement_primitives and pydmps do, and as models saved before the option existed were fitted)
+//! they are set to zero and the rollout lags the demonstration over its last samples.
 //!
 //! The phase is integrated in closed form, `s(t) = exp(-alpha_s t / tau)`. Centres `c_i` are the
 //! phases of `n_basis` equally spaced times in `[0, tau]`; widths follow from `overlap` (each
@@ -26,7 +61,7 @@
 //! weighted regression ([`Regression::Lwr`], Schaal et al. 2002) or by global ridge least squares
 //! on the normalised features ([`Regression::LeastSquares`], as movement_primitives does).
 //! Velocities and accelerations default to finite differences (central inside, one-sided at the
-//! ends, like `numpy.gradient`), the final velocity and acceleration set to zero.
+//! ends, like `numpy.gradient`), the final ones set to zero only with `rest_at_end`.
 //!
 //! **The 2002 form when `g == y0`**: a dimension whose demonstrated amplitude `|g - y0|` is at most
 //! `1e-6` times the path's extent (its largest per-dimension range) is *degenerate*: its forcing is
