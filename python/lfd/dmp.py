@@ -22,6 +22,25 @@ and the forcing :math:`h(s)` of the chosen formulation:
   excursion is kept (translated with the start) instead of dividing by zero. A new goal equal to
   the new start in a regular dimension gives :math:`h = 0` there (a straight move).
 - ``"plain"``: :math:`h = F(s)` (movement_primitives' default, ``smooth_scaling=False``).
+- ``"invariant"``: :math:`h = s R\,F(s)`, the similarity (rotation and uniform scale; the minimal
+  rotation between the two directions in 3-D) that maps the demonstrated :math:`g - y_0` to the new
+  :math:`g' - y_0'`. No per-coordinate amplitude, so start and goal level in a coordinate are
+  harmless: moving the start or goal by :math:`\delta` moves the path by about :math:`\delta`.
+
+**Images of the learnt rollout.** With ``start_velocity="learnt"`` a rollout starts with the
+demonstrated start velocity carried to the new start and goal. For ``"2002"``
+(:math:`D = \mathrm{diag}((g' - y_0') / (g - y_0))`) and ``"invariant"`` (:math:`A = s R`) the
+rollout to :math:`(y_0', g')` is then exactly :math:`y_0' + A (y - y_0)`, the image of the rollout
+to the demonstrated start and goal; ``"2013"`` and ``"plain"`` keep the velocity unchanged.
+
+**Reaching the goal** (``reach_goal=True``, the default). The end error
+:math:`e = g - y(\tau)` of the integration is blended out over the second half of the movement
+(:math:`y + \sigma(t) e` with the quintic :math:`\sigma` from 0 at :math:`\tau/2` to 1 at
+:math:`\tau`, zero slope and curvature at both ends), and past :math:`\tau` the correction and the
+forcing decay together at the system's own rate; the last sample is the goal to round-off.
+
+**The end of the demonstration** (``rest_at_end=False``, the default): the one-sided differences
+at the last sample are kept, so a path that arrives moving is fitted as it is.
 
 References
 ----------
@@ -48,8 +67,11 @@ _FORMAT = "lfd.DMP"
 _VERSION = 1
 _PARAM_NAMES = (
     "n_basis", "formulation", "alpha_z", "beta_z", "alpha_s", "overlap", "widths",
-    "integrator", "substeps", "regression", "ridge",
+    "integrator", "substeps", "regression", "ridge", "reach_goal", "rest_at_end",
 )  # fmt: skip
+#: Parameters added after version 1 files were first written, with the value such files get
+#: (their models were fitted with the final velocity set to zero).
+_LATER_PARAMS = {"reach_goal": True, "rest_at_end": True}
 
 
 def _int(name, v, allow_none=False, lo=1):
@@ -69,7 +91,7 @@ class DMP:
     n_basis : int, default 100
         Gaussian basis functions per dimension (>= 1). Centres :math:`c_i = e^{-\alpha_s i/(n-1)}`
         are the phases of equally spaced times.
-    formulation : {"2013", "2002", "plain"}, default "2013"
+    formulation : {"2013", "2002", "plain", "invariant"}, default "2013"
         Transformation system (see the module docstring).
     alpha_z : float, default 25
         Spring gain :math:`\alpha_z > 0`.
@@ -89,15 +111,20 @@ class DMP:
         Minimum integration sub-steps per output step. ``"rk4"`` and ``"euler"`` take more when
         needed for :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`
         (:math:`h \le \tau / 50` with the default gains); ``"rk4-mp"`` takes exactly ``substeps``.
-    regression : {"lwr", "ls"}, default "lwr"
-        Locally weighted regression (each weight its own weighted fit,
-        :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`), or global ridge
-        least squares on the normalised features (closer fits, but larger weights that extrapolate
-        badly past the end of the movement).
-    ridge : float, default 0
+    regression : {"ls", "lwr"}, default "ls"
+        Global ridge least squares on the normalised features (close fits), or locally weighted
+        regression (each weight its own weighted fit,
+        :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`; smoother but
+        10-30x further from the demonstration).
+    ridge : float, default 1e-6
         Ridge coefficient (>= 0).
     n_threads : int, optional
         Threads for :meth:`rollout_batch` (default: all cores, or ``RAYON_NUM_THREADS``).
+    reach_goal : bool, default True
+        Blend the integration's end error out so that rollouts end at their goal (module docstring).
+    rest_at_end : bool, default False
+        Set the final finite-difference velocity and acceleration to zero when fitting (as
+        movement_primitives and pydmps do); by default a path that arrives moving is fitted as is.
 
     Attributes
     ----------
@@ -125,9 +152,11 @@ class DMP:
         widths=None,
         integrator="rk4",
         substeps=1,
-        regression="lwr",
-        ridge=0.0,
+        regression="ls",
+        ridge=1e-6,
         n_threads=None,
+        reach_goal=True,
+        rest_at_end=False,
     ):
         self.n_basis = _int("n_basis", n_basis)
         self.formulation = _check.string("formulation", formulation)
@@ -142,6 +171,12 @@ class DMP:
         self.substeps = _int("substeps", substeps)
         self.regression = _check.string("regression", regression)
         self.ridge = _real("ridge", ridge)
+        if not isinstance(reach_goal, (bool, np.bool_)):
+            raise TypeError(f"`reach_goal` must be a bool, got {type(reach_goal).__name__}")
+        self.reach_goal = bool(reach_goal)
+        if not isinstance(rest_at_end, (bool, np.bool_)):
+            raise TypeError(f"`rest_at_end` must be a bool, got {type(rest_at_end).__name__}")
+        self.rest_at_end = bool(rest_at_end)
         n_threads = _int("n_threads", n_threads, allow_none=True)
         if n_threads is not None and n_threads < 1:
             raise ValueError(f"`n_threads` must be at least 1 (or None for all cores), got {n_threads}")
@@ -155,8 +190,9 @@ class DMP:
 
         Its formulation (``"2013"`` with ``smooth_scaling``, else ``"plain"``), gains
         (:math:`\\alpha_z = 25, \\beta_z = 6.25`, :math:`\\alpha_s = -\\ln 0.01`), basis (overlap 0.8),
-        fit (ridge least squares, pseudo-inverse) and RK4 step (``"rk4-mp"``): ``rollout()``
-        equals its ``open_loop()`` after ``imitate(T, Y)`` with ``T = arange(n) * dt``.
+        fit (ridge least squares, pseudo-inverse) and RK4 step (``"rk4-mp"``), without lfd's goal
+        correction (``reach_goal=False``): ``rollout()`` equals its ``open_loop()`` after
+        ``imitate(T, Y)`` with ``T = arange(n) * dt``.
         """
         return cls(
             n_basis=n_basis,
@@ -170,6 +206,8 @@ class DMP:
             regression="ls",
             ridge=0.0,
             n_threads=n_threads,
+            reach_goal=False,
+            rest_at_end=True,
         )
 
     def _core_params(self):
@@ -219,13 +257,17 @@ class DMP:
     # ---- rollouts ------------------------------------------------------------------------
 
     def _spec(self, duration, n_steps, t_end, start_velocity):
+        learnt = isinstance(start_velocity, str)
+        if learnt and start_velocity != "learnt":
+            raise ValueError(f'`start_velocity` must be an array, None or "learnt", got {start_velocity!r}')
         return dict(
             duration=_real("duration", duration, allow_none=True),
             n_steps=_int("n_steps", n_steps, allow_none=True),
             t_end=_real("t_end", t_end, allow_none=True),
-            start_velocity=(
-                None if start_velocity is None else _check.array("start_velocity", start_velocity, 1)
-            ),
+            start_velocity=None
+            if start_velocity is None or learnt
+            else _check.array("start_velocity", start_velocity, 1),
+            learnt_start_velocity=learnt,
         )
 
     def rollout(
@@ -247,8 +289,12 @@ class DMP:
         t_end : float, optional
             End of the integration (default: ``duration``); later values let the system settle
             at the goal.
-        start_velocity : array_like, shape (d,), optional
-            Initial velocity (default: zero, a start from rest).
+        start_velocity : array_like, shape (d,), or "learnt", optional
+            Initial velocity (default: zero, a start from rest). ``"learnt"``: the demonstrated
+            start velocity carried to the new start and goal like the path
+            (:meth:`transformed_start_velocity`), so that a rollout to the demonstrated start and
+            goal starts as the demonstration does and, for the ``"2002"`` and ``"invariant"``
+            forms, a rollout to a new start and goal is the exact image of the learnt one.
         return_times : bool, default False
             Also return the sample times (as the first element).
 
@@ -256,7 +302,7 @@ class DMP:
         -------
         y, yd, ydd : ndarray, shape (n_steps, d)
             Positions, velocities and accelerations (the transformation system evaluated at each
-            sample's state and time).
+            sample's state and time, plus the goal correction's derivatives when ``reach_goal``).
         """
         m = self._fitted()
         s = None if start is None else _check.array("start", start, 1)
@@ -271,7 +317,8 @@ class DMP:
         ----------
         starts, goals : array_like, shape (batch, d)
         duration, n_steps, t_end, start_velocity
-            As in :meth:`rollout`, shared by every rollout.
+            As in :meth:`rollout`, shared by every rollout (``"learnt"``: each rollout gets the
+            learnt start velocity carried to its own start and goal).
 
         Returns
         -------
@@ -285,6 +332,27 @@ class DMP:
             s, g, **self._spec(duration, n_steps, t_end, start_velocity), n_threads=self.n_threads
         )
         return y, yd, ydd
+
+    def transformed_start_velocity(self, start=None, goal=None):
+        r"""The demonstrated start velocity carried to a new ``start`` and ``goal``.
+
+        ``"2002"``: :math:`D \dot y_0` with :math:`D = \mathrm{diag}((g' - y_0') / (g - y_0))` (1 in
+        degenerate dimensions); ``"invariant"``: :math:`s R \dot y_0` (the similarity taking
+        :math:`g - y_0` to :math:`g' - y_0'`); ``"2013"`` and ``"plain"``: :math:`\dot y_0` unchanged.
+
+        Parameters
+        ----------
+        start, goal : array_like, shape (d,), optional
+            Default: the demonstrated ones (then the result is ``start_velocity_``).
+
+        Returns
+        -------
+        ndarray, shape (d,)
+        """
+        m = self._fitted()
+        s = None if start is None else _array("start", start, 1)
+        g = None if goal is None else _array("goal", goal, 1)
+        return m.transformed_start_velocity(s, g)
 
     def forcing(self, s):
         r"""The learnt, unscaled forcing :math:`F_d(s) = s \sum_i \psi_i w_{di} / \sum_i \psi_i`.
@@ -363,6 +431,8 @@ class DMP:
         if d.get("version") != _VERSION:
             raise ValueError(f"`d` has unsupported version {d.get('version')!r} (expected {_VERSION})")
         params = d.get("params")
+        if isinstance(params, dict):
+            params = {**{k: v for k, v in _LATER_PARAMS.items() if k not in params}, **params}
         if not isinstance(params, dict) or set(params) != {*_PARAM_NAMES, "n_threads"}:
             raise ValueError(f"`d['params']` must hold exactly the keys {[*_PARAM_NAMES, 'n_threads']}")
         obj = cls(**params)
