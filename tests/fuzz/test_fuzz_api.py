@@ -11,12 +11,13 @@ import math
 
 import numpy as np
 import pytest
-from _fuzz import arrays, check, examples, paths, reals
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import lfd
+
+from ._fuzz import arrays, check, examples, paths, reals
 
 SAFE_INT_EDGES = [-(2**63), -1, 0, 1, 2, 3, 2**63, 2**64, 10**30, True, np.int64(4)]
 

@@ -9,12 +9,13 @@ import json
 
 import numpy as np
 import pytest
-from _fuzz import call, check, examples
 from hypothesis import example, given
 from hypothesis import strategies as st
 
 import lfd
 from lfd.cli import main
+
+from ._fuzz import call, check, examples
 
 NOM = np.column_stack([np.linspace(0, 0.26, 20), 0.006 * np.sin(np.linspace(0, np.pi, 20))])
 OBS = [lfd.Obstacle(NOM[10] + [0.0, 0.004], "marker")]
