@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, example, given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -24,6 +24,11 @@ SAFE_INT_EDGES = [-(2**63), -1, 0, 1, 2, 3, 2**63, 2**64, 10**30, True, np.int64
 
 def sizes(lo=-2, hi=12):
     return st.one_of(st.integers(lo, hi), st.sampled_from(SAFE_INT_EDGES))
+
+
+def mostly(valid, anything):
+    """Valid values three times out of four, anything else otherwise."""
+    return st.one_of(valid, valid, valid, anything)
 
 
 def opt(s):
@@ -156,15 +161,15 @@ def test_nominal_path(demos, k, r, seed, n):
 
 @examples(60)
 @given(
-    n_basis=sizes(),
-    form=st.sampled_from(["2013", "2002", "plain", "x"]),
-    az=reals(),
-    bz=opt(reals()),
-    overlap=reals(),
-    integ=st.sampled_from(["rk4", "euler", "rk4-mp", None]),
-    sub=sizes(-1, 4),
-    reg=st.sampled_from(["lwr", "ls", 1]),
-    ridge=reals(),
+    n_basis=mostly(st.integers(1, 30), sizes()),
+    form=mostly(st.sampled_from(["2013", "2002", "plain"]), st.sampled_from(["x", 2013])),
+    az=mostly(st.floats(1.0, 50.0), reals()),
+    bz=opt(mostly(st.floats(1.0, 20.0), reals())),
+    overlap=mostly(st.floats(0.05, 0.95), reals()),
+    integ=mostly(st.sampled_from(["rk4", "euler", "rk4-mp"]), st.sampled_from([None, "rk5"])),
+    sub=mostly(st.integers(1, 4), sizes(-1, 4)),
+    reg=mostly(st.sampled_from(["lwr", "ls"]), st.sampled_from([1, "svd"])),
+    ridge=mostly(st.floats(0.0, 1.0), reals()),
     path=st.one_of(paths(2), paths(1), arrays()),
     dt=st.one_of(st.floats(1e-3, 0.1), st.sampled_from([0.0, -1.0, math.nan, math.inf, 1e-300])),
 )
@@ -181,7 +186,8 @@ def test_dmp_fit(n_basis, form, az, bz, overlap, integ, sub, reg, ridge, path, d
         regression=reg,
         ridge=ridge,
     )
-    assume(ok)
+    if not ok:
+        return
     ok, d = check(d.fit, path, dt)
     if ok and isinstance(path, np.ndarray) and path.size and np.all(np.abs(path) < 1e6):
         check(d.rollout, n_steps=20)
@@ -257,7 +263,8 @@ def positive2():
 def test_reward_moderate(q, r, x, o):
     ok, rw = check(lfd.Reward, q, {"cup": r})
     ok2, obs = check(lfd.Obstacle, o, "cup")
-    assume(ok and rw.dim == 2 and ok2)
+    if not (ok and rw.dim == 2 and ok2):
+        return
     obs = [obs]
     for f in (rw.value, rw.gradient, rw.hessian, rw.theta_gradient, rw.mixed):
         check(f, x, np.zeros(2), obs)
@@ -269,7 +276,8 @@ def test_reward_moderate(q, r, x, o):
 @example(x=np.array([1e200, 0.0]), o=np.array([0.0, 0.0]))
 def test_reward_extreme(x, o):
     ok, obs = check(lfd.Obstacle, o, "cup")
-    assume(ok)
+    if not ok:
+        return
     for f in (REWARD.value, REWARD.gradient, REWARD.hessian, REWARD.theta_gradient, REWARD.mixed):
         check(f, x, np.zeros(2), [obs])
 
@@ -277,15 +285,19 @@ def test_reward_extreme(x, o):
 def mpcs():
     return st.builds(
         dict,
-        horizon=sizes(-1, 12),
-        lag=st.one_of(st.floats(0, 0.99), reals()),
-        u_max=opt(reals()),
-        max_iter=sizes(-1, 30),
-        tol=st.one_of(st.sampled_from([1e-16, 1e-12, 1e-8, 1e-3, 0.0, -1.0, math.nan]), reals()),
-        solver=st.sampled_from(["newton", "lbfgs", "bfgs"]),
+        horizon=mostly(st.integers(1, 12), sizes(-1, 12)),
+        lag=mostly(st.floats(0, 0.99), reals()),
+        u_max=opt(mostly(st.floats(1e-3, 1.0), reals())),
+        max_iter=mostly(st.integers(1, 30), sizes(-1, 30)),
+        tol=mostly(
+            st.sampled_from([1e-16, 1e-12, 1e-8, 1e-3]), st.one_of(st.sampled_from([0.0, -1.0]), reals())
+        ),
+        solver=mostly(st.sampled_from(["newton", "lbfgs"]), st.just("bfgs")),
         d_bounds=opt(
             st.sampled_from(
                 [
+                    (-0.02, 0.02),
+                    (-0.005, 0.005),
                     (-0.02, 0.02),
                     (0.02, -0.02),
                     (-1.0, 1.0),
@@ -309,7 +321,8 @@ def mpcs():
 )
 def test_plan(mpc, nominal, at, dy, cls):
     ok, m = check(lfd.MPC, **mpc)
-    assume(ok)
+    if not ok:
+        return
     centre = NOM[at] + [0.0, dy]
     check(lfd.plan, nominal, [lfd.Obstacle(centre, cls)], REWARD, m)
 
@@ -318,7 +331,8 @@ def test_plan(mpc, nominal, at, dy, cls):
 @given(mpc=mpcs(), n_env=st.integers(0, 4), threads=opt(sizes(-1, 4)), seed=st.integers(0, 1000))
 def test_plan_batch(mpc, n_env, threads, seed):
     ok, m = check(lfd.MPC, **mpc)
-    assume(ok)
+    if not ok:
+        return
     rng = np.random.default_rng(seed)
     envs = [[lfd.Obstacle(NOM[rng.integers(25)] + rng.normal(0, 0.01, 2), "marker")] for _ in range(n_env)]
     check(lfd.plan_batch, NOM, envs, REWARD, m, n_threads=threads)
