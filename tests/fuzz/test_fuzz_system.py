@@ -75,8 +75,7 @@ _LONG_CALLS = {
     "task_fit": "lfd.TaskModel(mpc=sc.mpc, max_iter=100_000, n_starts=64).fit(sc.train)",
     "plan_batch": "lfd.plan_batch(LONG_NOM, [[lfd.Obstacle(LONG_NOM[1500] + [0, 0.003], 'marker')]] * 2000, "
     "lfd.Reward([200., 200.], {'marker': [475.8, 8576.3]}), lfd.MPC(horizon=20))",
-    "nominal_path": "lfd.nominal_path([lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) "
-    "for i in range(20)], n_components=16)",
+    "nominal_path": "lfd.nominal_path(BIG_DEMOS, n_components=16)",
 }
 _XFAIL_INTERRUPT = {
     "gmm_fit": "rel-core fixes: GaussianMixture.fit does not check for Ctrl-C",
@@ -86,12 +85,15 @@ _XFAIL_INTERRUPT = {
 }
 
 
-def _child(code: str) -> list:
+def _child(name: str) -> list:
+    code = _LONG_CALLS[name]
     script = textwrap.dedent(
         f"""
         import sys, time, numpy as np, lfd
         sc = lfd.scenarios.corridor(seed=0)
         LONG_NOM = np.column_stack([np.linspace(0, 1, 3000), 0.01 * np.sin(np.linspace(0, 3, 3000))])
+        if {name!r} == "nominal_path":  # built before "ready", so that SIGINT lands in the call
+            BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) for i in range(20)]
         print("ready", flush=True)
         try:
             {code}
@@ -114,9 +116,7 @@ def _child(code: str) -> list:
     ],
 )
 def test_ctrl_c_interrupts_long_calls(name):
-    proc = subprocess.Popen(
-        _child(_LONG_CALLS[name]), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    proc = subprocess.Popen(_child(name), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "ready"
         time.sleep(1.0)  # inside the long call
