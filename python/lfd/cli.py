@@ -286,6 +286,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         print(line)
     loss = f", loss {float(rep['loss']):.6g}" if "loss" in rep else ""
     print(f"fit time {seconds:.2f} s ({fit_summary(rep)}{loss})")
+    if rep.get("status") == "trial_point_failed":
+        print(f"warning: the IOC stopped early ({rep.get('termination')}); the learnt reward may not be "
+              "optimal (more demos or other --starts/--max-iter may help)", file=sys.stderr)
     print(f"model written to {args.output}")
     return 0
 

@@ -51,7 +51,27 @@ class IOCReport:
     n_forward : int
         Forward solves (MPC plans of one demo) in total.
     termination : str
-        Why the winning start stopped.
+        Why the winning start stopped (text).
+    status : str
+        The same as a status: ``"converged"``, ``"max_iterations"``, ``"callback"``,
+        ``"zero_gradient"``, ``"line_search_failed"`` (no further progress along the search
+        direction, also after restarts from the best point with shorter steps; usually a flat
+        minimum) or ``"trial_point_failed"`` (a trial point could not be evaluated, also after
+        restarts; the result may not be a minimum: :attr:`failed` is True).
+    prior_weight, prior_lambda : float
+        The log-space prior's weight ``w`` and its curvature scale
+        :math:`\lambda = w\,\ell^2` (:math:`\ell` the nominal path's largest coordinate range).
+    prior_center : ndarray, shape (P,)
+        The prior's centre (the initial log-parameters).
+    prior_loss : float
+        :math:`\lambda \lVert \theta - \theta_0 \rVert^2` at the solution (``loss`` is the data
+        term alone; ``loss_history`` holds the objective, data plus prior).
+    prior_share : ndarray, shape (P,)
+        The prior's share of the curvature along each component,
+        :math:`\lambda / (\lambda + s_k^2)` with :math:`s_k` the ``sensitivity``.
+    prior_dominated : ndarray of bool, shape (P,)
+        ``prior_share > 0.5``: the demos do not determine this component, the prior keeps it near
+        its start (e.g. ``Q[2]`` when the demos detour only in xy).
     wall_time : float
         Seconds for the whole fit.
     rms_residual : float
@@ -82,7 +102,9 @@ class IOCReport:
         self.loss_history = np.array([it["loss"] for it in self.iterations], dtype=float)
         self.starts = list(d["starts"])
         for key in (
-            "best_start", "theta", "loss", "grad_norm", "n_forward", "termination", "wall_time",
+            "best_start", "theta", "loss", "grad_norm", "n_forward", "termination", "status",
+            "prior_weight", "prior_lambda", "prior_center", "prior_loss", "prior_share",
+            "prior_dominated", "wall_time",
             "rms_residual", "gn_eigenvalues", "gn_eigenvectors", "sensitivity",
             "relative_sensitivity", "std_error", "well_determined",
         ):  # fmt: skip
@@ -97,6 +119,11 @@ class IOCReport:
         return out
 
     @property
+    def failed(self) -> bool:
+        """Whether the fit ended without a usable optimum (``status == "trial_point_failed"``)."""
+        return self.status == "trial_point_failed"
+
+    @property
     def n_iterations(self) -> int:
         """L-BFGS iterations over all starts."""
         return len(self.iterations)
@@ -106,12 +133,13 @@ class IOCReport:
         lines = [
             f"IOC fit: loss {self.loss:.6g}, |grad| {self.grad_norm:.3g}, {self.n_iterations} iterations, "
             f"{self.n_forward} forward solves, {self.wall_time:.3f} s, {self.termination}",
-            f"{'component':22} {'value':>12} {'rel. sens.':>11} {'std err':>9}  determined",
+            f"{'component':22} {'value':>12} {'rel. sens.':>11} {'std err':>9}  determined  prior share",
         ]
         for k, name in enumerate(self.components):
             lines.append(
                 f"{name:22} {np.exp(self.theta[k]):12.5g} {self.relative_sensitivity[k]:11.3g} "
-                f"{self.std_error[k]:9.3g}  {'yes' if self.well_determined[k] else 'NO (flagged)'}"
+                f"{self.std_error[k]:9.3g}  {'yes' if self.well_determined[k] else 'NO (flagged)':10}  "
+                f"{self.prior_share[k]:.2g}{' (prior-dominated)' if self.prior_dominated[k] else ''}"
             )
         return "\n".join(lines)
 
@@ -185,6 +213,13 @@ class IOC:
         Stop when the gradient norm falls below ``gtol`` times the start's gradient norm.
     identifiability_threshold : float, default 1e-2
         Components with a relative profile sensitivity below it are flagged in the report.
+    prior_weight : float, default 1e-6
+        Weight :math:`w` of a weak Gaussian prior on theta around ``init`` (the clearance-based
+        start by default): the objective is :math:`L(\theta) + w\,\ell^2 \lVert \theta -
+        \theta_0 \rVert^2`, :math:`\ell` the nominal path's largest coordinate range. It keeps the
+        components the demos do not determine (``Q[0]`` along a corridor, ``Q[2]`` in a task whose
+        demos detour only in xy) near their start instead of drifting to 1e-9 or 1e15, and moves
+        the determined ones by well under 1% (docs/emulate.md). 0 turns it off.
 
     Attributes
     ----------
@@ -210,6 +245,7 @@ class IOC:
         fd_step: float = 1e-5,
         gtol: float = 1e-9,
         identifiability_threshold: float = 1e-2,
+        prior_weight: float = 1e-6,
     ):
         if isinstance(classes, str) or not isinstance(classes, Sequence):
             raise TypeError("`classes` must be a sequence of class names")
@@ -241,10 +277,11 @@ class IOC:
         for name, v in (
             ("first_step", first_step), ("start_spread", start_spread), ("fd_step", fd_step),
             ("gtol", gtol), ("identifiability_threshold", identifiability_threshold),
+            ("prior_weight", prior_weight),
         ):  # fmt: skip
             if not _is_real(v):
                 raise TypeError(f"`{name}` must be a float, got {type(v).__name__}")
-            if not np.isfinite(v) or v < 0 or (v == 0 and name != "start_spread"):
+            if not np.isfinite(v) or v < 0 or (v == 0 and name not in ("start_spread", "prior_weight")):
                 raise ValueError(f"invalid `{name}`: must be positive and finite, got {v}")
         self.classes = tuple(classes)
         self.mpc = mpc
@@ -259,6 +296,7 @@ class IOC:
         self.fd_step = float(fd_step)
         self.gtol = float(gtol)
         self.identifiability_threshold = float(identifiability_threshold)
+        self.prior_weight = float(prior_weight)
 
     def _init_theta(self, p: int, init=None, name: str = "init"):
         if init is None:
@@ -293,6 +331,7 @@ class IOC:
             "fd_step": self.fd_step,
             "gtol": self.gtol,
             "identifiability_threshold": self.identifiability_threshold,
+            "prior_weight": self.prior_weight,
         }
 
     def _prepare(self, demos, nominal):

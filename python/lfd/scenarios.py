@@ -55,7 +55,7 @@ import numpy as np
 from .demo import Demo, Obstacle
 from .errors import ConvergenceError
 
-__all__ = ["Scenario", "corridor", "sweep", "time_profile", "goal_scaled"]
+__all__ = ["Scenario", "corridor", "sweep", "reach3d", "time_profile", "goal_scaled"]
 
 # Acceptance of an obstacle layout (metres).
 _JUMP_TOL = 5.0e-3
@@ -70,6 +70,9 @@ CORRIDOR_R_INV = {"marker": (475.8, 8576.3)}
 #: Ground truth of the sweep.
 SWEEP_Q = (200.0, 200.0)
 SWEEP_R_INV = {"marker": (500.0, 700.0), "cup": (2500.0, 3500.0)}
+#: Ground truth of the 3-D reach.
+REACH3D_Q = (200.0, 200.0, 200.0)
+REACH3D_R_INV = {"marker": (500.0, 700.0, 600.0)}
 #: The sweep's obstacle patterns ((class, side), ...) in the order of the training demos: every class
 #: on both sides, alone and paired (so that the demos' average stays near the nominal path).
 _SWEEP_PATTERNS = (
@@ -87,6 +90,7 @@ _SWEEP_TEST_ORDER = (0, 3, 5, 6)
 #: Mismatch mode: (clearance, half-length along the path) of each class's detour, metres.
 CORRIDOR_DETOUR = {"marker": (0.020, 0.075)}
 SWEEP_DETOUR = {"marker": (0.045, 0.070), "cup": (0.028, 0.050)}
+REACH3D_DETOUR = {"marker": (0.040, 0.070)}
 
 
 @dataclass(frozen=True)
@@ -96,9 +100,10 @@ class Scenario:
     Attributes
     ----------
     name : str
-        ``"corridor"`` or ``"sweep"``.
+        ``"corridor"``, ``"sweep"`` or ``"reach3d"``.
     train, test : tuple of lfd.Demo
-        The demonstrations (points (T, p) and obstacles), all with the same T.
+        The demonstrations (points (T, p) and obstacles), all with the same T (in ``reach3d``
+        each demo has its own length, see :func:`reach3d`).
     nominal : numpy.ndarray, shape (T, p)
         The true nominal path of the training environments.
     test_nominals : tuple of numpy.ndarray (T, p)
@@ -111,7 +116,8 @@ class Scenario:
     classes : tuple of str
         The obstacle classes, in the order of the reward's theta.
     train_paths, test_paths : tuple of numpy.ndarray (T, p)
-        The noise-free paths (the model's, or the detours with ``mismatch=True``).
+        The noise-free paths (the model's, or the detours with ``mismatch=True``), sampled as the
+        matching demo is.
     start, goal : numpy.ndarray, shape (p,)
         Start and goal of the training nominal path.
     test_goals : tuple of numpy.ndarray (p,)
@@ -196,6 +202,23 @@ def _left_normals(path: np.ndarray) -> np.ndarray:
     tau[-1] = path[-1] - path[-2]
     tau /= np.linalg.norm(tau, axis=1, keepdims=True)
     return np.column_stack([-tau[:, 1], tau[:, 0]])
+
+
+def _xy_normals(path: np.ndarray) -> np.ndarray:
+    """Unit horizontal normals (T, 3): the xy tangent turned left, zero z (3-D paths)."""
+    tau = np.empty_like(path[:, :2])
+    tau[1:-1] = path[2:, :2] - path[:-2, :2]
+    tau[0] = path[1, :2] - path[0, :2]
+    tau[-1] = path[-1, :2] - path[-2, :2]
+    tau /= np.linalg.norm(tau, axis=1, keepdims=True)
+    return np.column_stack([-tau[:, 1], tau[:, 0], np.zeros(len(path))])
+
+
+def _resample(path: np.ndarray, n: int) -> np.ndarray:
+    """Linear interpolation of ``path`` (T, p) at ``n`` equally spaced normalised times."""
+    t0 = np.linspace(0.0, 1.0, path.shape[0])
+    t1 = np.linspace(0.0, 1.0, int(n))
+    return np.column_stack([np.interp(t1, t0, path[:, j]) for j in range(path.shape[1])])
 
 
 def _arc_length(path: np.ndarray) -> np.ndarray:
@@ -336,16 +359,19 @@ def _noisy(rng: np.random.Generator, clean: np.ndarray, noise: float, n_samples:
 
 
 def _finish(name, seed, noise, mismatch, reward, mpc, classes, slots_out, nominals, n_train,
-            walls, detour_table, start, rejected, extra) -> Scenario:  # fmt: skip
+            walls, detour_table, start, rejected, extra, lengths=None) -> Scenario:  # fmt: skip
     noise_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
     n_samples = nominals[0].shape[0]
     demos, cleans, rmss, offs = [], [], [], []
-    for (lay, plan), nom in zip(slots_out, nominals):
+    for k, ((lay, plan), nom) in enumerate(zip(slots_out, nominals)):
+        normals = _left_normals(nom) if nom.shape[1] == 2 else _xy_normals(nom)
         if mismatch:
-            clean = _detour(nom, _left_normals(nom), lay, detour_table, walls)
+            clean = _detour(nom, normals, lay, detour_table, walls)
         else:
             clean = np.array(plan.path, dtype=float)
-        pts, rms, off = _noisy(noise_rng, clean, float(noise), n_samples)
+        if lengths is not None:
+            clean = _resample(clean, lengths[k])
+        pts, rms, off = _noisy(noise_rng, clean, float(noise), clean.shape[0])
         demos.append(Demo(pts, lay.obstacles))
         clean.setflags(write=False)
         cleans.append(clean)
@@ -358,6 +384,7 @@ def _finish(name, seed, noise, mismatch, reward, mpc, classes, slots_out, nomina
         "noise": float(noise),
         "mismatch": bool(mismatch),
         "n_samples": int(n_samples),
+        "demo_lengths": None if lengths is None else np.array(lengths, dtype=int),
         "noise_rms": np.array(rmss),
         "demo_offsets": np.array(offs),
         "rejected_layouts": dict(rejected),
@@ -571,4 +598,89 @@ def sweep(
     return _finish(
         "sweep", seed, noise, mismatch, reward, mpc, ["marker", "cup"], out, nominals, n_train,
         None, SWEEP_DETOUR, start, rejected, {"goal_shift": tuple(gs.tolist())},
+    )  # fmt: skip
+
+
+def reach3d(
+    seed: int = 0,
+    *,
+    n_train: int = 8,
+    n_test: int = 4,
+    n_samples: int = 120,
+    noise: float = 0.002,
+    mismatch: bool = False,
+    goal: tuple = (0.30, 0.08, 0.12),
+    length_spread: float = 0.25,
+) -> Scenario:
+    r"""A 3-D reach past a marker: demos of different lengths that detour in the xy plane only.
+
+    Nominal path from the origin to ``goal`` :math:`g`: :math:`x^N(\tau) = (g_x h,\; g_y h^2,\;
+    g_z h)` with :math:`h` the :func:`time_profile` (rising steadily in z while bending in xy). MPC:
+    lag 0.5, horizon 10, no bounds. Ground truth :math:`Q = \mathrm{diag}(200, 200, 200)`,
+    :math:`R^{-1}_{marker} = \mathrm{diag}(500, 700, 600)`. One ``marker`` per demo at the height
+    of the path, anchored between 38% and 62% of the samples and offset by 8 to 25 mm along the
+    path's *horizontal* normal (the xy tangent turned by 90 degrees), sides alternating: the
+    detours are in the xy plane, nothing in the demos shows how hard the actor holds its height
+    (:math:`Q_z` and :math:`R^{-1}_z` are barely determined; the IOC's prior keeps them near their
+    start, see docs/emulate.md).
+
+    Every demo is planned at T = ``n_samples`` and then resampled (linear interpolation in
+    normalised time) to its own length, drawn uniformly in ``[(1 - s) T, (1 + s) T]`` with
+    :math:`s` = ``length_spread``, before the noise is added; ``train_paths`` and ``test_paths``
+    are the clean paths at the same lengths. The test environments keep the start and goal.
+
+    Parameters
+    ----------
+    seed : int, default 0
+    n_train, n_test : int, default 8 and 4
+    n_samples : int, default 120
+        T of the planned paths (100 to 400); ``nominal`` has this length.
+    noise : float, default 0.002
+        As in :func:`corridor`.
+    mismatch : bool, default False
+        Demos from a smooth detour (clearance 40 mm, half-length 7 cm) instead of the model.
+    goal : (float, float, float), default (0.30, 0.08, 0.12)
+        The goal, metres (x >= 0.2, |y| >= 0.03, |z| <= 0.3).
+    length_spread : float, default 0.25
+        Relative spread of the demo lengths (0 to 0.5; 0 gives every demo T samples).
+
+    Returns
+    -------
+    Scenario
+    """
+    import lfd
+
+    _check_common(seed, n_train, n_test, n_samples, noise)
+    g = np.asarray(goal, dtype=float).reshape(-1)
+    if g.shape != (3,) or not np.all(np.isfinite(g)) or g[0] < 0.2 or abs(g[1]) < 0.03 or abs(g[2]) > 0.3:
+        raise ValueError(f"`goal` must be (x >= 0.2, |y| >= 0.03, |z| <= 0.3), got {goal!r}")
+    if not np.isfinite(length_spread) or not 0.0 <= float(length_spread) <= 0.5:
+        raise ValueError(f"`length_spread` must be in [0, 0.5], got {length_spread!r}")
+    T = int(n_samples)
+    h = time_profile(T)
+    nominal = np.column_stack([g[0] * h, g[1] * h**2, g[2] * h])
+    normals = _xy_normals(nominal)
+    reward = lfd.Reward(Q=list(REACH3D_Q), R_inv={k: list(v) for k, v in REACH3D_R_INV.items()})
+    mpc = lfd.MPC(horizon=10, lag=0.5)
+    layout_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 4]))
+    length_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 5]))
+
+    def drawer(i: int):
+        side = 1.0 if i % 2 == 0 else -1.0
+
+        def draw():
+            idx = int(round(layout_rng.uniform(0.38, 0.62) * (T - 1)))
+            return [("marker", idx, side * layout_rng.uniform(0.008, 0.025))]
+
+        return draw
+
+    n = n_train + n_test
+    lo, hi = (1.0 - float(length_spread)) * T, (1.0 + float(length_spread)) * T
+    lengths = [max(3, int(round(length_rng.uniform(lo, hi)))) for _ in range(n)]
+    slots = [(nominal, normals, drawer(i)) for i in range(n)]
+    rejected: dict = {}
+    out = _generate_layouts(slots, reward, mpc, rejected)
+    return _finish(
+        "reach3d", seed, noise, mismatch, reward, mpc, ["marker"], out, [nominal] * n, n_train,
+        None, REACH3D_DETOUR, nominal[0], rejected, {"goal": tuple(g.tolist())}, lengths,
     )  # fmt: skip

@@ -70,7 +70,7 @@ pub enum GradientMode {
 /// Validated IOC settings. Defaults (set in [`IocParams::new`]): default MPC, `n_starts = 1`,
 /// `seed = 0`, `max_iter = 100`, exact gradient, `init = None` (from the clearances),
 /// `fd_step = 1e-5`, `first_step = 0.3`, `start_spread = 0.5`, `gtol = 1e-9`,
-/// `identifiability_threshold = 1e-2`, all threads.
+/// `identifiability_threshold = 1e-2`, `prior_weight = 1e-6`, all threads.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IocParams {
     classes: Vec<String>,
@@ -85,8 +85,22 @@ pub struct IocParams {
     start_spread: f64,
     gtol: f64,
     identifiability_threshold: f64,
+    #[serde(default = "default_prior_weight")]
+    prior_weight: f64,
     n_threads: Option<usize>,
 }
+
+fn default_prior_weight() -> f64 {
+    DEFAULT_PRIOR_WEIGHT
+}
+
+/// Default of [`IocParams::with_prior_weight`].
+pub const DEFAULT_PRIOR_WEIGHT: f64 = 1e-6;
+/// Restarts of L-BFGS from the best point, with a first step ten times shorter each, after a
+/// line search that failed.
+const MAX_RESTARTS: usize = 3;
+/// A trial point with a log-parameter beyond this (a weight beyond `e^300`) counts as failed.
+const LOG_LIMIT: f64 = 300.0;
 
 fn positive(name: &str, v: f64) -> Result<f64> {
     if v.is_finite() && v > 0.0 {
@@ -135,6 +149,7 @@ impl IocParams {
             start_spread: 0.5,
             gtol: 1e-9,
             identifiability_threshold: 1e-2,
+            prior_weight: DEFAULT_PRIOR_WEIGHT,
             n_threads: None,
         })
     }
@@ -205,6 +220,19 @@ impl IocParams {
         self.identifiability_threshold = positive("identifiability_threshold", t)?;
         Ok(self)
     }
+    /// Weight `w` of the log-space prior (`>= 0`; 0 turns it off): the objective is
+    /// `L(theta) + w l^2 ||theta - theta_0||^2`, `l` the largest coordinate range of the nominal
+    /// path, `theta_0` the initial log-parameters (see the module docs).
+    pub fn with_prior_weight(mut self, w: f64) -> Result<Self> {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(LfdError::invalid(
+                "prior_weight",
+                format!("must be >= 0 and finite, got {w}"),
+            ));
+        }
+        self.prior_weight = w;
+        Ok(self)
+    }
     /// Threads of the parallel forward solves (`None`: all cores).
     pub fn with_n_threads(mut self, n: Option<usize>) -> Result<Self> {
         crate::error::check_threads(n)?;
@@ -240,6 +268,35 @@ pub struct Iteration {
     pub theta: Vec<f64>,
 }
 
+/// Why a start of the fit stopped (the human-readable text is [`StartReport::termination`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Termination {
+    /// The gradient norm fell below `gtol` times the start's.
+    Converged,
+    /// `max_iter` iterations done.
+    MaxIterations,
+    /// The progress callback asked to stop.
+    Callback,
+    /// The gradient was exactly zero at the start (nothing to do).
+    ZeroGradient,
+    /// The line search could not make progress, also after restarting L-BFGS from the best point
+    /// with shorter steps; the fit ends at the best point found (usually near a minimum where the
+    /// loss is flat to rounding).
+    LineSearchFailed,
+    /// A trial point of the line search could not be evaluated (e.g. a forward solve failed
+    /// there), also after restarting with shorter steps; the fit ends at the best point found,
+    /// which may not be a minimum.
+    TrialPointFailed,
+}
+
+impl Termination {
+    /// Whether the fit ended in a way the user should be warned about.
+    pub fn is_failure(self) -> bool {
+        matches!(self, Termination::TrialPointFailed)
+    }
+}
+
 /// Outcome of one start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StartReport {
@@ -255,6 +312,10 @@ pub struct StartReport {
     pub n_forward: usize,
     /// Why it stopped.
     pub termination: String,
+    /// Why it stopped, as a status.
+    pub status: Termination,
+    /// Restarts of L-BFGS from the best point after a failed line search.
+    pub restarts: usize,
     /// Seconds.
     pub wall_time: f64,
 }
@@ -280,6 +341,21 @@ pub struct IocReport {
     pub n_forward: usize,
     /// Termination reason of the winning start.
     pub termination: String,
+    /// Termination status of the winning start.
+    pub status: Termination,
+    /// The prior's weight `w` as given.
+    pub prior_weight: f64,
+    /// Its curvature scale `lambda = w l^2` (`l` the nominal's largest coordinate range).
+    pub prior_lambda: f64,
+    /// The prior's centre `theta_0` (the initial log-parameters).
+    pub prior_center: Vec<f64>,
+    /// The prior term `lambda ||theta - theta_0||^2` at the solution (`loss` is the data term).
+    pub prior_loss: f64,
+    /// Per component, the prior's share of the curvature in that direction,
+    /// `lambda / (lambda + s_k^2)` with `s_k` the profile sensitivity of the data term.
+    pub prior_share: Vec<f64>,
+    /// Components whose value the prior rather than the demos sets (`prior_share > 0.5`).
+    pub prior_dominated: Vec<bool>,
     /// Seconds for the whole fit.
     pub wall_time: f64,
     /// Root-mean-square residual per coordinate at the solution (metres).
@@ -410,6 +486,14 @@ impl<'a> Data<'a> {
             classes: classes.to_vec(),
             p,
         })
+    }
+
+    /// Largest coordinate range of the (first) nominal path.
+    fn extent(&self) -> f64 {
+        self.nominals[0]
+            .column_iter()
+            .map(|c| c.max() - c.min())
+            .fold(0.0, f64::max)
     }
 
     fn n_theta(&self) -> usize {
@@ -686,7 +770,26 @@ struct FitState {
     callback: Mutex<Option<Progress>>,
     stop: Mutex<Option<StopReason>>,
     start: Mutex<usize>,
+    /// Iterations of the current start before its latest restart.
+    iter_offset: AtomicUsize,
     t0: Instant,
+}
+
+/// The log-space prior: `lambda ||theta - center||^2`.
+struct Prior {
+    center: Vec<f64>,
+    lambda: f64,
+}
+
+impl Prior {
+    fn value(&self, theta: &[f64]) -> f64 {
+        self.lambda
+            * theta
+                .iter()
+                .zip(&self.center)
+                .map(|(t, c)| (t - c) * (t - c))
+                .sum::<f64>()
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -698,6 +801,7 @@ enum StopReason {
 struct LossFn<'a> {
     data: &'a Data<'a>,
     params: &'a IocParams,
+    prior: &'a Prior,
     pool: Option<&'a rayon::ThreadPool>,
     state: Arc<FitState>,
     scale: f64,
@@ -716,15 +820,23 @@ impl LossFn<'_> {
                 }
             }
         }
-        let result = evaluate_data(
-            self.data,
-            theta.as_slice(),
-            &self.params.mpc,
-            self.params.gradient,
-            self.params.fd_step,
-            self.pool,
-        );
-        let (ev, nf) = match result {
+        let result = if theta.iter().all(|v| v.abs() <= LOG_LIMIT) {
+            evaluate_data(
+                self.data,
+                theta.as_slice(),
+                &self.params.mpc,
+                self.params.gradient,
+                self.params.fd_step,
+                self.pool,
+            )
+        } else {
+            Err(LfdError::Convergence {
+                context: "IOC".into(),
+                iterations: 0,
+                reason: format!("a log-parameter of the trial point is beyond +-{LOG_LIMIT}"),
+            })
+        };
+        let (mut ev, nf) = match result {
             Ok(v) => v,
             Err(e) => {
                 if let Ok(mut s) = self.state.stop.lock() {
@@ -734,6 +846,16 @@ impl LossFn<'_> {
             }
         };
         self.state.n_forward.fetch_add(nf, Ordering::SeqCst);
+        if self.prior.lambda > 0.0 {
+            ev.loss += self.prior.value(theta.as_slice());
+            for (g, (t, c)) in ev
+                .gradient
+                .iter_mut()
+                .zip(theta.iter().zip(&self.prior.center))
+            {
+                *g += 2.0 * self.prior.lambda * (t - c);
+            }
+        }
         if let Ok(mut best) = self.state.best.lock() {
             if ev.loss < best.0 {
                 *best = (ev.loss, theta.as_slice().to_vec());
@@ -793,7 +915,7 @@ impl argmin::core::observers::Observe<State> for Observer {
             .unwrap_or(f64::NAN);
         let rec = Iteration {
             start: self.state.start.lock().map(|s| *s).unwrap_or(0),
-            iteration: st.get_iter() as usize + 1,
+            iteration: self.state.iter_offset.load(Ordering::SeqCst) + st.get_iter() as usize + 1,
             loss: st.get_cost() / self.scale,
             grad_norm,
             n_forward: self.state.n_forward.load(Ordering::SeqCst),
@@ -835,11 +957,6 @@ pub fn fit(
     params: &IocParams,
     progress: Option<Progress>,
 ) -> Result<(Reward, IocReport)> {
-    use argmin::core::observers::ObserverMode;
-    use argmin::core::{Executor, State as _, TerminationReason};
-    use argmin::solver::linesearch::MoreThuenteLineSearch;
-    use argmin::solver::quasinewton::LBFGS;
-
     let data = Data::new(demos, nominals, &params.classes)?;
     let nt = data.n_theta();
     let init = match &params.init {
@@ -855,6 +972,11 @@ pub fn fit(
         }
         None => clearance_init(&data),
     };
+    let extent = data.extent();
+    let prior = Prior {
+        center: init.clone(),
+        lambda: params.prior_weight * extent * extent,
+    };
     let pool = build_pool(params.n_threads)?;
     let state = Arc::new(FitState {
         n_forward: AtomicUsize::new(0),
@@ -864,6 +986,7 @@ pub fn fit(
         callback: Mutex::new(progress),
         stop: Mutex::new(None),
         start: Mutex::new(0),
+        iter_offset: AtomicUsize::new(0),
         t0: Instant::now(),
     });
     let mut rng = SplitMix64::new(params.seed);
@@ -884,85 +1007,8 @@ pub fn fit(
         if let Ok(mut b) = state.best.lock() {
             *b = (f64::INFINITY, theta0.clone());
         }
-        // Scale so that the first (steepest-descent) step has length `first_step`.
-        let probe = LossFn {
-            data: &data,
-            params,
-            pool: pool.as_ref(),
-            state: state.clone(),
-            scale: 1.0,
-        };
-        let (_, g0) = probe
-            .eval(&DVector::from_column_slice(&theta0))
-            .map_err(|_| take_error(&state))?;
-        let gnorm = g0.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let termination: String;
-        let iterations: usize;
-        if gnorm > 0.0 && gnorm.is_finite() {
-            let scale = params.first_step / gnorm;
-            let problem = LossFn {
-                data: &data,
-                params,
-                pool: pool.as_ref(),
-                state: state.clone(),
-                scale,
-            };
-            let linesearch = MoreThuenteLineSearch::new()
-                .with_bounds(f64::EPSILON.sqrt(), 20.0)
-                .map_err(|e| LfdError::invalid("first_step", e.to_string()))?;
-            let solver = LBFGS::new(linesearch, 7)
-                .with_tolerance_grad(params.gtol * params.first_step)
-                .map_err(|e| LfdError::invalid("gtol", e.to_string()))?;
-            let observer = Observer {
-                state: state.clone(),
-                scale,
-            };
-            let res = Executor::new(problem, solver)
-                .configure(|st| {
-                    st.param(DVector::from_column_slice(&theta0))
-                        .max_iters(params.max_iter as u64)
-                })
-                .add_observer(observer, ObserverMode::Always)
-                .run();
-            match res {
-                Ok(r) => {
-                    iterations = r.state().get_iter() as usize;
-                    let failed = state.stop.lock().ok().and_then(|mut s| s.take());
-                    termination = match r.state().get_termination_reason() {
-                        _ if failed.is_some() => match failed {
-                            Some(StopReason::Error(e)) => {
-                                format!("line search stopped: a trial point failed ({e})")
-                            }
-                            _ => "stopped".into(),
-                        },
-                        Some(TerminationReason::SolverConverged) => "converged".into(),
-                        Some(TerminationReason::MaxItersReached) => {
-                            "maximum iterations reached".into()
-                        }
-                        Some(t) => t.text().to_string(),
-                        None => "stopped".into(),
-                    };
-                }
-                Err(e) => {
-                    let stop = state.stop.lock().ok().and_then(|mut s| s.take());
-                    iterations = state
-                        .records
-                        .lock()
-                        .map(|r| r.iter().filter(|i| i.start == s).count())
-                        .unwrap_or(0);
-                    match stop {
-                        Some(StopReason::Callback) => {
-                            termination = "stopped by the callback".into()
-                        }
-                        Some(StopReason::Error(e)) => return Err(e),
-                        None => termination = format!("line search failed: {e}"),
-                    }
-                }
-            }
-        } else {
-            termination = "zero gradient at the start".into();
-            iterations = 0;
-        }
+        state.iter_offset.store(0, Ordering::SeqCst);
+        let run = run_start(&data, params, &prior, pool.as_ref(), &state, &theta0)?;
         let (loss, theta) = state
             .best
             .lock()
@@ -972,12 +1018,14 @@ pub fn fit(
             init: theta0,
             theta,
             loss,
-            iterations,
+            iterations: run.iterations,
             n_forward: state.n_forward.load(Ordering::SeqCst) - nf_before,
-            termination: termination.clone(),
+            termination: run.text,
+            status: run.status,
+            restarts: run.restarts,
             wall_time: t_start.elapsed().as_secs_f64(),
         });
-        if termination == "stopped by the callback" {
+        if run.status == Termination::Callback {
             break;
         }
     }
@@ -993,7 +1041,8 @@ pub fn fit(
         })
         .0;
     let theta = starts[best_start].theta.clone();
-    // Gauss-Newton matrix at the solution (exact sensitivities unless FD was asked for).
+    // Gauss-Newton matrix of the data term at the solution (exact sensitivities unless FD was
+    // asked for).
     let (ev, nf) = evaluate_data(
         &data,
         &theta,
@@ -1010,15 +1059,37 @@ pub fn fit(
         components.extend((0..data.p).map(|i| format!("R_inv[{c:?}][{i}]")));
     }
     let records = state.records.lock().map(|r| r.clone()).unwrap_or_default();
+    let prior_share: Vec<f64> = report_id
+        .2
+        .iter()
+        .map(|s| {
+            if prior.lambda > 0.0 {
+                prior.lambda / (prior.lambda + s * s)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut grad = ev.gradient.clone();
+    for (g, (t, c)) in grad.iter_mut().zip(theta.iter().zip(&prior.center)) {
+        *g += 2.0 * prior.lambda * (t - c);
+    }
     let report = IocReport {
         components,
         iterations: records,
         best_start,
-        theta,
         loss: ev.loss,
-        grad_norm: ev.gradient.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        grad_norm: grad.iter().map(|v| v * v).sum::<f64>().sqrt(),
         n_forward: state.n_forward.load(Ordering::SeqCst),
         termination: starts[best_start].termination.clone(),
+        status: starts[best_start].status,
+        prior_weight: params.prior_weight,
+        prior_lambda: prior.lambda,
+        prior_loss: prior.value(&theta),
+        prior_center: prior.center.clone(),
+        prior_dominated: prior_share.iter().map(|&r| r > 0.5).collect(),
+        prior_share,
+        theta,
         wall_time: state.t0.elapsed().as_secs_f64(),
         rms_residual: (ev.loss / ev.n_residuals.max(1) as f64).sqrt(),
         gn_eigenvalues: report_id.0,
@@ -1034,6 +1105,175 @@ pub fn fit(
         starts,
     };
     Ok((reward, report))
+}
+
+/// How one start ended.
+struct StartRun {
+    iterations: usize,
+    status: Termination,
+    text: String,
+    restarts: usize,
+}
+
+/// One start: L-BFGS from `theta0`; after a failed line search (a trial point that could not be
+/// evaluated, or no descent along the search direction), L-BFGS restarts from the best point
+/// found with fresh memory and a first step ten times shorter, at most [`MAX_RESTARTS`] times
+/// and only while the restarts improve the objective.
+fn run_start(
+    data: &Data<'_>,
+    params: &IocParams,
+    prior: &Prior,
+    pool: Option<&rayon::ThreadPool>,
+    state: &Arc<FitState>,
+    theta0: &[f64],
+) -> Result<StartRun> {
+    use argmin::core::observers::ObserverMode;
+    use argmin::core::{Executor, State as _, TerminationReason};
+    use argmin::solver::linesearch::MoreThuenteLineSearch;
+    use argmin::solver::quasinewton::LBFGS;
+
+    let probe = LossFn {
+        data,
+        params,
+        prior,
+        pool,
+        state: state.clone(),
+        scale: 1.0,
+    };
+    // Errors at the start itself are about the data: they propagate.
+    let (_, g0) = probe
+        .eval(&DVector::from_column_slice(theta0))
+        .map_err(|_| take_error(state))?;
+    let g0norm = g0.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(g0norm > 0.0 && g0norm.is_finite()) {
+        return Ok(StartRun {
+            iterations: 0,
+            status: Termination::ZeroGradient,
+            text: "zero gradient at the start".into(),
+            restarts: 0,
+        });
+    }
+    let mut x = theta0.to_vec();
+    let mut gnorm = g0norm;
+    let mut first_step = params.first_step;
+    let mut iterations = 0usize;
+    let mut restarts = 0usize;
+    loop {
+        let budget = params.max_iter - iterations;
+        let scale = first_step / gnorm;
+        let problem = LossFn {
+            data,
+            params,
+            prior,
+            pool,
+            state: state.clone(),
+            scale,
+        };
+        let linesearch = MoreThuenteLineSearch::new()
+            .with_bounds(f64::EPSILON.sqrt(), 20.0)
+            .map_err(|e| LfdError::invalid("first_step", e.to_string()))?;
+        // The tolerance stays relative to the start's gradient across restarts.
+        let solver = LBFGS::new(linesearch, 7)
+            .with_tolerance_grad(params.gtol * g0norm * scale)
+            .map_err(|e| LfdError::invalid("gtol", e.to_string()))?;
+        let observer = Observer {
+            state: state.clone(),
+            scale,
+        };
+        state.iter_offset.store(iterations, Ordering::SeqCst);
+        let before = state.best.lock().map(|b| b.0).unwrap_or(f64::INFINITY);
+        let res = Executor::new(problem, solver)
+            .configure(|st| {
+                st.param(DVector::from_column_slice(&x))
+                    .max_iters(budget as u64)
+            })
+            .add_observer(observer, ObserverMode::Always)
+            .run();
+        let (status, text) = match res {
+            Ok(r) => {
+                iterations += r.state().get_iter() as usize;
+                let failed = state.stop.lock().ok().and_then(|mut s| s.take());
+                match (failed, r.state().get_termination_reason()) {
+                    (Some(StopReason::Error(e)), _) => (
+                        Termination::TrialPointFailed,
+                        format!("a trial point of the line search could not be evaluated ({e})"),
+                    ),
+                    (Some(StopReason::Callback), _) => {
+                        (Termination::Callback, "stopped by the callback".into())
+                    }
+                    (None, Some(TerminationReason::SolverConverged)) => {
+                        (Termination::Converged, "converged".into())
+                    }
+                    (None, Some(TerminationReason::MaxItersReached)) => (
+                        Termination::MaxIterations,
+                        "maximum iterations reached".into(),
+                    ),
+                    (None, Some(t)) => (Termination::LineSearchFailed, t.text().to_string()),
+                    (None, None) => (Termination::LineSearchFailed, "stopped".into()),
+                }
+            }
+            Err(e) => {
+                let this = state.start.lock().map(|s| *s).unwrap_or(0);
+                iterations = state
+                    .records
+                    .lock()
+                    .map(|r| r.iter().filter(|i| i.start == this).count())
+                    .unwrap_or(iterations);
+                match state.stop.lock().ok().and_then(|mut s| s.take()) {
+                    Some(StopReason::Callback) => {
+                        (Termination::Callback, "stopped by the callback".into())
+                    }
+                    Some(StopReason::Error(e)) => return Err(e),
+                    None => (
+                        Termination::LineSearchFailed,
+                        format!("line search failed: {e}"),
+                    ),
+                }
+            }
+        };
+        let failed = matches!(
+            status,
+            Termination::TrialPointFailed | Termination::LineSearchFailed
+        );
+        let (best_loss, best_theta) = state
+            .best
+            .lock()
+            .map(|b| b.clone())
+            .unwrap_or((f64::INFINITY, x.clone()));
+        let improved = best_loss < before;
+        if !failed || restarts >= MAX_RESTARTS || iterations >= params.max_iter || !improved {
+            let text = if failed && restarts > 0 {
+                format!(
+                    "{text}; stopped at the best point after {restarts} restart(s) with shorter \
+                     steps"
+                )
+            } else {
+                text
+            };
+            return Ok(StartRun {
+                iterations,
+                status,
+                text,
+                restarts,
+            });
+        }
+        // Step back to the best point and shrink the first step.
+        restarts += 1;
+        first_step *= 0.1;
+        let (_, g) = probe
+            .eval(&DVector::from_column_slice(&best_theta))
+            .map_err(|_| take_error(state))?;
+        gnorm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        x = best_theta;
+        if !(gnorm > 0.0 && gnorm.is_finite()) {
+            return Ok(StartRun {
+                iterations,
+                status: Termination::Converged,
+                text: "converged (zero gradient)".into(),
+                restarts,
+            });
+        }
+    }
 }
 
 fn take_error(state: &FitState) -> LfdError {

@@ -2,7 +2,7 @@
 
 mod common;
 
-use lfd_core::ioc::{evaluate, fit, Demo, GradientMode, IocParams};
+use lfd_core::ioc::{evaluate, fit, Demo, GradientMode, IocParams, Termination};
 use lfd_core::reward::Obstacle;
 use lfd_core::LfdError;
 use nalgebra::DMatrix;
@@ -101,7 +101,14 @@ fn noise_free_demos_are_reproduced_from_a_start_off_by_a_factor_three() {
         .unwrap()
         .with_max_iter(200)
         .unwrap();
-    let (reward, report) = fit(&demos, std::slice::from_ref(&nom), &params, None).unwrap();
+    // The data term's optimum: no prior.
+    let (reward, report) = fit(
+        &demos,
+        std::slice::from_ref(&nom),
+        &params.clone().with_prior_weight(0.0).unwrap(),
+        None,
+    )
+    .unwrap();
     let n_coords: usize = demos.iter().map(|d| d.points.len()).sum();
     // mean squared residual below 1e-8 mm^2 (the issue asks for 0.01 mm^2)
     assert!(
@@ -134,6 +141,65 @@ fn noise_free_demos_are_reproduced_from_a_start_off_by_a_factor_three() {
         "{}",
         report.termination
     );
+    assert_eq!(report.status, Termination::Converged);
+    assert_eq!(report.prior_loss, 0.0);
+
+    // With the default prior (centred on the start) the determined components move by < 1%
+    // and Q_x, which these demos barely see, stays near its start.
+    let (_, with_prior) = fit(&demos, std::slice::from_ref(&nom), &params, None).unwrap();
+    for k in 1..4 {
+        let a = with_prior.theta[k].exp();
+        let b = report.theta[k].exp();
+        assert!(
+            (a / b - 1.0).abs() < 1e-2,
+            "{}: {a} with the prior, {b} without",
+            report.components[k]
+        );
+        assert!(
+            !with_prior.prior_dominated[k],
+            "{:?}",
+            with_prior.prior_share
+        );
+    }
+    // Q_x is the least determined: the prior's share of its curvature is the largest by far.
+    let sh = &with_prior.prior_share;
+    assert!(
+        sh[0] > 100.0 * sh[1..].iter().cloned().fold(0.0, f64::max),
+        "{sh:?}"
+    );
+    assert!(
+        (with_prior.theta[0] - with_prior.prior_center[0]).abs() < 1.0,
+        "Q_x {} left its start {}",
+        with_prior.theta[0].exp(),
+        with_prior.prior_center[0].exp()
+    );
+    assert!(with_prior.prior_loss > 0.0);
+}
+
+#[test]
+fn a_single_demo_fit_ends_cleanly_with_finite_weights() {
+    // One demo: the loss is nearly flat in several directions and long line-search steps reach
+    // points where the weights overflow or a forward solve fails. Those trial points are failed
+    // steps (restart from the best point), never the fit's error or its reported reason.
+    for seed in [14, 15, 16] {
+        let (nom, demos) = common::corridor(1, seed);
+        let params = IocParams::new(vec!["marker".into()])
+            .unwrap()
+            .with_mpc(common::corridor_mpc());
+        let (reward, report) = fit(&demos, std::slice::from_ref(&nom), &params, None).unwrap();
+        for v in reward.theta() {
+            assert!(
+                v.exp() > 1e-6 && v.exp() < 1e9,
+                "seed {seed}: {:?}",
+                reward.theta()
+            );
+        }
+        assert!(
+            !report.termination.contains("NaN"),
+            "seed {seed}: {}",
+            report.termination
+        );
+    }
 }
 
 #[test]

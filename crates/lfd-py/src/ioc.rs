@@ -7,7 +7,9 @@
 use crate::convert::{matrix, to_array2};
 use crate::error::{to_py, PyLfdError};
 use crate::mpc::{mpc_from, obstacles_from};
-use lfd_core::ioc::{self, Demo, GradientMode, IocParams, IocReport, Iteration, Progress};
+use lfd_core::ioc::{
+    self, Demo, GradientMode, IocParams, IocReport, Iteration, Progress, Termination,
+};
 use lfd_core::LfdError;
 use nalgebra::DMatrix;
 use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2};
@@ -83,6 +85,9 @@ fn params_from(
     if let Some(v) = get::<f64>(s, "identifiability_threshold")? {
         p = to_py(p.with_identifiability_threshold(v))?;
     }
+    if let Some(v) = get::<f64>(s, "prior_weight")? {
+        p = to_py(p.with_prior_weight(v))?;
+    }
     p = to_py(p.with_n_threads(get::<usize>(s, "n_threads")?))?;
     Ok(p)
 }
@@ -97,6 +102,18 @@ fn iteration_dict<'py>(py: Python<'py>, it: &Iteration) -> PyResult<Bound<'py, P
     d.set_item("elapsed", it.elapsed)?;
     d.set_item("theta", PyArray1::from_slice(py, &it.theta))?;
     Ok(d)
+}
+
+/// The status's name, as in the task model's JSON report.
+fn status_name(t: Termination) -> &'static str {
+    match t {
+        Termination::Converged => "converged",
+        Termination::MaxIterations => "max_iterations",
+        Termination::Callback => "callback",
+        Termination::ZeroGradient => "zero_gradient",
+        Termination::LineSearchFailed => "line_search_failed",
+        Termination::TrialPointFailed => "trial_point_failed",
+    }
 }
 
 fn report_dict<'py>(py: Python<'py>, r: &IocReport) -> PyResult<Bound<'py, PyDict>> {
@@ -116,6 +133,8 @@ fn report_dict<'py>(py: Python<'py>, r: &IocReport) -> PyResult<Bound<'py, PyDic
         sd.set_item("iterations", s.iterations)?;
         sd.set_item("n_forward", s.n_forward)?;
         sd.set_item("termination", s.termination.clone())?;
+        sd.set_item("status", status_name(s.status))?;
+        sd.set_item("restarts", s.restarts)?;
         sd.set_item("wall_time", s.wall_time)?;
         starts.append(sd)?;
     }
@@ -126,6 +145,16 @@ fn report_dict<'py>(py: Python<'py>, r: &IocReport) -> PyResult<Bound<'py, PyDic
     d.set_item("grad_norm", r.grad_norm)?;
     d.set_item("n_forward", r.n_forward)?;
     d.set_item("termination", r.termination.clone())?;
+    d.set_item("status", status_name(r.status))?;
+    d.set_item("prior_weight", r.prior_weight)?;
+    d.set_item("prior_lambda", r.prior_lambda)?;
+    d.set_item("prior_center", PyArray1::from_slice(py, &r.prior_center))?;
+    d.set_item("prior_loss", r.prior_loss)?;
+    d.set_item("prior_share", PyArray1::from_slice(py, &r.prior_share))?;
+    d.set_item(
+        "prior_dominated",
+        PyArray1::from_slice(py, &r.prior_dominated),
+    )?;
     d.set_item("wall_time", r.wall_time)?;
     d.set_item("rms_residual", r.rms_residual)?;
     d.set_item(
