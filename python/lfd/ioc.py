@@ -60,15 +60,15 @@ class IOCReport:
         restarts; the result may not be a minimum: :attr:`failed` is True).
     prior_weight, prior_lambda : float
         The log-space prior's weight ``w`` and its curvature scale
-        :math:`\lambda = w\,\ell^2` (:math:`\ell` the nominal path's largest coordinate range).
+        :math:`\\lambda = w\\,\\ell^2` (:math:`\\ell` the nominal path's largest coordinate range).
     prior_center : ndarray, shape (P,)
         The prior's centre (the initial log-parameters).
     prior_loss : float
-        :math:`\lambda \lVert \theta - \theta_0 \rVert^2` at the solution (``loss`` is the data
+        :math:`\\lambda \\lVert \\theta - \\theta_0 \\rVert^2` at the solution (``loss`` is the data
         term alone; ``loss_history`` holds the objective, data plus prior).
     prior_share : ndarray, shape (P,)
         The prior's share of the curvature along each component,
-        :math:`\lambda / (\lambda + s_k^2)` with :math:`s_k` the ``sensitivity``.
+        :math:`\\lambda / (\\lambda + s_k^2)` with :math:`s_k` the ``sensitivity``.
     prior_dominated : ndarray of bool, shape (P,)
         ``prior_share > 0.5``: the demos do not determine this component, the prior keeps it near
         its start (e.g. ``Q[2]`` when the demos detour only in xy).
