@@ -119,7 +119,8 @@ def test_serial_and_parallel_fits_are_equal():
 def test_noise_free_fit_recovers_the_truth_and_flags_poorly_determined_components():
     nom, demos, mpc = corridor(6, seed=6)
     start = CORRIDOR_TRUTH.theta + np.log([3.0, 1 / 3, 3.0, 1 / 3])  # off by a factor 3 each
-    ioc = lfd.IOC(["marker"], mpc=mpc, init=start, max_iter=200)
+    # the data term's own optimum: no prior
+    ioc = lfd.IOC(["marker"], mpc=mpc, init=start, max_iter=200, prior_weight=0.0)
     r = ioc.fit(demos, nom)
     rep = ioc.report_
     n_coords = sum(d.points.size for d in demos)
@@ -138,6 +139,19 @@ def test_noise_free_fit_recovers_the_truth_and_flags_poorly_determined_component
     assert np.all(np.diff(rep.gn_eigenvalues) <= 0)
     np.testing.assert_allclose(rep.gn_eigenvectors.T @ rep.gn_eigenvectors, np.eye(4), atol=1e-10)
     assert "flagged" in rep.summary()
+    assert rep.status == "converged" and not rep.failed and rep.prior_loss == 0.0
+
+    # the default weak prior around the start: the determined components move by < 1%, Q_x (the
+    # least determined) has by far the largest prior share and stays near its start
+    ioc_p = lfd.IOC(["marker"], mpc=mpc, init=start, max_iter=200)
+    ioc_p.fit(demos, nom)
+    rp = ioc_p.report_
+    assert rp.prior_weight == 1e-6 and rp.prior_lambda == pytest.approx(1e-6 * np.ptp(nom, axis=0).max() ** 2)
+    np.testing.assert_allclose(np.exp(rp.theta[1:]), fitted[1:], rtol=1e-2)
+    assert rp.prior_share[0] > 100 * rp.prior_share[1:].max()
+    assert abs(rp.theta[0] - start[0]) < 1.0
+    np.testing.assert_array_equal(rp.prior_center, start)
+    assert rp.prior_loss > 0 and "prior share" in rp.summary()
 
 
 def test_default_start_comes_from_the_clearance():

@@ -3,10 +3,10 @@ file, and a seeded fuzz of the planner around random obstacles near 2-D and 3-D 
 
 import numpy as np
 import pytest
-from test_cli import run
 
 import lfd
 from lfd import io, scenarios
+from test_cli import run
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,8 @@ def test_fitted_3d_weights_stay_sensible(n_train):
 
 
 def test_3d_test_mse_r_is_within_a_few_times_the_noise_floor(reach, model):
-    floor = np.mean([np.mean(np.sum((d.points - c) ** 2, axis=1)) for d, c in zip(reach.test, reach.test_paths)])
+    pairs = zip(reach.test, reach.test_paths)
+    floor = np.mean([np.mean(np.sum((d.points - c) ** 2, axis=1)) for d, c in pairs])
     mse_r = float(np.mean(model.score(list(reach.test))["mse_r"]))
     # measured 14.2 mm^2 against a floor of 6.5 mm^2 (seed 0)
     assert np.isfinite(mse_r) and mse_r < 5.0 * floor, (mse_r, floor)
@@ -113,9 +114,8 @@ def test_cli_fit_and_reproduce_a_3d_task(tmp_path, reach):
     assert "warning" not in res.stderr
     m = lfd.TaskModel.load(tmp_path / "model.json")
     assert m.nominal_.shape[1] == 3
-    res = run(
-        "reproduce", tmp_path / "model.json", "--obstacle", "marker:0.15,0.03,0.05", "-o", tmp_path / "path.csv"
-    )
+    model_file, out = tmp_path / "model.json", tmp_path / "path.csv"
+    res = run("reproduce", model_file, "--obstacle", "marker:0.15,0.03,0.05", "-o", out)
     assert res.returncode == 0, res.stderr
     want = m.reproduce(obstacles=[lfd.Obstacle([0.15, 0.03, 0.05], "marker")])
     np.testing.assert_array_equal(_xyz(tmp_path / "path.csv"), want)
