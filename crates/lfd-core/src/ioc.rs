@@ -14,11 +14,27 @@
 //!   carried forward through the offset dynamics, so `d_t` depends on theta through all earlier
 //!   steps; `dL/dtheta = sum 2 (xbar - x_d)^T dxbar/dtheta`. Central differences
 //!   ([`GradientMode::FiniteDifference`]) are the alternative and the check.
+//! - **Prior.** The objective minimised is
+//!
+//!   ```text
+//!   F(theta) = L(theta) + lambda ||theta - theta_0||^2,   lambda = w l^2
+//!   ```
+//!
+//!   with `theta_0` the start (`init` or the clearance-based one below), `l` the nominal path's
+//!   largest coordinate range and `w` = `prior_weight` (`1e-6` by default, 0 turns it off): a
+//!   weak Gaussian prior in log space that keeps the components the demos do not determine
+//!   (`Q_x` along a corridor, `Q_z` when the demos detour only in xy) near their start. The
+//!   report gives per component `prior_share = lambda / (lambda + s_k^2)` (`s_k` the profile
+//!   sensitivity of the data term, below) and `prior_dominated = prior_share > 0.5`.
 //! - **Optimiser.** argmin's L-BFGS (More-Thuente line search) over log-parameters, from several
-//!   seeded starts; the best final loss wins. The loss has flat regions (a Gaussian that no
+//!   seeded starts; the best final objective wins. The loss has flat regions (a Gaussian that no
 //!   longer reaches the path has zero gradient), so the first step is kept modest: each start
 //!   scales the loss so that the first (steepest-descent) step has length `first_step` (0.3 by
-//!   default) in log space.
+//!   default) in log space. A trial point that cannot be evaluated (a forward solve or its
+//!   sensitivity fails, or `|theta_k| > 300`) and a line search without descent are failed
+//!   steps: L-BFGS restarts from the best point with fresh memory and a first step ten times
+//!   shorter (at most 3 times, while that improves `F`); the start's [`Termination`] says how
+//!   it ended.
 //! - **Initialisation.** Unless `init` is given, each class starts from the clearance its demos
 //!   show: `c_c` is the smallest distance between a class-`c` obstacle and its demo. With
 //!   `r c^2 = ln(r / q)` (an obstacle on a straight path, isotropic `Rinv = r I`, `Q = q I`) and a
