@@ -201,3 +201,184 @@ def test_fit_reports_progress_and_a_false_callback_stops(corridor_model):
     assert len(stopped.report_["iterations"]) == 3  # stopped there, keeping the best point so far
     with pytest.raises(ZeroDivisionError):
         lfd.TaskModel(mpc=sc.mpc).fit(sc.train[:4], callback=lambda i, loss: 1 / 0)
+
+
+# --------------------------------------------------------------------------------------------------
+# reproduce(duration=...): a timed trajectory
+
+
+def test_timed_derivatives_are_exact_on_polynomials():
+    """Velocities exact for quadratics, accelerations exact for cubics (the stencils' orders)."""
+    from lfd.task import timed
+
+    s = np.linspace(0.0, 1.0, 41)
+    quad = np.column_stack([0.3 * s + 0.2 * s**2, -0.1 * s**2])
+    tr = timed(quad, 2.5)
+    t = tr.t
+    np.testing.assert_allclose(t, np.linspace(0.0, 2.5, 41), rtol=0, atol=1e-15)
+    assert t[-1] == 2.5
+    # x(t) = 0.3 t / D + 0.2 (t / D)^2 ...
+    np.testing.assert_allclose(tr.xd[:, 0], 0.3 / 2.5 + 0.4 * t / 2.5**2, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(tr.xd[:, 1], -0.2 * t / 2.5**2, rtol=1e-12, atol=1e-14)
+    cubic = np.column_stack([s**3, 1.0 - 2.0 * s**3 + s])
+    tr = timed(cubic, 1.0)
+    np.testing.assert_allclose(tr.xdd[:, 0], 6 * s, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(tr.xdd[:, 1], -12 * s, rtol=1e-9, atol=1e-9)
+    # The velocity stencils are numpy.gradient's second-order ones.
+    np.testing.assert_allclose(tr.xd, np.gradient(cubic, tr.t, axis=0, edge_order=2), rtol=1e-12, atol=1e-12)
+
+
+def test_reproduce_with_a_duration_returns_a_consistent_trajectory(fitted):
+    _, m = fitted
+    obs = [lfd.Obstacle([0.1, 0.012], "marker")]
+    goal = m.goal_ + np.array([0.0, 0.005])
+    path = m.reproduce(goal=goal, obstacles=obs)
+    tr = m.reproduce(goal=goal, obstacles=obs, duration=4.0)
+    assert isinstance(tr, lfd.Trajectory) and tr._fields == ("t", "x", "xd", "xdd")
+    T = path.shape[0]
+    np.testing.assert_array_equal(tr.x, path)
+    np.testing.assert_allclose(tr.t, np.linspace(0.0, 4.0, T), rtol=0, atol=1e-14)
+    # Velocities and accelerations are the finite differences of the planned path at t.
+    scale = np.max(np.abs(tr.xd))
+    want = np.gradient(path, tr.t, axis=0, edge_order=2)
+    np.testing.assert_allclose(tr.xd, want, rtol=0, atol=1e-12 * scale)
+    # Accelerations: differences of the segment velocities inside, linearly extrapolated at the ends.
+    dt = 4.0 / (T - 1)
+    seg = np.diff(path, axis=0) / dt
+    ascale = np.max(np.abs(tr.xdd))
+    np.testing.assert_allclose(tr.xdd[1:-1], np.diff(seg, axis=0) / dt, rtol=0, atol=1e-9 * ascale)
+    np.testing.assert_allclose(tr.xdd[0], 2 * tr.xdd[1] - tr.xdd[2], rtol=0, atol=1e-9 * ascale)
+    np.testing.assert_allclose(tr.xdd[-1], 2 * tr.xdd[-2] - tr.xdd[-3], rtol=0, atol=1e-9 * ascale)
+    # Integrating the velocities (trapezoid) gives the positions back to O(dt^2) (measured 1.5e-3).
+    from scipy.integrate import cumulative_trapezoid
+
+    back = path[0] + cumulative_trapezoid(tr.xd, tr.t, axis=0, initial=0.0)
+    assert np.abs(back - path).max() < 3e-3 * np.ptp(path, axis=0).max()
+    # A duration D scales velocities by 1/D and accelerations by 1/D^2: exactly for powers of two.
+    for d in (1.0, 0.5, 8.0):
+        other = m.reproduce(goal=goal, obstacles=obs, duration=d)
+        np.testing.assert_array_equal(other.xd * d, tr.xd * 4.0)
+        np.testing.assert_array_equal(other.xdd * d**2, tr.xdd * 16.0)
+    other = m.reproduce(goal=goal, obstacles=obs, duration=3.0)
+    np.testing.assert_allclose(other.xd * 3.0, tr.xd * 4.0, rtol=1e-14, atol=1e-16)
+
+
+def test_reproduce_duration_bad_values(fitted):
+    _, m = fitted
+    for bad in (0.0, -1.0, np.nan, np.inf):
+        with pytest.raises(ValueError, match="duration"):
+            m.reproduce(duration=bad)
+    with pytest.raises(TypeError, match="duration"):
+        m.reproduce(duration="2")
+    with pytest.raises(ValueError, match="duration"):
+        m.reproduce(duration=1.0, return_plan=True)
+
+
+# --------------------------------------------------------------------------------------------------
+# warnings
+
+
+def _lfd_warnings(fn):
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = fn()
+    return out, [str(w.message) for w in caught if issubclass(w.category, lfd.LfdWarning)]
+
+
+def test_lfd_warning_is_a_user_warning():
+    assert issubclass(lfd.LfdWarning, UserWarning)
+
+
+def test_reproduce_warns_for_a_start_or_goal_outside_the_demos(fitted, monkeypatch):
+    import lfd.task
+
+    monkeypatch.setattr(lfd.task, "GOAL_TOLERANCE", 1e9)  # the coverage warning alone
+    demos, m = fitted
+    cov = m.coverage_
+    np.testing.assert_array_equal(cov["starts"], [d.points[0] for d in demos])
+    np.testing.assert_array_equal(cov["goals"], [d.points[-1] for d in demos])
+    extent = np.ptp(m.nominal_, axis=0).max()
+    centre = cov["goals"].mean(axis=0)
+    spread = np.linalg.norm(cov["goals"] - centre, axis=1).max()
+    limit = 3.0 * spread + 0.25 * extent
+    _, w = _lfd_warnings(lambda: m.reproduce())
+    assert w == []
+    _, w = _lfd_warnings(lambda: m.reproduce(goal=centre + [0.0, 0.95 * limit]))
+    assert w == []
+    _, w = _lfd_warnings(lambda: m.reproduce(goal=centre + [0.0, 1.05 * limit]))
+    assert len(w) == 1 and w[0].startswith("goal") and "beyond what they cover" in w[0]
+    s_centre = cov["starts"].mean(axis=0)
+    _, w = _lfd_warnings(lambda: m.reproduce(start=s_centre - [2 * extent, 0.0]))
+    assert len(w) == 1 and w[0].startswith("start")
+    _, w = _lfd_warnings(lambda: m.reproduce_batch(m.start_, [m.goal_, centre + [0.0, 2 * limit]], [[], []]))
+    assert len(w) == 1 and w[0].startswith("goal 1 ")
+    # A model loaded from a file without the coverage uses the nominal's own ends.
+    data = json.loads(m.to_json())
+    del data["python"]["coverage"]
+    old = lfd.TaskModel.from_json(json.dumps(data))
+    assert old.coverage_ is None
+    _, w = _lfd_warnings(lambda: old.reproduce(goal=old.goal_ + [0.0, 0.26 * extent]))
+    assert len(w) == 1 and w[0].startswith("goal")
+    for back in (lfd.TaskModel.from_json(m.to_json()), pickle.loads(pickle.dumps(m))):
+        for k in ("starts", "goals"):
+            np.testing.assert_array_equal(back.coverage_[k], cov[k])
+
+
+def test_reproduce_warns_when_the_path_misses_its_goal(fitted, monkeypatch):
+    import lfd.task
+
+    _, m = fitted
+    goal = m.goal_ + np.array([0.01, 0.004])
+    path, w = _lfd_warnings(lambda: m.reproduce(goal=goal))
+    miss = np.linalg.norm(path[-1] - goal)
+    extent = np.ptp(path, axis=0).max()
+    # The warning fires exactly when the miss exceeds 0.1% of the path's extent.
+    assert any("from its goal" in x for x in w) == (miss > 1e-3 * extent), (miss, extent, w)
+    monkeypatch.setattr(lfd.task, "GOAL_TOLERANCE", 0.5 * miss / extent)
+    _, w = _lfd_warnings(lambda: m.reproduce(goal=goal))
+    assert [x for x in w if "from its goal" in x] == [
+        f"the planned path ends {miss:.3g} from its goal, more than {0.5 * miss / extent:g} of its extent "
+        f"{extent:.3g}"
+    ]
+    monkeypatch.setattr(lfd.task, "GOAL_TOLERANCE", 2.0 * miss / extent)
+    _, w = _lfd_warnings(lambda: m.reproduce(goal=goal))
+    assert not any("from its goal" in x for x in w)
+
+
+# --------------------------------------------------------------------------------------------------
+# n_components="auto"
+
+
+def test_auto_components_pick_the_smallest_bic(fitted, tmp_path):
+    from scipy.stats import multivariate_normal
+
+    demos, _ = fitted
+    m = lfd.TaskModel(n_components="auto", max_iter=2).fit(demos)
+    bic = m.bic_
+    assert sorted(bic) == list(range(1, 11))
+    k = m.n_components_
+    assert k == min(bic, key=lambda j: (bic[j], j))
+    # The nominal is the one of lfd.nominal_path with that K.
+    nom = lfd.nominal_path(demos, n_components=k, seed=0)
+    np.testing.assert_array_equal(m.nominal_, nom.mean)
+    # BIC by hand (scipy densities, full covariances: K - 1 + K d + K d (d + 1) / 2 parameters).
+    x = np.vstack([np.column_stack([np.linspace(0, 1, d.n_samples), d.points]) for d in demos])
+    for j in (2, k):
+        g = lfd.nominal_path(demos, n_components=j, seed=0).gmm
+        dens = sum(
+            w * multivariate_normal(mu, c).pdf(x) for w, mu, c in zip(g.weights_, g.means_, g.covariances_)
+        )
+        d = x.shape[1]
+        n_par = j - 1 + j * d + j * d * (d + 1) / 2
+        assert bic[j] == pytest.approx(-2 * np.log(dens).sum() + n_par * np.log(x.shape[0]), rel=1e-9)
+    # Saved and loaded: still "auto", with the same K and nominal.
+    m.save(tmp_path / "auto.json")
+    back = lfd.TaskModel.load(tmp_path / "auto.json")
+    assert back.n_components == "auto" and back.n_components_ == k and back.bic_ == bic
+    np.testing.assert_array_equal(back.nominal_, m.nominal_)
+    with pytest.raises(ValueError, match="n_components"):
+        lfd.TaskModel(n_components="many")
+    with pytest.raises(TypeError, match="n_components"):
+        lfd.TaskModel(n_components=2.5)

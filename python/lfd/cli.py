@@ -9,8 +9,10 @@ Commands
     environments) and writes a figure (``--figure PATH``, default ``lfd-demo-<scenario>.png``).
 ``lfd fit DEMOS -o MODEL``
     Fit a task model on a task file (JSON or ``.npz``, see :mod:`lfd.io`) and save it (JSON).
-``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o PATH.csv [--plot PNG]``
-    Plan the task for a new start, goal and obstacles; write the path as CSV.
+``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o CSV [--duration D] [--plot PNG]``
+    Plan the task for a new start, goal and obstacles; write the path as CSV (with ``--duration``
+    a time column, velocities and accelerations too). Warnings (a start or goal far outside the
+    demos, a path that misses its goal) print as ``lfd: warning: ...`` on stderr.
 ``lfd plot MODEL [-o PNG]``
     Draw what a model learnt: its nominal path and its reward around example obstacles.
 
@@ -52,7 +54,9 @@ class _Parser(argparse.ArgumentParser):
 class _Progress:
     """A progress bar on stderr for ``fit(callback=...)``: iteration, loss and elapsed time.
 
-    On a terminal the bar is redrawn in place; otherwise one line is written per iteration.
+    On a terminal the bar is redrawn in place. Otherwise (a log file, a pipe) a few lines only:
+    the first iteration, each quarter of ``total`` (or iterations 10, 100, 1000, ... without a
+    total), and the last iteration when the fit ends (:meth:`close`).
     """
 
     def __init__(self, total: Optional[int], stream=None, enabled: bool = True, width: int = 24):
@@ -65,6 +69,16 @@ class _Progress:
         self.loss = float("nan")
         self.t0 = time.perf_counter()
         self._drawn = False
+        self._printed = 0  # the last iteration written without a terminal
+        self._text = ""
+
+    def _milestone(self, it: int) -> bool:
+        if it <= 1:
+            return True
+        if self.total:
+            quarter = max(1, -(-self.total // 4))
+            return it % quarter == 0 or it == self.total
+        return it >= 10 and str(it).rstrip("0") == "1"
 
     def __call__(self, iteration, loss):
         self.iteration = int(iteration)
@@ -80,10 +94,14 @@ class _Progress:
         else:
             bar, count = "", f"iteration {self.iteration}"
         text = f"fit {bar}{count}  loss {self.loss:.6g}  {elapsed:.1f} s"
+        self._text = text
         if self.tty:
             self.stream.write("\r" + text + "\033[K")
-        else:
+        elif self._milestone(self.iteration):
             self.stream.write(text + "\n")
+            self._printed = self.iteration
+        else:
+            return None
         self.stream.flush()
         self._drawn = True
         return None
@@ -92,6 +110,10 @@ class _Progress:
         if self.enabled and self.tty and self._drawn:
             self.stream.write("\n")
             self.stream.flush()
+        elif self.enabled and not self.tty and self._text and self._printed != self.iteration:
+            self.stream.write(self._text + "\n")
+            self.stream.flush()
+            self._printed = self.iteration
         self._drawn = False
 
 
@@ -294,8 +316,8 @@ class _Interrupted(Exception):
     """Ctrl-C during a long computation (exit status 130)."""
 
 
-def _write_csv(path: str, points: np.ndarray) -> None:
-    header = ",".join("xyz"[: points.shape[1]])
+def _write_csv(path: str, points: np.ndarray, header: Optional[str] = None) -> None:
+    header = ",".join("xyz"[: points.shape[1]]) if header is None else header
     if path == "-":
         np.savetxt(sys.stdout, points, delimiter=",", header=header, comments="", fmt="%.17g")
         return
@@ -305,7 +327,36 @@ def _write_csv(path: str, points: np.ndarray) -> None:
     np.savetxt(path, points, delimiter=",", header=header, comments="", fmt="%.17g")
 
 
+def _components(text: str):
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of components or 'auto', got {text!r}") from None
+    return k
+
+
+def _duration_arg(text: str) -> float:
+    try:
+        d = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a duration in seconds, got {text!r}") from None
+    if not (np.isfinite(d) and d > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return d
+
+
+def _views(dim: int) -> list:
+    """The 2-D views drawn of a task: (x, y), and (x, z) too in 3-D."""
+    return [(0, 1)] if dim == 2 else [(0, 1), (0, 2)]
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import warnings
+
+    from .task import LfdWarning
+
     model = _load_model(args.model)
     dim = int(np.asarray(model.nominal_).shape[1])
     start = None if args.start is None else _point(args.start, "--start", dim)
@@ -313,24 +364,47 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     obstacles = _obstacles(args.obstacle, dim)
     if args.plot is not None:
         plt = _need_plt("--plot")
-    path = np.asarray(model.reproduce(start=start, goal=goal, obstacles=obstacles), dtype=float)
-    _write_csv(args.output, path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LfdWarning)
+        result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration)
+    for w in caught:
+        if issubclass(w.category, LfdWarning):
+            print(f"lfd: warning: {_one_line(w.message)}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if args.duration is None:
+        path = np.asarray(result, dtype=float)
+        _write_csv(args.output, path)
+    else:
+        path = np.asarray(result.x, dtype=float)
+        names = "xyz"[:dim]
+        header = ",".join(["t", *names, *(c + "d" for c in names), *(c + "dd" for c in names)])
+        _write_csv(args.output, np.column_stack([result.t, result.x, result.xd, result.xdd]), header)
     info = sys.stderr if args.output == "-" else sys.stdout
     if args.output != "-":
-        print(f"path of {path.shape[0]} points written to {args.output}", file=info)
+        what = "path" if args.duration is None else f"trajectory of {args.duration:g} s,"
+        print(f"{what} of {path.shape[0]} points written to {args.output}", file=info)
     if args.plot is not None:
         from . import plot
 
         s = model.start_ if start is None else start
         g = model.goal_ if goal is None else goal
-        fig, ax = plt.subplots(figsize=(7, 5))
-        plot.reward_map(model.reward_, model.nominal_for(s, g), obstacles, path=path, ax=ax)
-        ax.set_title("reproduced path on the learnt reward")
+        views = _views(dim)
+        fig, axes = plt.subplots(len(views), 1, figsize=(7, 5 * len(views)), squeeze=False)
+        for ax, view in zip(axes[:, 0], views):
+            plot.reward_map(model.reward_, model.nominal_for(s, g), obstacles, path=path, ax=ax, axes=view,
+                            start=s, goal=g)
+            suffix = "" if dim == 2 else f" ({_view_name(view)})"
+            ax.set_title("reproduced path on the learnt reward" + suffix)
         fig.tight_layout()
         _save(fig, args.plot)
         plt.close(fig)
         print(f"figure: {args.plot}", file=info)
     return 0
+
+
+def _view_name(view) -> str:
+    return "xyz"[view[0]] + "-" + "xyz"[view[1]] + " view"
 
 
 def _example_obstacles(model) -> list:
@@ -371,34 +445,48 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from .experiments import _legend_below
 
     nominal = np.asarray(model.nominal_, dtype=float)
+    views = _views(dim)
     extent = np.ptp(nominal[:, :2], axis=0)
-    if max(extent) > 5.0 * max(min(extent), 1e-12):  # long and narrow: one panel above the other
-        fig, axes = plt.subplots(2, 1, figsize=(10, 6.2))
+    narrow = dim == 2 and max(extent) > 5.0 * max(min(extent), 1e-12)
+    if narrow:  # long and narrow: the panels one above the other
+        fig, grid = plt.subplots(3, 1, figsize=(10, 9.5))
+        rows = [list(grid)]
     else:
-        fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
-    ax = axes[0]
-    if demos:
-        plot.demos_and_nominal(demos, [], nominal, ax=ax)
-    else:
-        ax.plot(*(nominal[:, :2] * 100).T, "-", color="black", lw=3, label="GMR nominal")
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [cm]")
-        ax.set_ylabel("y [cm]")
+        fig, grid = plt.subplots(len(views), 3, figsize=(19, 5.8 * len(views)), squeeze=False)
+        rows = [list(r) for r in grid]
     cov = getattr(model, "nominal_cov_", None)
-    if cov is not None and nominal.shape[1] == 2:
-        # the GMR spread across the path: +-2 sigma along the normal, sigma^2 = n^T Sigma_t n
-        tangent = np.gradient(nominal, axis=0)
-        tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
-        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-        sd = np.sqrt(np.maximum(np.einsum("ti,tij,tj->t", normal, np.asarray(cov, dtype=float), normal), 0.0))
-        band = np.vstack([nominal + 2 * sd[:, None] * normal, (nominal - 2 * sd[:, None] * normal)[::-1]])
-        ax.fill(*(band * 100).T, color="grey", alpha=0.35, lw=0, label="GMR ±2σ across the path")
-    _legend_below(ax)
-    ax.set_title("nominal path (mimic)")
-    plot.reward_map(model.reward_, nominal, obstacles, path=path, ax=axes[1])
-    _legend_below(axes[1])
     where = "given" if args.obstacle else "example"
-    axes[1].set_title(f"learnt reward, {where} obstacles: {', '.join(o.cls for o in obstacles) or 'none'}")
+    names = ", ".join(o.cls for o in obstacles) or "none"
+    for row, view in zip(rows, views):
+        v = list(view)
+        suffix = "" if dim == 2 else f" ({_view_name(view)})"
+        ax = row[0]
+        if demos:
+            plot.demos_and_nominal(demos, [], nominal, ax=ax, axes=view)
+        else:
+            ax.plot(*(nominal[:, v] * 100).T, "-", color="black", lw=3, label="GMR nominal")
+            ax.set_aspect("equal")
+            ax.set_xlabel(f"{'xyz'[v[0]]} [cm]")
+            ax.set_ylabel(f"{'xyz'[v[1]]} [cm]")
+        if cov is not None:
+            # the GMR spread across the path in this view: +-2 sigma along the in-view normal
+            pn = nominal[:, v]
+            cv = np.asarray(cov, dtype=float)[:, v][:, :, v]
+            tangent = np.gradient(pn, axis=0)
+            tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
+            normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+            sd = np.sqrt(np.maximum(np.einsum("ti,tij,tj->t", normal, cv, normal), 0.0))
+            band = np.vstack([pn + 2 * sd[:, None] * normal, (pn - 2 * sd[:, None] * normal)[::-1]])
+            ax.fill(*(band * 100).T, color="grey", alpha=0.35, lw=0, label="GMR ±2σ across the path")
+        _legend_below(ax)
+        ax.set_title("nominal path (mimic)" + suffix)
+        plot.reward_map(model.reward_, nominal, obstacles, path=path, ax=row[1], axes=view,
+                        start=model.start_, goal=model.goal_)
+        _legend_below(row[1])
+        row[1].set_title(f"learnt reward, {where} obstacles: {names}" + suffix)
+        plot.reward_map(model.reward_, nominal, obstacles, path=path, ax=row[2], axes=view, show="obstacles")
+        _legend_below(row[2])
+        row[2].set_title("its obstacle terms alone" + suffix)
     fig.tight_layout()
     out = args.output or (os.path.splitext(args.model)[0] + ".png")
     _save(fig, out)
@@ -443,7 +531,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     f.add_argument("demos", metavar="DEMOS", help="task file: JSON (format lfd-demos) or .npz")
     f.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
-    f.add_argument("--components", type=int, default=4, help="GMM components (default 4)")
+    f.add_argument(
+        "--components",
+        type=_components,
+        default=4,
+        metavar="K",
+        help="GMM components, or 'auto' for the K in 1-10 with the lowest BIC (default 4)",
+    )
     f.add_argument(
         "--exclude-radius",
         type=float,
@@ -480,6 +574,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="an obstacle of a learnt class (repeat for more)",
     )
     r.add_argument("-o", "--output", default="-", metavar="PATH.csv", help="CSV file (default: stdout)")
+    r.add_argument(
+        "--duration",
+        type=_duration_arg,
+        default=None,
+        metavar="D",
+        help="seconds the motion takes: the CSV gets columns t, positions, velocities, accelerations",
+    )
     r.add_argument("--plot", metavar="PNG", help="also draw the path on the learnt reward")
     r.set_defaults(func=_cmd_reproduce)
 

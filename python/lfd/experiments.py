@@ -367,6 +367,12 @@ def fit_summary(report) -> str:
     return ", ".join(parts)
 
 
+def _f1(v: float, width: int) -> str:
+    """``v`` with one decimal, never ``-0.0`` (a value that rounds to zero prints as 0.0)."""
+    r = round(float(v), 1)
+    return f"{(0.0 if r == 0 else r):{width}.1f}"
+
+
 def format_results(exp: Experiment) -> str:
     """The results table: train/test MSE_R, MSE_av, Pr; learnt theta against the truth; fit time."""
     sc, model = exp.scenario, exp.model
@@ -381,7 +387,7 @@ def format_results(exp: Experiment) -> str:
     for label, s in (("training", exp.train), ("test", exp.test)):
         lines.append(
             f"{label:10} {np.mean(s['mse_r']) * MM2:13.3f} {np.mean(s['mse_av']) * MM2:14.3f} "
-            f"{np.mean(s['pr']):8.1f}"
+            f"{_f1(np.mean(s['pr']), 8)}"
         )
     lines += [""] + theta_lines(theta_table(model, sc.reward))
     return "\n".join(lines)
@@ -395,7 +401,7 @@ def format_baselines(exp: Experiment) -> str:
     ]
     for r in exp.baselines:
         lines.append(
-            f"{r['method']:38} {r['mse_r']:18.3f} {r['pr']:12.1f} {r['train_mse_r']:12.3f}  {r['note']}"
+            f"{r['method']:38} {r['mse_r']:18.3f} {_f1(r['pr'], 12)} {r['train_mse_r']:12.3f}  {r['note']}"
         )
     best = min(exp.baselines, key=lambda r: r["mse_r"]) if exp.baselines else None
     if best is not None:

@@ -6,6 +6,9 @@ Each function draws on a given or new :class:`matplotlib.axes.Axes` and returns 
 - :func:`reward_map`: the learnt reward as a contour map with the optimal path (Fig. 4b),
 - :func:`precision_bars`: per-demo precision ``Pr`` for training and test demos (Fig. 5),
 - :func:`generated_paths`: paths generated for new goals and obstacles (Fig. 7c-d).
+
+Every function draws a 2-D view: ``axes=(0, 1)`` (x, y) by default; for a 3-D task pass
+``axes=(0, 2)`` for the x-z view, and so on.
 """
 
 from __future__ import annotations
@@ -14,10 +17,35 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["demos_and_nominal", "reward_map", "precision_bars", "generated_paths", "CLASS_COLOURS"]
+__all__ = [
+    "demos_and_nominal",
+    "reward_map",
+    "reward_terms",
+    "precision_bars",
+    "generated_paths",
+    "CLASS_COLOURS",
+    "CLASS_MARKERS",
+]
 
 #: Colours of obstacle classes in every figure.
 CLASS_COLOURS = {"marker": "tab:green", "cup": "tab:orange"}
+#: Marker symbols of obstacle classes (figures that colour obstacles by case).
+CLASS_MARKERS = {"marker": "o", "cup": "^"}
+
+_NAMES = "xyz"
+
+
+def _view(axes) -> tuple:
+    a, b = (int(v) for v in axes)
+    if a == b or not (0 <= a < 3 and 0 <= b < 3):
+        raise ValueError(f"`axes` must be two different coordinates out of 0, 1, 2, got {axes!r}")
+    return a, b
+
+
+def _labels(ax, view, scale):
+    unit = " [cm]" if scale == 100.0 else ""
+    ax.set_xlabel(_NAMES[view[0]] + unit)
+    ax.set_ylabel(_NAMES[view[1]] + unit)
 
 
 def _plt():
@@ -39,17 +67,19 @@ def _axes(ax):
     return ax
 
 
-def _draw_obstacles(ax, obstacles, radius: float, seen: set):
+def _draw_obstacles(ax, obstacles, radius: float, seen: set, view=(0, 1)):
     from matplotlib.patches import Circle
 
     for o in obstacles:
         colour = CLASS_COLOURS.get(o.cls, "tab:purple")
         label = None if o.cls in seen else o.cls
         seen.add(o.cls)
-        ax.add_patch(Circle(o.position[:2], radius, color=colour, alpha=0.35, label=label, lw=0))
+        ax.add_patch(Circle(np.asarray(o.position)[list(view)], radius, color=colour, alpha=0.35, label=label,
+                            lw=0))
 
 
-def demos_and_nominal(train, test, nominal, ax=None, obstacle_radius: float = 0.005, scale: float = 100.0):
+def demos_and_nominal(train, test, nominal, ax=None, obstacle_radius: float = 0.005, scale: float = 100.0,
+                      axes=(0, 1)):
     """Demonstrations (training: red solid, test: blue dashed), their obstacles and the nominal path.
 
     Parameters
@@ -59,21 +89,23 @@ def demos_and_nominal(train, test, nominal, ax=None, obstacle_radius: float = 0.
         The GMR nominal path (black, thick).
     scale : float
         Factor from data units to plot units (default 100: metres to centimetres).
+    axes : (int, int), default (0, 1)
+        The coordinates drawn (a 2-D view of a 3-D task).
     """
     ax = _axes(ax)
+    v = list(_view(axes))
     seen: set = set()
     for i, d in enumerate(train):
         label = "training" if i == 0 else None
-        ax.plot(*(d.points[:, :2] * scale).T, "-", color="tab:red", lw=1, label=label)
-        _draw_obstacles(ax, [_scaled(o, scale) for o in d.obstacles], obstacle_radius * scale, seen)
+        ax.plot(*(d.points[:, v] * scale).T, "-", color="tab:red", lw=1, label=label)
+        _draw_obstacles(ax, [_scaled(o, scale) for o in d.obstacles], obstacle_radius * scale, seen, v)
     for i, d in enumerate(test):
-        ax.plot(*(d.points[:, :2] * scale).T, "--", color="tab:blue", lw=1, label="test" if i == 0 else None)
-        _draw_obstacles(ax, [_scaled(o, scale) for o in d.obstacles], obstacle_radius * scale, seen)
+        ax.plot(*(d.points[:, v] * scale).T, "--", color="tab:blue", lw=1, label="test" if i == 0 else None)
+        _draw_obstacles(ax, [_scaled(o, scale) for o in d.obstacles], obstacle_radius * scale, seen, v)
     nominal = np.asarray(nominal)
-    ax.plot(*(nominal[:, :2] * scale).T, "-", color="black", lw=3, label="GMR nominal")
+    ax.plot(*(nominal[:, v] * scale).T, "-", color="black", lw=3, label="GMR nominal")
     ax.set_aspect("equal")
-    ax.set_xlabel("x [cm]" if scale == 100.0 else "x")
-    ax.set_ylabel("y [cm]" if scale == 100.0 else "y")
+    _labels(ax, v, scale)
     ax.legend(loc="best", fontsize=8)
     return ax
 
@@ -90,45 +122,117 @@ def _scaled(o, scale):
     return _Scaled(np.asarray(o.position) * scale, o.cls)
 
 
+def _along(grid: np.ndarray, nominal: np.ndarray, view) -> np.ndarray:
+    """The nominal point of each grid point: its nearest point on the nominal polyline in the view.
+
+    Returns the full (p-dimensional) nominal point, linearly interpolated along the segment the
+    projection falls on, so that the map is continuous (no ridges between samples). The grid's
+    points are that nominal point with the two viewed coordinates replaced: a slice that follows
+    the path in the other coordinate of a 3-D task.
+    """
+    a = nominal[:-1][:, list(view)]
+    b = nominal[1:][:, list(view)]
+    ab = b - a
+    len2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    out = np.empty((grid.shape[0], nominal.shape[1]))
+    for lo in range(0, grid.shape[0], 2048):
+        g = grid[lo:lo + 2048]
+        f = np.clip(np.einsum("nsk,sk->ns", g[:, None, :] - a[None], ab) / len2, 0.0, 1.0)
+        proj = a[None] + f[..., None] * ab[None]
+        k = np.argmin(np.sum((g[:, None, :] - proj) ** 2, axis=2), axis=1)
+        fk = f[np.arange(g.shape[0]), k][:, None]
+        out[lo:lo + 2048] = (1 - fk) * nominal[k] + fk * nominal[k + 1]
+    return out
+
+
+def reward_terms(reward, x, xn, obstacles):
+    r"""The two terms of eq. (5) at points ``x`` (n, p) with nominal points ``xn`` (n, p).
+
+    Returns ``(tracking, obstacle)``, each (n,): :math:`-(x - x^N)^T Q (x - x^N)` and
+    :math:`-\sum_j \exp(-(x - O_j)^T R_{c(j)}^{-1} (x - O_j))`; their sum is
+    :meth:`lfd.Reward.value`.
+    """
+    x = np.asarray(x, dtype=float)
+    xn = np.asarray(xn, dtype=float)
+    q = np.asarray(reward.Q, dtype=float)
+    tracking = -np.sum(q * (x - xn) ** 2, axis=1)
+    obstacle = np.zeros(x.shape[0])
+    r_inv = reward.R_inv
+    for o in obstacles:
+        d = x - np.asarray(o.position, dtype=float)
+        obstacle -= np.exp(-np.sum(np.asarray(r_inv[o.cls], dtype=float) * d * d, axis=1))
+    return tracking, obstacle
+
+
 def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160, margin: float = 0.03,
-               scale: float = 100.0):
+               scale: float = 100.0, axes=(0, 1), show: str = "total", start=None, goal=None):
     """The reward of eq. (5) as a contour map, with the optimal (MPC) path.
 
     The reward depends on time through the nominal point ``xN_t``; the map evaluates each grid point
-    ``x`` against the nominal point nearest to it, which is what the planner sees when it passes there.
+    ``x`` against the point of the nominal path nearest to it (the projection on the polyline,
+    interpolated between samples), which is what the planner sees when it passes there. The
+    obstacle term (at most 1 per obstacle) is small beside the tracking term away from the path,
+    so ``show="total"`` outlines it with dashed contours at 10%, 50% and 90% of its peak, and
+    ``show="obstacles"`` maps it alone.
 
     Parameters
     ----------
     reward : lfd.Reward
-    nominal : array_like, shape (T, 2)
+    nominal : array_like, shape (T, p)
     obstacles : sequence of lfd.Obstacle
-    path : array_like, shape (T, 2), optional
+    path : array_like, shape (T, p), optional
         The planned path to draw on top.
+    axes : (int, int), default (0, 1)
+        The coordinates drawn; for a 3-D task the map is a slice that follows the nominal path
+        in the third coordinate (see :func:`_along`).
+    show : {"total", "obstacles"}
+    start, goal : array_like (p,), optional
+        Marked with a triangle and a star.
     """
+    if show not in ("total", "obstacles"):
+        raise ValueError(f"`show` must be 'total' or 'obstacles', got {show!r}")
     ax = _axes(ax)
+    v = _view(axes)
     nominal = np.asarray(nominal, dtype=float)
-    lo = nominal.min(axis=0) - margin
-    hi = nominal.max(axis=0) + margin
+    if nominal.ndim != 2 or nominal.shape[1] <= max(v):
+        raise ValueError(f"`nominal` must be (T, p) with p > {max(v)}, got shape {nominal.shape}")
+    lo = nominal[:, list(v)].min(axis=0) - margin
+    hi = nominal[:, list(v)].max(axis=0) + margin
     xs = np.linspace(lo[0], hi[0], n_grid)
     ys = np.linspace(lo[1], hi[1], n_grid)
     gx, gy = np.meshgrid(xs, ys)
-    pts = np.column_stack([gx.ravel(), gy.ravel()])
-    nearest = np.argmin(((pts[:, None, :] - nominal[None, :, :]) ** 2).sum(-1), axis=1)
-    values = np.array([reward.value(x, nominal[k], obstacles) for x, k in zip(pts, nearest)])
-    cs = ax.contourf(gx * scale, gy * scale, values.reshape(gx.shape), levels=30, cmap="hot")
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    xn = _along(grid, nominal, v)
+    x = xn.copy()
+    x[:, v[0]], x[:, v[1]] = grid[:, 0], grid[:, 1]
+    tracking, obstacle = reward_terms(reward, x, xn, obstacles)
+    values = obstacle if show == "obstacles" else tracking + obstacle
+    cmap = "viridis_r" if show == "obstacles" else "hot"
+    cs = ax.contourf(gx * scale, gy * scale, values.reshape(gx.shape), levels=30, cmap=cmap)
     from mpl_toolkits.axes_grid1 import make_axes_locatable
 
     cax = make_axes_locatable(ax).append_axes("right", size="3%", pad=0.08)  # as tall as the map
-    ax.figure.colorbar(cs, cax=cax, label="reward R(x)")
-    ax.plot(*(nominal * scale).T, "--", color="black", lw=1.2, label="nominal")
+    label = "obstacle term of R(x)" if show == "obstacles" else "reward R(x)"
+    ax.figure.colorbar(cs, cax=cax, label=label)
+    peak = float(-obstacle.min()) if obstacle.size else 0.0
+    if show == "total" and peak > 0:
+        ax.contour(gx * scale, gy * scale, obstacle.reshape(gx.shape), levels=[-0.9 * peak, -0.5 * peak,
+                   -0.1 * peak], colors="deepskyblue", linestyles="--", linewidths=0.9)
+        ax.plot([], [], "--", color="deepskyblue", lw=0.9, label="obstacle term 10/50/90%")
+    ax.plot(*(nominal[:, list(v)] * scale).T, "--", color="black", lw=1.2, label="nominal")
     if path is not None:
-        ax.plot(*(np.asarray(path) * scale).T, "-", color="cyan", lw=2, label="optimal path")
+        ax.plot(*(np.asarray(path)[:, list(v)] * scale).T, "-", color="cyan", lw=2, label="optimal path")
     for o in obstacles:
         colour = CLASS_COLOURS.get(o.cls, "tab:purple")
-        ax.plot(*(np.asarray(o.position) * scale), "o", color=colour, ms=7, mec="black")
+        ax.plot(*(np.asarray(o.position)[list(v)] * scale), "o", color=colour, ms=7, mec="black")
+    if start is not None:
+        ax.plot(*(np.asarray(start, dtype=float)[list(v)] * scale), "^", color="white", mec="black", ms=10,
+                label="start")
+    if goal is not None:
+        ax.plot(*(np.asarray(goal, dtype=float)[list(v)] * scale), "*", color="yellow", mec="black", ms=14,
+                label="goal")
     ax.set_aspect("equal")
-    ax.set_xlabel("x [cm]" if scale == 100.0 else "x")
-    ax.set_ylabel("y [cm]" if scale == 100.0 else "y")
+    _labels(ax, v, scale)
     ax.legend(loc="best", fontsize=8)
     return ax
 
@@ -149,26 +253,43 @@ def precision_bars(pr_train: Sequence[float], pr_test: Sequence[float], ax=None)
     return ax
 
 
-def generated_paths(cases, ax=None, obstacle_radius: float = 0.005, scale: float = 100.0):
+def generated_paths(cases, ax=None, obstacle_radius: float = 0.005, scale: float = 100.0, axes=(0, 1)):
     """Paths generated for new goals and obstacles.
+
+    Each case has one colour: its path (solid), its DMP nominal (dotted), its goal (square) and
+    its obstacles (a disc of ``obstacle_radius`` with the class's symbol, :data:`CLASS_MARKERS`).
 
     Parameters
     ----------
     cases : sequence of (path, nominal, goal, obstacles)
-        ``path`` (T, 2) the planned path, ``nominal`` (T, 2) the DMP nominal for that start and goal,
-        ``goal`` (2,), ``obstacles`` a sequence of lfd.Obstacle.
+        ``path`` (T, p) the planned path, ``nominal`` (T, p) the DMP nominal for that start and goal,
+        ``goal`` (p,), ``obstacles`` a sequence of lfd.Obstacle.
+    axes : (int, int), default (0, 1)
+        The coordinates drawn.
     """
+    from matplotlib.patches import Circle
+
     ax = _axes(ax)
-    seen: set = set()
+    v = list(_view(axes))
     colours = ["tab:red", "tab:blue", "tab:purple", "tab:brown", "tab:olive", "tab:cyan"]
+    classes: list = []
     for i, (path, nominal, goal, obstacles) in enumerate(cases):
         c = colours[i % len(colours)]
-        ax.plot(*(np.asarray(nominal) * scale).T, ":", color=c, lw=1)
-        ax.plot(*(np.asarray(path) * scale).T, "-", color=c, lw=2, label=f"case {i + 1}")
-        ax.plot(*(np.asarray(goal) * scale), "s", color=c, ms=7)
-        _draw_obstacles(ax, [_scaled(o, scale) for o in obstacles], obstacle_radius * scale, seen)
+        ax.plot(*(np.asarray(nominal)[:, v] * scale).T, ":", color=c, lw=1)
+        ax.plot(*(np.asarray(path)[:, v] * scale).T, "-", color=c, lw=2, label=f"case {i + 1}")
+        ax.plot(*(np.asarray(goal)[v] * scale), "s", color=c, ms=7, mec="black")
+        for o in obstacles:
+            centre = np.asarray(o.position)[v] * scale
+            ax.add_patch(Circle(centre, obstacle_radius * scale, color=c, alpha=0.3, lw=0))
+            ax.plot(*centre, CLASS_MARKERS.get(o.cls, "D"), color=c, mec="black", ms=6)
+            if o.cls not in classes:
+                classes.append(o.cls)
+    # legend entries without data (kept when a caller redraws the legend)
+    ax.plot([], [], ls="", marker="s", color="lightgrey", mec="black", ms=7, label="goal")
+    ax.plot([], [], ls=":", color="grey", label="DMP nominal")
+    for cls in classes:
+        ax.plot([], [], ls="", marker=CLASS_MARKERS.get(cls, "D"), color="lightgrey", mec="black", label=cls)
     ax.set_aspect("equal")
-    ax.set_xlabel("x [cm]" if scale == 100.0 else "x")
-    ax.set_ylabel("y [cm]" if scale == 100.0 else "y")
+    _labels(ax, v, scale)
     ax.legend(loc="best", fontsize=8)
     return ax

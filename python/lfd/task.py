@@ -4,14 +4,166 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Callable, Optional, Sequence
+import warnings
+from typing import Callable, NamedTuple, Optional, Sequence
 
 import numpy as np
 
 from . import _core
 from .demo import Demo, Obstacle
 
-__all__ = ["TaskModel"]
+__all__ = ["TaskModel", "Trajectory", "LfdWarning", "select_n_components", "AUTO_COMPONENTS"]
+
+#: The range of K that ``n_components="auto"`` searches (:func:`select_n_components`).
+AUTO_COMPONENTS = range(1, 11)
+
+#: ``reproduce`` warns when a start (goal) is farther from the demos' mean start (goal) than
+#: ``COVERAGE_SPREAD`` times their spread plus ``COVERAGE_EXTENT`` times the nominal's extent.
+COVERAGE_SPREAD = 3.0
+COVERAGE_EXTENT = 0.25
+
+#: ``reproduce`` warns when the path's last sample is farther from the goal than this fraction of
+#: the path's extent.
+GOAL_TOLERANCE = 1e-3
+
+
+class LfdWarning(UserWarning):
+    """A result that lfd computed but that should be checked before a robot runs it.
+
+    Raised (with :func:`warnings.warn`) by :meth:`TaskModel.reproduce` when a start or goal lies
+    far outside what the demonstrations cover, or when a planned path misses its goal. Silence it
+    with ``warnings.simplefilter("ignore", lfd.LfdWarning)`` or turn it into an error with
+    ``"error"``.
+    """
+
+
+class Trajectory(NamedTuple):
+    r"""A timed path a robot can run: :meth:`TaskModel.reproduce` with a ``duration``.
+
+    Attributes
+    ----------
+    t : ndarray (T,)
+        Sample times :math:`t_j = j D / (T - 1)`, from 0 to the duration :math:`D`.
+    x : ndarray (T, p)
+        Positions (the planned path).
+    xd : ndarray (T, p)
+        Velocities: second-order finite differences of ``x`` at the times ``t`` (central inside,
+        one-sided at the ends; equal to ``numpy.gradient(x, t, axis=0, edge_order=2)``).
+    xdd : ndarray (T, p)
+        Accelerations: second differences :math:`(x_{j+1} - 2 x_j + x_{j-1}) / \Delta t^2`
+        inside, the second-order one-sided stencil :math:`(2 x_0 - 5 x_1 + 4 x_2 - x_3) /
+        \Delta t^2` at the ends (the linear extrapolation of the inner ones). The
+        accelerations are exact for cubic paths, the velocities for quadratic ones (errors
+        :math:`O(\Delta t^2)` otherwise).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    xdd: np.ndarray
+
+
+def _duration(duration) -> float:
+    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating)):
+        raise TypeError(f"`duration` must be a number of seconds, got {type(duration).__name__}")
+    d = float(duration)
+    if not (np.isfinite(d) and d > 0):
+        raise ValueError(f"`duration` must be finite and > 0, got {duration!r}")
+    return d
+
+
+def timed(x, duration: float) -> Trajectory:
+    """The :class:`Trajectory` of a path ``x`` (T >= 4 samples, equally spaced) run in ``duration``."""
+    x = np.asarray(x, dtype=float)
+    d = _duration(duration)
+    n = x.shape[0]
+    if x.ndim != 2 or n < 4:
+        raise ValueError(f"`x` must be a (T >= 4, p) path, got shape {x.shape}")
+    dt = d / (n - 1)
+    t = np.arange(n) * dt
+    t[-1] = d
+    xd = np.empty_like(x)
+    xd[1:-1] = (x[2:] - x[:-2]) / (2 * dt)
+    xd[0] = (-3 * x[0] + 4 * x[1] - x[2]) / (2 * dt)
+    xd[-1] = (3 * x[-1] - 4 * x[-2] + x[-3]) / (2 * dt)
+    xdd = np.empty_like(x)
+    xdd[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
+    xdd[0] = (2 * x[0] - 5 * x[1] + 4 * x[2] - x[3]) / dt**2
+    xdd[-1] = (2 * x[-1] - 5 * x[-2] + 4 * x[-3] - x[-4]) / dt**2
+    return Trajectory(t, x, xd, xdd)
+
+
+def _extent(x) -> float:
+    """The largest coordinate range of a path (the unit of every relative tolerance here)."""
+    return float(np.max(np.ptp(np.asarray(x, dtype=float), axis=0)))
+
+
+def _resample(points: np.ndarray, t: int) -> np.ndarray:
+    """Linear interpolation in normalised time, as the core's ``gmr::resample``."""
+    n = points.shape[0]
+    if n == t:
+        return points
+    s = np.arange(t) * (n - 1) / (t - 1)
+    i0 = np.minimum(np.floor(s).astype(int), n - 2)
+    f = (s - i0)[:, None]
+    return (1 - f) * points[i0] + f * points[i0 + 1]
+
+
+def select_n_components(
+    demos: Sequence[Demo],
+    exclude_radius: float = 0.0,
+    n_samples: Optional[int] = None,
+    seed: int = 0,
+    candidates=AUTO_COMPONENTS,
+    n_threads: Optional[int] = None,
+) -> tuple:
+    r"""The number of GMM components of the nominal path chosen by the BIC.
+
+    For each :math:`K` in ``candidates`` (default 1 to 10) the mixture of
+    :func:`lfd.nominal_path` is fitted (same resampling, exclusion and ``seed``) and scored by
+    :math:`\mathrm{BIC}(K) = -2 \sum_i \log p(t_i, x_i) + n_K \log N` over the :math:`N` points
+    that were not excluded (:math:`n_K` free parameters). The smallest BIC wins (ties: the smaller
+    K). Candidates with more components than points are skipped.
+
+    Returns
+    -------
+    k : int
+        The chosen number of components.
+    bic : dict
+        ``{K: BIC}`` for every candidate tried.
+    """
+    from .gmm import nominal_path
+
+    demos = list(demos)
+    if not demos:
+        raise ValueError("`demos` is empty: give at least one demonstration")
+    t = n_samples if n_samples is not None else demos[0].points.shape[0]
+    times = np.linspace(0.0, 1.0, t)
+    rows = []
+    r2 = float(exclude_radius) ** 2
+    for d in demos:
+        rs = _resample(np.asarray(d.points, dtype=float), t)
+        keep = np.ones(t, dtype=bool)
+        if exclude_radius > 0:
+            for o in d.obstacles:
+                keep &= np.sum((rs - o.position) ** 2, axis=1) >= r2
+        rows.append(np.column_stack([times, rs])[keep])
+    x = np.vstack(rows)
+    if x.shape[0] == 0:
+        raise ValueError("`exclude_radius`: every point is within exclude_radius of an obstacle; lower it")
+    scores = {}
+    for k in candidates:
+        k = int(k)
+        if k < 1 or k > x.shape[0]:
+            continue
+        nom = nominal_path(demos, n_components=k, exclude_radius=exclude_radius, seed=seed,
+                           n_samples=n_samples, n_threads=n_threads)
+        ll = float(np.sum(nom.gmm.score_samples(x)))
+        scores[k] = -2.0 * ll + nom.gmm._n_parameters() * np.log(x.shape[0])
+    if not scores:
+        raise ValueError(f"`candidates`: no usable number of components in {list(candidates)!r}")
+    best = min(scores, key=lambda k: (scores[k], k))
+    return best, scores
 
 
 def _obstacle_arrays(obstacles, name: str, p: int):
@@ -82,8 +234,10 @@ class TaskModel:
 
     Parameters
     ----------
-    n_components : int, default 4
-        GMM components (the paper's K).
+    n_components : int or "auto", default 4
+        GMM components (the paper's K). ``"auto"``: the K in 1 to 10 with the smallest BIC of
+        the mixture over the demos' points (:func:`select_n_components`, seeded with ``seed``);
+        the chosen K is ``n_components_`` after the fit.
     exclude_radius : float, default 0.0
         Demo points closer than this to an obstacle of their demo are left out of the GMM.
     n_samples : int, optional
@@ -121,6 +275,12 @@ class TaskModel:
         The IOC report (loss per iteration, forward solves, termination, wall time, ...).
     start_, goal_ : ndarray (p,)
         Start and goal of the nominal path.
+    n_components_ : int
+        The number of GMM components used (``n_components``, or the one ``"auto"`` chose).
+    coverage_ : dict or None
+        ``{"starts": (D, p), "goals": (D, p)}``: the demos' first and last points, against which
+        :meth:`reproduce` checks a requested start and goal (``None`` for a model saved by an
+        lfd that did not record them; then the nominal's own start and goal are used).
 
     Examples
     --------
@@ -132,7 +292,7 @@ class TaskModel:
 
     def __init__(
         self,
-        n_components: int = 4,
+        n_components=4,
         exclude_radius: float = 0.0,
         n_samples: Optional[int] = None,
         dmp=None,
@@ -146,9 +306,12 @@ class TaskModel:
         from .dmp import DMP
         from .mpc import MPC
 
-        if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)):
-            raise TypeError(f"`n_components` must be an int, got {type(n_components).__name__}")
-        if n_components < 1:
+        if isinstance(n_components, str):
+            if n_components != "auto":
+                raise ValueError(f"`n_components` must be an int >= 1 or \"auto\", got {n_components!r}")
+        elif isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)):
+            raise TypeError(f"`n_components` must be an int or \"auto\", got {type(n_components).__name__}")
+        elif n_components < 1:
             raise ValueError(f"`n_components` must be at least 1, got {n_components}")
         exclude_radius = float(exclude_radius)
         if not (np.isfinite(exclude_radius) and exclude_radius >= 0):
@@ -172,7 +335,7 @@ class TaskModel:
             raise ValueError(f"`seed` must be a non-negative int, got {seed!r}")
         if n_threads is not None and (not isinstance(n_threads, (int, np.integer)) or n_threads < 1):
             raise ValueError(f"`n_threads` must be an int >= 1 or None, got {n_threads!r}")
-        self.n_components = int(n_components)
+        self.n_components = n_components if isinstance(n_components, str) else int(n_components)
         self.exclude_radius = exclude_radius
         self.n_samples = None if n_samples is None else int(n_samples)
         self.dmp = dmp
@@ -183,6 +346,8 @@ class TaskModel:
         self.seed = int(seed)
         self.n_threads = n_threads
         self._core = None
+        self._coverage = None
+        self.bic_ = None
 
     # ---- fitting --------------------------------------------------------------------------
 
@@ -210,10 +375,16 @@ class TaskModel:
         """
         if callback is not None and not callable(callback):
             raise TypeError("`callback` must be callable")
-        _, core_demos = _demos_arg(demos)
+        demos, core_demos = _demos_arg(demos)
+        k = self.n_components
+        self.bic_ = None
+        if k == "auto":
+            k, self.bic_ = select_n_components(
+                demos, self.exclude_radius, self.n_samples, self.seed, n_threads=self.n_threads
+            )
         self._core = _core.task_fit(
             core_demos,
-            n_components=self.n_components,
+            n_components=int(k),
             exclude_radius=self.exclude_radius,
             n_samples=self.n_samples,
             seed=self.seed,
@@ -223,6 +394,10 @@ class TaskModel:
             ioc=self._ioc_settings(),
             callback=callback,
         )
+        self._coverage = {
+            "starts": np.array([d.points[0] for d in demos], dtype=float),
+            "goals": np.array([d.points[-1] for d in demos], dtype=float),
+        }
         return self
 
     def _fitted(self):
@@ -252,6 +427,17 @@ class TaskModel:
     @property
     def goal_(self) -> np.ndarray:
         return self._fitted().goal()
+
+    @property
+    def n_components_(self) -> int:
+        return int(len(json.loads(self._fitted().mixture_json())["weights"]))
+
+    @property
+    def coverage_(self):
+        self._fitted()
+        if self._coverage is None:
+            return None
+        return {k: v.copy() for k, v in self._coverage.items()}
 
     @property
     def reward_(self):
@@ -295,7 +481,54 @@ class TaskModel:
         p = core.dim()
         return core.nominal_for(_point(start, "start", p), _point(goal, "goal", p))
 
-    def reproduce(self, start=None, goal=None, obstacles: Sequence[Obstacle] = (), return_plan: bool = False):
+    def _check_request(self, start, goal, paths) -> None:
+        """Warn (LfdWarning) for starts/goals outside the demos' coverage and missed goals."""
+        core = self._fitted()
+        if self._coverage is not None:
+            starts, goals = self._coverage["starts"], self._coverage["goals"]
+        else:
+            starts, goals = core.start()[None, :], core.goal()[None, :]
+        extent = _extent(core.nominal())
+        for what, points, ref in (("start", start, starts), ("goal", goal, goals)):
+            centre = ref.mean(axis=0)
+            spread = float(np.max(np.linalg.norm(ref - centre, axis=1)))
+            limit = COVERAGE_SPREAD * spread + COVERAGE_EXTENT * extent
+            for i, v in enumerate(points):
+                if v is None:
+                    continue
+                dist = float(np.linalg.norm(v - centre))
+                if dist > limit:
+                    where = "" if len(points) == 1 else f" {i}"
+                    warnings.warn(
+                        f"{what}{where} {np.round(v, 6).tolist()} is {dist:.4g} from the demos' mean "
+                        f"{what}, beyond what they cover ({COVERAGE_SPREAD:g} x their spread "
+                        f"{spread:.3g} + {COVERAGE_EXTENT:g} x the extent {extent:.3g} = {limit:.4g}); "
+                        "the reproduction is an extrapolation",
+                        LfdWarning,
+                        stacklevel=3,
+                    )
+        own_goal = core.goal()
+        for i, (g, path) in enumerate(zip(goal, paths)):
+            g = own_goal if g is None else g
+            miss = float(np.linalg.norm(path[-1] - g))
+            ext = _extent(path)
+            if miss > GOAL_TOLERANCE * ext:
+                where = "" if len(paths) == 1 else f" {i}"
+                warnings.warn(
+                    f"the planned path{where} ends {miss:.3g} from its goal, more than "
+                    f"{GOAL_TOLERANCE:g} of its extent {ext:.3g}",
+                    LfdWarning,
+                    stacklevel=3,
+                )
+
+    def reproduce(
+        self,
+        start=None,
+        goal=None,
+        obstacles: Sequence[Obstacle] = (),
+        return_plan: bool = False,
+        duration=None,
+    ):
         """Plan the task from ``start`` to ``goal`` around ``obstacles``.
 
         The DMP carries the nominal path to the new start and goal (:meth:`nominal_for`); the MPC
@@ -309,34 +542,58 @@ class TaskModel:
             Every class must be one the model learnt (``classes_``).
         return_plan : bool, default False
             Return the whole :class:`lfd.Plan` (offsets, commands, solver status) instead of the path.
+        duration : float, optional
+            Seconds the motion takes. Given, the result is a :class:`Trajectory` ``(t, x, xd,
+            xdd)``: the planned path at the times :math:`t_j = j D / (T - 1)` (the DMP's
+            timing, learnt over a unit duration, scaled to ``D``) with its velocities and
+            accelerations by finite differences, so that velocities scale as :math:`1/D` and
+            accelerations as :math:`1/D^2`. Not with ``return_plan``.
 
         Returns
         -------
-        path : ndarray (T, p), or lfd.Plan
+        path : ndarray (T, p); lfd.Plan with ``return_plan``; Trajectory with ``duration``
+
+        Warns
+        -----
+        LfdWarning
+            When ``start`` (``goal``) is farther from the demos' mean start (goal) than
+            ``COVERAGE_SPREAD = 3`` times the demos' spread (their largest distance from that
+            mean) plus ``COVERAGE_EXTENT = 0.25`` times the nominal's extent (its largest
+            coordinate range); and when the path's last sample is farther from the goal than
+            ``GOAL_TOLERANCE = 0.001`` of the path's extent.
         """
         from .mpc import Plan
 
         core = self._fitted()
         p = core.dim()
+        if duration is not None:
+            duration = _duration(duration)
+            if return_plan:
+                raise ValueError("give `duration` or `return_plan`, not both")
         pos, cls = _obstacle_arrays(obstacles, "obstacles", p)
-        d = core.reproduce(_point(start, "start", p), _point(goal, "goal", p), pos, cls)
+        s, g = _point(start, "start", p), _point(goal, "goal", p)
+        d = core.reproduce(s, g, pos, cls)
+        self._check_request([s], [g], [d["path"]])
+        if duration is not None:
+            return timed(d["path"], duration)
         return Plan._from_core(d) if return_plan else d["path"]
 
     def reproduce_batch(self, starts, goals, environments) -> list:
         """:meth:`reproduce` for many (start, goal, obstacles) in parallel; a list of (T, p) paths.
 
         ``starts`` and ``goals`` are (n, p) arrays or one (p,) point for all; ``environments`` a
-        list of n obstacle lists.
+        list of n obstacle lists. Warns as :meth:`reproduce` does, naming the index.
         """
         core = self._fitted()
         p = core.dim()
         environments = list(environments)
         n = len(environments)
         envs = [_obstacle_arrays(e, f"environments[{i}]", p) for i, e in enumerate(environments)]
-        plans = core.reproduce_batch(
-            _points(starts, "starts", p, n), _points(goals, "goals", p, n), envs, self.n_threads
-        )
-        return [d["path"] for d in plans]
+        s, g = _points(starts, "starts", p, n), _points(goals, "goals", p, n)
+        plans = core.reproduce_batch(s, g, envs, self.n_threads)
+        paths = [d["path"] for d in plans]
+        self._check_request(list(s), list(g), paths)
+        return paths
 
     def score(self, demos: Sequence[Demo], goals=None) -> dict:
         """Section V's scores per demo: ``{"mse_r", "mse_av", "pr"}``, arrays of shape (D,).
@@ -370,10 +627,18 @@ class TaskModel:
             "n_threads": self.n_threads,
         }
 
+    def _python_dict(self) -> dict:
+        d = self.get_params()
+        if self._coverage is not None:
+            d["coverage"] = {k: v.tolist() for k, v in self._coverage.items()}
+        if self.bic_ is not None:
+            d["bic"] = {str(k): v for k, v in self.bic_.items()}
+        return d
+
     def to_json(self) -> str:
         """The fitted model in lfd's versioned JSON format (``"format": "lfd-task-model"``)."""
         core = json.loads(self._fitted().to_json())
-        core["python"] = self.get_params()
+        core["python"] = self._python_dict()
         return json.dumps(core)
 
     @classmethod
@@ -406,7 +671,15 @@ class TaskModel:
                     seed=py["seed"],
                     n_threads=py["n_threads"],
                 )
-            except (KeyError, TypeError) as e:
+                cov = py.get("coverage")
+                if cov is not None:
+                    obj._coverage = {
+                        k: np.array(cov[k], dtype=float).reshape(-1, core.dim()) for k in ("starts", "goals")
+                    }
+                bic = py.get("bic")
+                if bic is not None:
+                    obj.bic_ = {int(k): float(v) for k, v in bic.items()}
+            except (KeyError, TypeError, ValueError) as e:
                 raise ValueError(f"model format: corrupted settings ({e})") from None
         obj._core = core
         return obj
