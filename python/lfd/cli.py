@@ -382,18 +382,27 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         _write_csv(args.output, np.column_stack([result.t, result.x, result.xd, result.xdd]), header)
     info = sys.stderr if args.output == "-" else sys.stdout
     if args.output != "-":
-        what = "path" if args.duration is None else f"trajectory of {args.duration:g} s,"
-        print(f"{what} of {path.shape[0]} points written to {args.output}", file=info)
+        what = f"path of {path.shape[0]} points"
+        if args.duration is not None:
+            what = f"trajectory of {path.shape[0]} points over {args.duration:g} s"
+        print(f"{what} written to {args.output}", file=info)
     if args.plot is not None:
         from . import plot
 
         s = model.start_ if start is None else start
         g = model.goal_ if goal is None else goal
+        from .experiments import _legend_below
+
         views = _views(dim)
-        fig, axes = plt.subplots(len(views), 1, figsize=(7, 5 * len(views)), squeeze=False)
+        nominal = np.asarray(model.nominal_for(s, g), dtype=float)
+        # each panel about as tall as the view's aspect needs, plus room for the legend
+        span = [np.ptp(nominal[:, list(v)], axis=0) + 0.06 for v in views]
+        heights = [float(np.clip(8.0 * e[1] / max(e[0], 1e-12), 2.0, 7.0)) + 1.8 for e in span]
+        fig, axes = plt.subplots(len(views), 1, figsize=(9, sum(heights)), squeeze=False,
+                                 gridspec_kw={"height_ratios": heights})
         for ax, view in zip(axes[:, 0], views):
-            plot.reward_map(model.reward_, model.nominal_for(s, g), obstacles, path=path, ax=ax, axes=view,
-                            start=s, goal=g)
+            plot.reward_map(model.reward_, nominal, obstacles, path=path, ax=ax, axes=view, start=s, goal=g)
+            _legend_below(ax)
             suffix = "" if dim == 2 else f" ({_view_name(view)})"
             ax.set_title("reproduced path on the learnt reward" + suffix)
         fig.tight_layout()
@@ -447,13 +456,16 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     nominal = np.asarray(model.nominal_, dtype=float)
     views = _views(dim)
     extent = np.ptp(nominal[:, :2], axis=0)
-    narrow = dim == 2 and max(extent) > 5.0 * max(min(extent), 1e-12)
-    if narrow:  # long and narrow: the panels one above the other
-        fig, grid = plt.subplots(3, 1, figsize=(10, 9.5))
+    narrow = max(extent) > 5.0 * max(min(extent), 1e-12)
+    if dim == 3:  # one column per view (x-y, x-z), one row per panel
+        fig, grid = plt.subplots(3, 2, figsize=(17, 11.5 if narrow else 16))
+        rows = [list(grid[:, c]) for c in range(2)]
+    elif narrow:  # long and narrow: the panels one above the other
+        fig, grid = plt.subplots(3, 1, figsize=(10, 10))
         rows = [list(grid)]
     else:
-        fig, grid = plt.subplots(len(views), 3, figsize=(19, 5.8 * len(views)), squeeze=False)
-        rows = [list(r) for r in grid]
+        fig, grid = plt.subplots(1, 3, figsize=(20, 6.2))
+        rows = [list(grid)]
     cov = getattr(model, "nominal_cov_", None)
     where = "given" if args.obstacle else "example"
     names = ", ".join(o.cls for o in obstacles) or "none"

@@ -418,7 +418,12 @@ TITLES = {"corridor": "corridor (da Vinci pick and place)", "sweep": "sweep (UR5
 
 
 def _legend_below(ax, ncol: int = 5) -> None:
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=ncol, fontsize=8, frameon=False)
+    """The legend under the axes' x label, at a fixed distance in points (whatever the axes' height)."""
+    from matplotlib.transforms import offset_copy
+
+    below = offset_copy(ax.transAxes, fig=ax.figure, y=-34, units="points")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=below, ncol=ncol, fontsize=8,
+              frameon=False)
 
 
 def _walls(ax, sc) -> None:

@@ -122,27 +122,34 @@ def _scaled(o, scale):
     return _Scaled(np.asarray(o.position) * scale, o.cls)
 
 
-def _along(grid: np.ndarray, nominal: np.ndarray, view) -> np.ndarray:
-    """The nominal point of each grid point: its nearest point on the nominal polyline in the view.
+def _band(nominal: np.ndarray, view, margin: float, n_along: int, n_across: int):
+    """A curvilinear grid about the nominal path in a 2-D view: the planner's frame.
 
-    Returns the full (p-dimensional) nominal point, linearly interpolated along the segment the
-    projection falls on, so that the map is continuous (no ridges between samples). The grid's
-    points are that nominal point with the two viewed coordinates replaced: a slice that follows
-    the path in the other coordinate of a 3-D task.
+    Returns ``(xn, x, d)``: the nominal point of each grid node (the path linearly interpolated at
+    ``n_along`` arc-length stations), the node itself (``xn`` moved by ``d`` along the in-view
+    unit normal of the path, the other coordinate of a 3-D task kept) and the offsets ``d``, all
+    shaped (n_across, n_along, ...). The offsets are capped below the path's smallest radius of
+    curvature in the view so that the band never folds over itself.
     """
-    a = nominal[:-1][:, list(view)]
-    b = nominal[1:][:, list(view)]
-    ab = b - a
-    len2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-    out = np.empty((grid.shape[0], nominal.shape[1]))
-    for lo in range(0, grid.shape[0], 2048):
-        g = grid[lo:lo + 2048]
-        f = np.clip(np.einsum("nsk,sk->ns", g[:, None, :] - a[None], ab) / len2, 0.0, 1.0)
-        proj = a[None] + f[..., None] * ab[None]
-        k = np.argmin(np.sum((g[:, None, :] - proj) ** 2, axis=2), axis=1)
-        fk = f[np.arange(g.shape[0]), k][:, None]
-        out[lo:lo + 2048] = (1 - fk) * nominal[k] + fk * nominal[k + 1]
-    return out
+    pv = nominal[:, list(view)]
+    seg = np.linalg.norm(np.diff(pv, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    keep = np.concatenate([[True], seg > 1e-12 * max(arc[-1], 1e-300)])
+    arc, nom = arc[keep], nominal[keep]
+    st = np.linspace(0.0, arc[-1], n_along)
+    xn = np.column_stack([np.interp(st, arc, nom[:, c]) for c in range(nom.shape[1])])
+    tangent = np.gradient(xn[:, list(view)], st, axis=0)
+    speed = np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
+    tangent = tangent / speed
+    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    dtan = np.gradient(tangent, st, axis=0)
+    curv = np.abs(dtan[:, 0] * tangent[:, 1] - dtan[:, 1] * tangent[:, 0])
+    reach = min(margin, 0.9 / max(float(np.max(curv[2:-2], initial=0.0)), 1e-300))
+    d = np.linspace(-reach, reach, n_across)
+    x = np.repeat(xn[None], n_across, axis=0)
+    for k, c in enumerate(view):
+        x[:, :, c] += d[:, None] * normal[None, :, k]
+    return np.repeat(xn[None], n_across, axis=0), x, d
 
 
 def reward_terms(reward, x, xn, obstacles):
@@ -168,11 +175,12 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
                scale: float = 100.0, axes=(0, 1), show: str = "total", start=None, goal=None):
     """The reward of eq. (5) as a contour map, with the optimal (MPC) path.
 
-    The reward depends on time through the nominal point ``xN_t``; the map evaluates each grid point
-    ``x`` against the point of the nominal path nearest to it (the projection on the polyline,
-    interpolated between samples), which is what the planner sees when it passes there. The
-    obstacle term (at most 1 per obstacle) is small beside the tracking term away from the path,
-    so ``show="total"`` outlines it with dashed contours at 10%, 50% and 90% of its peak, and
+    The reward depends on time through the nominal point ``xN_t``. The map is drawn in the
+    planner's frame: a band of offsets ``d`` (up to ``margin``) along the normal of the nominal
+    path, each point compared with the nominal point it is the offset of (linearly interpolated
+    between samples, so no ridges appear where the nearest sample changes). The obstacle term (at
+    most 1 per obstacle) is small beside the tracking term away from the path, so
+    ``show="total"`` outlines it with dashed contours at 10%, 50% and 90% of its peak, and
     ``show="obstacles"`` maps it alone.
 
     Parameters
@@ -183,8 +191,8 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
     path : array_like, shape (T, p), optional
         The planned path to draw on top.
     axes : (int, int), default (0, 1)
-        The coordinates drawn; for a 3-D task the map is a slice that follows the nominal path
-        in the third coordinate (see :func:`_along`).
+        The coordinates drawn; for a 3-D task the band keeps the nominal's third coordinate
+        (a slice that follows the path).
     show : {"total", "obstacles"}
     start, goal : array_like (p,), optional
         Marked with a triangle and a star.
@@ -196,19 +204,14 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
     nominal = np.asarray(nominal, dtype=float)
     if nominal.ndim != 2 or nominal.shape[1] <= max(v):
         raise ValueError(f"`nominal` must be (T, p) with p > {max(v)}, got shape {nominal.shape}")
-    lo = nominal[:, list(v)].min(axis=0) - margin
-    hi = nominal[:, list(v)].max(axis=0) + margin
-    xs = np.linspace(lo[0], hi[0], n_grid)
-    ys = np.linspace(lo[1], hi[1], n_grid)
-    gx, gy = np.meshgrid(xs, ys)
-    grid = np.column_stack([gx.ravel(), gy.ravel()])
-    xn = _along(grid, nominal, v)
-    x = xn.copy()
-    x[:, v[0]], x[:, v[1]] = grid[:, 0], grid[:, 1]
+    xn, x, _ = _band(nominal, v, margin, 4 * nominal.shape[0], n_grid // 2 + 1)
+    shape = x.shape[:2]
+    gx, gy = x[:, :, v[0]], x[:, :, v[1]]
+    xn, x = xn.reshape(-1, nominal.shape[1]), x.reshape(-1, nominal.shape[1])
     tracking, obstacle = reward_terms(reward, x, xn, obstacles)
     values = obstacle if show == "obstacles" else tracking + obstacle
     cmap = "viridis_r" if show == "obstacles" else "hot"
-    cs = ax.contourf(gx * scale, gy * scale, values.reshape(gx.shape), levels=30, cmap=cmap)
+    cs = ax.contourf(gx * scale, gy * scale, values.reshape(shape), levels=30, cmap=cmap)
     from mpl_toolkits.axes_grid1 import make_axes_locatable
 
     cax = make_axes_locatable(ax).append_axes("right", size="3%", pad=0.08)  # as tall as the map
@@ -216,7 +219,7 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
     ax.figure.colorbar(cs, cax=cax, label=label)
     peak = float(-obstacle.min()) if obstacle.size else 0.0
     if show == "total" and peak > 0:
-        ax.contour(gx * scale, gy * scale, obstacle.reshape(gx.shape), levels=[-0.9 * peak, -0.5 * peak,
+        ax.contour(gx * scale, gy * scale, obstacle.reshape(shape), levels=[-0.9 * peak, -0.5 * peak,
                    -0.1 * peak], colors="deepskyblue", linestyles="--", linewidths=0.9)
         ax.plot([], [], "--", color="deepskyblue", lw=0.9, label="obstacle term 10/50/90%")
     ax.plot(*(nominal[:, list(v)] * scale).T, "--", color="black", lw=1.2, label="nominal")
