@@ -380,3 +380,86 @@ def test_plot_bad_input(tmp_path, files, fitted):
         run("plot", files / "model.json", "-o", tmp_path / "no" / "f.png"), "does not exist"
     )
     assert_one_line_error(run("plot"), "MODEL", code=2)
+
+
+# --------------------------------------------------------------------------------------------------
+# issue 9: timed trajectories, warnings, auto components, 3-D, quiet logs
+
+
+def test_progress_bar_in_a_log_writes_a_few_lines_only():
+    from lfd.cli import _Progress
+
+    log = _Stream(False)
+    bar = _Progress(None, stream=log)
+    for i in range(1, 72):  # lfd demo's 71 iterations
+        bar(i, 1.0 / i)
+    bar.close()
+    lines = log.text.splitlines()
+    assert [ln.split("  ")[0] for ln in lines] == ["fit iteration 1", "fit iteration 10", "fit iteration 71"]
+    log = _Stream(False)
+    bar = _Progress(100, stream=log)
+    for i in range(1, 101):
+        bar(i, 1.0)
+    bar.close()
+    counts = [ln.split("iteration ")[1].split("  ")[0] for ln in log.text.splitlines()]
+    assert counts == ["1/100", "25/100", "50/100", "75/100", "100/100"]
+
+
+def test_reproduce_with_a_duration_writes_times_and_velocities(tmp_path, files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    m = files / "model.json"
+    res = run("reproduce", m, "--goal", "0.255,0.004", "--duration", "2.5", "-o", tmp_path / "t.csv")
+    assert res.returncode == 0, res.stderr
+    assert "over 2.5 s" in res.stdout
+    text = (tmp_path / "t.csv").read_text().splitlines()
+    assert text[0] == "t,x,y,xd,yd,xdd,ydd"
+    got = np.loadtxt(tmp_path / "t.csv", delimiter=",", skiprows=1)
+    want = model.reproduce(goal=[0.255, 0.004], duration=2.5)
+    np.testing.assert_array_equal(got, np.column_stack([want.t, want.x, want.xd, want.xdd]))
+    assert_one_line_error(run("reproduce", files / "model.json", "--duration", "0"), "--duration", code=2)
+    assert_one_line_error(run("reproduce", files / "model.json", "--duration", "soon"), "--duration", code=2)
+
+
+def test_reproduce_prints_warnings_on_one_line(files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    far = model.goal_ + np.array([0.0, 0.2])
+    res = run("reproduce", files / "model.json", "--goal", ",".join(repr(float(v)) for v in far))
+    assert res.returncode == 0, res.stderr
+    warn = [ln for ln in res.stderr.splitlines() if ln.startswith("lfd: warning: goal")]
+    assert len(warn) == 1 and "beyond what they cover" in warn[0], res.stderr
+    assert "Warning" not in res.stderr  # no Python warning lines
+
+
+def _demos_3d(n=5, seed=0):
+    """3-D demos of different lengths detouring around a marker in the x-y plane only."""
+    rng = np.random.default_rng(seed)
+    demos = []
+    for i in range(n):
+        T = 60 + 10 * i
+        s = np.linspace(0, 1, T)
+        base = np.column_stack([0.3 * s, 0.05 * np.sin(np.pi * s), 0.1 * s * (1 - s) + 0.02 * s])
+        marker = base[T // 2] + np.array([0.0, 0.012 * (-1) ** i, 0.0])
+        pts = base.copy()
+        pts[:, 1] -= (-1) ** i * 0.01 * np.exp(-(((s - 0.5) / 0.08) ** 2))
+        demos.append(lfd.Demo(pts + 0.0005 * rng.normal(size=pts.shape), [lfd.Obstacle(marker, "marker")]))
+    return demos
+
+
+def test_three_dimensional_fit_reproduce_and_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    io.save_demos(tmp_path / "d3.json", _demos_3d())
+    m3 = tmp_path / "m3.json"
+    res = run("fit", tmp_path / "d3.json", "-o", m3, "--max-iter", "5", "--components", "auto")
+    assert res.returncode == 0, res.stderr
+    model = lfd.TaskModel.load(tmp_path / "m3.json")
+    assert model.n_components == "auto" and model.n_components_ == min(model.bic_, key=model.bic_.get)
+    res = run(
+        "reproduce", tmp_path / "m3.json", "--obstacle", "marker:0.15,0.06,0.03", "--duration", "1",
+        "-o", tmp_path / "p3.csv", "--plot", tmp_path / "r3.png",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "p3.csv").read_text().splitlines()[0] == "t,x,y,z,xd,yd,zd,xdd,ydd,zdd"
+    assert (tmp_path / "r3.png").read_bytes()[:4] == b"\x89PNG"
+    res = run("plot", tmp_path / "m3.json", "--demos", tmp_path / "d3.json", "-o", tmp_path / "m3.png")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "m3.png").read_bytes()[:4] == b"\x89PNG"
