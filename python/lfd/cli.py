@@ -16,8 +16,10 @@ Commands
 ``lfd plot MODEL [-o PNG]``
     Draw what a model learnt: its nominal path and its reward around example obstacles.
 
-Long fits show a progress bar on stderr; Ctrl-C stops a fit cleanly (exit status 130). Every error
-(missing file, bad JSON, wrong shapes, unknown class, bad arguments) prints one line
+Warnings (:class:`lfd.LfdWarning`: a start or goal far outside the demos, a path that misses its
+goal) print as one line ``lfd: warning: ...`` on stderr. Long fits show a progress bar on stderr
+(a few lines only when stderr is not a terminal); Ctrl-C stops a fit cleanly (exit status 130).
+Every error (missing file, bad JSON, wrong shapes, unknown class, bad arguments) prints one line
 ``lfd: error: ...`` on stderr and exits with status 1 (2 for bad arguments), without a traceback.
 """
 
@@ -353,10 +355,6 @@ def _views(dim: int) -> list:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    import warnings
-
-    from .task import LfdWarning
-
     model = _load_model(args.model)
     dim = int(np.asarray(model.nominal_).shape[1])
     start = None if args.start is None else _point(args.start, "--start", dim)
@@ -364,14 +362,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     obstacles = _obstacles(args.obstacle, dim)
     if args.plot is not None:
         plt = _need_plt("--plot")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", LfdWarning)
-        result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration)
-    for w in caught:
-        if issubclass(w.category, LfdWarning):
-            print(f"lfd: warning: {_one_line(w.message)}", file=sys.stderr)
-        else:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration)
     if args.duration is None:
         path = np.asarray(result, dtype=float)
         _write_csv(args.output, path)
@@ -641,6 +632,26 @@ def _message(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
+def _run_command(args) -> int:
+    """Runs a command; lfd's warnings (:class:`lfd.LfdWarning`) print as one ``lfd: warning:`` line."""
+    import warnings
+
+    from .task import LfdWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", LfdWarning)
+        default = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, LfdWarning):
+                print(f"lfd: warning: {_one_line(message)}", file=sys.stderr, flush=True)
+            else:
+                default(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        return int(args.func(args) or 0)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the command line; returns the exit status (0 success, 1 error, 2 bad arguments, 130 Ctrl-C)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -654,7 +665,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return 0
         if args.command is None:
             raise _UsageError("a command is required: demo, fit, reproduce or plot (see 'lfd --help')")
-        return int(args.func(args) or 0)
+        return _run_command(args)
     except _UsageError as e:
         print(f"lfd: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_USAGE

@@ -489,7 +489,7 @@ def draw_generated(exp: Experiment, ax) -> None:
     ]
     plot.generated_paths(cases, ax=ax)
     _walls(ax, sc)
-    _legend_below(ax, ncol=7)
+    _legend_below(ax, ncol=len(ax.get_legend_handles_labels()[0]))
     what = "new goals and obstacles" if exp.name == "sweep" else "new obstacles"
     ax.set_title(f"{exp.name}: generated paths for {what} (dotted: DMP nominal)")
 
