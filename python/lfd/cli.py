@@ -305,6 +305,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from .experiments import fit_summary, theta_lines, theta_table
 
     rep = getattr(model, "report_", None) or {}
+    if model.n_components == "auto":
+        print(f"components: {model.n_components_} (auto: the lowest BIC of K = 1 to 10)")
     print(f"classes: {', '.join(model.classes_) if model.classes_ else '(none)'}")
     for line in theta_lines(theta_table(model)):
         print(line)
