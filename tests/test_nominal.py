@@ -157,3 +157,24 @@ def test_bad_arguments():
         lfd.nominal_path(far, exclude_radius=1e6)
     with pytest.raises(ValueError, match="n_components.*exclude_radius"):
         lfd.nominal_path(far, n_components=4, exclude_radius=1e-9, n_samples=2)
+
+
+@pytest.mark.parametrize("name", ["corridor", "sweep"])
+def test_auto_components_bring_the_nominal_closer_to_the_truth(name):
+    """BIC-chosen K against the paper's K = 4: rms distance to the scenarios' true nominal path.
+
+    Measured (exclude_radius 0.03, seeds 0-3): corridor 1.87 mm (K = 4) vs 1.63 mm (auto),
+    sweep 2.65 vs 2.20 mm; seeds 0-7 are in the report of issue 9.
+    """
+    from lfd.task import AUTO_COMPONENTS, select_n_components
+
+    rms = {"4": [], "auto": []}
+    for seed in range(4):
+        sc = getattr(lfd.scenarios, name)(seed)
+        k, bic = select_n_components(sc.train, exclude_radius=0.03, seed=0)
+        assert k in AUTO_COMPONENTS and bic[k] == min(bic.values())
+        assert select_n_components(sc.train, exclude_radius=0.03, seed=0) == (k, bic)  # deterministic
+        for key, kk in (("4", 4), ("auto", k)):
+            nom = lfd.nominal_path(sc.train, n_components=kk, exclude_radius=0.03, seed=0).mean
+            rms[key].append(np.sqrt(np.mean(np.sum((nom - sc.nominal) ** 2, axis=1))))
+    assert np.mean(rms["auto"]) < 0.93 * np.mean(rms["4"]), rms
