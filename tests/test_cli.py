@@ -463,3 +463,74 @@ def test_three_dimensional_fit_reproduce_and_plot(tmp_path):
     res = run("plot", tmp_path / "m3.json", "--demos", tmp_path / "d3.json", "-o", tmp_path / "m3.png")
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "m3.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_tables_never_print_minus_zero():
+    from types import SimpleNamespace
+
+    from lfd import experiments
+
+    assert experiments._f1(-0.04, 6) == "   0.0" and experiments._f1(-0.06, 6) == "  -0.1"
+    rows = [{"method": "DMP", "mse_r": 1.0, "pr": -1e-13, "train_mse_r": 1.0, "note": ""}]
+    exp = SimpleNamespace(name="sweep", scenario=SimpleNamespace(test=[None]), baselines=rows, notes=[])
+    text = experiments.format_baselines(exp)
+    assert "-0.0" not in text and " 0.0 " in text
+
+
+def test_figures_colour_each_cases_obstacles_and_list_the_goal():
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Circle
+
+    from lfd import plot
+
+    s = np.linspace(0, 1, 30)
+    path = np.column_stack([s, 0.1 * s])
+    cases = [
+        (path, path, path[-1], [lfd.Obstacle([0.5, 0.06], "marker")]),
+        (path + [0, 0.02], path, path[-1] + [0, 0.02], [lfd.Obstacle([0.3, 0.0], "cup")]),
+    ]
+    fig, ax = plt.subplots()
+    plot.generated_paths(cases, ax=ax)
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    discs = [p for p in ax.patches if isinstance(p, Circle)]
+    assert len(discs) == 2
+    for disc, case in zip(discs, ("case 1", "case 2")):
+        assert to_rgba(disc.get_facecolor())[:3] == to_rgba(lines[case].get_color())[:3]
+    labels = ax.get_legend_handles_labels()[1]
+    assert {"goal", "marker", "cup", "DMP nominal"} <= set(labels)
+    plt.close(fig)
+
+
+def test_reward_map_has_no_ridges_and_equals_the_reward():
+    """The map in the planner's frame: continuous along the path, and R(x) = Reward.value."""
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from lfd import plot
+    from lfd.plot import _band
+
+    s = np.linspace(0, 1, 40)
+    nominal = np.column_stack([0.3 * s, 0.05 * np.sin(np.pi * s)])
+    reward = lfd.Reward(Q=[50.0, 900.0], R_inv={"marker": [400.0, 4000.0]})
+    obs = [lfd.Obstacle([0.15, 0.06], "marker")]
+    xn, x, d = _band(nominal, (0, 1), 0.03, 400, 21)
+    tr, ob = plot.reward_terms(reward, x.reshape(-1, 2), xn.reshape(-1, 2), obs)
+    for i in (0, 57, 399 * 21 - 5):
+        j = np.unravel_index(i, x.shape[:2])
+        assert tr[i] + ob[i] == pytest.approx(reward.value(x[j], xn[j], obs), rel=1e-12, abs=1e-15)
+    # Each point is its nominal point moved by d along the path's normal: the tracking term is
+    # -d^2 n^T Q n, smooth along the path (a nearest-sample map jumps where the nearest sample changes).
+    off = x - xn
+    dist = np.abs(d)[:, None] * np.ones(x.shape[1])
+    np.testing.assert_allclose(np.linalg.norm(off, axis=2), dist, rtol=0, atol=1e-15)
+    tangent = np.gradient(xn[0], axis=0)
+    assert np.abs(np.einsum("ank,nk->an", off, tangent)).max() < 1e-12
+    n2 = (off / np.where(d == 0, 1, d)[:, None, None]) ** 2
+    want = -(d**2)[:, None] * (n2 @ reward.Q)
+    np.testing.assert_allclose(tr.reshape(x.shape[:2]), want, rtol=1e-9, atol=1e-15)
