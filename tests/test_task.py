@@ -382,3 +382,22 @@ def test_auto_components_pick_the_smallest_bic(fitted, tmp_path):
         lfd.TaskModel(n_components="many")
     with pytest.raises(TypeError, match="n_components"):
         lfd.TaskModel(n_components=2.5)
+
+
+def test_timed_and_select_bad_input():
+    from lfd.task import select_n_components, timed
+
+    tr = timed(np.array([[0.0, 0.0], [1.0, 1.0], [4.0, 2.0]]), 2.0)  # T = 3: one second difference
+    np.testing.assert_allclose(tr.xdd, [[2.0, 0.0]] * 3)
+    np.testing.assert_allclose(tr.xd, [[0.0, 1.0], [2.0, 1.0], [4.0, 1.0]])
+    with pytest.raises(ValueError, match="x"):
+        timed(np.zeros((2, 2)), 1.0)
+    demos = _demos()
+    with pytest.raises(ValueError, match="exclude_radius"):
+        select_n_components(demos, exclude_radius=-1.0)
+    with pytest.raises(ValueError, match="n_samples"):
+        select_n_components(demos, n_samples=1)
+    with pytest.raises(TypeError, match="demos"):
+        select_n_components([np.zeros((5, 2))])
+    with pytest.raises(ValueError, match="candidates"):
+        select_n_components(demos, candidates=[0])

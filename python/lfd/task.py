@@ -73,12 +73,15 @@ def _duration(duration) -> float:
 
 
 def timed(x, duration: float) -> Trajectory:
-    """The :class:`Trajectory` of a path ``x`` (T >= 4 samples, equally spaced) run in ``duration``."""
+    """The :class:`Trajectory` of a path ``x`` (T >= 3 samples, equally spaced) run in ``duration``.
+
+    With T = 3 the acceleration is the one second difference at every sample.
+    """
     x = np.asarray(x, dtype=float)
     d = _duration(duration)
     n = x.shape[0]
-    if x.ndim != 2 or n < 4:
-        raise ValueError(f"`x` must be a (T >= 4, p) path, got shape {x.shape}")
+    if x.ndim != 2 or n < 3:
+        raise ValueError(f"`x` must be a (T >= 3, p) path, got shape {x.shape}")
     dt = d / (n - 1)
     t = np.arange(n) * dt
     t[-1] = d
@@ -88,8 +91,11 @@ def timed(x, duration: float) -> Trajectory:
     xd[-1] = (3 * x[-1] - 4 * x[-2] + x[-3]) / (2 * dt)
     xdd = np.empty_like(x)
     xdd[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
-    xdd[0] = (2 * x[0] - 5 * x[1] + 4 * x[2] - x[3]) / dt**2
-    xdd[-1] = (2 * x[-1] - 5 * x[-2] + 4 * x[-3] - x[-4]) / dt**2
+    if n == 3:
+        xdd[0] = xdd[-1] = xdd[1]
+    else:
+        xdd[0] = (2 * x[0] - 5 * x[1] + 4 * x[2] - x[3]) / dt**2
+        xdd[-1] = (2 * x[-1] - 5 * x[-2] + 4 * x[-3] - x[-4]) / dt**2
     return Trajectory(t, x, xd, xdd)
 
 
@@ -137,6 +143,16 @@ def select_n_components(
     demos = list(demos)
     if not demos:
         raise ValueError("`demos` is empty: give at least one demonstration")
+    for d in demos:
+        if not isinstance(d, Demo):
+            raise TypeError(f"`demos` must hold lfd.Demo objects, got {type(d).__name__}")
+    exclude_radius = float(exclude_radius)
+    if not (np.isfinite(exclude_radius) and exclude_radius >= 0):
+        raise ValueError(f"`exclude_radius` must be finite and >= 0, got {exclude_radius}")
+    if n_samples is not None and (
+        isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 2
+    ):
+        raise ValueError(f"`n_samples` must be an int >= 2 or None, got {n_samples!r}")
     t = n_samples if n_samples is not None else demos[0].points.shape[0]
     times = np.linspace(0.0, 1.0, t)
     rows = []
