@@ -401,3 +401,33 @@ def test_timed_and_select_bad_input():
         select_n_components([np.zeros((5, 2))])
     with pytest.raises(ValueError, match="candidates"):
         select_n_components(demos, candidates=[0])
+
+
+def test_soft_exclusion_down_weights_points_near_obstacles(fitted, tmp_path):
+    demos, hard = fitted
+    r = 0.03
+    m = lfd.TaskModel(exclude_radius=r, soft_exclusion=True, max_iter=2).fit(demos)
+    # The nominal is GMR of the mixture fitted with weights 1 - exp(-d^2 / r^2) (computed here).
+    T = demos[0].n_samples
+    t = np.linspace(0.0, 1.0, T)
+    x = np.vstack([np.column_stack([t, d.points]) for d in demos])
+    d2 = [np.min([np.sum((d.points - o.position) ** 2, axis=1) for o in d.obstacles], axis=0) for d in demos]
+    w = np.concatenate([1 - np.exp(-v / r**2) for v in d2])
+    assert 0.0 < w.min() < 0.5 and w.max() <= 1.0
+    gm = lfd.GaussianMixture(4, seed=0).fit(x, sample_weight=w)
+    mean, _ = gm.regress(t[:, None], in_dims=(0,))
+    np.testing.assert_allclose(m.nominal_, mean, rtol=0, atol=1e-10)
+    assert np.abs(m.nominal_ - lfd.TaskModel(exclude_radius=r, max_iter=2).fit(demos).nominal_).max() > 1e-6
+    # Saved and loaded with the setting; a file written before the setting existed loads as hard.
+    m.save(tmp_path / "soft.json")
+    back = lfd.TaskModel.load(tmp_path / "soft.json")
+    assert back.soft_exclusion and "soft_exclusion=True" in repr(back)
+    np.testing.assert_array_equal(back.nominal_, m.nominal_)
+    data = json.loads(hard.to_json())
+    assert data["params"].pop("soft_exclusion") is False
+    del data["python"]["soft_exclusion"]
+    old = lfd.TaskModel.from_json(json.dumps(data))
+    assert not old.soft_exclusion
+    np.testing.assert_array_equal(old.reproduce(), hard.reproduce())
+    with pytest.raises(TypeError, match="soft_exclusion"):
+        lfd.TaskModel(soft_exclusion="yes")

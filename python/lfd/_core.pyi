@@ -200,3 +200,17 @@ def ioc_initial_theta(
 
 # ---- task / io -------------------------------------------------------------
 
+def task_fit(
+    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    *,
+    n_components: int,
+    exclude_radius: float,
+    n_samples: int | None,
+    seed: int,
+    dmp: dict[str, Any],
+    mpc: dict[str, Any],
+    classes: list[str] | None,
+    ioc: dict[str, Any],
+    callback: Any = None,
+    soft_exclusion: bool = False,
+) -> Any: ...

@@ -26,6 +26,9 @@
 //! `t_j = j / (T - 1)`, points closer than `exclude_radius` to an obstacle of their demonstration
 //! get weight 0 (they "do not represent the underlying nominal path"), a `K`-component GMM is
 //! fitted (k-means initialisation) and GMR conditions it on `t` at the `T` sample times.
+//! With [`NominalParams::with_soft_exclusion`] the hard radius becomes a smooth down-weighting,
+//! `w = 1 - exp(-d^2 / r^2)` with `d` the distance to the nearest obstacle of the point's demo and
+//! `r = exclude_radius` (weight 0.63 at `d = r`, 0.98 at `2 r`).
 
 // The kernels index several fixed-size arrays with the same loop counters, SIMD-style.
 #![allow(clippy::needless_range_loop)]
@@ -615,6 +618,7 @@ pub fn resample(points: &DMatrix<f64>, t: usize) -> Result<DMatrix<f64>> {
 pub struct NominalParams {
     gmm: GmmParams,
     exclude_radius: f64,
+    soft_exclusion: bool,
     n_samples: Option<usize>,
 }
 
@@ -624,6 +628,7 @@ impl NominalParams {
         Ok(NominalParams {
             gmm: GmmParams::new(n_components)?,
             exclude_radius: 0.0,
+            soft_exclusion: false,
             n_samples: None,
         })
     }
@@ -638,6 +643,12 @@ impl NominalParams {
         }
         self.exclude_radius = r;
         Ok(self)
+    }
+    /// Down-weight points near obstacles smoothly, `w = 1 - exp(-d^2 / exclude_radius^2)`,
+    /// instead of leaving out those within `exclude_radius` (see the module docs).
+    pub fn with_soft_exclusion(mut self, soft: bool) -> Self {
+        self.soft_exclusion = soft;
+        self
     }
     /// Common length `T` of the resampled demos (`>= 2`; `None`: the first demo's length).
     pub fn with_n_samples(mut self, n: Option<usize>) -> Result<Self> {
@@ -674,6 +685,10 @@ impl NominalParams {
     pub fn n_samples(&self) -> Option<usize> {
         self.n_samples
     }
+    /// Whether points near obstacles are down-weighted smoothly rather than left out.
+    pub fn soft_exclusion(&self) -> bool {
+        self.soft_exclusion
+    }
 }
 
 /// The mimic tier's result.
@@ -693,7 +708,8 @@ pub struct NominalPath {
     pub n_iter: usize,
     /// The EM lower bounds (mean log-likelihood before each M-step), see [`gmm::GmmFit`].
     pub lower_bounds: Vec<f64>,
-    /// Points left out (weight 0) because they were near an obstacle.
+    /// Points left out (weight 0) because they were near an obstacle (with soft exclusion: only
+    /// points on an obstacle's centre).
     pub n_excluded: usize,
     /// All stacked points (`number of demos * T`).
     pub n_points: usize,
@@ -775,10 +791,13 @@ pub fn nominal_path(
             }
             if params.exclude_radius > 0.0 {
                 if let Some(list) = obstacles.get(di) {
-                    let near = list
+                    let d2 = list
                         .iter()
-                        .any(|o| (0..p).map(|c| (rs[(j, c)] - o[c]).powi(2)).sum::<f64>() < r2);
-                    if near {
+                        .map(|o| (0..p).map(|c| (rs[(j, c)] - o[c]).powi(2)).sum::<f64>())
+                        .fold(f64::INFINITY, f64::min);
+                    if params.soft_exclusion {
+                        w[row] = -(-d2 / r2).exp_m1();
+                    } else if d2 < r2 {
                         w[row] = 0.0;
                     }
                 }
@@ -792,20 +811,21 @@ pub fn nominal_path(
             "every point is within exclude_radius of an obstacle; lower it",
         ));
     }
-    let fit = gmm::fit(
-        &x,
-        if n_excluded > 0 { Some(&w) } else { None },
-        &params.gmm,
-    )
-    .map_err(|e| match e {
-        LfdError::InvalidParameter { name, reason } if name == "n_components" && n_excluded > 0 => {
-            LfdError::invalid(
-                "n_components",
-                format!("{reason} (after leaving out {n_excluded} points within exclude_radius)"),
-            )
-        }
-        other => other,
-    })?;
+    let weighted = w.iter().any(|&v| v < 1.0);
+    let fit =
+        gmm::fit(&x, if weighted { Some(&w) } else { None }, &params.gmm).map_err(|e| match e {
+            LfdError::InvalidParameter { name, reason }
+                if name == "n_components" && n_excluded > 0 =>
+            {
+                LfdError::invalid(
+                    "n_components",
+                    format!(
+                        "{reason} (after leaving out {n_excluded} points within exclude_radius)"
+                    ),
+                )
+            }
+            other => other,
+        })?;
     let tq = DMatrix::from_column_slice(t, 1, times.as_slice());
     let reg =
         crate::linalg::with_threads(params.gmm.n_threads(), || regress(&fit.mixture, &[0], &tq))??;
@@ -998,5 +1018,40 @@ mod tests {
         assert!(
             matches!(e, Err(LfdError::InvalidParameter { ref name, .. }) if name == "exclude_radius")
         );
+    }
+        // soft exclusion: the mixture fitted with the weights 1 - exp(-d^2 / r^2) of each point
+        let r = 0.1;
+        let soft = nominal_path(
+            &demos,
+            &obs,
+            &NominalParams::new(3)
+                .unwrap()
+                .with_exclude_radius(r)
+                .unwrap()
+                .with_soft_exclusion(true),
+        )
+        .unwrap();
+        assert_eq!(soft.n_excluded, 0);
+        let t = 50;
+        let mut x = DMatrix::zeros(3 * t, 3);
+        let mut w = vec![1.0; 3 * t];
+        for (di, demo) in demos.iter().enumerate() {
+            let d = resample(demo, t).unwrap();
+            for j in 0..t {
+                x[(di * t + j, 0)] = j as f64 / (t - 1) as f64;
+                x[(di * t + j, 1)] = d[(j, 0)];
+                x[(di * t + j, 2)] = d[(j, 1)];
+                if di == 0 {
+                    let d2 = (d[(j, 0)] - 1.0).powi(2) + (d[(j, 1)] - 0.5).powi(2);
+                    w[j] = 1.0 - (-d2 / (r * r)).exp();
+                }
+            }
+        }
+        assert!(w.iter().any(|&v| v < 0.5));
+        let direct = gmm::fit(&x, Some(&w), NominalParams::new(3).unwrap().gmm()).unwrap();
+        let tq = DMatrix::from_fn(t, 1, |j, _| j as f64 / (t - 1) as f64);
+        let want = regress(&direct.mixture, &[0], &tq).unwrap().mean_matrix();
+        assert!((&soft.mean - &want).abs().max() < 1e-12);
+        assert!((&soft.mean - &np2.mean).abs().max() > 1e-9, "soft differs from hard");
     }
 }

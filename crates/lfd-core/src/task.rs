@@ -2,7 +2,8 @@
 //!
 //! [`TaskModel::fit`] runs
 //! 1. **mimic**: [`crate::gmr::nominal_path`] over all demos (resampled to a common length `T`,
-//!    points near an obstacle of their demo left out), the GMR nominal path `xN` (`T x p`);
+//!    points near an obstacle of their demo left out or, with `soft_exclusion`, down-weighted),
+//!    the GMR nominal path `xN` (`T x p`);
 //! 2. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
 //! 3. **emulate**: inverse optimal control ([`crate::ioc`]) of the reward around `xN`, with the
 //!    demos resampled to `T`.
@@ -27,6 +28,7 @@ pub use crate::ioc::Demo;
 
 /// Validated settings of a [`TaskModel`]. Defaults (set in [`TaskParams::default`]):
 /// `n_components = 4` (the paper's K), `exclude_radius = 0` (no point left out),
+/// `soft_exclusion = false` (points within `exclude_radius` left out, not down-weighted),
 /// `n_samples = None` (the first demo's length), `seed = 0`, the DMP defaults of
 /// [`DmpParams::default`], the MPC defaults of [`MpcParams::default`], `classes = None` (every
 /// class seen in the demos, sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other
@@ -35,6 +37,9 @@ pub use crate::ioc::Demo;
 pub struct TaskParams {
     n_components: usize,
     exclude_radius: f64,
+    /// Absent from model files written before it existed: `false`, their behaviour.
+    #[serde(default)]
+    soft_exclusion: bool,
     n_samples: Option<usize>,
     seed: u64,
     dmp: DmpParams,
@@ -50,6 +55,7 @@ impl Default for TaskParams {
         TaskParams {
             n_components: 4,
             exclude_radius: 0.0,
+            soft_exclusion: false,
             n_samples: None,
             seed: 0,
             dmp: DmpParams::default(),
@@ -75,6 +81,13 @@ impl TaskParams {
         NominalParams::new(1)?.with_exclude_radius(r)?;
         self.exclude_radius = r;
         Ok(self)
+    }
+    /// Down-weight demo points near obstacles smoothly (`w = 1 - exp(-d^2 / exclude_radius^2)`)
+    /// instead of leaving out those within `exclude_radius`
+    /// ([`NominalParams::with_soft_exclusion`]).
+    pub fn with_soft_exclusion(mut self, soft: bool) -> Self {
+        self.soft_exclusion = soft;
+        self
     }
     /// Common length `T` of the resampled demos (`>= 3`, or `None`: the first demo's length).
     pub fn with_n_samples(mut self, n: Option<usize>) -> Result<Self> {
@@ -151,6 +164,10 @@ impl TaskParams {
     /// Exclusion radius of the mimic tier.
     pub fn exclude_radius(&self) -> f64 {
         self.exclude_radius
+    }
+    /// Whether the mimic tier down-weights points near obstacles instead of leaving them out.
+    pub fn soft_exclusion(&self) -> bool {
+        self.soft_exclusion
     }
     /// Common length of the resampled demos, if fixed.
     pub fn n_samples(&self) -> Option<usize> {
@@ -281,6 +298,7 @@ impl TaskModel {
         // 1. Mimic.
         let nparams = NominalParams::new(params.n_components)?
             .with_exclude_radius(params.exclude_radius)?
+            .with_soft_exclusion(params.soft_exclusion)
             .with_n_samples(params.n_samples)?
             .with_seed(params.seed);
         let points: Vec<DMatrix<f64>> = demos.iter().map(|d| d.points.clone()).collect();

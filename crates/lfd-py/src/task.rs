@@ -41,7 +41,7 @@ fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 /// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
 /// each IOC iteration with the GIL held; returning `False` (or Ctrl-C) stops the fit.
 #[pyfunction]
-#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, ioc, callback=None))]
+#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, ioc, callback=None, soft_exclusion=false))]
 #[allow(clippy::too_many_arguments)]
 fn task_fit(
     py: Python<'_>,
@@ -55,6 +55,7 @@ fn task_fit(
     classes: Option<Vec<String>>,
     ioc: &Bound<'_, PyDict>,
     callback: Option<Py<PyAny>>,
+    soft_exclusion: bool,
 ) -> PyResult<PyTaskModel> {
     let demos = demos_from(demos)?;
     let dmp_params = crate::dmp::params_from_kwargs(dmp)?;
@@ -77,6 +78,7 @@ fn task_fit(
             .and_then(|p| p.with_n_threads(get("n_threads").ok().flatten())),
     )?
     .with_seed(seed)
+    .with_soft_exclusion(soft_exclusion)
     .with_mpc(mpc_from(mpc)?);
     if let Some(n) = get("n_starts")? {
         params = to_py(params.with_n_starts(n))?;
