@@ -1018,7 +1018,6 @@ mod tests {
         assert!(
             matches!(e, Err(LfdError::InvalidParameter { ref name, .. }) if name == "exclude_radius")
         );
-    }
         // soft exclusion: the mixture fitted with the weights 1 - exp(-d^2 / r^2) of each point
         let r = 0.1;
         let soft = nominal_path(
@@ -1052,6 +1051,9 @@ mod tests {
         let tq = DMatrix::from_fn(t, 1, |j, _| j as f64 / (t - 1) as f64);
         let want = regress(&direct.mixture, &[0], &tq).unwrap().mean_matrix();
         assert!((&soft.mean - &want).abs().max() < 1e-12);
-        assert!((&soft.mean - &np2.mean).abs().max() > 1e-9, "soft differs from hard");
+        assert!(
+            (&soft.mean - &np2.mean).abs().max() > 1e-9,
+            "soft differs from hard"
+        );
     }
 }
