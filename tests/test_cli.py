@@ -449,9 +449,14 @@ def test_three_dimensional_fit_reproduce_and_plot(tmp_path):
     pytest.importorskip("matplotlib")
     io.save_demos(tmp_path / "d3.json", _demos_3d())
     m3 = tmp_path / "m3.json"
-    res = run("fit", tmp_path / "d3.json", "-o", m3, "--max-iter", "5", "--components", "auto")
+    res = run(
+        "fit", tmp_path / "d3.json", "-o", m3, "--max-iter", "5", "--components", "auto",
+        "--exclude-radius", "0.01", "--soft-exclusion",
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
+    assert "components: " in res.stdout
     model = lfd.TaskModel.load(tmp_path / "m3.json")
+    assert model.soft_exclusion and model.exclude_radius == 0.01
     assert model.n_components == "auto" and model.n_components_ == min(model.bic_, key=model.bic_.get)
     res = run(
         "reproduce", tmp_path / "m3.json", "--obstacle", "marker:0.15,0.06,0.03", "--duration", "1",

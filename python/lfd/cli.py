@@ -276,6 +276,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     model = lfd.TaskModel(
         n_components=args.components,
         exclude_radius=args.exclude_radius,
+        soft_exclusion=args.soft_exclusion,
         n_samples=args.samples,
         mpc=mpc,
         classes=_names(args.classes),
@@ -548,6 +549,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.0,
         help="leave demo points closer than this to their obstacles out of the GMM (default 0)",
+    )
+    f.add_argument(
+        "--soft-exclusion",
+        action="store_true",
+        help="down-weight points near obstacles by 1 - exp(-d^2/R^2) instead of leaving out those within R",
     )
     f.add_argument("--samples", type=int, default=None, help="common length T (default: the first demo's)")
     f.add_argument("--classes", default=None, help="obstacle classes to learn, comma-separated (default all)")

@@ -287,8 +287,9 @@ class TaskModel:
         Down-weight demo points near obstacles smoothly instead: weight
         :math:`1 - \exp(-d^2 / r^2)` at distance :math:`d` from the nearest obstacle of their demo,
         :math:`r` = ``exclude_radius`` (measured on the corridor and sweep scenarios, seeds 0-7,
-        ``exclude_radius=0.03``, ``n_components="auto"``: rms distance of the nominal to the true
-        one 1.47 -> 1.09 mm and 2.15 -> 2.08 mm).
+        ``exclude_radius=0.03``, ``n_components="auto"``: mean rms distance of the nominal to the
+        true one 1.47 -> 1.16 mm and 2.15 -> 2.11 mm; the end-to-end test MSE_R is mixed, so the
+        default stays the paper's hard radius).
     n_samples : int, optional
         Common length T of the resampled demos (default: the first demo's length).
     dmp : lfd.DMP, optional
