@@ -380,3 +380,162 @@ def test_plot_bad_input(tmp_path, files, fitted):
         run("plot", files / "model.json", "-o", tmp_path / "no" / "f.png"), "does not exist"
     )
     assert_one_line_error(run("plot"), "MODEL", code=2)
+
+
+# --------------------------------------------------------------------------------------------------
+# issue 9: timed trajectories, warnings, auto components, 3-D, quiet logs
+
+
+def test_progress_bar_in_a_log_writes_a_few_lines_only():
+    from lfd.cli import _Progress
+
+    log = _Stream(False)
+    bar = _Progress(None, stream=log)
+    for i in range(1, 72):  # lfd demo's 71 iterations
+        bar(i, 1.0 / i)
+    bar.close()
+    lines = log.text.splitlines()
+    assert [ln.split("  ")[0] for ln in lines] == ["fit iteration 1", "fit iteration 10", "fit iteration 71"]
+    log = _Stream(False)
+    bar = _Progress(100, stream=log)
+    for i in range(1, 101):
+        bar(i, 1.0)
+    bar.close()
+    counts = [ln.split("iteration ")[1].split("  ")[0] for ln in log.text.splitlines()]
+    assert counts == ["1/100", "25/100", "50/100", "75/100", "100/100"]
+
+
+def test_reproduce_with_a_duration_writes_times_and_velocities(tmp_path, files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    m = files / "model.json"
+    res = run("reproduce", m, "--goal", "0.255,0.004", "--duration", "2.5", "-o", tmp_path / "t.csv")
+    assert res.returncode == 0, res.stderr
+    assert "over 2.5 s" in res.stdout
+    text = (tmp_path / "t.csv").read_text().splitlines()
+    assert text[0] == "t,x,y,xd,yd,xdd,ydd"
+    got = np.loadtxt(tmp_path / "t.csv", delimiter=",", skiprows=1)
+    want = model.reproduce(goal=[0.255, 0.004], duration=2.5)
+    np.testing.assert_array_equal(got, np.column_stack([want.t, want.x, want.xd, want.xdd]))
+    assert_one_line_error(run("reproduce", files / "model.json", "--duration", "0"), "--duration", code=2)
+    assert_one_line_error(run("reproduce", files / "model.json", "--duration", "soon"), "--duration", code=2)
+
+
+def test_reproduce_prints_warnings_on_one_line(files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    far = model.goal_ + np.array([0.0, 0.2])
+    res = run("reproduce", files / "model.json", "--goal", ",".join(repr(float(v)) for v in far))
+    assert res.returncode == 0, res.stderr
+    warn = [ln for ln in res.stderr.splitlines() if ln.startswith("lfd: warning: goal")]
+    assert len(warn) == 1 and "beyond what they cover" in warn[0], res.stderr
+    assert "Warning" not in res.stderr  # no Python warning lines
+
+
+def _demos_3d(n=5, seed=0):
+    """3-D demos of different lengths detouring around a marker in the x-y plane only."""
+    rng = np.random.default_rng(seed)
+    demos = []
+    for i in range(n):
+        T = 60 + 10 * i
+        s = np.linspace(0, 1, T)
+        base = np.column_stack([0.3 * s, 0.05 * np.sin(np.pi * s), 0.1 * s * (1 - s) + 0.02 * s])
+        marker = base[T // 2] + np.array([0.0, 0.012 * (-1) ** i, 0.0])
+        pts = base.copy()
+        pts[:, 1] -= (-1) ** i * 0.01 * np.exp(-(((s - 0.5) / 0.08) ** 2))
+        demos.append(lfd.Demo(pts + 0.0005 * rng.normal(size=pts.shape), [lfd.Obstacle(marker, "marker")]))
+    return demos
+
+
+def test_three_dimensional_fit_reproduce_and_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    io.save_demos(tmp_path / "d3.json", _demos_3d())
+    m3 = tmp_path / "m3.json"
+    res = run(
+        "fit", tmp_path / "d3.json", "-o", m3, "--max-iter", "5", "--components", "auto",
+        "--exclude-radius", "0.01", "--soft-exclusion",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "components: " in res.stdout
+    model = lfd.TaskModel.load(tmp_path / "m3.json")
+    assert model.soft_exclusion and model.exclude_radius == 0.01
+    assert model.n_components == "auto" and model.n_components_ == min(model.bic_, key=model.bic_.get)
+    res = run(
+        "reproduce", tmp_path / "m3.json", "--obstacle", "marker:0.15,0.06,0.03", "--duration", "1",
+        "-o", tmp_path / "p3.csv", "--plot", tmp_path / "r3.png",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "p3.csv").read_text().splitlines()[0] == "t,x,y,z,xd,yd,zd,xdd,ydd,zdd"
+    assert (tmp_path / "r3.png").read_bytes()[:4] == b"\x89PNG"
+    res = run("plot", tmp_path / "m3.json", "--demos", tmp_path / "d3.json", "-o", tmp_path / "m3.png")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "m3.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_tables_never_print_minus_zero():
+    from types import SimpleNamespace
+
+    from lfd import experiments
+
+    assert experiments._f1(-0.04, 6) == "   0.0" and experiments._f1(-0.06, 6) == "  -0.1"
+    rows = [{"method": "DMP", "mse_r": 1.0, "pr": -1e-13, "train_mse_r": 1.0, "note": ""}]
+    exp = SimpleNamespace(name="sweep", scenario=SimpleNamespace(test=[None]), baselines=rows, notes=[])
+    text = experiments.format_baselines(exp)
+    assert "-0.0" not in text and " 0.0 " in text
+
+
+def test_figures_colour_each_cases_obstacles_and_list_the_goal():
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Circle
+
+    from lfd import plot
+
+    s = np.linspace(0, 1, 30)
+    path = np.column_stack([s, 0.1 * s])
+    cases = [
+        (path, path, path[-1], [lfd.Obstacle([0.5, 0.06], "marker")]),
+        (path + [0, 0.02], path, path[-1] + [0, 0.02], [lfd.Obstacle([0.3, 0.0], "cup")]),
+    ]
+    fig, ax = plt.subplots()
+    plot.generated_paths(cases, ax=ax)
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    discs = [p for p in ax.patches if isinstance(p, Circle)]
+    assert len(discs) == 2
+    for disc, case in zip(discs, ("case 1", "case 2")):
+        assert to_rgba(disc.get_facecolor())[:3] == to_rgba(lines[case].get_color())[:3]
+    labels = ax.get_legend_handles_labels()[1]
+    assert {"goal", "marker", "cup", "DMP nominal"} <= set(labels)
+    plt.close(fig)
+
+
+def test_reward_map_has_no_ridges_and_equals_the_reward():
+    """The map in the planner's frame: continuous along the path, and R(x) = Reward.value."""
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from lfd import plot
+    from lfd.plot import _band
+
+    s = np.linspace(0, 1, 40)
+    nominal = np.column_stack([0.3 * s, 0.05 * np.sin(np.pi * s)])
+    reward = lfd.Reward(Q=[50.0, 900.0], R_inv={"marker": [400.0, 4000.0]})
+    obs = [lfd.Obstacle([0.15, 0.06], "marker")]
+    xn, x, d = _band(nominal, (0, 1), 0.03, 400, 21)
+    tr, ob = plot.reward_terms(reward, x.reshape(-1, 2), xn.reshape(-1, 2), obs)
+    for i in (0, 57, 399 * 21 - 5):
+        j = np.unravel_index(i, x.shape[:2])
+        assert tr[i] + ob[i] == pytest.approx(reward.value(x[j], xn[j], obs), rel=1e-12, abs=1e-15)
+    # Each point is its nominal point moved by d along the path's normal: the tracking term is
+    # -d^2 n^T Q n, smooth along the path (a nearest-sample map jumps where the nearest sample changes).
+    off = x - xn
+    dist = np.abs(d)[:, None] * np.ones(x.shape[1])
+    np.testing.assert_allclose(np.linalg.norm(off, axis=2), dist, rtol=0, atol=1e-15)
+    tangent = np.gradient(xn[0], axis=0)
+    assert np.abs(np.einsum("ank,nk->an", off, tangent)).max() < 1e-12
+    n2 = (off / np.where(d == 0, 1, d)[:, None, None]) ** 2
+    want = -(d**2)[:, None] * (n2 @ reward.Q)
+    np.testing.assert_allclose(tr.reshape(x.shape[:2]), want, rtol=1e-9, atol=1e-15)

@@ -367,6 +367,12 @@ def fit_summary(report) -> str:
     return ", ".join(parts)
 
 
+def _f1(v: float, width: int) -> str:
+    """``v`` with one decimal, never ``-0.0`` (a value that rounds to zero prints as 0.0)."""
+    r = round(float(v), 1)
+    return f"{(0.0 if r == 0 else r):{width}.1f}"
+
+
 def format_results(exp: Experiment) -> str:
     """The results table: train/test MSE_R, MSE_av, Pr; learnt theta against the truth; fit time."""
     sc, model = exp.scenario, exp.model
@@ -381,7 +387,7 @@ def format_results(exp: Experiment) -> str:
     for label, s in (("training", exp.train), ("test", exp.test)):
         lines.append(
             f"{label:10} {np.mean(s['mse_r']) * MM2:13.3f} {np.mean(s['mse_av']) * MM2:14.3f} "
-            f"{np.mean(s['pr']):8.1f}"
+            f"{_f1(np.mean(s['pr']), 8)}"
         )
     lines += [""] + theta_lines(theta_table(model, sc.reward))
     return "\n".join(lines)
@@ -395,7 +401,7 @@ def format_baselines(exp: Experiment) -> str:
     ]
     for r in exp.baselines:
         lines.append(
-            f"{r['method']:38} {r['mse_r']:18.3f} {r['pr']:12.1f} {r['train_mse_r']:12.3f}  {r['note']}"
+            f"{r['method']:38} {r['mse_r']:18.3f} {_f1(r['pr'], 12)} {r['train_mse_r']:12.3f}  {r['note']}"
         )
     best = min(exp.baselines, key=lambda r: r["mse_r"]) if exp.baselines else None
     if best is not None:
@@ -412,7 +418,12 @@ TITLES = {"corridor": "corridor (da Vinci pick and place)", "sweep": "sweep (UR5
 
 
 def _legend_below(ax, ncol: int = 5) -> None:
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=ncol, fontsize=8, frameon=False)
+    """The legend under the axes' x label, at a fixed distance in points (whatever the axes' height)."""
+    from matplotlib.transforms import offset_copy
+
+    below = offset_copy(ax.transAxes, fig=ax.figure, y=-34, units="points")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=below, ncol=ncol, fontsize=8,
+              frameon=False)
 
 
 def _walls(ax, sc) -> None:
@@ -478,7 +489,7 @@ def draw_generated(exp: Experiment, ax) -> None:
     ]
     plot.generated_paths(cases, ax=ax)
     _walls(ax, sc)
-    _legend_below(ax, ncol=7)
+    _legend_below(ax, ncol=len(ax.get_legend_handles_labels()[0]))
     what = "new goals and obstacles" if exp.name == "sweep" else "new obstacles"
     ax.set_title(f"{exp.name}: generated paths for {what} (dotted: DMP nominal)")
 
