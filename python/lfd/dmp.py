@@ -350,8 +350,8 @@ class DMP:
         ndarray, shape (d,)
         """
         m = self._fitted()
-        s = None if start is None else _array("start", start, 1)
-        g = None if goal is None else _array("goal", goal, 1)
+        s = None if start is None else _check.array("start", start, 1)
+        g = None if goal is None else _check.array("goal", goal, 1)
         return m.transformed_start_velocity(s, g)
 
     def forcing(self, s):
