@@ -1,4 +1,12 @@
-"""Type stubs of the compiled extension module ``lfd._core`` (hand-written)."""
+"""Type stubs of the compiled extension module ``lfd._core`` (hand-written).
+
+Every entry point: ints out of range (negative, >= 2**64) raise ValueError naming the argument;
+``n_threads`` is None (all cores) or 1 ..= 256; an allocation the request cannot get raises
+MemoryError naming the argument that sized it; the long calls (``fit_gmm``, ``Mixture.sample``,
+``DmpModel.rollout`` / ``rollout_batch``, ``nominal_path``, ``plan``, ``plan_batch``,
+``TaskModelCore.reproduce`` / ``reproduce_batch``) release the GIL and answer Ctrl-C
+(KeyboardInterrupt) between chunks of work; an internal panic is raised as ``LfdError``.
+"""
 
 from typing import Any
 

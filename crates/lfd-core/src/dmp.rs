@@ -810,7 +810,7 @@ impl Dmp {
     /// row-major `(len, dim)`.
     pub fn forcing(&self, s: &[f64]) -> Result<Vec<f64>> {
         crate::error::check_finite("s", s)?;
-        let f = self.forcing_unchecked(&self.basis(), s);
+        let f = self.forcing_unchecked(&self.basis(), s, &crate::error::never)?;
         if f.iter().any(|v| !v.is_finite()) {
             return Err(LfdError::invalid(
                 "s",
@@ -821,13 +821,22 @@ impl Dmp {
         Ok(f)
     }
 
-    fn forcing_unchecked(&self, basis: &Basis, s: &[f64]) -> Vec<f64> {
+    fn forcing_unchecked(
+        &self,
+        basis: &Basis,
+        s: &[f64],
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Vec<f64>> {
         let nb = basis.c.len();
         let dim = self.dim();
         let mut e = vec![0.0; nb];
         let mut psi = vec![0.0; nb];
-        let mut out = vec![0.0; s.len() * dim];
+        let len = crate::error::checked_len::<f64>("s", s.len(), dim)?;
+        let mut out = crate::error::try_zeros::<f64>("n_steps (the forcing grid)", len)?;
         for (j, &sj) in s.iter().enumerate() {
+            if j.is_multiple_of(CANCEL_STEPS) {
+                crate::error::poll(cancel)?;
+            }
             let (lo, hi) = basis.normalised(sj, &mut e, &mut psi);
             for d in 0..dim {
                 let w = &self.weights[d];
@@ -838,10 +847,10 @@ impl Dmp {
                 out[j * dim + d] = sj * acc;
             }
         }
-        out
+        Ok(out)
     }
 
-    fn profile(&self, spec: &RolloutSpec) -> Result<Profile> {
+    fn profile(&self, spec: &RolloutSpec, cancel: crate::error::Cancel<'_>) -> Result<Profile> {
         let tau = match spec.duration {
             Some(t) => positive("duration", t)?,
             None => self.duration(),
@@ -905,7 +914,7 @@ impl Dmp {
             let t = j as f64 * h / per as f64;
             exp_neg(a_s * t / tau)
         }));
-        let f = self.forcing_unchecked(&self.basis(), &s);
+        let f = self.forcing_unchecked(&self.basis(), &s, cancel)?;
         Ok(Profile {
             tau,
             substeps,
@@ -967,7 +976,7 @@ impl Dmp {
         let goal = self.resolve("goal", &spec.goal, &self.goal)?;
         let zeros = vec![0.0; self.dim()];
         let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
-        let prof = self.profile(spec)?;
+        let prof = self.profile(spec, cancel)?;
         self.integrate_chunk(&prof, &[(&start, &goal)], &v0, cancel)
             .pop()
             .unwrap_or_else(|| Err(LfdError::invalid("start", "no rollout was made")))
@@ -1012,7 +1021,7 @@ impl Dmp {
         }
         let zeros = vec![0.0; dim];
         let v0 = self.resolve("start_velocity", &spec.start_velocity, &zeros)?;
-        let prof = self.profile(spec)?;
+        let prof = self.profile(spec, cancel)?;
         let chunks: Vec<Vec<(&[f64], &[f64])>> = (0..batch)
             .map(|b| {
                 (

@@ -1,0 +1,284 @@
+"""Issue 10, the compiled core's side: corrupted model files, panics, allocation failures,
+Ctrl-C, thread and horizon caps, ints out of range and finite results far from the data.
+
+The Ctrl-C and memory-limit cases run in a subprocess; their latency bound (10 s) is deliberately
+loose (no timed tests): docs/reliability.md reports the measured figures.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+import lfd
+from lfd import _core
+
+# ---- model files ----------------------------------------------------------------------------
+
+
+def _demos(n=3, T=40, seed=0):
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0.0, 1.0, T)
+    base = np.column_stack([0.2 * s, 0.015 * np.sin(np.pi * s)])
+    return [
+        lfd.Demo(
+            base + 0.0005 * rng.normal(size=base.shape), [lfd.Obstacle([0.05 + 0.03 * i, 0.0], "marker")]
+        )
+        for i in range(n)
+    ]
+
+
+@pytest.fixture(scope="module")
+def model_json():
+    return lfd.TaskModel(max_iter=2).fit(_demos()).to_json()
+
+
+def _edit(s, path, value):
+    d = json.loads(s)
+    node = d
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = value
+    return json.dumps(d)
+
+
+@pytest.mark.parametrize(
+    "path, value, field",
+    [
+        (("params", "mpc", "horizon"), 0, "horizon"),
+        (("params", "mpc", "horizon"), 10_001, "horizon"),
+        (("params", "mpc", "tol"), -1.0, "tol"),
+        (("params", "mpc", "d_bounds"), [[0.02], [-0.02]], "d_bounds"),
+        (("params", "mpc", "dynamics"), {"Lag": 1.0}, "lag"),
+        (("params", "mpc", "max_iter"), 0, "max_iter"),
+        (("params", "max_iter"), 0, "max_iter"),
+        (("params", "n_components"), 0, "n_components"),
+        (("params", "n_threads"), 100_000, "n_threads"),
+        (("nominal_cov", 2), [[1e-4, 0.0], [0.0, -1e-4]], "nominal_cov"),
+    ],
+)
+def test_corrupted_params_are_refused_naming_the_field(model_json, tmp_path, path, value, field):
+    bad = _edit(model_json, path, value)
+    with pytest.raises(ValueError, match=field):
+        lfd.TaskModel.from_json(bad)
+    f = tmp_path / "model.json"
+    f.write_text(bad)
+    with pytest.raises(ValueError, match="model.json") as e:
+        lfd.TaskModel.load(f)
+    assert field in str(e.value)
+
+
+def test_a_valid_edit_is_read_through_the_same_checks(model_json):
+    core = _core.TaskModelCore.from_json(_edit(model_json, ("params", "mpc", "horizon"), 3))
+    assert json.loads(core.to_json())["params"]["mpc"]["horizon"] == 3
+
+
+# ---- caps and ints out of range ---------------------------------------------------------------
+
+
+def test_thread_count_is_capped():
+    X = np.random.default_rng(0).normal(size=(50, 2))
+    with pytest.raises(ValueError, match="n_threads"):
+        lfd.GaussianMixture(2, n_threads=10_000).fit(X)
+    g = lfd.GaussianMixture(2, seed=0, n_threads=2).fit(X)
+    with pytest.raises(ValueError, match="n_threads"):
+        _core.fit_gmm(X, None, 2, "full", 1e-3, 1e-6, 100, 1, "kmeans", None, None, None, None, 0, 257)
+    assert g.converged_
+
+
+def test_horizon_is_capped():
+    with pytest.raises(ValueError, match="horizon"):
+        lfd.MPC(horizon=10_000)
+    lfd.MPC(horizon=1000)
+
+
+@pytest.mark.parametrize("big", [2**64, 2**70, -1])
+def test_ints_out_of_range_are_value_errors_at_the_binding(big):
+    X = np.random.default_rng(0).normal(size=(50, 2))
+    g = lfd.GaussianMixture(2, seed=0).fit(X)
+    m = g._mix
+    calls = [
+        (
+            "max_iter",
+            lambda: _core.fit_gmm(
+                X, None, 2, "full", 1e-3, 1e-6, big, 1, "kmeans", None, None, None, None, 0, None
+            ),
+        ),
+        (
+            "seed",
+            lambda: _core.fit_gmm(
+                X, None, 2, "full", 1e-3, 1e-6, 10, 1, "kmeans", None, None, None, None, big, None
+            ),
+        ),
+        (
+            "n_components",
+            lambda: _core.fit_gmm(
+                X, None, big, "full", 1e-3, 1e-6, 10, 1, "kmeans", None, None, None, None, 0, None
+            ),
+        ),
+        ("n_samples", lambda: _core.nominal_path([X], [], 2, 0.0, 0, big, None)),
+    ]
+    calls.append(("n_samples", lambda: m.sample(big, 0)))
+    for name, call in calls:
+        with pytest.raises(ValueError, match=name):
+            call()
+
+
+def test_negative_and_huge_ints_in_the_mpc_dict_are_value_errors():
+    for v in (2**64, -1):
+        with pytest.raises(ValueError, match="horizon"):
+            _core.mpc_check({"horizon": v})
+
+
+# ---- finite results far from the data -------------------------------------------------------
+
+
+def test_predict_proba_and_regress_far_away_are_finite():
+    X = np.random.default_rng(0).normal(size=(50, 2))
+    g = lfd.GaussianMixture(2, seed=0).fit(X)
+    p = g.predict_proba([[1e155, 0.0]])
+    assert np.all(np.isfinite(p)) and p.sum() == 1.0
+    # The component nearest in Mahalanobis distance takes it all (distances compared at a scale
+    # where they do not overflow: they grow as |x|^2).
+    x = np.array([1.0, 0.0])
+    d = [x @ np.linalg.inv(c) @ x for c in g.covariances_]
+    assert p[0, int(np.argmin(d))] == 1.0
+    mean, cov = g._mix.regress(np.array([[1e155]]), [0])
+    assert np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
+
+
+def test_precision_overflow_is_a_linalg_error():
+    with pytest.raises(lfd.LinAlgError, match="overflow"):
+        lfd.GaussianMixture.from_parameters([1.0], [[0.0]], [[5e-324]], covariance_type="diag")
+
+
+def test_forcing_far_outside_the_phase_range_is_finite():
+    t = np.linspace(0, 1, 200)
+    d = lfd.DMP().fit(np.column_stack([t * t * (3 - 2 * t), np.sin(np.pi * t)]), dt=0.005)
+    assert np.all(np.isfinite(d.forcing([1e300])))
+
+
+# ---- panics and allocation ------------------------------------------------------------------
+
+
+def test_lfd_error_is_an_exception():
+    assert issubclass(lfd.LfdError, Exception)
+    assert issubclass(lfd.LinAlgError, lfd.LfdError)
+
+
+def test_sample_too_large_is_a_memory_error():
+    X = np.random.default_rng(0).normal(size=(50, 2))
+    g = lfd.GaussianMixture(2, seed=0).fit(X)
+    with pytest.raises(MemoryError, match="n_samples"):
+        g._mix.sample(2**40, 0)
+
+
+def _run(code: str, timeout=120):
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=timeout
+    )
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS semantics")
+def test_allocation_failures_under_a_memory_limit_are_memory_errors():
+    r = _run(
+        """
+        import resource
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+        import numpy as np, lfd
+        X = np.random.default_rng(0).normal(size=(50, 2))
+        g = lfd.GaussianMixture(2, seed=0).fit(X)
+        t = np.linspace(0, 1, 1000)
+        path = np.column_stack([t * t * (3 - 2 * t), np.sin(np.pi * t)])
+        path3 = np.column_stack([path, t])
+        cases = {
+            "sample": lambda: g.sample(200_000_000),
+            "dmp_ls": lambda: lfd.DMP(n_basis=100_000, regression="ls").fit(path, dt=0.001),
+            "rollout3d": lambda: lfd.DMP().fit(path3, dt=0.001).rollout(n_steps=100_000_000),
+        }
+        for name, f in cases.items():
+            try:
+                f()
+                print(name, "no error")
+            except MemoryError as e:
+                print(name, "MemoryError", e)
+        """
+    )
+    assert r.returncode == 0, r.stderr
+    lines = dict(line.split(" ", 1) for line in r.stdout.strip().splitlines())
+    assert set(lines) == {"sample", "dmp_ls", "rollout3d"}
+    assert lines["sample"].startswith("MemoryError") and "n_samples" in lines["sample"]
+    assert lines["dmp_ls"].startswith("MemoryError") and "n_basis" in lines["dmp_ls"]
+    assert lines["rollout3d"].startswith("MemoryError") and "n_steps" in lines["rollout3d"]
+
+
+# ---- Ctrl-C ----------------------------------------------------------------------------------
+
+#: Each long call, set up before "ready" is printed; every one runs for well over a second.
+LONG_CALLS = {
+    "em": (
+        "X = np.random.default_rng(0).normal(size=(200_000, 3))",
+        "lfd.GaussianMixture(8, max_iter=1_000_000, tol=0.0, seed=0).fit(X)",
+    ),
+    "rollout": (
+        "t = np.linspace(0, 1, 200); d = lfd.DMP().fit(np.column_stack([t * t, np.sin(t)]), dt=0.005)",
+        "d.rollout(n_steps=20_000_000)",
+    ),
+    "nominal_path": (
+        "s = np.linspace(0, 1, 60_000); rng = np.random.default_rng(0)\n"
+        "noise = lambda: 0.01 * rng.normal(size=s.size)\n"
+        "demos = [np.column_stack([s, np.sin(3 * s) + noise(), s * s]) for _ in range(4)]",
+        "lfd.nominal_path(demos, n_components=12)",
+    ),
+    "plan_batch": (
+        "sc = lfd.scenarios.corridor(seed=0, n_samples=400)\n"
+        "envs = [list(d.obstacles) for d in sc.train] * 64",
+        "lfd.plan_batch(sc.nominal, envs, sc.reward, lfd.MPC(horizon=40))",
+    ),
+}
+
+
+def _interrupt(setup: str, call: str, delay=1.0):
+    """Runs ``call`` in a subprocess, sends SIGINT ``delay`` s after it starts; returns
+    (seconds from the signal to the child's KeyboardInterrupt, its output)."""
+    code = f"""
+import time, numpy as np, lfd
+{setup}
+print("ready", flush=True)
+try:
+    {call}
+    print("finished", time.monotonic(), flush=True)
+except KeyboardInterrupt:
+    print("interrupted", time.monotonic(), flush=True)
+"""
+    p = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert p.stdout.readline().strip() == "ready", p.stderr.read()
+        time.sleep(delay)
+        sent = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    word, _, stamp = out.strip().rpartition("\n")[-1].partition(" ")
+    return word, float(stamp) - sent if stamp else None, err
+
+
+@pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
+@pytest.mark.parametrize("name", sorted(LONG_CALLS))
+def test_long_calls_answer_ctrl_c(name):
+    word, latency, err = _interrupt(*LONG_CALLS[name])
+    assert word == "interrupted", err
+    print(f"{name}: KeyboardInterrupt {latency * 1e3:.0f} ms after SIGINT")
+    assert latency < 10.0
