@@ -832,7 +832,7 @@ impl Dmp {
         let mut e = vec![0.0; nb];
         let mut psi = vec![0.0; nb];
         let len = crate::error::checked_len::<f64>("s", s.len(), dim)?;
-        let mut out = crate::error::try_zeros::<f64>("n_steps (the forcing grid)", len)?;
+        let mut out = crate::error::try_zeros("n_steps (the forcing grid)", len)?;
         for (j, &sj) in s.iter().enumerate() {
             if j.is_multiple_of(CANCEL_STEPS) {
                 crate::error::poll(cancel)?;
@@ -910,10 +910,13 @@ impl Dmp {
         crate::error::check_alloc("n_steps", need.saturating_mul(8))?;
         let mut s: Vec<f64> = Vec::new();
         crate::error::try_reserve_for(&mut s, "n_steps (the phase grid)", grid)?;
-        s.extend((0..grid).map(|j| {
-            let t = j as f64 * h / per as f64;
-            exp_neg(a_s * t / tau)
-        }));
+        for j0 in (0..grid).step_by(16 * CANCEL_STEPS) {
+            crate::error::poll(cancel)?;
+            s.extend((j0..(j0 + 16 * CANCEL_STEPS).min(grid)).map(|j| {
+                let t = j as f64 * h / per as f64;
+                exp_neg(a_s * t / tau)
+            }));
+        }
         let f = self.forcing_unchecked(&self.basis(), &s, cancel)?;
         Ok(Profile {
             tau,

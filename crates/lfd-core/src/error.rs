@@ -153,12 +153,28 @@ pub fn check_threads(n_threads: Option<usize>) -> Result<()> {
 }
 
 /// A zero-filled buffer of `n` values, or [`LfdError::Memory`] naming `what` if `n` values
-/// cannot be allocated (size overflow or a failed reservation: never an abort).
-pub fn try_zeros<T: Clone + Default>(what: &str, n: usize) -> Result<Vec<T>> {
-    let mut v = Vec::new();
-    try_reserve_for(&mut v, what, n)?;
-    v.resize(n, T::default());
-    Ok(v)
+/// cannot be allocated (size overflow or a failed allocation: never an abort). Like `vec![0.0;
+/// n]` it asks the allocator for zeroed memory (`calloc`: large buffers come as fresh zero
+/// pages, no fill pass).
+pub fn try_zeros(what: &str, n: usize) -> Result<Vec<f64>> {
+    let fail = || LfdError::Memory {
+        what: what.to_string(),
+        bytes: n.saturating_mul(std::mem::size_of::<f64>()),
+    };
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let layout = std::alloc::Layout::array::<f64>(n).map_err(|_| fail())?;
+    // SAFETY: `layout` has a non-zero size; an all-zero bit pattern is 0.0 for f64; the
+    // pointer, length and capacity given to `from_raw_parts` are those of this allocation,
+    // made by the global allocator with the layout of `n` f64.
+    unsafe {
+        let ptr = std::alloc::alloc_zeroed(layout) as *mut f64;
+        if ptr.is_null() {
+            return Err(fail());
+        }
+        Ok(Vec::from_raw_parts(ptr, n, n))
+    }
 }
 
 /// Fails with [`LfdError::Memory`] naming `what` if `bytes` cannot be reserved now (the
@@ -233,10 +249,15 @@ mod tests {
         assert!(check_threads(Some(MAX_THREADS)).is_ok());
         assert!(check_threads(Some(MAX_THREADS + 1)).is_err());
         assert!(matches!(
-            try_zeros::<f64>("n_samples", usize::MAX / 4),
+            try_zeros("n_samples", usize::MAX / 4),
             Err(LfdError::Memory { .. })
         ));
-        assert_eq!(try_zeros::<f64>("x", 3).unwrap(), vec![0.0; 3]);
+        assert_eq!(try_zeros("x", 3).unwrap(), vec![0.0; 3]);
+        assert!(try_zeros("x", 0).unwrap().is_empty());
+        assert!(matches!(
+            try_zeros("x", 1 << 60),
+            Err(LfdError::Memory { .. })
+        ));
         assert!(checked_len::<f64>("x", usize::MAX, 2).is_err());
         assert!(poll(&never).is_ok() && poll(&|| true).is_err());
     }

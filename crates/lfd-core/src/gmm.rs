@@ -1500,9 +1500,20 @@ fn estep_chunk_dyn(
 
 /// The E-step over all samples: `(sum_i w_i ln p(x_i), statistics per component)`, reduced in
 /// chunk order. `force_dyn` selects the generic kernel (for tests).
-fn estep(p: &Prepared, x: &DMatrix<f64>, w: Option<&[f64]>, force_dyn: bool) -> (f64, Vec<f64>) {
+fn estep(
+    p: &Prepared,
+    x: &DMatrix<f64>,
+    w: Option<&[f64]>,
+    force_dyn: bool,
+    cancel: crate::error::Cancel<'_>,
+) -> (f64, Vec<f64>) {
     let n = x.nrows();
     let chunks = per_chunk(n, |c0, c1| {
+        // One poll per ESTEP_POLL chunks; a cancelled E-step returns partial statistics, which
+        // the caller discards (it polls again right after).
+        if (c0 / CHUNK).is_multiple_of(ESTEP_POLL) && cancel() {
+            return Vec::new();
+        }
         if force_dyn {
             estep_chunk_dyn(p, x, w, c0, c1)
         } else {
@@ -1524,6 +1535,9 @@ fn estep(p: &Prepared, x: &DMatrix<f64>, w: Option<&[f64]>, force_dyn: bool) -> 
     tot.remove(0);
     (ll, tot)
 }
+
+/// The E-step polls its cancellation hook once every this many chunks of [`CHUNK`] samples.
+const ESTEP_POLL: usize = 64;
 
 /// The M-step from the statistics around the previous means `mu_old` (see the module docs).
 fn mstep_from_stats(
@@ -1813,7 +1827,8 @@ fn fit_inner(
             crate::error::poll(cancel)?;
             n_iter = it;
             let prev = lower_bound;
-            let (ll, stats) = estep(&prepared, x, w, false);
+            let (ll, stats) = estep(&prepared, x, w, false, cancel);
+            crate::error::poll(cancel)?;
             lower_bound = ll / wsum;
             lower_bounds.push(lower_bound);
             if !lower_bound.is_finite() {
@@ -1982,8 +1997,8 @@ mod tests {
                 .fit(&x, None)
                 .unwrap();
             let g = &f.mixture;
-            let (ll1, s1) = estep(&g.prepared, &x, None, false);
-            let (ll2, s2) = estep(&g.prepared, &x, None, true);
+            let (ll1, s1) = estep(&g.prepared, &x, None, false, &crate::error::never);
+            let (ll2, s2) = estep(&g.prepared, &x, None, true, &crate::error::never);
             assert!((ll1 - ll2).abs() < 1e-10 * ll1.abs(), "d={d}");
             for (a, b) in s1.iter().zip(&s2) {
                 assert!((a - b).abs() < 1e-9 * a.abs().max(1.0), "d={d}: {a} vs {b}");

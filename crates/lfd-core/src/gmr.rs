@@ -853,7 +853,7 @@ pub fn nominal_path_with_cancel(
     let n_points = crate::error::checked_len::<f64>("n_samples", demos.len(), t)?;
     let len = crate::error::checked_len::<f64>("n_samples", n_points, 1 + p)?;
     let mut x = DMatrix::from_vec(n_points, 1 + p, crate::error::try_zeros("n_samples", len)?);
-    let mut w = crate::error::try_zeros::<f64>("n_samples", n_points)?;
+    let mut w = crate::error::try_zeros("n_samples", n_points)?;
     w.fill(1.0);
     let times = DVector::from_fn(t, |j, _| j as f64 / (t - 1) as f64);
     let r2 = params.exclude_radius * params.exclude_radius;

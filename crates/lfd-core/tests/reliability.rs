@@ -356,7 +356,10 @@ fn long_calls_stop_at_the_cancel_hook() {
     let c = CancelAt::new(5);
     let r = p.fit_with_cancel(&x, None, &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
-    assert_eq!(c.polls.load(Ordering::Relaxed), 5);
+    // Polled before each iteration and inside the E-step: it stops at the first poll after the
+    // hook turned true (the E-step's chunk poll is confirmed by the one after it).
+    let polls = c.polls.load(Ordering::Relaxed);
+    assert!((5..=6).contains(&polls), "{polls}");
     // Without cancelling, the same fit with the hook equals the plain one.
     let p = GmmParams::new(3).unwrap().with_max_iter(20);
     let a = p.fit(&x, None).unwrap();
