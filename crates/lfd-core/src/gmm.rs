@@ -40,7 +40,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::kmeans::{kmeans, KMeansParams};
+use crate::kmeans::{kmeans_with_cancel, KMeansParams};
 use crate::linalg::SplitMix64;
 use crate::{LfdError, Result};
 
@@ -1798,7 +1798,7 @@ fn fit_inner(
         let (mut weights, mut means, mut covs) = if all_given {
             (DVector::zeros(k), DMatrix::zeros(k, d), Vec::new())
         } else {
-            let resp = initial_resp(x, w, params, &mut rng)?;
+            let resp = initial_resp(x, w, params, &mut rng, cancel)?;
             let (nk, m, c) =
                 mstep_from_resp(x, w, &resp, k, params.reg_covar, params.covariance_type);
             (nk / wsum, m, c)
@@ -1887,6 +1887,7 @@ fn initial_resp(
     w: Option<&[f64]>,
     params: &GmmParams,
     rng: &mut SplitMix64,
+    cancel: crate::error::Cancel<'_>,
 ) -> Result<Vec<f64>> {
     let n = x.nrows();
     let k = params.n_components;
@@ -1897,7 +1898,7 @@ fn initial_resp(
                 .map_err(|_| LfdError::invalid("n_components", "must be at least 1"))?
                 .with_max_iter(params.kmeans_max_iter)?
                 .with_seed(rng.next_u64());
-            let km = kmeans(x, w, &kp).map_err(|e| match e {
+            let km = kmeans_with_cancel(x, w, &kp, cancel).map_err(|e| match e {
                 LfdError::InvalidParameter { name, reason } if name == "n_clusters" => {
                     LfdError::invalid("n_components", reason)
                 }

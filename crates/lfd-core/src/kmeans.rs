@@ -279,6 +279,16 @@ fn assign(x: &DMatrix<f64>, centers: &DMatrix<f64>, labels: &mut [usize], d2: &m
 /// to 1. Fails on non-finite input, bad shapes, or fewer distinct positive-weight points than
 /// clusters.
 pub fn kmeans(x: &DMatrix<f64>, weights: Option<&[f64]>, params: &KMeansParams) -> Result<KMeans> {
+    kmeans_with_cancel(x, weights, params, &crate::error::never)
+}
+
+/// [`kmeans`] with a cancellation hook, polled before every Lloyd iteration.
+pub fn kmeans_with_cancel(
+    x: &DMatrix<f64>,
+    weights: Option<&[f64]>,
+    params: &KMeansParams,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<KMeans> {
     let k = params.n_clusters;
     let w = check_inputs(x, weights, k)?;
     let (n, d) = x.shape();
@@ -306,6 +316,7 @@ pub fn kmeans(x: &DMatrix<f64>, weights: Option<&[f64]>, params: &KMeansParams) 
     let mut converged = false;
     let mut n_iter = 0;
     for it in 1..=params.max_iter {
+        crate::error::poll(cancel)?;
         n_iter = it;
         let changed = assign(x, &centers, &mut labels, &mut d2);
         if !changed && it > 1 {

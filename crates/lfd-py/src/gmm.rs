@@ -354,7 +354,9 @@ fn kmeans<'py>(
     )?;
     let x = matrix(&x);
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-    let km = run(py, || core_kmeans::kmeans(&x, w.as_deref(), &p))?;
+    let km = run_interruptible(py, |cancel| {
+        core_kmeans::kmeans_with_cancel(&x, w.as_deref(), &p, cancel)
+    })?;
     let labels: Vec<i64> = km.labels.iter().map(|&l| l as i64).collect();
     Ok((
         array2(py, &km.centers),
