@@ -1022,7 +1022,7 @@ impl Dmp {
     /// row-major `(len, dim)`.
     pub fn forcing(&self, s: &[f64]) -> Result<Vec<f64>> {
         crate::error::check_finite("s", s)?;
-        let f = self.forcing_unchecked(&self.basis(), s);
+        let f = self.forcing_unchecked(&self.basis(), s, &crate::error::never)?;
         if f.iter().any(|v| !v.is_finite()) {
             return Err(LfdError::invalid(
                 "s",
@@ -1033,13 +1033,22 @@ impl Dmp {
         Ok(f)
     }
 
-    fn forcing_unchecked(&self, basis: &Basis, s: &[f64]) -> Vec<f64> {
+    fn forcing_unchecked(
+        &self,
+        basis: &Basis,
+        s: &[f64],
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Vec<f64>> {
         let nb = basis.c.len();
         let dim = self.dim();
         let mut e = vec![0.0; nb];
         let mut psi = vec![0.0; nb];
-        let mut out = vec![0.0; s.len() * dim];
+        let len = crate::error::checked_len::<f64>("s", s.len(), dim)?;
+        let mut out = crate::error::try_zeros("n_steps (the forcing grid)", len)?;
         for (j, &sj) in s.iter().enumerate() {
+            if j.is_multiple_of(CANCEL_STEPS) {
+                crate::error::poll(cancel)?;
+            }
             let (lo, hi) = basis.normalised(sj, &mut e, &mut psi);
             for d in 0..dim {
                 let w = &self.weights[d];
@@ -1050,10 +1059,10 @@ impl Dmp {
                 out[j * dim + d] = sj * acc;
             }
         }
-        out
+        Ok(out)
     }
 
-    fn profile(&self, spec: &RolloutSpec) -> Result<Profile> {
+    fn profile(&self, spec: &RolloutSpec, cancel: crate::error::Cancel<'_>) -> Result<Profile> {
         let tau = match spec.duration {
             Some(t) => positive("duration", t)?,
             None => self.duration(),
@@ -1113,11 +1122,14 @@ impl Dmp {
         crate::error::check_alloc("n_steps", need.saturating_mul(8))?;
         let mut s: Vec<f64> = Vec::new();
         crate::error::try_reserve_for(&mut s, "n_steps (the phase grid)", grid)?;
-        s.extend((0..grid).map(|j| {
-            let t = j as f64 * h / per as f64;
-            exp_neg(a_s * t / tau)
-        }));
-        let mut f = self.forcing_unchecked(&self.basis(), &s);
+        for j0 in (0..grid).step_by(16 * CANCEL_STEPS) {
+            crate::error::poll(cancel)?;
+            s.extend((j0..(j0 + 16 * CANCEL_STEPS).min(grid)).map(|j| {
+                let t = j as f64 * h / per as f64;
+                exp_neg(a_s * t / tau)
+            }));
+        }
+        let mut f = self.forcing_unchecked(&self.basis(), &s, cancel)?;
         if self.params.reach_goal {
             // Past tau the forcing is switched off smoothly (see "Reaching the goal").
             for j in 0..grid {
@@ -1235,14 +1247,21 @@ impl Dmp {
 
     /// The profile of a probe rollout that ends exactly at `t = tau` (for the goal correction
     /// of rollouts whose grid does not hold `tau`), or `None` when the grid does.
-    fn probe_profile(&self, p: &Profile) -> Result<Option<Profile>> {
+    fn probe_profile(
+        &self,
+        p: &Profile,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Option<Profile>> {
         if !self.params.reach_goal || p.tau_step.is_some() {
             return Ok(None);
         }
-        self.profile(&RolloutSpec {
-            duration: Some(p.tau),
-            ..RolloutSpec::default()
-        })
+        self.profile(
+            &RolloutSpec {
+                duration: Some(p.tau),
+                ..RolloutSpec::default()
+            },
+            cancel,
+        )
         .map(Some)
     }
 
@@ -1264,8 +1283,8 @@ impl Dmp {
         let start = self.resolve("start", &spec.start, &self.start)?;
         let goal = self.resolve("goal", &spec.goal, &self.goal)?;
         let v0 = self.start_velocity_for(spec, &start, &goal)?;
-        let prof = self.profile(spec)?;
-        let probe = self.probe_profile(&prof)?;
+        let prof = self.profile(spec, cancel)?;
+        let probe = self.probe_profile(&prof, cancel)?;
         self.integrate_chunk(&prof, probe.as_ref(), &[(&start, &goal)], &v0, cancel)
             .pop()
             .unwrap_or_else(|| Err(LfdError::invalid("start", "no rollout was made")))
@@ -1314,8 +1333,8 @@ impl Dmp {
             let r = b * dim..(b + 1) * dim;
             v0.extend(self.start_velocity_for(spec, &starts[r.clone()], &goals[r])?);
         }
-        let prof = self.profile(spec)?;
-        let probe = self.probe_profile(&prof)?;
+        let prof = self.profile(spec, cancel)?;
+        let probe = self.probe_profile(&prof, cancel)?;
         let items: Vec<(&[f64], &[f64])> = (0..batch)
             .map(|b| {
                 (

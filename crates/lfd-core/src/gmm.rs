@@ -40,7 +40,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::kmeans::{kmeans, KMeansParams};
+use crate::kmeans::{kmeans_with_cancel, KMeansParams};
 use crate::linalg::SplitMix64;
 use crate::{LfdError, Result};
 
@@ -1500,9 +1500,20 @@ fn estep_chunk_dyn(
 
 /// The E-step over all samples: `(sum_i w_i ln p(x_i), statistics per component)`, reduced in
 /// chunk order. `force_dyn` selects the generic kernel (for tests).
-fn estep(p: &Prepared, x: &DMatrix<f64>, w: Option<&[f64]>, force_dyn: bool) -> (f64, Vec<f64>) {
+fn estep(
+    p: &Prepared,
+    x: &DMatrix<f64>,
+    w: Option<&[f64]>,
+    force_dyn: bool,
+    cancel: crate::error::Cancel<'_>,
+) -> (f64, Vec<f64>) {
     let n = x.nrows();
     let chunks = per_chunk(n, |c0, c1| {
+        // One poll per ESTEP_POLL chunks; a cancelled E-step returns partial statistics, which
+        // the caller discards (it polls again right after).
+        if (c0 / CHUNK).is_multiple_of(ESTEP_POLL) && cancel() {
+            return Vec::new();
+        }
         if force_dyn {
             estep_chunk_dyn(p, x, w, c0, c1)
         } else {
@@ -1524,6 +1535,9 @@ fn estep(p: &Prepared, x: &DMatrix<f64>, w: Option<&[f64]>, force_dyn: bool) -> 
     tot.remove(0);
     (ll, tot)
 }
+
+/// The E-step polls its cancellation hook once every this many chunks of [`CHUNK`] samples.
+const ESTEP_POLL: usize = 64;
 
 /// The M-step from the statistics around the previous means `mu_old` (see the module docs).
 fn mstep_from_stats(
@@ -1784,7 +1798,7 @@ fn fit_inner(
         let (mut weights, mut means, mut covs) = if all_given {
             (DVector::zeros(k), DMatrix::zeros(k, d), Vec::new())
         } else {
-            let resp = initial_resp(x, w, params, &mut rng)?;
+            let resp = initial_resp(x, w, params, &mut rng, cancel)?;
             let (nk, m, c) =
                 mstep_from_resp(x, w, &resp, k, params.reg_covar, params.covariance_type);
             (nk / wsum, m, c)
@@ -1813,7 +1827,8 @@ fn fit_inner(
             crate::error::poll(cancel)?;
             n_iter = it;
             let prev = lower_bound;
-            let (ll, stats) = estep(&prepared, x, w, false);
+            let (ll, stats) = estep(&prepared, x, w, false, cancel);
+            crate::error::poll(cancel)?;
             lower_bound = ll / wsum;
             lower_bounds.push(lower_bound);
             if !lower_bound.is_finite() {
@@ -1872,6 +1887,7 @@ fn initial_resp(
     w: Option<&[f64]>,
     params: &GmmParams,
     rng: &mut SplitMix64,
+    cancel: crate::error::Cancel<'_>,
 ) -> Result<Vec<f64>> {
     let n = x.nrows();
     let k = params.n_components;
@@ -1882,7 +1898,7 @@ fn initial_resp(
                 .map_err(|_| LfdError::invalid("n_components", "must be at least 1"))?
                 .with_max_iter(params.kmeans_max_iter)?
                 .with_seed(rng.next_u64());
-            let km = kmeans(x, w, &kp).map_err(|e| match e {
+            let km = kmeans_with_cancel(x, w, &kp, cancel).map_err(|e| match e {
                 LfdError::InvalidParameter { name, reason } if name == "n_clusters" => {
                     LfdError::invalid("n_components", reason)
                 }
@@ -1982,8 +1998,8 @@ mod tests {
                 .fit(&x, None)
                 .unwrap();
             let g = &f.mixture;
-            let (ll1, s1) = estep(&g.prepared, &x, None, false);
-            let (ll2, s2) = estep(&g.prepared, &x, None, true);
+            let (ll1, s1) = estep(&g.prepared, &x, None, false, &crate::error::never);
+            let (ll2, s2) = estep(&g.prepared, &x, None, true, &crate::error::never);
             assert!((ll1 - ll2).abs() < 1e-10 * ll1.abs(), "d={d}");
             for (a, b) in s1.iter().zip(&s2) {
                 assert!((a - b).abs() < 1e-9 * a.abs().max(1.0), "d={d}: {a} vs {b}");
