@@ -2,6 +2,8 @@
 //! builders, cancellation hooks, allocation failures as errors, finite results far from the
 //! data, thread and horizon caps.
 
+mod common;
+
 use lfd_core::dmp::{Dmp, DmpParams, Regression, RolloutSpec};
 use lfd_core::error::{never, MAX_THREADS};
 use lfd_core::gmm::{CovarianceType, GaussianMixture, GmmParams};
@@ -15,24 +17,7 @@ use nalgebra::{DMatrix, DVector};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 fn demos() -> Vec<Demo> {
-    let t = 40;
-    (0..3)
-        .map(|i| {
-            let pts = DMatrix::from_fn(t, 2, |k, c| {
-                let s = k as f64 / (t - 1) as f64;
-                let wiggle = 4e-4 * ((7.0 * s + i as f64) * 3.1).sin();
-                if c == 0 {
-                    0.2 * s
-                } else {
-                    0.015 * (std::f64::consts::PI * s).sin() + wiggle
-                }
-            });
-            Demo::new(
-                pts,
-                vec![Obstacle::new(vec![0.05 + 0.03 * i as f64, 0.0], "marker")],
-            )
-        })
-        .collect()
+    common::wiggly_demos(3, 40)
 }
 
 fn model_json() -> String {

@@ -1,31 +1,14 @@
 //! The task model from Rust: fit, reproduce, and the JSON model format round trip.
 
+mod common;
+
 use lfd_core::io;
 use lfd_core::reward::Obstacle;
 use lfd_core::task::{Demo, TaskModel, TaskParams};
 use lfd_core::LfdError;
-use nalgebra::DMatrix;
 
 fn demos() -> Vec<Demo> {
-    let t = 80;
-    (0..4)
-        .map(|i| {
-            let pts = DMatrix::from_fn(t, 2, |k, c| {
-                let s = k as f64 / (t - 1) as f64;
-                // A small deterministic wiggle per demo stands in for noise.
-                let wiggle = 4e-4 * ((7.0 * s + i as f64) * 3.1).sin();
-                if c == 0 {
-                    0.2 * s
-                } else {
-                    0.015 * (std::f64::consts::PI * s).sin() + wiggle
-                }
-            });
-            Demo::new(
-                pts,
-                vec![Obstacle::new(vec![0.05 + 0.03 * i as f64, 0.0], "marker")],
-            )
-        })
-        .collect()
+    common::wiggly_demos(4, 80)
 }
 
 fn fitted() -> TaskModel {

@@ -119,3 +119,25 @@ pub fn sweep(n: usize, seed: u64) -> (DMatrix<f64>, Vec<Demo>) {
     }
     (nom, demos)
 }
+
+/// `n` wiggly demos of `t` samples along a 20 cm arc (a deterministic wiggle per demo stands
+/// in for noise), each with one marker on the x axis.
+pub fn wiggly_demos(n: usize, t: usize) -> Vec<Demo> {
+    (0..n)
+        .map(|i| {
+            let pts = DMatrix::from_fn(t, 2, |k, c| {
+                let s = k as f64 / (t - 1) as f64;
+                let wiggle = 4e-4 * ((7.0 * s + i as f64) * 3.1).sin();
+                if c == 0 {
+                    0.2 * s
+                } else {
+                    0.015 * (std::f64::consts::PI * s).sin() + wiggle
+                }
+            });
+            Demo::new(
+                pts,
+                vec![Obstacle::new(vec![0.05 + 0.03 * i as f64, 0.0], "marker")],
+            )
+        })
+        .collect()
+}
