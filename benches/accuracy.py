@@ -50,7 +50,20 @@ def _model(sc, args) -> lfd.TaskModel:
         kw["dmp"] = lfd.DMP(formulation=args.formulation)
     if args.n_components is not None:
         kw["n_components"] = args.n_components if args.n_components == "auto" else int(args.n_components)
+    if args.soft_exclusion:
+        kw["soft_exclusion"] = True
     return lfd.TaskModel(**kw)
+
+
+def _resampled(paths, n: int) -> list:
+    """Each path (its own length) linearly interpolated at ``n`` equally spaced normalised times,
+    as :meth:`lfd.TaskModel.score` resamples demos (reach3d's demos have different lengths)."""
+    out = []
+    for x in paths:
+        x = np.asarray(x, dtype=float)
+        t0, t1 = np.linspace(0.0, 1.0, len(x)), np.linspace(0.0, 1.0, n)
+        out.append(np.column_stack([np.interp(t1, t0, x[:, j]) for j in range(x.shape[1])]))
+    return out
 
 
 def run(name: str, seed: int, args) -> dict:
@@ -60,11 +73,12 @@ def run(name: str, seed: int, args) -> dict:
         warnings.simplefilter("ignore")
         model = _model(sc, args).fit(list(sc.train))
     fit_time = time.perf_counter() - t0
-    test = list(sc.test)
+    T = model.nominal_.shape[0]
+    test = _resampled([d.points for d in sc.test], T)
     envs = sc.environments("test")
     goals = np.asarray(sc.test_goals)
     starts_model = np.repeat(model.start_[None, :], len(test), axis=0)
-    starts_own = np.asarray([d.points[0] for d in test])
+    starts_own = np.asarray([d[0] for d in test])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         rep_model = model.reproduce_batch(starts_model, goals, envs)
@@ -74,7 +88,7 @@ def run(name: str, seed: int, args) -> dict:
         "seed": seed,
         "model_start": metrics.mse_r(rep_model, test) * 1e6,
         "own_start": metrics.mse_r(rep_own, test) * 1e6,
-        "floor": float(np.mean(metrics.mse(list(sc.test_paths), test))) * 1e6,
+        "floor": float(np.mean(metrics.mse(_resampled(sc.test_paths, T), test))) * 1e6,
         "truth": float("nan"),
         "goal_miss_mm": float(max(np.linalg.norm(r[-1] - g) for r, g in zip(rep_own, goals)) * 1e3),
         "fit_s": fit_time,
@@ -83,7 +97,7 @@ def run(name: str, seed: int, args) -> dict:
     }  # fmt: skip
     if sc.reward is not None:
         truth = lfd.plan_batch(list(sc.test_nominals), envs, sc.reward, sc.mpc)
-        out["truth"] = metrics.mse_r(truth, test) * 1e6
+        out["truth"] = metrics.mse_r(_resampled([q.path for q in truth], T), test) * 1e6
     return out
 
 
@@ -98,6 +112,7 @@ def main(argv=None) -> int:
     ap.add_argument("--formulation", default=None, help="DMP formulation (default: the TaskModel's)")
     ap.add_argument("--n-components", default=None, help="K or 'auto' (default: the TaskModel's)")
     ap.add_argument("--exclude-radius", type=float, default=0.03)
+    ap.add_argument("--soft-exclusion", action="store_true", help="down-weight points near obstacles")
     ap.add_argument("--json", default=None, help="write every number to this file")
     args = ap.parse_args(argv)
     rows = []

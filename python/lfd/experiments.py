@@ -56,12 +56,14 @@ __all__ = [
 SCENARIOS = ("corridor", "sweep")
 
 #: TaskModel settings of each experiment (the MPC comes from the scenario: its walls are known).
-#: The DMP has the paper's form (Ijspeert et al. 2002, its reference [1]: the forcing term scales
-#: with ``g - y0``), ``lfd.DMP(formulation="2002")``; K = 4 as in the paper; points within 3 cm of
+#: The DMP has the TaskModel's default form, ``lfd.DMP(formulation="invariant")`` (the learnt
+#: shape rotated and scaled with the start-to-goal vector; the paper's form, Ijspeert et al. 2002,
+#: its reference [1], scales the forcing term with ``g - y0`` per coordinate and blows up from a
+#: start level with the goal, see docs/accuracy.md); K = 4 as in the paper; points within 3 cm of
 #: an obstacle are left out of the GMM (section V-A).
 MODEL_SETTINGS = {
-    "corridor": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "2002"},
-    "sweep": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "2002"},
+    "corridor": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "invariant"},
+    "sweep": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "invariant"},
 }
 
 MM2 = 1.0e6  # m^2 -> mm^2

@@ -375,7 +375,13 @@ class TaskModel:
     n_samples : int, optional
         Common length T of the resampled demos (default: the first demo's length).
     dmp : lfd.DMP, optional
-        DMP settings (an unfitted :class:`lfd.DMP`; default ``lfd.DMP()``).
+        DMP settings (an unfitted :class:`lfd.DMP`; default ``lfd.DMP(formulation="invariant")``:
+        the learnt shape rotated and scaled with the start-to-goal vector, chosen from
+        ``benches/accuracy.py``, see docs/accuracy.md; the paper's ``"2002"`` form blows up when
+        the demonstrated start and goal are level in a coordinate, ``"2013"`` distorts the sweep).
+        Its rollouts start with the nominal's start velocity carried to the new start and goal
+        (``start_velocity="learnt"``), so that at the demonstrated start and goal the carried
+        path is the GMR nominal, and reach the goal (``reach_goal=True``).
     mpc : lfd.MPC, optional
         MPC settings (default ``lfd.MPC()``).
     classes : sequence of str, optional
@@ -446,7 +452,7 @@ class TaskModel:
             n_components = _check.integer("n_components", n_components, 1)
         exclude_radius = _check.real("exclude_radius", exclude_radius, 0.0)
         n_samples = _check.integer("n_samples", n_samples, 3, optional=True)
-        dmp = DMP() if dmp is None else dmp
+        dmp = DMP(formulation="invariant") if dmp is None else dmp
         if not isinstance(dmp, DMP):
             raise TypeError(f"`dmp` must be an lfd.DMP, got {type(dmp).__name__}")
         mpc = MPC() if mpc is None else mpc

@@ -12,7 +12,7 @@
 //! ([`TaskModel::nominal_for`]) and plans around new obstacles with the learnt reward
 //! ([`crate::mpc::plan`]). [`crate::io`] reads and writes the model as versioned JSON.
 
-use crate::dmp::{Dmp, DmpParams, RolloutSpec};
+use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmr::{nominal_path, resample, NominalParams};
@@ -30,7 +30,9 @@ pub use crate::ioc::Demo;
 /// `n_components = 4` (the paper's K), `exclude_radius = 0` (no point left out),
 /// `soft_exclusion = false` (points within `exclude_radius` left out, not down-weighted),
 /// `n_samples = None` (the first demo's length), `seed = 0`, the DMP defaults of
-/// [`DmpParams::default`], the MPC defaults of [`MpcParams::default`], `classes = None` (every
+/// [`DmpParams::default`] but with the frame-invariant form [`Formulation::Invariant`] (chosen
+/// from `benches/accuracy.py`: the 2002 form blows up when the demonstrated start and goal are
+/// level in a coordinate, the 2013 form distorts the sweep), the MPC defaults of [`MpcParams::default`], `classes = None` (every
 /// class seen in the demos, sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other
 /// defaults of [`IocParams::new`], `n_threads = None` (all cores).
 ///
@@ -94,7 +96,7 @@ impl Default for TaskParams {
             soft_exclusion: false,
             n_samples: None,
             seed: 0,
-            dmp: DmpParams::default(),
+            dmp: DmpParams::default().with_formulation(Formulation::Invariant),
             mpc: MpcParams::default(),
             classes: None,
             n_starts: 1,
@@ -419,6 +421,9 @@ impl TaskModel {
 
     /// The nominal path carried to `start` and `goal` by the DMP (`T x p`). With neither given,
     /// or both equal to the nominal's own (within `1e-12`), it is the GMR nominal path itself.
+    /// The rollout starts with the nominal's start velocity carried to the new start and goal
+    /// ([`RolloutSpec::learnt_start_velocity`]), not from rest, so that near the demonstrated
+    /// start and goal it stays close to the nominal (within 0.2 mm rms on the scenarios).
     pub fn nominal_for(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<DMatrix<f64>> {
         self.nominal_for_with_cancel(start, goal, &crate::error::never)
     }
@@ -444,6 +449,7 @@ impl TaskModel {
             goal: Some(g.to_vec()),
             duration: Some(1.0),
             n_steps: Some(self.n_samples()),
+            learnt_start_velocity: true,
             ..RolloutSpec::default()
         };
         let tr = self.dmp.rollout_with_cancel(&spec, cancel)?;
