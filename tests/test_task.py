@@ -34,9 +34,10 @@ def test_mimic_and_imitate_tiers_equal_the_standalone_pieces(fitted):
     np.testing.assert_array_equal(m.nominal_, nom)
     np.testing.assert_array_equal(m.nominal_cov_, cov)
     T = nom.shape[0]
-    dmp = lfd.DMP().fit(nom, 1.0 / (T - 1))
+    # the TaskModel's DMP: the invariant form, rolled out with the learnt start velocity
+    dmp = lfd.DMP(formulation="invariant").fit(nom, 1.0 / (T - 1))
     goal = m.goal_ + np.array([0.01, -0.02])
-    y, _, _ = dmp.rollout(start=m.start_, goal=goal, duration=1.0, n_steps=T)
+    y, _, _ = dmp.rollout(start=m.start_, goal=goal, duration=1.0, n_steps=T, start_velocity="learnt")
     np.testing.assert_allclose(m.nominal_for(goal=goal), y, rtol=0, atol=1e-14)
     # With its own start and goal the nominal is the GMR path itself, not the DMP's rollout.
     np.testing.assert_array_equal(m.nominal_for(), nom)
@@ -329,7 +330,9 @@ def test_reproduce_warns_for_a_start_or_goal_outside_the_demos(fitted, monkeypat
 def test_reproduce_warns_when_the_path_misses_its_goal(fitted, monkeypatch):
     import lfd.task
 
-    _, m = fitted
+    # The default DMP reaches the goal exactly (reach_goal=True); without it the path ends short.
+    demos, _ = fitted
+    m = lfd.TaskModel(max_iter=5, dmp=lfd.DMP(formulation="invariant", reach_goal=False)).fit(demos)
     goal = m.goal_ + np.array([0.01, 0.004])
     path, w = _lfd_warnings(lambda: m.reproduce(goal=goal))
     miss = np.linalg.norm(path[-1] - goal)
