@@ -10,11 +10,14 @@ fitted on the 8 noisy training demos and reproduces each of the 4 test demos in 
 - ``ratio``: own start / model start;
 - ``floor``: the noise floor, the MSE between the test demo and the clean path that made it;
 - ``truth``: MSE_R of the true reward planned around the true nominal of the test environment
-  (the best any learnt model can do; ``-`` in the mismatch mode, where the demos do not come from
+  (the best any learnt model can do; ``nan`` in the mismatch mode, where the demos do not come from
   the model);
 - ``x floor``: own start / floor (the issue's target: at most 2 on average on corridor and sweep).
 
-Then the mean over seeds. ``--json FILE`` also writes every number.
+Then the mean over seeds. ``--formulation``, ``--n-components`` and ``--soft-exclusion`` override the
+defaults (the comparison that chose them: docs/accuracy.md); ``--json FILE`` also writes every number.
+reach3d's demos have different lengths: every path is compared with the test demo resampled to the
+model's T (linear in normalised time, as :meth:`lfd.TaskModel.score` does).
 """
 
 from __future__ import annotations
