@@ -330,9 +330,7 @@ def test_reproduce_warns_for_a_start_or_goal_outside_the_demos(fitted, monkeypat
 def test_reproduce_warns_when_the_path_misses_its_goal(fitted, monkeypatch):
     import lfd.task
 
-    # The default DMP reaches the goal exactly (reach_goal=True); without it the path ends short.
-    demos, _ = fitted
-    m = lfd.TaskModel(max_iter=5, dmp=lfd.DMP(formulation="invariant", reach_goal=False)).fit(demos)
+    _, m = fitted
     goal = m.goal_ + np.array([0.01, 0.004])
     # The DMP reaches the goal (no warning); an obstacle on the goal pushes the plan off it.
     path, w = _lfd_warnings(lambda: m.reproduce(goal=goal))
