@@ -290,6 +290,7 @@ def test_model_python_section_must_agree_with_params(model_json):
     # without the python section the settings are the core's, not the defaults
     d = json.loads(model_json)
     py = d.pop("python")
+    py.pop("coverage", None), py.pop("bic", None)  # fitted state, not settings
     m = lfd.TaskModel.from_json(json.dumps(d))
     assert m.get_params() == {**py, "dmp": m.dmp.to_dict()}
     assert m.max_iter == 2 and m.exclude_radius == 0.04

@@ -672,7 +672,19 @@ impl GaussianMixture {
             normalise_chunk::<false>(nb, &mut lp, &mut mx, &mut s);
             (0..m).map(|i| mx[i] + s[i].ln()).collect::<Vec<f64>>()
         });
-        Ok(DVector::from_iterator(n, chunks.into_iter().flatten()))
+        let ll = DVector::from_iterator(n, chunks.into_iter().flatten());
+        // A sample so far from every component that the squared Mahalanobis distance overflows
+        // has a log-likelihood below the float range: an error naming the row, not `-inf`.
+        if let Some(i) = ll.iter().position(|v| !v.is_finite()) {
+            return Err(LfdError::invalid(
+                "X",
+                format!(
+                    "row {i} is so far from every component that its log-likelihood is below \
+                     the float range (-1.8e308)"
+                ),
+            ));
+        }
+        Ok(ll)
     }
 
     /// Posterior probabilities (responsibilities) `r_ik`, `n x K`; each row sums to 1.
@@ -763,7 +775,7 @@ impl GaussianMixture {
     pub fn score(&self, x: &DMatrix<f64>, sample_weight: Option<&[f64]>) -> Result<f64> {
         let w = check_weights(x.nrows(), sample_weight)?;
         let ll = self.score_samples(x)?;
-        Ok(match &w {
+        finite_criterion(match &w {
             Some(w) => {
                 ll.iter()
                     .zip(w.iter())
@@ -779,13 +791,13 @@ impl GaussianMixture {
     /// `p` = [`GaussianMixture::n_parameters`]).
     pub fn bic(&self, x: &DMatrix<f64>) -> Result<f64> {
         let n = x.nrows() as f64;
-        Ok(-2.0 * self.score(x, None)? * n + self.n_parameters() as f64 * n.ln())
+        finite_criterion(-2.0 * self.score(x, None)? * n + self.n_parameters() as f64 * n.ln())
     }
 
     /// Akaike information criterion `-2 n L + 2 p`.
     pub fn aic(&self, x: &DMatrix<f64>) -> Result<f64> {
         let n = x.nrows() as f64;
-        Ok(-2.0 * self.score(x, None)? * n + 2.0 * self.n_parameters() as f64)
+        finite_criterion(-2.0 * self.score(x, None)? * n + 2.0 * self.n_parameters() as f64)
     }
 
     /// `n` samples of the mixture and their components, grouped by component (as scikit-learn
@@ -881,6 +893,20 @@ fn check_symmetric(name: &str, covs: &[DMatrix<f64>], t: CovarianceType) -> Resu
         }
     }
     Ok(())
+}
+
+/// A mean log-likelihood or an information criterion, refused when its sum leaves the float
+/// range (samples finite but so far away that their log-likelihoods add up below `-1.8e308`).
+fn finite_criterion(v: f64) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(LfdError::invalid(
+            "X",
+            "the samples are so far from the mixture that their total log-likelihood is below \
+             the float range (-1.8e308)",
+        ))
+    }
 }
 
 fn check_weights(n: usize, w: Option<&[f64]>) -> Result<Option<Vec<f64>>> {

@@ -229,6 +229,21 @@ impl Reward {
         check_finite(name, x)
     }
 
+    /// The public evaluations take finite input; a point so far from the nominal point that
+    /// `q_i u_i^2` overflows has no finite reward, and that is an error naming `x`, not an
+    /// infinity returned.
+    fn finite<'a>(values: impl IntoIterator<Item = &'a f64>) -> Result<()> {
+        if values.into_iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(LfdError::invalid(
+                "x",
+                "is so far from `nominal_point` (or an obstacle) that the reward or its \
+                 derivatives overflow the float range",
+            ))
+        }
+    }
+
     fn prepare(&self, x: &[f64], nominal: &[f64], obstacles: &[Obstacle]) -> Result<Vec<Resolved>> {
         self.check_point("x", x)?;
         self.check_point("nominal_point", nominal)?;
@@ -238,7 +253,9 @@ impl Reward {
     /// `R(x)` at a point `x` with nominal point `nominal`.
     pub fn value(&self, x: &[f64], nominal: &[f64], obstacles: &[Obstacle]) -> Result<f64> {
         let obs = self.prepare(x, nominal, obstacles)?;
-        Ok(self.value_resolved(x, nominal, &obs))
+        let v = self.value_resolved(x, nominal, &obs);
+        Self::finite([&v])?;
+        Ok(v)
     }
 
     /// `grad_x R` (`p` entries).
@@ -249,7 +266,9 @@ impl Reward {
         obstacles: &[Obstacle],
     ) -> Result<DVector<f64>> {
         let obs = self.prepare(x, nominal, obstacles)?;
-        Ok(self.gradient_resolved(x, nominal, &obs))
+        let v = self.gradient_resolved(x, nominal, &obs);
+        Self::finite(v.iter())?;
+        Ok(v)
     }
 
     /// `hess_x R` (`p x p`).
@@ -260,7 +279,9 @@ impl Reward {
         obstacles: &[Obstacle],
     ) -> Result<DMatrix<f64>> {
         let obs = self.prepare(x, nominal, obstacles)?;
-        Ok(self.hessian_resolved(x, nominal, &obs))
+        let v = self.hessian_resolved(x, nominal, &obs);
+        Self::finite(v.iter())?;
+        Ok(v)
     }
 
     /// `dR/dtheta` (`n_theta` entries, theta the log-parameters).
@@ -271,7 +292,9 @@ impl Reward {
         obstacles: &[Obstacle],
     ) -> Result<DVector<f64>> {
         let obs = self.prepare(x, nominal, obstacles)?;
-        Ok(self.theta_gradient_resolved(x, nominal, &obs))
+        let v = self.theta_gradient_resolved(x, nominal, &obs);
+        Self::finite(v.iter())?;
+        Ok(v)
     }
 
     /// The mixed derivative `d(grad_x R)/dtheta` (`p x n_theta`).
@@ -282,7 +305,9 @@ impl Reward {
         obstacles: &[Obstacle],
     ) -> Result<DMatrix<f64>> {
         let obs = self.prepare(x, nominal, obstacles)?;
-        Ok(self.mixed_resolved(x, nominal, &obs))
+        let v = self.mixed_resolved(x, nominal, &obs);
+        Self::finite(v.iter())?;
+        Ok(v)
     }
 
     /// `delta_j = x - O_j`, `Rinv delta_j` and `e_j` of one obstacle.

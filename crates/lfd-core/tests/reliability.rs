@@ -212,6 +212,67 @@ fn predict_proba_far_from_the_mixture_is_finite_and_picks_the_nearest() {
 }
 
 #[test]
+fn log_likelihoods_below_the_float_range_are_errors_naming_the_row() {
+    let g = mixture_2d();
+    let near = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, -0.3, 0.2]);
+    assert!(g
+        .score_samples(&near)
+        .unwrap()
+        .iter()
+        .all(|v| v.is_finite()));
+    // Row 1's squared Mahalanobis distance (~1e310) overflows: ln p is below -1.8e308.
+    let far = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 1e155, 0.0]);
+    for e in [
+        g.score_samples(&far).unwrap_err(),
+        g.score(&far, None).unwrap_err(),
+        g.bic(&far).unwrap_err(),
+    ] {
+        assert!(
+            matches!(&e, LfdError::InvalidParameter { name, .. } if name == "X"),
+            "{e:?}"
+        );
+    }
+    assert!(g
+        .score_samples(&far)
+        .unwrap_err()
+        .to_string()
+        .contains("row 1"));
+    // Finite log-likelihoods whose mean leaves the float range: the criterion is refused too.
+    let many = DMatrix::from_fn(400, 2, |_, j| if j == 0 { 6e153 } else { 0.0 });
+    let ll = g.score_samples(&many).unwrap();
+    assert!(ll.iter().all(|v| v.is_finite()));
+    assert!(g.bic(&many).is_err());
+}
+
+#[test]
+fn rewards_that_overflow_far_from_the_nominal_are_errors_naming_x() {
+    let reward = Reward::new(
+        vec![200.0, 200.0],
+        vec![("marker".into(), vec![475.8, 8576.3])],
+    )
+    .unwrap();
+    let obs = [Obstacle::new(vec![0.0, 0.0], "marker")];
+    let (near, nom) = ([0.1, 0.01], [0.0, 0.0]);
+    assert!(reward.value(&near, &nom, &obs).unwrap().is_finite());
+    // 200 * (1e200)^2 overflows: value and theta-gradient would be -inf.
+    let far = [1e200, 0.0];
+    let errors = [
+        reward.value(&far, &nom, &obs).map(|_| ()),
+        reward.theta_gradient(&far, &nom, &obs).map(|_| ()),
+    ];
+    for e in errors {
+        let e = e.unwrap_err();
+        assert!(
+            matches!(&e, LfdError::InvalidParameter { name, .. } if name == "x"),
+            "{e:?}"
+        );
+    }
+    // The gradient (linear in x) is still finite there and is returned.
+    let g = reward.gradient(&far, &nom, &obs).unwrap();
+    assert_eq!(g[0], -2.0 * 200.0 * 1e200);
+}
+
+#[test]
 fn regression_far_from_the_mixture_is_finite_or_an_error() {
     let g = mixture_2d();
     let r = gmr::regress(&g, &[0], &DMatrix::from_row_slice(1, 1, &[1e155])).unwrap();
