@@ -166,6 +166,36 @@ def test_forcing_far_outside_the_phase_range_is_finite():
     assert np.all(np.isfinite(d.forcing([1e300])))
 
 
+def test_log_likelihood_below_the_float_range_is_a_value_error_naming_the_row():
+    X = np.random.default_rng(0).normal(size=(50, 2))
+    g = lfd.GaussianMixture(2, seed=0).fit(X)
+    far = np.array([[0.5, 0.0], [1e155, 0.0]])
+    for f in (g.score_samples, g.score, g.bic):
+        with pytest.raises(ValueError, match="row 1|total log-likelihood"):
+            f(far)
+    assert np.all(np.isfinite(g.score_samples(far[:1])))
+    assert np.all(np.isfinite(g.predict_proba(far)))  # responsibilities stay defined
+
+
+def test_reward_overflow_far_from_the_nominal_is_a_value_error_naming_x():
+    rw = lfd.Reward([200.0, 200.0], {"marker": [475.8, 8576.3]})
+    obs = [lfd.Obstacle([0.0, 0.0], "marker")]
+    for f in (rw.value, rw.theta_gradient):
+        with pytest.raises(ValueError, match="`x`"):
+            f([1e200, 0.0], [0.0, 0.0], obs)
+    assert rw.gradient([1e200, 0.0], [0.0, 0.0], obs)[0] == -400.0 * 1e200
+
+
+def test_a_horizon_beyond_the_cap_is_refused_before_planning():
+    # The audit's case: horizon 10 000 on a 20 000-sample nominal ran for over 120 s.
+    s = np.linspace(0.0, 1.0, 20_000)
+    nom = np.column_stack([s, 0.01 * np.sin(3 * s)])
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="horizon"):
+        lfd.plan(nom, [], lfd.Reward([200.0, 200.0], {}), lfd.MPC(horizon=10_000))
+    assert time.monotonic() - t0 < 10.0
+
+
 # ---- panics and allocation ------------------------------------------------------------------
 
 
@@ -233,9 +263,9 @@ LONG_CALLS = {
         "d.rollout(n_steps=20_000_000)",
     ),
     "nominal_path": (
-        "s = np.linspace(0, 1, 60_000); rng = np.random.default_rng(0)\n"
+        "s = np.linspace(0, 1, 150_000); rng = np.random.default_rng(0)\n"
         "noise = lambda: 0.01 * rng.normal(size=s.size)\n"
-        "demos = [np.column_stack([s, np.sin(3 * s) + noise(), s * s]) for _ in range(4)]",
+        "demos = [np.column_stack([s, np.sin(3 * s) + noise(), s * s]) for _ in range(8)]",
         "lfd.nominal_path(demos, n_components=12)",
     ),
     "plan_batch": (

@@ -327,7 +327,7 @@ def test_model_file_params_are_validated_on_load(tmp_path, capsys, model_json, s
         del d["python"]
     p = tmp_path / "edited.json"
     p.write_text(json.dumps(d))
-    with pytest.raises(ValueError, match=f"edited.json: model format: corrupted 'params' .*{needle}"):
+    with pytest.raises(ValueError, match=f"edited.json: model format: corrupted .*{needle}"):
         lfd.TaskModel.load(p)
     assert main(["reproduce", str(p)]) == 1
     err = capsys.readouterr().err

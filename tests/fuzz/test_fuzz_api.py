@@ -90,7 +90,6 @@ def test_gaussian_mixture_predict_score_moderate(X):
         check(f, X)
 
 
-@pytest.mark.xfail(strict=False, reason="rel-core fixes: predict_proba/score_samples NaN for |x| ~ 1e155")
 @examples(80)
 @given(X=arrays(max_side=10))
 @example(X=np.array([[1e155, 0.0]]))
@@ -116,7 +115,6 @@ def test_gaussian_mixture_regress_moderate(x, dims):
     check(GMM.regress, x, dims)
 
 
-@pytest.mark.xfail(strict=False, reason="rel-core fixes: GMR mean/covariance NaN for |x| ~ 1e155")
 @examples(60)
 @given(x=arrays(max_dims=2, max_side=6))
 @example(x=np.array([1e155]))
@@ -124,7 +122,6 @@ def test_gaussian_mixture_regress_extreme(x):
     check(GMM.regress, x, (0,))
 
 
-@pytest.mark.xfail(strict=False, reason="rel-core fixes: from_parameters precisions inf for tiny variances")
 @examples(80)
 @given(
     w=arrays(max_dims=1, max_side=3),
@@ -224,7 +221,6 @@ def test_dmp_forcing_moderate(s):
     check(DMP.forcing, s)
 
 
-@pytest.mark.xfail(strict=False, reason="rel-core fixes: DMP.forcing NaN for phases ~ 1e300")
 @examples(80)
 @given(s=arrays(max_dims=1, max_side=10))
 @example(s=np.array([1e300]))
@@ -270,7 +266,6 @@ def test_reward_moderate(q, r, x, o):
         check(f, x, np.zeros(2), obs)
 
 
-@pytest.mark.xfail(strict=False, reason="rel-core fixes: reward gradients overflow for far points")
 @examples(80)
 @given(x=arrays(shape=(2,)), o=arrays(shape=(2,)))
 @example(x=np.array([1e200, 0.0]), o=np.array([0.0, 0.0]))

@@ -76,12 +76,15 @@ _LONG_CALLS = {
     "plan_batch": "lfd.plan_batch(LONG_NOM, [[lfd.Obstacle(LONG_NOM[1500] + [0, 0.003], 'marker')]] * 2000, "
     "lfd.Reward([200., 200.], {'marker': [475.8, 8576.3]}), lfd.MPC(horizon=20))",
     "nominal_path": "lfd.nominal_path(BIG_DEMOS, n_components=16)",
+    # 40 000 samples of a 500-D Gaussian: ~5e9 flops in `L z`, 160 MB of output
+    "gmm_sample": "BIG_GMM.sample(40_000, seed=0)",
+    "reproduce_batch": "MODEL.reproduce_batch(MODEL.start_, MODEL.goal_, [list(sc.test[0].obstacles)] * 5000)",
 }
-_XFAIL_INTERRUPT = {
-    "gmm_fit": "rel-core fixes: GaussianMixture.fit does not check for Ctrl-C",
-    "dmp_rollout": "rel-core fixes: DMP.rollout does not check for Ctrl-C",
-    "plan_batch": "rel-core fixes: plan_batch sees Ctrl-C only when it finishes",
-    "nominal_path": "rel-core fixes: nominal_path sees Ctrl-C only when it finishes",
+# built before "ready", so that SIGINT lands in the call
+_SETUP = {
+    "nominal_path": "BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) for i in range(20)]",
+    "gmm_sample": "BIG_GMM = lfd.GaussianMixture.from_parameters([1.0], np.zeros((1, 500)), np.eye(500)[None])",
+    "reproduce_batch": "MODEL = lfd.TaskModel(mpc=sc.mpc, max_iter=2, exclude_radius=0.04).fit(sc.train)",
 }
 
 
@@ -92,8 +95,7 @@ def _child(name: str) -> list:
         import sys, time, numpy as np, lfd
         sc = lfd.scenarios.corridor(seed=0)
         LONG_NOM = np.column_stack([np.linspace(0, 1, 3000), 0.01 * np.sin(np.linspace(0, 3, 3000))])
-        if {name!r} == "nominal_path":  # built before "ready", so that SIGINT lands in the call
-            BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) for i in range(20)]
+        {_SETUP.get(name, "")}
         print("ready", flush=True)
         try:
             {code}
@@ -106,15 +108,7 @@ def _child(name: str) -> list:
     return [sys.executable, "-c", script]
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=_XFAIL_INTERRUPT[n]))
-        if n in _XFAIL_INTERRUPT
-        else n
-        for n in sorted(_LONG_CALLS)
-    ],
-)
+@pytest.mark.parametrize("name", sorted(_LONG_CALLS))
 def test_ctrl_c_interrupts_long_calls(name):
     proc = subprocess.Popen(_child(name), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -147,23 +141,10 @@ _HUGE = {
     "gmm_fit_huge_k": "lfd.GaussianMixture(10**9).fit(np.zeros((10, 2)))",
     "demo_points": "lfd.Demo(np.zeros((400_000_000, 2)))",
 }
-_XFAIL_MEMORY = {
-    "dmp_ls_basis": "rel-core fixes: DMP ls fit with 100k bases aborts on allocation failure",
-    "dmp_rollout_3d": "rel-core fixes: 3-D rollout of 1e8 steps aborts on allocation failure",
-    "gmm_sample": "rel-core fixes: GaussianMixture.sample aborts on allocation failure",
-}
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS semantics")
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=_XFAIL_MEMORY[n]))
-        if n in _XFAIL_MEMORY
-        else n
-        for n in sorted(_HUGE)
-    ],
-)
+@pytest.mark.parametrize("name", sorted(_HUGE))
 def test_huge_requests_under_a_memory_limit_raise(name):
     script = textwrap.dedent(
         f"""

@@ -849,10 +849,13 @@ impl GaussianMixture {
             let c = cum.partition_point(|&v| v <= u).min(k - 1);
             counts[c] += 1;
         }
+        // A sample costs ~d^2 flops (`L z`): poll every SAMPLE_BLOCK / d^2 samples, so that the
+        // time between polls does not grow with the dimension.
+        let every = (SAMPLE_BLOCK / (d * d).max(1)).max(1);
         for (c, &cnt) in counts.iter().enumerate() {
             let l = &chols[c];
             for _ in 0..cnt {
-                if labels.len().is_multiple_of(SAMPLE_BLOCK) {
+                if labels.len().is_multiple_of(every) {
                     crate::error::poll(cancel)?;
                 }
                 let z = DVector::from_fn(d, |_, _| rng.next_normal());
@@ -867,7 +870,9 @@ impl GaussianMixture {
     }
 }
 
-/// [`GaussianMixture::sample_rows`] polls its cancellation hook every this many samples.
+/// [`GaussianMixture::sample_rows`] polls its cancellation hook every this many samples while
+/// drawing the components, then every `SAMPLE_BLOCK / d^2` samples (at least 1) while drawing
+/// the `d`-dimensional points.
 pub const SAMPLE_BLOCK: usize = 1 << 16;
 
 fn check_symmetric(name: &str, covs: &[DMatrix<f64>], t: CovarianceType) -> Result<()> {

@@ -186,6 +186,18 @@ pub fn kmeans_plusplus(
     k: usize,
     rng: &mut SplitMix64,
 ) -> Result<Vec<usize>> {
+    kmeans_plusplus_with_cancel(x, weights, k, rng, &crate::error::never)
+}
+
+/// [`kmeans_plusplus`] with a cancellation hook, polled before every candidate's pass over the
+/// points (`k (2 + ln k)` passes in all: seconds for millions of points).
+pub fn kmeans_plusplus_with_cancel(
+    x: &DMatrix<f64>,
+    weights: Option<&[f64]>,
+    k: usize,
+    rng: &mut SplitMix64,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<Vec<usize>> {
     if k < 1 {
         return Err(LfdError::invalid("n_clusters", "must be at least 1"));
     }
@@ -222,6 +234,7 @@ pub fn kmeans_plusplus(
         }
         let mut best: Option<(usize, f64)> = None;
         for _ in 0..n_trials {
+            crate::error::poll(cancel)?;
             let cand = draw_index(&cum, rng.next_f64() * total);
             let c = row(x, cand);
             let mut pot = 0.0;
@@ -282,7 +295,8 @@ pub fn kmeans(x: &DMatrix<f64>, weights: Option<&[f64]>, params: &KMeansParams) 
     kmeans_with_cancel(x, weights, params, &crate::error::never)
 }
 
-/// [`kmeans`] with a cancellation hook, polled before every Lloyd iteration.
+/// [`kmeans`] with a cancellation hook, polled in the seeding (see
+/// [`kmeans_plusplus_with_cancel`]) and before every Lloyd iteration.
 pub fn kmeans_with_cancel(
     x: &DMatrix<f64>,
     weights: Option<&[f64]>,
@@ -293,7 +307,7 @@ pub fn kmeans_with_cancel(
     let w = check_inputs(x, weights, k)?;
     let (n, d) = x.shape();
     let mut rng = SplitMix64::new(params.seed);
-    let seeds = kmeans_plusplus(x, Some(&w), k, &mut rng)?;
+    let seeds = kmeans_plusplus_with_cancel(x, Some(&w), k, &mut rng, cancel)?;
     let mut centers = DMatrix::from_fn(k, d, |c, j| x[(seeds[c], j)]);
 
     // tolerance relative to the mean weighted variance of the features

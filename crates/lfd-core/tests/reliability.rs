@@ -463,6 +463,19 @@ fn long_calls_stop_at_the_cancel_hook() {
     );
     assert_eq!(c.polls.load(Ordering::Relaxed), 3);
 
+    // k-means++ seeding (seconds on millions of points): polled before every candidate's pass.
+    let c = CancelAt::new(3);
+    let mut rng = lfd_core::linalg::SplitMix64::new(0);
+    let r = lfd_core::kmeans::kmeans_plusplus_with_cancel(&x, None, 3, &mut rng, &c.hook());
+    assert_eq!(r.err(), Some(LfdError::Interrupted));
+    assert_eq!(c.polls.load(Ordering::Relaxed), 3);
+    let mut r1 = lfd_core::linalg::SplitMix64::new(0);
+    let mut r2 = lfd_core::linalg::SplitMix64::new(0);
+    assert_eq!(
+        lfd_core::kmeans::kmeans_plusplus(&x, None, 3, &mut r1).unwrap(),
+        lfd_core::kmeans::kmeans_plusplus_with_cancel(&x, None, 3, &mut r2, &never).unwrap()
+    );
+
     // Nominal path: through the EM.
     let pts: Vec<DMatrix<f64>> = demos().into_iter().map(|d| d.points).collect();
     let np = NominalParams::new(2).unwrap().with_gmm(
