@@ -915,7 +915,8 @@ impl Planner {
         let n = h * self.cfg.m;
         let mut ws = Work::new(n, h);
         let mut u = start.to_vec();
-        let (iterations, converged, pg) = self.solve(t, h, &dt, &mut u, &mut ws)?;
+        let (iterations, converged, pg) =
+            self.solve(t, h, &dt, &mut u, &mut ws, &crate::error::never)?;
         let cost = self.eval(t, h, &dt, &u, &mut ws, 0);
         Ok(StepSolution {
             commands: u,
@@ -980,6 +981,7 @@ impl Planner {
         dt: &[f64; 2],
         u: &mut [f64],
         ws: &mut Work,
+        cancel: crate::error::Cancel<'_>,
     ) -> Result<(usize, bool, f64)> {
         for i in 0..u.len() {
             let (lo, hi) = self.bounds(i);
@@ -993,11 +995,12 @@ impl Planner {
                 u[i] = u[i].clamp(lo, hi);
             }
         }
-        let (it, conv, pg) = self.newton(t, h, dt, u, ws)?;
+        let (it, conv, pg) = self.newton(t, h, dt, u, ws, cancel)?;
         Ok((iters + it, conv, pg))
     }
 
-    /// Projected Newton (Bertsekas 1982) with negative-curvature escapes.
+    /// Projected Newton (Bertsekas 1982) with negative-curvature escapes. Polls `cancel` before
+    /// every iteration: with a long horizon (hundreds of samples) one step takes seconds.
     fn newton(
         &self,
         t: usize,
@@ -1005,6 +1008,7 @@ impl Planner {
         dt: &[f64; 2],
         u: &mut [f64],
         ws: &mut Work,
+        cancel: crate::error::Cancel<'_>,
     ) -> Result<(usize, bool, f64)> {
         let n = u.len();
         let tol = self.cfg.tol;
@@ -1012,6 +1016,7 @@ impl Planner {
         let mut escapes = 0;
         let mut iter = 0;
         loop {
+            crate::error::poll(cancel)?;
             if !f.is_finite() {
                 return Err(LfdError::Convergence {
                     context: format!("MPC step {t}"),
@@ -1405,7 +1410,7 @@ impl Planner {
                 }
                 u[..n].copy_from_slice(&next[..n]);
             }
-            let (it, conv, pg) = self.solve(t, h, &d, &mut u[..n], &mut ws)?;
+            let (it, conv, pg) = self.solve(t, h, &d, &mut u[..n], &mut ws, cancel)?;
             iterations.push(it);
             if let Some(steps) = steps.as_deref_mut() {
                 steps.push(StepSolution {
@@ -1707,6 +1712,8 @@ pub fn plan_batch_with_cancel(
             .par_iter()
             .enumerate()
             .map(|(i, env)| {
+                // Once cancelled, the plans not yet started fail at once, before their setup.
+                crate::error::poll(cancel)?;
                 let nom = if nominals.len() == 1 {
                     &nominals[0]
                 } else {

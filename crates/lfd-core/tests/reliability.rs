@@ -501,6 +501,12 @@ fn long_calls_stop_at_the_cancel_hook() {
     let r = mpc::plan_with_cancel(&nom, &env, &reward, &MpcParams::default(), &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
     assert_eq!(c.polls.load(Ordering::Relaxed), 7);
+    // Inside a step too (before every Newton iteration): a 2-sample nominal has one step, whose
+    // poll is the first; the second is in its solver.
+    let two = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.1, 0.0]);
+    let c = CancelAt::new(2);
+    let r = mpc::plan_with_cancel(&two, &env, &reward, &MpcParams::default(), &c.hook());
+    assert_eq!(r.err(), Some(LfdError::Interrupted));
     let envs = vec![env.clone(); 4];
     let c = CancelAt::new(10);
     let r = mpc::plan_batch_with_cancel(
