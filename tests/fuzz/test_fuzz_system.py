@@ -78,12 +78,15 @@ _LONG_CALLS = {
     "nominal_path": "lfd.nominal_path(BIG_DEMOS, n_components=16)",
     # 40 000 samples of a 500-D Gaussian: ~5e9 flops in `L z`, 160 MB of output
     "gmm_sample": "BIG_GMM.sample(40_000, seed=0)",
-    "reproduce_batch": "MODEL.reproduce_batch(MODEL.start_, MODEL.goal_, [list(sc.test[0].obstacles)] * 5000)",
+    "reproduce_batch": "MODEL.reproduce_batch(MODEL.start_, MODEL.goal_, "
+    "[list(sc.test[0].obstacles)] * 5000)",
 }
 # built before "ready", so that SIGINT lands in the call
 _SETUP = {
-    "nominal_path": "BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) for i in range(20)]",
-    "gmm_sample": "BIG_GMM = lfd.GaussianMixture.from_parameters([1.0], np.zeros((1, 500)), np.eye(500)[None])",
+    "nominal_path": "BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) "
+    "for i in range(20)]",
+    "gmm_sample": "BIG_GMM = lfd.GaussianMixture.from_parameters([1.0], np.zeros((1, 500)), "
+    "np.eye(500)[None])",
     "reproduce_batch": "MODEL = lfd.TaskModel(mpc=sc.mpc, max_iter=2, exclude_radius=0.04).fit(sc.train)",
 }
 
