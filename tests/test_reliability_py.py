@@ -290,6 +290,7 @@ def test_model_python_section_must_agree_with_params(model_json):
     # without the python section the settings are the core's, not the defaults
     d = json.loads(model_json)
     py = d.pop("python")
+    py.pop("coverage", None), py.pop("bic", None)  # fitted state, not settings
     m = lfd.TaskModel.from_json(json.dumps(d))
     assert m.get_params() == {**py, "dmp": m.dmp.to_dict()}
     assert m.max_iter == 2 and m.exclude_radius == 0.04
@@ -326,7 +327,7 @@ def test_model_file_params_are_validated_on_load(tmp_path, capsys, model_json, s
         del d["python"]
     p = tmp_path / "edited.json"
     p.write_text(json.dumps(d))
-    with pytest.raises(ValueError, match=f"edited.json: model format: corrupted 'params' .*{needle}"):
+    with pytest.raises(ValueError, match=f"edited.json: model format: corrupted .*{needle}"):
         lfd.TaskModel.load(p)
     assert main(["reproduce", str(p)]) == 1
     err = capsys.readouterr().err
