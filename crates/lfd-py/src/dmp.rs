@@ -8,7 +8,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReado
 use pyo3::prelude::*;
 
 use crate::convert::{opt_int, Int};
-use crate::error::{run, run_interruptible, PyLfdError};
+use crate::error::{run, run_interruptible, run_sized, PyLfdError};
 
 fn count(name: &str, v: i64) -> Result<usize, LfdError> {
     usize::try_from(v).map_err(|_| LfdError::invalid(name, format!("must be at least 1, got {v}")))
@@ -246,8 +246,15 @@ impl PyDmp {
             .map_err(PyLfdError)?;
         spec.start = vec1(start);
         spec.goal = vec1(goal);
-        let tr: Trajectory =
-            run_interruptible(py, |cancel| self.inner.rollout_with_cancel(&spec, cancel))?;
+        // Output steps times sub-steps times coordinates: the rollout's work.
+        let work = spec
+            .n_steps
+            .unwrap_or(self.inner.n_samples())
+            .saturating_mul(self.inner.params().substeps().max(1))
+            .saturating_mul(self.inner.dim());
+        let tr: Trajectory = run_sized(py, work, |cancel| {
+            self.inner.rollout_with_cancel(&spec, cancel)
+        })?;
         let (n, d) = (tr.n_steps, tr.dim);
         Ok((
             arr2(py, n, d, tr.y)?,

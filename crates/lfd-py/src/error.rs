@@ -146,6 +146,26 @@ pub fn run_interruptible<T: Send>(
     }
 }
 
+/// Work (in the unit of the caller's estimate, about 0.1 us each) below which a call runs on
+/// the calling thread with the GIL released but no Ctrl-C watcher: it ends in a few
+/// milliseconds, far below the interrupt latency [`run_interruptible`] promises, and spawning
+/// the worker would cost more than the call (tens of microseconds).
+pub const SMALL_WORK: usize = 50_000;
+
+/// [`run_interruptible`] for calls whose estimated `work` exceeds [`SMALL_WORK`], [`run`]
+/// (with a cancel hook that never fires) for the others.
+pub fn run_sized<T: Send>(
+    py: Python<'_>,
+    work: usize,
+    f: impl FnOnce(Cancel<'_>) -> lfd_core::Result<T> + Send,
+) -> PyResult<T> {
+    if work <= SMALL_WORK {
+        run(py, || f(&lfd_core::error::never))
+    } else {
+        run_interruptible(py, f)
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("LfdError", py.get_type::<LfdError_>())?;

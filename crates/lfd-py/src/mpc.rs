@@ -5,7 +5,7 @@
 
 use crate::convert::{matrix, to_array2};
 use crate::convert::{opt_int, Int};
-use crate::error::{run_interruptible, to_py};
+use crate::error::{run_interruptible, run_sized, to_py};
 use lfd_core::frame::Frame;
 use lfd_core::mpc::{self, MpcParams, Plan, StepSolver};
 use lfd_core::reward::{Obstacle, Reward};
@@ -220,7 +220,14 @@ fn plan<'py>(
     let obs = obstacles_from(&obs_pos, &obs_cls)?;
     let p = mpc_from(params)?;
     let nom = matrix(&nominal);
-    let result = run_interruptible(py, |cancel| {
+    // Steps times the horizon's Newton system (h^2 per factorisation) times the reward's terms.
+    let h = p.horizon().min(nom.nrows());
+    let work = nom
+        .nrows()
+        .saturating_mul(h.saturating_mul(h))
+        .saturating_mul(1 + obs.len())
+        / 10;
+    let result = run_sized(py, work, |cancel| {
         mpc::plan_with_cancel(&nom, &obs, &rw, &p, cancel)
     })?;
     plan_to_dict(py, &result)
