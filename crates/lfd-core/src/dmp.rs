@@ -1295,6 +1295,16 @@ impl Dmp {
     /// duration, steps and forcing profile; results are in input order and do not depend on the
     /// thread count. `spec.start` / `spec.goal` are ignored; `learnt_start_velocity` gives each
     /// rollout the learnt start velocity carried to its own start and goal.
+    /// The work of one rollout of `spec`, in integration updates: output steps times sub-steps
+    /// times coordinates (the bindings use it to decide whether a call is long enough to watch
+    /// for Ctrl-C).
+    pub fn rollout_work(&self, spec: &RolloutSpec) -> usize {
+        spec.n_steps
+            .unwrap_or(self.n_samples)
+            .saturating_mul(self.params.substeps().max(1))
+            .saturating_mul(self.dim())
+    }
+
     pub fn rollout_batch(
         &self,
         starts: &[f64],

@@ -1647,6 +1647,19 @@ impl SensWork {
 }
 
 /// The closed-loop MPC path around `nominal` (`T x p`) in the environment `obstacles`.
+/// The work of planning a `t_len`-sample nominal around `n_obstacles` obstacles, in units of
+/// about 0.1 us: steps times the horizon's Newton system (`h^2`) times the reward's terms, times
+/// the Newton iterations a step may take (`max_iter`; a few in practice) / 1000. The bindings use
+/// it to decide whether a call is long enough to watch for Ctrl-C.
+pub fn plan_work(t_len: usize, n_obstacles: usize, params: &MpcParams) -> usize {
+    let h = params.horizon().min(t_len);
+    t_len
+        .saturating_mul(h.saturating_mul(h))
+        .saturating_mul(1 + n_obstacles)
+        .saturating_mul(params.max_iter())
+        / 1000
+}
+
 pub fn plan(
     nominal: &DMatrix<f64>,
     obstacles: &[Obstacle],

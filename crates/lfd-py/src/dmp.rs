@@ -246,12 +246,7 @@ impl PyDmp {
             .map_err(PyLfdError)?;
         spec.start = vec1(start);
         spec.goal = vec1(goal);
-        // Output steps times sub-steps times coordinates: the rollout's work.
-        let work = spec
-            .n_steps
-            .unwrap_or(self.inner.n_samples())
-            .saturating_mul(self.inner.params().substeps().max(1))
-            .saturating_mul(self.inner.dim());
+        let work = self.inner.rollout_work(&spec);
         let tr: Trajectory = run_sized(py, work, |cancel| {
             self.inner.rollout_with_cancel(&spec, cancel)
         })?;

@@ -220,15 +220,7 @@ fn plan<'py>(
     let obs = obstacles_from(&obs_pos, &obs_cls)?;
     let p = mpc_from(params)?;
     let nom = matrix(&nominal);
-    // Steps times the horizon's Newton system (h^2 per factorisation) times the reward's terms,
-    // times the Newton iterations a step may take (max_iter; 100 by default, a few in practice).
-    let h = p.horizon().min(nom.nrows());
-    let work = nom
-        .nrows()
-        .saturating_mul(h.saturating_mul(h))
-        .saturating_mul(1 + obs.len())
-        .saturating_mul(p.max_iter())
-        / 1000;
+    let work = mpc::plan_work(nom.nrows(), obs.len(), &p);
     let result = run_sized(py, work, |cancel| {
         mpc::plan_with_cancel(&nom, &obs, &rw, &p, cancel)
     })?;
