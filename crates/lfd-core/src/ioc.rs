@@ -50,7 +50,7 @@
 use crate::error::{check_finite, LfdError, Result};
 use crate::linalg::SplitMix64;
 use crate::mpc::{MpcParams, Planner};
-use crate::reward::{Obstacle, Reward};
+use crate::reward::Reward;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -58,21 +58,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-/// A demonstration: `T x p` points and the obstacles of its environment.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Demo {
-    /// Sampled path, one row per sample (the nominal path's `T` samples).
-    pub points: DMatrix<f64>,
-    /// Obstacles present during the demonstration.
-    pub obstacles: Vec<Obstacle>,
-}
-
-impl Demo {
-    /// A demo of `points` in an environment with `obstacles`.
-    pub fn new(points: DMatrix<f64>, obstacles: Vec<Obstacle>) -> Self {
-        Demo { points, obstacles }
-    }
-}
+pub use crate::data::Demo;
 
 /// How the gradient of the loss is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -14,6 +14,7 @@
 //! [`task`] puts the three tiers together; [`io`] is the versioned model format.
 //! Every fallible function returns [`error::LfdError`]; nothing here panics on bad input.
 
+pub mod data;
 pub mod error;
 pub mod linalg;
 

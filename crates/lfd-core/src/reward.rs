@@ -30,24 +30,7 @@ use crate::error::{check_finite, LfdError, Result};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-/// An obstacle of a named class at a position (`p` coordinates).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Obstacle {
-    /// Centre of the object.
-    pub position: Vec<f64>,
-    /// Its class; the reward must have an `Rinv` for it.
-    pub class: String,
-}
-
-impl Obstacle {
-    /// An obstacle of class `class` at `position`.
-    pub fn new(position: Vec<f64>, class: impl Into<String>) -> Self {
-        Obstacle {
-            position,
-            class: class.into(),
-        }
-    }
-}
+pub use crate::data::Obstacle;
 
 /// An obstacle with its class resolved to an index into [`Reward::classes`].
 #[derive(Debug, Clone, Copy, PartialEq)]
