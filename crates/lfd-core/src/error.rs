@@ -133,24 +133,7 @@ pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
     Ok(())
 }
 
-/// The largest thread count accepted anywhere (`n_threads`): more threads than this only cost
-/// memory and scheduling on any machine lfd targets.
-pub const MAX_THREADS: usize = 256;
-
-/// Fails unless a thread count is `None` (all cores) or in `1 ..= MAX_THREADS` (256).
-pub fn check_threads(n_threads: Option<usize>) -> Result<()> {
-    match n_threads {
-        Some(0) => Err(LfdError::invalid(
-            "n_threads",
-            "must be at least 1 (or None for all cores)",
-        )),
-        Some(n) if n > MAX_THREADS => Err(LfdError::invalid(
-            "n_threads",
-            format!("must be at most {MAX_THREADS}, got {n}"),
-        )),
-        _ => Ok(()),
-    }
-}
+pub use crate::numeric::pool::{check_threads, MAX_THREADS};
 
 /// A zero-filled buffer of `n` values, or [`LfdError::Memory`] naming `what` if `n` values
 /// cannot be allocated (size overflow or a failed allocation: never an abort). Like `vec![0.0;

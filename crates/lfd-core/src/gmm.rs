@@ -37,22 +37,25 @@
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{DMatrix, DVector};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::kmeans::{kmeans_with_cancel, KMeansParams};
-use crate::linalg::SplitMix64;
+use crate::numeric::exp::ln_pos_g as fln_pos_g;
+#[cfg(target_arch = "x86_64")]
+pub(crate) use crate::numeric::simd::has_avx2_fma;
+#[cfg(all(target_arch = "x86_64", lfd_avx512))]
+pub(crate) use crate::numeric::simd::has_avx512;
+pub(crate) use crate::numeric::{
+    cholesky_checked, exp::exp_neg as fexp_neg, lanes, madd, normalise_chunk, store, Lanes, LANES,
+};
+use crate::numeric::{per_chunk, sum_lanes, SplitMix64};
+pub use crate::numeric::{simd_kernels, CHUNK};
 use crate::{LfdError, Result};
 
-/// Samples per chunk of the parallel E-step (fixed, so that results do not depend on threads).
-pub const CHUNK: usize = 128;
-pub(crate) const LANES: usize = 8;
 /// Largest dimension with a specialised (unrolled) kernel; larger ones use a generic kernel.
 const MAX_FIXED_DIM: usize = 8;
 const MAX_STATS: usize = 1 + MAX_FIXED_DIM + MAX_FIXED_DIM * (MAX_FIXED_DIM + 1) / 2;
 const LN_2PI: f64 = 1.837_877_066_409_345_3;
-/// A Cholesky pivot `L_jj^2` at most this fraction of `Sigma_jj` is treated as singular.
-const PIVOT_RTOL: f64 = 1e-14;
 
 // ---------------------------------------------------------------------------------------------
 // Parameters
@@ -378,27 +381,6 @@ struct Prepared {
     mu: Vec<f64>,
     prec: Vec<f64>,
     cst: Vec<f64>,
-}
-
-/// Cholesky factor of a covariance with a relative pivot check; `Err(reason)` when it is not
-/// (numerically) positive definite.
-pub(crate) fn cholesky_checked(cov: &DMatrix<f64>) -> std::result::Result<DMatrix<f64>, String> {
-    if cov.iter().any(|v| !v.is_finite()) {
-        return Err("the covariance has non-finite entries".into());
-    }
-    let chol = nalgebra::Cholesky::new(cov.clone())
-        .ok_or_else(|| "the covariance is not positive definite".to_string())?;
-    let l = chol.l();
-    for j in 0..cov.nrows() {
-        let piv = l[(j, j)] * l[(j, j)];
-        if piv.is_nan() || piv <= PIVOT_RTOL * cov[(j, j)] {
-            return Err(format!(
-                "the covariance is numerically singular (pivot {j} is {piv:.3e} of a diagonal {:.3e})",
-                cov[(j, j)]
-            ));
-        }
-    }
-    Ok(l)
 }
 
 fn prepare(
@@ -944,112 +926,6 @@ fn check_weights(n: usize, w: Option<&[f64]>) -> Result<Option<Vec<f64>>> {
 // Kernels
 // ---------------------------------------------------------------------------------------------
 
-/// `exp(x)` for `-600 <= x <= 0`, and exactly 0 below -600 (where `exp` is below `1e-260`: such
-/// responsibilities are negligible, and flushing them keeps the arithmetic away from slow
-/// subnormal numbers). Written so that the compiler vectorises it: Cody-Waite reduction
-/// `x = n ln 2 + r`, `|r| <= ln 2 / 2`, a degree-13 Taylor polynomial (Estrin's scheme), and
-/// `2^n` from the exponent bits. Relative error below `5e-16`.
-#[inline(always)]
-pub(crate) fn fexp_neg(x: f64) -> f64 {
-    fexp_neg_g::<false>(x)
-}
-
-/// `a * b + c`, fused (one rounding) when `F` (only in kernels compiled with FMA enabled).
-#[inline(always)]
-pub(crate) fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
-    if F {
-        a.mul_add(b, c)
-    } else {
-        a * b + c
-    }
-}
-
-/// [`fexp_neg`] with fused multiply-adds when `F`.
-#[inline(always)]
-fn fexp_neg_g<const F: bool>(x: f64) -> f64 {
-    const LOG2E: f64 = std::f64::consts::LOG2_E;
-    const LN2HI: f64 = 6.931_471_803_691_238e-1;
-    const LN2LO: f64 = 1.908_214_929_270_587_7e-10;
-    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: rounds to an integer
-    const CUT: f64 = -600.0;
-    let tiny = x.is_nan() || x < CUT; // also true for -inf
-    let x = if tiny { CUT } else { x };
-    let t = x * LOG2E + SHIFT;
-    let n = t - SHIFT;
-    let r = (x - n * LN2HI) - n * LN2LO;
-    // degree-13 Taylor polynomial by Estrin's scheme (short dependency chains)
-    let r2 = r * r;
-    let r4 = r2 * r2;
-    let r8 = r4 * r4;
-    let q0 = madd::<F>(r, 1.0, 1.0);
-    let q1 = madd::<F>(r, 1.0 / 6.0, 0.5);
-    let q2 = madd::<F>(r, 1.0 / 120.0, 1.0 / 24.0);
-    let q3 = madd::<F>(r, 1.0 / 5_040.0, 1.0 / 720.0);
-    let q4 = madd::<F>(r, 1.0 / 362_880.0, 1.0 / 40_320.0);
-    let q5 = madd::<F>(r, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0);
-    let q6 = madd::<F>(r, 1.0 / 6_227_020_800.0, 1.0 / 479_001_600.0);
-    let s0 = madd::<F>(q1, r2, q0);
-    let s1 = madd::<F>(q3, r2, q2);
-    let s2 = madd::<F>(q5, r2, q4);
-    let t0 = madd::<F>(s1, r4, s0);
-    let t1 = madd::<F>(q6, r4, s2);
-    let p = madd::<F>(t1, r8, t0);
-    let ni = t.to_bits().wrapping_sub(SHIFT.to_bits());
-    let v = p * f64::from_bits(ni.wrapping_add(1023) << 52);
-    if tiny {
-        0.0
-    } else {
-        v
-    }
-}
-
-/// `ln(s)` for finite normal `s > 0`, vectorisable: `s = 2^e m` with `m` in
-/// `[sqrt(1/2), sqrt(2))`, `ln m = 2 atanh((m - 1)/(m + 1))` by its series to `z^21`.
-/// Relative error below `4e-16` (absolute below `2e-16` near `s = 1`).
-/// Fused multiply-adds when `F`.
-#[inline(always)]
-fn fln_pos_g<const F: bool>(s: f64) -> f64 {
-    const MANT: u64 = (1u64 << 52) - 1;
-    const ONE: u64 = 1023u64 << 52;
-    const LN2HI: f64 = 6.931_471_803_691_238e-1;
-    const LN2LO: f64 = 1.908_214_929_270_587_7e-10;
-    let bits = s.to_bits();
-    let mut m = f64::from_bits((bits & MANT) | ONE);
-    // exponent as f64 without an int-to-float conversion: 2^52 + e_biased, minus 2^52 + 1023
-    let mut e =
-        f64::from_bits((bits >> 52) | 0x4330_0000_0000_0000) - (4_503_599_627_370_496.0 + 1023.0);
-    let big = m > std::f64::consts::SQRT_2;
-    m = if big { m * 0.5 } else { m };
-    e = if big { e + 1.0 } else { e };
-    let z = (m - 1.0) / (m + 1.0);
-    let z2 = z * z;
-    let mut p = 1.0 / 21.0;
-    p = madd::<F>(p, z2, 1.0 / 19.0);
-    p = madd::<F>(p, z2, 1.0 / 17.0);
-    p = madd::<F>(p, z2, 1.0 / 15.0);
-    p = madd::<F>(p, z2, 1.0 / 13.0);
-    p = madd::<F>(p, z2, 1.0 / 11.0);
-    p = madd::<F>(p, z2, 1.0 / 9.0);
-    p = madd::<F>(p, z2, 1.0 / 7.0);
-    p = madd::<F>(p, z2, 1.0 / 5.0);
-    p = madd::<F>(p, z2, 1.0 / 3.0);
-    let lnm = 2.0 * z + 2.0 * z * z2 * p;
-    e * LN2HI + (lnm + e * LN2LO)
-}
-
-/// Runs `f(start, end)` on the fixed chunks of `0..n` in parallel and returns the results in
-/// chunk order.
-fn per_chunk<T: Send>(n: usize, f: impl Fn(usize, usize) -> T + Sync) -> Vec<T> {
-    let n_chunks = n.div_ceil(CHUNK);
-    let one = |c: usize| f(c * CHUNK, ((c + 1) * CHUNK).min(n));
-    if n_chunks == 1 || rayon::current_num_threads() == 1 {
-        // one thread: stay on the caller's thread (same chunks, same results, no hand-off)
-        (0..n_chunks).map(one).collect()
-    } else {
-        (0..n_chunks).into_par_iter().map(one).collect()
-    }
-}
-
 /// Copies rows `c0..c1` of the column-major `x` into `buf` (one row of `CHUNK` per dimension),
 /// padding up to a multiple of `LANES` with the first row. Returns the number of blocks of
 /// `LANES` samples.
@@ -1073,37 +949,6 @@ fn load_chunk<const D: usize>(
         }
     }
     (mp / LANES).min(CHUNK / LANES)
-}
-
-pub(crate) type Lanes = [f64; LANES];
-
-/// Sum of the lanes in a fixed (pairwise) order.
-#[inline(always)]
-fn sum_lanes(a: &Lanes) -> f64 {
-    let mut v = *a;
-    let mut w = LANES;
-    while w > 1 {
-        w /= 2;
-        for t in 0..w {
-            v[t] += v[t + w];
-        }
-    }
-    v[0]
-}
-
-/// Lanes `LANES b .. LANES (b + 1)` of a chunk row.
-#[inline(always)]
-pub(crate) fn lanes(a: &[f64; CHUNK], b: usize) -> Lanes {
-    let i = b * LANES;
-    let mut v = [0.0; LANES];
-    v.copy_from_slice(&a[i..i + LANES]);
-    v
-}
-
-#[inline(always)]
-pub(crate) fn store(a: &mut [f64; CHUNK], b: usize, v: Lanes) {
-    let i = b * LANES;
-    a[i..i + LANES].copy_from_slice(&v);
 }
 
 #[inline(always)]
@@ -1243,42 +1088,6 @@ fn log_prob_chunk(
         log_prob_dyn(p, x, c0, c1, lp),
         (p, x, c0, c1, lp)
     )
-}
-
-/// Passes 2-3: per sample the maximum `mx` over components, then `lp <- exp(lp - mx)` and their
-/// sum `s` (so that `ln p(x_i) = mx_i + ln s_i` and `r_ik = lp_ik / s_i`).
-#[inline(always)]
-pub(crate) fn normalise_chunk<const F: bool>(
-    nb: usize,
-    lp: &mut [[f64; CHUNK]],
-    mx: &mut [f64; CHUNK],
-    s: &mut [f64; CHUNK],
-) {
-    let nb = nb.min(CHUNK / LANES);
-    *mx = lp[0];
-    for row in lp.iter().skip(1) {
-        for b in 0..nb {
-            let (v, m) = (lanes(row, b), lanes(mx, b));
-            let mut o = [0.0; LANES];
-            for t in 0..LANES {
-                o[t] = if v[t] > m[t] { v[t] } else { m[t] };
-            }
-            store(mx, b, o);
-        }
-    }
-    *s = [0.0; CHUNK];
-    for row in lp.iter_mut() {
-        for b in 0..nb {
-            let (v, m, mut sb) = (lanes(row, b), lanes(mx, b), lanes(s, b));
-            let mut e = [0.0; LANES];
-            for t in 0..LANES {
-                e[t] = fexp_neg_g::<F>(v[t] - m[t]);
-                sb[t] += e[t];
-            }
-            store(row, b, e);
-            store(s, b, sb);
-        }
-    }
 }
 
 /// Number of statistics per component: `R`, `S1` (d) and the upper triangle of `S2`.
@@ -1425,57 +1234,6 @@ unsafe fn estep_chunk_avx512<const D: usize>(
     c1: usize,
 ) -> Vec<f64> {
     estep_chunk_fixed_impl::<D, true>(p, x, w, c0, c1)
-}
-
-/// The widest kernels to use: 0 baseline, 1 AVX2 + FMA, 2 AVX-512F + FMA. Detected once from
-/// the CPU, and capped by the environment variable `LFD_SIMD` (`none`, `avx2`, `avx512`), which
-/// lets one machine run (and compare) every code path.
-#[cfg(target_arch = "x86_64")]
-fn simd_level() -> u8 {
-    use std::sync::OnceLock;
-    static LEVEL: OnceLock<u8> = OnceLock::new();
-    *LEVEL.get_or_init(|| {
-        let fma = std::is_x86_feature_detected!("fma");
-        let cpu = if cfg!(lfd_avx512) && fma && std::is_x86_feature_detected!("avx512f") {
-            2
-        } else if fma && std::is_x86_feature_detected!("avx2") {
-            1
-        } else {
-            0
-        };
-        let cap = match std::env::var("LFD_SIMD").as_deref() {
-            Ok("none") => 0,
-            Ok("avx2") => 1,
-            _ => 2,
-        };
-        cpu.min(cap)
-    })
-}
-
-/// The kernels in use: `"avx512"`, `"avx2"` (with FMA) or `"baseline"`.
-pub fn simd_kernels() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        match simd_level() {
-            2 => "avx512",
-            1 => "avx2",
-            _ => "baseline",
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        "baseline"
-    }
-}
-
-#[cfg(all(target_arch = "x86_64", lfd_avx512))]
-pub(crate) fn has_avx512() -> bool {
-    simd_level() >= 2
-}
-
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn has_avx2_fma() -> bool {
-    simd_level() >= 1
 }
 
 /// The E-step of one chunk for any dimension (straightforward loops, the same arithmetic).
@@ -1770,7 +1528,7 @@ pub fn fit_with_cancel(
         None => None,
         Some(c) => Some(init_covariances(c, d, params.covariance_type)?),
     };
-    crate::linalg::with_threads(params.n_threads, || {
+    crate::numeric::with_threads(params.n_threads, || {
         fit_inner(&xc, wc.as_deref(), params, init_covs.as_deref(), cancel)
     })?
 }
@@ -1969,29 +1727,6 @@ mod tests {
     }
 
     #[test]
-    fn fexp_and_fln_are_accurate() {
-        let mut worst: f64 = 0.0;
-        for i in 0..170_000 {
-            let x = -(i as f64) * 0.003_5;
-            let (a, b) = (x.exp(), fexp_neg(x));
-            worst = worst.max(((a - b) / a).abs());
-        }
-        assert!(worst < 5e-16, "fexp rel error {worst:e}");
-        assert_eq!(fexp_neg(-600.5), 0.0);
-        assert_eq!(fexp_neg(f64::NEG_INFINITY), 0.0);
-        assert_eq!(fexp_neg(0.0), 1.0);
-        let mut worst: f64 = 0.0;
-        for i in 1..200_000 {
-            let s = 1.0 + i as f64 * 1e-4 * (1.0 + (i % 7) as f64);
-            let (a, b) = (s.ln(), fln_pos_g::<false>(s));
-            worst = worst.max((a - b).abs() / a.abs().max(1.0));
-        }
-        assert!(worst < 4e-16, "fln error {worst:e}");
-        assert!((fln_pos_g::<false>(1.0)).abs() < 1e-300);
-        assert!((fln_pos_g::<false>(0.3) - 0.3f64.ln()).abs() < 1e-16);
-    }
-
-    #[test]
     fn one_component_is_the_weighted_sample_gaussian() {
         let x = data(1, 500, 3);
         let w: Vec<f64> = (0..500).map(|i| 0.5 + (i % 5) as f64).collect();
@@ -2078,7 +1813,7 @@ mod tests {
         let wl = f.mixture.weighted_log_prob(&x).unwrap();
         for i in 0..x.nrows() {
             let row: Vec<f64> = wl.row(i).iter().cloned().collect();
-            assert!((ss[i] - crate::linalg::log_sum_exp(&row)).abs() < 1e-12);
+            assert!((ss[i] - crate::numeric::log_sum_exp(&row)).abs() < 1e-12);
         }
     }
 

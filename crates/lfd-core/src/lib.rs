@@ -17,6 +17,7 @@
 pub mod data;
 pub mod error;
 pub mod linalg;
+pub mod numeric;
 
 pub mod gmm;
 pub mod gmr;

@@ -1,0 +1,31 @@
+//! The shared numeric layer: small, generic numerical building blocks used by every tier.
+//!
+//! One concept per file:
+//!
+//! * [`exp`]: vectorisable `exp(x)` for `x <= 0` and `ln(s)` for `s > 0` (relative errors below
+//!   `5e-16` and `4e-16`), and the optionally fused multiply-add they are built from.
+//! * [`simd`]: blocks of [`simd::LANES`] samples inside chunks of [`simd::CHUNK`] (the layout of
+//!   the hand-vectorised kernels) and the run-time choice of the widest kernels the CPU supports
+//!   (AVX-512F, AVX2 + FMA or the baseline; [`simd::simd_kernels`]).
+//! * [`lse`]: log-sum-exp, for one slice and for a chunk of samples at a time.
+//! * [`rng`]: the seedable, platform-independent generator (SplitMix64) behind every random choice.
+//! * [`chol`]: the Cholesky factor of a covariance with a relative pivot check.
+//! * [`pool`]: thread counts (`n_threads`), rayon pools and the fixed-chunk parallel map whose
+//!   results do not depend on the number of threads.
+//!
+//! Nothing here knows about a tier; add here only what two or more tiers (or two concepts of one
+//! tier) need.
+
+pub mod chol;
+pub mod exp;
+pub mod lse;
+pub mod pool;
+pub mod rng;
+pub mod simd;
+
+pub use chol::cholesky_checked;
+pub use exp::{exp_neg, ln_pos, madd};
+pub use lse::{log_sum_exp, normalise_chunk};
+pub use pool::{build_pool, check_threads, per_chunk, with_threads, MAX_THREADS};
+pub use rng::SplitMix64;
+pub use simd::{lanes, simd_kernels, store, sum_lanes, Lanes, CHUNK, LANES};
