@@ -7,7 +7,7 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use lfd_core::gmm::{GmmParams, InitCovariances};
 use lfd_core::gmr::Gmr;
-use lfd_core::linalg::SplitMix64;
+use lfd_core::numeric::SplitMix64;
 use nalgebra::DMatrix;
 
 /// `n` points (t, x, y) of 7 noisy demos of a planar curve, like the LASA data.

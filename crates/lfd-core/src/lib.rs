@@ -4,7 +4,7 @@
 //! *An Incremental Approach to Learning Generalizable Robot Tasks from Human Demonstration*
 //! (ICRA 2015): learning from demonstration in three tiers.
 //!
-//! 1. **Mimic** ([`gmm`], [`gmr`]): a Gaussian mixture over (time, position) points of all
+//! 1. **Mimic** ([`mimic`]: [`gmm`], [`gmr`]): a Gaussian mixture over (time, position) points of all
 //!    demonstrations, and Gaussian mixture regression for the noise-free nominal path.
 //! 2. **Imitate** ([`dmp`]): a dynamic movement primitive that carries the nominal path to a new
 //!    start, goal and duration.
@@ -19,9 +19,8 @@ pub mod error;
 pub mod linalg;
 pub mod numeric;
 
-pub mod gmm;
-pub mod gmr;
-pub mod kmeans;
+pub mod mimic;
+pub use mimic::{gmm, gmr, kmeans};
 
 pub mod dmp;
 

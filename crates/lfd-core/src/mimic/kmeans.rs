@@ -21,7 +21,7 @@
 
 use nalgebra::DMatrix;
 
-use crate::linalg::SplitMix64;
+use crate::numeric::SplitMix64;
 use crate::{LfdError, Result};
 
 /// Validated k-means parameters.

@@ -1,4 +1,4 @@
-//! Gaussian mixture regression (GMR) and the mimic tier's nominal path.
+//! Gaussian mixture regression (GMR): a mixture conditioned on some of its dimensions.
 //!
 //! **GMR** (Calinon's GMM/GMR, the paper's reference [3]; Sung 2004): split every component of a
 //! fitted [`GaussianMixture`] into input dimensions `I` and output dimensions `O`,
@@ -21,27 +21,30 @@
 //! inputs. With `S_II = L L^T` and `B = L^{-1} S_IO`, the gain is `S_OI S_II^{-1} = B^T L^{-1}` and
 //! `S_k = S_OO - B^T B`, symmetric by construction.
 //!
-//! **Nominal path** (paper Sec. III and V-A): the demonstrations are resampled to a common
-//! length `T` (linear interpolation in normalised time), stacked as `(t, x)` points with
-//! `t_j = j / (T - 1)`, points closer than `exclude_radius` to an obstacle of their demonstration
-//! get weight 0 (they "do not represent the underlying nominal path"), a `K`-component GMM is
-//! fitted (k-means initialisation) and GMR conditions it on `t` at the `T` sample times.
-//! With [`NominalParams::with_soft_exclusion`] the hard radius becomes a smooth down-weighting,
-//! `w = 1 - exp(-d^2 / r^2)` with `d` the distance to the nearest obstacle of the point's demo and
-//! `r = exclude_radius` (weight 0.63 at `d = r`, 0.98 at `2 r`).
+//! The nominal path of the mimic tier, built on this, lives in [`crate::mimic::nominal`] (re-exported
+//! here: `gmr::nominal_path`, `gmr::resample`, `gmr::NominalParams`).
 
 // The kernels index several fixed-size arrays with the same loop counters, SIMD-style.
 #![allow(clippy::needless_range_loop)]
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use rayon::prelude::*;
 
-use crate::gmm::{self, lanes, GaussianMixture, GmmParams, Lanes, LANES};
+pub use super::nominal::{
+    nominal_path, nominal_path_with_cancel, resample, NominalParams, NominalPath,
+};
+use crate::gmm::GaussianMixture;
+use crate::numeric::exp::exp_neg;
+#[cfg(target_arch = "x86_64")]
+use crate::numeric::simd::has_avx2_fma;
+#[cfg(all(target_arch = "x86_64", lfd_avx512))]
+use crate::numeric::simd::has_avx512;
+use crate::numeric::{cholesky_checked, lanes, madd, normalise_chunk, store, Lanes, CHUNK, LANES};
 use crate::{LfdError, Result};
 
 /// The conditional mean and covariance of a batch of `n` GMR queries.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Regression {
+pub struct Conditional {
     /// Number of queries.
     pub n: usize,
     /// Output dimension `d_out`.
@@ -52,7 +55,7 @@ pub struct Regression {
     pub cov: Vec<f64>,
 }
 
-impl Regression {
+impl Conditional {
     /// The means as an `n x d_out` matrix.
     pub fn mean_matrix(&self) -> DMatrix<f64> {
         DMatrix::from_row_slice(self.n, self.d_out, &self.mean)
@@ -85,7 +88,7 @@ pub struct Gmr {
 }
 
 /// Queries per parallel chunk.
-const QCHUNK: usize = gmm::CHUNK;
+const QCHUNK: usize = CHUNK;
 /// Query-component pairs below which a batch runs on the caller's thread.
 const PAR_MIN_WORK: usize = 32_768;
 
@@ -138,7 +141,7 @@ impl Gmr {
             let s_ii = DMatrix::from_fn(di, di, |a, b| cov[(in_dims[a], in_dims[b])]);
             let s_io = DMatrix::from_fn(di, dout, |a, b| cov[(in_dims[a], out_dims[b])]);
             let s_oo = DMatrix::from_fn(dout, dout, |a, b| cov[(out_dims[a], out_dims[b])]);
-            let l = gmm::cholesky_checked(&s_ii)
+            let l = cholesky_checked(&s_ii)
                 .map_err(|r| LfdError::linalg(format!("GMR, input block of component {c}"), r))?;
             let m = l
                 .solve_lower_triangular(&DMatrix::identity(di, di))
@@ -186,7 +189,7 @@ impl Gmr {
 
     /// Conditional mean and covariance for every row of `x_in` (`n x d_in`), computed in
     /// parallel over fixed chunks of queries (the result does not depend on the threads).
-    pub fn predict(&self, x_in: &DMatrix<f64>) -> Result<Regression> {
+    pub fn predict(&self, x_in: &DMatrix<f64>) -> Result<Conditional> {
         let di = self.in_dims.len();
         if x_in.ncols() != di {
             return Err(LfdError::shape(
@@ -226,7 +229,7 @@ impl Gmr {
                 self.far_row(x_in, i, mr, cr)?;
             }
         }
-        Ok(Regression {
+        Ok(Conditional {
             n,
             d_out: dout,
             mean,
@@ -314,12 +317,12 @@ impl Gmr {
         #[cfg(target_arch = "x86_64")]
         {
             #[cfg(lfd_avx512)]
-            if gmm::has_avx512() {
+            if has_avx512() {
                 // SAFETY: the CPU supports AVX-512F and FMA (checked at run time); the function
                 // performs only ordinary safe operations, compiled with wider vectors.
                 return unsafe { self.predict_chunk_avx512(x, c0, c1, mean, cov) };
             }
-            if gmm::has_avx2_fma() {
+            if has_avx2_fma() {
                 // SAFETY: as above, for AVX2 and FMA.
                 return unsafe { self.predict_chunk_avx2(x, c0, c1, mean, cov) };
             }
@@ -392,7 +395,7 @@ impl Gmr {
                     self.mu_in[c * DI + bb],
                 );
                 for t in 0..LANES {
-                    ma[t] = gmm::madd::<F>(g, xb[t] - mu, ma[t]);
+                    ma[t] = madd::<F>(g, xb[t] - mu, ma[t]);
                 }
             }
         }
@@ -437,23 +440,23 @@ impl Gmr {
                         );
                         let xv = lanes(xr, b);
                         for t in 0..LANES {
-                            y[t] = gmm::madd::<F>(mab, xv[t] - mu, y[t]);
+                            y[t] = madd::<F>(mab, xv[t] - mu, y[t]);
                         }
                     }
                     for t in 0..LANES {
-                        q[t] = gmm::madd::<F>(y[t], y[t], q[t]);
+                        q[t] = madd::<F>(y[t], y[t], q[t]);
                     }
                 }
                 let mut o = [0.0; LANES];
                 for t in 0..LANES {
-                    o[t] = gmm::madd::<F>(-0.5, q[t], ln);
+                    o[t] = madd::<F>(-0.5, q[t], ln);
                 }
-                gmm::store(row, b, o);
+                store(row, b, o);
             }
         }
         let mut mx = [0.0; QCHUNK];
         let mut s = [0.0; QCHUNK];
-        gmm::normalise_chunk::<F>(nb, &mut lp, &mut mx, &mut s);
+        normalise_chunk::<F>(nb, &mut lp, &mut mx, &mut s);
         for b in 0..nb {
             let sb = lanes(&s, b);
             let mut inv = [0.0; LANES];
@@ -480,18 +483,15 @@ impl Gmr {
                 for a in 0..DO {
                     for t in 0..LANES {
                         mk[a][t] -= m0[a][t];
-                        ebar[a][t] = gmm::madd::<F>(h[t], mk[a][t], ebar[a][t]);
+                        ebar[a][t] = madd::<F>(h[t], mk[a][t], ebar[a][t]);
                     }
                 }
                 for a in 0..DO {
                     for bb in 0..=a {
                         let sab = self.ccov[c * DO * DO + a * DO + bb];
                         for t in 0..LANES {
-                            cv[a][bb][t] = gmm::madd::<F>(
-                                h[t],
-                                gmm::madd::<F>(mk[a][t], mk[bb][t], sab),
-                                cv[a][bb][t],
-                            );
+                            cv[a][bb][t] =
+                                madd::<F>(h[t], madd::<F>(mk[a][t], mk[bb][t], sab), cv[a][bb][t]);
                         }
                     }
                 }
@@ -559,7 +559,7 @@ impl Gmr {
         let mut s = [0.0; QCHUNK];
         for row in lp.iter_mut() {
             for ((l, v), si) in row[..m].iter_mut().zip(&mx[..m]).zip(s[..m].iter_mut()) {
-                let e = gmm::fexp_neg(*l - *v);
+                let e = exp_neg(*l - *v);
                 *l = e;
                 *si += e;
             }
@@ -641,304 +641,15 @@ pub fn regress(
     mixture: &GaussianMixture,
     in_dims: &[usize],
     x_in: &DMatrix<f64>,
-) -> Result<Regression> {
+) -> Result<Conditional> {
     Gmr::new(mixture, in_dims)?.predict(x_in)
-}
-
-// ---------------------------------------------------------------------------------------------
-// Nominal path
-// ---------------------------------------------------------------------------------------------
-
-/// Resamples a path of `T_d >= 2` samples (rows of `points`, equally spaced in time) to `t >= 2`
-/// samples by linear interpolation in normalised time: sample `j` sits at `s = j (T_d - 1)/(t - 1)`
-/// of the original index axis. The index arithmetic is exact, so `t = T_d` returns the input.
-pub fn resample(points: &DMatrix<f64>, t: usize) -> Result<DMatrix<f64>> {
-    let (td, p) = points.shape();
-    if td < 2 {
-        return Err(LfdError::shape(
-            "demos",
-            "(T >= 2, p)",
-            format!("({td}, {p})"),
-        ));
-    }
-    if t < 2 {
-        return Err(LfdError::invalid(
-            "n_samples",
-            format!("must be at least 2, got {t}"),
-        ));
-    }
-    let len = crate::error::checked_len::<f64>("n_samples", t, p)?;
-    let mut out = DMatrix::from_vec(t, p, crate::error::try_zeros("n_samples", len)?);
-    for j in 0..t {
-        let num = j * (td - 1);
-        let i0 = (num / (t - 1)).min(td - 1);
-        let rem = num - i0 * (t - 1);
-        if rem == 0 {
-            for c in 0..p {
-                out[(j, c)] = points[(i0, c)];
-            }
-        } else {
-            let f = rem as f64 / (t - 1) as f64;
-            for c in 0..p {
-                out[(j, c)] = (1.0 - f) * points[(i0, c)] + f * points[(i0 + 1, c)];
-            }
-        }
-    }
-    Ok(out)
-}
-
-/// Validated parameters of [`nominal_path`].
-///
-/// Defaults (set in [`NominalParams::new`]): the GMM of [`GmmParams::new`] (k-means
-/// initialisation, `reg_covar = 1e-6`, `tol = 1e-3`, `max_iter = 100`, `seed = 0`),
-/// `exclude_radius = 0` (no point is left out), `n_samples = None` (the first demo's length).
-#[derive(Debug, Clone, PartialEq)]
-pub struct NominalParams {
-    gmm: GmmParams,
-    exclude_radius: f64,
-    soft_exclusion: bool,
-    n_samples: Option<usize>,
-}
-
-impl NominalParams {
-    /// Parameters with a `n_components`-component mixture (the paper uses 4).
-    pub fn new(n_components: usize) -> Result<Self> {
-        Ok(NominalParams {
-            gmm: GmmParams::new(n_components)?,
-            exclude_radius: 0.0,
-            soft_exclusion: false,
-            n_samples: None,
-        })
-    }
-    /// Points closer than this (Euclidean) to an obstacle of their demo get weight 0
-    /// (finite, `>= 0`).
-    pub fn with_exclude_radius(mut self, r: f64) -> Result<Self> {
-        if !(r.is_finite() && r >= 0.0) {
-            return Err(LfdError::invalid(
-                "exclude_radius",
-                format!("must be finite and >= 0, got {r}"),
-            ));
-        }
-        self.exclude_radius = r;
-        Ok(self)
-    }
-    /// Down-weight points near obstacles smoothly, `w = 1 - exp(-d^2 / exclude_radius^2)`,
-    /// instead of leaving out those within `exclude_radius` (see the module docs).
-    pub fn with_soft_exclusion(mut self, soft: bool) -> Self {
-        self.soft_exclusion = soft;
-        self
-    }
-    /// Common length `T` of the resampled demos (`>= 2`; `None`: the first demo's length).
-    pub fn with_n_samples(mut self, n: Option<usize>) -> Result<Self> {
-        if let Some(t) = n {
-            if t < 2 {
-                return Err(LfdError::invalid(
-                    "n_samples",
-                    format!("must be at least 2, got {t}"),
-                ));
-            }
-        }
-        self.n_samples = n;
-        Ok(self)
-    }
-    /// Seed of the GMM fit.
-    pub fn with_seed(mut self, seed: u64) -> Self {
-        self.gmm = self.gmm.with_seed(seed);
-        self
-    }
-    /// Replaces the GMM parameters (the number of components included).
-    pub fn with_gmm(mut self, gmm: GmmParams) -> Self {
-        self.gmm = gmm;
-        self
-    }
-    /// GMM parameters.
-    pub fn gmm(&self) -> &GmmParams {
-        &self.gmm
-    }
-    /// Exclusion radius.
-    pub fn exclude_radius(&self) -> f64 {
-        self.exclude_radius
-    }
-    /// Common length, if fixed.
-    pub fn n_samples(&self) -> Option<usize> {
-        self.n_samples
-    }
-    /// Whether points near obstacles are down-weighted smoothly rather than left out.
-    pub fn soft_exclusion(&self) -> bool {
-        self.soft_exclusion
-    }
-}
-
-/// The mimic tier's result.
-#[derive(Debug, Clone, PartialEq)]
-pub struct NominalPath {
-    /// Normalised sample times `t_j = j / (T - 1)`, length `T`.
-    pub times: DVector<f64>,
-    /// GMR mean at each time, `T x p`.
-    pub mean: DMatrix<f64>,
-    /// GMR covariance at each time, `T` matrices `p x p`.
-    pub cov: Vec<DMatrix<f64>>,
-    /// The fitted mixture over `(t, x)`, dimension `1 + p`.
-    pub mixture: GaussianMixture,
-    /// Whether EM converged.
-    pub converged: bool,
-    /// EM iterations.
-    pub n_iter: usize,
-    /// The EM lower bounds (mean log-likelihood before each M-step), see [`gmm::GmmFit`].
-    pub lower_bounds: Vec<f64>,
-    /// Points left out (weight 0) because they were near an obstacle (with soft exclusion: only
-    /// points on an obstacle's centre).
-    pub n_excluded: usize,
-    /// All stacked points (`number of demos * T`).
-    pub n_points: usize,
-}
-
-/// The nominal path of a set of demonstrations (see the module docs).
-///
-/// `demos`: `D >= 1` paths, each `T_d x p` (`T_d >= 2`, the same `p` for all). `obstacles`:
-/// either empty (no obstacles) or one list per demo of obstacle positions (length `p`).
-pub fn nominal_path(
-    demos: &[DMatrix<f64>],
-    obstacles: &[Vec<DVector<f64>>],
-    params: &NominalParams,
-) -> Result<NominalPath> {
-    nominal_path_with_cancel(demos, obstacles, params, &crate::error::never)
-}
-
-/// [`nominal_path`] with a cancellation hook (polled between EM iterations). The stacked
-/// `(t, x)` points (`D T (1 + p)` values) are reserved up front: a `n_samples` that cannot be
-/// allocated fails with [`LfdError::Memory`].
-pub fn nominal_path_with_cancel(
-    demos: &[DMatrix<f64>],
-    obstacles: &[Vec<DVector<f64>>],
-    params: &NominalParams,
-    cancel: crate::error::Cancel<'_>,
-) -> Result<NominalPath> {
-    if demos.is_empty() {
-        return Err(LfdError::invalid(
-            "demos",
-            "give at least one demonstration",
-        ));
-    }
-    let p = demos[0].ncols();
-    if p == 0 {
-        return Err(LfdError::shape(
-            "demos",
-            "(T, p >= 1)",
-            format!("({}, 0)", demos[0].nrows()),
-        ));
-    }
-    for (i, d) in demos.iter().enumerate() {
-        if d.ncols() != p {
-            return Err(LfdError::invalid(
-                "demos",
-                format!("demo {i} has dimension {}, demo 0 has {p}", d.ncols()),
-            ));
-        }
-        if d.nrows() < 2 {
-            return Err(LfdError::invalid(
-                "demos",
-                format!("demo {i} has {} samples; at least 2 are needed", d.nrows()),
-            ));
-        }
-        crate::error::check_finite("demos", d.iter())?;
-    }
-    if !obstacles.is_empty() && obstacles.len() != demos.len() {
-        return Err(LfdError::invalid(
-            "obstacles",
-            format!(
-                "give one obstacle list per demo ({}), got {}",
-                demos.len(),
-                obstacles.len()
-            ),
-        ));
-    }
-    for list in obstacles {
-        for o in list {
-            if o.len() != p {
-                return Err(LfdError::shape(
-                    "obstacles",
-                    format!("({p},)"),
-                    format!("({},)", o.len()),
-                ));
-            }
-            crate::error::check_finite("obstacles", o.iter())?;
-        }
-    }
-    let t = params.n_samples.unwrap_or(demos[0].nrows());
-    let n_points = crate::error::checked_len::<f64>("n_samples", demos.len(), t)?;
-    let len = crate::error::checked_len::<f64>("n_samples", n_points, 1 + p)?;
-    let mut x = DMatrix::from_vec(n_points, 1 + p, crate::error::try_zeros("n_samples", len)?);
-    let mut w = crate::error::try_zeros("n_samples", n_points)?;
-    w.fill(1.0);
-    let times = DVector::from_fn(t, |j, _| j as f64 / (t - 1) as f64);
-    let r2 = params.exclude_radius * params.exclude_radius;
-    for (di, demo) in demos.iter().enumerate() {
-        let rs = resample(demo, t)?;
-        for j in 0..t {
-            let row = di * t + j;
-            x[(row, 0)] = times[j];
-            for c in 0..p {
-                x[(row, 1 + c)] = rs[(j, c)];
-            }
-            if params.exclude_radius > 0.0 {
-                if let Some(list) = obstacles.get(di) {
-                    let d2 = list
-                        .iter()
-                        .map(|o| (0..p).map(|c| (rs[(j, c)] - o[c]).powi(2)).sum::<f64>())
-                        .fold(f64::INFINITY, f64::min);
-                    if params.soft_exclusion {
-                        w[row] = -(-d2 / r2).exp_m1();
-                    } else if d2 < r2 {
-                        w[row] = 0.0;
-                    }
-                }
-            }
-        }
-    }
-    let n_excluded = w.iter().filter(|&&v| v <= 0.0).count();
-    if n_excluded == n_points {
-        return Err(LfdError::invalid(
-            "exclude_radius",
-            "every point is within exclude_radius of an obstacle; lower it",
-        ));
-    }
-    let weighted = w.iter().any(|&v| v < 1.0);
-    let fit = gmm::fit_with_cancel(
-        &x,
-        if weighted { Some(&w) } else { None },
-        &params.gmm,
-        cancel,
-    )
-    .map_err(|e| match e {
-        LfdError::InvalidParameter { name, reason } if name == "n_components" && n_excluded > 0 => {
-            LfdError::invalid(
-                "n_components",
-                format!("{reason} (after leaving out {n_excluded} points within exclude_radius)"),
-            )
-        }
-        other => other,
-    })?;
-    let tq = DMatrix::from_column_slice(t, 1, times.as_slice());
-    let reg =
-        crate::linalg::with_threads(params.gmm.n_threads(), || regress(&fit.mixture, &[0], &tq))??;
-    Ok(NominalPath {
-        times,
-        mean: reg.mean_matrix(),
-        cov: (0..t).map(|i| reg.cov_matrix(i)).collect(),
-        mixture: fit.mixture,
-        converged: fit.converged,
-        n_iter: fit.n_iter,
-        lower_bounds: fit.lower_bounds,
-        n_excluded,
-        n_points,
-    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gmm::CovarianceType;
+    use crate::gmm::{CovarianceType, GmmParams};
+    use nalgebra::DVector;
 
     fn single(mu: &[f64], cov: DMatrix<f64>) -> GaussianMixture {
         let d = mu.len();
@@ -989,7 +700,7 @@ mod tests {
 
     #[test]
     fn threads_do_not_change_the_regression() {
-        let mut rng = crate::linalg::SplitMix64::new(3);
+        let mut rng = crate::numeric::SplitMix64::new(3);
         let x = DMatrix::from_fn(3000, 3, |i, j| {
             let t = (i % 500) as f64 / 499.0;
             [t, (4.0 * t).sin(), t * t][j] + 0.05 * rng.next_normal()
@@ -997,10 +708,10 @@ mod tests {
         let g = GmmParams::new(6).unwrap().fit(&x, None).unwrap().mixture;
         let q = DMatrix::from_fn(20_000, 1, |i, _| i as f64 / 19_999.0);
         let gm = Gmr::new(&g, &[0]).unwrap();
-        let one = crate::linalg::with_threads(Some(1), || gm.predict(&q))
+        let one = crate::numeric::with_threads(Some(1), || gm.predict(&q))
             .unwrap()
             .unwrap();
-        let two = crate::linalg::with_threads(Some(2), || gm.predict(&q))
+        let two = crate::numeric::with_threads(Some(2), || gm.predict(&q))
             .unwrap()
             .unwrap();
         assert_eq!(one, two);
@@ -1033,120 +744,5 @@ mod tests {
             gm.predict(&DMatrix::from_element(3, 1, f64::NAN)),
             Err(LfdError::NonFinite { .. })
         ));
-    }
-
-    #[test]
-    fn resample_is_exact_on_equal_length_and_linear_otherwise() {
-        let pts = DMatrix::from_fn(11, 2, |i, j| (i * i) as f64 + j as f64);
-        assert_eq!(resample(&pts, 11).unwrap(), pts);
-        let r = resample(&pts, 21).unwrap();
-        for j in 0..21 {
-            let s = j as f64 / 2.0;
-            let (i0, f) = (s.floor() as usize, s - s.floor());
-            let v = if f > 0.0 {
-                (1.0 - f) * pts[(i0, 0)] + f * pts[(i0 + 1, 0)]
-            } else {
-                pts[(i0, 0)]
-            };
-            assert!((r[(j, 0)] - v).abs() < 1e-12);
-        }
-        assert_eq!(r[(20, 1)], pts[(10, 1)]);
-    }
-
-    #[test]
-    fn nominal_of_identical_straight_demos_is_the_line() {
-        let demos: Vec<DMatrix<f64>> = (0..3)
-            .map(|k| {
-                DMatrix::from_fn(50 + 10 * k, 2, |i, j| {
-                    let s = i as f64 / (49 + 10 * k) as f64;
-                    if j == 0 {
-                        2.0 * s
-                    } else {
-                        1.0 - s
-                    }
-                })
-            })
-            .collect();
-        let np = nominal_path(&demos, &[], &NominalParams::new(3).unwrap()).unwrap();
-        assert_eq!(np.mean.nrows(), 50);
-        for j in 0..50 {
-            let s = j as f64 / 49.0;
-            assert!(
-                (np.mean[(j, 0)] - 2.0 * s).abs() < 1e-3,
-                "{j}: {}",
-                np.mean[(j, 0)]
-            );
-            assert!((np.mean[(j, 1)] - (1.0 - s)).abs() < 1e-3);
-        }
-        // exclusion: an obstacle near the middle of demo 0 leaves its points out
-        let obs = vec![vec![DVector::from_vec(vec![1.0, 0.5])], vec![], vec![]];
-        let np2 = nominal_path(
-            &demos,
-            &obs,
-            &NominalParams::new(3)
-                .unwrap()
-                .with_exclude_radius(0.1)
-                .unwrap(),
-        )
-        .unwrap();
-        assert!(np2.n_excluded > 0 && np2.n_excluded < 50);
-        let all = nominal_path(
-            &demos,
-            &obs,
-            &NominalParams::new(3)
-                .unwrap()
-                .with_exclude_radius(100.0)
-                .unwrap(),
-        );
-        assert!(all.is_ok(), "only demo 0 has the obstacle");
-        let obs_all = vec![vec![DVector::from_vec(vec![1.0, 0.5])]; 3];
-        let e = nominal_path(
-            &demos,
-            &obs_all,
-            &NominalParams::new(3)
-                .unwrap()
-                .with_exclude_radius(100.0)
-                .unwrap(),
-        );
-        assert!(
-            matches!(e, Err(LfdError::InvalidParameter { ref name, .. }) if name == "exclude_radius")
-        );
-        // soft exclusion: the mixture fitted with the weights 1 - exp(-d^2 / r^2) of each point
-        let r = 0.1;
-        let soft = nominal_path(
-            &demos,
-            &obs,
-            &NominalParams::new(3)
-                .unwrap()
-                .with_exclude_radius(r)
-                .unwrap()
-                .with_soft_exclusion(true),
-        )
-        .unwrap();
-        assert_eq!(soft.n_excluded, 0);
-        let t = 50;
-        let mut x = DMatrix::zeros(3 * t, 3);
-        let mut w = vec![1.0; 3 * t];
-        for (di, demo) in demos.iter().enumerate() {
-            let d = resample(demo, t).unwrap();
-            for j in 0..t {
-                x[(di * t + j, 0)] = j as f64 / (t - 1) as f64;
-                x[(di * t + j, 1)] = d[(j, 0)];
-                x[(di * t + j, 2)] = d[(j, 1)];
-                if di == 0 {
-                    let d2 = (d[(j, 0)] - 1.0).powi(2) + (d[(j, 1)] - 0.5).powi(2);
-                    w[j] = 1.0 - (-d2 / (r * r)).exp();
-                }
-            }
-        }
-        assert!(w.iter().any(|&v| v < 0.5));
-        let direct = gmm::fit(&x, Some(&w), NominalParams::new(3).unwrap().gmm()).unwrap();
-        let tq = DMatrix::from_fn(t, 1, |j, _| j as f64 / (t - 1) as f64);
-        let want = regress(&direct.mixture, &[0], &tq).unwrap().mean_matrix();
-        assert!((&soft.mean - &want).abs().max() < 1e-12);
-        assert!(
-            (&soft.mean - &np2.mean).abs().max() > 1e-9,
-            "soft differs from hard"
-        );
     }
 }

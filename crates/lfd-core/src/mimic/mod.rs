@@ -1,0 +1,16 @@
+//! The mimic tier (paper Sec. III): a Gaussian mixture over the `(t, x)` points of all
+//! demonstrations and Gaussian mixture regression on `t` for the noise-free nominal path.
+//!
+//! * [`kmeans`]: weighted k-means (k-means++ seeding, Lloyd iterations), the mixture's
+//!   initialisation.
+//! * [`gmm`]: the mixture's settings ([`gmm::GmmParams`]), the model ([`gmm::GaussianMixture`]),
+//!   its kernels and the EM fit.
+//! * [`gmr`]: conditioning a mixture on some of its dimensions ([`gmr::Gmr`],
+//!   [`gmr::Conditional`]).
+//! * [`nominal`]: the nominal path of a set of demos (resampling, exclusion near obstacles, fit,
+//!   GMR) and the choice of the number of components by BIC.
+
+pub mod gmm;
+pub mod gmr;
+pub mod kmeans;
+pub mod nominal;
