@@ -204,29 +204,35 @@ impl Gmr {
         let mut mean = vec![0.0; n * dout];
         let mut cov = vec![0.0; n * dout * dout];
         let (sm, sc) = (QCHUNK * dout, QCHUNK * dout * dout);
+        // Each chunk reports whether any of its outputs is non-finite (checked in the kernels'
+        // registers, so the common all-finite case costs no extra pass over the outputs).
         let one = |(ch, (m, c)): (usize, (&mut [f64], &mut [f64]))| {
             self.predict_chunk(x_in, ch * QCHUNK, ((ch + 1) * QCHUNK).min(n), m, c)
         };
-        if n * self.k < PAR_MIN_WORK || rayon::current_num_threads() == 1 {
+        let bad: Vec<bool> = if n * self.k < PAR_MIN_WORK || rayon::current_num_threads() == 1 {
             // small batches or one thread: stay on the caller's thread (same chunks, same
             // results; a hand-off to the pool costs more than it saves below ~20 us of work)
             mean.chunks_mut(sm)
                 .zip(cov.chunks_mut(sc))
                 .enumerate()
-                .for_each(one);
+                .map(one)
+                .collect()
         } else {
             mean.par_chunks_mut(sm)
                 .zip(cov.par_chunks_mut(sc))
                 .enumerate()
-                .for_each(one);
-        }
-        for i in 0..n {
-            let (mr, cr) = (
-                &mut mean[i * dout..(i + 1) * dout],
-                &mut cov[i * dout * dout..(i + 1) * dout * dout],
-            );
-            if mr.iter().chain(cr.iter()).any(|v| !v.is_finite()) {
-                self.far_row(x_in, i, mr, cr)?;
+                .map(one)
+                .collect()
+        };
+        for (ch, _) in bad.iter().enumerate().filter(|(_, &b)| b) {
+            for i in ch * QCHUNK..((ch + 1) * QCHUNK).min(n) {
+                let (mr, cr) = (
+                    &mut mean[i * dout..(i + 1) * dout],
+                    &mut cov[i * dout * dout..(i + 1) * dout * dout],
+                );
+                if mr.iter().chain(cr.iter()).any(|v| !v.is_finite()) {
+                    self.far_row(x_in, i, mr, cr)?;
+                }
             }
         }
         Ok(Conditional {
@@ -313,7 +319,7 @@ impl Gmr {
         c1: usize,
         mean: &mut [f64],
         cov: &mut [f64],
-    ) {
+    ) -> bool {
         #[cfg(target_arch = "x86_64")]
         {
             #[cfg(lfd_avx512)]
@@ -339,7 +345,7 @@ impl Gmr {
         c1: usize,
         mean: &mut [f64],
         cov: &mut [f64],
-    ) {
+    ) -> bool {
         self.predict_chunk_impl::<true>(x, c0, c1, mean, cov)
     }
 
@@ -352,7 +358,7 @@ impl Gmr {
         c1: usize,
         mean: &mut [f64],
         cov: &mut [f64],
-    ) {
+    ) -> bool {
         self.predict_chunk_impl::<true>(x, c0, c1, mean, cov)
     }
 
@@ -364,7 +370,7 @@ impl Gmr {
         c1: usize,
         mean: &mut [f64],
         cov: &mut [f64],
-    ) {
+    ) -> bool {
         macro_rules! fixed {
             ($($i:literal, $o:literal);*) => {
                 match (self.in_dims.len(), self.out_dims.len()) {
@@ -412,7 +418,7 @@ impl Gmr {
         c1: usize,
         mean_out: &mut [f64],
         cov_out: &mut [f64],
-    ) {
+    ) -> bool {
         let k = self.k;
         let n = x.nrows();
         let data = x.as_slice();
@@ -457,6 +463,7 @@ impl Gmr {
         let mut mx = [0.0; QCHUNK];
         let mut s = [0.0; QCHUNK];
         normalise_chunk::<F>(nb, &mut lp, &mut mx, &mut s);
+        let mut poison = [0.0; LANES];
         for b in 0..nb {
             let sb = lanes(&s, b);
             let mut inv = [0.0; LANES];
@@ -496,19 +503,36 @@ impl Gmr {
                     }
                 }
             }
+            let mut mv = [[0.0; LANES]; DO];
+            let mut cvv = [[[0.0; LANES]; DO]; DO];
+            for a in 0..DO {
+                for t in 0..LANES {
+                    mv[a][t] = m0[a][t] + ebar[a][t];
+                    poison[t] = madd::<F>(mv[a][t], 0.0, poison[t]);
+                }
+                for bb in 0..=a {
+                    for t in 0..LANES {
+                        cvv[a][bb][t] = cv[a][bb][t] - ebar[a][t] * ebar[bb][t];
+                        poison[t] = madd::<F>(cvv[a][bb][t], 0.0, poison[t]);
+                    }
+                }
+            }
             let lim = (m - b * LANES).min(LANES);
             for t in 0..lim {
                 let i = b * LANES + t;
                 for a in 0..DO {
-                    mean_out[i * DO + a] = m0[a][t] + ebar[a][t];
+                    mean_out[i * DO + a] = mv[a][t];
                     for bb in 0..=a {
-                        let v = cv[a][bb][t] - ebar[a][t] * ebar[bb][t];
+                        let v = cvv[a][bb][t];
                         cov_out[i * DO * DO + a * DO + bb] = v;
                         cov_out[i * DO * DO + bb * DO + a] = v;
                     }
                 }
             }
         }
+        // `v * 0 + ...` stays 0 for finite `v` and becomes NaN for an infinite or NaN one (the
+        // padding lanes repeat the chunk's first query, so they add no false alarm).
+        poison.iter().any(|p| p.is_nan())
     }
 
     /// One chunk of queries for any dimensions, structure-of-arrays: every inner loop runs over
@@ -520,7 +544,7 @@ impl Gmr {
         c1: usize,
         mean_out: &mut [f64],
         cov_out: &mut [f64],
-    ) {
+    ) -> bool {
         let (k, di, dout) = (self.k, self.in_dims.len(), self.out_dims.len());
         let n = x.nrows();
         let data = x.as_slice();
@@ -607,16 +631,20 @@ impl Gmr {
                 }
             }
         }
+        let mut poison = 0.0;
         for i in 0..m {
             for a in 0..dout {
                 mean_out[i * dout + a] = mean[a][i];
+                poison += mean[a][i] * 0.0;
                 for b in 0..=a {
                     let v = cov[a * dout + b][i];
+                    poison += v * 0.0;
                     cov_out[i * dout * dout + a * dout + b] = v;
                     cov_out[i * dout * dout + b * dout + a] = v;
                 }
             }
         }
+        poison.is_nan()
     }
 
     /// Component `c`'s conditional mean `m_k(x) = mu_O + G (x - mu_I)`, output dimension `a`.
@@ -718,7 +746,7 @@ mod tests {
         // and the fixed-dimension kernel agrees with the generic one
         let mut mean = vec![0.0; 100 * 2];
         let mut cov = vec![0.0; 100 * 4];
-        gm.predict_chunk_dyn(&q, 0, 100, &mut mean, &mut cov);
+        assert!(!gm.predict_chunk_dyn(&q, 0, 100, &mut mean, &mut cov));
         for i in 0..200 {
             assert!((mean[i] - one.mean[i]).abs() < 1e-12);
         }
