@@ -13,8 +13,8 @@ from . import dmp as _dmp
 from . import gmm as _gmm  # noqa: I001
 
 # Submodules used as namespaces: lfd.io, lfd.metrics, lfd.scenarios (lfd.plot, lfd.experiments
-# and lfd.baselines need matplotlib or the peers and are imported on demand).
-from . import io, metrics, scenarios  # noqa: F401
+# and lfd.baselines need matplotlib or the peers and are imported on demand), lfd.model_selection.
+from . import io, metrics, model_selection, scenarios  # noqa: F401
 from . import ioc as _ioc
 from . import mpc as _mpc
 from . import task as _task

@@ -15,6 +15,9 @@ Commands
     demos, a path that misses its goal) print as ``lfd: warning: ...`` on stderr.
 ``lfd plot MODEL [-o PNG]``
     Draw what a model learnt: its nominal path and its reward around example obstacles.
+``lfd tune DEMOS --grid GRID.json [--cv loo|K] [--backend serial|threads|ray] -o MODEL``
+    Cross-validate every candidate of a settings grid over the demos (:mod:`lfd.model_selection`),
+    print the candidates' table and the best, and save the best refitted on all demos.
 
 Warnings (:class:`lfd.LfdWarning`: a start or goal far outside the demos, a path that misses its
 goal) print as one line ``lfd: warning: ...`` on stderr. Long fits show a progress bar on stderr
@@ -61,7 +64,9 @@ class _Progress:
     total), and the last iteration when the fit ends (:meth:`close`).
     """
 
-    def __init__(self, total: Optional[int], stream=None, enabled: bool = True, width: int = 24):
+    def __init__(self, total: Optional[int], stream=None, enabled: bool = True, width: int = 24,
+                 label: str = "fit", unit: str = "iteration", value: str = "loss"):  # fmt: skip
+        self.label, self.unit, self.value = label, unit, value
         self.total = total
         self.stream = sys.stderr if stream is None else stream
         self.enabled = enabled
@@ -92,10 +97,10 @@ class _Progress:
             done = min(self.iteration, self.total)
             filled = int(round(self.width * done / self.total))
             bar = "[" + "#" * filled + "." * (self.width - filled) + "] "
-            count = f"iteration {self.iteration}/{self.total}"
+            count = f"{self.unit} {self.iteration}/{self.total}"
         else:
-            bar, count = "", f"iteration {self.iteration}"
-        text = f"fit {bar}{count}  loss {self.loss:.6g}  {elapsed:.1f} s"
+            bar, count = "", f"{self.unit} {self.iteration}"
+        text = f"{self.label} {bar}{count}  {self.value} {self.loss:.6g}  {elapsed:.1f} s"
         self._text = text
         if self.tty:
             self.stream.write("\r" + text + "\033[K")
@@ -341,6 +346,78 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         print(f"warning: the IOC stopped early ({rep.get('termination')}); the learnt reward may not be "
               "optimal (more demos or other --starts/--max-iter may help)", file=sys.stderr)
     print(f"model written to {args.output}")
+    return 0
+
+
+def _tune_grid(path: str):
+    """The grid file: ``{"grid": {...} or [...], "model": {...}}``, or the grid alone."""
+    from . import io
+
+    data = io.read_json(path, "grid file")
+    if isinstance(data, dict) and "grid" in data:
+        unknown = set(data) - {"grid", "model"}
+        if unknown:
+            keys = ", ".join(sorted(unknown))
+            raise ValueError(f"{path}: unknown key(s) {keys} (expected 'grid' and 'model')")
+        base = data.get("model", {})
+        if not isinstance(base, dict):
+            raise ValueError(f"{path}: 'model' must be an object of TaskModel settings")
+        return data["grid"], base
+    return data, {}
+
+
+def _cv_arg(text: str):
+    if str(text).strip().lower() == "loo":
+        return "loo"
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'loo' or a number of folds, got {text!r}") from None
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    import lfd
+
+    from . import io, model_selection
+
+    demos = io.load_demos(args.demos)
+    grid, base = _tune_grid(args.grid)
+    try:
+        model = model_selection.with_params(lfd.TaskModel(), base)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{args.grid}: 'model': {_one_line(e)}".replace("`param_grid`: ", "")) from None
+    try:
+        candidates = model_selection.parameter_grid(grid)
+        for c in candidates:
+            model_selection.with_params(model, c)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{args.grid}: {_one_line(e)}".replace("`param_grid`", "grid")) from None
+    out_dir = os.path.dirname(os.path.abspath(args.output))
+    if not os.path.isdir(out_dir):
+        raise FileNotFoundError(f"{args.output}: the folder {out_dir} does not exist")
+    search = model_selection.GridSearch(
+        model, grid, cv=args.cv, scoring=args.scoring, backend=args.backend, n_jobs=args.jobs, seed=args.seed
+    )
+    n_folds = len(demos) if args.cv == "loo" else args.cv
+    print(f"tuning on {len(demos)} demos from {args.demos}: {len(candidates)} candidates x {n_folds} folds "
+          f"({args.backend})")  # fmt: skip
+    progress = _Progress(len(candidates) * n_folds, enabled=not args.quiet, label="tune", unit="fit",
+                         value="fits/s")  # fmt: skip
+    t0 = time.perf_counter()
+    try:
+        search.fit(demos, callback=lambda done, total: progress(done, done / (time.perf_counter() - t0)))
+    except KeyboardInterrupt:
+        progress.close()
+        stopped = f"the search was stopped after {progress.iteration} fits; no model written"
+        raise _Interrupted(stopped) from None
+    progress.close()
+    seconds = time.perf_counter() - t0
+    print(search.format_results())
+    best = search.results_[search.best_index_]
+    print(f"best: {search.best_params_} (mean score {search.best_score_:.6g}, "
+          f"MSE_R {best['mean_mse_r']:.4g}, Pr {best['mean_pr']:.1f} %)")  # fmt: skip
+    search.best_model_.save(args.output)
+    print(f"search time {seconds:.1f} s; best model (refitted on all demos) written to {args.output}")
     return 0
 
 
@@ -636,6 +713,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="obstacles of the reward map (default: one example per learnt class)",
     )
     g.set_defaults(func=_cmd_plot)
+
+    t = sub.add_parser(
+        "tune",
+        help="choose settings by cross-validation over the demos",
+        description="Cross-validate a grid of TaskModel settings over the demos; save the best refitted.",
+    )
+    t.add_argument("demos", metavar="DEMOS", help="task file: JSON (format lfd-demos) or .npz")
+    t.add_argument(
+        "--grid",
+        required=True,
+        metavar="GRID.json",
+        help='settings grid: {"n_components": [2, 4], "dmp__formulation": ["invariant", "2013"]}, or '
+        '{"grid": {...}, "model": {base settings, e.g. "max_iter": 30, "mpc__d_bounds": [-0.02, 0.02]}}',
+    )
+    t.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
+    t.add_argument("--cv", type=_cv_arg, default="loo", help="'loo' (default) or a number of folds K")
+    t.add_argument("--scoring", choices=("mse_r", "pr"), default="mse_r", help="score (default mse_r)")
+    t.add_argument("--backend", choices=("serial", "threads", "ray"), default="serial", help="default serial")
+    t.add_argument("--jobs", type=_INT, default=None, help="threads or Ray tasks at once (default: all)")
+    t.add_argument("--seed", type=_SEED, default=0, help="seed of the K-fold split (default 0)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_tune)
     return p
 
 
@@ -699,7 +798,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"lfd {lfd.__version__}")
             return 0
         if args.command is None:
-            raise _UsageError("a command is required: demo, fit, reproduce or plot (see 'lfd --help')")
+            raise _UsageError("a command is required: demo, fit, reproduce, plot or tune (see 'lfd --help')")
         return _run_command(args)
     except _UsageError as e:
         print(f"lfd: error: {_one_line(e)}", file=sys.stderr)
