@@ -1,0 +1,81 @@
+"""Which settings does cross-validation pick on the scenarios, and are they TaskModel's defaults?
+
+``python benches/tune_defaults.py [--json FILE] [--seeds 0,1,2] [--scenarios corridor,sweep]``
+
+For each scenario and seed: a grid of n_components x exclude_radius x DMP formulation x MPC
+horizon, leave-one-out over the 8 training demos (:class:`lfd.model_selection.GridSearch`,
+threads backend), the base model being ``lfd.TaskModel(mpc=scenario.mpc, classes=...)`` (the
+scenario's walls and lag; every other setting TaskModel's default). Prints per scenario the
+candidates ranked by their mean LOO MSE_R over the seeds and where the defaults stand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+import lfd
+from lfd import model_selection as ms
+from lfd import scenarios  # the paper's scenarios: lfd.paper.scenarios after issue 11
+
+GRID = {
+    "n_components": [3, 4, 5],
+    "exclude_radius": [0.0, 0.03],
+    "dmp__formulation": ["invariant", "2013"],
+    "mpc__horizon": [5, 10],
+}
+#: TaskModel's documented defaults on these settings (the horizon is lfd.MPC's and the scenarios').
+DEFAULTS = {"n_components": 4, "exclude_radius": 0.0, "dmp__formulation": "invariant", "mpc__horizon": 10}
+MM2 = 1e6
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", help="write the per-seed results here")
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--scenarios", default="corridor,sweep")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count())
+    args = ap.parse_args(argv)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    out = {"grid": GRID, "defaults": DEFAULTS, "runs": []}
+    candidates = ms.parameter_grid(GRID)
+    default_index = candidates.index(DEFAULTS)
+    for name in args.scenarios.split(","):
+        per_seed = []
+        for seed in seeds:
+            sc = getattr(scenarios, name)(seed)
+            model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), n_threads=1)
+            t0 = time.perf_counter()
+            s = ms.GridSearch(model, GRID, cv="loo", backend="threads", n_jobs=args.jobs, refit=False)
+            s.fit(list(sc.train))
+            secs = time.perf_counter() - t0
+            mse = [r["mean_mse_r"] for r in s.results_]
+            pr = [r["mean_pr"] for r in s.results_]
+            per_seed.append((mse, pr))
+            out["runs"].append({"scenario": name, "seed": seed, "seconds": secs, "best": s.best_params_,
+                                "mean_mse_r": mse, "mean_pr": pr,
+                                "mse_r": [r["mse_r"].tolist() for r in s.results_]})  # fmt: skip
+            print(f"{name} seed {seed}: {len(candidates)} x {s.n_splits_} fits in {secs:.0f} s; "
+                  f"best {s.best_params_} MSE_R {min(mse) * MM2:.3f} mm^2; "
+                  f"defaults {mse[default_index] * MM2:.3f} mm^2", flush=True)  # fmt: skip
+            if args.json:
+                with open(args.json, "w") as f:
+                    json.dump(out, f, indent=1)
+        mse = np.mean([m for m, _ in per_seed], axis=0)
+        pr = np.mean([p for _, p in per_seed], axis=0)
+        order = np.argsort(mse, kind="stable")
+        print(f"\n{name}, seeds {args.seeds}: mean LOO MSE_R [mm^2] and Pr [%] per candidate, best first")
+        for rank, i in enumerate(order, 1):
+            mark = "  <- TaskModel defaults" if i == default_index else ""
+            print(f"{rank:3d}  {mse[i] * MM2:8.3f}  {pr[i]:6.1f}  {candidates[i]}{mark}")
+        print(flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
