@@ -30,7 +30,8 @@ import warnings
 import numpy as np
 
 import lfd
-from lfd import metrics, scenarios
+from lfd import metrics
+from lfd.paper import scenarios
 
 
 def _scenario(name: str, seed: int):

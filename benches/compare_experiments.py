@@ -1,10 +1,10 @@
 """The experiments' methods, timed (``python benches/compare.py experiments``).
 
 On each built-in scenario (``corridor``, ``sweep``; 8 training demos, 4 test environments), the two
-methods of the baseline table that react to obstacles (``lfd.experiments``):
+methods of the baseline table that react to obstacles (``lfd.paper.experiments``):
 
 - *learn from the training demos*: ``lfd.TaskModel.fit`` (GMM/GMR, DMP and inverse optimal control)
-  against the coupling baseline's grid search (``lfd.baselines.tune_coupling``: movement_primitives'
+  against the coupling baseline's grid search (``lfd.paper.baselines.tune_coupling``: movement_primitives'
   DMP with ``CouplingTermObstacleAvoidance2D``, 30 (gamma, beta) pairs, 8 rollouts each; quick: the
   3 x 2 grid). Different work for the same purpose (fit the obstacle response to the demos);
 - *plan the 4 test environments*: ``TaskModel.reproduce_batch`` (DMP nominal, then the MPC with the
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from compare import median_time
-from lfd import baselines, experiments
+from lfd.paper import baselines, experiments
 
 
 def _scenario(name: str, quick: bool) -> list[dict]:

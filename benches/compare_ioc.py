@@ -17,7 +17,7 @@ import numpy as np
 
 import baseline_ioc
 import lfd
-from lfd import scenarios
+from lfd.paper import scenarios
 
 
 def _start(sc):

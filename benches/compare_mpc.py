@@ -15,7 +15,7 @@ import numpy as np
 import baseline_mpc
 import lfd
 from compare import median_time
-from lfd import scenarios
+from lfd.paper import scenarios
 
 T_PLAN = 201
 

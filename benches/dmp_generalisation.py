@@ -24,7 +24,7 @@ def rms(a, b):
 
 
 def nominal(kind, seed=0):
-    sc = getattr(lfd.scenarios, kind)(seed=seed)
+    sc = getattr(lfd.paper.scenarios, kind)(seed=seed)
     nom = lfd.nominal_path(sc.train, n_components=4, exclude_radius=0.03)
     t = np.asarray(nom.times)
     return np.asarray(nom.mean), float(t[1] - t[0])

@@ -15,7 +15,8 @@ import argparse
 import numpy as np
 
 import lfd
-from lfd import metrics, scenarios
+from lfd import metrics
+from lfd.paper import scenarios
 
 
 def geometry() -> None:

@@ -3,7 +3,7 @@
     python scripts/figures.py [--out docs/figures] [--seed 0] [corridor] [sweep]
 
 For each scenario (``corridor``: the da Vinci pick and place; ``sweep``: the UR5 sweep), fits the
-task model as ``python -m lfd.experiments`` does and draws (:mod:`lfd.experiments`' ``draw_*``)
+task model as ``python -m lfd.paper.experiments`` does and draws (:mod:`lfd.paper.experiments`' ``draw_*``)
 
 - ``<scenario>_demos.png``: the demonstrations (training red, test blue dashed), their obstacles and
   the GMR nominal path (the paper's Fig. 4a);
@@ -28,7 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import lfd  # noqa: E402
-from lfd import experiments  # noqa: E402
+from lfd.paper import experiments  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 #: Figure size of the path plots (the corridor is long and narrow).

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import scenarios
+from lfd.paper import scenarios
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benches"))
 import baseline_mpc  # noqa: E402

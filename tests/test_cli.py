@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import io, scenarios
+from lfd import io
+from lfd.paper import scenarios
 
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", RAYON_NUM_THREADS=os.environ.get("RAYON_NUM_THREADS", "2"))
 
@@ -473,7 +474,7 @@ def test_three_dimensional_fit_reproduce_and_plot(tmp_path):
 def test_tables_never_print_minus_zero():
     from types import SimpleNamespace
 
-    from lfd import experiments
+    from lfd.paper import experiments
 
     assert experiments._f1(-0.04, 6) == "   0.0" and experiments._f1(-0.06, 6) == "  -0.1"
     rows = [{"method": "DMP", "mse_r": 1.0, "pr": -1e-13, "train_mse_r": 1.0, "note": ""}]

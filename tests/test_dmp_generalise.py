@@ -28,7 +28,7 @@ def rms(a, b):
 
 
 def corridor_nominal(seed):
-    sc = lfd.scenarios.corridor(seed=seed)
+    sc = lfd.paper.scenarios.corridor(seed=seed)
     nom = lfd.nominal_path(sc.train, n_components=4, exclude_radius=0.03)
     t = np.asarray(nom.times)
     return np.asarray(nom.mean), float(t[1] - t[0])

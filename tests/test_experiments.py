@@ -1,4 +1,4 @@
-"""The experiments' baseline table (lfd.experiments) and its baselines (lfd.baselines)."""
+"""The experiments' baseline table (lfd.paper.experiments) and its baselines (lfd.paper.baselines)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import baselines
+from lfd.paper import baselines
 
 mp = pytest.importorskip("movement_primitives")
 
@@ -20,7 +20,7 @@ def _sweep_nominal(n=T):
 
 
 # --------------------------------------------------------------------------------------------------
-# lfd.baselines on their own (no task model)
+# lfd.paper.baselines on their own (no task model)
 
 
 def test_coupling_dmp_without_obstacles_follows_the_nominal():
@@ -92,7 +92,7 @@ def test_baseline_bad_input():
 
 @pytest.fixture(scope="module", params=["corridor", "sweep"])
 def experiment(request):
-    from lfd import experiments
+    from lfd.paper import experiments
 
     return experiments.run(request.param, seed=0, quick=True)
 
@@ -138,7 +138,7 @@ def test_the_dmp_follows_a_moved_goal_and_the_nominal_does_not(experiment):
 
 
 def test_formatted_tables(experiment):
-    from lfd import experiments
+    from lfd.paper import experiments
 
     text = experiments.format_baselines(experiment)
     assert "lowest test MSE_R: lfd" in text

@@ -251,8 +251,8 @@ def test_bad_input_is_rejected_clearly():
 @pytest.mark.parametrize("name", ["corridor", "sweep"])
 @pytest.mark.parametrize("noise", [0.0, 0.002])
 def test_exact_gradient_on_the_scenarios(name, noise):
-    """Issue 5, must-show 1 on lfd.scenarios (training demos, true nominal, start off the truth)."""
-    from lfd import scenarios
+    """Issue 5, must-show 1 on lfd.paper.scenarios (training demos, true nominal, start off the truth)."""
+    from lfd.paper import scenarios
 
     sc = getattr(scenarios, name)(0, noise=noise)
     ioc = lfd.IOC(list(sc.classes), mpc=sc.mpc)

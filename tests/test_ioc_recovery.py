@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import metrics, scenarios
+from lfd import metrics
+from lfd.paper import scenarios
 
 #: Relative profile sensitivity below which a component counts as poorly determined.
 IDENT_THRESHOLD = 1e-2

@@ -170,7 +170,7 @@ def test_auto_components_bring_the_nominal_closer_to_the_truth(name):
 
     rms = {"4": [], "auto": []}
     for seed in range(4):
-        sc = getattr(lfd.scenarios, name)(seed)
+        sc = getattr(lfd.paper.scenarios, name)(seed)
         k, bic = select_n_components(sc.train, exclude_radius=0.03, seed=0)
         assert k in AUTO_COMPONENTS and bic[k] == min(bic.values())
         assert select_n_components(sc.train, exclude_radius=0.03, seed=0) == (k, bic)  # deterministic

@@ -269,7 +269,7 @@ LONG_CALLS = {
         "lfd.nominal_path(demos, n_components=12)",
     ),
     "plan_batch": (
-        "sc = lfd.scenarios.corridor(seed=0, n_samples=400)\n"
+        "sc = lfd.paper.scenarios.corridor(seed=0, n_samples=400)\n"
         "envs = [list(d.obstacles) for d in sc.train] * 64",
         "lfd.plan_batch(sc.nominal, envs, sc.reward, lfd.MPC(horizon=40))",
     ),

@@ -32,7 +32,7 @@ def dmp():
 
 @pytest.fixture(scope="module")
 def model_json():
-    sc = lfd.scenarios.corridor(seed=0)
+    sc = lfd.paper.scenarios.corridor(seed=0)
     return lfd.TaskModel(mpc=sc.mpc, max_iter=2, exclude_radius=0.04).fit(sc.train).to_json()
 
 

@@ -1,4 +1,5 @@
-"""lfd.scenarios: the generators of the paper's two experiments, checked against the model that made them."""
+"""lfd.paper.scenarios: the generators of the paper's two experiments, checked against the model
+that made them."""
 
 from functools import lru_cache
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import scenarios
+from lfd.paper import scenarios
 
 
 @lru_cache(maxsize=None)

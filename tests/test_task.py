@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lfd
-import lfd.scenarios
+import lfd.paper.scenarios
 
 
 def _demos(n=4, T=80, seed=0):
@@ -166,7 +166,7 @@ def test_a_model_saved_in_python_plans_identically_in_rust(fitted, tmp_path):
 
 @pytest.fixture(scope="module")
 def corridor_model():
-    sc = lfd.scenarios.corridor(seed=0)
+    sc = lfd.paper.scenarios.corridor(seed=0)
     return sc, lfd.TaskModel(mpc=sc.mpc, exclude_radius=0.03).fit(sc.train)
 
 

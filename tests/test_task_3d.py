@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import io, scenarios
+from lfd import io
+from lfd.paper import scenarios
 from test_cli import run
 
 

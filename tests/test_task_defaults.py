@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lfd
-from lfd import scenarios
+from lfd.paper import scenarios
 
 SCENARIOS = {"corridor": scenarios.corridor, "sweep": scenarios.sweep, "reach3d": scenarios.reach3d}
 

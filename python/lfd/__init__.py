@@ -9,23 +9,33 @@ Generalizable Robot Tasks from Human Demonstration" (ICRA 2015), with a Rust cor
 - all three: :class:`TaskModel`.
 """
 
+import sys as _sys  # noqa: I001
+
 from . import dmp as _dmp
 from . import gmm as _gmm  # noqa: I001
 
-# Submodules used as namespaces: lfd.io, lfd.metrics, lfd.scenarios (lfd.plot, lfd.experiments
-# and lfd.baselines need matplotlib or the peers and are imported on demand).
-from . import io, metrics, scenarios  # noqa: F401
+# Submodules used as namespaces: lfd.io, lfd.metrics, lfd.paper (lfd.plot needs matplotlib and is
+# imported on demand).
+from . import io, metrics, paper  # noqa: F401
 from . import ioc as _ioc
 from . import mpc as _mpc
 from . import task as _task
 from ._core import __version__
 from .demo import Demo, Obstacle
 from .dmp import *  # noqa: F403
-from .errors import ConvergenceError, LfdError, LinAlgError, NotFittedError
+from .errors import ConvergenceError, LfdError, LfdWarning, LinAlgError, NotFittedError
 from .gmm import *  # noqa: F403
 from .ioc import *  # noqa: F403
 from .mpc import *  # noqa: F403
 from .task import *  # noqa: F403
+
+# lfd.scenarios, lfd.experiments, lfd.baselines: the former paths of the lfd.paper modules, kept
+# as aliases of the same module objects (``import lfd.scenarios`` works).
+from .paper import baselines, experiments, scenarios  # noqa: F401, E402
+
+for _name in ("scenarios", "experiments", "baselines"):
+    _sys.modules[f"{__name__}.{_name}"] = getattr(paper, _name)
+del _name
 
 __all__ = [
     "__version__",
@@ -35,6 +45,7 @@ __all__ = [
     "LinAlgError",
     "ConvergenceError",
     "NotFittedError",
+    "LfdWarning",
     *_gmm.__all__,
     *_dmp.__all__,
     *_mpc.__all__,

@@ -3,7 +3,7 @@
 Commands
 --------
 ``lfd demo [corridor|sweep]``
-    The whole pipeline on built-in scenario data (:mod:`lfd.scenarios`): fits a task model on the
+    The whole pipeline on built-in scenario data (:mod:`lfd.paper.scenarios`): fits a task model on the
     training demos, prints the results table (training and test ``MSE_R``, ``MSE_av``, ``Pr``, the
     learnt theta against the truth, the fit time, and the tiers side by side on the test
     environments) and writes a figure (``--figure PATH``, default ``lfd-demo-<scenario>.png``).
@@ -16,7 +16,7 @@ Commands
 ``lfd plot MODEL [-o PNG]``
     Draw what a model learnt: its nominal path and its reward around example obstacles.
 
-Warnings (:class:`lfd.LfdWarning`: a start or goal far outside the demos, a path that misses its
+Warnings (:class:`LfdWarning`: a start or goal far outside the demos, a path that misses its
 goal) print as one line ``lfd: warning: ...`` on stderr. Long fits show a progress bar on stderr
 (a few lines only when stderr is not a terminal); Ctrl-C stops a fit cleanly (exit status 130).
 Every error (missing file, bad JSON, wrong shapes, unknown class, bad arguments) prints one line
@@ -33,6 +33,15 @@ import time
 from typing import Optional, Sequence
 
 import numpy as np
+
+from . import io, plot
+from ._core import __version__
+from .demo import Obstacle
+from .errors import LfdError, LfdWarning
+from .mpc import MPC
+from .paper import experiments
+from .paper.experiments import _legend_below, fit_summary, summary_figure, theta_lines, theta_table
+from .task import TaskModel
 
 __all__ = ["main", "build_parser"]
 
@@ -163,14 +172,12 @@ def _point(text: str, what: str, dim: Optional[int] = None) -> np.ndarray:
 
 
 def _obstacles(texts: Sequence[str], dim: Optional[int] = None) -> list:
-    import lfd
-
     out = []
     for text in texts or ():
         cls, sep, coords = str(text).rpartition(":")
         if not sep or not cls:
             raise ValueError(f"--obstacle: expected CLASS:X,Y (e.g. marker:0.1,0.02), got {text!r}")
-        out.append(lfd.Obstacle(_point(coords, f"--obstacle {text!r}", dim), cls))
+        out.append(Obstacle(_point(coords, f"--obstacle {text!r}", dim), cls))
     return out
 
 
@@ -194,13 +201,11 @@ def _bounds(text: Optional[str]):
 
 
 def _load_model(path: str):
-    import lfd
-
     if not os.path.exists(path):
         raise FileNotFoundError(f"{path}: no such model file")
     if os.path.isdir(path):
         raise IsADirectoryError(f"{path}: is a directory, not a model file")
-    return lfd.TaskModel.load(path)
+    return TaskModel.load(path)
 
 
 def _plt():
@@ -233,14 +238,10 @@ def _save(fig, path: str) -> None:
 
 
 def lfd_version() -> str:
-    import lfd
-
-    return f"lfd {lfd.__version__}"
+    return f"lfd {__version__}"
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from . import experiments
-
     t_start = time.perf_counter()
     figure = None if args.no_figure else (args.figure or f"lfd-demo-{args.scenario}.png")
     if figure is not None:
@@ -256,7 +257,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(experiments.format_results(exp))
     print()
     print(experiments.format_baselines(exp))
-    print("(the movement_primitives coupling baseline: python -m lfd.experiments " + args.scenario + ")")
+    print(f"(the movement_primitives coupling baseline: python -m lfd.paper.experiments {args.scenario})")
     if figure is not None:
         path = figure
         plt = _plt()
@@ -273,17 +274,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def demo_figure(exp):
     """The demo's figure: the paper's Fig. 4a, 4b, 5 and 7c-d for one experiment, in one image."""
-    from .experiments import summary_figure
-
     _need_plt("the demo figure")
     return summary_figure(exp)
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
-    import lfd
-
-    from . import io
-
     demos = io.load_demos(args.demos)
     mpc_kw = {"horizon": args.horizon, "lag": args.lag}
     if args.u_max is not None:
@@ -296,8 +291,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         mpc_kw["d_bounds"] = (-args.walls, args.walls)
     elif args.d_bounds is not None:
         mpc_kw["d_bounds"] = _bounds(args.d_bounds)
-    mpc = lfd.MPC(**mpc_kw)
-    model = lfd.TaskModel(
+    mpc = MPC(**mpc_kw)
+    model = TaskModel(
         n_components=args.components,
         exclude_radius=args.exclude_radius,
         soft_exclusion=args.soft_exclusion,
@@ -327,8 +322,6 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     progress.close()
     seconds = time.perf_counter() - t0
     model.save(args.output)
-    from .experiments import fit_summary, theta_lines, theta_table
-
     rep = getattr(model, "report_", None) or {}
     if model.n_components == "auto":
         print(f"components: {model.n_components_} (auto: the lowest BIC of K = 1 to 10)")
@@ -408,12 +401,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             what = f"trajectory of {path.shape[0]} points over {args.duration:g} s"
         print(f"{what} written to {args.output}", file=info)
     if args.plot is not None:
-        from . import plot
-
         s = model.start_ if start is None else start
         g = model.goal_ if goal is None else goal
-        from .experiments import _legend_below
-
         views = _views(dim)
         nominal = np.asarray(model.nominal_for(s, g), dtype=float)
         # each panel about as tall as the view's aspect needs, plus room for the legend
@@ -439,8 +428,6 @@ def _view_name(view) -> str:
 
 def _example_obstacles(model) -> list:
     """One obstacle of each learnt class beside the nominal path (for ``lfd plot``)."""
-    import lfd
-
     nominal = np.asarray(model.nominal_, dtype=float)
     classes = list(model.classes_)
     if not classes:
@@ -459,21 +446,17 @@ def _example_obstacles(model) -> list:
             normal = axis - tangent * float(axis @ tangent)
             normal /= np.linalg.norm(normal)
         side = 1.0 if i % 2 == 0 else -1.0
-        out.append(lfd.Obstacle(nominal[k] + side * 0.02 * extent * normal, c))
+        out.append(Obstacle(nominal[k] + side * 0.02 * extent * normal, c))
     return out
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from . import io, plot
-
     model = _load_model(args.model)
     dim = int(np.asarray(model.nominal_).shape[1])
     plt = _need_plt("lfd plot")
     demos = io.load_demos(args.demos) if args.demos else []
     obstacles = _obstacles(args.obstacle, dim) if args.obstacle else _example_obstacles(model)
     path = np.asarray(model.reproduce(obstacles=obstacles), dtype=float)
-    from .experiments import _legend_below
-
     nominal = np.asarray(model.nominal_, dtype=float)
     views = _views(dim)
     extent = np.ptp(nominal[:, :2], axis=0)
@@ -668,11 +651,8 @@ def _message(exc: BaseException) -> str:
 
 
 def _run_command(args) -> int:
-    """Runs a command; lfd's warnings (:class:`lfd.LfdWarning`) print as one ``lfd: warning:`` line."""
+    """Runs a command; lfd's warnings (:class:`LfdWarning`) print as one ``lfd: warning:`` line."""
     import warnings
-
-    from .task import LfdWarning
-
     with warnings.catch_warnings():
         warnings.simplefilter("always", LfdWarning)
         default = warnings.showwarning
@@ -694,9 +674,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         args = build_parser().parse_args(_join_negative_points(argv))
         if args.version:
-            import lfd
-
-            print(f"lfd {lfd.__version__}")
+            print(f"lfd {__version__}")
             return 0
         if args.command is None:
             raise _UsageError("a command is required: demo, fit, reproduce or plot (see 'lfd --help')")
@@ -715,8 +693,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except Exception as e:  # every error is one line; --traceback shows the details
         if show_traceback:
             raise
-        from .errors import LfdError
-
         known = (OSError, ValueError, TypeError, ImportError, LfdError)
         prefix = "" if isinstance(e, known) else f"unexpected {type(e).__name__}: "
         hint = "" if isinstance(e, known) else " (rerun with --traceback for details)"

@@ -8,15 +8,27 @@ types), always naming the argument. Numerical failures raise lfd's own classes:
   increase ``reg_covar``).
 - :class:`ConvergenceError`: an iterative method did not converge or produced non-finite values.
 
+A result to check before a robot runs it warns with :class:`LfdWarning`.
+
 A method that needs a fitted model raises :class:`NotFittedError` (a :class:`ValueError`, and a
 :class:`RuntimeError` as :class:`lfd.DMP` raised before) when it has not been fitted.
 """
 
 from ._core import ConvergenceError, LfdError, LinAlgError
 
-__all__ = ["LfdError", "LinAlgError", "ConvergenceError", "NotFittedError"]
+__all__ = ["LfdError", "LinAlgError", "ConvergenceError", "NotFittedError", "LfdWarning"]
 
 
 class NotFittedError(ValueError, RuntimeError):
     """A method that needs a fitted model was called before ``fit`` (or ``load``)."""
 
+
+
+class LfdWarning(UserWarning):
+    """A result that lfd computed but that should be checked before a robot runs it.
+
+    Raised (with :func:`warnings.warn`) by :meth:`lfd.TaskModel.reproduce` when a start or goal
+    lies far outside what the demonstrations cover, or when a planned path misses its goal.
+    Silence it with ``warnings.simplefilter("ignore", lfd.LfdWarning)`` or turn it into an error
+    with ``"error"``.
+    """

@@ -11,10 +11,10 @@ import numpy as np
 
 from . import _check, _core
 from .demo import Demo, Obstacle
-from .errors import NotFittedError
+from .errors import LfdWarning, NotFittedError
 from .io import parse_json
 
-__all__ = ["TaskModel", "Trajectory", "LfdWarning", "select_n_components", "AUTO_COMPONENTS"]
+__all__ = ["TaskModel", "Trajectory", "select_n_components", "AUTO_COMPONENTS"]
 
 #: The range of K that ``n_components="auto"`` searches (:func:`select_n_components`).
 AUTO_COMPONENTS = range(1, 11)
@@ -27,16 +27,6 @@ COVERAGE_EXTENT = 0.25
 #: ``reproduce`` warns when the path's last sample is farther from the goal than this fraction of
 #: the path's extent.
 GOAL_TOLERANCE = 1e-3
-
-
-class LfdWarning(UserWarning):
-    """A result that lfd computed but that should be checked before a robot runs it.
-
-    Raised (with :func:`warnings.warn`) by :meth:`TaskModel.reproduce` when a start or goal lies
-    far outside what the demonstrations cover, or when a planned path misses its goal. Silence it
-    with ``warnings.simplefilter("ignore", lfd.LfdWarning)`` or turn it into an error with
-    ``"error"``.
-    """
 
 
 class Trajectory(NamedTuple):
@@ -425,7 +415,7 @@ class TaskModel:
     Examples
     --------
     >>> import lfd
-    >>> sc = lfd.scenarios.corridor(seed=0)
+    >>> sc = lfd.paper.scenarios.corridor(seed=0)
     >>> model = lfd.TaskModel(mpc=sc.mpc, exclude_radius=0.04).fit(sc.train)   # doctest: +SKIP
     >>> path = model.reproduce(obstacles=[lfd.Obstacle([0.1, 0.01], "marker")])  # doctest: +SKIP
     """

@@ -29,7 +29,7 @@ X = np.random.default_rng(0).normal(size=(400, 3))
 
 
 def _calls():
-    sc = lfd.scenarios.corridor(seed=0)
+    sc = lfd.paper.scenarios.corridor(seed=0)
     model = lfd.TaskModel(mpc=sc.mpc, max_iter=2, exclude_radius=0.04).fit(sc.train)
     dmp = lfd.DMP(n_basis=20).fit(NOM, dt=0.04)
     gmm = lfd.GaussianMixture(3, seed=1).fit(X)
@@ -96,7 +96,7 @@ def _child(name: str) -> list:
     script = textwrap.dedent(
         f"""
         import sys, time, numpy as np, lfd
-        sc = lfd.scenarios.corridor(seed=0)
+        sc = lfd.paper.scenarios.corridor(seed=0)
         LONG_NOM = np.column_stack([np.linspace(0, 1, 3000), 0.01 * np.sin(np.linspace(0, 3, 3000))])
         {_SETUP.get(name, "")}
         print("ready", flush=True)

@@ -52,8 +52,9 @@ from typing import Optional
 
 import numpy as np
 
-from .demo import Demo, Obstacle
-from .errors import ConvergenceError
+from ..demo import Demo, Obstacle
+from ..errors import ConvergenceError
+from ..mpc import MPC, Reward, plan_batch
 
 __all__ = ["Scenario", "corridor", "sweep", "reach3d", "time_profile", "goal_scaled"]
 
@@ -262,9 +263,7 @@ def _shifted(layout: _Layout, normals: np.ndarray, delta: float) -> list:
 
 
 def _plans(nominals: list, envs: list, reward, mpc) -> list:
-    import lfd
-
-    return lfd.plan_batch(nominals, envs, reward, mpc)
+    return plan_batch(nominals, envs, reward, mpc)
 
 
 def _accept(plan, plus, minus, nominal) -> tuple:
@@ -458,8 +457,6 @@ def corridor(
     -------
     Scenario
     """
-    import lfd
-
     _check_common(seed, n_train, n_test, n_samples, noise)
     for name, v, lo, hi in (
         ("length", length, 0.15, 0.5),
@@ -472,9 +469,9 @@ def corridor(
     h = time_profile(T)
     nominal = np.column_stack([length * h, bend * np.sin(np.pi * h)])
     normals = _left_normals(nominal)
-    reward = lfd.Reward(Q=list(CORRIDOR_Q), R_inv={k: list(v) for k, v in CORRIDOR_R_INV.items()})
+    reward = Reward(Q=list(CORRIDOR_Q), R_inv={k: list(v) for k, v in CORRIDOR_R_INV.items()})
     wall_bounds = (-float(walls), float(walls))
-    mpc = lfd.MPC(horizon=10, lag=0.5, d_bounds=wall_bounds)
+    mpc = MPC(horizon=10, lag=0.5, d_bounds=wall_bounds)
     layout_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 1]))
 
     arc = _arc_length(nominal)
@@ -541,8 +538,6 @@ def sweep(
     -------
     Scenario
     """
-    import lfd
-
     _check_common(seed, n_train, n_test, n_samples, noise)
     g = np.asarray(goal, dtype=float).reshape(-1)
     if g.shape != (2,) or not np.all(np.isfinite(g)) or g[0] < 0.2 or abs(g[1]) < 0.03:
@@ -562,8 +557,8 @@ def sweep(
     h = time_profile(T)
     start = np.zeros(2)
     nominal = np.column_stack([g[0] * h, g[1] * h**2])
-    reward = lfd.Reward(Q=list(SWEEP_Q), R_inv={k: list(v) for k, v in SWEEP_R_INV.items()})
-    mpc = lfd.MPC(horizon=10, lag=0.5)
+    reward = Reward(Q=list(SWEEP_Q), R_inv={k: list(v) for k, v in SWEEP_R_INV.items()})
+    mpc = MPC(horizon=10, lag=0.5)
     ss = np.random.SeedSequence([int(seed), 2])
     layout_rng = np.random.default_rng(ss)
     goal_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 3]))
@@ -648,8 +643,6 @@ def reach3d(
     -------
     Scenario
     """
-    import lfd
-
     _check_common(seed, n_train, n_test, n_samples, noise)
     g = np.asarray(goal, dtype=float).reshape(-1)
     if g.shape != (3,) or not np.all(np.isfinite(g)) or g[0] < 0.2 or abs(g[1]) < 0.03 or abs(g[2]) > 0.3:
@@ -660,8 +653,8 @@ def reach3d(
     h = time_profile(T)
     nominal = np.column_stack([g[0] * h, g[1] * h**2, g[2] * h])
     normals = _xy_normals(nominal)
-    reward = lfd.Reward(Q=list(REACH3D_Q), R_inv={k: list(v) for k, v in REACH3D_R_INV.items()})
-    mpc = lfd.MPC(horizon=10, lag=0.5)
+    reward = Reward(Q=list(REACH3D_Q), R_inv={k: list(v) for k, v in REACH3D_R_INV.items()})
+    mpc = MPC(horizon=10, lag=0.5)
     layout_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 4]))
     length_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 5]))
 

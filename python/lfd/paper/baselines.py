@@ -1,6 +1,6 @@
 r"""Baselines for the experiments: each tier alone, and a classic obstacle-avoiding DMP.
 
-The experiments (:mod:`lfd.experiments`) compare, on the held-out test environments, the paths of
+The experiments (:mod:`lfd.paper.experiments`) compare, on the held-out test environments, the paths of
 
 - **GMR nominal** (:func:`nominal_paths`): the mimic tier alone, the GMM/GMR mean path
   :math:`\zeta^N`, the same path in every environment (it knows neither the new goal nor the
@@ -38,7 +38,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .demo import Demo, Obstacle
+from ..demo import Demo, Obstacle
+from ..errors import ConvergenceError
 
 __all__ = [
     "mean_mse",
@@ -275,8 +276,6 @@ class CouplingDMP:
             y, yd = dmp.step(y, yd, coupling_term=coupling, step_function="euler-cython")
             out[i] = y
         if not np.all(np.isfinite(out)):
-            from .errors import ConvergenceError
-
             raise ConvergenceError(f"the coupled DMP diverged (gamma={gamma}, beta={beta})")
         return out
 
@@ -317,8 +316,6 @@ def tune_coupling(
         raise ValueError(f"`baseline` must be a CouplingDMP or {n} of them (one per demo)")
     if not len(gammas) or not len(betas):
         raise ValueError("the grid (`gammas`, `betas`) is empty")
-    from .errors import ConvergenceError
-
     grid = []
     best = None
     for gamma in gammas:

@@ -1,8 +1,8 @@
 r"""The paper's two experiments (section V), reproduced on the built-in scenarios, with baselines.
 
-``python -m lfd.experiments corridor`` (the da Vinci pick and place between two walls) or
-``python -m lfd.experiments sweep`` (the UR5 sweep into a moved dustpan around markers and cups)
-generates the scenario's demonstrations (:mod:`lfd.scenarios`), fits :class:`lfd.TaskModel` on the
+``python -m lfd.paper.experiments corridor`` (the da Vinci pick and place between two walls) or
+``python -m lfd.paper.experiments sweep`` (the UR5 sweep into a moved dustpan around markers and cups)
+generates the scenario's demonstrations (:mod:`lfd.paper.scenarios`), fits :class:`lfd.TaskModel` on the
 training demos, and prints
 
 1. the results table: :math:`\mathrm{MSE}_R`, :math:`\mathrm{MSE}_{av}` and :math:`Pr` (section V)
@@ -11,7 +11,7 @@ training demos, and prints
 2. the baseline table: on the held-out *test* environments, the test :math:`\mathrm{MSE}_R` and mean
    :math:`Pr` of the GMR nominal path alone, the DMP alone, a DMP with movement_primitives'
    obstacle-avoidance coupling term (tuned on the training demos), and lfd's full model
-   (:mod:`lfd.baselines`).
+   (:mod:`lfd.paper.baselines`).
 
 Errors are in mm² (the scenarios are in metres). For each test demo :math:`d` the reference start is
 the model's (the GMR path's) start and the goal is the environment's: the moved dustpan in the sweep,
@@ -30,6 +30,13 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
+
+from .. import plot
+from ..dmp import DMP
+from ..mpc import path_normals
+from ..task import TaskModel
+from . import baselines as bl
+from . import scenarios
 
 __all__ = [
     "SCENARIOS",
@@ -52,7 +59,7 @@ __all__ = [
     "main",
 ]
 
-#: The scenarios of :mod:`lfd.scenarios` that the experiments know.
+#: The scenarios of :mod:`lfd.paper.scenarios` that the experiments know.
 SCENARIOS = ("corridor", "sweep")
 
 #: TaskModel settings of each experiment (the MPC comes from the scenario: its walls are known).
@@ -76,7 +83,7 @@ class Experiment:
     Attributes
     ----------
     name : str
-    scenario : lfd.scenarios.Scenario
+    scenario : lfd.paper.scenarios.Scenario
     model : lfd.TaskModel
         Fitted on ``scenario.train``.
     fit_seconds : float
@@ -91,7 +98,7 @@ class Experiment:
     baselines : list of dict
         Rows of the baseline table (see :func:`baseline_table`); empty if not computed.
     coupling : dict or None
-        The coupling baseline's grid search (:func:`lfd.baselines.tune_coupling`), or ``None``.
+        The coupling baseline's grid search (:func:`lfd.paper.baselines.tune_coupling`), or ``None``.
     notes : list of str
     """
 
@@ -119,8 +126,6 @@ def _check_name(name) -> str:
 
 def make_scenario(name: str, seed: int = 0):
     """The built-in scenario ``name`` (``"corridor"`` or ``"sweep"``) with its default sizes."""
-    from . import scenarios
-
     return getattr(scenarios, _check_name(name))(seed)
 
 
@@ -129,7 +134,7 @@ def fit_model(scenario, seed: int = 0, callback: Optional[Callable] = None, **ov
 
     Parameters
     ----------
-    scenario : lfd.scenarios.Scenario
+    scenario : lfd.paper.scenarios.Scenario
     seed : int, default 0
     callback : callable, optional
         ``callback(iteration, loss)`` of :meth:`lfd.TaskModel.fit` (a progress bar).
@@ -141,13 +146,11 @@ def fit_model(scenario, seed: int = 0, callback: Optional[Callable] = None, **ov
     (lfd.TaskModel, float)
         The fitted model and the fit's wall time in seconds.
     """
-    import lfd
-
     settings = dict(MODEL_SETTINGS[_check_name(scenario.name)])
-    settings["dmp"] = lfd.DMP(formulation=settings.pop("dmp_formulation"))
+    settings["dmp"] = DMP(formulation=settings.pop("dmp_formulation"))
     settings.update(mpc=scenario.mpc, classes=list(scenario.classes), seed=seed)
     settings.update(overrides)
-    model = lfd.TaskModel(**settings)
+    model = TaskModel(**settings)
     t0 = time.perf_counter()
     model.fit(list(scenario.train), callback=callback)
     return model, time.perf_counter() - t0
@@ -181,7 +184,7 @@ def run(
     coupling : bool, default True
         Include the DMP + coupling baseline (skipped with a note if movement_primitives is missing).
     quick : bool, default False
-        A smaller grid for the coupling baseline's search (:data:`lfd.baselines.QUICK_GAMMAS` and
+        A smaller grid for the coupling baseline's search (:data:`lfd.paper.baselines.QUICK_GAMMAS` and
         ``QUICK_BETAS`` instead of ``COUPLING_GAMMAS`` and ``COUPLING_BETAS``).
     callback : callable, optional
         Passed to :meth:`lfd.TaskModel.fit`.
@@ -236,8 +239,6 @@ def baseline_table(exp: Experiment, coupling: bool = True, quick: bool = False) 
         ``method``, ``mse_r`` (mean test MSE, mm²), ``pr`` (mean test Pr, %), ``mse_r_demo`` (per
         demo, mm²), ``train_mse_r`` (mean training MSE, mm²) and ``note``.
     """
-    from . import baselines as bl
-
     sc, model = exp.scenario, exp.model
     test, train = list(sc.test), list(sc.train)
     starts_te = [model.start_] * len(test)
@@ -430,8 +431,6 @@ def _legend_below(ax, ncol: int = 5) -> None:
 
 def _walls(ax, sc) -> None:
     """The corridor's walls: the MPC's offset bounds about the true nominal path (2-D only)."""
-    from .mpc import path_normals
-
     walls = sc.metadata.get("walls")
     nominal = np.asarray(sc.nominal, dtype=float)
     if walls is None or nominal.shape[1] != 2:
@@ -444,8 +443,6 @@ def _walls(ax, sc) -> None:
 
 def draw_demos(exp: Experiment, ax) -> None:
     """The demonstrations, their obstacles and the GMR nominal path (the paper's Fig. 4a)."""
-    from . import plot
-
     sc = exp.scenario
     plot.demos_and_nominal(sc.train, sc.test, exp.model.nominal_, ax=ax)
     _walls(ax, sc)
@@ -460,8 +457,6 @@ def richest_test_environment(exp: Experiment) -> int:
 
 def draw_reward(exp: Experiment, ax, k: Optional[int] = None) -> None:
     """The learnt reward in test environment ``k`` with the optimal path and the demo (Fig. 4b)."""
-    from . import plot
-
     sc, model = exp.scenario, exp.model
     k = richest_test_environment(exp) if k is None else int(k)
     nominal_k = model.nominal_for(model.start_, exp.test_goals[k])
@@ -474,16 +469,12 @@ def draw_reward(exp: Experiment, ax, k: Optional[int] = None) -> None:
 
 def draw_precision(exp: Experiment, ax) -> None:
     """The precision Pr of every reproduced training and test demo (Fig. 5)."""
-    from . import plot
-
     plot.precision_bars(exp.train["pr"], exp.test["pr"], ax=ax)
     ax.set_title(f"{exp.name}: precision Pr of the reproduced paths")
 
 
 def draw_generated(exp: Experiment, ax) -> None:
     """Paths generated for the test goals and obstacles, with their DMP nominal (Fig. 7c-d)."""
-    from . import plot
-
     sc, model = exp.scenario, exp.model
     cases = [
         (path, model.nominal_for(model.start_, g), model.goal_ if g is None else g, list(d.obstacles))
@@ -522,9 +513,9 @@ def summary_figure(exp: Experiment):
 
 
 def main(argv=None) -> int:
-    """``python -m lfd.experiments corridor|sweep [--seed N] [--quick] [--no-coupling]``."""
+    """``python -m lfd.paper.experiments corridor|sweep [--seed N] [--quick] [--no-coupling]``."""
     ap = argparse.ArgumentParser(
-        prog="python -m lfd.experiments",
+        prog="python -m lfd.paper.experiments",
         description="Reproduce the paper's experiments on the built-in scenarios, with baselines.",
     )
     ap.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="corridor and/or sweep (default both)")
