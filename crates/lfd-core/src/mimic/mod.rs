@@ -8,9 +8,11 @@
 //! * [`gmr`]: conditioning a mixture on some of its dimensions ([`gmr::Gmr`],
 //!   [`gmr::Conditional`]).
 //! * [`nominal`]: the nominal path of a set of demos (resampling, exclusion near obstacles, fit,
-//!   GMR) and the choice of the number of components by BIC.
+//!   GMR).
+//! * [`select`]: the number of components of the nominal path by BIC.
 
 pub mod gmm;
 pub mod gmr;
 pub mod kmeans;
 pub mod nominal;
+pub mod select;

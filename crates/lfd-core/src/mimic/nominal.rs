@@ -180,6 +180,48 @@ pub fn nominal_path_with_cancel(
     params: &NominalParams,
     cancel: crate::error::Cancel<'_>,
 ) -> Result<NominalPath> {
+    let st = stack(demos, obstacles, params)?;
+    let fit = fit_stacked(&st, &params.gmm, cancel)?;
+    let (times, n_excluded, n_points, t) = (st.times, st.n_excluded, st.n_points, st.t);
+    let tq = DMatrix::from_column_slice(t, 1, times.as_slice());
+    let reg =
+        crate::numeric::with_threads(params.gmm.n_threads(), || regress(&fit.mixture, &[0], &tq))??;
+    Ok(NominalPath {
+        times,
+        mean: reg.mean_matrix(),
+        cov: (0..t).map(|i| reg.cov_matrix(i)).collect(),
+        mixture: fit.mixture,
+        converged: fit.converged,
+        n_iter: fit.n_iter,
+        lower_bounds: fit.lower_bounds,
+        n_excluded,
+        n_points,
+    })
+}
+
+/// The stacked `(t, x)` points of all demos and their weights (see the module docs).
+pub(crate) struct Stacked {
+    /// `(D T) x (1 + p)`: row `d T + j` is `(t_j, x_d(t_j))`.
+    pub x: DMatrix<f64>,
+    /// Weight of every row (1; 0 or `1 - exp(-d^2 / r^2)` near obstacles).
+    pub w: Vec<f64>,
+    /// `t_j = j / (T - 1)`.
+    pub times: DVector<f64>,
+    /// Rows of weight 0.
+    pub n_excluded: usize,
+    /// All rows, `D T`.
+    pub n_points: usize,
+    /// Common length `T`.
+    pub t: usize,
+}
+
+/// Checks the demos and obstacles, resamples the demos to the common length and stacks their
+/// `(t, x)` points with their weights. Fails naming `exclude_radius` when every weight is 0.
+pub(crate) fn stack(
+    demos: &[DMatrix<f64>],
+    obstacles: &[Vec<DVector<f64>>],
+    params: &NominalParams,
+) -> Result<Stacked> {
     if demos.is_empty() {
         return Err(LfdError::invalid(
             "demos",
@@ -269,35 +311,43 @@ pub fn nominal_path_with_cancel(
             "every point is within exclude_radius of an obstacle; lower it",
         ));
     }
-    let weighted = w.iter().any(|&v| v < 1.0);
-    let fit = gmm::fit_with_cancel(
-        &x,
-        if weighted { Some(&w) } else { None },
-        &params.gmm,
+    Ok(Stacked {
+        x,
+        w,
+        times,
+        n_excluded,
+        n_points,
+        t,
+    })
+}
+
+/// Fits the mixture of `gmm_params` to stacked points (weights passed only when some is
+/// below 1, so that an unweighted fit is bit-identical to a fit without weights).
+pub(crate) fn fit_stacked(
+    st: &Stacked,
+    gmm_params: &GmmParams,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<gmm::GmmFit> {
+    let weighted = st.w.iter().any(|&v| v < 1.0);
+    gmm::fit_with_cancel(
+        &st.x,
+        if weighted { Some(&st.w) } else { None },
+        gmm_params,
         cancel,
     )
     .map_err(|e| match e {
-        LfdError::InvalidParameter { name, reason } if name == "n_components" && n_excluded > 0 => {
+        LfdError::InvalidParameter { name, reason }
+            if name == "n_components" && st.n_excluded > 0 =>
+        {
             LfdError::invalid(
                 "n_components",
-                format!("{reason} (after leaving out {n_excluded} points within exclude_radius)"),
+                format!(
+                    "{reason} (after leaving out {} points within exclude_radius)",
+                    st.n_excluded
+                ),
             )
         }
         other => other,
-    })?;
-    let tq = DMatrix::from_column_slice(t, 1, times.as_slice());
-    let reg =
-        crate::numeric::with_threads(params.gmm.n_threads(), || regress(&fit.mixture, &[0], &tq))??;
-    Ok(NominalPath {
-        times,
-        mean: reg.mean_matrix(),
-        cov: (0..t).map(|i| reg.cov_matrix(i)).collect(),
-        mixture: fit.mixture,
-        converged: fit.converged,
-        n_iter: fit.n_iter,
-        lower_bounds: fit.lower_bounds,
-        n_excluded,
-        n_points,
     })
 }
 

@@ -126,6 +126,26 @@ impl GmmParams {
         })
     }
 
+    /// The same settings for `n_components >= 1` components. Fails naming `n_components` when
+    /// given initial weights, means or covariances (sized for the current `K`) would not fit.
+    pub fn with_n_components(mut self, n_components: usize) -> Result<Self> {
+        crate::error::check_at_least("n_components", n_components, 1)?;
+        let given = self.weights_init.is_some()
+            || self.means_init.is_some()
+            || self.covariances_init.is_some();
+        if given && n_components != self.n_components {
+            return Err(LfdError::invalid(
+                "n_components",
+                format!(
+                    "the initial parameters are given for {} components, not {n_components}",
+                    self.n_components
+                ),
+            ));
+        }
+        self.n_components = n_components;
+        Ok(self)
+    }
+
     /// Full or diagonal covariances.
     pub fn with_covariance_type(mut self, t: CovarianceType) -> Self {
         self.covariance_type = t;
