@@ -8,8 +8,10 @@ types), always naming the argument. Numerical failures raise lfd's own classes:
   increase ``reg_covar``).
 - :class:`ConvergenceError`: an iterative method did not converge or produced non-finite values.
 
-A method that needs a fitted model raises :class:`NotFittedError` (a :class:`ValueError`, and a
-:class:`RuntimeError` as :class:`lfd.DMP` raised before) when it has not been fitted.
+A method or fitted attribute (``name_``) that needs a fitted model raises :class:`NotFittedError` when it
+has not been fitted. As scikit-learn's, it is both a :class:`ValueError` and an :class:`AttributeError` (so
+``hasattr(model, "reward_")`` is False before ``fit``), and also a :class:`RuntimeError`, as
+:class:`lfd.DMP` raised before.
 """
 
 from ._core import ConvergenceError, LfdError, LinAlgError
@@ -17,6 +19,6 @@ from ._core import ConvergenceError, LfdError, LinAlgError
 __all__ = ["LfdError", "LinAlgError", "ConvergenceError", "NotFittedError"]
 
 
-class NotFittedError(ValueError, RuntimeError):
+class NotFittedError(ValueError, AttributeError, RuntimeError):
     """A method that needs a fitted model was called before ``fit`` (or ``load``)."""
 

@@ -1,10 +1,10 @@
 //! Criterion benchmark of whole IOC fits on synthetic corridor-like (8 demos, one class, walls)
 //! and sweep-like (8 demos, two classes) cases, from the default clearance-based start.
 //!
-//! `cargo bench -p lfd-bench --bench ioc` (prints each fit's iterations, forward solves and
+//! `cargo bench -p lfd-core --bench ioc` (prints each fit's iterations, forward solves and
 //! termination once before timing).
 
-#[path = "../crates/lfd-core/tests/common/mod.rs"]
+#[path = "../tests/common/mod.rs"]
 mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion};

@@ -1,6 +1,6 @@
 //! Criterion benchmarks of the mimic tier: EM iterations and GMR queries over sizes.
 //!
-//! `cargo bench -p lfd-bench --bench gmm` (short: 10 samples per case).
+//! `cargo bench -p lfd-core --bench gmm` (short: 10 samples per case).
 
 use std::time::Duration;
 

@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the MPC: one step, and a whole 200-step plan with 0, 2 and 10
 //! obstacles, for the projected-Newton step solver (default) and argmin's L-BFGS.
 //!
-//! `cargo bench -p lfd-bench --bench mpc`
+//! `cargo bench -p lfd-core --bench mpc`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use lfd_core::mpc::{plan, MpcParams, Planner, StepSolver};

@@ -1,6 +1,6 @@
 //! Criterion benchmarks of the imitate tier: fit and rollout of a 1000-sample 2-D path with 10,
 //! 50 and 100 basis functions, and a batch of 1000 rollouts.
-//! Run briefly: `cargo bench -p lfd-bench --bench dmp`.
+//! Run briefly: `cargo bench -p lfd-core --bench dmp`.
 
 use std::hint::black_box;
 use std::time::Duration;
