@@ -1,15 +1,12 @@
 """Issue 10, the compiled core's side: corrupted model files, panics, allocation failures,
-Ctrl-C, thread and horizon caps, ints out of range and finite results far from the data.
+thread and horizon caps, ints out of range and finite results far from the data.
 
-The Ctrl-C and memory-limit cases run in a subprocess; their latency bound (10 s) is deliberately
-loose (no timed tests): docs/reliability.md reports the measured figures.
+The memory-limit cases run in a subprocess. Ctrl-C: tests/test_ctrl_c.py.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import textwrap
@@ -248,67 +245,3 @@ def test_allocation_failures_under_a_memory_limit_are_memory_errors():
     assert lines["sample"].startswith("MemoryError") and "n_samples" in lines["sample"]
     assert lines["dmp_ls"].startswith("MemoryError") and "n_basis" in lines["dmp_ls"]
     assert lines["rollout3d"].startswith("MemoryError") and "n_steps" in lines["rollout3d"]
-
-
-# ---- Ctrl-C ----------------------------------------------------------------------------------
-
-#: Each long call, set up before "ready" is printed; every one runs for well over a second.
-LONG_CALLS = {
-    "em": (
-        "X = np.random.default_rng(0).normal(size=(200_000, 3))",
-        "lfd.GaussianMixture(8, max_iter=1_000_000, tol=0.0, seed=0).fit(X)",
-    ),
-    "rollout": (
-        "t = np.linspace(0, 1, 200); d = lfd.DMP().fit(np.column_stack([t * t, np.sin(t)]), dt=0.005)",
-        "d.rollout(n_steps=20_000_000)",
-    ),
-    "nominal_path": (
-        "s = np.linspace(0, 1, 150_000); rng = np.random.default_rng(0)\n"
-        "noise = lambda: 0.01 * rng.normal(size=s.size)\n"
-        "demos = [np.column_stack([s, np.sin(3 * s) + noise(), s * s]) for _ in range(8)]",
-        "lfd.nominal_path(demos, n_components=12)",
-    ),
-    "plan_batch": (
-        "sc = lfd.scenarios.corridor(seed=0, n_samples=400)\n"
-        "envs = [list(d.obstacles) for d in sc.train] * 64",
-        "lfd.plan_batch(sc.nominal, envs, sc.reward, lfd.MPC(horizon=40))",
-    ),
-}
-
-
-def _interrupt(setup: str, call: str, delay=1.0):
-    """Runs ``call`` in a subprocess, sends SIGINT ``delay`` s after it starts; returns
-    (seconds from the signal to the child's KeyboardInterrupt, its output)."""
-    code = f"""
-import time, numpy as np, lfd
-{setup}
-print("ready", flush=True)
-try:
-    {call}
-    print("finished", time.monotonic(), flush=True)
-except KeyboardInterrupt:
-    print("interrupted", time.monotonic(), flush=True)
-"""
-    p = subprocess.Popen(
-        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    try:
-        assert p.stdout.readline().strip() == "ready", p.stderr.read()
-        time.sleep(delay)
-        sent = time.monotonic()
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    word, _, stamp = out.strip().rpartition("\n")[-1].partition(" ")
-    return word, float(stamp) - sent if stamp else None, err
-
-
-@pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
-@pytest.mark.parametrize("name", sorted(LONG_CALLS))
-def test_long_calls_answer_ctrl_c(name):
-    word, latency, err = _interrupt(*LONG_CALLS[name])
-    assert word == "interrupted", err
-    print(f"{name}: KeyboardInterrupt {latency * 1e3:.0f} ms after SIGINT")
-    assert latency < 10.0

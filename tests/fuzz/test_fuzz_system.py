@@ -1,8 +1,6 @@
-"""Threads against serial results, Ctrl-C and memory limits in subprocesses.
+"""Threads against serial results, and memory limits in subprocesses (Ctrl-C: tests/test_ctrl_c.py).
 
 - The same call from 4 threads at once returns results bit-identical to the serial call.
-- SIGINT sent during a long call raises KeyboardInterrupt within a generous 10 s (the latency
-  is printed: run with ``-s`` to see it; the target is 0.2 s).
 - Under ``RLIMIT_AS`` (3 GB) a huge request raises MemoryError or ValueError: the interpreter
   must not abort.
 """
@@ -10,11 +8,9 @@
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import textwrap
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -62,74 +58,6 @@ def test_four_threads_give_the_serial_result_bit_for_bit(name):
         results = list(pool.map(lambda _: f(), range(8)))
     for r in results:
         assert _same(r, serial)
-
-
-# ---- Ctrl-C --------------------------------------------------------------------------------------
-
-_LONG_CALLS = {
-    # each runs for minutes if not interrupted
-    "gmm_fit": "lfd.GaussianMixture(8, tol=0.0, max_iter=10**6, seed=0).fit("
-    "np.random.default_rng(0).normal(size=(200_000, 3)))",
-    "dmp_rollout": "lfd.DMP(n_basis=100, substeps=100).fit(np.linspace(0, 1, 50)[:, None] * [1.0, 2.0, 3.0], "
-    "dt=0.02).rollout(n_steps=999_000)",
-    "task_fit": "lfd.TaskModel(mpc=sc.mpc, max_iter=100_000, n_starts=64).fit(sc.train)",
-    "plan_batch": "lfd.plan_batch(LONG_NOM, [[lfd.Obstacle(LONG_NOM[1500] + [0, 0.003], 'marker')]] * 2000, "
-    "lfd.Reward([200., 200.], {'marker': [475.8, 8576.3]}), lfd.MPC(horizon=20))",
-    "nominal_path": "lfd.nominal_path(BIG_DEMOS, n_components=16)",
-    # 40 000 samples of a 500-D Gaussian: ~5e9 flops in `L z`, 160 MB of output
-    "gmm_sample": "BIG_GMM.sample(40_000, seed=0)",
-    "reproduce_batch": "MODEL.reproduce_batch(MODEL.start_, MODEL.goal_, "
-    "[list(sc.test[0].obstacles)] * 5000)",
-}
-# built before "ready", so that SIGINT lands in the call
-_SETUP = {
-    "nominal_path": "BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) "
-    "for i in range(20)]",
-    "gmm_sample": "BIG_GMM = lfd.GaussianMixture.from_parameters([1.0], np.zeros((1, 500)), "
-    "np.eye(500)[None])",
-    "reproduce_batch": "MODEL = lfd.TaskModel(mpc=sc.mpc, max_iter=2, exclude_radius=0.04).fit(sc.train)",
-}
-
-
-def _child(name: str) -> list:
-    code = _LONG_CALLS[name]
-    script = textwrap.dedent(
-        f"""
-        import sys, time, numpy as np, lfd
-        sc = lfd.scenarios.corridor(seed=0)
-        LONG_NOM = np.column_stack([np.linspace(0, 1, 3000), 0.01 * np.sin(np.linspace(0, 3, 3000))])
-        {_SETUP.get(name, "")}
-        print("ready", flush=True)
-        try:
-            {code}
-        except KeyboardInterrupt:
-            print("interrupted", time.monotonic(), flush=True)
-            sys.exit(0)
-        print("finished", flush=True)
-        """
-    )
-    return [sys.executable, "-c", script]
-
-
-@pytest.mark.parametrize("name", sorted(_LONG_CALLS))
-def test_ctrl_c_interrupts_long_calls(name):
-    proc = subprocess.Popen(_child(name), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert proc.stdout.readline().strip() == "ready"
-        time.sleep(1.0)  # inside the long call
-        sent = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        try:
-            out, err = proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            pytest.fail(f"{name}: no KeyboardInterrupt within 10 s of SIGINT")
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    words = out.split()
-    assert proc.returncode == 0 and words[:1] == ["interrupted"], (proc.returncode, out, err[-2000:])
-    print(f"\n{name}: KeyboardInterrupt {float(words[1]) - sent:.3f} s after SIGINT")
 
 
 # ---- memory limits -------------------------------------------------------------------------------
