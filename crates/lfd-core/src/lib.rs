@@ -6,7 +6,7 @@
 //!
 //! 1. **Mimic** ([`gmm`], [`gmr`]): a Gaussian mixture over (time, position) points of all
 //!    demonstrations, and Gaussian mixture regression for the noise-free nominal path.
-//! 2. **Imitate** ([`dmp`]): a dynamic movement primitive that carries the nominal path to a new
+//! 2. **Imitate** ([`imitate`], [`dmp`]): a dynamic movement primitive that carries the nominal path to a new
 //!    start, goal and duration.
 //! 3. **Emulate** ([`reward`], [`frame`], [`mpc`], [`ioc`]): a reward learnt by inverse optimal
 //!    control and a receding-horizon MPC that plans with it around new obstacles.
@@ -22,7 +22,8 @@ pub mod gmm;
 pub mod gmr;
 pub mod kmeans;
 
-pub mod dmp;
+pub mod imitate;
+pub use imitate::dmp;
 
 pub mod frame;
 pub mod ioc;

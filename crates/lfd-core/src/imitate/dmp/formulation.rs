@@ -1,0 +1,172 @@
+//! The four transformation systems and the exact images of a learnt rollout.
+//!
+//! For every dimension `d` (coupled only through the shared phase), with the forcing `F(s)` of
+//! [`super::basis`]:
+//!
+//! ```text
+//! tau * dz/dt = alpha_z * (beta_z * (g - y) - z) + h(s),   tau * dy/dt = z
+//! ```
+//!
+//! with `h(s)` chosen by the [`Formulation`]:
+//!
+//! * [`Formulation::Ijspeert2002`] (`"2002"`, the paper's): `h(s) = F(s) * (g - y0)`;
+//! * [`Formulation::Pastor2013`] (`"2013"`, Pastor et al. 2009 / Ijspeert et al. 2013 with the
+//!   goal-shift term): `h(s) = F(s) - alpha_z * beta_z * (g - y0) * s`, well behaved when the goal
+//!   moves close to the start;
+//! * [`Formulation::Plain`] (`"plain"`, movement_primitives' default): `h(s) = F(s)`;
+//! * [`Formulation::Invariant`] (`"invariant"`): `h(s) = A F(s)` with the similarity `A = s R`
+//!   ([`similarity`]) that maps the demonstrated start-to-goal vector `g - y0` to the new one
+//!   `g' - y0'`: `s = |g' - y0'| / |g - y0|` and `R` the minimal rotation between the two
+//!   directions (the rotation in the plane they span; in 2-D simply the rotation, in 3-D the one
+//!   about `(g - y0) x (g' - y0')`; in 1-D `A = (g' - y0') / (g - y0)`, the 2002 form). The
+//!   forcing is learnt unscaled (as `plain`). Unlike the 2002 form it does not depend on each
+//!   coordinate's amplitude, so start and goal level in a coordinate are harmless. A demo with
+//!   `|g - y0| <= 1e-6` times its extent has `A = I` (all of `degenerate()` set).
+//!
+//! **Images of the learnt rollout.** The transformation system is linear, so with
+//! `y = y0' + A u`: for `A = D = diag((g' - y0') / (g - y0))` (2002, 1 in degenerate dimensions)
+//! or `A = s R` (invariant), a rollout to `(y0', g')` started with velocity `A v0` is exactly
+//! `y0' + A (y - y0)` where `y` is the rollout to `(y0, g)` started with `v0`. The learnt start
+//! velocity carried so ([`Dmp::transformed_start_velocity`], `RolloutSpec::learnt_start_velocity`)
+//! makes every rollout start as the demonstration does; `2013` and `plain` keep `v0` unchanged
+//! (they commute with translations of start and goal, and have no other exact image).
+//!
+//! **The 2002 form when `g == y0`**: a dimension whose demonstrated amplitude `|g - y0|` is at most
+//! `1e-6` times the path's extent (its largest per-dimension range) is *degenerate*: its forcing is
+//! learnt and applied unscaled (factor 1 instead of `g - y0`), so the demonstrated excursion is
+//! reproduced as is in that dimension (translated with the start) instead of dividing by zero.
+//! A new goal equal to the new start in a non-degenerate dimension gives a zero forcing term
+//! there (the dimension moves straight to its goal), as the 2002 definition says.
+
+use super::{Dmp, Formulation};
+use crate::Result;
+
+/// A 2002 dimension is degenerate when `|g - y0| <= DEGENERATE_AMPLITUDE * extent`.
+pub const DEGENERATE_AMPLITUDE: f64 = 1e-6;
+
+/// The linear map carrying a demonstration to a new start and goal (see `Dmp::frame_map`).
+pub(super) enum FrameMap {
+    Identity,
+    Diag(Vec<f64>),
+    /// Row-major `dim x dim`.
+    Full(Vec<f64>),
+}
+
+impl FrameMap {
+    pub(super) fn apply(&self, x: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; x.len()];
+        self.apply_into(x, &mut out);
+        out
+    }
+
+    pub(super) fn apply_into(&self, x: &[f64], out: &mut [f64]) {
+        let dim = x.len();
+        match self {
+            FrameMap::Identity => out.copy_from_slice(x),
+            FrameMap::Diag(k) => {
+                for d in 0..dim {
+                    out[d] = k[d] * x[d];
+                }
+            }
+            FrameMap::Full(m) => {
+                for d in 0..dim {
+                    out[d] = (0..dim).map(|e| m[d * dim + e] * x[e]).sum();
+                }
+            }
+        }
+    }
+}
+
+/// The similarity `A = s R` (row-major) with `A u = w`: `s = |w| / |u|` and `R` the minimal
+/// rotation taking the direction of `u` to that of `w` (the rotation in the plane they span,
+/// the identity on its orthogonal complement; for opposite directions a half turn in the plane of
+/// `u` and the coordinate axis least aligned with it). In 1-D, `A = w / u`. `u` must be non-zero.
+pub fn similarity(u: &[f64], w: &[f64]) -> Vec<f64> {
+    let dim = u.len();
+    if dim == 1 {
+        return vec![w[0] / u[0]];
+    }
+    let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let (nu, nw) = (norm(u), norm(w));
+    let scale = nw / nu;
+    let mut m = vec![0.0; dim * dim];
+    for d in 0..dim {
+        m[d * dim + d] = scale;
+    }
+    if nw == 0.0 {
+        return m;
+    }
+    let a: Vec<f64> = u.iter().map(|v| v / nu).collect();
+    let b: Vec<f64> = w.iter().map(|v| v / nw).collect();
+    let c: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+    let mut q: Vec<f64> = b.iter().zip(&a).map(|(y, x)| y - c * x).collect();
+    let nq = norm(&q);
+    let (cos, sin) = if nq > 1e-12 {
+        q.iter_mut().for_each(|v| *v /= nq);
+        (c, nq)
+    } else if c > 0.0 {
+        return m;
+    } else {
+        // Opposite directions: a half turn in the plane of `a` and the least aligned axis.
+        let k = (0..dim)
+            .min_by(|&i, &j| a[i].abs().total_cmp(&a[j].abs()))
+            .unwrap_or(0);
+        q = (0..dim).map(|i| f64::from(i == k) - a[k] * a[i]).collect();
+        let nq = norm(&q);
+        q.iter_mut().for_each(|v| *v /= nq);
+        (-1.0, 0.0)
+    };
+    // R = I + (cos - 1)(a a^T + q q^T) + sin (q a^T - a q^T)
+    for i in 0..dim {
+        for j in 0..dim {
+            let r = (cos - 1.0) * (a[i] * a[j] + q[i] * q[j]) + sin * (q[i] * a[j] - a[i] * q[j]);
+            m[i * dim + j] += scale * r;
+        }
+    }
+    m
+}
+
+impl Dmp {
+    /// The map `A` that carries the demonstration to a new `start` and `goal`: a rollout there
+    /// from the start velocity `A v0` is `start + A (y - y0)` for the learnt rollout `y`
+    /// (exactly, up to rounding, for the `2002` and `invariant` forms; see the module docs).
+    pub(super) fn frame_map(&self, start: &[f64], goal: &[f64]) -> FrameMap {
+        let dim = self.dim();
+        match self.params.formulation {
+            Formulation::Pastor2013 | Formulation::Plain => FrameMap::Identity,
+            Formulation::Ijspeert2002 => FrameMap::Diag(
+                (0..dim)
+                    .map(|d| {
+                        if self.degenerate[d] {
+                            1.0
+                        } else {
+                            (goal[d] - start[d]) / (self.goal[d] - self.start[d])
+                        }
+                    })
+                    .collect(),
+            ),
+            Formulation::Invariant => {
+                if self.degenerate.iter().all(|&b| b) {
+                    return FrameMap::Identity;
+                }
+                let u: Vec<f64> = (0..dim).map(|d| self.goal[d] - self.start[d]).collect();
+                let w: Vec<f64> = (0..dim).map(|d| goal[d] - start[d]).collect();
+                FrameMap::Full(similarity(&u, &w))
+            }
+        }
+    }
+
+    /// The demonstrated start velocity carried to a new `start` and `goal` (default: the
+    /// demonstrated ones): `D v0` for the 2002 form (`D = diag((g' - y0') / (g - y0))`, 1 in
+    /// degenerate dimensions), `s R v0` for the invariant form, `v0` itself for `2013` and `plain`
+    /// (which move with a translation of start and goal but have no other exact image).
+    pub fn transformed_start_velocity(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+    ) -> Result<Vec<f64>> {
+        let st = self.resolve("start", &start.map(|v| v.to_vec()), &self.start)?;
+        let go = self.resolve("goal", &goal.map(|v| v.to_vec()), &self.goal)?;
+        Ok(self.frame_map(&st, &go).apply(&self.start_velocity))
+    }
+}
