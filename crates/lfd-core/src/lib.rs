@@ -17,6 +17,7 @@
 pub mod data;
 pub mod error;
 pub mod linalg;
+pub mod numeric;
 
 pub mod gmm;
 pub mod gmr;
@@ -24,10 +25,9 @@ pub mod kmeans;
 
 pub mod dmp;
 
-pub mod frame;
+pub mod emulate;
 pub mod ioc;
-pub mod mpc;
-pub mod reward;
+pub use emulate::{frame, mpc, reward};
 
 pub mod io;
 pub mod task;

@@ -23,12 +23,22 @@
 //! d grad_x R / dlog r_{c,i} =  sum_{j in c} 2 e_j r_{c,i} delta_{j,i} (e_i - delta_{j,i} Rinv delta_j)
 //! ```
 //! (`e_i` the i-th unit vector).
+//!
+//! One implementation serves every caller: these are evaluated by the reward's normal-coordinate
+//! form ([`normal`], with the whole space as the basis, `N = I`, `d = x - xN`), the same code the
+//! MPC evaluates along the nominal path's normal space.
+//!
+//! Theta packing lives here only: [`Reward::theta`] packs, [`Reward::from_theta`] (known `p`) and
+//! [`Reward::unpack_theta`] (`p` inferred from the length) unpack.
 
 // Index loops over small fixed-size arrays mirror the formulas in the module docs.
 #![allow(clippy::needless_range_loop)]
 use crate::error::{check_finite, LfdError, Result};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+
+mod normal;
+pub(crate) use normal::NormalForm;
 
 pub use crate::data::Obstacle;
 
@@ -126,6 +136,25 @@ impl Reward {
             LfdError::InvalidParameter { reason, .. } => LfdError::invalid("theta", reason),
             e => e,
         })
+    }
+
+    /// The reward of log-parameters `theta` for `classes` (in that order), with `p` inferred
+    /// from `theta`'s length `p (1 + K)`, `p = 2` or `3`.
+    ///
+    /// # Errors
+    /// `Shape` (named `theta`) if the length is not `2 (1 + K)` or `3 (1 + K)`; `NonFinite` for
+    /// NaN or infinite entries.
+    pub fn unpack_theta(theta: &[f64], classes: &[String]) -> Result<Self> {
+        let per = 1 + classes.len();
+        let p = theta.len() / per;
+        if theta.len() != p * per || !(p == 2 || p == 3) {
+            return Err(LfdError::shape(
+                "theta",
+                format!("(p (1 + {}),) with p = 2 or 3", classes.len()),
+                format!("({},)", theta.len()),
+            ));
+        }
+        Self::from_theta(theta, classes, p)
     }
 
     /// Spatial dimension `p`.
@@ -293,116 +322,53 @@ impl Reward {
         Ok(v)
     }
 
-    /// `delta_j = x - O_j`, `Rinv delta_j` and `e_j` of one obstacle.
-    fn bump(&self, x: &[f64], o: &Resolved) -> ([f64; 3], [f64; 3], f64) {
-        let r = &self.r_inv[o.class];
+    /// The whole-space normal form at `nominal` (`N = I`) and the offset `d = x - xN`.
+    fn at_point(&self, x: &[f64], nominal: &[f64], obs: &[Resolved]) -> (NormalForm<3>, [f64; 3]) {
         let mut d = [0.0; 3];
-        let mut rd = [0.0; 3];
-        let mut quad = 0.0;
         for i in 0..self.dim() {
-            d[i] = x[i] - o.pos[i];
-            rd[i] = r[i] * d[i];
-            quad += d[i] * rd[i];
+            d[i] = x[i] - nominal[i];
         }
-        (d, rd, (-quad).exp())
+        (normal::at_point(self, nominal, obs), d)
     }
 
-    pub(crate) fn value_resolved(&self, x: &[f64], nominal: &[f64], obs: &[Resolved]) -> f64 {
-        let mut v = 0.0;
-        for i in 0..self.dim() {
-            let u = x[i] - nominal[i];
-            v -= self.q[i] * u * u;
-        }
-        for o in obs {
-            v -= self.bump(x, o).2;
-        }
-        v
+    fn value_resolved(&self, x: &[f64], nominal: &[f64], obs: &[Resolved]) -> f64 {
+        let (form, d) = self.at_point(x, nominal, obs);
+        -form.cost(0, &d, &mut [0.0; 3], None)
     }
 
-    pub(crate) fn gradient_resolved(
+    fn gradient_resolved(&self, x: &[f64], nominal: &[f64], obs: &[Resolved]) -> DVector<f64> {
+        let (form, d) = self.at_point(x, nominal, obs);
+        let mut g = [0.0; 3];
+        form.cost(0, &d, &mut g, None);
+        DVector::from_fn(self.dim(), |i, _| -g[i])
+    }
+
+    fn hessian_resolved(&self, x: &[f64], nominal: &[f64], obs: &[Resolved]) -> DMatrix<f64> {
+        let (form, d) = self.at_point(x, nominal, obs);
+        let mut h = [[0.0; 3]; 3];
+        form.cost(0, &d, &mut [0.0; 3], Some(&mut h));
+        let p = self.dim();
+        DMatrix::from_fn(p, p, |i, k| -h[i][k])
+    }
+
+    fn theta_gradient_resolved(
         &self,
         x: &[f64],
         nominal: &[f64],
         obs: &[Resolved],
     ) -> DVector<f64> {
-        let p = self.dim();
-        let mut g = DVector::from_fn(p, |i, _| -2.0 * self.q[i] * (x[i] - nominal[i]));
-        for o in obs {
-            let (_, rd, e) = self.bump(x, o);
-            for i in 0..p {
-                g[i] += 2.0 * e * rd[i];
-            }
-        }
-        g
+        let (form, d) = self.at_point(x, nominal, obs);
+        let mut g = vec![0.0; self.n_theta()];
+        form.theta_gradient(0, &d, &mut g);
+        DVector::from_iterator(g.len(), g.into_iter().map(|v| -v))
     }
 
-    pub(crate) fn hessian_resolved(
-        &self,
-        x: &[f64],
-        _nominal: &[f64],
-        obs: &[Resolved],
-    ) -> DMatrix<f64> {
-        let p = self.dim();
-        let mut h = DMatrix::from_fn(p, p, |i, k| if i == k { -2.0 * self.q[i] } else { 0.0 });
-        for o in obs {
-            let (_, rd, e) = self.bump(x, o);
-            let r = &self.r_inv[o.class];
-            for i in 0..p {
-                h[(i, i)] += 2.0 * e * r[i];
-                for k in 0..p {
-                    h[(i, k)] -= 4.0 * e * rd[i] * rd[k];
-                }
-            }
-        }
-        h
-    }
-
-    pub(crate) fn theta_gradient_resolved(
-        &self,
-        x: &[f64],
-        nominal: &[f64],
-        obs: &[Resolved],
-    ) -> DVector<f64> {
-        let p = self.dim();
-        let mut g = DVector::zeros(self.n_theta());
-        for i in 0..p {
-            let u = x[i] - nominal[i];
-            g[i] = -self.q[i] * u * u;
-        }
-        for o in obs {
-            let (d, rd, e) = self.bump(x, o);
-            let base = p * (1 + o.class);
-            for i in 0..p {
-                g[base + i] += e * rd[i] * d[i];
-            }
-        }
-        g
-    }
-
-    pub(crate) fn mixed_resolved(
-        &self,
-        x: &[f64],
-        nominal: &[f64],
-        obs: &[Resolved],
-    ) -> DMatrix<f64> {
-        let p = self.dim();
-        let mut m = DMatrix::zeros(p, self.n_theta());
-        for i in 0..p {
-            m[(i, i)] = -2.0 * self.q[i] * (x[i] - nominal[i]);
-        }
-        for o in obs {
-            let (d, rd, e) = self.bump(x, o);
-            let base = p * (1 + o.class);
-            for i in 0..p {
-                // column log r_i: 2 e r_i d_i (e_i - d_i Rinv d)
-                let s = 2.0 * e * rd[i];
-                for k in 0..p {
-                    m[(k, base + i)] -= s * d[i] * rd[k];
-                }
-                m[(i, base + i)] += s;
-            }
-        }
-        m
+    fn mixed_resolved(&self, x: &[f64], nominal: &[f64], obs: &[Resolved]) -> DMatrix<f64> {
+        let (form, d) = self.at_point(x, nominal, obs);
+        let (p, nt) = (self.dim(), self.n_theta());
+        let mut m = vec![0.0; p * nt];
+        form.mixed(0, &d, &mut m);
+        DMatrix::from_fn(p, nt, |i, k| -m[i * nt + k])
     }
 }
 
@@ -452,6 +418,12 @@ mod tests {
             assert!((a - b).abs() < 1e-12 * a);
         }
         assert!(Reward::from_theta(&th[..8], r.classes(), 3).is_err());
+        // p inferred from the length: 9 = 3 (1 + 2)
+        assert_eq!(Reward::unpack_theta(&th, r.classes()).unwrap(), r2);
+        let e = Reward::unpack_theta(&th[..8], r.classes()).unwrap_err();
+        assert!(e.to_string().contains("`theta`"), "{e}");
+        let e = Reward::unpack_theta(&th[..3], r.classes()).unwrap_err();
+        assert!(e.to_string().contains("`theta`"), "{e}");
     }
 
     #[test]

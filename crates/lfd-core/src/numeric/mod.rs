@@ -1,0 +1,3 @@
+//! `numeric`: the shared numerical building blocks of every tier.
+
+pub mod small;
