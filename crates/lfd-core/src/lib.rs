@@ -25,10 +25,9 @@ pub use mimic::{gmm, gmr, kmeans};
 pub mod imitate;
 pub use imitate::dmp;
 
-pub mod frame;
+pub mod emulate;
 pub mod ioc;
-pub mod mpc;
-pub mod reward;
+pub use emulate::{frame, mpc, reward};
 
 pub mod io;
 pub mod task;

@@ -10,6 +10,8 @@
 //! * [`lse`]: log-sum-exp, for one slice and for a chunk of samples at a time.
 //! * [`rng`]: the seedable, platform-independent generator (SplitMix64) behind every random choice.
 //! * [`chol`]: the Cholesky factor of a covariance with a relative pivot check.
+//! * [`small`]: fixed-size small matrices (up to 3 x 3 blocks) and their Cholesky, the
+//!   planner's per-stage linear algebra.
 //! * [`pool`]: thread counts (`n_threads`), rayon pools and the fixed-chunk parallel map whose
 //!   results do not depend on the number of threads.
 //!
@@ -22,6 +24,7 @@ pub mod lse;
 pub mod pool;
 pub mod rng;
 pub mod simd;
+pub mod small;
 
 pub use chol::cholesky_checked;
 pub use exp::{exp_neg, ln_pos, madd};
