@@ -24,12 +24,13 @@ pub mod kmeans;
 
 pub mod dmp;
 
+pub mod emulate;
 pub mod frame;
-pub mod ioc;
 pub mod mpc;
 pub mod reward;
 
 pub mod io;
 pub mod task;
 
+pub use emulate::ioc;
 pub use error::{LfdError, Result};
