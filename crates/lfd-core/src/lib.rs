@@ -26,8 +26,7 @@ pub mod imitate;
 pub use imitate::dmp;
 
 pub mod emulate;
-pub mod ioc;
-pub use emulate::{frame, mpc, reward};
+pub use emulate::{frame, ioc, mpc, reward};
 
 pub mod io;
 pub mod task;

@@ -7,8 +7,11 @@
 //! - [`frame`]: the normal bases `N_t` along the nominal path (`x_t = xN_t + N_t d_t`).
 //! - [`mpc`]: the receding-horizon planner of eq. (7), maximising `sum_k R(x_{t+k})` over the
 //!   next commands at each step, and the path's derivative in `theta` that inverse optimal
-//!   control ([`crate::ioc`]) differentiates through.
+//!   control differentiates through.
+//! - [`ioc`]: inverse optimal control: the reward's `theta` fitted so that the MPC reproduces
+//!   the demonstrations (loss, gradient by implicit differentiation, driver, report).
 
 pub mod frame;
+pub mod ioc;
 pub mod mpc;
 pub mod reward;
