@@ -218,7 +218,8 @@ def test_kmeans_matches_sklearn_quality():
     """The k-means of the initialisation reaches scikit-learn's inertia (best of 4 inits)
     within 1% on LASA, and its labels are the nearest centres."""
     X = lasa_txy("PShape")
-    centers, labels, inertia, n_iter = lfd._core.kmeans(X, 6, None, 0)
+    km = lfd._core.kmeans(X, 6, None, 0)
+    centers, labels, inertia, n_iter = km.centers, km.labels, km.inertia, km.n_iter
     sk = KMeans(6, n_init=4, random_state=0).fit(X)
     assert inertia <= sk.inertia_ * 1.01
     d2 = ((X[:, None, :] - centers[None]) ** 2).sum(-1)
@@ -263,7 +264,7 @@ def test_pickle_and_json_round_trip():
     assert dj.covariance_type == "diag"
     np.testing.assert_array_equal(dj.covariances_, d.covariances_)
     unfitted = pickle.loads(pickle.dumps(lfd.GaussianMixture(3, tol=1e-5)))
-    assert unfitted.tol == 1e-5 and unfitted._mix is None
+    assert unfitted.tol == 1e-5 and getattr(unfitted, "_mix", None) is None
 
 
 def test_from_parameters_builds_the_given_mixture():

@@ -50,12 +50,12 @@ def test_wrong_ndim_of_X(X):
 
 
 def test_empty_X():
-    with pytest.raises(ValueError, match="`X` must have at least one sample"):
+    with pytest.raises(ValueError, match=r"`X` has shape \(0, 3\), expected \(n >= 1, d >= 1\)"):
         lfd.GaussianMixture(1).fit(np.zeros((0, 3)))
 
 
 def test_wrong_number_of_features(fitted, X):
-    with pytest.raises(ValueError, match="`X` has 2 features, but the mixture was fitted with 3"):
+    with pytest.raises(ValueError, match=r"`X` has shape \(700, 2\), expected \(n, 3\)"):
         fitted.predict(X[:, :2])
 
 
@@ -64,14 +64,14 @@ def test_non_numeric_X():
         lfd.GaussianMixture(1).fit([["a", "b"], ["c", "d"]])
 
 
-def test_n_components_below_one():
-    with pytest.raises(ValueError, match="`n_components` must be >= 1"):
-        lfd.GaussianMixture(0)
+def test_n_components_below_one(X):
+    with pytest.raises(ValueError, match="invalid `n_components`: must be at least 1"):
+        lfd.GaussianMixture(0).fit(X)
 
 
-def test_n_components_not_an_int():
+def test_n_components_not_an_int(X):
     with pytest.raises(TypeError, match="`n_components` must be an int"):
-        lfd.GaussianMixture(2.5)
+        lfd.GaussianMixture(2.5).fit(X)
 
 
 def test_n_components_above_positive_weight_points(X):
@@ -106,26 +106,26 @@ def test_nan_weights(X):
 
 
 def test_weights_of_wrong_shape(X):
-    with pytest.raises(ValueError, match="`sample_weight` must have shape"):
+    with pytest.raises(ValueError, match="`sample_weight` has shape"):
         lfd.GaussianMixture(2).fit(X, sample_weight=np.ones(len(X) - 1))
 
 
-def test_negative_reg_covar():
-    with pytest.raises(ValueError, match="`reg_covar` must be finite and >= 0"):
-        lfd.GaussianMixture(2, reg_covar=-1e-6)
+def test_negative_reg_covar(X):
+    with pytest.raises(ValueError, match="invalid `reg_covar`: must be finite and >= 0"):
+        lfd.GaussianMixture(2, reg_covar=-1e-6).fit(X)
 
 
-def test_bad_tol_and_choices():
+def test_bad_tol_and_choices(X):
     with pytest.raises(ValueError, match="`tol`"):
-        lfd.GaussianMixture(2, tol=np.nan)
+        lfd.GaussianMixture(2, tol=np.nan).fit(X)
     with pytest.raises(ValueError, match="`covariance_type`"):
-        lfd.GaussianMixture(2, covariance_type="spherical")
+        lfd.GaussianMixture(2, covariance_type="spherical").fit(X)
     with pytest.raises(ValueError, match="`init_params`"):
-        lfd.GaussianMixture(2, init_params="k-means++")
+        lfd.GaussianMixture(2, init_params="k-means++").fit(X)
     with pytest.raises(ValueError, match="`n_threads`"):
-        lfd.GaussianMixture(2, n_threads=0)
+        lfd.GaussianMixture(2, n_threads=0).fit(X)
     with pytest.raises(ValueError, match="`seed`"):
-        lfd.GaussianMixture(2, seed=-1)
+        lfd.GaussianMixture(2, seed=-1).fit(X)
 
 
 def test_degenerate_all_points_equal():
@@ -146,7 +146,7 @@ def test_bad_initial_parameters(X):
     with pytest.raises(ValueError, match="`weights_init`"):
         lfd.GaussianMixture(2, weights_init=[0.5, 0.6]).fit(X)
     with pytest.raises(ValueError, match="`weights_init`"):
-        lfd.GaussianMixture(2, weights_init=[1.0])
+        lfd.GaussianMixture(2, weights_init=[1.0]).fit(X)
     with pytest.raises(ValueError, match="`means_init`"):
         lfd.GaussianMixture(2, means_init=np.zeros((2, 2))).fit(X)
     with pytest.raises(ValueError, match="`precisions_init`"):
@@ -154,7 +154,7 @@ def test_bad_initial_parameters(X):
     with pytest.raises(ValueError, match="`covariances_init`"):
         lfd.GaussianMixture(1, covariances_init=np.ones((1, 3, 3))).fit(X)
     with pytest.raises(ValueError, match="at most one"):
-        lfd.GaussianMixture(1, covariances_init=np.eye(3)[None], precisions_init=np.eye(3)[None])
+        lfd.GaussianMixture(1, covariances_init=np.eye(3)[None], precisions_init=np.eye(3)[None]).fit(X)
 
 
 def test_not_fitted(X):

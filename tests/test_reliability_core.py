@@ -90,7 +90,7 @@ def test_thread_count_is_capped():
         lfd.GaussianMixture(2, n_threads=10_000).fit(X)
     g = lfd.GaussianMixture(2, seed=0, n_threads=2).fit(X)
     with pytest.raises(ValueError, match="n_threads"):
-        _core.fit_gmm(X, None, 2, "full", 1e-3, 1e-6, 100, 1, "kmeans", None, None, None, None, 0, 257)
+        _core.GmmParams(2, n_threads=257)
     assert g.converged_
 
 
@@ -108,23 +108,17 @@ def test_ints_out_of_range_are_value_errors_at_the_binding(big):
     calls = [
         (
             "max_iter",
-            lambda: _core.fit_gmm(
-                X, None, 2, "full", 1e-3, 1e-6, big, 1, "kmeans", None, None, None, None, 0, None
-            ),
+            lambda: _core.GmmParams(2, max_iter=big),
         ),
         (
             "seed",
-            lambda: _core.fit_gmm(
-                X, None, 2, "full", 1e-3, 1e-6, 10, 1, "kmeans", None, None, None, None, big, None
-            ),
+            lambda: _core.GmmParams(2, seed=big),
         ),
         (
             "n_components",
-            lambda: _core.fit_gmm(
-                X, None, big, "full", 1e-3, 1e-6, 10, 1, "kmeans", None, None, None, None, 0, None
-            ),
+            lambda: _core.GmmParams(big),
         ),
-        ("n_samples", lambda: _core.nominal_path([X], [], 2, 0.0, 0, big, None)),
+        ("n_samples", lambda: _core.NominalParams(2, n_samples=big)),
     ]
     calls.append(("n_samples", lambda: m.sample(big, 0)))
     for name, call in calls:
@@ -151,7 +145,8 @@ def test_predict_proba_and_regress_far_away_are_finite():
     x = np.array([1.0, 0.0])
     d = [x @ np.linalg.inv(c) @ x for c in g.covariances_]
     assert p[0, int(np.argmin(d))] == 1.0
-    mean, cov = g._mix.regress(np.array([[1e155]]), [0])
+    r = g._mix.regress(np.array([[1e155]]), [0])
+    mean, cov = r.mean, r.cov
     assert np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
 
 

@@ -2,8 +2,8 @@
 
 Every entry point: ints out of range (negative, >= 2**64) raise ValueError naming the argument;
 ``n_threads`` is None (all cores) or 1 ..= 256; an allocation the request cannot get raises
-MemoryError naming the argument that sized it; the long calls (``fit_gmm``, ``Mixture.sample``,
-``DmpModel.rollout`` / ``rollout_batch``, ``nominal_path``, ``plan``, ``plan_batch``,
+MemoryError naming the argument that sized it; the long calls (``GmmParams.fit``, ``Mixture.sample``,
+``DmpModel.rollout`` / ``rollout_batch``, ``nominal_path``, ``select_n_components``, ``plan``, ``plan_batch``,
 ``TaskModelCore.reproduce`` / ``reproduce_batch``) release the GIL and answer Ctrl-C
 (KeyboardInterrupt) between chunks of work; an internal panic is raised as ``LfdError``.
 """
@@ -55,30 +55,142 @@ class Mixture:
     ) -> NDArray[np.float64]: ...
     def regress(
         self, x_in: NDArray[np.float64], in_dims: list[int], n_threads: int | None = None
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    ) -> Conditional: ...
+    def predict(self, x: NDArray[np.float64], n_threads: int | None = None) -> NDArray[np.int64]: ...
+    def score(
+        self,
+        x: NDArray[np.float64],
+        sample_weight: NDArray[np.float64] | None = None,
+        n_threads: int | None = None,
+    ) -> float: ...
+    def bic(self, x: NDArray[np.float64], n_threads: int | None = None) -> float: ...
+    def aic(self, x: NDArray[np.float64], n_threads: int | None = None) -> float: ...
     def sample(self, n_samples: int, seed: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]: ...
     def to_json(self) -> str: ...
     @staticmethod
     def from_json(s: str) -> Mixture: ...
 
+class Conditional:
+    """GMR's conditional mean (n, d_out) and covariance (n, d_out, d_out) of a query batch."""
+
+    @property
+    def mean(self) -> NDArray[np.float64]: ...
+    @property
+    def cov(self) -> NDArray[np.float64]: ...
+
+class GmmParams:
+    """Validated settings of a mixture fit, built and checked once by the core."""
+
+    def __init__(
+        self,
+        n_components: int,
+        *,
+        covariance_type: str = "full",
+        tol: float = 1e-3,
+        reg_covar: float = 1e-6,
+        max_iter: int = 100,
+        n_init: int = 1,
+        init_params: str = "kmeans",
+        weights_init: NDArray[np.float64] | None = None,
+        means_init: NDArray[np.float64] | None = None,
+        covariances_init: NDArray[np.float64] | None = None,
+        precisions_init: NDArray[np.float64] | None = None,
+        seed: int = 0,
+        n_threads: int | None = None,
+    ) -> None: ...
+    @property
+    def n_components(self) -> int: ...
+    @property
+    def covariance_type(self) -> str: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def n_threads(self) -> int | None: ...
+    def fit(self, x: NDArray[np.float64], sample_weight: NDArray[np.float64] | None = None) -> GmmFit: ...
+
+class GmmFit:
+    """A fit's mixture and its EM diagnostics."""
+
+    @property
+    def mixture(self) -> Mixture: ...
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def n_iter(self) -> int: ...
+    @property
+    def lower_bound(self) -> float: ...
+    @property
+    def lower_bounds(self) -> NDArray[np.float64]: ...
+
+class KMeans:
+    @property
+    def centers(self) -> NDArray[np.float64]: ...
+    @property
+    def labels(self) -> NDArray[np.int64]: ...
+    @property
+    def inertia(self) -> float: ...
+    @property
+    def n_iter(self) -> int: ...
+    @property
+    def converged(self) -> bool: ...
+
+class NominalParams:
+    """Validated settings of the nominal path, built and checked once by the core."""
+
+    def __init__(
+        self,
+        n_components: int,
+        *,
+        exclude_radius: float = 0.0,
+        soft_exclusion: bool = False,
+        n_samples: int | None = None,
+        seed: int = 0,
+        n_threads: int | None = None,
+    ) -> None: ...
+    @property
+    def n_components(self) -> int: ...
+    @property
+    def exclude_radius(self) -> float: ...
+    @property
+    def soft_exclusion(self) -> bool: ...
+    @property
+    def n_samples(self) -> int | None: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def n_threads(self) -> int | None: ...
+
+class NominalPath:
+    @property
+    def times(self) -> NDArray[np.float64]: ...
+    @property
+    def mean(self) -> NDArray[np.float64]: ...
+    @property
+    def cov(self) -> NDArray[np.float64]: ...
+    @property
+    def mixture(self) -> Mixture: ...
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def n_iter(self) -> int: ...
+    @property
+    def lower_bounds(self) -> NDArray[np.float64]: ...
+    @property
+    def n_excluded(self) -> int: ...
+    @property
+    def n_points(self) -> int: ...
+
+class Selection:
+    """The number of components chosen by BIC: the winner, the candidates tried, their BIC."""
+
+    @property
+    def n_components(self) -> int: ...
+    @property
+    def candidates(self) -> NDArray[np.int64]: ...
+    @property
+    def bic(self) -> NDArray[np.float64]: ...
+
 def simd_kernels() -> str: ...
-def fit_gmm(
-    x: NDArray[np.float64],
-    sample_weight: NDArray[np.float64] | None,
-    n_components: int,
-    covariance_type: str,
-    tol: float,
-    reg_covar: float,
-    max_iter: int,
-    n_init: int,
-    init_params: str,
-    weights_init: NDArray[np.float64] | None,
-    means_init: NDArray[np.float64] | None,
-    covariances_init: NDArray[np.float64] | None,
-    precisions_init: NDArray[np.float64] | None,
-    seed: int,
-    n_threads: int | None,
-) -> tuple[Mixture, bool, int, float, list[float]]: ...
 def kmeans(
     x: NDArray[np.float64],
     n_clusters: int,
@@ -86,18 +198,18 @@ def kmeans(
     seed: int = 0,
     max_iter: int = 300,
     tol: float = 1e-4,
-) -> tuple[NDArray[np.float64], NDArray[np.int64], float, int]: ...
+) -> KMeans: ...
 def nominal_path(
     demos: list[NDArray[np.float64]],
     obstacles: list[list[NDArray[np.float64]]],
-    n_components: int,
-    exclude_radius: float,
-    seed: int,
-    n_samples: int | None,
-    n_threads: int | None,
-) -> tuple[
-    NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], Mixture, bool, int, list[float], int
-]: ...
+    params: NominalParams,
+) -> NominalPath: ...
+def select_n_components(
+    demos: list[NDArray[np.float64]],
+    obstacles: list[list[NDArray[np.float64]]],
+    params: NominalParams,
+    candidates: list[int],
+) -> Selection: ...
 
 
 # ---- dmp -------------------------------------------------------------------

@@ -24,44 +24,38 @@ from .errors import NotFittedError
 
 __all__ = ["GaussianMixture", "NominalPath", "nominal_path"]
 
-_COV_TYPES = ("full", "diag")
-_INITS = ("kmeans", "random")
+_PARAMS = (
+    "n_components", "covariance_type", "tol", "reg_covar", "max_iter", "n_init", "init_params",
+    "weights_init", "means_init", "precisions_init", "covariances_init", "seed", "n_threads",
+)  # fmt: skip
 
 
-# ---------------------------------------------------------------------------------------------
-# argument checking (TypeError for types, ValueError for values; always naming the argument)
-# ---------------------------------------------------------------------------------------------
+def _X(name: str, X) -> np.ndarray:
+    """``X`` as a float64 2-D array (types and ndim here; shapes and values in the core)."""
+    return _check.array(name, X, 2)
 
 
-def _X(name: str, X, n_features: Optional[int] = None) -> np.ndarray:
-    a = _check.array(name, X)
-    if a.ndim != 2:
-        raise ValueError(
-            f"`{name}` must be a 2-D array of shape (n_samples, n_features), got shape {a.shape}"
-        )
-    if a.shape[0] < 1 or a.shape[1] < 1:
-        raise ValueError(f"`{name}` must have at least one sample and one feature, got shape {a.shape}")
-    if n_features is not None and a.shape[1] != n_features:
-        raise ValueError(
-            f"`{name}` has {a.shape[1]} features, but the mixture was fitted with {n_features}"
-        )
-    return a
-
-
-def _as_full(name: str, a: np.ndarray, k: int, d: int, cov_type: str) -> np.ndarray:
-    """User-given covariances / precisions as (K, d, d) matrices (diag: (K, d) -> diagonal)."""
+def _full(name: str, v, cov_type):
+    """User-given covariances / precisions as (K, d, d) matrices: "diag" ones are given as (K, d)
+    and laid on the diagonals (values are checked by the core)."""
+    if v is None:
+        return None
+    a = _check.array(name, v, 2 if cov_type == "diag" else 3)
     if cov_type == "diag":
-        if a.shape != (k, d):
-            raise ValueError(f"`{name}` must have shape ({k}, {d}) for covariance_type 'diag', got {a.shape}")
-        if np.any(~(a > 0)):
-            raise ValueError(f"`{name}` must be positive (and finite)")
-        out = np.zeros((k, d, d))
-        idx = np.arange(d)
+        out = np.zeros(a.shape + a.shape[-1:])
+        idx = np.arange(a.shape[1])
         out[:, idx, idx] = a
         return out
-    if a.shape != (k, d, d):
-        raise ValueError(f"`{name}` must have shape ({k}, {d}, {d}), got {a.shape}")
     return a
+
+
+def _opt_array(name: str, v, ndim: int):
+    return None if v is None else _check.array(name, v, ndim)
+
+
+def _int(name: str, v, optional: bool = False):
+    """The type of an integer setting (values are checked by the core)."""
+    return _check.integer(name, v, None, _check.SEED_MAX, optional=optional)
 
 
 class GaussianMixture:
@@ -150,34 +144,63 @@ class GaussianMixture:
         seed: int = 0,
         n_threads: Optional[int] = None,
     ):
-        self.n_components = _check.integer("n_components", n_components, 1)
-        self.covariance_type = _check.choice("covariance_type", covariance_type, _COV_TYPES)
-        self.tol = _check.real("tol", tol, 0.0)
-        self.reg_covar = _check.real("reg_covar", reg_covar, 0.0)
-        self.max_iter = _check.integer("max_iter", max_iter, 0)
-        self.n_init = _check.integer("n_init", n_init, 1)
-        self.init_params = _check.choice("init_params", init_params, _INITS)
-        if precisions_init is not None and covariances_init is not None:
-            raise ValueError("give at most one of `precisions_init` and `covariances_init`")
-        self.weights_init = None if weights_init is None else _check.array("weights_init", weights_init, 1)
-        self.means_init = None if means_init is None else _check.array("means_init", means_init, 2)
-        self.precisions_init = (
-            None if precisions_init is None else _check.array("precisions_init", precisions_init, (2, 3))
-        )
-        self.covariances_init = (
-            None if covariances_init is None else _check.array("covariances_init", covariances_init, (2, 3))
-        )
-        if self.weights_init is not None and self.weights_init.shape != (self.n_components,):
-            raise ValueError(
-                f"`weights_init` must have shape ({self.n_components},), got {self.weights_init.shape}"
-            )
-        if self.means_init is not None and self.means_init.shape[0] != self.n_components:
-            raise ValueError(
-                f"`means_init` must have shape ({self.n_components}, d), got {self.means_init.shape}"
-            )
-        self.seed = _check.seed("seed", seed)
-        self.n_threads = _check.threads("n_threads", n_threads)
-        self._mix = None
+        self.n_components = n_components
+        self.covariance_type = covariance_type
+        self.tol = tol
+        self.reg_covar = reg_covar
+        self.max_iter = max_iter
+        self.n_init = n_init
+        self.init_params = init_params
+        self.weights_init = weights_init
+        self.means_init = means_init
+        self.precisions_init = precisions_init
+        self.covariances_init = covariances_init
+        self.seed = seed
+        self.n_threads = n_threads
+
+    # ---- scikit-learn's estimator protocol ----------------------------------------------------
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments, as stored (scikit-learn's ``get_params``)."""
+        return {k: getattr(self, k) for k in _PARAMS}
+
+    def set_params(self, **params) -> "GaussianMixture":
+        """Sets constructor arguments (checked at the next ``fit``); returns ``self``."""
+        for k, v in params.items():
+            if k not in _PARAMS:
+                raise ValueError(f"invalid parameter `{k}` for GaussianMixture; valid: {', '.join(_PARAMS)}")
+            setattr(self, k, v)
+        return self
+
+    def __sklearn_tags__(self):
+        """scikit-learn's estimator tags, read by its ``check_estimator`` (scikit-learn is an
+        optional dependency of lfd, hence the import here)."""
+        from sklearn.utils import Tags, TargetTags
+
+        return Tags(
+            estimator_type="density_estimator", target_tags=TargetTags(required=False),
+            transformer_tags=None, classifier_tags=None, regressor_tags=None,
+        )  # fmt: skip
+
+    def _core_params(self):
+        """The settings as the core's validated ``GmmParams`` (TypeError for a wrong type,
+        ValueError naming the argument for a wrong value)."""
+        ct = _check.string("covariance_type", self.covariance_type)
+        return _core.GmmParams(
+            _int("n_components", self.n_components),
+            covariance_type=ct,
+            tol=_check.real("tol", self.tol, finite=False),
+            reg_covar=_check.real("reg_covar", self.reg_covar, finite=False),
+            max_iter=_int("max_iter", self.max_iter),
+            n_init=_int("n_init", self.n_init),
+            init_params=_check.string("init_params", self.init_params),
+            weights_init=_opt_array("weights_init", self.weights_init, 1),
+            means_init=_opt_array("means_init", self.means_init, 2),
+            covariances_init=_full("covariances_init", self.covariances_init, ct),
+            precisions_init=_full("precisions_init", self.precisions_init, ct),
+            seed=_int("seed", self.seed),
+            n_threads=_int("n_threads", self.n_threads, optional=True),
+        )  # fmt: skip
 
     # ---- fitting ---------------------------------------------------------------------------
 
@@ -208,27 +231,11 @@ class GaussianMixture:
         lfd.ConvergenceError
             The likelihood became non-finite.
         """
+        params = self._core_params()
         X = _X("X", X)
-        n, d = X.shape
-        w = None
-        if sample_weight is not None:
-            w = _check.array("sample_weight", sample_weight)
-            if w.shape != (n,):
-                raise ValueError(f"`sample_weight` must have shape ({n},), got {w.shape}")
-        k = self.n_components
-        if self.means_init is not None and self.means_init.shape != (k, d):
-            raise ValueError(f"`means_init` must have shape ({k}, {d}), got {self.means_init.shape}")
-        cov = prec = None
-        if self.covariances_init is not None:
-            cov = _as_full("covariances_init", self.covariances_init, k, d, self.covariance_type)
-        if self.precisions_init is not None:
-            prec = _as_full("precisions_init", self.precisions_init, k, d, self.covariance_type)
-        mix, conv, n_iter, lb, lbs = _core.fit_gmm(
-            X, w, k, self.covariance_type, self.tol, self.reg_covar, self.max_iter, self.n_init,
-            self.init_params, self.weights_init, self.means_init, cov, prec, self.seed,
-            self.n_threads,
-        )  # fmt: skip
-        self._set_fitted(mix, conv, n_iter, lb, lbs)
+        w = None if sample_weight is None else _check.array("sample_weight", sample_weight, 1)
+        f = params.fit(X, w)
+        self._set_fitted(f.mixture, f.converged, f.n_iter, f.lower_bound, f.lower_bounds)
         return self
 
     def fit_predict(self, X, sample_weight=None, y=None) -> np.ndarray:
@@ -272,55 +279,48 @@ class GaussianMixture:
             With ``converged_ = False``, ``n_iter_ = 0`` and an empty ``lower_bounds_`` (no EM
             was run).
         """
-        w = _check.array("weights", weights, 1)
-        m = _check.array("means", means, 2)
-        k, d = m.shape
-        if w.shape != (k,):
-            raise ValueError(f"`weights` must have shape ({k},), got {w.shape}")
-        c = _as_full("covariances", _check.array("covariances", covariances, (2, 3)), k, d,
-                     _check.choice("covariance_type", covariance_type, _COV_TYPES))  # fmt: skip
-        gm = cls(k, covariance_type=covariance_type, **kwargs)
-        gm._set_fitted(_core.Mixture(w, m, c, covariance_type), False, 0, -np.inf, [])
+        ct = _check.string("covariance_type", covariance_type)
+        mix = _core.Mixture(
+            _check.array("weights", weights, 1), _check.array("means", means, 2),
+            _full("covariances", covariances, ct), ct,
+        )  # fmt: skip
+        gm = cls(mix.n_components, covariance_type=covariance_type, **kwargs)
+        gm._set_fitted(mix, False, 0, -np.inf, [])
         return gm
 
     # ---- using the fitted mixture -----------------------------------------------------------
 
     def _fitted(self):
-        if self._mix is None:
+        if getattr(self, "_mix", None) is None:
             raise NotFittedError("this GaussianMixture is not fitted yet; call fit(X) first")
         return self._mix
 
     def score_samples(self, X) -> np.ndarray:
         """Log-likelihood :math:`\\log p(x_i)` of every row of ``X``, shape (n_samples,)."""
-        mix = self._fitted()
-        return mix.score_samples(_X("X", X, mix.dim), self.n_threads)
+        return self._fitted().score_samples(_X("X", X), self.n_threads)
 
     def score(self, X, y=None) -> float:
         """Mean log-likelihood of the rows of ``X``."""
-        return float(np.mean(self.score_samples(X)))
+        return self._fitted().score(_X("X", X), None, self.n_threads)
 
     def predict_proba(self, X) -> np.ndarray:
         """Responsibilities :math:`r_{ik}`, shape (n_samples, K); each row sums to 1."""
-        mix = self._fitted()
-        return mix.predict_proba(_X("X", X, mix.dim), self.n_threads)
+        return self._fitted().predict_proba(_X("X", X), self.n_threads)
 
     def predict(self, X) -> np.ndarray:
         """The most probable component of every row of ``X``, shape (n_samples,)."""
-        mix = self._fitted()
-        return np.argmax(mix.weighted_log_prob(_X("X", X, mix.dim), self.n_threads), axis=1)
+        return self._fitted().predict(_X("X", X), self.n_threads)
 
     def _n_parameters(self) -> int:
         return int(self._fitted().n_parameters())
 
     def bic(self, X) -> float:
         """Bayesian information criterion :math:`-2 n L + p \\ln n` on ``X`` (lower is better)."""
-        n = _X("X", X).shape[0]
-        return -2.0 * self.score(X) * n + self._n_parameters() * np.log(n)
+        return self._fitted().bic(_X("X", X), self.n_threads)
 
     def aic(self, X) -> float:
         """Akaike information criterion :math:`-2 n L + 2 p` on ``X`` (lower is better)."""
-        n = _X("X", X).shape[0]
-        return -2.0 * self.score(X) * n + 2.0 * self._n_parameters()
+        return self._fitted().aic(_X("X", X), self.n_threads)
 
     def sample(self, n_samples: int = 1, seed: Optional[int] = None):
         """Random samples of the mixture.
@@ -339,9 +339,8 @@ class GaussianMixture:
             The component of each sample.
         """
         mix = self._fitted()
-        n = _check.integer("n_samples", n_samples, 1)
-        s = self.seed if seed is None else _check.seed("seed", seed)
-        return mix.sample(n, s)
+        s = self.seed if seed is None else seed
+        return mix.sample(_int("n_samples", n_samples), _int("seed", s))
 
     def regress(self, X_in, in_dims=(0,)):
         r"""Gaussian mixture regression: the conditional mean and covariance of the other dimensions.
@@ -376,15 +375,14 @@ class GaussianMixture:
             in_dims = [in_dims]
         elif isinstance(in_dims, (str, bytes)) or not hasattr(in_dims, "__iter__"):
             raise TypeError(f"`in_dims` must be an int or a sequence of ints, got {type(in_dims).__name__}")
-        dims = [_check.integer("in_dims", v, None) for v in in_dims]
-        if any(v < 0 for v in dims):
-            raise ValueError(f"`in_dims` must be non-negative, got {dims}")
+        dims = [_check.integer("in_dims", v, 0) for v in in_dims]
         x = _check.array("X_in", X_in)
         if x.ndim == 1 and len(dims) == 1:
             x = x.reshape(-1, 1)
         if x.ndim != 2 or x.shape[1] != len(dims):
             raise ValueError(f"`X_in` must have shape (n, {len(dims)}), got {x.shape}")
-        return mix.regress(np.ascontiguousarray(x), dims, self.n_threads)
+        r = mix.regress(np.ascontiguousarray(x), dims, self.n_threads)
+        return r.mean, r.cov
 
     # ---- persistence -------------------------------------------------------------------------
 
@@ -404,17 +402,11 @@ class GaussianMixture:
         return gm
 
     def _params(self) -> dict:
-        return dict(
-            n_components=self.n_components, covariance_type=self.covariance_type, tol=self.tol,
-            reg_covar=self.reg_covar, max_iter=self.max_iter, n_init=self.n_init,
-            init_params=self.init_params, weights_init=self.weights_init, means_init=self.means_init,
-            precisions_init=self.precisions_init, covariances_init=self.covariances_init,
-            seed=self.seed, n_threads=self.n_threads,
-        )  # fmt: skip
+        return self.get_params()
 
     def __getstate__(self):
         state = {"params": self._params(), "fitted": None}
-        if self._mix is not None:
+        if getattr(self, "_mix", None) is not None:
             state["fitted"] = dict(
                 weights=self._mix.weights, means=self._mix.means, covariances=self._mix.covariances,
                 converged=self.converged_, n_iter=self.n_iter_, lower_bound=self.lower_bound_,
@@ -430,9 +422,9 @@ class GaussianMixture:
             self._set_fitted(mix, f["converged"], f["n_iter"], f["lower_bound"], f["lower_bounds"])
 
     def __repr__(self) -> str:
-        fitted = (
-            "" if self._mix is None else f", fitted (n_iter_={self.n_iter_}, converged_={self.converged_})"
-        )
+        fitted = ""
+        if getattr(self, "_mix", None) is not None:
+            fitted = f", fitted (n_iter_={self.n_iter_}, converged_={self.converged_})"
         return (
             f"GaussianMixture(n_components={self.n_components}, covariance_type={self.covariance_type!r}, "
             f"seed={self.seed}{fitted})"
@@ -543,14 +535,17 @@ def nominal_path(
     for i, d in enumerate(ds):
         if d.dim != p:
             raise ValueError(f"`demos`: demo {i} has dimension {d.dim}, demo 0 has {p}")
-    k = _check.integer("n_components", n_components, 1)
-    r = _check.real("exclude_radius", exclude_radius, 0.0)
-    s = _check.seed("seed", seed)
-    t = None if n_samples is None else _check.integer("n_samples", n_samples, 2)
-    nt = _check.threads("n_threads", n_threads)
+    params = _core.NominalParams(
+        _int("n_components", n_components),
+        exclude_radius=_check.real("exclude_radius", exclude_radius, finite=False),
+        seed=_int("seed", seed),
+        n_samples=_int("n_samples", n_samples, optional=True),
+        n_threads=_int("n_threads", n_threads, optional=True),
+    )
     pts = [np.ascontiguousarray(d.points, dtype=float) for d in ds]
     obs = [[np.asarray(o.position, dtype=float) for o in d.obstacles] for d in ds]
-    times, mean, cov, mix, conv, n_iter, lbs, n_exc = _core.nominal_path(pts, obs, k, r, s, t, nt)
-    gm = GaussianMixture(k, seed=s, n_threads=nt)
-    gm._set_fitted(mix, conv, n_iter, lbs[-1] if lbs else -np.inf, lbs)
-    return NominalPath(mean, cov, times, gm, n_exc)
+    r = _core.nominal_path(pts, obs, params)
+    lbs = r.lower_bounds
+    gm = GaussianMixture(params.n_components, seed=seed, n_threads=n_threads)
+    gm._set_fitted(r.mixture, r.converged, r.n_iter, lbs[-1] if len(lbs) else -np.inf, lbs)
+    return NominalPath(r.mean, r.cov, r.times, gm, r.n_excluded)

@@ -1,12 +1,19 @@
-//! Bindings of lfd-core's `kmeans`, `gmm` and `gmr` (the mimic tier).
+//! Bindings of lfd-core's mimic tier (`kmeans`, `gmm`, `gmr`, `nominal`, `select`).
 //!
-//! Argument checking of types and shapes happens in `python/lfd/gmm.py`; here arrays are
-//! converted, the GIL is released around the computation and core errors are mapped once.
+//! One pyclass per core type, each wrapping it (`PyGmmParams { inner: GmmParams }`,
+//! `PyGaussianMixture { inner: GaussianMixture }`, ...). Settings are built and validated once,
+//! by the core's `with_*` setters; here arrays are converted, the GIL is released around the
+//! computation and core errors are mapped once. Python's `lfd/_check.py` checks the argument
+//! *types* (TypeError) before the call.
 
-use lfd_core::gmm::{CovarianceType, GaussianMixture, GmmParams, InitCovariances, InitMethod};
-use lfd_core::gmr::{self, Gmr, NominalParams};
-use lfd_core::kmeans::{self as core_kmeans, KMeansParams};
-use lfd_core::linalg::with_threads;
+use lfd_core::gmm::{
+    CovarianceType, GaussianMixture, GmmFit, GmmParams, InitCovariances, InitMethod,
+};
+use lfd_core::gmr::{Conditional, Gmr};
+use lfd_core::kmeans::{self as core_kmeans, KMeans, KMeansParams};
+use lfd_core::mimic::nominal::{self, NominalParams, NominalPath};
+use lfd_core::mimic::select::{self, Selection};
+use lfd_core::numeric::with_threads;
 use nalgebra::{DMatrix, DVector};
 use numpy::ndarray::{Array2, Array3};
 use numpy::{
@@ -71,15 +78,15 @@ fn flat3<'py>(
 
 /// A fitted Gaussian mixture (the core's `GaussianMixture`).
 #[pyclass(module = "lfd._core", name = "Mixture", frozen)]
-pub struct PyMixture {
+pub struct PyGaussianMixture {
     pub inner: GaussianMixture,
     /// The last GMR preparation (the mixture is immutable, so it stays valid).
     gmr_cache: Mutex<Option<Arc<Gmr>>>,
 }
 
-impl PyMixture {
+impl PyGaussianMixture {
     pub fn new(inner: GaussianMixture) -> Self {
-        PyMixture {
+        PyGaussianMixture {
             inner,
             gmr_cache: Mutex::new(None),
         }
@@ -99,7 +106,7 @@ impl PyMixture {
 }
 
 #[pymethods]
-impl PyMixture {
+impl PyGaussianMixture {
     #[new]
     #[pyo3(signature = (weights, means, covariances, covariance_type = "full"))]
     fn py_new(
@@ -115,7 +122,7 @@ impl PyMixture {
             matrices(&covariances),
             t,
         ))?;
-        Ok(PyMixture::new(inner))
+        Ok(PyGaussianMixture::new(inner))
     }
 
     #[getter]
@@ -204,25 +211,82 @@ impl PyMixture {
         Ok(array2(py, &r?))
     }
 
-    /// GMR: `(mean (n, d_out), cov (n, d_out, d_out))` conditioned on `in_dims` at the rows
-    /// of `x_in`.
+    /// GMR conditioned on `in_dims` at the rows of `x_in`: a [`PyConditional`].
     #[pyo3(signature = (x_in, in_dims, n_threads = None))]
-    #[allow(clippy::type_complexity)]
-    fn regress<'py>(
+    fn regress(
         &self,
-        py: Python<'py>,
-        x_in: PyReadonlyArray2<'py, f64>,
+        py: Python<'_>,
+        x_in: PyReadonlyArray2<'_, f64>,
         in_dims: Vec<usize>,
         n_threads: Option<Int<usize>>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>)> {
+    ) -> PyResult<PyConditional> {
         let x = matrix_q(&x_in);
         let n_threads = opt_int(n_threads, "n_threads")?;
-        let r = run(py, || {
+        let inner = run(py, || {
             let g = self.gmr(&in_dims)?;
             with_threads(n_threads, || g.predict(&x))?
         })?;
-        let (n, o) = (r.n, r.d_out);
-        Ok((flat2(py, r.mean, n, o)?, flat3(py, r.cov, n, o, o)?))
+        Ok(PyConditional { inner })
+    }
+
+    /// The most probable component of every row of `x`.
+    #[pyo3(signature = (x, n_threads = None))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        n_threads: Option<Int<usize>>,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let x = matrix(&x);
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        let r = run(py, || with_threads(n_threads, || self.inner.predict(&x))?)?;
+        Ok(PyArray1::from_vec(
+            py,
+            r.into_iter().map(|l| l as i64).collect(),
+        ))
+    }
+
+    /// Mean log-likelihood `sum_i w_i ln p(x_i) / sum_i w_i`.
+    #[pyo3(signature = (x, sample_weight = None, n_threads = None))]
+    fn score(
+        &self,
+        py: Python<'_>,
+        x: PyReadonlyArray2<'_, f64>,
+        sample_weight: Option<PyReadonlyArray1<'_, f64>>,
+        n_threads: Option<Int<usize>>,
+    ) -> PyResult<f64> {
+        let x = matrix(&x);
+        let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        run(py, || {
+            with_threads(n_threads, || self.inner.score(&x, w.as_deref()))?
+        })
+    }
+
+    /// Bayesian information criterion `-2 n L + p ln n` on the rows of `x`.
+    #[pyo3(signature = (x, n_threads = None))]
+    fn bic(
+        &self,
+        py: Python<'_>,
+        x: PyReadonlyArray2<'_, f64>,
+        n_threads: Option<Int<usize>>,
+    ) -> PyResult<f64> {
+        let x = matrix(&x);
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        run(py, || with_threads(n_threads, || self.inner.bic(&x))?)
+    }
+
+    /// Akaike information criterion `-2 n L + 2 p` on the rows of `x`.
+    #[pyo3(signature = (x, n_threads = None))]
+    fn aic(
+        &self,
+        py: Python<'_>,
+        x: PyReadonlyArray2<'_, f64>,
+        n_threads: Option<Int<usize>>,
+    ) -> PyResult<f64> {
+        let x = matrix(&x);
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        run(py, || with_threads(n_threads, || self.inner.aic(&x))?)
     }
 
     /// `(X (n, d), labels (n,))`, grouped by component.
@@ -248,102 +312,206 @@ impl PyMixture {
             .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))
     }
 
-    /// A mixture from [`PyMixture::to_json`]'s output (validated).
+    /// A mixture from [`PyGaussianMixture::to_json`]'s output (validated).
     #[staticmethod]
     fn from_json(s: &str) -> PyResult<Self> {
         let inner: GaussianMixture = serde_json::from_str(s).map_err(|e| {
             pyo3::exceptions::PyValueError::new_err(format!("invalid mixture JSON: {e}"))
         })?;
-        Ok(PyMixture::new(inner))
+        Ok(PyGaussianMixture::new(inner))
     }
 }
 
-/// Fits a mixture; returns `(Mixture, converged, n_iter, lower_bound, lower_bounds)`.
-#[pyfunction]
-#[pyo3(signature = (
-    x, sample_weight, n_components, covariance_type, tol, reg_covar, max_iter, n_init,
-    init_params, weights_init, means_init, covariances_init, precisions_init, seed, n_threads
-))]
-#[allow(clippy::too_many_arguments)]
-fn fit_gmm(
-    py: Python<'_>,
-    x: PyReadonlyArray2<'_, f64>,
-    sample_weight: Option<PyReadonlyArray1<'_, f64>>,
-    n_components: Int<usize>,
-    covariance_type: &str,
-    tol: f64,
-    reg_covar: f64,
-    max_iter: Int<usize>,
-    n_init: Int<usize>,
-    init_params: &str,
-    weights_init: Option<PyReadonlyArray1<'_, f64>>,
-    means_init: Option<PyReadonlyArray2<'_, f64>>,
-    covariances_init: Option<PyReadonlyArray3<'_, f64>>,
-    precisions_init: Option<PyReadonlyArray3<'_, f64>>,
-    seed: Int<u64>,
-    n_threads: Option<Int<usize>>,
-) -> PyResult<(PyMixture, bool, usize, f64, Vec<f64>)> {
-    let n_components = n_components.get("n_components")?;
-    let max_iter = max_iter.get("max_iter")?;
-    let n_init = n_init.get("n_init")?;
-    let seed = seed.get("seed")?;
-    let n_threads = opt_int(n_threads, "n_threads")?;
-    let cinit = match (covariances_init, precisions_init) {
-        (Some(c), None) => Some(InitCovariances::Covariances(matrices(&c))),
-        (None, Some(p)) => Some(InitCovariances::Precisions(matrices(&p))),
-        (None, None) => None,
-        (Some(_), Some(_)) => {
-            return Err(pyo3::exceptions::PyValueError::new_err(
-                "give at most one of `covariances_init` and `precisions_init`",
-            ))
-        }
-    };
-    let params = to_py(
-        GmmParams::new(n_components)
-            .and_then(|p| Ok(p.with_covariance_type(CovarianceType::parse(covariance_type)?)))
-            .and_then(|p| p.with_tol(tol))
-            .and_then(|p| p.with_reg_covar(reg_covar))
-            .map(|p| p.with_max_iter(max_iter))
-            .and_then(|p| p.with_n_init(n_init))
-            .and_then(|p| Ok(p.with_init(InitMethod::parse(init_params)?)))
-            .and_then(|p| p.with_weights_init(weights_init.as_ref().map(vector)))
-            .and_then(|p| p.with_means_init(means_init.as_ref().map(matrix)))
-            .and_then(|p| p.with_covariances_init(cinit))
-            .map(|p| p.with_seed(seed))
-            .and_then(|p| p.with_n_threads(n_threads)),
-    )?;
-    let x = matrix(&x);
-    let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-    let fit = run_interruptible(py, |cancel| {
-        params.fit_with_cancel(&x, w.as_deref(), cancel)
-    })?;
-    Ok((
-        PyMixture::new(fit.mixture),
-        fit.converged,
-        fit.n_iter,
-        fit.lower_bound,
-        fit.lower_bounds,
-    ))
+/// GMR's conditional mean and covariance of a batch of queries (the core's `Conditional`).
+#[pyclass(module = "lfd._core", name = "Conditional", frozen)]
+pub struct PyConditional {
+    inner: Conditional,
 }
 
-/// Weighted k-means: `(centers (K, d), labels (n,), inertia, n_iter)`.
+#[pymethods]
+impl PyConditional {
+    /// Means, `(n, d_out)`.
+    #[getter]
+    fn mean<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        flat2(py, self.inner.mean.clone(), self.inner.n, self.inner.d_out)
+    }
+    /// Covariances, `(n, d_out, d_out)`.
+    #[getter]
+    fn cov<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let (n, o) = (self.inner.n, self.inner.d_out);
+        flat3(py, self.inner.cov.clone(), n, o, o)
+    }
+}
+
+/// Validated settings of a mixture fit (the core's `GmmParams`), built once.
+#[pyclass(module = "lfd._core", name = "GmmParams", frozen)]
+pub struct PyGmmParams {
+    inner: GmmParams,
+}
+
+#[pymethods]
+impl PyGmmParams {
+    #[new]
+    #[pyo3(signature = (
+        n_components, *, covariance_type = "full", tol = 1e-3, reg_covar = 1e-6,
+        max_iter = Int::new(100), n_init = Int::new(1), init_params = "kmeans", weights_init = None,
+        means_init = None, covariances_init = None, precisions_init = None, seed = Int::new(0),
+        n_threads = None
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn py_new(
+        n_components: Int<usize>,
+        covariance_type: &str,
+        tol: f64,
+        reg_covar: f64,
+        max_iter: Int<usize>,
+        n_init: Int<usize>,
+        init_params: &str,
+        weights_init: Option<PyReadonlyArray1<'_, f64>>,
+        means_init: Option<PyReadonlyArray2<'_, f64>>,
+        covariances_init: Option<PyReadonlyArray3<'_, f64>>,
+        precisions_init: Option<PyReadonlyArray3<'_, f64>>,
+        seed: Int<u64>,
+        n_threads: Option<Int<usize>>,
+    ) -> PyResult<Self> {
+        let n_components = n_components.get("n_components")?;
+        let max_iter = max_iter.get("max_iter")?;
+        let n_init = n_init.get("n_init")?;
+        let seed = seed.get("seed")?;
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        let cinit = match (covariances_init, precisions_init) {
+            (Some(c), None) => Some(InitCovariances::Covariances(matrices(&c))),
+            (None, Some(p)) => Some(InitCovariances::Precisions(matrices(&p))),
+            (None, None) => None,
+            (Some(_), Some(_)) => {
+                return Err(pyo3::exceptions::PyValueError::new_err(
+                    "give at most one of `precisions_init` and `covariances_init`",
+                ))
+            }
+        };
+        let inner = to_py(
+            GmmParams::new(n_components)
+                .and_then(|p| Ok(p.with_covariance_type(CovarianceType::parse(covariance_type)?)))
+                .and_then(|p| p.with_tol(tol))
+                .and_then(|p| p.with_reg_covar(reg_covar))
+                .map(|p| p.with_max_iter(max_iter))
+                .and_then(|p| p.with_n_init(n_init))
+                .and_then(|p| Ok(p.with_init(InitMethod::parse(init_params)?)))
+                .and_then(|p| p.with_weights_init(weights_init.as_ref().map(vector)))
+                .and_then(|p| p.with_means_init(means_init.as_ref().map(matrix)))
+                .and_then(|p| p.with_covariances_init(cinit))
+                .map(|p| p.with_seed(seed))
+                .and_then(|p| p.with_n_threads(n_threads)),
+        )?;
+        Ok(PyGmmParams { inner })
+    }
+
+    #[getter]
+    fn n_components(&self) -> usize {
+        self.inner.n_components()
+    }
+    #[getter]
+    fn covariance_type(&self) -> &'static str {
+        self.inner.covariance_type().as_str()
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.seed()
+    }
+    #[getter]
+    fn n_threads(&self) -> Option<usize> {
+        self.inner.n_threads()
+    }
+
+    /// Fits a mixture to the rows of `x` (GIL released, Ctrl-C answered between iterations).
+    #[pyo3(signature = (x, sample_weight = None))]
+    fn fit(
+        &self,
+        py: Python<'_>,
+        x: PyReadonlyArray2<'_, f64>,
+        sample_weight: Option<PyReadonlyArray1<'_, f64>>,
+    ) -> PyResult<PyGmmFit> {
+        let x = matrix(&x);
+        let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
+        let inner = run_interruptible(py, |cancel| {
+            self.inner.fit_with_cancel(&x, w.as_deref(), cancel)
+        })?;
+        Ok(PyGmmFit { inner })
+    }
+}
+
+/// A fit's mixture and EM diagnostics (the core's `GmmFit`).
+#[pyclass(module = "lfd._core", name = "GmmFit", frozen)]
+pub struct PyGmmFit {
+    inner: GmmFit,
+}
+
+#[pymethods]
+impl PyGmmFit {
+    #[getter]
+    fn mixture(&self) -> PyGaussianMixture {
+        PyGaussianMixture::new(self.inner.mixture.clone())
+    }
+    #[getter]
+    fn converged(&self) -> bool {
+        self.inner.converged
+    }
+    #[getter]
+    fn n_iter(&self) -> usize {
+        self.inner.n_iter
+    }
+    #[getter]
+    fn lower_bound(&self) -> f64 {
+        self.inner.lower_bound
+    }
+    #[getter]
+    fn lower_bounds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.lower_bounds)
+    }
+}
+
+/// The result of k-means (the core's `KMeans`).
+#[pyclass(module = "lfd._core", name = "KMeans", frozen)]
+pub struct PyKMeans {
+    inner: KMeans,
+}
+
+#[pymethods]
+impl PyKMeans {
+    #[getter]
+    fn centers<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        array2(py, &self.inner.centers)
+    }
+    #[getter]
+    fn labels<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_vec(py, self.inner.labels.iter().map(|&l| l as i64).collect())
+    }
+    #[getter]
+    fn inertia(&self) -> f64 {
+        self.inner.inertia
+    }
+    #[getter]
+    fn n_iter(&self) -> usize {
+        self.inner.n_iter
+    }
+    #[getter]
+    fn converged(&self) -> bool {
+        self.inner.converged
+    }
+}
+
+/// Weighted k-means (k-means++ seeding, Lloyd iterations): a [`PyKMeans`].
 #[pyfunction]
 #[pyo3(signature = (x, n_clusters, sample_weight = None, seed = Int::new(0), max_iter = Int::new(300), tol = 1e-4))]
-#[allow(clippy::type_complexity)]
-fn kmeans<'py>(
-    py: Python<'py>,
-    x: PyReadonlyArray2<'py, f64>,
+fn kmeans(
+    py: Python<'_>,
+    x: PyReadonlyArray2<'_, f64>,
     n_clusters: Int<usize>,
-    sample_weight: Option<PyReadonlyArray1<'py, f64>>,
+    sample_weight: Option<PyReadonlyArray1<'_, f64>>,
     seed: Int<u64>,
     max_iter: Int<usize>,
     tol: f64,
-) -> PyResult<(
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray1<i64>>,
-    f64,
-    usize,
-)> {
+) -> PyResult<PyKMeans> {
     let (n_clusters, seed) = (n_clusters.get("n_clusters")?, seed.get("seed")?);
     let max_iter = max_iter.get("max_iter")?;
     let p = to_py(
@@ -354,87 +522,213 @@ fn kmeans<'py>(
     )?;
     let x = matrix(&x);
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-    let km = run_interruptible(py, |cancel| {
+    let inner = run_interruptible(py, |cancel| {
         core_kmeans::kmeans_with_cancel(&x, w.as_deref(), &p, cancel)
     })?;
-    let labels: Vec<i64> = km.labels.iter().map(|&l| l as i64).collect();
-    Ok((
-        array2(py, &km.centers),
-        PyArray1::from_vec(py, labels),
-        km.inertia,
-        km.n_iter,
-    ))
+    Ok(PyKMeans { inner })
 }
 
-/// The nominal path: `(times (T,), mean (T, p), cov (T, p, p), Mixture, converged, n_iter,
-/// lower_bounds, n_excluded)`.
-#[pyfunction]
-#[pyo3(signature = (demos, obstacles, n_components, exclude_radius, seed, n_samples, n_threads))]
-#[allow(clippy::type_complexity, clippy::too_many_arguments)]
-fn nominal_path<'py>(
-    py: Python<'py>,
-    demos: Vec<PyReadonlyArray2<'py, f64>>,
-    obstacles: Vec<Vec<PyReadonlyArray1<'py, f64>>>,
-    n_components: Int<usize>,
-    exclude_radius: f64,
-    seed: Int<u64>,
-    n_samples: Option<Int<usize>>,
-    n_threads: Option<Int<usize>>,
-) -> PyResult<(
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray3<f64>>,
-    PyMixture,
-    bool,
-    usize,
-    Vec<f64>,
-    usize,
-)> {
-    let (n_components, seed) = (n_components.get("n_components")?, seed.get("seed")?);
-    let n_samples = opt_int(n_samples, "n_samples")?;
-    let n_threads = opt_int(n_threads, "n_threads")?;
-    let d: Vec<DMatrix<f64>> = demos.iter().map(matrix).collect();
-    let o: Vec<Vec<DVector<f64>>> = obstacles
+/// Validated settings of the nominal path (the core's `NominalParams`), built once.
+#[pyclass(module = "lfd._core", name = "NominalParams", frozen)]
+pub struct PyNominalParams {
+    inner: NominalParams,
+}
+
+#[pymethods]
+impl PyNominalParams {
+    #[new]
+    #[pyo3(signature = (
+        n_components, *, exclude_radius = 0.0, soft_exclusion = false, n_samples = None,
+        seed = Int::new(0), n_threads = None
+    ))]
+    fn py_new(
+        n_components: Int<usize>,
+        exclude_radius: f64,
+        soft_exclusion: bool,
+        n_samples: Option<Int<usize>>,
+        seed: Int<u64>,
+        n_threads: Option<Int<usize>>,
+    ) -> PyResult<Self> {
+        let (n_components, seed) = (n_components.get("n_components")?, seed.get("seed")?);
+        let n_samples = opt_int(n_samples, "n_samples")?;
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        let gmm = to_py(
+            GmmParams::new(n_components)
+                .map(|p| p.with_seed(seed))
+                .and_then(|p| p.with_n_threads(n_threads)),
+        )?;
+        let inner = to_py(
+            NominalParams::new(n_components)
+                .map(|p| p.with_gmm(gmm))
+                .and_then(|p| p.with_exclude_radius(exclude_radius))
+                .map(|p| p.with_soft_exclusion(soft_exclusion))
+                .and_then(|p| p.with_n_samples(n_samples)),
+        )?;
+        Ok(PyNominalParams { inner })
+    }
+
+    #[getter]
+    fn n_components(&self) -> usize {
+        self.inner.gmm().n_components()
+    }
+    #[getter]
+    fn exclude_radius(&self) -> f64 {
+        self.inner.exclude_radius()
+    }
+    #[getter]
+    fn soft_exclusion(&self) -> bool {
+        self.inner.soft_exclusion()
+    }
+    #[getter]
+    fn n_samples(&self) -> Option<usize> {
+        self.inner.n_samples()
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.gmm().seed()
+    }
+    #[getter]
+    fn n_threads(&self) -> Option<usize> {
+        self.inner.gmm().n_threads()
+    }
+}
+
+/// The mimic tier's result (the core's `NominalPath`).
+#[pyclass(module = "lfd._core", name = "NominalPath", frozen)]
+pub struct PyNominalPath {
+    inner: NominalPath,
+}
+
+#[pymethods]
+impl PyNominalPath {
+    #[getter]
+    fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.times.as_slice())
+    }
+    #[getter]
+    fn mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        array2(py, &self.inner.mean)
+    }
+    #[getter]
+    fn cov<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        array3(py, &self.inner.cov)
+    }
+    #[getter]
+    fn mixture(&self) -> PyGaussianMixture {
+        PyGaussianMixture::new(self.inner.mixture.clone())
+    }
+    #[getter]
+    fn converged(&self) -> bool {
+        self.inner.converged
+    }
+    #[getter]
+    fn n_iter(&self) -> usize {
+        self.inner.n_iter
+    }
+    #[getter]
+    fn lower_bounds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.lower_bounds)
+    }
+    #[getter]
+    fn n_excluded(&self) -> usize {
+        self.inner.n_excluded
+    }
+    #[getter]
+    fn n_points(&self) -> usize {
+        self.inner.n_points
+    }
+}
+
+fn demos_from(
+    demos: &[PyReadonlyArray2<'_, f64>],
+    obstacles: &[Vec<PyReadonlyArray1<'_, f64>>],
+) -> (Vec<DMatrix<f64>>, Vec<Vec<DVector<f64>>>) {
+    let d = demos.iter().map(matrix).collect();
+    let o = obstacles
         .iter()
         .map(|l| l.iter().map(vector).collect())
         .collect();
-    let gmm = to_py(
-        GmmParams::new(n_components)
-            .map(|p| p.with_seed(seed))
-            .and_then(|p| p.with_n_threads(n_threads)),
-    )?;
-    let params = to_py(
-        NominalParams::new(n_components)
-            .map(|p| p.with_gmm(gmm))
-            .and_then(|p| p.with_exclude_radius(exclude_radius))
-            .and_then(|p| p.with_n_samples(n_samples)),
-    )?;
-    let np = run_interruptible(py, |cancel| {
-        gmr::nominal_path_with_cancel(&d, &o, &params, cancel)
+    (d, o)
+}
+
+/// The nominal path of `demos` (`(T_d, p)` arrays) with one obstacle list per demo (or none).
+#[pyfunction]
+fn nominal_path(
+    py: Python<'_>,
+    demos: Vec<PyReadonlyArray2<'_, f64>>,
+    obstacles: Vec<Vec<PyReadonlyArray1<'_, f64>>>,
+    params: &PyNominalParams,
+) -> PyResult<PyNominalPath> {
+    let (d, o) = demos_from(&demos, &obstacles);
+    let inner = run_interruptible(py, |cancel| {
+        nominal::nominal_path_with_cancel(&d, &o, &params.inner, cancel)
     })?;
-    Ok((
-        PyArray1::from_slice(py, np.times.as_slice()),
-        array2(py, &np.mean),
-        array3(py, &np.cov),
-        PyMixture::new(np.mixture),
-        np.converged,
-        np.n_iter,
-        np.lower_bounds,
-        np.n_excluded,
-    ))
+    Ok(PyNominalPath { inner })
+}
+
+/// The number of components chosen by BIC (the core's `Selection`).
+#[pyclass(module = "lfd._core", name = "Selection", frozen)]
+pub struct PySelection {
+    inner: Selection,
+}
+
+#[pymethods]
+impl PySelection {
+    /// The chosen number of components.
+    #[getter]
+    fn n_components(&self) -> usize {
+        self.inner.n_components
+    }
+    /// The candidates tried (skipped ones left out).
+    #[getter]
+    fn candidates<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_vec(
+            py,
+            self.inner.candidates.iter().map(|&k| k as i64).collect(),
+        )
+    }
+    /// `BIC(K)` of every tried candidate.
+    #[getter]
+    fn bic<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.bic)
+    }
+}
+
+/// The nominal path's number of components chosen by BIC among `candidates` (`params`'s own
+/// number of components is replaced by each).
+#[pyfunction]
+fn select_n_components(
+    py: Python<'_>,
+    demos: Vec<PyReadonlyArray2<'_, f64>>,
+    obstacles: Vec<Vec<PyReadonlyArray1<'_, f64>>>,
+    params: &PyNominalParams,
+    candidates: Vec<usize>,
+) -> PyResult<PySelection> {
+    let (d, o) = demos_from(&demos, &obstacles);
+    let inner = run_interruptible(py, |cancel| {
+        select::select_n_components_with_cancel(&d, &o, &params.inner, &candidates, cancel)
+    })?;
+    Ok(PySelection { inner })
 }
 
 /// The mixture kernels in use: `"avx512"`, `"avx2"` or `"baseline"` (capped by `LFD_SIMD`).
 #[pyfunction]
 fn simd_kernels() -> &'static str {
-    lfd_core::gmm::simd_kernels()
+    lfd_core::numeric::simd_kernels()
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_class::<PyMixture>()?;
+    m.add_class::<PyGaussianMixture>()?;
     m.add_function(wrap_pyfunction!(simd_kernels, m)?)?;
-    m.add_function(wrap_pyfunction!(fit_gmm, m)?)?;
+    m.add_class::<PyConditional>()?;
+    m.add_class::<PyGmmParams>()?;
+    m.add_class::<PyGmmFit>()?;
+    m.add_class::<PyKMeans>()?;
+    m.add_class::<PyNominalParams>()?;
+    m.add_class::<PyNominalPath>()?;
+    m.add_class::<PySelection>()?;
     m.add_function(wrap_pyfunction!(kmeans, m)?)?;
     m.add_function(wrap_pyfunction!(nominal_path, m)?)?;
+    m.add_function(wrap_pyfunction!(select_n_components, m)?)?;
     Ok(())
 }
