@@ -4,7 +4,7 @@
 
 mod common;
 
-use lfd_core::dmp::{Dmp, DmpParams, Regression, RolloutSpec};
+use lfd_core::dmp::{Dmp, DmpParams, ForcingRegression, RolloutSpec};
 use lfd_core::error::{never, MAX_THREADS};
 use lfd_core::gmm::{CovarianceType, GaussianMixture, GmmParams};
 use lfd_core::gmr::{self, NominalParams};
@@ -348,7 +348,7 @@ fn huge_requests_fail_with_memory_errors_not_aborts() {
     let path = smooth_path(n);
     let p = DmpParams::new(100_000)
         .unwrap()
-        .with_regression(Regression::LeastSquares);
+        .with_regression(ForcingRegression::LeastSquares);
     match Dmp::fit(&p, &path, n, 2, 0.001, None, None) {
         Err(LfdError::Memory { what, bytes }) => {
             assert!(what.contains("n_basis"), "{what}");

@@ -1,6 +1,8 @@
 //! Bindings of lfd-core's `dmp`: `_core.dmp_fit(...)` returns a `_core.DmpModel`.
 
-use lfd_core::dmp::{Dmp, DmpParams, Formulation, Integrator, Regression, RolloutSpec, Trajectory};
+use lfd_core::dmp::{
+    Dmp, DmpParams, ForcingRegression, Formulation, Integrator, RolloutSpec, Trajectory,
+};
 use lfd_core::LfdError;
 use numpy::ndarray::{Array2, Array3};
 use numpy::PyUntypedArrayMethods;
@@ -39,7 +41,7 @@ fn build_params(
         .with_widths(widths)?
         .with_integrator(Integrator::parse(integrator)?)
         .with_substeps(count("substeps", substeps)?)?
-        .with_regression(Regression::parse(regression)?)
+        .with_regression(ForcingRegression::parse(regression)?)
         .with_ridge(ridge)
         .map(|p| p.with_reach_goal(reach_goal).with_rest_at_end(rest_at_end))
 }

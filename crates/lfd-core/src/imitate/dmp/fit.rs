@@ -11,9 +11,9 @@
 //!
 //! and the weights fit `f_k ~ s_k sum_i psi_i(s_k) w_i / sum_i psi_i(s_k)` by
 //!
-//! * locally weighted regression ([`Regression::Lwr`], Schaal et al. 2002), each weight its own
+//! * locally weighted regression ([`ForcingRegression::Lwr`], Schaal et al. 2002), each weight its own
 //!   weighted fit `w_i = sum_k psi_i s_k f_k / (sum_k psi_i s_k^2 + ridge)`;
-//! * global ridge least squares on the normalised features ([`Regression::LeastSquares`], as
+//! * global ridge least squares on the normalised features ([`ForcingRegression::LeastSquares`], as
 //!   movement_primitives does), `w = (X^T X + ridge I)^-1 X^T f` with
 //!   `x_ki = s_k psi_i(s_k) / sum_j psi_j(s_k)` (pseudo-inverse when singular).
 //!
@@ -25,7 +25,7 @@
 
 use super::basis::{phase, Basis, EXP_CUTOFF};
 use super::fastexp::exp_neg;
-use super::{Dmp, DmpParams, Formulation, Regression, DEGENERATE_AMPLITUDE};
+use super::{Dmp, DmpParams, ForcingRegression, Formulation, DEGENERATE_AMPLITUDE};
 use crate::{LfdError, Result};
 
 /// `numpy.gradient` of a column sampled at `dt`: central differences inside, first-order
@@ -170,8 +170,10 @@ impl Dmp {
             h: params.basis_widths(),
         };
         let weights = match params.regression {
-            Regression::Lwr => lwr(&basis, &phase, &target, dim, params.ridge),
-            Regression::LeastSquares => least_squares(&basis, &phase, &target, dim, params.ridge)?,
+            ForcingRegression::Lwr => lwr(&basis, &phase, &target, dim, params.ridge),
+            ForcingRegression::LeastSquares => {
+                least_squares(&basis, &phase, &target, dim, params.ridge)?
+            }
         };
         if weights.iter().flatten().any(|w| !w.is_finite()) {
             return Err(LfdError::linalg(
@@ -317,7 +319,10 @@ mod tests {
     fn reproduces_a_smooth_path_and_reaches_the_goal() {
         let (p, dt) = path(501);
         // (regression, RMSE bound): least squares fits far closer than LWR's local averages.
-        for (reg, bound) in [(Regression::Lwr, 1e-2), (Regression::LeastSquares, 1e-3)] {
+        for (reg, bound) in [
+            (ForcingRegression::Lwr, 1e-2),
+            (ForcingRegression::LeastSquares, 1e-3),
+        ] {
             let params = DmpParams::new(60).unwrap().with_regression(reg);
             let m = Dmp::fit(&params, &p, 501, 2, dt, None, None).unwrap();
             let tr = m.rollout(&RolloutSpec::default()).unwrap();

@@ -12,7 +12,7 @@
 //! One concept per file:
 //!
 //! * [`params`]: [`DmpParams`] and its option enums ([`Formulation`], [`Integrator`],
-//!   [`Regression`]), checked once;
+//!   [`ForcingRegression`]), checked once;
 //! * [`basis`]: the phase `s(t)`, the centres `c_i` and widths `h_i`, and `F(s)`;
 //! * [`formulation`]: the four forms of `h(s)` (2002, 2013, plain, invariant), the
 //!   [`similarity`] of the invariant form and the exact images of a learnt rollout;
@@ -37,7 +37,7 @@ pub mod params;
 pub mod rollout;
 
 pub use formulation::{similarity, DEGENERATE_AMPLITUDE};
-pub use params::{DmpParams, Formulation, Integrator, Regression};
+pub use params::{DmpParams, ForcingRegression, Formulation, Integrator};
 pub use rollout::{RolloutSpec, MAX_TOTAL_SUBSTEPS};
 
 /// Rollouts poll their cancellation hook every this many output steps.
@@ -213,5 +213,24 @@ mod tests {
         let broken = s.replace("\"n_basis\":12", "\"n_basis\":13");
         assert!(matches!(Dmp::from_json(&broken), Err(LfdError::Format(_))));
         assert!(matches!(Dmp::from_json("{}"), Err(LfdError::Format(_))));
+    }
+
+    #[test]
+    fn loads_a_version_1_model_saved_by_an_earlier_lfd() {
+        // `lfd.DMP(n_basis=12, formulation="2002", regression="lwr").fit(...).to_dict()`, written
+        // by lfd before the split of dmp.rs and the rename of its `Regression` enum.
+        let file: serde_json::Value = serde_json::from_str(include_str!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../tests/data/dmp_v1_lwr.json"
+        )))
+        .unwrap();
+        assert_eq!(file["version"], 1);
+        let m = Dmp::from_json(&file["model"].to_string()).unwrap();
+        assert_eq!(m.params().regression(), ForcingRegression::Lwr);
+        assert_eq!(m.params().formulation(), Formulation::Ijspeert2002);
+        assert_eq!((m.dim(), m.n_samples(), m.params().n_basis()), (2, 60, 12));
+        // Written back with the same spelling.
+        let again: serde_json::Value = serde_json::from_str(&m.to_json().unwrap()).unwrap();
+        assert_eq!(again, file["model"]);
     }
 }

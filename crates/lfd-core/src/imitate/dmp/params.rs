@@ -4,7 +4,7 @@
 //!   see [`super::formulation`].
 //! * [`Integrator`] (`"euler"`, `"rk4"`, `"rk4-mp"`): how a rollout is integrated, see
 //!   [`super::rollout`].
-//! * [`Regression`] (`"lwr"`, `"ls"`): how the forcing weights are learnt, see [`super::fit`].
+//! * [`ForcingRegression`] (`"lwr"`, `"ls"`): how the forcing weights are learnt, see [`super::fit`].
 //! * gains `alpha_z, beta_z > 0` of `tau dz/dt = alpha_z (beta_z (g - y) - z) + h(s)`
 //!   (`beta_z = alpha_z / 4` is critically damped), phase decay `alpha_s > 0`
 //!   (`s(tau) = exp(-alpha_s)`), basis `n_basis >= 1` with `overlap` in `(0, 1)` or explicit
@@ -13,6 +13,9 @@
 //!
 //! Every `with_*` setter checks its value and names it in its error; [`DmpParams::validate`]
 //! re-runs the same setters (after deserialisation), so there is one check per setting.
+
+use std::fmt;
+use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
@@ -100,9 +103,10 @@ impl Integrator {
     }
 }
 
-/// How the weights are learnt.
+/// How the forcing weights are learnt (named apart from `gmr::Regression`, an unrelated type:
+/// the fitted conditional of a mixture). Spelt `"lwr"` / `"ls"` in files and in Python.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Regression {
+pub enum ForcingRegression {
     /// Locally weighted regression: each weight its own weighted fit,
     /// `w_i = sum_k psi_i s_k f_k / (sum_k psi_i s_k^2 + ridge)`.
     #[serde(rename = "lwr")]
@@ -113,12 +117,12 @@ pub enum Regression {
     LeastSquares,
 }
 
-impl Regression {
+impl ForcingRegression {
     /// Parses `"lwr"` or `"ls"`.
     pub fn parse(s: &str) -> Result<Self> {
         match s {
-            "lwr" => Ok(Regression::Lwr),
-            "ls" => Ok(Regression::LeastSquares),
+            "lwr" => Ok(ForcingRegression::Lwr),
+            "ls" => Ok(ForcingRegression::LeastSquares),
             _ => Err(LfdError::invalid(
                 "regression",
                 format!("must be \"lwr\" or \"ls\", got {s:?}"),
@@ -126,14 +130,33 @@ impl Regression {
         }
     }
 
-    /// The name accepted by [`Regression::parse`].
+    /// The name accepted by [`ForcingRegression::parse`].
     pub fn as_str(&self) -> &'static str {
         match self {
-            Regression::Lwr => "lwr",
-            Regression::LeastSquares => "ls",
+            ForcingRegression::Lwr => "lwr",
+            ForcingRegression::LeastSquares => "ls",
         }
     }
 }
+
+/// `FromStr` and `Display` of the option enums, through their `parse` / `as_str` (the one
+/// place where the option strings are read and written, for Rust and for the bindings).
+macro_rules! option_strings {
+    ($($t:ty),*) => {$(
+        impl FromStr for $t {
+            type Err = LfdError;
+            fn from_str(s: &str) -> Result<Self> {
+                <$t>::parse(s)
+            }
+        }
+        impl fmt::Display for $t {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    )*};
+}
+option_strings!(Formulation, Integrator, ForcingRegression);
 
 /// Validated DMP hyper-parameters. Build with [`DmpParams::default`] or [`DmpParams::new`] and
 /// the `with_*` setters; every setter checks its value.
@@ -148,7 +171,7 @@ pub struct DmpParams {
     pub(super) widths: Option<Vec<f64>>,
     pub(super) integrator: Integrator,
     pub(super) substeps: usize,
-    pub(super) regression: Regression,
+    pub(super) regression: ForcingRegression,
     pub(super) ridge: f64,
     /// Blend the end error of the integration out over the movement (see the module docs).
     /// Absent in files written before it existed: on.
@@ -181,7 +204,7 @@ impl Default for DmpParams {
             widths: None,
             integrator: Integrator::Rk4,
             substeps: 1,
-            regression: Regression::LeastSquares,
+            regression: ForcingRegression::LeastSquares,
             ridge: 1e-6,
             reach_goal: true,
             rest_at_end: false,
@@ -296,7 +319,7 @@ impl DmpParams {
     }
 
     /// The regression method.
-    pub fn with_regression(mut self, r: Regression) -> Self {
+    pub fn with_regression(mut self, r: ForcingRegression) -> Self {
         self.regression = r;
         self
     }
@@ -381,7 +404,7 @@ impl DmpParams {
         self.substeps
     }
     /// The regression method.
-    pub fn regression(&self) -> Regression {
+    pub fn regression(&self) -> ForcingRegression {
         self.regression
     }
     /// Ridge coefficient.
@@ -428,5 +451,26 @@ mod tests {
         }
         assert!(Formulation::parse("1999").is_err());
         assert_eq!(Integrator::parse("rk4-mp").unwrap(), Integrator::Rk4Mp);
+    }
+
+    #[test]
+    fn option_strings_round_trip_and_keep_their_file_spelling() {
+        for r in [ForcingRegression::Lwr, ForcingRegression::LeastSquares] {
+            assert_eq!(r.to_string().parse::<ForcingRegression>().unwrap(), r);
+            // The model-file spelling (serde) is the option string.
+            assert_eq!(serde_json::to_string(&r).unwrap(), format!("\"{r}\""));
+        }
+        assert_eq!(
+            "ls".parse::<ForcingRegression>().unwrap(),
+            ForcingRegression::LeastSquares
+        );
+        for f in ["2002", "2013", "plain", "invariant"] {
+            assert_eq!(f.parse::<Formulation>().unwrap().to_string(), f);
+        }
+        for i in ["euler", "rk4", "rk4-mp"] {
+            assert_eq!(i.parse::<Integrator>().unwrap().to_string(), i);
+        }
+        let e = "qr".parse::<ForcingRegression>().unwrap_err();
+        assert!(e.to_string().contains("`regression`"), "{e}");
     }
 }
