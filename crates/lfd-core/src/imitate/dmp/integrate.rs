@@ -64,13 +64,15 @@ impl Dmp {
     /// Integrates several rollouts at once: their (rollout, dimension) pairs are interleaved
     /// lanes of one loop, which hides the latency of each lane's dependent chain. Every lane does
     /// the same operations in the same order whatever its neighbours, so results do not depend
-    /// on how rollouts are grouped. `v0` holds one start velocity per item. With `reach_goal`,
-    /// the end error at `t = tau` (from this grid, or from the `probe` rollout when the grid does
-    /// not hold `tau`) is blended out (see the module docs).
+    /// on how rollouts are grouped. `v0` holds one start velocity per item. With `reach_goal`
+    /// (the model's setting, or `false` for the probe rollout itself), the end error at `t = tau`
+    /// (from this grid, or from the `probe` rollout when the grid does not hold `tau`) is
+    /// blended out (see the module docs).
     #[allow(clippy::needless_range_loop)]
     pub(super) fn integrate_chunk(
         &self,
         p: &Profile,
+        reach_goal: bool,
         probe: Option<&Profile>,
         items: &[(&[f64], &[f64])],
         v0: &[f64],
@@ -157,11 +159,7 @@ impl Dmp {
             }
         };
         record(0, &y, &v, &mut out_y, &mut out_yd, &mut out_ydd);
-        let capture = if self.params.reach_goal {
-            p.tau_step
-        } else {
-            None
-        };
+        let capture = if reach_goal { p.tau_step } else { None };
         let mut y_tau = Vec::new();
         let h = p.h;
         let hh = 0.5 * h;
@@ -213,11 +211,11 @@ impl Dmp {
         let t: Vec<f64> = (0..n)
             .map(|k| k as f64 * p.t_end / (n - 1) as f64)
             .collect();
-        if self.params.reach_goal {
+        if reach_goal {
             if y_tau.is_empty() {
                 // tau is not on this grid (or beyond its end): a probe rollout ends exactly there.
                 if let Some(pp) = probe {
-                    let probe_items = self.integrate_chunk_raw(pp, items, v0, cancel);
+                    let probe_items = self.integrate_chunk(pp, false, None, items, v0, cancel);
                     for r in probe_items.iter() {
                         match r {
                             Ok(tr) => y_tau.extend_from_slice(&tr.y[(tr.n_steps - 1) * dim..]),
@@ -265,18 +263,5 @@ impl Dmp {
                 })
             })
             .collect()
-    }
-
-    /// [`Dmp::integrate_chunk`] without the goal correction (the probe rollout).
-    fn integrate_chunk_raw(
-        &self,
-        p: &Profile,
-        items: &[(&[f64], &[f64])],
-        v0: &[f64],
-        cancel: crate::error::Cancel<'_>,
-    ) -> Vec<Result<Trajectory>> {
-        let mut plain = self.clone();
-        plain.params.reach_goal = false;
-        plain.integrate_chunk(p, None, items, v0, cancel)
     }
 }

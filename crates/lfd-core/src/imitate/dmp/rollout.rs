@@ -273,9 +273,16 @@ impl Dmp {
         let v0 = self.start_velocity_for(spec, &start, &goal)?;
         let prof = self.profile(spec, cancel)?;
         let probe = self.probe_profile(&prof, cancel)?;
-        self.integrate_chunk(&prof, probe.as_ref(), &[(&start, &goal)], &v0, cancel)
-            .pop()
-            .unwrap_or_else(|| Err(LfdError::invalid("start", "no rollout was made")))
+        self.integrate_chunk(
+            &prof,
+            self.params.reach_goal,
+            probe.as_ref(),
+            &[(&start, &goal)],
+            &v0,
+            cancel,
+        )
+        .pop()
+        .unwrap_or_else(|| Err(LfdError::invalid("start", "no rollout was made")))
     }
 
     /// The work of one rollout of `spec`, in integration updates: output steps times sub-steps
@@ -351,7 +358,14 @@ impl Dmp {
                 .par_iter()
                 .map(|&(first, c)| {
                     let v = &v0[first * dim..(first + c.len()) * dim];
-                    self.integrate_chunk(&prof, probe.as_ref(), c, v, cancel)
+                    self.integrate_chunk(
+                        &prof,
+                        self.params.reach_goal,
+                        probe.as_ref(),
+                        c,
+                        v,
+                        cancel,
+                    )
                 })
                 .collect()
         })?;
