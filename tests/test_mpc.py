@@ -251,33 +251,33 @@ def test_bad_input_names_the_argument():
     with pytest.raises(TypeError, match="`obstacles`"):
         lfd.plan(nom, [(0.1, 0.0)], REWARD)
     with pytest.raises(ValueError, match="`horizon`"):
-        lfd.MPC(horizon=0)
+        lfd.plan(nom, [], REWARD, lfd.MPC(horizon=0))
     with pytest.raises(TypeError, match="`horizon`"):
-        lfd.MPC(horizon=2.5)
+        lfd.plan(nom, [], REWARD, lfd.MPC(horizon=2.5))
     for lag in [1.0, -0.1, 1.5, float("nan")]:
         with pytest.raises(ValueError, match="`lag`"):
-            lfd.MPC(lag=lag)
+            lfd.plan(nom, [], REWARD, lfd.MPC(lag=lag))
     with pytest.raises(ValueError, match="`A`"):
-        lfd.MPC(A=[[1.0]], B=[[1.0]])
+        lfd.plan(nom, [], REWARD, lfd.MPC(A=[[1.0]], B=[[1.0]]))
     with pytest.raises(ValueError, match="`A`"):
-        lfd.MPC(A=[[0.0, -1.0], [1.0, 0.0]], B=np.eye(2))
+        lfd.plan(nom, [], REWARD, lfd.MPC(A=[[0.0, -1.0], [1.0, 0.0]], B=np.eye(2)))
     with pytest.raises(ValueError, match="`B`"):
-        lfd.MPC(A=[[0.5]], B=[[0.0]])
+        lfd.plan(nom, [], REWARD, lfd.MPC(A=[[0.5]], B=[[0.0]]))
     with pytest.raises(ValueError, match="`B`"):
-        lfd.MPC(A=[[0.5]])
+        lfd.plan(nom, [], REWARD, lfd.MPC(A=[[0.5]]))
     with pytest.raises(ValueError, match="`A`"):
         lfd.plan(nom, [], REWARD, lfd.MPC(A=np.eye(2) * 0.5, B=np.eye(2)))
     with pytest.raises(ValueError, match="`d_bounds`"):
         lfd.plan(nom, [], REWARD, lfd.MPC(A=[[0.5]], B=[[0.5]], d_bounds=(-0.01, 0.01)))
     with pytest.raises(ValueError, match="`d_bounds`"):
-        lfd.MPC(d_bounds=(0.01, 0.02))
+        lfd.plan(nom, [], REWARD, lfd.MPC(d_bounds=(0.01, 0.02)))
     for u in [0.0, -1.0, float("nan")]:
         with pytest.raises(ValueError, match="`u_max`"):
-            lfd.MPC(u_max=u)
+            lfd.plan(nom, [], REWARD, lfd.MPC(u_max=u))
     with pytest.raises(ValueError, match="`tol`"):
-        lfd.MPC(tol=0.0)
+        lfd.plan(nom, [], REWARD, lfd.MPC(tol=0.0))
     with pytest.raises(ValueError, match="`solver`"):
-        lfd.MPC(solver="bfgs")
+        lfd.plan(nom, [], REWARD, lfd.MPC(solver="bfgs"))
     with pytest.raises(TypeError, match="`mpc`"):
         lfd.plan(nom, [], REWARD, mpc={"horizon": 3})
     with pytest.raises(TypeError, match="`reward`"):

@@ -96,8 +96,8 @@ def test_thread_count_is_capped():
 
 def test_horizon_is_capped():
     with pytest.raises(ValueError, match="horizon"):
-        lfd.MPC(horizon=10_000)
-    lfd.MPC(horizon=1000)
+        lfd.MPC(horizon=10_000)._params()
+    lfd.MPC(horizon=1000)._params()
 
 
 @pytest.mark.parametrize("big", [2**64, 2**70, -1])
@@ -132,10 +132,10 @@ def test_ints_out_of_range_are_value_errors_at_the_binding(big):
             call()
 
 
-def test_negative_and_huge_ints_in_the_mpc_dict_are_value_errors():
+def test_negative_and_huge_ints_in_the_mpc_settings_are_value_errors():
     for v in (2**64, -1):
         with pytest.raises(ValueError, match="horizon"):
-            _core.mpc_check({"horizon": v})
+            lfd.MPC(horizon=v)._params()
 
 
 # ---- finite results far from the data -------------------------------------------------------
@@ -267,6 +267,12 @@ LONG_CALLS = {
         "noise = lambda: 0.01 * rng.normal(size=s.size)\n"
         "demos = [np.column_stack([s, np.sin(3 * s) + noise(), s * s]) for _ in range(8)]",
         "lfd.nominal_path(demos, n_components=12)",
+    ),
+    "plan_long_horizon": (
+        "t = np.linspace(0, 1, 20_000); nom = np.column_stack([t, 0.05 * np.sin(3 * t)])\n"
+        "obs = [lfd.Obstacle(nom[i] + [0.0, 0.002], 'marker') for i in (200, 5000, 12000)]\n"
+        "rw = lfd.Reward([200.0, 200.0], {'marker': [475.8, 8576.3]})",
+        "lfd.plan(nom, obs, rw, lfd.MPC(horizon=1000))",
     ),
     "plan_batch": (
         "sc = lfd.scenarios.corridor(seed=0, n_samples=400)\n"

@@ -107,7 +107,7 @@ def test_huge_ints_are_value_errors_naming_the_argument(gmm, dmp, big):
         "n_basis": lambda: lfd.DMP(n_basis=big),
         "n_steps": lambda: dmp.rollout(n_steps=big),
         "n_samples": lambda: lfd.nominal_path(sc_demos, n_samples=big),
-        "horizon": lambda: lfd.MPC(horizon=big),
+        "horizon": lambda: lfd.MPC(horizon=big)._params(),  # checked at first use
         "n_threads": lambda: lfd.GaussianMixture(2, n_threads=big),
     }
     for name, call in calls.items():

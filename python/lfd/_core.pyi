@@ -150,40 +150,90 @@ class DmpModel:
 
 
 # ---- reward / mpc ----------------------------------------------------------
-# Reward as (Q (p,), classes, R_inv (K, p)); obstacles as (positions (n, p), classes);
-# MPC settings as the dict of lfd.MPC._core(); plans as dicts of arrays.
+# Obstacles as (positions (n, p), classes). Reward, Mpc and Plan wrap the core types; each is
+# built and checked once by the core.
 
-def reward_check(q: np.ndarray, classes: list[str], r_inv: np.ndarray) -> None: ...
-def reward_eval(
-    q: np.ndarray,
-    classes: list[str],
-    r_inv: np.ndarray,
-    x: np.ndarray,
-    nominal_point: np.ndarray,
-    obs_pos: np.ndarray,
-    obs_cls: list[str],
-    what: str,
-) -> Any: ...
-def mpc_check(params: dict) -> None: ...
+class Reward:
+    def __init__(self, q: np.ndarray, classes: list[str], r_inv: np.ndarray) -> None: ...
+    @staticmethod
+    def from_theta(theta: np.ndarray, classes: list[str]) -> Reward: ...
+    @property
+    def theta(self) -> np.ndarray: ...
+    @property
+    def q(self) -> np.ndarray: ...
+    @property
+    def classes(self) -> list[str]: ...
+    @property
+    def r_inv(self) -> np.ndarray: ...
+    @property
+    def dim(self) -> int: ...
+    def value(
+        self, x: np.ndarray, nominal_point: np.ndarray, obs_pos: np.ndarray, obs_cls: list[str]
+    ) -> float: ...
+    def gradient(
+        self, x: np.ndarray, nominal_point: np.ndarray, obs_pos: np.ndarray, obs_cls: list[str]
+    ) -> np.ndarray: ...
+    def hessian(
+        self, x: np.ndarray, nominal_point: np.ndarray, obs_pos: np.ndarray, obs_cls: list[str]
+    ) -> np.ndarray: ...
+    def theta_gradient(
+        self, x: np.ndarray, nominal_point: np.ndarray, obs_pos: np.ndarray, obs_cls: list[str]
+    ) -> np.ndarray: ...
+    def mixed(
+        self, x: np.ndarray, nominal_point: np.ndarray, obs_pos: np.ndarray, obs_cls: list[str]
+    ) -> np.ndarray: ...
+
+class Mpc:
+    def __init__(
+        self,
+        *,
+        horizon: int,
+        lag: float,
+        u_max: float | None,
+        d_min: list[float] | None,
+        d_max: list[float] | None,
+        a: np.ndarray | None,
+        b: np.ndarray | None,
+        max_iter: int,
+        tol: float,
+        solver: str,
+    ) -> None: ...
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def max_iter(self) -> int: ...
+    @property
+    def tol(self) -> float: ...
+    @property
+    def solver(self) -> str: ...
+
+class Plan:
+    @property
+    def path(self) -> np.ndarray: ...
+    @property
+    def offsets(self) -> np.ndarray: ...
+    @property
+    def commands(self) -> np.ndarray: ...
+    @property
+    def iterations(self) -> np.ndarray: ...
+    @property
+    def converged(self) -> np.ndarray: ...
+
 def path_normals(nominal: np.ndarray) -> np.ndarray: ...
 def plan(
     nominal: np.ndarray,
     obs_pos: np.ndarray,
     obs_cls: list[str],
-    q: np.ndarray,
-    classes: list[str],
-    r_inv: np.ndarray,
-    params: dict,
-) -> dict[str, np.ndarray]: ...
+    reward: Reward,
+    mpc: Mpc,
+) -> Plan: ...
 def plan_batch(
     nominals: list[np.ndarray],
     environments: list[tuple[np.ndarray, list[str]]],
-    q: np.ndarray,
-    classes: list[str],
-    r_inv: np.ndarray,
-    params: dict,
+    reward: Reward,
+    mpc: Mpc,
     n_threads: int | None = None,
-) -> list[dict[str, np.ndarray]]: ...
+) -> list[Plan]: ...
 
 
 # ---- ioc -------------------------------------------------------------------

@@ -25,242 +25,11 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from . import _check, _core
-from .demo import Obstacle
+from .reward import Reward, _is_path_like, _obstacles, _path
 
 __all__ = ["Reward", "MPC", "Plan", "plan", "plan_batch", "path_normals"]
 
 
-def _diagonal(value, name: str, p: int | None = None) -> np.ndarray:
-    """A positive diagonal given as shape (p,) or as a diagonal (p, p) matrix."""
-    arr = _check.array(name, value)
-    if arr.ndim == 2:
-        if arr.shape[0] != arr.shape[1]:
-            raise ValueError(f"`{name}` must be (p,) or a diagonal (p, p) matrix, got shape {arr.shape}")
-        off = arr - np.diag(np.diag(arr))
-        if np.any(off != 0.0):
-            raise ValueError(f"`{name}` must be diagonal (lfd's Q and R_inv are diagonal)")
-        arr = np.diag(arr).copy()
-    elif arr.ndim != 1:
-        raise ValueError(f"`{name}` must be (p,) or a diagonal (p, p) matrix, got ndim {arr.ndim}")
-    if arr.shape[0] not in (2, 3):
-        raise ValueError(f"`{name}` must have p = 2 or 3 entries, got {arr.shape[0]}")
-    if p is not None and arr.shape[0] != p:
-        raise ValueError(f"`{name}` has {arr.shape[0]} entries, but Q has p = {p}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` contains NaN or infinite values")
-    if np.any(arr <= 0.0):
-        raise ValueError(f"`{name}` entries must be positive, got {arr.tolist()}")
-    arr = np.ascontiguousarray(arr)
-    arr.setflags(write=False)
-    return arr
-
-
-def _point(value, name: str, p: int) -> np.ndarray:
-    arr = _check.array(name, value)
-    if arr.shape != (p,):
-        raise ValueError(f"`{name}` must have shape ({p},), got {arr.shape}")
-    return np.ascontiguousarray(arr)
-
-
-def _path(value, name: str, p: int | None = None) -> np.ndarray:
-    arr = _check.array(name, value)
-    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
-        raise ValueError(f"`{name}` must be a (T, p) array with p = 2 or 3, got shape {arr.shape}")
-    if p is not None and arr.shape[1] != p:
-        raise ValueError(f"`{name}` has p = {arr.shape[1]} columns, but the reward has p = {p}")
-    if arr.shape[0] < 2:
-        raise ValueError(f"`{name}` needs at least 2 samples, got {arr.shape[0]}")
-    return np.ascontiguousarray(arr)
-
-
-def _is_path_like(value) -> bool:
-    """Whether ``value`` has two dimensions (one (T, p) path rather than a list of them)."""
-    try:
-        return np.ndim(value) == 2
-    except (TypeError, ValueError):  # ragged nesting
-        return False
-
-
-def _obstacles(obstacles, name: str, p: int) -> tuple[np.ndarray, list[str]]:
-    if isinstance(obstacles, Obstacle):
-        obstacles = [obstacles]
-    if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, (Sequence, tuple, list)):
-        try:
-            obstacles = list(obstacles)
-        except TypeError:
-            raise TypeError(f"`{name}` must be a sequence of lfd.Obstacle") from None
-    pos = np.zeros((len(obstacles), p))
-    cls = []
-    for j, o in enumerate(obstacles):
-        if not isinstance(o, Obstacle):
-            raise TypeError(f"`{name}` must hold lfd.Obstacle objects, got {type(o).__name__} at {j}")
-        if o.position.size != p:
-            raise ValueError(f"`{name}`: obstacle {j} has {o.position.size} coordinates, expected p = {p}")
-        pos[j] = o.position
-        cls.append(o.cls)
-    return pos, cls
-
-
-class Reward:
-    r"""The learnt reward of eq. (5): a diagonal :math:`Q` and one diagonal :math:`R_c^{-1}` per class.
-
-    Parameters
-    ----------
-    Q : array_like, shape (p,) or (p, p)
-        Diagonal of :math:`Q` (or the diagonal matrix itself), positive, p = 2 or 3. It weighs the
-        deviation from the nominal path.
-    R_inv : dict of str to array_like, shape (p,) or (p, p)
-        Diagonal of :math:`R_c^{-1}` for each obstacle class :math:`c`, positive. Larger entries
-        give a narrower Gaussian, hence a smaller clearance. Class order is the dict's order.
-
-    Attributes
-    ----------
-    Q : ndarray, shape (p,)
-    R_inv : dict of str to ndarray, shape (p,)
-    classes : tuple of str
-    theta : ndarray, shape (p (1 + K),)
-        :math:`\log([\mathrm{diag}\,Q, \mathrm{diag}\,R_{c_1}^{-1}, \dots])`, the parameters of
-        inverse optimal control.
-
-    Examples
-    --------
-    >>> import lfd
-    >>> r = lfd.Reward(Q=[200, 200], R_inv={"marker": [475.8, 8576.3]})
-    >>> round(r.value([0.0, 0.01], [0.0, 0.0], [lfd.Obstacle([0.0, 0.02], "marker")]), 4)
-    -0.4442
-    """
-
-    def __init__(self, Q, R_inv: Mapping | None = None):
-        q = _diagonal(Q, "Q")
-        if R_inv is None:
-            R_inv = {}
-        if not isinstance(R_inv, Mapping):
-            raise TypeError(f"`R_inv` must be a dict of class name -> diagonal, got {type(R_inv).__name__}")
-        r = {}
-        for c, v in R_inv.items():
-            if not isinstance(c, str):
-                raise TypeError(f"`R_inv` keys must be class names (str), got {type(c).__name__}")
-            if not c:
-                raise ValueError("`R_inv` class names must be non-empty")
-            r[c] = _diagonal(v, f"R_inv[{c!r}]", q.shape[0])
-        self._q = q
-        self._r = r
-        _core.reward_check(*self._core())
-
-    def _core(self):
-        p = self._q.shape[0]
-        rm = np.array([self._r[c] for c in self._r], dtype=float).reshape(len(self._r), p)
-        return self._q, list(self._r), rm
-
-    @property
-    def Q(self) -> np.ndarray:
-        """Diagonal of :math:`Q`, shape (p,)."""
-        return self._q
-
-    @property
-    def R_inv(self) -> dict:
-        """Diagonals of :math:`R_c^{-1}` by class."""
-        return dict(self._r)
-
-    @property
-    def classes(self) -> tuple:
-        """Class names in order."""
-        return tuple(self._r)
-
-    @property
-    def dim(self) -> int:
-        """Spatial dimension p."""
-        return self._q.shape[0]
-
-    @property
-    def theta(self) -> np.ndarray:
-        r"""Log-parameters :math:`\log([\mathrm{diag}\,Q, \mathrm{diag}\,R_c^{-1} \dots])`."""
-        return np.log(np.concatenate([self._q, *self._r.values()]))
-
-    @classmethod
-    def from_theta(cls, theta, classes) -> Reward:
-        """The reward of log-parameters ``theta`` for ``classes`` (in that order).
-
-        Parameters
-        ----------
-        theta : array_like, shape (p (1 + K),)
-        classes : sequence of str, length K
-        """
-        if isinstance(classes, str) or not isinstance(classes, Sequence):
-            raise TypeError("`classes` must be a sequence of class names")
-        th = _check.array("theta", theta)
-        if th.ndim != 1:
-            raise ValueError(f"`theta` must be 1-D, got shape {th.shape}")
-        k = len(classes)
-        if th.size % (k + 1) or th.size // (k + 1) not in (2, 3):
-            raise ValueError(f"`theta` must have p (1 + {k}) entries with p = 2 or 3, got {th.size}")
-        if not np.all(np.isfinite(th)):
-            raise ValueError("`theta` contains NaN or infinite values")
-        p = th.size // (k + 1)
-        ex = np.exp(th)
-        return cls(ex[:p], {c: ex[p * (i + 1): p * (i + 2)] for i, c in enumerate(classes)})
-
-    def _eval(self, what, x, nominal_point, obstacles):
-        p = self.dim
-        pos, cls = _obstacles(obstacles, "obstacles", p)
-        return _core.reward_eval(
-            *self._core(), _point(x, "x", p), _point(nominal_point, "nominal_point", p), pos, cls, what
-        )
-
-    def value(self, x, nominal_point, obstacles=()) -> float:
-        """:math:`R(x)` at a point ``x`` (p,) with nominal point ``nominal_point`` (p,)."""
-        return float(self._eval("value", x, nominal_point, obstacles))
-
-    def gradient(self, x, nominal_point, obstacles=()) -> np.ndarray:
-        r""":math:`\nabla_x R = -2 Q (x - x^N) + 2 \sum_j e_j R^{-1} (x - O_j)`, shape (p,)."""
-        return self._eval("gradient", x, nominal_point, obstacles)
-
-    def hessian(self, x, nominal_point, obstacles=()) -> np.ndarray:
-        r""":math:`\nabla^2_x R = -2 Q + \sum_j e_j (2 R^{-1} - 4 R^{-1}\delta_j \delta_j^\top R^{-1})`.
-
-        Shape (p, p), with :math:`\delta_j = x - O_j`.
-        """
-        return self._eval("hessian", x, nominal_point, obstacles)
-
-    def theta_gradient(self, x, nominal_point, obstacles=()) -> np.ndarray:
-        r""":math:`\partial R / \partial \theta` in the log-parameters, shape (p (1 + K),)."""
-        return self._eval("theta_gradient", x, nominal_point, obstacles)
-
-    def mixed(self, x, nominal_point, obstacles=()) -> np.ndarray:
-        r""":math:`\partial (\nabla_x R) / \partial \theta`, shape (p, p (1 + K))."""
-        return self._eval("mixed", x, nominal_point, obstacles)
-
-    def to_dict(self) -> dict:
-        """Plain-data form (lists), for model files."""
-        return {"Q": self._q.tolist(), "R_inv": {c: v.tolist() for c, v in self._r.items()}}
-
-    @classmethod
-    def from_dict(cls, d: Mapping) -> Reward:
-        """Inverse of :meth:`to_dict`."""
-        if not isinstance(d, Mapping) or "Q" not in d:
-            raise ValueError("`d` must be a dict with keys 'Q' and 'R_inv'")
-        return cls(d["Q"], d.get("R_inv", {}))
-
-    def __eq__(self, other) -> bool:
-        return (
-            isinstance(other, Reward)
-            and np.array_equal(self._q, other._q)
-            and list(self._r) == list(other._r)
-            and all(np.array_equal(self._r[c], other._r[c]) for c in self._r)
-        )
-
-    def __hash__(self):
-        return hash((tuple(self._q.tolist()), tuple((c, tuple(v.tolist())) for c, v in self._r.items())))
-
-    def __reduce__(self):
-        return (Reward, (self._q.copy(), {c: v.copy() for c, v in self._r.items()}))
-
-    def __repr__(self) -> str:
-        r = ", ".join(f"{c!r}: {v.tolist()}" for c, v in self._r.items())
-        return f"Reward(Q={self._q.tolist()}, R_inv={{{r}}})"
-
-
-_SOLVERS = ("newton", "lbfgs")
 
 
 class MPC:
@@ -289,6 +58,8 @@ class MPC:
         refinement (slower; both return the box-constrained optimum).
     """
 
+    _PARAMS = ("horizon", "lag", "u_max", "d_bounds", "A", "B", "max_iter", "tol", "solver")
+
     def __init__(
         self,
         horizon: int = 10,
@@ -301,66 +72,114 @@ class MPC:
         tol: float = 1e-8,
         solver: str = "newton",
     ):
-        horizon = _check.integer("horizon", horizon, 1)
-        lag = _check.real("lag", lag, finite=False)  # its range is the core's check
-        u_max = _check.real("u_max", u_max, optional=True, finite=False)
-        max_iter = _check.integer("max_iter", max_iter, 1)
-        tol = _check.real("tol", tol, finite=False)
-        solver = _check.choice("solver", solver, _SOLVERS)
-        if d_bounds is not None:
-            if isinstance(d_bounds, (str, bytes)) or not isinstance(d_bounds, Sequence) or len(d_bounds) != 2:
-                raise TypeError("`d_bounds` must be a pair (d_min, d_max)")
-            lo = np.atleast_1d(_check.array("d_bounds", d_bounds[0])).astype(float)
-            hi = np.atleast_1d(_check.array("d_bounds", d_bounds[1])).astype(float)
-            if lo.ndim != 1 or hi.ndim != 1:
-                raise ValueError("`d_bounds`: d_min and d_max must be scalars or 1-D sequences")
-            d_bounds = (lo, hi)
-        if (A is None) != (B is None):
-            missing = "A" if A is None else "B"
-            raise ValueError(f"`{missing}` is required: give `A` and `B` together")
-        if A is not None:
-            A = np.atleast_2d(_check.array("A", A))
-            B = np.atleast_2d(_check.array("B", B))
-        self.horizon = int(horizon)
-        self.lag = float(lag)
-        self.u_max = None if u_max is None else float(u_max)
+        self.horizon = horizon
+        self.lag = lag
+        self.u_max = u_max
         self.d_bounds = d_bounds
         self.A = A
         self.B = B
-        self.max_iter = int(max_iter)
-        self.tol = float(tol)
+        self.max_iter = max_iter
+        self.tol = tol
         self.solver = solver
-        _core.mpc_check(self._core())
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments, as given (scikit-learn's estimator contract)."""
+        return {k: getattr(self, k) for k in self._PARAMS}
+
+    def set_params(self, **params) -> MPC:
+        """Sets constructor arguments (checked at the next use); returns ``self``."""
+        for k, v in params.items():
+            if k not in self._PARAMS:
+                raise ValueError(f"invalid parameter {k!r} for MPC; valid: {', '.join(self._PARAMS)}")
+            setattr(self, k, v)
+        return self
+
+    def _bounds(self):
+        """``d_bounds`` as two 1-D float arrays (or ``None``); the values are the core's to check."""
+        if self.d_bounds is None:
+            return None
+        d = self.d_bounds
+        if isinstance(d, (str, bytes)) or not isinstance(d, Sequence) or len(d) != 2:
+            raise TypeError("`d_bounds` must be a pair (d_min, d_max)")
+        lo = np.atleast_1d(_check.array("d_bounds", d[0])).astype(float)
+        hi = np.atleast_1d(_check.array("d_bounds", d[1])).astype(float)
+        if lo.ndim != 1 or hi.ndim != 1:
+            raise ValueError("`d_bounds`: d_min and d_max must be scalars or 1-D sequences")
+        return lo, hi
+
+    def _dynamics(self):
+        """``A``, ``B`` as 2-D float arrays (or ``None``)."""
+        if (self.A is None) != (self.B is None):
+            missing = "A" if self.A is None else "B"
+            raise ValueError(f"`{missing}` is required: give `A` and `B` together")
+        if self.A is None:
+            return None, None
+        a = np.ascontiguousarray(np.atleast_2d(_check.array("A", self.A)), dtype=float)
+        b = np.ascontiguousarray(np.atleast_2d(_check.array("B", self.B)), dtype=float)
+        return a, b
+
+    def _params(self):
+        """The core settings (``lfd._core.Mpc``), built and checked once by the core.
+
+        Rebuilt only when an argument changed (``set_params`` or attribute assignment); the
+        argument at fault is named in the ValueError (TypeError for a wrong type).
+        """
+        key = tuple(id(getattr(self, k)) for k in self._PARAMS)
+        cached = self.__dict__.get("_core_params")
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        bounds = self._bounds()
+        a, b = self._dynamics()
+        obj = _core.Mpc(
+            horizon=_check.integer("horizon", self.horizon, None),
+            lag=_check.real("lag", self.lag, finite=False),
+            u_max=_check.real("u_max", self.u_max, optional=True, finite=False),
+            d_min=None if bounds is None else bounds[0].tolist(),
+            d_max=None if bounds is None else bounds[1].tolist(),
+            a=a,
+            b=b,
+            max_iter=_check.integer("max_iter", self.max_iter, None),
+            tol=_check.real("tol", self.tol, finite=False),
+            solver=_check.string("solver", self.solver),
+        )
+        self.__dict__["_core_params"] = (key, obj)
+        return obj
 
     def _core(self) -> dict:
+        """The settings as the dict the ioc and task bindings take (checked by the core first)."""
+        self._params()
+        bounds = self._bounds()
+        a, b = self._dynamics()
         d = {
-            "horizon": self.horizon,
-            "lag": self.lag,
-            "u_max": self.u_max,
-            "max_iter": self.max_iter,
-            "tol": self.tol,
+            "horizon": int(self.horizon),
+            "lag": float(self.lag),
+            "u_max": None if self.u_max is None else float(self.u_max),
+            "max_iter": int(self.max_iter),
+            "tol": float(self.tol),
             "solver": self.solver,
         }
-        if self.A is not None:
-            d["A"] = np.ascontiguousarray(self.A)
-            d["B"] = np.ascontiguousarray(self.B)
-        if self.d_bounds is not None:
-            d["d_min"] = [float(v) for v in self.d_bounds[0]]
-            d["d_max"] = [float(v) for v in self.d_bounds[1]]
+        if a is not None:
+            d["A"] = a
+            d["B"] = b
+        if bounds is not None:
+            d["d_min"] = bounds[0].tolist()
+            d["d_max"] = bounds[1].tolist()
         return d
 
     def to_dict(self) -> dict:
-        """Plain-data form (lists), for model files."""
+        """Plain-data form (lists), for model files (the settings are checked first)."""
+        d = self._core()
+        bounds = self._bounds()
         return {
-            "horizon": self.horizon,
-            "lag": self.lag,
-            "u_max": self.u_max,
-            "d_bounds": None if self.d_bounds is None else [v.tolist() for v in self.d_bounds],
-            "A": None if self.A is None else self.A.tolist(),
-            "B": None if self.B is None else self.B.tolist(),
-            "max_iter": self.max_iter,
-            "tol": self.tol,
-            "solver": self.solver,
+            "horizon": d["horizon"],
+            "lag": d["lag"],
+            "u_max": d["u_max"],
+            "d_bounds": None if bounds is None else [v.tolist() for v in bounds],
+            "A": None if "A" not in d else d["A"].tolist(),
+            "B": None if "B" not in d else d["B"].tolist(),
+            "max_iter": d["max_iter"],
+            "tol": d["tol"],
+            "solver": d["solver"],
         }
 
     @classmethod
@@ -408,8 +227,11 @@ class Plan:
         self.converged = converged
 
     @classmethod
-    def _from_core(cls, d: dict) -> Plan:
-        return cls(d["path"], d["offsets"], d["commands"], d["iterations"], d["converged"])
+    def _from_core(cls, d) -> Plan:
+        """From a core plan (``lfd._core.Plan``) or the task bindings' dict of arrays."""
+        if isinstance(d, dict):
+            return cls(d["path"], d["offsets"], d["commands"], d["iterations"], d["converged"])
+        return cls(d.path, d.offsets, d.commands, d.iterations, d.converged)
 
     def __repr__(self) -> str:
         t, p = self.path.shape
@@ -453,7 +275,7 @@ def plan(nominal, obstacles, reward: Reward, mpc: MPC | None = None) -> Plan:
     mpc = _mpc(mpc)
     nom = _path(nominal, "nominal", reward.dim)
     pos, cls = _obstacles(obstacles, "obstacles", reward.dim)
-    return Plan._from_core(_core.plan(nom, pos, cls, *reward._core(), mpc._core()))
+    return Plan._from_core(_core.plan(nom, pos, cls, reward._core_reward(), mpc._params()))
 
 
 def plan_batch(nominal, environments, reward: Reward, mpc: MPC | None = None, n_threads: int | None = None):
@@ -486,7 +308,7 @@ def plan_batch(nominal, environments, reward: Reward, mpc: MPC | None = None, n_
     else:
         noms = [_path(nominal, "nominal", reward.dim)]
     envs = [_obstacles(e, f"environments[{i}]", reward.dim) for i, e in enumerate(environments)]
-    out = _core.plan_batch(noms, envs, *reward._core(), mpc._core(), n_threads)
+    out = _core.plan_batch(noms, envs, reward._core_reward(), mpc._params(), n_threads)
     return [Plan._from_core(d) for d in out]
 
 

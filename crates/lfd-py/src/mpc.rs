@@ -1,16 +1,22 @@
-//! Bindings of lfd-core's `reward`, `frame` and `mpc`.
+//! Bindings of lfd-core's `reward`, `frame` and `mpc`: one pyclass per core type.
 //!
-//! The Python wrappers (python/lfd/mpc.py) pass the reward as `(Q (p,), classes, R_inv (K, p))`,
-//! obstacles as `(positions (n, p), classes)` and the MPC settings as a dict.
+//! - `Reward` ([`PyReward`]) wraps [`Reward`], built and checked once by the core; its
+//!   evaluations and theta packing call the core.
+//! - `Mpc` ([`PyMpc`]) wraps [`MpcParams`], built once through its `with_*` setters (each names
+//!   its argument); the ioc and task bindings take the params out with [`PyMpc::params`].
+//! - `Plan` ([`PyPlan`]) wraps [`Plan`], with array getters.
+//!
+//! Obstacles cross as `(positions (n, p), classes)`. [`mpc_from`] (settings from the dict of
+//! `lfd.MPC._core()`) and [`plan_to_dict`] remain for the ioc and task bindings until they take
+//! a `PyMpc` and return a `PyPlan`.
 
-use crate::convert::{matrix, to_array2};
-use crate::convert::{opt_int, Int};
+use crate::convert::{matrix, opt_int, to_array1, to_array2, Int};
 use crate::error::{run_interruptible, run_sized, to_py};
 use lfd_core::frame::Frame;
 use lfd_core::mpc::{self, MpcParams, Plan, StepSolver};
 use lfd_core::reward::{Obstacle, Reward};
-use nalgebra::{DMatrix, DVector};
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use nalgebra::DMatrix;
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -108,19 +114,12 @@ pub fn mpc_from(d: &Bound<'_, PyDict>) -> PyResult<MpcParams> {
         p = to_py(p.with_tol(t))?;
     }
     if let Some(s) = get::<String>(d, "solver")? {
-        p = p.with_solver(match s.as_str() {
-            "newton" => StepSolver::ProjectedNewton,
-            "lbfgs" => StepSolver::Lbfgs,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "invalid `solver`: expected \"newton\" or \"lbfgs\", got {other:?}"
-                )))
-            }
-        });
+        p = p.with_solver(to_py(StepSolver::from_name(&s))?);
     }
     Ok(p)
 }
 
+/// A plan as a dict of arrays (the task bindings' form).
 pub fn plan_to_dict<'py>(py: Python<'py>, plan: &Plan) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("path", to_array2(py, &plan.path))?;
@@ -132,53 +131,282 @@ pub fn plan_to_dict<'py>(py: Python<'py>, plan: &Plan) -> PyResult<Bound<'py, Py
     Ok(d)
 }
 
-/// Validates a reward (raises ValueError naming `Q` or `R_inv[...]`).
-#[pyfunction]
-fn reward_check(
-    q: PyReadonlyArray1<'_, f64>,
-    classes: Vec<String>,
-    r_inv: PyReadonlyArray2<'_, f64>,
-) -> PyResult<()> {
-    reward_from(&q, &classes, &r_inv).map(|_| ())
+/// The learnt reward of eq. (5), checked once by the core.
+#[pyclass(module = "lfd._core", name = "Reward", frozen)]
+pub struct PyReward {
+    pub inner: Reward,
 }
 
-/// Reward value or derivative at `x`: `what` is value, gradient, hessian, theta_gradient or
-/// mixed.
-#[pyfunction]
-#[allow(clippy::too_many_arguments)]
-fn reward_eval<'py>(
-    py: Python<'py>,
-    q: PyReadonlyArray1<'py, f64>,
-    classes: Vec<String>,
-    r_inv: PyReadonlyArray2<'py, f64>,
-    x: PyReadonlyArray1<'py, f64>,
-    nominal_point: PyReadonlyArray1<'py, f64>,
-    obs_pos: PyReadonlyArray2<'py, f64>,
-    obs_cls: Vec<String>,
-    what: &str,
-) -> PyResult<Bound<'py, PyAny>> {
-    let rw = reward_from(&q, &classes, &r_inv)?;
-    let obs = obstacles_from(&obs_pos, &obs_cls)?;
-    let x: Vec<f64> = x.as_array().iter().cloned().collect();
-    let xn: Vec<f64> = nominal_point.as_array().iter().cloned().collect();
-    let vec1 = |v: DVector<f64>| PyArray1::from_vec(py, v.as_slice().to_vec()).into_any();
-    let mat = |m: DMatrix<f64>| to_array2(py, &m).into_any();
-    Ok(match what {
-        "value" => to_py(rw.value(&x, &xn, &obs))?
-            .into_pyobject(py)?
-            .into_any(),
-        "gradient" => vec1(to_py(rw.gradient(&x, &xn, &obs))?),
-        "hessian" => mat(to_py(rw.hessian(&x, &xn, &obs))?),
-        "theta_gradient" => vec1(to_py(rw.theta_gradient(&x, &xn, &obs))?),
-        "mixed" => mat(to_py(rw.mixed(&x, &xn, &obs))?),
-        other => return Err(PyValueError::new_err(format!("unknown quantity {other:?}"))),
-    })
+impl PyReward {
+    /// The core reward.
+    pub fn reward(&self) -> &Reward {
+        &self.inner
+    }
 }
 
-/// Validates MPC settings.
-#[pyfunction]
-fn mpc_check(params: &Bound<'_, PyDict>) -> PyResult<()> {
-    mpc_from(params).map(|_| ())
+fn point(x: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
+    x.as_array().iter().cloned().collect()
+}
+
+#[pymethods]
+impl PyReward {
+    /// A reward with diagonal `q` (p,) and one row of `r_inv` (K, p) per class.
+    #[new]
+    fn new(
+        q: PyReadonlyArray1<'_, f64>,
+        classes: Vec<String>,
+        r_inv: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<Self> {
+        Ok(PyReward {
+            inner: reward_from(&q, &classes, &r_inv)?,
+        })
+    }
+
+    /// The reward of log-parameters `theta` (p (1 + K),) for `classes` (the core's packing).
+    #[staticmethod]
+    fn from_theta(theta: PyReadonlyArray1<'_, f64>, classes: Vec<String>) -> PyResult<Self> {
+        Ok(PyReward {
+            inner: to_py(Reward::unpack_theta(&point(&theta), &classes))?,
+        })
+    }
+
+    /// `log([diag Q, diag R_inv[c] ...])`.
+    #[getter]
+    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.theta())
+    }
+
+    /// Diagonal of Q (p,).
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.q())
+    }
+
+    /// Class names in order.
+    #[getter]
+    fn classes(&self) -> Vec<String> {
+        self.inner.classes().to_vec()
+    }
+
+    /// Diagonals of R_inv, one row per class (K, p).
+    #[getter]
+    fn r_inv<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let (k, p) = (self.inner.classes().len(), self.inner.dim());
+        to_array2(py, &DMatrix::from_fn(k, p, |c, i| self.inner.r_inv(c)[i]))
+    }
+
+    /// Spatial dimension p.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    /// R(x).
+    fn value(
+        &self,
+        x: PyReadonlyArray1<'_, f64>,
+        nominal_point: PyReadonlyArray1<'_, f64>,
+        obs_pos: PyReadonlyArray2<'_, f64>,
+        obs_cls: Vec<String>,
+    ) -> PyResult<f64> {
+        let obs = obstacles_from(&obs_pos, &obs_cls)?;
+        to_py(self.inner.value(&point(&x), &point(&nominal_point), &obs))
+    }
+
+    /// grad_x R (p,).
+    fn gradient<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        nominal_point: PyReadonlyArray1<'py, f64>,
+        obs_pos: PyReadonlyArray2<'py, f64>,
+        obs_cls: Vec<String>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let obs = obstacles_from(&obs_pos, &obs_cls)?;
+        let g = to_py(
+            self.inner
+                .gradient(&point(&x), &point(&nominal_point), &obs),
+        )?;
+        Ok(to_array1(py, &g))
+    }
+
+    /// hess_x R (p, p).
+    fn hessian<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        nominal_point: PyReadonlyArray1<'py, f64>,
+        obs_pos: PyReadonlyArray2<'py, f64>,
+        obs_cls: Vec<String>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let obs = obstacles_from(&obs_pos, &obs_cls)?;
+        let h = to_py(self.inner.hessian(&point(&x), &point(&nominal_point), &obs))?;
+        Ok(to_array2(py, &h))
+    }
+
+    /// dR/dtheta (p (1 + K),).
+    fn theta_gradient<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        nominal_point: PyReadonlyArray1<'py, f64>,
+        obs_pos: PyReadonlyArray2<'py, f64>,
+        obs_cls: Vec<String>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let obs = obstacles_from(&obs_pos, &obs_cls)?;
+        let g = to_py(
+            self.inner
+                .theta_gradient(&point(&x), &point(&nominal_point), &obs),
+        )?;
+        Ok(to_array1(py, &g))
+    }
+
+    /// d(grad_x R)/dtheta (p, p (1 + K)).
+    fn mixed<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        nominal_point: PyReadonlyArray1<'py, f64>,
+        obs_pos: PyReadonlyArray2<'py, f64>,
+        obs_cls: Vec<String>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let obs = obstacles_from(&obs_pos, &obs_cls)?;
+        let m = to_py(self.inner.mixed(&point(&x), &point(&nominal_point), &obs))?;
+        Ok(to_array2(py, &m))
+    }
+}
+
+/// The MPC settings, built and checked once by the core's `with_*` setters.
+#[pyclass(module = "lfd._core", name = "Mpc", frozen)]
+pub struct PyMpc {
+    pub inner: MpcParams,
+}
+
+impl PyMpc {
+    /// The core settings (for the ioc and task bindings).
+    pub fn params(&self) -> &MpcParams {
+        &self.inner
+    }
+}
+
+#[pymethods]
+impl PyMpc {
+    /// Settings from the arguments of `lfd.MPC` (d_bounds split into `d_min`, `d_max`).
+    #[new]
+    #[pyo3(signature = (*, horizon, lag, u_max, d_min, d_max, a, b, max_iter, tol, solver))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        horizon: Int<usize>,
+        lag: f64,
+        u_max: Option<f64>,
+        d_min: Option<Vec<f64>>,
+        d_max: Option<Vec<f64>>,
+        a: Option<PyReadonlyArray2<'_, f64>>,
+        b: Option<PyReadonlyArray2<'_, f64>>,
+        max_iter: Int<usize>,
+        tol: f64,
+        solver: &str,
+    ) -> PyResult<Self> {
+        let (horizon, max_iter) = (horizon.get("horizon")?, max_iter.get("max_iter")?);
+        let mut p = to_py(
+            MpcParams::default()
+                .with_horizon(horizon)
+                .and_then(|p| p.with_lag(lag)),
+        )?;
+        match (a, b) {
+            (Some(a), Some(b)) => p = to_py(p.with_linear(&matrix(&a), &matrix(&b)))?,
+            (None, None) => {}
+            (Some(_), None) => {
+                return Err(PyValueError::new_err("`B` is required when `A` is given"))
+            }
+            (None, Some(_)) => {
+                return Err(PyValueError::new_err("`A` is required when `B` is given"))
+            }
+        }
+        let bounds = match (d_min, d_max) {
+            (Some(lo), Some(hi)) => Some((lo, hi)),
+            (None, None) => None,
+            _ => {
+                return Err(PyValueError::new_err(
+                    "`d_bounds` needs both d_min and d_max",
+                ))
+            }
+        };
+        let p = to_py(
+            p.with_u_max(u_max)
+                .and_then(|p| p.with_d_bounds(bounds))
+                .and_then(|p| p.with_max_iter(max_iter))
+                .and_then(|p| p.with_tol(tol))
+                .and_then(|p| Ok(p.with_solver(StepSolver::from_name(solver)?))),
+        )?;
+        Ok(PyMpc { inner: p })
+    }
+
+    /// Prediction horizon.
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.horizon()
+    }
+
+    /// Iteration cap per step.
+    #[getter]
+    fn max_iter(&self) -> usize {
+        self.inner.max_iter()
+    }
+
+    /// Tolerance.
+    #[getter]
+    fn tol(&self) -> f64 {
+        self.inner.tol()
+    }
+
+    /// Step solver, "newton" or "lbfgs".
+    #[getter]
+    fn solver(&self) -> &'static str {
+        self.inner.solver().name()
+    }
+}
+
+/// A closed-loop plan.
+#[pyclass(module = "lfd._core", name = "Plan", frozen)]
+pub struct PyPlan {
+    pub inner: Plan,
+}
+
+#[pymethods]
+impl PyPlan {
+    /// Positions (T, p).
+    #[getter]
+    fn path<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_array2(py, &self.inner.path)
+    }
+
+    /// Normal offsets (T, m).
+    #[getter]
+    fn offsets<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_array2(py, &self.inner.offsets)
+    }
+
+    /// Applied commands (T - 1, m).
+    #[getter]
+    fn commands<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_array2(py, &self.inner.commands)
+    }
+
+    /// Solver iterations per step (T - 1,).
+    #[getter]
+    fn iterations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_vec(
+            py,
+            self.inner.iterations.iter().map(|&i| i as i64).collect(),
+        )
+    }
+
+    /// Whether each step converged (T - 1,).
+    #[getter]
+    fn converged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.inner.converged)
+    }
 }
 
 /// Normal bases along a path: array (T, p, m).
@@ -205,60 +433,52 @@ fn path_normals<'py>(
 
 /// One closed-loop plan (GIL released while planning).
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
-fn plan<'py>(
-    py: Python<'py>,
-    nominal: PyReadonlyArray2<'py, f64>,
-    obs_pos: PyReadonlyArray2<'py, f64>,
+fn plan(
+    py: Python<'_>,
+    nominal: PyReadonlyArray2<'_, f64>,
+    obs_pos: PyReadonlyArray2<'_, f64>,
     obs_cls: Vec<String>,
-    q: PyReadonlyArray1<'py, f64>,
-    classes: Vec<String>,
-    r_inv: PyReadonlyArray2<'py, f64>,
-    params: &Bound<'py, PyDict>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let rw = reward_from(&q, &classes, &r_inv)?;
+    reward: PyRef<'_, PyReward>,
+    mpc: PyRef<'_, PyMpc>,
+) -> PyResult<PyPlan> {
     let obs = obstacles_from(&obs_pos, &obs_cls)?;
-    let p = mpc_from(params)?;
     let nom = matrix(&nominal);
-    let work = mpc::plan_work(nom.nrows(), obs.len(), &p);
-    let result = run_sized(py, work, |cancel| {
-        mpc::plan_with_cancel(&nom, &obs, &rw, &p, cancel)
+    let (rw, p) = (&reward.inner, &mpc.inner);
+    let work = mpc::plan_work(nom.nrows(), obs.len(), p);
+    let inner = run_sized(py, work, |cancel| {
+        mpc::plan_with_cancel(&nom, &obs, rw, p, cancel)
     })?;
-    plan_to_dict(py, &result)
+    Ok(PyPlan { inner })
 }
 
 /// Plans for many environments in parallel (rayon, GIL released).
 #[pyfunction]
-#[pyo3(signature = (nominals, environments, q, classes, r_inv, params, n_threads=None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (nominals, environments, reward, mpc, n_threads=None))]
 fn plan_batch<'py>(
     py: Python<'py>,
     nominals: Vec<PyReadonlyArray2<'py, f64>>,
     environments: Vec<(PyReadonlyArray2<'py, f64>, Vec<String>)>,
-    q: PyReadonlyArray1<'py, f64>,
-    classes: Vec<String>,
-    r_inv: PyReadonlyArray2<'py, f64>,
-    params: &Bound<'py, PyDict>,
+    reward: PyRef<'py, PyReward>,
+    mpc: PyRef<'py, PyMpc>,
     n_threads: Option<Int<usize>>,
-) -> PyResult<Vec<Bound<'py, PyDict>>> {
+) -> PyResult<Vec<PyPlan>> {
     let n_threads = opt_int(n_threads, "n_threads")?;
-    let rw = reward_from(&q, &classes, &r_inv)?;
-    let p = mpc_from(params)?;
     let noms: Vec<DMatrix<f64>> = nominals.iter().map(matrix).collect();
     let envs = environments
         .iter()
         .map(|(pos, cls)| obstacles_from(pos, cls))
         .collect::<PyResult<Vec<_>>>()?;
+    let (rw, p) = (&reward.inner, &mpc.inner);
     let result = run_interruptible(py, |cancel| {
-        mpc::plan_batch_with_cancel(&noms, &envs, &rw, &p, n_threads, cancel)
+        mpc::plan_batch_with_cancel(&noms, &envs, rw, p, n_threads, cancel)
     })?;
-    result.iter().map(|pl| plan_to_dict(py, pl)).collect()
+    Ok(result.into_iter().map(|inner| PyPlan { inner }).collect())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(reward_check, m)?)?;
-    m.add_function(wrap_pyfunction!(reward_eval, m)?)?;
-    m.add_function(wrap_pyfunction!(mpc_check, m)?)?;
+    m.add_class::<PyReward>()?;
+    m.add_class::<PyMpc>()?;
+    m.add_class::<PyPlan>()?;
     m.add_function(wrap_pyfunction!(path_normals, m)?)?;
     m.add_function(wrap_pyfunction!(plan, m)?)?;
     m.add_function(wrap_pyfunction!(plan_batch, m)?)?;
