@@ -57,6 +57,13 @@ LONG_CALLS = {
         "demos = [np.column_stack([s, np.sin(3 * s) + noise(), s * s]) for _ in range(8)]",
         "lfd.nominal_path(demos, n_components=12)",
     ),
+    # one MPC step of a 1000-step horizon on a 20 000-sample nominal: the dense step system polls
+    "plan_long_horizon": (
+        "t = np.linspace(0, 1, 20_000); nom = np.column_stack([t, 0.05 * np.sin(3 * t)])\n"
+        "obs = [lfd.Obstacle(nom[i] + [0.0, 0.002], 'marker') for i in (200, 5000, 12000)]\n"
+        "rw = lfd.Reward([200.0, 200.0], {'marker': [475.8, 8576.3]})",
+        "lfd.plan(nom, obs, rw, lfd.MPC(horizon=1000))",
+    ),
     "plan_batch_long_nominal": (
         "LONG_NOM = np.column_stack([np.linspace(0, 1, 3000), 0.01 * np.sin(np.linspace(0, 3, 3000))])",
         "lfd.plan_batch(LONG_NOM, [[lfd.Obstacle(LONG_NOM[1500] + [0, 0.003], 'marker')]] * 2000, "

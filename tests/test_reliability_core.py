@@ -93,8 +93,8 @@ def test_thread_count_is_capped():
 
 def test_horizon_is_capped():
     with pytest.raises(ValueError, match="horizon"):
-        lfd.MPC(horizon=10_000)
-    lfd.MPC(horizon=1000)
+        lfd.MPC(horizon=10_000)._params()
+    lfd.MPC(horizon=1000)._params()
 
 
 @pytest.mark.parametrize("big", [2**64, 2**70, -1])
@@ -123,10 +123,10 @@ def test_ints_out_of_range_are_value_errors_at_the_binding(big):
             call()
 
 
-def test_negative_and_huge_ints_in_the_mpc_dict_are_value_errors():
+def test_negative_and_huge_ints_in_the_mpc_settings_are_value_errors():
     for v in (2**64, -1):
         with pytest.raises(ValueError, match="horizon"):
-            _core.mpc_check({"horizon": v})
+            lfd.MPC(horizon=v)._params()
 
 
 # ---- finite results far from the data -------------------------------------------------------
