@@ -134,7 +134,7 @@ def test_noise_free_fit_recovers_the_truth_and_flags_poorly_determined_component
     # the report
     assert rep.components == ("Q[0]", "Q[1]", 'R_inv["marker"][0]', 'R_inv["marker"][1]')
     assert rep.termination and rep.wall_time > 0 and rep.n_iterations == len(rep.loss_history) > 3
-    assert np.all(np.diff([it["n_forward"] for it in rep.iterations]) > 0)
+    assert np.all(np.diff([it.n_forward for it in rep.iterations]) > 0)
     assert rep.loss_history[-1] < 1e-6 * rep.loss_history[0]
     assert np.all(np.diff(rep.gn_eigenvalues) <= 0)
     np.testing.assert_allclose(rep.gn_eigenvectors.T @ rep.gn_eigenvectors, np.eye(4), atol=1e-10)
@@ -170,14 +170,15 @@ def test_callback_is_called_every_iteration_and_can_stop_the_fit():
     def cb(info):
         assert threading.current_thread() is threading.main_thread()
         seen.append(info)
-        return info["iteration"] >= 3
+        return info.iteration >= 3
 
     ioc = lfd.IOC(["marker"], mpc=mpc, max_iter=50, n_starts=3)
     ioc.fit(demos, nom, callback=cb)
-    assert [s["iteration"] for s in seen] == [1, 2, 3]
-    assert set(seen[0]) == {"start", "iteration", "loss", "grad_norm", "n_forward", "elapsed", "theta"}
+    assert [s.iteration for s in seen] == [1, 2, 3]
+    assert isinstance(seen[0], lfd._core.IocIteration) and seen[0].theta.shape == (4,)
     assert len(ioc.report_.starts) == 1 and ioc.report_.termination == "stopped by the callback"
-    assert ioc.report_.loss <= seen[-1]["loss"] * (1 + 1e-12)
+    assert ioc.report_.status == "callback"
+    assert ioc.report_.loss <= seen[-1].loss * (1 + 1e-12)
 
     def boom(info):
         raise RuntimeError("from the callback")
@@ -225,27 +226,28 @@ def test_bad_input_is_rejected_clearly():
         lfd.Demo(bad, demos[0].obstacles)
     raw = [(bad, np.array([demos[0].obstacles[0].position]), ["marker"])]
     with pytest.raises(ValueError, match=r"demos\[0\]"):
-        lfd._core.ioc_fit(raw, [nom], ["marker"], mpc._core(), {})
+        lfd._core.ioc_fit(raw, [nom], lfd._core.IocParams(["marker"], mpc._core()))
     with pytest.raises(ValueError, match="`nominal`"):
         ioc.fit(demos, [nom, nom])
     with pytest.raises(ValueError, match="`init`"):
         lfd.IOC(["marker"], init=[0.0, 1.0]).fit(demos, nom)
     with pytest.raises(ValueError, match="`init`"):
         lfd.IOC(["marker"], init=lfd.Reward([1, 1], {"cup": [1, 1]})).fit(demos, nom)
+    # settings are stored by __init__ and checked by fit (scikit-learn's contract)
     with pytest.raises(ValueError, match="`classes`"):
-        lfd.IOC([])
+        lfd.IOC([]).fit(demos, nom)
     with pytest.raises(ValueError, match="`classes`"):
-        lfd.IOC(["marker", "marker"])
+        lfd.IOC(["marker", "marker"]).fit(demos, nom)
     with pytest.raises(TypeError, match="`classes`"):
-        lfd.IOC("marker")
+        lfd.IOC("marker").fit(demos, nom)
     with pytest.raises(ValueError, match="`n_starts`"):
-        lfd.IOC(["marker"], n_starts=0)
+        lfd.IOC(["marker"], n_starts=0).fit(demos, nom)
     with pytest.raises(ValueError, match="`gradient`"):
-        lfd.IOC(["marker"], gradient="numeric")
+        lfd.IOC(["marker"], gradient="numeric").fit(demos, nom)
     with pytest.raises(ValueError, match="`first_step`"):
-        lfd.IOC(["marker"], first_step=0.0)
+        lfd.IOC(["marker"], first_step=0.0).fit(demos, nom)
     with pytest.raises(TypeError, match="`mpc`"):
-        lfd.IOC(["marker"], mpc={})
+        lfd.IOC(["marker"], mpc={}).fit(demos, nom)
 
 
 @pytest.mark.parametrize("name", ["corridor", "sweep"])

@@ -122,7 +122,7 @@ def test_seeds_take_the_unsigned_64_bit_range(gmm):
     b, _ = gmm.sample(3, seed=2**64 - 1)
     np.testing.assert_array_equal(a, b)
     for call in (lambda: gmm.sample(3, seed=2**64), lambda: lfd.TaskModel(seed=2**64),
-                 lambda: lfd.IOC(["cup"], seed=-1)):  # fmt: skip
+                 lambda: lfd.IOC(["cup"], seed=-1).fit([], None)):  # fmt: skip
         with pytest.raises(ValueError, match="`seed`"):
             call()
 
@@ -133,7 +133,7 @@ def test_bools_are_not_ints():
         (lambda: lfd.DMP(n_basis=True), "n_basis"),
         (lambda: lfd.MPC(horizon=True), "horizon"),
         (lambda: lfd.TaskModel(n_starts=True), "n_starts"),
-        (lambda: lfd.IOC(["cup"], max_iter=np.bool_(True)), "max_iter"),
+        (lambda: lfd.IOC(["cup"], max_iter=np.bool_(True)).fit([], None), "max_iter"),
     ):
         with pytest.raises(TypeError, match=f"`{name}` must be an int"):
             call()

@@ -184,7 +184,7 @@ def test_corridor_model_beats_the_nominal_path_on_unseen_environments(corridor_m
     assert m.reward_.R_inv["marker"][1] == pytest.approx(sc.reward.R_inv["marker"][1], rel=0.5)
 
 
-def test_fit_reports_progress_and_a_false_callback_stops(corridor_model):
+def test_fit_reports_progress_and_a_true_callback_stops(corridor_model):
     sc, m = corridor_model
     assert len(m.report_["iterations"]) > 5
     seen = []
@@ -195,11 +195,12 @@ def test_fit_reports_progress_and_a_false_callback_stops(corridor_model):
 
     def stop_at_3(i, loss):
         calls.append(i)
-        return i < 3
+        return i >= 3
 
     stopped = lfd.TaskModel(mpc=sc.mpc).fit(sc.train[:4], callback=stop_at_3)
     assert calls == [1, 2, 3]
     assert len(stopped.report_["iterations"]) == 3  # stopped there, keeping the best point so far
+    assert stopped.report_["status"] == "callback"
     with pytest.raises(ZeroDivisionError):
         lfd.TaskModel(mpc=sc.mpc).fit(sc.train[:4], callback=lambda i, loss: 1 / 0)
 

@@ -21,8 +21,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import _check, _core
+from . import _core
 from .demo import Demo
+from .errors import NotFittedError
 from .mpc import MPC, Reward, _is_path_like, _path
 
 __all__ = ["IOC", "IOCReport"]
@@ -35,14 +36,14 @@ class IOCReport:
     ----------
     components : tuple of str
         Names of the entries of theta: ``Q[0]``, ``Q[1]``, ..., ``R_inv["marker"][0]``, ...
-    iterations : list of dict
-        Every L-BFGS iteration of every start: ``start``, ``iteration``, ``loss``,
-        ``grad_norm``, ``n_forward`` (forward solves so far), ``elapsed`` (s), ``theta``.
+    iterations : list of lfd._core.IocIteration
+        Every L-BFGS iteration of every start, with the attributes ``start``, ``iteration``,
+        ``loss``, ``grad_norm``, ``n_forward`` (forward solves so far), ``elapsed`` (s), ``theta``.
     loss_history : ndarray
         The losses of ``iterations``.
-    starts : list of dict
-        Per start: ``init``, ``theta``, ``loss``, ``iterations``, ``n_forward``,
-        ``termination``, ``wall_time``.
+    starts : list of lfd._core.IocStart
+        Per start, the attributes ``init``, ``theta``, ``loss``, ``iterations``, ``n_forward``,
+        ``termination``, ``status``, ``restarts``, ``wall_time``.
     best_start : int
     theta : ndarray
         The fitted log-parameters.
@@ -96,25 +97,36 @@ class IOCReport:
         trusted.
     """
 
-    def __init__(self, d: dict):
-        self.components = tuple(d["components"])
-        self.iterations = list(d["iterations"])
-        self.loss_history = np.array([it["loss"] for it in self.iterations], dtype=float)
-        self.starts = list(d["starts"])
-        for key in (
-            "best_start", "theta", "loss", "grad_norm", "n_forward", "termination", "status",
-            "prior_weight", "prior_lambda", "prior_center", "prior_loss", "prior_share",
-            "prior_dominated", "wall_time",
-            "rms_residual", "gn_eigenvalues", "gn_eigenvectors", "sensitivity",
-            "relative_sensitivity", "std_error", "well_determined",
-        ):  # fmt: skip
-            setattr(self, key, d[key])
+    _FIELDS = (
+        "best_start", "theta", "loss", "grad_norm", "n_forward", "termination", "status",
+        "prior_weight", "prior_lambda", "prior_center", "prior_loss", "prior_share",
+        "prior_dominated", "wall_time", "rms_residual", "gn_eigenvalues", "gn_eigenvectors",
+        "sensitivity", "relative_sensitivity", "std_error", "well_determined",
+    )  # fmt: skip
+
+    def __init__(self, core: _core.IocReport):
+        self.components = tuple(core.components)
+        self.iterations = list(core.iterations)
+        self.loss_history = core.loss_history
+        self.starts = list(core.starts)
+        for key in self._FIELDS:
+            setattr(self, key, getattr(core, key))
+
+    _ITERATION = ("start", "iteration", "loss", "grad_norm", "n_forward", "elapsed", "theta")
+    _START = ("init", "theta", "loss", "iterations", "n_forward", "termination", "status", "restarts",
+              "wall_time")  # fmt: skip
 
     def to_dict(self) -> dict:
-        """All fields as a plain dict (arrays as lists)."""
-        out = {}
-        for k, v in vars(self).items():
-            out[k] = v.tolist() if isinstance(v, np.ndarray) else v
+        """All fields as a plain dict (arrays as lists, iterations and starts as dicts)."""
+
+        def plain(v):
+            return v.tolist() if isinstance(v, np.ndarray) else v
+
+        out = {k: plain(getattr(self, k)) for k in self._FIELDS}
+        out["components"] = list(self.components)
+        out["loss_history"] = self.loss_history.tolist()
+        out["iterations"] = [{k: plain(getattr(it, k)) for k in self._ITERATION} for it in self.iterations]
+        out["starts"] = [{k: plain(getattr(st, k)) for k in self._START} for st in self.starts]
         out["n_iterations"] = self.n_iterations
         return out
 
@@ -247,96 +259,87 @@ class IOC:
         identifiability_threshold: float = 1e-2,
         prior_weight: float = 1e-6,
     ):
-        if isinstance(classes, str) or not isinstance(classes, Sequence):
-            raise TypeError("`classes` must be a sequence of class names")
-        classes = list(classes)
-        if not classes:
-            raise ValueError("`classes` is empty: give at least one obstacle class to learn")
-        for c in classes:
-            if not isinstance(c, str):
-                raise TypeError(f"`classes` must hold str, got {type(c).__name__}")
-        if len(set(classes)) != len(classes):
-            raise ValueError(f"`classes` has repeated names: {classes}")
-        if mpc is None:
-            mpc = MPC()
-        if not isinstance(mpc, MPC):
-            raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
-        n_starts = _check.integer("n_starts", n_starts, 1)
-        max_iter = _check.integer("max_iter", max_iter, 1)
-        seed = _check.seed("seed", seed)
-        gradient = _check.choice("gradient", gradient, ("exact", "fd"))
-        n_threads = _check.threads("n_threads", n_threads)
-        start_spread = _check.real("start_spread", start_spread, 0.0)
-        prior_weight = _check.real("prior_weight", prior_weight, 0.0)
-        first_step, fd_step, gtol, identifiability_threshold = (
-            _check.real(name, v, 0.0, lo_open=True)
-            for name, v in (
-                ("first_step", first_step), ("fd_step", fd_step), ("gtol", gtol),
-                ("identifiability_threshold", identifiability_threshold),
-            )
-        )  # fmt: skip
-        self.classes = tuple(classes)
+        # scikit-learn's contract: store the arguments unchanged; fit checks them (in the core).
+        self.classes = classes
         self.mpc = mpc
-        self.n_starts = int(n_starts)
-        self.seed = int(seed)
-        self.max_iter = int(max_iter)
+        self.n_starts = n_starts
+        self.seed = seed
+        self.max_iter = max_iter
         self.gradient = gradient
         self.init = init
         self.n_threads = n_threads
-        self.first_step = float(first_step)
-        self.start_spread = float(start_spread)
-        self.fd_step = float(fd_step)
-        self.gtol = float(gtol)
-        self.identifiability_threshold = float(identifiability_threshold)
-        self.prior_weight = float(prior_weight)
+        self.first_step = first_step
+        self.start_spread = start_spread
+        self.fd_step = fd_step
+        self.gtol = gtol
+        self.identifiability_threshold = identifiability_threshold
+        self.prior_weight = prior_weight
 
-    def _init_theta(self, p: int, init=None, name: str = "init"):
-        if init is None:
-            return None
-        if isinstance(init, Reward):
-            missing = [c for c in self.classes if c not in init.R_inv]
-            if missing:
-                raise ValueError(f"`{name}` has no R_inv for the classes {missing}")
-            if init.dim != p:
-                raise ValueError(f"`{name}` has p = {init.dim}, the demos have p = {p}")
-            return np.log(np.concatenate([init.Q, *[init.R_inv[c] for c in self.classes]])).tolist()
-        if isinstance(init, (str, bytes)):
+    _PARAMS = (
+        "classes", "mpc", "n_starts", "seed", "max_iter", "gradient", "init", "n_threads",
+        "first_step", "start_spread", "fd_step", "gtol", "identifiability_threshold", "prior_weight",
+    )  # fmt: skip
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments, as given (scikit-learn's estimator API)."""
+        return {k: getattr(self, k) for k in self._PARAMS}
+
+    def set_params(self, **params) -> IOC:
+        """Sets constructor arguments (checked by the next :meth:`fit`); returns self."""
+        for k, v in params.items():
+            if k not in self._PARAMS:
+                raise ValueError(f"invalid parameter {k!r} for IOC; valid ones: {', '.join(self._PARAMS)}")
+            setattr(self, k, v)
+        return self
+
+    def _mpc(self) -> MPC:
+        if self.mpc is None:
+            return MPC()
+        if not isinstance(self.mpc, MPC):
+            raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(self.mpc).__name__}")
+        return self.mpc
+
+    def _params(self) -> _core.IocParams:
+        """The core settings, built and checked once (by the core)."""
+        params = _core.IocParams(
+            self.classes,
+            self._mpc()._core(),
+            n_starts=self.n_starts,
+            seed=self.seed,
+            max_iter=self.max_iter,
+            gradient=self.gradient,
+            n_threads=self.n_threads,
+            first_step=self.first_step,
+            start_spread=self.start_spread,
+            fd_step=self.fd_step,
+            gtol=self.gtol,
+            identifiability_threshold=self.identifiability_threshold,
+            prior_weight=self.prior_weight,
+        )
+        if self.init is not None:
+            params = params.with_init(self._theta(self.init, params.classes, "init"))
+        return params
+
+    @staticmethod
+    def _theta(value, classes, name: str):
+        """Log-parameters from an lfd.Reward (packed by the core, in the order of ``classes``) or
+        an array of them (checked by the core)."""
+        if isinstance(value, Reward):
+            q, reward_classes, r_inv = value._core()
+            return _core.reward_to_theta(q, reward_classes, r_inv, list(classes), name)
+        if isinstance(value, (str, bytes)):
             raise TypeError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters")
-        th = _check.array(name, init)
-        if th.ndim != 1:
-            raise ValueError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters, "
-                             f"got shape {th.shape}")
-        n = p * (1 + len(self.classes))
-        if th.size != n:
-            raise ValueError(f"`{name}` must have p (1 + K) = {n} log-parameters, got {th.size}")
-        if not np.all(np.isfinite(th)):
-            raise ValueError(f"`{name}` contains NaN or infinite values")
-        return th.tolist()
+        return np.asarray(value, dtype=float).tolist()
 
-    def _settings(self, p: int, gradient: str | None = None) -> dict:
-        return {
-            "n_starts": self.n_starts,
-            "seed": self.seed,
-            "max_iter": self.max_iter,
-            "gradient": gradient or self.gradient,
-            "init": self._init_theta(p, self.init),
-            "n_threads": self.n_threads,
-            "first_step": self.first_step,
-            "start_spread": self.start_spread,
-            "fd_step": self.fd_step,
-            "gtol": self.gtol,
-            "identifiability_threshold": self.identifiability_threshold,
-            "prior_weight": self.prior_weight,
-        }
-
-    def _prepare(self, demos, nominal):
+    @staticmethod
+    def _prepare(demos, nominal):
         dm = _demos(demos)
         noms = _nominals(nominal, len(dm))
         p = noms[0].shape[1]
         for i, d in enumerate(dm):
             if d[0].shape[1] != p:
                 raise ValueError(f"`demos[{i}]` has p = {d[0].shape[1]}, the nominal path has p = {p}")
-        return dm, noms, p
+        return dm, noms
 
     def fit(self, demos, nominal, callback=None) -> Reward:
         """Fits :math:`Q` and each class's :math:`R_c^{-1}` to the demos.
@@ -349,10 +352,13 @@ class IOC:
         nominal : array_like (T, p), or a list of them (one per demo)
             The nominal path(s) the MPC plans around (e.g. from GMR).
         callback : callable, optional
-            Called after every L-BFGS iteration with a dict (``start``, ``iteration``, ``loss``,
-            ``grad_norm``, ``n_forward``, ``elapsed``, ``theta``), on the calling thread with the
-            GIL held only for the call. Returning True stops the fit (the best point so far is
-            kept); an exception propagates. Ctrl-C interrupts between iterations
+            ``callback(iteration)`` after every L-BFGS iteration, with an
+            :class:`lfd._core.IocIteration` (attributes ``start``, ``iteration``, ``loss``,
+            ``grad_norm``, ``n_forward``, ``elapsed``, ``theta``), on the calling thread with
+            the GIL held only for the call. As for :func:`scipy.optimize.minimize`, returning
+            True stops the fit after that iteration (the best point so far is kept and the
+            report's ``status`` is ``"callback"``); None or False goes on. An exception raised
+            in it stops the fit and propagates; so does Ctrl-C between iterations
             (KeyboardInterrupt).
 
         Returns
@@ -362,13 +368,18 @@ class IOC:
         """
         if callback is not None and not callable(callback):
             raise TypeError(f"`callback` must be callable or None, got {type(callback).__name__}")
-        dm, noms, p = self._prepare(demos, nominal)
-        theta, rep = _core.ioc_fit(
-            dm, noms, list(self.classes), self.mpc._core(), self._settings(p), callback
-        )
-        self.reward_ = Reward.from_theta(theta, list(self.classes))
+        params = self._params()
+        dm, noms = self._prepare(demos, nominal)
+        rep = _core.ioc_fit(dm, noms, params, callback)
+        self.reward_ = Reward.from_theta(rep.theta, list(params.classes))
         self.report_ = IOCReport(rep)
         return self.reward_
+
+    def __getattr__(self, name: str):
+        # Only reached when the attribute is missing: the fitted ones before fit.
+        if name in ("reward_", "report_"):
+            raise NotFittedError(f"this IOC is not fitted yet: call fit first (no `{name}`)")
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def loss(self, reward, demos, nominal, gradient: str | None = None):
         """The loss :math:`L`, its gradient in theta and :math:`J^\\top J` for a given reward.
@@ -387,23 +398,24 @@ class IOC:
         grad : ndarray, shape (P,)
         jtj : ndarray, shape (P, P)
         """
+        params = self._params()
         if gradient is not None:
-            gradient = _check.choice("gradient", gradient, ("exact", "fd"))
-        dm, noms, p = self._prepare(demos, nominal)
+            params = params.with_gradient(gradient)
+        dm, noms = self._prepare(demos, nominal)
         if reward is None:
             raise TypeError("`reward` must be an lfd.Reward or log-parameters")
-        theta = self._init_theta(p, reward, "reward")
-        settings = self._settings(p, gradient)
-        settings["init"] = None
-        return _core.ioc_evaluate(
-            np.asarray(theta, dtype=float), dm, noms, list(self.classes), self.mpc._core(), settings
-        )
+        theta = np.asarray(self._theta(reward, params.classes, "reward"), dtype=float)
+        if theta.ndim != 1:
+            raise ValueError(f"`reward` must be an lfd.Reward or 1-D log-parameters, got shape {theta.shape}")
+        ev = _core.ioc_evaluate(theta, dm, noms, params)
+        return ev.loss, ev.gradient, ev.jtj
 
     def initial_theta(self, demos, nominal) -> np.ndarray:
         """The clearance-based starting log-parameters used when ``init`` is None."""
-        dm, noms, _ = self._prepare(demos, nominal)
-        return _core.ioc_initial_theta(dm, noms, list(self.classes))
+        params = self._params()
+        dm, noms = self._prepare(demos, nominal)
+        return _core.ioc_initial_theta(dm, noms, list(params.classes))
 
     def __repr__(self) -> str:
-        return f"IOC(classes={list(self.classes)!r}, n_starts={self.n_starts}, seed={self.seed})"
+        return f"IOC(classes={self.classes!r}, n_starts={self.n_starts!r}, seed={self.seed!r})"
 

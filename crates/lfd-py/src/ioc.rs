@@ -1,22 +1,23 @@
-//! Bindings of lfd-core's `ioc`.
+//! Bindings of lfd-core's `ioc`: the settings as `IocParams` (built and checked once, in the
+//! core), the report as `IocReport` with its `IocIteration`s and `IocStart`s, the loss as
+//! `IocEvaluation`.
 //!
 //! Demos arrive as `(points (T, p), obstacle positions (n, p), obstacle classes)`, the nominal
-//! as a list of one array or one per demo, the MPC settings as the dict of `lfd.MPC` and the IOC
-//! settings as a dict built by `lfd.IOC`.
+//! as a list of one array or one per demo, the MPC settings as the dict of `lfd.MPC` (until the
+//! MPC binding has its own class).
 
-use crate::convert::{matrix, to_array2};
-use crate::error::{run, run_raw, to_py, PyLfdError};
-use crate::mpc::{mpc_from, obstacles_from};
+use crate::convert::{matrix, to_array2, Int};
+use crate::error::{run, run_raw, to_py};
+use crate::mpc::{mpc_from, obstacles_from, reward_from};
 use lfd_core::ioc::{
-    self, Demo, GradientMode, IocParams, IocReport, Iteration, Progress, Termination,
+    self, Demo, Evaluation, GradientMode, IocParams, IocReport, Iteration, StartReport,
 };
-use lfd_core::LfdError;
 use nalgebra::DMatrix;
-use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyKeyboardInterrupt, PyTypeError, PyValueError};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::conversion::FromPyObjectOwned;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
-use std::sync::{Arc, Mutex};
+use pyo3::types::{PyBool, PyDict, PyString};
 
 type PyDemo<'py> = (
     PyReadonlyArray2<'py, f64>,
@@ -31,211 +32,471 @@ fn demos_from(demos: &[PyDemo<'_>]) -> PyResult<Vec<Demo>> {
         .collect()
 }
 
-fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Option<T>> {
-    match d.get_item(key)? {
-        None => Ok(None),
-        Some(v) if v.is_none() => Ok(None),
-        Some(v) => v.extract::<T>().map(Some).map_err(|e| {
-            let e: PyErr = e.into();
-            if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(v.py()) {
-                // an int out of range (e.g. >= 2**64) is a bad value, not a bad type
-                PyValueError::new_err(format!("invalid `{key}`: {e}"))
-            } else {
-                PyTypeError::new_err(format!("`{key}`: {e}"))
-            }
-        }),
+fn nominals_from(nominals: &[PyReadonlyArray2<'_, f64>]) -> Vec<DMatrix<f64>> {
+    nominals.iter().map(matrix).collect()
+}
+
+fn type_name(v: &Bound<'_, PyAny>) -> String {
+    v.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// An integer argument: `TypeError` for a non-int (bools included, numpy's too), `ValueError`
+/// naming it when out of `T`'s range.
+fn int_arg<'py, T: FromPyObjectOwned<'py>>(v: &Bound<'py, PyAny>, name: &str) -> PyResult<T> {
+    let not_int = || PyTypeError::new_err(format!("`{name}` must be an int, got {}", type_name(v)));
+    let tname = type_name(v);
+    if v.is_instance_of::<PyBool>() || tname == "bool" || tname == "bool_" {
+        return Err(not_int());
+    }
+    v.extract::<Int<T>>().map_err(|_| not_int())?.get(name)
+}
+
+fn float_arg(v: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
+    if v.is_instance_of::<PyString>() {
+        return Err(PyTypeError::new_err(format!(
+            "`{name}` must be a real number, got str"
+        )));
+    }
+    v.extract::<f64>().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "`{name}` must be a real number, got {}",
+            type_name(v)
+        ))
+    })
+}
+
+fn init_arg(v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    v.extract().map_err(|_| {
+        PyValueError::new_err("`init` must be an lfd.Reward or a 1-D array of log-parameters")
+    })
+}
+
+/// The IOC settings (the core's `IocParams`): every argument checked once, by the core's
+/// setters; `None` keeps the core's default.
+#[pyclass(module = "lfd._core", name = "IocParams", frozen)]
+#[derive(Clone)]
+pub struct PyIocParams {
+    pub inner: IocParams,
+}
+
+#[pymethods]
+impl PyIocParams {
+    #[new]
+    #[pyo3(signature = (classes, mpc, *, n_starts=None, seed=None, max_iter=None, gradient=None,
+        init=None, n_threads=None, first_step=None, start_spread=None, fd_step=None, gtol=None,
+        identifiability_threshold=None, prior_weight=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        classes: &Bound<'_, PyAny>,
+        mpc: &Bound<'_, PyDict>,
+        n_starts: Option<&Bound<'_, PyAny>>,
+        seed: Option<&Bound<'_, PyAny>>,
+        max_iter: Option<&Bound<'_, PyAny>>,
+        gradient: Option<&Bound<'_, PyAny>>,
+        init: Option<&Bound<'_, PyAny>>,
+        n_threads: Option<&Bound<'_, PyAny>>,
+        first_step: Option<&Bound<'_, PyAny>>,
+        start_spread: Option<&Bound<'_, PyAny>>,
+        fd_step: Option<&Bound<'_, PyAny>>,
+        gtol: Option<&Bound<'_, PyAny>>,
+        identifiability_threshold: Option<&Bound<'_, PyAny>>,
+        prior_weight: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let bad_classes =
+            || PyTypeError::new_err("`classes` must be a sequence of class names (str)");
+        if classes.is_instance_of::<PyString>() {
+            return Err(bad_classes());
+        }
+        let classes: Vec<String> = classes.extract().map_err(|_| bad_classes())?;
+        let mut p = to_py(IocParams::new(classes))?.with_mpc(mpc_from(mpc)?);
+        if let Some(v) = n_starts {
+            p = to_py(p.with_n_starts(int_arg(v, "n_starts")?))?;
+        }
+        if let Some(v) = seed {
+            p = p.with_seed(int_arg(v, "seed")?);
+        }
+        if let Some(v) = max_iter {
+            p = to_py(p.with_max_iter(int_arg(v, "max_iter")?))?;
+        }
+        if let Some(v) = gradient {
+            let name: String = v.extract().map_err(|_| {
+                PyTypeError::new_err(format!("`gradient` must be a str, got {}", type_name(v)))
+            })?;
+            p = p.with_gradient(to_py(GradientMode::parse(&name))?);
+        }
+        if let Some(v) = init {
+            p = to_py(p.with_init(Some(init_arg(v)?)))?;
+        }
+        if let Some(v) = n_threads {
+            p = to_py(p.with_n_threads(Some(int_arg(v, "n_threads")?)))?;
+        }
+        if let Some(v) = first_step {
+            p = to_py(p.with_first_step(float_arg(v, "first_step")?))?;
+        }
+        if let Some(v) = start_spread {
+            p = to_py(p.with_start_spread(float_arg(v, "start_spread")?))?;
+        }
+        if let Some(v) = fd_step {
+            p = to_py(p.with_fd_step(float_arg(v, "fd_step")?))?;
+        }
+        if let Some(v) = gtol {
+            p = to_py(p.with_gtol(float_arg(v, "gtol")?))?;
+        }
+        if let Some(v) = identifiability_threshold {
+            let t = float_arg(v, "identifiability_threshold")?;
+            p = to_py(p.with_identifiability_threshold(t))?;
+        }
+        if let Some(v) = prior_weight {
+            p = to_py(p.with_prior_weight(float_arg(v, "prior_weight")?))?;
+        }
+        Ok(PyIocParams { inner: p })
+    }
+
+    /// The same settings with another gradient mode (`"exact"` or `"fd"`).
+    fn with_gradient(&self, gradient: &str) -> PyResult<Self> {
+        Ok(PyIocParams {
+            inner: self
+                .inner
+                .clone()
+                .with_gradient(to_py(GradientMode::parse(gradient))?),
+        })
+    }
+
+    /// The same settings starting from the log-parameters `init`.
+    fn with_init(&self, init: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(PyIocParams {
+            inner: to_py(self.inner.clone().with_init(Some(init_arg(init)?)))?,
+        })
+    }
+
+    #[getter]
+    fn classes(&self) -> Vec<String> {
+        self.inner.classes().to_vec()
+    }
+    #[getter]
+    fn n_starts(&self) -> usize {
+        self.inner.n_starts()
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.seed()
+    }
+    #[getter]
+    fn max_iter(&self) -> usize {
+        self.inner.max_iter()
+    }
+    #[getter]
+    fn gradient(&self) -> &'static str {
+        self.inner.gradient().name()
+    }
+    #[getter]
+    fn init<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.inner.init().map(|v| PyArray1::from_slice(py, v))
+    }
+    #[getter]
+    fn n_threads(&self) -> Option<usize> {
+        self.inner.n_threads()
+    }
+    #[getter]
+    fn first_step(&self) -> f64 {
+        self.inner.first_step()
+    }
+    #[getter]
+    fn start_spread(&self) -> f64 {
+        self.inner.start_spread()
+    }
+    #[getter]
+    fn fd_step(&self) -> f64 {
+        self.inner.fd_step()
+    }
+    #[getter]
+    fn gtol(&self) -> f64 {
+        self.inner.gtol()
+    }
+    #[getter]
+    fn identifiability_threshold(&self) -> f64 {
+        self.inner.identifiability_threshold()
+    }
+    #[getter]
+    fn prior_weight(&self) -> f64 {
+        self.inner.prior_weight()
     }
 }
 
-/// Core IOC settings from the `lfd.IOC` dict.
-fn params_from(
-    classes: Vec<String>,
-    mpc: &Bound<'_, PyDict>,
-    s: &Bound<'_, PyDict>,
-) -> PyResult<IocParams> {
-    let mut p = to_py(IocParams::new(classes))?.with_mpc(mpc_from(mpc)?);
-    if let Some(n) = get::<usize>(s, "n_starts")? {
-        p = to_py(p.with_n_starts(n))?;
-    }
-    if let Some(seed) = get::<u64>(s, "seed")? {
-        p = p.with_seed(seed);
-    }
-    if let Some(n) = get::<usize>(s, "max_iter")? {
-        p = to_py(p.with_max_iter(n))?;
-    }
-    if let Some(g) = get::<String>(s, "gradient")? {
-        p = p.with_gradient(match g.as_str() {
-            "exact" => GradientMode::Exact,
-            "fd" => GradientMode::FiniteDifference,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "invalid `gradient`: expected \"exact\" or \"fd\", got {other:?}"
-                )))
-            }
-        });
-    }
-    p = to_py(p.with_init(get::<Vec<f64>>(s, "init")?))?;
-    if let Some(v) = get::<f64>(s, "fd_step")? {
-        p = to_py(p.with_fd_step(v))?;
-    }
-    if let Some(v) = get::<f64>(s, "first_step")? {
-        p = to_py(p.with_first_step(v))?;
-    }
-    if let Some(v) = get::<f64>(s, "start_spread")? {
-        p = to_py(p.with_start_spread(v))?;
-    }
-    if let Some(v) = get::<f64>(s, "gtol")? {
-        p = to_py(p.with_gtol(v))?;
-    }
-    if let Some(v) = get::<f64>(s, "identifiability_threshold")? {
-        p = to_py(p.with_identifiability_threshold(v))?;
-    }
-    if let Some(v) = get::<f64>(s, "prior_weight")? {
-        p = to_py(p.with_prior_weight(v))?;
-    }
-    p = to_py(p.with_n_threads(get::<usize>(s, "n_threads")?))?;
-    Ok(p)
+/// One L-BFGS iteration (the callback's argument, and `IocReport.iterations`).
+#[pyclass(module = "lfd._core", name = "IocIteration", frozen)]
+pub struct PyIocIteration {
+    inner: Iteration,
 }
 
-fn iteration_dict<'py>(py: Python<'py>, it: &Iteration) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("start", it.start)?;
-    d.set_item("iteration", it.iteration)?;
-    d.set_item("loss", it.loss)?;
-    d.set_item("grad_norm", it.grad_norm)?;
-    d.set_item("n_forward", it.n_forward)?;
-    d.set_item("elapsed", it.elapsed)?;
-    d.set_item("theta", PyArray1::from_slice(py, &it.theta))?;
-    Ok(d)
-}
-
-/// The status's name, as in the task model's JSON report.
-fn status_name(t: Termination) -> &'static str {
-    match t {
-        Termination::Converged => "converged",
-        Termination::MaxIterations => "max_iterations",
-        Termination::Callback => "callback",
-        Termination::ZeroGradient => "zero_gradient",
-        Termination::LineSearchFailed => "line_search_failed",
-        Termination::TrialPointFailed => "trial_point_failed",
+#[pymethods]
+impl PyIocIteration {
+    #[getter]
+    fn start(&self) -> usize {
+        self.inner.start
+    }
+    #[getter]
+    fn iteration(&self) -> usize {
+        self.inner.iteration
+    }
+    #[getter]
+    fn loss(&self) -> f64 {
+        self.inner.loss
+    }
+    #[getter]
+    fn grad_norm(&self) -> f64 {
+        self.inner.grad_norm
+    }
+    #[getter]
+    fn n_forward(&self) -> usize {
+        self.inner.n_forward
+    }
+    #[getter]
+    fn elapsed(&self) -> f64 {
+        self.inner.elapsed
+    }
+    #[getter]
+    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.theta)
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "IocIteration(start={}, iteration={}, loss={:.6e}, grad_norm={:.3e}, n_forward={})",
+            self.inner.start,
+            self.inner.iteration,
+            self.inner.loss,
+            self.inner.grad_norm,
+            self.inner.n_forward
+        )
     }
 }
 
-fn report_dict<'py>(py: Python<'py>, r: &IocReport) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("components", r.components.clone())?;
-    let its = PyList::empty(py);
-    for it in &r.iterations {
-        its.append(iteration_dict(py, it)?)?;
-    }
-    d.set_item("iterations", its)?;
-    let starts = PyList::empty(py);
-    for s in &r.starts {
-        let sd = PyDict::new(py);
-        sd.set_item("init", PyArray1::from_slice(py, &s.init))?;
-        sd.set_item("theta", PyArray1::from_slice(py, &s.theta))?;
-        sd.set_item("loss", s.loss)?;
-        sd.set_item("iterations", s.iterations)?;
-        sd.set_item("n_forward", s.n_forward)?;
-        sd.set_item("termination", s.termination.clone())?;
-        sd.set_item("status", status_name(s.status))?;
-        sd.set_item("restarts", s.restarts)?;
-        sd.set_item("wall_time", s.wall_time)?;
-        starts.append(sd)?;
-    }
-    d.set_item("starts", starts)?;
-    d.set_item("best_start", r.best_start)?;
-    d.set_item("theta", PyArray1::from_slice(py, &r.theta))?;
-    d.set_item("loss", r.loss)?;
-    d.set_item("grad_norm", r.grad_norm)?;
-    d.set_item("n_forward", r.n_forward)?;
-    d.set_item("termination", r.termination.clone())?;
-    d.set_item("status", status_name(r.status))?;
-    d.set_item("prior_weight", r.prior_weight)?;
-    d.set_item("prior_lambda", r.prior_lambda)?;
-    d.set_item("prior_center", PyArray1::from_slice(py, &r.prior_center))?;
-    d.set_item("prior_loss", r.prior_loss)?;
-    d.set_item("prior_share", PyArray1::from_slice(py, &r.prior_share))?;
-    d.set_item(
-        "prior_dominated",
-        PyArray1::from_slice(py, &r.prior_dominated),
-    )?;
-    d.set_item("wall_time", r.wall_time)?;
-    d.set_item("rms_residual", r.rms_residual)?;
-    d.set_item(
-        "gn_eigenvalues",
-        PyArray1::from_slice(py, &r.gn_eigenvalues),
-    )?;
-    d.set_item("gn_eigenvectors", to_array2(py, &r.gn_eigenvectors))?;
-    d.set_item("sensitivity", PyArray1::from_slice(py, &r.sensitivity))?;
-    d.set_item(
-        "relative_sensitivity",
-        PyArray1::from_slice(py, &r.relative_sensitivity),
-    )?;
-    d.set_item("std_error", PyArray1::from_slice(py, &r.std_error))?;
-    d.set_item(
-        "well_determined",
-        PyArray1::from_slice(py, &r.well_determined),
-    )?;
-    Ok(d)
+/// How one start of the fit went (`IocReport.starts`).
+#[pyclass(module = "lfd._core", name = "IocStart", frozen)]
+pub struct PyIocStart {
+    inner: StartReport,
 }
 
-/// Fits the reward. Returns `(theta, report)`. The callback (if any) gets one dict per
-/// iteration, on this thread with the GIL taken only for it; returning True stops the fit.
-/// Ctrl-C is honoured between iterations (KeyboardInterrupt).
+#[pymethods]
+impl PyIocStart {
+    #[getter]
+    fn init<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.init)
+    }
+    #[getter]
+    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.theta)
+    }
+    #[getter]
+    fn loss(&self) -> f64 {
+        self.inner.loss
+    }
+    #[getter]
+    fn iterations(&self) -> usize {
+        self.inner.iterations
+    }
+    #[getter]
+    fn n_forward(&self) -> usize {
+        self.inner.n_forward
+    }
+    #[getter]
+    fn termination(&self) -> String {
+        self.inner.termination.clone()
+    }
+    #[getter]
+    fn status(&self) -> &'static str {
+        self.inner.status.name()
+    }
+    #[getter]
+    fn restarts(&self) -> usize {
+        self.inner.restarts
+    }
+    #[getter]
+    fn wall_time(&self) -> f64 {
+        self.inner.wall_time
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "IocStart(loss={:.6e}, iterations={}, status={:?})",
+            self.inner.loss,
+            self.inner.iterations,
+            self.inner.status.name()
+        )
+    }
+}
+
+/// The core's `IocReport` (wrapped by `lfd.IOCReport`).
+#[pyclass(module = "lfd._core", name = "IocReport", frozen)]
+pub struct PyIocReport {
+    inner: IocReport,
+}
+
+#[pymethods]
+impl PyIocReport {
+    #[getter]
+    fn components(&self) -> Vec<String> {
+        self.inner.components.clone()
+    }
+    #[getter]
+    fn iterations(&self) -> Vec<PyIocIteration> {
+        self.inner
+            .iterations
+            .iter()
+            .map(|it| PyIocIteration { inner: it.clone() })
+            .collect()
+    }
+    #[getter]
+    fn loss_history<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_iter(py, self.inner.iterations.iter().map(|it| it.loss))
+    }
+    #[getter]
+    fn starts(&self) -> Vec<PyIocStart> {
+        self.inner
+            .starts
+            .iter()
+            .map(|s| PyIocStart { inner: s.clone() })
+            .collect()
+    }
+    #[getter]
+    fn best_start(&self) -> usize {
+        self.inner.best_start
+    }
+    #[getter]
+    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.theta)
+    }
+    #[getter]
+    fn loss(&self) -> f64 {
+        self.inner.loss
+    }
+    #[getter]
+    fn grad_norm(&self) -> f64 {
+        self.inner.grad_norm
+    }
+    #[getter]
+    fn n_forward(&self) -> usize {
+        self.inner.n_forward
+    }
+    #[getter]
+    fn termination(&self) -> String {
+        self.inner.termination.clone()
+    }
+    #[getter]
+    fn status(&self) -> &'static str {
+        self.inner.status.name()
+    }
+    #[getter]
+    fn failed(&self) -> bool {
+        self.inner.status.is_failure()
+    }
+    #[getter]
+    fn prior_weight(&self) -> f64 {
+        self.inner.prior_weight
+    }
+    #[getter]
+    fn prior_lambda(&self) -> f64 {
+        self.inner.prior_lambda
+    }
+    #[getter]
+    fn prior_center<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.prior_center)
+    }
+    #[getter]
+    fn prior_loss(&self) -> f64 {
+        self.inner.prior_loss
+    }
+    #[getter]
+    fn prior_share<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.prior_share)
+    }
+    #[getter]
+    fn prior_dominated<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.inner.prior_dominated)
+    }
+    #[getter]
+    fn wall_time(&self) -> f64 {
+        self.inner.wall_time
+    }
+    #[getter]
+    fn rms_residual(&self) -> f64 {
+        self.inner.rms_residual
+    }
+    #[getter]
+    fn gn_eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.gn_eigenvalues)
+    }
+    #[getter]
+    fn gn_eigenvectors<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_array2(py, &self.inner.gn_eigenvectors)
+    }
+    #[getter]
+    fn sensitivity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.sensitivity)
+    }
+    #[getter]
+    fn relative_sensitivity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.relative_sensitivity)
+    }
+    #[getter]
+    fn std_error<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.std_error)
+    }
+    #[getter]
+    fn well_determined<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.inner.well_determined)
+    }
+}
+
+/// Loss, gradient and `J^T J` at one theta.
+#[pyclass(module = "lfd._core", name = "IocEvaluation", frozen)]
+pub struct PyIocEvaluation {
+    inner: Evaluation,
+}
+
+#[pymethods]
+impl PyIocEvaluation {
+    #[getter]
+    fn loss(&self) -> f64 {
+        self.inner.loss
+    }
+    #[getter]
+    fn gradient<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.gradient)
+    }
+    #[getter]
+    fn jtj<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_array2(py, &self.inner.jtj)
+    }
+    #[getter]
+    fn n_residuals(&self) -> usize {
+        self.inner.n_residuals
+    }
+}
+
+/// Fits the reward; returns the report (its `theta` is the fitted reward's). The callback (if
+/// any) gets one `IocIteration` per iteration (see crate::progress: True stops, an exception or
+/// Ctrl-C aborts and is raised).
 #[pyfunction]
-#[pyo3(signature = (demos, nominals, classes, mpc, settings, callback=None))]
+#[pyo3(signature = (demos, nominals, params, callback=None))]
 fn ioc_fit<'py>(
     py: Python<'py>,
     demos: Vec<PyDemo<'py>>,
     nominals: Vec<PyReadonlyArray2<'py, f64>>,
-    classes: Vec<String>,
-    mpc: &Bound<'py, PyDict>,
-    settings: &Bound<'py, PyDict>,
-    callback: Option<Bound<'py, PyAny>>,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
-    let params = params_from(classes, mpc, settings)?;
+    params: &PyIocParams,
+    callback: Option<Py<PyAny>>,
+) -> PyResult<PyIocReport> {
     let demos = demos_from(&demos)?;
-    let noms: Vec<DMatrix<f64>> = nominals.iter().map(matrix).collect();
-    let raised: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
-    let slot = raised.clone();
-    let cb: Option<Py<PyAny>> = callback.map(|c| c.unbind());
-    let progress: Progress = Box::new(move |it: &Iteration| {
-        Python::attach(|py| {
-            let fail = |e: PyErr| {
-                if let Ok(mut s) = slot.lock() {
-                    *s = Some(e);
-                }
-                Err(LfdError::Interrupted)
-            };
-            if let Err(e) = py.check_signals() {
-                return fail(e);
-            }
-            let Some(f) = cb.as_ref() else {
-                return Ok(false);
-            };
-            let d = match iteration_dict(py, it) {
-                Ok(d) => d,
-                Err(e) => return fail(e),
-            };
-            match f.call1(py, (d,)).and_then(|v| v.bind(py).is_truthy()) {
-                Ok(stop) => Ok(stop),
-                Err(e) => fail(e),
-            }
-        })
+    let noms = nominals_from(&nominals);
+    let params = params.inner.clone();
+    let (progress, watch) = crate::progress::adapt(callback, |py, it: &Iteration| {
+        (PyIocIteration { inner: it.clone() },).into_pyobject(py)
     });
     let result = run_raw(py, move || ioc::fit(&demos, &noms, &params, Some(progress)))?;
-    match result {
-        Ok((reward, report)) => Ok((
-            PyArray1::from_vec(py, reward.theta()),
-            report_dict(py, &report)?,
-        )),
-        Err(LfdError::Interrupted) => {
-            let e = raised.lock().ok().and_then(|mut s| s.take());
-            Err(e.unwrap_or_else(|| PyKeyboardInterrupt::new_err("IOC fit interrupted")))
-        }
-        Err(e) => Err(PyLfdError(e).into()),
-    }
+    let (_, report) = watch.finish(result)?;
+    Ok(PyIocReport { inner: report })
 }
 
 /// Loss, gradient and `J^T J` at `theta`.
@@ -245,20 +506,14 @@ fn ioc_evaluate<'py>(
     theta: PyReadonlyArray1<'py, f64>,
     demos: Vec<PyDemo<'py>>,
     nominals: Vec<PyReadonlyArray2<'py, f64>>,
-    classes: Vec<String>,
-    mpc: &Bound<'py, PyDict>,
-    settings: &Bound<'py, PyDict>,
-) -> PyResult<(f64, Bound<'py, PyArray1<f64>>, Bound<'py, PyAny>)> {
-    let params = params_from(classes, mpc, settings)?;
+    params: &PyIocParams,
+) -> PyResult<PyIocEvaluation> {
     let demos = demos_from(&demos)?;
-    let noms: Vec<DMatrix<f64>> = nominals.iter().map(matrix).collect();
+    let noms = nominals_from(&nominals);
     let theta: Vec<f64> = theta.as_array().iter().cloned().collect();
-    let ev = run(py, || ioc::evaluate(&theta, &demos, &noms, &params))?;
-    Ok((
-        ev.loss,
-        PyArray1::from_vec(py, ev.gradient),
-        to_array2(py, &ev.jtj).into_any(),
-    ))
+    let params = &params.inner;
+    let ev = run(py, || ioc::evaluate(&theta, &demos, &noms, params))?;
+    Ok(PyIocEvaluation { inner: ev })
 }
 
 /// The clearance-based initial log-parameters.
@@ -270,16 +525,40 @@ fn ioc_initial_theta<'py>(
     classes: Vec<String>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let demos = demos_from(&demos)?;
-    let noms: Vec<DMatrix<f64>> = nominals.iter().map(matrix).collect();
+    let noms = nominals_from(&nominals);
     Ok(PyArray1::from_vec(
         py,
         to_py(ioc::initial_theta(&demos, &noms, &classes))?,
     ))
 }
 
+/// The log-parameters of the reward `(q, reward_classes, r_inv)` with the classes in the order
+/// of `classes` (errors name `name`).
+#[pyfunction]
+fn reward_to_theta<'py>(
+    py: Python<'py>,
+    q: PyReadonlyArray1<'py, f64>,
+    reward_classes: Vec<String>,
+    r_inv: PyReadonlyArray2<'py, f64>,
+    classes: Vec<String>,
+    name: &str,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let reward = reward_from(&q, &reward_classes, &r_inv)?;
+    Ok(PyArray1::from_vec(
+        py,
+        to_py(ioc::reward_theta(&reward, &classes, name))?,
+    ))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyIocParams>()?;
+    m.add_class::<PyIocIteration>()?;
+    m.add_class::<PyIocStart>()?;
+    m.add_class::<PyIocReport>()?;
+    m.add_class::<PyIocEvaluation>()?;
     m.add_function(wrap_pyfunction!(ioc_fit, m)?)?;
     m.add_function(wrap_pyfunction!(ioc_evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(ioc_initial_theta, m)?)?;
+    m.add_function(wrap_pyfunction!(reward_to_theta, m)?)?;
     Ok(())
 }

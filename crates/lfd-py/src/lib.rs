@@ -12,6 +12,7 @@ mod dmp;
 mod gmm;
 mod ioc;
 mod mpc;
+mod progress;
 mod task;
 
 #[pymodule]

@@ -7,14 +7,13 @@ use crate::convert::{matrix, opt_int, to_array2, Int};
 use crate::error::{run, run_interruptible, run_raw, to_py, PyLfdError};
 use crate::mpc::{mpc_from, obstacles_from, plan_to_dict};
 use lfd_core::io;
-use lfd_core::ioc::{Iteration, Progress};
+use lfd_core::ioc::Iteration;
 use lfd_core::reward::Obstacle;
 use lfd_core::task::{Demo, TaskModel, TaskParams};
 use lfd_core::LfdError;
 use numpy::{PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use std::sync::{Arc, Mutex};
 
 type PyDemo<'py> = (
     PyReadonlyArray2<'py, f64>,
@@ -39,7 +38,7 @@ fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 }
 
 /// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
-/// each IOC iteration with the GIL held; returning `False` (or Ctrl-C) stops the fit.
+/// each IOC iteration with the GIL held; returning True stops the fit (see crate::progress).
 #[pyfunction]
 #[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, ioc, callback=None, soft_exclusion=false))]
 #[allow(clippy::too_many_arguments)]
@@ -92,37 +91,14 @@ fn task_fit(
         params = to_py(params.with_max_iter(n))?;
     }
 
-    // The callback runs with the GIL taken only for it; a Python error in it (KeyboardInterrupt
-    // from Ctrl-C included) stops the fit and is raised afterwards.
-    let failure: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
-    let sink = Arc::clone(&failure);
-    let progress: Progress = Box::new(move |it: &Iteration| {
-        Python::attach(|py| {
-            let stop = |e: PyErr| {
-                if let Ok(mut f) = sink.lock() {
-                    *f = Some(e);
-                }
-                Ok(true)
-            };
-            if let Err(e) = py.check_signals() {
-                return stop(e);
-            }
-            match &callback {
-                None => Ok(false),
-                Some(cb) => match cb.call1(py, (it.iteration, it.loss)) {
-                    // Only an explicit `False` stops; None (or anything else) goes on.
-                    Ok(r) => Ok(r.bind(py).is(pyo3::types::PyBool::new(py, false))),
-                    Err(e) => stop(e),
-                },
-            }
-        })
+    // `callback(iteration, loss)`: True stops, an exception (Ctrl-C included) aborts and is
+    // raised here (crate::progress).
+    let (progress, watch) = crate::progress::adapt(callback, |py, it: &Iteration| {
+        (it.iteration, it.loss).into_pyobject(py)
     });
     let result = run_raw(py, || TaskModel::fit(&demos, &params, Some(progress)))?;
-    if let Some(e) = failure.lock().ok().and_then(|mut f| f.take()) {
-        return Err(e);
-    }
     Ok(PyTaskModel {
-        inner: result.map_err(PyLfdError)?,
+        inner: watch.finish(result)?,
     })
 }
 
