@@ -121,7 +121,7 @@ def test_seeds_take_the_unsigned_64_bit_range(gmm):
     a, _ = gmm.sample(3, seed=2**64 - 1)
     b, _ = gmm.sample(3, seed=2**64 - 1)
     np.testing.assert_array_equal(a, b)
-    for call in (lambda: gmm.sample(3, seed=2**64), lambda: lfd.TaskModel(seed=2**64),
+    for call in (lambda: gmm.sample(3, seed=2**64), lambda: lfd.TaskModel(seed=2**64).fit([]),
                  lambda: lfd.IOC(["cup"], seed=-1)):  # fmt: skip
         with pytest.raises(ValueError, match="`seed`"):
             call()
@@ -132,7 +132,7 @@ def test_bools_are_not_ints():
         (lambda: lfd.GaussianMixture(True), "n_components"),
         (lambda: lfd.DMP(n_basis=True), "n_basis"),
         (lambda: lfd.MPC(horizon=True), "horizon"),
-        (lambda: lfd.TaskModel(n_starts=True), "n_starts"),
+        (lambda: lfd.TaskModel(n_starts=True).fit([]), "n_starts"),  # settings before demos
         (lambda: lfd.IOC(["cup"], max_iter=np.bool_(True)), "max_iter"),
     ):
         with pytest.raises(TypeError, match=f"`{name}` must be an int"):
@@ -163,12 +163,13 @@ def test_reproduce_batch_checks_points_even_for_an_empty_batch(model_json):
     assert m.reproduce_batch(m.start_, np.zeros((0, 2)), []) == []
 
 
-def test_not_fitted_is_a_value_error_and_a_runtime_error():
+def test_not_fitted_is_a_value_error_an_attribute_error_and_a_runtime_error():
     for call in (lambda: lfd.DMP().rollout(), lambda: lfd.GaussianMixture(2).predict(X),
                  lambda: lfd.TaskModel().reproduce()):  # fmt: skip
         with pytest.raises(lfd.NotFittedError, match="not fitted"):
             call()
     assert issubclass(lfd.NotFittedError, ValueError) and issubclass(lfd.NotFittedError, RuntimeError)
+    assert issubclass(lfd.NotFittedError, AttributeError)
 
 
 # ---- files --------------------------------------------------------------------------------------
@@ -292,7 +293,8 @@ def test_model_python_section_must_agree_with_params(model_json):
     py = d.pop("python")
     py.pop("coverage", None), py.pop("bic", None)  # fitted state, not settings
     m = lfd.TaskModel.from_json(json.dumps(d))
-    assert m.get_params() == {**py, "dmp": m.dmp.to_dict()}
+    got = m.get_params(deep=False)
+    assert {**got, "dmp": got["dmp"].to_dict(), "mpc": got["mpc"].to_dict()} == {**py, "dmp": m.dmp.to_dict()}
     assert m.max_iter == 2 and m.exclude_radius == 0.04
 
 

@@ -131,11 +131,11 @@ def test_bad_arguments(fitted):
     with pytest.raises(TypeError, match="demos"):
         lfd.TaskModel().fit([np.zeros((10, 2))])
     with pytest.raises(ValueError, match="n_components"):
-        lfd.TaskModel(n_components=0)
+        lfd.TaskModel(n_components=0).fit(demos)  # the constructor only stores; fit checks
     with pytest.raises(ValueError, match="exclude_radius"):
-        lfd.TaskModel(exclude_radius=-1.0)
+        lfd.TaskModel(exclude_radius=-1.0).fit(demos)  # the constructor only stores; fit checks
     with pytest.raises(TypeError, match="mpc"):
-        lfd.TaskModel(mpc="fast")
+        lfd.TaskModel(mpc="fast").fit(demos)  # the constructor only stores; fit checks
     with pytest.raises(ValueError, match="environments"):
         m.reproduce_batch(m.start_, m.goal_, [[lfd.Obstacle([0.1, 0.0], "cup")]])
 
@@ -386,9 +386,9 @@ def test_auto_components_pick_the_smallest_bic(fitted, tmp_path):
     assert back.n_components == "auto" and back.n_components_ == k and back.bic_ == bic
     np.testing.assert_array_equal(back.nominal_, m.nominal_)
     with pytest.raises(ValueError, match="n_components"):
-        lfd.TaskModel(n_components="many")
+        lfd.TaskModel(n_components="many").fit(demos)  # the constructor only stores; fit checks
     with pytest.raises(TypeError, match="n_components"):
-        lfd.TaskModel(n_components=2.5)
+        lfd.TaskModel(n_components=2.5).fit(demos)  # the constructor only stores; fit checks
 
 
 def test_timed_and_select_bad_input():
@@ -437,4 +437,4 @@ def test_soft_exclusion_down_weights_points_near_obstacles(fitted, tmp_path):
     assert not old.soft_exclusion
     np.testing.assert_array_equal(old.reproduce(), hard.reproduce())
     with pytest.raises(TypeError, match="soft_exclusion"):
-        lfd.TaskModel(soft_exclusion="yes")
+        lfd.TaskModel(soft_exclusion="yes").fit(demos)  # the constructor only stores; fit checks

@@ -22,7 +22,8 @@ def _rms(a, b):
 
 
 def test_default_dmp_is_the_invariant_form():
-    assert lfd.TaskModel().dmp.formulation == "invariant"
+    assert lfd.TaskModel().dmp is None  # stored as given (scikit-learn's contract); fit uses:
+    assert _fit(SCENARIOS["corridor"](0)).dmp_.formulation == "invariant"
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))

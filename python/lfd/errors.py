@@ -10,8 +10,9 @@ types), always naming the argument. Numerical failures raise lfd's own classes:
 
 A result to check before a robot runs it warns with :class:`LfdWarning`.
 
-A method that needs a fitted model raises :class:`NotFittedError` (a :class:`ValueError`, and a
-:class:`RuntimeError` as :class:`lfd.DMP` raised before) when it has not been fitted.
+A method that needs a fitted model raises :class:`NotFittedError` (a :class:`ValueError` and an
+:class:`AttributeError`, and a :class:`RuntimeError` as :class:`lfd.DMP` raised before) when it
+has not been fitted.
 """
 
 from ._core import ConvergenceError, LfdError, LinAlgError
@@ -19,9 +20,13 @@ from ._core import ConvergenceError, LfdError, LinAlgError
 __all__ = ["LfdError", "LinAlgError", "ConvergenceError", "NotFittedError", "LfdWarning"]
 
 
-class NotFittedError(ValueError, RuntimeError):
-    """A method that needs a fitted model was called before ``fit`` (or ``load``)."""
+class NotFittedError(ValueError, AttributeError, RuntimeError):
+    """A method or fitted attribute that needs a fitted model was used before ``fit`` (or ``load``).
 
+    A :class:`ValueError` and an :class:`AttributeError`, as scikit-learn's ``NotFittedError``
+    (so ``hasattr(model, "nominal_")`` is ``False`` before the fit), and a :class:`RuntimeError`
+    as :class:`lfd.DMP` raised before.
+    """
 
 
 class LfdWarning(UserWarning):

@@ -26,10 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _check
+from . import _check, _core
 from .demo import Demo
 
-__all__ = ["mse", "mse_r", "mse_av", "precision", "MSE_R", "MSE_av"]
+__all__ = ["mse", "mse_r", "mse_av", "precision", "precision_from_mse", "MSE_R", "MSE_av"]
 
 
 def _as_points(x, name: str, index: int) -> np.ndarray:
@@ -100,13 +100,13 @@ def _mse(paths, demos, pname: str) -> np.ndarray:
         pl = pl * len(d_pts)
     if len(pl) != len(d_pts):
         raise ValueError(f"`{pname}` has {len(pl)} paths but `demos` has {len(d_pts)} demos")
-    out = np.empty(len(d_pts))
+    ys = []
     for i, (p, d) in enumerate(zip(pl, d_pts)):
         y = _as_points(p, pname, i)
         if y.shape != d.shape:
             raise ValueError(f"`{pname}`[{i}] has shape {y.shape} but `demos`[{i}] has shape {d.shape}")
-        out[i] = float(np.mean(np.sum((d - y) ** 2, axis=1)))
-    return out
+        ys.append(np.ascontiguousarray(y, dtype=float))
+    return _core.scores_mse(ys, [np.ascontiguousarray(d, dtype=float) for d in d_pts])
 
 
 def mse_r(reproductions, demos, per_demo: bool = False):
@@ -181,7 +181,20 @@ def precision(reproductions, nominal, demos) -> np.ndarray:
         raise ValueError(
             f"`nominal` coincides with `demos`[{int(bad[0])}] (MSE_av = 0): the precision is undefined"
         )
-    return (a - r) / a * 100.0
+    return precision_from_mse(r, a)
+
+
+def precision_from_mse(mse_r, mse_av) -> np.ndarray:
+    r"""The precision :math:`Pr_d` (percent) from per-demo :math:`\mathrm{MSE}_{R,d}` and
+    :math:`\mathrm{MSE}_{av,d}` (arrays of shape (D,)); 0 where :math:`\mathrm{MSE}_{av,d} = 0`.
+
+    The core's ``scores::precision``, as :meth:`lfd.TaskModel.score` computes it.
+    """
+    r = np.ascontiguousarray(_check.array("mse_r", mse_r), dtype=float).reshape(-1)
+    a = np.ascontiguousarray(_check.array("mse_av", mse_av), dtype=float).reshape(-1)
+    if r.shape != a.shape:
+        raise ValueError(f"`mse_r` has shape {r.shape} but `mse_av` has shape {a.shape}")
+    return _core.scores_precision(r, a)
 
 
 #: The paper's names.

@@ -11,10 +11,19 @@ import numpy as np
 
 from . import _check, _core
 from .demo import Demo, Obstacle
+from .dmp import DMP
 from .errors import LfdWarning, NotFittedError
+from .gmm import GaussianMixture, nominal_path
 from .io import parse_json
+from .mpc import MPC, Plan, Reward
 
 __all__ = ["TaskModel", "Trajectory", "select_n_components", "AUTO_COMPONENTS"]
+
+#: The constructor's arguments (scikit-learn's ``get_params``), in its order.
+_PARAM_NAMES = (
+    "n_components", "exclude_radius", "n_samples", "dmp", "mpc", "classes", "n_starts", "max_iter",
+    "seed", "n_threads", "soft_exclusion",
+)  # fmt: skip
 
 #: The range of K that ``n_components="auto"`` searches (:func:`select_n_components`).
 AUTO_COMPONENTS = range(1, 11)
@@ -58,42 +67,27 @@ class Trajectory(NamedTuple):
 def _duration(duration) -> float:
     if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating)):
         raise TypeError(f"`duration` must be a number of seconds, got {type(duration).__name__}")
-    d = float(duration)
-    if not (np.isfinite(d) and d > 0):
-        raise ValueError(f"`duration` must be finite and > 0, got {duration!r}")
-    return d
+    return float(duration)
 
 
 def timed(x, duration: float) -> Trajectory:
     """The :class:`Trajectory` of a path ``x`` (T >= 3 samples, equally spaced) run in ``duration``.
 
-    With T = 3 the acceleration is the one second difference at every sample.
+    Computed by the core (``trajectory::timed``, equations in :class:`Trajectory`). With T = 3 the
+    acceleration is the one second difference at every sample.
     """
-    x = np.asarray(x, dtype=float)
-    d = _duration(duration)
-    n = x.shape[0]
-    if x.ndim != 2 or n < 3:
-        raise ValueError(f"`x` must be a (T >= 3, p) path, got shape {x.shape}")
-    dt = d / (n - 1)
-    t = np.arange(n) * dt
-    t[-1] = d
-    xd = np.empty_like(x)
-    xd[1:-1] = (x[2:] - x[:-2]) / (2 * dt)
-    xd[0] = (-3 * x[0] + 4 * x[1] - x[2]) / (2 * dt)
-    xd[-1] = (3 * x[-1] - 4 * x[-2] + x[-3]) / (2 * dt)
-    xdd = np.empty_like(x)
-    xdd[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
-    if n == 3:
-        xdd[0] = xdd[-1] = xdd[1]
-    else:
-        xdd[0] = (2 * x[0] - 5 * x[1] + 4 * x[2] - x[3]) / dt**2
-        xdd[-1] = (2 * x[-1] - 5 * x[-2] + 4 * x[-3] - x[-4]) / dt**2
-    return Trajectory(t, x, xd, xdd)
+    tr = _core.timed(_check.array("x", x, 2), _duration(duration))
+    return Trajectory(tr.t, tr.x, tr.xd, tr.xdd)
 
 
 def _extent(x) -> float:
     """The largest coordinate range of a path (the unit of every relative tolerance here)."""
     return float(np.max(np.ptp(np.asarray(x, dtype=float), axis=0)))
+
+
+# ---- n_components="auto": the BIC over K ---------------------------------------------------------
+# select_n_components and its two helpers below are the whole of it (TaskModel.fit calls only
+# select_n_components); the core's BIC selection replaces the three at once.
 
 
 def _resample(points: np.ndarray, t: int) -> np.ndarray:
@@ -109,13 +103,9 @@ def _resample(points: np.ndarray, t: int) -> np.ndarray:
 
 def _mixture(demos, k, exclude_radius, soft_exclusion, n_samples, seed, n_threads):
     """The mimic tier's mixture (lfd.nominal_path's, or with soft exclusion the task model's)."""
-    from .gmm import nominal_path
-
     if not soft_exclusion:
         return nominal_path(demos, n_components=k, exclude_radius=exclude_radius, seed=seed,
                             n_samples=n_samples, n_threads=n_threads).gmm
-    from .gmm import GaussianMixture
-
     t = n_samples if n_samples is not None else demos[0].points.shape[0]
     times = np.linspace(0.0, 1.0, t)
     x, w = [], []
@@ -201,6 +191,9 @@ def select_n_components(
     return best, scores
 
 
+# ---- argument conversion -------------------------------------------------------------------------
+
+
 def _sequence(v, name: str, what: str) -> list:
     if isinstance(v, (str, bytes, Obstacle, Demo)):
         raise TypeError(f"`{name}` must be a sequence of {what}, got {type(v).__name__}")
@@ -272,9 +265,6 @@ def _why(e: BaseException) -> str:
 
 def _settings_from_core(params) -> dict:
     """The constructor's arguments from the core's ``params`` section of a model file."""
-    from .dmp import DMP
-    from .mpc import MPC
-
     if not isinstance(params, dict) or not isinstance(params.get("mpc"), dict):
         raise TypeError("'params' and 'params.mpc' must be objects")
     mpc = params["mpc"]
@@ -434,52 +424,107 @@ class TaskModel:
         n_threads: Optional[int] = None,
         soft_exclusion: bool = False,
     ):
-        from .dmp import DMP
-        from .mpc import MPC
-
-        if isinstance(n_components, str):
-            if n_components != "auto":
-                raise ValueError(f"`n_components` must be an int >= 1 or \"auto\", got {n_components!r}")
-        else:
-            n_components = _check.integer("n_components", n_components, 1)
-        exclude_radius = _check.real("exclude_radius", exclude_radius, 0.0)
-        n_samples = _check.integer("n_samples", n_samples, 3, optional=True)
-        dmp = DMP(formulation="invariant") if dmp is None else dmp
-        if not isinstance(dmp, DMP):
-            raise TypeError(f"`dmp` must be an lfd.DMP, got {type(dmp).__name__}")
-        mpc = MPC() if mpc is None else mpc
-        if not isinstance(mpc, MPC):
-            raise TypeError(f"`mpc` must be an lfd.MPC, got {type(mpc).__name__}")
-        if classes is not None:
-            classes = _sequence(classes, "classes", "class names (str)")
-            if not all(isinstance(c, str) for c in classes):
-                raise TypeError("`classes` must be a sequence of class names (str)")
-            classes = tuple(classes)
-        n_starts = _check.integer("n_starts", n_starts, 1)
-        max_iter = _check.integer("max_iter", max_iter, 1)
-        seed = _check.seed("seed", seed)
-        n_threads = _check.threads("n_threads", n_threads)
-        self.n_components = n_components if isinstance(n_components, str) else int(n_components)
+        self.n_components = n_components
         self.exclude_radius = exclude_radius
-        self.n_samples = None if n_samples is None else int(n_samples)
+        self.n_samples = n_samples
         self.dmp = dmp
         self.mpc = mpc
         self.classes = classes
-        self.n_starts = int(n_starts)
-        self.max_iter = int(max_iter)
-        self.seed = int(seed)
+        self.n_starts = n_starts
+        self.max_iter = max_iter
+        self.seed = seed
         self.n_threads = n_threads
-        if not isinstance(soft_exclusion, (bool, np.bool_)):
-            raise TypeError(f"`soft_exclusion` must be a bool, got {type(soft_exclusion).__name__}")
-        self.soft_exclusion = bool(soft_exclusion)
+        self.soft_exclusion = soft_exclusion
         self._core = None
         self._coverage = None
-        self.bic_ = None
+
+    # ---- scikit-learn's estimator contract --------------------------------------------------
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments, as given (scikit-learn's contract).
+
+        With ``deep``, the nested estimators' parameters too (``dmp__<name>``, where ``dmp``
+        has a ``get_params``).
+        """
+        out = {k: getattr(self, k) for k in _PARAM_NAMES}
+        if deep:
+            for name in ("dmp", "mpc"):
+                est = out[name]
+                if est is not None and hasattr(est, "get_params"):
+                    out.update({f"{name}__{k}": v for k, v in est.get_params().items()})
+        return out
+
+    def set_params(self, **params) -> TaskModel:
+        """Set constructor arguments (``name=value``, or ``dmp__<name>=value`` for a nested
+        estimator's); checked by the next :meth:`fit`. Returns ``self``."""
+        nested: dict = {}
+        for key, value in params.items():
+            name, sep, sub = key.partition("__")
+            if name not in _PARAM_NAMES:
+                raise ValueError(f"invalid parameter {name!r} for TaskModel: expected one of {_PARAM_NAMES}")
+            if sep:
+                nested.setdefault(name, {})[sub] = value
+            else:
+                setattr(self, name, value)
+        for name, sub in nested.items():
+            est = getattr(self, name)
+            if est is None or not hasattr(est, "set_params"):
+                raise ValueError(f"`{name}` has no nested parameters to set ({sorted(sub)})")
+            est.set_params(**sub)
+        return self
+
+    def _dmp(self):
+        """The DMP settings the model fits with (``dmp``, default the invariant form)."""
+        if self.dmp is None:
+            return DMP(formulation="invariant")
+        if not isinstance(self.dmp, DMP):
+            raise TypeError(f"`dmp` must be an lfd.DMP, got {type(self.dmp).__name__}")
+        return self.dmp
+
+    def _mpc(self):
+        """The MPC settings the model plans with (``mpc``, default ``lfd.MPC()``)."""
+        if self.mpc is None:
+            return MPC()
+        if not isinstance(self.mpc, MPC):
+            raise TypeError(f"`mpc` must be an lfd.MPC, got {type(self.mpc).__name__}")
+        return self.mpc
+
+    def _classes(self):
+        if self.classes is None:
+            return None
+        classes = _sequence(self.classes, "classes", "class names (str)")
+        if not all(isinstance(c, str) for c in classes):
+            raise TypeError("`classes` must be a sequence of class names (str)")
+        return classes
+
+    def _checked(self) -> dict:
+        """The settings of :meth:`fit`, checked: the types here (a bool is not an int, a str is
+        not a class list), the values again in the core."""
+        k = self.n_components
+        if isinstance(k, str):
+            if k != "auto":
+                raise ValueError(f"`n_components` must be an int >= 1 or \"auto\", got {k!r}")
+        else:
+            k = int(_check.integer("n_components", k, 1))
+        if not isinstance(self.soft_exclusion, (bool, np.bool_)):
+            raise TypeError(f"`soft_exclusion` must be a bool, got {type(self.soft_exclusion).__name__}")
+        n_samples = _check.integer("n_samples", self.n_samples, 3, optional=True)
+        classes = self._classes()
+        return dict(
+            n_components=k,
+            exclude_radius=_check.real("exclude_radius", self.exclude_radius, 0.0),
+            n_samples=None if n_samples is None else int(n_samples),
+            dmp=self._dmp(),
+            mpc=self._mpc(),
+            classes=None if classes is None else list(classes),
+            n_starts=int(_check.integer("n_starts", self.n_starts, 1)),
+            max_iter=int(_check.integer("max_iter", self.max_iter, 1)),
+            seed=int(_check.seed("seed", self.seed)),
+            n_threads=_check.threads("n_threads", self.n_threads),
+            soft_exclusion=bool(self.soft_exclusion),
+        )
 
     # ---- fitting --------------------------------------------------------------------------
-
-    def _ioc_settings(self) -> dict:
-        return {"n_starts": self.n_starts, "max_iter": self.max_iter, "n_threads": self.n_threads}
 
     def fit(
         self, demos: Sequence[Demo], callback: Optional[Callable[[int, float], object]] = None
@@ -502,27 +547,28 @@ class TaskModel:
         """
         if callback is not None and not callable(callback):
             raise TypeError("`callback` must be callable")
+        c = self._checked()
         demos, core_demos = _demos_arg(demos)
-        k = self.n_components
-        self.bic_ = None
+        k, bic = c["n_components"], None
         if k == "auto":
-            k, self.bic_ = select_n_components(
-                demos, self.exclude_radius, self.n_samples, self.seed, n_threads=self.n_threads,
-                soft_exclusion=self.soft_exclusion,
+            k, bic = select_n_components(
+                demos, c["exclude_radius"], c["n_samples"], c["seed"], n_threads=c["n_threads"],
+                soft_exclusion=c["soft_exclusion"],
             )
         self._core = _core.task_fit(
             core_demos,
-            n_components=int(k),
-            exclude_radius=self.exclude_radius,
-            n_samples=self.n_samples,
-            seed=self.seed,
-            dmp=self.dmp._core_params(),
-            mpc=self.mpc._core(),
-            classes=None if self.classes is None else list(self.classes),
-            ioc=self._ioc_settings(),
+            n_components=k,
+            exclude_radius=c["exclude_radius"],
+            n_samples=c["n_samples"],
+            seed=c["seed"],
+            dmp=c["dmp"]._core_params(),
+            mpc=c["mpc"]._core(),
+            classes=c["classes"],
+            ioc={"n_starts": c["n_starts"], "max_iter": c["max_iter"], "n_threads": c["n_threads"]},
             callback=callback,
-            soft_exclusion=self.soft_exclusion,
+            soft_exclusion=c["soft_exclusion"],
         )
+        self.bic_ = bic
         self._coverage = {
             "starts": np.array([d.points[0] for d in demos], dtype=float),
             "goals": np.array([d.points[-1] for d in demos], dtype=float),
@@ -559,7 +605,7 @@ class TaskModel:
 
     @property
     def n_components_(self) -> int:
-        return int(len(json.loads(self._fitted().mixture_json())["weights"]))
+        return int(self._fitted().mixture().n_components)
 
     @property
     def coverage_(self):
@@ -570,8 +616,6 @@ class TaskModel:
 
     @property
     def reward_(self):
-        from .mpc import Reward
-
         q, classes, r_inv = self._fitted().reward()
         return Reward(q, {c: r for c, r in zip(classes, r_inv)})
 
@@ -584,19 +628,19 @@ class TaskModel:
         return json.loads(self._fitted().report_json())
 
     @property
-    def mixture_(self):
-        from .gmm import GaussianMixture
-
-        m = json.loads(self._fitted().mixture_json())
-        return GaussianMixture._from_core_dict(m) if hasattr(GaussianMixture, "_from_core_dict") else m
+    def mixture_(self) -> GaussianMixture:
+        mix = self._fitted().mixture()
+        gm = GaussianMixture(mix.n_components, covariance_type=mix.covariance_type, seed=self.seed,
+                             n_threads=self.n_threads)  # fmt: skip
+        gm._set_fitted(mix, False, 0, -np.inf, [])  # as GaussianMixture.from_json: no EM was run here
+        return gm
 
     @property
     def dmp_(self):
-        from .dmp import DMP
-
-        d = self.dmp.to_dict()
+        dmp = self._dmp()
+        d = dmp.to_dict()
         d["model"] = json.loads(self._fitted().dmp_json())
-        d["params"]["n_threads"] = self.dmp.n_threads
+        d["params"]["n_threads"] = dmp.n_threads
         return DMP.from_dict(d)
 
     # ---- using the model ------------------------------------------------------------------
@@ -696,8 +740,6 @@ class TaskModel:
             coordinate range); and when the path's last sample is farther from the goal than
             ``GOAL_TOLERANCE = 0.001`` of the path's extent.
         """
-        from .mpc import Plan
-
         core = self._fitted()
         p = core.dim()
         if duration is not None:
@@ -741,20 +783,21 @@ class TaskModel:
         demos, core_demos = _demos_arg(demos)
         if goals is not None:
             goals = _points(goals, "goals", core.dim(), len(demos))
-        r, av, pr = core.score(core_demos, goals)
-        return {"mse_r": np.array(r), "mse_av": np.array(av), "pr": np.array(pr)}
+        s = core.score(core_demos, goals)
+        return {"mse_r": s.mse_r, "mse_av": s.mse_av, "pr": s.pr}
 
     # ---- persistence ----------------------------------------------------------------------
 
-    def get_params(self) -> dict:
-        """The constructor's settings as a JSON-able dict."""
+    def _settings(self) -> dict:
+        """The settings the model was fitted with, as a JSON-able dict (a model file's "python")."""
+        classes = self._classes()
         return {
             "n_components": self.n_components,
             "exclude_radius": self.exclude_radius,
             "n_samples": self.n_samples,
-            "dmp": self.dmp.to_dict(),
-            "mpc": self.mpc.to_dict(),
-            "classes": None if self.classes is None else list(self.classes),
+            "dmp": self._dmp().to_dict(),
+            "mpc": self._mpc().to_dict(),
+            "classes": None if classes is None else list(classes),
             "n_starts": self.n_starts,
             "max_iter": self.max_iter,
             "seed": self.seed,
@@ -763,7 +806,7 @@ class TaskModel:
         }
 
     def _python_dict(self) -> dict:
-        d = self.get_params()
+        d = self._settings()
         if self._coverage is not None:
             d["coverage"] = {k: v.tolist() for k, v in self._coverage.items()}
         if self.bic_ is not None:
@@ -779,9 +822,6 @@ class TaskModel:
     @classmethod
     def from_json(cls, s: str, classes: Optional[Sequence[str]] = None) -> TaskModel:
         """Read a model from :meth:`to_json`'s string; ``classes`` checks the learnt classes."""
-        from .dmp import DMP
-        from .mpc import MPC
-
         if isinstance(s, (bytes, bytearray)):
             try:
                 s = bytes(s).decode("utf-8")
@@ -829,10 +869,10 @@ class TaskModel:
                     given.bic_ = {int(k): float(v) for k, v in bic.items()}
             except (KeyError, TypeError, IndexError, ValueError) as e:
                 raise ValueError(f"model format: corrupted settings ({_why(e)})") from None
-            recorded = obj.get_params()
+            recorded = obj._settings()
             if given.n_components == "auto":
                 recorded["n_components"] = "auto"  # the file's params hold the K it chose
-            where = _first_difference(_comparable(given.get_params()), _comparable(recorded))
+            where = _first_difference(_comparable(given._settings()), _comparable(recorded))
             if where is not None:
                 raise ValueError(
                     "model format: corrupted settings: the 'python' section disagrees with 'params' "
@@ -840,6 +880,8 @@ class TaskModel:
                 )
             obj = given
         obj._core = core
+        if not hasattr(obj, "bic_"):
+            obj.bic_ = None
         return obj
 
     def save(self, path) -> None:
@@ -863,18 +905,12 @@ class TaskModel:
 
     def __reduce__(self):
         if self._core is None:
-            return (TaskModel._from_params, (self.get_params(),))
+            return (TaskModel._from_params, (self.get_params(deep=False),))
         return (TaskModel.from_json, (self.to_json(),))
 
     @classmethod
     def _from_params(cls, params: dict) -> TaskModel:
-        from .dmp import DMP
-        from .mpc import MPC
-
-        p = dict(params)
-        p["dmp"] = DMP.from_dict(p["dmp"])
-        p["mpc"] = MPC.from_dict(p["mpc"])
-        return cls(**p)
+        return cls(**params)
 
     def __repr__(self) -> str:
         state = f"fitted, classes={self.classes_!r}" if self.is_fitted else "not fitted"

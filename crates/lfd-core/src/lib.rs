@@ -11,7 +11,8 @@
 //! 3. **Emulate** ([`reward`], [`frame`], [`mpc`], [`ioc`]): a reward learnt by inverse optimal
 //!    control and a receding-horizon MPC that plans with it around new obstacles.
 //!
-//! [`task`] puts the three tiers together; [`io`] is the versioned model format.
+//! [`task`] puts the three tiers together; [`io`] is the versioned model format; [`scores`]
+//! are the paper's error measures and [`trajectory`] times a planned path.
 //! Every fallible function returns [`error::LfdError`]; nothing here panics on bad input.
 
 pub mod data;
@@ -30,6 +31,8 @@ pub mod mpc;
 pub mod reward;
 
 pub mod io;
+pub mod scores;
 pub mod task;
+pub mod trajectory;
 
 pub use error::{LfdError, Result};

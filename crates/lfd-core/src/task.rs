@@ -15,6 +15,7 @@
 use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
+use crate::gmm::GmmParams;
 use crate::gmr::{nominal_path, resample, NominalParams};
 use crate::ioc::{IocParams, Progress};
 use crate::mpc::{MpcParams, Plan};
@@ -26,27 +27,28 @@ use serde::{Deserialize, Serialize};
 /// resamples demos of other lengths to the nominal's `T`).
 pub use crate::ioc::Demo;
 
-/// Validated settings of a [`TaskModel`]. Defaults (set in [`TaskParams::default`]):
-/// `n_components = 4` (the paper's K), `exclude_radius = 0` (no point left out),
-/// `soft_exclusion = false` (points within `exclude_radius` left out, not down-weighted),
-/// `n_samples = None` (the first demo's length), `seed = 0`, the DMP defaults of
-/// [`DmpParams::default`] but with the frame-invariant form [`Formulation::Invariant`] (chosen
-/// from `benches/accuracy.py`: the 2002 form blows up when the demonstrated start and goal are
-/// level in a coordinate, the 2013 form distorts the sweep), the MPC defaults of [`MpcParams::default`], `classes = None` (every
-/// class seen in the demos, sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other
-/// defaults of [`IocParams::new`], `n_threads = None` (all cores).
+/// Validated settings of a [`TaskModel`]: the tiers' own params, each checked once by its own
+/// setters, plus what only the task has (the IOC's classes, starts, iterations and threads are
+/// turned into [`IocParams`] at fit time, when the classes are known).
 ///
-/// Deserialisation (a model file's `params`) goes through the same `with_*` setters (and the
-/// nested DMP and MPC settings through theirs), so a file can hold nothing a builder refuses.
+/// Defaults (set in [`TaskParams::default`]): `n_components = 4` (the paper's K),
+/// `exclude_radius = 0` (no point left out), `soft_exclusion = false` (points within
+/// `exclude_radius` left out, not down-weighted), `n_samples = None` (the first demo's length),
+/// `seed = 0`, the DMP defaults of [`DmpParams::default`] but with the frame-invariant form
+/// [`Formulation::Invariant`] (chosen from `benches/accuracy.py`: the 2002 form blows up when the
+/// demonstrated start and goal are level in a coordinate, the 2013 form distorts the sweep), the
+/// MPC defaults of [`MpcParams::default`], `classes = None` (every class seen in the demos,
+/// sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other defaults of
+/// [`IocParams::new`], `n_threads = None` (all cores).
+///
+/// A model file's `params` is the flat form [`TaskParamsRepr`] (format version 1), read through
+/// the same setters (and the nested DMP and MPC settings through theirs), so a file can hold
+/// nothing a builder refuses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "TaskParamsRepr")]
+#[serde(try_from = "TaskParamsRepr", into = "TaskParamsRepr")]
 pub struct TaskParams {
-    n_components: usize,
-    exclude_radius: f64,
-    /// Absent from model files written before it existed: `false`, their behaviour.
-    #[serde(default)]
-    soft_exclusion: bool,
-    n_samples: Option<usize>,
+    /// The mimic tier's settings (components, exclusion, common length, seed).
+    nominal: NominalParams,
     seed: u64,
     dmp: DmpParams,
     mpc: MpcParams,
@@ -56,11 +58,15 @@ pub struct TaskParams {
     n_threads: Option<usize>,
 }
 
-/// The serialised form of [`TaskParams`], checked by [`TaskParams::try_from`].
-#[derive(Deserialize)]
+/// The serialised form of [`TaskParams`] in model files (format version 1: flat fields),
+/// checked by [`TaskParams::try_from`]. It stays so that version 1 files keep loading.
+#[derive(Serialize, Deserialize)]
 struct TaskParamsRepr {
     n_components: usize,
     exclude_radius: f64,
+    /// Absent from model files written before it existed: `false`, their behaviour.
+    #[serde(default)]
+    soft_exclusion: bool,
     n_samples: Option<usize>,
     seed: u64,
     dmp: DmpParams,
@@ -77,6 +83,7 @@ impl TryFrom<TaskParamsRepr> for TaskParams {
         TaskParams::default()
             .with_n_components(r.n_components)?
             .with_exclude_radius(r.exclude_radius)?
+            .with_soft_exclusion(r.soft_exclusion)
             .with_n_samples(r.n_samples)?
             .with_seed(r.seed)
             .with_dmp(r.dmp)?
@@ -88,13 +95,28 @@ impl TryFrom<TaskParamsRepr> for TaskParams {
     }
 }
 
+impl From<TaskParams> for TaskParamsRepr {
+    fn from(p: TaskParams) -> Self {
+        TaskParamsRepr {
+            n_components: p.n_components(),
+            exclude_radius: p.exclude_radius(),
+            soft_exclusion: p.soft_exclusion(),
+            n_samples: p.n_samples(),
+            seed: p.seed,
+            dmp: p.dmp,
+            mpc: p.mpc,
+            classes: p.classes,
+            n_starts: p.n_starts,
+            max_iter: p.max_iter,
+            n_threads: p.n_threads,
+        }
+    }
+}
+
 impl Default for TaskParams {
     fn default() -> Self {
         TaskParams {
-            n_components: 4,
-            exclude_radius: 0.0,
-            soft_exclusion: false,
-            n_samples: None,
+            nominal: NominalParams::new(4).expect("4 components are valid"),
             seed: 0,
             dmp: DmpParams::default().with_formulation(Formulation::Invariant),
             mpc: MpcParams::default(),
@@ -107,27 +129,27 @@ impl Default for TaskParams {
 }
 
 impl TaskParams {
-    /// Number of GMM components (`>= 1`; checked as [`NominalParams::new`] does).
+    /// Number of GMM components (`>= 1`; [`NominalParams::new`]'s check).
     pub fn with_n_components(mut self, k: usize) -> Result<Self> {
-        NominalParams::new(k)?;
-        self.n_components = k;
+        let gmm = GmmParams::new(k)?.with_seed(self.seed);
+        self.nominal = self.nominal.with_gmm(gmm);
         Ok(self)
     }
     /// Radius around each obstacle within which demo points are left out of the GMM (finite,
-    /// `>= 0`; checked as [`NominalParams::with_exclude_radius`] does).
+    /// `>= 0`; [`NominalParams::with_exclude_radius`]'s check).
     pub fn with_exclude_radius(mut self, r: f64) -> Result<Self> {
-        NominalParams::new(1)?.with_exclude_radius(r)?;
-        self.exclude_radius = r;
+        self.nominal = self.nominal.with_exclude_radius(r)?;
         Ok(self)
     }
     /// Down-weight demo points near obstacles smoothly (`w = 1 - exp(-d^2 / exclude_radius^2)`)
     /// instead of leaving out those within `exclude_radius`
     /// ([`NominalParams::with_soft_exclusion`]).
     pub fn with_soft_exclusion(mut self, soft: bool) -> Self {
-        self.soft_exclusion = soft;
+        self.nominal = self.nominal.with_soft_exclusion(soft);
         self
     }
-    /// Common length `T` of the resampled demos (`>= 3`, or `None`: the first demo's length).
+    /// Common length `T` of the resampled demos (`>= 3`: the task's DMP and timing need three
+    /// samples; or `None`: the first demo's length).
     pub fn with_n_samples(mut self, n: Option<usize>) -> Result<Self> {
         if let Some(t) = n {
             if t < 3 {
@@ -137,21 +159,22 @@ impl TaskParams {
                 ));
             }
         }
-        self.n_samples = n;
+        self.nominal = self.nominal.with_n_samples(n)?;
         Ok(self)
     }
     /// Seed of every random choice (GMM initialisation, IOC starting points).
     pub fn with_seed(mut self, seed: u64) -> Self {
         self.seed = seed;
+        self.nominal = self.nominal.with_seed(seed);
         self
     }
-    /// DMP settings.
+    /// DMP settings ([`DmpParams::validate`]).
     pub fn with_dmp(mut self, dmp: DmpParams) -> Result<Self> {
         dmp.validate()?;
         self.dmp = dmp;
         Ok(self)
     }
-    /// MPC settings.
+    /// MPC settings (built checked by [`MpcParams`]' own setters).
     pub fn with_mpc(mut self, mpc: MpcParams) -> Self {
         self.mpc = mpc;
         self
@@ -174,42 +197,34 @@ impl TaskParams {
         self.n_threads = n;
         Ok(self)
     }
-    /// Classes to learn (non-empty names, no repeats), or `None` for every class in the demos.
+    /// Classes to learn (non-empty names, no repeats: [`IocParams::new`]'s check), or `None` for
+    /// every class in the demos.
     pub fn with_classes(mut self, classes: Option<Vec<String>>) -> Result<Self> {
         if let Some(c) = &classes {
-            for (i, name) in c.iter().enumerate() {
-                if name.is_empty() {
-                    return Err(LfdError::invalid(
-                        "classes",
-                        "class names must be non-empty",
-                    ));
-                }
-                if c[..i].contains(name) {
-                    return Err(LfdError::invalid(
-                        "classes",
-                        format!("class {name:?} given twice"),
-                    ));
-                }
-            }
+            IocParams::new(c.clone())?;
         }
         self.classes = classes;
         Ok(self)
     }
+    /// The mimic tier's settings.
+    pub fn nominal(&self) -> &NominalParams {
+        &self.nominal
+    }
     /// Number of GMM components.
     pub fn n_components(&self) -> usize {
-        self.n_components
+        self.nominal.gmm().n_components()
     }
     /// Exclusion radius of the mimic tier.
     pub fn exclude_radius(&self) -> f64 {
-        self.exclude_radius
+        self.nominal.exclude_radius()
     }
     /// Whether the mimic tier down-weights points near obstacles instead of leaving them out.
     pub fn soft_exclusion(&self) -> bool {
-        self.soft_exclusion
+        self.nominal.soft_exclusion()
     }
     /// Common length of the resampled demos, if fixed.
     pub fn n_samples(&self) -> Option<usize> {
-        self.n_samples
+        self.nominal.n_samples()
     }
     /// Seed.
     pub fn seed(&self) -> u64 {
@@ -222,6 +237,10 @@ impl TaskParams {
     /// MPC settings.
     pub fn mpc(&self) -> &MpcParams {
         &self.mpc
+    }
+    /// Threads of the parallel parts.
+    pub fn n_threads(&self) -> Option<usize> {
+        self.n_threads
     }
     /// The IOC settings for `classes`.
     pub fn ioc(&self, classes: Vec<String>) -> Result<IocParams> {
@@ -238,16 +257,8 @@ impl TaskParams {
     }
 }
 
-/// Per-demo scores of section V of the paper.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Scores {
-    /// `MSE_R`: mean squared distance between the reproduction and the demo, per demo.
-    pub mse_r: Vec<f64>,
-    /// `MSE_av`: mean squared distance between the nominal path and the demo, per demo.
-    pub mse_av: Vec<f64>,
-    /// `Pr = (MSE_av - MSE_R) / MSE_av * 100`, per demo.
-    pub pr: Vec<f64>,
-}
+/// Per-demo scores of section V of the paper (see [`crate::scores`]).
+pub use crate::scores::Scores;
 
 /// A fitted task model: the nominal path and its mixture, the DMP and the learnt reward.
 #[derive(Debug, Clone, PartialEq)]
@@ -268,8 +279,50 @@ pub struct TaskModel {
     pub report: serde_json::Value,
 }
 
-fn squared_distance_mean(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    (a - b).iter().map(|v| v * v).sum::<f64>() / a.nrows() as f64
+/// Checks that `demos` is non-empty, of one dimension `p = 2` or `3`, with obstacles of that
+/// dimension; returns `p`.
+fn check_demos(demos: &[Demo]) -> Result<usize> {
+    let first = demos
+        .first()
+        .ok_or_else(|| LfdError::invalid("demos", "give at least one demonstration"))?;
+    let p = first.points.ncols();
+    if !(p == 2 || p == 3) {
+        return Err(LfdError::shape(
+            "demos",
+            "(T, 2) or (T, 3) points",
+            format!("(T, {p})"),
+        ));
+    }
+    for (i, d) in demos.iter().enumerate() {
+        if d.points.ncols() != p {
+            return Err(LfdError::invalid(
+                "demos",
+                format!(
+                    "demo {i} has dimension {}, demo 0 has {p}",
+                    d.points.ncols()
+                ),
+            ));
+        }
+        if let Some(o) = d.obstacles.iter().find(|o| o.position.len() != p) {
+            return Err(LfdError::invalid(
+                "demos",
+                format!(
+                    "demo {i}: an obstacle of class {:?} has {} coordinates, the demo {p}",
+                    o.class,
+                    o.position.len()
+                ),
+            ));
+        }
+    }
+    Ok(p)
+}
+
+/// The obstacle positions of a demo, as the mimic tier takes them.
+fn obstacle_positions(d: &Demo) -> Vec<DVector<f64>> {
+    d.obstacles
+        .iter()
+        .map(|o| DVector::from_column_slice(&o.position))
+        .collect()
 }
 
 /// The classes that the demos show, sorted and unique.
@@ -291,74 +344,30 @@ impl TaskModel {
         params: &TaskParams,
         progress: Option<Progress>,
     ) -> Result<TaskModel> {
-        if demos.is_empty() {
-            return Err(LfdError::invalid(
-                "demos",
-                "give at least one demonstration",
-            ));
-        }
-        let p = demos[0].points.ncols();
-        if !(p == 2 || p == 3) {
-            return Err(LfdError::shape(
-                "demos",
-                "(T, 2) or (T, 3) points",
-                format!("(T, {p})"),
-            ));
-        }
-        for (i, d) in demos.iter().enumerate() {
-            if d.points.ncols() != p {
-                return Err(LfdError::invalid(
-                    "demos",
-                    format!(
-                        "demo {i} has dimension {}, demo 0 has {p}",
-                        d.points.ncols()
-                    ),
-                ));
-            }
-            for o in &d.obstacles {
-                if o.position.len() != p {
-                    return Err(LfdError::invalid(
-                        "demos",
-                        format!(
-                            "demo {i}: an obstacle of class {:?} has {} coordinates, the demo {p}",
-                            o.class,
-                            o.position.len()
-                        ),
-                    ));
-                }
-            }
-        }
+        let p = check_demos(demos)?;
         let classes = match params.classes() {
             Some(c) => c.to_vec(),
             None => classes_in(demos),
         };
 
         // 1. Mimic.
-        let nparams = NominalParams::new(params.n_components)?
-            .with_exclude_radius(params.exclude_radius)?
-            .with_soft_exclusion(params.soft_exclusion)
-            .with_n_samples(params.n_samples)?
-            .with_seed(params.seed);
         let points: Vec<DMatrix<f64>> = demos.iter().map(|d| d.points.clone()).collect();
-        let obstacles: Vec<Vec<DVector<f64>>> = demos
-            .iter()
-            .map(|d| {
-                d.obstacles
-                    .iter()
-                    .map(|o| DVector::from_vec(o.position.clone()))
-                    .collect()
-            })
-            .collect();
-        let nominal = nominal_path(&points, &obstacles, &nparams)?;
+        let obstacles: Vec<Vec<DVector<f64>>> = demos.iter().map(obstacle_positions).collect();
+        let nominal = nominal_path(&points, &obstacles, &params.nominal)?;
         let t = nominal.mean.nrows();
 
-        // 2. Imitate: the DMP of the nominal path over a unit duration.
-        let flat: Vec<f64> = nominal
-            .mean
-            .row_iter()
-            .flat_map(|r| r.iter().cloned().collect::<Vec<_>>())
-            .collect();
-        let dmp = Dmp::fit(&params.dmp, &flat, t, p, 1.0 / (t - 1) as f64, None, None)?;
+        // 2. Imitate: the DMP of the nominal path over a unit duration (`Dmp::fit` reads the
+        //    samples row-major: the column-major storage of the transpose).
+        let rows = nominal.mean.transpose();
+        let dmp = Dmp::fit(
+            &params.dmp,
+            rows.as_slice(),
+            t,
+            p,
+            1.0 / (t - 1) as f64,
+            None,
+            None,
+        )?;
 
         // 3. Emulate: IOC around the nominal path, with the demos at the nominal's length.
         let ioc_demos: Vec<Demo> = demos
@@ -601,14 +610,11 @@ impl TaskModel {
             }
             let pts = resample(&d.points, t)?;
             let nominal = self.nominal_for(Some(&starts[i]), Some(&goal_list[i]))?;
-            let r = squared_distance_mean(&pl.path, &pts);
-            let av = squared_distance_mean(&nominal, &pts);
+            let r = crate::scores::mse(&pl.path, &pts)?;
+            let av = crate::scores::mse(&nominal, &pts)?;
             scores.mse_r.push(r);
             scores.mse_av.push(av);
-            // A demo that is the nominal path itself (MSE_av = 0) leaves nothing to improve: Pr = 0.
-            scores
-                .pr
-                .push(if av > 0.0 { (av - r) / av * 100.0 } else { 0.0 });
+            scores.pr.push(crate::scores::precision(r, av));
         }
         Ok(scores)
     }

@@ -100,3 +100,36 @@ fn batch_equals_single_reproductions() {
         }
     }
 }
+
+/// A model file of format version 1 written by the lfd before the redesign (issue 11):
+/// `tests/data/task_model_v1.json` of the repository (with its Python section).
+const V1_FILE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../tests/data/task_model_v1.json"
+);
+
+#[test]
+fn a_version_1_model_file_loads_through_the_params_checks() {
+    let path = std::path::Path::new(V1_FILE);
+    let m = io::load(path, Some(&["marker".to_string()])).unwrap();
+    let p = &m.params;
+    assert_eq!(p.n_components(), 3);
+    assert_eq!(p.exclude_radius(), 0.01);
+    assert!(!p.soft_exclusion());
+    assert_eq!(p.n_samples(), None);
+    assert_eq!(p.mpc().horizon(), 6);
+    assert_eq!(p.nominal().gmm().n_components(), 3);
+    assert_eq!(m.mixture.n_components(), 3);
+    // Written again (without the Python section) and read back: the same model.
+    let back = io::from_json(&io::to_json(&m).unwrap(), None).unwrap();
+    assert_eq!(back, m);
+    // Its params go through the same setters as a builder's: a refused value is a format error.
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["params"]["exclude_radius"] = serde_json::json!(-1.0);
+    let e = io::from_json(&v.to_string(), None).unwrap_err();
+    assert!(e.to_string().contains("exclude_radius"), "{e}");
+    v["params"]["exclude_radius"] = serde_json::json!(0.01);
+    v["params"]["n_components"] = serde_json::json!(0);
+    assert!(io::from_json(&v.to_string(), None).is_err());
+}

@@ -1,15 +1,20 @@
-//! Bindings of lfd-core's `task` and `io`: the core object behind `lfd.TaskModel`.
+//! Bindings of lfd-core's `task`, `io`, `scores` and `trajectory`: the core object behind
+//! `lfd.TaskModel`, section V's scores (`lfd.metrics`) and the timing of a planned path
+//! (`lfd.task.timed`).
 //!
 //! Demos come as a list of `(points (T, p), obstacle positions (n, p), obstacle classes)`, the
 //! DMP settings as the keyword dict of `lfd.DMP`, the MPC settings as the dict of `lfd.MPC`.
 
 use crate::convert::{matrix, opt_int, to_array2, Int};
 use crate::error::{run, run_interruptible, run_raw, to_py, PyLfdError};
+use crate::gmm::PyMixture;
 use crate::mpc::{mpc_from, obstacles_from, plan_to_dict};
 use lfd_core::io;
 use lfd_core::ioc::{Iteration, Progress};
 use lfd_core::reward::Obstacle;
+use lfd_core::scores::{self, Scores};
 use lfd_core::task::{Demo, TaskModel, TaskParams};
+use lfd_core::trajectory::{self, Trajectory};
 use lfd_core::LfdError;
 use numpy::{PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -184,9 +189,9 @@ impl PyTaskModel {
         )
     }
 
-    fn mixture_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.inner.mixture)
-            .map_err(|e| PyLfdError(LfdError::Format(e.to_string())).into())
+    /// The mixture over `(t, x)` (the core object behind `lfd.GaussianMixture`).
+    fn mixture(&self) -> PyMixture {
+        PyMixture::new(self.inner.mixture.clone())
     }
 
     fn dmp_json(&self) -> PyResult<String> {
@@ -260,14 +265,14 @@ impl PyTaskModel {
         Ok(out)
     }
 
-    /// `(mse_r, mse_av, pr)` per demo.
+    /// Section V's scores per demo.
     #[pyo3(signature = (demos, goals=None))]
     fn score<'py>(
         &self,
         py: Python<'py>,
         demos: Vec<PyDemo<'py>>,
         goals: Option<PyReadonlyArray2<'py, f64>>,
-    ) -> PyResult<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    ) -> PyResult<PyScores> {
         let demos = demos_from(demos)?;
         let goals: Option<Vec<Vec<f64>>> = goals.map(|g| {
             matrix(&g)
@@ -275,8 +280,8 @@ impl PyTaskModel {
                 .map(|r| r.iter().cloned().collect())
                 .collect()
         });
-        let s = run(py, || self.inner.score(&demos, goals.as_deref()))?;
-        Ok((s.mse_r, s.mse_av, s.pr))
+        let inner = run(py, || self.inner.score(&demos, goals.as_deref()))?;
+        Ok(PyScores { inner })
     }
 
     fn to_json(&self, py: Python<'_>) -> PyResult<String> {
@@ -291,8 +296,121 @@ impl PyTaskModel {
     }
 }
 
+/// Section V's scores of a task model ([`Scores`]): `mse_r`, `mse_av`, `pr` per demo.
+#[pyclass(module = "lfd._core", name = "Scores", frozen)]
+pub struct PyScores {
+    inner: Scores,
+}
+
+#[pymethods]
+impl PyScores {
+    #[getter]
+    fn mse_r<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.mse_r)
+    }
+    #[getter]
+    fn mse_av<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.mse_av)
+    }
+    #[getter]
+    fn pr<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.pr)
+    }
+}
+
+/// `MSE` of each path against its demo (`scores::mse`), shape `(D,)`.
+#[pyfunction]
+fn scores_mse<'py>(
+    py: Python<'py>,
+    paths: Vec<PyReadonlyArray2<'py, f64>>,
+    demos: Vec<PyReadonlyArray2<'py, f64>>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    if paths.len() != demos.len() {
+        return Err(PyLfdError(LfdError::invalid(
+            "paths",
+            format!("give one per demo ({}), got {}", demos.len(), paths.len()),
+        ))
+        .into());
+    }
+    let pairs: Vec<_> = paths
+        .iter()
+        .zip(&demos)
+        .map(|(p, d)| (matrix(p), matrix(d)))
+        .collect();
+    let v = run(py, || {
+        pairs
+            .iter()
+            .map(|(p, d)| scores::mse(p, d))
+            .collect::<lfd_core::Result<Vec<f64>>>()
+    })?;
+    Ok(PyArray1::from_vec(py, v))
+}
+
+/// `Pr` of each demo from its `MSE_R` and `MSE_av` (`scores::precision`), shape `(D,)`.
+#[pyfunction]
+fn scores_precision<'py>(
+    py: Python<'py>,
+    mse_r: PyReadonlyArray1<'py, f64>,
+    mse_av: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (r, a) = (mse_r.as_array(), mse_av.as_array());
+    if r.len() != a.len() {
+        return Err(PyLfdError(LfdError::shape(
+            "mse_av",
+            format!("({},), as `mse_r`", r.len()),
+            format!("({},)", a.len()),
+        ))
+        .into());
+    }
+    let v: Vec<f64> = r
+        .iter()
+        .zip(a.iter())
+        .map(|(&r, &a)| scores::precision(r, a))
+        .collect();
+    Ok(PyArray1::from_vec(py, v))
+}
+
+/// A timed path ([`Trajectory`]): `t (T,)`, `x`, `xd`, `xdd` (`T x p`).
+#[pyclass(module = "lfd._core", name = "Trajectory", frozen)]
+pub struct PyTrajectory {
+    inner: Trajectory,
+}
+
+#[pymethods]
+impl PyTrajectory {
+    #[getter]
+    fn t<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.t.as_slice())
+    }
+    #[getter]
+    fn x<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
+        to_array2(py, &self.inner.x)
+    }
+    #[getter]
+    fn xd<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
+        to_array2(py, &self.inner.xd)
+    }
+    #[getter]
+    fn xdd<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
+        to_array2(py, &self.inner.xdd)
+    }
+}
+
+/// The [`Trajectory`] of a path `x` (`T >= 3` equally spaced samples) run in `duration`.
+#[pyfunction]
+fn timed(py: Python<'_>, x: PyReadonlyArray2<'_, f64>, duration: f64) -> PyResult<PyTrajectory> {
+    let x = matrix(&x);
+    let inner = run(py, || trajectory::timed(&x, duration))?;
+    Ok(PyTrajectory { inner })
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(task_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(scores_mse, m)?)?;
+    m.add_function(wrap_pyfunction!(scores_precision, m)?)?;
+    m.add_function(wrap_pyfunction!(timed, m)?)?;
     m.add_class::<PyTaskModel>()?;
+    m.add_class::<PyScores>()?;
+    m.add_class::<PyTrajectory>()?;
     Ok(())
 }

@@ -31,7 +31,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .. import plot
+from .. import metrics, plot
 from ..dmp import DMP
 from ..mpc import path_normals
 from ..task import TaskModel
@@ -221,14 +221,6 @@ def run(
     return exp
 
 
-def _pr(mse: np.ndarray, mse_av: np.ndarray) -> np.ndarray:
-    return (mse_av - mse) / mse_av * 100.0
-
-
-def _per_demo_mse(paths, demos) -> np.ndarray:
-    return np.array([np.mean(np.sum((np.asarray(y) - d.points) ** 2, axis=1)) for y, d in zip(paths, demos)])
-
-
 def baseline_table(exp: Experiment, coupling: bool = True, quick: bool = False) -> list:
     """The baseline table of an experiment, on its test environments.
 
@@ -249,15 +241,15 @@ def baseline_table(exp: Experiment, coupling: bool = True, quick: bool = False) 
     mse_av_tr = exp.train["mse_av"]
 
     def row(method, te_paths, tr_paths, note=""):
-        te = _per_demo_mse(te_paths, test)
-        tr = _per_demo_mse(tr_paths, train)
+        te = metrics.mse(te_paths, test)
+        tr = metrics.mse(tr_paths, train)
         return {
             "method": method,
             "mse_r": float(np.mean(te)) * MM2,
-            "pr": float(np.mean(_pr(te, mse_av_te))),
+            "pr": float(np.mean(metrics.precision_from_mse(te, mse_av_te))),
             "mse_r_demo": te * MM2,
             "train_mse_r": float(np.mean(tr)) * MM2,
-            "train_pr": float(np.mean(_pr(tr, mse_av_tr))),
+            "train_pr": float(np.mean(metrics.precision_from_mse(tr, mse_av_tr))),
             "note": note,
         }
 

@@ -54,7 +54,7 @@ import numpy as np
 
 from ..demo import Demo, Obstacle
 from ..errors import ConvergenceError
-from ..mpc import MPC, Reward, plan_batch
+from ..mpc import MPC, Reward, path_normals, plan_batch
 
 __all__ = ["Scenario", "corridor", "sweep", "reach3d", "time_profile", "goal_scaled"]
 
@@ -196,23 +196,13 @@ def goal_scaled(path, goal) -> np.ndarray:
 
 
 def _left_normals(path: np.ndarray) -> np.ndarray:
-    """Unit left normals (T, 2) with the spec's tangents (central differences inside)."""
-    tau = np.empty_like(path)
-    tau[1:-1] = path[2:] - path[:-2]
-    tau[0] = path[1] - path[0]
-    tau[-1] = path[-1] - path[-2]
-    tau /= np.linalg.norm(tau, axis=1, keepdims=True)
-    return np.column_stack([-tau[:, 1], tau[:, 0]])
+    """Unit left normals (T, 2) of a 2-D path: the core's frame (:func:`lfd.path_normals`)."""
+    return path_normals(path)[:, :, 0]
 
 
 def _xy_normals(path: np.ndarray) -> np.ndarray:
-    """Unit horizontal normals (T, 3): the xy tangent turned left, zero z (3-D paths)."""
-    tau = np.empty_like(path[:, :2])
-    tau[1:-1] = path[2:, :2] - path[:-2, :2]
-    tau[0] = path[1, :2] - path[0, :2]
-    tau[-1] = path[-1, :2] - path[-2, :2]
-    tau /= np.linalg.norm(tau, axis=1, keepdims=True)
-    return np.column_stack([-tau[:, 1], tau[:, 0], np.zeros(len(path))])
+    """Unit horizontal normals (T, 3): the left normal of the xy projection, zero z (3-D paths)."""
+    return np.column_stack([_left_normals(path[:, :2]), np.zeros(len(path))])
 
 
 def _resample(path: np.ndarray, n: int) -> np.ndarray:

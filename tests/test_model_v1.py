@@ -1,0 +1,52 @@
+"""Model files of format version 1, written by an lfd before the redesign (issue 11), still load
+and plan the same paths."""
+
+import json
+import pathlib
+
+import numpy as np
+
+import lfd
+
+DATA = pathlib.Path(__file__).parent / "data"
+
+
+def _demos():
+    """The demos the fixture model was fitted on (tests/data/task_model_v1.json)."""
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 1.0, 40)
+    base = np.column_stack([0.2 * s, 0.015 * np.sin(np.pi * s)])
+    return [
+        lfd.Demo(
+            base + 0.0005 * rng.normal(size=base.shape), [lfd.Obstacle([0.06 + 0.04 * i, 0.002], "marker")]
+        )
+        for i in range(3)
+    ]
+
+
+def test_a_version_1_file_loads_and_plans_as_when_it_was_written():
+    ref = np.load(DATA / "task_model_v1_reproduce.npz")
+    data = json.loads((DATA / "task_model_v1.json").read_text())
+    assert data["format"] == "lfd-task-model" and data["version"] == 1
+    m = lfd.TaskModel.load(DATA / "task_model_v1.json", classes=["marker"])
+    assert m.n_components == 3 and m.max_iter == 3 and m.exclude_radius == 0.01 and m.mpc.horizon == 6
+    np.testing.assert_array_equal(m.nominal_, ref["nominal"])
+    np.testing.assert_array_equal(m.reward_.theta, ref["theta"])
+    path = m.reproduce(goal=ref["goal"], obstacles=[lfd.Obstacle(ref["obstacle"], "marker")])
+    np.testing.assert_array_equal(path, ref["path"])
+    np.testing.assert_allclose(m.score(_demos())["mse_r"], ref["score_mse_r"], rtol=1e-12, atol=0)
+
+
+def test_a_version_1_file_refits_to_the_same_model():
+    """The file's settings, refitted on the same demos, give the file's model (same maths)."""
+    m = lfd.TaskModel.load(DATA / "task_model_v1.json")
+    again = lfd.TaskModel(**m.get_params(deep=False)).fit(_demos())
+    np.testing.assert_array_equal(again.nominal_, m.nominal_)
+    np.testing.assert_array_equal(again.reward_.theta, m.reward_.theta)
+
+
+def test_a_version_1_file_without_the_python_section_loads_in_the_core():
+    data = json.loads((DATA / "task_model_v1.json").read_text())
+    del data["python"]
+    m = lfd.TaskModel.from_json(json.dumps(data))
+    assert m.classes_ == ("marker",) and m.n_components_ == 3
