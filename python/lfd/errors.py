@@ -10,10 +10,9 @@ types), always naming the argument. Numerical failures raise lfd's own classes:
 
 A result to check before a robot runs it warns with :class:`LfdWarning`.
 
-A method or fitted attribute (``name_``) that needs a fitted model raises :class:`NotFittedError` when it
-has not been fitted. As scikit-learn's, it is both a :class:`ValueError` and an :class:`AttributeError` (so
-``hasattr(model, "reward_")`` is False before ``fit``), and also a :class:`RuntimeError`, as
-:class:`lfd.DMP` raised before.
+A method that needs a fitted model raises :class:`NotFittedError` (a :class:`ValueError` and an
+:class:`AttributeError`, and a :class:`RuntimeError` as :class:`lfd.DMP` raised before) when it
+has not been fitted.
 """
 
 from ._core import ConvergenceError, LfdError, LinAlgError
@@ -22,8 +21,12 @@ __all__ = ["LfdError", "LinAlgError", "ConvergenceError", "NotFittedError", "Lfd
 
 
 class NotFittedError(ValueError, AttributeError, RuntimeError):
-    """A method that needs a fitted model was called before ``fit`` (or ``load``)."""
+    """A method or fitted attribute that needs a fitted model was used before ``fit`` (or ``load``).
 
+    A :class:`ValueError` and an :class:`AttributeError`, as scikit-learn's ``NotFittedError``
+    (so ``hasattr(model, "nominal_")`` is ``False`` before the fit), and a :class:`RuntimeError`
+    as :class:`lfd.DMP` raised before.
+    """
 
 
 class LfdWarning(UserWarning):
