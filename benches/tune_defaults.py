@@ -40,10 +40,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--scenarios", default="corridor,sweep")
     ap.add_argument("--jobs", type=int, default=os.cpu_count())
+    ap.add_argument("--horizons", default="5,10", help="the MPC horizons of the grid (default 5,10)")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
-    out = {"grid": GRID, "defaults": DEFAULTS, "runs": []}
-    candidates = ms.parameter_grid(GRID)
+    grid = dict(GRID, mpc__horizon=[int(h) for h in args.horizons.split(",")])
+    out = {"grid": grid, "defaults": DEFAULTS, "runs": []}
+    candidates = ms.parameter_grid(grid)
     default_index = candidates.index(DEFAULTS)
     for name in args.scenarios.split(","):
         per_seed = []
@@ -51,7 +53,7 @@ def main(argv=None) -> int:
             sc = getattr(scenarios, name)(seed)
             model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), n_threads=1)
             t0 = time.perf_counter()
-            s = ms.GridSearch(model, GRID, cv="loo", backend="threads", n_jobs=args.jobs, refit=False)
+            s = ms.GridSearch(model, grid, cv="loo", backend="threads", n_jobs=args.jobs, refit=False)
             s.fit(list(sc.train))
             secs = time.perf_counter() - t0
             mse = [r["mean_mse_r"] for r in s.results_]
