@@ -57,7 +57,8 @@ def run(quick: bool = False) -> list:
     demos = list(sc.train)
     if quick:
         demos = demos[:4]
-    model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), max_iter=10, n_threads=1)
+    model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), max_iter=10, n_threads=1,
+                          dmp=lfd.DMP(formulation="invariant"))  # fmt: skip
     grid = QUICK_GRID if quick else GRID
     n_tasks = len(ms.parameter_grid(grid)) * len(demos)
     what = f"tune {len(ms.parameter_grid(grid))}x{len(demos)} LOO"

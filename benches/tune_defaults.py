@@ -51,7 +51,8 @@ def main(argv=None) -> int:
         per_seed = []
         for seed in seeds:
             sc = getattr(scenarios, name)(seed)
-            model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), n_threads=1)
+            model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), n_threads=1,
+                                  dmp=lfd.DMP(formulation="invariant"))  # the default DMP, given  # fmt: skip
             t0 = time.perf_counter()
             s = ms.GridSearch(model, grid, cv="loo", backend="threads", n_jobs=args.jobs, refit=False)
             s.fit(list(sc.train))

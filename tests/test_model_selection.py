@@ -37,7 +37,9 @@ def demos(sc):
 
 def tiny(sc, **kw):
     """A TaskModel that fits in a fraction of a second (T = 40, 3 IOC iterations, one thread)."""
-    settings = dict(n_components=3, n_samples=40, mpc=sc.mpc, max_iter=3, n_threads=1, exclude_radius=0.01)
+    # dmp given (not None): its settings are nested parameters (dmp__formulation) with or without set_params
+    settings = dict(n_components=3, n_samples=40, mpc=sc.mpc, max_iter=3, n_threads=1, exclude_radius=0.01,
+                    dmp=lfd.DMP(formulation="invariant"))  # fmt: skip
     settings.update(kw)
     return lfd.TaskModel(**settings)
 
@@ -327,7 +329,7 @@ def test_sklearn_grid_search_cv_matches_grid_search(sc, demos):
 def test_task_estimator_params():
     from sklearn.base import clone
 
-    est = ms.TaskEstimator(lfd.TaskModel(n_components=2))
+    est = ms.TaskEstimator(lfd.TaskModel(n_components=2, dmp=lfd.DMP(formulation="invariant"), mpc=lfd.MPC()))
     p = est.get_params()
     assert p["model__n_components"] == 2 and p["model__dmp__formulation"] == "invariant"
     est.set_params(model__mpc__horizon=7, model__n_components=3)
@@ -360,7 +362,8 @@ def test_cli_tune(tmp_path, demos):
     assert 1 <= len(bar) <= 4 and bar[-1].startswith("tune [########################] fit 4/4"), res.stderr
     # the saved model is the best candidate refitted on all demos
     search = ms.GridSearch(
-        ms.with_params(lfd.TaskModel(), grid["model"]), grid["grid"], cv=2
+        ms.with_params(lfd.TaskModel(dmp=lfd.DMP(formulation="invariant"), mpc=lfd.MPC()), grid["model"]),
+        grid["grid"], cv=2
     ).fit(demos)
     assert f"best: {search.best_params_}" in out
     saved = lfd.TaskModel.load(tmp_path / "model.json")

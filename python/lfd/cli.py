@@ -383,7 +383,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     demos = io.load_demos(args.demos)
     grid, base = _tune_grid(args.grid)
     try:
-        model = model_selection.with_params(lfd.TaskModel(), base)
+        # the defaults given explicitly, so that dmp__<name> and mpc__<name> have objects to set
+        default = lfd.TaskModel(dmp=lfd.DMP(formulation="invariant"), mpc=lfd.MPC())
+        model = model_selection.with_params(default, base)
     except (TypeError, ValueError) as e:
         raise ValueError(f"{args.grid}: 'model': {_one_line(e)}".replace("`param_grid`: ", "")) from None
     try:
