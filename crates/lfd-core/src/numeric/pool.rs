@@ -94,7 +94,7 @@ mod tests {
         assert_eq!(one.len(), 11);
         assert_eq!(one[10], f(10 * CHUNK, n));
         assert_eq!(
-            with_threads(Some(2), || rayon::current_num_threads()).unwrap(),
+            with_threads(Some(2), rayon::current_num_threads).unwrap(),
             2
         );
     }
