@@ -53,9 +53,10 @@ def _opt_array(name: str, v, ndim: int):
     return None if v is None else _check.array(name, v, ndim)
 
 
-def _int(name: str, v, optional: bool = False):
-    """The type of an integer setting (values are checked by the core)."""
-    return _check.integer(name, v, None, _check.SEED_MAX, optional=optional)
+def _int(name: str, v, optional: bool = False, hi: int = _check.INT_MAX):
+    """The type of an integer setting, capped at the core's largest count (values are checked by
+    the core)."""
+    return _check.integer(name, v, None, hi, optional=optional)
 
 
 class GaussianMixture:
@@ -198,7 +199,7 @@ class GaussianMixture:
             means_init=_opt_array("means_init", self.means_init, 2),
             covariances_init=_full("covariances_init", self.covariances_init, ct),
             precisions_init=_full("precisions_init", self.precisions_init, ct),
-            seed=_int("seed", self.seed),
+            seed=_int("seed", self.seed, hi=_check.SEED_MAX),
             n_threads=_int("n_threads", self.n_threads, optional=True),
         )  # fmt: skip
 
@@ -340,7 +341,7 @@ class GaussianMixture:
         """
         mix = self._fitted()
         s = self.seed if seed is None else seed
-        return mix.sample(_int("n_samples", n_samples), _int("seed", s))
+        return mix.sample(_int("n_samples", n_samples), _int("seed", s, hi=_check.SEED_MAX))
 
     def regress(self, X_in, in_dims=(0,)):
         r"""Gaussian mixture regression: the conditional mean and covariance of the other dimensions.
@@ -538,7 +539,7 @@ def nominal_path(
     params = _core.NominalParams(
         _int("n_components", n_components),
         exclude_radius=_check.real("exclude_radius", exclude_radius, finite=False),
-        seed=_int("seed", seed),
+        seed=_int("seed", seed, hi=_check.SEED_MAX),
         n_samples=_int("n_samples", n_samples, optional=True),
         n_threads=_int("n_threads", n_threads, optional=True),
     )
