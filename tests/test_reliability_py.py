@@ -98,17 +98,20 @@ def test_object_arrays_of_numbers_are_read_exactly():
 # ---- integers: bool rejected, 64-bit range enforced as ValueError ------------------------------
 
 
+_X20 = np.random.default_rng(0).normal(size=(20, 2))
+
+
 @pytest.mark.parametrize("big", [2**63, 2**64, 10**30])
 def test_huge_ints_are_value_errors_naming_the_argument(gmm, dmp, big):
     sc_demos = [lfd.Demo(PATH), lfd.Demo(PATH + 0.01)]
     calls = {
-        "max_iter": lambda: lfd.GaussianMixture(2, max_iter=big).fit(np.random.default_rng(0).normal(size=(20, 2))),
-        "n_components": lambda: lfd.GaussianMixture(big).fit(np.random.default_rng(0).normal(size=(20, 2))),
+        "max_iter": lambda: lfd.GaussianMixture(2, max_iter=big).fit(_X20),
+        "n_components": lambda: lfd.GaussianMixture(big).fit(_X20),
         "n_basis": lambda: lfd.DMP(n_basis=big),
         "n_steps": lambda: dmp.rollout(n_steps=big),
         "n_samples": lambda: lfd.nominal_path(sc_demos, n_samples=big),
         "horizon": lambda: lfd.MPC(horizon=big),
-        "n_threads": lambda: lfd.GaussianMixture(2, n_threads=big).fit(np.random.default_rng(0).normal(size=(20, 2))),
+        "n_threads": lambda: lfd.GaussianMixture(2, n_threads=big).fit(_X20),
     }
     for name, call in calls.items():
         with pytest.raises(ValueError, match=f"`{name}` must be <="):
@@ -129,7 +132,7 @@ def test_seeds_take_the_unsigned_64_bit_range(gmm):
 
 def test_bools_are_not_ints():
     for call, name in (
-        (lambda: lfd.GaussianMixture(True).fit(np.random.default_rng(0).normal(size=(20, 2))), "n_components"),
+        (lambda: lfd.GaussianMixture(True).fit(_X20), "n_components"),
         (lambda: lfd.DMP(n_basis=True), "n_basis"),
         (lambda: lfd.MPC(horizon=True), "horizon"),
         (lambda: lfd.TaskModel(n_starts=True), "n_starts"),
