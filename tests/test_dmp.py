@@ -45,7 +45,7 @@ def test_fit_exposes_weights_and_parameters(demo):
     np.testing.assert_array_equal(m.goal_, pos[-1])
     assert (m.n_samples_, m.n_dims_, m.dt_) == (1000, 2, dt)
     assert math.isclose(m.duration_, 999 * dt, rel_tol=1e-15)
-    assert (m.n_basis, m.formulation, m.alpha_z, m.beta_z) == (40, "2002", 25.0, 6.25)
+    assert (m.n_basis, m.formulation, m.alpha_z, m.beta_z) == (40, "2002", 25.0, None)
     assert m.get_params()["overlap"] == 0.6
     y, yd, ydd = m.rollout()
     assert y.shape == yd.shape == ydd.shape == (1000, 2)
@@ -119,7 +119,7 @@ def test_pickle_and_dict_round_trip(demo):
     m = fitted(demo, n_basis=25, formulation="2002", widths=np.full(25, 900.0), regression="ls", ridge=1e-3)
     y = m.rollout(goal=[1.0, 2.0])[0]
     for other in (pickle.loads(pickle.dumps(m)), lfd.DMP.from_dict(json.loads(json.dumps(m.to_dict())))):
-        assert other.get_params() == m.get_params()
+        assert other.to_dict()["params"] == m.to_dict()["params"]
         np.testing.assert_array_equal(other.weights_, m.weights_)
         np.testing.assert_array_equal(other.rollout(goal=[1.0, 2.0])[0], y)
     d = m.to_dict()
@@ -253,9 +253,9 @@ def test_non_positive_dt(demo, dt):
 
 
 @pytest.mark.parametrize("n_basis", [0, -3])
-def test_n_basis_below_one(n_basis):
+def test_n_basis_below_one(n_basis, demo):
     with pytest.raises(ValueError, match="`n_basis`"):
-        lfd.DMP(n_basis=n_basis)
+        lfd.DMP(n_basis=n_basis).fit(*demo)
 
 
 def test_start_of_wrong_dimension(demo):
@@ -301,9 +301,9 @@ def test_bad_parameters_and_derivatives(demo):
         (dict(n_basis=3, widths=[1.0]), "widths"), (dict(n_threads=0), "n_threads"),
     ]:  # fmt: skip
         with pytest.raises(ValueError, match=f"`{name}`"):
-            lfd.DMP(**kw)
+            lfd.DMP(**kw).fit(*demo)
     with pytest.raises(TypeError, match="`n_basis`"):
-        lfd.DMP(n_basis=2.5)
+        lfd.DMP(n_basis=2.5).fit(*demo)
     with pytest.raises(ValueError, match="`velocities`"):
         lfd.DMP(10).fit(demo[0], demo[1], velocities=np.zeros((5, 2)))
 

@@ -202,7 +202,7 @@ def test_start_velocity_argument_and_old_files():
     with pytest.raises(ValueError, match="`start`"):
         m.transformed_start_velocity(start=[1.0])
     with pytest.raises(TypeError, match="`reach_goal`"):
-        lfd.DMP(reach_goal="yes")
+        lfd.DMP(reach_goal="yes").fit(pos, dt)
     # A version-1 dict from before reach_goal / rest_at_end loads, with the values such files
     # were fitted with (final velocity zeroed) and the goal correction on.
     old = lfd.DMP(20, regression="lwr", ridge=0.0, rest_at_end=True).fit(pos, dt).to_dict()

@@ -104,7 +104,7 @@ def test_huge_ints_are_value_errors_naming_the_argument(gmm, dmp, big):
     calls = {
         "max_iter": lambda: lfd.GaussianMixture(2, max_iter=big),
         "n_components": lambda: lfd.GaussianMixture(big),
-        "n_basis": lambda: lfd.DMP(n_basis=big),
+        "n_basis": lambda: lfd.DMP(n_basis=big).fit(PATH, dt=0.01),
         "n_steps": lambda: dmp.rollout(n_steps=big),
         "n_samples": lambda: lfd.nominal_path(sc_demos, n_samples=big),
         "horizon": lambda: lfd.MPC(horizon=big),
@@ -130,7 +130,7 @@ def test_seeds_take_the_unsigned_64_bit_range(gmm):
 def test_bools_are_not_ints():
     for call, name in (
         (lambda: lfd.GaussianMixture(True), "n_components"),
-        (lambda: lfd.DMP(n_basis=True), "n_basis"),
+        (lambda: lfd.DMP(n_basis=True).fit(PATH, dt=0.01), "n_basis"),
         (lambda: lfd.MPC(horizon=True), "horizon"),
         (lambda: lfd.TaskModel(n_starts=True), "n_starts"),
         (lambda: lfd.IOC(["cup"], max_iter=np.bool_(True)), "max_iter"),

@@ -74,17 +74,25 @@ _PARAM_NAMES = (
 _LATER_PARAMS = {"reach_goal": True, "rest_at_end": True}
 
 
-def _int(name, v, allow_none=False, lo=1):
-    return _check.integer(name, v, lo, optional=allow_none)
+def _real(name, v, optional=False):
+    # type only: range and finiteness are the core's checks, with its messages
+    return _check.real(name, v, optional=optional, finite=False)
 
 
-def _real(name, v, allow_none=False):
-    # range and finiteness are the core's checks (dmp_check_params), with its messages
-    return _check.real(name, v, optional=allow_none, finite=False)
+def _flag(name, v):
+    if not isinstance(v, (bool, np.bool_)):
+        raise TypeError(f"`{name}` must be a bool, got {type(v).__name__}")
+    return bool(v)
 
 
 class DMP:
     r"""Discrete Dynamic Movement Primitive for any number of dimensions.
+
+    A scikit-learn style estimator: the constructor stores its arguments unchanged
+    (:meth:`get_params` returns them as given, ``beta_z=None`` included), :meth:`fit` checks them
+    (TypeError / ValueError naming the argument; the values by the core) and resolves the
+    defaults; :meth:`set_params` and ``sklearn.base.clone`` work; a DMP that is not fitted raises
+    :class:`lfd.NotFittedError` from its fitted attributes (ending in ``_``) and rollouts.
 
     Parameters
     ----------
@@ -158,31 +166,21 @@ class DMP:
         reach_goal=True,
         rest_at_end=False,
     ):
-        self.n_basis = _int("n_basis", n_basis)
-        self.formulation = _check.string("formulation", formulation)
-        self.alpha_z = _real("alpha_z", alpha_z)
-        beta_z = _real("beta_z", beta_z, allow_none=True)
-        self.beta_z = self.alpha_z / 4.0 if beta_z is None else beta_z
-        alpha_s = _real("alpha_s", alpha_s, allow_none=True)
-        self.alpha_s = -math.log(0.01) if alpha_s is None else alpha_s
-        self.overlap = _real("overlap", overlap)
-        self.widths = None if widths is None else [float(x) for x in _check.array("widths", widths, 1)]
-        self.integrator = _check.string("integrator", integrator)
-        self.substeps = _int("substeps", substeps)
-        self.regression = _check.string("regression", regression)
-        self.ridge = _real("ridge", ridge)
-        if not isinstance(reach_goal, (bool, np.bool_)):
-            raise TypeError(f"`reach_goal` must be a bool, got {type(reach_goal).__name__}")
-        self.reach_goal = bool(reach_goal)
-        if not isinstance(rest_at_end, (bool, np.bool_)):
-            raise TypeError(f"`rest_at_end` must be a bool, got {type(rest_at_end).__name__}")
-        self.rest_at_end = bool(rest_at_end)
-        n_threads = _int("n_threads", n_threads, allow_none=True)
-        if n_threads is not None and n_threads < 1:
-            raise ValueError(f"`n_threads` must be at least 1 (or None for all cores), got {n_threads}")
+        # scikit-learn's contract: store the arguments unchanged; fit() checks them (the core).
+        self.n_basis = n_basis
+        self.formulation = formulation
+        self.alpha_z = alpha_z
+        self.beta_z = beta_z
+        self.alpha_s = alpha_s
+        self.overlap = overlap
+        self.widths = widths
+        self.integrator = integrator
+        self.substeps = substeps
+        self.regression = regression
+        self.ridge = ridge
         self.n_threads = n_threads
-        _core.dmp_check_params(**self._core_params())
-        self._model = None
+        self.reach_goal = reach_goal
+        self.rest_at_end = rest_at_end
 
     @classmethod
     def movement_primitives_compatible(cls, n_basis=10, smooth_scaling=False, n_threads=None):
@@ -210,12 +208,49 @@ class DMP:
             rest_at_end=True,
         )
 
-    def _core_params(self):
-        return {k: getattr(self, k) for k in _PARAM_NAMES}
+    def _core_params(self) -> dict:
+        """The settings as the core takes them (``beta_z`` and ``alpha_s`` resolved), checked.
 
-    def get_params(self) -> dict:
-        """The hyper-parameters as a dict (JSON-able)."""
-        return {**self._core_params(), "n_threads": self.n_threads}
+        Types are checked here (TypeError naming the argument), values by the core
+        (``_core.dmp_check_params``: ValueError naming the argument).
+        """
+        alpha_z = _real("alpha_z", self.alpha_z)
+        beta_z = _real("beta_z", self.beta_z, optional=True)
+        alpha_s = _real("alpha_s", self.alpha_s, optional=True)
+        widths = self.widths
+        p = dict(
+            n_basis=_check.integer("n_basis", self.n_basis, None),
+            formulation=_check.string("formulation", self.formulation),
+            alpha_z=alpha_z,
+            beta_z=alpha_z / 4.0 if beta_z is None else beta_z,
+            alpha_s=-math.log(0.01) if alpha_s is None else alpha_s,
+            overlap=_real("overlap", self.overlap),
+            widths=None if widths is None else [float(x) for x in _check.array("widths", widths, 1)],
+            integrator=_check.string("integrator", self.integrator),
+            substeps=_check.integer("substeps", self.substeps, None),
+            regression=_check.string("regression", self.regression),
+            ridge=_real("ridge", self.ridge),
+            reach_goal=_flag("reach_goal", self.reach_goal),
+            rest_at_end=_flag("rest_at_end", self.rest_at_end),
+        )
+        _core.dmp_check_params(**p)
+        return p
+
+    def _n_threads(self):
+        return _check.threads("n_threads", self.n_threads)
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments, as given (scikit-learn's contract; ``deep`` is unused)."""
+        return {k: getattr(self, k) for k in (*_PARAM_NAMES, "n_threads")}
+
+    def set_params(self, **params) -> DMP:
+        """Set constructor arguments (checked at the next :meth:`fit`); returns ``self``."""
+        valid = (*_PARAM_NAMES, "n_threads")
+        for k, v in params.items():
+            if k not in valid:
+                raise ValueError(f"invalid parameter `{k}` for DMP; valid parameters: {', '.join(valid)}")
+            setattr(self, k, v)
+        return self
 
     # ---- learning ------------------------------------------------------------------------
 
@@ -237,11 +272,14 @@ class DMP:
         -------
         self
         """
+        params = self._core_params()
+        self._n_threads()
         p = self._path("path", path)
         dt = _real("dt", dt)
         v = None if velocities is None else self._path("velocities", velocities)
         a = None if accelerations is None else self._path("accelerations", accelerations)
-        self._model = _core.dmp_fit(p, dt, v, a, **self._core_params())
+        self._model = _core.dmp_fit(p, dt, v, a, **params)
+        self._model_params = params
         return self
 
     @staticmethod
@@ -250,7 +288,7 @@ class DMP:
         return a.reshape(-1, 1) if a.ndim == 1 else a
 
     def _fitted(self):
-        if self._model is None:
+        if getattr(self, "_model", None) is None:
             raise NotFittedError("this DMP is not fitted yet: call fit(path, dt) first")
         return self._model
 
@@ -261,9 +299,9 @@ class DMP:
         if learnt and start_velocity != "learnt":
             raise ValueError(f'`start_velocity` must be an array, None or "learnt", got {start_velocity!r}')
         return dict(
-            duration=_real("duration", duration, allow_none=True),
-            n_steps=_int("n_steps", n_steps, allow_none=True),
-            t_end=_real("t_end", t_end, allow_none=True),
+            duration=_real("duration", duration, optional=True),
+            n_steps=_check.integer("n_steps", n_steps, 1, optional=True),
+            t_end=_real("t_end", t_end, optional=True),
             start_velocity=None
             if start_velocity is None or learnt
             else _check.array("start_velocity", start_velocity, 1),
@@ -329,7 +367,7 @@ class DMP:
         s = _check.array("starts", starts, 2)
         g = _check.array("goals", goals, 2)
         y, yd, ydd, _ = m.rollout_batch(
-            s, g, **self._spec(duration, n_steps, t_end, start_velocity), n_threads=self.n_threads
+            s, g, **self._spec(duration, n_steps, t_end, start_velocity), n_threads=self._n_threads()
         )
         return y, yd, ydd
 
@@ -375,11 +413,12 @@ class DMP:
         phase to be a float (a negative ``t`` with a tiny ``duration``).
         """
         tau = self._fitted().duration if duration is None else _real("duration", duration)
+        alpha_s = self._model_params["alpha_s"]
         if not (tau > 0 and np.isfinite(tau)):
             raise ValueError(f"`duration` must be finite and > 0, got {tau}")
         t = _check.array("t", t, finite=True)
         with np.errstate(over="ignore"):
-            s = np.exp(-self.alpha_s * t / tau)
+            s = np.exp(-alpha_s * t / tau)
         if not np.all(np.isfinite(s)):
             raise ValueError(
                 f"`t` / `duration`: the phase exp(-alpha_s t / duration) overflows at "
@@ -407,7 +446,7 @@ class DMP:
     @property
     def is_fitted(self) -> bool:
         """Whether :meth:`fit` has been called."""
-        return self._model is not None
+        return getattr(self, "_model", None) is not None
 
     # ---- persistence ---------------------------------------------------------------------
 
@@ -418,8 +457,10 @@ class DMP:
         start, goal, start velocity, degenerate flags, ``dt`` and ``n_samples`` (and the
         parameters the model was fitted with).
         """
-        model = None if self._model is None else json.loads(self._model.to_json())
-        return {"format": _FORMAT, "version": _VERSION, "params": self.get_params(), "model": model}
+        model = None if not self.is_fitted else json.loads(self._model.to_json())
+        # the file records the resolved settings (beta_z, alpha_s), as version 1 files always did
+        params = {**self._core_params(), "n_threads": self._n_threads()}
+        return {"format": _FORMAT, "version": _VERSION, "params": params, "model": model}
 
     @classmethod
     def from_dict(cls, d) -> DMP:
@@ -436,11 +477,14 @@ class DMP:
         if not isinstance(params, dict) or set(params) != {*_PARAM_NAMES, "n_threads"}:
             raise ValueError(f"`d['params']` must hold exactly the keys {[*_PARAM_NAMES, 'n_threads']}")
         obj = cls(**params)
+        core = obj._core_params()  # a file's settings are checked on load, fitted or not
+        obj._n_threads()
         model = d.get("model")
         if model is not None:
             obj._model = _core.DmpModel.from_json(json.dumps(model))
+            obj._model_params = core
             fitted = json.loads(obj._model.to_json())["params"]
-            if fitted != obj._core_params():
+            if fitted != core:
                 raise ValueError("`d['model']` was fitted with other parameters than `d['params']`")
         return obj
 
