@@ -131,7 +131,7 @@ def test_bools_are_not_ints():
     for call, name in (
         (lambda: lfd.GaussianMixture(True), "n_components"),
         (lambda: lfd.DMP(n_basis=True), "n_basis"),
-        (lambda: lfd.MPC(horizon=True), "horizon"),
+        (lambda: lfd.MPC(horizon=True)._params(), "horizon"),  # checked at first use
         (lambda: lfd.TaskModel(n_starts=True), "n_starts"),
         (lambda: lfd.IOC(["cup"], max_iter=np.bool_(True)), "max_iter"),
     ):
