@@ -77,7 +77,6 @@ fn init_arg(v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
 /// The IOC settings (the core's `IocParams`): every argument checked once, by the core's
 /// setters; `None` keeps the core's default.
 #[pyclass(module = "lfd._core", name = "IocParams", frozen)]
-#[derive(Clone)]
 pub struct PyIocParams {
     pub inner: IocParams,
 }

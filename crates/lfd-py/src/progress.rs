@@ -35,11 +35,11 @@ where
                 None => Ok(false),
                 Some(f) => f.call1(py, args(py, it)?)?.bind(py).is_truthy(),
             });
-            verdict.or_else(|e| {
+            verdict.map_err(|e| {
                 if let Ok(mut s) = slot.lock() {
                     *s = Some(e);
                 }
-                Err(LfdError::Interrupted)
+                LfdError::Interrupted
             })
         })
     });
