@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import _core
+from . import _check, _core
 from .demo import Demo
 from .errors import NotFittedError
 from .mpc import MPC, Reward, _is_path_like, _path
@@ -329,7 +329,8 @@ class IOC:
             return _core.reward_to_theta(q, reward_classes, r_inv, list(classes), name)
         if isinstance(value, (str, bytes)):
             raise TypeError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters")
-        return np.asarray(value, dtype=float).tolist()
+        # as float64 without silent coercion (complex, strings: TypeError); values checked by the core
+        return _check.array(name, value).tolist()
 
     @staticmethod
     def _prepare(demos, nominal):
