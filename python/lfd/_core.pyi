@@ -225,7 +225,9 @@ def task_fit(
     dmp: dict[str, Any],
     mpc: dict[str, Any],
     classes: list[str] | None,
-    ioc: dict[str, Any],
+    n_starts: int,
+    max_iter: int,
+    n_threads: int | None = None,
     callback: Any = None,
     soft_exclusion: bool = False,
 ) -> Any: ...

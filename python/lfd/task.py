@@ -564,7 +564,9 @@ class TaskModel:
             dmp=c["dmp"]._core_params(),
             mpc=c["mpc"]._core(),
             classes=c["classes"],
-            ioc={"n_starts": c["n_starts"], "max_iter": c["max_iter"], "n_threads": c["n_threads"]},
+            n_starts=c["n_starts"],
+            max_iter=c["max_iter"],
+            n_threads=c["n_threads"],
             callback=callback,
             soft_exclusion=c["soft_exclusion"],
         )

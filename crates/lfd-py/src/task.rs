@@ -46,7 +46,7 @@ fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 /// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
 /// each IOC iteration with the GIL held; returning `False` (or Ctrl-C) stops the fit.
 #[pyfunction]
-#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, ioc, callback=None, soft_exclusion=false))]
+#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, n_starts, max_iter, n_threads=None, callback=None, soft_exclusion=false))]
 #[allow(clippy::too_many_arguments)]
 fn task_fit(
     py: Python<'_>,
@@ -58,7 +58,9 @@ fn task_fit(
     dmp: &Bound<'_, PyDict>,
     mpc: &Bound<'_, PyDict>,
     classes: Option<Vec<String>>,
-    ioc: &Bound<'_, PyDict>,
+    n_starts: Int<usize>,
+    max_iter: Int<usize>,
+    n_threads: Option<Int<usize>>,
     callback: Option<Py<PyAny>>,
     soft_exclusion: bool,
 ) -> PyResult<PyTaskModel> {
@@ -67,35 +69,22 @@ fn task_fit(
     let seed = seed.get("seed")?;
     let demos = demos_from(demos)?;
     let dmp_params = crate::dmp::params_from_kwargs(dmp)?;
-    let get = |key: &str| -> PyResult<Option<usize>> {
-        match ioc.get_item(key)? {
-            Some(v) if !v.is_none() => Ok(Some(
-                v.extract::<Int<usize>>()
-                    .map_err(|e| pyo3::exceptions::PyTypeError::new_err(format!("`{key}`: {e}")))?
-                    .get(key)?,
-            )),
-            _ => Ok(None),
-        }
-    };
-    let n_threads = get("n_threads")?;
-    let mut params = to_py(
+    let n_threads = opt_int(n_threads, "n_threads")?;
+    let (n_starts, max_iter) = (n_starts.get("n_starts")?, max_iter.get("max_iter")?);
+    let params = to_py(
         TaskParams::default()
             .with_n_components(n_components)
             .and_then(|p| p.with_exclude_radius(exclude_radius))
             .and_then(|p| p.with_n_samples(n_samples))
             .and_then(|p| p.with_dmp(dmp_params))
             .and_then(|p| p.with_classes(classes))
-            .and_then(|p| p.with_n_threads(n_threads)),
+            .and_then(|p| p.with_n_threads(n_threads))
+            .and_then(|p| p.with_n_starts(n_starts))
+            .and_then(|p| p.with_max_iter(max_iter)),
     )?
     .with_seed(seed)
     .with_soft_exclusion(soft_exclusion)
     .with_mpc(mpc_from(mpc)?);
-    if let Some(n) = get("n_starts")? {
-        params = to_py(params.with_n_starts(n))?;
-    }
-    if let Some(n) = get("max_iter")? {
-        params = to_py(params.with_max_iter(n))?;
-    }
 
     // The callback runs with the GIL taken only for it; a Python error in it (KeyboardInterrupt
     // from Ctrl-C included) stops the fit and is raised afterwards.
