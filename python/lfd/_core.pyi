@@ -536,7 +536,9 @@ def task_fit(
     dmp: dict[str, Any],
     mpc: dict[str, Any],
     classes: list[str] | None,
-    ioc: dict[str, Any],
+    n_starts: int,
+    max_iter: int,
+    n_threads: int | None = None,
     callback: Callable[[int, float], object] | None = None,  # True stops; an exception aborts
     soft_exclusion: bool = False,
 ) -> TaskModelCore: ...
