@@ -374,3 +374,31 @@ def test_cli_tune(tmp_path, demos):
                          capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
     assert res.returncode == 1 and res.stderr.startswith("lfd: error: ") and "horizon" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+class _Inner:
+    def __init__(self, a=1, b=2):
+        self.a, self.b = a, b
+
+
+class _Outer:
+    """An estimator with scikit-learn's contract holding an object without set_params."""
+
+    def __init__(self, x=0, inner=None):
+        self.x, self.inner = x, inner
+
+    def get_params(self, deep=True):
+        return {"x": self.x, "inner": self.inner}
+
+    def set_params(self, **params):
+        for k, v in params.items():
+            assert "__" not in k, k
+            setattr(self, k, v)
+        return self
+
+
+def test_with_params_on_an_estimator_with_set_params():
+    o = _Outer(1, _Inner(3, 4))
+    m = ms.with_params(o, {"x": 5, "inner__b": 9})
+    assert (m.x, m.inner.a, m.inner.b) == (5, 3, 9)
+    assert (o.x, o.inner.b) == (1, 4) and m.inner is not o.inner

@@ -176,7 +176,18 @@ def with_params(obj, params: dict):
         return _clone(obj)
     if _has_contract(obj):
         out = _clone(obj)
-        out.set_params(**params)
+        args = _init_args(out)
+        direct, rebuilt = {}, {}
+        for key, value in params.items():
+            head, sep, rest = key.partition("__")
+            inner = args.get(head)
+            if sep and inner is not None and not hasattr(inner, "set_params"):
+                rebuilt.setdefault(head, {})[rest] = value  # a nested object without set_params
+            else:
+                direct[key] = value
+        for head, sub in rebuilt.items():
+            direct[head] = with_params(args[head], sub)
+        out.set_params(**direct)
         return out
     args = _init_args(obj)
     top, nested = {}, {}
