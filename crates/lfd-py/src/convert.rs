@@ -2,7 +2,7 @@
 //! Shape checks that need the argument's name happen here so that errors say which argument.
 
 use nalgebra::{DMatrix, DVector};
-use numpy::{PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::conversion::FromPyObjectOwned;
 use pyo3::exceptions::{PyOverflowError, PyValueError};
 use pyo3::prelude::*;
@@ -81,4 +81,9 @@ pub fn to_array2<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<
         return PyArray2::zeros(py, [0, m.ncols()], false);
     }
     PyArray2::from_vec2(py, &rows).expect("rows of equal length")
+}
+
+/// A vector as a new 1-D array.
+pub fn to_array1<'py>(py: Python<'py>, v: &DVector<f64>) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, v.as_slice())
 }

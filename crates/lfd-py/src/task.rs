@@ -7,7 +7,7 @@
 
 use crate::convert::{matrix, opt_int, to_array2, Int};
 use crate::error::{run, run_interruptible, run_raw, to_py, PyLfdError};
-use crate::gmm::PyMixture;
+use crate::gmm::PyGaussianMixture;
 use crate::mpc::{mpc_from, obstacles_from, plan_to_dict};
 use lfd_core::io;
 use lfd_core::ioc::Iteration;
@@ -155,8 +155,8 @@ impl PyTaskModel {
     }
 
     /// The mixture over `(t, x)` (the core object behind `lfd.GaussianMixture`).
-    fn mixture(&self) -> PyMixture {
-        PyMixture::new(self.inner.mixture.clone())
+    fn mixture(&self) -> PyGaussianMixture {
+        PyGaussianMixture::new(self.inner.mixture.clone())
     }
 
     fn dmp_json(&self) -> PyResult<String> {
