@@ -122,13 +122,14 @@ def test_with_params_top_level_and_nested(sc):
     assert base.mpc.horizon == sc.mpc.horizon
     assert m.dmp is not base.dmp and m.mpc is not base.mpc
     c = ms._clone(base)
-    assert c is not base and c.get_params() == base.get_params() and not c.is_fitted
-    with pytest.raises(ValueError, match="no setting 'n_comp'"):
+    assert c is not base and _same_params(c, base) and not c.is_fitted
+    assert c.dmp is not base.dmp and c.dmp.get_params() == base.dmp.get_params()
+    with pytest.raises(ValueError, match="'n_comp'"):
         ms.with_params(base, {"n_comp": 2})
     with pytest.raises(ValueError, match="not an object with settings"):
         ms.with_params(base, {"exclude_radius__x": 2})
     with pytest.raises(ValueError, match="horizon"):
-        ms.with_params(base, {"mpc__horizon": 0})  # checked by lfd.MPC itself
+        ms.with_params(base, {"mpc__horizon": 0}).mpc._params()  # checked by lfd.MPC at first use
 
 
 def test_bad_arguments(sc, demos):
@@ -147,7 +148,7 @@ def test_bad_arguments(sc, demos):
         ms.cross_validate(m, demos[0])
     with pytest.raises(ValueError, match="error_score"):
         ms.cross_validate(m, demos, error_score="ignore")
-    with pytest.raises(ValueError, match="no setting"):
+    with pytest.raises(ValueError, match="'horizon'"):
         ms.GridSearch(m, {"horizon": [3]}).fit(demos)  # before any fit
 
 
@@ -278,14 +279,23 @@ def test_ray_backend_gives_the_serial_scores_and_pickled_models(sc, demos, seria
                                here["models"][0].reproduce(obstacles=obs), rtol=0, atol=1e-12)  # fmt: skip
 
 
+def _same_params(a, b) -> bool:
+    """Equal settings, nested ones included (``dmp__*``); the nested estimators themselves are
+    compared through those, not by identity."""
+    def plain(m):
+        return {k: v for k, v in m.get_params().items() if not hasattr(v, "get_params")}
+
+    return plain(a) == plain(b)
+
+
 def test_models_pickle(serial_search, sc):
     m = serial_search.best_model_
     back = pickle.loads(pickle.dumps(m))
     obs = [lfd.Obstacle([0.13, 0.01], "marker")]
     np.testing.assert_array_equal(back.reproduce(obstacles=obs), m.reproduce(obstacles=obs))
-    assert back.get_params() == m.get_params()
+    assert _same_params(back, m)
     unfitted = pickle.loads(pickle.dumps(tiny(sc)))
-    assert not unfitted.is_fitted and unfitted.get_params() == tiny(sc).get_params()
+    assert not unfitted.is_fitted and _same_params(unfitted, tiny(sc))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -335,7 +345,7 @@ def test_task_estimator_params():
     est.set_params(model__mpc__horizon=7, model__n_components=3)
     assert est.model.mpc.horizon == 7 and est.model.n_components == 3
     c = clone(est)
-    assert c is not est and c.model is not est.model and c.model.get_params() == est.model.get_params()
+    assert c is not est and c.model is not est.model and _same_params(c.model, est.model)
     with pytest.raises(ValueError, match="no setting"):
         est.set_params(n_components=2)
 

@@ -489,7 +489,16 @@ class DMP:
         return obj
 
     def __reduce__(self):
-        return (DMP.from_dict, (self.to_dict(),))
+        # the constructor's arguments as given (``beta_z=None`` stays None), and the fit if any
+        return (DMP._restore, (self.get_params(), self.to_dict() if self.is_fitted else None))
+
+    @classmethod
+    def _restore(cls, params: dict, fitted) -> DMP:
+        obj = cls(**params)
+        if fitted is not None:
+            done = cls.from_dict(fitted)
+            obj._model, obj._model_params = done._model, done._model_params
+        return obj
 
     def __repr__(self) -> str:
         state = "fitted" if self.is_fitted else "not fitted"

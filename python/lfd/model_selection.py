@@ -181,6 +181,11 @@ def with_params(obj, params: dict):
         for key, value in params.items():
             head, sep, rest = key.partition("__")
             inner = args.get(head)
+            if sep and isinstance(inner, (numbers.Number, str, bytes, tuple, list, dict)):
+                raise ValueError(
+                    f"`param_grid`: {head!r} of {type(obj).__name__} is {inner!r}, not an object with "
+                    f"settings; {key!r} cannot be set"
+                )
             if sep and inner is not None and not hasattr(inner, "set_params"):
                 rebuilt.setdefault(head, {})[rest] = value  # a nested object without set_params
             else:

@@ -193,7 +193,12 @@ class MPC:
         return isinstance(other, MPC) and self.to_dict() == other.to_dict()
 
     def __reduce__(self):
-        return (MPC.from_dict, (self.to_dict(),))
+        # the constructor's arguments as given (scikit-learn's contract survives a pickle)
+        return (MPC._restore, (self.get_params(),))
+
+    @classmethod
+    def _restore(cls, params: dict) -> MPC:
+        return cls(**params)
 
     def __repr__(self) -> str:
         items = ", ".join(f"{k}={v!r}" for k, v in self.to_dict().items() if v is not None)

@@ -473,6 +473,17 @@ class TaskModel:
             est.set_params(**sub)
         return self
 
+    def __sklearn_tags__(self):
+        """scikit-learn's estimator tags: unsupervised (no target), fitted on a list of demos
+        rather than a 2-D array (scikit-learn is optional for lfd, hence the import here)."""
+        from sklearn.utils import InputTags, Tags, TargetTags
+
+        return Tags(
+            estimator_type=None, target_tags=TargetTags(required=False), transformer_tags=None,
+            classifier_tags=None, regressor_tags=None, input_tags=InputTags(two_d_array=False),
+            no_validation=True,
+        )  # fmt: skip
+
     def _dmp(self):
         """The DMP settings the model fits with (``dmp``, default the invariant form)."""
         if self.dmp is None:
@@ -910,7 +921,15 @@ class TaskModel:
     def __reduce__(self):
         if self._core is None:
             return (TaskModel._from_params, (self.get_params(deep=False),))
-        return (TaskModel.from_json, (self.to_json(),))
+        return (TaskModel._restore, (self.get_params(deep=False), self.to_json()))
+
+    @classmethod
+    def _restore(cls, params: dict, model_json: str) -> TaskModel:
+        # the fitted model from its file form, with the constructor's arguments as they were given
+        obj = cls.from_json(model_json)
+        for name, value in params.items():
+            setattr(obj, name, value)
+        return obj
 
     @classmethod
     def _from_params(cls, params: dict) -> TaskModel:
