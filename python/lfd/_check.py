@@ -56,9 +56,10 @@ def integer(name: str, v, lo: Optional[int] = 0, hi: int = INT_MAX, *, optional:
     """
     if v is None and optional:
         return None
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Integral, np.integer)):
-        raise TypeError(f"`{name}` must be an int, got {_type_name(v)}")
-    v = int(v)
+    if type(v) is not int:  # the common case skips the ABC checks below (they cost ~1 us)
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Integral, np.integer)):
+            raise TypeError(f"`{name}` must be an int, got {_type_name(v)}")
+        v = int(v)
     if lo is not None and v < lo:
         raise ValueError(f"`{name}` must be >= {lo}, got {v}")
     if v > hi:
@@ -94,23 +95,27 @@ def real(
     """
     if v is None and optional:
         return None
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.floating, np.integer)):
-        raise TypeError(f"`{name}` must be a real number, got {_type_name(v)}")
-    try:
-        x = float(v)
-    except OverflowError:
-        raise ValueError(f"`{name}` is too large for a float, got {v}") from None
-    lower = "" if lo == -math.inf else (f" > {lo:g}" if lo_open else f" >= {lo:g}")
-    upper = "" if hi == math.inf else f" <= {hi:g}"
-    want = ("finite" if finite else "") + (" and" if finite and lower else "") + lower
-    want += (" and" if want and upper else "") + upper
+    if type(v) is float:  # the common case skips the ABC checks below (they cost ~1 us)
+        x = v
+    else:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.floating, np.integer)):
+            raise TypeError(f"`{name}` must be a real number, got {_type_name(v)}")
+        try:
+            x = float(v)
+        except OverflowError:
+            raise ValueError(f"`{name}` is too large for a float, got {v}") from None
+    bounded = lo != -math.inf or hi != math.inf
     if (
         (finite and not math.isfinite(x))
-        or (math.isnan(x) and (lower or upper))
+        or (bounded and math.isnan(x))
         or (lo_open and not x > lo)
         or x < lo
         or x > hi
     ):
+        lower = "" if lo == -math.inf else (f" > {lo:g}" if lo_open else f" >= {lo:g}")
+        upper = "" if hi == math.inf else f" <= {hi:g}"
+        want = ("finite" if finite else "") + (" and" if finite and lower else "") + lower
+        want += (" and" if want and upper else "") + upper
         raise ValueError(f"`{name}` must be{' ' + want.strip() if want else ''}, got {x}")
     return x
 
