@@ -226,7 +226,7 @@ def test_bad_input_is_rejected_clearly():
         lfd.Demo(bad, demos[0].obstacles)
     raw = [(bad, np.array([demos[0].obstacles[0].position]), ["marker"])]
     with pytest.raises(ValueError, match=r"demos\[0\]"):
-        lfd._core.ioc_fit(raw, [nom], lfd._core.IocParams(["marker"], mpc._core()))
+        lfd._core.ioc_fit(raw, [nom], lfd._core.IocParams(["marker"], mpc._params()))
     with pytest.raises(ValueError, match="`nominal`"):
         ioc.fit(demos, [nom, nom])
     with pytest.raises(ValueError, match="`init`"):

@@ -303,7 +303,7 @@ class IOC:
         """The core settings, built and checked once (by the core)."""
         params = _core.IocParams(
             self.classes,
-            self._mpc()._core(),
+            self._mpc()._params(),
             n_starts=self.n_starts,
             seed=self.seed,
             max_iter=self.max_iter,

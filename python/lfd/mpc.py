@@ -146,7 +146,7 @@ class MPC:
         return obj
 
     def _core(self) -> dict:
-        """The settings as the dict the ioc and task bindings take (checked by the core first)."""
+        """The settings as a plain dict (checked by the core first): the base of :meth:`to_dict`."""
         self._params()
         bounds = self._bounds()
         a, b = self._dynamics()

@@ -575,7 +575,7 @@ class TaskModel:
             n_samples=c["n_samples"],
             seed=c["seed"],
             dmp=c["dmp"]._core_params(),
-            mpc=c["mpc"]._core(),
+            mpc=c["mpc"]._params(),
             classes=c["classes"],
             n_starts=c["n_starts"],
             max_iter=c["max_iter"],

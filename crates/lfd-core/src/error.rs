@@ -133,8 +133,6 @@ pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
     Ok(())
 }
 
-pub use crate::numeric::pool::{check_threads, MAX_THREADS};
-
 /// A zero-filled buffer of `n` values, or [`LfdError::Memory`] naming `what` if `n` values
 /// cannot be allocated (size overflow or a failed allocation: never an abort). Like `vec![0.0;
 /// n]` it asks the allocator for zeroed memory (`calloc`: large buffers come as fresh zero
@@ -227,10 +225,6 @@ mod tests {
             "invalid `horizon`: must be at least 1, got 0"
         );
         assert!(check_at_least("horizon", 1, 1).is_ok());
-        assert!(check_threads(Some(0)).is_err());
-        assert!(check_threads(None).is_ok() && check_threads(Some(2)).is_ok());
-        assert!(check_threads(Some(MAX_THREADS)).is_ok());
-        assert!(check_threads(Some(MAX_THREADS + 1)).is_err());
         assert!(matches!(
             try_zeros("n_samples", usize::MAX / 4),
             Err(LfdError::Memory { .. })

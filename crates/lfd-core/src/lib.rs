@@ -17,7 +17,6 @@
 
 pub mod data;
 pub mod error;
-pub mod linalg;
 pub mod numeric;
 
 pub mod mimic;

@@ -1,7 +1,7 @@
 //! `task`: the three tiers as one model.
 //!
 //! [`TaskModel::fit`] runs
-//! 1. **mimic**: [`crate::gmr::nominal_path`] over all demos (resampled to a common length `T`,
+//! 1. **mimic**: [`crate::mimic::nominal::nominal_path`] over all demos (resampled to a common length `T`,
 //!    points near an obstacle of their demo left out or, with `soft_exclusion`, down-weighted),
 //!    the GMR nominal path `xN` (`T x p`);
 //! 2. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
@@ -16,8 +16,8 @@ use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
-use crate::gmr::{nominal_path, resample, NominalParams};
 use crate::ioc::{IocParams, Progress};
+use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::reward::{Obstacle, Reward};
 use nalgebra::{DMatrix, DVector};
@@ -193,7 +193,7 @@ impl TaskParams {
     }
     /// Threads of the parallel parts (`None`: all cores).
     pub fn with_n_threads(mut self, n: Option<usize>) -> Result<Self> {
-        crate::error::check_threads(n)?;
+        crate::numeric::check_threads(n)?;
         self.n_threads = n;
         Ok(self)
     }
@@ -549,7 +549,7 @@ impl TaskModel {
             self.check_point(&format!("starts[{i}]"), &starts[i])?;
             self.check_point(&format!("goals[{i}]"), &goals[i])?;
         }
-        let results: Vec<Result<Plan>> = crate::linalg::with_threads(n_threads, || {
+        let results: Vec<Result<Plan>> = crate::numeric::with_threads(n_threads, || {
             (0..n)
                 .into_par_iter()
                 .map(|i| {

@@ -1,7 +1,7 @@
 //! Behaviour of the receding-horizon MPC (issue 4, must-show 2-5) and of its path derivatives.
 
-use lfd_core::linalg::SplitMix64;
 use lfd_core::mpc::{plan, plan_batch, MpcParams, Plan, Planner, StepSolver};
+use lfd_core::numeric::SplitMix64;
 use lfd_core::reward::{Obstacle, Reward};
 use lfd_core::LfdError;
 use nalgebra::DMatrix;

@@ -5,11 +5,13 @@
 mod common;
 
 use lfd_core::dmp::{Dmp, DmpParams, ForcingRegression, RolloutSpec};
-use lfd_core::error::{never, MAX_THREADS};
+use lfd_core::error::never;
 use lfd_core::gmm::{CovarianceType, GaussianMixture, GmmParams};
-use lfd_core::gmr::{self, NominalParams};
+use lfd_core::gmr;
 use lfd_core::io;
+use lfd_core::mimic::nominal::{self, NominalParams};
 use lfd_core::mpc::{self, MpcParams, MAX_HORIZON};
+use lfd_core::numeric::MAX_THREADS;
 use lfd_core::reward::{Obstacle, Reward};
 use lfd_core::task::{Demo, TaskModel, TaskParams};
 use lfd_core::LfdError;
@@ -145,7 +147,7 @@ fn thread_counts_are_capped() {
         CovarianceType::Full,
     )
     .unwrap();
-    let r = lfd_core::linalg::with_threads(Some(MAX_THREADS + 1), || m.score_samples(&x));
+    let r = lfd_core::numeric::with_threads(Some(MAX_THREADS + 1), || m.score_samples(&x));
     assert!(matches!(r, Err(LfdError::InvalidParameter { .. })));
 }
 
@@ -450,12 +452,12 @@ fn long_calls_stop_at_the_cancel_hook() {
 
     // k-means++ seeding (seconds on millions of points): polled before every candidate's pass.
     let c = CancelAt::new(3);
-    let mut rng = lfd_core::linalg::SplitMix64::new(0);
+    let mut rng = lfd_core::numeric::SplitMix64::new(0);
     let r = lfd_core::kmeans::kmeans_plusplus_with_cancel(&x, None, 3, &mut rng, &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
     assert_eq!(c.polls.load(Ordering::Relaxed), 3);
-    let mut r1 = lfd_core::linalg::SplitMix64::new(0);
-    let mut r2 = lfd_core::linalg::SplitMix64::new(0);
+    let mut r1 = lfd_core::numeric::SplitMix64::new(0);
+    let mut r2 = lfd_core::numeric::SplitMix64::new(0);
     assert_eq!(
         lfd_core::kmeans::kmeans_plusplus(&x, None, 3, &mut r1).unwrap(),
         lfd_core::kmeans::kmeans_plusplus_with_cancel(&x, None, 3, &mut r2, &never).unwrap()
@@ -471,7 +473,7 @@ fn long_calls_stop_at_the_cancel_hook() {
             .unwrap(),
     );
     let c = CancelAt::new(4);
-    let r = gmr::nominal_path_with_cancel(&pts, &[], &np, &c.hook());
+    let r = nominal::nominal_path_with_cancel(&pts, &[], &np, &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
 
     // MPC: polled once per step, also by every plan of a batch.

@@ -8,7 +8,7 @@
 
 use crate::convert::{matrix, to_array2, Int};
 use crate::error::{run, run_raw, to_py};
-use crate::mpc::{mpc_from, obstacles_from, reward_from};
+use crate::mpc::{obstacles_from, reward_from, PyMpc};
 use lfd_core::ioc::{
     self, Demo, Evaluation, GradientMode, IocParams, IocReport, Iteration, StartReport,
 };
@@ -17,7 +17,7 @@ use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::conversion::FromPyObjectOwned;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyString};
+use pyo3::types::{PyBool, PyString};
 
 type PyDemo<'py> = (
     PyReadonlyArray2<'py, f64>,
@@ -90,7 +90,7 @@ impl PyIocParams {
     #[allow(clippy::too_many_arguments)]
     fn new(
         classes: &Bound<'_, PyAny>,
-        mpc: &Bound<'_, PyDict>,
+        mpc: PyRef<'_, PyMpc>,
         n_starts: Option<&Bound<'_, PyAny>>,
         seed: Option<&Bound<'_, PyAny>>,
         max_iter: Option<&Bound<'_, PyAny>>,
@@ -110,7 +110,7 @@ impl PyIocParams {
             return Err(bad_classes());
         }
         let classes: Vec<String> = classes.extract().map_err(|_| bad_classes())?;
-        let mut p = to_py(IocParams::new(classes))?.with_mpc(mpc_from(mpc)?);
+        let mut p = to_py(IocParams::new(classes))?.with_mpc(mpc.inner.clone());
         if let Some(v) = n_starts {
             p = to_py(p.with_n_starts(int_arg(v, "n_starts")?))?;
         }

@@ -6,9 +6,8 @@
 //!   its argument); the ioc and task bindings take the params out with [`PyMpc::params`].
 //! - `Plan` ([`PyPlan`]) wraps [`Plan`], with array getters.
 //!
-//! Obstacles cross as `(positions (n, p), classes)`. [`mpc_from`] (settings from the dict of
-//! `lfd.MPC._core()`) and [`plan_to_dict`] remain for the ioc and task bindings until they take
-//! a `PyMpc` and return a `PyPlan`.
+//! Obstacles cross as `(positions (n, p), classes)`. [`plan_to_dict`] remains for the task
+//! bindings until they return a `PyPlan`.
 
 use crate::convert::{matrix, opt_int, to_array1, to_array2, Int};
 use crate::error::{run_interruptible, run_sized, to_py};
@@ -17,7 +16,7 @@ use lfd_core::mpc::{self, MpcParams, Plan, StepSolver};
 use lfd_core::reward::{Obstacle, Reward};
 use nalgebra::DMatrix;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -60,63 +59,6 @@ pub fn obstacles_from(
     Ok((0..pos.nrows())
         .map(|j| Obstacle::new(pos.row(j).iter().cloned().collect(), classes[j].clone()))
         .collect())
-}
-
-fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Option<T>> {
-    match d.get_item(key)? {
-        None => Ok(None),
-        Some(v) if v.is_none() => Ok(None),
-        Some(v) => v.extract::<T>().map(Some).map_err(|e| {
-            let e: PyErr = e.into();
-            if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(v.py()) {
-                // an int out of range (e.g. >= 2**64) is a bad value, not a bad type
-                PyValueError::new_err(format!("invalid `{key}`: {e}"))
-            } else {
-                PyTypeError::new_err(format!("`{key}`: {e}"))
-            }
-        }),
-    }
-}
-
-/// Core MPC settings from the dict built by `lfd.MPC`.
-pub fn mpc_from(d: &Bound<'_, PyDict>) -> PyResult<MpcParams> {
-    let mut p = MpcParams::default();
-    if let Some(h) = get::<usize>(d, "horizon")? {
-        p = to_py(p.with_horizon(h))?;
-    }
-    if let Some(lag) = get::<f64>(d, "lag")? {
-        p = to_py(p.with_lag(lag))?;
-    }
-    let a = get::<PyReadonlyArray2<'_, f64>>(d, "A")?;
-    let b = get::<PyReadonlyArray2<'_, f64>>(d, "B")?;
-    match (a, b) {
-        (Some(a), Some(b)) => p = to_py(p.with_linear(&matrix(&a), &matrix(&b)))?,
-        (None, None) => {}
-        (Some(_), None) => return Err(PyValueError::new_err("`B` is required when `A` is given")),
-        (None, Some(_)) => return Err(PyValueError::new_err("`A` is required when `B` is given")),
-    }
-    p = to_py(p.with_u_max(get::<f64>(d, "u_max")?))?;
-    let lo = get::<Vec<f64>>(d, "d_min")?;
-    let hi = get::<Vec<f64>>(d, "d_max")?;
-    match (lo, hi) {
-        (Some(lo), Some(hi)) => p = to_py(p.with_d_bounds(Some((lo, hi))))?,
-        (None, None) => {}
-        _ => {
-            return Err(PyValueError::new_err(
-                "`d_bounds` needs both d_min and d_max",
-            ))
-        }
-    }
-    if let Some(m) = get::<usize>(d, "max_iter")? {
-        p = to_py(p.with_max_iter(m))?;
-    }
-    if let Some(t) = get::<f64>(d, "tol")? {
-        p = to_py(p.with_tol(t))?;
-    }
-    if let Some(s) = get::<String>(d, "solver")? {
-        p = p.with_solver(to_py(StepSolver::from_name(&s))?);
-    }
-    Ok(p)
 }
 
 /// A plan as a dict of arrays (the task bindings' form).

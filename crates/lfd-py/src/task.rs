@@ -8,7 +8,7 @@
 use crate::convert::{matrix, opt_int, to_array2, Int};
 use crate::error::{run, run_interruptible, run_raw, to_py, PyLfdError};
 use crate::gmm::PyGaussianMixture;
-use crate::mpc::{mpc_from, obstacles_from, plan_to_dict};
+use crate::mpc::{obstacles_from, plan_to_dict, PyMpc};
 use lfd_core::io;
 use lfd_core::ioc::Iteration;
 use lfd_core::reward::Obstacle;
@@ -55,7 +55,7 @@ fn task_fit(
     n_samples: Option<Int<usize>>,
     seed: Int<u64>,
     dmp: &Bound<'_, PyDict>,
-    mpc: &Bound<'_, PyDict>,
+    mpc: PyRef<'_, PyMpc>,
     classes: Option<Vec<String>>,
     n_starts: Int<usize>,
     max_iter: Int<usize>,
@@ -83,7 +83,7 @@ fn task_fit(
     )?
     .with_seed(seed)
     .with_soft_exclusion(soft_exclusion)
-    .with_mpc(mpc_from(mpc)?);
+    .with_mpc(mpc.inner.clone());
 
     // `callback(iteration, loss)`: True stops, an exception (Ctrl-C included) aborts and is
     // raised here (crate::progress).

@@ -21,8 +21,7 @@
 //! inputs. With `S_II = L L^T` and `B = L^{-1} S_IO`, the gain is `S_OI S_II^{-1} = B^T L^{-1}` and
 //! `S_k = S_OO - B^T B`, symmetric by construction.
 //!
-//! The nominal path of the mimic tier, built on this, lives in [`crate::mimic::nominal`] (re-exported
-//! here: `gmr::nominal_path`, `gmr::resample`, `gmr::NominalParams`).
+//! The nominal path of the mimic tier, built on this, lives in [`crate::mimic::nominal`].
 
 // The kernels index several fixed-size arrays with the same loop counters, SIMD-style.
 #![allow(clippy::needless_range_loop)]
@@ -30,9 +29,6 @@
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 
-pub use super::nominal::{
-    nominal_path, nominal_path_with_cancel, resample, NominalParams, NominalPath,
-};
 use crate::gmm::GaussianMixture;
 use crate::numeric::exp::exp_neg;
 #[cfg(target_arch = "x86_64")]

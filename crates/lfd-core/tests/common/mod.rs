@@ -4,8 +4,8 @@
 #![allow(dead_code)]
 
 use lfd_core::ioc::Demo;
-use lfd_core::linalg::SplitMix64;
 use lfd_core::mpc::{plan, MpcParams};
+use lfd_core::numeric::SplitMix64;
 use lfd_core::reward::{Obstacle, Reward};
 use nalgebra::DMatrix;
 

@@ -19,12 +19,13 @@
 //! The steps, in the order [`fit`] runs them: [`start_points`], `run_start` per start (its
 //! `lbfgs_run`s, with the `recover` step between restarts), `select_best`, then the report.
 
-use super::loss::{build_pool, evaluate_data, Data, Prior};
+use super::loss::{evaluate_data, Data, Prior};
 use super::params::IocParams;
 use super::report::{IocReport, Iteration, Outcome, StartReport, Termination};
 use crate::data::Demo;
 use crate::error::{LfdError, Result};
-use crate::linalg::SplitMix64;
+use crate::numeric::build_pool;
+use crate::numeric::SplitMix64;
 use crate::reward::Reward;
 use nalgebra::{DMatrix, DVector};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -22,6 +22,7 @@ use super::params::{GradientMode, IocParams};
 use crate::data::Demo;
 use crate::error::{check_finite, LfdError, Result};
 use crate::mpc::{MpcParams, Planner};
+use crate::numeric::build_pool;
 use crate::reward::Reward;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
@@ -372,18 +373,6 @@ pub(super) fn evaluate_data(
         },
         n_forward,
     ))
-}
-
-/// A pool of `n_threads` threads, or `None` for the global pool.
-pub(super) fn build_pool(n_threads: Option<usize>) -> Result<Option<rayon::ThreadPool>> {
-    n_threads
-        .map(|n| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| LfdError::invalid("n_threads", e.to_string()))
-        })
-        .transpose()
 }
 
 /// Loss, gradient (exact or central differences) and `J^T J` at log-parameters `theta`.

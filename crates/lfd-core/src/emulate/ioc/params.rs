@@ -11,12 +11,13 @@
 //!
 //! `n_starts` L-BFGS starts of at most `max_iter` iterations each; the first from `init` (or the
 //! clearance-based start), the others perturbed in log space by `N(0, start_spread^2)` from a
-//! [`crate::linalg::SplitMix64`] seeded by `seed`. The first step has length `first_step`, a
+//! [`crate::numeric::SplitMix64`] seeded by `seed`. The first step has length `first_step`, a
 //! start converges when `|grad F| < gtol |grad F(theta_start)|`; `fd_step` is the step `h` of
 //! the central differences `(L(theta + h e_k) - L(theta - h e_k)) / 2h`.
 
-use crate::error::{check_at_least, check_finite, check_threads, LfdError, Result};
+use crate::error::{check_at_least, check_finite, LfdError, Result};
 use crate::mpc::MpcParams;
+use crate::numeric::check_threads;
 use crate::reward::Reward;
 use serde::{Deserialize, Serialize};
 

@@ -297,7 +297,7 @@ pub fn plan_batch_with_cancel(
             ),
         ));
     }
-    let results: Vec<Result<Plan>> = crate::linalg::with_threads(n_threads, || {
+    let results: Vec<Result<Plan>> = crate::numeric::with_threads(n_threads, || {
         environments
             .par_iter()
             .enumerate()

@@ -353,7 +353,7 @@ impl Dmp {
             .enumerate()
             .map(|(i, c)| (i * CHUNK, c))
             .collect();
-        let out: Vec<Vec<Result<Trajectory>>> = crate::linalg::with_threads(n_threads, || {
+        let out: Vec<Vec<Result<Trajectory>>> = crate::numeric::with_threads(n_threads, || {
             chunks
                 .par_iter()
                 .map(|&(first, c)| {

@@ -269,7 +269,7 @@ impl GmmParams {
 
     /// Threads of the fit (`None`: rayon's global pool; `Some(0)` is rejected).
     pub fn with_n_threads(mut self, n_threads: Option<usize>) -> Result<Self> {
-        crate::error::check_threads(n_threads)?;
+        crate::numeric::check_threads(n_threads)?;
         self.n_threads = n_threads;
         Ok(self)
     }
