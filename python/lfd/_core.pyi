@@ -358,7 +358,7 @@ class IocParams:
     def __init__(
         self,
         classes: Sequence[str],
-        mpc: dict,
+        mpc: Mpc,
         *,
         n_starts: int | None = None,
         seed: int | None = None,
@@ -534,7 +534,7 @@ def task_fit(
     n_samples: int | None,
     seed: int,
     dmp: dict[str, Any],
-    mpc: dict[str, Any],
+    mpc: Mpc,
     classes: list[str] | None,
     n_starts: int,
     max_iter: int,
