@@ -180,7 +180,9 @@ pub fn nominal_path_with_cancel(
     params: &NominalParams,
     cancel: crate::error::Cancel<'_>,
 ) -> Result<NominalPath> {
+    crate::error::poll(cancel)?;
     let st = stack(demos, obstacles, params)?;
+    crate::error::poll(cancel)?; // stacking millions of points takes a noticeable time
     let fit = fit_stacked(&st, &params.gmm, cancel)?;
     let (times, n_excluded, n_points, t) = (st.times, st.n_excluded, st.n_points, st.t);
     let tq = DMatrix::from_column_slice(t, 1, times.as_slice());

@@ -189,6 +189,7 @@ pub fn fit_with_cancel(
         ));
     }
     crate::error::check_finite("X", x.iter())?;
+    crate::error::poll(cancel)?; // the checks and copies before EM are passes over all of X
     let w = check_weights(n, sample_weight)?;
     // leave out the points of weight 0, keeping the order of the others
     let (xc, wc): (std::borrow::Cow<DMatrix<f64>>, Option<Vec<f64>>) = match w {
@@ -202,6 +203,7 @@ pub fn fit_with_cancel(
         }
         other => (std::borrow::Cow::Borrowed(x), other),
     };
+    crate::error::poll(cancel)?;
     let n_pos = xc.nrows();
     let k = params.n_components;
     if n_pos < k {
