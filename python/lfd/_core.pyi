@@ -9,7 +9,6 @@ MemoryError naming the argument that sized it; the long calls (``GmmParams.fit``
 """
 
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -215,17 +214,44 @@ def select_n_components(
 
 # ---- dmp -------------------------------------------------------------------
 
-def dmp_check_params(
-    *, n_basis: int, formulation: str, alpha_z: float, beta_z: float, alpha_s: float, overlap: float,
-    widths: list[float] | None, integrator: str, substeps: int, regression: str, ridge: float,
-    reach_goal: bool = True, rest_at_end: bool = False,
-) -> None: ...
+class DmpParams:
+    """DMP settings, built and checked once by the core (lfd.DMP holds one)."""
+
+    def __init__(
+        self, *, n_basis: int, formulation: str, alpha_z: float, beta_z: float, alpha_s: float,
+        overlap: float, widths: list[float] | None, integrator: str, substeps: int, regression: str,
+        ridge: float, reach_goal: bool = True, rest_at_end: bool = False,
+    ) -> None: ...
+    @property
+    def n_basis(self) -> int: ...
+    @property
+    def formulation(self) -> str: ...
+    @property
+    def alpha_z(self) -> float: ...
+    @property
+    def beta_z(self) -> float: ...
+    @property
+    def alpha_s(self) -> float: ...
+    @property
+    def overlap(self) -> float: ...
+    @property
+    def widths(self) -> list[float] | None: ...
+    @property
+    def integrator(self) -> str: ...
+    @property
+    def substeps(self) -> int: ...
+    @property
+    def regression(self) -> str: ...
+    @property
+    def ridge(self) -> float: ...
+    @property
+    def reach_goal(self) -> bool: ...
+    @property
+    def rest_at_end(self) -> bool: ...
+
 def dmp_fit(
-    path: np.ndarray, dt: float,
+    path: np.ndarray, dt: float, params: DmpParams,
     velocities: np.ndarray | None = None, accelerations: np.ndarray | None = None,
-    *, n_basis: int, formulation: str, alpha_z: float, beta_z: float, alpha_s: float, overlap: float,
-    widths: list[float] | None, integrator: str, substeps: int, regression: str, ridge: float,
-    reach_goal: bool = True, rest_at_end: bool = False,
 ) -> DmpModel: ...
 
 class DmpModel:
@@ -533,7 +559,7 @@ def task_fit(
     exclude_radius: float,
     n_samples: int | None,
     seed: int,
-    dmp: dict[str, Any],
+    dmp: DmpParams,
     mpc: Mpc,
     classes: list[str] | None,
     n_starts: int,

@@ -208,12 +208,26 @@ class DMP:
             rest_at_end=True,
         )
 
-    def _core_params(self) -> dict:
-        """The settings as the core takes them (``beta_z`` and ``alpha_s`` resolved), checked.
+    def _core_params(self):
+        """The core settings (``lfd._core.DmpParams``), built and checked once by the core.
 
-        Types are checked here (TypeError naming the argument), values by the core
-        (``_core.dmp_check_params``: ValueError naming the argument).
+        Types are checked here (TypeError naming the argument), values by the core's setters
+        (ValueError naming the argument). Rebuilt only when an argument changed (``set_params``
+        or attribute assignment).
         """
+        return self._built()[1]
+
+    def _settings(self) -> dict:
+        """The resolved settings (``beta_z`` and ``alpha_s`` filled in) as plain data, checked
+        by the core first: what a model file records."""
+        return dict(self._built()[0])
+
+    def _built(self):
+        args = tuple(getattr(self, k) for k in _PARAM_NAMES)
+        key = tuple(map(id, args))
+        cached = self.__dict__.get("_core_params_cache")
+        if cached is not None and cached[0] == key:
+            return cached[2]
         alpha_z = _real("alpha_z", self.alpha_z)
         beta_z = _real("beta_z", self.beta_z, optional=True)
         alpha_s = _real("alpha_s", self.alpha_s, optional=True)
@@ -233,8 +247,10 @@ class DMP:
             reach_goal=_flag("reach_goal", self.reach_goal),
             rest_at_end=_flag("rest_at_end", self.rest_at_end),
         )
-        _core.dmp_check_params(**p)
-        return p
+        built = (p, _core.DmpParams(**p))
+        # the arguments are kept alive with their ids, so an id cannot be reused by another value
+        self.__dict__["_core_params_cache"] = (key, args, built)
+        return built
 
     def _n_threads(self):
         return _check.threads("n_threads", self.n_threads)
@@ -272,14 +288,14 @@ class DMP:
         -------
         self
         """
-        params = self._core_params()
+        settings, params = self._built()
         self._n_threads()
         p = self._path("path", path)
         dt = _real("dt", dt)
         v = None if velocities is None else self._path("velocities", velocities)
         a = None if accelerations is None else self._path("accelerations", accelerations)
-        self._model = _core.dmp_fit(p, dt, v, a, **params)
-        self._model_params = params
+        self._model = _core.dmp_fit(p, dt, params, v, a)
+        self._model_params = dict(settings)
         return self
 
     @staticmethod
@@ -459,7 +475,7 @@ class DMP:
         """
         model = None if not self.is_fitted else json.loads(self._model.to_json())
         # the file records the resolved settings (beta_z, alpha_s), as version 1 files always did
-        params = {**self._core_params(), "n_threads": self._n_threads()}
+        params = {**self._settings(), "n_threads": self._n_threads()}
         return {"format": _FORMAT, "version": _VERSION, "params": params, "model": model}
 
     @classmethod
@@ -477,7 +493,7 @@ class DMP:
         if not isinstance(params, dict) or set(params) != {*_PARAM_NAMES, "n_threads"}:
             raise ValueError(f"`d['params']` must hold exactly the keys {[*_PARAM_NAMES, 'n_threads']}")
         obj = cls(**params)
-        core = obj._core_params()  # a file's settings are checked on load, fitted or not
+        core = obj._settings()  # a file's settings are checked on load, fitted or not
         obj._n_threads()
         model = d.get("model")
         if model is not None:

@@ -1,4 +1,5 @@
-//! Bindings of lfd-core's `dmp`: `_core.dmp_fit(...)` returns a `_core.DmpModel`.
+//! Bindings of lfd-core's `dmp`: `_core.DmpParams(...)` holds the settings, `_core.dmp_fit(path,
+//! dt, params)` returns a `_core.DmpModel`.
 
 use lfd_core::dmp::{
     Dmp, DmpParams, ForcingRegression, Formulation, Integrator, RolloutSpec, Trajectory,
@@ -46,43 +47,104 @@ fn build_params(
         .map(|p| p.with_reach_goal(reach_goal).with_rest_at_end(rest_at_end))
 }
 
-/// Checks DMP hyper-parameters (raises ValueError naming the first bad one).
-#[pyfunction]
-#[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false))]
-#[allow(clippy::too_many_arguments)]
-fn dmp_check_params(
-    n_basis: Int<i64>,
-    formulation: &str,
-    alpha_z: f64,
-    beta_z: f64,
-    alpha_s: f64,
-    overlap: f64,
-    widths: Option<Vec<f64>>,
-    integrator: &str,
-    substeps: Int<i64>,
-    regression: &str,
-    ridge: f64,
-    reach_goal: bool,
-    rest_at_end: bool,
-) -> PyResult<()> {
-    let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
-    build_params(
-        n_basis,
-        formulation,
-        alpha_z,
-        beta_z,
-        alpha_s,
-        overlap,
-        widths,
-        integrator,
-        substeps,
-        regression,
-        ridge,
-        reach_goal,
-        rest_at_end,
-    )
-    .map_err(PyLfdError)?;
-    Ok(())
+/// DMP settings (`lfd._core.DmpParams`), built and checked once by the core's `with_*` setters
+/// (ValueError naming the first bad argument).
+#[pyclass(module = "lfd._core", name = "DmpParams", frozen)]
+pub struct PyDmpParams {
+    pub inner: DmpParams,
+}
+
+#[pymethods]
+impl PyDmpParams {
+    #[new]
+    #[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        n_basis: Int<i64>,
+        formulation: &str,
+        alpha_z: f64,
+        beta_z: f64,
+        alpha_s: f64,
+        overlap: f64,
+        widths: Option<Vec<f64>>,
+        integrator: &str,
+        substeps: Int<i64>,
+        regression: &str,
+        ridge: f64,
+        reach_goal: bool,
+        rest_at_end: bool,
+    ) -> PyResult<Self> {
+        let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
+        let inner = build_params(
+            n_basis,
+            formulation,
+            alpha_z,
+            beta_z,
+            alpha_s,
+            overlap,
+            widths,
+            integrator,
+            substeps,
+            regression,
+            ridge,
+            reach_goal,
+            rest_at_end,
+        )
+        .map_err(PyLfdError)?;
+        Ok(PyDmpParams { inner })
+    }
+    #[getter]
+    fn n_basis(&self) -> usize {
+        self.inner.n_basis()
+    }
+    #[getter]
+    fn formulation(&self) -> &'static str {
+        self.inner.formulation().as_str()
+    }
+    #[getter]
+    fn alpha_z(&self) -> f64 {
+        self.inner.alpha_z()
+    }
+    #[getter]
+    fn beta_z(&self) -> f64 {
+        self.inner.beta_z()
+    }
+    #[getter]
+    fn alpha_s(&self) -> f64 {
+        self.inner.alpha_s()
+    }
+    #[getter]
+    fn overlap(&self) -> f64 {
+        self.inner.overlap()
+    }
+    #[getter]
+    fn widths(&self) -> Option<Vec<f64>> {
+        self.inner.widths().map(<[f64]>::to_vec)
+    }
+    #[getter]
+    fn integrator(&self) -> &'static str {
+        self.inner.integrator().as_str()
+    }
+    #[getter]
+    fn substeps(&self) -> usize {
+        self.inner.substeps()
+    }
+    #[getter]
+    fn regression(&self) -> &'static str {
+        self.inner.regression().as_str()
+    }
+    #[getter]
+    fn ridge(&self) -> f64 {
+        self.inner.ridge()
+    }
+    #[getter]
+    fn reach_goal(&self) -> bool {
+        self.inner.reach_goal()
+    }
+    #[getter]
+    fn rest_at_end(&self) -> bool {
+        self.inner.rest_at_end()
+    }
 }
 
 fn rows(a: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize, usize) {
@@ -98,47 +160,18 @@ fn vec1(a: Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
     a.map(|a| a.as_array().iter().cloned().collect())
 }
 
-/// Learns a DMP from `path` (n, d) sampled every `dt`.
+/// Learns a DMP from `path` (n, d) sampled every `dt` with the settings `params`.
 #[pyfunction]
-#[pyo3(signature = (path, dt, velocities=None, accelerations=None, *, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (path, dt, params, velocities=None, accelerations=None))]
 fn dmp_fit(
     py: Python<'_>,
     path: PyReadonlyArray2<'_, f64>,
     dt: f64,
+    params: PyRef<'_, PyDmpParams>,
     velocities: Option<PyReadonlyArray2<'_, f64>>,
     accelerations: Option<PyReadonlyArray2<'_, f64>>,
-    n_basis: Int<i64>,
-    formulation: &str,
-    alpha_z: f64,
-    beta_z: f64,
-    alpha_s: f64,
-    overlap: f64,
-    widths: Option<Vec<f64>>,
-    integrator: &str,
-    substeps: Int<i64>,
-    regression: &str,
-    ridge: f64,
-    reach_goal: bool,
-    rest_at_end: bool,
 ) -> PyResult<PyDmp> {
-    let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
-    let params = build_params(
-        n_basis,
-        formulation,
-        alpha_z,
-        beta_z,
-        alpha_s,
-        overlap,
-        widths,
-        integrator,
-        substeps,
-        regression,
-        ridge,
-        reach_goal,
-        rest_at_end,
-    )
-    .map_err(PyLfdError)?;
+    let params = &params.inner;
     let (p, n, d) = rows(&path);
     let vel = velocities.as_ref().map(rows);
     let acc = accelerations.as_ref().map(rows);
@@ -156,7 +189,7 @@ fn dmp_fit(
     }
     let inner = run(py, || {
         Dmp::fit(
-            &params,
+            params,
             &p,
             n,
             d,
@@ -436,50 +469,6 @@ impl PyDmp {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyDmp>()?;
     m.add_function(wrap_pyfunction!(dmp_fit, m)?)?;
-    m.add_function(wrap_pyfunction!(dmp_check_params, m)?)?;
+    m.add_class::<PyDmpParams>()?;
     Ok(())
-}
-
-/// Core DMP settings from the keyword dict of `lfd.DMP` (its `_core_params()`), for the task
-/// model's bindings.
-pub fn params_from_kwargs(d: &Bound<'_, pyo3::types::PyDict>) -> PyResult<DmpParams> {
-    /// A setting added later: optional, with the value `lfd.DMP` gives it by default.
-    fn flag(d: &Bound<'_, pyo3::types::PyDict>, key: &str, default: bool) -> PyResult<bool> {
-        match d.get_item(key)? {
-            Some(v) => v
-                .extract::<bool>()
-                .map_err(|e| pyo3::exceptions::PyTypeError::new_err(format!("`dmp.{key}`: {e}"))),
-            None => Ok(default),
-        }
-    }
-    fn item<'py, T: pyo3::conversion::FromPyObjectOwned<'py>>(
-        d: &Bound<'py, pyo3::types::PyDict>,
-        key: &str,
-    ) -> PyResult<T> {
-        match d.get_item(key)? {
-            Some(v) => v.extract::<T>().map_err(|e| {
-                let e: PyErr = e.into();
-                pyo3::exceptions::PyTypeError::new_err(format!("`dmp.{key}`: {e}"))
-            }),
-            None => Err(pyo3::exceptions::PyValueError::new_err(format!(
-                "`dmp`: missing setting `{key}`"
-            ))),
-        }
-    }
-    Ok(build_params(
-        item::<Int<i64>>(d, "n_basis")?.get("dmp.n_basis")?,
-        &item::<String>(d, "formulation")?,
-        item(d, "alpha_z")?,
-        item(d, "beta_z")?,
-        item(d, "alpha_s")?,
-        item(d, "overlap")?,
-        item(d, "widths")?,
-        &item::<String>(d, "integrator")?,
-        item::<Int<i64>>(d, "substeps")?.get("dmp.substeps")?,
-        &item::<String>(d, "regression")?,
-        item(d, "ridge")?,
-        flag(d, "reach_goal", true)?,
-        flag(d, "rest_at_end", false)?,
-    )
-    .map_err(PyLfdError)?)
 }

@@ -54,7 +54,7 @@ fn task_fit(
     exclude_radius: f64,
     n_samples: Option<Int<usize>>,
     seed: Int<u64>,
-    dmp: &Bound<'_, PyDict>,
+    dmp: PyRef<'_, crate::dmp::PyDmpParams>,
     mpc: PyRef<'_, PyMpc>,
     classes: Option<Vec<String>>,
     n_starts: Int<usize>,
@@ -67,7 +67,7 @@ fn task_fit(
     let n_samples = opt_int(n_samples, "n_samples")?;
     let seed = seed.get("seed")?;
     let demos = demos_from(demos)?;
-    let dmp_params = crate::dmp::params_from_kwargs(dmp)?;
+    let dmp_params = dmp.inner.clone();
     let n_threads = opt_int(n_threads, "n_threads")?;
     let (n_starts, max_iter) = (n_starts.get("n_starts")?, max_iter.get("max_iter")?);
     let params = to_py(
