@@ -49,7 +49,9 @@ def _scenario(name: str, seed: int):
 
 
 def _model(sc, args) -> lfd.TaskModel:
-    kw = {"mpc": sc.mpc, "exclude_radius": args.exclude_radius, "seed": 0}
+    kw = {"mpc": sc.mpc, "seed": 0}
+    if args.exclude_radius is not None:
+        kw["exclude_radius"] = args.exclude_radius
     if args.formulation is not None:
         kw["dmp"] = lfd.DMP(formulation=args.formulation)
     if args.n_components is not None:
@@ -115,7 +117,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--formulation", default=None, help="DMP formulation (default: the TaskModel's)")
     ap.add_argument("--n-components", default=None, help="K or 'auto' (default: the TaskModel's)")
-    ap.add_argument("--exclude-radius", type=float, default=0.03)
+    ap.add_argument("--exclude-radius", type=float, default=None, help="default: the TaskModel's")
     ap.add_argument("--soft-exclusion", action="store_true", help="down-weight points near obstacles")
     ap.add_argument("--json", default=None, help="write every number to this file")
     args = ap.parse_args(argv)

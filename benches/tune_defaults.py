@@ -24,13 +24,13 @@ from lfd import model_selection as ms
 from lfd import scenarios  # the paper's scenarios: lfd.paper.scenarios after issue 11
 
 GRID = {
-    "n_components": [3, 4, 5],
+    "n_components": [3, 4, 5, 6, 8],
     "exclude_radius": [0.0, 0.03],
     "dmp__formulation": ["invariant", "2013"],
     "mpc__horizon": [5, 10],
 }
 #: TaskModel's documented defaults on these settings (the horizon is lfd.MPC's and the scenarios').
-DEFAULTS = {"n_components": 4, "exclude_radius": 0.0, "dmp__formulation": "invariant", "mpc__horizon": 10}
+DEFAULTS = {"n_components": 5, "exclude_radius": 0.0, "dmp__formulation": "invariant", "mpc__horizon": 10}
 MM2 = 1e6
 
 
@@ -41,12 +41,21 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", default="corridor,sweep")
     ap.add_argument("--jobs", type=int, default=os.cpu_count())
     ap.add_argument("--horizons", default="5,10", help="the MPC horizons of the grid (default 5,10)")
+    ap.add_argument("--ks", default="3,4,5,6,8", help="the n_components of the grid (default 3,4,5,6,8)")
+    ap.add_argument("--radii", default="0,0.03", help="the exclude_radius values (default 0,0.03)")
+    ap.add_argument("--forms", default="invariant,2013", help="the DMP forms (default invariant,2013)")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
-    grid = dict(GRID, mpc__horizon=[int(h) for h in args.horizons.split(",")])
+    grid = dict(
+        GRID,
+        n_components=[int(k) for k in args.ks.split(",")],
+        exclude_radius=[float(r) for r in args.radii.split(",")],
+        dmp__formulation=args.forms.split(","),
+        mpc__horizon=[int(h) for h in args.horizons.split(",")],
+    )
     out = {"grid": grid, "defaults": DEFAULTS, "runs": []}
     candidates = ms.parameter_grid(grid)
-    default_index = candidates.index(DEFAULTS)
+    default_index = candidates.index(DEFAULTS) if DEFAULTS in candidates else -1
     for name in args.scenarios.split(","):
         per_seed = []
         for seed in seeds:
@@ -65,7 +74,8 @@ def main(argv=None) -> int:
                                 "mse_r": [r["mse_r"].tolist() for r in s.results_]})  # fmt: skip
             print(f"{name} seed {seed}: {len(candidates)} x {s.n_splits_} fits in {secs:.0f} s; "
                   f"best {s.best_params_} MSE_R {min(mse) * MM2:.3f} mm^2; "
-                  f"defaults {mse[default_index] * MM2:.3f} mm^2", flush=True)  # fmt: skip
+                  f"defaults {mse[default_index] * MM2 if default_index >= 0 else float('nan'):.3f} mm^2",
+                  flush=True)  # fmt: skip
             if args.json:
                 with open(args.json, "w") as f:
                     json.dump(out, f, indent=1)

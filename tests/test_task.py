@@ -30,7 +30,8 @@ def fitted():
 
 def test_mimic_and_imitate_tiers_equal_the_standalone_pieces(fitted):
     demos, m = fitted
-    nom, cov = lfd.nominal_path(demos, n_components=4, exclude_radius=0.0, seed=0)
+    nom, cov = lfd.nominal_path(demos, n_components=m.n_components_, exclude_radius=0.0, seed=0)
+    assert m.n_components_ == 5  # the default (docs/model-selection.md)
     np.testing.assert_array_equal(m.nominal_, nom)
     np.testing.assert_array_equal(m.nominal_cov_, cov)
     T = nom.shape[0]
@@ -422,7 +423,7 @@ def test_soft_exclusion_down_weights_points_near_obstacles(fitted, tmp_path):
     d2 = [np.min([np.sum((d.points - o.position) ** 2, axis=1) for o in d.obstacles], axis=0) for d in demos]
     w = np.concatenate([1 - np.exp(-v / r**2) for v in d2])
     assert 0.0 < w.min() < 0.5 and w.max() <= 1.0
-    gm = lfd.GaussianMixture(4, seed=0).fit(x, sample_weight=w)
+    gm = lfd.GaussianMixture(m.n_components_, seed=0).fit(x, sample_weight=w)
     mean, _ = gm.regress(t[:, None], in_dims=(0,))
     np.testing.assert_allclose(m.nominal_, mean, rtol=0, atol=1e-10)
     assert np.abs(m.nominal_ - lfd.TaskModel(exclude_radius=r, max_iter=2).fit(demos).nominal_).max() > 1e-6

@@ -629,9 +629,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument(
         "--components",
         type=_components,
-        default=4,
+        default=5,
         metavar="K",
-        help="GMM components, or 'auto' for the K in 1-10 with the lowest BIC (default 4)",
+        help="GMM components, or 'auto' for the K in 1-10 with the lowest BIC (default 5)",
     )
     f.add_argument(
         "--exclude-radius",

@@ -341,8 +341,9 @@ class TaskModel:
 
     Parameters
     ----------
-    n_components : int or "auto", default 4
-        GMM components (the paper's K). ``"auto"``: the K in 1 to 10 with the smallest BIC of
+    n_components : int or "auto", default 5
+        GMM components (the paper's K; the paper used 4, 5 is what leave-one-out cross-validation
+        picks on the corridor, sweep and reach3d scenarios, docs/model-selection.md). ``"auto"``: the K in 1 to 10 with the smallest BIC of
         the mixture over the demos' points (:func:`select_n_components`, seeded with ``seed``);
         the chosen K is ``n_components_`` after the fit.
     exclude_radius : float, default 0.0
@@ -412,7 +413,7 @@ class TaskModel:
 
     def __init__(
         self,
-        n_components=4,
+        n_components=5,
         exclude_radius: float = 0.0,
         n_samples: Optional[int] = None,
         dmp=None,

@@ -31,7 +31,9 @@ pub use crate::ioc::Demo;
 /// setters, plus what only the task has (the IOC's classes, starts, iterations and threads are
 /// turned into [`IocParams`] at fit time, when the classes are known).
 ///
-/// Defaults (set in [`TaskParams::default`]): `n_components = 4` (the paper's K),
+/// Defaults (set in [`TaskParams::default`]): `n_components = 5` (the K that leave-one-out
+/// cross-validation picks on the corridor, sweep and reach3d scenarios, docs/model-selection.md;
+/// the paper used 4),
 /// `exclude_radius = 0` (no point left out), `soft_exclusion = false` (points within
 /// `exclude_radius` left out, not down-weighted), `n_samples = None` (the first demo's length),
 /// `seed = 0`, the DMP defaults of [`DmpParams::default`] but with the frame-invariant form
@@ -116,7 +118,7 @@ impl From<TaskParams> for TaskParamsRepr {
 impl Default for TaskParams {
     fn default() -> Self {
         TaskParams {
-            nominal: NominalParams::new(4).expect("4 components are valid"),
+            nominal: NominalParams::new(5).expect("5 components are valid"),
             seed: 0,
             dmp: DmpParams::default().with_formulation(Formulation::Invariant),
             mpc: MpcParams::default(),
