@@ -33,7 +33,9 @@ def test_a_version_1_file_loads_and_plans_as_when_it_was_written():
     np.testing.assert_array_equal(m.nominal_, ref["nominal"])
     np.testing.assert_array_equal(m.reward_.theta, ref["theta"])
     path = m.reproduce(goal=ref["goal"], obstacles=[lfd.Obstacle(ref["obstacle"], "marker")])
-    np.testing.assert_array_equal(path, ref["path"])
+    # Within a few ulp: the DMP's exponential is the kernels' one since issue 11 (the same algorithm,
+    # evaluated in another order), so single samples differ in the last bit (2.8e-17 m at most).
+    np.testing.assert_allclose(path, ref["path"], rtol=1e-15, atol=1e-18)
     np.testing.assert_allclose(m.score(_demos())["mse_r"], ref["score_mse_r"], rtol=1e-12, atol=0)
 
 

@@ -131,7 +131,8 @@ def test_version_1_file_saved_by_an_earlier_lfd_loads():
     t = np.linspace(0.0, 1.0, 60)
     path = np.column_stack([np.sin(3 * t), t**2])
     fresh = lfd.DMP(n_basis=12, formulation="2002", regression="lwr").fit(path, t[1])
-    np.testing.assert_allclose(m.weights_, fresh.weights_, rtol=0, atol=1e-12)
+    # A few ulp (weights up to 2.5e4; the exponential is the kernels' one since issue 11).
+    np.testing.assert_allclose(m.weights_, fresh.weights_, rtol=2e-15, atol=0)
     np.testing.assert_allclose(m.rollout()[0], fresh.rollout()[0], rtol=0, atol=1e-12)
     # written back unchanged
     assert m.to_dict() == d

@@ -13,8 +13,8 @@
 //! The normalised activations are evaluated stably for any widths (exponents shifted by their
 //! minimum) and truncated where they fall below `exp(-40)` of the largest.
 
-use super::fastexp::exp_neg;
 use super::{Dmp, DmpParams, CANCEL_STEPS};
+use crate::numeric::exp_neg;
 use crate::{LfdError, Result};
 
 /// Basis activations whose exponent exceeds the smallest one by more than this contribute less
@@ -24,7 +24,7 @@ pub(super) const EXP_CUTOFF: f64 = 40.0;
 /// The phase `s(t) = exp(-alpha_s t / tau)`.
 #[inline(always)]
 pub(super) fn phase(alpha_s: f64, t: f64, tau: f64) -> f64 {
-    exp_neg(alpha_s * t / tau)
+    exp_neg(-(alpha_s * t / tau))
 }
 
 impl DmpParams {
@@ -97,7 +97,7 @@ impl Basis {
         // that it vectorises.
         for (o, &ei) in out[lo..hi].iter_mut().zip(&e[lo..hi]) {
             let x = ei - emin;
-            *o = if x <= EXP_CUTOFF { exp_neg(x) } else { 0.0 };
+            *o = if x <= EXP_CUTOFF { exp_neg(-x) } else { 0.0 };
         }
         let sum: f64 = out[lo..hi].iter().sum();
         let inv = 1.0 / sum;

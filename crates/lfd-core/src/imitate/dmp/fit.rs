@@ -24,8 +24,8 @@
 //! they are set to zero and the rollout lags the demonstration over its last samples.
 
 use super::basis::{phase, Basis, EXP_CUTOFF};
-use super::fastexp::exp_neg;
 use super::{Dmp, DmpParams, ForcingRegression, Formulation, DEGENERATE_AMPLITUDE};
+use crate::numeric::exp_neg;
 use crate::{LfdError, Result};
 
 /// `numpy.gradient` of a column sampled at `dt`: central differences inside, first-order
@@ -225,7 +225,7 @@ fn lwr(basis: &Basis, s: &[f64], target: &[f64], dim: usize, ridge: f64) -> Vec<
             if x > EXP_CUTOFF {
                 continue;
             }
-            let p = exp_neg(x) * sk;
+            let p = exp_neg(-x) * sk;
             den += p * sk;
             for (nd, &t) in num.iter_mut().zip(&target[k * dim..(k + 1) * dim]) {
                 *nd += p * t;

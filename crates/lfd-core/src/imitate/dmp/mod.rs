@@ -19,7 +19,7 @@
 //! * [`fit`]: the target forcing of a demonstration and its regression ([`Dmp::fit`]);
 //! * [`rollout`]: [`RolloutSpec`], the integration grid and the (batch) rollouts;
 //! * [`integrate`]: the integration loop and the goal correction (`reach_goal`);
-//! * `fastexp`: the fast `exp(-x)` of the basis and phase.
+//! * the basis and the phase use the kernels' exponential, `crate::numeric::exp_neg`.
 //!
 //! This file holds the fitted model [`Dmp`], its accessors and its serde form, and
 //! [`Trajectory`].
@@ -29,7 +29,6 @@ use serde::{Deserialize, Serialize};
 use crate::{LfdError, Result};
 
 pub mod basis;
-mod fastexp;
 pub mod fit;
 pub mod formulation;
 pub mod integrate;
