@@ -26,6 +26,7 @@ pub mod imitate;
 pub use imitate::dmp;
 
 pub mod emulate;
+pub use emulate::online;
 pub use emulate::{frame, ioc, mpc, reward};
 
 pub mod io;

@@ -10,8 +10,11 @@
 //!   control differentiates through.
 //! - [`ioc`]: inverse optimal control: the reward's `theta` fitted so that the MPC reproduces
 //!   the demonstrations (loss, gradient by implicit differentiation, driver, report).
+//! - [`online`]: the planner stepped one control tick at a time around obstacles that move
+//!   (constant-velocity prediction, phase stopping, no allocation per tick).
 
 pub mod frame;
 pub mod ioc;
 pub mod mpc;
+pub mod online;
 pub mod reward;

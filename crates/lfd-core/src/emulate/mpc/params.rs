@@ -401,14 +401,14 @@ impl MpcParams {
 
 /// The settings resolved for one path: `A`, `B` (stride 2), the command box, the rest as is.
 #[derive(Debug, Clone)]
-pub(super) struct Checked {
-    pub(super) m: usize,
-    pub(super) a: [f64; 4],
-    pub(super) b: [f64; 4],
-    pub(super) lo: [f64; 2],
-    pub(super) hi: [f64; 2],
-    pub(super) horizon: usize,
-    pub(super) max_iter: usize,
-    pub(super) tol: f64,
-    pub(super) solver: StepSolver,
+pub(crate) struct Checked {
+    pub(crate) m: usize,
+    pub(crate) a: [f64; 4],
+    pub(crate) b: [f64; 4],
+    pub(crate) lo: [f64; 2],
+    pub(crate) hi: [f64; 2],
+    pub(crate) horizon: usize,
+    pub(crate) max_iter: usize,
+    pub(crate) tol: f64,
+    pub(crate) solver: StepSolver,
 }

@@ -31,22 +31,22 @@ use nalgebra::DMatrix;
 
 /// Scratch buffers of a plan (allocated once, reused by every step).
 #[derive(Debug, Clone)]
-pub(super) struct Work {
-    pub(super) dk: Vec<[f64; 2]>,
-    pub(super) gk: Vec<[f64; 2]>,
-    pub(super) hk: Vec<[f64; 4]>,
-    pub(super) sk: Vec<[f64; 4]>,
-    pub(super) g: Vec<f64>,
-    pub(super) h: Vec<f64>,
-    pub(super) hff: Vec<f64>,
-    pub(super) step: Vec<f64>,
-    pub(super) trial: Vec<f64>,
-    pub(super) rhs: Vec<f64>,
-    pub(super) free: Vec<usize>,
+pub(crate) struct Work {
+    pub(crate) dk: Vec<[f64; 2]>,
+    pub(crate) gk: Vec<[f64; 2]>,
+    pub(crate) hk: Vec<[f64; 4]>,
+    pub(crate) sk: Vec<[f64; 4]>,
+    pub(crate) g: Vec<f64>,
+    pub(crate) h: Vec<f64>,
+    pub(crate) hff: Vec<f64>,
+    pub(crate) step: Vec<f64>,
+    pub(crate) trial: Vec<f64>,
+    pub(crate) rhs: Vec<f64>,
+    pub(crate) free: Vec<usize>,
 }
 
 impl Work {
-    pub(super) fn new(n_max: usize, h_max: usize) -> Self {
+    pub(crate) fn new(n_max: usize, h_max: usize) -> Self {
         Work {
             dk: vec![[0.0; 2]; h_max],
             gk: vec![[0.0; 2]; h_max],
@@ -65,20 +65,20 @@ impl Work {
 
 /// Whether `u` sits on the (finite) bound `b`, within `rel (1 + |b|)`.
 #[inline]
-pub(super) fn at_bound(u: f64, b: f64, rel: f64) -> bool {
+pub(crate) fn at_bound(u: f64, b: f64, rel: f64) -> bool {
     b.is_finite() && (u - b).abs() <= rel * (1.0 + b.abs())
 }
 
 /// A prepared planning problem: one nominal path, one environment, one reward.
 #[derive(Debug, Clone)]
 pub struct Planner {
-    pub(super) reward: Reward,
-    pub(super) frame: Frame,
-    pub(super) nominal: Vec<[f64; 3]>,
-    pub(super) p: usize,
-    pub(super) cfg: Checked,
+    pub(crate) reward: Reward,
+    pub(crate) frame: Frame,
+    pub(crate) nominal: Vec<[f64; 3]>,
+    pub(crate) p: usize,
+    pub(crate) cfg: Checked,
     /// The reward along the path in normal coordinates.
-    pub(super) form: NormalForm<2>,
+    pub(crate) form: NormalForm<2>,
 }
 
 impl Planner {
@@ -173,7 +173,7 @@ impl Planner {
     }
 
     /// Cost of step `t` (`order` 0), plus its gradient in `ws.g` (1) and Hessian in `ws.h` (2).
-    pub(super) fn eval(
+    pub(crate) fn eval(
         &self,
         t: usize,
         h: usize,
@@ -274,7 +274,7 @@ impl Planner {
         Ok(DMatrix::from_row_slice(n, n, &ws.h[..n * n]))
     }
 
-    pub(super) fn check_step(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<(usize, [f64; 2])> {
+    pub(crate) fn check_step(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<(usize, [f64; 2])> {
         let m = self.cfg.m;
         if t + 1 >= self.len() {
             return Err(LfdError::invalid(
@@ -305,12 +305,12 @@ impl Planner {
     }
 
     #[inline]
-    pub(super) fn bounds(&self, i: usize) -> (f64, f64) {
+    pub(crate) fn bounds(&self, i: usize) -> (f64, f64) {
         let c = i % self.cfg.m;
         (self.cfg.lo[c], self.cfg.hi[c])
     }
 
-    pub(super) fn projected_gradient(&self, u: &[f64], g: &[f64]) -> f64 {
+    pub(crate) fn projected_gradient(&self, u: &[f64], g: &[f64]) -> f64 {
         let mut pg = 0.0f64;
         for i in 0..u.len() {
             let (lo, hi) = self.bounds(i);

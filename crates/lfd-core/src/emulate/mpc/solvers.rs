@@ -55,7 +55,7 @@ impl Planner {
     }
 
     /// Solves one step in place: returns (iterations, converged, projected gradient).
-    pub(super) fn solve(
+    pub(crate) fn solve(
         &self,
         t: usize,
         h: usize,

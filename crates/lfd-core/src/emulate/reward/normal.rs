@@ -109,39 +109,8 @@ impl<const K: usize> NormalForm<K> {
             }
             let start = obs.len();
             for o in obstacles {
-                let r = &r_inv[o.class];
-                let mut w = [0.0; 3];
-                let mut a = 0.0;
-                for i in 0..p {
-                    w[i] = xn[i] - o.pos[i];
-                    a += r[i] * w[i] * w[i];
-                }
-                let mut b = [0.0; K];
-                let mut c = [[0.0; K]; K];
-                for e in 0..k {
-                    b[e] = (0..p).map(|i| n[e][i] * r[i] * w[i]).sum();
-                    for l in 0..k {
-                        c[e][l] = (0..p).map(|i| r[i] * n[e][i] * n[l][i]).sum();
-                    }
-                }
-                let min_exponent = match k {
-                    _ if k == p => 0.0,
-                    1 => a - b[0] * b[0] / c[0][0],
-                    _ => {
-                        let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
-                        a - (c[1][1] * b[0] * b[0] - 2.0 * c[0][1] * b[0] * b[1]
-                            + c[0][0] * b[1] * b[1])
-                            / det
-                    }
-                };
-                if min_exponent <= PRUNE_EXPONENT {
-                    obs.push(ObsConst {
-                        a,
-                        b,
-                        c,
-                        w,
-                        class: o.class,
-                    });
+                if let Some(c) = obs_const(p, k, &r_inv[o.class], xn, n, &o.pos, o.class) {
+                    obs.push(c);
                 }
             }
             stages.push(Stage {
@@ -159,6 +128,53 @@ impl<const K: usize> NormalForm<K> {
             basis,
             stages,
             obs,
+        }
+    }
+
+    /// Room for `n` obstacle records without reallocating (the online planner's window).
+    pub(crate) fn reserve_obstacles(&mut self, n: usize) {
+        self.obs.reserve(n.saturating_sub(self.obs.len()));
+    }
+
+    /// Drops every obstacle record of samples `clear` and rebuilds those of samples
+    /// `s0 + 1 ..= s0 + h` for the obstacles at `obstacles[j].pos + k step[j]` at sample
+    /// `s0 + k` (constant-velocity prediction; `step` empty: the obstacles do not move), with the
+    /// constants and pruning of [`NormalForm::new`]. It does not allocate once
+    /// [`NormalForm::reserve_obstacles`] made room for `h` times the obstacles.
+    pub(crate) fn set_window(
+        &mut self,
+        nominal: &[[f64; 3]],
+        clear: std::ops::Range<usize>,
+        s0: usize,
+        h: usize,
+        obstacles: &[Resolved],
+        step: &[[f64; 3]],
+    ) {
+        for st in &mut self.stages[clear] {
+            st.start = 0;
+            st.end = 0;
+        }
+        self.obs.clear();
+        let (p, k) = (self.p, self.k);
+        for kk in 1..=h {
+            let s = s0 + kk;
+            let start = self.obs.len();
+            for (j, o) in obstacles.iter().enumerate() {
+                let mut pos = o.pos;
+                if let Some(v) = step.get(j) {
+                    for i in 0..p {
+                        pos[i] += kk as f64 * v[i];
+                    }
+                }
+                let r = &self.r_inv[o.class];
+                if let Some(c) = obs_const(p, k, r, &nominal[s], &self.basis[s], &pos, o.class) {
+                    self.obs.push(c);
+                }
+            }
+            let end = self.obs.len();
+            let st = &mut self.stages[s];
+            st.start = start;
+            st.end = end;
         }
     }
 
@@ -279,6 +295,43 @@ impl<const K: usize> NormalForm<K> {
             }
         }
     }
+}
+
+/// One obstacle's constants at one sample (`xn`, basis `n`), or `None` when it is pruned
+/// (its exponent exceeds [`PRUNE_EXPONENT`] on the whole normal line).
+#[inline]
+fn obs_const<const K: usize>(
+    p: usize,
+    k: usize,
+    r: &[f64; 3],
+    xn: &[f64; 3],
+    n: &[[f64; 3]; K],
+    pos: &[f64; 3],
+    class: usize,
+) -> Option<ObsConst<K>> {
+    let mut w = [0.0; 3];
+    let mut a = 0.0;
+    for i in 0..p {
+        w[i] = xn[i] - pos[i];
+        a += r[i] * w[i] * w[i];
+    }
+    let mut b = [0.0; K];
+    let mut c = [[0.0; K]; K];
+    for e in 0..k {
+        b[e] = (0..p).map(|i| n[e][i] * r[i] * w[i]).sum();
+        for l in 0..k {
+            c[e][l] = (0..p).map(|i| r[i] * n[e][i] * n[l][i]).sum();
+        }
+    }
+    let min_exponent = match k {
+        _ if k == p => 0.0,
+        1 => a - b[0] * b[0] / c[0][0],
+        _ => {
+            let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+            a - (c[1][1] * b[0] * b[0] - 2.0 * c[0][1] * b[0] * b[1] + c[0][0] * b[1] * b[1]) / det
+        }
+    };
+    (min_exponent <= PRUNE_EXPONENT).then_some(ObsConst { a, b, c, w, class })
 }
 
 /// `delta = w + N d`, `Rinv delta` and `e = exp(-delta^T Rinv delta)` of one obstacle.
