@@ -19,6 +19,7 @@ from . import gmm as _gmm  # noqa: I001
 from . import io, metrics, model_selection, paper  # noqa: F401
 from . import ioc as _ioc
 from . import mpc as _mpc
+from . import online as _online
 from . import task as _task
 from ._core import __version__
 from .demo import Demo, Obstacle
@@ -27,6 +28,7 @@ from .errors import ConvergenceError, LfdError, LfdWarning, LinAlgError, NotFitt
 from .gmm import *  # noqa: F403
 from .ioc import *  # noqa: F403
 from .mpc import *  # noqa: F403
+from .online import *  # noqa: F403
 from .task import *  # noqa: F403
 
 # lfd.scenarios, lfd.experiments, lfd.baselines: the former paths of the lfd.paper modules, kept
@@ -50,5 +52,6 @@ __all__ = [
     *_dmp.__all__,
     *_mpc.__all__,
     *_ioc.__all__,
+    *_online.__all__,
     *_task.__all__,
 ]

@@ -374,6 +374,37 @@ def plan_batch(
     n_threads: int | None = None,
 ) -> list[Plan]: ...
 
+# ---- online ----------------------------------------------------------------
+
+class OnlinePlanner:
+    def __init__(
+        self,
+        nominal: np.ndarray,
+        reward: Reward,
+        mpc: Mpc,
+        max_obstacles: int,
+        dt: float,
+        phase_gain: float,
+    ) -> None: ...
+    def step(
+        self,
+        obstacles: np.ndarray,
+        velocities: np.ndarray | None = None,
+        actual: np.ndarray | None = None,
+        classes: list[str] | None = None,
+    ) -> np.ndarray: ...
+    def reset(self) -> None: ...
+    @property
+    def done(self) -> bool: ...
+    @property
+    def sample(self) -> int: ...
+    @property
+    def phase(self) -> float: ...
+    @property
+    def position(self) -> np.ndarray: ...
+    @property
+    def n_samples(self) -> int: ...
+
 
 # ---- ioc -------------------------------------------------------------------
 # Demos as (points (T, p), obstacle positions (n, p), obstacle classes); nominals as a list of

@@ -940,3 +940,45 @@ class TaskModel:
         soft = ", soft_exclusion=True" if self.soft_exclusion else ""
         settings = f"n_components={self.n_components!r}, exclude_radius={self.exclude_radius}{soft}"
         return f"TaskModel({settings}; {state})"
+
+    def online(self, start=None, goal=None, duration=None, dt=None, max_obstacles: int = 16,
+               phase_gain: float = 1e4):  # fmt: skip
+        """An :class:`lfd.OnlinePlanner` for the task from ``start`` to ``goal``: replanning at
+        every control tick around obstacles that move, with the learnt reward and the model's MPC.
+
+        The DMP carries the nominal path to ``start`` and ``goal`` (:meth:`nominal_for`), timed
+        over ``duration`` seconds (default 1, the DMP's learnt timing) and resampled in time to
+        one sample per control period ``dt`` (default: the nominal's own ``duration / (T - 1)``).
+
+        Parameters
+        ----------
+        start, goal : array_like (p,), optional
+            Default: the nominal path's own.
+        duration : float, optional
+            Seconds the motion takes (default 1).
+        dt : float, optional
+            Control period in seconds; the planner has ``round(duration / dt) + 1`` samples.
+        max_obstacles : int, default 16
+        phase_gain : float, default 1e4
+            See :class:`lfd.OnlinePlanner`.
+
+        Returns
+        -------
+        lfd.OnlinePlanner
+        """
+        from .online import OnlinePlanner
+
+        nominal = self.nominal_for(start, goal)
+        duration = 1.0 if duration is None else _check.real("duration", duration, 0.0, lo_open=True)
+        if dt is None:
+            step = duration / (nominal.shape[0] - 1)
+        else:
+            step = _check.real("dt", dt, 0.0, lo_open=True)
+            n = int(round(duration / step)) + 1
+            if n < 2:
+                raise ValueError(f"`dt` must be at most `duration` ({duration}), got {step}")
+            if n > 10_000_000:
+                raise ValueError(f"`dt` gives {n} samples over `duration`; at most 10 000 000")
+            nominal = np.ascontiguousarray(_resample(nominal, n))
+        return OnlinePlanner(nominal, self.reward_, self._mpc(), max_obstacles=max_obstacles,
+                             dt=step, phase_gain=phase_gain)  # fmt: skip

@@ -12,6 +12,7 @@ mod dmp;
 mod gmm;
 mod ioc;
 mod mpc;
+mod online;
 mod progress;
 mod task;
 
@@ -22,6 +23,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     gmm::register(m)?;
     dmp::register(m)?;
     mpc::register(m)?;
+    online::register(m)?;
     ioc::register(m)?;
     task::register(m)?;
     Ok(())

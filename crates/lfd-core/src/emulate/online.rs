@@ -248,6 +248,81 @@ impl OnlinePlanner {
         }
     }
 
+    /// Checks the shape of an array argument of [`OnlinePlanner::step`] given as an n-d array
+    /// (the bindings' case): `obstacles` and `velocities` are `(n, p)` (`(0,)` for none; the
+    /// velocities' shape must equal the obstacles', passed as `like`), `actual` is `(p,)`.
+    /// Returns the number of rows.
+    ///
+    /// # Errors
+    /// A shape error naming `name`.
+    pub fn check_shape(
+        &self,
+        name: &str,
+        shape: &[usize],
+        like: Option<&[usize]>,
+    ) -> Result<usize> {
+        let p = self.planner.p;
+        let fmt = |s: &[usize]| {
+            let inner: Vec<String> = s.iter().map(|v| v.to_string()).collect();
+            if s.len() == 1 {
+                format!("({},)", inner[0])
+            } else {
+                format!("({})", inner.join(", "))
+            }
+        };
+        if name == "actual" {
+            if shape != [p] {
+                return Err(LfdError::shape(name, format!("({p},)"), fmt(shape)));
+            }
+            return Ok(1);
+        }
+        if let Some(like) = like {
+            let same = shape == like
+                || (shape.iter().product::<usize>() == 0 && like.iter().product::<usize>() == 0);
+            if !same {
+                return Err(LfdError::shape(
+                    name,
+                    format!("{} like obstacles", fmt(like)),
+                    fmt(shape),
+                ));
+            }
+        }
+        match shape {
+            [0] => Ok(0),
+            [n, c] if *c == p => Ok(*n),
+            _ => Err(LfdError::shape(name, format!("(n, {p})"), fmt(shape))),
+        }
+    }
+
+    /// The class indices of `names` (into the reward's classes) in `out` (cleared first).
+    ///
+    /// # Errors
+    /// `InvalidParameter` naming `classes` for a class the reward has no `R_inv` for.
+    pub fn class_indices<S: AsRef<str>>(&self, names: &[S], out: &mut Vec<usize>) -> Result<()> {
+        out.clear();
+        let rw = &self.planner.reward;
+        for (j, name) in names.iter().enumerate() {
+            let name = name.as_ref();
+            let c = rw.class_index(name).ok_or_else(|| {
+                LfdError::invalid(
+                    "classes",
+                    format!(
+                        "obstacle {j} has class {name:?}, for which the reward has no R_inv \
+                         (classes: {:?})",
+                        rw.classes()
+                    ),
+                )
+            })?;
+            out.push(c);
+        }
+        Ok(())
+    }
+
+    /// The reward.
+    pub fn reward(&self) -> &Reward {
+        &self.planner.reward
+    }
+
     /// Checks and stores this tick's obstacles (no allocation: the buffers have room for
     /// `max_obstacles`).
     fn load_obstacles(

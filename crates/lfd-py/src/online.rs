@@ -1,0 +1,138 @@
+//! Bindings of lfd-core's `online`: `OnlinePlanner` ([`PyOnlinePlanner`]) wraps
+//! [`OnlinePlanner`]. One tick is one call: the arrays are read in place (float64, C order),
+//! their shapes and values are checked by the core, the tick runs with the GIL released.
+
+use crate::convert::{matrix, Int};
+use crate::error::{run, to_py};
+use crate::mpc::{PyMpc, PyReward};
+use lfd_core::online::OnlinePlanner;
+use numpy::{PyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+
+/// The planner stepped one control tick at a time (see `lfd.OnlinePlanner`).
+#[pyclass(module = "lfd._core", name = "OnlinePlanner")]
+pub struct PyOnlinePlanner {
+    pub inner: OnlinePlanner,
+    classes: Vec<usize>,
+}
+
+fn array<'py>(name: &str, a: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    a.extract::<PyReadonlyArrayDyn<'py, f64>>()
+        .map_err(|_| PyTypeError::new_err(format!("`{name}` must be a float64 numpy array")))
+}
+
+/// A contiguous copy of `a` when it is not C-contiguous.
+fn values<'a>(a: &'a PyReadonlyArrayDyn<'_, f64>) -> std::borrow::Cow<'a, [f64]> {
+    match a.as_slice() {
+        Ok(s) => std::borrow::Cow::Borrowed(s),
+        Err(_) => std::borrow::Cow::Owned(a.as_array().iter().cloned().collect()),
+    }
+}
+
+#[pymethods]
+impl PyOnlinePlanner {
+    /// A planner along `nominal` (T, p) for up to `max_obstacles` obstacles per tick, `dt`
+    /// the time between samples, `phase_gain` the phase-stopping gain.
+    #[new]
+    #[pyo3(signature = (nominal, reward, mpc, max_obstacles, dt, phase_gain))]
+    fn new(
+        py: Python<'_>,
+        nominal: PyReadonlyArray2<'_, f64>,
+        reward: PyRef<'_, PyReward>,
+        mpc: PyRef<'_, PyMpc>,
+        max_obstacles: Int<usize>,
+        dt: f64,
+        phase_gain: f64,
+    ) -> PyResult<Self> {
+        let max_obstacles = max_obstacles.get("max_obstacles")?;
+        let nom = matrix(&nominal);
+        let (rw, p) = (reward.reward(), mpc.params());
+        let inner = run(py, || {
+            OnlinePlanner::new(&nom, rw, p, max_obstacles, dt)?.with_phase_gain(phase_gain)
+        })?;
+        Ok(PyOnlinePlanner {
+            inner,
+            classes: Vec::with_capacity(max_obstacles),
+        })
+    }
+
+    /// One tick: the commanded position (p,).
+    #[pyo3(signature = (obstacles, velocities=None, actual=None, classes=None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        obstacles: &Bound<'py, PyAny>,
+        velocities: Option<&Bound<'py, PyAny>>,
+        actual: Option<&Bound<'py, PyAny>>,
+        classes: Option<Vec<String>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let obs = array("obstacles", obstacles)?;
+        to_py(self.inner.check_shape("obstacles", obs.shape(), None))?;
+        let vel = velocities.map(|v| array("velocities", v)).transpose()?;
+        if let Some(v) = &vel {
+            to_py(
+                self.inner
+                    .check_shape("velocities", v.shape(), Some(obs.shape())),
+            )?;
+        }
+        let act = actual.map(|a| array("actual", a)).transpose()?;
+        if let Some(a) = &act {
+            to_py(self.inner.check_shape("actual", a.shape(), None))?;
+        }
+        if let Some(c) = &classes {
+            to_py(self.inner.class_indices(c, &mut self.classes))?;
+        }
+        let (o, v, a) = (
+            values(&obs),
+            vel.as_ref().map(values),
+            act.as_ref().map(values),
+        );
+        let cls = classes.is_some().then_some(&self.classes[..]);
+        let inner = &mut self.inner;
+        let s = run(py, || inner.step(&o, cls, v.as_deref(), a.as_deref()))?;
+        let p = self.inner.dim();
+        Ok(PyArray1::from_slice(py, &s.position[..p]))
+    }
+
+    /// Back to the start.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Whether the last sample has been reached.
+    #[getter]
+    fn done(&self) -> bool {
+        self.inner.done()
+    }
+
+    /// The current sample index.
+    #[getter]
+    fn sample(&self) -> usize {
+        self.inner.sample()
+    }
+
+    /// The phase in samples.
+    #[getter]
+    fn phase(&self) -> f64 {
+        self.inner.phase()
+    }
+
+    /// The commanded position at the current sample (p,).
+    #[getter]
+    fn position<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let p = self.inner.dim();
+        PyArray1::from_slice(py, &self.inner.position()[..p])
+    }
+
+    /// Number of samples T.
+    #[getter]
+    fn n_samples(&self) -> usize {
+        self.inner.len()
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyOnlinePlanner>()?;
+    Ok(())
+}

@@ -1,0 +1,136 @@
+r"""The planner stepped one control tick at a time, around obstacles that move (issue 12).
+
+:func:`lfd.plan` plans a whole path at once around obstacles that stand still.
+:class:`OnlinePlanner` holds the same planner's state between control ticks and solves one MPC
+step per tick around the obstacles as they are now, predicted over the horizon at constant
+velocity, :math:`O_j(t + k\,dt) = O_j + k\,dt\,v_j`. Progress along the nominal is a phase
+:math:`\sigma` (in samples) with phase stopping (Ijspeert et al. 2013): it advances by
+:math:`1 / (1 + \alpha_{err} \lVert y_{actual} - y_{planned}\rVert^2)` per tick, and a tick that
+does not reach the next sample holds the command. With obstacles that do not move, ticking through
+the path gives :func:`lfd.plan`'s path. The equations are in ``crates/lfd-core/src/emulate/online.rs``
+and ``docs/online.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _check, _core
+from .mpc import MPC, Reward, _mpc, _reward
+from .reward import _path
+
+__all__ = ["OnlinePlanner"]
+
+
+class OnlinePlanner:
+    r"""The receding-horizon MPC run one control tick at a time around moving obstacles.
+
+    Parameters
+    ----------
+    nominal : array_like, shape (T, p)
+        The nominal path, one sample per tick (e.g. :meth:`lfd.TaskModel.nominal_for`).
+    reward : lfd.Reward
+    mpc : lfd.MPC, optional
+        Planner settings (default ``lfd.MPC()``): horizon, dynamics, walls and bounds as in
+        :func:`lfd.plan`.
+    max_obstacles : int, default 16
+        The most obstacles a tick takes (every buffer is allocated once, for this many).
+    dt : float, default 1.0
+        Time between samples (ticks); it scales the obstacles' velocities.
+    phase_gain : float, default 1e4
+        Phase-stopping gain :math:`\alpha_{err}` (per squared length unit; 0: no phase stopping).
+
+    Attributes
+    ----------
+    done : bool
+        Whether the last sample has been reached.
+    sample : int
+        The current sample index.
+    phase : float
+        The phase :math:`\sigma` in samples.
+    position : ndarray (p,)
+        The commanded position at the current sample.
+
+    Examples
+    --------
+    >>> import numpy as np, lfd
+    >>> nominal = np.c_[np.linspace(0, 0.2, 101), np.zeros(101)]
+    >>> reward = lfd.Reward(Q=[200, 200], R_inv={"marker": [475.8, 8576.3]})
+    >>> op = lfd.OnlinePlanner(nominal, reward, dt=0.01)
+    >>> while not op.done:
+    ...     x = op.step(np.array([[0.1, -0.05 + 0.05 * op.sample * 0.01]]), np.array([[0.0, 0.05]]))
+    >>> x.round(6).tolist()
+    [0.2, 0.0]
+    """
+
+    def __init__(self, nominal, reward: Reward, mpc: MPC | None = None, max_obstacles: int = 16,
+                 dt: float = 1.0, phase_gain: float = 1e4):  # fmt: skip
+        reward = _reward(reward)
+        mpc = _mpc(mpc)
+        nom = _path(nominal, "nominal", reward.dim)
+        self._inner = _core.OnlinePlanner(
+            nom,
+            reward._core_reward(),
+            mpc._params(),
+            _check.integer("max_obstacles", max_obstacles, None),
+            _check.real("dt", dt, finite=False),
+            _check.real("phase_gain", phase_gain, finite=False),
+        )
+
+    def step(self, obstacles, velocities=None, actual=None, classes=None) -> np.ndarray:
+        """One control tick: the position commanded for the next tick.
+
+        Parameters
+        ----------
+        obstacles : ndarray, shape (n, p), float64
+            The obstacles' positions now (``np.empty((0, p))`` for none), n <= ``max_obstacles``.
+        velocities : ndarray, shape (n, p), float64, optional
+            Their velocities (per unit of ``dt``); default: they stand still.
+        actual : ndarray, shape (p,), float64, optional
+            The actor's measured position, for phase stopping; default: on its command.
+        classes : sequence of str, optional
+            Each obstacle's class (default: the reward's first class).
+
+        Returns
+        -------
+        ndarray (p,)
+            The commanded position: the next sample's after an MPC step, the current one's when
+            the tick held (phase stopping) or the path is done.
+
+        Raises
+        ------
+        ValueError
+            Naming ``obstacles``, ``velocities``, ``actual`` or ``classes`` (shape, NaN, too many
+            obstacles, unknown class); the state is then unchanged.
+        TypeError
+            For arrays that are not float64 numpy arrays.
+        """
+        return self._inner.step(obstacles, velocities, actual, classes)
+
+    def reset(self) -> None:
+        """Back to the start: sample 0, phase 0, no warm start."""
+        self._inner.reset()
+
+    @property
+    def done(self) -> bool:
+        return self._inner.done
+
+    @property
+    def sample(self) -> int:
+        return self._inner.sample
+
+    @property
+    def phase(self) -> float:
+        return self._inner.phase
+
+    @property
+    def position(self) -> np.ndarray:
+        return self._inner.position
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples T of the nominal path."""
+        return self._inner.n_samples
+
+    def __repr__(self) -> str:
+        return f"OnlinePlanner(sample={self.sample} of {self.n_samples - 1}, done={self.done})"
