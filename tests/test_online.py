@@ -1,0 +1,163 @@
+"""lfd.OnlinePlanner and TaskModel.online (issue 12): ticking through a path around obstacles
+that stand still gives lfd.plan's path; bad input names the argument; replanning every tick
+keeps the learnt clearance around a moving marker where a plan made once does not."""
+
+import numpy as np
+import pytest
+
+import lfd
+import lfd.paper.scenarios as scenarios
+
+
+def _curved(T=120):
+    x = np.linspace(0.0, 0.2, T)
+    return np.column_stack([x, 0.01 * np.sin(10 * x)])
+
+
+def _reward():
+    return lfd.Reward(Q=[200, 200], R_inv={"marker": [475.8, 8576.3], "cup": [2500, 3500]})
+
+
+def _run(op, obstacles, classes=None):
+    path = [op.position]
+    while not op.done:
+        path.append(op.step(obstacles, classes=classes))
+    return np.array(path)
+
+
+@pytest.mark.parametrize(
+    "mpc",
+    [lfd.MPC(), lfd.MPC(horizon=20, d_bounds=(-0.004, 0.02), u_max=0.01), lfd.MPC(A=[[0.3]], B=[[0.9]])],
+)
+def test_static_obstacles_give_the_plan(mpc):
+    nom, rw = _curved(), _reward()
+    obs = [lfd.Obstacle([0.06, 0.012], "marker"), lfd.Obstacle([0.13, -0.004], "cup")]
+    ref = lfd.plan(nom, obs, rw, mpc).path
+    op = lfd.OnlinePlanner(nom, rw, mpc, max_obstacles=2, dt=0.01)
+    pos = np.array([o.position for o in obs])
+    path = _run(op, pos, ["marker", "cup"])
+    np.testing.assert_allclose(path, ref, rtol=0, atol=1e-9)
+    # once done a tick holds at the goal; reset starts afresh and gives the same path again
+    np.testing.assert_array_equal(op.step(pos, classes=["marker", "cup"]), ref[-1])
+    op.reset()
+    assert op.sample == 0 and op.phase == 0.0 and not op.done
+    np.testing.assert_array_equal(_run(op, pos, ["marker", "cup"]), path)
+
+
+def test_task_model_online_static_is_reproduce():
+    sc = scenarios.corridor(seed=0, n_train=4, n_test=1)
+    model = lfd.TaskModel(mpc=sc.mpc, max_iter=3).fit(sc.train)
+    start, goal = sc.start + [0.0, 0.002], sc.goal + [0.005, -0.003]
+    marker = [0.13, 0.008]
+    ref = model.reproduce(start, goal, [lfd.Obstacle(marker, "marker")])
+    op = model.online(start, goal)
+    assert op.n_samples == ref.shape[0]
+    np.testing.assert_allclose(_run(op, np.array([marker])), ref, rtol=0, atol=1e-9)
+    # a 1 kHz control period over 2 s: 2001 samples, along the same carried nominal
+    fast = model.online(start, goal, duration=2.0, dt=0.001)
+    assert fast.n_samples == 2001
+    free = _run(fast, np.empty((0, 2)))
+    nom = model.nominal_for(start, goal)
+    np.testing.assert_allclose(free[0], nom[0], atol=1e-12)
+    np.testing.assert_allclose(free[-1], nom[-1], atol=1e-12)
+    with pytest.raises(ValueError, match="dt"):
+        model.online(start, goal, duration=1.0, dt=-0.1)
+    with pytest.raises(ValueError, match="duration"):
+        model.online(start, goal, duration=0.0)
+
+
+def test_bad_input_names_the_argument():
+    nom, rw = _curved(40), _reward()
+    with pytest.raises(ValueError, match="dt"):
+        lfd.OnlinePlanner(nom, rw, dt=0.0)
+    with pytest.raises(ValueError, match="max_obstacles"):
+        lfd.OnlinePlanner(nom, rw, max_obstacles=-1)
+    with pytest.raises(ValueError, match="phase_gain"):
+        lfd.OnlinePlanner(nom, rw, phase_gain=-1.0)
+    with pytest.raises(ValueError, match="nominal"):
+        lfd.OnlinePlanner(nom[:, :1], rw)
+    with pytest.raises(TypeError, match="reward"):
+        lfd.OnlinePlanner(nom, None)
+    op = lfd.OnlinePlanner(nom, rw, max_obstacles=2, dt=0.01)
+    good = np.array([[0.1, 0.01]])
+    cases = [
+        ("obstacles", dict(obstacles=np.zeros((1, 3)))),
+        ("obstacles", dict(obstacles=np.zeros(2))),
+        ("obstacles", dict(obstacles=np.zeros((3, 2)))),
+        ("obstacles", dict(obstacles=np.array([[np.nan, 0.0]]))),
+        ("velocities", dict(obstacles=good, velocities=np.zeros((2, 2)))),
+        ("velocities", dict(obstacles=good, velocities=np.array([[0.0, np.inf]]))),
+        ("actual", dict(obstacles=good, actual=np.zeros(3))),
+        ("actual", dict(obstacles=good, actual=np.array([0.0, np.nan]))),
+        ("classes", dict(obstacles=good, classes=["bucket"])),
+        ("classes", dict(obstacles=good, classes=["marker", "cup"])),
+    ]
+    for name, kw in cases:
+        with pytest.raises(ValueError, match=name):
+            op.step(**kw)
+    with pytest.raises(TypeError, match="obstacles"):
+        op.step([[0.1, 0.01]])
+    with pytest.raises(TypeError, match="velocities"):
+        op.step(good, velocities=np.zeros((1, 2), dtype=np.float32))
+    # nothing moved
+    assert op.sample == 0 and op.phase == 0.0
+    op.step(good)
+    assert op.sample == 1
+
+
+def test_phase_stopping_holds_the_command_when_the_actor_lags():
+    nom, rw = _curved(50), _reward()
+    op = lfd.OnlinePlanner(nom, rw, dt=0.01, phase_gain=1e4)
+    start = nom[0].copy()
+    held = 0
+    for _ in range(30):
+        cmd = op.position
+        before = op.phase
+        x = op.step(np.empty((0, 2)), actual=start)
+        e2 = float(np.sum((start - cmd) ** 2))
+        assert op.phase == pytest.approx(before + 1.0 / (1.0 + 1e4 * e2), abs=1e-12)
+        if op.sample == int(before):
+            held += 1
+            np.testing.assert_array_equal(x, cmd)
+    assert 0 < held < 30
+
+
+def _clearance(path, marker_at, dt):
+    return min(np.linalg.norm(x - marker_at(i * dt)) for i, x in enumerate(path))
+
+
+def test_replanning_keeps_the_learnt_clearance_around_a_moving_marker():
+    """The corridor's true reward and walls; a marker on a conveyor crosses the path at
+    x = 13 cm, upwards at 6 cm/s, when the actor passes there. Planned once around its
+    position at t = 0 (5.5 cm below the path) the path runs through it; replanned every tick
+    with its position and velocity, the actor keeps 80 % of the clearance it keeps from a
+    marker standing at the crossing."""
+    sc = scenarios.corridor(seed=0, n_train=1, n_test=1, noise=0.0)
+    nom, rw, mpc = sc.nominal, sc.reward, sc.mpc
+    T = nom.shape[0]
+    duration = 2.0
+    dt = duration / (T - 1)
+    i_cross = int(np.argmin(np.abs(nom[:, 0] - 0.13)))
+    v = np.array([0.0, 0.06])
+    crossing = nom[i_cross] + [0.0, 0.001]
+    o0 = crossing - v * i_cross * dt
+
+    def marker_at(t):
+        return o0 + v * t
+
+    static = lfd.plan(nom, [lfd.Obstacle(crossing, "marker")], rw, mpc).path
+    learnt = min(np.linalg.norm(static - crossing, axis=1))
+    assert learnt > 0.01
+    once = lfd.plan(nom, [lfd.Obstacle(o0, "marker")], rw, mpc).path
+    op = lfd.OnlinePlanner(nom, rw, mpc, max_obstacles=1, dt=dt)
+    path = [op.position]
+    while not op.done:
+        path.append(op.step(marker_at(op.sample * dt)[None, :], velocities=v[None, :]))
+    online = np.array(path)
+    c_once, c_online = _clearance(once, marker_at, dt), _clearance(online, marker_at, dt)
+    assert c_once < 0.2 * learnt, (c_once, learnt)
+    assert c_online >= 0.8 * learnt, (c_online, learnt)
+    # the walls hold while dodging
+    normals = lfd.path_normals(nom)[:, :, 0]
+    offsets = np.einsum("tp,tp->t", online - nom, normals)
+    assert np.all(np.abs(offsets) <= 0.02 + 1e-12)
