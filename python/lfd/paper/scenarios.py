@@ -56,7 +56,8 @@ from ..demo import Demo, Obstacle
 from ..errors import ConvergenceError
 from ..mpc import MPC, Reward, path_normals, plan_batch
 
-__all__ = ["Scenario", "corridor", "sweep", "reach3d", "time_profile", "goal_scaled"]
+__all__ = ["Scenario", "corridor", "sweep", "reach3d", "time_profile", "goal_scaled", "MovingScenario",
+           "conveyor", "online_path"]
 
 # Acceptance of an obstacle layout (metres).
 _JUMP_TOL = 5.0e-3
@@ -666,4 +667,116 @@ def reach3d(
     return _finish(
         "reach3d", seed, noise, mismatch, reward, mpc, ["marker"], out, [nominal] * n, n_train,
         None, REACH3D_DETOUR, nominal[0], rejected, {"goal": tuple(g.tolist())}, lengths,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MovingScenario:
+    """The corridor with markers that move (issue 12): static demos to learn from, moving ones to test.
+
+    Attributes
+    ----------
+    name : str
+        ``"conveyor"``.
+    train : tuple of lfd.Demo
+        Static demos (the :func:`corridor`'s training demos, the paper's kind of data).
+    test : tuple of lfd.Demo
+        Moving demos: the true model replanning online (:class:`lfd.OnlinePlanner`, the true
+        reward, the markers' positions and velocities at every tick) plus the corridor's noise;
+        their ``obstacles`` are the markers at t = 0.
+    test_paths : tuple of numpy.ndarray (T, p)
+        The noise-free moving demos.
+    markers : tuple of (positions (n, p), velocities (n, p))
+        Each test demo's markers at t = 0 and their constant velocities (m/s).
+    nominal : numpy.ndarray (T, p)
+        The true nominal path.
+    reward : lfd.Reward
+        The true reward.
+    mpc : lfd.MPC
+        The MPC settings (the corridor's walls).
+    dt : float
+        Seconds between samples (the motion takes ``(T - 1) dt``).
+    """
+
+    name: str
+    train: tuple
+    test: tuple
+    test_paths: tuple
+    markers: tuple
+    nominal: np.ndarray
+    reward: object
+    mpc: object
+    dt: float
+
+    def positions(self, k: int, i: int) -> np.ndarray:
+        """Test demo ``k``'s markers at sample ``i`` (n, p)."""
+        p0, v = self.markers[k]
+        return p0 + v * (i * self.dt)
+
+
+def online_path(nominal, reward, mpc, markers, dt) -> np.ndarray:
+    """The path of :class:`lfd.OnlinePlanner` around markers ``(p0 (n, p), v (n, p))`` moving at
+    constant velocity, given their positions and velocities at every tick; shape (T, p)."""
+    from ..online import OnlinePlanner
+
+    p0, v = markers
+    op = OnlinePlanner(nominal, reward, mpc, max_obstacles=len(p0), dt=dt)
+    path = [op.position]
+    while not op.done:
+        path.append(op.step(np.ascontiguousarray(p0 + v * (op.sample * dt)), v))
+    return np.array(path)
+
+
+def conveyor(seed: int = 0, *, n_train: int = 8, n_test: int = 4, noise: float = 0.002,
+             duration: float = 2.4) -> MovingScenario:  # fmt: skip
+    r"""The corridor (:func:`corridor`) with markers that move, for the online planner.
+
+    Training demos are the corridor's static ones (the reward is learnt from static demos only,
+    as the paper's data would be). In each test demo (the motion takes ``duration`` seconds) a
+    marker rides a conveyor across the path: it crosses the nominal, upwards or downwards
+    (alternating), at 4 to 8 cm/s, at a uniform 40 % to 60 % of the path when the actor is there,
+    1 mm off the crossing point so the side is defined; a second marker moves along the path
+    at 3 to 6 cm/s, 25 to 35 mm to one side, starting near the path's start. The demos are the
+    true model replanning online around them (:func:`online_path`) plus the corridor's noise.
+
+    Parameters
+    ----------
+    seed : int, default 0
+    n_train, n_test : int, default 8 and 4
+    noise : float, default 0.002
+    duration : float, default 2.4
+        Seconds the motion takes.
+
+    Returns
+    -------
+    MovingScenario
+    """
+    base = corridor(seed, n_train=n_train, n_test=1, noise=noise)
+    nominal, reward, mpc = base.nominal, base.reward, base.mpc
+    T = nominal.shape[0]
+    dt = float(duration) / (T - 1)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 11]))
+    noise_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 12]))
+    normals = _left_normals(nominal)
+    tests, cleans, markers = [], [], []
+    for k in range(int(n_test)):
+        i_cross = int(round(rng.uniform(0.4, 0.6) * (T - 1)))
+        up = 1.0 if k % 2 == 0 else -1.0
+        speed = rng.uniform(0.04, 0.08)
+        v0 = up * speed * normals[i_cross]
+        cross = nominal[i_cross] + 0.001 * up * normals[i_cross]
+        p0 = cross - v0 * (i_cross * dt)
+        side = 1.0 if k % 2 == 0 else -1.0
+        v1 = np.array([rng.uniform(0.03, 0.06), 0.0])
+        p1 = nominal[5] + side * rng.uniform(0.025, 0.035) * normals[5]
+        mk = (np.array([p0, p1]), np.array([v0, v1]))
+        clean = online_path(nominal, reward, mpc, mk, dt)
+        pts, _, _ = _noisy(noise_rng, clean, float(noise), T)
+        tests.append(Demo(pts, [Obstacle(p0, "marker"), Obstacle(p1, "marker")]))
+        clean.setflags(write=False)
+        cleans.append(clean)
+        markers.append(mk)
+    return MovingScenario(
+        name="conveyor", train=base.train, test=tuple(tests), test_paths=tuple(cleans),
+        markers=tuple(markers), nominal=nominal, reward=reward, mpc=mpc, dt=dt,
     )  # fmt: skip
