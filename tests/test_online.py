@@ -161,3 +161,20 @@ def test_replanning_keeps_the_learnt_clearance_around_a_moving_marker():
     normals = lfd.path_normals(nom)[:, :, 0]
     offsets = np.einsum("tp,tp->t", online - nom, normals)
     assert np.all(np.abs(offsets) <= 0.02 + 1e-12)
+
+
+def test_conveyor_scenario_demos_keep_clearance_where_plan_once_does_not():
+    sc = scenarios.conveyor(0, n_train=2, n_test=2)
+    assert len(sc.train) == 2 and len(sc.test) == 2
+    # the static training demos are the corridor's
+    static = scenarios.corridor(0, n_train=2, n_test=1)
+    np.testing.assert_array_equal(sc.train[0].points, static.train[0].points)
+    for k, clean in enumerate(sc.test_paths):
+        marker_at = [sc.positions(k, i) for i in range(len(clean))]
+        c_online = min(np.min(np.linalg.norm(clean[i] - marker_at[i], axis=1)) for i in range(len(clean)))
+        once = lfd.plan(sc.nominal, list(sc.test[k].obstacles), sc.reward, sc.mpc).path
+        c_once = min(np.min(np.linalg.norm(once[i] - marker_at[i], axis=1)) for i in range(len(once)))
+        assert c_online > 0.01 > 0.005 > c_once, (c_online, c_once)
+        # the demo is the online path plus noise of the corridor's size
+        rms = np.sqrt(np.mean(np.sum((sc.test[k].points - clean) ** 2, axis=1)))
+        assert 0.0005 < rms < 0.005
