@@ -44,9 +44,14 @@ def test_static_obstacles_give_the_plan(mpc):
     np.testing.assert_array_equal(_run(op, pos, ["marker", "cup"]), path)
 
 
-def test_task_model_online_static_is_reproduce():
+@pytest.fixture(scope="module")
+def corridor_model():
     sc = scenarios.corridor(seed=0, n_train=4, n_test=1)
-    model = lfd.TaskModel(mpc=sc.mpc, max_iter=3).fit(sc.train)
+    return sc, lfd.TaskModel(mpc=sc.mpc, max_iter=3).fit(sc.train)
+
+
+def test_task_model_online_static_is_reproduce(corridor_model):
+    sc, model = corridor_model
     start, goal = sc.start + [0.0, 0.002], sc.goal + [0.005, -0.003]
     marker = [0.13, 0.008]
     ref = model.reproduce(start, goal, [lfd.Obstacle(marker, "marker")])
@@ -178,3 +183,35 @@ def test_conveyor_scenario_demos_keep_clearance_where_plan_once_does_not():
         # the demo is the online path plus noise of the corridor's size
         rms = np.sqrt(np.mean(np.sum((sc.test[k].points - clean) ** 2, axis=1)))
         assert 0.0005 < rms < 0.005
+
+
+def test_cli_simulate_writes_the_online_path_and_a_gif(corridor_model, tmp_path, capsys):
+    from lfd import cli
+
+    sc, model = corridor_model
+    path = tmp_path / "model.json"
+    model.save(path)
+    csv = tmp_path / "run.csv"
+    args = [str(path), "--obstacle", "marker:0.13,-0.06", "--velocity", "0,0.05", "--duration", "2"]
+    assert cli.main(["simulate", *args, "-o", str(csv)]) == 0
+    got = np.loadtxt(csv, delimiter=",", skiprows=1)
+    # the same run through the API
+    op = model.online(duration=2.0)
+    dt = 2.0 / (op.n_samples - 1)
+    p0, v = np.array([[0.13, -0.06]]), np.array([[0.0, 0.05]])
+    ref = [op.position]
+    while not op.done:
+        ref.append(op.step(p0 + v * (op.sample * dt), v, classes=["marker"]))
+    np.testing.assert_allclose(got[:, 1:], np.array(ref), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got[:, 0], np.arange(len(ref)) * dt, rtol=1e-12)
+    assert "smallest distance" in capsys.readouterr().out
+    # more velocities than obstacles: an error naming --velocity
+    assert cli.main(["simulate", *args, "--velocity", "0,0", "-o", str(csv)]) == 1
+    assert "--velocity" in capsys.readouterr().err
+    pytest.importorskip("matplotlib")
+    from PIL import Image
+
+    gif = tmp_path / "run.gif"
+    assert cli.main(["simulate", *args, "--duration", "0.5", "-o", str(gif)]) == 0
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames > 5

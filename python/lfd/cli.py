@@ -52,7 +52,7 @@ EXIT_ERROR = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
-_POINT_OPTIONS = ("--start", "--goal", "--obstacle")
+_POINT_OPTIONS = ("--start", "--goal", "--obstacle", "--velocity")
 _NEGATIVE = re.compile(r"^-[0-9.]")
 
 
@@ -590,6 +590,50 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    model = _load_model(args.model)
+    dim = int(np.asarray(model.nominal_).shape[1])
+    start = None if args.start is None else _point(args.start, "--start", dim)
+    goal = None if args.goal is None else _point(args.goal, "--goal", dim)
+    obstacles = _obstacles(args.obstacle, dim)
+    if len(args.velocity) > len(obstacles):
+        raise ValueError(f"--velocity: {len(args.velocity)} velocities for {len(obstacles)} obstacles")
+    vel = np.zeros((len(obstacles), dim))
+    for j, text in enumerate(args.velocity):
+        vel[j] = _point(text, f"--velocity {text!r}", dim)
+    gif = args.output.lower().endswith(".gif")
+    if gif:
+        _need_plt("lfd simulate -o GIF")
+    duration = 1.0 if args.duration is None else args.duration
+    op = model.online(start, goal, duration=duration, dt=args.dt, max_obstacles=max(len(obstacles), 1))
+    dt = duration / (op.n_samples - 1)
+    p0 = np.array([o.position for o in obstacles], dtype=float).reshape(len(obstacles), dim)
+    classes = [o.cls for o in obstacles]
+    path, where = [op.position], [p0.copy()]
+    while not op.done:
+        now = np.ascontiguousarray(p0 + vel * (op.sample * dt))
+        path.append(op.step(now, vel, classes=classes))
+        where.append(p0 + vel * (op.sample * dt))
+    path, where = np.array(path), np.array(where)
+    info = sys.stderr if args.output == "-" else sys.stdout
+    if len(obstacles):
+        clear = float(np.min(np.linalg.norm(path[:, None, :] - where, axis=2)))
+        print(f"{path.shape[0]} ticks of {dt * 1e3:.3g} ms; smallest distance to an obstacle {clear:.4g}",
+              file=info)  # fmt: skip
+    if gif:
+        from . import plot
+
+        plot.animate_online(path, model.nominal_for(start, goal), where, classes, filename=args.output, dt=dt)
+        print(f"animation: {args.output}", file=info)
+    else:
+        names = "xyz"[:dim]
+        t = np.arange(path.shape[0]) * dt
+        _write_csv(args.output, np.column_stack([t, path]), ",".join(["t", *names]))
+        if args.output != "-":
+            print(f"path of {path.shape[0]} points written to {args.output}", file=info)
+    return 0
+
+
 # --------------------------------------------------------------------------------------------------
 # parser and entry point
 
@@ -698,6 +742,27 @@ def build_parser() -> argparse.ArgumentParser:
         help="obstacles of the reward map (default: one example per learnt class)",
     )
     g.set_defaults(func=_cmd_plot)
+
+    sim = sub.add_parser(
+        "simulate",
+        help="run the task online around moving obstacles (CSV or GIF)",
+        description="Replan at every control tick around obstacles moving at constant velocity; "
+        "write the path as CSV, or an animation with -o RUN.gif.",
+    )
+    sim.add_argument("model", metavar="MODEL", help="model file (from lfd fit)")
+    sim.add_argument("--start", metavar="X,Y", help="start point (default: the model's)")
+    sim.add_argument("--goal", metavar="X,Y", help="goal point (default: the model's)")
+    sim.add_argument("--obstacle", action="append", default=[], metavar="CLASS:X,Y",
+                     help="an obstacle of a learnt class at t = 0 (repeat for more)")
+    sim.add_argument("--velocity", action="append", default=[], metavar="VX,VY",
+                     help="velocity of the obstacle given in the same position (m/s; default 0)")
+    sim.add_argument("--duration", type=_duration_arg, default=None, metavar="D",
+                     help="seconds the motion takes (default 1)")
+    sim.add_argument("--dt", type=_duration_arg, default=None, metavar="DT",
+                     help="control period in seconds (default: the model's samples)")
+    sim.add_argument("-o", "--output", default="-", metavar="PATH.csv|RUN.gif",
+                     help="CSV file (default: stdout) or a GIF animation")
+    sim.set_defaults(func=_cmd_simulate)  # fmt: skip
 
     t = sub.add_parser(
         "tune",

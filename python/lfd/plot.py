@@ -19,6 +19,7 @@ import numpy as np
 
 __all__ = [
     "demos_and_nominal",
+    "animate_online",
     "reward_map",
     "reward_terms",
     "precision_bars",
@@ -296,3 +297,82 @@ def generated_paths(cases, ax=None, obstacle_radius: float = 0.005, scale: float
     _labels(ax, v, scale)
     ax.legend(loc="best", fontsize=8)
     return ax
+
+
+def animate_online(path, nominal, obstacles, classes=None, filename=None, dt: float = 0.01, fps: int = 25,
+                   scale: float = 100.0, obstacle_radius: float = 0.005):  # fmt: skip
+    """An animation of an online run: the actor, the nominal path and the moving obstacles.
+
+    Parameters
+    ----------
+    path : array_like (T, p)
+        The actor's positions at every sample (e.g. the commands of :class:`lfd.OnlinePlanner`).
+    nominal : array_like (T', p)
+        The nominal path (drawn whole).
+    obstacles : array_like (T, n, p)
+        The obstacles' positions at every sample.
+    classes : sequence of str, optional
+        Each obstacle's class (colours of :data:`CLASS_COLOURS`; default ``"marker"``).
+    filename : str, optional
+        Write a GIF here (matplotlib's Pillow writer, ``lfd[plot]``).
+    dt : float, default 0.01
+        Seconds between samples (the title's clock).
+    fps : int, default 25
+        Frames per second of the GIF; samples are skipped to play in real time.
+    scale : float, default 100
+        Plot units per metre (cm).
+    obstacle_radius : float, default 0.005
+        Radius of the obstacle discs, metres.
+
+    Returns
+    -------
+    matplotlib.animation.FuncAnimation
+    """
+    plt = _plt()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    x = np.asarray(path, dtype=float)[:, :2] * scale
+    nom = np.asarray(nominal, dtype=float)[:, :2] * scale
+    obs = np.asarray(obstacles, dtype=float)
+    if obs.ndim != 3 or obs.shape[0] != x.shape[0]:
+        raise ValueError(f"`obstacles` must be (T, n, p) with T = {x.shape[0]}, got shape {obs.shape}")
+    obs = obs[:, :, :2] * scale
+    n = obs.shape[1]
+    classes = ["marker"] * n if classes is None else list(classes)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(*nom.T, "--", color="grey", lw=1.5, label="nominal")
+    (trail,) = ax.plot([], [], "-", color="tab:blue", lw=2, label="actor")
+    (head,) = ax.plot([], [], "o", color="tab:blue", ms=7)
+    discs = []
+    for j in range(n):
+        colour = CLASS_COLOURS.get(classes[j], "tab:red")
+        label = classes[j] if classes[j] not in classes[:j] else None
+        c = plt.Circle(tuple(obs[0, j]), obstacle_radius * scale, color=colour, alpha=0.6, label=label)
+        ax.add_patch(c)
+        discs.append(c)
+    pts = np.vstack([nom, x, obs.reshape(-1, 2)])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.05 * (hi - lo).max() + obstacle_radius * scale
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    _labels(ax, (0, 1), scale)
+    ax.legend(loc="upper left", fontsize=8)
+    stride = max(1, int(round(1.0 / (fps * dt))))
+    frames = list(range(0, x.shape[0], stride))
+    if frames[-1] != x.shape[0] - 1:
+        frames.append(x.shape[0] - 1)
+
+    def draw(i):
+        trail.set_data(x[: i + 1, 0], x[: i + 1, 1])
+        head.set_data([x[i, 0]], [x[i, 1]])
+        for j, c in enumerate(discs):
+            c.center = tuple(obs[i, j])
+        ax.set_title(f"online replanning, t = {i * dt:.2f} s")
+        return [trail, head, *discs]
+
+    anim = FuncAnimation(fig, draw, frames=frames, interval=1000 / fps, blit=False)
+    if filename is not None:
+        anim.save(filename, writer=PillowWriter(fps=fps))
+        plt.close(fig)
+    return anim
