@@ -12,6 +12,8 @@
 //! * [`chol`]: the Cholesky factor of a covariance with a relative pivot check.
 //! * [`small`]: fixed-size small matrices (up to 3 x 3 blocks) and their Cholesky, the
 //!   planner's per-stage linear algebra.
+//! * [`quat`]: unit quaternions (w, x, y, z): product, conjugate, log / exp maps, sign
+//!   continuity and the weighted Karcher mean (orientations of the pose tiers).
 //! * [`pool`]: thread counts (`n_threads`), rayon pools and the fixed-chunk parallel map whose
 //!   results do not depend on the number of threads.
 //!
@@ -22,6 +24,7 @@ pub mod chol;
 pub mod exp;
 pub mod lse;
 pub mod pool;
+pub mod quat;
 pub mod rng;
 pub mod simd;
 pub mod small;
