@@ -20,6 +20,7 @@ from . import io, metrics, model_selection, paper  # noqa: F401
 from . import ioc as _ioc
 from . import mpc as _mpc
 from . import task as _task
+from . import pose as _pose
 from ._core import __version__
 from .demo import Demo, Obstacle
 from .dmp import *  # noqa: F403
@@ -28,6 +29,7 @@ from .gmm import *  # noqa: F403
 from .ioc import *  # noqa: F403
 from .mpc import *  # noqa: F403
 from .task import *  # noqa: F403
+from .pose import *  # noqa: F403
 
 # lfd.scenarios, lfd.experiments, lfd.baselines: the former paths of the lfd.paper modules, kept
 # as aliases of the same module objects (``import lfd.scenarios`` works).
@@ -51,4 +53,5 @@ __all__ = [
     *_mpc.__all__,
     *_ioc.__all__,
     *_task.__all__,
+    *_pose.__all__,
 ]

@@ -287,6 +287,27 @@ class DmpModel:
     @staticmethod
     def from_json(s: str) -> DmpModel: ...
 
+# ---- quaternion DMP (full pose, lfd.CartesianDMP) --------------------------
+
+def qdmp_fit(orientations: np.ndarray, dt: float, params: DmpParams) -> QDmpModel: ...
+
+class QDmpModel:
+    """A fitted quaternion DMP (the orientation part of lfd.CartesianDMP)."""
+
+    weights: np.ndarray  # (3, n_basis)
+    start: np.ndarray  # (4,)
+    goal: np.ndarray  # (4,)
+    dt: float
+    n_samples: int
+    duration: float
+    def rollout(
+        self, start: np.ndarray | None = None, goal: np.ndarray | None = None, duration: float | None = None,
+        n_steps: int | None = None, substeps: int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...  # q (n, 4), omega (n, 3), t (n,)
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(s: str) -> QDmpModel: ...
+
 
 # ---- reward / mpc ----------------------------------------------------------
 # Obstacles as (positions (n, p), classes). Reward, Mpc and Plan wrap the core types; each is

@@ -24,6 +24,7 @@ pub use mimic::{gmm, gmr, kmeans};
 
 pub mod imitate;
 pub use imitate::dmp;
+pub use imitate::qdmp;
 
 pub mod emulate;
 pub use emulate::{frame, ioc, mpc, reward};

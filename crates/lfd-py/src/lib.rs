@@ -13,6 +13,7 @@ mod gmm;
 mod ioc;
 mod mpc;
 mod progress;
+mod qdmp;
 mod task;
 
 #[pymodule]
@@ -24,5 +25,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     mpc::register(m)?;
     ioc::register(m)?;
     task::register(m)?;
+    qdmp::register(m)?;
     Ok(())
 }

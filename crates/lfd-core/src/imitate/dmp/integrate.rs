@@ -36,7 +36,7 @@ use crate::{LfdError, Result};
 /// 1 with zero slope and curvature at `tau`), then
 /// `(1 + a x + a^2 x^2 / 2) exp(-a x)`, `x = (t - tau) / tau`, `a = alpha_z / 2` (1 with zero
 /// slope and curvature at `tau`, decaying at the transformation system's own rate).
-pub(super) fn goal_blend(t: f64, tau: f64, alpha_z: f64) -> [f64; 3] {
+pub(crate) fn goal_blend(t: f64, tau: f64, alpha_z: f64) -> [f64; 3] {
     if t <= 0.5 * tau {
         [0.0; 3]
     } else if t <= tau {

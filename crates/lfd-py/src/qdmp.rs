@@ -1,0 +1,151 @@
+//! Bindings of lfd-core's `qdmp` (the quaternion DMP): `_core.qdmp_fit(orientations, dt, params)`
+//! returns a `_core.QDmpModel`.
+
+use lfd_core::numeric::quat::Quat;
+use lfd_core::qdmp::{QDmp, QRolloutSpec, QTrajectory};
+use lfd_core::LfdError;
+use numpy::ndarray::Array2;
+use numpy::PyUntypedArrayMethods;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+use crate::convert::{opt_int, Int};
+use crate::dmp::PyDmpParams;
+use crate::error::{run, run_sized, PyLfdError};
+
+fn arr2(py: Python<'_>, n: usize, d: usize, v: Vec<f64>) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    let a = Array2::from_shape_vec((n, d), v)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok(a.into_pyarray(py))
+}
+
+/// A quaternion argument `(4,)`, or a shape error naming it.
+fn quat(name: &str, a: Option<PyReadonlyArray1<'_, f64>>) -> Result<Option<Quat>, LfdError> {
+    match a {
+        None => Ok(None),
+        Some(a) => {
+            let v: Vec<f64> = a.as_array().iter().cloned().collect();
+            <Quat>::try_from(v.as_slice())
+                .map(Some)
+                .map_err(|_| LfdError::shape(name, "(4,) (w, x, y, z)", format!("({},)", v.len())))
+        }
+    }
+}
+
+/// Learns a quaternion DMP from `orientations` (n, 4) sampled every `dt` with `params`.
+#[pyfunction]
+fn qdmp_fit(
+    py: Python<'_>,
+    orientations: PyReadonlyArray2<'_, f64>,
+    dt: f64,
+    params: PyRef<'_, PyDmpParams>,
+) -> PyResult<PyQDmp> {
+    let shape = orientations.shape().to_vec();
+    if shape[1] != 4 {
+        let e = LfdError::shape(
+            "orientations",
+            "(n, 4) quaternions (w, x, y, z)",
+            format!("({}, {})", shape[0], shape[1]),
+        );
+        return Err(PyLfdError(e).into());
+    }
+    let q: Vec<f64> = orientations.as_array().iter().cloned().collect();
+    let params = &params.inner;
+    let inner = run(py, || QDmp::fit(params, &q, dt))?;
+    Ok(PyQDmp { inner })
+}
+
+/// A rollout: quaternions (n, 4), angular velocities (n, 3), times (n,).
+type QArrays<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
+/// A fitted quaternion DMP (the orientation part of `lfd.CartesianDMP`).
+#[pyclass(module = "lfd._core", name = "QDmpModel", frozen)]
+pub struct PyQDmp {
+    pub inner: QDmp,
+}
+
+#[pymethods]
+impl PyQDmp {
+    /// Rolls out to a new start / goal orientation and duration: (q (n, 4), omega (n, 3), t (n,)).
+    #[pyo3(signature = (start=None, goal=None, duration=None, n_steps=None, substeps=None))]
+    fn rollout<'py>(
+        &self,
+        py: Python<'py>,
+        start: Option<PyReadonlyArray1<'py, f64>>,
+        goal: Option<PyReadonlyArray1<'py, f64>>,
+        duration: Option<f64>,
+        n_steps: Option<Int<usize>>,
+        substeps: Option<Int<usize>>,
+    ) -> PyResult<QArrays<'py>> {
+        let spec = QRolloutSpec {
+            start: quat("start_orientation", start).map_err(PyLfdError)?,
+            goal: quat("goal_orientation", goal).map_err(PyLfdError)?,
+            duration,
+            n_steps: opt_int(n_steps, "n_steps")?,
+            substeps: opt_int(substeps, "substeps")?,
+        };
+        let work = self.inner.rollout_work(&spec);
+        let tr: QTrajectory = run_sized(py, work, |cancel| {
+            self.inner.rollout_with_cancel(&spec, cancel)
+        })?;
+        let n = tr.n_steps;
+        Ok((
+            arr2(py, n, 4, tr.q)?,
+            arr2(py, n, 3, tr.omega)?,
+            PyArray1::from_vec(py, tr.t),
+        ))
+    }
+
+    /// Forcing weights (3, n_basis).
+    #[getter]
+    fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let w = self.inner.weights();
+        let nb = self.inner.params().n_basis();
+        arr2(py, w.len(), nb, w.iter().flatten().cloned().collect())
+    }
+    #[getter]
+    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.start())
+    }
+    #[getter]
+    fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.goal())
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt()
+    }
+    #[getter]
+    fn n_samples(&self) -> usize {
+        self.inner.n_samples()
+    }
+    #[getter]
+    fn duration(&self) -> f64 {
+        self.inner.duration()
+    }
+
+    /// The stable JSON form of the model.
+    fn to_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.inner)
+            .map_err(|e| PyLfdError(LfdError::Format(e.to_string())).into())
+    }
+
+    /// Reads the form written by `to_json` (ValueError when malformed).
+    #[staticmethod]
+    fn from_json(s: &str) -> PyResult<PyQDmp> {
+        let inner: QDmp =
+            serde_json::from_str(s).map_err(|e| PyLfdError(LfdError::Format(e.to_string())))?;
+        inner.validate().map_err(PyLfdError)?;
+        Ok(PyQDmp { inner })
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyQDmp>()?;
+    m.add_function(wrap_pyfunction!(qdmp_fit, m)?)?;
+    Ok(())
+}

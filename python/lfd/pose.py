@@ -1,0 +1,238 @@
+r"""Full pose: position and orientation on one phase (a Cartesian DMP).
+
+The position is a :class:`lfd.DMP`; the orientation, a unit quaternion :math:`q = (w, x, y, z)`
+(scalar first, as pytransform3d and movement_primitives store them), follows the quaternion DMP
+of Ude et al. (2014), the rotation part of movement_primitives' ``CartesianDMP``:
+
+.. math::
+
+    \tau \dot s = -\alpha_s s, \qquad
+    \tau^2 \dot\omega = \alpha_z (\beta_z \log(g q^*) - \tau \omega) - c\, s + F(s), \qquad
+    \dot q = \tfrac12 (0, \omega)\, q,
+
+with :math:`\log(g q^*)` the rotation vector (angle times axis) from :math:`q` to the goal
+:math:`g`, :math:`\omega` the angular velocity in the world frame, :math:`c = 0` for
+``formulation="plain"`` and :math:`c = \alpha_z\beta_z \log(g q_0^*)` for ``"2013"``, and the
+forcing :math:`F(s) = s \sum_i \psi_i(s) w_i / \sum_i \psi_i(s)` on the position DMP's basis. Both
+parts are built from one set of settings (one phase, one duration), so they move in step. The
+rollout integrates :math:`\omega \mathrel{+}= h \dot\omega`, :math:`q \leftarrow \exp(h\omega) q`
+(renormalised: every sample is a unit quaternion to round-off) and, with ``reach_goal``, blends
+the end error :math:`e = \log(g q(\tau)^*)` out as :math:`\exp(\sigma(t) e)\, q(t)` (the position
+DMP's blend), so the last sample is the goal orientation.
+
+**Input orientations** must be finite unit quaternions (norm within ``1e-6`` of 1; normalised);
+they are made sign-continuous (each sample flipped to the hemisphere of the previous one:
+:math:`q` and :math:`-q` are the same rotation) before the fit.
+
+References
+----------
+A. Ude, B. Nemec, T. Petric, J. Morimoto, "Orientation in Cartesian space dynamic movement
+primitives", ICRA 2014.
+"""
+
+from __future__ import annotations
+
+from . import _check, _core
+from .dmp import _PARAM_NAMES, DMP
+from .errors import NotFittedError
+
+__all__ = ["CartesianDMP"]
+
+_POSE_PARAMS = (*_PARAM_NAMES, "n_threads", "orientation_substeps")
+
+
+class CartesianDMP:
+    r"""Position and orientation DMP on one phase (scikit-learn style estimator).
+
+    The constructor stores its arguments unchanged; :meth:`fit` checks them (TypeError /
+    ValueError naming the argument, values by the core); :meth:`get_params`, :meth:`set_params`
+    and ``sklearn.base.clone`` work; fitted attributes end in ``_`` and raise
+    :class:`lfd.NotFittedError` before :meth:`fit`.
+
+    Parameters
+    ----------
+    n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps,
+    regression, ridge, n_threads, reach_goal, rest_at_end
+        As for :class:`lfd.DMP`, shared by the position and the orientation (``formulation`` must
+        be ``"2013"`` or ``"plain"``; ``integrator`` applies to the position only).
+    orientation_substeps : int, optional
+        Euler sub-steps of the orientation per output step (default: at least ``substeps``, more
+        when the output step is coarse, :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`).
+        movement_primitives integrates with ``int_dt = 1 ms``: ``dt / int_dt`` sub-steps.
+
+    Attributes
+    ----------
+    position_ : DMP
+        The fitted position DMP.
+    weights_ : ndarray, shape (d, n_basis)
+        Position forcing weights.
+    orientation_weights_ : ndarray, shape (3, n_basis)
+        Orientation forcing weights (one row per rotation-vector coordinate).
+    start_, goal_ : ndarray, shape (d,)
+    start_orientation_, goal_orientation_ : ndarray, shape (4,)
+        Demonstrated start and goal (first and last samples, after the sign continuity).
+    dt_, duration_ : float
+    n_samples_ : int
+    """
+
+    def __init__(
+        self,
+        n_basis=100,
+        formulation="2013",
+        alpha_z=25.0,
+        beta_z=None,
+        alpha_s=None,
+        overlap=0.5,
+        widths=None,
+        integrator="rk4",
+        substeps=1,
+        regression="ls",
+        ridge=1e-6,
+        n_threads=None,
+        reach_goal=True,
+        rest_at_end=False,
+        orientation_substeps=None,
+    ):
+        self.n_basis = n_basis
+        self.formulation = formulation
+        self.alpha_z = alpha_z
+        self.beta_z = beta_z
+        self.alpha_s = alpha_s
+        self.overlap = overlap
+        self.widths = widths
+        self.integrator = integrator
+        self.substeps = substeps
+        self.regression = regression
+        self.ridge = ridge
+        self.n_threads = n_threads
+        self.reach_goal = reach_goal
+        self.rest_at_end = rest_at_end
+        self.orientation_substeps = orientation_substeps
+
+    @classmethod
+    def movement_primitives_compatible(cls, n_basis=10, smooth_scaling=False, orientation_substeps=10):
+        """movement_primitives' ``CartesianDMP`` (v0.9) with its defaults.
+
+        The position as :meth:`lfd.DMP.movement_primitives_compatible`; the orientation with the
+        same gains, basis and fit, integrated by Euler with ``orientation_substeps`` sub-steps per
+        output step (its ``int_dt = 0.001`` at ``dt = 0.01``: 10). ``rollout()`` equals its
+        ``open_loop()`` after ``imitate(T, Y)`` with ``T = arange(n) * dt`` and
+        ``execution_time = T[-1]``.
+        """
+        p = DMP.movement_primitives_compatible(n_basis, smooth_scaling).get_params()
+        return cls(**p, orientation_substeps=orientation_substeps)
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments, as given (``deep`` is unused)."""
+        return {k: getattr(self, k) for k in _POSE_PARAMS}
+
+    def set_params(self, **params) -> CartesianDMP:
+        """Set constructor arguments (checked at the next :meth:`fit`); returns ``self``."""
+        for k, v in params.items():
+            if k not in _POSE_PARAMS:
+                raise ValueError(
+                    f"invalid parameter `{k}` for CartesianDMP; valid parameters: {', '.join(_POSE_PARAMS)}"
+                )
+            setattr(self, k, v)
+        return self
+
+    def fit(self, points, orientations, dt) -> CartesianDMP:
+        """Learn position and orientation from a pose path sampled every ``dt``.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, d)
+            Positions at :math:`t_k = k\\,dt`, :math:`n \\ge 2`.
+        orientations : array_like, shape (n, 4)
+            Unit quaternions :math:`(w, x, y, z)` at the same times (see the module docstring).
+        dt : float
+            Sample spacing (> 0).
+
+        Returns
+        -------
+        self
+        """
+        pos = DMP(**{k: getattr(self, k) for k in (*_PARAM_NAMES, "n_threads")})
+        _check.integer("orientation_substeps", self.orientation_substeps, 1, optional=True)
+        p = _check.array("points", points, 2)
+        q = _check.array("orientations", orientations, 2)
+        if q.shape[0] != p.shape[0]:
+            raise ValueError(
+                f"`orientations` must have one row per point: {p.shape[0]} points, {q.shape[0]} orientations"
+            )
+        pos.fit(p, dt)
+        self._orientation = _core.qdmp_fit(q, float(dt), pos._core_params())
+        self._position = pos
+        return self
+
+    def _fitted(self):
+        if getattr(self, "_position", None) is None:
+            raise NotFittedError(
+                "this CartesianDMP is not fitted yet: call fit(points, orientations, dt) first"
+            )
+        return self._position, self._orientation
+
+    @property
+    def is_fitted(self) -> bool:
+        """Whether :meth:`fit` has been called."""
+        return getattr(self, "_position", None) is not None
+
+    def rollout(
+        self, start=None, goal=None, start_orientation=None, goal_orientation=None, duration=None,
+        n_steps=None, *, return_times=False, return_velocities=False,
+    ):  # fmt: skip
+        r"""Integrate position and orientation to a new start / goal pose over ``duration``.
+
+        Parameters
+        ----------
+        start, goal : array_like, shape (d,), optional
+            New start and goal positions (default: the demonstrated ones).
+        start_orientation, goal_orientation : array_like, shape (4,), optional
+            New start and goal orientations, unit quaternions (default: the demonstrated ones).
+        duration : float, optional
+            Movement duration :math:`\tau` (default: the demonstration's).
+        n_steps : int, optional
+            Samples on :math:`[0, \tau]` (default: ``n_samples_``).
+        return_times : bool, default False
+            Also return the sample times (first).
+        return_velocities : bool, default False
+            Also return the position velocities ``yd`` (n, d) and angular velocities
+            :math:`\omega` (n, 3) (last).
+
+        Returns
+        -------
+        y : ndarray, shape (n_steps, d)
+            Positions.
+        q : ndarray, shape (n_steps, 4)
+            Unit quaternions, sign-continuous, in step with ``y`` (one phase).
+        """
+        pos, rot = self._fitted()
+        t, y, yd, _ = pos.rollout(start, goal, duration, n_steps, return_times=True)
+        sub = _check.integer("orientation_substeps", self.orientation_substeps, 1, optional=True)
+        s = None if start_orientation is None else _check.array("start_orientation", start_orientation, 1)
+        g = None if goal_orientation is None else _check.array("goal_orientation", goal_orientation, 1)
+        dur = None if duration is None else _check.real("duration", duration, finite=False)
+        q, omega, _ = rot.rollout(s, g, dur, len(t), sub)
+        out = (y, q)
+        if return_times:
+            out = (t, *out)
+        if return_velocities:
+            out = (*out, yd, omega)
+        return out
+
+    position_ = property(lambda self: self._fitted()[0], doc="The fitted position DMP.")
+    weights_ = property(lambda self: self._fitted()[0].weights_, doc="Position weights (d, n_basis).")
+    orientation_weights_ = property(
+        lambda self: self._fitted()[1].weights, doc="Orientation weights (3, n_basis)."
+    )
+    start_ = property(lambda self: self._fitted()[0].start_, doc="Demonstrated start position.")
+    goal_ = property(lambda self: self._fitted()[0].goal_, doc="Demonstrated goal position.")
+    start_orientation_ = property(lambda self: self._fitted()[1].start, doc="Demonstrated start orientation.")
+    goal_orientation_ = property(lambda self: self._fitted()[1].goal, doc="Demonstrated goal orientation.")
+    dt_ = property(lambda self: self._fitted()[1].dt, doc="Demonstrated sample spacing.")
+    duration_ = property(lambda self: self._fitted()[1].duration, doc="Demonstrated duration.")
+    n_samples_ = property(lambda self: self._fitted()[1].n_samples, doc="Demonstrated sample count.")
+
+    def __repr__(self) -> str:
+        state = "fitted" if self.is_fitted else "not fitted"
+        return f"CartesianDMP(n_basis={self.n_basis}, formulation={self.formulation!r}; {state})"

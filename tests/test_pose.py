@@ -1,0 +1,151 @@
+"""Full pose (issue 13): lfd.CartesianDMP against movement_primitives' CartesianDMP, and its invariants.
+
+Parity: movement_primitives' ``CartesianDMP`` (v0.9) with its defaults (``dt = 0.01``,
+``int_dt = 0.001``, ``n_weights_per_dim``, alpha_y = 25, beta_y = 6.25, ``execution_time = T[-1]``)
+after ``imitate(T, Y)``; lfd's ``CartesianDMP.movement_primitives_compatible`` with 10 Euler
+sub-steps of the orientation per 10 ms output step. Tolerance 1e-6 (positions in metres,
+quaternion components).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+
+import lfd
+
+mp_dmp = pytest.importorskip("movement_primitives.dmp")
+pr = pytest.importorskip("pytransform3d.rotations")
+
+TOL = 1e-6
+
+
+def pose_demo(n=101, seed=0):
+    """A smooth pose path from rest over [0, 1]: positions (n, 3), unit quaternions (n, 4), dt."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, n)
+    b = t * t * (3 - 2 * t)
+    a = rng.normal(size=3)
+    pos = np.column_stack([0.3 * b + 0.05 * np.sin(np.pi * t) ** 2, -0.2 * b, 0.1 * t * t]) + a
+    q0 = pr.random_quaternion(rng)
+    rv = np.column_stack([1.1 * b, 0.5 * np.sin(np.pi * t) ** 2, -0.7 * b + 0.2 * t * t])
+    q = np.array([pr.concatenate_quaternions(pr.quaternion_from_compact_axis_angle(r), q0) for r in rv])
+    return pos, q, t[1] - t[0]
+
+
+def angle(a, b):
+    """Angles (rad) between rows of unit quaternions."""
+    a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+    w = np.sum(a * b, axis=-1)  # scalar part of conj(b) a
+    v = b[..., :1] * a[..., 1:] - a[..., :1] * b[..., 1:] - np.cross(b[..., 1:], a[..., 1:])
+    return 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w))  # well conditioned near 0
+
+
+def mp_rollout(pos, q, dt, n_basis, smooth, start=None, goal=None):
+    n = len(pos)
+    t = np.arange(n) * dt
+    d = mp_dmp.CartesianDMP(execution_time=t[-1], dt=dt, n_weights_per_dim=n_basis, smooth_scaling=smooth)
+    d.imitate(t, np.hstack([pos, q]))
+    if start is not None:
+        d.configure(start_y=start, goal_y=goal)
+    _, y = d.open_loop()
+    return d, y[:n]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize(("n_basis", "smooth"), [(10, False), (25, True), (50, False)])
+def test_rollout_equals_movement_primitives(seed, n_basis, smooth):
+    pos, q, dt = pose_demo(seed=seed)
+    ref, y_ref = mp_rollout(pos, q, dt, n_basis, smooth)
+    m = lfd.CartesianDMP.movement_primitives_compatible(n_basis, smooth_scaling=smooth).fit(pos, q, dt)
+    w_ref = ref.forcing_term_rot.weights_
+    assert np.abs(m.orientation_weights_ - w_ref).max() < 1e-7 * np.abs(w_ref).max()
+    y, qo = m.rollout()
+    assert y.shape == (len(pos), 3) and qo.shape == (len(pos), 4)
+    assert np.abs(y - y_ref[:, :3]).max() < TOL
+    # same sign convention (both start at the demo's first sample and move continuously)
+    assert np.abs(qo - y_ref[:, 3:]).max() < TOL, np.abs(qo - y_ref[:, 3:]).max()
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_new_start_and_goal_equal_movement_primitives(smooth):
+    pos, q, dt = pose_demo(seed=4)
+    rng = np.random.default_rng(9)
+    s_q, g_q = pr.random_quaternion(rng), pr.random_quaternion(rng)
+    if s_q @ q[0] < 0:
+        s_q = -s_q
+    start = np.hstack([pos[0] + [0.1, 0.0, -0.1], s_q])
+    goal = np.hstack([pos[-1] + [0.0, 0.2, 0.1], g_q])
+    _, y_ref = mp_rollout(pos, q, dt, 20, smooth, start, goal)
+    m = lfd.CartesianDMP.movement_primitives_compatible(20, smooth_scaling=smooth).fit(pos, q, dt)
+    y, qo = m.rollout(start[:3], goal[:3], s_q, g_q)
+    assert np.abs(y - y_ref[:, :3]).max() < TOL
+    assert np.abs(qo - y_ref[:, 3:]).max() < TOL
+    # the two formulations differ for a new goal (so the comparison is not vacuous)
+    other = lfd.CartesianDMP.movement_primitives_compatible(20, smooth_scaling=not smooth).fit(pos, q, dt)
+    assert np.abs(other.rollout(start[:3], goal[:3], s_q, g_q)[1] - y_ref[:, 3:]).max() > 1e-2
+
+
+def test_goal_reached_unit_norm_and_one_phase():
+    pos, q, dt = pose_demo(n=201, seed=5)
+    m = lfd.CartesianDMP(n_basis=30).fit(pos, q, dt)
+    rng = np.random.default_rng(2)
+    g_q = pr.random_quaternion(rng)
+    t, y, qo = m.rollout(goal=pos[-1] + 0.1, goal_orientation=g_q, duration=3.0, return_times=True)
+    assert len(t) == len(y) == len(qo) == 201 and t[-1] == 3.0
+    assert angle(qo[-1], g_q) < 1e-3
+    assert np.abs(np.linalg.norm(qo, axis=1) - 1.0).max() < 1e-12
+    assert np.all(np.sum(qo[1:] * qo[:-1], axis=1) > 0)  # sign-continuous
+    # The demonstrated start and goal reproduce the demo closely.
+    y, qo = m.rollout()
+    assert angle(qo, q).max() < 0.02 and np.abs(y - pos).max() < 2e-3
+
+
+def test_rotating_the_demo_rotates_the_output():
+    pos, q, dt = pose_demo(seed=6)
+    rng = np.random.default_rng(3)
+    r = pr.random_quaternion(rng)
+    R = pr.matrix_from_quaternion(r)
+    m = lfd.CartesianDMP(n_basis=20, formulation="plain").fit(pos, q, dt)
+    y, qo = m.rollout()
+    q_rot = np.array([pr.concatenate_quaternions(r, qk) for qk in q])
+    m2 = lfd.CartesianDMP(n_basis=20, formulation="plain").fit(pos @ R.T, q_rot, dt)
+    y2, qo2 = m2.rollout()
+    want = np.array([pr.concatenate_quaternions(r, qk) for qk in qo])
+    assert angle(qo2, want).max() < 1e-9
+    assert np.abs(y2 - y @ R.T).max() < 1e-9
+
+
+def test_estimator_contract_and_bad_input():
+    pos, q, dt = pose_demo(n=50)
+    m = lfd.CartesianDMP(n_basis=12, orientation_substeps=None)
+    with pytest.raises(lfd.NotFittedError):
+        _ = m.orientation_weights_
+    c = clone(m).set_params(n_basis=8)
+    assert c.get_params()["n_basis"] == 8 and m.get_params()["n_basis"] == 12
+    c.fit(pos, q, dt)
+    assert c.orientation_weights_.shape == (3, 8) and c.weights_.shape == (3, 8)
+    # sign flips on input are removed (same model)
+    flipped = q.copy()
+    flipped[5::3] *= -1
+    np.testing.assert_array_equal(clone(c).fit(pos, flipped, dt).orientation_weights_, c.orientation_weights_)
+    bad = q.copy()
+    bad[3] *= 1.1
+    with pytest.raises(ValueError, match="`orientations`"):
+        clone(m).fit(pos, bad, dt)
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="`orientations`"):
+        clone(m).fit(pos, bad, dt)
+    with pytest.raises(ValueError, match="`orientations`"):
+        clone(m).fit(pos, q[:, :3], dt)
+    with pytest.raises(ValueError, match="`orientations`"):
+        clone(m).fit(pos, q[:-1], dt)
+    with pytest.raises(ValueError, match="`formulation`"):
+        lfd.CartesianDMP(formulation="2002").fit(pos, q, dt)
+    with pytest.raises(ValueError, match="`goal_orientation`"):
+        c.rollout(goal_orientation=[1.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="`goal_orientation`"):
+        c.rollout(goal_orientation=[1.0, 1.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="orientation_substeps"):
+        lfd.CartesianDMP(orientation_substeps=0).fit(pos, q, dt)
