@@ -10,9 +10,12 @@
 //! * [`nominal`]: the nominal path of a set of demos (resampling, exclusion near obstacles, fit,
 //!   GMR).
 //! * [`select`]: the number of components of the nominal path by BIC.
+//! * [`pose`]: a Riemannian mixture over `(t, x, q)` (orientations on `S^3`) and its regression,
+//!   the nominal pose path.
 
 pub mod gmm;
 pub mod gmr;
 pub mod kmeans;
 pub mod nominal;
+pub mod pose;
 pub mod select;
