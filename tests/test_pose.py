@@ -149,3 +149,64 @@ def test_estimator_contract_and_bad_input():
         c.rollout(goal_orientation=[1.0, 1.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="orientation_substeps"):
         lfd.CartesianDMP(orientation_substeps=0).fit(pos, q, dt)
+
+
+def karcher(qs, w):
+    """Weighted Karcher mean by its fixed-point iteration (pytransform3d's maps)."""
+    m = qs[np.argmax(w)]
+    for _ in range(200):
+        r = sum(
+            wi * pr.compact_axis_angle_from_quaternion(pr.concatenate_quaternions(qi, pr.q_conj(m)))
+            for qi, wi in zip(qs, w)
+        ) / np.sum(w)
+        m = pr.concatenate_quaternions(pr.quaternion_from_compact_axis_angle(r), m)
+        if np.linalg.norm(r) < 1e-15:
+            break
+    return m
+
+
+def test_nominal_pose_one_component_is_the_closed_form():
+    """One component: the nominal at t = mean time is the Karcher mean of all samples, and the
+    tangent-space slope is the least-squares slope of the logs at that mean."""
+    demos = []
+    for seed in range(3):
+        pos, q, _ = pose_demo(n=30, seed=seed)
+        noise = 0.02 * np.random.default_rng(seed).normal(size=(30, 3))
+        rv = noise + np.linspace(0, 1, 30)[:, None] * [0.5, -0.2, 0.1]
+        q = np.array([pr.concatenate_quaternions(pr.quaternion_from_compact_axis_angle(r), q[0]) for r in rv])
+        demos.append((pos, q))
+    t = np.concatenate([np.linspace(0, 1, 30)] * 3)
+    qs = np.concatenate([d[1] for d in demos])
+    qbar = karcher(qs, np.ones(len(qs)))
+    log = pr.compact_axis_angle_from_quaternion
+    r = np.array([log(pr.concatenate_quaternions(qi, pr.q_conj(qbar))) for qi in qs])
+    tc = t - t.mean()
+    beta = tc @ r / (tc @ tc)
+    m = _core_pose_fit(t, demos)
+    ts = np.array([0.0, 0.3, t.mean(), 1.0])
+    _, q, _, r_cov = m.regress(ts)
+    exp = pr.quaternion_from_compact_axis_angle
+    want = np.array([pr.concatenate_quaternions(exp(beta * (s - t.mean())), qbar) for s in ts])
+    assert angle(q, want).max() < 1e-9
+    assert r_cov.shape == (4, 3, 3)
+    x, q2, x_cov, _ = lfd.nominal_pose(demos, n_components=1, n_steps=7, reg_covar=1e-12, tol=1e-12)
+    assert x.shape == (7, 3) and q2.shape == (7, 4) and x_cov.shape == (7, 3, 3)
+    assert np.abs(np.linalg.norm(q2, axis=1) - 1).max() < 1e-12
+
+
+def _core_pose_fit(t, demos):
+    return lfd._core.PoseGmm.fit(
+        t, np.concatenate([d[0] for d in demos]), np.concatenate([d[1] for d in demos]), 1, 100, 1e-12, 1e-12
+    )
+
+
+def test_nominal_pose_bad_input():
+    pos, q, _ = pose_demo(n=20)
+    bad = q.copy()
+    bad[2] = [1.0, 1.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="`orientations`"):
+        lfd.nominal_pose([(pos, bad)], n_components=2)
+    with pytest.raises(ValueError, match="`orientations`"):
+        lfd.nominal_pose([(pos, q[:, :3])], n_components=2)
+    with pytest.raises(ValueError, match="demos"):
+        lfd.nominal_pose([])

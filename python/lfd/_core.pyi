@@ -308,6 +308,24 @@ class QDmpModel:
     @staticmethod
     def from_json(s: str) -> QDmpModel: ...
 
+def unit_quaternions(orientations: np.ndarray, name: str = "orientations") -> np.ndarray: ...
+
+class PoseGmm:
+    """A Riemannian mixture over (t, x, q) (lfd.nominal_pose)."""
+
+    weights: np.ndarray  # (K,)
+    mean_orientations: np.ndarray  # (K, 4)
+    log_likelihood: float
+    n_iter: int
+    @staticmethod
+    def fit(
+        t: np.ndarray, x: np.ndarray, orientations: np.ndarray, n_components: int,
+        max_iter: int = 100, tol: float = 1e-6, reg_covar: float = 1e-6,
+    ) -> PoseGmm: ...
+    def regress(
+        self, t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...  # x, q, x_cov, r_cov
+
 
 # ---- reward / mpc ----------------------------------------------------------
 # Obstacles as (positions (n, p), classes). Reward, Mpc and Plan wrap the core types; each is

@@ -32,11 +32,14 @@ primitives", ICRA 2014.
 
 from __future__ import annotations
 
+import numpy as np
+
 from . import _check, _core
+from .demo import Demo
 from .dmp import _PARAM_NAMES, DMP
 from .errors import NotFittedError
 
-__all__ = ["CartesianDMP"]
+__all__ = ["CartesianDMP", "nominal_pose"]
 
 _POSE_PARAMS = (*_PARAM_NAMES, "n_threads", "orientation_substeps")
 
@@ -236,3 +239,61 @@ class CartesianDMP:
     def __repr__(self) -> str:
         state = "fitted" if self.is_fitted else "not fitted"
         return f"CartesianDMP(n_basis={self.n_basis}, formulation={self.formulation!r}; {state})"
+
+
+def nominal_pose(demos, n_components=4, n_steps=None, *, max_iter=100, tol=1e-6, reg_covar=1e-6):
+    r"""The nominal pose path of a set of pose demonstrations (mimic on :math:`S^3`).
+
+    A Riemannian Gaussian mixture over :math:`(t, x, q)` (Zeestraten et al. 2017; Calinon 2020):
+    each component holds the orientation in the tangent space at its own mean quaternion
+    :math:`\mu_{q,k}`, :math:`u = (t, x, \log(q \mu_{q,k}^*))`; EM takes the log maps at the
+    current means and the M step's mean orientation is the responsibility-weighted Karcher mean.
+    GMR on :math:`t` gives each component's conditional :math:`(x_k(t), r_k(t))`; the position is
+    :math:`\sum_k h_k(t) x_k(t)` and the orientation the Karcher mean of
+    :math:`\exp(r_k(t)) \mu_{q,k}` with weights :math:`h_k(t)` (exact for one component).
+
+    Parameters
+    ----------
+    demos : sequence of lfd.Demo with orientations, or of (points, orientations) pairs
+        Each demo's positions, shape (T_d, p), and unit quaternions (w, x, y, z), shape (T_d, 4),
+        timed :math:`t = k / (T_d - 1)` on [0, 1].
+    n_components : int, default 4
+    n_steps : int, optional
+        Samples of the nominal on [0, 1] (default: the longest demo's length).
+    max_iter, tol, reg_covar
+        EM iterations, tolerance on the mean log-likelihood, covariance regularisation.
+
+    Returns
+    -------
+    x : ndarray, shape (n_steps, p)
+    q : ndarray, shape (n_steps, 4)
+        Unit quaternions, sign-continuous.
+    x_cov : ndarray, shape (n_steps, p, p)
+    r_cov : ndarray, shape (n_steps, 3, 3)
+        Orientation covariance in the tangent space at ``q`` (rotation vectors, rad^2).
+    """
+    if isinstance(demos, (str, bytes)) or not hasattr(demos, "__len__") or len(demos) == 0:
+        raise ValueError("`demos` must be a non-empty sequence of (points, orientations) pairs")
+    ts, xs, qs = [], [], []
+    for i, d in enumerate(demos):
+        if isinstance(d, Demo):
+            if d.orientations is None:
+                raise ValueError(f"`demos[{i}]` has no orientations")
+            d = (d.points, d.orientations)
+        if not (isinstance(d, (tuple, list)) and len(d) == 2):
+            raise TypeError(f"`demos[{i}]` must be a (points, orientations) pair")
+        x = _check.array(f"demos[{i}] points", d[0], 2)
+        q = _check.array(f"demos[{i}] orientations", d[1], 2)
+        if len(q) != len(x) or len(x) < 2:
+            raise ValueError(f"`demos[{i}]`: orientations must have one row per point (>= 2)")
+        ts.append(np.linspace(0.0, 1.0, len(x)))
+        xs.append(x)
+        qs.append(q)
+    n = _check.integer("n_steps", n_steps, 2, optional=True)
+    n = max(len(x) for x in xs) if n is None else n
+    m = _core.PoseGmm.fit(
+        np.concatenate(ts), np.concatenate(xs), np.concatenate(qs),
+        _check.integer("n_components", n_components, 1), _check.integer("max_iter", max_iter, 0),
+        _check.real("tol", tol), _check.real("reg_covar", reg_covar),
+    )  # fmt: skip
+    return m.regress(np.linspace(0.0, 1.0, n))
