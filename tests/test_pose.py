@@ -210,3 +210,35 @@ def test_nominal_pose_bad_input():
         lfd.nominal_pose([(pos, q[:, :3])], n_components=2)
     with pytest.raises(ValueError, match="demos"):
         lfd.nominal_pose([])
+
+
+def test_demo_orientations_task_files_and_pickle(tmp_path):
+    import pickle
+
+    pos, q, _ = pose_demo(n=25, seed=3)
+    flipped = q.copy()
+    flipped[4::5] *= -1
+    d = lfd.Demo(pos, [lfd.Obstacle(pos[5], "cup")], orientations=flipped)
+    # sign-continuous on input: the flipped samples are flipped back
+    np.testing.assert_allclose(d.orientations, q * np.sign(q[0] @ flipped[0]), atol=1e-15)
+    assert lfd.Demo(pos).orientations is None
+    for path in (tmp_path / "t.json", tmp_path / "t.npz"):
+        lfd.io.save_demos(path, [d, lfd.Demo(pos)])
+        back = lfd.io.load_demos(path)
+        # read back through the unit check (renormalised: the last bit may change)
+        np.testing.assert_allclose(back[0].orientations, d.orientations, rtol=0, atol=1e-15)
+        assert back[1].orientations is None and back[0].obstacles == d.obstacles
+    p = pickle.loads(pickle.dumps(d))
+    np.testing.assert_allclose(p.orientations, d.orientations, rtol=0, atol=1e-15)
+    x, qn, _, _ = lfd.nominal_pose([d, d], n_components=5, n_steps=25)
+    assert angle(qn, d.orientations).max() < 0.05
+    for bad, match in (
+        (q[:, :3], "`orientations`"),
+        (q * 1.1, "`orientations`"),
+        (np.where(np.arange(4) == 1, np.nan, q), "`orientations`"),
+        (q[:-1], "`orientations`"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            lfd.Demo(pos, orientations=bad)
+    with pytest.raises(ValueError, match="no orientations"):
+        lfd.nominal_pose([lfd.Demo(pos)])

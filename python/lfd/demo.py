@@ -6,7 +6,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from . import _check
+from . import _check, _core
 
 __all__ = ["Obstacle", "Demo"]
 
@@ -68,11 +68,17 @@ class Demo:
         Positions at T equally spaced sample times, p = 2 or 3.
     obstacles : sequence of Obstacle, optional
         Objects of the demonstration's environment; each has p coordinates.
+    orientations : array_like, shape (T, 4), optional (keyword)
+        The tool's orientation at each sample, unit quaternions (w, x, y, z) as pytransform3d and
+        movement_primitives store them: finite, norm within 1e-6 of 1 (normalised), else
+        ValueError naming ``orientations``. Made sign-continuous on input: each sample is flipped
+        to the hemisphere of the previous one (q and -q are the same rotation). ``None``: a
+        position-only demo.
     """
 
-    __slots__ = ("points", "obstacles")
+    __slots__ = ("points", "obstacles", "orientations")
 
-    def __init__(self, points, obstacles: Iterable[Obstacle] = ()):
+    def __init__(self, points, obstacles: Iterable[Obstacle] = (), *, orientations=None):
         pts = _check.array("points", points, copy=True)
         if pts.ndim != 2:
             raise ValueError(f"`points` must be a 2-D array of shape (T, p), got ndim {pts.ndim}")
@@ -96,9 +102,18 @@ class Demo:
                     f"`obstacles`: obstacle {o!r} has {o.position.size} coordinates, "
                     f"the demo has p = {pts.shape[1]}"
                 )
+        quats = None
+        if orientations is not None:
+            quats = _core.unit_quaternions(_check.array("orientations", orientations, 2))
+            if len(quats) != len(pts):
+                raise ValueError(
+                    f"`orientations` must have one row per point: {len(pts)} points, {len(quats)} rows"
+                )
+            quats.setflags(write=False)
         pts.setflags(write=False)
         self.points = pts
         self.obstacles: Sequence[Obstacle] = obs
+        self.orientations = quats
 
     @property
     def n_samples(self) -> int:
@@ -114,7 +129,14 @@ class Demo:
         return self.points.shape[0]
 
     def __repr__(self) -> str:
-        return f"Demo(T={self.n_samples}, p={self.dim}, obstacles={list(self.obstacles)!r})"
+        pose = "" if self.orientations is None else ", orientations"
+        return f"Demo(T={self.n_samples}, p={self.dim}, obstacles={list(self.obstacles)!r}{pose})"
 
     def __reduce__(self):
-        return (Demo, (self.points.copy(), self.obstacles))
+        if self.orientations is None:
+            return (Demo, (self.points.copy(), self.obstacles))
+        return (_demo_with_orientations, (self.points.copy(), self.obstacles, self.orientations.copy()))
+
+
+def _demo_with_orientations(points, obstacles, orientations) -> Demo:
+    return Demo(points, obstacles, orientations=orientations)

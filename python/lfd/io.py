@@ -7,13 +7,18 @@ JSON task file (``format`` and ``version`` are required)::
       "version": 1,
       "demos": [
         {"points": [[x, y], ...],                       # (T, p), p = 2 or 3
-         "obstacles": [{"class": "marker", "position": [x, y]}, ...]},
+         "obstacles": [{"class": "marker", "position": [x, y]}, ...],
+         "orientations": [[w, x, y, z], ...]},          # optional: (T, 4) unit quaternions
         ...
       ]
     }
 
 ``.npz`` task file: for demo ``i`` (0, 1, ...), the arrays ``points_i`` (T, p), and if it has obstacles
-``obstacles_i`` (n, p) with ``classes_i`` (n,) (strings).
+``obstacles_i`` (n, p) with ``classes_i`` (n,) (strings), and if it has orientations
+``orientations_i`` (T, 4).
+
+Orientations (full pose, docs/pose.md) are optional in both forms; files without them read as
+before (still version 1: the key is an addition an older lfd ignores).
 """
 
 from __future__ import annotations
@@ -48,8 +53,11 @@ def _demo_from_json(i: int, d) -> Demo:
             raise ValueError(f"demo {i}, obstacle {j}: {e}") from None
     if not isinstance(d["points"], list):
         raise ValueError(f"demo {i}: 'points' must be a list of points, got {type(d['points']).__name__}")
+    quats = d.get("orientations")
+    if quats is not None and not isinstance(quats, list):
+        raise ValueError(f"demo {i}: 'orientations' must be a list of rows, got {type(quats).__name__}")
     try:
-        return Demo(d["points"], obstacles)
+        return Demo(d["points"], obstacles, orientations=quats)
     except (TypeError, ValueError) as e:
         raise ValueError(f"demo {i}: {e}") from None
 
@@ -136,7 +144,7 @@ def _load_npz(path: str) -> list[Demo]:
                         obstacles.append(Obstacle(p, str(c)))
                     except (TypeError, ValueError) as e:
                         raise ValueError(f"obstacle {j}: {e}") from None
-            demos.append(Demo(z[f"points_{i}"], obstacles))
+            demos.append(Demo(z[f"points_{i}"], obstacles, orientations=z.get(f"orientations_{i}")))
         except (TypeError, ValueError) as e:
             raise ValueError(f"{path}: demo {i}: {e}") from None
         i += 1
@@ -177,18 +185,19 @@ def save_demos(path: str | os.PathLike, demos: Sequence[Demo]) -> None:
             if d.obstacles:
                 arrays[f"obstacles_{i}"] = np.array([o.position for o in d.obstacles])
                 arrays[f"classes_{i}"] = np.array([o.cls for o in d.obstacles])
+            if d.orientations is not None:
+                arrays[f"orientations_{i}"] = np.asarray(d.orientations)
         np.savez(path, **arrays)
         return
-    data = {
-        "format": DEMOS_FORMAT,
-        "version": DEMOS_VERSION,
-        "demos": [
-            {
-                "points": np.asarray(d.points).tolist(),
-                "obstacles": [{"class": o.cls, "position": o.position.tolist()} for o in d.obstacles],
-            }
-            for d in demos
-        ],
-    }
+    def entry(d):
+        e = {
+            "points": np.asarray(d.points).tolist(),
+            "obstacles": [{"class": o.cls, "position": o.position.tolist()} for o in d.obstacles],
+        }
+        if d.orientations is not None:
+            e["orientations"] = np.asarray(d.orientations).tolist()
+        return e
+
+    data = {"format": DEMOS_FORMAT, "version": DEMOS_VERSION, "demos": [entry(d) for d in demos]}
     with open(path, "w", encoding="utf-8") as f:
         json.dump(data, f)
