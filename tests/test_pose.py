@@ -9,6 +9,8 @@ quaternion components).
 
 from __future__ import annotations
 
+import pathlib
+
 import numpy as np
 import pytest
 from sklearn.base import clone
@@ -242,3 +244,41 @@ def test_demo_orientations_task_files_and_pickle(tmp_path):
             lfd.Demo(pos, orientations=bad)
     with pytest.raises(ValueError, match="no orientations"):
         lfd.nominal_pose([lfd.Demo(pos)])
+
+
+def _pose_task_demos():
+    """Three noisy 2-D demos of test_model_v1's task, with orientations turning about z."""
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 1.0, 40)
+    base = np.column_stack([0.2 * s, 0.015 * np.sin(np.pi * s)])
+    out = []
+    for i in range(3):
+        rv = np.column_stack([0.1 * s, 0.0 * s, 0.8 * s * s * (3 - 2 * s)]) + 0.01 * rng.normal(size=(40, 3))
+        q = np.array([pr.quaternion_from_compact_axis_angle(r) for r in rv])
+        pts = base + 0.0005 * rng.normal(size=base.shape)
+        out.append(lfd.Demo(pts, [lfd.Obstacle([0.06 + 0.04 * i, 0.002], "marker")], orientations=q))
+    return out
+
+
+def test_task_model_carries_the_orientation_in_step(tmp_path):
+    demos = _pose_task_demos()
+    m = lfd.TaskModel(n_components=3, exclude_radius=0.01, max_iter=3, mpc=lfd.MPC(horizon=6)).fit(demos)
+    qn = m.nominal_orientations_
+    assert qn.shape == (len(m.nominal_), 4)
+    assert angle(qn, demos[0].orientations).max() < 0.05
+    goal_q = pr.quaternion_from_compact_axis_angle([0.0, 0.0, 1.5])
+    goal, obs = m.goal_ + [0.0, 0.01], [lfd.Obstacle([0.1, 0.0], "marker")]
+    path, q = m.reproduce_pose(goal=goal, obstacles=obs, goal_orientation=goal_q)
+    assert len(q) == len(path) and angle(q[-1], goal_q) < 1e-3
+    assert np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-12
+    np.testing.assert_array_equal(path, m.reproduce(goal=goal, obstacles=obs))  # positions as today
+    m.save(tmp_path / "m.json")
+    back = lfd.TaskModel.load(tmp_path / "m.json")
+    p2, q2 = back.reproduce_pose(goal=goal, obstacles=obs, goal_orientation=goal_q)
+    np.testing.assert_array_equal(p2, path)
+    np.testing.assert_allclose(q2, q, rtol=0, atol=1e-15)
+    # position-only models (and version 1 files) have no pose
+    plain = lfd.TaskModel.load(pathlib.Path(__file__).parent / "data" / "task_model_v1.json")
+    assert plain.nominal_orientations_ is None
+    with pytest.raises(ValueError, match="without orientations"):
+        plain.reproduce_pose()

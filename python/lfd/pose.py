@@ -297,3 +297,51 @@ def nominal_pose(demos, n_components=4, n_steps=None, *, max_iter=100, tol=1e-6,
         _check.real("tol", tol), _check.real("reg_covar", reg_covar),
     )  # fmt: skip
     return m.regress(np.linspace(0.0, 1.0, n))
+
+
+class _PoseTier:
+    """The orientation part of a :class:`lfd.TaskModel` fitted on demos with orientations.
+
+    Mimic: the nominal orientation at the nominal path's T times, by the Riemannian GMM/GMR of
+    :func:`nominal_pose` (``n_components`` as the position mixture; the obstacle exclusion of the
+    position nominal is not applied to orientations). Imitate: a quaternion DMP learnt from it with
+    the task's DMP settings (one phase with the position DMP, unit duration), in the ``"2013"``
+    form when the position DMP uses ``"2002"`` or ``"invariant"`` (forms of per-coordinate
+    amplitudes and of the start-goal frame, which have no quaternion counterpart here). Emulate: the MPC
+    plans positions only; planned point ``i`` lies on the normal line at nominal point ``i``, so
+    its progress along the nominal is ``i`` and its orientation is sample ``i`` of the
+    DMP-carried nominal orientation (in step with the position).
+    """
+
+    def __init__(self, qdmp, nominal):
+        self.qdmp = qdmp
+        self.nominal = nominal
+
+    @classmethod
+    def fit(cls, demos, n_components, n_steps, dmp):
+        if not demos or any(getattr(d, "orientations", None) is None for d in demos):
+            return None
+        if dmp.formulation not in ("2013", "plain"):
+            dmp = DMP(**{**dmp.get_params(), "formulation": "2013"})
+        dmp_params = dmp._core_params()
+        _, q, _, _ = nominal_pose(demos, n_components=n_components, n_steps=n_steps)
+        return cls(_core.qdmp_fit(q, 1.0 / (n_steps - 1), dmp_params), q)
+
+    def rollout(self, start_orientation, goal_orientation, n_steps):
+        s = None if start_orientation is None else _check.array("start_orientation", start_orientation, 1)
+        g = None if goal_orientation is None else _check.array("goal_orientation", goal_orientation, 1)
+        return self.qdmp.rollout(s, g, None, n_steps, None)[0]
+
+    def to_dict(self) -> dict:
+        import json
+
+        return {"qdmp": json.loads(self.qdmp.to_json()), "nominal": np.asarray(self.nominal).tolist()}
+
+    @classmethod
+    def from_dict(cls, d):
+        import json
+
+        if d is None:
+            return None
+        q = _core.unit_quaternions(np.asarray(d["nominal"], dtype=float).reshape(-1, 4), "pose nominal")
+        return cls(_core.QDmpModel.from_json(json.dumps(d["qdmp"])), q)

@@ -16,6 +16,7 @@ from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture, nominal_path
 from .io import parse_json
 from .mpc import MPC, Plan, Reward
+from .pose import _PoseTier
 
 __all__ = ["TaskModel", "Trajectory", "select_n_components", "AUTO_COMPONENTS"]
 
@@ -584,6 +585,8 @@ class TaskModel:
             soft_exclusion=c["soft_exclusion"],
         )
         self.bic_ = bic
+        # full pose (docs/pose.md): the orientation tier when every demo has orientations
+        self._pose = _PoseTier.fit(demos, k, len(self._core.nominal()), c["dmp"])
         self._coverage = {
             "starts": np.array([d.points[0] for d in demos], dtype=float),
             "goals": np.array([d.points[-1] for d in demos], dtype=float),
@@ -769,6 +772,43 @@ class TaskModel:
             return timed(d["path"], duration)
         return Plan._from_core(d) if return_plan else d["path"]
 
+    def reproduce_pose(
+        self, start=None, goal=None, obstacles: Sequence[Obstacle] = (), start_orientation=None,
+        goal_orientation=None,
+    ):  # fmt: skip
+        """Plan the positions as :meth:`reproduce` does, with the orientation in step (full pose).
+
+        The orientation follows the nominal orientation (Riemannian GMR over the demos' poses)
+        carried by a quaternion DMP on the position DMP's phase to ``start_orientation`` /
+        ``goal_orientation``; sample ``i`` goes with planned point ``i``, which lies on the normal
+        line at nominal point ``i`` (the same progress along the nominal). See docs/pose.md.
+
+        Parameters
+        ----------
+        start, goal, obstacles
+            As for :meth:`reproduce`.
+        start_orientation, goal_orientation : array_like (4,), optional
+            Unit quaternions (w, x, y, z); default: the nominal orientation's own.
+
+        Returns
+        -------
+        path : ndarray (T, p)
+        orientations : ndarray (T, 4)
+            Unit quaternions, sign-continuous.
+        """
+        self._fitted()
+        if getattr(self, "_pose", None) is None:
+            raise ValueError("this TaskModel was fitted on demos without orientations: no pose to reproduce")
+        path = self.reproduce(start, goal, obstacles)
+        return path, self._pose.rollout(start_orientation, goal_orientation, len(path))
+
+    @property
+    def nominal_orientations_(self) -> Optional[np.ndarray]:
+        """The nominal orientation (T, 4) (None for a model fitted without orientations)."""
+        self._fitted()
+        pose = getattr(self, "_pose", None)
+        return None if pose is None else pose.nominal
+
     def reproduce_batch(self, starts, goals, environments) -> list:
         """:meth:`reproduce` for many (start, goal, obstacles) in parallel; a list of (T, p) paths.
 
@@ -826,6 +866,8 @@ class TaskModel:
             d["coverage"] = {k: v.tolist() for k, v in self._coverage.items()}
         if self.bic_ is not None:
             d["bic"] = {str(k): v for k, v in self.bic_.items()}
+        if getattr(self, "_pose", None) is not None:
+            d["pose"] = self._pose.to_dict()
         return d
 
     def to_json(self) -> str:
@@ -895,6 +937,10 @@ class TaskModel:
                 )
             obj = given
         obj._core = core
+        try:
+            obj._pose = _PoseTier.from_dict(None if py is None else py.get("pose"))
+        except (KeyError, TypeError, IndexError, ValueError) as e:
+            raise ValueError(f"model format: corrupted 'pose' ({_why(e)})") from None
         if not hasattr(obj, "bic_"):
             obj.bic_ = None
         return obj
