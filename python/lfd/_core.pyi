@@ -287,6 +287,45 @@ class DmpModel:
     @staticmethod
     def from_json(s: str) -> DmpModel: ...
 
+# ---- quaternion DMP (full pose, lfd.CartesianDMP) --------------------------
+
+def qdmp_fit(orientations: np.ndarray, dt: float, params: DmpParams) -> QDmpModel: ...
+
+class QDmpModel:
+    """A fitted quaternion DMP (the orientation part of lfd.CartesianDMP)."""
+
+    weights: np.ndarray  # (3, n_basis)
+    start: np.ndarray  # (4,)
+    goal: np.ndarray  # (4,)
+    dt: float
+    n_samples: int
+    duration: float
+    def rollout(
+        self, start: np.ndarray | None = None, goal: np.ndarray | None = None, duration: float | None = None,
+        n_steps: int | None = None, substeps: int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...  # q (n, 4), omega (n, 3), t (n,)
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(s: str) -> QDmpModel: ...
+
+def unit_quaternions(orientations: np.ndarray, name: str = "orientations") -> np.ndarray: ...
+
+class PoseGmm:
+    """A Riemannian mixture over (t, x, q) (lfd.nominal_pose)."""
+
+    weights: np.ndarray  # (K,)
+    mean_orientations: np.ndarray  # (K, 4)
+    log_likelihood: float
+    n_iter: int
+    @staticmethod
+    def fit(
+        t: np.ndarray, x: np.ndarray, orientations: np.ndarray, n_components: int,
+        max_iter: int = 100, tol: float = 1e-6, reg_covar: float = 1e-6,
+    ) -> PoseGmm: ...
+    def regress(
+        self, t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...  # x, q, x_cov, r_cov
+
 
 # ---- reward / mpc ----------------------------------------------------------
 # Obstacles as (positions (n, p), classes). Reward, Mpc and Plan wrap the core types; each is

@@ -14,6 +14,7 @@ mod ioc;
 mod mpc;
 mod online;
 mod progress;
+mod qdmp;
 mod task;
 
 #[pymodule]
@@ -26,5 +27,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     online::register(m)?;
     ioc::register(m)?;
     task::register(m)?;
+    qdmp::register(m)?;
     Ok(())
 }
