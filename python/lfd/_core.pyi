@@ -268,6 +268,7 @@ class DmpModel:
     n_samples: int
     dim: int
     duration: float
+    params: DmpParams  # the settings it was fitted with
     def rollout(
         self, start: np.ndarray | None = None, goal: np.ndarray | None = None, duration: float | None = None,
         n_steps: int | None = None, t_end: float | None = None, start_velocity: np.ndarray | None = None,
@@ -552,8 +553,19 @@ def reward_to_theta(
 
 # ---- task / io -------------------------------------------------------------
 
+class Demo:
+    """One demonstration (the core's ``Demo``): points (T, p) and its obstacles."""
+
+    def __init__(
+        self, points: NDArray[np.float64], positions: NDArray[np.float64], classes: list[str]
+    ) -> None: ...
+    @property
+    def points(self) -> NDArray[np.float64]: ...
+    @property
+    def n_obstacles(self) -> int: ...
+
 def task_fit(
-    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    demos: list[Demo],
     *,
     n_components: int,
     exclude_radius: float,
@@ -578,23 +590,23 @@ class TaskModelCore:
     def goal(self) -> np.ndarray: ...
     def dim(self) -> int: ...
     def n_samples(self) -> int: ...
-    def reward(self) -> tuple[np.ndarray, list[str], np.ndarray]: ...  # Q (p,), classes, R_inv (K, p)
+    def reward(self) -> Reward: ...  # classes in theta's order
     def mixture(self) -> Mixture: ...
-    def dmp_json(self) -> str: ...
-    def report_json(self) -> str: ...
+    def dmp(self) -> DmpModel: ...
+    def report_json(self) -> str: ...  # the model file's "report" section, as written
     def nominal_for(self, start: np.ndarray | None = None, goal: np.ndarray | None = None) -> np.ndarray: ...
     def reproduce(
         self, start: np.ndarray | None, goal: np.ndarray | None, positions: np.ndarray, classes: list[str]
-    ) -> dict[str, np.ndarray]: ...
+    ) -> Plan: ...
     def reproduce_batch(
         self,
         starts: np.ndarray,
         goals: np.ndarray,
         environments: list[tuple[np.ndarray, list[str]]],
         n_threads: int | None = None,
-    ) -> list[dict[str, np.ndarray]]: ...
+    ) -> list[Plan]: ...
     def score(
-        self, demos: list[tuple[np.ndarray, np.ndarray, list[str]]], goals: np.ndarray | None = None
+        self, demos: list[Demo], goals: np.ndarray | None = None
     ) -> Scores: ...  # mse_r, mse_av, pr per demo
     def to_json(self) -> str: ...
     @staticmethod

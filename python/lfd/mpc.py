@@ -233,9 +233,7 @@ class Plan:
 
     @classmethod
     def _from_core(cls, d) -> Plan:
-        """From a core plan (``lfd._core.Plan``) or the task bindings' dict of arrays."""
-        if isinstance(d, dict):
-            return cls(d["path"], d["offsets"], d["commands"], d["iterations"], d["converged"])
+        """From a core plan (``lfd._core.Plan``)."""
         return cls(d.path, d.offsets, d.commands, d.iterations, d.converged)
 
     def __repr__(self) -> str:

@@ -11,9 +11,10 @@ import numpy as np
 
 from . import _check, _core
 from .demo import Demo, Obstacle
+from .dmp import _PARAM_NAMES as _DMP_PARAM_NAMES
 from .dmp import DMP
 from .errors import LfdWarning, NotFittedError
-from .gmm import GaussianMixture, nominal_path
+from .gmm import GaussianMixture
 from .io import parse_json
 from .mpc import MPC, Plan, Reward
 
@@ -86,40 +87,6 @@ def _extent(x) -> float:
 
 
 # ---- n_components="auto": the BIC over K ---------------------------------------------------------
-# select_n_components and its two helpers below are the whole of it (TaskModel.fit calls only
-# select_n_components); the core's BIC selection replaces the three at once.
-
-
-def _resample(points: np.ndarray, t: int) -> np.ndarray:
-    """Linear interpolation in normalised time, as the core's ``gmr::resample``."""
-    n = points.shape[0]
-    if n == t:
-        return points
-    s = np.arange(t) * (n - 1) / (t - 1)
-    i0 = np.minimum(np.floor(s).astype(int), n - 2)
-    f = (s - i0)[:, None]
-    return (1 - f) * points[i0] + f * points[i0 + 1]
-
-
-def _mixture(demos, k, exclude_radius, soft_exclusion, n_samples, seed, n_threads):
-    """The mimic tier's mixture (lfd.nominal_path's, or with soft exclusion the task model's)."""
-    if not soft_exclusion:
-        return nominal_path(demos, n_components=k, exclude_radius=exclude_radius, seed=seed,
-                            n_samples=n_samples, n_threads=n_threads).gmm
-    t = n_samples if n_samples is not None else demos[0].points.shape[0]
-    times = np.linspace(0.0, 1.0, t)
-    x, w = [], []
-    for d in demos:
-        rs = _resample(np.asarray(d.points, dtype=float), t)
-        x.append(np.column_stack([times, rs]))
-        if exclude_radius > 0 and d.obstacles:
-            d2 = np.min([np.sum((rs - o.position) ** 2, axis=1) for o in d.obstacles], axis=0)
-            w.append(-np.expm1(-d2 / exclude_radius**2))
-        else:
-            w.append(np.ones(t))
-    w = np.concatenate(w)
-    gm = GaussianMixture(k, seed=seed, n_threads=n_threads)
-    return gm.fit(np.vstack(x), sample_weight=w if np.any(w < 1) else None)
 
 
 def select_n_components(
@@ -148,47 +115,21 @@ def select_n_components(
     bic : dict
         ``{K: BIC}`` for every candidate tried.
     """
-    demos = list(demos)
-    if not demos:
-        raise ValueError("`demos` is empty: give at least one demonstration")
-    for d in demos:
-        if not isinstance(d, Demo):
-            raise TypeError(f"`demos` must hold lfd.Demo objects, got {type(d).__name__}")
-    exclude_radius = float(exclude_radius)
-    if not (np.isfinite(exclude_radius) and exclude_radius >= 0):
-        raise ValueError(f"`exclude_radius` must be finite and >= 0, got {exclude_radius}")
-    if n_samples is not None and (
-        isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 2
-    ):
-        raise ValueError(f"`n_samples` must be an int >= 2 or None, got {n_samples!r}")
-    t = n_samples if n_samples is not None else demos[0].points.shape[0]
-    times = np.linspace(0.0, 1.0, t)
-    rows, weights = [], []
-    r2 = float(exclude_radius) ** 2
-    for d in demos:
-        rs = _resample(np.asarray(d.points, dtype=float), t)
-        w = np.ones(t)
-        if exclude_radius > 0 and d.obstacles:
-            d2 = np.min([np.sum((rs - o.position) ** 2, axis=1) for o in d.obstacles], axis=0)
-            w = -np.expm1(-d2 / r2) if soft_exclusion else (d2 >= r2).astype(float)
-        rows.append(np.column_stack([times, rs]))
-        weights.append(w)
-    x, w = np.vstack(rows), np.concatenate(weights)
-    x, w = x[w > 0], w[w > 0]
-    if x.shape[0] == 0:
-        raise ValueError("`exclude_radius`: every point is within exclude_radius of an obstacle; lower it")
-    scores = {}
-    for k in candidates:
-        k = int(k)
-        if k < 1 or k > x.shape[0]:
-            continue
-        mix = _mixture(demos, k, exclude_radius, soft_exclusion, n_samples, seed, n_threads)
-        ll = float(np.sum(w * mix.score_samples(x)))
-        scores[k] = -2.0 * ll + mix._n_parameters() * np.log(np.sum(w))
-    if not scores:
-        raise ValueError(f"`candidates`: no usable number of components in {list(candidates)!r}")
-    best = min(scores, key=lambda k: (scores[k], k))
-    return best, scores
+    demos, _ = _demos_arg(demos)
+    params = _core.NominalParams(
+        1,
+        exclude_radius=_check.real("exclude_radius", exclude_radius, finite=False),
+        soft_exclusion=bool(soft_exclusion),
+        n_samples=_check.integer("n_samples", n_samples, None, optional=True),
+        seed=_check.seed("seed", seed),
+        n_threads=_check.threads("n_threads", n_threads),
+    )
+    # K < 1 is skipped, as 0 is by the core
+    ks = [max(int(_check.integer("candidates", k, None)), 0) for k in candidates]
+    points = [np.ascontiguousarray(d.points) for d in demos]
+    obstacles = [[o.position for o in d.obstacles] for d in demos]
+    sel = _core.select_n_components(points, obstacles, params, ks)
+    return int(sel.n_components), dict(zip(sel.candidates.tolist(), sel.bic.tolist()))
 
 
 # ---- argument conversion -------------------------------------------------------------------------
@@ -232,7 +173,9 @@ def _demos_arg(demos, name: str = "demos"):
     for i, d in enumerate(demos):
         if d.dim != p:
             raise ValueError(f"`{name}`: demo {i} has dimension {d.dim}, demo 0 has {p}")
-    return demos, [(np.ascontiguousarray(d.points), *_obstacle_arrays(d.obstacles, name, p)) for d in demos]
+    core = [_core.Demo(np.ascontiguousarray(d.points), *_obstacle_arrays(d.obstacles, name, p))
+            for d in demos]
+    return demos, core
 
 
 def _point(v, name: str, p: int):
@@ -631,12 +574,11 @@ class TaskModel:
 
     @property
     def reward_(self):
-        q, classes, r_inv = self._fitted().reward()
-        return Reward(q, {c: r for c, r in zip(classes, r_inv)})
+        return Reward._wrap(self._fitted().reward())
 
     @property
     def classes_(self) -> tuple:
-        return tuple(self._fitted().reward()[1])
+        return tuple(self._fitted().reward().classes)
 
     @property
     def report_(self) -> dict:
@@ -652,11 +594,12 @@ class TaskModel:
 
     @property
     def dmp_(self):
-        dmp = self._dmp()
-        d = dmp.to_dict()
-        d["model"] = json.loads(self._fitted().dmp_json())
-        d["params"]["n_threads"] = dmp.n_threads
-        return DMP.from_dict(d)
+        model = self._fitted().dmp()
+        fitted = model.params  # the settings it was fitted with, resolved (beta_z, alpha_s)
+        dmp = DMP(**{k: getattr(fitted, k) for k in _DMP_PARAM_NAMES}, n_threads=self._dmp().n_threads)
+        dmp._n_threads()
+        dmp._model, dmp._model_params = model, dmp._settings()
+        return dmp
 
     # ---- using the model ------------------------------------------------------------------
 
@@ -763,11 +706,12 @@ class TaskModel:
                 raise ValueError("give `duration` or `return_plan`, not both")
         pos, cls = _obstacle_arrays(obstacles, "obstacles", p)
         s, g = _point(start, "start", p), _point(goal, "goal", p)
-        d = core.reproduce(s, g, pos, cls)
-        self._check_request([s], [g], [d["path"]])
+        plan = core.reproduce(s, g, pos, cls)
+        path = plan.path
+        self._check_request([s], [g], [path])
         if duration is not None:
-            return timed(d["path"], duration)
-        return Plan._from_core(d) if return_plan else d["path"]
+            return timed(path, duration)
+        return Plan._from_core(plan) if return_plan else path
 
     def reproduce_batch(self, starts, goals, environments) -> list:
         """:meth:`reproduce` for many (start, goal, obstacles) in parallel; a list of (T, p) paths.
@@ -782,7 +726,7 @@ class TaskModel:
         envs = [_obstacle_arrays(e, f"environments[{i}]", p) for i, e in enumerate(environments)]
         s, g = _points(starts, "starts", p, n), _points(goals, "goals", p, n)
         plans = core.reproduce_batch(s, g, envs, self.n_threads)
-        paths = [d["path"] for d in plans]
+        paths = [plan.path for plan in plans]
         self._check_request(list(s), list(g), paths)
         return paths
 

@@ -204,7 +204,7 @@ fn dmp_fit(
 /// A fitted DMP (the core model behind `lfd.DMP`).
 #[pyclass(module = "lfd._core", name = "DmpModel", frozen)]
 pub struct PyDmp {
-    inner: Dmp,
+    pub inner: Dmp,
 }
 
 type Arrays2<'py> = (
@@ -450,6 +450,13 @@ impl PyDmp {
     #[getter]
     fn duration(&self) -> f64 {
         self.inner.duration()
+    }
+    /// The settings it was fitted with.
+    #[getter]
+    fn params(&self) -> PyDmpParams {
+        PyDmpParams {
+            inner: self.inner.params().clone(),
+        }
     }
 
     /// The stable JSON form of the model.

@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 mod convert;
 mod error;
 
+mod data;
 mod dmp;
 mod gmm;
 mod ioc;
@@ -24,5 +25,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     mpc::register(m)?;
     ioc::register(m)?;
     task::register(m)?;
+    data::register(m)?;
     Ok(())
 }

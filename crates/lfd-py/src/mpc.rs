@@ -6,8 +6,7 @@
 //!   its argument); the ioc and task bindings take the params out with [`PyMpc::params`].
 //! - `Plan` ([`PyPlan`]) wraps [`Plan`], with array getters.
 //!
-//! Obstacles cross as `(positions (n, p), classes)`. [`plan_to_dict`] remains for the task
-//! bindings until they return a `PyPlan`.
+//! Obstacles cross as `(positions (n, p), classes)`.
 
 use crate::convert::{matrix, opt_int, to_array1, to_array2, Int};
 use crate::error::{run_interruptible, run_sized, to_py};
@@ -18,7 +17,6 @@ use nalgebra::DMatrix;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
 /// The core reward from its Python parts.
 pub fn reward_from(
@@ -59,18 +57,6 @@ pub fn obstacles_from(
     Ok((0..pos.nrows())
         .map(|j| Obstacle::new(pos.row(j).iter().cloned().collect(), classes[j].clone()))
         .collect())
-}
-
-/// A plan as a dict of arrays (the task bindings' form).
-pub fn plan_to_dict<'py>(py: Python<'py>, plan: &Plan) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("path", to_array2(py, &plan.path))?;
-    d.set_item("offsets", to_array2(py, &plan.offsets))?;
-    d.set_item("commands", to_array2(py, &plan.commands))?;
-    let it: Vec<i64> = plan.iterations.iter().map(|&i| i as i64).collect();
-    d.set_item("iterations", PyArray1::from_vec(py, it))?;
-    d.set_item("converged", PyArray1::from_vec(py, plan.converged.clone()))?;
-    Ok(d)
 }
 
 /// The learnt reward of eq. (5), checked once by the core.

@@ -2,41 +2,26 @@
 //! `lfd.TaskModel`, section V's scores (`lfd.metrics`) and the timing of a planned path
 //! (`lfd.task.timed`).
 //!
-//! Demos come as a list of `(points (T, p), obstacle positions (n, p), obstacle classes)`, the
-//! DMP settings as the keyword dict of `lfd.DMP`, the MPC settings as the dict of `lfd.MPC`.
+//! Demos come as `lfd._core.Demo`s, the DMP settings as `DmpParams`, the MPC settings as `Mpc`;
+//! plans go back as `Plan`s, the reward as `Reward`, the DMP as `DmpModel`. The IOC report is
+//! the model file's section, kept as written (files of older lfds hold older forms of it), and
+//! crosses as that JSON text.
 
 use crate::convert::{matrix, opt_int, to_array2, Int};
+use crate::data::{demos_of, PyDemo};
+use crate::dmp::PyDmp;
 use crate::error::{run, run_interruptible, run_raw, to_py, PyLfdError};
 use crate::gmm::PyGaussianMixture;
-use crate::mpc::{obstacles_from, plan_to_dict, PyMpc};
+use crate::mpc::{obstacles_from, PyMpc, PyPlan, PyReward};
 use lfd_core::io;
 use lfd_core::ioc::Iteration;
 use lfd_core::reward::Obstacle;
 use lfd_core::scores::{self, Scores};
-use lfd_core::task::{Demo, TaskModel, TaskParams};
+use lfd_core::task::{TaskModel, TaskParams};
 use lfd_core::trajectory::{self, Trajectory};
 use lfd_core::LfdError;
 use numpy::{PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
-
-type PyDemo<'py> = (
-    PyReadonlyArray2<'py, f64>,
-    PyReadonlyArray2<'py, f64>,
-    Vec<String>,
-);
-
-fn demos_from(demos: Vec<PyDemo<'_>>) -> PyResult<Vec<Demo>> {
-    demos
-        .iter()
-        .map(|(pts, pos, cls)| {
-            Ok(Demo {
-                points: matrix(pts),
-                obstacles: obstacles_from(pos, cls)?,
-            })
-        })
-        .collect()
-}
 
 fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
     v.as_ref().map(|a| a.as_array().iter().cloned().collect())
@@ -49,7 +34,7 @@ fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 #[allow(clippy::too_many_arguments)]
 fn task_fit(
     py: Python<'_>,
-    demos: Vec<PyDemo<'_>>,
+    demos: Vec<PyRef<'_, PyDemo>>,
     n_components: Int<usize>,
     exclude_radius: f64,
     n_samples: Option<Int<usize>>,
@@ -66,7 +51,7 @@ fn task_fit(
     let n_components = n_components.get("n_components")?;
     let n_samples = opt_int(n_samples, "n_samples")?;
     let seed = seed.get("seed")?;
-    let demos = demos_from(demos)?;
+    let demos = demos_of(&demos);
     let dmp_params = dmp.inner.clone();
     let n_threads = opt_int(n_threads, "n_threads")?;
     let (n_starts, max_iter) = (n_starts.get("n_starts")?, max_iter.get("max_iter")?);
@@ -134,24 +119,11 @@ impl PyTaskModel {
         self.inner.n_samples()
     }
 
-    /// `(Q (p,), classes, R_inv (K, p))`.
-    fn reward<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (
-        Bound<'py, PyArray1<f64>>,
-        Vec<String>,
-        Bound<'py, numpy::PyArray2<f64>>,
-    ) {
-        let r = &self.inner.reward;
-        let k = r.classes().len();
-        let rows: Vec<f64> = (0..k).flat_map(|c| r.r_inv(c).to_vec()).collect();
-        let m = nalgebra::DMatrix::from_row_slice(k, r.dim(), &rows);
-        (
-            PyArray1::from_slice(py, r.q()),
-            r.classes().to_vec(),
-            to_array2(py, &m),
-        )
+    /// The learnt reward (classes in theta's order).
+    fn reward(&self) -> PyReward {
+        PyReward {
+            inner: self.inner.reward.clone(),
+        }
     }
 
     /// The mixture over `(t, x)` (the core object behind `lfd.GaussianMixture`).
@@ -159,10 +131,14 @@ impl PyTaskModel {
         PyGaussianMixture::new(self.inner.mixture.clone())
     }
 
-    fn dmp_json(&self) -> PyResult<String> {
-        to_py(self.inner.dmp.to_json())
+    /// The DMP learnt from the nominal path.
+    fn dmp(&self) -> PyDmp {
+        PyDmp {
+            inner: self.inner.dmp.clone(),
+        }
     }
 
+    /// The IOC report: the model file's section as written (JSON text).
     fn report_json(&self) -> PyResult<String> {
         serde_json::to_string(&self.inner.report)
             .map_err(|e| PyLfdError(LfdError::Format(e.to_string())).into())
@@ -188,14 +164,14 @@ impl PyTaskModel {
         goal: Option<PyReadonlyArray1<'py, f64>>,
         positions: PyReadonlyArray2<'py, f64>,
         classes: Vec<String>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<PyPlan> {
         let obstacles = obstacles_from(&positions, &classes)?;
         let (s, g) = (point(&start), point(&goal));
         let plan = run_interruptible(py, |cancel| {
             self.inner
                 .reproduce_with_cancel(s.as_deref(), g.as_deref(), &obstacles, cancel)
         })?;
-        plan_to_dict(py, &plan)
+        Ok(PyPlan { inner: plan })
     }
 
     #[pyo3(signature = (starts, goals, environments, n_threads=None))]
@@ -206,7 +182,7 @@ impl PyTaskModel {
         goals: PyReadonlyArray2<'py, f64>,
         environments: Vec<(PyReadonlyArray2<'py, f64>, Vec<String>)>,
         n_threads: Option<Int<usize>>,
-    ) -> PyResult<Bound<'py, PyList>> {
+    ) -> PyResult<Vec<PyPlan>> {
         let n_threads = opt_int(n_threads, "n_threads")?;
         let rows = |a: &PyReadonlyArray2<'py, f64>| -> Vec<Vec<f64>> {
             matrix(a)
@@ -223,11 +199,7 @@ impl PyTaskModel {
             self.inner
                 .reproduce_batch_with_cancel(&s, &g, &envs, n_threads, cancel)
         })?;
-        let out = PyList::empty(py);
-        for p in plans {
-            out.append(plan_to_dict(py, &p)?)?;
-        }
-        Ok(out)
+        Ok(plans.into_iter().map(|inner| PyPlan { inner }).collect())
     }
 
     /// Section V's scores per demo.
@@ -235,10 +207,10 @@ impl PyTaskModel {
     fn score<'py>(
         &self,
         py: Python<'py>,
-        demos: Vec<PyDemo<'py>>,
+        demos: Vec<PyRef<'py, PyDemo>>,
         goals: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<PyScores> {
-        let demos = demos_from(demos)?;
+        let demos = demos_of(&demos);
         let goals: Option<Vec<Vec<f64>>> = goals.map(|g| {
             matrix(&g)
                 .row_iter()
