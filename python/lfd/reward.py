@@ -48,11 +48,9 @@ def _diagonal(value, name: str, p: int | None = None) -> np.ndarray:
     return arr
 
 
-def _point(value, name: str, p: int) -> np.ndarray:
-    arr = _check.array(name, value)
-    if arr.shape != (p,):
-        raise ValueError(f"`{name}` must have shape ({p},), got {arr.shape}")
-    return np.ascontiguousarray(arr)
+def _point(value, name: str) -> np.ndarray:
+    """A point as a 1-D array (its length is checked by the core)."""
+    return _check.array(name, value, 1)
 
 
 def _path(value, name: str, p: int | None = None) -> np.ndarray:
@@ -189,10 +187,8 @@ class Reward:
         """
         if isinstance(classes, str) or not isinstance(classes, Sequence):
             raise TypeError("`classes` must be a sequence of class names")
-        th = _check.array("theta", theta)
-        if th.ndim != 1:
-            raise ValueError(f"`theta` must be 1-D, got shape {th.shape}")
-        core = _core.Reward.from_theta(np.ascontiguousarray(th, dtype=float), [str(c) for c in classes])
+        th = _check.array("theta", theta, 1)
+        core = _core.Reward.from_theta(th, [str(c) for c in classes])
         return cls._wrap(core)
 
     @classmethod
@@ -212,8 +208,8 @@ class Reward:
     def _eval(self, what, x, nominal_point, obstacles):
         p = self.dim
         pos, cls = _obstacles(obstacles, "obstacles", p)
-        xn = _point(nominal_point, "nominal_point", p)
-        return getattr(self._obj, what)(_point(x, "x", p), xn, pos, cls)
+        xn = _point(nominal_point, "nominal_point")
+        return getattr(self._obj, what)(_point(x, "x"), xn, pos, cls)
 
     def value(self, x, nominal_point, obstacles=()) -> float:
         """:math:`R(x)` at a point ``x`` (p,) with nominal point ``nominal_point`` (p,)."""

@@ -169,37 +169,21 @@ def _demos_arg(demos, name: str = "demos"):
     for d in demos:
         if not isinstance(d, Demo):
             raise TypeError(f"`{name}` must hold lfd.Demo objects, got {type(d).__name__}")
-    p = demos[0].dim
-    for i, d in enumerate(demos):
-        if d.dim != p:
-            raise ValueError(f"`{name}`: demo {i} has dimension {d.dim}, demo 0 has {p}")
-    core = [_core.Demo(np.ascontiguousarray(d.points), *_obstacle_arrays(d.obstacles, name, p))
-            for d in demos]
+    # each Demo's obstacles have its dimension; the core checks that the demos agree
+    core = [_core.Demo(d.points, *_obstacle_arrays(d.obstacles, name, d.dim)) for d in demos]
     return demos, core
 
 
-def _point(v, name: str, p: int):
-    if v is None:
-        return None
-    a = _check.array(name, v)
-    if a.shape != (p,):
-        raise ValueError(f"`{name}` must have shape ({p},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"`{name}` contains NaN or infinite values")
-    return np.ascontiguousarray(a)
+def _point(v, name: str):
+    """A start or goal as a 1-D array (its length and values are checked by the core)."""
+    return None if v is None else _check.array(name, v, 1)
 
 
-def _points(v, name: str, p: int, n: int):
-    a = _check.array(name, v)
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"`{name}` contains NaN or infinite values")
-    if a.ndim == 1:
-        a = np.broadcast_to(a, (n, a.shape[0]))
-    if a.shape != (n, p):
-        raise ValueError(f"`{name}` must have shape ({n}, {p}) or ({p},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"`{name}` contains NaN or infinite values")
-    return np.ascontiguousarray(a)
+def _points(v, name: str, n: int):
+    """Starts or goals: ``(n, p)``, or one ``(p,)`` point for all (the shapes checked by the
+    core; the values here too, so that an empty batch still rejects NaN)."""
+    a = _check.array(name, v, (1, 2), finite=True)
+    return np.ascontiguousarray(np.broadcast_to(a, (n, a.shape[0]))) if a.ndim == 1 else a
 
 
 def _why(e: BaseException) -> str:
@@ -614,8 +598,7 @@ class TaskModel:
         ``goal``.
         """
         core = self._fitted()
-        p = core.dim()
-        return core.nominal_for(_point(start, "start", p), _point(goal, "goal", p))
+        return core.nominal_for(_point(start, "start"), _point(goal, "goal"))
 
     def _check_request(self, start, goal, paths) -> None:
         """Warn (LfdWarning) for starts/goals outside the demos' coverage and missed goals."""
@@ -705,7 +688,7 @@ class TaskModel:
             if return_plan:
                 raise ValueError("give `duration` or `return_plan`, not both")
         pos, cls = _obstacle_arrays(obstacles, "obstacles", p)
-        s, g = _point(start, "start", p), _point(goal, "goal", p)
+        s, g = _point(start, "start"), _point(goal, "goal")
         plan = core.reproduce(s, g, pos, cls)
         path = plan.path
         self._check_request([s], [g], [path])
@@ -724,7 +707,7 @@ class TaskModel:
         environments = _sequence(environments, "environments", "obstacle lists")
         n = len(environments)
         envs = [_obstacle_arrays(e, f"environments[{i}]", p) for i, e in enumerate(environments)]
-        s, g = _points(starts, "starts", p, n), _points(goals, "goals", p, n)
+        s, g = _points(starts, "starts", n), _points(goals, "goals", n)
         plans = core.reproduce_batch(s, g, envs, self.n_threads)
         paths = [plan.path for plan in plans]
         self._check_request(list(s), list(g), paths)
@@ -741,7 +724,7 @@ class TaskModel:
         core = self._fitted()
         demos, core_demos = _demos_arg(demos)
         if goals is not None:
-            goals = _points(goals, "goals", core.dim(), len(demos))
+            goals = _points(goals, "goals", len(demos))
         s = core.score(core_demos, goals)
         return {"mse_r": s.mse_r, "mse_av": s.mse_av, "pr": s.pr}
 
