@@ -68,6 +68,29 @@ fn check_positive(name: &str, v: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// The numbers of an evaluation's result (for the finiteness check of the public evaluations).
+trait Values {
+    fn values(&self) -> &[f64];
+}
+
+impl Values for f64 {
+    fn values(&self) -> &[f64] {
+        std::slice::from_ref(self)
+    }
+}
+
+impl Values for DVector<f64> {
+    fn values(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+impl Values for DMatrix<f64> {
+    fn values(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
 impl Reward {
     /// A reward with diagonal `q` (`p = 2` or `3` entries) and `(class, diag Rinv_c)` pairs.
     ///
@@ -244,8 +267,8 @@ impl Reward {
     /// The public evaluations take finite input; a point so far from the nominal point that
     /// `q_i u_i^2` overflows has no finite reward, and that is an error naming `x`, not an
     /// infinity returned.
-    fn finite<'a>(values: impl IntoIterator<Item = &'a f64>) -> Result<()> {
-        if values.into_iter().all(|v| v.is_finite()) {
+    fn finite(values: &[f64]) -> Result<()> {
+        if values.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
             Err(LfdError::invalid(
@@ -256,18 +279,26 @@ impl Reward {
         }
     }
 
-    fn prepare(&self, x: &[f64], nominal: &[f64], obstacles: &[Obstacle]) -> Result<Vec<Resolved>> {
+    /// The public evaluations' one path: check `x` and `nominal` (named), resolve the
+    /// obstacles' classes, evaluate with `eval`, and refuse a result that is not finite.
+    fn evaluate<T: Values>(
+        &self,
+        x: &[f64],
+        nominal: &[f64],
+        obstacles: &[Obstacle],
+        eval: impl FnOnce(&Self, &[f64], &[f64], &[Resolved]) -> T,
+    ) -> Result<T> {
         self.check_point("x", x)?;
         self.check_point("nominal_point", nominal)?;
-        self.resolve("obstacles", obstacles)
+        let obs = self.resolve("obstacles", obstacles)?;
+        let v = eval(self, x, nominal, &obs);
+        Self::finite(v.values())?;
+        Ok(v)
     }
 
     /// `R(x)` at a point `x` with nominal point `nominal`.
     pub fn value(&self, x: &[f64], nominal: &[f64], obstacles: &[Obstacle]) -> Result<f64> {
-        let obs = self.prepare(x, nominal, obstacles)?;
-        let v = self.value_resolved(x, nominal, &obs);
-        Self::finite([&v])?;
-        Ok(v)
+        self.evaluate(x, nominal, obstacles, Self::value_resolved)
     }
 
     /// `grad_x R` (`p` entries).
@@ -277,10 +308,7 @@ impl Reward {
         nominal: &[f64],
         obstacles: &[Obstacle],
     ) -> Result<DVector<f64>> {
-        let obs = self.prepare(x, nominal, obstacles)?;
-        let v = self.gradient_resolved(x, nominal, &obs);
-        Self::finite(v.iter())?;
-        Ok(v)
+        self.evaluate(x, nominal, obstacles, Self::gradient_resolved)
     }
 
     /// `hess_x R` (`p x p`).
@@ -290,10 +318,7 @@ impl Reward {
         nominal: &[f64],
         obstacles: &[Obstacle],
     ) -> Result<DMatrix<f64>> {
-        let obs = self.prepare(x, nominal, obstacles)?;
-        let v = self.hessian_resolved(x, nominal, &obs);
-        Self::finite(v.iter())?;
-        Ok(v)
+        self.evaluate(x, nominal, obstacles, Self::hessian_resolved)
     }
 
     /// `dR/dtheta` (`n_theta` entries, theta the log-parameters).
@@ -303,10 +328,7 @@ impl Reward {
         nominal: &[f64],
         obstacles: &[Obstacle],
     ) -> Result<DVector<f64>> {
-        let obs = self.prepare(x, nominal, obstacles)?;
-        let v = self.theta_gradient_resolved(x, nominal, &obs);
-        Self::finite(v.iter())?;
-        Ok(v)
+        self.evaluate(x, nominal, obstacles, Self::theta_gradient_resolved)
     }
 
     /// The mixed derivative `d(grad_x R)/dtheta` (`p x n_theta`).
@@ -316,10 +338,7 @@ impl Reward {
         nominal: &[f64],
         obstacles: &[Obstacle],
     ) -> Result<DMatrix<f64>> {
-        let obs = self.prepare(x, nominal, obstacles)?;
-        let v = self.mixed_resolved(x, nominal, &obs);
-        Self::finite(v.iter())?;
-        Ok(v)
+        self.evaluate(x, nominal, obstacles, Self::mixed_resolved)
     }
 
     /// The whole-space normal form at `nominal` (`N = I`) and the offset `d = x - xN`.
