@@ -133,6 +133,18 @@ pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
     Ok(())
 }
 
+/// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value` is finite and `>= 0`
+/// (the tolerance and radius checks of the validated parameter types).
+pub fn check_non_negative(name: &str, value: f64) -> Result<()> {
+    if !(value.is_finite() && value >= 0.0) {
+        return Err(LfdError::invalid(
+            name,
+            format!("must be finite and >= 0, got {value}"),
+        ));
+    }
+    Ok(())
+}
+
 /// A zero-filled buffer of `n` values, or [`LfdError::Memory`] naming `what` if `n` values
 /// cannot be allocated (size overflow or a failed allocation: never an abort). Like `vec![0.0;
 /// n]` it asks the allocator for zeroed memory (`calloc`: large buffers come as fresh zero

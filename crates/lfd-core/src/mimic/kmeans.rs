@@ -21,6 +21,7 @@
 
 use nalgebra::DMatrix;
 
+use crate::mimic::input::{check_points, check_weights};
 use crate::numeric::SplitMix64;
 use crate::{LfdError, Result};
 
@@ -56,12 +57,7 @@ impl KMeansParams {
 
     /// Relative tolerance on the squared centre shift (finite, `>= 0`).
     pub fn with_tol(mut self, tol: f64) -> Result<Self> {
-        if !(tol.is_finite() && tol >= 0.0) {
-            return Err(LfdError::invalid(
-                "tol",
-                format!("must be finite and >= 0, got {tol}"),
-            ));
-        }
+        crate::error::check_non_negative("tol", tol)?;
         self.tol = tol;
         Ok(self)
     }
@@ -134,39 +130,10 @@ fn draw_index(cum: &[f64], u: f64) -> usize {
 }
 
 fn check_inputs(x: &DMatrix<f64>, weights: Option<&[f64]>, k: usize) -> Result<Vec<f64>> {
-    let (n, d) = x.shape();
-    if n == 0 || d == 0 {
-        return Err(LfdError::shape(
-            "X",
-            "(n >= 1, d >= 1)",
-            format!("({n}, {d})"),
-        ));
-    }
-    crate::error::check_finite("X", x.iter())?;
-    let w: Vec<f64> = match weights {
-        Some(w) => {
-            if w.len() != n {
-                return Err(LfdError::shape(
-                    "sample_weight",
-                    format!("({n},)"),
-                    format!("({},)", w.len()),
-                ));
-            }
-            crate::error::check_finite("sample_weight", w.iter())?;
-            if w.iter().any(|&v| v < 0.0) {
-                return Err(LfdError::invalid("sample_weight", "weights must be >= 0"));
-            }
-            w.to_vec()
-        }
-        None => vec![1.0; n],
-    };
+    check_points(x)?;
+    let n = x.nrows();
+    let w = check_weights(n, weights)?.unwrap_or_else(|| vec![1.0; n]);
     let n_pos = w.iter().filter(|&&v| v > 0.0).count();
-    if n_pos == 0 {
-        return Err(LfdError::invalid(
-            "sample_weight",
-            "all weights are 0; at least one must be positive",
-        ));
-    }
     if n_pos < k {
         return Err(LfdError::invalid(
             "n_clusters",

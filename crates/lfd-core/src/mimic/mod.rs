@@ -10,9 +10,11 @@
 //! * [`nominal`]: the nominal path of a set of demos (resampling, exclusion near obstacles, fit,
 //!   GMR).
 //! * [`select`]: the number of components of the nominal path by BIC.
+//! * `input`: the checks of the points and weights that k-means and the mixture share.
 
 pub mod gmm;
 pub mod gmr;
+mod input;
 pub mod kmeans;
 pub mod nominal;
 pub mod select;

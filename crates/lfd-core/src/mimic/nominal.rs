@@ -79,12 +79,7 @@ impl NominalParams {
     /// Points closer than this (Euclidean) to an obstacle of their demo get weight 0
     /// (finite, `>= 0`).
     pub fn with_exclude_radius(mut self, r: f64) -> Result<Self> {
-        if !(r.is_finite() && r >= 0.0) {
-            return Err(LfdError::invalid(
-                "exclude_radius",
-                format!("must be finite and >= 0, got {r}"),
-            ));
-        }
+        crate::error::check_non_negative("exclude_radius", r)?;
         self.exclude_radius = r;
         Ok(self)
     }

@@ -21,9 +21,10 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use super::kernels::{estep, n_stats, prepare};
-use super::model::{check_symmetric, check_weights, GaussianMixture};
+use super::model::{check_symmetric, GaussianMixture};
 use super::params::{init_cov_parts, CovarianceType, GmmParams, InitCovariances, InitMethod};
 use crate::kmeans::{kmeans_with_cancel, KMeansParams};
+use crate::mimic::input::{check_points, check_weights};
 use crate::numeric::{cholesky_checked, SplitMix64};
 use crate::{LfdError, Result};
 
@@ -180,15 +181,8 @@ pub fn fit_with_cancel(
     params: &GmmParams,
     cancel: crate::error::Cancel<'_>,
 ) -> Result<GmmFit> {
+    check_points(x)?;
     let (n, d) = x.shape();
-    if n == 0 || d == 0 {
-        return Err(LfdError::shape(
-            "X",
-            "(n >= 1, d >= 1)",
-            format!("({n}, {d})"),
-        ));
-    }
-    crate::error::check_finite("X", x.iter())?;
     crate::error::poll(cancel)?; // the checks and copies before EM are passes over all of X
     let w = check_weights(n, sample_weight)?;
     // leave out the points of weight 0, keeping the order of the others

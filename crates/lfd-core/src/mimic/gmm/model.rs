@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::kernels::{log_prob_chunk, prepare, Prepared};
 use super::params::CovarianceType;
+use crate::mimic::input::check_weights;
 use crate::numeric::{cholesky_checked, normalise_chunk, per_chunk, SplitMix64, CHUNK};
 use crate::{LfdError, Result};
 
@@ -489,31 +490,5 @@ pub(super) fn finite_criterion(v: f64) -> Result<f64> {
             "the samples are so far from the mixture that their total log-likelihood is below \
              the float range (-1.8e308)",
         ))
-    }
-}
-
-pub(super) fn check_weights(n: usize, w: Option<&[f64]>) -> Result<Option<Vec<f64>>> {
-    match w {
-        None => Ok(None),
-        Some(w) => {
-            if w.len() != n {
-                return Err(LfdError::shape(
-                    "sample_weight",
-                    format!("({n},)"),
-                    format!("({},)", w.len()),
-                ));
-            }
-            crate::error::check_finite("sample_weight", w.iter())?;
-            if w.iter().any(|&v| v < 0.0) {
-                return Err(LfdError::invalid("sample_weight", "weights must be >= 0"));
-            }
-            if w.iter().sum::<f64>() <= 0.0 {
-                return Err(LfdError::invalid(
-                    "sample_weight",
-                    "all weights are 0; at least one must be positive",
-                ));
-            }
-            Ok(Some(w.to_vec()))
-        }
     }
 }

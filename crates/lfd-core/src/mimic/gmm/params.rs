@@ -155,24 +155,14 @@ impl GmmParams {
     /// Convergence threshold on the change of the mean log-likelihood (finite, `>= 0`; 0 runs
     /// all `max_iter` iterations unless the change is exactly 0).
     pub fn with_tol(mut self, tol: f64) -> Result<Self> {
-        if !(tol.is_finite() && tol >= 0.0) {
-            return Err(LfdError::invalid(
-                "tol",
-                format!("must be finite and >= 0, got {tol}"),
-            ));
-        }
+        crate::error::check_non_negative("tol", tol)?;
         self.tol = tol;
         Ok(self)
     }
 
     /// Non-negative value added to the diagonal of every covariance (finite, `>= 0`).
     pub fn with_reg_covar(mut self, reg_covar: f64) -> Result<Self> {
-        if !(reg_covar.is_finite() && reg_covar >= 0.0) {
-            return Err(LfdError::invalid(
-                "reg_covar",
-                format!("must be finite and >= 0, got {reg_covar}"),
-            ));
-        }
+        crate::error::check_non_negative("reg_covar", reg_covar)?;
         self.reg_covar = reg_covar;
         Ok(self)
     }
