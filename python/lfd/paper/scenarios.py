@@ -347,8 +347,14 @@ def _noisy(rng: np.random.Generator, clean: np.ndarray, noise: float, n_samples:
     return pts, rms, offset
 
 
-def _finish(name, seed, noise, mismatch, reward, mpc, classes, slots_out, nominals, n_train,
-            walls, detour_table, start, rejected, extra, lengths=None) -> Scenario:  # fmt: skip
+def _finish(name, seed, noise, mismatch, reward, mpc, classes, slots, n_train, walls, detour_table,
+            start, extra, lengths=None) -> Scenario:  # fmt: skip
+    """The scenario of a builder's ``slots`` (nominal, normals, draw; see
+    :func:`_generate_layouts`): the layouts, the demos (planned or detoured, resampled to
+    ``lengths``, noisy) and the metadata."""
+    rejected: dict = {}
+    slots_out = _generate_layouts(slots, reward, mpc, rejected)
+    nominals = [slot[0] for slot in slots]
     noise_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
     n_samples = nominals[0].shape[0]
     demos, cleans, rmss, offs = [], [], [], []
@@ -478,11 +484,9 @@ def corridor(
 
     n = n_train + n_test
     slots = [(nominal, normals, drawer(i)) for i in range(n)]
-    rejected: dict = {}
-    out = _generate_layouts(slots, reward, mpc, rejected)
     return _finish(
-        "corridor", seed, noise, mismatch, reward, mpc, ["marker"], out, [nominal] * n, n_train,
-        wall_bounds, CORRIDOR_DETOUR, nominal[0], rejected,
+        "corridor", seed, noise, mismatch, reward, mpc, ["marker"], slots, n_train,
+        wall_bounds, CORRIDOR_DETOUR, nominal[0],
         {"length": float(length), "bend": float(bend)},
     )  # fmt: skip
 
@@ -578,11 +582,9 @@ def sweep(
         return draw
 
     slots = [(nominals[i], _left_normals(nominals[i]), drawer(i)) for i in range(n)]
-    rejected: dict = {}
-    out = _generate_layouts(slots, reward, mpc, rejected)
     return _finish(
-        "sweep", seed, noise, mismatch, reward, mpc, ["marker", "cup"], out, nominals, n_train,
-        None, SWEEP_DETOUR, start, rejected, {"goal_shift": tuple(gs.tolist())},
+        "sweep", seed, noise, mismatch, reward, mpc, ["marker", "cup"], slots, n_train,
+        None, SWEEP_DETOUR, start, {"goal_shift": tuple(gs.tolist())},
     )  # fmt: skip
 
 
@@ -661,9 +663,7 @@ def reach3d(
     lo, hi = (1.0 - float(length_spread)) * T, (1.0 + float(length_spread)) * T
     lengths = [max(3, int(round(length_rng.uniform(lo, hi)))) for _ in range(n)]
     slots = [(nominal, normals, drawer(i)) for i in range(n)]
-    rejected: dict = {}
-    out = _generate_layouts(slots, reward, mpc, rejected)
     return _finish(
-        "reach3d", seed, noise, mismatch, reward, mpc, ["marker"], out, [nominal] * n, n_train,
-        None, REACH3D_DETOUR, nominal[0], rejected, {"goal": tuple(g.tolist())}, lengths,
+        "reach3d", seed, noise, mismatch, reward, mpc, ["marker"], slots, n_train,
+        None, REACH3D_DETOUR, nominal[0], {"goal": tuple(g.tolist())}, lengths,
     )  # fmt: skip
