@@ -446,29 +446,13 @@ pub struct PyGmmFit {
     inner: GmmFit,
 }
 
-#[pymethods]
-impl PyGmmFit {
-    #[getter]
-    fn mixture(&self) -> PyGaussianMixture {
-        PyGaussianMixture::new(self.inner.mixture.clone())
-    }
-    #[getter]
-    fn converged(&self) -> bool {
-        self.inner.converged
-    }
-    #[getter]
-    fn n_iter(&self) -> usize {
-        self.inner.n_iter
-    }
-    #[getter]
-    fn lower_bound(&self) -> f64 {
-        self.inner.lower_bound
-    }
-    #[getter]
-    fn lower_bounds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.lower_bounds)
-    }
-}
+inner_getters!(PyGmmFit |v, py| {
+    mixture -> PyGaussianMixture = PyGaussianMixture::new(v.mixture.clone());
+    converged -> bool = v.converged;
+    n_iter -> usize = v.n_iter;
+    lower_bound -> f64 = v.lower_bound;
+    lower_bounds -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &v.lower_bounds);
+});
 
 /// The result of k-means (the core's `KMeans`).
 #[pyclass(module = "lfd._core", name = "KMeans", frozen)]
@@ -476,29 +460,14 @@ pub struct PyKMeans {
     inner: KMeans,
 }
 
-#[pymethods]
-impl PyKMeans {
-    #[getter]
-    fn centers<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        array2(py, &self.inner.centers)
-    }
-    #[getter]
-    fn labels<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_vec(py, self.inner.labels.iter().map(|&l| l as i64).collect())
-    }
-    #[getter]
-    fn inertia(&self) -> f64 {
-        self.inner.inertia
-    }
-    #[getter]
-    fn n_iter(&self) -> usize {
-        self.inner.n_iter
-    }
-    #[getter]
-    fn converged(&self) -> bool {
-        self.inner.converged
-    }
-}
+inner_getters!(PyKMeans |v, py| {
+    centers -> Bound<'py, PyArray2<f64>> = array2(py, &v.centers);
+    labels -> Bound<'py, PyArray1<i64>> =
+        PyArray1::from_vec(py, v.labels.iter().map(|&l| l as i64).collect());
+    inertia -> f64 = v.inertia;
+    n_iter -> usize = v.n_iter;
+    converged -> bool = v.converged;
+});
 
 /// Weighted k-means (k-means++ seeding, Lloyd iterations): a [`PyKMeans`].
 #[pyfunction]
@@ -599,45 +568,17 @@ pub struct PyNominalPath {
     inner: NominalPath,
 }
 
-#[pymethods]
-impl PyNominalPath {
-    #[getter]
-    fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.inner.times.as_slice())
-    }
-    #[getter]
-    fn mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        array2(py, &self.inner.mean)
-    }
-    #[getter]
-    fn cov<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        array3(py, &self.inner.cov)
-    }
-    #[getter]
-    fn mixture(&self) -> PyGaussianMixture {
-        PyGaussianMixture::new(self.inner.mixture.clone())
-    }
-    #[getter]
-    fn converged(&self) -> bool {
-        self.inner.converged
-    }
-    #[getter]
-    fn n_iter(&self) -> usize {
-        self.inner.n_iter
-    }
-    #[getter]
-    fn lower_bounds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.lower_bounds)
-    }
-    #[getter]
-    fn n_excluded(&self) -> usize {
-        self.inner.n_excluded
-    }
-    #[getter]
-    fn n_points(&self) -> usize {
-        self.inner.n_points
-    }
-}
+inner_getters!(PyNominalPath |v, py| {
+    times -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, v.times.as_slice());
+    mean -> Bound<'py, PyArray2<f64>> = array2(py, &v.mean);
+    cov -> Bound<'py, PyArray3<f64>> = array3(py, &v.cov);
+    mixture -> PyGaussianMixture = PyGaussianMixture::new(v.mixture.clone());
+    converged -> bool = v.converged;
+    n_iter -> usize = v.n_iter;
+    lower_bounds -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &v.lower_bounds);
+    n_excluded -> usize = v.n_excluded;
+    n_points -> usize = v.n_points;
+});
 
 fn demos_from(
     demos: &[PyReadonlyArray2<'_, f64>],
@@ -672,27 +613,17 @@ pub struct PySelection {
     inner: Selection,
 }
 
-#[pymethods]
-impl PySelection {
+inner_getters!(PySelection |v, py| {
     /// The chosen number of components.
-    #[getter]
-    fn n_components(&self) -> usize {
-        self.inner.n_components
-    }
+    n_components -> usize = v.n_components;
     /// The candidates tried (skipped ones left out).
-    #[getter]
-    fn candidates<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_vec(
-            py,
-            self.inner.candidates.iter().map(|&k| k as i64).collect(),
-        )
-    }
+    candidates -> Bound<'py, PyArray1<i64>> = PyArray1::from_vec(
+        py,
+        v.candidates.iter().map(|&k| k as i64).collect(),
+    );
     /// `BIC(K)` of every tried candidate.
-    #[getter]
-    fn bic<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.bic)
-    }
-}
+    bic -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &v.bic);
+});
 
 /// The nominal path's number of components chosen by BIC among `candidates` (`params`'s own
 /// number of components is replaced by each).

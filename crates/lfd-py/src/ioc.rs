@@ -231,47 +231,24 @@ pub struct PyIocIteration {
     inner: Iteration,
 }
 
-#[pymethods]
-impl PyIocIteration {
-    #[getter]
-    fn start(&self) -> usize {
-        self.inner.start
-    }
-    #[getter]
-    fn iteration(&self) -> usize {
-        self.inner.iteration
-    }
-    #[getter]
-    fn loss(&self) -> f64 {
-        self.inner.loss
-    }
-    #[getter]
-    fn grad_norm(&self) -> f64 {
-        self.inner.grad_norm
-    }
-    #[getter]
-    fn n_forward(&self) -> usize {
+inner_getters!(PyIocIteration |it, py| {
+    start -> usize = it.start;
+    iteration -> usize = it.iteration;
+    loss -> f64 = it.loss;
+    grad_norm -> f64 = it.grad_norm;
+    n_forward -> usize = it.n_forward;
+    elapsed -> f64 = it.elapsed;
+    theta -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &it.theta);
+} fn __repr__(&self) -> String {
+    format!(
+        "IocIteration(start={}, iteration={}, loss={:.6e}, grad_norm={:.3e}, n_forward={})",
+        self.inner.start,
+        self.inner.iteration,
+        self.inner.loss,
+        self.inner.grad_norm,
         self.inner.n_forward
-    }
-    #[getter]
-    fn elapsed(&self) -> f64 {
-        self.inner.elapsed
-    }
-    #[getter]
-    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.theta)
-    }
-    fn __repr__(&self) -> String {
-        format!(
-            "IocIteration(start={}, iteration={}, loss={:.6e}, grad_norm={:.3e}, n_forward={})",
-            self.inner.start,
-            self.inner.iteration,
-            self.inner.loss,
-            self.inner.grad_norm,
-            self.inner.n_forward
-        )
-    }
-}
+    )
+});
 
 /// How one start of the fit went (`IocReport.starts`).
 #[pyclass(module = "lfd._core", name = "IocStart", frozen)]
@@ -279,53 +256,24 @@ pub struct PyIocStart {
     inner: StartReport,
 }
 
-#[pymethods]
-impl PyIocStart {
-    #[getter]
-    fn init<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.init)
-    }
-    #[getter]
-    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.theta)
-    }
-    #[getter]
-    fn loss(&self) -> f64 {
-        self.inner.loss
-    }
-    #[getter]
-    fn iterations(&self) -> usize {
-        self.inner.iterations
-    }
-    #[getter]
-    fn n_forward(&self) -> usize {
-        self.inner.n_forward
-    }
-    #[getter]
-    fn termination(&self) -> String {
-        self.inner.termination.clone()
-    }
-    #[getter]
-    fn status(&self) -> &'static str {
+inner_getters!(PyIocStart |st, py| {
+    init -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &st.init);
+    theta -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &st.theta);
+    loss -> f64 = st.loss;
+    iterations -> usize = st.iterations;
+    n_forward -> usize = st.n_forward;
+    termination -> String = st.termination.clone();
+    status -> &'static str = st.status.name();
+    restarts -> usize = st.restarts;
+    wall_time -> f64 = st.wall_time;
+} fn __repr__(&self) -> String {
+    format!(
+        "IocStart(loss={:.6e}, iterations={}, status={:?})",
+        self.inner.loss,
+        self.inner.iterations,
         self.inner.status.name()
-    }
-    #[getter]
-    fn restarts(&self) -> usize {
-        self.inner.restarts
-    }
-    #[getter]
-    fn wall_time(&self) -> f64 {
-        self.inner.wall_time
-    }
-    fn __repr__(&self) -> String {
-        format!(
-            "IocStart(loss={:.6e}, iterations={}, status={:?})",
-            self.inner.loss,
-            self.inner.iterations,
-            self.inner.status.name()
-        )
-    }
-}
+    )
+});
 
 /// The core's `IocReport` (wrapped by `lfd.IOCReport`).
 #[pyclass(module = "lfd._core", name = "IocReport", frozen)]
@@ -333,121 +281,37 @@ pub struct PyIocReport {
     inner: IocReport,
 }
 
-#[pymethods]
-impl PyIocReport {
-    #[getter]
-    fn components(&self) -> Vec<String> {
-        self.inner.components.clone()
-    }
-    #[getter]
-    fn iterations(&self) -> Vec<PyIocIteration> {
-        self.inner
-            .iterations
-            .iter()
-            .map(|it| PyIocIteration { inner: it.clone() })
-            .collect()
-    }
-    #[getter]
-    fn loss_history<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_iter(py, self.inner.iterations.iter().map(|it| it.loss))
-    }
-    #[getter]
-    fn starts(&self) -> Vec<PyIocStart> {
-        self.inner
-            .starts
-            .iter()
-            .map(|s| PyIocStart { inner: s.clone() })
-            .collect()
-    }
-    #[getter]
-    fn best_start(&self) -> usize {
-        self.inner.best_start
-    }
-    #[getter]
-    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.theta)
-    }
-    #[getter]
-    fn loss(&self) -> f64 {
-        self.inner.loss
-    }
-    #[getter]
-    fn grad_norm(&self) -> f64 {
-        self.inner.grad_norm
-    }
-    #[getter]
-    fn n_forward(&self) -> usize {
-        self.inner.n_forward
-    }
-    #[getter]
-    fn termination(&self) -> String {
-        self.inner.termination.clone()
-    }
-    #[getter]
-    fn status(&self) -> &'static str {
-        self.inner.status.name()
-    }
-    #[getter]
-    fn failed(&self) -> bool {
-        self.inner.status.is_failure()
-    }
-    #[getter]
-    fn prior_weight(&self) -> f64 {
-        self.inner.prior_weight
-    }
-    #[getter]
-    fn prior_lambda(&self) -> f64 {
-        self.inner.prior_lambda
-    }
-    #[getter]
-    fn prior_center<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.prior_center)
-    }
-    #[getter]
-    fn prior_loss(&self) -> f64 {
-        self.inner.prior_loss
-    }
-    #[getter]
-    fn prior_share<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.prior_share)
-    }
-    #[getter]
-    fn prior_dominated<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_slice(py, &self.inner.prior_dominated)
-    }
-    #[getter]
-    fn wall_time(&self) -> f64 {
-        self.inner.wall_time
-    }
-    #[getter]
-    fn rms_residual(&self) -> f64 {
-        self.inner.rms_residual
-    }
-    #[getter]
-    fn gn_eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.gn_eigenvalues)
-    }
-    #[getter]
-    fn gn_eigenvectors<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.gn_eigenvectors)
-    }
-    #[getter]
-    fn sensitivity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.sensitivity)
-    }
-    #[getter]
-    fn relative_sensitivity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.relative_sensitivity)
-    }
-    #[getter]
-    fn std_error<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.std_error)
-    }
-    #[getter]
-    fn well_determined<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_slice(py, &self.inner.well_determined)
-    }
-}
+inner_getters!(PyIocReport |r, py| {
+    components -> Vec<String> = r.components.clone();
+    iterations -> Vec<PyIocIteration> =
+        r.iterations.iter().map(|it| PyIocIteration { inner: it.clone() }).collect();
+    loss_history -> Bound<'py, PyArray1<f64>> =
+        PyArray1::from_iter(py, r.iterations.iter().map(|it| it.loss));
+    starts -> Vec<PyIocStart> = r.starts.iter().map(|s| PyIocStart { inner: s.clone() }).collect();
+    best_start -> usize = r.best_start;
+    theta -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &r.theta);
+    loss -> f64 = r.loss;
+    grad_norm -> f64 = r.grad_norm;
+    n_forward -> usize = r.n_forward;
+    termination -> String = r.termination.clone();
+    status -> &'static str = r.status.name();
+    failed -> bool = r.status.is_failure();
+    prior_weight -> f64 = r.prior_weight;
+    prior_lambda -> f64 = r.prior_lambda;
+    prior_center -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &r.prior_center);
+    prior_loss -> f64 = r.prior_loss;
+    prior_share -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &r.prior_share);
+    prior_dominated -> Bound<'py, PyArray1<bool>> = PyArray1::from_slice(py, &r.prior_dominated);
+    wall_time -> f64 = r.wall_time;
+    rms_residual -> f64 = r.rms_residual;
+    gn_eigenvalues -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &r.gn_eigenvalues);
+    gn_eigenvectors -> Bound<'py, PyArray2<f64>> = to_array2(py, &r.gn_eigenvectors);
+    sensitivity -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &r.sensitivity);
+    relative_sensitivity -> Bound<'py, PyArray1<f64>> =
+        PyArray1::from_slice(py, &r.relative_sensitivity);
+    std_error -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &r.std_error);
+    well_determined -> Bound<'py, PyArray1<bool>> = PyArray1::from_slice(py, &r.well_determined);
+});
 
 /// Loss, gradient and `J^T J` at one theta.
 #[pyclass(module = "lfd._core", name = "IocEvaluation", frozen)]
@@ -455,25 +319,12 @@ pub struct PyIocEvaluation {
     inner: Evaluation,
 }
 
-#[pymethods]
-impl PyIocEvaluation {
-    #[getter]
-    fn loss(&self) -> f64 {
-        self.inner.loss
-    }
-    #[getter]
-    fn gradient<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.gradient)
-    }
-    #[getter]
-    fn jtj<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.jtj)
-    }
-    #[getter]
-    fn n_residuals(&self) -> usize {
-        self.inner.n_residuals
-    }
-}
+inner_getters!(PyIocEvaluation |ev, py| {
+    loss -> f64 = ev.loss;
+    gradient -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &ev.gradient);
+    jtj -> Bound<'py, PyArray2<f64>> = to_array2(py, &ev.jtj);
+    n_residuals -> usize = ev.n_residuals;
+});
 
 /// Fits the reward; returns the report (its `theta` is the fitted reward's). The callback (if
 /// any) gets one `IocIteration` per iteration (see crate::progress: True stops, an exception or

@@ -7,6 +7,8 @@ use pyo3::prelude::*;
 
 mod convert;
 mod error;
+#[macro_use]
+mod getters;
 
 mod data;
 mod dmp;

@@ -70,6 +70,19 @@ impl PyReward {
     pub fn reward(&self) -> &Reward {
         &self.inner
     }
+
+    /// `eval` (one of the core's evaluations) at `x` with its nominal point and obstacles.
+    fn eval<T>(
+        &self,
+        x: &PyReadonlyArray1<'_, f64>,
+        nominal_point: &PyReadonlyArray1<'_, f64>,
+        obs_pos: &PyReadonlyArray2<'_, f64>,
+        obs_cls: &[String],
+        eval: impl FnOnce(&Reward, &[f64], &[f64], &[Obstacle]) -> lfd_core::Result<T>,
+    ) -> PyResult<T> {
+        let obs = obstacles_from(obs_pos, obs_cls)?;
+        to_py(eval(&self.inner, &point(x), &point(nominal_point), &obs))
+    }
 }
 
 fn point(x: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
@@ -137,8 +150,7 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'_, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<f64> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        to_py(self.inner.value(&point(&x), &point(&nominal_point), &obs))
+        self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::value)
     }
 
     /// grad_x R (p,).
@@ -150,12 +162,8 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let g = to_py(
-            self.inner
-                .gradient(&point(&x), &point(&nominal_point), &obs),
-        )?;
-        Ok(to_array1(py, &g))
+        let v = self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::gradient)?;
+        Ok(to_array1(py, &v))
     }
 
     /// hess_x R (p, p).
@@ -167,9 +175,8 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let h = to_py(self.inner.hessian(&point(&x), &point(&nominal_point), &obs))?;
-        Ok(to_array2(py, &h))
+        let v = self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::hessian)?;
+        Ok(to_array2(py, &v))
     }
 
     /// dR/dtheta (p (1 + K),).
@@ -181,12 +188,14 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let g = to_py(
-            self.inner
-                .theta_gradient(&point(&x), &point(&nominal_point), &obs),
+        let v = self.eval(
+            &x,
+            &nominal_point,
+            &obs_pos,
+            &obs_cls,
+            Reward::theta_gradient,
         )?;
-        Ok(to_array1(py, &g))
+        Ok(to_array1(py, &v))
     }
 
     /// d(grad_x R)/dtheta (p, p (1 + K)).
@@ -198,9 +207,8 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let m = to_py(self.inner.mixed(&point(&x), &point(&nominal_point), &obs))?;
-        Ok(to_array2(py, &m))
+        let v = self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::mixed)?;
+        Ok(to_array2(py, &v))
     }
 }
 
@@ -301,41 +309,21 @@ pub struct PyPlan {
     pub inner: Plan,
 }
 
-#[pymethods]
-impl PyPlan {
+inner_getters!(PyPlan |v, py| {
     /// Positions (T, p).
-    #[getter]
-    fn path<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.path)
-    }
-
+    path -> Bound<'py, PyArray2<f64>> = to_array2(py, &v.path);
     /// Normal offsets (T, m).
-    #[getter]
-    fn offsets<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.offsets)
-    }
-
+    offsets -> Bound<'py, PyArray2<f64>> = to_array2(py, &v.offsets);
     /// Applied commands (T - 1, m).
-    #[getter]
-    fn commands<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.commands)
-    }
-
+    commands -> Bound<'py, PyArray2<f64>> = to_array2(py, &v.commands);
     /// Solver iterations per step (T - 1,).
-    #[getter]
-    fn iterations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_vec(
-            py,
-            self.inner.iterations.iter().map(|&i| i as i64).collect(),
-        )
-    }
-
+    iterations -> Bound<'py, PyArray1<i64>> = PyArray1::from_vec(
+        py,
+        v.iterations.iter().map(|&i| i as i64).collect(),
+    );
     /// Whether each step converged (T - 1,).
-    #[getter]
-    fn converged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_slice(py, &self.inner.converged)
-    }
-}
+    converged -> Bound<'py, PyArray1<bool>> = PyArray1::from_slice(py, &v.converged);
+});
 
 /// Normal bases along a path: array (T, p, m).
 #[pyfunction]

@@ -239,21 +239,11 @@ pub struct PyScores {
     inner: Scores,
 }
 
-#[pymethods]
-impl PyScores {
-    #[getter]
-    fn mse_r<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.mse_r)
-    }
-    #[getter]
-    fn mse_av<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.mse_av)
-    }
-    #[getter]
-    fn pr<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.pr)
-    }
-}
+inner_getters!(PyScores |v, py| {
+    mse_r -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &v.mse_r);
+    mse_av -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &v.mse_av);
+    pr -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, &v.pr);
+});
 
 /// `MSE` of each path against its demo (`scores::mse`), shape `(D,)`.
 #[pyfunction]
@@ -313,25 +303,12 @@ pub struct PyTrajectory {
     inner: Trajectory,
 }
 
-#[pymethods]
-impl PyTrajectory {
-    #[getter]
-    fn t<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.inner.t.as_slice())
-    }
-    #[getter]
-    fn x<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
-        to_array2(py, &self.inner.x)
-    }
-    #[getter]
-    fn xd<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
-        to_array2(py, &self.inner.xd)
-    }
-    #[getter]
-    fn xdd<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
-        to_array2(py, &self.inner.xdd)
-    }
-}
+inner_getters!(PyTrajectory |v, py| {
+    t -> Bound<'py, PyArray1<f64>> = PyArray1::from_slice(py, v.t.as_slice());
+    x -> Bound<'py, numpy::PyArray2<f64>> = to_array2(py, &v.x);
+    xd -> Bound<'py, numpy::PyArray2<f64>> = to_array2(py, &v.xd);
+    xdd -> Bound<'py, numpy::PyArray2<f64>> = to_array2(py, &v.xdd);
+});
 
 /// The [`Trajectory`] of a path `x` (`T >= 3` equally spaced samples) run in `duration`.
 #[pyfunction]
