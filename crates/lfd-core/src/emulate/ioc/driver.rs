@@ -16,10 +16,12 @@
 //! from the best point with fresh memory and a first step ten times shorter, at most
 //! [`MAX_RESTARTS`] times and while that improves `F`. Each start ends with a [`Termination`].
 //!
-//! The steps, in the order [`fit`] runs them: [`start_points`], `run_start` per start (its
+//! The argmin objective and observer of a run are in `objective.rs`. The steps, in the order
+//! [`fit`] runs them: [`start_points`], `run_start` per start (its
 //! `lbfgs_run`s, with the `recover` step between restarts), `select_best`, then the report.
 
 use super::loss::{evaluate_data, Data, Prior};
+use super::objective::{FitState, LossFn, Observer, StopReason};
 use super::params::IocParams;
 use super::report::{IocReport, Iteration, Outcome, StartReport, Termination};
 use crate::data::Demo;
@@ -28,15 +30,15 @@ use crate::numeric::build_pool;
 use crate::numeric::SplitMix64;
 use crate::reward::Reward;
 use nalgebra::{DMatrix, DVector};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Restarts of L-BFGS from the best point, with a first step ten times shorter each, after a
 /// line search that failed.
 pub const MAX_RESTARTS: usize = 3;
 /// A trial point with a log-parameter beyond this (a weight beyond `e^300`) counts as failed.
-const LOG_LIMIT: f64 = 300.0;
+pub(super) const LOG_LIMIT: f64 = 300.0;
 /// `kappa = r c^2` of the clearance-based start.
 const KAPPA: f64 = 3.0;
 
@@ -389,224 +391,5 @@ fn lbfgs_run(
                 )),
             }
         }
-    }
-}
-
-/// Why the loss wrapper or the observer stopped argmin.
-#[derive(Debug, Clone)]
-enum StopReason {
-    Callback,
-    Error(LfdError),
-}
-
-/// The last evaluation: theta's bits, loss, gradient.
-type Cache = Option<(Vec<u64>, f64, Vec<f64>)>;
-
-/// State shared by the loss wrapper and the observer of one fit.
-struct FitState {
-    n_forward: AtomicUsize,
-    /// Best evaluated point of the current start: (objective, theta).
-    best: Mutex<(f64, Vec<f64>)>,
-    /// Last evaluation: theta bits, objective, gradient.
-    cache: Mutex<Cache>,
-    records: Mutex<Vec<Iteration>>,
-    callback: Mutex<Option<Progress>>,
-    stop: Mutex<Option<StopReason>>,
-    /// Index of the current start.
-    start: AtomicUsize,
-    /// Iterations of the current start before its latest restart.
-    iter_offset: AtomicUsize,
-    t0: Instant,
-}
-
-impl FitState {
-    fn new(init: &[f64], progress: Option<Progress>) -> Self {
-        FitState {
-            n_forward: AtomicUsize::new(0),
-            best: Mutex::new((f64::INFINITY, init.to_vec())),
-            cache: Mutex::new(None),
-            records: Mutex::new(Vec::new()),
-            callback: Mutex::new(progress),
-            stop: Mutex::new(None),
-            start: AtomicUsize::new(0),
-            iter_offset: AtomicUsize::new(0),
-            t0: Instant::now(),
-        }
-    }
-
-    fn begin_start(&self, s: usize, theta0: &[f64]) {
-        self.start.store(s, Ordering::SeqCst);
-        if let Ok(mut b) = self.best.lock() {
-            *b = (f64::INFINITY, theta0.to_vec());
-        }
-        self.iter_offset.store(0, Ordering::SeqCst);
-    }
-
-    fn best_loss(&self) -> f64 {
-        self.best.lock().map(|b| b.0).unwrap_or(f64::INFINITY)
-    }
-
-    /// The best point of the current start, or `(inf, fallback)`.
-    fn best_or(&self, fallback: &[f64]) -> (f64, Vec<f64>) {
-        self.best
-            .lock()
-            .map(|b| b.clone())
-            .unwrap_or((f64::INFINITY, fallback.to_vec()))
-    }
-
-    fn set_stop(&self, why: StopReason) {
-        if let Ok(mut s) = self.stop.lock() {
-            *s = Some(why);
-        }
-    }
-
-    fn take_stop(&self) -> Option<StopReason> {
-        self.stop.lock().ok().and_then(|mut s| s.take())
-    }
-
-    /// The error a failed evaluation left (or a generic one).
-    fn take_error(&self) -> LfdError {
-        match self.take_stop() {
-            Some(StopReason::Error(e)) => e,
-            _ => LfdError::Convergence {
-                context: "IOC".into(),
-                iterations: 0,
-                reason: "the loss could not be evaluated at the start".into(),
-            },
-        }
-    }
-}
-
-/// The objective `scale F(theta)` for argmin, with a one-point cache (argmin asks for the cost
-/// and the gradient at the same point) and the current start's best point kept.
-struct LossFn<'a> {
-    data: &'a Data<'a>,
-    params: &'a IocParams,
-    prior: &'a Prior,
-    pool: Option<&'a rayon::ThreadPool>,
-    state: Arc<FitState>,
-    scale: f64,
-}
-
-impl LossFn<'_> {
-    /// The unscaled `F(theta)` and its gradient.
-    fn eval(
-        &self,
-        theta: &DVector<f64>,
-    ) -> std::result::Result<(f64, Vec<f64>), argmin::core::Error> {
-        let key: Vec<u64> = theta.iter().map(|v| v.to_bits()).collect();
-        if let Ok(cache) = self.state.cache.lock() {
-            if let Some((k, l, g)) = cache.as_ref() {
-                if *k == key {
-                    return Ok((*l, g.clone()));
-                }
-            }
-        }
-        let result = if theta.iter().all(|v| v.abs() <= LOG_LIMIT) {
-            evaluate_data(self.data, theta.as_slice(), self.params, self.pool)
-        } else {
-            Err(LfdError::Convergence {
-                context: "IOC".into(),
-                iterations: 0,
-                reason: format!("a log-parameter of the trial point is beyond +-{LOG_LIMIT}"),
-            })
-        };
-        let (mut ev, nf) = match result {
-            Ok(v) => v,
-            Err(e) => {
-                let msg = e.to_string();
-                self.state.set_stop(StopReason::Error(e));
-                return Err(argmin::core::Error::msg(msg));
-            }
-        };
-        self.state.n_forward.fetch_add(nf, Ordering::SeqCst);
-        if self.prior.lambda > 0.0 {
-            ev.loss += self.prior.value(theta.as_slice());
-            self.prior.add_gradient(theta.iter(), &mut ev.gradient);
-        }
-        if let Ok(mut best) = self.state.best.lock() {
-            if ev.loss < best.0 {
-                *best = (ev.loss, theta.as_slice().to_vec());
-            }
-        }
-        if let Ok(mut cache) = self.state.cache.lock() {
-            *cache = Some((key, ev.loss, ev.gradient.clone()));
-        }
-        Ok((ev.loss, ev.gradient))
-    }
-}
-
-impl argmin::core::CostFunction for LossFn<'_> {
-    type Param = DVector<f64>;
-    type Output = f64;
-    fn cost(&self, theta: &DVector<f64>) -> std::result::Result<f64, argmin::core::Error> {
-        Ok(self.eval(theta)?.0 * self.scale)
-    }
-}
-
-impl argmin::core::Gradient for LossFn<'_> {
-    type Param = DVector<f64>;
-    type Gradient = DVector<f64>;
-    fn gradient(
-        &self,
-        theta: &DVector<f64>,
-    ) -> std::result::Result<DVector<f64>, argmin::core::Error> {
-        let g = self.eval(theta)?.1;
-        Ok(DVector::from_iterator(
-            g.len(),
-            g.into_iter().map(|v| v * self.scale),
-        ))
-    }
-}
-
-type State = argmin::core::IterState<DVector<f64>, DVector<f64>, (), (), (), f64>;
-
-/// Records every iteration and asks the progress callback whether to go on.
-struct Observer {
-    state: Arc<FitState>,
-    scale: f64,
-}
-
-impl argmin::core::observers::Observe<State> for Observer {
-    fn observe_iter(
-        &mut self,
-        st: &State,
-        _kv: &argmin::core::KV,
-    ) -> std::result::Result<(), argmin::core::Error> {
-        use argmin::core::State as _;
-        let theta = st
-            .get_param()
-            .map(|p| p.as_slice().to_vec())
-            .unwrap_or_default();
-        let grad_norm = st
-            .get_gradient()
-            .map(|g| g.norm() / self.scale)
-            .unwrap_or(f64::NAN);
-        let rec = Iteration {
-            start: self.state.start.load(Ordering::SeqCst),
-            iteration: self.state.iter_offset.load(Ordering::SeqCst) + st.get_iter() as usize + 1,
-            loss: st.get_cost() / self.scale,
-            grad_norm,
-            n_forward: self.state.n_forward.load(Ordering::SeqCst),
-            elapsed: self.state.t0.elapsed().as_secs_f64(),
-            theta,
-        };
-        let verdict = match self.state.callback.lock() {
-            Ok(mut cb) => match cb.as_mut() {
-                Some(f) => f(&rec),
-                None => Ok(false),
-            },
-            Err(_) => Ok(false),
-        };
-        if let Ok(mut r) = self.state.records.lock() {
-            r.push(rec);
-        }
-        let stop = match verdict {
-            Ok(false) => return Ok(()),
-            Ok(true) => StopReason::Callback,
-            Err(e) => StopReason::Error(e),
-        };
-        self.state.set_stop(stop);
-        Err(argmin::core::Error::msg("stopped"))
     }
 }
