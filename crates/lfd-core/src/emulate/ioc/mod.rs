@@ -27,7 +27,8 @@
 //!   (`Q_x` along a corridor, `Q_z` when the demos detour only in xy) near their start. The
 //!   report gives per component `prior_share = lambda / (lambda + s_k^2)` (`s_k` the profile
 //!   sensitivity of the data term, below) and `prior_dominated = prior_share > 0.5`.
-//! - **Optimiser** ([`driver`], its argmin objective and observer in `objective.rs`). argmin's L-BFGS (More-Thuente line search) over
+//! - **Optimiser** ([`driver`]; its argmin objective and observer in `objective.rs`). argmin's
+//!   L-BFGS (More-Thuente line search) over
 //!   log-parameters, from several seeded starts; the best final objective wins. The loss has
 //!   flat regions (a Gaussian that no longer reaches the path has zero gradient), so the first
 //!   step is kept modest: each start scales the loss so that the first (steepest-descent) step
