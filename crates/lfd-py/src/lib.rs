@@ -7,7 +7,10 @@ use pyo3::prelude::*;
 
 mod convert;
 mod error;
+#[macro_use]
+mod getters;
 
+mod data;
 mod dmp;
 mod gmm;
 mod ioc;
@@ -28,5 +31,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     ioc::register(m)?;
     task::register(m)?;
     qdmp::register(m)?;
+    data::register(m)?;
     Ok(())
 }

@@ -6,8 +6,7 @@
 //!   its argument); the ioc and task bindings take the params out with [`PyMpc::params`].
 //! - `Plan` ([`PyPlan`]) wraps [`Plan`], with array getters.
 //!
-//! Obstacles cross as `(positions (n, p), classes)`. [`plan_to_dict`] remains for the task
-//! bindings until they return a `PyPlan`.
+//! Obstacles cross as `(positions (n, p), classes)`.
 
 use crate::convert::{matrix, opt_int, to_array1, to_array2, Int};
 use crate::error::{run_interruptible, run_sized, to_py};
@@ -18,7 +17,6 @@ use nalgebra::DMatrix;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
 /// The core reward from its Python parts.
 pub fn reward_from(
@@ -61,18 +59,6 @@ pub fn obstacles_from(
         .collect())
 }
 
-/// A plan as a dict of arrays (the task bindings' form).
-pub fn plan_to_dict<'py>(py: Python<'py>, plan: &Plan) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("path", to_array2(py, &plan.path))?;
-    d.set_item("offsets", to_array2(py, &plan.offsets))?;
-    d.set_item("commands", to_array2(py, &plan.commands))?;
-    let it: Vec<i64> = plan.iterations.iter().map(|&i| i as i64).collect();
-    d.set_item("iterations", PyArray1::from_vec(py, it))?;
-    d.set_item("converged", PyArray1::from_vec(py, plan.converged.clone()))?;
-    Ok(d)
-}
-
 /// The learnt reward of eq. (5), checked once by the core.
 #[pyclass(module = "lfd._core", name = "Reward", frozen)]
 pub struct PyReward {
@@ -83,6 +69,19 @@ impl PyReward {
     /// The core reward.
     pub fn reward(&self) -> &Reward {
         &self.inner
+    }
+
+    /// `eval` (one of the core's evaluations) at `x` with its nominal point and obstacles.
+    fn eval<T>(
+        &self,
+        x: &PyReadonlyArray1<'_, f64>,
+        nominal_point: &PyReadonlyArray1<'_, f64>,
+        obs_pos: &PyReadonlyArray2<'_, f64>,
+        obs_cls: &[String],
+        eval: impl FnOnce(&Reward, &[f64], &[f64], &[Obstacle]) -> lfd_core::Result<T>,
+    ) -> PyResult<T> {
+        let obs = obstacles_from(obs_pos, obs_cls)?;
+        to_py(eval(&self.inner, &point(x), &point(nominal_point), &obs))
     }
 }
 
@@ -151,8 +150,7 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'_, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<f64> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        to_py(self.inner.value(&point(&x), &point(&nominal_point), &obs))
+        self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::value)
     }
 
     /// grad_x R (p,).
@@ -164,12 +162,8 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let g = to_py(
-            self.inner
-                .gradient(&point(&x), &point(&nominal_point), &obs),
-        )?;
-        Ok(to_array1(py, &g))
+        let v = self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::gradient)?;
+        Ok(to_array1(py, &v))
     }
 
     /// hess_x R (p, p).
@@ -181,9 +175,8 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let h = to_py(self.inner.hessian(&point(&x), &point(&nominal_point), &obs))?;
-        Ok(to_array2(py, &h))
+        let v = self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::hessian)?;
+        Ok(to_array2(py, &v))
     }
 
     /// dR/dtheta (p (1 + K),).
@@ -195,12 +188,14 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let g = to_py(
-            self.inner
-                .theta_gradient(&point(&x), &point(&nominal_point), &obs),
+        let v = self.eval(
+            &x,
+            &nominal_point,
+            &obs_pos,
+            &obs_cls,
+            Reward::theta_gradient,
         )?;
-        Ok(to_array1(py, &g))
+        Ok(to_array1(py, &v))
     }
 
     /// d(grad_x R)/dtheta (p, p (1 + K)).
@@ -212,9 +207,8 @@ impl PyReward {
         obs_pos: PyReadonlyArray2<'py, f64>,
         obs_cls: Vec<String>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let obs = obstacles_from(&obs_pos, &obs_cls)?;
-        let m = to_py(self.inner.mixed(&point(&x), &point(&nominal_point), &obs))?;
-        Ok(to_array2(py, &m))
+        let v = self.eval(&x, &nominal_point, &obs_pos, &obs_cls, Reward::mixed)?;
+        Ok(to_array2(py, &v))
     }
 }
 
@@ -315,41 +309,21 @@ pub struct PyPlan {
     pub inner: Plan,
 }
 
-#[pymethods]
-impl PyPlan {
+inner_getters!(PyPlan |v, py| {
     /// Positions (T, p).
-    #[getter]
-    fn path<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.path)
-    }
-
+    path -> Bound<'py, PyArray2<f64>> = to_array2(py, &v.path);
     /// Normal offsets (T, m).
-    #[getter]
-    fn offsets<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.offsets)
-    }
-
+    offsets -> Bound<'py, PyArray2<f64>> = to_array2(py, &v.offsets);
     /// Applied commands (T - 1, m).
-    #[getter]
-    fn commands<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.commands)
-    }
-
+    commands -> Bound<'py, PyArray2<f64>> = to_array2(py, &v.commands);
     /// Solver iterations per step (T - 1,).
-    #[getter]
-    fn iterations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_vec(
-            py,
-            self.inner.iterations.iter().map(|&i| i as i64).collect(),
-        )
-    }
-
+    iterations -> Bound<'py, PyArray1<i64>> = PyArray1::from_vec(
+        py,
+        v.iterations.iter().map(|&i| i as i64).collect(),
+    );
     /// Whether each step converged (T - 1,).
-    #[getter]
-    fn converged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_slice(py, &self.inner.converged)
-    }
-}
+    converged -> Bound<'py, PyArray1<bool>> = PyArray1::from_slice(py, &v.converged);
+});
 
 /// Normal bases along a path: array (T, p, m).
 #[pyfunction]

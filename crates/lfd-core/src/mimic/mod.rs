@@ -12,9 +12,11 @@
 //! * [`select`]: the number of components of the nominal path by BIC.
 //! * [`pose`]: a Riemannian mixture over `(t, x, q)` (orientations on `S^3`) and its regression,
 //!   the nominal pose path.
+//! * `input`: the checks of the points and weights that k-means and the mixture share.
 
 pub mod gmm;
 pub mod gmr;
+mod input;
 pub mod kmeans;
 pub mod nominal;
 pub mod pose;
