@@ -207,6 +207,21 @@ pub fn poll(cancel: Cancel<'_>) -> Result<()> {
     }
 }
 
+/// Rows (or values) handled between two polls by the passes over whole inputs that precede or
+/// follow the iterative work (stacking, checks, copies, k-means assignments): tens of
+/// microseconds to a millisecond of work, so that a pass over millions of points answers the
+/// hook within milliseconds.
+pub const POLL_ROWS: usize = 1 << 16;
+
+/// [`check_finite`] of a slice, polling `cancel` every `16 * POLL_ROWS` values.
+pub fn check_finite_polled(name: &str, values: &[f64], cancel: Cancel<'_>) -> Result<()> {
+    for block in values.chunks(16 * POLL_ROWS) {
+        poll(cancel)?;
+        check_finite(name, block)?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

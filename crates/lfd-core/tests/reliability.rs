@@ -511,6 +511,74 @@ fn long_calls_stop_at_the_cancel_hook() {
 }
 
 #[test]
+fn passes_over_all_points_poll_every_block_of_rows() {
+    // Stacking, the checks, the k-means assignments and updates, the initial responsibilities
+    // and M-step each pass over all points: every one polls every POLL_ROWS rows, so that
+    // millions of points answer Ctrl-C within milliseconds (20 demos of 200 000 points used to
+    // take 0.7 s to answer, in stacking and k-means). One EM and one Lloyd iteration here: those
+    // passes are most of the polls. They polled a fixed few times per pass before.
+    let block = lfd_core::error::POLL_ROWS;
+    let n = 4 * block;
+    let demo = DMatrix::from_fn(n, 2, |i, j| ((i * 31 + j * 17) % 997) as f64 / 997.0);
+    let gmm = GmmParams::new(2)
+        .unwrap()
+        .with_max_iter(1)
+        .with_kmeans_max_iter(1)
+        .unwrap();
+    let np = NominalParams::new(2).unwrap().with_gmm(gmm.clone());
+    let c = CancelAt::new(usize::MAX);
+    let r = nominal::nominal_path_with_cancel(std::slice::from_ref(&demo), &[], &np, &c.hook());
+    let polls = c.polls.load(Ordering::Relaxed);
+    assert!(polls >= 10 * (n / block), "{polls}");
+    // the hook does not change the result
+    assert_eq!(
+        r.unwrap(),
+        nominal::nominal_path(std::slice::from_ref(&demo), &[], &np).unwrap()
+    );
+    // and every poll stops the call, in stacking (poll 2) as in k-means (poll 20)
+    for at in [1, 2, 8, 20] {
+        let c = CancelAt::new(at);
+        let r = nominal::nominal_path_with_cancel(std::slice::from_ref(&demo), &[], &np, &c.hook());
+        assert_eq!(r.err(), Some(LfdError::Interrupted));
+        assert_eq!(c.polls.load(Ordering::Relaxed), at);
+    }
+    // a fit on the points directly: the same passes
+    let x = DMatrix::from_fn(n, 3, |i, j| ((i * 7 + j * 13) % 101) as f64 / 101.0);
+    let c = CancelAt::new(usize::MAX);
+    gmm.fit_with_cancel(&x, None, &c.hook()).unwrap();
+    let polls = c.polls.load(Ordering::Relaxed);
+    assert!(polls >= 8 * (n / block), "{polls}");
+    // weights of 0 leave points out: the copy of the others polls too
+    let w: Vec<f64> = (0..n).map(|i| (i % 2) as f64).collect();
+    let c = CancelAt::new(usize::MAX);
+    gmm.fit_with_cancel(&x, Some(&w), &c.hook()).unwrap();
+    assert!(c.polls.load(Ordering::Relaxed) >= polls / 2 + 3 * (n / block) / 2);
+}
+
+#[test]
+fn work_estimates_grow_with_the_request() {
+    // The bindings run calls below ~5 ms of estimated work (50 000 units) without the Ctrl-C
+    // watcher: a small fit, sample or nominal path must be estimated small, a large one large.
+    let gmm = GmmParams::new(2).unwrap();
+    assert!(gmm.fit_work(50, 2) < 50_000);
+    assert!(gmm.fit_work(200_000, 3) > 10_000_000); // ~1 s at most
+    assert_eq!(gmm.fit_work(usize::MAX, 3), usize::MAX);
+    let g = mixture_2d();
+    assert!(g.sample_work(1000) < 50_000);
+    assert!(g.sample_work(10_000_000) > 1_000_000);
+    let np = NominalParams::new(4).unwrap();
+    assert!(np.work(&[30, 40, 50], 2) < 50_000);
+    assert!(np.work(&[200_000; 20], 2) > 100_000_000);
+    assert!(
+        np.clone()
+            .with_n_samples(Some(10_000))
+            .unwrap()
+            .work(&[30], 2)
+            > np.work(&[30], 2)
+    );
+}
+
+#[test]
 fn reproduce_batch_checks_every_start_and_goal() {
     let params = TaskParams::default().with_max_iter(2).unwrap();
     let m = TaskModel::fit(&demos(), &params, None).unwrap();

@@ -24,7 +24,7 @@ use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 
 use crate::convert::{matrix, opt_int, vector, Int};
-use crate::error::{run, run_interruptible, to_py};
+use crate::error::{run, run_interruptible, run_sized, to_py};
 
 /// A `(n, d)` numpy array as an nalgebra matrix; one column (a common GMR query) is a copy.
 fn matrix_q(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
@@ -301,7 +301,8 @@ impl PyGaussianMixture {
         let d = self.inner.dim();
         // GIL released, Ctrl-C answered every SAMPLE_BLOCK samples, buffers reserved up front
         // (MemoryError naming n_samples); the row-major buffer becomes the array without a copy.
-        let (x, labels) = run_interruptible(py, |cancel| self.inner.sample_rows(n, seed, cancel))?;
+        let work = self.inner.sample_work(n);
+        let (x, labels) = run_sized(py, work, |cancel| self.inner.sample_rows(n, seed, cancel))?;
         let labels: Vec<i64> = labels.into_iter().map(|l| l as i64).collect();
         Ok((flat2(py, x, n, d)?, PyArray1::from_vec(py, labels)))
     }
@@ -433,7 +434,8 @@ impl PyGmmParams {
     ) -> PyResult<PyGmmFit> {
         let x = matrix(&x);
         let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-        let inner = run_interruptible(py, |cancel| {
+        let work = self.inner.fit_work(x.nrows(), x.ncols());
+        let inner = run_sized(py, work, |cancel| {
             self.inner.fit_with_cancel(&x, w.as_deref(), cancel)
         })?;
         Ok(PyGmmFit { inner })
@@ -660,7 +662,11 @@ fn nominal_path(
     params: &PyNominalParams,
 ) -> PyResult<PyNominalPath> {
     let (d, o) = demos_from(&demos, &obstacles);
-    let inner = run_interruptible(py, |cancel| {
+    let lengths: Vec<usize> = d.iter().map(|m| m.nrows()).collect();
+    let work = params
+        .inner
+        .work(&lengths, d.first().map_or(0, |m| m.ncols()));
+    let inner = run_sized(py, work, |cancel| {
         nominal::nominal_path_with_cancel(&d, &o, &params.inner, cancel)
     })?;
     Ok(PyNominalPath { inner })

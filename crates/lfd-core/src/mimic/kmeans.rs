@@ -133,7 +133,14 @@ fn draw_index(cum: &[f64], u: f64) -> usize {
     cum.partition_point(|&c| c < total).min(cum.len() - 1)
 }
 
-fn check_inputs(x: &DMatrix<f64>, weights: Option<&[f64]>, k: usize) -> Result<Vec<f64>> {
+/// Checks `x` and the weights (polling `cancel` between blocks of values) and returns the
+/// weights (1 by default).
+fn check_inputs(
+    x: &DMatrix<f64>,
+    weights: Option<&[f64]>,
+    k: usize,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<Vec<f64>> {
     let (n, d) = x.shape();
     if n == 0 || d == 0 {
         return Err(LfdError::shape(
@@ -142,7 +149,7 @@ fn check_inputs(x: &DMatrix<f64>, weights: Option<&[f64]>, k: usize) -> Result<V
             format!("({n}, {d})"),
         ));
     }
-    crate::error::check_finite("X", x.iter())?;
+    crate::error::check_finite_polled("X", x.as_slice(), cancel)?;
     let w: Vec<f64> = match weights {
         Some(w) => {
             if w.len() != n {
@@ -152,7 +159,7 @@ fn check_inputs(x: &DMatrix<f64>, weights: Option<&[f64]>, k: usize) -> Result<V
                     format!("({},)", w.len()),
                 ));
             }
-            crate::error::check_finite("sample_weight", w.iter())?;
+            crate::error::check_finite_polled("sample_weight", w, cancel)?;
             if w.iter().any(|&v| v < 0.0) {
                 return Err(LfdError::invalid("sample_weight", "weights must be >= 0"));
             }
@@ -201,7 +208,7 @@ pub fn kmeans_plusplus_with_cancel(
     if k < 1 {
         return Err(LfdError::invalid("n_clusters", "must be at least 1"));
     }
-    let w = check_inputs(x, weights, k)?;
+    let w = check_inputs(x, weights, k, cancel)?;
     let n = x.nrows();
     let n_trials = 2 + (k as f64).ln().floor() as usize;
     let mut cum = vec![0.0; n];
@@ -214,10 +221,13 @@ pub fn kmeans_plusplus_with_cancel(
         acc
     };
     cumulate(&mut cum, &|i| w[i]);
+    crate::error::poll(cancel)?;
     let first = draw_index(&cum, rng.next_f64() * cum[n - 1]);
+
     let mut chosen = vec![first];
     let c0 = row(x, first);
     let mut d2: Vec<f64> = (0..n).map(|i| sq_dist_to(x, i, &c0)).collect();
+    crate::error::poll(cancel)?;
     let mut cand_d2 = vec![0.0; n];
     let mut best_d2 = vec![0.0; n];
     while chosen.len() < k {
@@ -239,6 +249,9 @@ pub fn kmeans_plusplus_with_cancel(
             let c = row(x, cand);
             let mut pot = 0.0;
             for i in 0..n {
+                if i % crate::error::POLL_ROWS == 0 {
+                    crate::error::poll(cancel)?;
+                }
                 let v = d2[i].min(sq_dist_to(x, i, &c));
                 cand_d2[i] = v;
                 pot += w[i] * v;
@@ -259,13 +272,24 @@ pub fn kmeans_plusplus_with_cancel(
     Ok(chosen)
 }
 
-fn assign(x: &DMatrix<f64>, centers: &DMatrix<f64>, labels: &mut [usize], d2: &mut [f64]) -> bool {
+/// Assigns every point to its nearest centre (`labels`, squared distance in `d2`), polling
+/// `cancel` every [`crate::error::POLL_ROWS`] points; whether a label changed.
+fn assign(
+    x: &DMatrix<f64>,
+    centers: &DMatrix<f64>,
+    labels: &mut [usize],
+    d2: &mut [f64],
+    cancel: crate::error::Cancel<'_>,
+) -> Result<bool> {
     let (n, d) = x.shape();
     let k = centers.nrows();
     let data = x.as_slice();
     let cdata = centers.as_slice();
     let mut changed = false;
     for i in 0..n {
+        if i % crate::error::POLL_ROWS == 0 {
+            crate::error::poll(cancel)?;
+        }
         let mut best = (0usize, f64::INFINITY);
         for c in 0..k {
             let mut s = 0.0;
@@ -283,7 +307,7 @@ fn assign(x: &DMatrix<f64>, centers: &DMatrix<f64>, labels: &mut [usize], d2: &m
         }
         d2[i] = best.1;
     }
-    changed
+    Ok(changed)
 }
 
 /// Weighted k-means (k-means++ seeding, then Lloyd iterations), see the module docs.
@@ -304,16 +328,19 @@ pub fn kmeans_with_cancel(
     cancel: crate::error::Cancel<'_>,
 ) -> Result<KMeans> {
     let k = params.n_clusters;
-    let w = check_inputs(x, weights, k)?;
+    let w = check_inputs(x, weights, k, cancel)?;
     let (n, d) = x.shape();
+
     let mut rng = SplitMix64::new(params.seed);
     let seeds = kmeans_plusplus_with_cancel(x, Some(&w), k, &mut rng, cancel)?;
+
     let mut centers = DMatrix::from_fn(k, d, |c, j| x[(seeds[c], j)]);
 
     // tolerance relative to the mean weighted variance of the features
     let wsum: f64 = w.iter().sum();
     let mut mean_var = 0.0;
     for j in 0..d {
+        crate::error::poll(cancel)?;
         let col = x.column(j);
         let m = col.iter().zip(&w).map(|(v, wi)| v * wi).sum::<f64>() / wsum;
         mean_var += col
@@ -324,6 +351,7 @@ pub fn kmeans_with_cancel(
             / wsum;
     }
     let tol = params.tol * mean_var / d as f64;
+    crate::error::poll(cancel)?;
 
     let mut labels = vec![usize::MAX; n];
     let mut d2 = vec![0.0; n];
@@ -332,7 +360,8 @@ pub fn kmeans_with_cancel(
     for it in 1..=params.max_iter {
         crate::error::poll(cancel)?;
         n_iter = it;
-        let changed = assign(x, &centers, &mut labels, &mut d2);
+        let changed = assign(x, &centers, &mut labels, &mut d2, cancel)?;
+
         if !changed && it > 1 {
             converged = true;
             break;
@@ -341,6 +370,9 @@ pub fn kmeans_with_cancel(
         let mut sums = DMatrix::<f64>::zeros(k, d);
         let mut mass = vec![0.0; k];
         for i in 0..n {
+            if i % crate::error::POLL_ROWS == 0 {
+                crate::error::poll(cancel)?;
+            }
             let c = labels[i];
             mass[c] += w[i];
             for j in 0..d {
@@ -368,14 +400,16 @@ pub fn kmeans_with_cancel(
             }
         }
         let shift: f64 = (&new_centers - &centers).iter().map(|v| v * v).sum();
+
         centers = new_centers;
         if shift <= tol {
             converged = true;
             break;
         }
     }
-    assign(x, &centers, &mut labels, &mut d2);
+    assign(x, &centers, &mut labels, &mut d2, cancel)?;
     let inertia = d2.iter().zip(&w).map(|(v, wi)| v * wi).sum();
+
     Ok(KMeans {
         centers,
         labels,

@@ -19,6 +19,15 @@ use crate::{LfdError, Result};
 /// samples by linear interpolation in normalised time: sample `j` sits at `s = j (T_d - 1)/(t - 1)`
 /// of the original index axis. The index arithmetic is exact, so `t = T_d` returns the input.
 pub fn resample(points: &DMatrix<f64>, t: usize) -> Result<DMatrix<f64>> {
+    resample_with_cancel(points, t, &crate::error::never)
+}
+
+/// [`resample`] polling `cancel` every [`crate::error::POLL_ROWS`] output samples.
+pub fn resample_with_cancel(
+    points: &DMatrix<f64>,
+    t: usize,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<DMatrix<f64>> {
     let (td, p) = points.shape();
     if td < 2 {
         return Err(LfdError::shape(
@@ -36,6 +45,9 @@ pub fn resample(points: &DMatrix<f64>, t: usize) -> Result<DMatrix<f64>> {
     let len = crate::error::checked_len::<f64>("n_samples", t, p)?;
     let mut out = DMatrix::from_vec(t, p, crate::error::try_zeros("n_samples", len)?);
     for j in 0..t {
+        if j % crate::error::POLL_ROWS == 0 {
+            crate::error::poll(cancel)?;
+        }
         let num = j * (td - 1);
         let i0 = (num / (t - 1)).min(td - 1);
         let rem = num - i0 * (t - 1);
@@ -129,6 +141,27 @@ impl NominalParams {
     pub fn n_samples(&self) -> Option<usize> {
         self.n_samples
     }
+    /// The worst-case work of [`nominal_path`] on demos of the given lengths in dimension `p`,
+    /// in units of about 0.1 us: stacking (`T (1 + p)` values per demo), the mixture's
+    /// [`GmmParams::fit_work`] on the `D T` stacked points and GMR at the `T` times. `T` is
+    /// `n_samples` or the first demo's length. The bindings use it to decide whether a call is
+    /// long enough to watch for Ctrl-C.
+    pub fn work(&self, demo_lengths: &[usize], p: usize) -> usize {
+        let t = self
+            .n_samples
+            .unwrap_or(demo_lengths.first().copied().unwrap_or(0));
+        let read: usize = demo_lengths.iter().fold(0, |a, &l| a.saturating_add(l));
+        let points = t.saturating_mul(demo_lengths.len());
+        let d1 = p.saturating_add(2);
+        let stack = read.saturating_add(points).saturating_mul(d1) / 10;
+        let gmr = t
+            .saturating_mul(self.gmm.n_components())
+            .saturating_mul(d1.saturating_mul(d1))
+            / 10;
+        stack
+            .saturating_add(self.gmm.fit_work(points, p.saturating_add(1)))
+            .saturating_add(gmr)
+    }
     /// Whether points near obstacles are down-weighted smoothly rather than left out.
     pub fn soft_exclusion(&self) -> bool {
         self.soft_exclusion
@@ -180,9 +213,9 @@ pub fn nominal_path_with_cancel(
     params: &NominalParams,
     cancel: crate::error::Cancel<'_>,
 ) -> Result<NominalPath> {
+    let st = stack(demos, obstacles, params, cancel)?;
+
     crate::error::poll(cancel)?;
-    let st = stack(demos, obstacles, params)?;
-    crate::error::poll(cancel)?; // stacking millions of points takes a noticeable time
     let fit = fit_stacked(&st, &params.gmm, cancel)?;
     let (times, n_excluded, n_points, t) = (st.times, st.n_excluded, st.n_points, st.t);
     let tq = DMatrix::from_column_slice(t, 1, times.as_slice());
@@ -219,10 +252,13 @@ pub(crate) struct Stacked {
 
 /// Checks the demos and obstacles, resamples the demos to the common length and stacks their
 /// `(t, x)` points with their weights. Fails naming `exclude_radius` when every weight is 0.
+/// Every pass polls `cancel` every [`crate::error::POLL_ROWS`] rows (millions of points take a
+/// noticeable time to check, resample and stack).
 pub(crate) fn stack(
     demos: &[DMatrix<f64>],
     obstacles: &[Vec<DVector<f64>>],
     params: &NominalParams,
+    cancel: crate::error::Cancel<'_>,
 ) -> Result<Stacked> {
     if demos.is_empty() {
         return Err(LfdError::invalid(
@@ -251,7 +287,7 @@ pub(crate) fn stack(
                 format!("demo {i} has {} samples; at least 2 are needed", d.nrows()),
             ));
         }
-        crate::error::check_finite("demos", d.iter())?;
+        crate::error::check_finite_polled("demos", d.as_slice(), cancel)?;
     }
     if !obstacles.is_empty() && obstacles.len() != demos.len() {
         return Err(LfdError::invalid(
@@ -284,8 +320,11 @@ pub(crate) fn stack(
     let times = DVector::from_fn(t, |j, _| j as f64 / (t - 1) as f64);
     let r2 = params.exclude_radius * params.exclude_radius;
     for (di, demo) in demos.iter().enumerate() {
-        let rs = resample(demo, t)?;
+        let rs = resample_with_cancel(demo, t, cancel)?;
         for j in 0..t {
+            if j % crate::error::POLL_ROWS == 0 {
+                crate::error::poll(cancel)?;
+            }
             let row = di * t + j;
             x[(row, 0)] = times[j];
             for c in 0..p {

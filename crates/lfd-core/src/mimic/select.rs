@@ -53,9 +53,9 @@ pub fn select_n_components_with_cancel(
     candidates: &[usize],
     cancel: crate::error::Cancel<'_>,
 ) -> Result<Selection> {
-    let st = stack(demos, obstacles, params)?;
+    let st = stack(demos, obstacles, params, cancel)?;
     let keep: Vec<usize> = (0..st.n_points).filter(|&i| st.w[i] > 0.0).collect();
-    let xs = DMatrix::from_fn(keep.len(), st.x.ncols(), |i, j| st.x[(keep[i], j)]);
+    let xs = crate::gmm::em::select_rows(&st.x, &keep, cancel)?;
     let ws: Vec<f64> = keep.iter().map(|&i| st.w[i]).collect();
     let wsum: f64 = ws.iter().sum();
     let (mut tried, mut bic) = (Vec::new(), Vec::new());
@@ -117,7 +117,7 @@ mod tests {
         let params = NominalParams::new(4).unwrap().with_seed(3);
         let sel = select_n_components(&d, &[], &params, &[0, 1, 3, 6, 10_000]).unwrap();
         assert_eq!(sel.candidates, vec![1, 3, 6]);
-        let st = stack(&d, &[], &params).unwrap();
+        let st = stack(&d, &[], &params, &crate::error::never).unwrap();
         for (&k, &b) in sel.candidates.iter().zip(&sel.bic) {
             let np = super::super::nominal::nominal_path(
                 &d,
@@ -149,7 +149,7 @@ mod tests {
             .unwrap()
             .with_soft_exclusion(true);
         let sel = select_n_components(&d, &obs, &params, &[2]).unwrap();
-        let st = stack(&d, &obs, &params).unwrap();
+        let st = stack(&d, &obs, &params, &crate::error::never).unwrap();
         let fit = gmm::fit(&st.x, Some(&st.w), params.gmm()).unwrap();
         let ll = fit.mixture.score_samples(&st.x).unwrap();
         let s: f64 = ll.iter().zip(&st.w).map(|(l, w)| w * l).sum();

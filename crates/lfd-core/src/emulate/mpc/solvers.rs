@@ -32,6 +32,52 @@ use nalgebra::{DMatrix, DVector};
 
 /// Armijo constant of the line searches.
 const ARMIJO: f64 = 1e-4;
+
+/// The escape's eigen-decomposition of at least this many free variables runs on a helper
+/// thread while the step polls its cancel hook (one of 500 takes ~0.3 s, of 1000 ~3 s, of 2000
+/// ~60 s on a loaded machine; below 256, tens of milliseconds at most).
+const EIGEN_THREAD_MIN: usize = 256;
+
+/// How often a step waiting for the escape's eigen-decomposition polls its cancel hook.
+const EIGEN_POLL: std::time::Duration = std::time::Duration::from_millis(10);
+
+/// `m.symmetric_eigen()`, the same bits, answering `cancel` while it runs: a large matrix is
+/// decomposed on a helper thread, this thread polls every [`EIGEN_POLL`] and returns
+/// [`LfdError::Interrupted`] at once when asked to (the helper, which cannot be stopped inside
+/// nalgebra, finishes in the background and its result is dropped).
+fn symmetric_eigen_with_cancel(
+    m: DMatrix<f64>,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<nalgebra::SymmetricEigen<f64, nalgebra::Dyn>> {
+    if m.nrows() < EIGEN_THREAD_MIN {
+        return Ok(m.symmetric_eigen());
+    }
+    crate::error::poll(cancel)?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let fallback = m.clone();
+    let spawned = std::thread::Builder::new()
+        .name("lfd-escape-eigen".into())
+        .spawn(move || {
+            let _ = tx.send(m.symmetric_eigen());
+        });
+    if spawned.is_err() {
+        // no thread to be had: decompose here, without polls
+        return Ok(fallback.symmetric_eigen());
+    }
+    drop(fallback);
+    loop {
+        match rx.recv_timeout(EIGEN_POLL) {
+            Ok(e) => return Ok(e),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => crate::error::poll(cancel)?,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(LfdError::linalg(
+                    "MPC escape",
+                    "the eigen-decomposition of the reduced Hessian failed",
+                ))
+            }
+        }
+    }
+}
 /// At most this many negative-curvature escapes per step.
 pub(super) const MAX_ESCAPES: usize = 4;
 
@@ -263,7 +309,7 @@ impl Planner {
             return Ok(false);
         }
         let hff = DMatrix::from_fn(nf, nf, |a, b| ws.h[ws.free[a] * n + ws.free[b]]);
-        let eig = hff.symmetric_eigen();
+        let eig = symmetric_eigen_with_cancel(hff, cancel)?;
         let (kmin, lmin) =
             eig.eigenvalues
                 .iter()
@@ -413,5 +459,35 @@ impl Planner {
         };
         u.copy_from_slice(&best.borrow().1);
         Ok(iters)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    fn indefinite(n: usize) -> DMatrix<f64> {
+        let a = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 13) % 31) as f64 / 31.0 - 0.5);
+        &a + a.transpose()
+    }
+
+    #[test]
+    fn escape_eigen_answers_cancel_and_keeps_the_bits() {
+        // Large: on a helper thread, the same bits as nalgebra's; small: inline.
+        for n in [EIGEN_THREAD_MIN - 1, EIGEN_THREAD_MIN + 44] {
+            let m = indefinite(n);
+            let want = m.clone().symmetric_eigen();
+            let got = symmetric_eigen_with_cancel(m, &crate::error::never).unwrap();
+            assert_eq!(got.eigenvalues, want.eigenvalues);
+            assert_eq!(got.eigenvectors, want.eigenvectors);
+        }
+        // A hook that turns true while the decomposition runs stops the wait (a 700 x 700
+        // decomposition takes about a second: it is still running at the second poll).
+        let polls = AtomicUsize::new(0);
+        let hook = || polls.fetch_add(1, Ordering::Relaxed) >= 1;
+        let r = symmetric_eigen_with_cancel(indefinite(700), &hook);
+        assert!(matches!(r, Err(LfdError::Interrupted)));
+        assert_eq!(polls.load(Ordering::Relaxed), 2);
     }
 }

@@ -73,8 +73,12 @@ pub(super) fn mstep_from_stats(
     (nk / tot, means, covs)
 }
 
+/// An M-step's `(N_k or weights, means, covariances)`.
+type MStep = (DVector<f64>, DMatrix<f64>, Vec<DMatrix<f64>>);
+
 /// The M-step from explicit responsibilities (`n x K`, row-major), two-pass (used for the
-/// initialisation). Returns `(N_k, means, covariances)`.
+/// initialisation). Returns `(N_k, means, covariances)`; both passes poll `cancel` every
+/// [`crate::error::POLL_ROWS`] points.
 pub(super) fn mstep_from_resp(
     x: &DMatrix<f64>,
     w: Option<&[f64]>,
@@ -82,12 +86,16 @@ pub(super) fn mstep_from_resp(
     k: usize,
     reg: f64,
     t: CovarianceType,
-) -> (DVector<f64>, DMatrix<f64>, Vec<DMatrix<f64>>) {
+    cancel: crate::error::Cancel<'_>,
+) -> Result<MStep> {
     let (n, d) = x.shape();
     let wi = |i: usize| w.map_or(1.0, |w| w[i]);
     let mut nk = DVector::from_element(k, 0.0);
     let mut means = DMatrix::zeros(k, d);
     for i in 0..n {
+        if i % crate::error::POLL_ROWS == 0 {
+            crate::error::poll(cancel)?;
+        }
         for c in 0..k {
             let r = wi(i) * resp[i * k + c];
             nk[c] += r;
@@ -105,6 +113,9 @@ pub(super) fn mstep_from_resp(
     let mut covs = vec![DMatrix::zeros(d, d); k];
     let mut dx = vec![0.0; d];
     for i in 0..n {
+        if i % crate::error::POLL_ROWS == 0 {
+            crate::error::poll(cancel)?;
+        }
         for c in 0..k {
             let r = wi(i) * resp[i * k + c];
             if r <= 0.0 {
@@ -135,7 +146,7 @@ pub(super) fn mstep_from_resp(
             cov[(j, j)] += reg;
         }
     }
-    (nk, means, covs)
+    Ok((nk, means, covs))
 }
 
 /// The result of a fit: the mixture and the EM diagnostics (of the best initialisation).
@@ -188,14 +199,15 @@ pub fn fit_with_cancel(
             format!("({n}, {d})"),
         ));
     }
-    crate::error::check_finite("X", x.iter())?;
-    crate::error::poll(cancel)?; // the checks and copies before EM are passes over all of X
+    crate::error::check_finite_polled("X", x.as_slice(), cancel)?;
+
     let w = check_weights(n, sample_weight)?;
+    crate::error::poll(cancel)?;
     // leave out the points of weight 0, keeping the order of the others
     let (xc, wc): (std::borrow::Cow<DMatrix<f64>>, Option<Vec<f64>>) = match w {
         Some(w) if w.iter().any(|&v| v <= 0.0) => {
             let keep: Vec<usize> = (0..n).filter(|&i| w[i] > 0.0).collect();
-            let xs = DMatrix::from_fn(keep.len(), d, |i, j| x[(keep[i], j)]);
+            let xs = select_rows(x, &keep, cancel)?;
             (
                 std::borrow::Cow::Owned(xs),
                 Some(keep.iter().map(|&i| w[i]).collect()),
@@ -228,6 +240,26 @@ pub fn fit_with_cancel(
     crate::numeric::with_threads(params.n_threads, || {
         fit_inner(&xc, wc.as_deref(), params, init_covs.as_deref(), cancel)
     })?
+}
+
+/// The rows `keep` of `x`, in order, polling `cancel` every [`crate::error::POLL_ROWS`] rows.
+pub(crate) fn select_rows(
+    x: &DMatrix<f64>,
+    keep: &[usize],
+    cancel: crate::error::Cancel<'_>,
+) -> Result<DMatrix<f64>> {
+    let d = x.ncols();
+    let mut data = Vec::new();
+    let len = crate::error::checked_len::<f64>("X", keep.len(), d)?;
+    crate::error::try_reserve_for(&mut data, "X", len)?;
+    for j in 0..d {
+        let col = x.column(j);
+        for rows in keep.chunks(crate::error::POLL_ROWS) {
+            crate::error::poll(cancel)?;
+            data.extend(rows.iter().map(|&i| col[i]));
+        }
+    }
+    Ok(DMatrix::from_vec(keep.len(), d, data))
 }
 
 pub(super) fn init_covariances(
@@ -289,8 +321,17 @@ pub(super) fn fit_inner(
             (DVector::zeros(k), DMatrix::zeros(k, d), Vec::new())
         } else {
             let resp = initial_resp(x, w, params, &mut rng, cancel)?;
-            let (nk, m, c) =
-                mstep_from_resp(x, w, &resp, k, params.reg_covar, params.covariance_type);
+
+            let (nk, m, c) = mstep_from_resp(
+                x,
+                w,
+                &resp,
+                k,
+                params.reg_covar,
+                params.covariance_type,
+                cancel,
+            )?;
+
             (nk / wsum, m, c)
         };
         if let Some(wi) = &params.weights_init {
@@ -318,6 +359,7 @@ pub(super) fn fit_inner(
             n_iter = it;
             let prev = lower_bound;
             let (ll, stats) = estep(&prepared, x, w, false, cancel);
+
             crate::error::poll(cancel)?;
             lower_bound = ll / wsum;
             lower_bounds.push(lower_bound);
@@ -381,7 +423,8 @@ pub(super) fn initial_resp(
 ) -> Result<Vec<f64>> {
     let n = x.nrows();
     let k = params.n_components;
-    let mut resp = vec![0.0; n * k];
+    let len = crate::error::checked_len::<f64>("n_components", n, k)?;
+    let mut resp = crate::error::try_zeros("n_components", len)?;
     match params.init {
         InitMethod::KMeans => {
             let kp = KMeansParams::new(k)
@@ -395,11 +438,17 @@ pub(super) fn initial_resp(
                 other => other,
             })?;
             for (i, &l) in km.labels.iter().enumerate() {
+                if i % crate::error::POLL_ROWS == 0 {
+                    crate::error::poll(cancel)?;
+                }
                 resp[i * k + l] = 1.0;
             }
         }
         InitMethod::Random => {
             for i in 0..n {
+                if i % crate::error::POLL_ROWS == 0 {
+                    crate::error::poll(cancel)?;
+                }
                 let row = &mut resp[i * k..(i + 1) * k];
                 let mut s = 0.0;
                 for r in row.iter_mut() {

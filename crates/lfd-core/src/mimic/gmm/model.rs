@@ -386,6 +386,15 @@ impl GaussianMixture {
         Ok((DMatrix::from_row_slice(n, self.dim(), &x), labels))
     }
 
+    /// The work of [`GaussianMixture::sample_rows`] for `n` samples, in units of about 0.1 us
+    /// (a sample costs `d^2` flops for `L z` and `d` normal draws; this counts `(d + 2)^2 / 4`
+    /// units, several times the measured cost). The bindings use it to decide whether a call is
+    /// long enough to watch for Ctrl-C.
+    pub fn sample_work(&self, n: usize) -> usize {
+        let d2 = self.dim().saturating_add(2);
+        n.saturating_mul(d2.saturating_mul(d2)) / 4 + self.n_components()
+    }
+
     /// [`GaussianMixture::sample`] with the samples as one row-major buffer (`n d` values)
     /// and a cancellation hook polled every [`SAMPLE_BLOCK`] samples. The buffers are reserved
     /// up front: a request that cannot be allocated fails with [`LfdError::Memory`] naming

@@ -323,6 +323,27 @@ impl GmmParams {
         fit(x, sample_weight, self)
     }
 
+    /// The worst-case work of a fit to `n` points of dimension `d`, in units of about 0.1 us:
+    /// every k-means and EM iteration of every initialisation, each a pass costing about
+    /// `(n + 10 (d + 1)) K (d + 1)^2 / 100` (an E-step or a Lloyd pass measures ~0.5 ns per
+    /// point, component and `(d + 1)^2`; this counts twice that, plus the per-component
+    /// factorisations). The bindings use it to decide whether a call is long enough to watch
+    /// for Ctrl-C.
+    pub fn fit_work(&self, n: usize, d: usize) -> usize {
+        let d1 = d.saturating_add(1);
+        let per_pass = n
+            .saturating_add(d1.saturating_mul(10))
+            .saturating_mul(self.n_components)
+            .saturating_mul(d1.saturating_mul(d1))
+            / 100;
+        let passes = self
+            .max_iter
+            .saturating_add(self.kmeans_max_iter)
+            .saturating_add(2)
+            .saturating_mul(self.n_init);
+        per_pass.saturating_add(10).saturating_mul(passes)
+    }
+
     /// [`GmmParams::fit`] with a cancellation hook polled once per EM iteration (see
     /// [`fit_with_cancel`]).
     pub fn fit_with_cancel(
