@@ -337,3 +337,26 @@ def test_model_file_params_are_validated_on_load(tmp_path, capsys, model_json, s
     assert main(["reproduce", str(p)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("lfd: error: ") and err.count("\n") == 1 and needle in err, err
+
+
+def test_core_nominal_path_copies_contiguous_and_strided_demos_alike():
+    # the binding copies C-contiguous demos inside the interruptible call (GIL released, Ctrl-C
+    # polled) and others with the GIL held: the same points, the same path, bit for bit
+    t = np.linspace(0, 1, 300)
+    demos = [np.column_stack([t, np.sin(3 * t) + 0.02 * k]) for k in range(3)]
+    params = lfd._core.NominalParams(3, exclude_radius=0.0, seed=0, n_samples=None, n_threads=None)
+    c = lfd._core.nominal_path([np.ascontiguousarray(d) for d in demos], [[], [], []], params)
+    f = lfd._core.nominal_path([np.asfortranarray(d) for d in demos], [[], [], []], params)
+    assert not np.asfortranarray(demos[0]).flags.c_contiguous
+    np.testing.assert_array_equal(c.mean, f.mean)
+    np.testing.assert_array_equal(c.cov, f.cov)
+    ref = lfd.nominal_path(demos, n_components=3)
+    np.testing.assert_array_equal(c.mean, ref[0])
+    # Fortran-ordered arrays were read as if their (column-major) buffer were rows
+    X = np.random.default_rng(0).normal(size=(60, 3))
+    params_g = lfd._core.GmmParams(2)
+    np.testing.assert_array_equal(params_g.fit(np.asfortranarray(X)).mixture.means,
+                                  params_g.fit(X).mixture.means)
+    # an empty demo is still refused by the core, naming `demos`
+    with pytest.raises(ValueError, match="demos"):
+        lfd._core.nominal_path([np.zeros((0, 2))], [[]], params)

@@ -59,13 +59,37 @@ pub fn opt_int<T>(v: Option<Int<T>>, name: &str) -> PyResult<Option<T>> {
 pub fn matrix(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
     let shape = a.shape();
     let (r, c) = (shape[0], shape[1]);
+    // `as_slice` also accepts Fortran-ordered arrays (column-major data): only a C-ordered
+    // buffer is read as rows
     match a.as_slice() {
-        Ok(s) => DMatrix::from_row_slice(r, c, s),
-        Err(_) => {
+        Ok(s) if a.is_c_contiguous() => DMatrix::from_row_slice(r, c, s),
+        _ => {
             let v = a.as_array();
             DMatrix::from_fn(r, c, |i, j| v[[i, j]])
         }
     }
+}
+
+/// A row-major `(rows, cols)` buffer as an nalgebra matrix (the bits of
+/// `DMatrix::from_row_slice`), polling `cancel` every `POLL_ROWS` rows: for copies of millions of
+/// rows made with the GIL released, inside an interruptible call.
+pub fn matrix_from_rows(
+    s: &[f64],
+    rows: usize,
+    cols: usize,
+    cancel: lfd_core::error::Cancel<'_>,
+) -> lfd_core::Result<DMatrix<f64>> {
+    use lfd_core::error::{checked_len, poll, try_zeros, POLL_ROWS};
+    let mut data = try_zeros("demos", checked_len::<f64>("demos", rows, cols)?)?;
+    for r0 in (0..rows).step_by(POLL_ROWS) {
+        poll(cancel)?;
+        for i in r0..(r0 + POLL_ROWS).min(rows) {
+            for j in 0..cols {
+                data[j * rows + i] = s[i * cols + j];
+            }
+        }
+    }
+    Ok(DMatrix::from_vec(rows, cols, data))
 }
 
 /// A 1-D numpy array as an nalgebra vector.

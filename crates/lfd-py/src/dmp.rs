@@ -150,8 +150,9 @@ impl PyDmpParams {
 fn rows(a: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize, usize) {
     let shape = a.shape();
     let v: Vec<f64> = match a.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => a.as_array().iter().cloned().collect(),
+        // a Fortran-ordered buffer is column-major: read it element by element, in row order
+        Ok(s) if a.is_c_contiguous() => s.to_vec(),
+        _ => a.as_array().iter().cloned().collect(),
     };
     (v, shape[0], shape[1])
 }

@@ -23,7 +23,7 @@ use numpy::{
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 
-use crate::convert::{matrix, opt_int, vector, Int};
+use crate::convert::{matrix, matrix_from_rows, opt_int, vector, Int};
 use crate::error::{run, run_interruptible, run_sized, to_py};
 
 /// A `(n, d)` numpy array as an nalgebra matrix; one column (a common GMR query) is a copy.
@@ -661,12 +661,35 @@ fn nominal_path(
     obstacles: Vec<Vec<PyReadonlyArray1<'_, f64>>>,
     params: &PyNominalParams,
 ) -> PyResult<PyNominalPath> {
-    let (d, o) = demos_from(&demos, &obstacles);
-    let lengths: Vec<usize> = d.iter().map(|m| m.nrows()).collect();
+    // Contiguous demos (lfd.nominal_path passes them so) are copied inside the call, with the
+    // GIL released and Ctrl-C polled: 20 demos of 200 000 rows take ~0.1 s to copy.
+    let shapes: Vec<(usize, usize)> = demos.iter().map(|a| (a.shape()[0], a.shape()[1])).collect();
+    let views: Vec<Option<&[f64]>> = demos
+        .iter()
+        .map(|a| a.as_slice().ok().filter(|_| a.is_c_contiguous()))
+        .collect();
+    let strided: Vec<Option<DMatrix<f64>>> = demos
+        .iter()
+        .zip(&views)
+        .map(|(a, v)| v.is_none().then(|| matrix(a)))
+        .collect();
+    let o: Vec<Vec<DVector<f64>>> = obstacles
+        .iter()
+        .map(|l| l.iter().map(vector).collect())
+        .collect();
+    let lengths: Vec<usize> = shapes.iter().map(|s| s.0).collect();
     let work = params
         .inner
-        .work(&lengths, d.first().map_or(0, |m| m.ncols()));
+        .work(&lengths, shapes.first().map_or(0, |s| s.1));
     let inner = run_sized(py, work, |cancel| {
+        let mut d = Vec::with_capacity(shapes.len());
+        for ((v, &(r, c)), m) in views.iter().zip(&shapes).zip(strided) {
+            d.push(match (m, v) {
+                (Some(m), _) => m,
+                (None, Some(s)) => matrix_from_rows(s, r, c, cancel)?,
+                (None, None) => unreachable!("a demo is either contiguous or copied"),
+            });
+        }
         nominal::nominal_path_with_cancel(&d, &o, &params.inner, cancel)
     })?;
     Ok(PyNominalPath { inner })
