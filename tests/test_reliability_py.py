@@ -360,3 +360,15 @@ def test_core_nominal_path_copies_contiguous_and_strided_demos_alike():
     # an empty demo is still refused by the core, naming `demos`
     with pytest.raises(ValueError, match="demos"):
         lfd._core.nominal_path([np.zeros((0, 2))], [[]], params)
+
+
+@pytest.mark.parametrize("key, value", [("max_iter", None), ("horizon", "10"), ("tol", [1e-6])])
+def test_model_file_python_mpc_section_of_the_wrong_type_is_a_value_error(tmp_path, model_json, key, value):
+    # found by the long fuzz profile: a null `python.mpc.max_iter` was checked only when the
+    # settings were compared, outside the loader's error handling, and escaped as TypeError
+    d = json.loads(model_json)
+    d["python"]["mpc"][key] = value
+    p = tmp_path / "model.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=f"model.json: model format: corrupted settings .*`{key}`"):
+        lfd.TaskModel.load(p)

@@ -882,12 +882,14 @@ class TaskModel:
                 bic = py.get("bic")
                 if bic is not None:
                     given.bic_ = {int(k): float(v) for k, v in bic.items()}
+                # the settings are checked here, when first built (e.g. `mpc.max_iter` null)
+                given_settings = given._settings()
             except (KeyError, TypeError, IndexError, ValueError) as e:
                 raise ValueError(f"model format: corrupted settings ({_why(e)})") from None
             recorded = obj._settings()
             if given.n_components == "auto":
                 recorded["n_components"] = "auto"  # the file's params hold the K it chose
-            where = _first_difference(_comparable(given._settings()), _comparable(recorded))
+            where = _first_difference(_comparable(given_settings), _comparable(recorded))
             if where is not None:
                 raise ValueError(
                     "model format: corrupted settings: the 'python' section disagrees with 'params' "
