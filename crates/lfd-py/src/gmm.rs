@@ -23,8 +23,8 @@ use numpy::{
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 
-use crate::convert::{matrix, opt_int, vector, Int};
-use crate::error::{run, run_interruptible, to_py};
+use crate::convert::{matrix, matrix_from_rows, opt_int, vector, Int};
+use crate::error::{run, run_interruptible, run_sized, to_py};
 
 /// A `(n, d)` numpy array as an nalgebra matrix; one column (a common GMR query) is a copy.
 fn matrix_q(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
@@ -301,7 +301,8 @@ impl PyGaussianMixture {
         let d = self.inner.dim();
         // GIL released, Ctrl-C answered every SAMPLE_BLOCK samples, buffers reserved up front
         // (MemoryError naming n_samples); the row-major buffer becomes the array without a copy.
-        let (x, labels) = run_interruptible(py, |cancel| self.inner.sample_rows(n, seed, cancel))?;
+        let work = self.inner.sample_work(n);
+        let (x, labels) = run_sized(py, work, |cancel| self.inner.sample_rows(n, seed, cancel))?;
         let labels: Vec<i64> = labels.into_iter().map(|l| l as i64).collect();
         Ok((flat2(py, x, n, d)?, PyArray1::from_vec(py, labels)))
     }
@@ -433,7 +434,8 @@ impl PyGmmParams {
     ) -> PyResult<PyGmmFit> {
         let x = matrix(&x);
         let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-        let inner = run_interruptible(py, |cancel| {
+        let work = self.inner.fit_work(x.nrows(), x.ncols());
+        let inner = run_sized(py, work, |cancel| {
             self.inner.fit_with_cancel(&x, w.as_deref(), cancel)
         })?;
         Ok(PyGmmFit { inner })
@@ -600,8 +602,35 @@ fn nominal_path(
     obstacles: Vec<Vec<PyReadonlyArray1<'_, f64>>>,
     params: &PyNominalParams,
 ) -> PyResult<PyNominalPath> {
-    let (d, o) = demos_from(&demos, &obstacles);
-    let inner = run_interruptible(py, |cancel| {
+    // Contiguous demos (lfd.nominal_path passes them so) are copied inside the call, with the
+    // GIL released and Ctrl-C polled: 20 demos of 200 000 rows take ~0.1 s to copy.
+    let shapes: Vec<(usize, usize)> = demos.iter().map(|a| (a.shape()[0], a.shape()[1])).collect();
+    let views: Vec<Option<&[f64]>> = demos
+        .iter()
+        .map(|a| a.as_slice().ok().filter(|_| a.is_c_contiguous()))
+        .collect();
+    let strided: Vec<Option<DMatrix<f64>>> = demos
+        .iter()
+        .zip(&views)
+        .map(|(a, v)| v.is_none().then(|| matrix(a)))
+        .collect();
+    let o: Vec<Vec<DVector<f64>>> = obstacles
+        .iter()
+        .map(|l| l.iter().map(vector).collect())
+        .collect();
+    let lengths: Vec<usize> = shapes.iter().map(|s| s.0).collect();
+    let work = params
+        .inner
+        .work(&lengths, shapes.first().map_or(0, |s| s.1));
+    let inner = run_sized(py, work, |cancel| {
+        let mut d = Vec::with_capacity(shapes.len());
+        for ((v, &(r, c)), m) in views.iter().zip(&shapes).zip(strided) {
+            d.push(match (m, v) {
+                (Some(m), _) => m,
+                (None, Some(s)) => matrix_from_rows(s, r, c, cancel)?,
+                (None, None) => unreachable!("a demo is either contiguous or copied"),
+            });
+        }
         nominal::nominal_path_with_cancel(&d, &o, &params.inner, cancel)
     })?;
     Ok(PyNominalPath { inner })

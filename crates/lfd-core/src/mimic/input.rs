@@ -6,8 +6,8 @@ use nalgebra::DMatrix;
 use crate::{LfdError, Result};
 
 /// Fails with [`LfdError::Shape`] for an empty `x` and [`LfdError::NonFinite`] for NaN or
-/// infinite entries, naming `X`.
-pub(crate) fn check_points(x: &DMatrix<f64>) -> Result<()> {
+/// infinite entries, naming `X` (polling `cancel` between blocks of values).
+pub(crate) fn check_points(x: &DMatrix<f64>, cancel: crate::error::Cancel<'_>) -> Result<()> {
     let (n, d) = x.shape();
     if n == 0 || d == 0 {
         return Err(LfdError::shape(
@@ -16,12 +16,17 @@ pub(crate) fn check_points(x: &DMatrix<f64>) -> Result<()> {
             format!("({n}, {d})"),
         ));
     }
-    crate::error::check_finite("X", x.iter())
+    crate::error::check_finite_polled("X", x.as_slice(), cancel)
 }
 
 /// The weights of `n` points as given (`None` stays `None`), or an error naming
-/// `sample_weight`: a wrong length, a non-finite or negative weight, or all weights 0.
-pub(crate) fn check_weights(n: usize, w: Option<&[f64]>) -> Result<Option<Vec<f64>>> {
+/// `sample_weight`: a wrong length, a non-finite or negative weight, or all weights 0 (polling
+/// `cancel` between blocks of values).
+pub(crate) fn check_weights(
+    n: usize,
+    w: Option<&[f64]>,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<Option<Vec<f64>>> {
     let Some(w) = w else { return Ok(None) };
     if w.len() != n {
         return Err(LfdError::shape(
@@ -30,7 +35,7 @@ pub(crate) fn check_weights(n: usize, w: Option<&[f64]>) -> Result<Option<Vec<f6
             format!("({},)", w.len()),
         ));
     }
-    crate::error::check_finite("sample_weight", w.iter())?;
+    crate::error::check_finite_polled("sample_weight", w, cancel)?;
     if w.iter().any(|&v| v < 0.0) {
         return Err(LfdError::invalid("sample_weight", "weights must be >= 0"));
     }

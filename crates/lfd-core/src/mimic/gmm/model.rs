@@ -352,7 +352,7 @@ impl GaussianMixture {
 
     /// Mean log-likelihood `sum_i w_i ln p(x_i) / sum_i w_i` (weights default to 1).
     pub fn score(&self, x: &DMatrix<f64>, sample_weight: Option<&[f64]>) -> Result<f64> {
-        let w = check_weights(x.nrows(), sample_weight)?;
+        let w = check_weights(x.nrows(), sample_weight, &crate::error::never)?;
         let ll = self.score_samples(x)?;
         finite_criterion(match &w {
             Some(w) => {
@@ -385,6 +385,15 @@ impl GaussianMixture {
     pub fn sample(&self, n: usize, seed: u64) -> Result<(DMatrix<f64>, Vec<usize>)> {
         let (x, labels) = self.sample_rows(n, seed, &crate::error::never)?;
         Ok((DMatrix::from_row_slice(n, self.dim(), &x), labels))
+    }
+
+    /// The work of [`GaussianMixture::sample_rows`] for `n` samples, in units of about 0.1 us
+    /// (a sample costs `d^2` flops for `L z` and `d` normal draws; this counts `(d + 2)^2 / 4`
+    /// units, several times the measured cost). The bindings use it to decide whether a call is
+    /// long enough to watch for Ctrl-C.
+    pub fn sample_work(&self, n: usize) -> usize {
+        let d2 = self.dim().saturating_add(2);
+        n.saturating_mul(d2.saturating_mul(d2)) / 4 + self.n_components()
     }
 
     /// [`GaussianMixture::sample`] with the samples as one row-major buffer (`n d` values)
