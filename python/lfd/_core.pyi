@@ -199,6 +199,7 @@ def kmeans(
     max_iter: int = 300,
     tol: float = 1e-4,
 ) -> KMeans: ...
+def resample(points: NDArray[np.float64], t: int) -> NDArray[np.float64]: ...
 def nominal_path(
     demos: list[NDArray[np.float64]],
     obstacles: list[list[NDArray[np.float64]]],

@@ -271,8 +271,9 @@ class TaskModel:
     ----------
     n_components : int or "auto", default 5
         GMM components (the paper's K; the paper used 4, 5 is what leave-one-out cross-validation
-        picks on the corridor, sweep and reach3d scenarios, docs/model-selection.md). ``"auto"``: the K in 1 to 10 with the smallest BIC of
-        the mixture over the demos' points (:func:`select_n_components`, seeded with ``seed``);
+        picks on the corridor, sweep and reach3d scenarios, docs/model-selection.md). ``"auto"``:
+        the K in 1 to 10 with the smallest BIC of the mixture over the demos' points
+        (:func:`select_n_components`, seeded with ``seed``);
         the chosen K is ``n_components_`` after the fit.
     exclude_radius : float, default 0.0
         Demo points closer than this to an obstacle of their demo are left out of the GMM.
@@ -955,6 +956,6 @@ class TaskModel:
                 raise ValueError(f"`dt` must be at most `duration` ({duration}), got {step}")
             if n > 10_000_000:
                 raise ValueError(f"`dt` gives {n} samples over `duration`; at most 10 000 000")
-            nominal = np.ascontiguousarray(_resample(nominal, n))
+            nominal = _core.resample(nominal, n)
         return OnlinePlanner(nominal, self.reward_, self._mpc(), max_obstacles=max_obstacles,
                              dt=step, phase_gain=phase_gain)  # fmt: skip

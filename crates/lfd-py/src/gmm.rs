@@ -636,6 +636,19 @@ fn nominal_path(
     Ok(PyNominalPath { inner })
 }
 
+/// `points` (`(T_d, p)`) linearly interpolated at `t` equally spaced normalised times (the
+/// core's `mimic::nominal::resample`, as the task model resamples demos).
+#[pyfunction]
+fn resample<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'_, f64>,
+    t: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let x = matrix(&points);
+    let out = run_interruptible(py, |cancel| nominal::resample_with_cancel(&x, t, cancel))?;
+    Ok(crate::convert::to_array2(py, &out))
+}
+
 /// The number of components chosen by BIC (the core's `Selection`).
 #[pyclass(module = "lfd._core", name = "Selection", frozen)]
 pub struct PySelection {
@@ -689,6 +702,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySelection>()?;
     m.add_function(wrap_pyfunction!(kmeans, m)?)?;
     m.add_function(wrap_pyfunction!(nominal_path, m)?)?;
+    m.add_function(wrap_pyfunction!(resample, m)?)?;
     m.add_function(wrap_pyfunction!(select_n_components, m)?)?;
     Ok(())
 }
