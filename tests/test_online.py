@@ -215,3 +215,34 @@ def test_cli_simulate_writes_the_online_path_and_a_gif(corridor_model, tmp_path,
     assert cli.main(["simulate", *args, "--duration", "0.5", "-o", str(gif)]) == 0
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames > 5
+
+
+def test_a_predicted_trajectory_is_the_prediction_it_holds():
+    # The constant-velocity prediction given as a trajectory (K = the horizon) gives the
+    # velocities' path within 1e-12; a trajectory of the positions now (K = 1) is standing
+    # still; bad trajectories name the argument.
+    nom, rw, dt = _curved(150), _reward(), 0.01
+    mpc = lfd.MPC(horizon=12)
+    o0, v = np.array([[0.1, -0.05], [0.15, 0.04]]), np.array([[0.0, 0.05], [0.02, -0.03]])
+    a = lfd.OnlinePlanner(nom, rw, mpc, max_obstacles=2, dt=dt)
+    b = lfd.OnlinePlanner(nom, rw, mpc, max_obstacles=2, dt=dt)
+    c = lfd.OnlinePlanner(nom, rw, mpc, max_obstacles=2, dt=dt)
+    d = lfd.OnlinePlanner(nom, rw, mpc, max_obstacles=2, dt=dt)
+    k = np.arange(1, 13)[:, None, None]
+    tick = 0
+    while not a.done:
+        pos = o0 + v * tick * dt
+        traj = pos[None] + k * (dt * v)[None]
+        ya, yb = a.step(pos, velocities=v), b.step(pos, trajectory=traj)
+        np.testing.assert_allclose(ya, yb, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(c.step(pos), d.step(pos, trajectory=pos[None]))
+        tick += 1
+    op = lfd.OnlinePlanner(nom, rw, mpc, max_obstacles=2, dt=dt)
+    for bad in (np.zeros((3, 2)), np.zeros((0, 2, 2)), np.full((2, 2, 2), np.nan)):
+        with pytest.raises(ValueError, match="trajectory"):
+            op.step(o0, trajectory=bad)
+    with pytest.raises(ValueError, match="trajectory"):
+        op.step(o0, velocities=v, trajectory=o0[None])
+    with pytest.raises(TypeError, match="trajectory"):
+        op.step(o0, trajectory=[[[0.1, 0.0]]])
+    assert op.sample == 0

@@ -433,6 +433,7 @@ class OnlinePlanner:
         velocities: np.ndarray | None = None,
         actual: np.ndarray | None = None,
         classes: list[str] | None = None,
+        trajectory: np.ndarray | None = None,
     ) -> np.ndarray: ...
     def reset(self) -> None: ...
     @property

@@ -77,7 +77,7 @@ class OnlinePlanner:
             _check.real("phase_gain", phase_gain, finite=False),
         )
 
-    def step(self, obstacles, velocities=None, actual=None, classes=None) -> np.ndarray:
+    def step(self, obstacles, velocities=None, actual=None, classes=None, trajectory=None) -> np.ndarray:
         """One control tick: the position commanded for the next tick.
 
         Parameters
@@ -90,6 +90,10 @@ class OnlinePlanner:
             The actor's measured position, for phase stopping; default: on its command.
         classes : sequence of str, optional
             Each obstacle's class (default: the reward's first class).
+        trajectory : ndarray, shape (K, n, p), float64, optional
+            Instead of ``velocities``: the obstacles' predicted positions at the next K samples,
+            ``trajectory[k - 1, j]`` obstacle j at sample ``t + k`` (the last one held beyond K;
+            only the first ``min(K, horizon)`` are read). Not together with ``velocities``.
 
         Returns
         -------
@@ -100,12 +104,13 @@ class OnlinePlanner:
         Raises
         ------
         ValueError
-            Naming ``obstacles``, ``velocities``, ``actual`` or ``classes`` (shape, NaN, too many
-            obstacles, unknown class); the state is then unchanged.
+            Naming ``obstacles``, ``velocities``, ``trajectory``, ``actual`` or ``classes`` (shape,
+            NaN, too many obstacles, unknown class, both predictions given); the state is then
+            unchanged.
         TypeError
             For arrays that are not float64 numpy arrays.
         """
-        return self._inner.step(obstacles, velocities, actual, classes)
+        return self._inner.step(obstacles, velocities, actual, classes, trajectory)
 
     def reset(self) -> None:
         """Back to the start: sample 0, phase 0, no warm start."""

@@ -326,3 +326,77 @@ fn bad_input_names_the_argument() {
     assert_eq!(op.phase(), 0.0);
     assert!(op.step(&good, None, None, None).unwrap().advanced);
 }
+
+/// A predicted trajectory that is the constant-velocity prediction gives the same ticks as the
+/// velocities (within 1e-12: the same positions, computed in the same order), a one-step
+/// trajectory of the positions now is the obstacles standing still, and a trajectory that
+/// knows the marker turns back is avoided differently from the straight-line guess.
+#[test]
+fn predicted_trajectory_is_the_prediction() {
+    let t_len = 201;
+    let dt = 0.01;
+    let nom = curved(t_len);
+    let rw = marker(2);
+    let params = MpcParams::default().with_horizon(15).unwrap();
+    let o0 = [0.1, -0.05, 0.15, 0.04];
+    let v = [0.0, 0.05, 0.02, -0.03];
+    let h = 15;
+    let mut by_vel = OnlinePlanner::new(&nom, &rw, &params, 2, dt).unwrap();
+    let mut by_traj = by_vel.clone();
+    let mut still = by_vel.clone();
+    let mut still_traj = by_vel.clone();
+    let mut turned = by_vel.clone();
+    let mut traj = vec![0.0; h * 4];
+    let mut turn = vec![0.0; h * 4];
+    let mut tick = 0;
+    let mut differs = 0.0_f64;
+    while !by_vel.done() {
+        let time = tick as f64 * dt;
+        let pos: Vec<f64> = (0..4).map(|i| o0[i] + v[i] * time).collect();
+        for k in 1..=h {
+            for i in 0..4 {
+                traj[(k - 1) * 4 + i] = pos[i] + k as f64 * (dt * v[i]);
+                // the first marker turns back after 5 samples
+                let kk = if i < 2 && k > 5 { 10 - k.min(10) } else { k };
+                turn[(k - 1) * 4 + i] = pos[i] + kk as f64 * (dt * v[i]);
+            }
+        }
+        let a = by_vel.step(&pos, None, Some(&v), None).unwrap();
+        let b = by_traj
+            .step_with_trajectory(&pos, None, &traj, None)
+            .unwrap();
+        for i in 0..2 {
+            assert!(
+                (a.position[i] - b.position[i]).abs() <= 1e-12,
+                "tick {tick}"
+            );
+        }
+        let c = still.step(&pos, None, None, None).unwrap();
+        let d = still_traj
+            .step_with_trajectory(&pos, None, &pos, None)
+            .unwrap();
+        assert_eq!(c, d);
+        let e = turned
+            .step_with_trajectory(&pos, None, &turn, None)
+            .unwrap();
+        differs = differs.max((e.position[1] - b.position[1]).abs());
+        tick += 1;
+    }
+    assert!(
+        differs > 1e-6,
+        "the turning prediction changed nothing: {differs}"
+    );
+    // bad trajectories name the argument and change nothing
+    let mut op = OnlinePlanner::new(&nom, &rw, &params, 2, dt).unwrap();
+    let good = [0.1, 0.01];
+    for bad in [&[][..], &[0.1][..], &[0.1, f64::NAN][..]] {
+        let e = op.step_with_trajectory(&good, None, bad, None).unwrap_err();
+        assert_eq!(name_of(e), "trajectory");
+    }
+    assert_eq!(op.sample(), 0);
+    assert!(
+        op.step_with_trajectory(&good, None, &[0.1, 0.01, 0.1, 0.02], None)
+            .unwrap()
+            .advanced
+    );
+}

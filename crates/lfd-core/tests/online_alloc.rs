@@ -72,6 +72,7 @@ fn no_allocation_per_tick() {
     let mut vel = vec![0.0; 2 * n];
     let classes: Vec<usize> = (0..n).map(|j| j % 2).collect();
     let mut actual = [0.0; 2];
+    let mut traj = vec![0.0; 20 * 2 * n];
     let mut ticks = 0;
     let mut advanced = 0;
     let mut iterations = 0;
@@ -92,9 +93,19 @@ fn no_allocation_per_tick() {
         let x = op.position();
         actual[0] = x[0] - 0.0005;
         actual[1] = x[1];
-        let s = op
-            .step(&pos, Some(&classes), Some(&vel), Some(&actual))
-            .unwrap();
+        // every other tick the same prediction as a trajectory of 20 samples
+        let s = if tick % 2 == 0 {
+            op.step(&pos, Some(&classes), Some(&vel), Some(&actual))
+                .unwrap()
+        } else {
+            for k in 1..=20 {
+                for i in 0..2 * n {
+                    traj[(k - 1) * 2 * n + i] = pos[i] + k as f64 * (dt * vel[i]);
+                }
+            }
+            op.step_with_trajectory(&pos, Some(&classes), &traj, Some(&actual))
+                .unwrap()
+        };
         ticks += 1;
         advanced += s.advanced as usize;
         iterations += s.iterations;

@@ -58,7 +58,7 @@ impl PyOnlinePlanner {
     }
 
     /// One tick: the commanded position (p,).
-    #[pyo3(signature = (obstacles, velocities=None, actual=None, classes=None))]
+    #[pyo3(signature = (obstacles, velocities=None, actual=None, classes=None, trajectory=None))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -66,6 +66,7 @@ impl PyOnlinePlanner {
         velocities: Option<&Bound<'py, PyAny>>,
         actual: Option<&Bound<'py, PyAny>>,
         classes: Option<Vec<String>>,
+        trajectory: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let obs = array("obstacles", obstacles)?;
         to_py(self.inner.check_shape("obstacles", obs.shape(), None))?;
@@ -74,6 +75,13 @@ impl PyOnlinePlanner {
             to_py(
                 self.inner
                     .check_shape("velocities", v.shape(), Some(obs.shape())),
+            )?;
+        }
+        let tr = trajectory.map(|t| array("trajectory", t)).transpose()?;
+        if let Some(t) = &tr {
+            to_py(
+                self.inner
+                    .check_shape("trajectory", t.shape(), Some(obs.shape())),
             )?;
         }
         let act = actual.map(|a| array("actual", a)).transpose()?;
@@ -90,7 +98,10 @@ impl PyOnlinePlanner {
         );
         let cls = classes.is_some().then_some(&self.classes[..]);
         let inner = &mut self.inner;
-        let s = run(py, || inner.step(&o, cls, v.as_deref(), a.as_deref()))?;
+        let t = tr.as_ref().map(values);
+        let s = run(py, || {
+            inner.step_predicted(&o, cls, v.as_deref(), t.as_deref(), a.as_deref())
+        })?;
         let p = self.inner.dim();
         Ok(PyArray1::from_slice(py, &s.position[..p]))
     }

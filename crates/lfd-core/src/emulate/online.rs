@@ -16,7 +16,14 @@
 //! O_j(t + k) = O_j + k dt v_j,   k = 1 .. H,   H = min(Tp, T - 1 - t)
 //! ```
 //!
-//! (`dt` the time between samples; no velocities: `O_j(t + k) = O_j`), the stage costs
+//! (`dt` the time between samples; no velocities: `O_j(t + k) = O_j`), or, given a predicted
+//! trajectory `P_j(1), ..., P_j(K)` ([`OnlinePlanner::step_with_trajectory`]),
+//!
+//! ```text
+//! O_j(t + k) = P_j(min(k, K))     (the last prediction held beyond K)
+//! ```
+//!
+//! and the stage costs
 //! `c_{t+k}(d) = -R(xN_{t+k} + N_{t+k} d; O(t + k))` are rebuilt for those `H` samples, and
 //!
 //! ```text
@@ -60,7 +67,7 @@ use crate::error::{LfdError, Result};
 use crate::mpc::problem::Work;
 use crate::mpc::{MpcParams, Planner};
 use crate::numeric::small::mv;
-use crate::reward::{Resolved, Reward};
+use crate::reward::{Prediction, Resolved, Reward};
 use nalgebra::DMatrix;
 
 /// Default phase-stopping gain `alpha_err`.
@@ -101,6 +108,10 @@ pub struct OnlinePlanner {
     d: [f64; 2],
     obs: Vec<Resolved>,
     disp: Vec<[f64; 3]>,
+    /// A predicted trajectory's first `traj_steps` steps, `k`-major (`traj[(k - 1) n + j]`).
+    traj: Vec<[f64; 3]>,
+    traj_steps: usize,
+    h_max: usize,
     /// Samples whose obstacle records are set (the last horizon).
     window: std::ops::Range<usize>,
 }
@@ -152,6 +163,9 @@ impl OnlinePlanner {
             d: [0.0; 2],
             obs: Vec::with_capacity(max_obstacles),
             disp: Vec::with_capacity(max_obstacles),
+            traj: Vec::with_capacity(h_max * max_obstacles),
+            traj_steps: 0,
+            h_max,
             window: 0..0,
         })
     }
@@ -250,7 +264,8 @@ impl OnlinePlanner {
 
     /// Checks the shape of an array argument of [`OnlinePlanner::step`] given as an n-d array
     /// (the bindings' case): `obstacles` and `velocities` are `(n, p)` (`(0,)` for none; the
-    /// velocities' shape must equal the obstacles', passed as `like`), `actual` is `(p,)`.
+    /// velocities' shape must equal the obstacles', passed as `like`), `trajectory` is
+    /// `(K, n, p)` with `K >= 1` (`like` the obstacles' shape), `actual` is `(p,)`.
     /// Returns the number of rows.
     ///
     /// # Errors
@@ -275,6 +290,23 @@ impl OnlinePlanner {
                 return Err(LfdError::shape(name, format!("({p},)"), fmt(shape)));
             }
             return Ok(1);
+        }
+        if name == "trajectory" {
+            // (K, n, p) with (n, p) the obstacles' shape, K >= 1; anything empty with no obstacles
+            let like = like.unwrap_or(&[]);
+            let n_like = like.iter().product::<usize>();
+            return match shape {
+                [k, rest @ ..] if *k >= 1 && rest == like && n_like > 0 => Ok(*k),
+                _ if n_like == 0 && shape.iter().product::<usize>() == 0 => Ok(0),
+                _ => Err(LfdError::shape(
+                    name,
+                    format!(
+                        "(K, {}) with K >= 1, like obstacles",
+                        fmt(like).trim_matches(['(', ')', ','])
+                    ),
+                    fmt(shape),
+                )),
+            };
         }
         if let Some(like) = like {
             let same = shape == like
@@ -383,6 +415,8 @@ impl OnlinePlanner {
         }
         self.obs.clear();
         self.disp.clear();
+        self.traj.clear();
+        self.traj_steps = 0;
         for j in 0..n {
             let mut pos = [0.0; 3];
             pos[..p].copy_from_slice(&positions[j * p..j * p + p]);
@@ -397,6 +431,60 @@ impl OnlinePlanner {
             }
         }
         Ok(())
+    }
+
+    /// Checks and stores a predicted trajectory of this tick's obstacles (after
+    /// `load_obstacles`): `K x n x p` row-major, `K >= 1`; only the first `min(K, H)` steps are
+    /// kept (no allocation).
+    fn load_trajectory(&mut self, trajectory: &[f64]) -> Result<()> {
+        let (p, n) = (self.planner.p, self.obs.len());
+        if n == 0 {
+            if !trajectory.is_empty() {
+                return Err(LfdError::shape(
+                    "trajectory",
+                    "(K, 0, p) or empty, like obstacles".to_string(),
+                    format!("{} values", trajectory.len()),
+                ));
+            }
+            return Ok(());
+        }
+        let row = n * p;
+        if trajectory.is_empty() || !trajectory.len().is_multiple_of(row) {
+            return Err(LfdError::shape(
+                "trajectory",
+                format!("(K, {n}, {p}) with K >= 1"),
+                format!("{} values", trajectory.len()),
+            ));
+        }
+        crate::error::check_finite("trajectory", trajectory)?;
+        let k = (trajectory.len() / row).min(self.h_max.max(1));
+        for kk in 0..k {
+            for j in 0..n {
+                let mut pos = [0.0; 3];
+                let at = kk * row + j * p;
+                pos[..p].copy_from_slice(&trajectory[at..at + p]);
+                self.traj.push(pos);
+            }
+        }
+        self.traj_steps = k;
+        Ok(())
+    }
+
+    /// [`OnlinePlanner::step`] with the obstacles' predicted trajectory instead of their
+    /// velocities: `trajectory` holds their positions at the next `K` samples, `K x n x p`
+    /// row-major (`trajectory[k - 1][j]` the position of obstacle `j` at sample `t + k`; beyond
+    /// `K` the last one is held; see the module doc).
+    ///
+    /// # Errors
+    /// As [`OnlinePlanner::step`], and shape / NaN errors naming `trajectory`.
+    pub fn step_with_trajectory(
+        &mut self,
+        positions: &[f64],
+        classes: Option<&[usize]>,
+        trajectory: &[f64],
+        actual: Option<&[f64]>,
+    ) -> Result<OnlineStep> {
+        self.step_predicted(positions, classes, None, Some(trajectory), actual)
     }
 
     /// One control tick (see the module doc).
@@ -418,6 +506,28 @@ impl OnlinePlanner {
         velocities: Option<&[f64]>,
         actual: Option<&[f64]>,
     ) -> Result<OnlineStep> {
+        self.step_predicted(positions, classes, velocities, None, actual)
+    }
+
+    /// [`OnlinePlanner::step`] (with `velocities`) or [`OnlinePlanner::step_with_trajectory`]
+    /// (with `trajectory`), whichever prediction is given (neither: the obstacles stand still).
+    ///
+    /// # Errors
+    /// As those two, and an `InvalidParameter` naming `trajectory` when both are given.
+    pub fn step_predicted(
+        &mut self,
+        positions: &[f64],
+        classes: Option<&[usize]>,
+        velocities: Option<&[f64]>,
+        trajectory: Option<&[f64]>,
+        actual: Option<&[f64]>,
+    ) -> Result<OnlineStep> {
+        if velocities.is_some() && trajectory.is_some() {
+            return Err(LfdError::invalid(
+                "trajectory",
+                "`trajectory` and `velocities` are two predictions of the obstacles: give one",
+            ));
+        }
         let p = self.planner.p;
         let mut advance = 1.0;
         if let Some(y) = actual {
@@ -434,6 +544,13 @@ impl OnlinePlanner {
             advance = 1.0 / (1.0 + self.phase_gain * e2);
         }
         self.load_obstacles(positions, classes, velocities)?;
+        if let Some(tr) = trajectory {
+            if let Err(e) = self.load_trajectory(tr) {
+                self.traj.clear();
+                self.traj_steps = 0;
+                return Err(e);
+            }
+        }
         if self.done() {
             return Ok(self.result(false, 0, true));
         }
@@ -454,9 +571,18 @@ impl OnlinePlanner {
         let h = self.planner.step_horizon(t);
         let n = h * m;
         let clear = self.window.clone();
-        self.planner
-            .form
-            .set_window(&self.planner.nominal, clear, t, h, &self.obs, &self.disp);
+        self.planner.form.set_window(
+            &self.planner.nominal,
+            clear,
+            t,
+            h,
+            &self.obs,
+            Prediction {
+                step: &self.disp,
+                traj: &self.traj,
+                traj_steps: self.traj_steps,
+            },
+        );
         self.window = t + 1..t + 1 + h;
         let mut next = std::mem::take(&mut self.next);
         let mut u = std::mem::take(&mut self.u);

@@ -38,7 +38,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 mod normal;
-pub(crate) use normal::NormalForm;
+pub(crate) use normal::{NormalForm, Prediction};
 
 pub use crate::data::Obstacle;
 

@@ -52,6 +52,16 @@ struct ObsConst<const K: usize> {
     class: usize,
 }
 
+/// How [`NormalForm::set_window`] predicts the obstacles over a horizon: per obstacle a
+/// displacement per sample `step[j]` (constant velocity; empty: they stand still), or, when
+/// `traj_steps = K > 0`, the positions `traj[(k - 1) n + j]` at the next `K` samples.
+#[derive(Clone, Copy)]
+pub(crate) struct Prediction<'a> {
+    pub step: &'a [[f64; 3]],
+    pub traj: &'a [[f64; 3]],
+    pub traj_steps: usize,
+}
+
 /// The reward along a path in offsets of dimension `k <= K` (see the module doc).
 #[derive(Debug, Clone)]
 pub(crate) struct NormalForm<const K: usize> {
@@ -138,7 +148,8 @@ impl<const K: usize> NormalForm<K> {
 
     /// Drops every obstacle record of samples `clear` and rebuilds those of samples
     /// `s0 + 1 ..= s0 + h` for the obstacles at `obstacles[j].pos + k step[j]` at sample
-    /// `s0 + k` (constant-velocity prediction; `step` empty: the obstacles do not move), with the
+    /// `s0 + k` (constant-velocity prediction; `step` empty: the obstacles do not move), or at
+    /// `traj[(min(k, K) - 1) n + j]` when `K = traj_steps > 0` (a predicted trajectory), with the
     /// constants and pruning of [`NormalForm::new`]. It does not allocate once
     /// [`NormalForm::reserve_obstacles`] made room for `h` times the obstacles.
     pub(crate) fn set_window(
@@ -148,8 +159,13 @@ impl<const K: usize> NormalForm<K> {
         s0: usize,
         h: usize,
         obstacles: &[Resolved],
-        step: &[[f64; 3]],
+        prediction: Prediction<'_>,
     ) {
+        let Prediction {
+            step,
+            traj,
+            traj_steps,
+        } = prediction;
         for st in &mut self.stages[clear] {
             st.start = 0;
             st.end = 0;
@@ -161,7 +177,9 @@ impl<const K: usize> NormalForm<K> {
             let start = self.obs.len();
             for (j, o) in obstacles.iter().enumerate() {
                 let mut pos = o.pos;
-                if let Some(v) = step.get(j) {
+                if traj_steps > 0 {
+                    pos = traj[(kk.min(traj_steps) - 1) * obstacles.len() + j];
+                } else if let Some(v) = step.get(j) {
                     for i in 0..p {
                         pos[i] += kk as f64 * v[i];
                     }
