@@ -372,3 +372,23 @@ def test_model_file_python_mpc_section_of_the_wrong_type_is_a_value_error(tmp_pa
     p.write_text(json.dumps(d))
     with pytest.raises(ValueError, match=f"model.json: model format: corrupted settings .*`{key}`"):
         lfd.TaskModel.load(p)
+
+
+@pytest.mark.parametrize("kind", ["guard", "run", "interruptible"])
+def test_a_panic_in_the_core_is_raised_as_lfd_error(kind):
+    # issue 10: the last line of defence. Every binding helper (`guard` for light calls, `run` and
+    # `run_interruptible` for long ones) catches a panic and raises lfd.LfdError, an Exception
+    # (pyo3's PanicException is a BaseException that `except Exception` misses), with its message.
+    with pytest.raises(lfd.LfdError, match=f"internal error in lfd's core .*deliberate test panic in "
+                                           f"{'run_interruptible' if kind == 'interruptible' else kind}"):
+        lfd._core._panic_for_test(kind)
+    try:
+        lfd._core._panic_for_test(kind)
+    except Exception as e:  # noqa: BLE001 - the point: an ordinary `except Exception` catches it
+        assert type(e) is lfd._core.LfdError and issubclass(lfd.LfdError, Exception)
+    else:
+        raise AssertionError("no exception")
+    # the module still works after the panic
+    assert lfd._core.resample(np.array([[0.0, 0.0], [1.0, 2.0]]), 3)[1].tolist() == [0.5, 1.0]
+    with pytest.raises(ValueError, match="kind"):
+        lfd._core._panic_for_test("nope")

@@ -19,6 +19,9 @@ class LfdError(Exception): ...
 class LinAlgError(LfdError): ...
 class ConvergenceError(LfdError): ...
 
+def _panic_for_test(kind: str) -> None:
+    """Test only: panics inside the binding helper ``kind`` ("guard", "run", "interruptible")."""
+
 # ---- gmm / gmr -------------------------------------------------------------
 
 class Mixture:

@@ -3,6 +3,7 @@
 //! passed to the task bindings as is.
 
 use crate::convert::{matrix, to_array2};
+use crate::error::guard;
 use crate::mpc::obstacles_from;
 use lfd_core::data::Demo;
 use numpy::{PyArray2, PyReadonlyArray2};
@@ -23,8 +24,9 @@ impl PyDemo {
         positions: PyReadonlyArray2<'_, f64>,
         classes: Vec<String>,
     ) -> PyResult<Self> {
+        let obstacles = obstacles_from(&positions, &classes)?;
         Ok(PyDemo {
-            inner: Demo::new(matrix(&points), obstacles_from(&positions, &classes)?),
+            inner: guard(|| Ok(Demo::new(matrix(&points), obstacles)))?,
         })
     }
 

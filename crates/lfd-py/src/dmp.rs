@@ -11,7 +11,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReado
 use pyo3::prelude::*;
 
 use crate::convert::{opt_int, Int};
-use crate::error::{run, run_interruptible, run_sized, PyLfdError};
+use crate::error::{guard, run, run_interruptible, run_sized, PyLfdError};
 
 fn count(name: &str, v: i64) -> Result<usize, LfdError> {
     usize::try_from(v).map_err(|_| LfdError::invalid(name, format!("must be at least 1, got {v}")))
@@ -75,22 +75,23 @@ impl PyDmpParams {
         rest_at_end: bool,
     ) -> PyResult<Self> {
         let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
-        let inner = build_params(
-            n_basis,
-            formulation,
-            alpha_z,
-            beta_z,
-            alpha_s,
-            overlap,
-            widths,
-            integrator,
-            substeps,
-            regression,
-            ridge,
-            reach_goal,
-            rest_at_end,
-        )
-        .map_err(PyLfdError)?;
+        let inner = guard(|| {
+            build_params(
+                n_basis,
+                formulation,
+                alpha_z,
+                beta_z,
+                alpha_s,
+                overlap,
+                widths,
+                integrator,
+                substeps,
+                regression,
+                ridge,
+                reach_goal,
+                rest_at_end,
+            )
+        })?;
         Ok(PyDmpParams { inner })
     }
     #[getter]
@@ -282,7 +283,7 @@ impl PyDmp {
             .map_err(PyLfdError)?;
         spec.start = vec1(start);
         spec.goal = vec1(goal);
-        let work = self.inner.rollout_work(&spec);
+        let work = guard(|| Ok(self.inner.rollout_work(&spec)))?;
         let tr: Trajectory = run_sized(py, work, |cancel| {
             self.inner.rollout_with_cancel(&spec, cancel)
         })?;
@@ -350,18 +351,11 @@ impl PyDmp {
             },
         )?;
         let n = t.len();
-        let len = crate::error::to_py(lfd_core::error::checked_len::<f64>(
-            "n_steps (the batch)",
-            bs,
-            n * dim,
-        ))?;
+        let len =
+            guard(|| lfd_core::error::checked_len::<f64>("n_steps (the batch)", bs, n * dim))?;
         let buf = || -> PyResult<Vec<f64>> {
             let mut v = Vec::new();
-            crate::error::to_py(lfd_core::error::try_reserve_for(
-                &mut v,
-                "n_steps (the batch)",
-                len,
-            ))?;
+            guard(|| lfd_core::error::try_reserve_for(&mut v, "n_steps (the batch)", len))?;
             Ok(v)
         };
         let (mut y, mut yd, mut ydd) = (buf()?, buf()?, buf()?);
@@ -387,10 +381,10 @@ impl PyDmp {
         goal: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (s, g) = (vec1(start), vec1(goal));
-        let v = self
-            .inner
-            .transformed_start_velocity(s.as_deref(), g.as_deref())
-            .map_err(PyLfdError)?;
+        let v = guard(|| {
+            self.inner
+                .transformed_start_velocity(s.as_deref(), g.as_deref())
+        })?;
         Ok(PyArray1::from_vec(py, v))
     }
 
@@ -413,12 +407,14 @@ impl PyDmp {
         arr2(py, w.len(), nb, w.iter().flatten().cloned().collect())
     }
     #[getter]
-    fn centers<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.params().centers())
+    fn centers<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let c = guard(|| Ok(self.inner.params().centers()))?;
+        Ok(PyArray1::from_vec(py, c))
     }
     #[getter]
-    fn widths<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.params().basis_widths())
+    fn widths<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let w = guard(|| Ok(self.inner.params().basis_widths()))?;
+        Ok(PyArray1::from_vec(py, w))
     }
     #[getter]
     fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -462,14 +458,14 @@ impl PyDmp {
 
     /// The stable JSON form of the model.
     fn to_json(&self) -> PyResult<String> {
-        Ok(self.inner.to_json().map_err(PyLfdError)?)
+        guard(|| self.inner.to_json())
     }
 
     /// Reads the form written by `to_json` (ValueError when malformed).
     #[staticmethod]
     fn from_json(s: &str) -> PyResult<PyDmp> {
         Ok(PyDmp {
-            inner: Dmp::from_json(s).map_err(PyLfdError)?,
+            inner: guard(|| Dmp::from_json(s))?,
         })
     }
 }

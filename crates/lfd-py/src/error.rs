@@ -1,10 +1,11 @@
 //! The single mapping from [`LfdError`] to Python exceptions, and the one way the bindings call
 //! the core: [`run`] (GIL released, panics caught) and [`run_interruptible`] (the same, plus
-//! Ctrl-C: the computation runs on a worker thread while this thread polls for signals).
+//! Ctrl-C: the computation runs on a worker thread while this thread polls for signals), and
+//! [`guard`] for light calls (constructors, setters, small evaluations; GIL held).
 //!
 //! A panic in the core is a bug, but it must not reach Python as pyo3's `PanicException` (a
-//! `BaseException` that `except Exception` misses): both helpers turn it into `lfd.LfdError`
-//! with the panic message.
+//! `BaseException` that `except Exception` misses): every helper turns it into `lfd.LfdError`
+//! with the panic message, and every call of the bindings into the core goes through one.
 
 use lfd_core::error::Cancel;
 use lfd_core::LfdError;
@@ -76,6 +77,15 @@ fn panic_error(payload: Box<dyn std::any::Any + Send>) -> PyErr {
     LfdError_::new_err(format!(
         "internal error in lfd's core (please report it): {msg}"
     ))
+}
+
+/// Runs a light core call (constructors, setters, small evaluations) on this thread with the
+/// GIL held: a panic becomes `lfd.LfdError` (as in [`run`]), a core error its Python exception.
+pub fn guard<T>(f: impl FnOnce() -> lfd_core::Result<T>) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => to_py(r),
+        Err(p) => Err(panic_error(p)),
+    }
 }
 
 /// Runs a core call with the GIL released; a panic becomes `lfd.LfdError`, a core error its
@@ -166,7 +176,24 @@ pub fn run_sized<T: Send>(
     }
 }
 
+/// Test-only: panics inside [`guard`] (`kind="guard"`), [`run`] (`"run"`) or
+/// [`run_interruptible`] (`"interruptible"`), so the tests can check that a panic reaches Python
+/// as `lfd.LfdError` with its message (the core has no deliberate panic to reach).
+#[pyfunction]
+fn _panic_for_test(py: Python<'_>, kind: &str) -> PyResult<()> {
+    let boom = |kind: &str| -> lfd_core::Result<()> { panic!("deliberate test panic in {kind}") };
+    match kind {
+        "guard" => guard(|| boom("guard")),
+        "run" => run(py, || boom("run")),
+        "interruptible" => run_interruptible(py, |_| boom("run_interruptible")),
+        _ => Err(PyValueError::new_err(format!(
+            "`kind` must be \"guard\", \"run\" or \"interruptible\", got {kind:?}"
+        ))),
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     let py = m.py();
     m.add("LfdError", py.get_type::<LfdError_>())?;
     m.add("LinAlgError", py.get_type::<LinAlgError>())?;

@@ -24,7 +24,7 @@ use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 
 use crate::convert::{matrix, matrix_from_rows, opt_int, vector, Int};
-use crate::error::{run, run_interruptible, run_sized, to_py};
+use crate::error::{guard, run, run_interruptible, run_sized};
 
 /// A `(n, d)` numpy array as an nalgebra matrix; one column (a common GMR query) is a copy.
 fn matrix_q(a: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
@@ -115,13 +115,10 @@ impl PyGaussianMixture {
         covariances: PyReadonlyArray3<'_, f64>,
         covariance_type: &str,
     ) -> PyResult<Self> {
-        let t = to_py(CovarianceType::parse(covariance_type))?;
-        let inner = to_py(GaussianMixture::new(
-            vector(&weights),
-            matrix(&means),
-            matrices(&covariances),
-            t,
-        ))?;
+        let t = guard(|| CovarianceType::parse(covariance_type))?;
+        let inner = guard(|| {
+            GaussianMixture::new(vector(&weights), matrix(&means), matrices(&covariances), t)
+        })?;
         Ok(PyGaussianMixture::new(inner))
     }
 
@@ -150,16 +147,19 @@ impl PyGaussianMixture {
         array3(py, self.inner.covariances())
     }
     #[getter]
-    fn precisions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        array3(py, &self.inner.precisions())
+    fn precisions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let p = guard(|| Ok(self.inner.precisions()))?;
+        Ok(array3(py, &p))
     }
     /// scikit-learn's `precisions_cholesky_`: upper triangular `U_k` with `P_k = U_k U_k^T`.
     #[getter]
-    fn precisions_cholesky<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        let u: Vec<DMatrix<f64>> = (0..self.inner.n_components())
-            .map(|c| self.inner.inv_chol(c).transpose())
-            .collect();
-        array3(py, &u)
+    fn precisions_cholesky<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let u: Vec<DMatrix<f64>> = guard(|| {
+            Ok((0..self.inner.n_components())
+                .map(|c| self.inner.inv_chol(c).transpose())
+                .collect())
+        })?;
+        Ok(array3(py, &u))
     }
     fn n_parameters(&self) -> usize {
         self.inner.n_parameters()
@@ -301,7 +301,7 @@ impl PyGaussianMixture {
         let d = self.inner.dim();
         // GIL released, Ctrl-C answered every SAMPLE_BLOCK samples, buffers reserved up front
         // (MemoryError naming n_samples); the row-major buffer becomes the array without a copy.
-        let work = self.inner.sample_work(n);
+        let work = guard(|| Ok(self.inner.sample_work(n)))?;
         let (x, labels) = run_sized(py, work, |cancel| self.inner.sample_rows(n, seed, cancel))?;
         let labels: Vec<i64> = labels.into_iter().map(|l| l as i64).collect();
         Ok((flat2(py, x, n, d)?, PyArray1::from_vec(py, labels)))
@@ -309,14 +309,15 @@ impl PyGaussianMixture {
 
     /// The mixture as JSON (`{covariance_type, weights, means, covariances}`).
     fn to_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.inner)
+        guard(|| Ok(serde_json::to_string(&self.inner)))?
             .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))
     }
 
     /// A mixture from [`PyGaussianMixture::to_json`]'s output (validated).
     #[staticmethod]
     fn from_json(s: &str) -> PyResult<Self> {
-        let inner: GaussianMixture = serde_json::from_str(s).map_err(|e| {
+        let parsed = guard(|| Ok(serde_json::from_str::<GaussianMixture>(s)))?;
+        let inner: GaussianMixture = parsed.map_err(|e| {
             pyo3::exceptions::PyValueError::new_err(format!("invalid mixture JSON: {e}"))
         })?;
         Ok(PyGaussianMixture::new(inner))
@@ -390,7 +391,7 @@ impl PyGmmParams {
                 ))
             }
         };
-        let inner = to_py(
+        let inner = guard(|| {
             GmmParams::new(n_components)
                 .and_then(|p| Ok(p.with_covariance_type(CovarianceType::parse(covariance_type)?)))
                 .and_then(|p| p.with_tol(tol))
@@ -402,8 +403,8 @@ impl PyGmmParams {
                 .and_then(|p| p.with_means_init(means_init.as_ref().map(matrix)))
                 .and_then(|p| p.with_covariances_init(cinit))
                 .map(|p| p.with_seed(seed))
-                .and_then(|p| p.with_n_threads(n_threads)),
-        )?;
+                .and_then(|p| p.with_n_threads(n_threads))
+        })?;
         Ok(PyGmmParams { inner })
     }
 
@@ -434,7 +435,7 @@ impl PyGmmParams {
     ) -> PyResult<PyGmmFit> {
         let x = matrix(&x);
         let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-        let work = self.inner.fit_work(x.nrows(), x.ncols());
+        let work = guard(|| Ok(self.inner.fit_work(x.nrows(), x.ncols())))?;
         let inner = run_sized(py, work, |cancel| {
             self.inner.fit_with_cancel(&x, w.as_deref(), cancel)
         })?;
@@ -485,12 +486,12 @@ fn kmeans(
 ) -> PyResult<PyKMeans> {
     let (n_clusters, seed) = (n_clusters.get("n_clusters")?, seed.get("seed")?);
     let max_iter = max_iter.get("max_iter")?;
-    let p = to_py(
+    let p = guard(|| {
         KMeansParams::new(n_clusters)
             .and_then(|p| p.with_max_iter(max_iter))
             .and_then(|p| p.with_tol(tol))
-            .map(|p| p.with_seed(seed)),
-    )?;
+            .map(|p| p.with_seed(seed))
+    })?;
     let x = matrix(&x);
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
     let inner = run_interruptible(py, |cancel| {
@@ -523,18 +524,18 @@ impl PyNominalParams {
         let (n_components, seed) = (n_components.get("n_components")?, seed.get("seed")?);
         let n_samples = opt_int(n_samples, "n_samples")?;
         let n_threads = opt_int(n_threads, "n_threads")?;
-        let gmm = to_py(
+        let gmm = guard(|| {
             GmmParams::new(n_components)
                 .map(|p| p.with_seed(seed))
-                .and_then(|p| p.with_n_threads(n_threads)),
-        )?;
-        let inner = to_py(
+                .and_then(|p| p.with_n_threads(n_threads))
+        })?;
+        let inner = guard(|| {
             NominalParams::new(n_components)
                 .map(|p| p.with_gmm(gmm))
                 .and_then(|p| p.with_exclude_radius(exclude_radius))
                 .map(|p| p.with_soft_exclusion(soft_exclusion))
-                .and_then(|p| p.with_n_samples(n_samples)),
-        )?;
+                .and_then(|p| p.with_n_samples(n_samples))
+        })?;
         Ok(PyNominalParams { inner })
     }
 
@@ -619,9 +620,11 @@ fn nominal_path(
         .map(|l| l.iter().map(vector).collect())
         .collect();
     let lengths: Vec<usize> = shapes.iter().map(|s| s.0).collect();
-    let work = params
-        .inner
-        .work(&lengths, shapes.first().map_or(0, |s| s.1));
+    let work = guard(|| {
+        Ok(params
+            .inner
+            .work(&lengths, shapes.first().map_or(0, |s| s.1)))
+    })?;
     let inner = run_sized(py, work, |cancel| {
         let mut d = Vec::with_capacity(shapes.len());
         for ((v, &(r, c)), m) in views.iter().zip(&shapes).zip(strided) {

@@ -7,7 +7,7 @@
 //! MPC binding has its own class).
 
 use crate::convert::{matrix, to_array2, Int};
-use crate::error::{run, run_raw, to_py};
+use crate::error::{guard, run, run_raw};
 use crate::mpc::{obstacles_from, reward_from, PyMpc};
 use lfd_core::ioc::{
     self, Demo, Evaluation, GradientMode, IocParams, IocReport, Iteration, StartReport,
@@ -28,7 +28,10 @@ type PyDemo<'py> = (
 fn demos_from(demos: &[PyDemo<'_>]) -> PyResult<Vec<Demo>> {
     demos
         .iter()
-        .map(|(pts, pos, cls)| Ok(Demo::new(matrix(pts), obstacles_from(pos, cls)?)))
+        .map(|(pts, pos, cls)| {
+            let obs = obstacles_from(pos, cls)?;
+            guard(|| Ok(Demo::new(matrix(pts), obs)))
+        })
         .collect()
 }
 
@@ -110,46 +113,55 @@ impl PyIocParams {
             return Err(bad_classes());
         }
         let classes: Vec<String> = classes.extract().map_err(|_| bad_classes())?;
-        let mut p = to_py(IocParams::new(classes))?.with_mpc(mpc.inner.clone());
+        let mut p = guard(|| IocParams::new(classes))?.with_mpc(mpc.inner.clone());
         if let Some(v) = n_starts {
-            p = to_py(p.with_n_starts(int_arg(v, "n_starts")?))?;
+            let a = int_arg(v, "n_starts")?;
+            p = guard(|| p.with_n_starts(a))?;
         }
         if let Some(v) = seed {
             p = p.with_seed(int_arg(v, "seed")?);
         }
         if let Some(v) = max_iter {
-            p = to_py(p.with_max_iter(int_arg(v, "max_iter")?))?;
+            let a = int_arg(v, "max_iter")?;
+            p = guard(|| p.with_max_iter(a))?;
         }
         if let Some(v) = gradient {
             let name: String = v.extract().map_err(|_| {
                 PyTypeError::new_err(format!("`gradient` must be a str, got {}", type_name(v)))
             })?;
-            p = p.with_gradient(to_py(GradientMode::parse(&name))?);
+            p = p.with_gradient(guard(|| GradientMode::parse(&name))?);
         }
         if let Some(v) = init {
-            p = to_py(p.with_init(Some(init_arg(v)?)))?;
+            let a = init_arg(v)?;
+            p = guard(|| p.with_init(Some(a)))?;
         }
         if let Some(v) = n_threads {
-            p = to_py(p.with_n_threads(Some(int_arg(v, "n_threads")?)))?;
+            let a = int_arg(v, "n_threads")?;
+            p = guard(|| p.with_n_threads(Some(a)))?;
         }
         if let Some(v) = first_step {
-            p = to_py(p.with_first_step(float_arg(v, "first_step")?))?;
+            let a = float_arg(v, "first_step")?;
+            p = guard(|| p.with_first_step(a))?;
         }
         if let Some(v) = start_spread {
-            p = to_py(p.with_start_spread(float_arg(v, "start_spread")?))?;
+            let a = float_arg(v, "start_spread")?;
+            p = guard(|| p.with_start_spread(a))?;
         }
         if let Some(v) = fd_step {
-            p = to_py(p.with_fd_step(float_arg(v, "fd_step")?))?;
+            let a = float_arg(v, "fd_step")?;
+            p = guard(|| p.with_fd_step(a))?;
         }
         if let Some(v) = gtol {
-            p = to_py(p.with_gtol(float_arg(v, "gtol")?))?;
+            let a = float_arg(v, "gtol")?;
+            p = guard(|| p.with_gtol(a))?;
         }
         if let Some(v) = identifiability_threshold {
             let t = float_arg(v, "identifiability_threshold")?;
-            p = to_py(p.with_identifiability_threshold(t))?;
+            p = guard(|| p.with_identifiability_threshold(t))?;
         }
         if let Some(v) = prior_weight {
-            p = to_py(p.with_prior_weight(float_arg(v, "prior_weight")?))?;
+            let a = float_arg(v, "prior_weight")?;
+            p = guard(|| p.with_prior_weight(a))?;
         }
         Ok(PyIocParams { inner: p })
     }
@@ -160,14 +172,17 @@ impl PyIocParams {
             inner: self
                 .inner
                 .clone()
-                .with_gradient(to_py(GradientMode::parse(gradient))?),
+                .with_gradient(guard(|| GradientMode::parse(gradient))?),
         })
     }
 
     /// The same settings starting from the log-parameters `init`.
     fn with_init(&self, init: &Bound<'_, PyAny>) -> PyResult<Self> {
         Ok(PyIocParams {
-            inner: to_py(self.inner.clone().with_init(Some(init_arg(init)?)))?,
+            inner: {
+                let a = init_arg(init)?;
+                guard(|| self.inner.clone().with_init(Some(a)))?
+            },
         })
     }
 
@@ -378,7 +393,7 @@ fn ioc_initial_theta<'py>(
     let noms = nominals_from(&nominals);
     Ok(PyArray1::from_vec(
         py,
-        to_py(ioc::initial_theta(&demos, &noms, &classes))?,
+        guard(|| ioc::initial_theta(&demos, &noms, &classes))?,
     ))
 }
 
@@ -396,7 +411,7 @@ fn reward_to_theta<'py>(
     let reward = reward_from(&q, &reward_classes, &r_inv)?;
     Ok(PyArray1::from_vec(
         py,
-        to_py(ioc::reward_theta(&reward, &classes, name))?,
+        guard(|| ioc::reward_theta(&reward, &classes, name))?,
     ))
 }
 

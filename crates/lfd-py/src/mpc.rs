@@ -9,7 +9,7 @@
 //! Obstacles cross as `(positions (n, p), classes)`.
 
 use crate::convert::{matrix, opt_int, to_array1, to_array2, Int};
-use crate::error::{run_interruptible, run_sized, to_py};
+use crate::error::{guard, run_interruptible, run_sized};
 use lfd_core::frame::Frame;
 use lfd_core::mpc::{self, MpcParams, Plan, StepSolver};
 use lfd_core::reward::{Obstacle, Reward};
@@ -38,7 +38,7 @@ pub fn reward_from(
         .enumerate()
         .map(|(c, name)| (name.clone(), r.row(c).iter().cloned().collect()))
         .collect();
-    to_py(Reward::new(q, cl))
+    guard(|| Reward::new(q, cl))
 }
 
 /// Core obstacles from `(positions (n, p), classes)`.
@@ -54,9 +54,11 @@ pub fn obstacles_from(
             classes.len()
         )));
     }
-    Ok((0..pos.nrows())
-        .map(|j| Obstacle::new(pos.row(j).iter().cloned().collect(), classes[j].clone()))
-        .collect())
+    guard(|| {
+        Ok((0..pos.nrows())
+            .map(|j| Obstacle::new(pos.row(j).iter().cloned().collect(), classes[j].clone()))
+            .collect())
+    })
 }
 
 /// The learnt reward of eq. (5), checked once by the core.
@@ -81,7 +83,7 @@ impl PyReward {
         eval: impl FnOnce(&Reward, &[f64], &[f64], &[Obstacle]) -> lfd_core::Result<T>,
     ) -> PyResult<T> {
         let obs = obstacles_from(obs_pos, obs_cls)?;
-        to_py(eval(&self.inner, &point(x), &point(nominal_point), &obs))
+        guard(|| eval(&self.inner, &point(x), &point(nominal_point), &obs))
     }
 }
 
@@ -107,14 +109,15 @@ impl PyReward {
     #[staticmethod]
     fn from_theta(theta: PyReadonlyArray1<'_, f64>, classes: Vec<String>) -> PyResult<Self> {
         Ok(PyReward {
-            inner: to_py(Reward::unpack_theta(&point(&theta), &classes))?,
+            inner: guard(|| Reward::unpack_theta(&point(&theta), &classes))?,
         })
     }
 
     /// `log([diag Q, diag R_inv[c] ...])`.
     #[getter]
-    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.theta())
+    fn theta<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let theta = guard(|| Ok(self.inner.theta()))?;
+        Ok(PyArray1::from_vec(py, theta))
     }
 
     /// Diagonal of Q (p,).
@@ -244,13 +247,13 @@ impl PyMpc {
         solver: &str,
     ) -> PyResult<Self> {
         let (horizon, max_iter) = (horizon.get("horizon")?, max_iter.get("max_iter")?);
-        let mut p = to_py(
+        let mut p = guard(|| {
             MpcParams::default()
                 .with_horizon(horizon)
-                .and_then(|p| p.with_lag(lag)),
-        )?;
+                .and_then(|p| p.with_lag(lag))
+        })?;
         match (a, b) {
-            (Some(a), Some(b)) => p = to_py(p.with_linear(&matrix(&a), &matrix(&b)))?,
+            (Some(a), Some(b)) => p = guard(|| p.with_linear(&matrix(&a), &matrix(&b)))?,
             (None, None) => {}
             (Some(_), None) => {
                 return Err(PyValueError::new_err("`B` is required when `A` is given"))
@@ -268,13 +271,13 @@ impl PyMpc {
                 ))
             }
         };
-        let p = to_py(
+        let p = guard(|| {
             p.with_u_max(u_max)
                 .and_then(|p| p.with_d_bounds(bounds))
                 .and_then(|p| p.with_max_iter(max_iter))
                 .and_then(|p| p.with_tol(tol))
-                .and_then(|p| Ok(p.with_solver(StepSolver::from_name(solver)?))),
-        )?;
+                .and_then(|p| Ok(p.with_solver(StepSolver::from_name(solver)?)))
+        })?;
         Ok(PyMpc { inner: p })
     }
 
@@ -332,16 +335,19 @@ fn path_normals<'py>(
     nominal: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let nom = matrix(&nominal);
-    let f = to_py(Frame::new(&nom))?;
-    let (t_len, p, m) = (f.len(), f.dim(), f.normal_dim());
-    let mut data = Vec::with_capacity(t_len * p * m);
-    for t in 0..t_len {
-        for i in 0..p {
-            for k in 0..m {
-                data.push(f.normal(t, k)[i]);
+    let (data, t_len, p, m) = guard(|| {
+        let f = Frame::new(&nom)?;
+        let (t_len, p, m) = (f.len(), f.dim(), f.normal_dim());
+        let mut data = Vec::with_capacity(t_len * p * m);
+        for t in 0..t_len {
+            for i in 0..p {
+                for k in 0..m {
+                    data.push(f.normal(t, k)[i]);
+                }
             }
         }
-    }
+        Ok((data, t_len, p, m))
+    })?;
     Ok(PyArray1::from_vec(py, data)
         .reshape([t_len, p, m])?
         .into_any())
@@ -360,7 +366,7 @@ fn plan(
     let obs = obstacles_from(&obs_pos, &obs_cls)?;
     let nom = matrix(&nominal);
     let (rw, p) = (&reward.inner, &mpc.inner);
-    let work = mpc::plan_work(nom.nrows(), obs.len(), p);
+    let work = guard(|| Ok(mpc::plan_work(nom.nrows(), obs.len(), p)))?;
     let inner = run_sized(py, work, |cancel| {
         mpc::plan_with_cancel(&nom, &obs, rw, p, cancel)
     })?;

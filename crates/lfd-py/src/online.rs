@@ -3,7 +3,7 @@
 //! their shapes and values are checked by the core, the tick runs with the GIL released.
 
 use crate::convert::{matrix, Int};
-use crate::error::{run, to_py};
+use crate::error::{guard, run};
 use crate::mpc::{PyMpc, PyReward};
 use lfd_core::online::OnlinePlanner;
 use numpy::{PyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
@@ -69,27 +69,27 @@ impl PyOnlinePlanner {
         trajectory: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let obs = array("obstacles", obstacles)?;
-        to_py(self.inner.check_shape("obstacles", obs.shape(), None))?;
+        guard(|| self.inner.check_shape("obstacles", obs.shape(), None))?;
         let vel = velocities.map(|v| array("velocities", v)).transpose()?;
         if let Some(v) = &vel {
-            to_py(
+            guard(|| {
                 self.inner
-                    .check_shape("velocities", v.shape(), Some(obs.shape())),
-            )?;
+                    .check_shape("velocities", v.shape(), Some(obs.shape()))
+            })?;
         }
         let tr = trajectory.map(|t| array("trajectory", t)).transpose()?;
         if let Some(t) = &tr {
-            to_py(
+            guard(|| {
                 self.inner
-                    .check_shape("trajectory", t.shape(), Some(obs.shape())),
-            )?;
+                    .check_shape("trajectory", t.shape(), Some(obs.shape()))
+            })?;
         }
         let act = actual.map(|a| array("actual", a)).transpose()?;
         if let Some(a) = &act {
-            to_py(self.inner.check_shape("actual", a.shape(), None))?;
+            guard(|| self.inner.check_shape("actual", a.shape(), None))?;
         }
         if let Some(c) = &classes {
-            to_py(self.inner.class_indices(c, &mut self.classes))?;
+            guard(|| self.inner.class_indices(c, &mut self.classes))?;
         }
         let (o, v, a) = (
             values(&obs),
@@ -102,13 +102,16 @@ impl PyOnlinePlanner {
         let s = run(py, || {
             inner.step_predicted(&o, cls, v.as_deref(), t.as_deref(), a.as_deref())
         })?;
-        let p = self.inner.dim();
-        Ok(PyArray1::from_slice(py, &s.position[..p]))
+        let x = guard(|| Ok(s.position[..self.inner.dim()].to_vec()))?;
+        Ok(PyArray1::from_vec(py, x))
     }
 
     /// Back to the start.
-    fn reset(&mut self) {
-        self.inner.reset();
+    fn reset(&mut self) -> PyResult<()> {
+        guard(|| {
+            self.inner.reset();
+            Ok(())
+        })
     }
 
     /// Whether the last sample has been reached.
@@ -131,9 +134,9 @@ impl PyOnlinePlanner {
 
     /// The commanded position at the current sample (p,).
     #[getter]
-    fn position<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let p = self.inner.dim();
-        PyArray1::from_slice(py, &self.inner.position()[..p])
+    fn position<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = guard(|| Ok(self.inner.position()[..self.inner.dim()].to_vec()))?;
+        Ok(PyArray1::from_vec(py, x))
     }
 
     /// Number of samples T.

@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 
 use crate::convert::{opt_int, Int};
 use crate::dmp::PyDmpParams;
-use crate::error::{run, run_sized, PyLfdError};
+use crate::error::{guard, run, run_sized, PyLfdError};
 
 fn arr2(py: Python<'_>, n: usize, d: usize, v: Vec<f64>) -> PyResult<Bound<'_, PyArray2<f64>>> {
     let a = Array2::from_shape_vec((n, d), v)
@@ -89,7 +89,7 @@ impl PyQDmp {
             n_steps: opt_int(n_steps, "n_steps")?,
             substeps: opt_int(substeps, "substeps")?,
         };
-        let work = self.inner.rollout_work(&spec);
+        let work = guard(|| Ok(self.inner.rollout_work(&spec)))?;
         let tr: QTrajectory = run_sized(py, work, |cancel| {
             self.inner.rollout_with_cancel(&spec, cancel)
         })?;
@@ -109,12 +109,14 @@ impl PyQDmp {
         arr2(py, w.len(), nb, w.iter().flatten().cloned().collect())
     }
     #[getter]
-    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.start())
+    fn start<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let q = guard(|| Ok(self.inner.start()))?;
+        Ok(PyArray1::from_slice(py, &q))
     }
     #[getter]
-    fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.inner.goal())
+    fn goal<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let q = guard(|| Ok(self.inner.goal()))?;
+        Ok(PyArray1::from_slice(py, &q))
     }
     #[getter]
     fn dt(&self) -> f64 {
@@ -131,16 +133,18 @@ impl PyQDmp {
 
     /// The stable JSON form of the model.
     fn to_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.inner)
-            .map_err(|e| PyLfdError(LfdError::Format(e.to_string())).into())
+        guard(|| serde_json::to_string(&self.inner).map_err(|e| LfdError::Format(e.to_string())))
     }
 
     /// Reads the form written by `to_json` (ValueError when malformed).
     #[staticmethod]
     fn from_json(s: &str) -> PyResult<PyQDmp> {
-        let inner: QDmp =
-            serde_json::from_str(s).map_err(|e| PyLfdError(LfdError::Format(e.to_string())))?;
-        inner.validate().map_err(PyLfdError)?;
+        let inner: QDmp = guard(|| {
+            let inner: QDmp =
+                serde_json::from_str(s).map_err(|e| LfdError::Format(e.to_string()))?;
+            inner.validate()?;
+            Ok(inner)
+        })?;
         Ok(PyQDmp { inner })
     }
 }
@@ -268,8 +272,11 @@ fn unit_quaternions<'py>(
         return Err(PyLfdError(e).into());
     }
     let mut q: Vec<f64> = orientations.as_array().iter().cloned().collect();
-    lfd_core::numeric::quat::check_unit_rows(name, &mut q).map_err(PyLfdError)?;
-    lfd_core::numeric::quat::make_continuous(&mut q);
+    guard(|| {
+        lfd_core::numeric::quat::check_unit_rows(name, &mut q)?;
+        lfd_core::numeric::quat::make_continuous(&mut q);
+        Ok(())
+    })?;
     arr2(py, shape[0], 4, q)
 }
 

@@ -10,7 +10,7 @@
 use crate::convert::{matrix, opt_int, to_array2, Int};
 use crate::data::{demos_of, PyDemo};
 use crate::dmp::PyDmp;
-use crate::error::{run, run_interruptible, run_raw, to_py, PyLfdError};
+use crate::error::{guard, run, run_interruptible, run_raw, PyLfdError};
 use crate::gmm::PyGaussianMixture;
 use crate::mpc::{obstacles_from, PyMpc, PyPlan, PyReward};
 use lfd_core::io;
@@ -55,7 +55,7 @@ fn task_fit(
     let dmp_params = dmp.inner.clone();
     let n_threads = opt_int(n_threads, "n_threads")?;
     let (n_starts, max_iter) = (n_starts.get("n_starts")?, max_iter.get("max_iter")?);
-    let params = to_py(
+    let params = guard(|| {
         TaskParams::default()
             .with_n_components(n_components)
             .and_then(|p| p.with_exclude_radius(exclude_radius))
@@ -64,11 +64,13 @@ fn task_fit(
             .and_then(|p| p.with_classes(classes))
             .and_then(|p| p.with_n_threads(n_threads))
             .and_then(|p| p.with_n_starts(n_starts))
-            .and_then(|p| p.with_max_iter(max_iter)),
-    )?
-    .with_seed(seed)
-    .with_soft_exclusion(soft_exclusion)
-    .with_mpc(mpc.inner.clone());
+            .and_then(|p| p.with_max_iter(max_iter))
+            .map(|p| {
+                p.with_seed(seed)
+                    .with_soft_exclusion(soft_exclusion)
+                    .with_mpc(mpc.inner.clone())
+            })
+    })?;
 
     // `callback(iteration, loss)`: True stops, an exception (Ctrl-C included) aborts and is
     // raised here (crate::progress).
@@ -103,12 +105,14 @@ impl PyTaskModel {
         Ok(PyArray3::from_vec3(py, &rows)?)
     }
 
-    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.start())
+    fn start<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = guard(|| Ok(self.inner.start()))?;
+        Ok(PyArray1::from_vec(py, x))
     }
 
-    fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.goal())
+    fn goal<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = guard(|| Ok(self.inner.goal()))?;
+        Ok(PyArray1::from_vec(py, x))
     }
 
     fn dim(&self) -> usize {
@@ -140,8 +144,9 @@ impl PyTaskModel {
 
     /// The IOC report: the model file's section as written (JSON text).
     fn report_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.inner.report)
-            .map_err(|e| PyLfdError(LfdError::Format(e.to_string())).into())
+        guard(|| {
+            serde_json::to_string(&self.inner.report).map_err(|e| LfdError::Format(e.to_string()))
+        })
     }
 
     #[pyo3(signature = (start=None, goal=None))]
@@ -289,11 +294,12 @@ fn scores_precision<'py>(
         ))
         .into());
     }
-    let v: Vec<f64> = r
-        .iter()
-        .zip(a.iter())
-        .map(|(&r, &a)| scores::precision(r, a))
-        .collect();
+    let v: Vec<f64> = guard(|| {
+        Ok(r.iter()
+            .zip(a.iter())
+            .map(|(&r, &a)| scores::precision(r, a))
+            .collect())
+    })?;
     Ok(PyArray1::from_vec(py, v))
 }
 
