@@ -47,6 +47,12 @@ LONG_CALLS = {
         "t = np.linspace(0, 1, 200); d = lfd.DMP().fit(np.column_stack([t * t, np.sin(t)]), dt=0.005)",
         "d.rollout(n_steps=20_000_000)",
     ),
+    # least squares with 3000 basis functions: the Gram accumulation polls; the dense solve
+    # (~10 s uninterrupted) runs on a helper thread while the call polls
+    "dmp_fit_least_squares": (
+        "t = np.linspace(0, 1, 200_000); P = np.column_stack([np.sin(3 * t), t * t, np.cos(2 * t)])",
+        "lfd.DMP(n_basis=3000, regression='ls').fit(P, dt=t[1])",
+    ),
     "nominal_path_20_demos": (
         "BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) for i in range(20)]",
         "lfd.nominal_path(BIG_DEMOS, n_components=16)",

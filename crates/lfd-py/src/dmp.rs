@@ -2,7 +2,7 @@
 //! dt, params)` returns a `_core.DmpModel`.
 
 use lfd_core::dmp::{
-    Dmp, DmpParams, ForcingRegression, Formulation, Integrator, RolloutSpec, Trajectory,
+    Dmp, DmpParams, FitData, ForcingRegression, Formulation, Integrator, RolloutSpec, Trajectory,
 };
 use lfd_core::LfdError;
 use numpy::ndarray::{Array2, Array3};
@@ -189,16 +189,17 @@ fn dmp_fit(
             }
         }
     }
-    let inner = run(py, || {
-        Dmp::fit(
-            params,
-            &p,
-            n,
-            d,
-            dt,
-            vel.as_ref().map(|v| v.0.as_slice()),
-            acc.as_ref().map(|v| v.0.as_slice()),
-        )
+    let data = FitData {
+        path: &p,
+        n,
+        dim: d,
+        dt,
+        velocities: vel.as_ref().map(|v| v.0.as_slice()),
+        accelerations: acc.as_ref().map(|v| v.0.as_slice()),
+    };
+    let work = params.fit_work(n, d);
+    let inner = run_sized(py, work, |cancel| {
+        Dmp::fit_with_cancel(params, data, cancel)
     })?;
     Ok(PyDmp { inner })
 }

@@ -9,6 +9,8 @@
 //!   and returns the results in chunk order. Reducing them serially in that order makes every
 //!   result independent of the number of threads (f64 addition is not associative; the chunks,
 //!   not the threads, fix the order).
+//! * [`cancellable`] runs one long call that cannot poll (a dense factorisation inside nalgebra)
+//!   on a helper thread while the caller polls its cancel hook.
 
 use rayon::prelude::*;
 
@@ -70,9 +72,72 @@ pub fn per_chunk<T: Send>(n: usize, f: impl Fn(usize, usize) -> T + Sync) -> Vec
     }
 }
 
+/// How often [`cancellable`] polls its cancel hook while the helper works.
+const CANCELLABLE_POLL: std::time::Duration = std::time::Duration::from_millis(10);
+
+/// `job()`, the same result, answering `cancel` while it runs: the job runs on a helper thread,
+/// this thread polls every 10 ms and returns [`LfdError::Interrupted`] at once when asked to
+/// (the helper, which cannot be stopped inside the job, finishes in the background and its
+/// result is dropped). Without a thread to be had the job runs here, without polls. `what`
+/// names the job in the error of a helper that panicked.
+pub fn cancellable<T: Send + 'static>(
+    what: &str,
+    job: impl FnOnce() -> T + Send + 'static,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<T> {
+    crate::error::poll(cancel)?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let job = std::sync::Arc::new(std::sync::Mutex::new(Some(job)));
+    let theirs = std::sync::Arc::clone(&job);
+    let spawned = std::thread::Builder::new()
+        .name("lfd-cancellable".into())
+        .spawn(move || {
+            let f = theirs.lock().ok().and_then(|mut g| g.take());
+            if let Some(f) = f {
+                let _ = tx.send(f());
+            }
+        });
+    if spawned.is_err() {
+        let f = job.lock().ok().and_then(|mut g| g.take());
+        return match f {
+            Some(f) => Ok(f()),
+            None => Err(LfdError::linalg(what, "the helper thread failed")),
+        };
+    }
+    loop {
+        match rx.recv_timeout(CANCELLABLE_POLL) {
+            Ok(v) => return Ok(v),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => crate::error::poll(cancel)?,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(LfdError::linalg(what, "the helper thread failed"))
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cancellable_returns_the_job_or_stops_when_asked() {
+        assert_eq!(
+            cancellable("job", || 6 * 7, &crate::error::never).unwrap(),
+            42
+        );
+        // asked to stop while the job still runs: Interrupted, without waiting for the job
+        let (tx, rx) = std::sync::mpsc::channel::<()>();
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let polls = std::sync::atomic::AtomicUsize::new(0);
+        let cancel = || {
+            let k = polls.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            k >= 3 || stop.load(std::sync::atomic::Ordering::SeqCst)
+        };
+        let r = cancellable("job", move || rx.recv().is_ok(), &cancel);
+        assert!(matches!(r, Err(LfdError::Interrupted)), "{r:?}");
+        assert!(polls.load(std::sync::atomic::Ordering::SeqCst) >= 4);
+        drop(tx); // lets the helper finish
+    }
 
     #[test]
     fn thread_counts_are_checked() {

@@ -38,13 +38,8 @@ const ARMIJO: f64 = 1e-4;
 /// ~60 s on a loaded machine; below 256, tens of milliseconds at most).
 const EIGEN_THREAD_MIN: usize = 256;
 
-/// How often a step waiting for the escape's eigen-decomposition polls its cancel hook.
-const EIGEN_POLL: std::time::Duration = std::time::Duration::from_millis(10);
-
 /// `m.symmetric_eigen()`, the same bits, answering `cancel` while it runs: a large matrix is
-/// decomposed on a helper thread, this thread polls every [`EIGEN_POLL`] and returns
-/// [`LfdError::Interrupted`] at once when asked to (the helper, which cannot be stopped inside
-/// nalgebra, finishes in the background and its result is dropped).
+/// decomposed on a helper thread ([`crate::numeric::pool::cancellable`]).
 fn symmetric_eigen_with_cancel(
     m: DMatrix<f64>,
     cancel: crate::error::Cancel<'_>,
@@ -52,31 +47,7 @@ fn symmetric_eigen_with_cancel(
     if m.nrows() < EIGEN_THREAD_MIN {
         return Ok(m.symmetric_eigen());
     }
-    crate::error::poll(cancel)?;
-    let (tx, rx) = std::sync::mpsc::channel();
-    let fallback = m.clone();
-    let spawned = std::thread::Builder::new()
-        .name("lfd-escape-eigen".into())
-        .spawn(move || {
-            let _ = tx.send(m.symmetric_eigen());
-        });
-    if spawned.is_err() {
-        // no thread to be had: decompose here, without polls
-        return Ok(fallback.symmetric_eigen());
-    }
-    drop(fallback);
-    loop {
-        match rx.recv_timeout(EIGEN_POLL) {
-            Ok(e) => return Ok(e),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => crate::error::poll(cancel)?,
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                return Err(LfdError::linalg(
-                    "MPC escape",
-                    "the eigen-decomposition of the reduced Hessian failed",
-                ))
-            }
-        }
-    }
+    crate::numeric::pool::cancellable("MPC escape", move || m.symmetric_eigen(), cancel)
 }
 /// At most this many negative-curvature escapes per step.
 pub(super) const MAX_ESCAPES: usize = 4;

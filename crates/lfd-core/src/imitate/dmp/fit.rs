@@ -42,10 +42,36 @@ fn gradient(x: &[f64], n: usize, dim: usize, dt: f64) -> Vec<f64> {
     g
 }
 
+/// The demonstration [`Dmp::fit_with_cancel`] learns from: `path` row-major `(n, dim)` sampled
+/// every `dt`, optionally with its velocities and accelerations (same shape).
+#[derive(Debug, Clone, Copy)]
+pub struct FitData<'a> {
+    pub path: &'a [f64],
+    pub n: usize,
+    pub dim: usize,
+    pub dt: f64,
+    pub velocities: Option<&'a [f64]>,
+    pub accelerations: Option<&'a [f64]>,
+}
+
+impl DmpParams {
+    /// A rough worst-case cost of [`Dmp::fit`] on an `n x dim` path, in units of about 0.1 us
+    /// (the bindings run calls below a threshold without a Ctrl-C watcher): the passes over the
+    /// samples plus, for least squares, the `n_basis^3` solve.
+    pub fn fit_work(&self, n: usize, dim: usize) -> usize {
+        let nb = self.n_basis();
+        let passes = n.saturating_mul(dim.saturating_add(4)).saturating_mul(4);
+        let solve = match self.regression {
+            ForcingRegression::LeastSquares => nb.saturating_mul(nb).saturating_mul(nb) / 30,
+            ForcingRegression::Lwr => nb,
+        };
+        passes.saturating_add(solve)
+    }
+}
+
 impl Dmp {
     /// Learns a DMP from `path` (row-major `(n, dim)`, `n >= 2`) sampled every `dt`.
     /// `velocities` / `accelerations` (same shape) replace the finite differences.
-    #[allow(clippy::needless_range_loop)]
     pub fn fit(
         params: &DmpParams,
         path: &[f64],
@@ -55,6 +81,33 @@ impl Dmp {
         velocities: Option<&[f64]>,
         accelerations: Option<&[f64]>,
     ) -> Result<Dmp> {
+        let data = FitData {
+            path,
+            n,
+            dim,
+            dt,
+            velocities,
+            accelerations,
+        };
+        Self::fit_with_cancel(params, data, &crate::error::never)
+    }
+
+    /// [`Dmp::fit`] polling `cancel` between blocks of samples, between basis functions and
+    /// around the least-squares solve: [`LfdError::Interrupted`] when it returns true.
+    #[allow(clippy::needless_range_loop)]
+    pub fn fit_with_cancel(
+        params: &DmpParams,
+        data: FitData<'_>,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Dmp> {
+        let FitData {
+            path,
+            n,
+            dim,
+            dt,
+            velocities,
+            accelerations,
+        } = data;
         params.validate()?;
         if dim < 1 {
             return Err(LfdError::shape(
@@ -76,7 +129,7 @@ impl Dmp {
                 format!("{} values", path.len()),
             ));
         }
-        crate::error::check_finite("path", path)?;
+        crate::error::check_finite_polled("path", path, cancel)?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(LfdError::invalid(
                 "dt",
@@ -99,7 +152,7 @@ impl Dmp {
                         format!("{} values", v.len()),
                     ));
                 }
-                crate::error::check_finite(name, v)?;
+                crate::error::check_finite_polled(name, v, cancel)?;
             }
         }
         let vel = match velocities {
@@ -152,8 +205,12 @@ impl Dmp {
             .map(|k| phase(params.alpha_s, k as f64, (n - 1) as f64))
             .collect();
         // Target forcing, row-major (n, dim).
+        crate::error::poll(cancel)?;
         let mut target = vec![0.0; n * dim];
         for k in 0..n {
+            if k % crate::error::POLL_ROWS == 0 {
+                crate::error::poll(cancel)?;
+            }
             for d in 0..dim {
                 let i = k * dim + d;
                 let mut f = tau * tau * acc[i] - az * (bz * (goal[d] - path[i]) - tau * vel[i]);
@@ -170,9 +227,9 @@ impl Dmp {
             h: params.basis_widths(),
         };
         let weights = match params.regression {
-            ForcingRegression::Lwr => lwr(&basis, &phase, &target, dim, params.ridge),
+            ForcingRegression::Lwr => lwr(&basis, &phase, &target, dim, params.ridge, cancel)?,
             ForcingRegression::LeastSquares => {
-                least_squares(&basis, &phase, &target, dim, params.ridge)?
+                least_squares(&basis, &phase, &target, dim, params.ridge, cancel)?
             }
         };
         if weights.iter().flatten().any(|w| !w.is_finite()) {
@@ -198,7 +255,14 @@ impl Dmp {
 /// The activations of each basis are rescaled to peak 1 over the samples (which leaves the
 /// weights unchanged for `ridge = 0` and keeps the denominator away from underflow).
 #[allow(clippy::needless_range_loop)]
-fn lwr(basis: &Basis, s: &[f64], target: &[f64], dim: usize, ridge: f64) -> Vec<Vec<f64>> {
+fn lwr(
+    basis: &Basis,
+    s: &[f64],
+    target: &[f64],
+    dim: usize,
+    ridge: f64,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<Vec<Vec<f64>>> {
     // The phases decrease strictly along the samples, so the samples near a centre are found by
     // binary search: the smallest exponent is at one of the two samples around the centre and
     // the samples within the cut-off form one contiguous range.
@@ -207,6 +271,7 @@ fn lwr(basis: &Basis, s: &[f64], target: &[f64], dim: usize, ridge: f64) -> Vec<
     let mut num = vec![0.0; dim];
     let sq = |x: f64| x * x;
     for i in 0..nb {
+        crate::error::poll(cancel)?;
         let (c, h) = (basis.c[i], basis.h[i]);
         let at = s.partition_point(|&v| v > c);
         let emin = [at.wrapping_sub(1), at]
@@ -235,7 +300,7 @@ fn lwr(basis: &Basis, s: &[f64], target: &[f64], dim: usize, ridge: f64) -> Vec<
             w[d][i] = num[d] / (den + ridge);
         }
     }
-    w
+    Ok(w)
 }
 
 /// Ridge least squares on the features `x_ki = s_k psi_i(s_k) / sum_j psi_j(s_k)`: Cholesky of
@@ -247,6 +312,7 @@ fn least_squares(
     target: &[f64],
     dim: usize,
     ridge: f64,
+    cancel: crate::error::Cancel<'_>,
 ) -> Result<Vec<Vec<f64>>> {
     let nb = basis.c.len();
     // X^T X and X^T f accumulated over blocks of samples with dense matrix products
@@ -264,6 +330,9 @@ fn least_squares(
     let mut e = vec![0.0; nb];
     let mut psi = vec![0.0; nb];
     for k0 in (0..s.len()).step_by(BLOCK) {
+        if k0 % (16 * BLOCK) == 0 {
+            crate::error::poll(cancel)?;
+        }
         let k1 = (k0 + BLOCK).min(s.len());
         let bs = k1 - k0;
         let (mut wlo, mut whi) = (nb, 0);
@@ -294,16 +363,22 @@ fn least_squares(
     for a in 0..nb {
         gram[(a, a)] += ridge;
     }
-    let sol = match gram.clone().cholesky() {
-        Some(ch) => ch.solve(&rhs),
+    let solve = move || match gram.clone().cholesky() {
+        Some(ch) => Ok(ch.solve(&rhs)),
         None => {
             let svd = gram.svd(true, true);
             let smax = svd.singular_values.max();
             let pinv = svd
                 .pseudo_inverse(1e-15 * smax)
                 .map_err(|e| LfdError::linalg("DMP least squares", e.to_string()))?;
-            pinv * rhs
+            Ok(pinv * rhs)
         }
+    };
+    // The dense factorisation cannot poll: a large one runs on a helper thread (the same bits).
+    let sol = if nb >= 256 {
+        crate::numeric::pool::cancellable("DMP least squares", solve, cancel)??
+    } else {
+        solve()?
     };
     Ok((0..dim)
         .map(|d| (0..nb).map(|i| sol[(i, d)]).collect())

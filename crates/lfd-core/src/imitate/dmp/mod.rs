@@ -35,6 +35,7 @@ pub mod integrate;
 pub mod params;
 pub mod rollout;
 
+pub use fit::FitData;
 pub use formulation::{similarity, DEGENERATE_AMPLITUDE};
 pub use params::{DmpParams, ForcingRegression, Formulation, Integrator};
 pub use rollout::{RolloutSpec, MAX_TOTAL_SUBSTEPS};
