@@ -197,7 +197,9 @@ impl<const K: usize> NormalForm<K> {
     }
 
     /// Stage cost `c_s(d)`, with its gradient in `g` and (optionally) its Hessian in `h`.
-    #[inline]
+    /// Inlined into the planner's step evaluation (its hottest loop; measured: a call per
+    /// stage costs about 7% of a plan without obstacles).
+    #[inline(always)]
     pub(crate) fn cost(
         &self,
         s: usize,
