@@ -593,7 +593,7 @@ class TaskModel:
     # ---- using the model ------------------------------------------------------------------
 
     def nominal_for(self, start=None, goal=None) -> np.ndarray:
-        """The nominal path carried to ``start`` and ``goal`` by the DMP, shape (T, p).
+        r"""The nominal path carried to ``start`` and ``goal`` by the DMP, shape (T, p).
 
         With neither given (or both equal to the nominal's own) it is :attr:`nominal_` itself.
         Otherwise the DMP's rollout starts with the nominal's start velocity carried to the new
@@ -601,6 +601,19 @@ class TaskModel:
         at the demonstrated start and goal (a start 1e-9 m off) it is 0.03-0.05 mm rms from the
         nominal on corridor, sweep and reach3d seeds 0-2 (from rest: 1.8-2.7 mm), and it ends at
         ``goal``.
+
+        A ``start`` whose offset :math:`\delta` from the nominal's start lies within the demos'
+        spread there is a perturbation, not a new start: with :math:`m = \sqrt{\delta^T S_0^{-1}
+        \delta}` the Mahalanobis distance under the GMR covariance at the first sample and
+        :math:`w = \mathrm{smoothstep}((m - 3) / 3)`,
+
+        .. math:: x^{N\prime}(t) = \mathrm{DMP}(x^N_0 + w \delta \to g)(t) + (1 - w)\, e(t)\, \delta,
+
+        where :math:`e(t) = (1 + 12.5 t) e^{-12.5 t}` (the default gains; ended at zero at
+        :math:`t = 1`) is the transformation system's return from an offset start. A robot
+        started a few millimetres off the nominal's start thus rejoins the learnt path within the
+        first tenth of the motion; beyond 6 standard deviations the learnt shape moves with the
+        start. See docs/accuracy.md.
         """
         core = self._fitted()
         return core.nominal_for(_point(start, "start"), _point(goal, "goal"))

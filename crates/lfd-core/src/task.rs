@@ -11,7 +11,25 @@
 //! [`TaskModel::reproduce`] carries the nominal path to a new start and goal with the DMP
 //! ([`TaskModel::nominal_for`]) and plans around new obstacles with the learnt reward
 //! ([`crate::mpc::plan`]). [`crate::io`] reads and writes the model as versioned JSON.
+//!
+//! **A start near the demos' starts.** A requested start `x0 = x0N + delta` whose offset from the
+//! nominal's start lies within the demos' own spread there is a perturbation, not a new task: the
+//! DMP's frame stays at the nominal's start and the offset decays as the transformation system
+//! returns from it ([`crate::dmp::perturbation`]), while an offset beyond that spread moves the
+//! frame, which carries the learnt shape to the new start:
+//!
+//! ```text
+//! xN'(t) = DMP(x0N + w delta -> g)(t) + (1 - w) e(t) delta,
+//! w = smoothstep((m - 3) / 3),   m = sqrt(delta^T S0^-1 delta)   (S0: the GMR covariance at t = 0)
+//! ```
+//!
+//! (`e(t) = (1 + 12.5 t) exp(-12.5 t)` with the default gains, ended at zero). A user starting
+//! the robot where it stands, a few millimetres from the nominal's start, then gets the learnt path
+//! back within a tenth of the motion instead of the whole path shifted: on the built-in
+//! scenarios (seeds 0-7) the test error from each demo's own first point falls to 0.88-1.09 times
+//! that from the nominal's start (1.54 at worst before; docs/accuracy.md).
 
+use crate::dmp::perturbation::offset_response;
 use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
@@ -26,6 +44,11 @@ use serde::{Deserialize, Serialize};
 /// One demonstration: `T x p` positions and the obstacles of its environment (the task model
 /// resamples demos of other lengths to the nominal's `T`).
 pub use crate::ioc::Demo;
+
+/// Mahalanobis distances (under the GMR covariance at the nominal's first sample) of a start
+/// offset below which it is a perturbation and above which it is a new start
+/// ([`TaskModel::generalisation_weight`]).
+pub const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
 
 /// Validated settings of a [`TaskModel`]: the tiers' own params, each checked once by its own
 /// setters, plus what only the task has (the IOC's classes, starts, iterations and threads are
@@ -434,7 +457,9 @@ impl TaskModel {
     /// or both equal to the nominal's own (within `1e-12`), it is the GMR nominal path itself.
     /// The rollout starts with the nominal's start velocity carried to the new start and goal
     /// ([`RolloutSpec::learnt_start_velocity`]), not from rest, so that near the demonstrated
-    /// start and goal it stays close to the nominal (within 0.2 mm rms on the scenarios).
+    /// start and goal it stays close to the nominal (within 0.2 mm rms on the scenarios). A start
+    /// within the demos' spread of the nominal's is a perturbation the rollout returns from
+    /// (module docs, [`TaskModel::generalisation_weight`]).
     pub fn nominal_for(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<DMatrix<f64>> {
         self.nominal_for_with_cancel(start, goal, &crate::error::never)
     }
@@ -455,16 +480,71 @@ impl TaskModel {
         if same(s, &own_start) && same(g, &own_goal) {
             return Ok(self.nominal.clone());
         }
-        let spec = RolloutSpec {
-            start: Some(s.to_vec()),
-            goal: Some(g.to_vec()),
-            duration: Some(1.0),
-            n_steps: Some(self.n_samples()),
-            learnt_start_velocity: true,
-            ..RolloutSpec::default()
+        // The start's offset: the part within the demos' spread is a perturbation the DMP
+        // returns from, the rest moves the frame (module docs).
+        let delta: Vec<f64> = s.iter().zip(&own_start).map(|(a, b)| a - b).collect();
+        let w = self.generalisation_weight(&delta);
+        let anchor: Vec<f64> = own_start
+            .iter()
+            .zip(&delta)
+            .map(|(b, d)| b + w * d)
+            .collect();
+        let mut path = if same(&anchor, &own_start) && same(g, &own_goal) {
+            self.nominal.clone()
+        } else {
+            let spec = RolloutSpec {
+                start: Some(anchor),
+                goal: Some(g.to_vec()),
+                duration: Some(1.0),
+                n_steps: Some(self.n_samples()),
+                learnt_start_velocity: true,
+                ..RolloutSpec::default()
+            };
+            let tr = self.dmp.rollout_with_cancel(&spec, cancel)?;
+            DMatrix::from_row_slice(tr.n_steps, tr.dim, &tr.y)
         };
-        let tr = self.dmp.rollout_with_cancel(&spec, cancel)?;
-        Ok(DMatrix::from_row_slice(tr.n_steps, tr.dim, &tr.y))
+        if w < 1.0 {
+            let t_last = (path.nrows() - 1) as f64;
+            for k in 0..path.nrows() {
+                let e = offset_response(self.dmp.params(), k as f64 / t_last, 1.0);
+                for (j, d) in delta.iter().enumerate() {
+                    path[(k, j)] += (1.0 - w) * d * e;
+                }
+            }
+            // the first sample is the requested start and the last the goal, to round-off
+            path.row_mut(0).copy_from_slice(s);
+        }
+        Ok(path)
+    }
+
+    /// How much of a start offset `delta` moves the DMP's frame (1) rather than being a
+    /// perturbation the DMP returns from (0): `smoothstep((m - 3) / 3)` of the Mahalanobis
+    /// distance `m = sqrt(delta^T (S0 + eps I)^-1 delta)` under the GMR covariance at the first
+    /// sample `S0` (the demos' spread at the start), `eps = 1e-12 tr(S0) + 1e-300`. Within 3
+    /// standard deviations of the demos' starts the offset is a perturbation, beyond 6 a new
+    /// start; a model learnt from one demo (or from demos with one start) has `S0 = 0`, so every
+    /// offset moves the frame.
+    pub fn generalisation_weight(&self, delta: &[f64]) -> f64 {
+        let Some(s0) = self.nominal_cov.first() else {
+            return 1.0;
+        };
+        let p = delta.len();
+        if s0.nrows() != p || delta.iter().all(|d| *d == 0.0) {
+            return if delta.iter().all(|d| *d == 0.0) { 0.0 } else { 1.0 };
+        }
+        let eps = 1e-12 * s0.trace().max(0.0) + 1e-300;
+        let a = s0 + DMatrix::<f64>::identity(p, p) * eps;
+        let d = DVector::from_column_slice(delta);
+        let m2 = match a.cholesky() {
+            Some(c) => d.dot(&c.solve(&d)),
+            None => return 1.0,
+        };
+        if !m2.is_finite() {
+            return 1.0;
+        }
+        let (lo, hi) = PERTURBATION_RADII;
+        let u = ((m2.max(0.0).sqrt() - lo) / (hi - lo)).clamp(0.0, 1.0);
+        u * u * (3.0 - 2.0 * u)
     }
 
     /// Checks that every obstacle has a learnt class and the model's dimension.

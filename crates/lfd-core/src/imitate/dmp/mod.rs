@@ -19,6 +19,7 @@
 //! * [`fit`]: the target forcing of a demonstration and its regression ([`Dmp::fit`]);
 //! * [`rollout`]: [`RolloutSpec`], the integration grid and the (batch) rollouts;
 //! * [`integrate`]: the integration loop and the goal correction (`reach_goal`);
+//! * [`perturbation`]: the return from an offset start (the homogeneous transformation system);
 //! * the basis and the phase use the kernels' exponential, `crate::numeric::exp_neg`.
 //!
 //! This file holds the fitted model [`Dmp`], its accessors and its serde form, and
@@ -33,6 +34,7 @@ pub mod fit;
 pub mod formulation;
 pub mod integrate;
 pub mod params;
+pub mod perturbation;
 pub mod rollout;
 
 pub use fit::FitData;
