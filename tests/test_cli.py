@@ -540,3 +540,103 @@ def test_reward_map_has_no_ridges_and_equals_the_reward():
     n2 = (off / np.where(d == 0, 1, d)[:, None, None]) ** 2
     want = -(d**2)[:, None] * (n2 @ reward.Q)
     np.testing.assert_allclose(tr.reshape(x.shape[:2]), want, rtol=1e-9, atol=1e-15)
+
+
+# --------------------------------------------------------------------------------------------------
+# full pose (issue 13): orientations in the task file, the model file and the CSV
+
+
+def _pose_demos():
+    """Three noisy 2-D demos whose tool turns about z by up to 0.8 rad (and tilts slightly)."""
+    rng = np.random.default_rng(1)
+    s = np.linspace(0.0, 1.0, 40)
+    base = np.column_stack([0.2 * s, 0.015 * np.sin(np.pi * s)])
+    demos = []
+    for i in range(3):
+        a = 0.8 * s * s * (3 - 2 * s) + 0.01 * rng.normal(size=40)
+        b = 0.1 * s + 0.01 * rng.normal(size=40)
+        # q = rot_z(a) rot_x(b), scalar first
+        q = np.column_stack([
+            np.cos(a / 2) * np.cos(b / 2), np.cos(a / 2) * np.sin(b / 2),
+            np.sin(a / 2) * np.sin(b / 2), np.sin(a / 2) * np.cos(b / 2),
+        ])  # fmt: skip
+        q[1::3] *= -1  # the reader makes them sign-continuous
+        pts = base + 0.0005 * rng.normal(size=base.shape)
+        demos.append(lfd.Demo(pts, [lfd.Obstacle([0.06 + 0.04 * i, 0.002], "marker")], orientations=q))
+    return demos
+
+
+def _angle(a, b):
+    return 2.0 * np.arccos(np.clip(np.abs(np.sum(np.asarray(a) * np.asarray(b), axis=-1)), 0.0, 1.0))
+
+
+@pytest.fixture(scope="module")
+def pose_files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli-pose")
+    demos = _pose_demos()
+    io.save_demos(d / "pose.json", demos)
+    res = run("fit", d / "pose.json", "-o", d / "pose-model.json", "--components", "3", "--max-iter", "3",
+              "--exclude-radius", "0.01", "--horizon", "6", "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    return d, demos
+
+
+def test_fit_reads_orientations_and_reproduce_writes_them(tmp_path, pose_files):
+    d, demos = pose_files
+    data = json.loads((d / "pose-model.json").read_text())
+    assert data["version"] == 2 and len(data["pose"]["nominal"]) == 40
+    # the CLI's model is the in-memory model fitted on the task file's demos
+    mem = lfd.TaskModel(n_components=3, exclude_radius=0.01, max_iter=3, mpc=lfd.MPC(horizon=6))
+    mem.fit(io.load_demos(d / "pose.json"))
+    model = lfd.TaskModel.load(d / "pose-model.json")
+    np.testing.assert_array_equal(model.nominal_orientations_, mem.nominal_orientations_)
+    goal_q = np.array([np.cos(0.7), 0.0, 0.0, np.sin(0.7)])  # 1.4 rad about z
+    goal, obs = model.goal_ + [0.0, 0.01], [lfd.Obstacle([0.1, 0.0], "marker")]
+    res = run("reproduce", d / "pose-model.json", "--goal", ",".join(repr(float(v)) for v in goal),
+              "--obstacle", "marker:0.1,0.0", "--goal-orientation", ",".join(repr(float(v)) for v in goal_q),
+              "-o", tmp_path / "pose.csv")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    lines = (tmp_path / "pose.csv").read_text().splitlines()
+    assert lines[0] == "x,y,qw,qx,qy,qz"
+    got = np.loadtxt(tmp_path / "pose.csv", delimiter=",", skiprows=1)
+    path, q = mem.reproduce_pose(goal=goal, obstacles=obs, goal_orientation=goal_q)
+    np.testing.assert_allclose(got[:, :2], path, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[:, 2:], q, rtol=0, atol=1e-12)
+    assert np.abs(np.linalg.norm(got[:, 2:], axis=1) - 1).max() < 1e-12
+    assert np.all(np.sum(got[1:, 2:] * got[:-1, 2:], axis=1) > 0)  # sign-continuous
+    assert _angle(got[-1, 2:], goal_q) < 1e-3
+    assert _angle(got[0, 2:], mem.nominal_orientations_[0]) < 1e-12  # the model's start orientation
+
+    # with a duration: t, positions, velocities, accelerations, then the orientations
+    start_q = np.array([np.cos(0.1), np.sin(0.1), 0.0, 0.0])
+    res = run("reproduce", d / "pose-model.json", "--duration", "2", "--start-orientation",
+              ",".join(repr(float(v)) for v in start_q), "-o", tmp_path / "timed.csv")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "timed.csv").read_text().splitlines()[0] == "t,x,y,xd,yd,xdd,ydd,qw,qx,qy,qz"
+    got = np.loadtxt(tmp_path / "timed.csv", delimiter=",", skiprows=1)
+    want = mem.reproduce(duration=2.0)
+    timed = np.column_stack([want.t, want.x, want.xd, want.xdd])
+    np.testing.assert_allclose(got[:, :7], timed, rtol=0, atol=1e-12)
+    q = mem.reproduce_orientations(start_orientation=start_q)
+    np.testing.assert_allclose(got[:, 7:], q, rtol=0, atol=1e-12)
+    assert _angle(got[0, 7:], start_q) < 1e-12
+    assert _angle(got[-1, 7:], mem.nominal_orientations_[-1]) < 1e-3
+
+
+def test_reproduce_orientation_bad_input(files, fitted, pose_files):
+    d, _ = pose_files
+    pm = d / "pose-model.json"
+    assert_one_line_error(run("reproduce", pm, "--goal-orientation", "1,0,0"), "--goal-orientation", code=1)
+    assert_one_line_error(run("reproduce", pm, "--goal-orientation", "a,0,0,0"), "--goal-orientation", code=1)
+    res = run("reproduce", pm, "--goal-orientation", "2,0,0,0")
+    assert_one_line_error(res, "goal_orientation", "unit", code=1)
+    res = run("reproduce", pm, "--start-orientation", "nan,0,0,0")
+    assert_one_line_error(res, "--start-orientation", code=1)
+    # negative components after the option are values, not options
+    res = run("reproduce", pm, "--goal-orientation", "-1,0,0,0")
+    assert res.returncode == 0, res.stderr
+    # a position-only model has no orientation to carry
+    assert_one_line_error(run("reproduce", files / "model.json", "--goal-orientation", "1,0,0,0"),
+                          "--goal-orientation", "without orientations", code=1)  # fmt: skip
+    res = run("reproduce", files / "model.json")
+    assert res.returncode == 0 and res.stdout.splitlines()[0] == "x,y", res.stderr

@@ -279,6 +279,119 @@ def test_task_model_carries_the_orientation_in_step(tmp_path):
     np.testing.assert_allclose(q2, q, rtol=0, atol=1e-15)
     # position-only models (and version 1 files) have no pose
     plain = lfd.TaskModel.load(pathlib.Path(__file__).parent / "data" / "task_model_v1.json")
-    assert plain.nominal_orientations_ is None
+    assert plain.nominal_orientations_ is None and plain.nominal_orientation_cov_ is None
+    assert not plain.has_pose_
     with pytest.raises(ValueError, match="without orientations"):
         plain.reproduce_pose()
+    with pytest.raises(ValueError, match="without orientations"):
+        plain.reproduce_orientations()
+
+
+DATA = pathlib.Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def pose_model():
+    demos = _pose_task_demos()
+    model = lfd.TaskModel(n_components=3, exclude_radius=0.01, max_iter=3, mpc=lfd.MPC(horizon=6))
+    return demos, model.fit(demos)
+
+
+def test_the_core_writes_the_pose_in_format_version_2(pose_model):
+    import json
+
+    demos, m = pose_model
+    data = json.loads(m.to_json())
+    assert data["version"] == 2
+    assert "pose" not in data["python"]  # the core's section, not the Python-only one
+    pose = data["pose"]
+    np.testing.assert_array_equal(np.array(pose["nominal"]), m.nominal_orientations_)
+    assert set(pose["qdmp"]) == {"forcing", "start", "goal"}
+    # the orientation covariances are kept: (T, 3, 3), symmetric positive definite, and the
+    # same as the Riemannian GMR of nominal_pose on the same demos and K
+    cov = m.nominal_orientation_cov_
+    assert cov.shape == (len(m.nominal_), 3, 3)
+    np.testing.assert_allclose(cov, np.swapaxes(cov, 1, 2), rtol=1e-12, atol=0)  # to round-off
+    assert np.linalg.eigvalsh(cov).min() > 0
+    _, q_ref, _, r_cov = lfd.nominal_pose(demos, n_components=3, n_steps=len(m.nominal_))
+    np.testing.assert_allclose(m.nominal_orientations_, q_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(cov, r_cov, rtol=0, atol=1e-12)
+    # read back through the same checks, bit for bit, and written again the same
+    back = lfd.TaskModel.from_json(m.to_json())
+    np.testing.assert_array_equal(back.nominal_orientations_, m.nominal_orientations_)
+    np.testing.assert_array_equal(back.nominal_orientation_cov_, cov)
+    assert back.to_json() == m.to_json()
+    # in the core alone (no Python section) the pose loads too
+    del data["python"]
+    core_only = lfd.TaskModel.from_json(json.dumps(data))
+    np.testing.assert_array_equal(core_only.reproduce_orientations(), m.reproduce_orientations())
+
+
+def test_version_2_without_pose_loads_and_other_versions_are_refused():
+    import json
+
+    data = json.loads((DATA / "task_model_v1.json").read_text())
+    v2 = dict(data, version=2)
+    m = lfd.TaskModel.from_json(json.dumps(v2))
+    ref = lfd.TaskModel.from_json(json.dumps(data))
+    np.testing.assert_array_equal(m.nominal_, ref.nominal_)
+    assert not m.has_pose_ and json.loads(m.to_json())["version"] == 2
+    for version in (0, 3, 99, "2", None):
+        with pytest.raises(ValueError, match=f"version {json.dumps(version)} is not supported"):
+            lfd.TaskModel.from_json(json.dumps(dict(data, version=version)))
+
+
+def test_corrupted_pose_sections_are_refused(pose_model):
+    import json
+
+    _, m = pose_model
+    good = json.loads(m.to_json())
+
+    def refused(edit, match):
+        d = json.loads(json.dumps(good))
+        edit(d)
+        with pytest.raises(ValueError, match=match):
+            lfd.TaskModel.from_json(json.dumps(d))
+
+    def set_row(d, row):
+        d["pose"]["nominal"][5] = row
+
+    refused(lambda d: set_row(d, [1.0, 1.0, 0.0, 0.0]), "not a unit quaternion")
+    refused(lambda d: set_row(d, [1.0, 0.0, 0.0]), "4 values")
+    refused(lambda d: d["pose"]["nominal"].pop(), "x 4")
+    refused(lambda d: d["pose"]["nominal_cov"].pop(), "nominal_cov")
+    refused(lambda d: d["pose"]["qdmp"].pop("goal"), "goal")
+    refused(lambda d: d.update(version=1), "needs format version 2")
+
+
+def test_a_version_1_file_with_the_python_sections_pose_loads_and_plans_as_written():
+    """Files of the lfd before format version 2 kept the pose in the Python-only section.
+
+    tests/data/task_model_v1_pose.json was written by that lfd (the commit before format version 2)
+    with ``TaskModel(n_components=3, exclude_radius=0.01, max_iter=3, mpc=MPC(horizon=6))`` fitted on
+    ``_pose_task_demos()``, the npz holding its ``reproduce_pose`` for the goal, obstacle and goal
+    orientation stored there.
+    """
+    import json
+
+    data = json.loads((DATA / "task_model_v1_pose.json").read_text())
+    assert data["version"] == 1 and "pose" in data["python"] and "pose" not in data
+    ref = np.load(DATA / "task_model_v1_pose_reproduce.npz")
+    m = lfd.TaskModel.load(DATA / "task_model_v1_pose.json")
+    assert m.has_pose_ and m.nominal_orientation_cov_ is None  # that lfd did not keep it
+    np.testing.assert_array_equal(m.nominal_orientations_, ref["nominal_orientations"])
+    path, q = m.reproduce_pose(
+        goal=ref["goal"], obstacles=[lfd.Obstacle(ref["obstacle"], "marker")],
+        goal_orientation=ref["goal_orientation"],
+    )  # fmt: skip
+    np.testing.assert_array_equal(path, ref["path"])
+    np.testing.assert_allclose(q, ref["orientations"], rtol=0, atol=1e-15)
+    # saved again, it is a version 2 file with the pose in the core's section
+    again = json.loads(m.to_json())
+    assert again["version"] == 2 and "pose" in again and "pose" not in again["python"]
+    back = lfd.TaskModel.from_json(m.to_json())
+    np.testing.assert_array_equal(back.reproduce_orientations(), m.reproduce_orientations())
+    # a corrupted old-style pose is refused
+    data["python"]["pose"]["nominal"] = data["python"]["pose"]["nominal"][:-1]
+    with pytest.raises(ValueError, match="pose"):
+        lfd.TaskModel.from_json(json.dumps(data))

@@ -81,7 +81,7 @@ def test_save_load_and_pickle_reproduce_bit_for_bit(fitted, tmp_path):
     assert loaded.report_ == m.report_
     assert np.array_equal(pickle.loads(pickle.dumps(m)).reproduce(goal=goal, obstacles=obs), ref)
     data = json.loads(path.read_text())
-    assert data["format"] == "lfd-task-model" and data["version"] == 1
+    assert data["format"] == "lfd-task-model" and data["version"] == 2  # version 2: issue 13
 
 
 def test_corrupted_or_foreign_model_files(fitted, tmp_path):

@@ -654,6 +654,7 @@ def task_fit(
     n_threads: int | None = None,
     callback: Callable[[int, float], object] | None = None,  # True stops; an exception aborts
     soft_exclusion: bool = False,
+    orientations: list[np.ndarray] | None = None,  # one (T_d, 4) per demo: the pose tier
 ) -> TaskModelCore: ...
 
 class TaskModelCore:
@@ -669,6 +670,12 @@ class TaskModelCore:
     def mixture(self) -> Mixture: ...
     def dmp(self) -> DmpModel: ...
     def report_json(self) -> str: ...  # the model file's "report" section, as written
+    def has_pose(self) -> bool: ...  # the orientation tier (fitted with orientations)
+    def pose_nominal(self) -> np.ndarray | None: ...  # (T, 4) unit quaternions
+    def pose_nominal_cov(self) -> np.ndarray | None: ...  # (T, 3, 3), rad^2
+    def reproduce_orientations(
+        self, start: np.ndarray | None = None, goal: np.ndarray | None = None
+    ) -> np.ndarray: ...  # (T, 4), in step with reproduce's points
     def nominal_for(self, start: np.ndarray | None = None, goal: np.ndarray | None = None) -> np.ndarray: ...
     def reproduce(
         self, start: np.ndarray | None, goal: np.ndarray | None, positions: np.ndarray, classes: list[str]

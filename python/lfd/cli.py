@@ -11,7 +11,10 @@ Commands
     Fit a task model on a task file (JSON or ``.npz``, see :mod:`lfd.io`) and save it (JSON).
 ``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o CSV [--duration D] [--plot PNG]``
     Plan the task for a new start, goal and obstacles; write the path as CSV (with ``--duration``
-    a time column, velocities and accelerations too). Warnings (a start or goal far outside the
+    a time column, velocities and accelerations too). A model fitted on demos with orientations
+    (full pose, docs/pose.md) adds the columns ``qw,qx,qy,qz`` (unit quaternions, sign-continuous,
+    in step with the points; last with ``--duration``), carried to ``--start-orientation`` /
+    ``--goal-orientation W,X,Y,Z`` when given. Warnings (a start or goal far outside the
     demos, a path that misses its goal) print as ``lfd: warning: ...`` on stderr.
 ``lfd plot MODEL [-o PNG]``
     Draw what a model learnt: its nominal path and its reward around example obstacles.
@@ -52,7 +55,9 @@ EXIT_ERROR = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
-_POINT_OPTIONS = ("--start", "--goal", "--obstacle", "--velocity")
+_POINT_OPTIONS = (
+    "--start", "--goal", "--obstacle", "--velocity", "--start-orientation", "--goal-orientation",
+)  # fmt: skip
 _NEGATIVE = re.compile(r"^-[0-9.]")
 
 
@@ -173,6 +178,18 @@ def _point(text: str, what: str, dim: Optional[int] = None) -> np.ndarray:
         raise ValueError(f"{what}: coordinates must be finite, got {text!r}")
     if dim is not None and values.size != dim:
         raise ValueError(f"{what}: the model is {dim}-D, got {values.size} coordinates in {text!r}")
+    return values
+
+
+def _quaternion(text: str, what: str) -> np.ndarray:
+    """``W,X,Y,Z``: four finite numbers (the unit norm is checked by the core)."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = np.array([float(p) for p in parts], dtype=float)
+    except ValueError:
+        raise ValueError(f"{what}: expected a quaternion W,X,Y,Z like 1,0,0,0, got {text!r}") from None
+    if values.size != 4 or not np.all(np.isfinite(values)):
+        raise ValueError(f"{what}: expected 4 finite numbers W,X,Y,Z, got {text!r}")
     return values
 
 
@@ -462,17 +479,32 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     start = None if args.start is None else _point(args.start, "--start", dim)
     goal = None if args.goal is None else _point(args.goal, "--goal", dim)
     obstacles = _obstacles(args.obstacle, dim)
+    so, go = (None if text is None else _quaternion(text, what)
+              for text, what in ((args.start_orientation, "--start-orientation"),
+                                 (args.goal_orientation, "--goal-orientation")))  # fmt: skip
+    if (so is not None or go is not None) and not model.has_pose_:
+        raise ValueError(
+            f"{'--start-orientation' if so is not None else '--goal-orientation'}: the model was fitted on "
+            "demos without orientations"
+        )
     if args.plot is not None:
         plt = _need_plt("--plot")
     result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration)
+    # full pose: the orientations in step with the points (one per planned point)
+    quats = model.reproduce_orientations(so, go) if model.has_pose_ else np.zeros((0, 4))
+    q_names = ["qw", "qx", "qy", "qz"] if model.has_pose_ else []
+    names = list("xyz"[:dim])
     if args.duration is None:
         path = np.asarray(result, dtype=float)
-        _write_csv(args.output, path)
+        columns = [path]
+        header = names
     else:
         path = np.asarray(result.x, dtype=float)
-        names = "xyz"[:dim]
-        header = ",".join(["t", *names, *(c + "d" for c in names), *(c + "dd" for c in names)])
-        _write_csv(args.output, np.column_stack([result.t, result.x, result.xd, result.xdd]), header)
+        columns = [result.t, result.x, result.xd, result.xdd]
+        header = ["t", *names, *(c + "d" for c in names), *(c + "dd" for c in names)]
+    if q_names:
+        columns.append(quats)
+    _write_csv(args.output, np.column_stack(columns), ",".join(header + q_names))
     info = sys.stderr if args.output == "-" else sys.stdout
     if args.output != "-":
         what = f"path of {path.shape[0]} points"
@@ -725,6 +757,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="D",
         help="seconds the motion takes: the CSV gets columns t, positions, velocities, accelerations",
     )
+    r.add_argument("--start-orientation", metavar="W,X,Y,Z",
+                   help="start orientation, a unit quaternion (pose models; default: the model's)")
+    r.add_argument("--goal-orientation", metavar="W,X,Y,Z",
+                   help="goal orientation, a unit quaternion (pose models; default: the model's)")
     r.add_argument("--plot", metavar="PNG", help="also draw the path on the learnt reward")
     r.set_defaults(func=_cmd_reproduce)
 

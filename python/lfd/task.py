@@ -17,7 +17,6 @@ from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture
 from .io import parse_json
 from .mpc import MPC, Plan, Reward
-from .pose import _PoseTier
 
 __all__ = ["TaskModel", "Trajectory", "select_n_components", "AUTO_COMPONENTS"]
 
@@ -173,6 +172,27 @@ def _demos_arg(demos, name: str = "demos"):
     # each Demo's obstacles have its dimension; the core checks that the demos agree
     core = [_core.Demo(d.points, *_obstacle_arrays(d.obstacles, name, d.dim)) for d in demos]
     return demos, core
+
+
+def _orientations(demos) -> Optional[list]:
+    """The demos' orientations when every demo has them (the pose tier), else None."""
+    if all(d.orientations is not None for d in demos):
+        return [d.orientations for d in demos]
+    return None
+
+
+def _legacy_pose(data: dict, py) -> None:
+    """Files of the lfd before format version 2 kept the pose tier in the Python-only section
+    (``"python": {"pose": {"qdmp": ..., "nominal": ...}}``, version 1); move it to the core's
+    ``pose`` section (version 2), which the core reads through its own checks."""
+    if not isinstance(py, dict) or py.get("pose") is None:
+        return
+    old = py["pose"]
+    if "pose" in data or not isinstance(old, dict) or set(old) != {"qdmp", "nominal"}:
+        raise ValueError("model format: corrupted 'pose' (the 'python' section's pose of older files)")
+    if data.get("version") == 1:
+        data["version"] = 2
+    data["pose"] = {"nominal": old["nominal"], "qdmp": old["qdmp"]}
 
 
 def _point(v, name: str):
@@ -512,10 +532,10 @@ class TaskModel:
             n_threads=c["n_threads"],
             callback=callback,
             soft_exclusion=c["soft_exclusion"],
+            # full pose (docs/pose.md): the orientation tier when every demo has orientations
+            orientations=_orientations(demos),
         )
         self.bic_ = bic
-        # full pose (docs/pose.md): the orientation tier when every demo has orientations
-        self._pose = _PoseTier.fit(demos, k, len(self._core.nominal()), c["dmp"])
         self._coverage = {
             "starts": np.array([d.points[0] for d in demos], dtype=float),
             "goals": np.array([d.points[-1] for d in demos], dtype=float),
@@ -725,18 +745,42 @@ class TaskModel:
         orientations : ndarray (T, 4)
             Unit quaternions, sign-continuous.
         """
-        self._fitted()
-        if getattr(self, "_pose", None) is None:
+        core = self._fitted()
+        if not core.has_pose():
             raise ValueError("this TaskModel was fitted on demos without orientations: no pose to reproduce")
         path = self.reproduce(start, goal, obstacles)
-        return path, self._pose.rollout(start_orientation, goal_orientation, len(path))
+        return path, self.reproduce_orientations(start_orientation, goal_orientation)
+
+    def reproduce_orientations(self, start_orientation=None, goal_orientation=None) -> np.ndarray:
+        """The orientations of :meth:`reproduce_pose` alone: the nominal orientation carried to
+        ``start_orientation`` / ``goal_orientation`` (unit quaternions (w, x, y, z); default: the
+        nominal's own), one per planned point of :meth:`reproduce` (T, 4), whatever its start,
+        goal and obstacles (the orientation follows the progress along the nominal, which the
+        planner keeps). ValueError for a model fitted without orientations.
+        """
+        core = self._fitted()
+        if not core.has_pose():
+            raise ValueError("this TaskModel was fitted on demos without orientations: no pose to reproduce")
+        so = None if start_orientation is None else _check.array("start_orientation", start_orientation, 1)
+        go = None if goal_orientation is None else _check.array("goal_orientation", goal_orientation, 1)
+        return core.reproduce_orientations(so, go)
+
+    @property
+    def has_pose_(self) -> bool:
+        """Whether the model learnt orientations (fitted on demos that all have them)."""
+        return self._fitted().has_pose()
 
     @property
     def nominal_orientations_(self) -> Optional[np.ndarray]:
         """The nominal orientation (T, 4) (None for a model fitted without orientations)."""
-        self._fitted()
-        pose = getattr(self, "_pose", None)
-        return None if pose is None else pose.nominal
+        return self._fitted().pose_nominal()
+
+    @property
+    def nominal_orientation_cov_(self) -> Optional[np.ndarray]:
+        """The nominal orientation's covariance (T, 3, 3) in the tangent space at each sample
+        (rotation vectors, rad^2); None without orientations or for a model file of an older lfd
+        that did not keep it."""
+        return self._fitted().pose_nominal_cov()
 
     def reproduce_batch(self, starts, goals, environments) -> list:
         """:meth:`reproduce` for many (start, goal, obstacles) in parallel; a list of (T, p) paths.
@@ -795,8 +839,6 @@ class TaskModel:
             d["coverage"] = {k: v.tolist() for k, v in self._coverage.items()}
         if self.bic_ is not None:
             d["bic"] = {str(k): v for k, v in self.bic_.items()}
-        if getattr(self, "_pose", None) is not None:
-            d["pose"] = self._pose.to_dict()
         return d
 
     def to_json(self) -> str:
@@ -819,6 +861,7 @@ class TaskModel:
         if not isinstance(data, dict):
             raise ValueError("model format: not an lfd task model")
         py = data.pop("python", None)
+        _legacy_pose(data, py)
         try:
             core_json = json.dumps(data)
         except (RecursionError, ValueError) as e:
@@ -868,10 +911,6 @@ class TaskModel:
                 )
             obj = given
         obj._core = core
-        try:
-            obj._pose = _PoseTier.from_dict(None if py is None else py.get("pose"))
-        except (KeyError, TypeError, IndexError, ValueError) as e:
-            raise ValueError(f"model format: corrupted 'pose' ({_why(e)})") from None
         if not hasattr(obj, "bic_"):
             obj.bic_ = None
         return obj

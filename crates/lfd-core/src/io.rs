@@ -3,7 +3,7 @@
 //! ```json
 //! {
 //!   "format": "lfd-task-model",
-//!   "version": 1,
+//!   "version": 2,
 //!   "lfd_version": "0.1.0",
 //!   "dim": 2,
 //!   "params": { "n_components": 4, "exclude_radius": 0.0, "n_samples": null, "seed": 0,
@@ -15,9 +15,17 @@
 //!   "dmp": { "params": {...}, "weights": [[...]], "start": [...], "goal": [...], ... },
 //!   "reward": { "Q": [...], "R_inv": [{"class": "marker", "diag": [...]}, ...] },
 //!   "report": {...},                          // the IOC report, as written
+//!   "pose": {                                 // optional (version 2): the orientation tier
+//!     "nominal": [[w, x, y, z], ...],         // T unit quaternions
+//!     "nominal_cov": [[[...]], ...],          // T matrices 3 x 3 (optional)
+//!     "qdmp": { "forcing": {...}, "start": [w, x, y, z], "goal": [w, x, y, z] }
+//!   },
 //!   "python": {...}                           // optional: lfd.TaskModel's settings (Python only)
 //! }
 //! ```
+//! Version 2 adds the optional `pose` section ([`crate::task_pose::PoseTier`]); this build writes
+//! version 2 and reads versions 1 (no `pose`) and 2, with or without `pose`.
+//!
 //! Floats are written with the shortest representation that reads back to the same bits, so a
 //! saved and loaded model reproduces bit for bit. A reader refuses other formats, other
 //! versions and inconsistent contents with [`LfdError::Format`].
@@ -25,15 +33,29 @@
 use crate::dmp::Dmp;
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
+use crate::qdmp::QDmp;
 use crate::reward::Reward;
 use crate::task::{TaskModel, TaskParams};
+use crate::task_pose::PoseTier;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 /// The `format` field of a model file.
 pub const MODEL_FORMAT: &str = "lfd-task-model";
-/// The `version` this build reads and writes.
-pub const MODEL_VERSION: u64 = 1;
+/// The `version` this build writes (it reads [`MODEL_VERSIONS`]).
+pub const MODEL_VERSION: u64 = 2;
+/// The versions this build reads: 1 (positions only) and 2 (the optional `pose` section).
+pub const MODEL_VERSIONS: [u64; 2] = [1, 2];
+
+/// The `pose` section (version 2).
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PoseFile {
+    nominal: Vec<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    nominal_cov: Option<Vec<Vec<Vec<f64>>>>,
+    qdmp: QDmp,
+}
 
 #[derive(Serialize, Deserialize)]
 struct ClassResponse {
@@ -63,6 +85,9 @@ struct ModelFile {
     dmp: Dmp,
     reward: RewardFile,
     report: serde_json::Value,
+    /// The orientation tier (version 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pose: Option<PoseFile>,
     /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
     /// them out of the model and ignores them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -87,13 +112,9 @@ fn matrix(name: &str, r: &[Vec<f64>], ncols: usize) -> Result<DMatrix<f64>> {
 
 /// A GMR covariance read from a file must be symmetric positive semi-definite: symmetric to
 /// `1e-9` of its largest entry, no eigenvalue below `-1e-9` times the largest.
-fn check_covariance(c: &DMatrix<f64>) -> Result<()> {
+fn check_covariance(name: &str, c: &DMatrix<f64>) -> Result<()> {
     let scale = c.amax();
-    let bad = |why: &str| {
-        Err(LfdError::Format(format!(
-            "`nominal_cov`: a matrix is {why}"
-        )))
-    };
+    let bad = |why: &str| Err(LfdError::Format(format!("`{name}`: a matrix is {why}")));
     if (c - c.transpose()).amax() > 1e-9 * scale {
         return bad("not symmetric");
     }
@@ -130,6 +151,11 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
                 .collect(),
         },
         report: model.report.clone(),
+        pose: model.pose.as_ref().map(|t| PoseFile {
+            nominal: rows(&t.nominal),
+            nominal_cov: t.nominal_cov.as_ref().map(|c| c.iter().map(rows).collect()),
+            qdmp: t.qdmp.clone(),
+        }),
         python: None,
     };
     serde_json::to_string(&file)
@@ -147,15 +173,19 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
             "not an lfd task model (expected \"format\": \"{MODEL_FORMAT}\")"
         )));
     }
-    match value.get("version").and_then(|v| v.as_u64()) {
-        Some(MODEL_VERSION) => {}
-        other => {
+    let version = match value.get("version").and_then(|v| v.as_u64()) {
+        Some(v) if MODEL_VERSIONS.contains(&v) => v,
+        _ => {
+            let given = match value.get("version") {
+                None => "(missing)".to_string(),
+                Some(v) => v.to_string(),
+            };
             return Err(LfdError::Format(format!(
-                "model format version {} is not supported (this lfd reads version {MODEL_VERSION})",
-                other.map_or_else(|| "(missing)".to_string(), |v| v.to_string())
-            )))
+                "model format version {given} is not supported (this lfd reads versions 1 and 2; \
+                 a newer lfd may read it)"
+            )));
         }
-    }
+    };
     let file: ModelFile = serde_json::from_value(value)
         .map_err(|e| LfdError::Format(format!("corrupted model file: {e}")))?;
     let p = file.dim;
@@ -183,7 +213,7 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
                 )));
             }
             let m = matrix("nominal_cov", c, p)?;
-            check_covariance(&m)?;
+            check_covariance("nominal_cov", &m)?;
             Ok(m)
         })
         .collect::<Result<Vec<_>>>()?;
@@ -218,6 +248,15 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
             reward.dim()
         )));
     }
+    let pose = match file.pose {
+        None => None,
+        Some(_) if version < 2 => {
+            return Err(LfdError::Format(
+                "a `pose` section needs format version 2 (the file says 1)".into(),
+            ))
+        }
+        Some(f) => Some(pose_tier(f, t)?),
+    };
     if let Some(expected) = expect_classes {
         let mut a: Vec<&String> = expected.iter().collect();
         let mut b: Vec<&String> = reward.classes().iter().collect();
@@ -239,7 +278,45 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
         dmp: file.dmp,
         reward,
         report: file.report,
+        pose,
     })
+}
+
+/// The `pose` section of a model of `t` samples, checked as [`from_json`] checks the positions.
+fn pose_tier(f: PoseFile, t: usize) -> Result<PoseTier> {
+    let nominal = matrix("pose.nominal", &f.nominal, 4)?;
+    let nominal_cov = match f.nominal_cov {
+        None => None,
+        Some(c) => Some(
+            c.iter()
+                .map(|m| {
+                    if m.len() != 3 {
+                        return Err(LfdError::Format(
+                            "`pose.nominal_cov`: every matrix must be 3 x 3".into(),
+                        ));
+                    }
+                    let m = matrix("pose.nominal_cov", m, 3)?;
+                    check_covariance("pose.nominal_cov", &m)?;
+                    Ok(m)
+                })
+                .collect::<Result<Vec<_>>>()?,
+        ),
+    };
+    let mut tier = PoseTier {
+        nominal,
+        nominal_cov,
+        qdmp: f.qdmp,
+    };
+    tier.validate(t)?;
+    // rows off unit norm by more than 1e-12 (the checks allow 1e-6) are normalised; the others
+    // kept as written, so that a saved model reads back bit for bit
+    for mut r in tier.nominal.row_iter_mut() {
+        let n = r.norm();
+        if (n - 1.0).abs() > 1e-12 {
+            r /= n;
+        }
+    }
+    Ok(tier)
 }
 
 /// Writes the model to `path`.

@@ -33,6 +33,7 @@ pub use emulate::{frame, ioc, mpc, reward};
 pub mod io;
 pub mod scores;
 pub mod task;
+pub mod task_pose;
 pub mod trajectory;
 
 pub use error::{LfdError, Result};

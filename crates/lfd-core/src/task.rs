@@ -8,6 +8,11 @@
 //! 3. **emulate**: inverse optimal control ([`crate::ioc`]) of the reward around `xN`, with the
 //!    demos resampled to `T`.
 //!
+//! With orientations ([`TaskModel::fit_with_orientations`]), the orientation tier
+//! [`crate::task_pose::PoseTier`] is fitted too (after step 1, from the nominal's `T`) and
+//! [`TaskModel::reproduce_orientations`] carries its nominal orientation to a new start and goal
+//! orientation, in step with the planned positions.
+//!
 //! [`TaskModel::reproduce`] carries the nominal path to a new start and goal with the DMP
 //! ([`TaskModel::nominal_for`]) and plans around new obstacles with the learnt reward
 //! ([`crate::mpc::plan`]). [`crate::io`] reads and writes the model as versioned JSON.
@@ -20,6 +25,7 @@ use crate::ioc::{IocParams, Progress};
 use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::reward::{Obstacle, Reward};
+use crate::task_pose::PoseTier;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -279,6 +285,8 @@ pub struct TaskModel {
     pub reward: Reward,
     /// The IOC report, as JSON (kept as is in the model file).
     pub report: serde_json::Value,
+    /// The orientation tier (full pose), when fitted on demos with orientations.
+    pub pose: Option<PoseTier>,
 }
 
 /// Checks that `demos` is non-empty, of one dimension `p = 2` or `3`, with obstacles of that
@@ -346,7 +354,22 @@ impl TaskModel {
         params: &TaskParams,
         progress: Option<Progress>,
     ) -> Result<TaskModel> {
+        Self::fit_with_orientations(demos, None, params, progress)
+    }
+
+    /// [`TaskModel::fit`] with the demos' orientations (one `T_d x 4` matrix of unit quaternions
+    /// `(w, x, y, z)` per demo, checked first): the model gains the orientation tier
+    /// ([`PoseTier::fit`]).
+    pub fn fit_with_orientations(
+        demos: &[Demo],
+        orientations: Option<&[DMatrix<f64>]>,
+        params: &TaskParams,
+        progress: Option<Progress>,
+    ) -> Result<TaskModel> {
         let p = check_demos(demos)?;
+        if let Some(o) = orientations {
+            crate::task_pose::check_orientations(demos, o)?;
+        }
         let classes = match params.classes() {
             Some(c) => c.to_vec(),
             None => classes_in(demos),
@@ -357,6 +380,9 @@ impl TaskModel {
         let obstacles: Vec<Vec<DVector<f64>>> = demos.iter().map(obstacle_positions).collect();
         let nominal = nominal_path(&points, &obstacles, &params.nominal)?;
         let t = nominal.mean.nrows();
+        let pose = orientations
+            .map(|o| PoseTier::fit(demos, o, params, t))
+            .transpose()?;
 
         // 2. Imitate: the DMP of the nominal path over a unit duration (`Dmp::fit` reads the
         //    samples row-major: the column-major storage of the transpose).
@@ -392,6 +418,7 @@ impl TaskModel {
             dmp,
             reward,
             report,
+            pose,
         })
     }
 
@@ -506,6 +533,24 @@ impl TaskModel {
         self.check_obstacles("obstacles", obstacles)?;
         let nominal = self.nominal_for_with_cancel(start, goal, cancel)?;
         crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &self.params.mpc, cancel)
+    }
+
+    /// The orientations in step with [`TaskModel::reproduce`]'s `T` planned points: the nominal
+    /// orientation carried to `start` / `goal` (unit quaternions; default: the nominal's own) by
+    /// the quaternion DMP ([`PoseTier::rollout`]). A model without orientations refuses it.
+    pub fn reproduce_orientations(
+        &self,
+        start: Option<crate::numeric::quat::Quat>,
+        goal: Option<crate::numeric::quat::Quat>,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<DMatrix<f64>> {
+        match &self.pose {
+            Some(pose) => pose.rollout(start, goal, self.n_samples(), cancel),
+            None => Err(LfdError::invalid(
+                "orientations",
+                "this task model was fitted on demos without orientations: no pose to reproduce",
+            )),
+        }
     }
 
     /// [`TaskModel::reproduce`] for many (start, goal, environment) triples in parallel

@@ -52,9 +52,10 @@ fn foreign_and_corrupted_files_are_refused() {
     let m = fitted();
     let s = io::to_json(&m).unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&s).unwrap();
-    v["version"] = serde_json::json!(2);
+    assert_eq!(v["version"], serde_json::json!(io::MODEL_VERSION));
+    v["version"] = serde_json::json!(3);
     let e = io::from_json(&v.to_string(), None).unwrap_err();
-    assert!(e.to_string().contains("version 2"), "{e}");
+    assert!(e.to_string().contains("version 3"), "{e}");
     v["version"] = serde_json::json!(1);
     v["format"] = serde_json::json!("other");
     assert!(io::from_json(&v.to_string(), None).is_err());

@@ -21,7 +21,10 @@ fn arr2(py: Python<'_>, n: usize, d: usize, v: Vec<f64>) -> PyResult<Bound<'_, P
 }
 
 /// A quaternion argument `(4,)`, or a shape error naming it.
-fn quat(name: &str, a: Option<PyReadonlyArray1<'_, f64>>) -> Result<Option<Quat>, LfdError> {
+pub(crate) fn quat(
+    name: &str,
+    a: Option<PyReadonlyArray1<'_, f64>>,
+) -> Result<Option<Quat>, LfdError> {
     match a {
         None => Ok(None),
         Some(a) => {

@@ -10,7 +10,7 @@
 use crate::convert::{matrix, opt_int, to_array2, Int};
 use crate::data::{demos_of, PyDemo};
 use crate::dmp::PyDmp;
-use crate::error::{guard, run, run_interruptible, run_raw, PyLfdError};
+use crate::error::{guard, run, run_interruptible, run_raw, run_sized, PyLfdError};
 use crate::gmm::PyGaussianMixture;
 use crate::mpc::{obstacles_from, PyMpc, PyPlan, PyReward};
 use lfd_core::io;
@@ -30,7 +30,7 @@ fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 /// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
 /// each IOC iteration with the GIL held; returning True stops the fit (see crate::progress).
 #[pyfunction]
-#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, n_starts, max_iter, n_threads=None, callback=None, soft_exclusion=false))]
+#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, n_starts, max_iter, n_threads=None, callback=None, soft_exclusion=false, orientations=None))]
 #[allow(clippy::too_many_arguments)]
 fn task_fit(
     py: Python<'_>,
@@ -47,7 +47,10 @@ fn task_fit(
     n_threads: Option<Int<usize>>,
     callback: Option<Py<PyAny>>,
     soft_exclusion: bool,
+    orientations: Option<Vec<PyReadonlyArray2<'_, f64>>>,
 ) -> PyResult<PyTaskModel> {
+    let orientations: Option<Vec<nalgebra::DMatrix<f64>>> =
+        orientations.map(|o| o.iter().map(matrix).collect());
     let n_components = n_components.get("n_components")?;
     let n_samples = opt_int(n_samples, "n_samples")?;
     let seed = seed.get("seed")?;
@@ -77,7 +80,9 @@ fn task_fit(
     let (progress, watch) = crate::progress::adapt(callback, |py, it: &Iteration| {
         (it.iteration, it.loss).into_pyobject(py)
     });
-    let result = run_raw(py, || TaskModel::fit(&demos, &params, Some(progress)))?;
+    let result = run_raw(py, || {
+        TaskModel::fit_with_orientations(&demos, orientations.as_deref(), &params, Some(progress))
+    })?;
     Ok(PyTaskModel {
         inner: watch.finish(result)?,
     })
@@ -121,6 +126,56 @@ impl PyTaskModel {
 
     fn n_samples(&self) -> usize {
         self.inner.n_samples()
+    }
+
+    /// Whether the model has the orientation tier (full pose).
+    fn has_pose(&self) -> bool {
+        self.inner.pose.is_some()
+    }
+
+    /// The nominal orientation (T, 4), or None without the orientation tier.
+    fn pose_nominal<'py>(&self, py: Python<'py>) -> Option<Bound<'py, numpy::PyArray2<f64>>> {
+        self.inner.pose.as_ref().map(|p| to_array2(py, &p.nominal))
+    }
+
+    /// The nominal orientation's covariances (T, 3, 3), or None (no orientation tier, or a file
+    /// of an older lfd that did not keep them).
+    fn pose_nominal_cov<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Option<Bound<'py, PyArray3<f64>>>> {
+        let Some(cov) = self
+            .inner
+            .pose
+            .as_ref()
+            .and_then(|p| p.nominal_cov.as_ref())
+        else {
+            return Ok(None);
+        };
+        let rows: Vec<Vec<Vec<f64>>> = cov
+            .iter()
+            .map(|m| m.row_iter().map(|r| r.iter().cloned().collect()).collect())
+            .collect();
+        Ok(Some(PyArray3::from_vec3(py, &rows)?))
+    }
+
+    /// The orientations (T, 4) in step with `reproduce`'s planned points (see the core's
+    /// `TaskModel::reproduce_orientations`).
+    #[pyo3(signature = (start=None, goal=None))]
+    fn reproduce_orientations<'py>(
+        &self,
+        py: Python<'py>,
+        start: Option<PyReadonlyArray1<'py, f64>>,
+        goal: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let s = crate::qdmp::quat("start_orientation", start).map_err(PyLfdError)?;
+        let g = crate::qdmp::quat("goal_orientation", goal).map_err(PyLfdError)?;
+        let t = self.inner.n_samples();
+        let work = guard(|| Ok(self.inner.pose.as_ref().map_or(0, |p| p.rollout_work(t))))?;
+        let q = run_sized(py, work, |cancel| {
+            self.inner.reproduce_orientations(s, g, cancel)
+        })?;
+        Ok(to_array2(py, &q))
     }
 
     /// The learnt reward (classes in theta's order).
