@@ -575,9 +575,13 @@ def pose_files(tmp_path_factory):
     d = tmp_path_factory.mktemp("cli-pose")
     demos = _pose_demos()
     io.save_demos(d / "pose.json", demos)
-    res = run("fit", d / "pose.json", "-o", d / "pose-model.json", "--components", "3", "--max-iter", "3",
-              "--exclude-radius", "0.01", "--horizon", "6", "--quiet")  # fmt: skip
-    assert res.returncode == 0, res.stderr
+    io.save_demos(d / "pose.npz", demos)
+    for name in ("pose.json", "pose.npz"):
+        res = run("fit", d / name, "-o", d / f"{name}-model.json", "--components", "3", "--max-iter", "3",
+                  "--exclude-radius", "0.01", "--horizon", "6", "--quiet")  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        assert "orientations: learnt" in res.stdout
+    (d / "pose.json-model.json").rename(d / "pose-model.json")
     return d, demos
 
 
@@ -585,6 +589,8 @@ def test_fit_reads_orientations_and_reproduce_writes_them(tmp_path, pose_files):
     d, demos = pose_files
     data = json.loads((d / "pose-model.json").read_text())
     assert data["version"] == 2 and len(data["pose"]["nominal"]) == 40
+    from_npz = json.loads((d / "pose.npz-model.json").read_text())
+    assert from_npz["pose"] == data["pose"]  # the .npz task file carries the same orientations
     # the CLI's model is the in-memory model fitted on the task file's demos
     mem = lfd.TaskModel(n_components=3, exclude_radius=0.01, max_iter=3, mpc=lfd.MPC(horizon=6))
     mem.fit(io.load_demos(d / "pose.json"))
@@ -640,3 +646,16 @@ def test_reproduce_orientation_bad_input(files, fitted, pose_files):
                           "--goal-orientation", "without orientations", code=1)  # fmt: skip
     res = run("reproduce", files / "model.json")
     assert res.returncode == 0 and res.stdout.splitlines()[0] == "x,y", res.stderr
+
+
+def test_fit_warns_when_only_some_demos_have_orientations(tmp_path):
+    demos = _pose_demos()
+    mixed = [demos[0], lfd.Demo(demos[1].points, demos[1].obstacles), demos[2]]
+    io.save_demos(tmp_path / "mixed.json", mixed)
+    res = run("fit", tmp_path / "mixed.json", "-o", tmp_path / "m.json", "--components", "3",
+              "--max-iter", "2", "--horizon", "6", "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    warn = [ln for ln in res.stderr.splitlines() if ln.startswith("lfd: warning:")]
+    assert len(warn) == 1 and "only 2 of 3 demos have orientations" in warn[0], res.stderr
+    assert "orientations: learnt" not in res.stdout
+    assert "pose" not in json.loads((tmp_path / "m.json").read_text())

@@ -395,3 +395,15 @@ def test_a_version_1_file_with_the_python_sections_pose_loads_and_plans_as_writt
     data["python"]["pose"]["nominal"] = data["python"]["pose"]["nominal"][:-1]
     with pytest.raises(ValueError, match="pose"):
         lfd.TaskModel.from_json(json.dumps(data))
+
+
+def test_demos_of_which_only_some_have_orientations_learn_positions_only():
+    demos = _pose_task_demos()
+    mixed = [demos[0], lfd.Demo(demos[1].points, demos[1].obstacles), demos[2]]
+    model = lfd.TaskModel(n_components=3, exclude_radius=0.01, max_iter=2, mpc=lfd.MPC(horizon=6))
+    with pytest.warns(lfd.LfdWarning, match="only 2 of 3 demos have orientations"):
+        model.fit(mixed)
+    assert not model.has_pose_ and model.nominal_orientations_ is None
+    positions_only = [lfd.Demo(d.points, d.obstacles) for d in demos]
+    plain = lfd.TaskModel(**model.get_params(deep=False)).fit(positions_only)
+    np.testing.assert_array_equal(model.nominal_, plain.nominal_)

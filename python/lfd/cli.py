@@ -348,6 +348,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     if model.n_components == "auto":
         print(f"components: {model.n_components_} (auto: the lowest BIC of K = 1 to 10)")
     print(f"classes: {', '.join(model.classes_) if model.classes_ else '(none)'}")
+    if model.has_pose_:
+        print("orientations: learnt (full pose: lfd reproduce writes qw,qx,qy,qz)")
     for line in theta_lines(theta_table(model)):
         print(line)
     loss = f", loss {float(rep['loss']):.6g}" if "loss" in rep else ""

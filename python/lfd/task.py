@@ -175,9 +175,18 @@ def _demos_arg(demos, name: str = "demos"):
 
 
 def _orientations(demos) -> Optional[list]:
-    """The demos' orientations when every demo has them (the pose tier), else None."""
-    if all(d.orientations is not None for d in demos):
+    """The demos' orientations when every demo has them (the pose tier), else None (with an
+    :class:`LfdWarning` when only some have them: the model learns positions only)."""
+    have = sum(d.orientations is not None for d in demos)
+    if have == len(demos):
         return [d.orientations for d in demos]
+    if have:
+        warnings.warn(
+            f"only {have} of {len(demos)} demos have orientations: the model learns positions only "
+            "(give orientations for every demo to learn the pose)",
+            LfdWarning,
+            stacklevel=3,
+        )
     return None
 
 
