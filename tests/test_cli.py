@@ -618,15 +618,23 @@ def test_fit_reads_orientations_and_reproduce_writes_them(tmp_path, pose_files):
     res = run("reproduce", d / "pose-model.json", "--duration", "2", "--start-orientation",
               ",".join(repr(float(v)) for v in start_q), "-o", tmp_path / "timed.csv")  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert (tmp_path / "timed.csv").read_text().splitlines()[0] == "t,x,y,xd,yd,xdd,ydd,qw,qx,qy,qz"
+    header = "t,x,y,xd,yd,xdd,ydd,qw,qx,qy,qz,wx,wy,wz"
+    assert (tmp_path / "timed.csv").read_text().splitlines()[0] == header
     got = np.loadtxt(tmp_path / "timed.csv", delimiter=",", skiprows=1)
     want = mem.reproduce(duration=2.0)
     timed = np.column_stack([want.t, want.x, want.xd, want.xdd])
     np.testing.assert_allclose(got[:, :7], timed, rtol=0, atol=1e-12)
-    q = mem.reproduce_orientations(start_orientation=start_q)
-    np.testing.assert_allclose(got[:, 7:], q, rtol=0, atol=1e-12)
-    assert _angle(got[0, 7:], start_q) < 1e-12
-    assert _angle(got[-1, 7:], mem.nominal_orientations_[-1]) < 1e-3
+    rot = mem.reproduce_orientations(start_orientation=start_q, duration=2.0)
+    np.testing.assert_array_equal(rot.t, want.t)  # the positions' times
+    np.testing.assert_array_equal(rot.q, mem.reproduce_orientations(start_orientation=start_q))
+    np.testing.assert_allclose(got[:, 7:11], rot.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[:, 11:], rot.omega, rtol=0, atol=1e-12)
+    # the angular velocities are those of the unit-duration rollout over 2 s
+    unit = mem.reproduce_orientations(start_orientation=start_q, duration=1.0)
+    np.testing.assert_allclose(rot.omega * 2.0, unit.omega, rtol=1e-15, atol=1e-18)
+    assert np.abs(np.linalg.norm(got[:, 7:11], axis=1) - 1).max() < 1e-12
+    assert _angle(got[0, 7:11], start_q) < 1e-12
+    assert _angle(got[-1, 7:11], mem.nominal_orientations_[-1]) < 1e-3
 
 
 def test_reproduce_orientation_bad_input(files, fitted, pose_files):

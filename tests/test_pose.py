@@ -407,3 +407,20 @@ def test_demos_of_which_only_some_have_orientations_learn_positions_only():
     positions_only = [lfd.Demo(d.points, d.obstacles) for d in demos]
     plain = lfd.TaskModel(**model.get_params(deep=False)).fit(positions_only)
     np.testing.assert_array_equal(model.nominal_, plain.nominal_)
+
+
+def test_reproduce_orientations_in_a_duration(pose_model):
+    _, m = pose_model
+    goal_q = pr.quaternion_from_compact_axis_angle([0.2, 0.0, 1.2])
+    q = m.reproduce_orientations(goal_orientation=goal_q)
+    rot = m.reproduce_orientations(goal_orientation=goal_q, duration=4.0)
+    assert isinstance(rot, lfd.OrientationTrajectory)
+    np.testing.assert_array_equal(rot.q, q)  # the same samples, as the positions of reproduce
+    np.testing.assert_array_equal(rot.t, m.reproduce(duration=4.0).t)
+    # omega is the unit-duration rollout's over 4 s (its rate check is the core's test)
+    unit = m.reproduce_orientations(goal_orientation=goal_q, duration=1.0)
+    np.testing.assert_allclose(rot.omega * 4.0, unit.omega, rtol=1e-15, atol=1e-18)
+    assert np.abs(unit.omega).max() > 0.1
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="duration"):
+            m.reproduce_orientations(duration=bad)

@@ -674,8 +674,8 @@ class TaskModelCore:
     def pose_nominal(self) -> np.ndarray | None: ...  # (T, 4) unit quaternions
     def pose_nominal_cov(self) -> np.ndarray | None: ...  # (T, 3, 3), rad^2
     def reproduce_orientations(
-        self, start: np.ndarray | None = None, goal: np.ndarray | None = None
-    ) -> np.ndarray: ...  # (T, 4), in step with reproduce's points
+        self, start: np.ndarray | None = None, goal: np.ndarray | None = None, duration: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...  # q (T, 4), omega (T, 3), t (T,)
     def nominal_for(self, start: np.ndarray | None = None, goal: np.ndarray | None = None) -> np.ndarray: ...
     def reproduce(
         self, start: np.ndarray | None, goal: np.ndarray | None, positions: np.ndarray, classes: list[str]

@@ -13,8 +13,9 @@ Commands
     Plan the task for a new start, goal and obstacles; write the path as CSV (with ``--duration``
     a time column, velocities and accelerations too). A model fitted on demos with orientations
     (full pose, docs/pose.md) adds the columns ``qw,qx,qy,qz`` (unit quaternions, sign-continuous,
-    in step with the points; last with ``--duration``), carried to ``--start-orientation`` /
-    ``--goal-orientation W,X,Y,Z`` when given. Warnings (a start or goal far outside the
+    in step with the points; with ``--duration`` after the accelerations, followed by the angular
+    velocities ``wx,wy,wz``), carried to ``--start-orientation`` / ``--goal-orientation W,X,Y,Z``
+    when given. Warnings (a start or goal far outside the
     demos, a path that misses its goal) print as ``lfd: warning: ...`` on stderr.
 ``lfd plot MODEL [-o PNG]``
     Draw what a model learnt: its nominal path and its reward around example obstacles.
@@ -492,9 +493,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.plot is not None:
         plt = _need_plt("--plot")
     result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration)
-    # full pose: the orientations in step with the points (one per planned point)
-    quats = model.reproduce_orientations(so, go) if model.has_pose_ else np.zeros((0, 4))
-    q_names = ["qw", "qx", "qy", "qz"] if model.has_pose_ else []
     names = list("xyz"[:dim])
     if args.duration is None:
         path = np.asarray(result, dtype=float)
@@ -504,9 +502,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         path = np.asarray(result.x, dtype=float)
         columns = [result.t, result.x, result.xd, result.xdd]
         header = ["t", *names, *(c + "d" for c in names), *(c + "dd" for c in names)]
-    if q_names:
-        columns.append(quats)
-    _write_csv(args.output, np.column_stack(columns), ",".join(header + q_names))
+    if model.has_pose_:  # full pose: the orientations in step with the points (one per planned point)
+        header += ["qw", "qx", "qy", "qz"]
+        if args.duration is None:
+            columns.append(model.reproduce_orientations(so, go))
+        else:
+            rot = model.reproduce_orientations(so, go, duration=args.duration)
+            columns += [rot.q, rot.omega]
+            header += ["wx", "wy", "wz"]
+    _write_csv(args.output, np.column_stack(columns), ",".join(header))
     info = sys.stderr if args.output == "-" else sys.stdout
     if args.output != "-":
         what = f"path of {path.shape[0]} points"

@@ -18,7 +18,7 @@ from .gmm import GaussianMixture
 from .io import parse_json
 from .mpc import MPC, Plan, Reward
 
-__all__ = ["TaskModel", "Trajectory", "select_n_components", "AUTO_COMPONENTS"]
+__all__ = ["TaskModel", "Trajectory", "OrientationTrajectory", "select_n_components", "AUTO_COMPONENTS"]
 
 #: The constructor's arguments (scikit-learn's ``get_params``), in its order.
 _PARAM_NAMES = (
@@ -69,6 +69,26 @@ def _duration(duration) -> float:
     if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating)):
         raise TypeError(f"`duration` must be a number of seconds, got {type(duration).__name__}")
     return float(duration)
+
+
+class OrientationTrajectory(NamedTuple):
+    r"""The orientations of a pose model run in a duration: :meth:`TaskModel.reproduce_orientations`
+    with a ``duration``.
+
+    Attributes
+    ----------
+    t : ndarray (T,)
+        Sample times :math:`t_j = j D / (T - 1)` (those of :class:`Trajectory`).
+    q : ndarray (T, 4)
+        Unit quaternions (w, x, y, z), sign-continuous, one per planned point.
+    omega : ndarray (T, 3)
+        Angular velocities (world frame, rad/s): the quaternion DMP's, :math:`\omega_D(t) =
+        \omega_1(t / D) / D`.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    omega: np.ndarray
 
 
 def timed(x, duration: float) -> Trajectory:
@@ -760,19 +780,26 @@ class TaskModel:
         path = self.reproduce(start, goal, obstacles)
         return path, self.reproduce_orientations(start_orientation, goal_orientation)
 
-    def reproduce_orientations(self, start_orientation=None, goal_orientation=None) -> np.ndarray:
+    def reproduce_orientations(self, start_orientation=None, goal_orientation=None, duration=None):
         """The orientations of :meth:`reproduce_pose` alone: the nominal orientation carried to
         ``start_orientation`` / ``goal_orientation`` (unit quaternions (w, x, y, z); default: the
         nominal's own), one per planned point of :meth:`reproduce` (T, 4), whatever its start,
         goal and obstacles (the orientation follows the progress along the nominal, which the
         planner keeps). ValueError for a model fitted without orientations.
+
+        With ``duration`` (seconds, as for :meth:`reproduce`), an :class:`OrientationTrajectory`
+        ``(t, q, omega)``: the same quaternions at the times :math:`t_j = j D / (T - 1)` with the
+        quaternion DMP's angular velocities (world frame, rad/s) divided by :math:`D`.
         """
         core = self._fitted()
         if not core.has_pose():
             raise ValueError("this TaskModel was fitted on demos without orientations: no pose to reproduce")
         so = None if start_orientation is None else _check.array("start_orientation", start_orientation, 1)
         go = None if goal_orientation is None else _check.array("goal_orientation", goal_orientation, 1)
-        return core.reproduce_orientations(so, go)
+        if duration is None:
+            return core.reproduce_orientations(so, go)[0]
+        q, omega, t = core.reproduce_orientations(so, go, _duration(duration))
+        return OrientationTrajectory(t, q, omega)
 
     @property
     def has_pose_(self) -> bool:

@@ -537,15 +537,29 @@ impl TaskModel {
 
     /// The orientations in step with [`TaskModel::reproduce`]'s `T` planned points: the nominal
     /// orientation carried to `start` / `goal` (unit quaternions; default: the nominal's own) by
-    /// the quaternion DMP ([`PoseTier::rollout`]). A model without orientations refuses it.
+    /// the quaternion DMP ([`PoseTier::rollout`]), `T x 4`. A model without orientations
+    /// refuses it.
     pub fn reproduce_orientations(
         &self,
         start: Option<crate::numeric::quat::Quat>,
         goal: Option<crate::numeric::quat::Quat>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<DMatrix<f64>> {
+        let tr = self.reproduce_orientation_path(start, goal, None, cancel)?;
+        Ok(DMatrix::from_row_slice(tr.n_steps, 4, &tr.q))
+    }
+
+    /// [`TaskModel::reproduce_orientations`] run in `duration` seconds (default 1, the DMP's own):
+    /// the same quaternions with their times and angular velocities ([`PoseTier::rollout`]).
+    pub fn reproduce_orientation_path(
+        &self,
+        start: Option<crate::numeric::quat::Quat>,
+        goal: Option<crate::numeric::quat::Quat>,
+        duration: Option<f64>,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<crate::qdmp::QTrajectory> {
         match &self.pose {
-            Some(pose) => pose.rollout(start, goal, self.n_samples(), cancel),
+            Some(pose) => pose.rollout(start, goal, self.n_samples(), duration, cancel),
             None => Err(LfdError::invalid(
                 "orientations",
                 "this task model was fitted on demos without orientations: no pose to reproduce",

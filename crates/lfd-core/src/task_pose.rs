@@ -28,7 +28,7 @@ use crate::dmp::Formulation;
 use crate::error::{LfdError, Result};
 use crate::mimic::pose::PoseGmm;
 use crate::numeric::quat::{self, Quat};
-use crate::qdmp::{QDmp, QRolloutSpec};
+use crate::qdmp::{QDmp, QRolloutSpec, QTrajectory};
 use crate::task::{Demo, TaskParams};
 
 /// EM iterations, tolerance and covariance regularisation of the pose mixture.
@@ -156,14 +156,26 @@ impl PoseTier {
     }
 
     /// The nominal orientation carried by the quaternion DMP to `start` / `goal` (unit
-    /// quaternions; default: the nominal's own), `n_steps x 4` over the unit duration.
+    /// quaternions; default: the nominal's own), `n_steps` samples over the unit duration, then
+    /// run in `duration` seconds (default 1): the same quaternions `q_j`, at the times
+    /// `t_j = j D / (n - 1)` (as [`crate::trajectory::timed`] times the positions), with the
+    /// DMP's angular velocities divided by `D` (`omega_D(t) = omega_1(t / D) / D`).
     pub fn rollout(
         &self,
         start: Option<Quat>,
         goal: Option<Quat>,
         n_steps: usize,
+        duration: Option<f64>,
         cancel: crate::error::Cancel<'_>,
-    ) -> Result<DMatrix<f64>> {
+    ) -> Result<QTrajectory> {
+        if let Some(d) = duration {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(LfdError::invalid(
+                    "duration",
+                    format!("must be finite and > 0, got {d}"),
+                ));
+            }
+        }
         let spec = QRolloutSpec {
             start,
             goal,
@@ -171,8 +183,14 @@ impl PoseTier {
             n_steps: Some(n_steps),
             substeps: None,
         };
-        let tr = self.qdmp.rollout_with_cancel(&spec, cancel)?;
-        Ok(DMatrix::from_row_slice(tr.n_steps, 4, &tr.q))
+        let mut tr = self.qdmp.rollout_with_cancel(&spec, cancel)?;
+        if let Some(d) = duration {
+            let dt = d / (tr.n_steps - 1) as f64;
+            tr.t = (0..tr.n_steps).map(|j| j as f64 * dt).collect();
+            tr.t[tr.n_steps - 1] = d;
+            tr.omega.iter_mut().for_each(|w| *w /= d);
+        }
+        Ok(tr)
     }
 
     /// The work of [`PoseTier::rollout`] in sub-steps (for the bindings' choice of a watcher).

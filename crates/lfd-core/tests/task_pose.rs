@@ -190,3 +190,58 @@ fn corrupted_pose_sections_are_refused() {
     let b = io::from_json(&w.to_string(), None).unwrap();
     assert!(b.pose.unwrap().nominal_cov.is_none());
 }
+
+#[test]
+fn a_duration_keeps_the_quaternions_and_scales_the_angular_velocities() {
+    let (_, m) = fitted();
+    let goal = Some(quat::exp(&[0.0, 0.2, 1.1]));
+    let never = &lfd_core::error::never;
+    let unit = m
+        .reproduce_orientation_path(None, goal, None, never)
+        .unwrap();
+    let d = 2.5;
+    let slow = m
+        .reproduce_orientation_path(None, goal, Some(d), never)
+        .unwrap();
+    assert_eq!(slow.q, unit.q);
+    assert_eq!(
+        DMatrix::from_row_slice(unit.n_steps, 4, &unit.q),
+        m.reproduce_orientations(None, goal, never).unwrap()
+    );
+    let n = slow.n_steps;
+    assert_eq!(slow.t[0], 0.0);
+    assert_eq!(slow.t[n - 1], d);
+    for (a, b) in slow.omega.iter().zip(&unit.omega) {
+        assert!((a * d - b).abs() <= 1e-15 * b.abs().max(1.0), "{a} {b}");
+    }
+    // the angular velocity is the rate of the quaternions: log(q_k+1 q_k*) / h against
+    // omega_k+1 (the geometric Euler step turns q by the updated omega), within 0.5% of the
+    // largest |omega| (observed 0.18%: the sub-steps' change of omega within a step and the
+    // reach_goal blend of the second half)
+    let q = |k: usize| {
+        [
+            slow.q[4 * k],
+            slow.q[4 * k + 1],
+            slow.q[4 * k + 2],
+            slow.q[4 * k + 3],
+        ]
+    };
+    let top = slow.omega.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    assert!(top > 0.1, "{top}");
+    for k in 0..n - 1 {
+        let h = slow.t[k + 1] - slow.t[k];
+        let r = quat::difference(&q(k + 1), &q(k));
+        for (i, ri) in r.iter().enumerate() {
+            let end = slow.omega[3 * (k + 1) + i];
+            assert!(
+                (ri / h - end).abs() < 5e-3 * top,
+                "{k} {i}: {} {end}",
+                ri / h
+            );
+        }
+    }
+    let e = m
+        .reproduce_orientation_path(None, None, Some(0.0), never)
+        .unwrap_err();
+    assert!(e.to_string().contains("duration"), "{e}");
+}

@@ -36,6 +36,16 @@ pub(crate) fn quat(
     }
 }
 
+/// A rolled-out orientation path as arrays: (q (n, 4), omega (n, 3), t (n,)).
+pub(crate) fn trajectory_arrays(py: Python<'_>, tr: QTrajectory) -> PyResult<QArrays<'_>> {
+    let n = tr.n_steps;
+    Ok((
+        arr2(py, n, 4, tr.q)?,
+        arr2(py, n, 3, tr.omega)?,
+        PyArray1::from_vec(py, tr.t),
+    ))
+}
+
 /// Learns a quaternion DMP from `orientations` (n, 4) sampled every `dt` with `params`.
 #[pyfunction]
 fn qdmp_fit(
@@ -60,7 +70,7 @@ fn qdmp_fit(
 }
 
 /// A rollout: quaternions (n, 4), angular velocities (n, 3), times (n,).
-type QArrays<'py> = (
+pub(crate) type QArrays<'py> = (
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray1<f64>>,
@@ -96,12 +106,7 @@ impl PyQDmp {
         let tr: QTrajectory = run_sized(py, work, |cancel| {
             self.inner.rollout_with_cancel(&spec, cancel)
         })?;
-        let n = tr.n_steps;
-        Ok((
-            arr2(py, n, 4, tr.q)?,
-            arr2(py, n, 3, tr.omega)?,
-            PyArray1::from_vec(py, tr.t),
-        ))
+        trajectory_arrays(py, tr)
     }
 
     /// Forcing weights (3, n_basis).

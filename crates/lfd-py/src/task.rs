@@ -159,23 +159,26 @@ impl PyTaskModel {
         Ok(Some(PyArray3::from_vec3(py, &rows)?))
     }
 
-    /// The orientations (T, 4) in step with `reproduce`'s planned points (see the core's
-    /// `TaskModel::reproduce_orientations`).
-    #[pyo3(signature = (start=None, goal=None))]
+    /// The orientations in step with `reproduce`'s planned points run in `duration` seconds
+    /// (default 1): (q (T, 4), omega (T, 3), t (T,)), as `QDmpModel.rollout` (see the core's
+    /// `TaskModel::reproduce_orientation_path`).
+    #[pyo3(signature = (start=None, goal=None, duration=None))]
     fn reproduce_orientations<'py>(
         &self,
         py: Python<'py>,
         start: Option<PyReadonlyArray1<'py, f64>>,
         goal: Option<PyReadonlyArray1<'py, f64>>,
-    ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        duration: Option<f64>,
+    ) -> PyResult<crate::qdmp::QArrays<'py>> {
         let s = crate::qdmp::quat("start_orientation", start).map_err(PyLfdError)?;
         let g = crate::qdmp::quat("goal_orientation", goal).map_err(PyLfdError)?;
         let t = self.inner.n_samples();
         let work = guard(|| Ok(self.inner.pose.as_ref().map_or(0, |p| p.rollout_work(t))))?;
-        let q = run_sized(py, work, |cancel| {
-            self.inner.reproduce_orientations(s, g, cancel)
+        let tr = run_sized(py, work, |cancel| {
+            self.inner
+                .reproduce_orientation_path(s, g, duration, cancel)
         })?;
-        Ok(to_array2(py, &q))
+        crate::qdmp::trajectory_arrays(py, tr)
     }
 
     /// The learnt reward (classes in theta's order).
