@@ -21,7 +21,10 @@ fn arr2(py: Python<'_>, n: usize, d: usize, v: Vec<f64>) -> PyResult<Bound<'_, P
 }
 
 /// A quaternion argument `(4,)`, or a shape error naming it.
-fn quat(name: &str, a: Option<PyReadonlyArray1<'_, f64>>) -> Result<Option<Quat>, LfdError> {
+pub(crate) fn quat(
+    name: &str,
+    a: Option<PyReadonlyArray1<'_, f64>>,
+) -> Result<Option<Quat>, LfdError> {
     match a {
         None => Ok(None),
         Some(a) => {
@@ -31,6 +34,16 @@ fn quat(name: &str, a: Option<PyReadonlyArray1<'_, f64>>) -> Result<Option<Quat>
                 .map_err(|_| LfdError::shape(name, "(4,) (w, x, y, z)", format!("({},)", v.len())))
         }
     }
+}
+
+/// A rolled-out orientation path as arrays: (q (n, 4), omega (n, 3), t (n,)).
+pub(crate) fn trajectory_arrays(py: Python<'_>, tr: QTrajectory) -> PyResult<QArrays<'_>> {
+    let n = tr.n_steps;
+    Ok((
+        arr2(py, n, 4, tr.q)?,
+        arr2(py, n, 3, tr.omega)?,
+        PyArray1::from_vec(py, tr.t),
+    ))
 }
 
 /// Learns a quaternion DMP from `orientations` (n, 4) sampled every `dt` with `params`.
@@ -57,7 +70,7 @@ fn qdmp_fit(
 }
 
 /// A rollout: quaternions (n, 4), angular velocities (n, 3), times (n,).
-type QArrays<'py> = (
+pub(crate) type QArrays<'py> = (
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray1<f64>>,
@@ -93,12 +106,7 @@ impl PyQDmp {
         let tr: QTrajectory = run_sized(py, work, |cancel| {
             self.inner.rollout_with_cancel(&spec, cancel)
         })?;
-        let n = tr.n_steps;
-        Ok((
-            arr2(py, n, 4, tr.q)?,
-            arr2(py, n, 3, tr.omega)?,
-            PyArray1::from_vec(py, tr.t),
-        ))
+        trajectory_arrays(py, tr)
     }
 
     /// Forcing weights (3, n_basis).
