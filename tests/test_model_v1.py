@@ -52,3 +52,44 @@ def test_a_version_1_file_without_the_python_section_loads_in_the_core():
     del data["python"]
     m = lfd.TaskModel.from_json(json.dumps(data))
     assert m.classes_ == ("marker",) and m.n_components_ == 3
+
+
+def test_a_version_1_file_from_before_the_prior_loads_with_a_report_of_a_fit_without_a_prior():
+    """Version-1 files written before the IOC prior and the termination status hold reports without
+    ``status``, the ``prior_*`` fields and the starts' ``status``/``restarts``: the core reads them as
+    a fit without a prior, the status named by the termination text."""
+    ref = np.load(DATA / "task_model_v1_reproduce.npz")
+    data = json.loads((DATA / "task_model_v1.json").read_text())
+    full = data["report"]
+    old = {k: v for k, v in full.items() if k != "status" and not k.startswith("prior_")}
+    old["starts"] = [{k: v for k, v in st.items() if k not in ("status", "restarts")}
+                     for st in full["starts"]]  # fmt: skip
+    m = lfd.TaskModel.from_json(json.dumps({**data, "report": old}))
+    rep = m.report_
+    assert rep["status"] == full["status"] == "max_iterations"
+    assert [st["status"] for st in rep["starts"]] == [st["status"] for st in full["starts"]]
+    assert all(st["restarts"] == 0 for st in rep["starts"])
+    assert rep["prior_weight"] == rep["prior_lambda"] == rep["prior_loss"] == 0.0
+    assert rep["prior_center"] == full["starts"][full["best_start"]]["init"]
+    assert rep["prior_share"] == [0.0] * 4 and rep["prior_dominated"] == [False] * 4
+    for k in ("theta", "loss", "sensitivity", "std_error", "well_determined", "termination", "components"):
+        assert rep[k] == full[k], k
+    # the eigenvectors as rows; the file holds nalgebra's (column-major data, rows, cols)
+    flat, n, _ = full["gn_eigenvectors"]
+    np.testing.assert_array_equal(rep["gn_eigenvectors"], np.reshape(flat, (n, n)).T)
+    # the rest of the model is the same
+    path = m.reproduce(goal=ref["goal"], obstacles=[lfd.Obstacle(ref["obstacle"], "marker")])
+    np.testing.assert_allclose(path, ref["path"], rtol=1e-15, atol=1e-18)
+    again = lfd.TaskModel.from_json(m.to_json())
+    assert again.report_ == rep
+
+
+def test_a_version_1_report_reads_into_the_same_report_fields():
+    data = json.loads((DATA / "task_model_v1.json").read_text())
+    rep = lfd.TaskModel.load(DATA / "task_model_v1.json").report_
+    full = data["report"]
+    assert set(rep) == set(full) | {"loss_history", "n_iterations"}
+    for k in set(full) - {"gn_eigenvectors", "iterations", "starts"}:
+        assert rep[k] == full[k], k
+    assert rep["iterations"] == full["iterations"] and rep["starts"] == full["starts"]
+    assert rep["loss_history"] == [it["loss"] for it in full["iterations"]]

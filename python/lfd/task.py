@@ -16,6 +16,7 @@ from .dmp import DMP
 from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture
 from .io import parse_json
+from .ioc import IOCReport
 from .mpc import MPC, Plan, Reward
 from .pose import _PoseTier
 
@@ -322,7 +323,8 @@ class TaskModel:
     classes_ : tuple of str
         The learnt classes, in the order of ``reward_.theta``.
     report_ : dict
-        The IOC report (loss per iteration, forward solves, termination, wall time, ...).
+        The IOC report as a plain dict, :meth:`lfd.IOCReport.to_dict` (loss per iteration,
+        forward solves, termination, wall time, ...).
     start_, goal_ : ndarray (p,)
         Start and goal of the nominal path.
     n_components_ : int
@@ -571,7 +573,7 @@ class TaskModel:
 
     @property
     def report_(self) -> dict:
-        return json.loads(self._fitted().report_json())
+        return IOCReport(self._fitted().report()).to_dict()
 
     @property
     def mixture_(self) -> GaussianMixture:

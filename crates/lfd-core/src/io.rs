@@ -14,7 +14,7 @@
 //!   "nominal_cov": [[[...], [...]], ...],     // T matrices p x p
 //!   "dmp": { "params": {...}, "weights": [[...]], "start": [...], "goal": [...], ... },
 //!   "reward": { "Q": [...], "R_inv": [{"class": "marker", "diag": [...]}, ...] },
-//!   "report": {...},                          // the IOC report, as written
+//!   "report": {...},                          // the IOC report (ioc::IocReport)
 //!   "python": {...}                           // optional: lfd.TaskModel's settings (Python only)
 //! }
 //! ```
@@ -25,6 +25,7 @@
 use crate::dmp::Dmp;
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
+use crate::ioc::IocReport;
 use crate::reward::Reward;
 use crate::task::{TaskModel, TaskParams};
 use nalgebra::DMatrix;
@@ -62,11 +63,20 @@ struct ModelFile {
     nominal_cov: Vec<Vec<Vec<f64>>>,
     dmp: Dmp,
     reward: RewardFile,
-    report: serde_json::Value,
+    #[serde(deserialize_with = "stored_report")]
+    report: IocReport,
     /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
     /// them out of the model and ignores them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     python: Option<serde_json::Value>,
+}
+
+/// The report in any of its stored forms ([`IocReport::from_stored`]).
+fn stored_report<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<IocReport, D::Error> {
+    let v = serde_json::Value::deserialize(d)?;
+    IocReport::from_stored(v).map_err(serde::de::Error::custom)
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {

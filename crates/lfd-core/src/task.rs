@@ -16,7 +16,7 @@ use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
-use crate::ioc::{IocParams, Progress};
+use crate::ioc::{IocParams, IocReport, Progress};
 use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::reward::{Obstacle, Reward};
@@ -277,8 +277,9 @@ pub struct TaskModel {
     pub dmp: Dmp,
     /// The learnt reward (classes in theta's order).
     pub reward: Reward,
-    /// The IOC report, as JSON (kept as is in the model file).
-    pub report: serde_json::Value,
+    /// The IOC report (the model file's `"report"`, older forms read by
+    /// [`IocReport::from_stored`]).
+    pub report: IocReport,
 }
 
 /// Checks that `demos` is non-empty, of one dimension `p = 2` or `3`, with obstacles of that
@@ -382,8 +383,6 @@ impl TaskModel {
             &params.ioc(classes)?,
             progress,
         )?;
-        let report = serde_json::to_value(&report)
-            .map_err(|e| LfdError::Format(format!("IOC report: {e}")))?;
         Ok(TaskModel {
             params: params.clone(),
             mixture: nominal.mixture,

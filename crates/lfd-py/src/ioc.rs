@@ -293,7 +293,7 @@ inner_getters!(PyIocStart |st, py| {
 /// The core's `IocReport` (wrapped by `lfd.IOCReport`).
 #[pyclass(module = "lfd._core", name = "IocReport", frozen)]
 pub struct PyIocReport {
-    inner: IocReport,
+    pub(crate) inner: IocReport,
 }
 
 inner_getters!(PyIocReport |r, py| {

@@ -3,15 +3,15 @@
 //! (`lfd.task.timed`).
 //!
 //! Demos come as `lfd._core.Demo`s, the DMP settings as `DmpParams`, the MPC settings as `Mpc`;
-//! plans go back as `Plan`s, the reward as `Reward`, the DMP as `DmpModel`. The IOC report is
-//! the model file's section, kept as written (files of older lfds hold older forms of it), and
-//! crosses as that JSON text.
+//! plans go back as `Plan`s, the reward as `Reward`, the DMP as `DmpModel`, the IOC report as
+//! `IocReport`.
 
 use crate::convert::{matrix, opt_int, to_array2, Int};
 use crate::data::{demos_of, PyDemo};
 use crate::dmp::PyDmp;
 use crate::error::{guard, run, run_interruptible, run_raw, PyLfdError};
 use crate::gmm::PyGaussianMixture;
+use crate::ioc::PyIocReport;
 use crate::mpc::{obstacles_from, PyMpc, PyPlan, PyReward};
 use lfd_core::io;
 use lfd_core::ioc::Iteration;
@@ -142,11 +142,11 @@ impl PyTaskModel {
         }
     }
 
-    /// The IOC report: the model file's section as written (JSON text).
-    fn report_json(&self) -> PyResult<String> {
-        guard(|| {
-            serde_json::to_string(&self.inner.report).map_err(|e| LfdError::Format(e.to_string()))
-        })
+    /// The IOC report (of the fit, or as read from the model file).
+    fn report(&self) -> PyIocReport {
+        PyIocReport {
+            inner: self.inner.report.clone(),
+        }
     }
 
     #[pyo3(signature = (start=None, goal=None))]

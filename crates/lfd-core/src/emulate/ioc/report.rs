@@ -14,10 +14,29 @@
 //!
 //! `(J^T J)^-1` is taken from the eigen-decomposition with `mu_j + 1e-14 mu_max` in place of
 //! `mu_j`, so that exactly flat directions stay finite.
+//!
+//! Model files keep the report ([`IocReport::from_stored`]). Those written before the prior and
+//! the termination status (still format version 1) lack `status`, `restarts` and the `prior_*`
+//! fields; they read as a fit without a prior (`prior_weight = prior_lambda = prior_loss = 0`,
+//! `prior_share = 0`, not prior-dominated, `prior_center` the winning start's `init`), no
+//! restarts, and the status the termination text names ([`Termination::of_description`]).
+//! A non-finite value is written as `null` (JSON has no NaN or infinity) and reads back as NaN.
 
 use super::loss::{Evaluation, Prior};
 use nalgebra::DMatrix;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
+use serde_json::{json, Value};
+
+/// A float written as `null` (non-finite) reads back as NaN.
+fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`nan_if_null`] for each entry.
+fn nans_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    let v = Vec::<Option<f64>>::deserialize(d)?;
+    Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
+}
 
 /// One L-BFGS iteration of one start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,8 +46,10 @@ pub struct Iteration {
     /// Iteration within the start (1-based).
     pub iteration: usize,
     /// Loss `L(theta)` (unscaled).
+    #[serde(deserialize_with = "nan_if_null")]
     pub loss: f64,
     /// Euclidean norm of `dL/dtheta` (unscaled).
+    #[serde(deserialize_with = "nan_if_null")]
     pub grad_norm: f64,
     /// Forward solves (MPC plans of one demo) so far, over all starts.
     pub n_forward: usize,
@@ -88,6 +109,27 @@ impl Termination {
         }
     }
 
+    /// The status a termination text of a report written before the status existed names:
+    /// the texts of [`Termination::describe`] and the older ones (`"line search stopped: a
+    /// trial point failed (...)"`); any other text was a line search that stopped.
+    pub fn of_description(text: &str) -> Self {
+        if text.starts_with("converged") {
+            Termination::Converged
+        } else if text == "maximum iterations reached" {
+            Termination::MaxIterations
+        } else if text == "stopped by the callback" {
+            Termination::Callback
+        } else if text == "zero gradient at the start" {
+            Termination::ZeroGradient
+        } else if text.starts_with("a trial point")
+            || text.starts_with("line search stopped: a trial point failed")
+        {
+            Termination::TrialPointFailed
+        } else {
+            Termination::LineSearchFailed
+        }
+    }
+
     /// The human-readable reason of a start that ended this way after `restarts` restarts;
     /// `detail` qualifies it (the error of the failed trial point, the line search's reason).
     pub fn describe(self, detail: Option<&str>, restarts: usize) -> String {
@@ -122,6 +164,7 @@ pub struct StartReport {
     /// Best log-parameters it reached.
     pub theta: Vec<f64>,
     /// Loss there.
+    #[serde(deserialize_with = "nan_if_null")]
     pub loss: f64,
     /// L-BFGS iterations.
     pub iterations: usize,
@@ -209,8 +252,10 @@ pub struct IocReport {
     /// The fitted log-parameters.
     pub theta: Vec<f64>,
     /// The loss there.
+    #[serde(deserialize_with = "nan_if_null")]
     pub loss: f64,
     /// Norm of the gradient there.
+    #[serde(deserialize_with = "nan_if_null")]
     pub grad_norm: f64,
     /// Forward solves in total.
     pub n_forward: usize,
@@ -228,25 +273,81 @@ pub struct IocReport {
     pub prior_loss: f64,
     /// Per component, the prior's share of the curvature in that direction,
     /// `lambda / (lambda + s_k^2)` with `s_k` the profile sensitivity of the data term.
+    #[serde(deserialize_with = "nans_if_null")]
     pub prior_share: Vec<f64>,
     /// Components whose value the prior rather than the demos sets (`prior_share > 0.5`).
     pub prior_dominated: Vec<bool>,
     /// Seconds for the whole fit.
     pub wall_time: f64,
     /// Root-mean-square residual per coordinate at the solution (metres).
+    #[serde(deserialize_with = "nan_if_null")]
     pub rms_residual: f64,
     /// Eigenvalues of `J^T J` at the solution, descending.
+    #[serde(deserialize_with = "nans_if_null")]
     pub gn_eigenvalues: Vec<f64>,
     /// Matching unit eigenvectors (columns).
     pub gn_eigenvectors: DMatrix<f64>,
     /// Profile sensitivity `1 / sqrt((J^T J)^-1_kk)` per component.
+    #[serde(deserialize_with = "nans_if_null")]
     pub sensitivity: Vec<f64>,
     /// `sensitivity / sqrt(lambda_max)`.
+    #[serde(deserialize_with = "nans_if_null")]
     pub relative_sensitivity: Vec<f64>,
     /// Approximate standard error of each log-parameter, `rms_residual sqrt((J^T J)^-1_kk)`.
+    #[serde(deserialize_with = "nans_if_null")]
     pub std_error: Vec<f64>,
     /// Whether each component is well determined by the data.
     pub well_determined: Vec<bool>,
+}
+
+/// Fills in, in place, the fields a report written before the prior and the termination status
+/// lacks (see the module docs); a report of today's form is left as is.
+fn upgrade(v: &mut Value) {
+    let Some(r) = v.as_object_mut() else { return };
+    let mut best_init = None;
+    if let Some(Value::Array(starts)) = r.get_mut("starts") {
+        for st in starts.iter_mut().filter_map(Value::as_object_mut) {
+            st.entry("restarts").or_insert(json!(0));
+            if !st.contains_key("status") {
+                if let Some(t) = st.get("termination").and_then(Value::as_str) {
+                    let status = Termination::of_description(t).name();
+                    st.insert("status".into(), json!(status));
+                }
+            }
+        }
+        let best = r.get("best_start").and_then(Value::as_u64).unwrap_or(0) as usize;
+        if let Some(Value::Array(starts)) = r.get("starts") {
+            best_init = starts.get(best).and_then(|st| st.get("init")).cloned();
+        }
+    }
+    if !r.contains_key("status") {
+        if let Some(t) = r.get("termination").and_then(Value::as_str) {
+            let status = Termination::of_description(t).name();
+            r.insert("status".into(), json!(status));
+        }
+    }
+    let n = r
+        .get("components")
+        .and_then(Value::as_array)
+        .map_or(0, Vec::len);
+    for key in ["prior_weight", "prior_lambda", "prior_loss"] {
+        r.entry(key).or_insert(json!(0.0));
+    }
+    r.entry("prior_share").or_insert(json!(vec![0.0; n]));
+    r.entry("prior_dominated").or_insert(json!(vec![false; n]));
+    if !r.contains_key("prior_center") {
+        let center = best_init.unwrap_or_else(|| r.get("theta").cloned().unwrap_or(json!([])));
+        r.insert("prior_center".into(), center);
+    }
+}
+
+impl IocReport {
+    /// A report read from its stored form (a model file's `"report"`), of today's form or an
+    /// older one (the module docs say how the missing fields read).
+    pub fn from_stored(mut v: Value) -> Result<Self, serde_json::Error> {
+        upgrade(&mut v);
+        serde_json::from_value(v)
+    }
 }
 
 /// What the driver hands over to build the report.
@@ -349,5 +450,101 @@ mod tests {
             let json = serde_json::to_string(&t).unwrap();
             assert_eq!(json, format!("\"{}\"", t.name()));
         }
+    }
+
+    /// A report of the form written before the prior and the status (format version 1).
+    fn old_report() -> Value {
+        json!({
+            "components": ["Q[0]", "R_inv[\"m\"][0]"],
+            "iterations": [{"start": 0, "iteration": 1, "loss": 2.0, "grad_norm": 0.5,
+                            "n_forward": 3, "elapsed": 0.1, "theta": [1.0, 2.0]}],
+            "starts": [
+                {"init": [0.0, 0.0], "theta": [1.0, 2.0], "loss": 2.0, "iterations": 1,
+                 "n_forward": 3, "termination": "maximum iterations reached", "wall_time": 0.1},
+                {"init": [0.5, -0.5], "theta": [1.5, 2.5], "loss": 1.0, "iterations": 4,
+                 "n_forward": 9, "termination": "line search stopped: a trial point failed (x)",
+                 "wall_time": 0.2}
+            ],
+            "best_start": 1, "theta": [1.5, 2.5], "loss": 1.0, "grad_norm": 0.25,
+            "n_forward": 12, "termination": "line search stopped: a trial point failed (x)",
+            "wall_time": 0.3, "rms_residual": 0.01,
+            "gn_eigenvalues": [4.0, 1.0], "gn_eigenvectors": [[1.0, 0.0, 0.0, 1.0], 2, 2],
+            "sensitivity": [2.0, 1.0], "relative_sensitivity": [1.0, 0.5],
+            "std_error": [0.005, null], "well_determined": [true, true]
+        })
+    }
+
+    #[test]
+    fn a_report_without_the_prior_and_the_status_reads_as_a_fit_without_a_prior() {
+        let v = old_report();
+        assert!(serde_json::from_value::<IocReport>(v.clone()).is_err());
+        let r = IocReport::from_stored(v).unwrap();
+        assert_eq!(r.status, Termination::TrialPointFailed);
+        assert_eq!(r.starts[0].status, Termination::MaxIterations);
+        assert_eq!(r.starts[1].status, Termination::TrialPointFailed);
+        assert!(r.starts.iter().all(|s| s.restarts == 0));
+        assert_eq!(
+            (r.prior_weight, r.prior_lambda, r.prior_loss),
+            (0.0, 0.0, 0.0)
+        );
+        assert_eq!(r.prior_center, vec![0.5, -0.5]); // the winning start's init
+        assert_eq!(r.prior_share, vec![0.0, 0.0]);
+        assert_eq!(r.prior_dominated, vec![false, false]);
+        assert_eq!(r.std_error[0], 0.005);
+        assert!(r.std_error[1].is_nan()); // written as null
+        assert_eq!(r.gn_eigenvectors, DMatrix::<f64>::identity(2, 2));
+        // Written back in today's form, it reads again unchanged (NaN aside).
+        let again = IocReport::from_stored(serde_json::to_value(&r).unwrap()).unwrap();
+        assert_eq!(again.prior_center, r.prior_center);
+        assert_eq!(again.status, r.status);
+        assert_eq!(again.std_error[0], r.std_error[0]);
+    }
+
+    #[test]
+    fn a_report_of_todays_form_is_read_as_written() {
+        let mut v = old_report();
+        let r0 = IocReport::from_stored(v.clone()).unwrap();
+        let o = v.as_object_mut().unwrap();
+        o.insert("status".into(), json!("callback"));
+        o.insert("prior_weight".into(), json!(1e-6));
+        o.insert("prior_lambda".into(), json!(2e-8));
+        o.insert("prior_loss".into(), json!(3e-9));
+        o.insert("prior_center".into(), json!([7.0, 8.0]));
+        o.insert("prior_share".into(), json!([0.9, 0.1]));
+        o.insert("prior_dominated".into(), json!([true, false]));
+        let r = IocReport::from_stored(v).unwrap();
+        assert_eq!(r.status, Termination::Callback);
+        assert_eq!(
+            (r.prior_weight, r.prior_lambda, r.prior_loss),
+            (1e-6, 2e-8, 3e-9)
+        );
+        assert_eq!(r.prior_center, vec![7.0, 8.0]);
+        assert_eq!(r.prior_share, vec![0.9, 0.1]);
+        assert_eq!(r.prior_dominated, vec![true, false]);
+        assert_eq!(r.starts, r0.starts);
+    }
+
+    #[test]
+    fn termination_of_description_inverts_describe() {
+        for t in [
+            Termination::Converged,
+            Termination::MaxIterations,
+            Termination::Callback,
+            Termination::ZeroGradient,
+            Termination::LineSearchFailed,
+            Termination::TrialPointFailed,
+        ] {
+            for (detail, restarts) in [(None, 0), (Some("why"), 2)] {
+                let text = t.describe(detail, restarts);
+                if t == Termination::LineSearchFailed && detail.is_some() {
+                    continue; // the line search's own reason: any text
+                }
+                assert_eq!(Termination::of_description(&text), t, "{text}");
+            }
+        }
+        assert_eq!(
+            Termination::of_description("line search failed: no descent"),
+            Termination::LineSearchFailed
+        );
     }
 }
