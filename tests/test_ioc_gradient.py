@@ -219,12 +219,12 @@ def test_bad_input_is_rejected_clearly():
     short = demos + [lfd.Demo(demos[0].points[:-5], demos[0].obstacles)]
     with pytest.raises(ValueError, match=r"`demos\[3\]`"):
         ioc.fit(short, nom)
-    # NaN in a demo: rejected by lfd.Demo, and by the core for raw arrays
+    # NaN in a demo: rejected by lfd.Demo, and by the core's fit for a core Demo of raw arrays
     bad = demos[0].points.copy()
     bad[5, 1] = np.nan
     with pytest.raises(ValueError, match="`points`"):
         lfd.Demo(bad, demos[0].obstacles)
-    raw = [(bad, np.array([demos[0].obstacles[0].position]), ["marker"])]
+    raw = [lfd._core.Demo(bad, np.array([demos[0].obstacles[0].position]), ["marker"])]
     with pytest.raises(ValueError, match=r"demos\[0\]"):
         lfd._core.ioc_fit(raw, [nom], lfd._core.IocParams(["marker"], mpc._params()))
     with pytest.raises(ValueError, match="`nominal`"):

@@ -114,6 +114,34 @@ def test_matrices_theta_and_serialisation():
     assert "marker" in repr(a)
 
 
+def test_the_core_checks_each_diagonal_once_naming_it():
+    """Q and every R_inv[c] are checked by the core's Reward (shape, diagonal, p, finite, positive)."""
+    r = lfd.Reward(Q=[2.0, 3.0], R_inv={"cup": np.diag([4.0, 5.0]), "box": [6.0, 7.0]})
+    assert r.classes == ("cup", "box")
+    np.testing.assert_array_equal(r.R_inv["cup"], [4.0, 5.0])
+    np.testing.assert_array_equal(r.theta, np.log([2.0, 3.0, 4.0, 5.0, 6.0, 7.0]))
+    cases = [
+        ({"cup": [[4.0, 1.0], [0.0, 5.0]]}, 'R_inv\\["cup"\\].*diagonal'),
+        ({"cup": [[4.0, 0.0, 0.0], [0.0, 5.0, 0.0]]}, 'R_inv\\["cup"\\].*\\(2, 3\\)'),
+        ({"cup": np.diag([1.0, 2.0, 3.0])}, 'R_inv\\["cup"\\].*\\(2,\\)'),
+        ({"cup": [[[1.0]]]}, 'R_inv\\["cup"\\]'),
+        ({"cup": [1.0, 1.0], "box": [1.0, -2.0]}, 'R_inv\\["box"\\].*positive'),
+        ({"": [1.0, 1.0]}, "`R_inv`.*non-empty"),
+    ]
+    for r_inv, match in cases:
+        with pytest.raises(ValueError, match=match):
+            lfd.Reward(Q=[1.0, 1.0], R_inv=r_inv)
+    with pytest.raises(ValueError, match="`Q`.*diagonal"):
+        lfd.Reward(Q=[[1.0, 0.0], [np.nan, 1.0]])
+    with pytest.raises(TypeError, match='R_inv\\["cup"\\]'):
+        lfd.Reward(Q=[1.0, 1.0], R_inv={"cup": "ab"})
+    # a copy: the caller's arrays stay writable and unchanged; the reward's are read-only
+    q = np.array([1.0, 2.0])
+    r = lfd.Reward(Q=q)
+    q[0] = 5.0
+    assert r.Q[0] == 1.0 and not r.Q.flags.writeable
+
+
 def test_bad_input_names_the_argument():
     with pytest.raises(ValueError, match="`Q`"):
         lfd.Reward(Q=[200, 0], R_inv={})
@@ -125,11 +153,11 @@ def test_bad_input_names_the_argument():
         lfd.Reward(Q=[[1, 2], [0, 1]], R_inv={})
     with pytest.raises(ValueError, match="`Q`"):
         lfd.Reward(Q=[1, 2, 3, 4], R_inv={})
-    with pytest.raises(ValueError, match="R_inv\\['cup'\\]"):
+    with pytest.raises(ValueError, match='R_inv\\["cup"\\]'):
         lfd.Reward(Q=[1, 1], R_inv={"cup": [1, 0]})
-    with pytest.raises(ValueError, match="R_inv\\['cup'\\]"):
+    with pytest.raises(ValueError, match='R_inv\\["cup"\\]'):
         lfd.Reward(Q=[1, 1], R_inv={"cup": [1, np.inf]})
-    with pytest.raises(ValueError, match="R_inv\\['cup'\\]"):
+    with pytest.raises(ValueError, match='R_inv\\["cup"\\]'):
         lfd.Reward(Q=[1, 1], R_inv={"cup": [1, 1, 1]})
     with pytest.raises(TypeError, match="R_inv"):
         lfd.Reward(Q=[1, 1], R_inv=[1, 1])

@@ -205,3 +205,15 @@ def array(
     if finite and not np.all(np.isfinite(a)):
         raise ValueError(f"`{name}` contains NaN or infinite values")
     return a
+
+
+def store(obj, args: dict) -> None:
+    """Stores an estimator's ``__init__`` arguments on it unchanged (scikit-learn's contract).
+
+    Called as ``_check.store(self, locals())``, the first statement of an ``__init__`` with an
+    explicit signature (which ``get_params`` and ``sklearn.base.clone`` read), so that ``locals()``
+    holds only the arguments.
+    """
+    for name, value in args.items():
+        if name not in ("self", "__class__"):
+            setattr(obj, name, value)

@@ -337,7 +337,7 @@ class PoseGmm:
 # built and checked once by the core.
 
 class Reward:
-    def __init__(self, q: np.ndarray, classes: list[str], r_inv: np.ndarray) -> None: ...
+    def __init__(self, q: np.ndarray, classes: list[str], r_inv: list[np.ndarray]) -> None: ...
     @staticmethod
     def from_theta(theta: np.ndarray, classes: list[str]) -> Reward: ...
     @property
@@ -605,25 +605,23 @@ class IocEvaluation:
     def n_residuals(self) -> int: ...
 
 def ioc_fit(
-    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    demos: list[Demo],
     nominals: list[np.ndarray],
     params: IocParams,
     callback: Callable[[IocIteration], object] | None = None,
 ) -> IocReport: ...
 def ioc_evaluate(
     theta: np.ndarray,
-    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    demos: list[Demo],
     nominals: list[np.ndarray],
     params: IocParams,
 ) -> IocEvaluation: ...
 def ioc_initial_theta(
-    demos: list[tuple[np.ndarray, np.ndarray, list[str]]],
+    demos: list[Demo],
     nominals: list[np.ndarray],
     classes: list[str],
 ) -> np.ndarray: ...
-def reward_to_theta(
-    q: np.ndarray, reward_classes: list[str], r_inv: np.ndarray, classes: list[str], name: str
-) -> NDArray[np.float64]: ...
+def reward_to_theta(reward: Reward, classes: list[str], name: str) -> NDArray[np.float64]: ...
 
 
 # ---- task / io -------------------------------------------------------------

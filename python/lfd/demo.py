@@ -125,6 +125,12 @@ class Demo:
         """Spatial dimension p."""
         return self.points.shape[1]
 
+    def _to_core(self) -> _core.Demo:
+        """The core's Demo (points and obstacles; the orientations stay on the Python side)."""
+        n = len(self.obstacles)
+        pos = np.array([o.position for o in self.obstacles], dtype=float).reshape(n, self.dim)
+        return _core.Demo(self.points, pos, [o.cls for o in self.obstacles])
+
     def __len__(self) -> int:
         return self.points.shape[0]
 

@@ -167,20 +167,7 @@ class DMP:
         rest_at_end=False,
     ):
         # scikit-learn's contract: store the arguments unchanged; fit() checks them (the core).
-        self.n_basis = n_basis
-        self.formulation = formulation
-        self.alpha_z = alpha_z
-        self.beta_z = beta_z
-        self.alpha_s = alpha_s
-        self.overlap = overlap
-        self.widths = widths
-        self.integrator = integrator
-        self.substeps = substeps
-        self.regression = regression
-        self.ridge = ridge
-        self.n_threads = n_threads
-        self.reach_goal = reach_goal
-        self.rest_at_end = rest_at_end
+        _check.store(self, locals())
 
     @classmethod
     def movement_primitives_compatible(cls, n_basis=10, smooth_scaling=False, n_threads=None):

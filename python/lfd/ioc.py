@@ -162,22 +162,18 @@ class IOCReport:
         )
 
 
-def _demos(demos, p: int | None = None):
+def _demos(demos) -> list:
+    """``demos`` checked to be a non-empty sequence of lfd.Demo."""
     if isinstance(demos, Demo):
         raise TypeError("`demos` must be a sequence of lfd.Demo, got a single Demo")
     if isinstance(demos, (str, bytes)) or not isinstance(demos, Sequence):
         raise TypeError(f"`demos` must be a sequence of lfd.Demo, got {type(demos).__name__}")
     if len(demos) == 0:
         raise ValueError("`demos` is empty: give at least one demonstration")
-    out = []
     for i, d in enumerate(demos):
         if not isinstance(d, Demo):
             raise TypeError(f"`demos[{i}]` must be an lfd.Demo, got {type(d).__name__}")
-        if p is not None and d.dim != p:
-            raise ValueError(f"`demos[{i}]` has p = {d.dim}, the nominal path has p = {p}")
-        pos = np.array([o.position for o in d.obstacles], dtype=float).reshape(len(d.obstacles), d.dim)
-        out.append((np.ascontiguousarray(d.points), pos, [o.cls for o in d.obstacles]))
-    return out
+    return list(demos)
 
 
 def _nominals(nominal, n_demos: int):
@@ -325,8 +321,7 @@ class IOC:
         """Log-parameters from an lfd.Reward (packed by the core, in the order of ``classes``) or
         an array of them (checked by the core)."""
         if isinstance(value, Reward):
-            q, reward_classes, r_inv = value._core()
-            return _core.reward_to_theta(q, reward_classes, r_inv, list(classes), name)
+            return _core.reward_to_theta(value._core_reward(), list(classes), name)
         if isinstance(value, (str, bytes)):
             raise TypeError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters")
         # as float64 without silent coercion (complex, strings: TypeError); values checked by the core
@@ -334,13 +329,14 @@ class IOC:
 
     @staticmethod
     def _prepare(demos, nominal):
-        dm = _demos(demos)
-        noms = _nominals(nominal, len(dm))
+        """The core's Demos and the nominal path(s), of one dimension."""
+        demos = _demos(demos)
+        noms = _nominals(nominal, len(demos))
         p = noms[0].shape[1]
-        for i, d in enumerate(dm):
-            if d[0].shape[1] != p:
-                raise ValueError(f"`demos[{i}]` has p = {d[0].shape[1]}, the nominal path has p = {p}")
-        return dm, noms
+        for i, d in enumerate(demos):
+            if d.dim != p:
+                raise ValueError(f"`demos[{i}]` has p = {d.dim}, the nominal path has p = {p}")
+        return [d._to_core() for d in demos], noms
 
     def fit(self, demos, nominal, callback=None) -> Reward:
         """Fits :math:`Q` and each class's :math:`R_c^{-1}` to the demos.

@@ -96,21 +96,8 @@ class CartesianDMP:
         rest_at_end=False,
         orientation_substeps=None,
     ):
-        self.n_basis = n_basis
-        self.formulation = formulation
-        self.alpha_z = alpha_z
-        self.beta_z = beta_z
-        self.alpha_s = alpha_s
-        self.overlap = overlap
-        self.widths = widths
-        self.integrator = integrator
-        self.substeps = substeps
-        self.regression = regression
-        self.ridge = ridge
-        self.n_threads = n_threads
-        self.reach_goal = reach_goal
-        self.rest_at_end = rest_at_end
-        self.orientation_substeps = orientation_substeps
+        # as DMP: the arguments stored unchanged, checked by fit (scikit-learn's contract)
+        _check.store(self, locals())
 
     @classmethod
     def movement_primitives_compatible(cls, n_basis=10, smooth_scaling=False, orientation_substeps=10):

@@ -23,31 +23,6 @@ from .demo import Obstacle
 __all__ = ["Reward"]
 
 
-def _diagonal(value, name: str, p: int | None = None) -> np.ndarray:
-    """A positive diagonal given as shape (p,) or as a diagonal (p, p) matrix."""
-    arr = _check.array(name, value)
-    if arr.ndim == 2:
-        if arr.shape[0] != arr.shape[1]:
-            raise ValueError(f"`{name}` must be (p,) or a diagonal (p, p) matrix, got shape {arr.shape}")
-        off = arr - np.diag(np.diag(arr))
-        if np.any(off != 0.0):
-            raise ValueError(f"`{name}` must be diagonal (lfd's Q and R_inv are diagonal)")
-        arr = np.diag(arr).copy()
-    elif arr.ndim != 1:
-        raise ValueError(f"`{name}` must be (p,) or a diagonal (p, p) matrix, got ndim {arr.ndim}")
-    if arr.shape[0] not in (2, 3):
-        raise ValueError(f"`{name}` must have p = 2 or 3 entries, got {arr.shape[0]}")
-    if p is not None and arr.shape[0] != p:
-        raise ValueError(f"`{name}` has {arr.shape[0]} entries, but Q has p = {p}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` contains NaN or infinite values")
-    if np.any(arr <= 0.0):
-        raise ValueError(f"`{name}` entries must be positive, got {arr.tolist()}")
-    arr = np.ascontiguousarray(arr)
-    arr.setflags(write=False)
-    return arr
-
-
 def _point(value, name: str) -> np.ndarray:
     """A point as a 1-D array (its length is checked by the core)."""
     return _check.array(name, value, 1)
@@ -122,31 +97,32 @@ class Reward:
     """
 
     def __init__(self, Q, R_inv: Mapping | None = None):
-        q = _diagonal(Q, "Q")
+        # types here; shapes and values (positive, finite, diagonal, p = 2 or 3) in the core
+        q = _check.array("Q", Q)
         if R_inv is None:
             R_inv = {}
         if not isinstance(R_inv, Mapping):
             raise TypeError(f"`R_inv` must be a dict of class name -> diagonal, got {type(R_inv).__name__}")
-        r = {}
-        for c, v in R_inv.items():
+        for c in R_inv:
             if not isinstance(c, str):
                 raise TypeError(f"`R_inv` keys must be class names (str), got {type(c).__name__}")
-            if not c:
-                raise ValueError("`R_inv` class names must be non-empty")
-            r[c] = _diagonal(v, f"R_inv[{c!r}]", q.shape[0])
-        self._q = q
-        self._r = r
-        p = q.shape[0]
-        rm = np.array([r[c] for c in r], dtype=float).reshape(len(r), p)
-        self._obj = _core.Reward(q, list(r), rm)
+        rows = [_check.array(f'R_inv["{c}"]', v) for c, v in R_inv.items()]
+        self._set(_core.Reward(q, list(R_inv), rows))
+
+    def _set(self, core) -> None:
+        """Holds the core reward (``lfd._core.Reward``) and read-only copies of its diagonals."""
+        q = core.q
+        q.setflags(write=False)
+        r = {}
+        for c, row in zip(core.classes, core.r_inv):
+            row = np.ascontiguousarray(row)
+            row.setflags(write=False)
+            r[c] = row
+        self._q, self._r, self._obj = q, r, core
 
     def _core_reward(self):
         """The core reward (``lfd._core.Reward``), built and checked once."""
         return self._obj
-
-    def _core(self):
-        """``(Q, classes, R_inv rows)``, the arrays the ioc and task bindings take."""
-        return self._obj.q, self._obj.classes, self._obj.r_inv
 
     @property
     def Q(self) -> np.ndarray:
@@ -195,14 +171,7 @@ class Reward:
     def _wrap(cls, core) -> Reward:
         """The reward of a core reward (``lfd._core.Reward``), without rebuilding it."""
         self = cls.__new__(cls)
-        q = core.q
-        q.setflags(write=False)
-        r = {}
-        for c, row in zip(core.classes, core.r_inv):
-            row = np.ascontiguousarray(row)
-            row.setflags(write=False)
-            r[c] = row
-        self._q, self._r, self._obj = q, r, core
+        self._set(core)
         return self
 
     def _eval(self, what, x, nominal_point, obstacles):

@@ -172,7 +172,7 @@ def _demos_arg(demos, name: str = "demos"):
         if not isinstance(d, Demo):
             raise TypeError(f"`{name}` must hold lfd.Demo objects, got {type(d).__name__}")
     # each Demo's obstacles have its dimension; the core checks that the demos agree
-    core = [_core.Demo(d.points, *_obstacle_arrays(d.obstacles, name, d.dim)) for d in demos]
+    core = [d._to_core() for d in demos]
     return demos, core
 
 

@@ -103,6 +103,19 @@ impl PyGaussianMixture {
         *cache = Some(g.clone());
         Ok(g)
     }
+
+    /// `f(mixture, x)` on the rows of `x` with `n_threads` threads (None: all), the GIL released.
+    fn on_rows<T: Send>(
+        &self,
+        py: Python<'_>,
+        x: &PyReadonlyArray2<'_, f64>,
+        n_threads: Option<Int<usize>>,
+        f: impl FnOnce(&GaussianMixture, &DMatrix<f64>) -> lfd_core::Result<T> + Send,
+    ) -> PyResult<T> {
+        let x = matrix(x);
+        let n_threads = opt_int(n_threads, "n_threads")?;
+        run(py, || with_threads(n_threads, || f(&self.inner, &x))?)
+    }
 }
 
 #[pymethods]
@@ -172,12 +185,7 @@ impl PyGaussianMixture {
         x: PyReadonlyArray2<'py, f64>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = matrix(&x);
-        let n_threads = opt_int(n_threads, "n_threads")?;
-        let r = run(py, || {
-            with_threads(n_threads, || self.inner.score_samples(&x))?
-        });
-        let v = r?;
+        let v = self.on_rows(py, &x, n_threads, |m, x| m.score_samples(x))?;
         Ok(PyArray1::from_slice(py, v.as_slice()))
     }
 
@@ -188,12 +196,8 @@ impl PyGaussianMixture {
         x: PyReadonlyArray2<'py, f64>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let x = matrix(&x);
-        let n_threads = opt_int(n_threads, "n_threads")?;
-        let r = run(py, || {
-            with_threads(n_threads, || self.inner.predict_proba(&x))?
-        });
-        Ok(array2(py, &r?))
+        let r = self.on_rows(py, &x, n_threads, |m, x| m.predict_proba(x))?;
+        Ok(array2(py, &r))
     }
 
     #[pyo3(signature = (x, n_threads = None))]
@@ -203,12 +207,8 @@ impl PyGaussianMixture {
         x: PyReadonlyArray2<'py, f64>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let x = matrix(&x);
-        let n_threads = opt_int(n_threads, "n_threads")?;
-        let r = run(py, || {
-            with_threads(n_threads, || self.inner.weighted_log_prob(&x))?
-        });
-        Ok(array2(py, &r?))
+        let r = self.on_rows(py, &x, n_threads, |m, x| m.weighted_log_prob(x))?;
+        Ok(array2(py, &r))
     }
 
     /// GMR conditioned on `in_dims` at the rows of `x_in`: a [`PyConditional`].
@@ -237,9 +237,7 @@ impl PyGaussianMixture {
         x: PyReadonlyArray2<'py, f64>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let x = matrix(&x);
-        let n_threads = opt_int(n_threads, "n_threads")?;
-        let r = run(py, || with_threads(n_threads, || self.inner.predict(&x))?)?;
+        let r = self.on_rows(py, &x, n_threads, |m, x| m.predict(x))?;
         Ok(PyArray1::from_vec(
             py,
             r.into_iter().map(|l| l as i64).collect(),
@@ -255,12 +253,8 @@ impl PyGaussianMixture {
         sample_weight: Option<PyReadonlyArray1<'_, f64>>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<f64> {
-        let x = matrix(&x);
         let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
-        let n_threads = opt_int(n_threads, "n_threads")?;
-        run(py, || {
-            with_threads(n_threads, || self.inner.score(&x, w.as_deref()))?
-        })
+        self.on_rows(py, &x, n_threads, |m, x| m.score(x, w.as_deref()))
     }
 
     /// Bayesian information criterion `-2 n L + p ln n` on the rows of `x`.
@@ -271,9 +265,7 @@ impl PyGaussianMixture {
         x: PyReadonlyArray2<'_, f64>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<f64> {
-        let x = matrix(&x);
-        let n_threads = opt_int(n_threads, "n_threads")?;
-        run(py, || with_threads(n_threads, || self.inner.bic(&x))?)
+        self.on_rows(py, &x, n_threads, |m, x| m.bic(x))
     }
 
     /// Akaike information criterion `-2 n L + 2 p` on the rows of `x`.
@@ -284,9 +276,7 @@ impl PyGaussianMixture {
         x: PyReadonlyArray2<'_, f64>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<f64> {
-        let x = matrix(&x);
-        let n_threads = opt_int(n_threads, "n_threads")?;
-        run(py, || with_threads(n_threads, || self.inner.aic(&x))?)
+        self.on_rows(py, &x, n_threads, |m, x| m.aic(x))
     }
 
     /// `(X (n, d), labels (n,))`, grouped by component.
@@ -351,8 +341,12 @@ pub struct PyGmmParams {
     inner: GmmParams,
 }
 
-#[pymethods]
-impl PyGmmParams {
+inner_getters!(PyGmmParams |p, py| {
+    n_components -> usize = p.n_components();
+    covariance_type -> &'static str = p.covariance_type().as_str();
+    seed -> u64 = p.seed();
+    n_threads -> Option<usize> = p.n_threads();
+}
     #[new]
     #[pyo3(signature = (
         n_components, *, covariance_type = "full", tol = 1e-3, reg_covar = 1e-6,
@@ -408,23 +402,6 @@ impl PyGmmParams {
         Ok(PyGmmParams { inner })
     }
 
-    #[getter]
-    fn n_components(&self) -> usize {
-        self.inner.n_components()
-    }
-    #[getter]
-    fn covariance_type(&self) -> &'static str {
-        self.inner.covariance_type().as_str()
-    }
-    #[getter]
-    fn seed(&self) -> u64 {
-        self.inner.seed()
-    }
-    #[getter]
-    fn n_threads(&self) -> Option<usize> {
-        self.inner.n_threads()
-    }
-
     /// Fits a mixture to the rows of `x` (GIL released, Ctrl-C answered between iterations).
     #[pyo3(signature = (x, sample_weight = None))]
     fn fit(
@@ -441,7 +418,7 @@ impl PyGmmParams {
         })?;
         Ok(PyGmmFit { inner })
     }
-}
+);
 
 /// A fit's mixture and EM diagnostics (the core's `GmmFit`).
 #[pyclass(module = "lfd._core", name = "GmmFit", frozen)]
@@ -506,8 +483,14 @@ pub struct PyNominalParams {
     inner: NominalParams,
 }
 
-#[pymethods]
-impl PyNominalParams {
+inner_getters!(PyNominalParams |p, py| {
+    n_components -> usize = p.gmm().n_components();
+    exclude_radius -> f64 = p.exclude_radius();
+    soft_exclusion -> bool = p.soft_exclusion();
+    n_samples -> Option<usize> = p.n_samples();
+    seed -> u64 = p.gmm().seed();
+    n_threads -> Option<usize> = p.gmm().n_threads();
+}
     #[new]
     #[pyo3(signature = (
         n_components, *, exclude_radius = 0.0, soft_exclusion = false, n_samples = None,
@@ -538,32 +521,7 @@ impl PyNominalParams {
         })?;
         Ok(PyNominalParams { inner })
     }
-
-    #[getter]
-    fn n_components(&self) -> usize {
-        self.inner.gmm().n_components()
-    }
-    #[getter]
-    fn exclude_radius(&self) -> f64 {
-        self.inner.exclude_radius()
-    }
-    #[getter]
-    fn soft_exclusion(&self) -> bool {
-        self.inner.soft_exclusion()
-    }
-    #[getter]
-    fn n_samples(&self) -> Option<usize> {
-        self.inner.n_samples()
-    }
-    #[getter]
-    fn seed(&self) -> u64 {
-        self.inner.gmm().seed()
-    }
-    #[getter]
-    fn n_threads(&self) -> Option<usize> {
-        self.inner.gmm().n_threads()
-    }
-}
+);
 
 /// The mimic tier's result (the core's `NominalPath`).
 #[pyclass(module = "lfd._core", name = "NominalPath", frozen)]

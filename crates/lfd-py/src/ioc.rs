@@ -2,38 +2,20 @@
 //! core), the report as `IocReport` with its `IocIteration`s and `IocStart`s, the loss as
 //! `IocEvaluation`.
 //!
-//! Demos arrive as `(points (T, p), obstacle positions (n, p), obstacle classes)`, the nominal
-//! as a list of one array or one per demo, the MPC settings as the dict of `lfd.MPC` (until the
-//! MPC binding has its own class).
+//! Demos arrive as `lfd._core.Demo`s, the nominal as a list of one array or one per demo, the MPC
+//! settings inside `IocParams` as an `Mpc`.
 
 use crate::convert::{matrix, to_array2, Int};
+use crate::data::{demos_of, PyDemo};
 use crate::error::{guard, run, run_raw};
-use crate::mpc::{obstacles_from, reward_from, PyMpc};
-use lfd_core::ioc::{
-    self, Demo, Evaluation, GradientMode, IocParams, IocReport, Iteration, StartReport,
-};
+use crate::mpc::{PyMpc, PyReward};
+use lfd_core::ioc::{self, Evaluation, GradientMode, IocParams, IocReport, Iteration, StartReport};
 use nalgebra::DMatrix;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::conversion::FromPyObjectOwned;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyString};
-
-type PyDemo<'py> = (
-    PyReadonlyArray2<'py, f64>,
-    PyReadonlyArray2<'py, f64>,
-    Vec<String>,
-);
-
-fn demos_from(demos: &[PyDemo<'_>]) -> PyResult<Vec<Demo>> {
-    demos
-        .iter()
-        .map(|(pts, pos, cls)| {
-            let obs = obstacles_from(pos, cls)?;
-            guard(|| Ok(Demo::new(matrix(pts), obs)))
-        })
-        .collect()
-}
 
 fn nominals_from(nominals: &[PyReadonlyArray2<'_, f64>]) -> Vec<DMatrix<f64>> {
     nominals.iter().map(matrix).collect()
@@ -84,8 +66,21 @@ pub struct PyIocParams {
     pub inner: IocParams,
 }
 
-#[pymethods]
-impl PyIocParams {
+inner_getters!(PyIocParams |p, py| {
+    classes -> Vec<String> = p.classes().to_vec();
+    n_starts -> usize = p.n_starts();
+    seed -> u64 = p.seed();
+    max_iter -> usize = p.max_iter();
+    gradient -> &'static str = p.gradient().name();
+    init -> Option<Bound<'py, PyArray1<f64>>> = p.init().map(|v| PyArray1::from_slice(py, v));
+    n_threads -> Option<usize> = p.n_threads();
+    first_step -> f64 = p.first_step();
+    start_spread -> f64 = p.start_spread();
+    fd_step -> f64 = p.fd_step();
+    gtol -> f64 = p.gtol();
+    identifiability_threshold -> f64 = p.identifiability_threshold();
+    prior_weight -> f64 = p.prior_weight();
+}
     #[new]
     #[pyo3(signature = (classes, mpc, *, n_starts=None, seed=None, max_iter=None, gradient=None,
         init=None, n_threads=None, first_step=None, start_spread=None, fd_step=None, gtol=None,
@@ -185,60 +180,7 @@ impl PyIocParams {
             },
         })
     }
-
-    #[getter]
-    fn classes(&self) -> Vec<String> {
-        self.inner.classes().to_vec()
-    }
-    #[getter]
-    fn n_starts(&self) -> usize {
-        self.inner.n_starts()
-    }
-    #[getter]
-    fn seed(&self) -> u64 {
-        self.inner.seed()
-    }
-    #[getter]
-    fn max_iter(&self) -> usize {
-        self.inner.max_iter()
-    }
-    #[getter]
-    fn gradient(&self) -> &'static str {
-        self.inner.gradient().name()
-    }
-    #[getter]
-    fn init<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
-        self.inner.init().map(|v| PyArray1::from_slice(py, v))
-    }
-    #[getter]
-    fn n_threads(&self) -> Option<usize> {
-        self.inner.n_threads()
-    }
-    #[getter]
-    fn first_step(&self) -> f64 {
-        self.inner.first_step()
-    }
-    #[getter]
-    fn start_spread(&self) -> f64 {
-        self.inner.start_spread()
-    }
-    #[getter]
-    fn fd_step(&self) -> f64 {
-        self.inner.fd_step()
-    }
-    #[getter]
-    fn gtol(&self) -> f64 {
-        self.inner.gtol()
-    }
-    #[getter]
-    fn identifiability_threshold(&self) -> f64 {
-        self.inner.identifiability_threshold()
-    }
-    #[getter]
-    fn prior_weight(&self) -> f64 {
-        self.inner.prior_weight()
-    }
-}
+);
 
 /// One L-BFGS iteration (the callback's argument, and `IocReport.iterations`).
 #[pyclass(module = "lfd._core", name = "IocIteration", frozen)]
@@ -348,12 +290,12 @@ inner_getters!(PyIocEvaluation |ev, py| {
 #[pyo3(signature = (demos, nominals, params, callback=None))]
 fn ioc_fit<'py>(
     py: Python<'py>,
-    demos: Vec<PyDemo<'py>>,
+    demos: Vec<PyRef<'py, PyDemo>>,
     nominals: Vec<PyReadonlyArray2<'py, f64>>,
     params: &PyIocParams,
     callback: Option<Py<PyAny>>,
 ) -> PyResult<PyIocReport> {
-    let demos = demos_from(&demos)?;
+    let demos = demos_of(&demos);
     let noms = nominals_from(&nominals);
     let params = params.inner.clone();
     let (progress, watch) = crate::progress::adapt(callback, |py, it: &Iteration| {
@@ -369,11 +311,11 @@ fn ioc_fit<'py>(
 fn ioc_evaluate<'py>(
     py: Python<'py>,
     theta: PyReadonlyArray1<'py, f64>,
-    demos: Vec<PyDemo<'py>>,
+    demos: Vec<PyRef<'py, PyDemo>>,
     nominals: Vec<PyReadonlyArray2<'py, f64>>,
     params: &PyIocParams,
 ) -> PyResult<PyIocEvaluation> {
-    let demos = demos_from(&demos)?;
+    let demos = demos_of(&demos);
     let noms = nominals_from(&nominals);
     let theta: Vec<f64> = theta.as_array().iter().cloned().collect();
     let params = &params.inner;
@@ -385,11 +327,11 @@ fn ioc_evaluate<'py>(
 #[pyfunction]
 fn ioc_initial_theta<'py>(
     py: Python<'py>,
-    demos: Vec<PyDemo<'py>>,
+    demos: Vec<PyRef<'py, PyDemo>>,
     nominals: Vec<PyReadonlyArray2<'py, f64>>,
     classes: Vec<String>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let demos = demos_from(&demos)?;
+    let demos = demos_of(&demos);
     let noms = nominals_from(&nominals);
     Ok(PyArray1::from_vec(
         py,
@@ -397,21 +339,18 @@ fn ioc_initial_theta<'py>(
     ))
 }
 
-/// The log-parameters of the reward `(q, reward_classes, r_inv)` with the classes in the order
-/// of `classes` (errors name `name`).
+/// The log-parameters of `reward` with the classes in the order of `classes` (errors name
+/// `name`).
 #[pyfunction]
 fn reward_to_theta<'py>(
     py: Python<'py>,
-    q: PyReadonlyArray1<'py, f64>,
-    reward_classes: Vec<String>,
-    r_inv: PyReadonlyArray2<'py, f64>,
+    reward: PyRef<'py, PyReward>,
     classes: Vec<String>,
     name: &str,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let reward = reward_from(&q, &reward_classes, &r_inv)?;
     Ok(PyArray1::from_vec(
         py,
-        guard(|| ioc::reward_theta(&reward, &classes, name))?,
+        guard(|| ioc::reward_theta(&reward.inner, &classes, name))?,
     ))
 }
 

@@ -12,33 +12,17 @@ use crate::convert::{matrix, opt_int, to_array1, to_array2, Int};
 use crate::error::{guard, run_interruptible, run_sized};
 use lfd_core::frame::Frame;
 use lfd_core::mpc::{self, MpcParams, Plan, StepSolver};
-use lfd_core::reward::{Obstacle, Reward};
+use lfd_core::reward::{self, Obstacle, Reward};
 use nalgebra::DMatrix;
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-/// The core reward from its Python parts.
-pub fn reward_from(
-    q: &PyReadonlyArray1<'_, f64>,
-    classes: &[String],
-    r_inv: &PyReadonlyArray2<'_, f64>,
-) -> PyResult<Reward> {
-    let q: Vec<f64> = q.as_array().iter().cloned().collect();
-    let r = matrix(r_inv);
-    if r.nrows() != classes.len() {
-        return Err(PyValueError::new_err(format!(
-            "`R_inv` has {} rows for {} classes",
-            r.nrows(),
-            classes.len()
-        )));
-    }
-    let cl = classes
-        .iter()
-        .enumerate()
-        .map(|(c, name)| (name.clone(), r.row(c).iter().cloned().collect()))
-        .collect();
-    guard(|| Reward::new(q, cl))
+fn values(a: &PyReadonlyArrayDyn<'_, f64>) -> Vec<f64> {
+    a.as_array().iter().cloned().collect()
 }
 
 /// Core obstacles from `(positions (n, p), classes)`.
@@ -93,16 +77,34 @@ fn point(x: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
 
 #[pymethods]
 impl PyReward {
-    /// A reward with diagonal `q` (p,) and one row of `r_inv` (K, p) per class.
+    /// A reward with `q` and one `r_inv` per class, each its diagonal (p,) or a diagonal
+    /// (p, p) matrix; every check is the core's (`reward::diagonal`, `Reward::new`).
     #[new]
     fn new(
-        q: PyReadonlyArray1<'_, f64>,
+        q: PyReadonlyArrayDyn<'_, f64>,
         classes: Vec<String>,
-        r_inv: PyReadonlyArray2<'_, f64>,
+        r_inv: Vec<PyReadonlyArrayDyn<'_, f64>>,
     ) -> PyResult<Self> {
-        Ok(PyReward {
-            inner: reward_from(&q, &classes, &r_inv)?,
-        })
+        if r_inv.len() != classes.len() {
+            return Err(PyValueError::new_err(format!(
+                "`R_inv`: {} diagonals for {} classes",
+                r_inv.len(),
+                classes.len()
+            )));
+        }
+        let inner = guard(|| {
+            let q = reward::diagonal("Q", q.shape(), &values(&q))?;
+            let cl = classes
+                .iter()
+                .zip(&r_inv)
+                .map(|(c, r)| {
+                    let d = reward::diagonal(&format!("R_inv[{c:?}]"), r.shape(), &values(r))?;
+                    Ok((c.clone(), d))
+                })
+                .collect::<lfd_core::Result<Vec<_>>>()?;
+            Reward::new(q, cl)
+        })?;
+        Ok(PyReward { inner })
     }
 
     /// The reward of log-parameters `theta` (p (1 + K),) for `classes` (the core's packing).

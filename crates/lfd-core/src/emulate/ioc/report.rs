@@ -416,6 +416,15 @@ impl IocReport {
 mod tests {
     use super::*;
 
+    const ALL: [Termination; 6] = [
+        Termination::Converged,
+        Termination::MaxIterations,
+        Termination::Callback,
+        Termination::ZeroGradient,
+        Termination::LineSearchFailed,
+        Termination::TrialPointFailed,
+    ];
+
     #[test]
     fn identifiability_of_a_diagonal_matrix() {
         // J^T J = diag(4, 1e-6): s_k = sqrt(mu_k); the second is flagged at 1e-2.
@@ -439,14 +448,7 @@ mod tests {
         );
         let t = Termination::TrialPointFailed.describe(Some("boom"), 1);
         assert!(t.starts_with("a trial point") && t.contains("boom") && t.contains("1 restart"));
-        for t in [
-            Termination::Converged,
-            Termination::MaxIterations,
-            Termination::Callback,
-            Termination::ZeroGradient,
-            Termination::LineSearchFailed,
-            Termination::TrialPointFailed,
-        ] {
+        for t in ALL {
             let json = serde_json::to_string(&t).unwrap();
             assert_eq!(json, format!("\"{}\"", t.name()));
         }
@@ -526,14 +528,7 @@ mod tests {
 
     #[test]
     fn termination_of_description_inverts_describe() {
-        for t in [
-            Termination::Converged,
-            Termination::MaxIterations,
-            Termination::Callback,
-            Termination::ZeroGradient,
-            Termination::LineSearchFailed,
-            Termination::TrialPointFailed,
-        ] {
+        for t in ALL {
             for (detail, restarts) in [(None, 0), (Some("why"), 2)] {
                 let text = t.describe(detail, restarts);
                 if t == Termination::LineSearchFailed && detail.is_some() {

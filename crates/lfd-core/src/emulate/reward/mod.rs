@@ -68,6 +68,37 @@ fn check_positive(name: &str, v: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// The diagonal of a weight given as its diagonal `(p,)` or as a diagonal `(p, p)` matrix
+/// (`values` in row-major order, `shape` the array's shape); [`Reward::new`] checks the entries.
+///
+/// # Errors
+/// `Shape` for any other shape, `InvalidParameter` for a non-zero (or NaN) off-diagonal entry;
+/// both named `name`.
+pub fn diagonal(name: &str, shape: &[usize], values: &[f64]) -> Result<Vec<f64>> {
+    let expected = "(p,) or a diagonal (p, p) matrix";
+    match *shape {
+        [n] if values.len() == n => Ok(values.to_vec()),
+        [n, m] if n == m && values.len() == n * n => {
+            let off = (0..n).any(|i| (0..n).any(|j| i != j && values[i * n + j] != 0.0));
+            if off {
+                return Err(LfdError::invalid(
+                    name,
+                    "must be diagonal (lfd's Q and R_inv are diagonal)",
+                ));
+            }
+            Ok((0..n).map(|i| values[i * n + i]).collect())
+        }
+        _ => {
+            let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+            let got = match dims.len() {
+                1 => format!("({},)", dims[0]),
+                _ => format!("({})", dims.join(", ")),
+            };
+            Err(LfdError::shape(name, expected, got))
+        }
+    }
+}
+
 /// The numbers of an evaluation's result (for the finiteness check of the public evaluations).
 trait Values {
     fn values(&self) -> &[f64];
@@ -395,6 +426,32 @@ impl Reward {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn diagonal_of_a_vector_or_a_diagonal_matrix() {
+        assert_eq!(diagonal("Q", &[2], &[1.0, 2.0]).unwrap(), vec![1.0, 2.0]);
+        let m = [1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 3.0];
+        assert_eq!(diagonal("Q", &[3, 3], &m).unwrap(), vec![1.0, 2.0, 3.0]);
+        let named = |e: LfdError, text: &str| {
+            let msg = e.to_string();
+            assert!(msg.contains("`Q`") && msg.contains(text), "{msg}");
+        };
+        named(
+            diagonal("Q", &[2, 2], &[1.0, 2.0, 0.0, 1.0]).unwrap_err(),
+            "must be diagonal",
+        );
+        named(
+            diagonal("Q", &[2, 2], &[1.0, f64::NAN, 0.0, 1.0]).unwrap_err(),
+            "must be diagonal",
+        );
+        named(diagonal("Q", &[2, 3], &[0.0; 6]).unwrap_err(), "(2, 3)");
+        named(
+            diagonal("Q", &[1, 2, 2], &[0.0; 4]).unwrap_err(),
+            "(1, 2, 2)",
+        );
+        // the entries are Reward::new's to check
+        assert_eq!(diagonal("Q", &[2], &[-1.0, f64::NAN]).unwrap()[0], -1.0);
+    }
 
     fn reward(p: usize) -> Reward {
         let q = vec![200.0, 150.0, 120.0][..p].to_vec();
