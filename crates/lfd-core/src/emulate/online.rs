@@ -587,17 +587,7 @@ impl OnlinePlanner {
         let mut next = std::mem::take(&mut self.next);
         let mut u = std::mem::take(&mut self.u);
         if self.n_prev > 0 {
-            // warm start: drop the first command, repeat the last
-            let n_prev = self.n_prev;
-            for (i, v) in next.iter_mut().enumerate().take(n) {
-                let src = if i + m < n_prev {
-                    i + m
-                } else {
-                    n_prev - m + i % m
-                };
-                *v = u[src];
-            }
-            u[..n].copy_from_slice(&next[..n]);
+            crate::mpc::warm_start(&mut u, &mut next, n, self.n_prev, m);
         }
         let res = self.planner.solve(
             t,

@@ -157,16 +157,7 @@ impl Planner {
             let h = self.step_horizon(t);
             let n = h * m;
             if t > 0 {
-                // warm start: drop the first command, repeat the last
-                for (i, v) in next.iter_mut().enumerate().take(n) {
-                    let src = if i + m < n_prev {
-                        i + m
-                    } else {
-                        n_prev - m + i % m
-                    };
-                    *v = u[src];
-                }
-                u[..n].copy_from_slice(&next[..n]);
+                warm_start(&mut u, &mut next, n, n_prev, m);
             }
             let (it, conv, pg) = self.solve(t, h, &d, &mut u[..n], &mut ws, cancel)?;
             iterations.push(it);
@@ -227,6 +218,22 @@ impl Planner {
 /// about 0.1 us: steps times the horizon's Newton system (`h^2`) times the reward's terms, times
 /// the Newton iterations a step may take (`max_iter`; a few in practice) / 1000. The bindings use
 /// it to decide whether a call is long enough to watch for Ctrl-C.
+/// The warm start of the next step's `n` commands from the previous step's first `n_prev`
+/// (`m` per step): the first command dropped, the last repeated. `next` is scratch of at least
+/// `n` values.
+#[inline]
+pub(crate) fn warm_start(u: &mut [f64], next: &mut [f64], n: usize, n_prev: usize, m: usize) {
+    for (i, v) in next.iter_mut().enumerate().take(n) {
+        let src = if i + m < n_prev {
+            i + m
+        } else {
+            n_prev - m + i % m
+        };
+        *v = u[src];
+    }
+    u[..n].copy_from_slice(&next[..n]);
+}
+
 pub fn plan_work(t_len: usize, n_obstacles: usize, params: &MpcParams) -> usize {
     let h = params.horizon().min(t_len);
     t_len
