@@ -16,6 +16,7 @@ from .dmp import DMP
 from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture
 from .io import parse_json
+from .ioc import IOCReport
 from .mpc import MPC, Plan, Reward
 
 __all__ = ["TaskModel", "Trajectory", "OrientationTrajectory", "select_n_components", "AUTO_COMPONENTS"]
@@ -190,7 +191,7 @@ def _demos_arg(demos, name: str = "demos"):
         if not isinstance(d, Demo):
             raise TypeError(f"`{name}` must hold lfd.Demo objects, got {type(d).__name__}")
     # each Demo's obstacles have its dimension; the core checks that the demos agree
-    core = [_core.Demo(d.points, *_obstacle_arrays(d.obstacles, name, d.dim)) for d in demos]
+    core = [d._to_core() for d in demos]
     return demos, core
 
 
@@ -371,7 +372,8 @@ class TaskModel:
     classes_ : tuple of str
         The learnt classes, in the order of ``reward_.theta``.
     report_ : dict
-        The IOC report (loss per iteration, forward solves, termination, wall time, ...).
+        The IOC report as a plain dict, :meth:`lfd.IOCReport.to_dict` (loss per iteration,
+        forward solves, termination, wall time, ...).
     start_, goal_ : ndarray (p,)
         Start and goal of the nominal path.
     n_components_ : int
@@ -620,7 +622,7 @@ class TaskModel:
 
     @property
     def report_(self) -> dict:
-        return json.loads(self._fitted().report_json())
+        return IOCReport(self._fitted().report()).to_dict()
 
     @property
     def mixture_(self) -> GaussianMixture:

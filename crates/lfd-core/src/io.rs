@@ -14,7 +14,7 @@
 //!   "nominal_cov": [[[...], [...]], ...],     // T matrices p x p
 //!   "dmp": { "params": {...}, "weights": [[...]], "start": [...], "goal": [...], ... },
 //!   "reward": { "Q": [...], "R_inv": [{"class": "marker", "diag": [...]}, ...] },
-//!   "report": {...},                          // the IOC report, as written
+//!   "report": {...},                          // the IOC report (ioc::IocReport)
 //!   "pose": {                                 // optional (version 2): the orientation tier
 //!     "nominal": [[w, x, y, z], ...],         // T unit quaternions
 //!     "nominal_cov": [[[...]], ...],          // T matrices 3 x 3 (optional)
@@ -33,6 +33,7 @@
 use crate::dmp::Dmp;
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
+use crate::ioc::IocReport;
 use crate::qdmp::QDmp;
 use crate::reward::Reward;
 use crate::task::{TaskModel, TaskParams};
@@ -84,7 +85,8 @@ struct ModelFile {
     nominal_cov: Vec<Vec<Vec<f64>>>,
     dmp: Dmp,
     reward: RewardFile,
-    report: serde_json::Value,
+    #[serde(deserialize_with = "stored_report")]
+    report: IocReport,
     /// The orientation tier (version 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pose: Option<PoseFile>,
@@ -92,6 +94,14 @@ struct ModelFile {
     /// them out of the model and ignores them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     python: Option<serde_json::Value>,
+}
+
+/// The report in any of its stored forms ([`IocReport::from_stored`]).
+fn stored_report<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<IocReport, D::Error> {
+    let v = serde_json::Value::deserialize(d)?;
+    IocReport::from_stored(v).map_err(serde::de::Error::custom)
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {

@@ -39,7 +39,7 @@ use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
-use crate::ioc::{IocParams, Progress};
+use crate::ioc::{IocParams, IocReport, Progress};
 use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::reward::{Obstacle, Reward};
@@ -306,8 +306,9 @@ pub struct TaskModel {
     pub dmp: Dmp,
     /// The learnt reward (classes in theta's order).
     pub reward: Reward,
-    /// The IOC report, as JSON (kept as is in the model file).
-    pub report: serde_json::Value,
+    /// The IOC report (the model file's `"report"`, older forms read by
+    /// [`IocReport::from_stored`]).
+    pub report: IocReport,
     /// The orientation tier (full pose), when fitted on demos with orientations.
     pub pose: Option<PoseTier>,
 }
@@ -431,8 +432,6 @@ impl TaskModel {
             &params.ioc(classes)?,
             progress,
         )?;
-        let report = serde_json::to_value(&report)
-            .map_err(|e| LfdError::Format(format!("IOC report: {e}")))?;
         Ok(TaskModel {
             params: params.clone(),
             mixture: nominal.mixture,
@@ -557,7 +556,11 @@ impl TaskModel {
         };
         let p = delta.len();
         if s0.nrows() != p || delta.iter().all(|d| *d == 0.0) {
-            return if delta.iter().all(|d| *d == 0.0) { 0.0 } else { 1.0 };
+            return if delta.iter().all(|d| *d == 0.0) {
+                0.0
+            } else {
+                1.0
+            };
         }
         let eps = 1e-12 * s0.trace().max(0.0) + 1e-300;
         let a = s0 + DMatrix::<f64>::identity(p, p) * eps;

@@ -79,8 +79,8 @@ mod tests {
                 let t = 0.05 * k as f64 * tau;
                 let e = homogeneous(&p, t, tau);
                 let ed = (homogeneous(&p, t + h, tau) - homogeneous(&p, t - h, tau)) / (2.0 * h);
-                let edd = (homogeneous(&p, t + h, tau) - 2.0 * e + homogeneous(&p, t - h, tau))
-                    / (h * h);
+                let edd =
+                    (homogeneous(&p, t + h, tau) - 2.0 * e + homogeneous(&p, t - h, tau)) / (h * h);
                 let r = tau * tau * edd + a * tau * ed + a * b * e;
                 let size = (a * b * e.abs()).max(tau * tau * edd.abs()).max(1.0);
                 assert!(r.abs() < 1e-5 * size, "{a} {b} t={t}: residual {r}");
