@@ -86,10 +86,11 @@ def all_shapes():
     return sorted(ds.NAMES_)
 
 
-def vs_movement_primitives(n_basis):
-    """Per shape: (name, rmse/extent of lfd's default DMP from rest, of movement_primitives' DMP with
-    the same number of basis functions (its defaults, from rest), of lfd with the learnt start
-    velocity), for the mean of the 7 demos."""
+def vs_movement_primitives(n_basis, regression="ls", learnt_regression=None):
+    """Per shape: (name, rmse/extent of lfd's DMP (``regression``) from rest, of movement_primitives'
+    DMP with the same number of basis functions (its defaults, from rest), of lfd with the learnt
+    start velocity (fitted with ``learnt_regression``, default ``regression``)), for the mean of
+    the 7 demos."""
     mp_dmp = pytest.importorskip("movement_primitives.dmp")
     rows = []
     for name in all_shapes():
@@ -102,11 +103,12 @@ def vs_movement_primitives(n_basis):
         ref = mp_dmp.DMP(2, execution_time=t[-1], dt=dt, n_weights_per_dim=n_basis)
         ref.imitate(t, pos)
         y_mp = ref.open_loop()[1][:n]
-        m = lfd.DMP(n_basis).fit(pos, dt)
+        m = lfd.DMP(n_basis, regression=regression).fit(pos, dt)
+        ml = m if learnt_regression is None else lfd.DMP(n_basis, regression=learnt_regression).fit(pos, dt)
         err = lambda y, pos=pos, extent=extent: float(  # noqa: E731
             np.sqrt(np.mean(np.sum((y - pos) ** 2, axis=1))) / extent
         )
-        rows.append((name, err(m.rollout()[0]), err(y_mp), err(m.rollout(start_velocity="learnt")[0])))
+        rows.append((name, err(m.rollout()[0]), err(y_mp), err(ml.rollout(start_velocity="learnt")[0])))
     return rows
 
 
@@ -129,15 +131,26 @@ if __name__ == "__main__":  # the per-shape tables of docs/imitate.md
     import sys
 
     if "--vs-mp" in sys.argv:
+        # columns: "ls" (the least-squares forcing fit) from rest, "rollout" (fitted to the rollout
+        # from rest) from rest, movement_primitives from rest, and with the learnt start velocity
+        # "ls" and "rollout-learnt" (fitted to the rollout started so)
         for nb in (50, 100):
-            rows = vs_movement_primitives(nb)
+            ls = vs_movement_primitives(nb, "ls")
+            ro = vs_movement_primitives(nb, "rollout", "rollout-learnt")
             print(f"n_basis={nb}: RMSE / extent, mean of the 7 demos")
-            print(f"{'shape':16} {'lfd rest':>9} {'mp rest':>9} {'lfd v0':>9}")
-            for name, a, b, c in rows:
-                mark = "" if a <= b else "  (mp closer)"
-                print(f"{name:16} {100 * a:8.3f}% {100 * b:8.3f}% {100 * c:8.3f}%{mark}")
-            behind = sum(a > b for _, a, b, _ in rows)
-            print(f"lfd from rest behind movement_primitives on {behind} of {len(rows)} shapes\n")
+            print(
+                f"{'shape':16} {'ls rest':>9} {'rollout':>9} {'mp rest':>9} {'ls v0':>9} {'r-learnt':>9}"
+            )
+            for (name, a, b, c), (_, ar, _, cr) in zip(ls, ro):
+                mark = "" if ar <= b else "  (mp closer than rollout)"
+                print(
+                    f"{name:16} {100 * a:8.3f}% {100 * ar:8.3f}% {100 * b:8.3f}% {100 * c:8.3f}% "
+                    f"{100 * cr:8.3f}%{mark}"
+                )
+            for label, rows in (("ls", ls), ("rollout", ro)):
+                behind = sum(a > b for _, a, b, _ in rows)
+                print(f"lfd {label} from rest behind movement_primitives on {behind} of {len(rows)} shapes")
+            print()
         sys.exit(0)
     print(
         f"{'shape':10} {'case':5} {'extent':>7} {'RMSE rest':>10} {'RMSE v0':>8} "

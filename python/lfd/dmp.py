@@ -119,11 +119,19 @@ class DMP:
         Minimum integration sub-steps per output step. ``"rk4"`` and ``"euler"`` take more when
         needed for :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`
         (:math:`h \le \tau / 50` with the default gains); ``"rk4-mp"`` takes exactly ``substeps``.
-    regression : {"ls", "lwr"}, default "ls"
+    regression : {"ls", "lwr", "rollout", "rollout-learnt"}, default "ls"
         Global ridge least squares on the normalised features (close fits), or locally weighted
         regression (each weight its own weighted fit,
         :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`; smoother but
-        10-30x further from the demonstration).
+        10-30x further from the demonstration), or the rollout-matched least squares: the rollout
+        is affine in the weights, :math:`y_d = y_{\text{free},d} + k_d S w_d` (:math:`S_{ki}` the
+        response of the discrete rollout, with this integrator and goal correction, to basis
+        :math:`i` alone; :math:`k_d` the form's forcing scale), and
+        :math:`w_d = \arg\min (\alpha_z\beta_z)^2 \lVert S w - (y_d - y_{\text{free},d}) / k_d
+        \rVert^2 + \text{ridge} \lVert w \rVert^2`, so that the default rollout itself is the
+        closest to the demonstration. ``"rollout"`` matches the rollout from rest (the default
+        :meth:`rollout`), ``"rollout-learnt"`` the one with ``start_velocity="learnt"``. It costs
+        :math:`O(n\,n_{\text{basis}}^2)`.
     ridge : float, default 1e-6
         Ridge coefficient (>= 0).
     n_threads : int, optional

@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the imitate tier: fit and rollout of a 1000-sample 2-D path with 10,
+//! Criterion benchmarks of the imitate tier: fit (default and rollout-matched) and rollout of a 1000-sample 2-D path with 10,
 //! 50 and 100 basis functions, and a batch of 1000 rollouts.
 //! Run briefly: `cargo bench -p lfd-core --bench dmp`.
 
@@ -6,7 +6,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use lfd_core::dmp::{Dmp, DmpParams, RolloutSpec};
+use lfd_core::dmp::{Dmp, DmpParams, ForcingRegression, RolloutSpec};
 
 fn path(n: usize) -> (Vec<f64>, f64) {
     let dt = 1.0 / (n - 1) as f64;
@@ -30,6 +30,10 @@ fn bench(c: &mut Criterion) {
         let params = DmpParams::new(nb).expect("valid n_basis");
         g.bench_with_input(BenchmarkId::new("fit", nb), &nb, |b, _| {
             b.iter(|| Dmp::fit(&params, black_box(&p), n, 2, dt, None, None))
+        });
+        let matched = params.clone().with_regression(ForcingRegression::Rollout);
+        g.bench_with_input(BenchmarkId::new("fit_rollout", nb), &nb, |b, _| {
+            b.iter(|| Dmp::fit(&matched, black_box(&p), n, 2, dt, None, None))
         });
         let m = Dmp::fit(&params, &p, n, 2, dt, None, None).expect("fit");
         let spec = RolloutSpec::default();

@@ -15,7 +15,10 @@
 //!   weighted fit `w_i = sum_k psi_i s_k f_k / (sum_k psi_i s_k^2 + ridge)`;
 //! * global ridge least squares on the normalised features ([`ForcingRegression::LeastSquares`], as
 //!   movement_primitives does), `w = (X^T X + ridge I)^-1 X^T f` with
-//!   `x_ki = s_k psi_i(s_k) / sum_j psi_j(s_k)` (pseudo-inverse when singular).
+//!   `x_ki = s_k psi_i(s_k) / sum_j psi_j(s_k)` (pseudo-inverse when singular);
+//! * rollout-matched least squares ([`ForcingRegression::Rollout`], `RolloutLearnt`): the weights
+//!   that bring the discrete default rollout itself closest to the demonstration, see
+//!   [`super::matched`].
 //!
 //! **The end of the demonstration** (`rest_at_end`, default off): the finite-difference
 //! velocity and acceleration at the last sample are kept (one-sided). A demonstration that arrives
@@ -24,6 +27,7 @@
 //! they are set to zero and the rollout lags the demonstration over its last samples.
 
 use super::basis::{phase, Basis, EXP_CUTOFF};
+use super::matched::Matched;
 use super::{Dmp, DmpParams, ForcingRegression, Formulation, DEGENERATE_AMPLITUDE};
 use crate::numeric::exp_neg;
 use crate::{LfdError, Result};
@@ -64,6 +68,12 @@ impl DmpParams {
         let solve = match self.regression {
             ForcingRegression::LeastSquares => nb.saturating_mul(nb).saturating_mul(nb) / 30,
             ForcingRegression::Lwr => nb,
+            ForcingRegression::Rollout | ForcingRegression::RolloutLearnt => {
+                // The responses (n x n_basis lanes), their dense Gram matrix and the solve.
+                let n_nb = n.saturating_mul(nb);
+                n_nb.saturating_add(n_nb.saturating_mul(nb) / 100)
+                    .saturating_add(nb.saturating_mul(nb).saturating_mul(nb) / 30)
+            }
         };
         passes.saturating_add(solve)
     }
@@ -231,6 +241,38 @@ impl Dmp {
             ForcingRegression::LeastSquares => {
                 least_squares(&basis, &phase, &target, dim, params.ridge, cancel)?
             }
+            ForcingRegression::Rollout | ForcingRegression::RolloutLearnt => {
+                // h = k F - c s: the forcing scale and goal-shift coefficient of each dimension.
+                let scale: Vec<f64> = (0..dim)
+                    .map(|d| match params.formulation {
+                        Formulation::Ijspeert2002 if !degenerate[d] => goal[d] - start[d],
+                        _ => 1.0,
+                    })
+                    .collect();
+                let shift: Vec<f64> = (0..dim)
+                    .map(|d| match params.formulation {
+                        Formulation::Pastor2013 => az * bz * (goal[d] - start[d]),
+                        _ => 0.0,
+                    })
+                    .collect();
+                let v0 = match params.regression {
+                    ForcingRegression::RolloutLearnt => vel[..dim].to_vec(),
+                    _ => vec![0.0; dim],
+                };
+                Matched {
+                    params,
+                    path,
+                    n,
+                    dim,
+                    tau,
+                    start: &start,
+                    goal: &goal,
+                    v0: &v0,
+                    scale: &scale,
+                    shift: &shift,
+                }
+                .fit(&basis, cancel)?
+            }
         };
         if weights.iter().flatten().any(|w| !w.is_finite()) {
             return Err(LfdError::linalg(
@@ -363,6 +405,20 @@ fn least_squares(
     for a in 0..nb {
         gram[(a, a)] += ridge;
     }
+    let sol = solve_gram(gram, rhs, "DMP least squares", cancel)?;
+    Ok(sol)
+}
+
+/// Solves `gram w = rhs` (`n_basis x n_basis`, one right-hand side per dimension) by Cholesky, or
+/// by the pseudo-inverse (singular values below `1e-15` of the largest dropped, as
+/// `numpy.linalg.pinv`) when `gram` is not positive definite; one row of weights per dimension.
+pub(super) fn solve_gram(
+    gram: nalgebra::DMatrix<f64>,
+    rhs: nalgebra::DMatrix<f64>,
+    what: &'static str,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<Vec<Vec<f64>>> {
+    let (nb, dim) = rhs.shape();
     let solve = move || match gram.clone().cholesky() {
         Some(ch) => Ok(ch.solve(&rhs)),
         None => {
@@ -370,13 +426,13 @@ fn least_squares(
             let smax = svd.singular_values.max();
             let pinv = svd
                 .pseudo_inverse(1e-15 * smax)
-                .map_err(|e| LfdError::linalg("DMP least squares", e.to_string()))?;
+                .map_err(|e| LfdError::linalg(what, e.to_string()))?;
             Ok(pinv * rhs)
         }
     };
     // The dense factorisation cannot poll: a large one runs on a helper thread (the same bits).
     let sol = if nb >= 256 {
-        crate::numeric::pool::cancellable("DMP least squares", solve, cancel)??
+        crate::numeric::pool::cancellable(what, solve, cancel)??
     } else {
         solve()?
     };

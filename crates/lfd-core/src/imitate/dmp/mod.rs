@@ -17,6 +17,7 @@
 //! * [`formulation`]: the four forms of `h(s)` (2002, 2013, plain, invariant), the
 //!   [`similarity`] of the invariant form and the exact images of a learnt rollout;
 //! * [`fit`]: the target forcing of a demonstration and its regression ([`Dmp::fit`]);
+//! * [`matched`]: the rollout-matched regression (weights fitted to the discrete rollout);
 //! * [`rollout`]: [`RolloutSpec`], the integration grid and the (batch) rollouts;
 //! * [`integrate`]: the integration loop and the goal correction (`reach_goal`);
 //! * the basis and the phase use the kernels' exponential, `crate::numeric::exp_neg`.
@@ -32,6 +33,7 @@ pub mod basis;
 pub mod fit;
 pub mod formulation;
 pub mod integrate;
+pub mod matched;
 pub mod params;
 pub mod rollout;
 

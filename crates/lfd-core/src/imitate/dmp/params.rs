@@ -4,7 +4,7 @@
 //!   see [`super::formulation`].
 //! * [`Integrator`] (`"euler"`, `"rk4"`, `"rk4-mp"`): how a rollout is integrated, see
 //!   [`super::rollout`].
-//! * [`ForcingRegression`] (`"lwr"`, `"ls"`): how the forcing weights are learnt, see [`super::fit`].
+//! * [`ForcingRegression`] (`"lwr"`, `"ls"`, `"rollout"`, `"rollout-learnt"`): how the forcing weights are learnt, see [`super::fit`].
 //! * gains `alpha_z, beta_z > 0` of `tau dz/dt = alpha_z (beta_z (g - y) - z) + h(s)`
 //!   (`beta_z = alpha_z / 4` is critically damped), phase decay `alpha_s > 0`
 //!   (`s(tau) = exp(-alpha_s)`), basis `n_basis >= 1` with `overlap` in `(0, 1)` or explicit
@@ -104,7 +104,8 @@ impl Integrator {
 }
 
 /// How the forcing weights are learnt (named apart from `gmr::Regression`, an unrelated type:
-/// the fitted conditional of a mixture). Spelt `"lwr"` / `"ls"` in files and in Python.
+/// the fitted conditional of a mixture). Spelt `"lwr"` / `"ls"` / `"rollout"` / `"rollout-learnt"`
+/// in files and in Python.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ForcingRegression {
     /// Locally weighted regression: each weight its own weighted fit,
@@ -115,17 +116,29 @@ pub enum ForcingRegression {
     /// `w = (X^T X + ridge I)^-1 X^T f` (pseudo-inverse when singular).
     #[serde(rename = "ls")]
     LeastSquares,
+    /// Rollout-matched ridge least squares: the weights that bring the default rollout from rest
+    /// (the discrete one, with the model's integrator and goal correction) closest to the
+    /// demonstration, `min ||S w - (y - y_free) / k||^2 (alpha_z beta_z)^2 + ridge ||w||^2`
+    /// (see `super::matched`).
+    #[serde(rename = "rollout")]
+    Rollout,
+    /// As [`ForcingRegression::Rollout`], matched to the rollout started with the learnt start
+    /// velocity (`RolloutSpec::learnt_start_velocity`) instead of from rest.
+    #[serde(rename = "rollout-learnt")]
+    RolloutLearnt,
 }
 
 impl ForcingRegression {
-    /// Parses `"lwr"` or `"ls"`.
+    /// Parses `"lwr"`, `"ls"`, `"rollout"` or `"rollout-learnt"`.
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "lwr" => Ok(ForcingRegression::Lwr),
             "ls" => Ok(ForcingRegression::LeastSquares),
+            "rollout" => Ok(ForcingRegression::Rollout),
+            "rollout-learnt" => Ok(ForcingRegression::RolloutLearnt),
             _ => Err(LfdError::invalid(
                 "regression",
-                format!("must be \"lwr\" or \"ls\", got {s:?}"),
+                format!("must be \"lwr\", \"ls\", \"rollout\" or \"rollout-learnt\", got {s:?}"),
             )),
         }
     }
@@ -135,6 +148,8 @@ impl ForcingRegression {
         match self {
             ForcingRegression::Lwr => "lwr",
             ForcingRegression::LeastSquares => "ls",
+            ForcingRegression::Rollout => "rollout",
+            ForcingRegression::RolloutLearnt => "rollout-learnt",
         }
     }
 }

@@ -188,7 +188,14 @@ impl Dmp {
     /// system's eigenvalues (`h <= tau / 50` with the default gains). `rk4-mp` keeps
     /// movement_primitives' single step.
     fn min_substeps(&self, ratio: f64) -> usize {
-        let p = &self.params;
+        self.params.min_substeps(ratio)
+    }
+}
+
+impl super::DmpParams {
+    /// [`Dmp::min_substeps`] (the rollout-matched fit integrates on the rollout's grid).
+    pub(super) fn min_substeps(&self, ratio: f64) -> usize {
+        let p = self;
         if p.integrator == Integrator::Rk4Mp {
             return p.substeps;
         }
@@ -201,7 +208,9 @@ impl Dmp {
             p.substeps
         }
     }
+}
 
+impl Dmp {
     pub(super) fn resolve(
         &self,
         name: &str,
