@@ -86,11 +86,10 @@ def all_shapes():
     return sorted(ds.NAMES_)
 
 
-def vs_movement_primitives(n_basis, regression="ls", learnt_regression=None):
-    """Per shape: (name, rmse/extent of lfd's DMP (``regression``) from rest, of movement_primitives'
-    DMP with the same number of basis functions (its defaults, from rest), of lfd with the learnt
-    start velocity (fitted with ``learnt_regression``, default ``regression``)), for the mean of
-    the 7 demos."""
+def vs_movement_primitives(n_basis, regressions=("ls",)):
+    """Per shape: (name, rmse/extent of movement_primitives' DMP with the same number of basis
+    functions (its defaults, from rest), {regression: (rmse/extent of lfd's DMP from rest, with the
+    learnt start velocity)}), for the mean of the 7 demos."""
     mp_dmp = pytest.importorskip("movement_primitives.dmp")
     rows = []
     for name in all_shapes():
@@ -103,53 +102,66 @@ def vs_movement_primitives(n_basis, regression="ls", learnt_regression=None):
         ref = mp_dmp.DMP(2, execution_time=t[-1], dt=dt, n_weights_per_dim=n_basis)
         ref.imitate(t, pos)
         y_mp = ref.open_loop()[1][:n]
-        m = lfd.DMP(n_basis, regression=regression).fit(pos, dt)
-        ml = m if learnt_regression is None else lfd.DMP(n_basis, regression=learnt_regression).fit(pos, dt)
         err = lambda y, pos=pos, extent=extent: float(  # noqa: E731
             np.sqrt(np.mean(np.sum((y - pos) ** 2, axis=1))) / extent
         )
-        rows.append((name, err(m.rollout()[0]), err(y_mp), err(ml.rollout(start_velocity="learnt")[0])))
+        ours = {}
+        for reg in regressions:
+            m = lfd.DMP(n_basis, regression=reg).fit(pos, dt)
+            ours[reg] = (err(m.rollout()[0]), err(m.rollout(start_velocity="learnt")[0]))
+        rows.append((name, err(y_mp), ours))
     return rows
 
 
 @pytest.mark.parametrize("n_basis", [50, 100])
 def test_all_30_shapes_against_movement_primitives(n_basis):
-    """From rest, lfd's default DMP is closer than movement_primitives' on most shapes and at most
-    40% further on any (the shapes whose demo means start fastest: WShape, Zshape at 13-14 mm/s,
-    Spoon, Angle; from rest both lag them, and movement_primitives' RK4 step, which evaluates the
-    forcing one step late, lags a little less). With the learnt start velocity lfd is closer on
-    every shape, by 5x or more (8x at the least, Multi_Models_2 with 50)."""
-    rows = vs_movement_primitives(n_basis)
+    """From rest, lfd's default DMP ("ls") is closer than movement_primitives' on most shapes and at
+    most 40% further on any (the shapes whose demo means start fastest: WShape, Zshape at 13-14
+    mm/s, Spoon, Angle; from rest both lag them, and movement_primitives' RK4 step, which evaluates
+    the forcing one step late, lags a little less). With the learnt start velocity lfd is closer on
+    every shape, by 5x or more (8x at the least, Multi_Models_2 with 50).
+
+    The rollout-matched regression fits the weights to the rollout from rest itself: from rest it
+    is closer than movement_primitives on every shape, by 10x or more (PShape at the worst, 0.085x
+    with 50 basis functions, 0.064x with 100; issue 9's target, with regression="rollout");
+    "rollout-learnt", matched to the rollout with the learnt start velocity, is as close when
+    started so."""
+    rows = vs_movement_primitives(n_basis, ("ls", "rollout", "rollout-learnt"))
     assert len(rows) == 30
-    ratio = np.array([r[1] / r[2] for r in rows])
+    mp = np.array([r[1] for r in rows])
+    ls_rest, ls_learnt = np.array([r[2]["ls"] for r in rows]).T
+    ratio = ls_rest / mp
     assert np.median(ratio) < 0.8 and ratio.max() < 1.4, [(r[0], round(q, 3)) for r, q in zip(rows, ratio)]
     assert np.mean(ratio <= 1.0) >= 2 / 3
-    assert all(r[3] < 0.2 * r[2] for r in rows), [r for r in rows if r[3] >= 0.2 * r[2]]
+    assert np.all(ls_learnt < 0.2 * mp), [r[0] for r, a, b in zip(rows, ls_learnt, mp) if a >= 0.2 * b]
+    rollout = np.array([r[2]["rollout"][0] for r in rows])
+    assert np.all(rollout < 0.1 * mp), [(r[0], round(a / b, 3)) for r, a, b in zip(rows, rollout, mp)]
+    learnt = np.array([r[2]["rollout-learnt"][1] for r in rows])
+    assert np.all(learnt < 0.1 * mp), [(r[0], round(a / b, 3)) for r, a, b in zip(rows, learnt, mp)]
 
 
 if __name__ == "__main__":  # the per-shape tables of docs/imitate.md
     import sys
 
     if "--vs-mp" in sys.argv:
-        # columns: "ls" (the least-squares forcing fit) from rest, "rollout" (fitted to the rollout
-        # from rest) from rest, movement_primitives from rest, and with the learnt start velocity
-        # "ls" and "rollout-learnt" (fitted to the rollout started so)
+        # from rest: "ls" (the default, least squares on the forcing), "rollout" (fitted to the
+        # rollout from rest), movement_primitives; with the learnt start velocity: "ls" and
+        # "rollout-learnt" (fitted to the rollout started so)
         for nb in (50, 100):
-            ls = vs_movement_primitives(nb, "ls")
-            ro = vs_movement_primitives(nb, "rollout", "rollout-learnt")
+            rows = vs_movement_primitives(nb, ("ls", "rollout", "rollout-learnt"))
             print(f"n_basis={nb}: RMSE / extent, mean of the 7 demos")
-            print(
-                f"{'shape':16} {'ls rest':>9} {'rollout':>9} {'mp rest':>9} {'ls v0':>9} {'r-learnt':>9}"
-            )
-            for (name, a, b, c), (_, ar, _, cr) in zip(ls, ro):
-                mark = "" if ar <= b else "  (mp closer than rollout)"
+            print(f"{'':16} {'from rest':^30} {'learnt start velocity':^20}")
+            print(f"{'shape':16} {'ls':>9} {'rollout':>9} {'mp':>9} {'ls':>9} {'r-learnt':>9}")
+            for name, b, ours in rows:
+                (a, c), ar, cr = ours["ls"], ours["rollout"][0], ours["rollout-learnt"][1]
+                mark = "" if a <= b else "  (mp closer than ls)"
                 print(
                     f"{name:16} {100 * a:8.3f}% {100 * ar:8.3f}% {100 * b:8.3f}% {100 * c:8.3f}% "
                     f"{100 * cr:8.3f}%{mark}"
                 )
-            for label, rows in (("ls", ls), ("rollout", ro)):
-                behind = sum(a > b for _, a, b, _ in rows)
-                print(f"lfd {label} from rest behind movement_primitives on {behind} of {len(rows)} shapes")
+            for reg in ("ls", "rollout"):
+                behind = sum(ours[reg][0] > b for _, b, ours in rows)
+                print(f"lfd {reg!r} from rest behind movement_primitives on {behind} of {len(rows)} shapes")
             print()
         sys.exit(0)
     print(

@@ -127,8 +127,9 @@ class DMP:
         is affine in the weights, :math:`y_d = y_{\text{free},d} + k_d S w_d` (:math:`S_{ki}` the
         response of the discrete rollout, with this integrator and goal correction, to basis
         :math:`i` alone; :math:`k_d` the form's forcing scale), and
-        :math:`w_d = \arg\min (\alpha_z\beta_z)^2 \lVert S w - (y_d - y_{\text{free},d}) / k_d
-        \rVert^2 + \text{ridge} \lVert w \rVert^2`, so that the default rollout itself is the
+        :math:`w_d = \arg\min \lVert S w - (y_d - y_{\text{free},d}) / k_d \rVert^2 +
+        \text{ridge}\, \frac{\operatorname{tr} S^T S}{\operatorname{tr} X^T X} \lVert w \rVert^2`
+        (:math:`X` the features of ``"ls"``), so that the default rollout itself is the
         closest to the demonstration. ``"rollout"`` matches the rollout from rest (the default
         :meth:`rollout`), ``"rollout-learnt"`` the one with ``start_velocity="learnt"``. It costs
         :math:`O(n\,n_{\text{basis}}^2)`.

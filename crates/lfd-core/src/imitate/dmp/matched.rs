@@ -27,11 +27,12 @@
 //! `n_basis` responses as lanes, gives `S`; the weights solve, per dimension,
 //!
 //! ```text
-//! min_w  (alpha_z beta_z)^2 || S w - (y_demo,d - y_free,d) / k_d ||^2 + ridge ||w||^2
+//! min_w  || S w - (y_demo,d - y_free,d) / k_d ||^2 + ridge (tr(S^T S) / tr(X^T X)) ||w||^2
 //! ```
 //!
-//! (`S` shared by the dimensions; `alpha_z beta_z` turns the position residual into forcing units,
-//! so `ridge` means about what it means for `"ls"`), by Cholesky (pseudo-inverse when singular).
+//! (`S` shared by the dimensions; `X` the features `x_i(s_k)` at the samples, the matrix of
+//! `"ls"`: the ridge has the same strength relative to the problem's scale as there, and the
+//! weights come out about as large), by Cholesky (pseudo-inverse when singular).
 //! The fit is exact for the discrete rollout: the default rollout of the fitted model is the
 //! least-squares closest to the demonstration (up to rounding). `"rollout"` matches the rollout
 //! from rest (`v0 = 0`, the default rollout); `"rollout-learnt"` the one started with the
@@ -275,7 +276,19 @@ impl Matched<'_> {
             gram.gemm(1.0, &xs, &xs.transpose(), 1.0);
             rhs.gemm(1.0, &xs, &r.view((k0, 0), (bs, dim)), 1.0);
         }
-        let reg = p.ridge / (az * bz).powi(2);
+        // The ridge relative to the problem's scale, as for "ls": ridge tr(S^T S) / tr(X^T X).
+        let tr_x: f64 = (0..n)
+            .map(|k| {
+                let (lo, hi, at) = ranges[k * gr.substeps * gr.per];
+                vals[at..at + hi - lo].iter().map(|x| x * x).sum::<f64>()
+            })
+            .sum();
+        let tr_s: f64 = (0..nb).map(|i| gram[(i, i)]).sum();
+        let reg = if tr_x > 0.0 && tr_s > 0.0 {
+            p.ridge * tr_s / tr_x
+        } else {
+            p.ridge / (az * bz).powi(2)
+        };
         for i in 0..nb {
             gram[(i, i)] += reg;
         }

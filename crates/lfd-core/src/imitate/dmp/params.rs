@@ -118,7 +118,7 @@ pub enum ForcingRegression {
     LeastSquares,
     /// Rollout-matched ridge least squares: the weights that bring the default rollout from rest
     /// (the discrete one, with the model's integrator and goal correction) closest to the
-    /// demonstration, `min ||S w - (y - y_free) / k||^2 (alpha_z beta_z)^2 + ridge ||w||^2`
+    /// demonstration, `min ||S w - (y - y_free) / k||^2 + ridge tr(S^T S) / tr(X^T X) ||w||^2`
     /// (see `super::matched`).
     #[serde(rename = "rollout")]
     Rollout,
