@@ -24,7 +24,9 @@
 //! (`g - y0` for a non-degenerate 2002 dimension, else 1). The goal correction of `reach_goal`,
 //! `y + sigma (g - y(tau))`, is affine too: it replaces `S` by `S - sigma S[tau, :]` and `y_free`
 //! by `y_free + sigma (g - y_free(tau))`. One pass of the integrator over the samples, with the
-//! `n_basis` responses as lanes, gives `S`; the weights solve, per dimension,
+//! `n_basis` responses as lanes, gives `S` a block of samples at a time, folded into `S^T S` as
+//! it is made (memory `O(n_basis^2)`, not `O(n n_basis)`; the goal correction is a rank-2 update
+//! of it); the weights solve, per dimension,
 //!
 //! ```text
 //! min_w  || S w - (y_demo,d - y_free,d) / k_d ||^2 + ridge (tr(S^T S) / tr(X^T X)) ||w||^2
@@ -45,6 +47,9 @@ use super::basis::{phase, Basis};
 use super::integrate::goal_blend;
 use super::{DmpParams, Integrator};
 use crate::Result;
+
+/// Samples per block of the Gram accumulation.
+const BLOCK: usize = 128;
 
 /// One integration step of `ydd = (-alpha_z beta_z y - alpha_z tau yd + u) / tau^2` from `(y, v)`
 /// with the inputs `u` at the step's grid points, with the same operations as the rollout's loop.
@@ -171,9 +176,11 @@ impl Matched<'_> {
             tau,
         };
         let (a, b) = step.linear();
-        let what = "n_basis (the rollout-matched responses)";
-        let len = crate::error::checked_len::<f64>(what, n, nb)?;
-        crate::error::check_alloc(what, len.saturating_mul(8).saturating_add(nb * nb * 32))?;
+        let what = "n_basis (the rollout-matched least squares)";
+        crate::error::check_alloc(
+            what,
+            crate::error::checked_len::<f64>(what, nb, nb + 2 * BLOCK + 8)?.saturating_mul(8),
+        )?;
         // The features x_i(s_j) on the grid, stored sparsely: index range and values per point.
         crate::error::poll(cancel)?;
         let mut ranges = Vec::with_capacity(gr.s.len());
@@ -186,37 +193,6 @@ impl Matched<'_> {
             let (lo, hi) = basis.normalised(sj, &mut e, &mut psi);
             ranges.push((lo, hi, vals.len()));
             vals.extend(psi[lo..hi].iter().map(|&x| x * sj));
-        }
-        // S transposed (n_basis x n, column k = the responses at sample k), from the zero state;
-        // only lanes whose input has started (0..active) are stepped.
-        let mut st = nalgebra::DMatrix::<f64>::from_vec(nb, n, crate::error::try_zeros(what, len)?);
-        let (mut y, mut v) = (vec![0.0; nb], vec![0.0; nb]);
-        let mut u = vec![[0.0; 3]; nb];
-        let mut active = 0;
-        for k in 1..n {
-            if k % 1024 == 0 {
-                crate::error::poll(cancel)?;
-            }
-            for m in 0..gr.substeps {
-                let j0 = ((k - 1) * gr.substeps + m) * gr.per + gr.off;
-                for q in 0..=gr.per {
-                    let (lo, hi, at) = ranges[j0 + q];
-                    active = active.max(hi);
-                    for i in lo..hi {
-                        u[i][q] = vals[at + i - lo];
-                    }
-                }
-                for i in 0..active {
-                    let ui = &mut u[i];
-                    let uu = b[0][0] * ui[0] + b[1][0] * ui[1] + b[2][0] * ui[2];
-                    let uv = b[0][1] * ui[0] + b[1][1] * ui[1] + b[2][1] * ui[2];
-                    *ui = [0.0; 3];
-                    let (yy, vv) = (y[i], v[i]);
-                    y[i] = a[0] * yy + a[1] * vv + uu;
-                    v[i] = a[2] * yy + a[3] * vv + uv;
-                }
-            }
-            st.column_mut(k).copy_from_slice(&y);
         }
         // The free rollout (zero weights), one lane per dimension: u = alpha_z beta_z g - c s.
         let mut free = vec![0.0; n * dim];
@@ -238,43 +214,82 @@ impl Matched<'_> {
                 free[k * dim + d] = yy;
             }
         }
-        // The goal correction: y + sigma (g - y(tau)), tau the last sample.
-        if p.reach_goal {
-            let last: Vec<f64> = st.column(n - 1).iter().copied().collect();
-            let e: Vec<f64> = (0..dim)
-                .map(|d| self.goal[d] - free[(n - 1) * dim + d])
-                .collect();
-            for k in 0..n {
-                let t = k as f64 * tau / (n - 1) as f64;
-                let sigma = goal_blend(t, tau, az)[0];
-                if sigma == 0.0 {
-                    continue;
-                }
-                for (x, &l) in st.column_mut(k).iter_mut().zip(&last) {
-                    *x -= sigma * l;
-                }
-                for d in 0..dim {
-                    free[k * dim + d] += sigma * e[d];
-                }
-            }
-        }
+        // The goal correction y + sigma (g - y(tau)) of the free rollout (tau the last sample).
+        let sigma: Vec<f64> = (0..n)
+            .map(|k| match p.reach_goal {
+                true => goal_blend(k as f64 * tau / (n - 1) as f64, tau, az)[0],
+                false => 0.0,
+            })
+            .collect();
+        let e_free: Vec<f64> = (0..dim)
+            .map(|d| self.goal[d] - free[(n - 1) * dim + d])
+            .collect();
         // The residual targets (n x dim), in the forcing scale of each dimension.
         let mut r = nalgebra::DMatrix::<f64>::zeros(n, dim);
         for k in 0..n {
             for d in 0..dim {
-                r[(k, d)] = (self.path[k * dim + d] - free[k * dim + d]) / self.scale[d];
+                let y_free = free[k * dim + d] + sigma[k] * e_free[d];
+                r[(k, d)] = (self.path[k * dim + d] - y_free) / self.scale[d];
             }
         }
-        // Gram matrix and right-hand side over blocks of samples (polling between blocks).
-        const BLOCK: usize = 256;
+        let sig = nalgebra::DMatrix::from_column_slice(n, 1, &sigma);
+        // The responses S (from the zero state; only lanes whose input has started, 0..active,
+        // are stepped), a block of samples at a time (one column per sample), folded into
+        // G = S^T S, S^T r and S^T sigma as it is made.
         let mut gram = nalgebra::DMatrix::<f64>::zeros(nb, nb);
         let mut rhs = nalgebra::DMatrix::<f64>::zeros(nb, dim);
-        for k0 in (0..n).step_by(BLOCK) {
-            crate::error::poll(cancel)?;
-            let bs = BLOCK.min(n - k0);
-            let xs = st.view((0, k0), (nb, bs));
-            gram.gemm(1.0, &xs, &xs.transpose(), 1.0);
-            rhs.gemm(1.0, &xs, &r.view((k0, 0), (bs, dim)), 1.0);
+        let mut s_sig = nalgebra::DMatrix::<f64>::zeros(nb, 1);
+        let mut blk = nalgebra::DMatrix::<f64>::zeros(nb, BLOCK);
+        let (mut y, mut v) = (vec![0.0; nb], vec![0.0; nb]);
+        let mut u = vec![[0.0; 3]; nb];
+        let mut active = 0;
+        let mut k0 = 0; // the first sample of the block
+        for k in 0..n {
+            if k > 0 {
+                for m in 0..gr.substeps {
+                    let j0 = ((k - 1) * gr.substeps + m) * gr.per + gr.off;
+                    for q in 0..=gr.per {
+                        let (lo, hi, at) = ranges[j0 + q];
+                        active = active.max(hi);
+                        for i in lo..hi {
+                            u[i][q] = vals[at + i - lo];
+                        }
+                    }
+                    for i in 0..active {
+                        let ui = &mut u[i];
+                        let uu = b[0][0] * ui[0] + b[1][0] * ui[1] + b[2][0] * ui[2];
+                        let uv = b[0][1] * ui[0] + b[1][1] * ui[1] + b[2][1] * ui[2];
+                        *ui = [0.0; 3];
+                        let (yy, vv) = (y[i], v[i]);
+                        y[i] = a[0] * yy + a[1] * vv + uu;
+                        v[i] = a[2] * yy + a[3] * vv + uv;
+                    }
+                }
+            }
+            blk.column_mut(k - k0).copy_from_slice(&y);
+            if k + 1 - k0 == BLOCK || k + 1 == n {
+                crate::error::poll(cancel)?;
+                let bs = k + 1 - k0;
+                let xs = blk.view((0, 0), (nb, bs));
+                gram.gemm(1.0, &xs, &xs.transpose(), 1.0);
+                rhs.gemm(1.0, &xs, &r.view((k0, 0), (bs, dim)), 1.0);
+                s_sig.gemm(1.0, &xs, &sig.view((k0, 0), (bs, 1)), 1.0);
+                k0 = k + 1;
+            }
+        }
+        // The goal correction replaces S by S - sigma l^T, l = S[tau, :] (the last state):
+        // G - a l^T - l a^T + (sigma^T sigma) l l^T with a = S^T sigma, and S^T r - l sigma^T r.
+        if p.reach_goal {
+            let l = nalgebra::DVector::from_column_slice(&y);
+            let a_v = s_sig.column(0).clone_owned();
+            let ss: f64 = sigma.iter().map(|x| x * x).sum();
+            gram.ger(-1.0, &a_v, &l, 1.0);
+            gram.ger(-1.0, &l, &a_v, 1.0);
+            gram.ger(ss, &l, &l, 1.0);
+            for d in 0..dim {
+                let sr: f64 = (0..n).map(|k| sigma[k] * r[(k, d)]).sum();
+                rhs.column_mut(d).axpy(-sr, &l, 1.0);
+            }
         }
         // The ridge relative to the problem's scale, as for "ls": ridge tr(S^T S) / tr(X^T X).
         let tr_x: f64 = (0..n)
