@@ -53,6 +53,12 @@ LONG_CALLS = {
         "t = np.linspace(0, 1, 200_000); P = np.column_stack([np.sin(3 * t), t * t, np.cos(2 * t)])",
         "lfd.DMP(n_basis=3000, regression='ls').fit(P, dt=t[1])",
     ),
+    # the rollout-matched fit: 2000 response lanes over 100 000 samples, the Gram accumulated per
+    # block of samples (polled), then the dense solve on a helper thread
+    "dmp_fit_rollout": (
+        "t = np.linspace(0, 1, 100_000); P = np.column_stack([np.sin(3 * t), t * t])",
+        "lfd.DMP(n_basis=2000, regression='rollout').fit(P, dt=t[1])",
+    ),
     "nominal_path_20_demos": (
         "BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) for i in range(20)]",
         "lfd.nominal_path(BIG_DEMOS, n_components=16)",

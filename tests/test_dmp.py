@@ -115,6 +115,44 @@ def test_euler_with_substeps_converges_to_rk4(demo):
     assert errs[2] < 0.25 * errs[0] and errs[2] < 0.05  # mm: first order in the step
 
 
+@pytest.mark.parametrize(
+    "kw",
+    [dict(), dict(formulation="2002", reach_goal=False), dict(formulation="invariant", integrator="euler")],
+)
+@pytest.mark.parametrize("regression", ["rollout", "rollout-learnt"])
+def test_rollout_matched_weights_are_numpys_least_squares_on_the_rollout(demo, regression, kw):
+    """The rollout is affine in the weights; its responses, measured by rolling out the fitted model
+    with each weight moved (through to_dict / from_dict), give numpy's least-squares weights, which
+    the fit (ridge 0) reproduces; the rollout is then at least as close as "ls"'s and "lwr"'s."""
+    pos, dt = demo
+    pos, dt = pos[::4], 4 * dt  # 250 samples
+    nb = 12
+    learnt = "learnt" if regression == "rollout-learnt" else None
+    m = lfd.DMP(nb, regression=regression, ridge=0.0, **kw).fit(pos, dt)
+    y = m.rollout(start_velocity=learnt)[0]
+    d = m.to_dict()
+    w = np.array(d["model"]["weights"])
+    zero = json.loads(json.dumps(d))
+    zero["model"]["weights"] = np.zeros_like(w).tolist()
+    y_free = lfd.DMP.from_dict(zero).rollout(start_velocity=learnt)[0]
+    cols = []
+    for i in range(nb):
+        one = json.loads(json.dumps(zero))
+        one["model"]["weights"] = np.tile(np.eye(nb)[i], (2, 1)).tolist()
+        cols.append(lfd.DMP.from_dict(one).rollout(start_velocity=learnt)[0] - y_free)
+    for dim in range(2):
+        S = np.column_stack([c[:, dim] for c in cols])
+        ref = np.linalg.lstsq(S, pos[:, dim] - y_free[:, dim], rcond=None)[0]
+        np.testing.assert_allclose(w[dim], ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+        np.testing.assert_allclose(y_free[:, dim] + S @ w[dim], y[:, dim], rtol=0, atol=1e-9 * np.ptp(pos))
+    err = np.sum((y - pos) ** 2)
+    for other in ("ls", "lwr"):
+        o = lfd.DMP(nb, regression=other, ridge=0.0, **kw).fit(pos, dt)
+        assert err <= np.sum((o.rollout(start_velocity=learnt)[0] - pos) ** 2)
+    again = lfd.DMP.from_dict(json.loads(json.dumps(d)))
+    assert again.regression == regression and again.to_dict()["params"] == d["params"]
+
+
 def test_pickle_and_dict_round_trip(demo):
     m = fitted(demo, n_basis=25, formulation="2002", widths=np.full(25, 900.0), regression="ls", ridge=1e-3)
     y = m.rollout(goal=[1.0, 2.0])[0]
