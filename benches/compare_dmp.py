@@ -8,6 +8,8 @@ peer against lfd configured to do the same work:
   overlap 0.8, the same RK4 step; its rollout equals movement_primitives' within 1e-6);
 - pydmps 0.2 (``DMPs_discrete.imitate_path`` / ``rollout``: 2002 form, LWR, Euler at dt = 1 ms)
   against ``lfd.DMP(n, formulation="2002", regression="lwr", integrator="euler")``;
+- lfd's defaults with ``regression="rollout"`` (the weights fitted to the rollout from rest) against
+  movement_primitives' imitate, with both rollouts' rms distance to the path from rest;
 - a batch of 1000 rollouts to different (start, goal) pairs: lfd's ``rollout_batch`` against
   1000 ``open_loop`` calls of movement_primitives (timed on 20, scaled to 1000) and against a
   Python loop of lfd ``rollout`` calls.
@@ -65,6 +67,14 @@ def run(quick: bool) -> list[dict]:
                              peer_s=mp_fit, note=note))  # fmt: skip
             rows.append(dict(task="dmp rollout", case=case, lfd_s=lfd_roll, peer=f"mp ({step})",
                              peer_s=mp_roll, note=note))  # fmt: skip
+            # lfd's defaults with the rollout-matched regression, for the closeness from rest
+            lr = lfd.DMP(n, regression="rollout")
+            lr_fit = median_time(lambda lr=lr: lr.fit(y, dt), repeat=rep, number=5)
+            rms = lambda a: float(np.sqrt(np.mean(np.sum((a - y) ** 2, axis=1))))  # noqa: E731
+            note = (f"regression='rollout'; rms from rest lfd {rms(lr.rollout()[0]):.1e}, "
+                    f"mp {rms(md.open_loop(step_function=step)[1][:N]):.1e}")  # fmt: skip
+            rows.append(dict(task="dmp imitate (rollout-matched)", case=case, lfd_s=lr_fit,
+                             peer="movement_primitives", peer_s=mp_fit, note=note))  # fmt: skip
         if pyd is not None:
             ld = lfd.DMP(n, formulation="2002", regression="lwr", integrator="euler")
             lfd_fit2 = median_time(lambda ld=ld: ld.fit(y, dt), repeat=rep, number=5)
