@@ -33,8 +33,9 @@
 //! ```
 //!
 //! (`S` shared by the dimensions; `X` the features `x_i(s_k)` at the samples, the matrix of
-//! `"ls"`: the ridge has the same strength relative to the problem's scale as there, and the
-//! weights come out about as large), by Cholesky (pseudo-inverse when singular).
+//! `"ls"`: the ridge in the units of that problem; as the responses damp the basis functions'
+//! fast variations it still regularises more than there, the weights come out a few times
+//! smaller), by Cholesky (pseudo-inverse when singular).
 //! The fit is exact for the discrete rollout: the default rollout of the fitted model is the
 //! least-squares closest to the demonstration (up to rounding). `"rollout"` matches the rollout
 //! from rest (`v0 = 0`, the default rollout); `"rollout-learnt"` the one started with the
