@@ -98,18 +98,24 @@ pub struct QTrajectory {
     pub omega: Vec<f64>,
 }
 
+/// `numpy.gradient`'s stencil at sample `k` of `n` sampled at `dt`: the samples `(a, b)` and the
+/// divisor of `(x_a - x_b) / div` (central inside, one-sided at the two ends).
+fn stencil(k: usize, n: usize, dt: f64) -> (usize, usize, f64) {
+    if k == 0 {
+        (1, 0, dt)
+    } else if k == n - 1 {
+        (n - 1, n - 2, dt)
+    } else {
+        (k + 1, k - 1, 2.0 * dt)
+    }
+}
+
 /// `numpy.gradient` of rows of 3 sampled at `dt`.
 fn gradient3(x: &[[f64; 3]], dt: f64) -> Vec<[f64; 3]> {
     let n = x.len();
     (0..n)
         .map(|k| {
-            let (a, b, div) = if k == 0 {
-                (1, 0, dt)
-            } else if k == n - 1 {
-                (n - 1, n - 2, dt)
-            } else {
-                (k + 1, k - 1, 2.0 * dt)
-            };
+            let (a, b, div) = stencil(k, n, dt);
             [
                 (x[a][0] - x[b][0]) / div,
                 (x[a][1] - x[b][1]) / div,
@@ -167,13 +173,7 @@ impl QDmp {
         // Angular velocities (pytransform3d's quaternion_gradient) and accelerations.
         let mut omega: Vec<[f64; 3]> = (0..n)
             .map(|k| {
-                let (a, b, div) = if k == 0 {
-                    (1, 0, dt)
-                } else if k == n - 1 {
-                    (n - 1, n - 2, dt)
-                } else {
-                    (k + 1, k - 1, 2.0 * dt)
-                };
+                let (a, b, div) = stencil(k, n, dt);
                 let r = quat::difference(&at(a), &at(b));
                 [r[0] / div, r[1] / div, r[2] / div]
             })
