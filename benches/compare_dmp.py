@@ -10,6 +10,9 @@ peer against lfd configured to do the same work:
   against ``lfd.DMP(n, formulation="2002", regression="lwr", integrator="euler")``;
 - lfd's defaults with ``regression="rollout"`` (the weights fitted to the rollout from rest) against
   movement_primitives' imitate, with both rollouts' rms distance to the path from rest;
+- lfd's defaults (least squares with the start compensation): a fit and its first rollout from rest
+  (which computes the compensation's gains) against movement_primitives' imitate + open_loop, with
+  both rollouts' rms distance to the path;
 - a batch of 1000 rollouts to different (start, goal) pairs: lfd's ``rollout_batch`` against
   1000 ``open_loop`` calls of movement_primitives (timed on 20, scaled to 1000) and against a
   Python loop of lfd ``rollout`` calls.
@@ -75,6 +78,20 @@ def run(quick: bool) -> list[dict]:
                     f"mp {rms(md.open_loop(step_function=step)[1][:N]):.1e}")  # fmt: skip
             rows.append(dict(task="dmp imitate (rollout-matched)", case=case, lfd_s=lr_fit,
                              peer="movement_primitives", peer_s=mp_fit, note=note))  # fmt: skip
+            # lfd's defaults (least squares, start compensation): fit + the first rollout from rest
+            # (which computes the compensation's gains) against imitate + open_loop
+            ldef = lfd.DMP(n)
+            ldef_s = median_time(lambda n=n: lfd.DMP(n).fit(y, dt).rollout(), repeat=rep, number=5)
+
+            def mp_both(md=md, step=step):
+                md.imitate(t, y)
+                return md.open_loop(step_function=step)
+
+            mp_both_s = median_time(mp_both, repeat=rep)
+            note = (f"defaults; rms from rest lfd {rms(ldef.fit(y, dt).rollout()[0]):.1e}, "
+                    f"mp {rms(md.open_loop(step_function=step)[1][:N]):.1e}")  # fmt: skip
+            rows.append(dict(task="dmp fit + first rollout (defaults)", case=case, lfd_s=ldef_s,
+                             peer="mp imitate + open_loop", peer_s=mp_both_s, note=note))  # fmt: skip
         if pyd is not None:
             ld = lfd.DMP(n, formulation="2002", regression="lwr", integrator="euler")
             lfd_fit2 = median_time(lambda ld=ld: ld.fit(y, dt), repeat=rep, number=5)

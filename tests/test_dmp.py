@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import pickle
@@ -66,16 +67,27 @@ def test_one_dimensional_path_and_given_derivatives():
     assert np.abs(vel[:, 0] - yd).max() < 1e-3
 
 
+def compensation_forcing(m, s, start, goal, tau, v=0.0):
+    """The documented start compensation h_c = (tau_d v_ref - tau v) s sum_{i<m} k_i psi_i / sum_j psi_j,
+    v_ref the learnt start velocity carried to (start, goal), tau_d the demonstrated duration."""
+    psi = np.exp(-m.widths_[None, :] * (s[:, None] - m.centers_[None, :]) ** 2)
+    k = m.compensation_gains_
+    c = s * (psi[:, : len(k)] @ k) / psi.sum(axis=1)
+    return np.outer(c, m.duration_ * m.transformed_start_velocity(start, goal) - tau * v)
+
+
 def test_the_transformation_system_holds_at_every_sample(demo):
-    """ydd = (alpha_z (beta_z (g - y) - tau yd) + h(s)) / tau^2 with the documented h per form."""
+    """ydd = (alpha_z (beta_z (g - y) - tau yd) + h(s) + h_c(s)) / tau^2 with the documented h per
+    form and the start compensation h_c (a rollout from rest; zero with start_compensation=False)."""
     pos, dt = demo
     start, goal, tau = pos[0] + [2.0, -1.0], pos[-1] + [5.0, 3.0], 1.7
     u, w = pos[-1] - pos[0], goal - start
     ang = math.atan2(w[1], w[0]) - math.atan2(u[1], u[0])
     rot = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
     sim = np.linalg.norm(w) / np.linalg.norm(u) * rot
-    for form in ("2013", "2002", "plain", "invariant"):
-        m = lfd.DMP(30, formulation=form, reach_goal=False).fit(pos, dt)
+    for form, comp in itertools.product(("2013", "2002", "plain", "invariant"), (True, False)):
+        m = lfd.DMP(30, formulation=form, reach_goal=False, start_compensation=comp).fit(pos, dt)
+        assert len(m.compensation_gains_) == (2 if comp else 0)  # centres in the first 5%: 0, 1/29
         t, y, yd, ydd = m.rollout(start, goal, duration=tau, return_times=True)
         s = m.phase(t, duration=tau)
         f = m.forcing(s)
@@ -85,7 +97,12 @@ def test_the_transformation_system_holds_at_every_sample(demo):
             "plain": f,
             "invariant": f @ sim.T,
         }[form]
+        if comp:
+            without = (25.0 * (6.25 * (goal - y) - tau * yd) + h) / tau**2
+            h = h + compensation_forcing(m, s, start, goal, tau)
         expect = (25.0 * (6.25 * (goal - y) - tau * yd) + h) / tau**2
+        if comp:  # the compensation is far above the tolerance below
+            assert np.abs(ydd - without).max() > 1e-3 * np.abs(expect).max()
         np.testing.assert_allclose(ydd, expect, rtol=1e-9, atol=1e-9 * np.abs(expect).max())
 
 

@@ -51,8 +51,11 @@ def test_learnt_start_velocity_reproduces_the_corridor_nominal(seed):
         np.testing.assert_array_equal(m.transformed_start_velocity(), m.start_velocity_)
         out = m.rollout(start_velocity="learnt")[0]
         assert rms(out, y) < 2e-4, (form, rms(out, y))  # metres: 0.2 mm
-        # From rest it lags the nominal, which starts at ~0.17 m/s.
-        assert rms(m.rollout()[0], y) > 5 * rms(out, y)
+        # From rest it catches up within the first basis functions (the start compensation);
+        # without the compensation it lags the nominal, which starts at ~0.17 m/s.
+        assert rms(m.rollout()[0], y) < 2e-4, (form, rms(m.rollout()[0], y))
+        lag = lfd.DMP(formulation=form, start_compensation=False).fit(y, dt).rollout()[0]
+        assert rms(lag, y) > 5 * rms(out, y)
 
 
 def test_every_form_reaches_the_requested_goal():
@@ -88,8 +91,9 @@ def test_goal_correction_is_the_documented_blend():
     goal = pos[-1] + [0.1, -0.05]
     m = lfd.DMP(40).fit(pos, dt)
     raw = lfd.DMP(40, reach_goal=False).fit(pos, dt)
-    t, y, yd, ydd = m.rollout(goal=goal, return_times=True)
-    _, y0, yd0, ydd0 = raw.rollout(goal=goal, return_times=True)
+    # (started with the learnt velocity: no start compensation, whose gains depend on reach_goal)
+    t, y, yd, ydd = m.rollout(goal=goal, return_times=True, start_velocity="learnt")
+    _, y0, yd0, ydd0 = raw.rollout(goal=goal, return_times=True, start_velocity="learnt")
     e = goal - y0[-1]
     w = np.clip((t / t[-1] - 0.5) / 0.5, 0.0, 1.0)
     sig = w**3 * (10 - 15 * w + 6 * w**2)

@@ -1,11 +1,12 @@
-"""Must-show 1: reproduction of LASA shapes by the default DMP (2013 form, 100 basis functions, ridge LS).
+"""Must-show 1: reproduction of LASA shapes by the default DMP (2013 form, 100 basis functions, ridge LS,
+start compensation).
 
 For every shape of ``LASA_SHAPES`` (14), learnt from the mean of its 7 demos and from its first demo,
 a rollout to the same start and goal:
 
 - reproduces the path with RMSE below 0.5% of the path's extent (largest per-coordinate range),
-  started with the demo's own initial velocity (several LASA demos, e.g. CShape, start moving; a
-  DMP started from rest lags them at first, see ``test_rest_start``);
+  started with the demo's own initial velocity, and from rest (several LASA demos, e.g. CShape,
+  start moving; the start compensation catches up with them, see ``test_rest_start``);
 - run on to three durations (``t_end = 3 tau``), ends within 0.1% of the extent of the goal with a
   speed below 0.1% of extent / tau (at ``t = tau`` it is where the demo is, and LASA demos arrive at
   the goal at up to 16 mm/s, so "at rest" can only hold once the system has settled).
@@ -66,13 +67,18 @@ def test_reproduces_lasa_shape(name):
 
 
 def test_rest_start():
-    """Shapes whose demos start (nearly) at rest are reproduced from rest as well; a shape that
-    starts at speed (CShape demo 0 starts at 20 mm/s) is not, and the start velocity fixes it."""
-    for name in ("Angle", "JShape", "PShape", "Sine", "Worm"):
-        pos, dt = cases(name)["demo0"]
-        assert measure(pos, dt)["rmse_rest"] < RMSE_FRACTION, name
+    """From rest, every shape is reproduced as closely as when started with the demo's own start
+    velocity (the start compensation): within 0.5% of the extent and within 1.25x the RMSE with
+    the start velocity plus 3e-5 of the extent (measured: at most 0.044% of the extent, WShape
+    mean; the largest excess LShape demo 0, 0.0047% against 0.0026%). Without
+    the compensation a shape that starts at speed (CShape demo 0 starts at 20 mm/s) lags."""
+    for name in LASA_SHAPES:
+        for case, (pos, dt) in cases(name).items():
+            r = measure(pos, dt)
+            assert r["rmse_rest"] < RMSE_FRACTION, (name, case, r)
+            assert r["rmse_rest"] < 1.25 * r["rmse"] + 3e-5, (name, case, r)
     pos, dt = cases("CShape")["demo0"]
-    r = measure(pos, dt)
+    r = measure(pos, dt, start_compensation=False)
     assert r["rmse_rest"] > 2 * RMSE_FRACTION and r["rmse"] < RMSE_FRACTION
 
 
@@ -115,24 +121,25 @@ def vs_movement_primitives(n_basis, regressions=("ls",)):
 
 @pytest.mark.parametrize("n_basis", [50, 100])
 def test_all_30_shapes_against_movement_primitives(n_basis):
-    """From rest, lfd's default DMP ("ls") is closer than movement_primitives' on most shapes and at
-    most 40% further on any (the shapes whose demo means start fastest: WShape, Zshape at 13-14
-    mm/s, Spoon, Angle; from rest both lag them, and movement_primitives' RK4 step, which evaluates
-    the forcing one step late, lags a little less). With the learnt start velocity lfd is closer on
-    every shape, by 5x or more (8x at the least, Multi_Models_2 with 50).
+    """From rest, lfd's default DMP ("ls" with the start compensation) is closer than
+    movement_primitives' on every shape (issue 9's target), by 5x or more (measured: at worst
+    0.131x, Multi_Models_2 with 50 basis functions; 0.069x, Worm with 100; without the
+    compensation it was behind on 10 / 5 of the 30, the shapes whose demo means start fastest).
+    With the learnt start velocity it is closer by 5x or more as well (8x at the least,
+    Multi_Models_2 with 50).
 
     The rollout-matched regression fits the weights to the rollout from rest itself: from rest it
     is closer than movement_primitives on every shape, by 10x or more (PShape at the worst, 0.085x
-    with 50 basis functions, 0.064x with 100; issue 9's target, with regression="rollout");
-    "rollout-learnt", matched to the rollout with the learnt start velocity, is as close when
-    started so."""
+    with 50 basis functions, 0.064x with 100); "rollout-learnt", matched to the rollout with the
+    learnt start velocity, is as close when started so."""
     rows = vs_movement_primitives(n_basis, ("ls", "rollout", "rollout-learnt"))
     assert len(rows) == 30
     mp = np.array([r[1] for r in rows])
     ls_rest, ls_learnt = np.array([r[2]["ls"] for r in rows]).T
     ratio = ls_rest / mp
-    assert np.median(ratio) < 0.8 and ratio.max() < 1.4, [(r[0], round(q, 3)) for r, q in zip(rows, ratio)]
-    assert np.mean(ratio <= 1.0) >= 2 / 3
+    assert ratio.max() < 0.2, [(r[0], round(q, 3)) for r, q in zip(rows, ratio)]
+    # from rest as close as with the learnt start velocity, up to the compensation's span
+    assert np.all(ls_rest < 3.0 * ls_learnt), [(r[0], a / b) for r, a, b in zip(rows, ls_rest, ls_learnt)]
     assert np.all(ls_learnt < 0.2 * mp), [r[0] for r, a, b in zip(rows, ls_learnt, mp) if a >= 0.2 * b]
     rollout = np.array([r[2]["rollout"][0] for r in rows])
     assert np.all(rollout < 0.1 * mp), [(r[0], round(a / b, 3)) for r, a, b in zip(rows, rollout, mp)]

@@ -79,6 +79,7 @@ def test_euler_equals_movement_primitives_euler():
         m = lfd.DMP(
             20, formulation="2013" if smooth else "plain", alpha_s=-math.log(0.01), overlap=0.8,
             regression="ls", ridge=0.0, integrator="euler", substeps=4, reach_goal=False, rest_at_end=True,
+            start_compensation=False,
         ).fit(pos, dt)  # fmt: skip
         y, _, _ = m.rollout(start=start, goal=goal)
         assert np.abs(y - y_ref).max() < TOL

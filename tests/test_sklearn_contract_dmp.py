@@ -23,7 +23,7 @@ DATA = pathlib.Path(__file__).resolve().parent / "data"
 ARGS = dict(
     n_basis=17, formulation="2002", alpha_z=30.0, beta_z=None, alpha_s=None, overlap=0.6,
     widths=None, integrator="euler", substeps=2, regression="lwr", ridge=1e-5, n_threads=1,
-    reach_goal=False, rest_at_end=True,
+    reach_goal=False, rest_at_end=True, start_compensation=False,
 )  # fmt: skip
 
 
@@ -130,9 +130,12 @@ def test_version_1_file_saved_by_an_earlier_lfd_loads():
     assert m.regression == "lwr" and m.beta_z == 6.25
     t = np.linspace(0.0, 1.0, 60)
     path = np.column_stack([np.sin(3 * t), t**2])
-    fresh = lfd.DMP(n_basis=12, formulation="2002", regression="lwr").fit(path, t[1])
+    # (the file predates the start compensation: it loads with it off)
+    assert m.start_compensation is False and len(m.compensation_gains_) == 0
+    fresh = lfd.DMP(n_basis=12, formulation="2002", regression="lwr", start_compensation=False)
+    fresh.fit(path, t[1])
     # A few ulp (weights up to 2.5e4; the exponential is the kernels' one since issue 11).
     np.testing.assert_allclose(m.weights_, fresh.weights_, rtol=2e-15, atol=0)
     np.testing.assert_allclose(m.rollout()[0], fresh.rollout()[0], rtol=0, atol=1e-12)
-    # written back unchanged
-    assert m.to_dict() == d
+    # written back unchanged, with the parameter added since and the value it was read with
+    assert m.to_dict() == {**d, "params": {**d["params"], "start_compensation": False}}

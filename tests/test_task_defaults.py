@@ -42,10 +42,15 @@ def test_reproduce_at_the_demonstrated_start_and_goal_is_the_gmr_nominal(name, s
     assert _rms(path, nominal) < 2e-4  # issue 9: within 0.2 mm rms
     carried = model.nominal_for(start, goal)
     assert _rms(carried, nominal) < 2e-4
-    # from rest (the old behaviour) the carried path is measurably worse, so the check above is
-    # the learnt start velocity's doing, not a tolerance too loose to fail
-    rest, _, _ = model.dmp_.rollout(start=start, goal=goal, duration=1.0, n_steps=len(nominal))
-    assert _rms(rest, nominal) > 2.0 * _rms(carried, nominal)
+    # from rest without the start compensation (the old behaviour) the carried path is measurably
+    # worse, so the check above is the learnt start velocity's doing, not a tolerance too loose to
+    # fail; from rest with it (the DMP's default) it is as close
+    kw = dict(start=start, goal=goal, duration=1.0, n_steps=len(nominal))
+    rest, _, _ = model.dmp_.rollout(**kw)
+    assert _rms(rest, nominal) < 2e-4
+    lag = lfd.DMP(**{**model.dmp_.get_params(), "start_compensation": False})
+    lag.fit(nominal, 1.0 / (len(nominal) - 1))
+    assert _rms(lag.rollout(**kw)[0], nominal) > 2.0 * _rms(carried, nominal)
 
 
 @pytest.mark.parametrize("formulation", ["2002", "2013", "plain", "invariant"])

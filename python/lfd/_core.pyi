@@ -225,6 +225,7 @@ class DmpParams:
         self, *, n_basis: int, formulation: str, alpha_z: float, beta_z: float, alpha_s: float,
         overlap: float, widths: list[float] | None, integrator: str, substeps: int, regression: str,
         ridge: float, reach_goal: bool = True, rest_at_end: bool = False,
+        start_compensation: bool = False,
     ) -> None: ...
     @property
     def n_basis(self) -> int: ...
@@ -252,6 +253,8 @@ class DmpParams:
     def reach_goal(self) -> bool: ...
     @property
     def rest_at_end(self) -> bool: ...
+    @property
+    def start_compensation(self) -> bool: ...
 
 def dmp_fit(
     path: np.ndarray, dt: float, params: DmpParams,
@@ -267,6 +270,7 @@ class DmpModel:
     start: np.ndarray
     goal: np.ndarray
     start_velocity: np.ndarray
+    compensation: np.ndarray
     degenerate: list[bool]
     dt: float
     n_samples: int

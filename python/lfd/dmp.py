@@ -68,10 +68,12 @@ _VERSION = 1
 _PARAM_NAMES = (
     "n_basis", "formulation", "alpha_z", "beta_z", "alpha_s", "overlap", "widths",
     "integrator", "substeps", "regression", "ridge", "reach_goal", "rest_at_end",
+    "start_compensation",
 )  # fmt: skip
 #: Parameters added after version 1 files were first written, with the value such files get
-#: (their models were fitted with the final velocity set to zero).
-_LATER_PARAMS = {"reach_goal": True, "rest_at_end": True}
+#: (their models were fitted with the final velocity set to zero, and rolled out without the
+#: start compensation).
+_LATER_PARAMS = {"reach_goal": True, "rest_at_end": True, "start_compensation": False}
 
 
 def _real(name, v, optional=False):
@@ -142,6 +144,17 @@ class DMP:
     rest_at_end : bool, default False
         Set the final finite-difference velocity and acceleration to zero when fitting (as
         movement_primitives and pydmps do); by default a path that arrives moving is fitted as is.
+    start_compensation : bool, default True
+        A rollout started at another velocity than its weights were fitted for (from rest, the
+        default, for ``"ls"`` and ``"lwr"``, which fit the demonstration's own start velocity)
+        catches up within the first basis functions instead of lagging the demonstration at the
+        system's slow rate: the forcing gets the term
+        :math:`h_c = \tau (v_{\text{ref}} - v)\, s \sum_{i<m} k_i \psi_i / \sum_j \psi_j`
+        on the basis functions centred in the first 5% of the movement (at most 16), with
+        :math:`k = \arg\min \lVert S_m k - E \rVert^2`, :math:`E` the discrete rollout's
+        response to a unit start velocity and :math:`S_m` its responses to those features.
+        :math:`v_{\text{ref}}` is ``start_velocity="learnt"``'s velocity (zero for
+        ``"rollout"``), so a rollout started so is unchanged. See docs/imitate.md.
 
     Attributes
     ----------
@@ -151,6 +164,9 @@ class DMP:
         Demonstrated start :math:`y_0` and goal :math:`g` (first and last samples).
     start_velocity_ : ndarray, shape (d,)
         The demonstration's initial velocity.
+    compensation_gains_ : ndarray, shape (m,)
+        Gains :math:`k_i` of the start compensation of the first ``m`` basis functions (empty with
+        ``start_compensation=False``).
     degenerate_ : ndarray of bool, shape (d,)
         2002 form: dimensions whose forcing is unscaled because the demo has :math:`g = y_0`.
     dt_, duration_ : float
@@ -174,6 +190,7 @@ class DMP:
         n_threads=None,
         reach_goal=True,
         rest_at_end=False,
+        start_compensation=True,
     ):
         # scikit-learn's contract: store the arguments unchanged; fit() checks them (the core).
         _check.store(self, locals())
@@ -202,6 +219,7 @@ class DMP:
             n_threads=n_threads,
             reach_goal=False,
             rest_at_end=True,
+            start_compensation=False,
         )
 
     def _core_params(self):
@@ -242,6 +260,7 @@ class DMP:
             ridge=_real("ridge", self.ridge),
             reach_goal=_flag("reach_goal", self.reach_goal),
             rest_at_end=_flag("rest_at_end", self.rest_at_end),
+            start_compensation=_flag("start_compensation", self.start_compensation),
         )
         built = (p, _core.DmpParams(**p))
         # the arguments are kept alive with their ids, so an id cannot be reused by another value
@@ -446,6 +465,10 @@ class DMP:
     start_ = property(lambda self: self._fitted().start, doc="Demonstrated start y0.")
     goal_ = property(lambda self: self._fitted().goal, doc="Demonstrated goal g.")
     start_velocity_ = property(lambda self: self._fitted().start_velocity, doc="Demo initial velocity.")
+    compensation_gains_ = property(
+        lambda self: self._fitted().compensation,
+        doc="Gains k_i of the start compensation, shape (m,) (empty with start_compensation=False).",
+    )
     degenerate_ = property(
         lambda self: np.array(self._fitted().degenerate, dtype=bool),
         doc="2002 form: dimensions with demonstrated g == y0 (unscaled forcing).",
@@ -495,7 +518,8 @@ class DMP:
         if model is not None:
             obj._model = _core.DmpModel.from_json(json.dumps(model))
             obj._model_params = core
-            fitted = json.loads(obj._model.to_json())["params"]
+            # the core writes `start_compensation` only when on
+            fitted = {"start_compensation": False, **json.loads(obj._model.to_json())["params"]}
             if fitted != core:
                 raise ValueError("`d['model']` was fitted with other parameters than `d['params']`")
         return obj

@@ -55,9 +55,11 @@ class CartesianDMP:
     Parameters
     ----------
     n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps,
-    regression, ridge, n_threads, reach_goal, rest_at_end
+    regression, ridge, n_threads, reach_goal, rest_at_end, start_compensation
         As for :class:`lfd.DMP`, shared by the position and the orientation (``formulation`` must
-        be ``"2013"`` or ``"plain"``; ``integrator`` applies to the position only).
+        be ``"2013"`` or ``"plain"``; ``integrator`` and ``start_compensation`` apply to the
+        position only: the orientation starts with the learnt angular velocity or from rest as
+        asked, uncompensated).
     orientation_substeps : int, optional
         Euler sub-steps of the orientation per output step (default: at least ``substeps``, more
         when the output step is coarse, :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`).
@@ -95,6 +97,7 @@ class CartesianDMP:
         reach_goal=True,
         rest_at_end=False,
         orientation_substeps=None,
+        start_compensation=True,
     ):
         # as DMP: the arguments stored unchanged, checked by fit (scikit-learn's contract)
         _check.store(self, locals())

@@ -265,9 +265,11 @@ def _settings_from_core(params) -> dict:
         kw["B"] = np.reshape(_check.array("B", lin["b"]), (k, k))
     if not isinstance(params["dmp"], dict):
         raise TypeError("'params.dmp' must be an object")
+    # the core writes `start_compensation` only when on (absent: a model fitted without it)
+    dmp = DMP(**{"start_compensation": False, **params["dmp"]})
     return dict(
         n_components=params["n_components"], exclude_radius=params["exclude_radius"],
-        n_samples=params["n_samples"], dmp=DMP(**params["dmp"]), mpc=MPC(**kw),
+        n_samples=params["n_samples"], dmp=dmp, mpc=MPC(**kw),
         classes=params["classes"], n_starts=params["n_starts"], max_iter=params["max_iter"],
         seed=params["seed"], n_threads=params["n_threads"],
         soft_exclusion=params.get("soft_exclusion", False),

@@ -32,6 +32,7 @@ fn build_params(
     ridge: f64,
     reach_goal: bool,
     rest_at_end: bool,
+    start_compensation: bool,
 ) -> Result<DmpParams, LfdError> {
     DmpParams::new(count("n_basis", n_basis)?)?
         .with_formulation(Formulation::parse(formulation)?)
@@ -44,7 +45,11 @@ fn build_params(
         .with_substeps(count("substeps", substeps)?)?
         .with_regression(ForcingRegression::parse(regression)?)
         .with_ridge(ridge)
-        .map(|p| p.with_reach_goal(reach_goal).with_rest_at_end(rest_at_end))
+        .map(|p| {
+            p.with_reach_goal(reach_goal)
+                .with_rest_at_end(rest_at_end)
+                .with_start_compensation(start_compensation)
+        })
 }
 
 /// DMP settings (`lfd._core.DmpParams`), built and checked once by the core's `with_*` setters
@@ -57,7 +62,7 @@ pub struct PyDmpParams {
 #[pymethods]
 impl PyDmpParams {
     #[new]
-    #[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false))]
+    #[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false, start_compensation=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         n_basis: Int<i64>,
@@ -73,6 +78,7 @@ impl PyDmpParams {
         ridge: f64,
         reach_goal: bool,
         rest_at_end: bool,
+        start_compensation: bool,
     ) -> PyResult<Self> {
         let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
         let inner = guard(|| {
@@ -90,6 +96,7 @@ impl PyDmpParams {
                 ridge,
                 reach_goal,
                 rest_at_end,
+                start_compensation,
             )
         })?;
         Ok(PyDmpParams { inner })
@@ -145,6 +152,10 @@ impl PyDmpParams {
     #[getter]
     fn rest_at_end(&self) -> bool {
         self.inner.rest_at_end()
+    }
+    #[getter]
+    fn start_compensation(&self) -> bool {
+        self.inner.start_compensation()
     }
 }
 
@@ -432,6 +443,11 @@ impl PyDmp {
     #[getter]
     fn degenerate(&self) -> Vec<bool> {
         self.inner.degenerate().to_vec()
+    }
+    #[getter]
+    fn compensation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let k = guard(|| self.inner.compensation())?;
+        Ok(PyArray1::from_slice(py, k))
     }
     #[getter]
     fn dt(&self) -> f64 {

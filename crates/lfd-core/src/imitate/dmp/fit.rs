@@ -289,6 +289,7 @@ impl Dmp {
             degenerate,
             dt,
             n_samples: n,
+            compensation: Default::default(),
         })
     }
 }

@@ -9,7 +9,9 @@
 //!
 //! with the lane's forcing scale `k` and goal-shift coefficient `c` of its formulation
 //! (`k = g' - y0'` for 2002, `c = alpha_z beta_z (g' - y0')` for 2013; the invariant form uses the
-//! forcing vector `A F(s)` instead of `k F(s)`).
+//! forcing vector `A F(s)` instead of `k F(s)`), plus the start compensation
+//! `(tau_d v_ref - tau v0) C(s)` of [`super::compensation`] on the steps where `C` is not zero
+//! (the other steps take the same operations as without it).
 //!
 //! **Reaching the goal** (`reach_goal`, default on). Integrated for the duration `tau`, a DMP stops
 //! short of its goal (its phase is still `0.01` and the learnt forcing is not exact). With
@@ -127,8 +129,27 @@ impl Dmp {
                 v[l] = v0[l];
             }
         }
-        let acc = |l: usize, yy: f64, vv: f64, f: &[f64], s: f64| -> f64 {
+        // The start compensation h_c = (tau_d v_ref - tau v0) C(s) of each lane
+        // (super::compensation).
+        let mut cv = vec![0.0; nl];
+        if !p.c.is_empty() {
+            for (b, (st, go)) in items.iter().enumerate() {
+                let r = self.reference_phase_velocity(st, go);
+                for d in 0..dim {
+                    cv[b * dim + d] = r[d] - tau * v0[b * dim + d];
+                }
+            }
+        }
+        // The profile C(s) is zero from grid point `jc` on: steps that read only later points
+        // take the system without it (the same operations as without the compensation).
+        let jc = p.c.iter().rposition(|&c| c != 0.0).map_or(0, |j| j + 1);
+        let cprof = |j: usize| p.c.get(j).copied().unwrap_or(0.0);
+        let acc = |l: usize, yy: f64, vv: f64, f: &[f64], s: f64, _: f64| -> f64 {
             (az * (bz * (g[l] - yy) - tau * vv) + kf[l] * f[fl[l]] - sh[l] * s) * inv_tau2
+        };
+        let acc_c = |l: usize, yy: f64, vv: f64, f: &[f64], s: f64, c: f64| -> f64 {
+            (az * (bz * (g[l] - yy) - tau * vv) + kf[l] * f[fl[l]] - sh[l] * s + cv[l] * c)
+                * inv_tau2
         };
         let frow = |j: usize| &fprof[j * fw..(j + 1) * fw];
         let buffers = || -> Result<Vec<Vec<f64>>> {
@@ -147,14 +168,17 @@ impl Dmp {
                       oyd: &mut [Vec<f64>],
                       oydd: &mut [Vec<f64>]| {
             let j = out * p.substeps * p.per;
-            let (f, s) = (frow(j), p.s[j]);
+            let (f, s, c) = (frow(j), p.s[j], cprof(j));
             for b in 0..oy.len() {
                 let o = out * dim;
                 for d in 0..dim {
                     let l = b * dim + d;
                     oy[b][o + d] = y[l];
                     oyd[b][o + d] = v[l];
-                    oydd[b][o + d] = acc(l, y[l], v[l], f, s);
+                    oydd[b][o + d] = match j < jc {
+                        true => acc_c(l, y[l], v[l], f, s, c),
+                        false => acc(l, y[l], v[l], f, s, c),
+                    };
                 }
             }
         };
@@ -174,33 +198,47 @@ impl Dmp {
             }
             for m in 0..p.substeps {
                 let step = (out - 1) * p.substeps + m;
-                match self.params.integrator {
-                    Integrator::Euler => {
-                        let (f, s) = (frow(step + 1), p.s[step + 1]);
-                        for l in 0..nl {
-                            let a = acc(l, y[l], v[l], f, s);
-                            v[l] += h * a;
-                            y[l] += h * v[l];
+                // One sub-step of every lane with the acceleration `$acc`.
+                macro_rules! sub_step {
+                    ($acc:ident) => {
+                        match self.params.integrator {
+                            Integrator::Euler => {
+                                let (f, s, c) = (frow(step + 1), p.s[step + 1], cprof(step + 1));
+                                for l in 0..nl {
+                                    let a = $acc(l, y[l], v[l], f, s, c);
+                                    v[l] += h * a;
+                                    y[l] += h * v[l];
+                                }
+                            }
+                            Integrator::Rk4 | Integrator::Rk4Mp => {
+                                let j = 2 * step + off;
+                                let (f0, s0, q0) = (frow(j), p.s[j], cprof(j));
+                                let (f1, s1, q1) = (frow(j + 1), p.s[j + 1], cprof(j + 1));
+                                let (f2, s2, q2) = (frow(j + 2), p.s[j + 2], cprof(j + 2));
+                                for l in 0..nl {
+                                    let (yy, vv) = (y[l], v[l]);
+                                    let k0 = $acc(l, yy, vv, f0, s0, q0);
+                                    let c1 = vv + hh * k0;
+                                    let k1 = $acc(l, yy + hh * vv, c1, f1, s1, q1);
+                                    let c2 = vv + hh * k1;
+                                    let k2 = $acc(l, yy + hh * c1, c2, f1, s1, q1);
+                                    let c3 = vv + h * k2;
+                                    let k3 = $acc(l, yy + h * c2, c3, f2, s2, q2);
+                                    y[l] = yy + h * (vv + h6 * (k0 + k1 + k2));
+                                    v[l] = vv + h6 * (k0 + 2.0 * k1 + 2.0 * k2 + k3);
+                                }
+                            }
                         }
-                    }
-                    Integrator::Rk4 | Integrator::Rk4Mp => {
-                        let j = 2 * step + off;
-                        let (f0, s0) = (frow(j), p.s[j]);
-                        let (f1, s1) = (frow(j + 1), p.s[j + 1]);
-                        let (f2, s2) = (frow(j + 2), p.s[j + 2]);
-                        for l in 0..nl {
-                            let (yy, vv) = (y[l], v[l]);
-                            let k0 = acc(l, yy, vv, f0, s0);
-                            let c1 = vv + hh * k0;
-                            let k1 = acc(l, yy + hh * vv, c1, f1, s1);
-                            let c2 = vv + hh * k1;
-                            let k2 = acc(l, yy + hh * c1, c2, f1, s1);
-                            let c3 = vv + h * k2;
-                            let k3 = acc(l, yy + h * c2, c3, f2, s2);
-                            y[l] = yy + h * (vv + h6 * (k0 + k1 + k2));
-                            v[l] = vv + h6 * (k0 + 2.0 * k1 + 2.0 * k2 + k3);
-                        }
-                    }
+                    };
+                }
+                let first = match self.params.integrator {
+                    Integrator::Euler => step + 1,
+                    _ => 2 * step + off,
+                };
+                if first < jc {
+                    sub_step!(acc_c);
+                } else {
+                    sub_step!(acc);
                 }
                 if capture == Some(step + 1) {
                     y_tau = y.clone();

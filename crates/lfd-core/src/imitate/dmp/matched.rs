@@ -55,12 +55,12 @@ const BLOCK: usize = 128;
 /// One integration step of `ydd = (-alpha_z beta_z y - alpha_z tau yd + u) / tau^2` from `(y, v)`
 /// with the inputs `u` at the step's grid points, with the same operations as the rollout's loop.
 #[derive(Debug, Clone, Copy)]
-struct Step {
-    integrator: Integrator,
-    h: f64,
-    az: f64,
-    bz: f64,
-    tau: f64,
+pub(super) struct Step {
+    pub(super) integrator: Integrator,
+    pub(super) h: f64,
+    pub(super) az: f64,
+    pub(super) bz: f64,
+    pub(super) tau: f64,
 }
 
 impl Step {
@@ -91,7 +91,7 @@ impl Step {
     }
 
     /// The step as `x' = A x + sum_m b_m u_m`: `A` row-major 2 x 2, `b_m` as (y, v) pairs.
-    fn linear(&self) -> ([f64; 4], [[f64; 2]; 3]) {
+    pub(super) fn linear(&self) -> ([f64; 4], [[f64; 2]; 3]) {
         let (a0, a1) = (
             self.apply(1.0, 0.0, [0.0; 3]),
             self.apply(0.0, 1.0, [0.0; 3]),
@@ -125,14 +125,14 @@ pub(super) struct Matched<'a> {
 
 /// The integration grid of the default rollout: sub-steps per sample, step, grid points per step,
 /// offset of the first grid point a step reads, and the phase on the grid.
-struct Grid {
-    substeps: usize,
-    per: usize,
-    off: usize,
-    s: Vec<f64>,
+pub(super) struct Grid {
+    pub(super) substeps: usize,
+    pub(super) per: usize,
+    pub(super) off: usize,
+    pub(super) s: Vec<f64>,
 }
 
-fn grid(params: &DmpParams, n: usize, tau: f64) -> (Grid, f64) {
+pub(super) fn grid(params: &DmpParams, n: usize, tau: f64) -> (Grid, f64) {
     let substeps = params.min_substeps(1.0 / (n - 1) as f64);
     let total = (n - 1) * substeps;
     let h = tau / (n - 1) as f64 / substeps as f64;

@@ -18,6 +18,8 @@
 //!   [`similarity`] of the invariant form and the exact images of a learnt rollout;
 //! * [`fit`]: the target forcing of a demonstration and its regression ([`Dmp::fit`]);
 //! * [`matched`]: the rollout-matched regression (weights fitted to the discrete rollout);
+//! * [`compensation`]: the start compensation (a rollout from rest catches up with the
+//!   demonstration within the first basis functions);
 //! * [`rollout`]: [`RolloutSpec`], the integration grid and the (batch) rollouts;
 //! * [`integrate`]: the integration loop and the goal correction (`reach_goal`);
 //! * [`perturbation`]: the return from an offset start (the homogeneous transformation system);
@@ -31,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::{LfdError, Result};
 
 pub mod basis;
+pub mod compensation;
 pub mod fit;
 pub mod formulation;
 pub mod integrate;
@@ -66,6 +69,9 @@ pub struct Dmp {
     pub(super) dt: f64,
     /// Number of demonstrated samples.
     pub(super) n_samples: usize,
+    /// The gains `k` of the start compensation ([`compensation`]), computed when first needed.
+    #[serde(skip)]
+    pub(super) compensation: compensation::GainsCache,
 }
 
 /// A rolled-out trajectory: `n_steps` samples of `dim` coordinates, row-major.

@@ -196,6 +196,14 @@ pub struct DmpParams {
     /// Absent in files written before it existed: on (those models were fitted so).
     #[serde(default = "default_true")]
     pub(super) rest_at_end: bool,
+    /// Compensate a rollout's start velocity ([`super::compensation`]). Absent in files written
+    /// before it existed: off (those models were rolled out without it).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub(super) start_compensation: bool,
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 fn default_true() -> bool {
@@ -207,7 +215,7 @@ impl Default for DmpParams {
     /// `beta_z = alpha_z / 4 = 6.25` (critically damped), `alpha_s = -ln(0.01)` (the phase falls to
     /// 0.01 at the end of the movement), `overlap = 0.5`, widths from the overlap,
     /// `integrator = rk4`, `substeps = 1`, `regression = ls`, `ridge = 1e-6`, `reach_goal = true`,
-    /// `rest_at_end = false`.
+    /// `rest_at_end = false`, `start_compensation = true`.
     fn default() -> Self {
         DmpParams {
             n_basis: 100,
@@ -223,6 +231,7 @@ impl Default for DmpParams {
             ridge: 1e-6,
             reach_goal: true,
             rest_at_end: false,
+            start_compensation: true,
         }
     }
 }
@@ -367,6 +376,14 @@ impl DmpParams {
         self
     }
 
+    /// Whether [`Dmp::fit`] learns the start compensation ([`super::compensation`]): a rollout
+    /// started at another velocity than the one its weights were fitted for (from rest, for
+    /// `"ls"`) catches up within the first basis functions instead of lagging the demonstration.
+    pub fn with_start_compensation(mut self, on: bool) -> Self {
+        self.start_compensation = on;
+        self
+    }
+
     /// Re-checks every field (used after deserialisation).
     pub fn validate(&self) -> Result<()> {
         let p = DmpParams::default()
@@ -433,6 +450,10 @@ impl DmpParams {
     /// Whether the fit zeroes the final velocity and acceleration.
     pub fn rest_at_end(&self) -> bool {
         self.rest_at_end
+    }
+    /// Whether rollouts compensate their start velocity.
+    pub fn start_compensation(&self) -> bool {
+        self.start_compensation
     }
 }
 

@@ -70,6 +70,8 @@ pub(super) struct Profile {
     pub(super) s: Vec<f64>,
     /// Unscaled forcing `F_d(s)` on the grid, row-major `(grid, dim)`.
     pub(super) f: Vec<f64>,
+    /// The start compensation's profile `C(s)` on the grid (empty: no compensation).
+    pub(super) c: Vec<f64>,
     pub(super) t_end: f64,
     /// The integration step that ends at `t = tau`, when the grid holds it.
     pub(super) tau_step: Option<usize>,
@@ -79,9 +81,12 @@ pub(super) struct Profile {
 pub(super) type Item<'a> = (&'a [f64], &'a [f64]);
 
 impl Dmp {
+    /// The grid and forcing profile of `spec`, with the start compensation's profile when
+    /// `compensate`.
     pub(super) fn profile(
         &self,
         spec: &RolloutSpec,
+        compensate: bool,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<Profile> {
         let tau = match spec.duration {
@@ -150,7 +155,11 @@ impl Dmp {
                 phase(a_s, t, tau)
             }));
         }
-        let mut f = self.forcing_unchecked(&self.basis(), &s, cancel)?;
+        let comp: &[f64] = match compensate {
+            true => self.compensation_with_cancel(cancel)?,
+            false => &[],
+        };
+        let (mut f, mut c) = self.forcing_unchecked(&self.basis(), &s, comp, cancel)?;
         if self.params.reach_goal {
             // Past tau the forcing is switched off smoothly (see "Reaching the goal").
             for j in 0..grid {
@@ -160,6 +169,9 @@ impl Dmp {
                     f[j * dim..(j + 1) * dim]
                         .iter_mut()
                         .for_each(|v| *v *= gate);
+                    if let Some(cj) = c.get_mut(j) {
+                        *cj *= gate;
+                    }
                 }
             }
         }
@@ -177,6 +189,7 @@ impl Dmp {
             per,
             s,
             f,
+            c,
             t_end,
             tau_step,
         })
@@ -242,6 +255,21 @@ impl Dmp {
         }
     }
 
+    /// Whether any of the rollouts `items` of `spec` starting with the velocities `v0` needs the
+    /// start compensation: it is on and some start velocity differs from the reference one
+    /// ([`super::compensation`]).
+    fn needs_compensation(&self, spec: &RolloutSpec, items: &[Item], v0: &[f64]) -> bool {
+        let dim = self.dim();
+        let tau = spec.duration.unwrap_or(self.duration());
+        self.compensates_start()
+            && items.iter().enumerate().any(|(b, (st, go))| {
+                let r = self.reference_phase_velocity(st, go);
+                r.iter()
+                    .zip(&v0[b * dim..(b + 1) * dim])
+                    .any(|(a, v)| *a != tau * v)
+            })
+    }
+
     /// The profile of a probe rollout that ends exactly at `t = tau` (for the goal correction
     /// of rollouts whose grid does not hold `tau`), or `None` when the grid does.
     fn probe_profile(
@@ -257,6 +285,7 @@ impl Dmp {
                 duration: Some(p.tau),
                 ..RolloutSpec::default()
             },
+            !p.c.is_empty(),
             cancel,
         )
         .map(Some)
@@ -280,7 +309,8 @@ impl Dmp {
         let start = self.resolve("start", &spec.start, &self.start)?;
         let goal = self.resolve("goal", &spec.goal, &self.goal)?;
         let v0 = self.start_velocity_for(spec, &start, &goal)?;
-        let prof = self.profile(spec, cancel)?;
+        let compensate = self.needs_compensation(spec, &[(&start, &goal)], &v0);
+        let prof = self.profile(spec, compensate, cancel)?;
         let probe = self.probe_profile(&prof, cancel)?;
         self.integrate_chunk(
             &prof,
@@ -347,8 +377,6 @@ impl Dmp {
             let r = b * dim..(b + 1) * dim;
             v0.extend(self.start_velocity_for(spec, &starts[r.clone()], &goals[r])?);
         }
-        let prof = self.profile(spec, cancel)?;
-        let probe = self.probe_profile(&prof, cancel)?;
         let items: Vec<(&[f64], &[f64])> = (0..batch)
             .map(|b| {
                 (
@@ -357,6 +385,9 @@ impl Dmp {
                 )
             })
             .collect();
+        let compensate = self.needs_compensation(spec, &items, &v0);
+        let prof = self.profile(spec, compensate, cancel)?;
+        let probe = self.probe_profile(&prof, cancel)?;
         let chunks: Vec<(usize, &[Item])> = items
             .chunks(CHUNK)
             .enumerate()
