@@ -67,12 +67,13 @@ def test_one_dimensional_path_and_given_derivatives():
     assert np.abs(vel[:, 0] - yd).max() < 1e-3
 
 
-def compensation_forcing(m, s, start, goal, tau, v=0.0):
-    """The documented start compensation h_c = (tau_d v_ref - tau v) s sum_{i<m} k_i psi_i / sum_j psi_j,
+def compensation_forcing(m, t, tau, start, goal, v=0.0):
+    """The documented start compensation h_c = (tau_d v_ref - tau v) sum_i k_i phi_i(t / tau), the
+    six Gaussian kicks phi_i(u) = exp(-(u - i sigma)^2 / (2 sigma^2)), sigma = max(0.01, 2 / (n - 1)),
     v_ref the learnt start velocity carried to (start, goal), tau_d the demonstrated duration."""
-    psi = np.exp(-m.widths_[None, :] * (s[:, None] - m.centers_[None, :]) ** 2)
-    k = m.compensation_gains_
-    c = s * (psi[:, : len(k)] @ k) / psi.sum(axis=1)
+    sigma = max(0.01, 2.0 / (m.n_samples_ - 1))
+    d = (t[:, None] / tau - sigma * np.arange(6)[None, :]) / sigma
+    c = np.where(np.abs(d) <= 8.0, np.exp(-0.5 * d**2), 0.0) @ m.compensation_gains_
     return np.outer(c, m.duration_ * m.transformed_start_velocity(start, goal) - tau * v)
 
 
@@ -87,7 +88,7 @@ def test_the_transformation_system_holds_at_every_sample(demo):
     sim = np.linalg.norm(w) / np.linalg.norm(u) * rot
     for form, comp in itertools.product(("2013", "2002", "plain", "invariant"), (True, False)):
         m = lfd.DMP(30, formulation=form, reach_goal=False, start_compensation=comp).fit(pos, dt)
-        assert len(m.compensation_gains_) == (2 if comp else 0)  # centres in the first 5%: 0, 1/29
+        assert len(m.compensation_gains_) == (6 if comp else 0)
         t, y, yd, ydd = m.rollout(start, goal, duration=tau, return_times=True)
         s = m.phase(t, duration=tau)
         f = m.forcing(s)
@@ -99,7 +100,7 @@ def test_the_transformation_system_holds_at_every_sample(demo):
         }[form]
         if comp:
             without = (25.0 * (6.25 * (goal - y) - tau * yd) + h) / tau**2
-            h = h + compensation_forcing(m, s, start, goal, tau)
+            h = h + compensation_forcing(m, t, tau, start, goal)
         expect = (25.0 * (6.25 * (goal - y) - tau * yd) + h) / tau**2
         if comp:  # the compensation is far above the tolerance below
             assert np.abs(ydd - without).max() > 1e-3 * np.abs(expect).max()

@@ -69,8 +69,8 @@ def test_reproduces_lasa_shape(name):
 def test_rest_start():
     """From rest, every shape is reproduced as closely as when started with the demo's own start
     velocity (the start compensation): within 0.5% of the extent and within 1.25x the RMSE with
-    the start velocity plus 3e-5 of the extent (measured: at most 0.044% of the extent, WShape
-    mean; the largest excess LShape demo 0, 0.0047% against 0.0026%). Without
+    the start velocity plus 3e-5 of the extent (measured: at most 0.045% of the extent, WShape
+    mean; the largest excess LShape demo 0, 0.0050% against 0.0026%). Without
     the compensation a shape that starts at speed (CShape demo 0 starts at 20 mm/s) lags."""
     for name in LASA_SHAPES:
         for case, (pos, dt) in cases(name).items():
@@ -123,7 +123,7 @@ def vs_movement_primitives(n_basis, regressions=("ls",)):
 def test_all_30_shapes_against_movement_primitives(n_basis):
     """From rest, lfd's default DMP ("ls" with the start compensation) is closer than
     movement_primitives' on every shape (issue 9's target), by 5x or more (measured: at worst
-    0.131x, Multi_Models_2 with 50 basis functions; 0.069x, Worm with 100; without the
+    0.125x, Multi_Models_2 with 50 basis functions; 0.069x, Worm with 100; without the
     compensation it was behind on 10 / 5 of the 30, the shapes whose demo means start fastest).
     With the learnt start velocity it is closer by 5x or more as well (8x at the least,
     Multi_Models_2 with 50).

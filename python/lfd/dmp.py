@@ -147,14 +147,16 @@ class DMP:
     start_compensation : bool, default True
         A rollout started at another velocity than its weights were fitted for (from rest, the
         default, for ``"ls"`` and ``"lwr"``, which fit the demonstration's own start velocity)
-        catches up within the first basis functions instead of lagging the demonstration at the
+        catches up at the start of the movement instead of lagging the demonstration at the
         system's slow rate: the forcing gets the term
-        :math:`h_c = \tau (v_{\text{ref}} - v)\, s \sum_{i<m} k_i \psi_i / \sum_j \psi_j`
-        on the basis functions centred in the first 5% of the movement (at most 16), with
-        :math:`k = \arg\min \lVert S_m k - E \rVert^2`, :math:`E` the discrete rollout's
-        response to a unit start velocity and :math:`S_m` its responses to those features.
+        :math:`h_c = (\tau_d v_{\text{ref}} - \tau v) \sum_{i<6} k_i \phi_i(t/\tau)`, six
+        Gaussian kicks :math:`\phi_i(u) = e^{-(u - i\sigma)^2 / 2\sigma^2}`,
+        :math:`\sigma = \max(0.01, 2/(n-1))` (zero beyond :math:`8\sigma`), with
+        :math:`k = \arg\min \lVert S k - E \rVert^2`, :math:`E` the discrete rollout's response
+        to a unit start velocity (in normalised time) and :math:`S` its responses to the kicks.
         :math:`v_{\text{ref}}` is ``start_velocity="learnt"``'s velocity (zero for
-        ``"rollout"``), so a rollout started so is unchanged. See docs/imitate.md.
+        ``"rollout"``) and :math:`\tau_d` the demonstrated duration, so a rollout started so is
+        unchanged. See docs/imitate.md.
 
     Attributes
     ----------
@@ -164,8 +166,8 @@ class DMP:
         Demonstrated start :math:`y_0` and goal :math:`g` (first and last samples).
     start_velocity_ : ndarray, shape (d,)
         The demonstration's initial velocity.
-    compensation_gains_ : ndarray, shape (m,)
-        Gains :math:`k_i` of the start compensation of the first ``m`` basis functions (empty with
+    compensation_gains_ : ndarray, shape (6,)
+        Gains :math:`k_i` of the start compensation's kicks (empty with
         ``start_compensation=False``).
     degenerate_ : ndarray of bool, shape (d,)
         2002 form: dimensions whose forcing is unscaled because the demo has :math:`g = y_0`.
@@ -467,7 +469,7 @@ class DMP:
     start_velocity_ = property(lambda self: self._fitted().start_velocity, doc="Demo initial velocity.")
     compensation_gains_ = property(
         lambda self: self._fitted().compensation,
-        doc="Gains k_i of the start compensation, shape (m,) (empty with start_compensation=False).",
+        doc="Gains k_i of the start compensation's kicks, shape (6,) (empty with start_compensation=False).",
     )
     degenerate_ = property(
         lambda self: np.array(self._fitted().degenerate, dtype=bool),

@@ -1,34 +1,44 @@
 //! The online planner allocates nothing per tick after construction (issue 12): a counting
 //! global allocator (per test binary, hence this file of its own) counts 0 allocations over
-//! 1000 ticks with 10 moving obstacles of two classes and phase stopping.
+//! 1000 ticks with 10 moving obstacles of two classes and phase stopping. It counts the
+//! allocations of the thread that runs the ticks (the planner's step is single-threaded), not
+//! those the test harness's own threads may make meanwhile (which made it flaky under load).
 
 use lfd_core::mpc::MpcParams;
 use lfd_core::online::OnlinePlanner;
 use lfd_core::reward::Reward;
 use nalgebra::DMatrix;
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 
 static COUNT: AtomicUsize = AtomicUsize::new(0);
-static ARMED: AtomicBool = AtomicBool::new(false);
+thread_local! {
+    /// Whether this thread's allocations are counted (const-initialised: no allocation).
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn armed() -> bool {
+    ARMED.try_with(Cell::get).unwrap_or(false)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
+        if armed() {
             COUNT.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
+        if armed() {
             COUNT.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
+        if armed() {
             COUNT.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.realloc(ptr, layout, new_size) }
@@ -77,7 +87,7 @@ fn no_allocation_per_tick() {
     let mut advanced = 0;
     let mut iterations = 0;
     COUNT.store(0, Ordering::SeqCst);
-    ARMED.store(true, Ordering::SeqCst);
+    ARMED.with(|a| a.set(true));
     for tick in 0..1000 {
         let time = tick as f64 * dt;
         for j in 0..n {
@@ -110,7 +120,7 @@ fn no_allocation_per_tick() {
         advanced += s.advanced as usize;
         iterations += s.iterations;
     }
-    ARMED.store(false, Ordering::SeqCst);
+    ARMED.with(|a| a.set(false));
     let count = COUNT.load(Ordering::SeqCst);
     assert_eq!(ticks, 1000);
     // the ticks did work: most advanced (a few held by phase stopping), with Newton iterations

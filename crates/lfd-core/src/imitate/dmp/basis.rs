@@ -120,7 +120,7 @@ impl Dmp {
     /// row-major `(len, dim)`.
     pub fn forcing(&self, s: &[f64]) -> Result<Vec<f64>> {
         crate::error::check_finite("s", s)?;
-        let (f, _) = self.forcing_unchecked(&self.basis(), s, &[], &crate::error::never)?;
+        let f = self.forcing_unchecked(&self.basis(), s, &crate::error::never)?;
         if f.iter().any(|v| !v.is_finite()) {
             return Err(LfdError::invalid(
                 "s",
@@ -131,26 +131,18 @@ impl Dmp {
         Ok(f)
     }
 
-    /// [`Dmp::forcing`] without the checks, and with the compensation profile
-    /// `C(s) = s sum_{i < m} psi_i(s) k_i / sum_i psi_i(s)` of the gains `comp` (length `m`;
-    /// empty: none, [`super::compensation`]) at each phase.
     pub(super) fn forcing_unchecked(
         &self,
         basis: &Basis,
         s: &[f64],
-        comp: &[f64],
         cancel: crate::error::Cancel<'_>,
-    ) -> Result<(Vec<f64>, Vec<f64>)> {
+    ) -> Result<Vec<f64>> {
         let nb = basis.c.len();
         let dim = self.dim();
         let mut e = vec![0.0; nb];
         let mut psi = vec![0.0; nb];
         let len = crate::error::checked_len::<f64>("s", s.len(), dim)?;
         let mut out = crate::error::try_zeros("n_steps (the forcing grid)", len)?;
-        let mut c = match comp.is_empty() {
-            true => Vec::new(),
-            false => crate::error::try_zeros("n_steps (the forcing grid)", s.len())?,
-        };
         for (j, &sj) in s.iter().enumerate() {
             if j.is_multiple_of(CANCEL_STEPS) {
                 crate::error::poll(cancel)?;
@@ -164,15 +156,8 @@ impl Dmp {
                 }
                 out[j * dim + d] = sj * acc;
             }
-            if !comp.is_empty() {
-                let mut acc = 0.0;
-                for i in lo..hi.min(comp.len()) {
-                    acc += psi[i] * comp[i];
-                }
-                c[j] = sj * acc;
-            }
         }
-        Ok((out, c))
+        Ok(out)
     }
 }
 

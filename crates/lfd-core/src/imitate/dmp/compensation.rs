@@ -1,5 +1,5 @@
 //! Start compensation: a rollout started at another velocity than its weights were fitted for
-//! catches up within the first basis functions.
+//! catches up at the start of the movement.
 //!
 //! The weights of `"ls"` and `"lwr"` reproduce the demonstration when the rollout starts as the
 //! demonstration does, with its start velocity `v0` (`"rollout-learnt"` likewise; `"rollout"` is
@@ -19,81 +19,85 @@
 //! `tau_d` the demonstrated duration. The compensation adds to `h` the forcing
 //!
 //! ```text
-//! h_c(s) = (tau_d v_ref - tau v) C(s),   C(s) = sum_{i < m} k_i x_i(s),   x_i(s) = s psi_i(s) / sum_j psi_j(s)
-//! k = argmin_k || S_m k - E ||^2
+//! h_c(u) = (tau_d v_ref - tau v) C(u),   C(u) = sum_{i < 6} k_i phi_i(u),
+//! phi_i(u) = exp(-(u - i sigma)^2 / (2 sigma^2))  (0 beyond 8 sigma),   sigma = max(0.01, 2 / (n - 1))
+//! k = argmin_k || S k - E ||^2
 //! ```
 //!
-//! with `S_m` the responses to the first `m` features (the basis functions centred in the first
-//! [`WINDOW`] of the movement, at most [`MAX_FUNCTIONS`]), all of them the *discrete* responses
-//! of the default rollout's integrator, sub-steps and goal correction (`y + sigma (g - y(tau))`)
-//! on the demonstration's samples in unit time, as in [`super::matched`]. `k` depends on the
-//! hyper-parameters and the number of samples only, not on the data. `v_ref` is the reference
-//! start velocity of the regression carried to the rollout's start and goal (the learnt start
-//! velocity of [`RolloutSpec::learnt_start_velocity`](super::RolloutSpec), or zero for
-//! `"rollout"`), so a rollout of the demonstrated duration started at `v_ref` is unchanged (bit
-//! for bit) and one started at any other velocity, from rest by default, follows it after the
-//! first basis functions (a rollout of another duration `tau` follows the demonstration's
-//! time-scaled image, which starts at `tau_d v_ref / tau`): on the
-//! 30 LASA shapes with 100 basis functions the rollout from rest is within 0.07x of
-//! movement_primitives' distance to the demo mean (median 0.024x), as close as the rollout
-//! started with the learnt velocity (docs/imitate.md). The cost is one pass of the integrator
-//! with `m + 1` lanes and the first `m` features on the rollout's grid (they vanish, truncated,
-//! after the start when there are many basis functions), `O(n m^2)` for the normal equations:
-//! 0.2 ms for 1000 samples, paid once per model at its first compensated rollout
-//! ([`Dmp::compensation`]; a model rolled out only at its reference velocity never pays it).
+//! six Gaussian kicks in the first 5% of the movement ([`KERNELS`], [`width`]; `n` the
+//! demonstrated samples, so that the integration step resolves them), with `S` the responses to
+//! them, all of them the *discrete* responses of the default rollout's integrator, sub-steps and
+//! goal correction (`y + sigma (g - y(tau))`) on the demonstration's samples in unit time, as in
+//! [`super::matched`]. `k` depends on the hyper-parameters and the number of samples only, not on
+//! the data, nor on the forcing's basis: the kicks act where the lag is made, whatever the number
+//! of basis functions. `v_ref` is the reference start velocity of the regression carried to the
+//! rollout's start and goal (the learnt start velocity of
+//! [`RolloutSpec::learnt_start_velocity`](super::RolloutSpec), or zero for `"rollout"`), so a
+//! rollout of the demonstrated duration started at `v_ref` is unchanged (bit for bit) and one
+//! started at any other velocity, from rest by default, follows it after the first 13% of the
+//! movement, closely before (a rollout of another duration `tau` follows the demonstration's
+//! time-scaled image, which starts at `tau_d v_ref / tau`): on the 30 LASA shapes with 100 basis
+//! functions the rollout from rest is within 0.07x of movement_primitives' distance to the demo
+//! mean, as close as the rollout started with the learnt velocity (docs/imitate.md). The cost is
+//! one pass of the integrator with 7 lanes over the demonstration's samples and the kernels on
+//! the first 13% of its grid, paid once per model at its first compensated rollout
+//! ([`Dmp::compensation`]; a model rolled out only at its reference velocity never pays it), and
+//! per rollout the kernels on the first 13% of its grid.
 //!
 //! The accelerations a rollout returns include `h_c`: a start from rest accelerates briskly to
 //! the demonstrated velocity over the first few percent of the movement.
 
-use super::basis::Basis;
 use super::integrate::goal_blend;
-use super::matched::{grid, Step};
-use super::{Dmp, DmpParams, ForcingRegression};
+use super::matched::Step;
+use super::{Dmp, DmpParams, ForcingRegression, Integrator};
 use crate::Result;
 
-/// The compensating basis functions are those centred in the first `WINDOW` of the movement.
-pub const WINDOW: f64 = 0.05;
+/// The number of Gaussian kicks.
+pub const KERNELS: usize = 6;
 
-/// At most this many basis functions compensate.
-pub const MAX_FUNCTIONS: usize = 16;
+/// The kicks are zero beyond this many widths from their centres.
+pub const CUTOFF: f64 = 8.0;
 
-/// The number `m` of compensating basis functions: those with centres `c_i >= exp(-WINDOW
-/// alpha_s)` (at least one, at most [`MAX_FUNCTIONS`]).
-pub(super) fn n_functions(params: &DmpParams, basis: &Basis) -> usize {
-    let c_min = (-WINDOW * params.alpha_s).exp();
-    let m = basis.c.iter().filter(|&&c| c >= c_min).count();
-    m.clamp(1, MAX_FUNCTIONS.min(basis.c.len()))
+/// The kicks' width `sigma` (and spacing) in normalised time for a demonstration of `n` samples:
+/// `max(0.01, 2 / (n - 1))`.
+pub fn width(n: usize) -> f64 {
+    (2.0 / (n.max(2) - 1) as f64).max(0.01)
 }
 
-/// The compensating features `x_i(s)`, `i < m`, at each phase of `s` (row-major `(len, m)`),
-/// zero from the first phase where all of them are truncated (they stay so, the phase falls).
-pub(super) fn features(basis: &Basis, m: usize, s: &[f64]) -> Vec<f64> {
-    let nb = basis.c.len();
-    let (mut e, mut psi) = (vec![0.0; nb], vec![0.0; nb]);
-    let mut out = vec![0.0; s.len() * m];
-    for (j, &sj) in s.iter().enumerate() {
-        let (lo, hi) = basis.normalised(sj, &mut e, &mut psi);
-        if lo >= m && sj < basis.c[m - 1] {
-            break;
-        }
-        for i in lo..hi.min(m) {
-            out[j * m + i] = sj * psi[i];
+/// The end of the kicks' support in normalised time: `(KERNELS - 1 + CUTOFF) sigma`.
+pub(super) fn support(sigma: f64) -> f64 {
+    (KERNELS as f64 - 1.0 + CUTOFF) * sigma
+}
+
+/// The kicks `phi_i(u)` at the normalised time `u` (module docs).
+pub(super) fn kernels(u: f64, sigma: f64) -> [f64; KERNELS] {
+    let mut out = [0.0; KERNELS];
+    for (i, o) in out.iter_mut().enumerate() {
+        let d = (u - i as f64 * sigma) / sigma;
+        if d.abs() <= CUTOFF {
+            *o = (-0.5 * d * d).exp();
         }
     }
     out
 }
 
-/// The gains `k` (length `m`) of the compensation for a demonstration of `n` samples (see the
-/// module docs).
+/// The gains `k` (length [`KERNELS`]) of the compensation for a demonstration of `n` samples
+/// (see the module docs).
 #[allow(clippy::needless_range_loop)]
 pub(super) fn gains(
     params: &DmpParams,
-    basis: &Basis,
     n: usize,
     cancel: crate::error::Cancel<'_>,
 ) -> Result<Vec<f64>> {
-    let m = n_functions(params, basis);
-    let (gr, h) = grid(params, n, 1.0);
+    const M: usize = KERNELS;
+    // The default rollout's grid in unit time: sub-steps, grid points per step and offset.
+    let substeps = params.min_substeps(1.0 / (n - 1) as f64);
+    let h = 1.0 / (n - 1) as f64 / substeps as f64;
+    let (per, off) = match params.integrator {
+        Integrator::Euler => (1, 0),
+        Integrator::Rk4 => (2, 0),
+        Integrator::Rk4Mp => (2, 2),
+    };
     let step = Step {
         integrator: params.integrator,
         h,
@@ -102,25 +106,30 @@ pub(super) fn gains(
         tau: 1.0,
     };
     let (a, b) = step.linear();
-    let x = features(basis, m, &gr.s);
-    // Lanes 0..m: the features' responses; lane m: the response to a unit start velocity.
-    let lanes = m + 1;
-    let mut resp = nalgebra::DMatrix::<f64>::zeros(n, lanes);
-    let (mut y, mut v) = (vec![0.0; lanes], vec![0.0; lanes]);
-    v[m] = 1.0;
+    let sigma = width(n);
+    let end = support(sigma);
+    // Lanes 0..M: the kicks' responses; lane M: the response to a unit start velocity.
+    const L: usize = M + 1;
+    let mut resp = vec![[0.0; L]; n];
+    let (mut y, mut v) = ([0.0; L], [0.0; L]);
+    v[M] = 1.0;
     for k in 1..n {
         if k % 4096 == 0 {
             crate::error::poll(cancel)?;
         }
-        for sub in 0..gr.substeps {
-            let j0 = ((k - 1) * gr.substeps + sub) * gr.per + gr.off;
-            for l in 0..lanes {
-                let mut uu = [0.0; 3];
-                if l < m {
-                    for q in 0..=gr.per {
-                        uu[q] = x[(j0 + q) * m + l];
-                    }
+        for sub in 0..substeps {
+            let j0 = ((k - 1) * substeps + sub) * per + off;
+            let mut x = [[0.0; M]; 3];
+            if j0 as f64 * h / per as f64 <= end {
+                for q in 0..=per {
+                    x[q] = kernels((j0 + q) as f64 * h / per as f64, sigma);
                 }
+            }
+            for l in 0..L {
+                let uu = match l < M {
+                    true => [x[0][l], x[1][l], x[2][l]],
+                    false => [0.0; 3],
+                };
                 let ru = b[0][0] * uu[0] + b[1][0] * uu[1] + b[2][0] * uu[2];
                 let rv = b[0][1] * uu[0] + b[1][1] * uu[1] + b[2][1] * uu[2];
                 (y[l], v[l]) = (
@@ -129,27 +138,30 @@ pub(super) fn gains(
                 );
             }
         }
-        for l in 0..lanes {
-            resp[(k, l)] = y[l];
-        }
+        resp[k] = y;
     }
-    if params.reach_goal {
-        // The goal correction y + sigma (g - y(tau)) of each (zero-goal) response.
-        for k in 0..n {
-            let sigma = goal_blend(k as f64 / (n - 1) as f64, 1.0, params.alpha_z)[0];
-            for l in 0..lanes {
-                resp[(k, l)] -= sigma * y[l];
+    // The goal correction y + sigma_g (g - y(tau)) of each (zero-goal) response, and the normal
+    // equations of min || S k - E ||^2.
+    let mut gram = nalgebra::DMatrix::<f64>::zeros(M, M);
+    let mut rhs = nalgebra::DMatrix::<f64>::zeros(M, 1);
+    for (k, r) in resp.iter_mut().enumerate() {
+        if params.reach_goal {
+            let sg = goal_blend(k as f64 / (n - 1) as f64, 1.0, params.alpha_z)[0];
+            for l in 0..L {
+                r[l] -= sg * y[l];
+            }
+        }
+        for i in 0..M {
+            rhs[i] += r[i] * r[M];
+            for j in 0..M {
+                gram[(i, j)] += r[i] * r[j];
             }
         }
     }
-    let s_m = resp.columns(0, m);
-    let mut gram = s_m.transpose() * s_m;
-    let rhs = s_m.transpose() * resp.columns(m, 1);
-    // A ridge at round-off of the problem's scale: the responses of neighbouring narrow basis
-    // functions are nearly collinear.
-    let tr: f64 = (0..m).map(|i| gram[(i, i)]).sum();
-    for i in 0..m {
-        gram[(i, i)] += 1e-12 * tr / m as f64 + f64::MIN_POSITIVE;
+    // A ridge at round-off of the problem's scale: neighbouring kicks' responses are close.
+    let tr: f64 = (0..M).map(|i| gram[(i, i)]).sum();
+    for i in 0..M {
+        gram[(i, i)] += 1e-12 * tr / M as f64 + f64::MIN_POSITIVE;
     }
     let k = super::fit::solve_gram(gram, rhs, "DMP start compensation", cancel)?;
     Ok(k.into_iter().next().unwrap_or_default())
@@ -196,8 +208,27 @@ impl Dmp {
         if let Some(k) = self.compensation.0.get() {
             return Ok(k);
         }
-        let k = gains(&self.params, &self.basis(), self.n_samples, cancel)?;
+        let k = gains(&self.params, self.n_samples, cancel)?;
         Ok(self.compensation.0.get_or_init(|| k))
+    }
+}
+
+impl Dmp {
+    /// The compensation profile `C(u)` on a grid of normalised times `u_j = j du` (`len` points),
+    /// zero past the kicks' support (module docs).
+    pub(super) fn compensation_profile(&self, k: &[f64], du: f64, len: usize) -> Vec<f64> {
+        let sigma = width(self.n_samples);
+        let end = support(sigma);
+        let mut c = vec![0.0; len];
+        for (j, cj) in c.iter_mut().enumerate() {
+            let u = j as f64 * du;
+            if u > end {
+                break;
+            }
+            let x = kernels(u, sigma);
+            *cj = x.iter().zip(k).map(|(a, b)| a * b).sum();
+        }
+        c
     }
 }
 
@@ -214,6 +245,7 @@ impl PartialEq for GainsCache {
 
 #[cfg(test)]
 mod tests {
+    use super::{GainsCache, KERNELS};
     use crate::dmp::*;
 
     /// A 2-D path over `tau` that starts and ends moving.
@@ -243,9 +275,9 @@ mod tests {
     }
 
     /// A rollout at the reference velocity is the uncompensated one bit for bit; one from rest
-    /// follows it (within 4% of the uncompensated lag: the span of the first three basis
-    /// functions; measured 0.022-0.030), for every form and integrator, at the demonstrated and
-    /// at a new start and goal.
+    /// follows it (within 2% of the uncompensated lag; measured 0.007-0.012), for every form and
+    /// integrator, at the
+    /// demonstrated and at a new start and goal.
     #[test]
     fn rest_follows_the_reference_rollout() {
         let n = 400;
@@ -264,7 +296,7 @@ mod tests {
                 let off = on.clone().with_start_compensation(false);
                 let m = Dmp::fit(&on, &p, n, 2, dt, None, None).unwrap();
                 let m0 = Dmp::fit(&off, &p, n, 2, dt, None, None).unwrap();
-                assert_eq!(m.compensation().unwrap().len(), 3); // centres at 0, 1/59, 2/59 <= 0.05
+                assert_eq!(m.compensation().unwrap().len(), KERNELS);
                 assert!(m0.compensation().unwrap().is_empty());
                 for (st, go) in [
                     (&p[..2], &p[2 * n - 2..]),
@@ -276,7 +308,7 @@ mod tests {
                     let lag = m0.rollout(&spec(st, go, false)).unwrap();
                     let (e, e0) = (rms(&rest.y, &learnt.y), rms(&lag.y, &learnt.y));
                     let case = (form, integ, st[0]);
-                    assert!(e < 0.04 * e0 && e0 > 1e-2, "{case:?}: {e} vs {e0}");
+                    assert!(e < 0.02 * e0 && e0 > 1e-2, "{case:?}: {e} vs {e0}");
                     assert_eq!((rest.y[0], rest.yd[0]), (st[0], 0.0));
                 }
             }
@@ -285,48 +317,56 @@ mod tests {
 
     /// The gains are the least squares of the discrete responses (module docs): the difference
     /// between the compensated rollout from rest and the reference rollout is orthogonal to the
-    /// response to every compensating feature, measured as the change of an uncompensated rollout
-    /// when that feature's weight moves by one (`plain` form: the forcing is `F` itself).
+    /// response to every kick, measured as the change of the rollout from rest when the gains are
+    /// set to that kick alone instead of zero.
     #[test]
     fn gains_are_the_least_squares_of_the_discrete_responses() {
         let n = 300;
         let (p, dt) = moving_path(n, 2.5);
-        for (integ, reach) in [
-            (Integrator::Rk4, true),
-            (Integrator::Euler, true),
-            (Integrator::Rk4, false),
+        for (form, integ, reach) in [
+            (Formulation::Plain, Integrator::Rk4, true),
+            (Formulation::Pastor2013, Integrator::Euler, true),
+            (Formulation::Invariant, Integrator::Rk4, false),
+            (Formulation::Plain, Integrator::Rk4Mp, true),
         ] {
             let params = DmpParams::new(80)
                 .unwrap()
-                .with_formulation(Formulation::Plain)
+                .with_formulation(form)
                 .with_integrator(integ)
                 .with_reach_goal(reach);
             let m = Dmp::fit(&params, &p, n, 2, dt, None, None).unwrap();
-            let k = m.compensation().unwrap().to_vec();
-            assert_eq!(k.len(), 4);
-            let d = RolloutSpec::default();
+            let with = |k: Vec<f64>| {
+                let mut q = m.clone();
+                q.compensation = GainsCache(std::sync::OnceLock::from(k));
+                q.rollout(&RolloutSpec::default()).unwrap().y
+            };
+            let rest = m.rollout(&RolloutSpec::default()).unwrap().y;
             let learnt = RolloutSpec {
                 learnt_start_velocity: true,
                 ..Default::default()
             };
             let r: Vec<f64> = {
-                let (a, b) = (m.rollout(&d).unwrap().y, m.rollout(&learnt).unwrap().y);
-                a.iter().zip(&b).map(|(x, y)| x - y).collect()
+                let b = m.rollout(&learnt).unwrap().y;
+                rest.iter().zip(&b).map(|(x, y)| x - y).collect()
             };
-            let base = m.rollout(&learnt).unwrap().y;
             let rn = r.iter().map(|x| x * x).sum::<f64>().sqrt();
-            for i in 0..k.len() {
-                let mut q = m.clone();
-                q.weights[0][i] += 1.0;
-                let si: Vec<f64> = q.rollout(&learnt).unwrap().y;
-                let (mut dot, mut sn) = (0.0, 0.0);
-                for j in 0..n {
-                    let s = si[2 * j] - base[2 * j];
-                    dot += s * r[2 * j];
-                    sn += s * s;
-                }
-                assert!(dot.abs() < 1e-7 * sn.sqrt() * rn, "{integ:?} {i}: {dot}");
+            let zero = with(vec![0.0; KERNELS]);
+            for i in 0..KERNELS {
+                let mut e = vec![0.0; KERNELS];
+                e[i] = 1.0;
+                let si: Vec<f64> = with(e).iter().zip(&zero).map(|(a, b)| a - b).collect();
+                let sn = si.iter().map(|x| x * x).sum::<f64>().sqrt();
+                let dot: f64 = si.iter().zip(&r).map(|(a, b)| a * b).sum();
+                assert!(dot.abs() < 1e-7 * sn * rn, "{form} {integ:?} {i}: {dot}");
             }
+            // and the compensation does reduce the lag (the residual is not the whole response)
+            let lag: f64 = zero
+                .iter()
+                .zip(&m.rollout(&learnt).unwrap().y)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(rn < 0.05 * lag, "{form} {integ:?}: {rn} vs {lag}");
         }
     }
 

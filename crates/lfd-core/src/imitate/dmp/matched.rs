@@ -361,6 +361,8 @@ mod tests {
             } else {
                 ForcingRegression::Rollout
             };
+            // (without the start compensation, whose kicks are not weights: the claim is about
+            // the weights alone)
             let base = DmpParams::new(25)
                 .unwrap()
                 .with_formulation(forms[form])
@@ -368,6 +370,7 @@ mod tests {
                 .with_substeps(substeps)
                 .unwrap()
                 .with_reach_goal(reach)
+                .with_start_compensation(false)
                 .with_ridge(0.0)
                 .unwrap();
             let m = Dmp::fit(&base.clone().with_regression(reg), &p, n, 2, dt, None, None).unwrap();

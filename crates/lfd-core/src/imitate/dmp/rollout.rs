@@ -155,11 +155,14 @@ impl Dmp {
                 phase(a_s, t, tau)
             }));
         }
-        let comp: &[f64] = match compensate {
-            true => self.compensation_with_cancel(cancel)?,
-            false => &[],
+        let mut f = self.forcing_unchecked(&self.basis(), &s, cancel)?;
+        let mut c = match compensate {
+            true => {
+                let k = self.compensation_with_cancel(cancel)?;
+                self.compensation_profile(k, h / per as f64 / tau, grid)
+            }
+            false => Vec::new(),
         };
-        let (mut f, mut c) = self.forcing_unchecked(&self.basis(), &s, comp, cancel)?;
         if self.params.reach_goal {
             // Past tau the forcing is switched off smoothly (see "Reaching the goal").
             for j in 0..grid {
