@@ -142,8 +142,7 @@ pub(super) fn gains(
     }
     // The goal correction y + sigma_g (g - y(tau)) of each (zero-goal) response, and the normal
     // equations of min || S k - E ||^2.
-    let mut gram = nalgebra::DMatrix::<f64>::zeros(M, M);
-    let mut rhs = nalgebra::DMatrix::<f64>::zeros(M, 1);
+    let (mut g, mut e) = ([[0.0; M]; M], [0.0; M]);
     for (k, r) in resp.iter_mut().enumerate() {
         if params.reach_goal {
             let sg = goal_blend(k as f64 / (n - 1) as f64, 1.0, params.alpha_z)[0];
@@ -152,12 +151,14 @@ pub(super) fn gains(
             }
         }
         for i in 0..M {
-            rhs[i] += r[i] * r[M];
+            e[i] += r[i] * r[M];
             for j in 0..M {
-                gram[(i, j)] += r[i] * r[j];
+                g[i][j] += r[i] * r[j];
             }
         }
     }
+    let mut gram = nalgebra::DMatrix::from_fn(M, M, |i, j| g[i][j]);
+    let rhs = nalgebra::DMatrix::from_fn(M, 1, |i, _| e[i]);
     // A ridge at round-off of the problem's scale: neighbouring kicks' responses are close.
     let tr: f64 = (0..M).map(|i| gram[(i, i)]).sum();
     for i in 0..M {
