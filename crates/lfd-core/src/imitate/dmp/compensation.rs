@@ -371,6 +371,39 @@ mod tests {
         }
     }
 
+    /// The task model's case: a DMP of a path sampled every `1 / (n - 1)` rolled out over
+    /// `duration = 1` with the learnt start velocity is the uncompensated rollout bit for bit,
+    /// also when `(n - 1) (1 / (n - 1))` is 1 only to an ulp (n = 50, 99), and computes no gains.
+    #[test]
+    fn the_task_models_rollouts_are_not_compensated() {
+        for n in [50usize, 99, 100] {
+            let dt = 1.0 / (n - 1) as f64;
+            let (p, _) = moving_path(n, 1.0);
+            let on = DmpParams::new(30).unwrap();
+            let m = Dmp::fit(&on, &p, n, 2, dt, None, None).unwrap();
+            let m0 = Dmp::fit(
+                &on.clone().with_start_compensation(false),
+                &p,
+                n,
+                2,
+                dt,
+                None,
+                None,
+            )
+            .unwrap();
+            let spec = RolloutSpec {
+                start: Some(vec![0.1, 0.2]),
+                goal: Some(vec![1.5, 0.3]),
+                duration: Some(1.0),
+                n_steps: Some(n),
+                learnt_start_velocity: true,
+                ..Default::default()
+            };
+            assert_eq!(m.rollout(&spec).unwrap(), m0.rollout(&spec).unwrap(), "{n}");
+            assert!(m.compensation.0.get().is_none(), "{n}");
+        }
+    }
+
     /// Rollouts from rest of other durations trace the same path (the compensation acts in phase
     /// time), and batches equal single rollouts.
     #[test]

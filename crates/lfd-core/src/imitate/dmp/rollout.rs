@@ -260,7 +260,8 @@ impl Dmp {
 
     /// Whether any of the rollouts `items` of `spec` starting with the velocities `v0` needs the
     /// start compensation: it is on and some start velocity differs from the reference one
-    /// ([`super::compensation`]).
+    /// ([`super::compensation`]) by more than round-off (`1e-12` relative: the task model's unit
+    /// duration is `(n - 1) dt` only to an ulp).
     fn needs_compensation(&self, spec: &RolloutSpec, items: &[Item], v0: &[f64]) -> bool {
         let dim = self.dim();
         let tau = spec.duration.unwrap_or(self.duration());
@@ -269,7 +270,7 @@ impl Dmp {
                 let r = self.reference_phase_velocity(st, go);
                 r.iter()
                     .zip(&v0[b * dim..(b + 1) * dim])
-                    .any(|(a, v)| *a != tau * v)
+                    .any(|(a, v)| (a - tau * v).abs() > 1e-12 * (a.abs() + (tau * v).abs()))
             })
     }
 
