@@ -49,7 +49,7 @@
 
 use super::integrate::goal_blend;
 use super::matched::Step;
-use super::{Dmp, DmpParams, ForcingRegression, Integrator};
+use super::{Dmp, DmpParams, ForcingRegression};
 use crate::Result;
 
 /// The number of Gaussian kicks.
@@ -93,11 +93,7 @@ pub(super) fn gains(
     // The default rollout's grid in unit time: sub-steps, grid points per step and offset.
     let substeps = params.min_substeps(1.0 / (n - 1) as f64);
     let h = 1.0 / (n - 1) as f64 / substeps as f64;
-    let (per, off) = match params.integrator {
-        Integrator::Euler => (1, 0),
-        Integrator::Rk4 => (2, 0),
-        Integrator::Rk4Mp => (2, 2),
-    };
+    let (per, _, off) = params.integrator.grid_layout();
     let step = Step {
         integrator: params.integrator,
         h,

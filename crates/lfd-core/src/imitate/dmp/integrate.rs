@@ -66,10 +66,11 @@ impl Dmp {
     /// Integrates several rollouts at once: their (rollout, dimension) pairs are interleaved
     /// lanes of one loop, which hides the latency of each lane's dependent chain. Every lane does
     /// the same operations in the same order whatever its neighbours, so results do not depend
-    /// on how rollouts are grouped. `v0` holds one start velocity per item. With `reach_goal`
-    /// (the model's setting, or `false` for the probe rollout itself), the end error at `t = tau`
-    /// (from this grid, or from the `probe` rollout when the grid does not hold `tau`) is
-    /// blended out (see the module docs).
+    /// on how rollouts are grouped. `v0` holds one start velocity per item and `cv` the start
+    /// compensation's amplitude per lane (zero without it; used where the profile holds `C`).
+    /// With `reach_goal` (the model's setting, or `false` for the probe rollout itself), the end
+    /// error at `t = tau` (from this grid, or from the `probe` rollout when the grid does not hold
+    /// `tau`) is blended out (see the module docs).
     #[allow(clippy::needless_range_loop)]
     pub(super) fn integrate_chunk(
         &self,
@@ -77,7 +78,7 @@ impl Dmp {
         reach_goal: bool,
         probe: Option<&Profile>,
         items: &[(&[f64], &[f64])],
-        v0: &[f64],
+        (v0, cv): (&[f64], &[f64]),
         cancel: crate::error::Cancel<'_>,
     ) -> Vec<Result<Trajectory>> {
         let dim = self.dim();
@@ -129,17 +130,6 @@ impl Dmp {
                 v[l] = v0[l];
             }
         }
-        // The start compensation h_c = (tau_d v_ref - tau v0) C(s) of each lane
-        // (super::compensation).
-        let mut cv = vec![0.0; nl];
-        if !p.c.is_empty() {
-            for (b, (st, go)) in items.iter().enumerate() {
-                let r = self.reference_phase_velocity(st, go);
-                for d in 0..dim {
-                    cv[b * dim + d] = r[d] - tau * v0[b * dim + d];
-                }
-            }
-        }
         // The profile C(s) is zero from grid point `jc` on: steps that read only later points
         // take the system without it (the same operations as without the compensation).
         let jc = p.c.iter().rposition(|&c| c != 0.0).map_or(0, |j| j + 1);
@@ -188,10 +178,7 @@ impl Dmp {
         let h = p.h;
         let hh = 0.5 * h;
         let h6 = h / 6.0;
-        let off = match self.params.integrator {
-            Integrator::Rk4Mp => 2,
-            _ => 0,
-        };
+        let (_, _, off) = self.params.integrator.grid_layout();
         for out in 1..n {
             if out.is_multiple_of(CANCEL_STEPS) && cancel() {
                 return vec![Err(LfdError::Interrupted)];
@@ -253,7 +240,8 @@ impl Dmp {
             if y_tau.is_empty() {
                 // tau is not on this grid (or beyond its end): a probe rollout ends exactly there.
                 if let Some(pp) = probe {
-                    let probe_items = self.integrate_chunk(pp, false, None, items, v0, cancel);
+                    let probe_items =
+                        self.integrate_chunk(pp, false, None, items, (v0, cv), cancel);
                     for r in probe_items.iter() {
                         match r {
                             Ok(tr) => y_tau.extend_from_slice(&tr.y[(tr.n_steps - 1) * dim..]),

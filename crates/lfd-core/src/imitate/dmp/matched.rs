@@ -136,11 +136,7 @@ pub(super) fn grid(params: &DmpParams, n: usize, tau: f64) -> (Grid, f64) {
     let substeps = params.min_substeps(1.0 / (n - 1) as f64);
     let total = (n - 1) * substeps;
     let h = tau / (n - 1) as f64 / substeps as f64;
-    let (per, extra, off) = match params.integrator {
-        Integrator::Euler => (1, 0, 0),
-        Integrator::Rk4 => (2, 0, 0),
-        Integrator::Rk4Mp => (2, 2, 2),
-    };
+    let (per, extra, off) = params.integrator.grid_layout();
     let len = total * per + 1 + extra;
     let s = (0..len)
         .map(|j| phase(params.alpha_s, j as f64 * h / per as f64, tau))

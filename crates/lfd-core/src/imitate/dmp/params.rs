@@ -80,6 +80,17 @@ pub enum Integrator {
 }
 
 impl Integrator {
+    /// The layout of the phase and forcing grid of a rollout: grid points per integration step
+    /// (2 for RK4: half steps), extra points past the last step, and the offset of a step's first
+    /// point (`rk4-mp` reads the forcing one step late).
+    pub(super) fn grid_layout(self) -> (usize, usize, usize) {
+        match self {
+            Integrator::Euler => (1, 0, 0),
+            Integrator::Rk4 => (2, 0, 0),
+            Integrator::Rk4Mp => (2, 2, 2),
+        }
+    }
+
     /// Parses `"euler"`, `"rk4"` or `"rk4-mp"`.
     pub fn parse(s: &str) -> Result<Self> {
         match s {

@@ -128,11 +128,7 @@ impl Dmp {
             }
         };
         let h = t_end / (n_steps - 1) as f64 / substeps as f64;
-        let (per, extra) = match self.params.integrator {
-            Integrator::Euler => (1, 0),
-            Integrator::Rk4 => (2, 0),
-            Integrator::Rk4Mp => (2, 2),
-        };
+        let (per, extra, _) = self.params.integrator.grid_layout();
         let grid = total * per + 1 + extra;
         let a_s = self.params.alpha_s;
         // The phase and forcing grid and the output (y, yd, ydd, t) are sized by n_steps:
@@ -258,20 +254,28 @@ impl Dmp {
         }
     }
 
-    /// Whether any of the rollouts `items` of `spec` starting with the velocities `v0` needs the
-    /// start compensation: it is on and some start velocity differs from the reference one
-    /// ([`super::compensation`]) by more than round-off (`1e-12` relative: the task model's unit
-    /// duration is `(n - 1) dt` only to an ulp).
-    fn needs_compensation(&self, spec: &RolloutSpec, items: &[Item], v0: &[f64]) -> bool {
+    /// The start compensation's amplitude `tau_d v_ref - tau v0` of every (rollout, dimension)
+    /// lane of the rollouts `items` of `spec` starting with the velocities `v0`
+    /// ([`super::compensation`]): zero when it is off, and where the start velocity is the
+    /// reference one up to round-off (`1e-12` relative: the task model's unit duration is
+    /// `(n - 1) dt` only to an ulp).
+    fn compensation_amplitudes(&self, spec: &RolloutSpec, items: &[Item], v0: &[f64]) -> Vec<f64> {
         let dim = self.dim();
+        let mut cv = vec![0.0; items.len() * dim];
+        if !self.compensates_start() {
+            return cv;
+        }
         let tau = spec.duration.unwrap_or(self.duration());
-        self.compensates_start()
-            && items.iter().enumerate().any(|(b, (st, go))| {
-                let r = self.reference_phase_velocity(st, go);
-                r.iter()
-                    .zip(&v0[b * dim..(b + 1) * dim])
-                    .any(|(a, v)| (a - tau * v).abs() > 1e-12 * (a.abs() + (tau * v).abs()))
-            })
+        for (b, (st, go)) in items.iter().enumerate() {
+            let r = self.reference_phase_velocity(st, go);
+            for d in 0..dim {
+                let (a, v) = (r[d], tau * v0[b * dim + d]);
+                if (a - v).abs() > 1e-12 * (a.abs() + v.abs()) {
+                    cv[b * dim + d] = a - v;
+                }
+            }
+        }
+        cv
     }
 
     /// The profile of a probe rollout that ends exactly at `t = tau` (for the goal correction
@@ -313,15 +317,15 @@ impl Dmp {
         let start = self.resolve("start", &spec.start, &self.start)?;
         let goal = self.resolve("goal", &spec.goal, &self.goal)?;
         let v0 = self.start_velocity_for(spec, &start, &goal)?;
-        let compensate = self.needs_compensation(spec, &[(&start, &goal)], &v0);
-        let prof = self.profile(spec, compensate, cancel)?;
+        let cv = self.compensation_amplitudes(spec, &[(&start, &goal)], &v0);
+        let prof = self.profile(spec, cv.iter().any(|c| *c != 0.0), cancel)?;
         let probe = self.probe_profile(&prof, cancel)?;
         self.integrate_chunk(
             &prof,
             self.params.reach_goal,
             probe.as_ref(),
             &[(&start, &goal)],
-            &v0,
+            (&v0, &cv),
             cancel,
         )
         .pop()
@@ -389,8 +393,8 @@ impl Dmp {
                 )
             })
             .collect();
-        let compensate = self.needs_compensation(spec, &items, &v0);
-        let prof = self.profile(spec, compensate, cancel)?;
+        let cv = self.compensation_amplitudes(spec, &items, &v0);
+        let prof = self.profile(spec, cv.iter().any(|c| *c != 0.0), cancel)?;
         let probe = self.probe_profile(&prof, cancel)?;
         let chunks: Vec<(usize, &[Item])> = items
             .chunks(CHUNK)
@@ -401,13 +405,13 @@ impl Dmp {
             chunks
                 .par_iter()
                 .map(|&(first, c)| {
-                    let v = &v0[first * dim..(first + c.len()) * dim];
+                    let lanes = first * dim..(first + c.len()) * dim;
                     self.integrate_chunk(
                         &prof,
                         self.params.reach_goal,
                         probe.as_ref(),
                         c,
-                        v,
+                        (&v0[lanes.clone()], &cv[lanes]),
                         cancel,
                     )
                 })
