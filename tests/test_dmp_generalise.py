@@ -51,7 +51,7 @@ def test_learnt_start_velocity_reproduces_the_corridor_nominal(seed):
         np.testing.assert_array_equal(m.transformed_start_velocity(), m.start_velocity_)
         out = m.rollout(start_velocity="learnt")[0]
         assert rms(out, y) < 2e-4, (form, rms(out, y))  # metres: 0.2 mm
-        # From rest it catches up within the first basis functions (the start compensation);
+        # From rest it catches up at the start of the movement (the start compensation);
         # without the compensation it lags the nominal, which starts at ~0.17 m/s.
         assert rms(m.rollout()[0], y) < 2e-4, (form, rms(m.rollout()[0], y))
         lag = lfd.DMP(formulation=form, start_compensation=False).fit(y, dt).rollout()[0]

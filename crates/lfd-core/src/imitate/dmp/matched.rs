@@ -125,14 +125,14 @@ pub(super) struct Matched<'a> {
 
 /// The integration grid of the default rollout: sub-steps per sample, step, grid points per step,
 /// offset of the first grid point a step reads, and the phase on the grid.
-pub(super) struct Grid {
-    pub(super) substeps: usize,
-    pub(super) per: usize,
-    pub(super) off: usize,
-    pub(super) s: Vec<f64>,
+struct Grid {
+    substeps: usize,
+    per: usize,
+    off: usize,
+    s: Vec<f64>,
 }
 
-pub(super) fn grid(params: &DmpParams, n: usize, tau: f64) -> (Grid, f64) {
+fn grid(params: &DmpParams, n: usize, tau: f64) -> (Grid, f64) {
     let substeps = params.min_substeps(1.0 / (n - 1) as f64);
     let total = (n - 1) * substeps;
     let h = tau / (n - 1) as f64 / substeps as f64;

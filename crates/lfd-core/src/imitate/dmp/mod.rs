@@ -19,7 +19,7 @@
 //! * [`fit`]: the target forcing of a demonstration and its regression ([`Dmp::fit`]);
 //! * [`matched`]: the rollout-matched regression (weights fitted to the discrete rollout);
 //! * [`compensation`]: the start compensation (a rollout from rest catches up with the
-//!   demonstration within the first basis functions);
+//!   demonstration over the first few percent of the movement);
 //! * [`rollout`]: [`RolloutSpec`], the integration grid and the (batch) rollouts;
 //! * [`integrate`]: the integration loop and the goal correction (`reach_goal`);
 //! * [`perturbation`]: the return from an offset start (the homogeneous transformation system);

@@ -389,7 +389,7 @@ impl DmpParams {
 
     /// Whether [`Dmp::fit`] learns the start compensation ([`super::compensation`]): a rollout
     /// started at another velocity than the one its weights were fitted for (from rest, for
-    /// `"ls"`) catches up within the first basis functions instead of lagging the demonstration.
+    /// `"ls"`) catches up over the first few percent of the movement instead of lagging the demonstration.
     pub fn with_start_compensation(mut self, on: bool) -> Self {
         self.start_compensation = on;
         self
