@@ -657,6 +657,7 @@ def task_fit(
     callback: Callable[[int, float], object] | None = None,  # True stops; an exception aborts
     soft_exclusion: bool = False,
     orientations: list[np.ndarray] | None = None,  # one (T_d, 4) per demo: the pose tier
+    refine_rounds: int | None = None,  # None: 0 (the paper's pipeline)
 ) -> TaskModelCore: ...
 
 class TaskModelCore:

@@ -24,7 +24,7 @@ __all__ = ["TaskModel", "Trajectory", "OrientationTrajectory", "select_n_compone
 #: The constructor's arguments (scikit-learn's ``get_params``), in its order.
 _PARAM_NAMES = (
     "n_components", "exclude_radius", "n_samples", "dmp", "mpc", "classes", "n_starts", "max_iter",
-    "seed", "n_threads", "soft_exclusion",
+    "seed", "n_threads", "soft_exclusion", "refine_rounds",
 )  # fmt: skip
 
 #: The range of K that ``n_components="auto"`` searches (:func:`select_n_components`).
@@ -273,6 +273,8 @@ def _settings_from_core(params) -> dict:
         classes=params["classes"], n_starts=params["n_starts"], max_iter=params["max_iter"],
         seed=params["seed"], n_threads=params["n_threads"],
         soft_exclusion=params.get("soft_exclusion", False),
+        # absent from files written before the refinement: a model fitted without it
+        refine_rounds=params.get("refine_rounds", 0),
     )  # fmt: skip
 
 
@@ -311,13 +313,22 @@ class TaskModel:
     1. **Mimic**: a GMM over the (time, position) points of all demos, leaving out points closer
        than ``exclude_radius`` to an obstacle of their demo; GMR gives the nominal path
        :math:`x^N` (T, p) (:func:`lfd.nominal_path`).
-    2. **Imitate**: a DMP learnt from :math:`x^N` (sampled at :math:`dt = 1/(T-1)`, duration 1)
-       carries it to a new start and goal (:class:`lfd.DMP`; by default the frame-invariant form,
-       which rotates and scales the learnt shape with the start-to-goal vector, started with the
-       nominal's start velocity and reaching the goal).
-    3. **Emulate**: inverse optimal control (:class:`lfd.IOC`) learns the reward of eq. (5),
+    2. **Emulate**: inverse optimal control (:class:`lfd.IOC`) learns the reward of eq. (5),
        :math:`R(x) = -(x - x^N)^T Q (x - x^N) - \sum_j \exp(-(x - O_j)^T R_{c(j)}^{-1} (x - O_j))`,
        so that the receding-horizon MPC (:class:`lfd.MPC`) reproduces the demos.
+    3. **Refinement** (``refine_rounds`` times; not in the paper): the demos' detours around their
+       obstacles pull the GMR nominal towards them. With the learnt reward, the MPC's plans
+       :math:`p_i` around :math:`x^N` in the demos' environments give each demo's detour
+       :math:`p_i - x^N`; the nominal becomes the mean of the demos with their detours taken out,
+       :math:`x^N \leftarrow \frac1N \sum_i (x_i - (p_i - x^N))` (sample by sample), and the IOC
+       is fitted again from the previous reward (its start and prior centre). At a fixed point
+       the model's plans average to the demos' average. ``nominal_cov_`` and ``mixture_`` stay
+       the GMR's (the demos' spread).
+    4. **Imitate**: a DMP learnt from :math:`x^N` (sampled at :math:`dt = 1/(T-1)`, duration 1)
+       carries it to a new start and goal (:class:`lfd.DMP`; by default the hybrid form, which
+       scales each coordinate whose motion the start-to-goal amplitude spans as the paper's 2002
+       form does and rotates and scales the others with the start-to-goal vector, started with
+       the nominal's start velocity and reaching the goal).
 
     Parameters
     ----------
@@ -339,10 +350,12 @@ class TaskModel:
     n_samples : int, optional
         Common length T of the resampled demos (default: the first demo's length).
     dmp : lfd.DMP, optional
-        DMP settings (an unfitted :class:`lfd.DMP`; default ``lfd.DMP(formulation="invariant")``:
-        the learnt shape rotated and scaled with the start-to-goal vector, chosen from
-        ``benches/accuracy.py``, see docs/accuracy.md; the paper's ``"2002"`` form blows up when
-        the demonstrated start and goal are level in a coordinate, ``"2013"`` distorts the sweep).
+        DMP settings (an unfitted :class:`lfd.DMP`; default ``lfd.DMP(formulation="hybrid")``:
+        each coordinate whose demonstrated start-to-goal amplitude spans its range scaled as in
+        the paper's ``"2002"`` form, the others rotated and scaled with the start-to-goal vector
+        as in ``"invariant"``, chosen from ``benches/accuracy.py``, see docs/accuracy.md; the
+        ``"2002"`` form alone blows up when the demonstrated start and goal are level in a
+        coordinate, ``"2013"`` distorts the sweep).
         Its rollouts start with the nominal's start velocity carried to the new start and goal
         (``start_velocity="learnt"``), so that at the demonstrated start and goal the carried
         path is the GMR nominal, and reach the goal (``reach_goal=True``).
@@ -358,11 +371,15 @@ class TaskModel:
         Seed of every random choice.
     n_threads : int, optional
         Threads of the parallel parts (default: all cores).
+    refine_rounds : int, default 2
+        Rounds of the nominal's refinement (step 3 above; 0 to 10, 0 is the paper's pipeline).
+        Each round costs one more IOC fit (started from the last reward). Measured with
+        ``benches/accuracy.py`` (seeds 0-7): see docs/accuracy.md.
 
     Attributes
     ----------
     nominal_ : ndarray (T, p)
-        The GMR nominal path.
+        The nominal path: the GMR nominal, refined ``refine_rounds`` times.
     nominal_cov_ : ndarray (T, p, p)
         The GMR covariance at each sample.
     mixture_ : lfd.GaussianMixture
@@ -406,6 +423,7 @@ class TaskModel:
         seed: int = 0,
         n_threads: Optional[int] = None,
         soft_exclusion: bool = False,
+        refine_rounds: int = 2,
     ):
         self.n_components = n_components
         self.exclude_radius = exclude_radius
@@ -418,6 +436,7 @@ class TaskModel:
         self.seed = seed
         self.n_threads = n_threads
         self.soft_exclusion = soft_exclusion
+        self.refine_rounds = refine_rounds
         self._core = None
         self._coverage = None
 
@@ -468,9 +487,9 @@ class TaskModel:
         )  # fmt: skip
 
     def _dmp(self):
-        """The DMP settings the model fits with (``dmp``, default the invariant form)."""
+        """The DMP settings the model fits with (``dmp``, default the hybrid form)."""
         if self.dmp is None:
-            return DMP(formulation="invariant")
+            return DMP(formulation="hybrid")
         if not isinstance(self.dmp, DMP):
             raise TypeError(f"`dmp` must be an lfd.DMP, got {type(self.dmp).__name__}")
         return self.dmp
@@ -516,6 +535,7 @@ class TaskModel:
             seed=int(_check.seed("seed", self.seed)),
             n_threads=_check.threads("n_threads", self.n_threads),
             soft_exclusion=bool(self.soft_exclusion),
+            refine_rounds=int(_check.integer("refine_rounds", self.refine_rounds, 0)),
         )
 
     # ---- fitting --------------------------------------------------------------------------
@@ -565,6 +585,7 @@ class TaskModel:
             n_threads=c["n_threads"],
             callback=callback,
             soft_exclusion=c["soft_exclusion"],
+            refine_rounds=c["refine_rounds"],
             # full pose (docs/pose.md): the orientation tier when every demo has orientations
             orientations=_orientations(demos),
         )
@@ -884,6 +905,7 @@ class TaskModel:
             "seed": self.seed,
             "n_threads": self.n_threads,
             "soft_exclusion": self.soft_exclusion,
+            "refine_rounds": self.refine_rounds,
         }
 
     def _python_dict(self) -> dict:
@@ -940,6 +962,7 @@ class TaskModel:
                     seed=py["seed"],
                     n_threads=py["n_threads"],
                     soft_exclusion=py.get("soft_exclusion", False),
+                    refine_rounds=py.get("refine_rounds", 0),
                 )
                 cov = py.get("coverage")
                 if cov is not None:

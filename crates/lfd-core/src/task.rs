@@ -39,13 +39,14 @@ use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
-use crate::ioc::{IocParams, IocReport, Progress};
+use crate::ioc::{IocParams, IocReport, Iteration, Progress, Termination};
 use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::reward::{Obstacle, Reward};
 use crate::task_pose::PoseTier;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
 
 /// One demonstration: `T x p` positions and the obstacles of its environment (the task model
 /// resamples demos of other lengths to the nominal's `T`).
@@ -55,6 +56,9 @@ pub use crate::ioc::Demo;
 /// offset below which it is a perturbation and above which it is a new start
 /// ([`TaskModel::generalisation_weight`]).
 pub const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
+
+/// Largest number of rounds of the nominal's refinement ([`TaskParams::with_refine_rounds`]).
+pub const MAX_REFINE_ROUNDS: usize = 10;
 
 /// Validated settings of a [`TaskModel`]: the tiers' own params, each checked once by its own
 /// setters, plus what only the task has (the IOC's classes, starts, iterations and threads are
@@ -87,6 +91,7 @@ pub struct TaskParams {
     n_starts: usize,
     max_iter: usize,
     n_threads: Option<usize>,
+    refine_rounds: usize,
 }
 
 /// The serialised form of [`TaskParams`] in model files (format version 1: flat fields),
@@ -106,6 +111,9 @@ struct TaskParamsRepr {
     n_starts: usize,
     max_iter: usize,
     n_threads: Option<usize>,
+    /// Absent from model files written before it existed: 0, their behaviour.
+    #[serde(default)]
+    refine_rounds: usize,
 }
 
 impl TryFrom<TaskParamsRepr> for TaskParams {
@@ -122,7 +130,8 @@ impl TryFrom<TaskParamsRepr> for TaskParams {
             .with_classes(r.classes)?
             .with_n_starts(r.n_starts)?
             .with_max_iter(r.max_iter)?
-            .with_n_threads(r.n_threads)
+            .with_n_threads(r.n_threads)?
+            .with_refine_rounds(r.refine_rounds)
     }
 }
 
@@ -140,6 +149,7 @@ impl From<TaskParams> for TaskParamsRepr {
             n_starts: p.n_starts,
             max_iter: p.max_iter,
             n_threads: p.n_threads,
+            refine_rounds: p.refine_rounds,
         }
     }
 }
@@ -149,12 +159,13 @@ impl Default for TaskParams {
         TaskParams {
             nominal: NominalParams::new(5).expect("5 components are valid"),
             seed: 0,
-            dmp: DmpParams::default().with_formulation(Formulation::Invariant),
+            dmp: DmpParams::default().with_formulation(Formulation::Hybrid),
             mpc: MpcParams::default(),
             classes: None,
             n_starts: 1,
             max_iter: 100,
             n_threads: None,
+            refine_rounds: 2,
         }
     }
 }
@@ -228,6 +239,18 @@ impl TaskParams {
         self.n_threads = n;
         Ok(self)
     }
+    /// Rounds of the nominal's refinement after the first IOC fit (see the module docs; `0` is
+    /// the paper's pipeline, at most [`MAX_REFINE_ROUNDS`]).
+    pub fn with_refine_rounds(mut self, n: usize) -> Result<Self> {
+        if n > MAX_REFINE_ROUNDS {
+            return Err(LfdError::invalid(
+                "refine_rounds",
+                format!("must be at most {MAX_REFINE_ROUNDS}, got {n}"),
+            ));
+        }
+        self.refine_rounds = n;
+        Ok(self)
+    }
     /// Classes to learn (non-empty names, no repeats: [`IocParams::new`]'s check), or `None` for
     /// every class in the demos.
     pub fn with_classes(mut self, classes: Option<Vec<String>>) -> Result<Self> {
@@ -286,6 +309,10 @@ impl TaskParams {
     pub fn classes(&self) -> Option<&[String]> {
         self.classes.as_deref()
     }
+    /// Rounds of the nominal's refinement.
+    pub fn refine_rounds(&self) -> usize {
+        self.refine_rounds
+    }
 }
 
 /// Per-demo scores of section V of the paper (see [`crate::scores`]).
@@ -311,6 +338,40 @@ pub struct TaskModel {
     pub report: IocReport,
     /// The orientation tier (full pose), when fitted on demos with orientations.
     pub pose: Option<PoseTier>,
+}
+
+/// The progress callback shared by the IOC fits of every round (`None` without one).
+fn shared_progress(f: &Option<Arc<Mutex<Progress>>>) -> Option<Progress> {
+    let f = f.as_ref()?.clone();
+    Some(Box::new(move |it: &Iteration| {
+        let mut g = f.lock().unwrap_or_else(|e| e.into_inner());
+        (*g)(it)
+    }))
+}
+
+/// One round of the nominal's refinement: the learnt model's plans around `nominal` in the
+/// demos' environments give each demo's detour `plan_i - xN`; the refined nominal is the mean of
+/// the demos with their detours taken out, `(1/N) sum_i (x_i - (plan_i - xN))` (sample by sample,
+/// summed in the demos' order).
+fn refined_nominal(
+    demos: &[Demo],
+    nominal: &DMatrix<f64>,
+    reward: &Reward,
+    params: &TaskParams,
+) -> Result<DMatrix<f64>> {
+    let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
+    let plans = crate::mpc::plan_batch(
+        std::slice::from_ref(nominal),
+        &envs,
+        reward,
+        &params.mpc,
+        params.n_threads,
+    )?;
+    let mut sum = DMatrix::zeros(nominal.nrows(), nominal.ncols());
+    for (d, plan) in demos.iter().zip(&plans) {
+        sum += &d.points - (&plan.path - nominal);
+    }
+    Ok(sum / demos.len() as f64)
 }
 
 /// Checks that `demos` is non-empty, of one dimension `p = 2` or `3`, with obstacles of that
@@ -408,9 +469,45 @@ impl TaskModel {
             .map(|o| PoseTier::fit(demos, o, params, t))
             .transpose()?;
 
-        // 2. Imitate: the DMP of the nominal path over a unit duration (`Dmp::fit` reads the
-        //    samples row-major: the column-major storage of the transpose).
-        let rows = nominal.mean.transpose();
+        // 3. Emulate: IOC around the nominal path, with the demos at the nominal's length; then
+        //    the refinement rounds (nominal from the demos minus the model's detours, IOC again).
+        let ioc_demos: Vec<Demo> = demos
+            .iter()
+            .map(|d| Ok(Demo::new(resample(&d.points, t)?, d.obstacles.clone())))
+            .collect::<Result<_>>()?;
+        let ioc = params.ioc(classes)?;
+        let progress = progress.map(|f| Arc::new(Mutex::new(f)));
+        let mut mean = nominal.mean;
+        let (mut reward, mut report): (Option<Reward>, Option<IocReport>) = (None, None);
+        for _ in 0..=params.refine_rounds {
+            let stopped = matches!(&report, Some(r) if r.status == Termination::Callback);
+            if stopped {
+                break;
+            }
+            let ioc = match &reward {
+                None => ioc.clone(),
+                Some(r) => {
+                    mean = refined_nominal(&ioc_demos, &mean, r, params)?;
+                    ioc.clone().with_init(Some(r.theta()))?
+                }
+            };
+            let (r, rep) = crate::ioc::fit(
+                &ioc_demos,
+                std::slice::from_ref(&mean),
+                &ioc,
+                shared_progress(&progress),
+            )?;
+            reward = Some(r);
+            report = Some(rep);
+        }
+        let (reward, report) = (
+            reward.expect("the first round always runs"),
+            report.expect("the first round always runs"),
+        );
+
+        // 2. Imitate: the DMP of the (refined) nominal path over a unit duration (`Dmp::fit`
+        //    reads the samples row-major: the column-major storage of the transpose).
+        let rows = mean.transpose();
         let dmp = Dmp::fit(
             &params.dmp,
             rows.as_slice(),
@@ -420,22 +517,10 @@ impl TaskModel {
             None,
             None,
         )?;
-
-        // 3. Emulate: IOC around the nominal path, with the demos at the nominal's length.
-        let ioc_demos: Vec<Demo> = demos
-            .iter()
-            .map(|d| Ok(Demo::new(resample(&d.points, t)?, d.obstacles.clone())))
-            .collect::<Result<_>>()?;
-        let (reward, report) = crate::ioc::fit(
-            &ioc_demos,
-            std::slice::from_ref(&nominal.mean),
-            &params.ioc(classes)?,
-            progress,
-        )?;
         Ok(TaskModel {
             params: params.clone(),
             mixture: nominal.mixture,
-            nominal: nominal.mean,
+            nominal: mean,
             nominal_cov: nominal.cov,
             dmp,
             reward,

@@ -30,7 +30,7 @@ fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 /// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
 /// each IOC iteration with the GIL held; returning True stops the fit (see crate::progress).
 #[pyfunction]
-#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, n_starts, max_iter, n_threads=None, callback=None, soft_exclusion=false, orientations=None))]
+#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, n_starts, max_iter, n_threads=None, callback=None, soft_exclusion=false, orientations=None, refine_rounds=None))]
 #[allow(clippy::too_many_arguments)]
 fn task_fit(
     py: Python<'_>,
@@ -48,7 +48,9 @@ fn task_fit(
     callback: Option<Py<PyAny>>,
     soft_exclusion: bool,
     orientations: Option<Vec<PyReadonlyArray2<'_, f64>>>,
+    refine_rounds: Option<Int<usize>>,
 ) -> PyResult<PyTaskModel> {
+    let refine_rounds = opt_int(refine_rounds, "refine_rounds")?.unwrap_or(0);
     let orientations: Option<Vec<nalgebra::DMatrix<f64>>> =
         orientations.map(|o| o.iter().map(matrix).collect());
     let n_components = n_components.get("n_components")?;
@@ -68,6 +70,7 @@ fn task_fit(
             .and_then(|p| p.with_n_threads(n_threads))
             .and_then(|p| p.with_n_starts(n_starts))
             .and_then(|p| p.with_max_iter(max_iter))
+            .and_then(|p| p.with_refine_rounds(refine_rounds))
             .map(|p| {
                 p.with_seed(seed)
                     .with_soft_exclusion(soft_exclusion)

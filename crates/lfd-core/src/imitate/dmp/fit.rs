@@ -28,7 +28,7 @@
 
 use super::basis::{phase, Basis, EXP_CUTOFF};
 use super::matched::Matched;
-use super::{Dmp, DmpParams, ForcingRegression, Formulation, DEGENERATE_AMPLITUDE};
+use super::{hybrid_weights, Dmp, DmpParams, ForcingRegression, Formulation, DEGENERATE_AMPLITUDE};
 use crate::numeric::exp_neg;
 use crate::{LfdError, Result};
 
@@ -205,11 +205,27 @@ impl Dmp {
                 Formulation::Ijspeert2002 => {
                     (goal[d] - start[d]).abs() <= DEGENERATE_AMPLITUDE * extent
                 }
-                Formulation::Invariant => span <= DEGENERATE_AMPLITUDE * extent,
+                Formulation::Invariant | Formulation::Hybrid => {
+                    span <= DEGENERATE_AMPLITUDE * extent
+                }
                 _ => false,
             })
             .collect();
 
+        let scale_weights = if params.formulation == Formulation::Hybrid {
+            let (amp, range): (Vec<f64>, Vec<f64>) = (0..dim)
+                .map(|d| {
+                    let (lo, hi) = (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| {
+                        let x = path[k * dim + d];
+                        (lo.min(x), hi.max(x))
+                    });
+                    (goal[d] - start[d], hi - lo)
+                })
+                .unzip();
+            hybrid_weights(&amp, &range, DEGENERATE_AMPLITUDE * extent)
+        } else {
+            Vec::new()
+        };
         let (az, bz) = (params.alpha_z, params.beta_z);
         let phase: Vec<f64> = (0..n)
             .map(|k| phase(params.alpha_s, k as f64, (n - 1) as f64))
@@ -289,6 +305,7 @@ impl Dmp {
             degenerate,
             dt,
             n_samples: n,
+            scale_weights,
             compensation: Default::default(),
         })
     }

@@ -1,4 +1,4 @@
-//! The four transformation systems and the exact images of a learnt rollout.
+//! The five transformation systems and the exact images of a learnt rollout.
 //!
 //! For every dimension `d` (coupled only through the shared phase), with the forcing `F(s)` of
 //! [`super::basis`]:
@@ -24,8 +24,8 @@
 //!   `|g - y0| <= 1e-6` times its extent has `A = I` (all of `degenerate()` set).
 //!
 //! **Images of the learnt rollout.** The transformation system is linear, so with
-//! `y = y0' + A u`: for `A = D = diag((g' - y0') / (g - y0))` (2002, 1 in degenerate dimensions)
-//! or `A = s R` (invariant), a rollout to `(y0', g')` started with velocity `A v0` is exactly
+//! `y = y0' + A u`: for `A = D = diag((g' - y0') / (g - y0))` (2002, 1 in degenerate dimensions),
+//! `A = s R` (invariant) or the hybrid `A` (any `A` with `A (g - y0) = g' - y0'`), a rollout to `(y0', g')` started with velocity `A v0` is exactly
 //! `y0' + A (y - y0)` where `y` is the rollout to `(y0, g)` started with `v0`. The learnt start
 //! velocity carried so ([`Dmp::transformed_start_velocity`], `RolloutSpec::learnt_start_velocity`)
 //! makes every rollout start as the demonstration does; `2013` and `plain` keep `v0` unchanged
@@ -126,6 +126,47 @@ pub fn similarity(u: &[f64], w: &[f64]) -> Vec<f64> {
     m
 }
 
+/// Half and full weight of a coordinate's 2002 scaling in the hybrid form: `rho_d = |g - y0|_d /
+/// range_d` of `1/4` and `1/2` (see the module docs).
+pub const HYBRID_RHO: (f64, f64) = (0.25, 0.5);
+
+/// The hybrid form's weight of each coordinate's 2002 scaling, from the demonstrated amplitude
+/// `span_d = (g - y0)_d` and the coordinate's range along the path: `smoothstep((rho - 1/4) /
+/// (1/4))` with `rho = |span| / range`, and 0 where `|span| <= min_span` (a coordinate that does
+/// not move, up to [`DEGENERATE_AMPLITUDE`] of the path's extent, is never scaled).
+pub fn hybrid_weights(span: &[f64], range: &[f64], min_span: f64) -> Vec<f64> {
+    let (lo, hi) = HYBRID_RHO;
+    span.iter()
+        .zip(range)
+        .map(|(&a, &r)| {
+            let rho = if a.abs() > min_span && r > 0.0 {
+                a.abs() / r
+            } else {
+                0.0
+            };
+            let x = ((rho - lo) / (hi - lo)).clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        })
+        .collect()
+}
+
+/// The hybrid map (row-major): row `d` is `w_d (w / u)_d e_d^T + (1 - w_d)` times the row of
+/// [`similarity`]`(u, w)`, so that `A u = w`. `u` must be non-zero, and non-zero in every
+/// coordinate of positive weight.
+pub fn hybrid(u: &[f64], w: &[f64], weights: &[f64]) -> Vec<f64> {
+    let dim = u.len();
+    let mut m = similarity(u, w);
+    for (d, &om) in weights.iter().enumerate() {
+        if om > 0.0 {
+            for e in 0..dim {
+                m[d * dim + e] *= 1.0 - om;
+            }
+            m[d * dim + d] += om * w[d] / u[d];
+        }
+    }
+    m
+}
+
 impl Dmp {
     /// The map `A` that carries the demonstration to a new `start` and `goal`: a rollout there
     /// from the start velocity `A v0` is `start + A (y - y0)` for the learnt rollout `y`
@@ -153,12 +194,20 @@ impl Dmp {
                 let w: Vec<f64> = (0..dim).map(|d| goal[d] - start[d]).collect();
                 FrameMap::Full(similarity(&u, &w))
             }
+            Formulation::Hybrid => {
+                if self.degenerate.iter().all(|&b| b) {
+                    return FrameMap::Identity;
+                }
+                let u: Vec<f64> = (0..dim).map(|d| self.goal[d] - self.start[d]).collect();
+                let w: Vec<f64> = (0..dim).map(|d| goal[d] - start[d]).collect();
+                FrameMap::Full(hybrid(&u, &w, &self.scale_weights))
+            }
         }
     }
 
     /// The demonstrated start velocity carried to a new `start` and `goal` (default: the
     /// demonstrated ones): `D v0` for the 2002 form (`D = diag((g' - y0') / (g - y0))`, 1 in
-    /// degenerate dimensions), `s R v0` for the invariant form, `v0` itself for `2013` and `plain`
+    /// degenerate dimensions), `s R v0` for the invariant form, `A v0` for the hybrid, `v0` itself for `2013` and `plain`
     /// (which move with a translation of start and goal but have no other exact image).
     pub fn transformed_start_velocity(
         &self,

@@ -94,8 +94,8 @@ impl Dmp {
         let mut fl = vec![0usize; nl];
         let mut y = vec![0.0; nl];
         let mut v = vec![0.0; nl];
-        let invariant = self.params.formulation == Formulation::Invariant;
-        // The invariant form's forcing is `s R F(s)`, a profile of its own per rollout.
+        let invariant = self.params.formulation.full_map();
+        // The invariant and hybrid forms' forcing is `A F(s)`, a profile of its own per rollout.
         let (fprof, fw): (std::borrow::Cow<[f64]>, usize) = if invariant {
             let grid = p.s.len();
             let maps: Vec<FrameMap> = items

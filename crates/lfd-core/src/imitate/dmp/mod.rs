@@ -14,8 +14,8 @@
 //! * [`params`]: [`DmpParams`] and its option enums ([`Formulation`], [`Integrator`],
 //!   [`ForcingRegression`]), checked once;
 //! * [`basis`]: the phase `s(t)`, the centres `c_i` and widths `h_i`, and `F(s)`;
-//! * [`formulation`]: the four forms of `h(s)` (2002, 2013, plain, invariant), the
-//!   [`similarity`] of the invariant form and the exact images of a learnt rollout;
+//! * [`formulation`]: the five forms of `h(s)` (2002, 2013, plain, invariant, hybrid), the
+//!   [`similarity`] of the invariant form, the map of the hybrid one and the exact images of a learnt rollout;
 //! * [`fit`]: the target forcing of a demonstration and its regression ([`Dmp::fit`]);
 //! * [`matched`]: the rollout-matched regression (weights fitted to the discrete rollout);
 //! * [`compensation`]: the start compensation (a rollout from rest catches up with the
@@ -43,7 +43,7 @@ pub mod perturbation;
 pub mod rollout;
 
 pub use fit::FitData;
-pub use formulation::{similarity, DEGENERATE_AMPLITUDE};
+pub use formulation::{hybrid, hybrid_weights, similarity, DEGENERATE_AMPLITUDE, HYBRID_RHO};
 pub use params::{DmpParams, ForcingRegression, Formulation, Integrator};
 pub use rollout::{RolloutSpec, MAX_TOTAL_SUBSTEPS};
 
@@ -69,6 +69,10 @@ pub struct Dmp {
     pub(super) dt: f64,
     /// Number of demonstrated samples.
     pub(super) n_samples: usize,
+    /// Hybrid form: each coordinate's weight of the 2002 scaling ([`formulation::hybrid_weights`];
+    /// empty for the other forms).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub(super) scale_weights: Vec<f64>,
     /// The gains `k` of the start compensation ([`compensation`]), computed when first needed.
     #[serde(skip)]
     pub(super) compensation: compensation::GainsCache,
@@ -131,6 +135,10 @@ impl Dmp {
     pub fn degenerate(&self) -> &[bool] {
         &self.degenerate
     }
+    /// Hybrid form: each coordinate's weight of the 2002 scaling (empty for the other forms).
+    pub fn scale_weights(&self) -> &[f64] {
+        &self.scale_weights
+    }
     /// Sample spacing of the demonstration.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -171,6 +179,17 @@ impl Dmp {
             || self.degenerate.len() != dim
         {
             return bad("start, goal, start_velocity and degenerate must have the same length");
+        }
+        let hybrid = self.params.formulation == Formulation::Hybrid;
+        if self.scale_weights.len() != if hybrid { dim } else { 0 }
+            || self.scale_weights.iter().any(|w| !(0.0..=1.0).contains(w))
+        {
+            return bad("scale_weights must hold one weight in [0, 1] per dimension for the hybrid form, none otherwise");
+        }
+        for d in 0..dim {
+            if hybrid && self.scale_weights[d] > 0.0 && self.goal[d] == self.start[d] {
+                return bad("scale_weights must be 0 where the goal equals the start");
+            }
         }
         if self.weights.len() != dim || self.weights.iter().any(|w| w.len() != self.params.n_basis)
         {

@@ -37,19 +37,27 @@ pub enum Formulation {
     /// that maps the demonstrated start-to-goal vector to the new one.
     #[serde(rename = "invariant")]
     Invariant,
+    /// Per coordinate: the 2002 form's scaling `(g' - y0') / (g - y0)` where the demonstrated
+    /// amplitude spans the coordinate's range, the invariant form's similarity where it does not
+    /// (start and goal level), blended in between (see [`super::formulation`]).
+    #[serde(rename = "hybrid")]
+    Hybrid,
 }
 
 impl Formulation {
-    /// Parses `"2002"`, `"2013"`, `"plain"` or `"invariant"`.
+    /// Parses `"2002"`, `"2013"`, `"plain"`, `"invariant"` or `"hybrid"`.
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "2002" => Ok(Formulation::Ijspeert2002),
             "2013" => Ok(Formulation::Pastor2013),
             "plain" => Ok(Formulation::Plain),
             "invariant" => Ok(Formulation::Invariant),
+            "hybrid" => Ok(Formulation::Hybrid),
             _ => Err(LfdError::invalid(
                 "formulation",
-                format!("must be \"2013\", \"2002\", \"plain\" or \"invariant\", got {s:?}"),
+                format!(
+                    "must be \"2013\", \"2002\", \"plain\", \"invariant\" or \"hybrid\", got {s:?}"
+                ),
             )),
         }
     }
@@ -61,7 +69,14 @@ impl Formulation {
             Formulation::Pastor2013 => "2013",
             Formulation::Plain => "plain",
             Formulation::Invariant => "invariant",
+            Formulation::Hybrid => "hybrid",
         }
+    }
+
+    /// Whether the forcing vector is transformed by a full matrix `A` per rollout (the
+    /// invariant and hybrid forms; learnt unscaled).
+    pub fn full_map(&self) -> bool {
+        matches!(self, Formulation::Invariant | Formulation::Hybrid)
     }
 }
 
