@@ -12,10 +12,13 @@ fitted on the 8 noisy training demos and reproduces each of the 4 test demos in 
 - ``truth``: MSE_R of the true reward planned around the true nominal of the test environment
   (the best any learnt model can do; ``nan`` in the mismatch mode, where the demos do not come from
   the model);
-- ``x floor``: own start / floor (the issue's target: at most 2 on average on corridor and sweep).
+- ``x floor``: own start / floor (the issue's target: at most 2 on average on corridor and sweep);
+- ``goal miss``: mm, the worst test demo's last sample from its goal;
+- ``nominal``: mm, the rms distance of the model's nominal path to the true training nominal.
 
-Then the mean over seeds. ``--formulation``, ``--n-components`` and ``--soft-exclusion`` override the
-defaults (the comparison that chose them: docs/accuracy.md); ``--json FILE`` also writes every number.
+Then the mean over seeds (``--seeds N`` from ``--first-seed``). ``--formulation``,
+``--n-components``, ``--soft-exclusion`` and ``--refine-rounds`` override the defaults (the
+comparison that chose them: docs/accuracy.md); ``--json FILE`` also writes every number.
 reach3d's demos have different lengths: every path is compared with the test demo resampled to the
 model's T (linear in normalised time, as :meth:`lfd.TaskModel.score` does).
 """
@@ -58,6 +61,8 @@ def _model(sc, args) -> lfd.TaskModel:
         kw["n_components"] = args.n_components if args.n_components == "auto" else int(args.n_components)
     if args.soft_exclusion:
         kw["soft_exclusion"] = True
+    if args.refine_rounds is not None:
+        kw["refine_rounds"] = args.refine_rounds
     return lfd.TaskModel(**kw)
 
 
@@ -97,6 +102,8 @@ def run(name: str, seed: int, args) -> dict:
         "floor": float(np.mean(metrics.mse(_resampled(sc.test_paths, T), test))) * 1e6,
         "truth": float("nan"),
         "goal_miss_mm": float(max(np.linalg.norm(r[-1] - g) for r, g in zip(rep_own, goals)) * 1e3),
+        "nominal_mm": float(np.sqrt(np.mean(np.sum((model.nominal_ - _resampled([sc.nominal], T)[0]) ** 2,
+                                                   axis=1)))) * 1e3,
         "fit_s": fit_time,
         "reward": {"Q": list(map(float, model.reward_.Q)),
                    **{c: list(map(float, v)) for c, v in model.reward_.R_inv.items()}},
@@ -109,7 +116,8 @@ def run(name: str, seed: int, args) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=8, help="seeds 0 .. N-1 (default 8)")
+    ap.add_argument("--seeds", type=int, default=8, help="N seeds from --first-seed (default 8)")
+    ap.add_argument("--first-seed", type=int, default=0, help="the first seed (default 0)")
     ap.add_argument(
         "--scenarios",
         nargs="+",
@@ -119,32 +127,37 @@ def main(argv=None) -> int:
     ap.add_argument("--n-components", default=None, help="K or 'auto' (default: the TaskModel's)")
     ap.add_argument("--exclude-radius", type=float, default=None, help="default: the TaskModel's")
     ap.add_argument("--soft-exclusion", action="store_true", help="down-weight points near obstacles")
+    ap.add_argument("--refine-rounds", type=int, default=None, help="default: the TaskModel's")
     ap.add_argument("--json", default=None, help="write every number to this file")
     args = ap.parse_args(argv)
     rows = []
     head = (f"{'scenario':<18} {'seed':>4} {'model start':>11} {'own start':>10} {'ratio':>6} "
-            f"{'floor':>7} {'truth':>7} {'x floor':>7} {'goal miss':>9} {'fit s':>6}")  # fmt: skip
-    print("test MSE_R in mm^2 (mean over the 4 test demos); goal miss in mm (worst test demo)")
+            f"{'floor':>7} {'truth':>7} {'x floor':>7} {'goal miss':>9} {'nominal':>7} "
+            f"{'fit s':>6}")  # fmt: skip
+    print("test MSE_R in mm^2 (mean over the 4 test demos); goal miss in mm (worst test demo); "
+          "nominal: rms distance of the model's nominal to the true training nominal, mm")
     print(head)
     for name in args.scenarios:
         if name == "reach3d" and not hasattr(scenarios, "reach3d"):
             print(f"{name:<18} (not available in this version)")
             continue
         mine = []
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             r = run(name, seed, args)
             mine.append(r)
             print(f"{name:<18} {seed:>4} {r['model_start']:>11.2f} {r['own_start']:>10.2f} "
                   f"{r['own_start'] / r['model_start']:>6.2f} {r['floor']:>7.2f} {r['truth']:>7.2f} "
-                  f"{r['own_start'] / r['floor']:>7.2f} {r['goal_miss_mm']:>9.3f} {r['fit_s']:>6.1f}",
+                  f"{r['own_start'] / r['floor']:>7.2f} {r['goal_miss_mm']:>9.3f} {r['nominal_mm']:>7.2f} "
+                  f"{r['fit_s']:>6.1f}",
                   flush=True)  # fmt: skip
         ms = np.mean([r["model_start"] for r in mine])
         os_ = np.mean([r["own_start"] for r in mine])
         fl = np.mean([r["floor"] for r in mine])
         tr = np.mean([r["truth"] for r in mine])
         worst = max(r["own_start"] / r["model_start"] for r in mine)
+        nm = np.mean([r["nominal_mm"] for r in mine])
         print(f"{name:<18} {'mean':>4} {ms:>11.2f} {os_:>10.2f} {os_ / ms:>6.2f} {fl:>7.2f} {tr:>7.2f} "
-              f"{os_ / fl:>7.2f}   worst ratio {worst:.2f}", flush=True)  # fmt: skip
+              f"{os_ / fl:>7.2f}   worst ratio {worst:.2f} {nm:>7.2f}", flush=True)  # fmt: skip
         rows.extend(mine)
     if args.json:
         with open(args.json, "w") as f:

@@ -6,7 +6,9 @@
   ``y0' + s R (y - y0)`` (2-D and 3-D, 1e-10 of the extent).
 - ``reach_goal`` (default): the last sample is the goal to round-off, for every form, integrator and
   output grid.
-- Moving the start or goal by delta moves the invariant and 2013 rollouts by about delta (rms),
+- The hybrid form (the task model's default) is the documented row-by-row blend of the 2002
+  scaling and the similarity, and its rollout to a new start and goal is the exact image.
+- Moving the start or goal by delta moves the invariant, hybrid and 2013 rollouts by about delta (rms),
   also when the demonstrated start and goal are level in a coordinate; the 2002 form's
   ``(g - y0)`` scaling explodes there (its documented caveat).
 """
@@ -20,7 +22,7 @@ import pytest
 
 import lfd
 
-FORMS = ("2002", "2013", "plain", "invariant")
+FORMS = ("2002", "2013", "plain", "invariant", "hybrid")
 
 
 def rms(a, b):
@@ -159,6 +161,44 @@ def test_invariant_form_is_rotation_and_scale_equivariant(dim):
     np.testing.assert_array_equal(Y[0], y)
 
 
+def similarity2(u, w):
+    """The 2-D rotation and scale taking u to w."""
+    ang = math.atan2(w[1], w[0]) - math.atan2(u[1], u[0])
+    s = np.linalg.norm(w) / np.linalg.norm(u)
+    return s * np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.08, 0.4])
+def test_hybrid_form_is_the_documented_map(slope):
+    """Row d of A: w_d D_d e_d + (1 - w_d) (s R)_d, w_d the smoothstep of |g - y0|_d / range_d
+    between 1/4 and 1/2; a rollout to a new start and goal is y0' + A (y - y0)."""
+    pos, dt = curve()
+    pos[:, 1] = 0.3 * np.sin(np.pi * np.linspace(0, 1, len(pos))) + slope * np.linspace(0, 1, len(pos))
+    extent = np.ptp(pos, axis=0).max()
+    u = pos[-1] - pos[0]
+    rho = np.abs(u) / np.ptp(pos, axis=0)
+    x = np.clip((rho - 0.25) / 0.25, 0, 1)
+    w = x * x * (3 - 2 * x)
+    # x spans its range; y: level (0), a blend (rho = 0.08 / 0.32 ~ 0.25 -> 0.3) or spanned
+    assert w[0] == 1.0 and {0.0: w[1] == 0, 0.08: 0 < w[1] < 1, 0.4: w[1] == 1}[slope]
+    m = lfd.DMP(60, formulation="hybrid").fit(pos, dt)
+    y, yd, _ = m.rollout(start_velocity="learnt")
+    for start, goal in ((pos[0] + [0.3, -0.2], pos[-1] + [-0.4, 0.5]), (pos[0], pos[-1] + [0.2, -0.1])):
+        v = goal - start
+        A = (1 - w)[:, None] * similarity2(u, v) + np.diag(w * v / np.where(u == 0, 1, u))
+        np.testing.assert_allclose(A @ u, v, atol=1e-12)
+        v0 = m.transformed_start_velocity(start, goal)
+        np.testing.assert_allclose(v0, A @ m.start_velocity_, atol=1e-12)
+        y2, yd2, _ = m.rollout(start, goal, start_velocity="learnt")
+        np.testing.assert_allclose(y2, start + (y - pos[0]) @ A.T, rtol=0, atol=1e-10 * extent)
+    # the 2002 and invariant forms are its two ends
+    if slope == 0.4:
+        m2 = lfd.DMP(60, formulation="2002").fit(pos, dt)
+        y1 = m.rollout(start, goal, start_velocity="learnt")[0]
+        y2002 = m2.rollout(start, goal, start_velocity="learnt")[0]
+        np.testing.assert_allclose(y1, y2002, atol=1e-3 * extent)
+
+
 def delta_ratio(m, y, start, goal, delta, which, axis):
     s, g = start.copy(), goal.copy()
     (s if which == "start" else g)[axis] += delta
@@ -170,7 +210,7 @@ def test_moving_start_or_goal_by_delta_moves_the_path_by_about_delta():
     y0, dt = corridor_nominal(0)
     start, goal = y0[0], y0[-1]
     assert abs(goal[1] - start[1]) < 5e-3 * np.ptp(y0[:, 0])
-    for form in ("invariant", "2013"):
+    for form in ("invariant", "2013", "hybrid"):
         m = lfd.DMP(formulation=form).fit(y0, dt)
         y = m.rollout(start_velocity="learnt")[0]
         for delta in (1e-3, 5e-3, 2e-2):
@@ -188,7 +228,7 @@ def test_moving_start_or_goal_by_delta_moves_the_path_by_about_delta():
 def test_level_start_and_goal_do_not_explode():
     pos, dt = curve(level=True)  # g_y == y0_y up to round-off: degenerate in 2002, not in invariant
     extent = np.ptp(pos, axis=0).max()
-    for form in ("invariant", "2013", "2002"):
+    for form in ("invariant", "2013", "2002", "hybrid"):
         m = lfd.DMP(50, formulation=form).fit(pos, dt)
         y = m.rollout(start_velocity="learnt")[0]
         assert rms(y, pos) < 1e-3 * extent

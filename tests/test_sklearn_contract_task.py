@@ -8,7 +8,7 @@ from sklearn.base import clone
 import lfd
 
 PARAMS = ("n_components", "exclude_radius", "n_samples", "dmp", "mpc", "classes", "n_starts", "max_iter",
-          "seed", "n_threads", "soft_exclusion")  # fmt: skip
+          "seed", "n_threads", "soft_exclusion", "refine_rounds")  # fmt: skip
 
 
 def _demos(n=3, T=60, seed=0):
@@ -49,7 +49,7 @@ def test_init_stores_its_arguments_unchanged():
 def test_clone_round_trip_gives_equal_unfitted_params():
     m = lfd.TaskModel(n_components="auto", exclude_radius=0.03, n_samples=50, mpc=lfd.MPC(horizon=8),
                       classes=["marker"], n_starts=2, max_iter=7, seed=3, n_threads=1,
-                      soft_exclusion=True)  # fmt: skip
+                      soft_exclusion=True, refine_rounds=1)  # fmt: skip
     c = clone(m)
     assert c is not m and not c.is_fitted
     pc, pm = c.get_params(deep=False), m.get_params(deep=False)

@@ -21,9 +21,9 @@ def _rms(a, b):
     return float(np.sqrt(np.mean(np.sum((np.asarray(a) - np.asarray(b)) ** 2, axis=1))))
 
 
-def test_default_dmp_is_the_invariant_form():
+def test_default_dmp_is_the_hybrid_form():
     assert lfd.TaskModel().dmp is None  # stored as given (scikit-learn's contract); fit uses:
-    assert _fit(SCENARIOS["corridor"](0)).dmp_.formulation == "invariant"
+    assert _fit(SCENARIOS["corridor"](0)).dmp_.formulation == "hybrid"
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
@@ -53,7 +53,7 @@ def test_reproduce_at_the_demonstrated_start_and_goal_is_the_gmr_nominal(name, s
     assert _rms(lag.rollout(**kw)[0], nominal) > 2.0 * _rms(carried, nominal)
 
 
-@pytest.mark.parametrize("formulation", ["2002", "2013", "plain", "invariant"])
+@pytest.mark.parametrize("formulation", ["2002", "2013", "plain", "invariant", "hybrid"])
 def test_reproduced_path_ends_at_the_requested_goal_for_every_form(formulation):
     sc = scenarios.sweep(0)
     model = _fit(sc, dmp=lfd.DMP(formulation=formulation))

@@ -397,7 +397,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     grid, base = _tune_grid(args.grid)
     try:
         # the defaults given explicitly, so that dmp__<name> and mpc__<name> have objects to set
-        default = lfd.TaskModel(dmp=lfd.DMP(formulation="invariant"), mpc=lfd.MPC())
+        default = lfd.TaskModel(dmp=lfd.DMP(formulation="hybrid"), mpc=lfd.MPC())
         model = model_selection.with_params(default, base)
     except (TypeError, ValueError) as e:
         raise ValueError(f"{args.grid}: 'model': {_one_line(e)}".replace("`param_grid`: ", "")) from None
@@ -816,7 +816,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--grid",
         required=True,
         metavar="GRID.json",
-        help='settings grid: {"n_components": [2, 4], "dmp__formulation": ["invariant", "2013"]}, or '
+        help='settings grid: {"n_components": [2, 4], "dmp__formulation": ["hybrid", "invariant"]}, or '
         '{"grid": {...}, "model": {base settings, e.g. "max_iter": 30, "mpc__d_bounds": [-0.02, 0.02]}}',
     )
     t.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")

@@ -26,12 +26,24 @@ and the forcing :math:`h(s)` of the chosen formulation:
   rotation between the two directions in 3-D) that maps the demonstrated :math:`g - y_0` to the new
   :math:`g' - y_0'`. No per-coordinate amplitude, so start and goal level in a coordinate are
   harmless: moving the start or goal by :math:`\delta` moves the path by about :math:`\delta`.
+- ``"hybrid"``: :math:`h = A\,F(s)` with :math:`A` built row by row, row :math:`d` being
+  :math:`w_d D_d e_d^T + (1 - w_d) (s R)_d`: the ``"2002"`` scaling
+  :math:`D_d = (g' - y_0')_d / (g - y_0)_d` blended with the similarity's row. The weight
+  :math:`w_d = \mathrm{smoothstep}((\rho_d - 1/4) / (1/4))` grows with
+  :math:`\rho_d = |g - y_0|_d / \mathrm{range}_d`, the demonstrated amplitude over the
+  coordinate's range along the path (1 for a monotone coordinate). A coordinate the start-to-goal
+  amplitude spans (:math:`\rho_d \ge 1/2`) is stretched to a moved goal as in the 2002 form
+  (moving the goal by :math:`\delta` moves it by at most :math:`\delta / \rho_d`); a coordinate
+  whose start and goal are level (:math:`\rho_d \le 1/4`, e.g. a bend that returns) follows the
+  similarity, without the 2002 form's blow-up. Every row maps :math:`g - y_0` to :math:`g' - y_0'`.
+  The weights are fixed at fit time. The task model's default (:class:`lfd.TaskModel`).
 
 **Images of the learnt rollout.** With ``start_velocity="learnt"`` a rollout starts with the
 demonstrated start velocity carried to the new start and goal. For ``"2002"``
-(:math:`D = \mathrm{diag}((g' - y_0') / (g - y_0))`) and ``"invariant"`` (:math:`A = s R`) the
-rollout to :math:`(y_0', g')` is then exactly :math:`y_0' + A (y - y_0)`, the image of the rollout
-to the demonstrated start and goal; ``"2013"`` and ``"plain"`` keep the velocity unchanged.
+(:math:`D = \mathrm{diag}((g' - y_0') / (g - y_0))`), ``"invariant"`` (:math:`A = s R`) and
+``"hybrid"`` (its :math:`A`; any map with :math:`A (g - y_0) = g' - y_0'` would do) the rollout
+to :math:`(y_0', g')` is then exactly :math:`y_0' + A (y - y_0)`, the image of the rollout to the
+demonstrated start and goal; ``"2013"`` and ``"plain"`` keep the velocity unchanged.
 
 **Reaching the goal** (``reach_goal=True``, the default). The end error
 :math:`e = g - y(\tau)` of the integration is blended out over the second half of the movement
@@ -101,7 +113,7 @@ class DMP:
     n_basis : int, default 100
         Gaussian basis functions per dimension (>= 1). Centres :math:`c_i = e^{-\alpha_s i/(n-1)}`
         are the phases of equally spaced times.
-    formulation : {"2013", "2002", "plain", "invariant"}, default "2013"
+    formulation : {"2013", "2002", "plain", "invariant", "hybrid"}, default "2013"
         Transformation system (see the module docstring).
     alpha_z : float, default 25
         Spring gain :math:`\alpha_z > 0`.
@@ -364,8 +376,8 @@ class DMP:
             Initial velocity (default: zero, a start from rest). ``"learnt"``: the demonstrated
             start velocity carried to the new start and goal like the path
             (:meth:`transformed_start_velocity`), so that a rollout to the demonstrated start and
-            goal starts as the demonstration does and, for the ``"2002"`` and ``"invariant"``
-            forms, a rollout to a new start and goal is the exact image of the learnt one.
+            goal starts as the demonstration does and, for the ``"2002"``, ``"invariant"`` and
+            ``"hybrid"`` forms, a rollout to a new start and goal is the exact image of the learnt one.
         return_times : bool, default False
             Also return the sample times (as the first element).
 
@@ -409,7 +421,8 @@ class DMP:
 
         ``"2002"``: :math:`D \dot y_0` with :math:`D = \mathrm{diag}((g' - y_0') / (g - y_0))` (1 in
         degenerate dimensions); ``"invariant"``: :math:`s R \dot y_0` (the similarity taking
-        :math:`g - y_0` to :math:`g' - y_0'`); ``"2013"`` and ``"plain"``: :math:`\dot y_0` unchanged.
+        :math:`g - y_0` to :math:`g' - y_0'`); ``"hybrid"``: :math:`A \dot y_0` (its map, see the
+        module docstring); ``"2013"`` and ``"plain"``: :math:`\dot y_0` unchanged.
 
         Parameters
         ----------

@@ -4,9 +4,25 @@
 //! 1. **mimic**: [`crate::mimic::nominal::nominal_path`] over all demos (resampled to a common length `T`,
 //!    points near an obstacle of their demo left out or, with `soft_exclusion`, down-weighted),
 //!    the GMR nominal path `xN` (`T x p`);
-//! 2. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
-//! 3. **emulate**: inverse optimal control ([`crate::ioc`]) of the reward around `xN`, with the
-//!    demos resampled to `T`.
+//! 2. **emulate**: inverse optimal control ([`crate::ioc`]) of the reward around `xN`, with the
+//!    demos resampled to `T`;
+//! 3. **refinement** (`refine_rounds` times, 2 by default; not in the paper): the demos' detours
+//!    around their obstacles pull the GMR nominal towards them (a few millimetres on the built-in
+//!    scenarios, more than the noise). The learnt model's plans `p_i` around `xN` in the demos'
+//!    environments predict each demo's detour `p_i - xN`, and
+//!
+//!    ```text
+//!    xN <- (1/N) sum_i (x_i - (p_i - xN))      (sample by sample)
+//!    ```
+//!
+//!    is the mean of the demos with their detours taken out; the IOC is then fitted again
+//!    around it, started from (and its prior centred at) the last reward. At a fixed point the
+//!    model's plans in the demos' environments average to the demos' average. The mixture and
+//!    the covariances `nominal_cov` stay the GMR's (the demos' spread, which the perturbation
+//!    rule below uses). On seeds 0-7 of the built-in scenarios the nominal's rms distance to the
+//!    true one falls from 1.6-2.7 mm to 0.8-1.0 mm and the test error to 1.1-1.2 times the noise
+//!    floor (docs/accuracy.md);
+//! 4. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1).
 //!
 //! With orientations ([`TaskModel::fit_with_orientations`]), the orientation tier
 //! [`crate::task_pose::PoseTier`] is fitted too (after step 1, from the nominal's `T`) and
@@ -69,9 +85,10 @@ pub const MAX_REFINE_ROUNDS: usize = 10;
 /// the paper used 4),
 /// `exclude_radius = 0` (no point left out), `soft_exclusion = false` (points within
 /// `exclude_radius` left out, not down-weighted), `n_samples = None` (the first demo's length),
-/// `seed = 0`, the DMP defaults of [`DmpParams::default`] but with the frame-invariant form
-/// [`Formulation::Invariant`] (chosen from `benches/accuracy.py`: the 2002 form blows up when the
-/// demonstrated start and goal are level in a coordinate, the 2013 form distorts the sweep), the
+/// `seed = 0`, the DMP defaults of [`DmpParams::default`] but with the hybrid form
+/// [`Formulation::Hybrid`] (chosen from `benches/accuracy.py`: the 2002 form alone blows up when
+/// the demonstrated start and goal are level in a coordinate, the 2013 form distorts the sweep,
+/// the invariant form does not stretch a coordinate to a moved goal), `refine_rounds = 2`, the
 /// MPC defaults of [`MpcParams::default`], `classes = None` (every class seen in the demos,
 /// sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other defaults of
 /// [`IocParams::new`], `n_threads = None` (all cores).

@@ -117,6 +117,7 @@ fn a_version_1_model_file_loads_through_the_params_checks() {
     assert_eq!(p.n_components(), 3);
     assert_eq!(p.exclude_radius(), 0.01);
     assert!(!p.soft_exclusion());
+    assert_eq!(p.refine_rounds(), 0); // written before the refinement: fitted without it
     assert_eq!(p.n_samples(), None);
     assert_eq!(p.mpc().horizon(), 6);
     assert_eq!(p.nominal().gmm().n_components(), 3);
@@ -133,4 +134,81 @@ fn a_version_1_model_file_loads_through_the_params_checks() {
     v["params"]["exclude_radius"] = serde_json::json!(0.01);
     v["params"]["n_components"] = serde_json::json!(0);
     assert!(io::from_json(&v.to_string(), None).is_err());
+    v["params"]["n_components"] = serde_json::json!(3);
+    v["params"]["refine_rounds"] = serde_json::json!(11);
+    let e = io::from_json(&v.to_string(), None).unwrap_err();
+    assert!(e.to_string().contains("refine_rounds"), "{e}");
+}
+
+fn rms(a: &nalgebra::DMatrix<f64>, b: &nalgebra::DMatrix<f64>) -> f64 {
+    ((a - b).norm_squared() / a.nrows() as f64).sqrt()
+}
+
+/// One refinement round is the documented step: the refined nominal is the mean of the demos
+/// with the detours of the first model's plans taken out, and the reward is the IOC fitted
+/// around it from the first reward. The mixture and the covariances stay the GMR's.
+#[test]
+fn a_refinement_round_is_the_documented_mean_and_refit() {
+    let (_, demos) = common::sweep(6, 3);
+    let base = TaskParams::default().with_max_iter(30).unwrap();
+    let m0 = TaskModel::fit(&demos, &base.clone().with_refine_rounds(0).unwrap(), None).unwrap();
+    let m1 = TaskModel::fit(&demos, &base.clone().with_refine_rounds(1).unwrap(), None).unwrap();
+    let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
+    let plans = lfd_core::mpc::plan_batch(
+        std::slice::from_ref(&m0.nominal),
+        &envs,
+        &m0.reward,
+        base.mpc(),
+        None,
+    )
+    .unwrap();
+    let mut want = nalgebra::DMatrix::zeros(m0.nominal.nrows(), 2);
+    for (d, p) in demos.iter().zip(&plans) {
+        want += &d.points - (&p.path - &m0.nominal);
+    }
+    want /= demos.len() as f64;
+    assert!(
+        rms(&m1.nominal, &want) < 1e-15,
+        "{}",
+        rms(&m1.nominal, &want)
+    );
+    let classes = vec!["cup".to_string(), "marker".to_string()];
+    let ioc = base
+        .ioc(classes)
+        .unwrap()
+        .with_init(Some(m0.reward.theta()))
+        .unwrap();
+    let (reward, _) = lfd_core::ioc::fit(&demos, std::slice::from_ref(&want), &ioc, None).unwrap();
+    assert_eq!(m1.reward, reward);
+    assert_eq!(
+        (&m1.mixture, &m1.nominal_cov),
+        (&m0.mixture, &m0.nominal_cov)
+    );
+    assert_eq!(
+        m1.dmp.start(),
+        m1.nominal.row(0).iter().cloned().collect::<Vec<_>>()
+    );
+}
+
+/// The demos come from the true reward around a known nominal (no noise): their detours pull the
+/// GMR nominal off it; the refinement takes them out.
+#[test]
+fn refinement_brings_the_nominal_back_to_the_true_one() {
+    for seed in [3, 4] {
+        let (truth, demos) = common::sweep(6, seed);
+        let base = TaskParams::default().with_max_iter(30).unwrap();
+        let m0 =
+            TaskModel::fit(&demos, &base.clone().with_refine_rounds(0).unwrap(), None).unwrap();
+        let m2 = TaskModel::fit(&demos, &base, None).unwrap();
+        let (e0, e2) = (rms(&m0.nominal, &truth), rms(&m2.nominal, &truth));
+        eprintln!("seed {seed}: GMR {e0:.3e} refined {e2:.3e}");
+        assert!(e2 < 0.4 * e0, "seed {seed}: {e2} vs {e0}"); // measured 0.28 and 0.34
+    }
+}
+
+#[test]
+fn refine_rounds_are_checked() {
+    let e = TaskParams::default().with_refine_rounds(11).unwrap_err();
+    assert!(e.to_string().contains("`refine_rounds`"), "{e}");
+    assert_eq!(TaskParams::default().refine_rounds(), 2);
 }

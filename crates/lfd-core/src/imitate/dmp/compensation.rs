@@ -284,6 +284,7 @@ mod tests {
             Formulation::Ijspeert2002,
             Formulation::Plain,
             Formulation::Invariant,
+            Formulation::Hybrid,
         ] {
             for integ in [Integrator::Rk4, Integrator::Euler, Integrator::Rk4Mp] {
                 let on = DmpParams::new(60)

@@ -215,10 +215,11 @@ impl Dmp {
         let scale_weights = if params.formulation == Formulation::Hybrid {
             let (amp, range): (Vec<f64>, Vec<f64>) = (0..dim)
                 .map(|d| {
-                    let (lo, hi) = (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| {
-                        let x = path[k * dim + d];
-                        (lo.min(x), hi.max(x))
-                    });
+                    let (lo, hi) =
+                        (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| {
+                            let x = path[k * dim + d];
+                            (lo.min(x), hi.max(x))
+                        });
                     (goal[d] - start[d], hi - lo)
                 })
                 .unzip();

@@ -219,3 +219,102 @@ impl Dmp {
         Ok(self.frame_map(&st, &go).apply(&self.start_velocity))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dmp::{DmpParams, RolloutSpec};
+
+    #[test]
+    fn hybrid_weights_are_the_smoothstep_of_the_amplitude_over_the_range() {
+        let w = hybrid_weights(
+            &[1.0, -0.25, 0.375, 0.5, 2.0, 1e-9, 0.0],
+            &[1.0, 1.0, 1.0, 1.0, 3.0, 1e-9, 0.0],
+            1e-6,
+        );
+        // rho = 1, 0.25, 0.375, 0.5, 0.67: 1, 0, 1/2, 1, 1; a span at or below min_span: 0.
+        assert_eq!(w, vec![1.0, 0.0, 0.5, 1.0, 1.0, 0.0, 0.0]);
+        let x: f64 = (0.3 - 0.25) / 0.25;
+        let w = hybrid_weights(&[0.3], &[1.0], 0.0);
+        assert!((w[0] - x * x * (3.0 - 2.0 * x)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn hybrid_map_takes_u_to_w_and_ends_in_the_2002_and_invariant_maps() {
+        let (u, w) = ([0.4, 0.1, -0.3], [0.1, 0.5, -0.2]);
+        let apply = |m: &[f64]| -> Vec<f64> {
+            (0..3)
+                .map(|i| (0..3).map(|j| m[i * 3 + j] * u[j]).sum())
+                .collect()
+        };
+        for weights in [[0.0; 3], [1.0; 3], [0.3, 1.0, 0.0]] {
+            let m = hybrid(&u, &w, &weights);
+            for (a, b) in apply(&m).iter().zip(&w) {
+                assert!((a - b).abs() < 1e-15, "{weights:?}");
+            }
+        }
+        assert_eq!(hybrid(&u, &w, &[0.0; 3]), similarity(&u, &w));
+        let diag = hybrid(&u, &w, &[1.0; 3]);
+        for i in 0..3 {
+            for j in 0..3 {
+                let want = if i == j { w[i] / u[i] } else { 0.0 };
+                assert!((diag[i * 3 + j] - want).abs() < 1e-15);
+            }
+        }
+        // A row of weight 0.3: 0.7 times the similarity's row plus 0.3 D_0 on the diagonal.
+        let (m, sim) = (hybrid(&u, &w, &[0.3, 1.0, 0.0]), similarity(&u, &w));
+        for j in 0..3 {
+            let want = 0.7 * sim[j] + if j == 0 { 0.3 * w[0] / u[0] } else { 0.0 };
+            assert!((m[j] - want).abs() < 1e-15);
+            assert_eq!(m[6 + j], sim[6 + j]);
+        }
+    }
+
+    /// A hybrid rollout to a new start and goal, started from the carried start velocity, is the
+    /// image `y0' + A (y - y0)` of the learnt one; a monotone coordinate scales as in the 2002
+    /// form and a level one (start and goal equal) follows the similarity.
+    #[test]
+    fn hybrid_rollout_is_the_image_of_the_learnt_one() {
+        let n = 200;
+        let mut p = Vec::with_capacity(2 * n);
+        for k in 0..n {
+            let t = k as f64 / (n - 1) as f64;
+            p.push(t * t * (3.0 - 2.0 * t)); // monotone: weight 1
+            p.push(0.2 * (std::f64::consts::PI * t).sin()); // level: weight 0
+        }
+        let params = DmpParams::new(40)
+            .unwrap()
+            .with_formulation(Formulation::Hybrid);
+        let m = Dmp::fit(&params, &p, n, 2, 1.0 / (n - 1) as f64, None, None).unwrap();
+        assert_eq!(m.scale_weights(), &[1.0, 0.0]);
+        let spec = |st: &[f64], go: &[f64]| RolloutSpec {
+            start: Some(st.to_vec()),
+            goal: Some(go.to_vec()),
+            learnt_start_velocity: true,
+            ..Default::default()
+        };
+        let y = m.rollout(&spec(&p[..2], &p[2 * n - 2..])).unwrap().y;
+        let (st, go) = ([0.1, -0.3], [1.4, 0.2]);
+        let a = hybrid(&[1.0, p[2 * n - 1] - p[1]], &[1.3, 0.5], m.scale_weights());
+        assert_eq!(a[1], 0.0); // the monotone coordinate's row is the 2002 scaling alone
+        assert!((a[0] - 1.3).abs() < 1e-12);
+        let y2 = m.rollout(&spec(&st, &go)).unwrap().y;
+        for k in 0..n {
+            let u = [y[2 * k] - p[0], y[2 * k + 1] - p[1]];
+            for d in 0..2 {
+                let want = st[d] + a[2 * d] * u[0] + a[2 * d + 1] * u[1];
+                assert!((y2[2 * k + d] - want).abs() < 1e-10, "{k} {d}");
+            }
+        }
+        // The file form keeps the weights; other forms write none.
+        let back = Dmp::from_json(&m.to_json().unwrap()).unwrap();
+        assert_eq!(back, m);
+        let plain = Dmp::fit(&DmpParams::new(40).unwrap(), &p, n, 2, 0.005, None, None).unwrap();
+        assert!(!plain.to_json().unwrap().contains("scale_weights"));
+        let bad = m
+            .to_json()
+            .unwrap()
+            .replace("\"scale_weights\":[1.0,0.0]", "\"scale_weights\":[1.5,0.0]");
+        assert!(Dmp::from_json(&bad).is_err());
+    }
+}
