@@ -106,10 +106,12 @@ def test_mixture_is_a_gaussian_mixture_equal_to_the_nominal_paths(fitted):
     np.testing.assert_array_equal(mix.weights_, ref.weights_)
     np.testing.assert_array_equal(mix.means_, ref.means_)
     np.testing.assert_array_equal(mix.covariances_, ref.covariances_)
-    # GMR of the mixture at the sample times is the nominal path
+    # GMR of the mixture at the sample times is the nominal path before the refinement
     t = np.linspace(0.0, 1.0, m.nominal_.shape[0])
     mean, _ = mix.regress(t[:, None], in_dims=(0,))
-    np.testing.assert_allclose(mean, m.nominal_, rtol=0, atol=1e-12)
+    m0 = lfd.TaskModel(n_components=3, max_iter=2, refine_rounds=0).fit(demos)
+    np.testing.assert_allclose(mean, m0.nominal_, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(m0.mixture_.means_, mix.means_)
 
 
 def test_fitted_attributes_end_in_underscore_and_need_a_fit():

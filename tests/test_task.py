@@ -25,7 +25,9 @@ def _demos(n=4, T=80, seed=0):
 @pytest.fixture(scope="module")
 def fitted():
     demos = _demos()
-    return demos, lfd.TaskModel(max_iter=5).fit(demos)
+    # refine_rounds=0: the paper's pipeline, whose tiers are compared with the standalone pieces
+    # here (the refinement: test_task_refine.py)
+    return demos, lfd.TaskModel(max_iter=5, refine_rounds=0).fit(demos)
 
 
 def test_mimic_and_imitate_tiers_equal_the_standalone_pieces(fitted):
@@ -35,8 +37,8 @@ def test_mimic_and_imitate_tiers_equal_the_standalone_pieces(fitted):
     np.testing.assert_array_equal(m.nominal_, nom)
     np.testing.assert_array_equal(m.nominal_cov_, cov)
     T = nom.shape[0]
-    # the TaskModel's DMP: the invariant form, rolled out with the learnt start velocity
-    dmp = lfd.DMP(formulation="invariant").fit(nom, 1.0 / (T - 1))
+    # the TaskModel's DMP: the hybrid form, rolled out with the learnt start velocity
+    dmp = lfd.DMP(formulation="hybrid").fit(nom, 1.0 / (T - 1))
     goal = m.goal_ + np.array([0.01, -0.02])
     y, _, _ = dmp.rollout(start=m.start_, goal=goal, duration=1.0, n_steps=T, start_velocity="learnt")
     np.testing.assert_allclose(m.nominal_for(goal=goal), y, rtol=0, atol=1e-14)
@@ -364,7 +366,7 @@ def test_auto_components_pick_the_smallest_bic(fitted, tmp_path):
     from scipy.stats import multivariate_normal
 
     demos, _ = fitted
-    m = lfd.TaskModel(n_components="auto", max_iter=2).fit(demos)
+    m = lfd.TaskModel(n_components="auto", max_iter=2, refine_rounds=0).fit(demos)
     bic = m.bic_
     assert sorted(bic) == list(range(1, 11))
     k = m.n_components_
@@ -415,7 +417,7 @@ def test_timed_and_select_bad_input():
 def test_soft_exclusion_down_weights_points_near_obstacles(fitted, tmp_path):
     demos, hard = fitted
     r = 0.03
-    m = lfd.TaskModel(exclude_radius=r, soft_exclusion=True, max_iter=2).fit(demos)
+    m = lfd.TaskModel(exclude_radius=r, soft_exclusion=True, max_iter=2, refine_rounds=0).fit(demos)
     # The nominal is GMR of the mixture fitted with weights 1 - exp(-d^2 / r^2) (computed here).
     T = demos[0].n_samples
     t = np.linspace(0.0, 1.0, T)
@@ -426,7 +428,8 @@ def test_soft_exclusion_down_weights_points_near_obstacles(fitted, tmp_path):
     gm = lfd.GaussianMixture(m.n_components_, seed=0).fit(x, sample_weight=w)
     mean, _ = gm.regress(t[:, None], in_dims=(0,))
     np.testing.assert_allclose(m.nominal_, mean, rtol=0, atol=1e-10)
-    assert np.abs(m.nominal_ - lfd.TaskModel(exclude_radius=r, max_iter=2).fit(demos).nominal_).max() > 1e-6
+    hard_r = lfd.TaskModel(exclude_radius=r, max_iter=2, refine_rounds=0).fit(demos)
+    assert np.abs(m.nominal_ - hard_r.nominal_).max() > 1e-6
     # Saved and loaded with the setting; a file written before the setting existed loads as hard.
     m.save(tmp_path / "soft.json")
     back = lfd.TaskModel.load(tmp_path / "soft.json")

@@ -15,7 +15,8 @@
 //!    xN <- (1/N) sum_i (x_i - (p_i - xN))      (sample by sample)
 //!    ```
 //!
-//!    is the mean of the demos with their detours taken out; the IOC is then fitted again
+//!    is the mean of the demos with their detours taken out (a demo whose plan jumps, a side
+//!    switch of the planner, [`REFINE_JUMP_RATIO`], is left out of it); the IOC is then fitted again
 //!    around it, started from (and its prior centred at) the last reward. At a fixed point the
 //!    model's plans in the demos' environments average to the demos' average. The mixture and
 //!    the covariances `nominal_cov` stay the GMR's (the demos' spread, which the perturbation
@@ -366,16 +367,30 @@ fn shared_progress(f: &Option<Arc<Mutex<Progress>>>) -> Option<Progress> {
     }))
 }
 
+/// A plan whose detour changes by more than this many times the demo's own largest step from the
+/// nominal in one step has jumped (a side switch of the planner) and predicts no detour: its
+/// demo is left out of the refinement's mean.
+pub const REFINE_JUMP_RATIO: f64 = 4.0;
+
+/// The largest step `max_t |(a - b)_{t+1} - (a - b)_t|` of the difference of two paths.
+fn largest_step(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    let d = a - b;
+    (1..d.nrows())
+        .map(|t| (d.row(t) - d.row(t - 1)).norm())
+        .fold(0.0, f64::max)
+}
+
 /// One round of the nominal's refinement: the learnt model's plans around `nominal` in the
 /// demos' environments give each demo's detour `plan_i - xN`; the refined nominal is the mean of
 /// the demos with their detours taken out, `(1/N) sum_i (x_i - (plan_i - xN))` (sample by sample,
-/// summed in the demos' order).
+/// summed in the demos' order), over the demos whose plan has not jumped
+/// ([`REFINE_JUMP_RATIO`]). `None` when every plan jumped.
 fn refined_nominal(
     demos: &[Demo],
     nominal: &DMatrix<f64>,
     reward: &Reward,
     params: &TaskParams,
-) -> Result<DMatrix<f64>> {
+) -> Result<Option<DMatrix<f64>>> {
     let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
     let plans = crate::mpc::plan_batch(
         std::slice::from_ref(nominal),
@@ -385,10 +400,16 @@ fn refined_nominal(
         params.n_threads,
     )?;
     let mut sum = DMatrix::zeros(nominal.nrows(), nominal.ncols());
+    let mut kept = 0usize;
     for (d, plan) in demos.iter().zip(&plans) {
+        if largest_step(&plan.path, nominal) > REFINE_JUMP_RATIO * largest_step(&d.points, nominal)
+        {
+            continue;
+        }
         sum += &d.points - (&plan.path - nominal);
+        kept += 1;
     }
-    Ok(sum / demos.len() as f64)
+    Ok((kept > 0).then(|| sum / kept as f64))
 }
 
 /// Checks that `demos` is non-empty, of one dimension `p = 2` or `3`, with obstacles of that
@@ -503,10 +524,13 @@ impl TaskModel {
             }
             let ioc = match &reward {
                 None => ioc.clone(),
-                Some(r) => {
-                    mean = refined_nominal(&ioc_demos, &mean, r, params)?;
-                    ioc.clone().with_init(Some(r.theta()))?
-                }
+                Some(r) => match refined_nominal(&ioc_demos, &mean, r, params)? {
+                    Some(m) => {
+                        mean = m;
+                        ioc.clone().with_init(Some(r.theta()))?
+                    }
+                    None => break,
+                },
             };
             let (r, rep) = crate::ioc::fit(
                 &ioc_demos,

@@ -162,11 +162,23 @@ fn a_refinement_round_is_the_documented_mean_and_refit() {
         None,
     )
     .unwrap();
+    let step = |a: &nalgebra::DMatrix<f64>| {
+        let d = a - &m0.nominal;
+        (1..d.nrows())
+            .map(|t| (d.row(t) - d.row(t - 1)).norm())
+            .fold(0.0, f64::max)
+    };
     let mut want = nalgebra::DMatrix::zeros(m0.nominal.nrows(), 2);
+    let mut kept = 0;
     for (d, p) in demos.iter().zip(&plans) {
-        want += &d.points - (&p.path - &m0.nominal);
+        // a plan that jumps (4 times the demo's largest step) predicts no detour: left out
+        if step(&p.path) <= 4.0 * step(&d.points) {
+            want += &d.points - (&p.path - &m0.nominal);
+            kept += 1;
+        }
     }
-    want /= demos.len() as f64;
+    assert!(kept >= demos.len() - 1, "{kept}");
+    want /= kept as f64;
     assert!(
         rms(&m1.nominal, &want) < 1e-15,
         "{}",

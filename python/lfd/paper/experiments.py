@@ -63,14 +63,15 @@ __all__ = [
 SCENARIOS = ("corridor", "sweep")
 
 #: TaskModel settings of each experiment (the MPC comes from the scenario: its walls are known).
-#: The DMP has the TaskModel's default form, ``lfd.DMP(formulation="invariant")`` (the learnt
-#: shape rotated and scaled with the start-to-goal vector; the paper's form, Ijspeert et al. 2002,
-#: its reference [1], scales the forcing term with ``g - y0`` per coordinate and blows up from a
-#: start level with the goal, see docs/accuracy.md); K = 4 as in the paper; points within 3 cm of
+#: The DMP has the TaskModel's default form, ``lfd.DMP(formulation="hybrid")`` (the paper's
+#: form, Ijspeert et al. 2002, its reference [1], scales the forcing term with ``g - y0`` per
+#: coordinate and blows up from a start level with the goal; the hybrid form scales only the
+#: coordinates the start-to-goal amplitude spans, see docs/accuracy.md), and the TaskModel's
+#: refinement of the nominal (``refine_rounds=2``); K = 4 as in the paper; points within 3 cm of
 #: an obstacle are left out of the GMM (section V-A).
 MODEL_SETTINGS = {
-    "corridor": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "invariant"},
-    "sweep": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "invariant"},
+    "corridor": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "hybrid"},
+    "sweep": {"n_components": 4, "exclude_radius": 0.03, "dmp_formulation": "hybrid"},
 }
 
 MM2 = 1.0e6  # m^2 -> mm^2
