@@ -1,7 +1,7 @@
 """Generalisation of the DMP forms: ``python benches/dmp_generalisation.py``.
 
 For the GMR nominal of the corridor and sweep scenarios (seed 0, ``n_components=4``,
-``exclude_radius=0.03``), each form ("2002", "2013", "invariant"; defaults otherwise, started with
+``exclude_radius=0.03``), each form ("2002", "2013", "invariant", "hybrid"; defaults otherwise, started with
 the learnt start velocity) is rolled out to the nominal's start and goal and to the start or the
 goal moved by delta in x or in y. Printed: the rms displacement of the path divided by delta (the
 mean and the worst of the four moves; about 0.5-1 is what a move of one end should give, the
@@ -15,7 +15,7 @@ import numpy as np
 
 import lfd
 
-FORMS = ("2002", "2013", "invariant")
+FORMS = ("2002", "2013", "invariant", "hybrid")
 DELTAS = (1e-3, 5e-3, 2e-2)  # metres
 
 

@@ -168,7 +168,7 @@ def similarity2(u, w):
     return s * np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
 
 
-@pytest.mark.parametrize("slope", [0.0, 0.08, 0.4])
+@pytest.mark.parametrize("slope", [0.0, 0.12, 0.4])
 def test_hybrid_form_is_the_documented_map(slope):
     """Row d of A: w_d D_d e_d + (1 - w_d) (s R)_d, w_d the smoothstep of |g - y0|_d / range_d
     between 1/4 and 1/2; a rollout to a new start and goal is y0' + A (y - y0)."""
@@ -179,8 +179,8 @@ def test_hybrid_form_is_the_documented_map(slope):
     rho = np.abs(u) / np.ptp(pos, axis=0)
     x = np.clip((rho - 0.25) / 0.25, 0, 1)
     w = x * x * (3 - 2 * x)
-    # x spans its range; y: level (0), a blend (rho = 0.08 / 0.32 ~ 0.25 -> 0.3) or spanned
-    assert w[0] == 1.0 and {0.0: w[1] == 0, 0.08: 0 < w[1] < 1, 0.4: w[1] == 1}[slope]
+    # x spans its range; y: level (weight 0), a blend (rho = 0.33: weight 0.25) or spanned
+    assert w[0] == 1.0 and {0.0: w[1] == 0, 0.12: 0 < w[1] < 1, 0.4: w[1] == 1}[slope]
     m = lfd.DMP(60, formulation="hybrid").fit(pos, dt)
     y, yd, _ = m.rollout(start_velocity="learnt")
     for start, goal in ((pos[0] + [0.3, -0.2], pos[-1] + [-0.4, 0.5]), (pos[0], pos[-1] + [0.2, -0.1])):

@@ -319,6 +319,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         n_components=args.components,
         exclude_radius=args.exclude_radius,
         soft_exclusion=args.soft_exclusion,
+        refine_rounds=args.refine_rounds,
         n_samples=args.samples,
         mpc=mpc,
         classes=_names(args.classes),
@@ -725,6 +726,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--soft-exclusion",
         action="store_true",
         help="down-weight points near obstacles by 1 - exp(-d^2/R^2) instead of leaving out those within R",
+    )
+    f.add_argument(
+        "--refine-rounds",
+        type=_INT,
+        default=2,
+        help="rounds of the nominal's refinement: the demos minus the learnt detours, IOC again (default 2; "
+        "0: the paper's pipeline)",
     )
     f.add_argument("--samples", type=_INT, default=None, help="common length T (default: the first demo's)")
     f.add_argument("--classes", default=None, help="obstacle classes to learn, comma-separated (default all)")

@@ -552,7 +552,8 @@ class TaskModel:
             resampled to a common T by linear interpolation in normalised time.
         callback : callable, optional
             ``callback(iteration, loss)`` after each IOC iteration, with the GIL held only for
-            the call. As for :func:`scipy.optimize.minimize` (and :meth:`lfd.IOC.fit`), returning
+            the call (the iterations of the first IOC fit, then of each refinement round's, each
+            numbered from 1). As for :func:`scipy.optimize.minimize` (and :meth:`lfd.IOC.fit`), returning
             True stops the fit after that iteration (the best point so far is kept and the
             report's ``status`` is ``"callback"``); None or False goes on. An exception raised in
             it stops the fit and propagates; so does Ctrl-C (:class:`KeyboardInterrupt`).

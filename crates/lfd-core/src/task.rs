@@ -471,7 +471,8 @@ fn classes_in(demos: &[Demo]) -> Vec<String> {
 
 impl TaskModel {
     /// Fits the three tiers to `demos` (see the module docs). `progress` is called after each
-    /// IOC iteration (see [`crate::ioc::fit`]).
+    /// IOC iteration (see [`crate::ioc::fit`]) of the first fit and of each refinement round's;
+    /// asking to stop ends the fit after that round.
     pub fn fit(
         demos: &[Demo],
         params: &TaskParams,
