@@ -30,6 +30,7 @@ def test_a_version_1_file_loads_and_plans_as_when_it_was_written():
     assert data["format"] == "lfd-task-model" and data["version"] == 1
     m = lfd.TaskModel.load(DATA / "task_model_v1.json", classes=["marker"])
     assert m.n_components == 3 and m.max_iter == 3 and m.exclude_radius == 0.01 and m.mpc.horizon == 6
+    assert m.refine_rounds == 0  # written before the refinement: fitted (and refitted) without it
     np.testing.assert_array_equal(m.nominal_, ref["nominal"])
     np.testing.assert_array_equal(m.reward_.theta, ref["theta"])
     path = m.reproduce(goal=ref["goal"], obstacles=[lfd.Obstacle(ref["obstacle"], "marker")])

@@ -113,3 +113,35 @@ def test_a_plan_that_jumps_predicts_no_detour():
     # against 0.5 mm with it); without it, about the GMR's
     rough = lambda x: np.abs(np.diff(x, 2, axis=0)).max()  # noqa: E731
     assert rough(m1.nominal_) < 3 * rough(nom)
+
+
+def test_hybrid_dmp_file_round_trip():
+    t = np.linspace(0.0, 1.0, 80)
+    pos = np.column_stack([t**2 * (3 - 2 * t), 0.2 * np.sin(np.pi * t) + 0.05 * t])
+    m = lfd.DMP(30, formulation="hybrid").fit(pos, t[1])
+    d = m.to_dict()
+    assert len(d["model"]["scale_weights"]) == 2  # saved with the model
+    back = lfd.DMP.from_dict(d)
+    goal = pos[-1] + [0.1, 0.2]
+    np.testing.assert_array_equal(back.rollout(goal=goal)[0], m.rollout(goal=goal)[0])
+    d["model"]["scale_weights"] = [2.0, 0.0]
+    with pytest.raises(ValueError, match="scale_weights"):
+        lfd.DMP.from_dict(d)
+
+
+def test_a_callback_stop_ends_the_refinement():
+    sc = scenarios.corridor(0)
+    calls = []
+
+    def stop(i, loss):
+        calls.append(i)
+        return True
+
+    m = lfd.TaskModel(mpc=sc.mpc, seed=0).fit(list(sc.train), callback=stop)
+    assert m.report_["status"] == "callback" and calls == [1]  # no refinement round after it
+    gmr = lfd.nominal_path(list(sc.train), n_components=5, seed=0)
+    np.testing.assert_array_equal(m.nominal_, np.asarray(gmr.mean))
+    # the callback sees every round's iterations, each numbered from 1
+    seen = []
+    lfd.TaskModel(mpc=sc.mpc, seed=0, max_iter=3).fit(list(sc.train), callback=lambda i, loss: seen.append(i))
+    assert seen == [1, 2, 3] * 3, seen

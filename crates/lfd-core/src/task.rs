@@ -508,8 +508,7 @@ impl TaskModel {
             .map(|o| PoseTier::fit(demos, o, params, t))
             .transpose()?;
 
-        // 3. Emulate: IOC around the nominal path, with the demos at the nominal's length; then
-        //    the refinement rounds (nominal from the demos minus the model's detours, IOC again).
+        // 2. Emulate: IOC around the nominal path, with the demos at the nominal's length.
         let ioc_demos: Vec<Demo> = demos
             .iter()
             .map(|d| Ok(Demo::new(resample(&d.points, t)?, d.obstacles.clone())))
@@ -517,37 +516,33 @@ impl TaskModel {
         let ioc = params.ioc(classes)?;
         let progress = progress.map(|f| Arc::new(Mutex::new(f)));
         let mut mean = nominal.mean;
-        let (mut reward, mut report): (Option<Reward>, Option<IocReport>) = (None, None);
-        for _ in 0..=params.refine_rounds {
-            let stopped = matches!(&report, Some(r) if r.status == Termination::Callback);
-            if stopped {
+        let (mut reward, mut report) = crate::ioc::fit(
+            &ioc_demos,
+            std::slice::from_ref(&mean),
+            &ioc,
+            shared_progress(&progress),
+        )?;
+
+        // 3. Refinement: the nominal from the demos minus the model's detours, the IOC again from
+        //    the last reward (a callback's stop ends it; so does a round where every plan jumped).
+        for _ in 0..params.refine_rounds {
+            if report.status == Termination::Callback {
                 break;
             }
-            let ioc = match &reward {
-                None => ioc.clone(),
-                Some(r) => match refined_nominal(&ioc_demos, &mean, r, params)? {
-                    Some(m) => {
-                        mean = m;
-                        ioc.clone().with_init(Some(r.theta()))?
-                    }
-                    None => break,
-                },
+            let Some(refined) = refined_nominal(&ioc_demos, &mean, &reward, params)? else {
+                break;
             };
-            let (r, rep) = crate::ioc::fit(
+            mean = refined;
+            let refit = ioc.clone().with_init(Some(reward.theta()))?;
+            (reward, report) = crate::ioc::fit(
                 &ioc_demos,
                 std::slice::from_ref(&mean),
-                &ioc,
+                &refit,
                 shared_progress(&progress),
             )?;
-            reward = Some(r);
-            report = Some(rep);
         }
-        let (reward, report) = (
-            reward.expect("the first round always runs"),
-            report.expect("the first round always runs"),
-        );
 
-        // 2. Imitate: the DMP of the (refined) nominal path over a unit duration (`Dmp::fit`
+        // 4. Imitate: the DMP of the (refined) nominal path over a unit duration (`Dmp::fit`
         //    reads the samples row-major: the column-major storage of the transpose).
         let rows = mean.transpose();
         let dmp = Dmp::fit(
