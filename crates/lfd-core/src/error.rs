@@ -133,6 +133,18 @@ pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
     Ok(())
 }
 
+/// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value <= max` (the bounded
+/// counts of the validated parameter types).
+pub fn check_at_most(name: &str, value: usize, max: usize) -> Result<()> {
+    if value > max {
+        return Err(LfdError::invalid(
+            name,
+            format!("must be at most {max}, got {value}"),
+        ));
+    }
+    Ok(())
+}
+
 /// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value` is finite and `>= 0`
 /// (the tolerance and radius checks of the validated parameter types).
 pub fn check_non_negative(name: &str, value: f64) -> Result<()> {

@@ -260,12 +260,7 @@ impl TaskParams {
     /// Rounds of the nominal's refinement after the first IOC fit (see the module docs; `0` is
     /// the paper's pipeline, at most [`MAX_REFINE_ROUNDS`]).
     pub fn with_refine_rounds(mut self, n: usize) -> Result<Self> {
-        if n > MAX_REFINE_ROUNDS {
-            return Err(LfdError::invalid(
-                "refine_rounds",
-                format!("must be at most {MAX_REFINE_ROUNDS}, got {n}"),
-            ));
-        }
+        crate::error::check_at_most("refine_rounds", n, MAX_REFINE_ROUNDS)?;
         self.refine_rounds = n;
         Ok(self)
     }

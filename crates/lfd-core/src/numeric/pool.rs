@@ -28,11 +28,8 @@ pub fn check_threads(n_threads: Option<usize>) -> Result<()> {
             "n_threads",
             "must be at least 1 (or None for all cores)",
         )),
-        Some(n) if n > MAX_THREADS => Err(LfdError::invalid(
-            "n_threads",
-            format!("must be at most {MAX_THREADS}, got {n}"),
-        )),
-        _ => Ok(()),
+        Some(n) => crate::error::check_at_most("n_threads", n, MAX_THREADS),
+        None => Ok(()),
     }
 }
 

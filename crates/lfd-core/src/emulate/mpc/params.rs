@@ -165,12 +165,7 @@ impl MpcParams {
     /// also cut to the samples left (`min(Tp, T - 1 - t)`).
     pub fn with_horizon(mut self, horizon: usize) -> Result<Self> {
         crate::error::check_at_least("horizon", horizon, 1)?;
-        if horizon > MAX_HORIZON {
-            return Err(LfdError::invalid(
-                "horizon",
-                format!("must be at most {MAX_HORIZON}, got {horizon}"),
-            ));
-        }
+        crate::error::check_at_most("horizon", horizon, MAX_HORIZON)?;
         self.horizon = horizon;
         Ok(self)
     }
