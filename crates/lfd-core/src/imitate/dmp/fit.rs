@@ -187,7 +187,8 @@ impl Dmp {
         };
         let start: Vec<f64> = path[..dim].to_vec();
         let goal: Vec<f64> = path[(n - 1) * dim..].to_vec();
-        let extent = (0..dim)
+        // Each coordinate's range along the path; the extent is the largest.
+        let range: Vec<f64> = (0..dim)
             .map(|d| {
                 let (lo, hi) = (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| {
                     let x = path[k * dim + d];
@@ -195,7 +196,8 @@ impl Dmp {
                 });
                 hi - lo
             })
-            .fold(0.0, f64::max);
+            .collect();
+        let extent = range.iter().copied().fold(0.0, f64::max);
         let span = (0..dim)
             .map(|d| (goal[d] - start[d]).powi(2))
             .sum::<f64>()
@@ -213,16 +215,7 @@ impl Dmp {
             .collect();
 
         let scale_weights = if params.formulation == Formulation::Hybrid {
-            let (amp, range): (Vec<f64>, Vec<f64>) = (0..dim)
-                .map(|d| {
-                    let (lo, hi) =
-                        (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), k| {
-                            let x = path[k * dim + d];
-                            (lo.min(x), hi.max(x))
-                        });
-                    (goal[d] - start[d], hi - lo)
-                })
-                .unzip();
+            let amp: Vec<f64> = (0..dim).map(|d| goal[d] - start[d]).collect();
             hybrid_weights(&amp, &range, DEGENERATE_AMPLITUDE * extent)
         } else {
             Vec::new()

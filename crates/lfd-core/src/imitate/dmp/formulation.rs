@@ -186,21 +186,16 @@ impl Dmp {
                     })
                     .collect(),
             ),
-            Formulation::Invariant => {
+            Formulation::Invariant | Formulation::Hybrid => {
                 if self.degenerate.iter().all(|&b| b) {
                     return FrameMap::Identity;
                 }
                 let u: Vec<f64> = (0..dim).map(|d| self.goal[d] - self.start[d]).collect();
                 let w: Vec<f64> = (0..dim).map(|d| goal[d] - start[d]).collect();
-                FrameMap::Full(similarity(&u, &w))
-            }
-            Formulation::Hybrid => {
-                if self.degenerate.iter().all(|&b| b) {
-                    return FrameMap::Identity;
-                }
-                let u: Vec<f64> = (0..dim).map(|d| self.goal[d] - self.start[d]).collect();
-                let w: Vec<f64> = (0..dim).map(|d| goal[d] - start[d]).collect();
-                FrameMap::Full(hybrid(&u, &w, &self.scale_weights))
+                FrameMap::Full(match self.params.formulation {
+                    Formulation::Hybrid => hybrid(&u, &w, &self.scale_weights),
+                    _ => similarity(&u, &w),
+                })
             }
         }
     }
