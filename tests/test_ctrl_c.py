@@ -1,10 +1,15 @@
 """Every long call answers Ctrl-C: SIGINT sent during the call raises KeyboardInterrupt.
 
-Each case runs in a subprocess that sets up its data, prints "ready", then makes the long call (every
-one runs for minutes if not interrupted); the test sends SIGINT 1 s later. It requires, for every
-case, that the child catches KeyboardInterrupt (it prints "interrupted" with the time) and exits
-cleanly (code 0), both within a generous 10 s of the signal (no timed tests; the target is 0.2 s:
-run with ``-s`` to see each measured latency; docs/reliability.md reports them).
+Each case runs in a subprocess that sets up its data, prints "ready", then repeats the long call in
+a loop that only an interrupt ends (each call is also sized to run for seconds to minutes, so the
+signal lands inside one). A watcher thread in the child prints "inside" once it sees the main thread
+on the call's line (it runs then only because the call released the GIL); the test then sends
+SIGINT. So no case can finish before the signal, on any
+machine, and the signal always lands inside an lfd call. The test requires, for every case, that
+the child catches KeyboardInterrupt (it prints "interrupted" with the time) and exits cleanly (code
+0), both within a generous 10 s of the signal (no timed tests; the target is 0.2 s: run with ``-s``
+to see each measured latency; docs/reliability.md reports them). A call that kept the GIL would
+never print "inside": the test fails after its 300 s wait (not on a fast machine only).
 
 The cases of the core's reliability tests and of the fuzz suite's system tests, in one place.
 """
@@ -15,11 +20,15 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 
 BOUND_S = 10.0
+#: how long the child may take to report that it is inside the call (a hang guard, not a timing:
+#: the child reports within a second on any machine unless a call keeps the GIL)
+WAIT_INSIDE_S = 300.0
 
 #: name -> (setup, built before "ready" so that SIGINT lands in the call; the long call)
 LONG_CALLS = {
@@ -93,24 +102,56 @@ LONG_CALLS = {
     "reproduce_batch": (
         "sc = lfd.paper.scenarios.corridor(seed=0)\n"
         "MODEL = lfd.TaskModel(mpc=sc.mpc, max_iter=2, exclude_radius=0.04).fit(sc.train)",
-        "MODEL.reproduce_batch(MODEL.start_, MODEL.goal_, [list(sc.test[0].obstacles)] * 5000)",
+        "MODEL.reproduce_batch(MODEL.start_, MODEL.goal_, [list(sc.test[0].obstacles)] * 50_000)",
     ),
 }
 
 
 def _child(setup: str, call: str) -> list[str]:
+    # The watcher reports "inside" once it sees the main thread on the call's line (the only line of
+    # _long's loop body; lfd's own Python frames may stand above it): the call is running, and the
+    # GIL is free for other threads.
     code = f"""
-import sys, time, numpy as np, lfd
+import sys, threading, time, numpy as np, lfd
 {setup}
+
+def _long():
+    while True:
+        {call}
+
+_LINE = _long.__code__.co_firstlineno + 2
+_MAIN = threading.main_thread().ident
+
+def _inside():
+    f = sys._current_frames().get(_MAIN)
+    while f is not None and f.f_code is not _long.__code__:
+        f = f.f_back
+    return f is not None and f.f_lineno == _LINE
+
+def _watch():
+    while not _inside():
+        time.sleep(0.01)
+    time.sleep(0.5)  # past the arguments' own numpy work, well into the call (or the next one)
+    print("inside", flush=True)
+
 print("ready", flush=True)
+threading.Thread(target=_watch, daemon=True).start()
 try:
-    {call}
+    _long()
 except KeyboardInterrupt:
     print("interrupted", time.monotonic(), flush=True)
     sys.exit(0)
-print("finished", time.monotonic(), flush=True)
 """
     return [sys.executable, "-c", code]
+
+
+def _readline(proc, timeout: float) -> str:
+    """The child's next stdout line ('' at its end or after ``timeout`` s)."""
+    lines: list = []
+    reader = threading.Thread(target=lambda: lines.append(proc.stdout.readline()), daemon=True)
+    reader.start()
+    reader.join(timeout)
+    return lines[0].strip() if lines else ""
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
@@ -124,7 +165,9 @@ def test_long_calls_answer_ctrl_c(name):
         if line != "ready":
             proc.kill()
             pytest.fail(f"{name}: the setup failed: {line!r} {proc.stderr.read()[-2000:]}")
-        time.sleep(1.0)  # inside the long call
+        inside = _readline(proc, WAIT_INSIDE_S)
+        if inside != "inside":
+            pytest.fail(f"{name}: the child never stood inside the call with the GIL free: {inside!r}")
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)
         try:

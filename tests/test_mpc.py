@@ -1,8 +1,8 @@
 """lfd.plan / lfd.plan_batch / lfd.MPC: the receding-horizon planner (issue 4, must-show 2-5)."""
 
 import pickle
+import sys
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -195,24 +195,38 @@ def test_plan_batch_equals_plan_in_order_for_any_thread_count():
 
 
 def test_plan_batch_releases_the_gil():
+    # No timing: with a switch interval of 100 s the interpreter never takes the GIL from a thread,
+    # so the main thread, waiting for the worker to enter its calls, can run again before the
+    # worker's last call returns only if a call releases the GIL. The worker's 200 calls are far
+    # more than the main thread needs to be scheduled on any machine.
     nom = straight(300, 0.4)
-    envs = [[marker(0.1 + 0.01 * i, 0.004)] for i in range(60)]
-    done = threading.Event()
-    counter = 0
+    envs = [[marker(0.1 + 0.01 * i, 0.004)] for i in range(20)]
+    n_calls = 200
+    started = threading.Event()
+    done = []
 
     def work():
-        lfd.plan_batch(nom, envs, REWARD, n_threads=1)
-        done.set()
+        started.set()
+        for _ in range(n_calls):
+            if stop.is_set():
+                break
+            lfd.plan_batch(nom, envs, REWARD, n_threads=1)
+            done.append(1)
 
+    stop = threading.Event()
     th = threading.Thread(target=work)
-    t0 = time.perf_counter()
-    th.start()
-    while not done.is_set():
-        counter += 1
-    th.join()
-    elapsed = time.perf_counter() - t0
-    # with the GIL held for the whole batch the loop could not run at all meanwhile
-    assert elapsed > 0.02 and counter > 1000, (elapsed, counter)
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(100.0)
+    try:
+        th.start()
+        started.wait()
+        seen = len(done)
+        stop.set()
+    finally:
+        sys.setswitchinterval(interval)
+        th.join()
+    # with the GIL held by every call, the main thread could run again only after all of them
+    assert seen < n_calls, seen
 
 
 def test_newton_and_lbfgs_solvers_agree():

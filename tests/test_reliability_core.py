@@ -10,7 +10,6 @@ import json
 import subprocess
 import sys
 import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -182,10 +181,10 @@ def test_a_horizon_beyond_the_cap_is_refused_before_planning():
     # The audit's case: horizon 10 000 on a 20 000-sample nominal ran for over 120 s.
     s = np.linspace(0.0, 1.0, 20_000)
     nom = np.column_stack([s, 0.01 * np.sin(3 * s)])
-    t0 = time.monotonic()
-    with pytest.raises(ValueError, match="horizon"):
+    # Refused by the check, before any step is solved: the message names the cap (no timing).
+    with pytest.raises(ValueError, match="horizon.*at most 1000") as e:
         lfd.plan(nom, [], lfd.Reward([200.0, 200.0], {}), lfd.MPC(horizon=10_000))
-    assert time.monotonic() - t0 < 10.0
+    print(e.value)
 
 
 # ---- panics and allocation ------------------------------------------------------------------

@@ -2,7 +2,8 @@
 
 - The same call from 4 threads at once returns results bit-identical to the serial call.
 - Under ``RLIMIT_AS`` (3 GB) a huge request raises MemoryError or ValueError: the interpreter
-  must not abort.
+  must not abort. Every request needs more than the limit, so each is refused before any work on
+  every machine (the subprocess's 120 s timeout is a hang guard, not a timing).
 """
 
 from __future__ import annotations
@@ -94,4 +95,4 @@ def test_huge_requests_under_a_memory_limit_raise(name):
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env
     )
     assert proc.returncode == 0, (proc.returncode, proc.stdout, proc.stderr[-2000:])
-    assert proc.stdout.split()[0] in ("ok", "MemoryError", "ValueError"), proc.stdout
+    assert proc.stdout.split()[0] in ("MemoryError", "ValueError"), proc.stdout
