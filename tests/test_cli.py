@@ -667,3 +667,14 @@ def test_fit_warns_when_only_some_demos_have_orientations(tmp_path):
     assert len(warn) == 1 and "only 2 of 3 demos have orientations" in warn[0], res.stderr
     assert "orientations: learnt" not in res.stdout
     assert "pose" not in json.loads((tmp_path / "m.json").read_text())
+
+
+def test_fit_demos_without_obstacles(tmp_path):
+    t = np.linspace(0, 1, 80)
+    demos = [lfd.Demo(np.column_stack([0.2 * t, 0.01 * np.sin(3 * t) + 1e-3 * i])) for i in range(4)]
+    lfd.io.save_demos(tmp_path / "d.json", demos)
+    r = run("fit", tmp_path / "d.json", "-o", tmp_path / "m.json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "classes: (none: the demos show no obstacle" in r.stdout
+    m = lfd.TaskModel.load(tmp_path / "m.json")
+    np.testing.assert_allclose(m.nominal_, np.mean([d.points for d in demos], axis=0), rtol=0, atol=1e-15)

@@ -33,6 +33,7 @@ Every error (missing file, bad JSON, wrong shapes, unknown class, bad arguments)
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
@@ -349,7 +350,11 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     rep = getattr(model, "report_", None) or {}
     if model.n_components == "auto":
         print(f"components: {model.n_components_} (auto: the lowest BIC of K = 1 to 10)")
-    print(f"classes: {', '.join(model.classes_) if model.classes_ else '(none)'}")
+    if model.classes_:
+        print(f"classes: {', '.join(model.classes_)}")
+    else:
+        print("classes: (none: the demos show no obstacle, so there is no obstacle response to learn; "
+              "Q is not determined and plans follow the nominal path)")
     if model.has_pose_:
         print("orientations: learnt (full pose: lfd reproduce writes qw,qx,qy,qz)")
     for line in theta_lines(theta_table(model)):
@@ -430,8 +435,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - t0
     print(search.format_results())
     best = search.results_[search.best_index_]
+    pr = best["mean_pr"]
+    pr_text = "Pr undefined: no obstacles" if math.isnan(pr) else f"Pr {pr:.1f} %"
     print(f"best: {search.best_params_} (mean score {search.best_score_:.6g}, "
-          f"MSE_R {best['mean_mse_r']:.4g}, Pr {best['mean_pr']:.1f} %)")  # fmt: skip
+          f"MSE_R {best['mean_mse_r']:.4g}, {pr_text})")  # fmt: skip
     search.best_model_.save(args.output)
     print(f"search time {seconds:.1f} s; best model (refitted on all demos) written to {args.output}")
     return 0

@@ -274,7 +274,8 @@ def held_out_scores(model, demos: Sequence[Demo]) -> dict:
 
     Each demo is reproduced from its own first point to its own last point around its own
     obstacles, and the path (and the DMP-carried nominal for ``mse_av``) resampled to the demo's
-    own number of samples; see the module's equations. Warns (:class:`lfd.LfdWarning`) as
+    own number of samples; see the module's equations. ``pr`` is NaN for a demo without
+    obstacles (there is no obstacle response to measure). Warns (:class:`lfd.LfdWarning`) as
     :meth:`lfd.TaskModel.reproduce` does.
     """
     demos = _demo_list(demos)
@@ -284,11 +285,18 @@ def held_out_scores(model, demos: Sequence[Demo]) -> dict:
         path = model.reproduce(start=start, goal=goal, obstacles=list(d.obstacles))
         reps.append(_resample(path, d.n_samples))
         noms.append(_resample(model.nominal_for(start, goal), d.n_samples))
-    return {
-        "mse_r": metrics.mse_r(reps, demos, per_demo=True),
-        "mse_av": metrics.mse_av(noms, demos, per_demo=True),
-        "pr": metrics.precision(reps, noms, demos),
-    }
+    mse_r = metrics.mse_r(reps, demos, per_demo=True)
+    mse_av = metrics.mse_av(noms, demos, per_demo=True)
+    # Pr measures the obstacle response: undefined (NaN) for a demo without obstacles
+    pr = np.where([len(d.obstacles) > 0 for d in demos], metrics.precision_from_mse(mse_r, mse_av), np.nan)
+    return {"mse_r": mse_r, "mse_av": mse_av, "pr": pr}
+
+
+def _mean_pr(pr) -> float:
+    """The mean Pr of the demos where it is defined (those with obstacles); NaN if none is."""
+    pr = np.asarray(pr, dtype=float)
+    defined = pr[~np.isnan(pr)]
+    return float(np.mean(defined)) if defined.size else math.nan
 
 
 @contextlib.contextmanager
@@ -315,9 +323,13 @@ def mse_r_scorer(estimator, demos, y=None) -> float:
 
 
 def pr_scorer(estimator, demos, y=None) -> float:
-    """The mean precision :math:`Pr` (percent) of ``estimator`` (fitted) on held-out ``demos``."""
+    """The mean precision :math:`Pr` (percent) of ``estimator`` (fitted) on held-out ``demos``, over
+    the demos with obstacles (ValueError if none has: Pr is undefined without an obstacle)."""
     with _quiet():
-        return float(np.mean(held_out_scores(_model_of(estimator), _demo_list(demos))["pr"]))
+        pr = _mean_pr(held_out_scores(_model_of(estimator), _demo_list(demos))["pr"])
+    if math.isnan(pr):
+        raise ValueError("scoring='pr' is undefined: no held-out demo has obstacles (use 'mse_r')")
+    return pr
 
 
 def _demo_list(demos) -> list:
@@ -436,7 +448,9 @@ def _fit_and_score(model, params, demos, train, test, scoring, error_score, retu
         if isinstance(scoring, str):
             s = held_out_scores(m, held)
             out["mse_r"] = float(np.mean(s["mse_r"]))
-            out["pr"] = float(np.mean(s["pr"]))
+            out["pr"] = _mean_pr(s["pr"])
+            if scoring == "pr" and math.isnan(out["pr"]):
+                raise ValueError("scoring='pr' is undefined: no held-out demo has obstacles (use 'mse_r')")
             out["score"] = -out["mse_r"] if scoring == "mse_r" else out["pr"]
         else:
             out["score"] = float(scoring(m, held))
@@ -778,7 +792,7 @@ class GridSearch:
                 "std_score": std,
                 "scores": t["test_score"],
                 "mean_mse_r": float(np.mean(t["test_mse_r"])),
-                "mean_pr": float(np.mean(t["test_pr"])),
+                "mean_pr": _mean_pr(t["test_pr"]),
                 "mse_r": t["test_mse_r"],
                 "pr": t["test_pr"],
                 "fit_time": t["fit_time"],

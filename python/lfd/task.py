@@ -330,6 +330,15 @@ class TaskModel:
        form does and rotates and scales the others with the start-to-goal vector, started with
        the nominal's start velocity and reaching the goal).
 
+    **Demos without obstacles** (most recordings: handwriting, surgical trials) fit as well, and so
+    do demos with obstacles in some only. With no obstacle class in the demos the emulate tier has
+    nothing to learn: ``classes_`` is empty, the reward is :math:`Q = I / l^2` (:math:`l` the
+    nominal's largest coordinate range; no demo determines it, since every plan without obstacles
+    is the nominal path itself) and ``report_["status"]`` is ``"zero_gradient"``. The refinement
+    then makes the nominal the demos' pointwise mean (their detours are zero). :meth:`reproduce`
+    refuses an obstacle of a class the model never saw (ValueError naming it), and :meth:`score`
+    gives ``pr`` NaN for a demo without obstacles.
+
     Parameters
     ----------
     n_components : int or "auto", default 5
@@ -880,7 +889,8 @@ class TaskModel:
         Each demo (resampled to T) is reproduced in its environment from the nominal's start to
         ``goals[i]`` (default: the nominal's goal). ``MSE_R`` is the mean squared distance of the
         reproduction to the demo, ``MSE_av`` that of the nominal path for that goal, and
-        ``Pr = (MSE_av - MSE_R) / MSE_av * 100``.
+        ``Pr = (MSE_av - MSE_R) / MSE_av * 100``, NaN for a demo without obstacles (Pr measures
+        the learnt obstacle response; without an obstacle it is undefined).
         """
         core = self._fitted()
         demos, core_demos = _demos_arg(demos)

@@ -23,7 +23,8 @@ pub struct Scores {
     pub mse_r: Vec<f64>,
     /// `MSE_av`: mean squared distance between the nominal path and the demo, per demo.
     pub mse_av: Vec<f64>,
-    /// `Pr = (MSE_av - MSE_R) / MSE_av * 100`, per demo.
+    /// `Pr = (MSE_av - MSE_R) / MSE_av * 100`, per demo (NaN for a demo without obstacles,
+    /// where it is undefined: [`crate::task::TaskModel::score`]).
     pub pr: Vec<f64>,
 }
 

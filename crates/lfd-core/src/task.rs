@@ -827,7 +827,9 @@ impl TaskModel {
     }
 
     /// Section V's scores of `demos` (each resampled to `T`): the reproduction in each demo's
-    /// environment from the nominal's start to `goals[i]` (default: the nominal's goal).
+    /// environment from the nominal's start to `goals[i]` (default: the nominal's goal). `Pr` is
+    /// NaN for a demo without obstacles: it measures how much of the nominal's error the learnt
+    /// obstacle response removes, and there is no response to measure.
     pub fn score(&self, demos: &[Demo], goals: Option<&[Vec<f64>]>) -> Result<Scores> {
         if demos.is_empty() {
             return Err(LfdError::invalid(
@@ -875,7 +877,12 @@ impl TaskModel {
             let av = crate::scores::mse(&nominal, &pts)?;
             scores.mse_r.push(r);
             scores.mse_av.push(av);
-            scores.pr.push(crate::scores::precision(r, av));
+            // Pr measures the obstacle response: undefined (NaN) for a demo without obstacles.
+            scores.pr.push(if d.obstacles.is_empty() {
+                f64::NAN
+            } else {
+                crate::scores::precision(r, av)
+            });
         }
         Ok(scores)
     }

@@ -262,7 +262,6 @@ fn bad_input_is_rejected_clearly() {
     let bad_init = params.clone().with_init(Some(vec![0.0; 3])).unwrap();
     assert!(msg(fit(&demos, noms, &bad_init, None)).contains("`init`"));
     assert!(params.clone().with_init(Some(vec![f64::NAN; 4])).is_err());
-    assert!(IocParams::new(vec![]).is_err());
     assert!(IocParams::new(vec!["a".into(), "a".into()]).is_err());
     assert!(params.clone().with_n_starts(0).is_err());
     assert!(params.clone().with_n_threads(Some(0)).is_err());

@@ -224,3 +224,67 @@ fn refine_rounds_are_checked() {
     assert!(e.to_string().contains("`refine_rounds`"), "{e}");
     assert_eq!(TaskParams::default().refine_rounds(), 2);
 }
+
+/// Demos without obstacles fit: no class, `Q = I / l^2` (not determined by such demos: the fit
+/// ends at its start with a zero gradient), the refined nominal the demos' pointwise mean (their
+/// detours are zero), reproductions the DMP-carried nominal, and an obstacle of any class refused.
+#[test]
+fn demos_without_obstacles_fit_to_their_mean() {
+    let demos: Vec<Demo> = demos()
+        .into_iter()
+        .map(|d| Demo::new(d.points, vec![]))
+        .collect();
+    let m = TaskModel::fit(&demos, &TaskParams::default(), None).unwrap();
+    let m0 = TaskModel::fit(
+        &demos,
+        &TaskParams::default().with_refine_rounds(0).unwrap(),
+        None,
+    )
+    .unwrap();
+    assert!(m.reward.classes().is_empty());
+    assert_eq!(m.report.status, lfd_core::ioc::Termination::ZeroGradient);
+    // Q is one over the GMR nominal's squared extent (the refits start from it and stay)
+    let l = (0..2)
+        .map(|c| m0.nominal.column(c).max() - m0.nominal.column(c).min())
+        .fold(0.0, f64::max);
+    for (q, q0) in m.reward.q().iter().zip(m0.reward.q()) {
+        assert!((q0 * l * l - 1.0).abs() < 1e-12, "{q0} {l}");
+        assert_eq!(q, q0);
+    }
+    let mut mean = nalgebra::DMatrix::zeros(m.nominal.nrows(), 2);
+    for d in &demos {
+        mean += &d.points;
+    }
+    mean /= demos.len() as f64;
+    assert!(rms(&m.nominal, &mean) < 1e-15, "{}", rms(&m.nominal, &mean));
+    // with a GMR nominal (no refinement) the plan is that nominal exactly
+    let plan = m0.reproduce(None, None, &[]).unwrap();
+    assert!(rms(&plan.path, &m0.nominal) < 1e-15);
+    let goal = vec![0.21, 0.004];
+    let plan = m.reproduce(None, Some(&goal), &[]).unwrap();
+    let carried = m.nominal_for(None, Some(&goal)).unwrap();
+    assert!(rms(&plan.path, &carried) < 1e-15);
+    let s = m.score(&demos, None).unwrap();
+    assert!(s.pr.iter().all(|p| p.is_nan()));
+    assert!(s.mse_r.iter().zip(&s.mse_av).all(|(r, a)| r == a));
+    let e = m
+        .reproduce(None, None, &[Obstacle::new(vec![0.1, 0.0], "marker")])
+        .unwrap_err();
+    assert!(e.to_string().contains("no response to class"), "{e}");
+}
+
+/// Obstacles in some demos only: the classes come from those demos; the others still shape the
+/// nominal.
+#[test]
+fn obstacles_in_some_demos_only() {
+    let mut demos = demos();
+    for d in demos.iter_mut().skip(2) {
+        d.obstacles.clear();
+    }
+    let params = TaskParams::default().with_max_iter(5).unwrap();
+    let m = TaskModel::fit(&demos, &params, None).unwrap();
+    assert_eq!(m.reward.classes(), ["marker".to_string()]);
+    let s = m.score(&demos, None).unwrap();
+    assert!(s.pr[..2].iter().all(|p| p.is_finite()));
+    assert!(s.pr[2..].iter().all(|p| p.is_nan()));
+}

@@ -11,7 +11,8 @@
 //! ```
 //!
 //! `c_c` is the smallest distance between a class-`c` obstacle and its demo (floored at
-//! `5e-3 l`). A trial point that cannot be evaluated (a forward solve or its sensitivity fails,
+//! `5e-3 l`). Without any class (demos without obstacles) `q = 1 / l^2`: no demo determines `Q`
+//! then, the gradient is zero at the start and the fit ends there ([`Termination::ZeroGradient`]). A trial point that cannot be evaluated (a forward solve or its sensitivity fails,
 //! or `|theta_k| > 300`) and a line search without descent are failed steps: L-BFGS restarts
 //! from the best point with fresh memory and a first step ten times shorter, at most
 //! [`MAX_RESTARTS`] times and while that improves `F`. Each start ends with a [`Termination`].
@@ -153,7 +154,13 @@ fn clearance_init(data: &Data<'_>) -> Vec<f64> {
         .iter()
         .map(|&c| KAPPA / c.max(5e-3 * extent).powi(2))
         .collect();
-    let log_q = r.iter().map(|v| v.ln()).sum::<f64>() / r.len() as f64 - KAPPA;
+    // Without any class, `Q` is not identifiable (the plans are the nominal whatever it is): one
+    // over the squared extent, a unit penalty at one extent from the nominal.
+    let log_q = if r.is_empty() {
+        -2.0 * extent.ln()
+    } else {
+        r.iter().map(|v| v.ln()).sum::<f64>() / r.len() as f64 - KAPPA
+    };
     let mut theta = vec![log_q; p];
     for rc in r {
         theta.resize(theta.len() + p, rc.ln());

@@ -94,12 +94,6 @@ fn positive(name: &str, v: f64) -> Result<f64> {
 }
 
 fn check_classes(classes: &[String]) -> Result<()> {
-    if classes.is_empty() {
-        return Err(LfdError::invalid(
-            "classes",
-            "give at least one obstacle class to learn",
-        ));
-    }
     for (i, c) in classes.iter().enumerate() {
         if c.is_empty() {
             return Err(LfdError::invalid(
@@ -147,7 +141,10 @@ fn check_prior_weight(w: f64) -> Result<f64> {
 }
 
 impl IocParams {
-    /// Settings for learning one `Rinv` per class of `classes` (non-empty, unique names).
+    /// Settings for learning one `Rinv` per class of `classes` (unique, non-empty names). With no
+    /// class there is only `Q`, which demos without obstacles do not determine (the plans are the
+    /// nominal path whatever `Q`): the fit ends at its start with [`super::Termination::ZeroGradient`]
+    /// (see [`super::driver`]'s clearance-based start for the value of `Q`).
     pub fn new(classes: Vec<String>) -> Result<Self> {
         check_classes(&classes)?;
         Ok(IocParams {
@@ -347,7 +344,8 @@ mod tests {
     fn setters_check_and_validate_agrees() {
         let p = IocParams::new(vec!["a".into()]).unwrap();
         assert!(p.validate().is_ok());
-        assert!(IocParams::new(vec![]).is_err());
+        assert!(IocParams::new(vec![]).is_ok()); // only Q: demos without obstacles
+        assert!(IocParams::new(vec!["".into()]).is_err());
         assert!(IocParams::new(vec!["a".into(), "a".into()]).is_err());
         assert!(p.clone().with_n_starts(0).is_err());
         assert!(p.clone().with_fd_step(0.0).is_err());
