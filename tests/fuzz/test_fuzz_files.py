@@ -28,7 +28,8 @@ MODEL_JSON = MODEL.to_json()
 TASK_JSON = json.dumps(
     {
         "format": "lfd-demos",
-        "version": 1,
+        "version": 2,
+        "mpc": {"horizon": 5, "lag": 0.5, "u_max": None, "d_bounds": [[-0.02], [0.02]]},  # the walls
         "demos": [
             {
                 "points": d.points.tolist(),
@@ -148,16 +149,17 @@ def test_mutated_model_files_that_load_plan_or_raise(tmp_path_factory, data):
 def test_mutated_task_files_load_or_raise_value_error(tmp_path_factory, data):
     p = tmp_path_factory.mktemp("t") / "task.json"
     p.write_bytes(data)
-    ok, r = call(lfd.io.load_demos, p)
+    ok, r = call(lfd.io.load_task, p)
     if not ok:
         assert isinstance(r, ValueError) and "task.json" in str(r), repr(r)
     else:
-        assert all(np.all(np.isfinite(d.points)) for d in r)
+        assert all(np.all(np.isfinite(d.points)) for d in r.demos)
+        assert r.mpc is None or isinstance(r.mpc.to_dict(), dict)  # settings checked when read
 
 
 def _npz_bytes(tmp):
     p = tmp / "ok.npz"
-    lfd.io.save_demos(p, DEMOS)
+    lfd.io.save_demos(p, DEMOS, mpc=lfd.MPC(horizon=5, d_bounds=(-0.02, 0.02)))
     return p.read_bytes()
 
 
