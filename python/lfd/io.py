@@ -1,4 +1,4 @@
-"""Task files: demonstrations with their obstacles and walls, as JSON or ``.npz``.
+"""Task files: demonstrations with their obstacles and walls, as JSON, ``.npz`` or CSV files.
 
 :func:`load_demos` returns the demonstrations (a list of :class:`lfd.Demo`); :func:`load_task`
 returns them with the task-level settings a task file may carry (a :class:`Task`: today the MPC
@@ -45,14 +45,54 @@ For demo ``i`` (0, 1, ...), the arrays ``points_i`` (T, p), and if it has obstac
 text (a 0-d string array) and ``version`` the number 2 (an older lfd, which did not look for a
 version in archives, reads such an archive without its walls).
 
+CSV demos
+---------
+``load_demos`` also reads demonstrations as they are recorded: CSV files, one demo per file, given
+as a folder (every ``*.csv`` file in it, sorted by file name: name them ``trial01.csv``,
+``trial02.csv``, ... to keep the order), a glob pattern (``"trials/*.csv"``, the matching files
+sorted by path), one ``.csv`` file, or a list of ``.csv`` files (in the given order). Each file
+starts with a header row naming its columns (case-insensitive, surrounding whitespace ignored):
+
+``t``
+    optional: the sample times in seconds, finite and strictly increasing. The demo is resampled
+    uniformly in time to its own number of rows, from the first to the last time (linear
+    interpolation for the positions, slerp for the orientations): recorded data are often not
+    evenly sampled, and lfd takes a demo's samples as equally spaced in time. Without ``t`` the
+    rows are taken as equally spaced.
+``x``, ``y``, ``z``
+    the positions: ``x`` and ``y`` required, ``z`` optional (3-D demos); every file of a task has
+    the same dimension.
+``qw``, ``qx``, ``qy``, ``qz``
+    optional (all four or none): the orientations, quaternions scalar first. Each row is
+    normalised (recorded values rounded to a few digits are not exactly unit; a row whose norm is
+    off by more than 1% is an error, usually a wrong column) and the rows are made
+    sign-continuous (q and -q are the same rotation; each row is flipped to the hemisphere of the
+    previous one) before the resampling.
+
+Other columns (``gripper``, ``force``, ...) are ignored and may hold anything. Cells are numbers
+(``float`` syntax); NaN, infinities, empty cells and rows with another number of cells than the
+header are errors; blank lines are skipped. The file is UTF-8 (a byte-order mark is allowed),
+comma-separated.
+
+CSV demos have no obstacles, unless their folder holds an ``obstacles.csv`` (never read as a
+demo): a header row with the columns ``demo``, ``class``, ``x``, ``y`` (and ``z`` for 3-D demos),
+one row per obstacle. ``demo`` names the demo by its file's stem (``trial01``) or by its 0-based
+index in the loaded order; rows naming another CSV file of the folder that was not loaded (a glob
+picked some files) are skipped. With demo files from several folders, an ``obstacles.csv`` in any
+of them is an error (give one folder). CSV demos carry no MPC settings (give ``lfd fit --walls``).
+
 Errors
 ------
 A missing file raises FileNotFoundError; a damaged or invalid file raises ValueError naming the
-file; a ``path`` of a wrong type raises TypeError.
+file and, for CSV files, the line and column (``trial3.csv: line 7, column 'y': 'abc' is not a
+number``); a ``path`` of a wrong type raises TypeError.
 """
 
 from __future__ import annotations
 
+import csv
+import glob
+import io as _stdio
 import json
 import os
 from dataclasses import dataclass
@@ -91,12 +131,12 @@ class Task:
     Attributes
     ----------
     demos : list of lfd.Demo
-        The demonstrations, in the file's order.
+        The demonstrations, in the file's order (CSV files: see the module docs).
     mpc : lfd.MPC or None
         The task file's MPC settings (``"mpc"``: e.g. the walls ``d_bounds``), unset ones at
-        :class:`lfd.MPC`'s defaults; ``None`` when the file has none.
+        :class:`lfd.MPC`'s defaults; ``None`` when the file has none (CSV demos never have).
     files : tuple of str
-        The files read: the task file.
+        The files read: the task file, or the CSV file of each demo (one per demo, in order).
     """
 
     demos: list
@@ -277,6 +317,232 @@ def _load_npz(path: str) -> Task:
 
 
 # --------------------------------------------------------------------------------------------------
+# CSV
+
+_OBSTACLES_CSV = "obstacles.csv"
+_QUAT_COLUMNS = ("qw", "qx", "qy", "qz")
+_QUAT_NORM_TOL = 0.01
+
+
+def _is_csv(path: str) -> bool:
+    return path.lower().endswith(".csv")
+
+
+def _is_obstacles_file(path: str) -> bool:
+    return os.path.basename(path).lower() == _OBSTACLES_CSV
+
+
+def _read_csv_table(path: str, what: str):
+    """The header (stripped, lower-case names) and the data rows ``(line, cells)`` of a CSV file."""
+    with open(path, "rb") as f:
+        raw = f.read()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a {what}: not UTF-8 text (byte {e.start})") from None
+    reader = csv.reader(_stdio.StringIO(text, newline=""))
+    header, rows = None, []
+    try:
+        for cells in reader:
+            if not any(c.strip() for c in cells):
+                continue  # blank line
+            if header is None:
+                header = [c.strip().lower() for c in cells]
+            else:
+                rows.append((reader.line_num, cells))
+    except csv.Error as e:
+        raise ValueError(f"{path}: line {reader.line_num}: not valid CSV ({e})") from None
+    if header is None:
+        raise ValueError(f"{path}: empty file: a {what} starts with a header row naming its columns")
+    return header, rows
+
+
+def _columns(path: str, header: list, required: Sequence[str], optional: Sequence[str], what: str) -> dict:
+    """Index of each required / present optional column; ValueError naming the first missing one."""
+    where = {}
+    for k, name in enumerate(header):
+        if name in where and name in (*required, *optional):
+            raise ValueError(f"{path}: the header names the column {name!r} twice")
+        where.setdefault(name, k)
+    for name in required:
+        if name not in where:
+            try:
+                [float(c) for c in header]
+                hint = "; the first row must be a header naming the columns"
+            except ValueError:
+                hint = ""
+            found = ", ".join(repr(c) for c in header)
+            raise ValueError(f"{path}: no {name!r} column in the header (columns: {found}){hint} ({what})")
+    return {name: where[name] for name in (*required, *optional) if name in where}
+
+
+def _numbers(path: str, header: list, rows: list, columns: dict) -> dict:
+    """The named columns as float arrays; ValueError naming the line and column of a bad cell."""
+    out = {name: np.empty(len(rows)) for name in columns}
+    for r, (line, cells) in enumerate(rows):
+        if len(cells) != len(header):
+            raise ValueError(f"{path}: line {line}: {len(cells)} cells, the header has {len(header)} columns")
+        for name, k in columns.items():
+            cell = cells[k].strip()
+            try:
+                v = float(cell)
+            except ValueError:
+                shown = "an empty cell" if not cell else repr(cell)
+                raise ValueError(f"{path}: line {line}, column {name!r}: {shown} is not a number") from None
+            if not np.isfinite(v):
+                raise ValueError(f"{path}: line {line}, column {name!r}: {cell} is not finite")
+            out[name][r] = v
+    return out
+
+
+def _unit_continuous(path: str, q: np.ndarray, lines: list) -> np.ndarray:
+    """Rows normalised (norm within 1% of 1) and flipped to the hemisphere of the previous row."""
+    norm = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > _QUAT_NORM_TOL)
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(
+            f"{path}: line {lines[k]}, columns qw,qx,qy,qz: the quaternion has norm {norm[k]:.6g}, not 1 "
+            f"(within {_QUAT_NORM_TOL:g}): not a unit quaternion (w, x, y, z)"
+        )
+    q = q / norm[:, None]
+    for k in range(1, len(q)):
+        if q[k] @ q[k - 1] < 0.0:
+            q[k] = -q[k]
+    return q
+
+
+def _slerp(t: np.ndarray, q: np.ndarray, tu: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``q`` (n, 4) at the times ``t``, sign-continuous, slerped to the times ``tu``."""
+    k = np.clip(np.searchsorted(t, tu, side="right") - 1, 0, len(t) - 2)
+    u = np.clip((tu - t[k]) / (t[k + 1] - t[k]), 0.0, 1.0)[:, None]
+    a, b = q[k], q[k + 1]
+    # half the angle between a and b, accurate for small angles too (a . b >= 0: continuous)
+    theta = 2.0 * np.arctan2(np.linalg.norm(a - b, axis=1), np.linalg.norm(a + b, axis=1))[:, None]
+    small = theta < 1e-6
+    s = np.sin(np.where(small, 1.0, theta))
+    wa = np.where(small, 1.0 - u, np.sin((1.0 - u) * theta) / s)
+    wb = np.where(small, u, np.sin(u * theta) / s)
+    out = wa * a + wb * b
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _demo_from_csv(path: str) -> Demo:
+    header, rows = _read_csv_table(path, "CSV demo")
+    present = [c for c in _QUAT_COLUMNS if c in header]
+    if present and len(present) != 4:
+        missing = [c for c in _QUAT_COLUMNS if c not in header]
+        raise ValueError(
+            f"{path}: the header has the orientation column(s) {', '.join(present)} but not "
+            f"{', '.join(missing)}: give all four of qw, qx, qy, qz or none"
+        )
+    columns = _columns(path, header, ("x", "y"), ("z", "t", *_QUAT_COLUMNS), "a CSV demo has x, y[, z]")
+    if len(rows) < 2:
+        raise ValueError(f"{path}: a demo needs at least 2 rows of samples, got {len(rows)}")
+    v = _numbers(path, header, rows, columns)
+    lines = [line for line, _ in rows]
+    points = np.column_stack([v[c] for c in "xyz" if c in v])
+    quats = None
+    if present:
+        quats = _unit_continuous(path, np.column_stack([v[c] for c in _QUAT_COLUMNS]), lines)
+    if "t" in v:
+        t = v["t"]
+        steps = np.diff(t)
+        if not np.all(steps > 0):
+            k = int(np.flatnonzero(~(steps > 0))[0]) + 1
+            raise ValueError(
+                f"{path}: line {lines[k]}, column 't': t = {t[k]:.17g} is not after the previous row's "
+                f"{t[k - 1]:.17g} (the times must be strictly increasing)"
+            )
+        tu = np.linspace(t[0], t[-1], len(t))
+        points = np.column_stack([np.interp(tu, t, points[:, j]) for j in range(points.shape[1])])
+        if quats is not None:
+            quats = _slerp(t, quats, tu)
+    try:
+        return Demo(points, orientations=quats)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
+def _obstacles_from_csv(path: str, files: list, demos: list, folder_files: set) -> None:
+    """Adds the obstacles of ``obstacles.csv`` (``path``) to ``demos`` (read from ``files``), in place."""
+    dim = demos[0].dim
+    header, rows = _read_csv_table(path, "obstacles file")
+    names = ("x", "y", "z")[:dim]
+    columns = _columns(path, header, ("demo", "class", *names), ("z",), "columns demo, class, x, y[, z]")
+    if dim == 2 and "z" in columns:
+        raise ValueError(f"{path}: a 'z' column, but the demos are 2-D (x, y)")
+    stems = {os.path.splitext(os.path.basename(f))[0]: i for i, f in enumerate(files)}
+    others = {os.path.splitext(os.path.basename(f))[0] for f in folder_files} - set(stems)
+    numeric = {name: k for name, k in columns.items() if name in names}
+    v = _numbers(path, header, rows, numeric)
+    extra = [[] for _ in demos]
+    for r, (line, cells) in enumerate(rows):
+        ref = cells[columns["demo"]].strip()
+        if ref in stems:
+            i = stems[ref]
+        elif ref in others:
+            continue  # a demo of the folder that was not loaded
+        else:
+            try:
+                i = int(ref)
+            except ValueError:
+                i = -1
+            if not 0 <= i < len(demos):
+                known = ", ".join(sorted(stems))
+                raise ValueError(
+                    f"{path}: line {line}, column 'demo': {ref!r} is neither the stem of a demo file "
+                    f"({known}) nor an index 0 to {len(demos) - 1}"
+                )
+        cls = cells[columns["class"]].strip()
+        try:
+            extra[i].append(Obstacle([v[c][r] for c in names], cls))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: line {line}: {e}") from None
+    for i, obs in enumerate(extra):
+        if obs:
+            d = demos[i]
+            demos[i] = Demo(d.points, (*d.obstacles, *obs), orientations=d.orientations)
+
+
+def _csv_folder_files(folder: str) -> list:
+    names = sorted(n for n in os.listdir(folder) if _is_csv(n) and not _is_obstacles_file(n))
+    return [os.path.join(folder, n) for n in names if os.path.isfile(os.path.join(folder, n))]
+
+
+def _load_csv(files: list, source: str) -> Task:
+    """The CSV demo ``files`` (in this order), with the ``obstacles.csv`` of their folder."""
+    if not files:
+        raise ValueError(f"{source}: no CSV demo file")
+    demos = [_demo_from_csv(f) for f in files]
+    dims = {d.dim for d in demos}
+    if len(dims) > 1:
+        k = next(i for i, d in enumerate(demos) if d.dim != demos[0].dim)
+        raise ValueError(
+            f"{source}: the demos mix dimensions: {files[0]} has {demos[0].dim}-D positions, "
+            f"{files[k]} {demos[k].dim}-D (a z column in some files only)"
+        )
+    folders = sorted({os.path.dirname(os.path.abspath(f)) for f in files})
+    with_obstacles = [d for d in folders if os.path.isfile(os.path.join(d, _OBSTACLES_CSV))]
+    if with_obstacles and len(folders) > 1:
+        raise ValueError(
+            f"{source}: the demo files come from {len(folders)} folders and "
+            f"{os.path.join(with_obstacles[0], _OBSTACLES_CSV)} applies to the files of its folder only: "
+            "give the demo files of one folder"
+        )
+    if with_obstacles:
+        folder = os.path.dirname(files[0])
+        obstacles = os.path.join(folder, _OBSTACLES_CSV)
+        folder_files = {os.path.abspath(f) for f in _csv_folder_files(with_obstacles[0])}
+        _obstacles_from_csv(obstacles, files, demos, folder_files)
+    return Task(demos, None, tuple(files))
+
+
+def _has_magic(path: str) -> bool:
+    return any(c in path for c in "*?[")
+
+
+# --------------------------------------------------------------------------------------------------
 # the public functions
 
 
@@ -291,8 +557,10 @@ def load_task(path) -> Task:
 
     Parameters
     ----------
-    path : str or os.PathLike
-        A JSON task file or an ``.npz`` task archive.
+    path : str or os.PathLike, or a sequence of them
+        A JSON task file, an ``.npz`` task archive, a folder of CSV demo files, a glob pattern
+        matching CSV demo files (``"trials/*.csv"``; used when no file has that name), one CSV
+        file, or a list of CSV files.
 
     Returns
     -------
@@ -303,17 +571,47 @@ def load_task(path) -> Task:
     Raises
     ------
     FileNotFoundError
-        If ``path`` does not exist.
+        If ``path`` (without glob characters) does not exist.
     ValueError
-        If the file is not a valid task file; the message says where it is wrong.
+        If a file is not a valid task file or CSV demo (the message names the file and, in CSV
+        files, the line and column), a folder holds no CSV file, a glob matches no file, or the
+        CSV demos mix 2-D and 3-D positions.
     TypeError
-        If ``path`` is not a path.
+        If ``path`` is not a path or a sequence of paths.
     """
+    if isinstance(path, (list, tuple)):
+        paths = [_path("path", p) for p in path]
+        if not paths:
+            raise ValueError("`path`: an empty list of files")
+        if len(paths) == 1:
+            return load_task(paths[0])
+        for p in paths:
+            if not _is_csv(p):
+                raise ValueError(f"{p}: not a .csv file (several files are read as CSV demos, one per file)")
+            if not os.path.exists(p):
+                raise FileNotFoundError(f"{p}: no such file")
+            if _is_obstacles_file(p):
+                raise ValueError(f"{p}: holds the obstacles of the CSV demos of its folder, not a demo")
+        return _load_csv(paths, paths[0])
     path = _path("path", path)
+    if os.path.isdir(path):
+        files = _csv_folder_files(path)
+        if not files:
+            raise ValueError(f"{path}: a folder without CSV demo files (*.csv, one demo per file)")
+        return _load_csv(files, path)
     if not os.path.exists(path):
+        if _has_magic(path):
+            files = sorted(f for f in glob.glob(path) if os.path.isfile(f) and not _is_obstacles_file(f))
+            if not files:
+                raise ValueError(f"{path}: the pattern matches no file")
+            return _load_csv(files, path)
         raise FileNotFoundError(f"{path}: no such file")
     if path.endswith(".npz"):
         return _load_npz(path)
+    if _is_csv(path):
+        if _is_obstacles_file(path):
+            raise ValueError(f"{path}: holds the obstacles of the CSV demos of its folder, not a demo")
+        return _load_csv([path], path)
     return _load_json(path)
 
 
@@ -322,8 +620,9 @@ def load_demos(path) -> list[Demo]:
 
     Parameters
     ----------
-    path : str or os.PathLike
-        A JSON or ``.npz`` task file.
+    path : str or os.PathLike, or a sequence of them
+        A JSON or ``.npz`` task file, a folder of CSV files, a glob pattern, a CSV file or a list
+        of CSV files.
 
     Returns
     -------

@@ -181,6 +181,57 @@ def test_mutated_npz_files_load_or_raise_value_error(tmp_path_factory, cut, flip
         assert isinstance(r, ValueError) and "task.npz" in str(r), repr(r)
 
 
+def _csv_text() -> str:
+    t = np.cumsum(0.01 + 0.005 * _rng.uniform(size=len(_base)))
+    a = np.linspace(0.0, 1.0, len(_base))
+    rows = [
+        f"{ti!r},{p[0]!r},{p[1]!r},{np.cos(ai / 2)!r},0.0,0.0,{np.sin(ai / 2)!r},open"
+        for ti, p, ai in zip(t.tolist(), _base.tolist(), a.tolist())
+    ]
+    return "\n".join(["t,x,y,qw,qx,qy,qz,gripper", *rows]) + "\n"
+
+
+CSV_TEXT = _csv_text()
+CSV_TOKENS = ["", "x", "nan", "-inf", "1e999", "0", "-1", "1e308", '"', "\x00", ",", "\n", "t", "X"]
+
+
+@st.composite
+def mutated_csv(draw):
+    kind = draw(st.sampled_from(["truncate", "flip", "cell", "line"]))
+    if kind == "truncate":
+        return CSV_TEXT[: draw(st.integers(0, len(CSV_TEXT) - 1))].encode()
+    if kind == "flip":
+        data = bytearray(CSV_TEXT.encode())
+        for _ in range(draw(st.integers(1, 4))):
+            i = draw(st.integers(0, len(data) - 1))
+            data[i] ^= 1 << draw(st.integers(0, 7))
+        return bytes(data)
+    lines = CSV_TEXT.splitlines()
+    k = draw(st.integers(0, len(lines) - 1))
+    if kind == "line":
+        del lines[k]
+    else:
+        cells = lines[k].split(",")
+        cells[draw(st.integers(0, len(cells) - 1))] = draw(st.sampled_from(CSV_TOKENS))
+        lines[k] = ",".join(cells)
+    return ("\n".join(lines) + "\n").encode()
+
+
+@examples(100)
+@given(data=mutated_csv())
+def test_mutated_csv_demos_load_or_raise_value_error(tmp_path_factory, data):
+    folder = tmp_path_factory.mktemp("csv")
+    (folder / "trial.csv").write_bytes(data)
+    ok, r = call(lfd.io.load_demos, folder)
+    if not ok:
+        assert isinstance(r, ValueError) and "trial.csv" in str(r), repr(r)
+    else:
+        (d,) = r
+        assert np.all(np.isfinite(d.points)) and d.points.shape[1] == 2
+        if d.orientations is not None:
+            assert np.abs(np.linalg.norm(d.orientations, axis=1) - 1).max() < 1e-12
+
+
 # ---- the command line -----------------------------------------------------------------------------
 
 TOKENS = [
