@@ -667,3 +667,135 @@ def test_fit_warns_when_only_some_demos_have_orientations(tmp_path):
     assert len(warn) == 1 and "only 2 of 3 demos have orientations" in warn[0], res.stderr
     assert "orientations: learnt" not in res.stdout
     assert "pose" not in json.loads((tmp_path / "m.json").read_text())
+
+
+# --------------------------------------------------------------------------------------------------
+# issue 23: CSV demos as they are recorded, and the walls in the task file
+
+
+def _csv_folder(folder, demos, rng=None):
+    """One CSV file per demo (t, x, y, gripper; with ``rng`` the times are uneven), the obstacles aside."""
+    folder.mkdir()
+    for i, d in enumerate(demos):
+        n = d.n_samples
+        t = np.arange(n) * 0.01 if rng is None else np.cumsum(0.01 * (1 + 0.3 * rng.uniform(-1, 1, n)))
+        rows = zip(t.tolist(), d.points.tolist())
+        lines = ["t,x,y,gripper"] + [f"{ti!r},{p[0]!r},{p[1]!r},open" for ti, p in rows]
+        (folder / f"trial{i:02d}.csv").write_text("\n".join(lines) + "\n")
+    return folder
+
+
+def _obstacles_csv(folder, demos):
+    rows = ["demo,class,x,y"]
+    for i, d in enumerate(demos):
+        rows += [f"trial{i:02d},{o.cls},{','.join(map(repr, o.position.tolist()))}" for o in d.obstacles]
+    (folder / "obstacles.csv").write_text("\n".join(rows) + "\n")
+
+
+def _theta(path):
+    return lfd.TaskModel.load(path).reward_.theta
+
+
+def test_fit_reads_a_csv_folder_with_obstacles(tmp_path, scenario):
+    demos = list(scenario.train)
+    folder = _csv_folder(tmp_path / "trials", demos)
+    _obstacles_csv(folder, demos)
+    opts = ["--exclude-radius", "0.03", "--walls", "0.02", "--max-iter", "3", "--quiet"]
+    res = run("fit", folder, "-o", tmp_path / "m.json", *opts)
+    assert res.returncode == 0, res.stderr
+    want = f"fitting 8 demos (8 obstacles) from {folder} (8 CSV files, sorted by name: trial00.csv, trial01"
+    assert want in res.stdout, res.stdout
+    # evenly sampled rows written with repr: the demos of the folder are the scenario's, bit for bit
+    ref = lfd.TaskModel(exclude_radius=0.03, max_iter=3, mpc=lfd.MPC(d_bounds=(-0.02, 0.02))).fit(demos)
+    np.testing.assert_array_equal(_theta(tmp_path / "m.json"), ref.reward_.theta)
+    # a glob, and the files as the shell expands an unquoted glob: the same demos
+    res = run("fit", folder / "trial*.csv", "-o", tmp_path / "g.json", *opts)
+    assert res.returncode == 0, res.stderr
+    np.testing.assert_array_equal(_theta(tmp_path / "g.json"), ref.reward_.theta)
+    files = sorted(folder.glob("trial*.csv"))
+    res = run("fit", *files, "-o", tmp_path / "l.json", *opts)
+    assert res.returncode == 0, res.stderr
+    assert "(8 CSV files, in the order given" in res.stdout
+    np.testing.assert_array_equal(_theta(tmp_path / "l.json"), ref.reward_.theta)
+
+
+def test_fit_reads_a_csv_folder_without_obstacles(tmp_path, scenario):
+    """Recorded demos without obstacles, unevenly sampled: the mimic and imitate tiers alone.
+
+    Needs TaskModel to fit demos without obstacles (a separate change; until it is merged the fit
+    stops with "give at least one obstacle class to learn").
+    """
+    folder = _csv_folder(tmp_path / "plain", scenario.train[:4], rng=np.random.default_rng(0))
+    res = run("fit", folder, "-o", tmp_path / "m.json", "--max-iter", "3", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "fitting 4 demos (0 obstacles)" in res.stdout
+    model = lfd.TaskModel.load(tmp_path / "m.json")
+    assert model.classes_ == () and model.nominal_.shape == (scenario.n_samples, 2)
+
+
+def test_fit_csv_errors_are_one_line(tmp_path, scenario):
+    (tmp_path / "empty").mkdir()
+    res = run("fit", tmp_path / "empty", "-o", tmp_path / "m.json")
+    assert_one_line_error(res, "empty: a folder without CSV demo files", code=1)
+    res = run("fit", tmp_path / "nothing" / "*.csv", "-o", tmp_path / "m.json")
+    assert_one_line_error(res, "matches no file", code=1)
+    folder = _csv_folder(tmp_path / "bad", scenario.train[:2])
+    text = (folder / "trial01.csv").read_text().splitlines()
+    text[5] = text[5].replace(",open", "").replace(",", ",oops,", 1)
+    (folder / "trial01.csv").write_text("\n".join(text))
+    res = run("fit", folder, "-o", tmp_path / "m.json")
+    assert_one_line_error(res, "trial01.csv: line 6", code=1)
+    assert_one_line_error(run("fit", folder / "trial00.csv", tmp_path / "x.json", "-o", tmp_path / "m.json"),
+                          "x.json", "not a .csv file", code=1)  # fmt: skip
+    assert not (tmp_path / "m.json").exists()
+
+
+@pytest.fixture(scope="module")
+def walled(files, scenario):
+    """The corridor's training demos saved with the scenario's MPC (its walls, +-0.02)."""
+    io.save_demos(files / "walled.json", scenario.train, mpc=scenario.mpc)
+    io.save_demos(files / "walled.npz", scenario.train, mpc=scenario.mpc)
+    return files / "walled.json"
+
+
+def test_fit_uses_the_walls_of_the_task_file(tmp_path, files, fitted, walled):
+    res = run("fit", walled, "-o", tmp_path / "m.json", "--exclude-radius", "0.03", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "mpc: horizon 10, lag 0.5, walls (offset bounds) -0.02 to 0.02 (the task file's)" in res.stdout
+    # the same model as --walls 0.02 on the file without walls
+    np.testing.assert_array_equal(_theta(tmp_path / "m.json"), _theta(files / "model.json"))
+    assert lfd.TaskModel.load(tmp_path / "m.json").mpc == lfd.MPC(d_bounds=(-0.02, 0.02))
+    res = run("fit", files / "walled.npz", "-o", tmp_path / "z.json", "--exclude-radius", "0.03", "--quiet")
+    assert res.returncode == 0, res.stderr
+    np.testing.assert_array_equal(_theta(tmp_path / "z.json"), _theta(files / "model.json"))
+
+
+def test_the_command_line_wins_over_the_task_file(tmp_path, walled):
+    res = run("fit", walled, "-o", tmp_path / "w.json", "--walls", "0.05", "--horizon", "6",
+              "--max-iter", "2", "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    want = "mpc: horizon 6, lag 0.5, walls (offset bounds) -0.05 to 0.05 (the task file's; the command line's"
+    assert f"{want} --horizon, --walls)" in res.stdout, res.stdout
+    assert lfd.TaskModel.load(tmp_path / "w.json").mpc == lfd.MPC(horizon=6, d_bounds=(-0.05, 0.05))
+    res = run("fit", walled, "-o", tmp_path / "d.json", "--d-bounds", "-0.01,0.03", "--lag", "0.3",
+              "--max-iter", "2", "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert lfd.TaskModel.load(tmp_path / "d.json").mpc == lfd.MPC(lag=0.3, d_bounds=(-0.01, 0.03))
+    for name in ("--walls", "--d-bounds", "--horizon", "--lag"):
+        assert name in " ".join(run("fit", "--help").stdout.split())
+    assert "the command line gives none; an option given on the command line wins" in " ".join(
+        run("fit", "--help").stdout.split()
+    )
+
+
+def test_tune_starts_from_the_walls_of_the_task_file(tmp_path, walled):
+    grid = tmp_path / "grid.json"
+    grid.write_text(json.dumps({"grid": {"n_components": [3]}, "model": {"max_iter": 2, "n_threads": 1}}))
+    res = run("tune", walled, "--grid", grid, "--cv", "2", "-o", tmp_path / "best.json", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert lfd.TaskModel.load(tmp_path / "best.json").mpc == lfd.MPC(d_bounds=(-0.02, 0.02))
+    base = {"max_iter": 2, "n_threads": 1, "mpc__d_bounds": [-0.04, 0.04]}
+    grid.write_text(json.dumps({"grid": {"n_components": [3]}, "model": base}))
+    res = run("tune", walled, "--grid", grid, "--cv", "2", "-o", tmp_path / "best.json", "--quiet")
+    assert res.returncode == 0, res.stderr  # the grid file's settings win
+    assert lfd.TaskModel.load(tmp_path / "best.json").mpc == lfd.MPC(d_bounds=(-0.04, 0.04))

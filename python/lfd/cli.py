@@ -8,7 +8,9 @@ Commands
     learnt theta against the truth, the fit time, and the tiers side by side on the test
     environments) and writes a figure (``--figure PATH``, default ``lfd-demo-<scenario>.png``).
 ``lfd fit DEMOS -o MODEL``
-    Fit a task model on a task file (JSON or ``.npz``, see :mod:`lfd.io`) and save it (JSON).
+    Fit a task model on a task file (JSON or ``.npz``), a folder of CSV demos, a glob or CSV files
+    (see :mod:`lfd.io`) and save it (JSON). The task file's MPC settings (its walls) are used where
+    the command line gives none.
 ``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o CSV [--duration D] [--plot PNG]``
     Plan the task for a new start, goal and obstacles; write the path as CSV (with ``--duration``
     a time column, velocities and accelerations too). A model fitted on demos with orientations
@@ -58,6 +60,7 @@ EXIT_INTERRUPTED = 130
 
 _POINT_OPTIONS = (
     "--start", "--goal", "--obstacle", "--velocity", "--start-orientation", "--goal-orientation",
+    "--d-bounds",
 )  # fmt: skip
 _NEGATIVE = re.compile(r"^-[0-9.]")
 
@@ -301,20 +304,59 @@ def demo_figure(exp):
     return summary_figure(exp)
 
 
-def _cmd_fit(args: argparse.Namespace) -> int:
-    demos = io.load_demos(args.demos)
-    mpc_kw = {"horizon": args.horizon, "lag": args.lag}
+def _read_task(paths: Sequence[str]) -> io.Task:
+    """The task of the DEMOS arguments: one path (file, folder, glob) or several CSV files."""
+    return io.load_task(paths[0] if len(paths) == 1 else list(paths))
+
+
+def _source(paths: Sequence[str], task: io.Task) -> str:
+    """Where the demos came from, for the messages (CSV files: how many, in which order)."""
+    if not all(f.lower().endswith(".csv") for f in task.files):
+        return paths[0]
+    names = [os.path.basename(f) for f in task.files]
+    shown = names if len(names) <= 4 else [*names[:2], "...", names[-1]]
+    order = "in the order given" if len(paths) > 1 else "sorted by name"
+    where = " ".join(paths) if len(paths) <= 2 else f"{paths[0]} ..."
+    n = len(names)
+    return f"{where} ({n} CSV file{'s' if n > 1 else ''}, {order}: {', '.join(shown)})"
+
+
+def _fit_mpc(args: argparse.Namespace, task: io.Task) -> tuple:
+    """The MPC of ``lfd fit``: the task file's settings, those given on the command line replacing them."""
+    given = {}
+    if args.horizon is not None:
+        given["--horizon"] = ("horizon", args.horizon)
+    if args.lag is not None:
+        given["--lag"] = ("lag", args.lag)
     if args.u_max is not None:
-        mpc_kw["u_max"] = args.u_max
+        given["--u-max"] = ("u_max", args.u_max)
     if args.walls is not None and args.d_bounds is not None:
         raise _UsageError("give --walls or --d-bounds, not both (see 'lfd fit --help')")
     if args.walls is not None:
         if not args.walls > 0:
             raise ValueError(f"--walls: must be a positive distance, got {args.walls}")
-        mpc_kw["d_bounds"] = (-args.walls, args.walls)
+        given["--walls"] = ("d_bounds", (-args.walls, args.walls))
     elif args.d_bounds is not None:
-        mpc_kw["d_bounds"] = _bounds(args.d_bounds)
-    mpc = MPC(**mpc_kw)
+        given["--d-bounds"] = ("d_bounds", _bounds(args.d_bounds))
+    mpc = MPC() if task.mpc is None else task.mpc
+    mpc.set_params(**dict(given.values()))
+    d = mpc.to_dict()  # checks the settings
+    text = f"mpc: horizon {d['horizon']}, lag {d['lag']:g}"
+    if d["d_bounds"] is not None:
+        lo, hi = (f"{v[0]:g}" if len(v) == 1 else "[" + ", ".join(map("{:g}".format, v)) + "]"
+                  for v in d["d_bounds"])  # fmt: skip
+        text += f", walls (offset bounds) {lo} to {hi}"
+    if d["u_max"] is not None:
+        text += f", u_max {d['u_max']:g}"
+    if task.mpc is not None:
+        text += " (the task file's" + (f"; the command line's {', '.join(given)}" if given else "") + ")"
+    return mpc, text
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    task = _read_task(args.demos)
+    demos = task.demos
+    mpc, mpc_text = _fit_mpc(args, task)
     model = TaskModel(
         n_components=args.components,
         exclude_radius=args.exclude_radius,
@@ -332,7 +374,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     if not os.path.isdir(out_dir):
         raise FileNotFoundError(f"{args.output}: the folder {out_dir} does not exist")
     n_obs = sum(len(d.obstacles) for d in demos)
-    print(f"fitting {len(demos)} demos ({n_obs} obstacles) from {args.demos}")
+    print(f"fitting {len(demos)} demos ({n_obs} obstacles) from {_source(args.demos, task)}")
+    print(mpc_text)
     progress = _Progress(args.max_iter, enabled=not args.quiet)
     t0 = time.perf_counter()
     try:
@@ -392,13 +435,16 @@ def _cv_arg(text: str):
 def _cmd_tune(args: argparse.Namespace) -> int:
     import lfd
 
-    from . import io, model_selection
+    from . import model_selection
 
-    demos = io.load_demos(args.demos)
+    task = _read_task(args.demos)
+    demos = task.demos
     grid, base = _tune_grid(args.grid)
     try:
-        # the defaults given explicitly, so that dmp__<name> and mpc__<name> have objects to set
-        default = lfd.TaskModel(dmp=lfd.DMP(formulation="hybrid"), mpc=lfd.MPC())
+        # the defaults given explicitly, so that dmp__<name> and mpc__<name> have objects to set;
+        # the task file's MPC settings (its walls) are the base the grid file's mpc__<name> change
+        mpc = lfd.MPC() if task.mpc is None else task.mpc
+        default = lfd.TaskModel(dmp=lfd.DMP(formulation="hybrid"), mpc=mpc)
         model = model_selection.with_params(default, base)
     except (TypeError, ValueError) as e:
         raise ValueError(f"{args.grid}: 'model': {_one_line(e)}".replace("`param_grid`: ", "")) from None
@@ -415,8 +461,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         model, grid, cv=args.cv, scoring=args.scoring, backend=args.backend, n_jobs=args.jobs, seed=args.seed
     )
     n_folds = len(demos) if args.cv == "loo" else args.cv
-    print(f"tuning on {len(demos)} demos from {args.demos}: {len(candidates)} candidates x {n_folds} folds "
-          f"({args.backend})")  # fmt: skip
+    print(f"tuning on {len(demos)} demos from {_source(args.demos, task)}: {len(candidates)} candidates x "
+          f"{n_folds} folds ({args.backend})")  # fmt: skip
     progress = _Progress(len(candidates) * n_folds, enabled=not args.quiet, label="tune", unit="fit",
                          value="fits/s")  # fmt: skip
     t0 = time.perf_counter()
@@ -677,6 +723,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 # parser and entry point
 
 
+_DEMOS_HELP = (
+    "task file: JSON (format lfd-demos) or .npz; or CSV demos, one per file with a header row (t, x, y[, z], "
+    "qw, qx, qy, qz; other columns ignored): a folder (its *.csv sorted by name, with an optional "
+    "obstacles.csv), a quoted glob like 'trials/*.csv', or CSV files"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``lfd`` argument parser (its errors raise instead of exiting; see :func:`main`)."""
     p = _Parser(prog="lfd", description="Learning from demonstration (mimic, imitate, emulate).")
@@ -704,10 +757,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser(
         "fit",
-        help="fit a task model on a task file and save it",
-        description="Fit a task model (mimic, imitate, emulate) on demonstrations.",
+        help="fit a task model on a task file or CSV demos and save it",
+        description="Fit a task model (mimic, imitate, emulate) on demonstrations. The MPC settings of "
+        'the task file (its "mpc": the walls d_bounds, horizon, lag) are used where the command line '
+        "gives none; an option given on the command line wins.",
     )
-    f.add_argument("demos", metavar="DEMOS", help="task file: JSON (format lfd-demos) or .npz")
+    f.add_argument("demos", metavar="DEMOS", nargs="+", help=_DEMOS_HELP)
     f.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
     f.add_argument(
         "--components",
@@ -736,11 +791,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     f.add_argument("--samples", type=_INT, default=None, help="common length T (default: the first demo's)")
     f.add_argument("--classes", default=None, help="obstacle classes to learn, comma-separated (default all)")
-    f.add_argument("--horizon", type=_INT, default=10, help="MPC horizon (default 10)")
-    f.add_argument("--lag", type=float, default=0.5, help="MPC first-order lag (default 0.5)")
-    f.add_argument("--walls", type=float, default=None, help="offset bounds +-W about the nominal path")
-    f.add_argument("--d-bounds", default=None, metavar="LO,HI", help="offset bounds (d_min, d_max)")
-    f.add_argument("--u-max", type=float, default=None, help="command bound (default unbounded)")
+    f.add_argument("--horizon", type=_INT, default=None,
+                   help="MPC horizon (default: the task file's, else 10)")  # fmt: skip
+    f.add_argument("--lag", type=float, default=None,
+                   help="MPC first-order lag (default: the task file's, else 0.5)")  # fmt: skip
+    f.add_argument("--walls", type=float, default=None,
+                   help="offset bounds +-W about the nominal path (default: the task file's walls, else "
+                   "none; given here, they replace the task file's)")  # fmt: skip
+    f.add_argument("--d-bounds", default=None, metavar="LO,HI",
+                   help="offset bounds (d_min, d_max) (default: the task file's, else none)")  # fmt: skip
+    f.add_argument("--u-max", type=float, default=None,
+                   help="command bound (default: the task file's, else unbounded)")  # fmt: skip
     f.add_argument("--starts", type=_INT, default=1, help="IOC starts (default 1)")
     f.add_argument("--max-iter", type=_INT, default=100, help="IOC iterations (default 100)")
     f.add_argument("--seed", type=_SEED, default=0, help="seed (default 0)")
@@ -819,7 +880,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="choose settings by cross-validation over the demos",
         description="Cross-validate a grid of TaskModel settings over the demos; save the best refitted.",
     )
-    t.add_argument("demos", metavar="DEMOS", help="task file: JSON (format lfd-demos) or .npz")
+    t.add_argument("demos", metavar="DEMOS", nargs="+", help=_DEMOS_HELP + " (its MPC settings are the base)")
     t.add_argument(
         "--grid",
         required=True,
