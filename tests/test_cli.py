@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import shlex
 import shutil
 import signal
 import subprocess
@@ -16,7 +17,7 @@ import pytest
 
 import lfd
 from lfd import io
-from lfd.paper import scenarios
+from lfd.paper import experiments, scenarios
 
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", RAYON_NUM_THREADS=os.environ.get("RAYON_NUM_THREADS", "2"))
 
@@ -786,6 +787,38 @@ def test_the_command_line_wins_over_the_task_file(tmp_path, walled):
     assert "the command line gives none; an option given on the command line wins" in " ".join(
         run("fit", "--help").stdout.split()
     )
+
+
+def test_demo_saves_a_task_file_that_lfd_fit_fits_to_the_same_model(tmp_path, scenario):
+    task_file = tmp_path / "corridor.json"
+    res = run("demo", "--save-task", task_file, "--no-figure", "--quiet", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert f"task file: {task_file} (8 training demos and their MPC settings, the walls)" in res.stdout
+    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("the same model from it: "))
+    command = shlex.split(line.split(": ", 1)[1])
+    assert command[:5] == ["lfd", "fit", str(task_file), "-o", "model.json"]
+    task = io.load_task(task_file)
+    assert task.mpc == scenario.mpc and len(task.demos) == len(scenario.train)
+    for a, b in zip(task.demos, scenario.train):
+        np.testing.assert_array_equal(a.points, b.points)
+        assert a.obstacles == b.obstacles
+    res = run(*command[1:], "--quiet", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    model = lfd.TaskModel.load(tmp_path / "model.json")
+    ref, _ = experiments.fit_model(scenarios.corridor(0), seed=0)  # the model lfd demo fits
+    assert model.classes_ == ref.classes_
+    np.testing.assert_allclose(model.reward_.Q, ref.reward_.Q, rtol=1e-9, atol=0)
+    for c in ref.classes_:
+        np.testing.assert_allclose(model.reward_.R_inv[c], ref.reward_.R_inv[c], rtol=1e-9, atol=0)
+    assert_one_line_error(run("demo", "--save-task", tmp_path / "no" / "t.json", "--quiet"), "does not exist")
+    assert_one_line_error(run("demo", "--save-task", tmp_path, "--quiet"), "is a folder")
+
+
+def test_fit_options_reproduce_fit_model_for_both_scenarios():
+    for name, classes in (("corridor", "marker"), ("sweep", "marker,cup")):
+        sc = experiments.make_scenario(name, 0)
+        opts = experiments.fit_options(sc, seed=3)
+        assert opts == ["--components", "4", "--exclude-radius", "0.03", "--classes", classes, "--seed", "3"]
 
 
 def test_tune_starts_from_the_walls_of_the_task_file(tmp_path, walled):

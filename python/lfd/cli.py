@@ -7,6 +7,9 @@ Commands
     training demos, prints the results table (training and test ``MSE_R``, ``MSE_av``, ``Pr``, the
     learnt theta against the truth, the fit time, and the tiers side by side on the test
     environments) and writes a figure (``--figure PATH``, default ``lfd-demo-<scenario>.png``).
+``lfd demo ... --save-task FILE``
+    Also write the scenario's training demos with their walls as a task file, and print the
+    ``lfd fit`` command line that fits the same model from it.
 ``lfd fit DEMOS -o MODEL``
     Fit a task model on a task file (JSON or ``.npz``), a folder of CSV demos, a glob or CSV files
     (see :mod:`lfd.io`) and save it (JSON). The task file's MPC settings (its walls) are used where
@@ -37,6 +40,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shlex
 import sys
 import time
 from typing import Optional, Sequence
@@ -274,6 +278,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         folder = os.path.dirname(os.path.abspath(figure))
         if not os.path.isdir(folder):  # before the fit, not after it
             raise FileNotFoundError(f"{figure}: the folder {folder} does not exist")
+    if args.save_task is not None:  # before the fit, not after it
+        folder = os.path.dirname(os.path.abspath(args.save_task))
+        if not os.path.isdir(folder):
+            raise FileNotFoundError(f"{args.save_task}: the folder {folder} does not exist")
+        if os.path.isdir(args.save_task):
+            raise IsADirectoryError(f"{args.save_task}: is a folder, not a task file to write")
     progress = _Progress(None, enabled=not args.quiet)
     try:
         exp = experiments.run(args.scenario, seed=args.seed, coupling=False, callback=progress)
@@ -294,6 +304,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             _save(fig, path)
             plt.close(fig)
             print(f"figure: {path}")
+    if args.save_task is not None:
+        sc = exp.scenario
+        io.save_demos(args.save_task, sc.train, mpc=sc.mpc)
+        walls = "" if sc.mpc.d_bounds is None else ", the walls"
+        command = ["lfd", "fit", args.save_task, "-o", "model.json", *experiments.fit_options(sc, args.seed)]
+        print(f"task file: {args.save_task} ({len(sc.train)} training demos and their MPC settings{walls})")
+        print(f"the same model from it: {shlex.join(command)}")
     print(f"total time: {time.perf_counter() - t_start:.1f} s")
     return 0
 
@@ -752,6 +769,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--figure", metavar="PATH", help="figure file (default lfd-demo-<scenario>.png)")
     d.add_argument("--no-figure", action="store_true", help="do not write the figure")
     d.add_argument("--seed", type=_SEED, default=0, help="seed of the scenario and the model (default 0)")
+    d.add_argument("--save-task", metavar="FILE", default=None,
+                   help="also write the training demos with their walls as a task file (JSON, or .npz) and "
+                   "print the lfd fit command line that fits the same model from it")  # fmt: skip
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_cmd_demo)
 

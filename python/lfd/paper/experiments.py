@@ -44,6 +44,7 @@ __all__ = [
     "Experiment",
     "make_scenario",
     "fit_model",
+    "fit_options",
     "run",
     "baseline_table",
     "format_results",
@@ -155,6 +156,39 @@ def fit_model(scenario, seed: int = 0, callback: Optional[Callable] = None, **ov
     t0 = time.perf_counter()
     model.fit(list(scenario.train), callback=callback)
     return model, time.perf_counter() - t0
+
+
+def fit_options(scenario, seed: int = 0) -> list:
+    """The ``lfd fit`` options that fit :func:`fit_model`'s model on the scenario's saved training demos.
+
+    With the task file written by ``lfd demo --save-task FILE`` (the training demos and
+    ``scenario.mpc``, whose horizon, lag and walls ``lfd fit`` reads from the file),
+    ``lfd fit FILE -o MODEL <options>`` fits the model ``fit_model(scenario, seed)`` fits: the
+    settings of :data:`MODEL_SETTINGS` where ``lfd fit``'s defaults differ, the classes in the
+    scenario's order (theta's order) and the seed.
+
+    Parameters
+    ----------
+    scenario : lfd.paper.scenarios.Scenario
+    seed : int, default 0
+
+    Returns
+    -------
+    list of str
+        E.g. ``["--components", "4", "--exclude-radius", "0.03", "--classes", "marker"]``.
+    """
+    settings = MODEL_SETTINGS[_check_name(scenario.name)]
+    if settings["dmp_formulation"] != "hybrid":  # lfd fit's DMP is the TaskModel's default, the hybrid form
+        form = settings["dmp_formulation"]
+        raise ValueError(f"{scenario.name}: lfd fit has no option for the DMP form {form!r}")
+    options = [
+        "--components", str(settings["n_components"]),
+        "--exclude-radius", repr(float(settings["exclude_radius"])),
+        "--classes", ",".join(scenario.classes),
+    ]  # fmt: skip
+    if seed:
+        options += ["--seed", str(int(seed))]
+    return options
 
 
 def _goals(scenario, which: str) -> list:
