@@ -648,7 +648,7 @@ def task_fit(
     exclude_radius: float,
     n_samples: int | None,
     seed: int,
-    dmp: DmpParams,
+    dmp: DmpParams | None,  # None: the form the demos support best
     mpc: Mpc,
     classes: list[str] | None,
     n_starts: int,
@@ -674,6 +674,7 @@ class TaskModelCore:
     def dmp(self) -> DmpModel: ...
     def report(self) -> IocReport: ...  # of the fit, or as read from the model file
     def has_pose(self) -> bool: ...  # the orientation tier (fitted with orientations)
+    def start_rule(self) -> str: ...  # "perturbation" or "frame" (chosen at fit time)
     def pose_nominal(self) -> np.ndarray | None: ...  # (T, 4) unit quaternions
     def pose_nominal_cov(self) -> np.ndarray | None: ...  # (T, 3, 3), rad^2
     def reproduce_orientations(

@@ -263,10 +263,13 @@ def _settings_from_core(params) -> dict:
         k = _check.integer("params.mpc.dynamics.Linear.k", lin["k"], 1, 3)
         kw["A"] = np.reshape(_check.array("A", lin["a"]), (k, k))
         kw["B"] = np.reshape(_check.array("B", lin["b"]), (k, k))
-    if not isinstance(params["dmp"], dict):
-        raise TypeError("'params.dmp' must be an object")
-    # the core writes `start_compensation` only when on (absent: a model fitted without it)
-    dmp = DMP(**{"start_compensation": False, **params["dmp"]})
+    if params["dmp"] is None:
+        dmp = None  # chosen from the demos at fit time
+    elif not isinstance(params["dmp"], dict):
+        raise TypeError("'params.dmp' must be an object or null")
+    else:
+        # the core writes `start_compensation` only when on (absent: a model fitted without it)
+        dmp = DMP(**{"start_compensation": False, **params["dmp"]})
     return dict(
         n_components=params["n_components"], exclude_radius=params["exclude_radius"],
         n_samples=params["n_samples"], dmp=dmp, mpc=MPC(**kw),
@@ -281,7 +284,8 @@ def _settings_from_core(params) -> dict:
 def _comparable(settings: dict) -> dict:
     """``get_params()`` without what a model file's core section does not record."""
     out = dict(settings)
-    out["dmp"] = {k: v for k, v in settings["dmp"]["params"].items() if k != "n_threads"}
+    if settings["dmp"] is not None:
+        out["dmp"] = {k: v for k, v in settings["dmp"]["params"].items() if k != "n_threads"}
     mpc = dict(settings["mpc"])
     if mpc.get("A") is not None:
         mpc.pop("lag")  # ignored with user dynamics
@@ -359,15 +363,21 @@ class TaskModel:
     n_samples : int, optional
         Common length T of the resampled demos (default: the first demo's length).
     dmp : lfd.DMP, optional
-        DMP settings (an unfitted :class:`lfd.DMP`; default ``lfd.DMP(formulation="hybrid")``:
-        each coordinate whose demonstrated start-to-goal amplitude spans its range scaled as in
-        the paper's ``"2002"`` form, the others rotated and scaled with the start-to-goal vector
-        as in ``"invariant"``, chosen from ``benches/accuracy.py``, see docs/accuracy.md; the
-        ``"2002"`` form alone blows up when the demonstrated start and goal are level in a
-        coordinate, ``"2013"`` distorts the sweep).
-        Its rollouts start with the nominal's start velocity carried to the new start and goal
-        (``start_velocity="learnt"``), so that at the demonstrated start and goal the carried
-        path is the GMR nominal, and reach the goal (``reach_goal=True``).
+        DMP settings (an unfitted :class:`lfd.DMP`, used as given). Default None: **the demos
+        choose** the form and how a new start carries the nominal (``start_rule_``). Each of the
+        forms ``"hybrid"``, ``"2013"`` and ``"invariant"`` (the DMP's other settings its defaults),
+        with either start rule, carries the nominal to every demo's own first and last point;
+        the prior (hybrid, ``"perturbation"``) stays unless a candidate's in-sample error is
+        lower by a paired t-statistic above 2 over the demos and by at least 10% on the mean,
+        and then the lowest wins (see the core's ``task`` module docs). Demos that differ by
+        noise only (the built-in scenarios) keep the prior; on LASA handwriting and the dVRK
+        needle insertions the frame rule wins, mostly with the 2013 or invariant form
+        (docs/real-data.md). A DMP given keeps its form; the start rule is chosen either way.
+        The hybrid form scales each coordinate whose demonstrated start-to-goal amplitude spans
+        its range as the paper's ``"2002"`` form does and rotates and scales the others with the
+        start-to-goal vector as ``"invariant"`` does (chosen from ``benches/accuracy.py``, see
+        docs/accuracy.md). Rollouts start with the nominal's start velocity carried to the new
+        start and goal (``start_velocity="learnt"``) and reach the goal (``reach_goal=True``).
     mpc : lfd.MPC, optional
         MPC settings (default ``lfd.MPC()``).
     classes : sequence of str, optional
@@ -394,7 +404,11 @@ class TaskModel:
     mixture_ : lfd.GaussianMixture
         The mixture over (t, x).
     dmp_ : lfd.DMP
-        The DMP learnt from the nominal path.
+        The DMP learnt from the nominal path (in the chosen form when ``dmp`` is None).
+    start_rule_ : str
+        ``"perturbation"``: a start within the demos' spread of the nominal's is a perturbation
+        the DMP returns from (:meth:`nominal_for`); ``"frame"``: every start moves the DMP's
+        frame (the learnt shape carried to the new start). Chosen from the demos at fit time.
     reward_ : lfd.Reward
         The learnt reward.
     classes_ : tuple of str
@@ -496,9 +510,10 @@ class TaskModel:
         )  # fmt: skip
 
     def _dmp(self):
-        """The DMP settings the model fits with (``dmp``, default the hybrid form)."""
+        """The DMP settings given (``dmp``), or None: the form the demos support best (the core's
+        choice at fit time)."""
         if self.dmp is None:
-            return DMP(formulation="hybrid")
+            return None
         if not isinstance(self.dmp, DMP):
             raise TypeError(f"`dmp` must be an lfd.DMP, got {type(self.dmp).__name__}")
         return self.dmp
@@ -587,7 +602,7 @@ class TaskModel:
             exclude_radius=c["exclude_radius"],
             n_samples=c["n_samples"],
             seed=c["seed"],
-            dmp=c["dmp"]._core_params(),
+            dmp=None if c["dmp"] is None else c["dmp"]._core_params(),
             mpc=c["mpc"]._params(),
             classes=c["classes"],
             n_starts=c["n_starts"],
@@ -666,10 +681,17 @@ class TaskModel:
         return gm
 
     @property
+    def start_rule_(self) -> str:
+        """How a new start carries the nominal, chosen at fit time from the demos (see
+        :meth:`nominal_for`): ``"perturbation"`` or ``"frame"``."""
+        return self._fitted().start_rule()
+
+    @property
     def dmp_(self):
         model = self._fitted().dmp()
         fitted = model.params  # the settings it was fitted with, resolved (beta_z, alpha_s)
-        dmp = DMP(**{k: getattr(fitted, k) for k in _DMP_PARAM_NAMES}, n_threads=self._dmp().n_threads)
+        given = self._dmp()
+        dmp = DMP(**{k: getattr(fitted, k) for k in _DMP_PARAM_NAMES}, n_threads=given and given.n_threads)
         dmp._n_threads()
         dmp._model, dmp._model_params = model, dmp._settings()
         return dmp
@@ -908,7 +930,7 @@ class TaskModel:
             "n_components": self.n_components,
             "exclude_radius": self.exclude_radius,
             "n_samples": self.n_samples,
-            "dmp": self._dmp().to_dict(),
+            "dmp": None if self._dmp() is None else self._dmp().to_dict(),
             "mpc": self._mpc().to_dict(),
             "classes": None if classes is None else list(classes),
             "n_starts": self.n_starts,
@@ -965,7 +987,7 @@ class TaskModel:
                     n_components=py["n_components"],
                     exclude_radius=py["exclude_radius"],
                     n_samples=py["n_samples"],
-                    dmp=DMP.from_dict(py["dmp"]),
+                    dmp=None if py["dmp"] is None else DMP.from_dict(py["dmp"]),
                     mpc=MPC.from_dict(py["mpc"]),
                     classes=py["classes"],
                     n_starts=py["n_starts"],

@@ -36,6 +36,7 @@ use crate::gmm::GaussianMixture;
 use crate::ioc::IocReport;
 use crate::qdmp::QDmp;
 use crate::reward::Reward;
+use crate::task::StartRule;
 use crate::task::{TaskModel, TaskParams};
 use crate::task_pose::PoseTier;
 use nalgebra::DMatrix;
@@ -90,6 +91,10 @@ struct ModelFile {
     /// The orientation tier (version 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pose: Option<PoseFile>,
+    /// How a new start carries the nominal (absent from files written before it was chosen at
+    /// fit time: `"perturbation"`, their behaviour).
+    #[serde(default)]
+    start_rule: StartRule,
     /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
     /// them out of the model and ignores them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -161,6 +166,7 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
                 .collect(),
         },
         report: model.report.clone(),
+        start_rule: model.start_rule,
         pose: model.pose.as_ref().map(|t| PoseFile {
             nominal: rows(&t.nominal),
             nominal_cov: t.nominal_cov.as_ref().map(|c| c.iter().map(rows).collect()),
@@ -289,6 +295,7 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
         reward,
         report: file.report,
         pose,
+        start_rule: file.start_rule,
     })
 }
 

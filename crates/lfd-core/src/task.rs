@@ -23,7 +23,22 @@
 //!    rule below uses). On seeds 0-7 of the built-in scenarios the nominal's rms distance to the
 //!    true one falls from 1.6-2.7 mm to 0.8-1.0 mm and the test error to 1.1-1.2 times the noise
 //!    floor (docs/accuracy.md);
-//! 4. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1).
+//! 4. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
+//! 5. **the generalisation the demos support** (not in the paper): the demos show how the path
+//!    changes with its start and goal, so they choose how a new start and goal carry the nominal.
+//!    Each candidate `c` — a DMP form (the one given, or [`CHOSEN_FORMS`]: hybrid, 2013,
+//!    invariant) with a [`StartRule`] (perturbation or frame, below) — carries `xN` to each
+//!    demo's own first and last point, with in-sample error `e_i(c) = MSE(xN_c(x_i(0), x_i(T)), x_i)`.
+//!    The prior `c0` (the first form, perturbation rule) stays unless
+//!
+//!    ```text
+//!    t(c) = mean(d) / (sd(d) / sqrt(N)) > 2   and   mean(e(c)) < 0.9 mean(e(c0)),   d_i = e_i(c0) - e_i(c)
+//!    ```
+//!
+//!    and then the candidate of least `mean(e(c))` wins (`N < 3`: the prior). Demos that differ
+//!    by noise only (the built-in scenarios) keep the prior; handwriting (LASA), whose starts
+//!    persist along the motion, and the dVRK needle insertions, whose starts and goals vary,
+//!    move the frame, mostly with the 2013 or invariant form (docs/real-data.md).
 //!
 //! With orientations ([`TaskModel::fit_with_orientations`]), the orientation tier
 //! [`crate::task_pose::PoseTier`] is fitted too (after step 1, from the nominal's `T`) and
@@ -34,7 +49,8 @@
 //! ([`TaskModel::nominal_for`]) and plans around new obstacles with the learnt reward
 //! ([`crate::mpc::plan`]). [`crate::io`] reads and writes the model as versioned JSON.
 //!
-//! **A start near the demos' starts.** A requested start `x0 = x0N + delta` whose offset from the
+//! **A start near the demos' starts** ([`StartRule::Perturbation`]; [`StartRule::Frame`] takes
+//! `w = 1` for every offset). A requested start `x0 = x0N + delta` whose offset from the
 //! nominal's start lies within the demos' own spread there is a perturbation, not a new task: the
 //! DMP's frame stays at the nominal's start and the offset decays as the transformation system
 //! returns from it ([`crate::dmp::perturbation`]), while an offset beyond that spread moves the
@@ -77,6 +93,49 @@ pub const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
 /// Largest number of rounds of the nominal's refinement ([`TaskParams::with_refine_rounds`]).
 pub const MAX_REFINE_ROUNDS: usize = 10;
 
+/// The DMP forms [`TaskModel::fit`] chooses among when no DMP is given (step 5): the hybrid form
+/// first (the prior, kept unless the demos show another generalising better), then the 2013 and
+/// the invariant forms.
+pub const CHOSEN_FORMS: [Formulation; 3] = [
+    Formulation::Hybrid,
+    Formulation::Pastor2013,
+    Formulation::Invariant,
+];
+
+/// A candidate leaves the prior (the first form with [`StartRule::Perturbation`]) only if its
+/// in-sample error beats the prior's by a paired t-statistic above this over the demos...
+const CHOICE_T: f64 = 2.0;
+/// ... and its mean is below `1 - CHOICE_MARGIN` times the prior's: on the built-in scenarios
+/// (noise-only differences between the demos' starts and goals) the candidates' means lie within
+/// 0.92-1.16 of the prior's, on LASA and the dVRK trials (starts and goals that really vary)
+/// the best candidate's at 0.1-0.9 (docs/real-data.md).
+const CHOICE_MARGIN: f64 = 0.1;
+
+/// How [`TaskModel::nominal_for`] carries the nominal to a start away from its own (chosen at
+/// fit time from the demos, [`TaskModel::fit`] step 5; model files written before the choice
+/// existed load as [`StartRule::Perturbation`], their behaviour).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartRule {
+    /// An offset within the demos' spread of the nominal's start is a perturbation that decays
+    /// as the DMP returns from it; beyond that spread it moves the frame (module docs).
+    #[default]
+    Perturbation,
+    /// Every start moves the DMP's frame: the learnt shape is carried to the new start and goal
+    /// (the DMP's own generalisation, as in the paper).
+    Frame,
+}
+
+impl StartRule {
+    /// `"perturbation"` or `"frame"` (as serialised).
+    pub fn name(self) -> &'static str {
+        match self {
+            StartRule::Perturbation => "perturbation",
+            StartRule::Frame => "frame",
+        }
+    }
+}
+
 /// Validated settings of a [`TaskModel`]: the tiers' own params, each checked once by its own
 /// setters, plus what only the task has (the IOC's classes, starts, iterations and threads are
 /// turned into [`IocParams`] at fit time, when the classes are known).
@@ -86,9 +145,10 @@ pub const MAX_REFINE_ROUNDS: usize = 10;
 /// the paper used 4),
 /// `exclude_radius = 0` (no point left out), `soft_exclusion = false` (points within
 /// `exclude_radius` left out, not down-weighted), `n_samples = None` (the first demo's length),
-/// `seed = 0`, the DMP defaults of [`DmpParams::default`] but with the hybrid form
-/// [`Formulation::Hybrid`] (chosen from `benches/accuracy.py`: the 2002 form alone blows up when
-/// the demonstrated start and goal are level in a coordinate, the 2013 form distorts the sweep,
+/// `seed = 0`, `dmp = None` (the form the demos support best among [`CHOSEN_FORMS`], the hybrid
+/// form [`Formulation::Hybrid`] unless the demos show another generalising better: step 5 of the
+/// module docs; the hybrid form was chosen from `benches/accuracy.py`: the 2002 form alone blows
+/// up when the demonstrated start and goal are level in a coordinate, the 2013 form distorts the sweep,
 /// the invariant form does not stretch a coordinate to a moved goal), `refine_rounds = 2`, the
 /// MPC defaults of [`MpcParams::default`], `classes = None` (every class seen in the demos,
 /// sorted), IOC with `n_starts = 1`, `max_iter = 100` and the other defaults of
@@ -103,7 +163,8 @@ pub struct TaskParams {
     /// The mimic tier's settings (components, exclusion, common length, seed).
     nominal: NominalParams,
     seed: u64,
-    dmp: DmpParams,
+    /// `None`: the form the demos support best ([`TaskModel::fit`], step 5).
+    dmp: Option<DmpParams>,
     mpc: MpcParams,
     classes: Option<Vec<String>>,
     n_starts: usize,
@@ -123,7 +184,8 @@ struct TaskParamsRepr {
     soft_exclusion: bool,
     n_samples: Option<usize>,
     seed: u64,
-    dmp: DmpParams,
+    /// `null`: chosen from the demos (files written before the choice hold the form they used).
+    dmp: Option<DmpParams>,
     mpc: MpcParams,
     classes: Option<Vec<String>>,
     n_starts: usize,
@@ -177,7 +239,7 @@ impl Default for TaskParams {
         TaskParams {
             nominal: NominalParams::new(5).expect("5 components are valid"),
             seed: 0,
-            dmp: DmpParams::default().with_formulation(Formulation::Hybrid),
+            dmp: None,
             mpc: MpcParams::default(),
             classes: None,
             n_starts: 1,
@@ -228,9 +290,12 @@ impl TaskParams {
         self.nominal = self.nominal.with_seed(seed);
         self
     }
-    /// DMP settings ([`DmpParams::validate`]).
-    pub fn with_dmp(mut self, dmp: DmpParams) -> Result<Self> {
-        dmp.validate()?;
+    /// DMP settings ([`DmpParams::validate`]), or `None` for the form the demos support best
+    /// among [`CHOSEN_FORMS`] (with the DMP's other defaults; [`TaskModel::fit`], step 5).
+    pub fn with_dmp(mut self, dmp: Option<DmpParams>) -> Result<Self> {
+        if let Some(d) = &dmp {
+            d.validate()?;
+        }
         self.dmp = dmp;
         Ok(self)
     }
@@ -297,9 +362,9 @@ impl TaskParams {
     pub fn seed(&self) -> u64 {
         self.seed
     }
-    /// DMP settings.
-    pub fn dmp(&self) -> &DmpParams {
-        &self.dmp
+    /// DMP settings, if given (`None`: chosen from the demos).
+    pub fn dmp(&self) -> Option<&DmpParams> {
+        self.dmp.as_ref()
     }
     /// MPC settings.
     pub fn mpc(&self) -> &MpcParams {
@@ -351,6 +416,8 @@ pub struct TaskModel {
     pub report: IocReport,
     /// The orientation tier (full pose), when fitted on demos with orientations.
     pub pose: Option<PoseTier>,
+    /// How a new start carries the nominal ([`TaskModel::fit`], step 5).
+    pub start_rule: StartRule,
 }
 
 /// The progress callback shared by the IOC fits of every round (`None` without one).
@@ -464,6 +531,179 @@ fn classes_in(demos: &[Demo]) -> Vec<String> {
     c
 }
 
+/// [`TaskModel::generalisation_weight`] of a start offset `delta` under the GMR covariances `cov`.
+fn perturbation_weight(cov: &[DMatrix<f64>], delta: &[f64]) -> f64 {
+    let Some(s0) = cov.first() else {
+        return 1.0;
+    };
+    let p = delta.len();
+    if s0.nrows() != p || delta.iter().all(|d| *d == 0.0) {
+        return if delta.iter().all(|d| *d == 0.0) {
+            0.0
+        } else {
+            1.0
+        };
+    }
+    let eps = 1e-12 * s0.trace().max(0.0) + 1e-300;
+    let a = s0 + DMatrix::<f64>::identity(p, p) * eps;
+    let d = DVector::from_column_slice(delta);
+    let m2 = match a.cholesky() {
+        Some(c) => d.dot(&c.solve(&d)),
+        None => return 1.0,
+    };
+    if !m2.is_finite() {
+        return 1.0;
+    }
+    let (lo, hi) = PERTURBATION_RADII;
+    let u = ((m2.max(0.0).sqrt() - lo) / (hi - lo)).clamp(0.0, 1.0);
+    u * u * (3.0 - 2.0 * u)
+}
+
+/// The share of a start offset that moves the frame under `rule` (module docs).
+fn frame_weight(rule: StartRule, cov: &[DMatrix<f64>], delta: &[f64]) -> f64 {
+    match rule {
+        StartRule::Frame => 1.0,
+        StartRule::Perturbation => perturbation_weight(cov, delta),
+    }
+}
+
+/// The nominal `T x p` carried to `start` and `goal` by `dmp` under `rule` (see
+/// [`TaskModel::nominal_for`]; the points are checked by the caller).
+fn carried(
+    dmp: &Dmp,
+    rule: StartRule,
+    nominal: &DMatrix<f64>,
+    cov: &[DMatrix<f64>],
+    start: Option<&[f64]>,
+    goal: Option<&[f64]>,
+    cancel: crate::error::Cancel<'_>,
+) -> Result<DMatrix<f64>> {
+    let t = nominal.nrows();
+    let own_start: Vec<f64> = nominal.row(0).iter().cloned().collect();
+    let own_goal: Vec<f64> = nominal.row(t - 1).iter().cloned().collect();
+    let s = start.unwrap_or(&own_start);
+    let g = goal.unwrap_or(&own_goal);
+    let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12);
+    if same(s, &own_start) && same(g, &own_goal) {
+        return Ok(nominal.clone());
+    }
+    // The start's offset: under the perturbation rule the part within the demos' spread is a
+    // perturbation the DMP returns from, the rest moves the frame (module docs).
+    let delta: Vec<f64> = s.iter().zip(&own_start).map(|(a, b)| a - b).collect();
+    let w = frame_weight(rule, cov, &delta);
+    let anchor: Vec<f64> = own_start
+        .iter()
+        .zip(&delta)
+        .map(|(b, d)| b + w * d)
+        .collect();
+    let mut path = if same(&anchor, &own_start) && same(g, &own_goal) {
+        nominal.clone()
+    } else {
+        let spec = RolloutSpec {
+            start: Some(anchor),
+            goal: Some(g.to_vec()),
+            duration: Some(1.0),
+            n_steps: Some(t),
+            learnt_start_velocity: true,
+            ..RolloutSpec::default()
+        };
+        let tr = dmp.rollout_with_cancel(&spec, cancel)?;
+        DMatrix::from_row_slice(tr.n_steps, tr.dim, &tr.y)
+    };
+    if w < 1.0 {
+        let t_last = (path.nrows() - 1) as f64;
+        for k in 0..path.nrows() {
+            let e = offset_response(dmp.params(), k as f64 / t_last, 1.0);
+            for (j, d) in delta.iter().enumerate() {
+                path[(k, j)] += (1.0 - w) * d * e;
+            }
+        }
+        // the first sample is the requested start and the last the goal, to round-off
+        path.row_mut(0).copy_from_slice(s);
+    }
+    Ok(path)
+}
+
+/// Step 5 of [`TaskModel::fit`]: the DMP of `nominal` (unit duration) in each candidate form
+/// (the given one, or [`CHOSEN_FORMS`]), each with both start rules; every candidate carries the
+/// nominal to each demo's own first and last point, and its in-sample error is the mean squared
+/// distance to that demo, `e_i(c)`. The prior, the first form with [`StartRule::Perturbation`],
+/// stays unless a candidate has a paired t-statistic of `e_i(prior) - e_i(c)` above
+/// [`CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the prior's; of those, the one
+/// with the smallest mean wins (fewer than 3 demos: the prior).
+fn choose_generalisation(
+    demos: &[Demo],
+    nominal: &DMatrix<f64>,
+    cov: &[DMatrix<f64>],
+    params: &TaskParams,
+) -> Result<(Dmp, StartRule)> {
+    let (t, p) = nominal.shape();
+    let rows = nominal.transpose();
+    let forms: Vec<DmpParams> = match params.dmp() {
+        Some(d) => vec![d.clone()],
+        None => CHOSEN_FORMS
+            .iter()
+            .map(|f| DmpParams::default().with_formulation(*f))
+            .collect(),
+    };
+    let fit = |d: &DmpParams| Dmp::fit(d, rows.as_slice(), t, p, 1.0 / (t - 1) as f64, None, None);
+    let prior = fit(&forms[0])?;
+    if demos.len() < 3 {
+        return Ok((prior, StartRule::Perturbation));
+    }
+    let errors = |dmp: &Dmp, rule: StartRule| -> Result<Vec<f64>> {
+        demos
+            .iter()
+            .map(|d| {
+                let (first, last) = (d.points.row(0), d.points.row(d.points.nrows() - 1));
+                let (s, g): (Vec<f64>, Vec<f64>) = (
+                    first.iter().cloned().collect(),
+                    last.iter().cloned().collect(),
+                );
+                let path = carried(
+                    dmp,
+                    rule,
+                    nominal,
+                    cov,
+                    Some(&s),
+                    Some(&g),
+                    &crate::error::never,
+                )?;
+                crate::scores::mse(&path, &d.points)
+            })
+            .collect()
+    };
+    let base = errors(&prior, StartRule::Perturbation)?;
+    let n = base.len() as f64;
+    let base_mean = base.iter().sum::<f64>() / n;
+    let mut best: Option<(usize, StartRule, f64)> = None;
+    let mut fitted = vec![Some(prior)];
+    for (k, form) in forms.iter().enumerate() {
+        if k > 0 {
+            fitted.push(Some(fit(form)?));
+        }
+        let dmp = fitted[k].as_ref().expect("fitted above");
+        for rule in [StartRule::Perturbation, StartRule::Frame] {
+            if k == 0 && rule == StartRule::Perturbation {
+                continue;
+            }
+            let e = errors(dmp, rule)?;
+            let diff: Vec<f64> = base.iter().zip(&e).map(|(b, c)| b - c).collect();
+            let mean_d = diff.iter().sum::<f64>() / n;
+            let var = diff.iter().map(|d| (d - mean_d).powi(2)).sum::<f64>() / (n - 1.0);
+            let t_stat = mean_d / (var / n).sqrt().max(f64::MIN_POSITIVE);
+            let mean_e = e.iter().sum::<f64>() / n;
+            let wins = t_stat > CHOICE_T && mean_e < (1.0 - CHOICE_MARGIN) * base_mean;
+            if wins && best.is_none_or(|(_, _, m)| mean_e < m) {
+                best = Some((k, rule, mean_e));
+            }
+        }
+    }
+    let (k, rule) = best.map_or((0, StartRule::Perturbation), |(k, r, _)| (k, r));
+    let dmp = fitted.swap_remove(k).expect("fitted above");
+    Ok((dmp, rule))
+}
+
 impl TaskModel {
     /// Fits the three tiers to `demos` (see the module docs). `progress` is called after each
     /// IOC iteration (see [`crate::ioc::fit`]) of the first fit and of each refinement round's;
@@ -485,7 +725,7 @@ impl TaskModel {
         params: &TaskParams,
         progress: Option<Progress>,
     ) -> Result<TaskModel> {
-        let p = check_demos(demos)?;
+        check_demos(demos)?;
         if let Some(o) = orientations {
             crate::task_pose::check_orientations(demos, o)?;
         }
@@ -537,18 +777,9 @@ impl TaskModel {
             )?;
         }
 
-        // 4. Imitate: the DMP of the (refined) nominal path over a unit duration (`Dmp::fit`
-        //    reads the samples row-major: the column-major storage of the transpose).
-        let rows = mean.transpose();
-        let dmp = Dmp::fit(
-            &params.dmp,
-            rows.as_slice(),
-            t,
-            p,
-            1.0 / (t - 1) as f64,
-            None,
-            None,
-        )?;
+        // 4./5. Imitate: the DMP of the (refined) nominal path over a unit duration, in the form
+        //    and with the start rule the demos support best.
+        let (dmp, start_rule) = choose_generalisation(&ioc_demos, &mean, &nominal.cov, params)?;
         Ok(TaskModel {
             params: params.clone(),
             mixture: nominal.mixture,
@@ -558,6 +789,7 @@ impl TaskModel {
             reward,
             report,
             pose,
+            start_rule,
         })
     }
 
@@ -613,51 +845,28 @@ impl TaskModel {
         goal: Option<&[f64]>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<DMatrix<f64>> {
-        let own_start = self.start();
-        let own_goal = self.goal();
-        let s = start.unwrap_or(&own_start);
-        let g = goal.unwrap_or(&own_goal);
-        self.check_point("start", s)?;
-        self.check_point("goal", g)?;
-        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12);
-        if same(s, &own_start) && same(g, &own_goal) {
-            return Ok(self.nominal.clone());
+        if let Some(s) = start {
+            self.check_point("start", s)?;
         }
-        // The start's offset: the part within the demos' spread is a perturbation the DMP
-        // returns from, the rest moves the frame (module docs).
-        let delta: Vec<f64> = s.iter().zip(&own_start).map(|(a, b)| a - b).collect();
-        let w = self.generalisation_weight(&delta);
-        let anchor: Vec<f64> = own_start
-            .iter()
-            .zip(&delta)
-            .map(|(b, d)| b + w * d)
-            .collect();
-        let mut path = if same(&anchor, &own_start) && same(g, &own_goal) {
-            self.nominal.clone()
-        } else {
-            let spec = RolloutSpec {
-                start: Some(anchor),
-                goal: Some(g.to_vec()),
-                duration: Some(1.0),
-                n_steps: Some(self.n_samples()),
-                learnt_start_velocity: true,
-                ..RolloutSpec::default()
-            };
-            let tr = self.dmp.rollout_with_cancel(&spec, cancel)?;
-            DMatrix::from_row_slice(tr.n_steps, tr.dim, &tr.y)
-        };
-        if w < 1.0 {
-            let t_last = (path.nrows() - 1) as f64;
-            for k in 0..path.nrows() {
-                let e = offset_response(self.dmp.params(), k as f64 / t_last, 1.0);
-                for (j, d) in delta.iter().enumerate() {
-                    path[(k, j)] += (1.0 - w) * d * e;
-                }
-            }
-            // the first sample is the requested start and the last the goal, to round-off
-            path.row_mut(0).copy_from_slice(s);
+        if let Some(g) = goal {
+            self.check_point("goal", g)?;
         }
-        Ok(path)
+        carried(
+            &self.dmp,
+            self.start_rule,
+            &self.nominal,
+            &self.nominal_cov,
+            start,
+            goal,
+            cancel,
+        )
+    }
+
+    /// How much of a start offset `delta` moves the DMP's frame under the model's start rule: 1
+    /// for [`StartRule::Frame`], [`TaskModel::generalisation_weight`] for
+    /// [`StartRule::Perturbation`].
+    pub fn frame_weight(&self, delta: &[f64]) -> f64 {
+        frame_weight(self.start_rule, &self.nominal_cov, delta)
     }
 
     /// How much of a start offset `delta` moves the DMP's frame (1) rather than being a
@@ -668,30 +877,7 @@ impl TaskModel {
     /// start; a model learnt from one demo (or from demos with one start) has `S0 = 0`, so every
     /// offset moves the frame.
     pub fn generalisation_weight(&self, delta: &[f64]) -> f64 {
-        let Some(s0) = self.nominal_cov.first() else {
-            return 1.0;
-        };
-        let p = delta.len();
-        if s0.nrows() != p || delta.iter().all(|d| *d == 0.0) {
-            return if delta.iter().all(|d| *d == 0.0) {
-                0.0
-            } else {
-                1.0
-            };
-        }
-        let eps = 1e-12 * s0.trace().max(0.0) + 1e-300;
-        let a = s0 + DMatrix::<f64>::identity(p, p) * eps;
-        let d = DVector::from_column_slice(delta);
-        let m2 = match a.cholesky() {
-            Some(c) => d.dot(&c.solve(&d)),
-            None => return 1.0,
-        };
-        if !m2.is_finite() {
-            return 1.0;
-        }
-        let (lo, hi) = PERTURBATION_RADII;
-        let u = ((m2.max(0.0).sqrt() - lo) / (hi - lo)).clamp(0.0, 1.0);
-        u * u * (3.0 - 2.0 * u)
+        perturbation_weight(&self.nominal_cov, delta)
     }
 
     /// Checks that every obstacle has a learnt class and the model's dimension.

@@ -135,7 +135,7 @@ impl PoseTier {
             .chunks_exact(9)
             .map(|c| DMatrix::from_row_slice(3, 3, c))
             .collect();
-        let mut dmp = params.dmp().clone();
+        let mut dmp = params.dmp().cloned().unwrap_or_default();
         if !matches!(
             dmp.formulation(),
             Formulation::Plain | Formulation::Pastor2013

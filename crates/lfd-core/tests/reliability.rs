@@ -23,7 +23,12 @@ fn demos() -> Vec<Demo> {
 }
 
 fn model_json() -> String {
-    let params = TaskParams::default().with_max_iter(2).unwrap();
+    // a DMP given, so that the file's `params.dmp` holds settings to corrupt
+    let params = TaskParams::default()
+        .with_max_iter(2)
+        .unwrap()
+        .with_dmp(Some(lfd_core::dmp::DmpParams::default()))
+        .unwrap();
     let m = TaskModel::fit(&demos(), &params, None).unwrap();
     io::to_json(&m).unwrap()
 }

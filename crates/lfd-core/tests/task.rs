@@ -4,7 +4,7 @@ mod common;
 
 use lfd_core::io;
 use lfd_core::reward::Obstacle;
-use lfd_core::task::{Demo, TaskModel, TaskParams};
+use lfd_core::task::{Demo, StartRule, TaskModel, TaskParams};
 use lfd_core::LfdError;
 
 fn demos() -> Vec<Demo> {
@@ -287,4 +287,119 @@ fn obstacles_in_some_demos_only() {
     let s = m.score(&demos, None).unwrap();
     assert!(s.pr[..2].iter().all(|p| p.is_finite()));
     assert!(s.pr[2..].iter().all(|p| p.is_nan()));
+}
+
+/// The documented choice of step 5, re-derived from the public pieces: each candidate (form,
+/// start rule) carries the nominal to each demo's own first and last point; the prior (hybrid,
+/// perturbation) stays unless a candidate wins by a paired t-statistic above 2 and a mean at least
+/// 10% lower, and then the lowest mean wins.
+fn expected_choice(m: &TaskModel, demos: &[Demo]) -> (lfd_core::dmp::Formulation, StartRule) {
+    use lfd_core::dmp::{Dmp, DmpParams};
+    let t = m.nominal.nrows();
+    let rows = m.nominal.transpose();
+    let mut cands = vec![];
+    for f in lfd_core::task::CHOSEN_FORMS {
+        let dmp = Dmp::fit(
+            &DmpParams::default().with_formulation(f),
+            rows.as_slice(),
+            t,
+            2,
+            1.0 / (t - 1) as f64,
+            None,
+            None,
+        )
+        .unwrap();
+        for rule in [StartRule::Perturbation, StartRule::Frame] {
+            let c = TaskModel {
+                dmp: dmp.clone(),
+                start_rule: rule,
+                ..m.clone()
+            };
+            let e: Vec<f64> = demos
+                .iter()
+                .map(|d| {
+                    let s: Vec<f64> = d.points.row(0).iter().cloned().collect();
+                    let g: Vec<f64> = d.points.row(t - 1).iter().cloned().collect();
+                    let p = c.nominal_for(Some(&s), Some(&g)).unwrap();
+                    (&p - &d.points).norm_squared() / t as f64
+                })
+                .collect();
+            cands.push((f, rule, e));
+        }
+    }
+    let n = demos.len() as f64;
+    let base = cands[0].2.clone();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
+    let mut best = (cands[0].0, cands[0].1, f64::INFINITY);
+    for (f, r, e) in &cands[1..] {
+        let d: Vec<f64> = base.iter().zip(e).map(|(b, c)| b - c).collect();
+        let md = mean(&d);
+        let sd = (d.iter().map(|x| (x - md).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        if md / (sd / n.sqrt()) > 2.0 && mean(e) < 0.9 * mean(&base) && mean(e) < best.2 {
+            best = (*f, *r, mean(e));
+        }
+    }
+    (best.0, best.1)
+}
+
+/// Demos whose start offsets persist along the motion (decaying linearly to a common goal, as
+/// handwriting does) choose a start rule that moves the frame; demos that differ by noise only
+/// keep the prior. Both choices equal the documented rule re-derived above.
+#[test]
+fn the_demos_choose_the_form_and_the_start_rule() {
+    let persistent: Vec<Demo> = (0..6)
+        .map(|i| {
+            let off = [0.01 * (i as f64 - 2.5), 0.004 * ((i * 7 % 5) as f64 - 2.0)];
+            let pts = nalgebra::DMatrix::from_fn(100, 2, |k, c| {
+                let s = k as f64 / 99.0;
+                let base = if c == 0 {
+                    0.2 * s
+                } else {
+                    0.03 * (std::f64::consts::PI * s).sin()
+                };
+                base + off[c] * (1.0 - s)
+            });
+            Demo::new(pts, vec![])
+        })
+        .collect();
+    let noisy: Vec<Demo> = demos()
+        .into_iter()
+        .map(|d| Demo::new(d.points, vec![]))
+        .collect();
+    for (name, set, want_rule) in [
+        ("persistent", &persistent, Some(StartRule::Frame)),
+        ("noise", &noisy, None),
+    ] {
+        let m = TaskModel::fit(set, &TaskParams::default(), None).unwrap();
+        let (f, r) = expected_choice(&m, set);
+        assert_eq!(
+            (m.dmp.params().formulation(), m.start_rule),
+            (f, r),
+            "{name}"
+        );
+        if let Some(w) = want_rule {
+            assert_eq!(m.start_rule, w, "{name}");
+        }
+        // the file keeps the choice
+        let back = io::from_json(&io::to_json(&m).unwrap(), None).unwrap();
+        assert_eq!(back.start_rule, m.start_rule);
+    }
+    // a DMP given keeps its form; fewer than 3 demos keep the prior
+    let given = TaskParams::default()
+        .with_dmp(Some(
+            lfd_core::dmp::DmpParams::default()
+                .with_formulation(lfd_core::dmp::Formulation::Ijspeert2002),
+        ))
+        .unwrap();
+    let m = TaskModel::fit(&persistent, &given, None).unwrap();
+    assert_eq!(
+        m.dmp.params().formulation(),
+        lfd_core::dmp::Formulation::Ijspeert2002
+    );
+    let m = TaskModel::fit(&persistent[..2], &TaskParams::default(), None).unwrap();
+    assert_eq!(m.start_rule, StartRule::Perturbation);
+    assert_eq!(
+        m.dmp.params().formulation(),
+        lfd_core::dmp::Formulation::Hybrid
+    );
 }

@@ -39,7 +39,7 @@ fn task_fit(
     exclude_radius: f64,
     n_samples: Option<Int<usize>>,
     seed: Int<u64>,
-    dmp: PyRef<'_, crate::dmp::PyDmpParams>,
+    dmp: Option<PyRef<'_, crate::dmp::PyDmpParams>>,
     mpc: PyRef<'_, PyMpc>,
     classes: Option<Vec<String>>,
     n_starts: Int<usize>,
@@ -57,7 +57,7 @@ fn task_fit(
     let n_samples = opt_int(n_samples, "n_samples")?;
     let seed = seed.get("seed")?;
     let demos = demos_of(&demos);
-    let dmp_params = dmp.inner.clone();
+    let dmp_params = dmp.map(|d| d.inner.clone());
     let n_threads = opt_int(n_threads, "n_threads")?;
     let (n_starts, max_iter) = (n_starts.get("n_starts")?, max_iter.get("max_iter")?);
     let params = guard(|| {
@@ -134,6 +134,11 @@ impl PyTaskModel {
     /// Whether the model has the orientation tier (full pose).
     fn has_pose(&self) -> bool {
         self.inner.pose.is_some()
+    }
+
+    /// How a new start carries the nominal: "perturbation" or "frame" (chosen at fit time).
+    fn start_rule(&self) -> &'static str {
+        self.inner.start_rule.name()
     }
 
     /// The nominal orientation (T, 4), or None without the orientation tier.
