@@ -675,6 +675,8 @@ class TaskModelCore:
     def report(self) -> IocReport: ...  # of the fit, or as read from the model file
     def has_pose(self) -> bool: ...  # the orientation tier (fitted with orientations)
     def start_rule(self) -> str: ...  # "perturbation" or "frame" (chosen at fit time)
+    def offset_bound(self) -> float | None: ...  # the plans' offset bound (None: unbounded)
+    def hold_failure(self) -> str | None: ...  # why the reward cannot hold the path, if it cannot
     def pose_nominal(self) -> np.ndarray | None: ...  # (T, 4) unit quaternions
     def pose_nominal_cov(self) -> np.ndarray | None: ...  # (T, 3, 3), rad^2
     def reproduce_orientations(

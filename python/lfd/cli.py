@@ -406,6 +406,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         ) from None
     progress.close()
     seconds = time.perf_counter() - t0
+    if model.hold_failure_ is not None and not args.force:
+        raise ValueError(f"{model.hold_failure_}; no model written (--force writes it all the same)")
     model.save(args.output)
     rep = getattr(model, "report_", None) or {}
     if model.n_components == "auto":
@@ -834,6 +836,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--seed", type=_SEED, default=0, help="seed (default 0)")
     f.add_argument("--threads", type=_INT, default=None, help="threads (default: all cores)")
     f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.add_argument("--force", action="store_true",
+                   help="write the model even if its reward cannot hold the path near the nominal")
     f.set_defaults(func=_cmd_fit)
 
     r = sub.add_parser(

@@ -619,6 +619,9 @@ class TaskModel:
             "starts": np.array([d.points[0] for d in demos], dtype=float),
             "goals": np.array([d.points[-1] for d in demos], dtype=float),
         }
+        failure = self._core.hold_failure()
+        if failure is not None:
+            warnings.warn(failure, LfdWarning, stacklevel=2)
         return self
 
     def _fitted(self):
@@ -679,6 +682,32 @@ class TaskModel:
                              n_threads=self.n_threads)  # fmt: skip
         gm._set_fitted(mix, False, 0, -np.inf, [])  # as GaussianMixture.from_json: no EM was run here
         return gm
+
+    @property
+    def offset_bound_(self) -> Optional[float]:
+        r"""The largest offset of any plan from its (carried) nominal, per normal coordinate: twice
+        the largest distance of a training demo from the nominal plus 5% of the nominal's extent
+        (the demos' workspace; intersected with ``mpc``'s own ``d_bounds``; lag dynamics only).
+        None for a model file written before it (unbounded)."""
+        return self._fitted().offset_bound()
+
+    @property
+    def hold_failure_(self) -> Optional[str]:
+        """Why the learnt reward cannot hold the path near the nominal (an obstacle of a learnt
+        class on the nominal pushes the unbounded plan beyond :attr:`offset_bound_`), or None.
+        :meth:`fit` warns with it; ``lfd fit`` refuses such a model unless ``--force``."""
+        return self._fitted().hold_failure()
+
+    def _planning_mpc(self):
+        """``mpc`` with the offsets bounded by :attr:`offset_bound_` (the core's reproduce does
+        the same for its plans)."""
+        mpc, bound = self._mpc(), self._fitted().offset_bound()
+        if bound is None or mpc.A is not None:
+            return mpc
+        lo, hi = (-np.inf, np.inf) if mpc.d_bounds is None else mpc.d_bounds
+        lo = np.maximum(np.asarray(lo, dtype=float), -bound)
+        hi = np.minimum(np.asarray(hi, dtype=float), bound)
+        return MPC(**{**mpc.get_params(deep=False), "d_bounds": (lo.tolist(), hi.tolist())})
 
     @property
     def start_rule_(self) -> str:
@@ -1105,5 +1134,5 @@ class TaskModel:
             if n > 10_000_000:
                 raise ValueError(f"`dt` gives {n} samples over `duration`; at most 10 000 000")
             nominal = _core.resample(nominal, n)
-        return OnlinePlanner(nominal, self.reward_, self._mpc(), max_obstacles=max_obstacles,
+        return OnlinePlanner(nominal, self.reward_, self._planning_mpc(), max_obstacles=max_obstacles,
                              dt=step, phase_gain=phase_gain)  # fmt: skip

@@ -95,6 +95,12 @@ struct ModelFile {
     /// fit time: `"perturbation"`, their behaviour).
     #[serde(default)]
     start_rule: StartRule,
+    /// The plans' offset bound (absent from files written before it: unbounded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    offset_bound: Option<f64>,
+    /// Why the reward cannot hold the path near the nominal, if it cannot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    hold_failure: Option<String>,
     /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
     /// them out of the model and ignores them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -167,6 +173,8 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
         },
         report: model.report.clone(),
         start_rule: model.start_rule,
+        offset_bound: model.offset_bound,
+        hold_failure: model.hold_failure.clone(),
         pose: model.pose.as_ref().map(|t| PoseFile {
             nominal: rows(&t.nominal),
             nominal_cov: t.nominal_cov.as_ref().map(|c| c.iter().map(rows).collect()),
@@ -296,6 +304,15 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
         report: file.report,
         pose,
         start_rule: file.start_rule,
+        offset_bound: match file.offset_bound {
+            Some(b) if !(b.is_finite() && b > 0.0) => {
+                return Err(LfdError::Format(format!(
+                    "`offset_bound` must be positive and finite, got {b}"
+                )))
+            }
+            b => b,
+        },
+        hold_failure: file.hold_failure,
     })
 }
 

@@ -111,6 +111,16 @@ const CHOICE_T: f64 = 2.0;
 /// the best candidate's at 0.1-0.9 (docs/real-data.md).
 const CHOICE_MARGIN: f64 = 0.1;
 
+/// The offset bound of every plan ([`TaskModel::offset_bound`]) is this many times the largest
+/// distance of a training demo from the nominal...
+pub const WORKSPACE_FACTOR: f64 = 2.0;
+/// ... plus this share of the nominal's extent (so that demos without detours, all within noise
+/// of the nominal, still leave room to avoid an obstacle).
+pub const WORKSPACE_MARGIN: f64 = 0.05;
+/// Where [`TaskModel::fit`] places one obstacle of each learnt class on the nominal (normalised
+/// times) to check that the learnt reward holds the plan within the offset bound.
+const HOLD_PROBES: [f64; 3] = [0.25, 0.5, 0.75];
+
 /// How [`TaskModel::nominal_for`] carries the nominal to a start away from its own (chosen at
 /// fit time from the demos, [`TaskModel::fit`] step 5; model files written before the choice
 /// existed load as [`StartRule::Perturbation`], their behaviour).
@@ -418,6 +428,15 @@ pub struct TaskModel {
     pub pose: Option<PoseTier>,
     /// How a new start carries the nominal ([`TaskModel::fit`], step 5).
     pub start_rule: StartRule,
+    /// The largest offset of any plan from its nominal, per normal coordinate (`None`: model
+    /// files written before it, unbounded): [`WORKSPACE_FACTOR`] times the largest distance of a
+    /// training demo from the nominal plus [`WORKSPACE_MARGIN`] times the nominal's extent.
+    pub offset_bound: Option<f64>,
+    /// Why the learnt reward cannot hold the path near the nominal, if it cannot: an obstacle of
+    /// a learnt class placed on the nominal ([`HOLD_PROBES`]) pushes the unbounded plan beyond
+    /// `offset_bound` (the plans are then held at the bound; `lfd fit` refuses such a model
+    /// unless forced).
+    pub hold_failure: Option<String>,
 }
 
 /// The progress callback shared by the IOC fits of every round (`None` without one).
@@ -624,6 +643,68 @@ fn carried(
     Ok(path)
 }
 
+/// [`TaskModel::offset_bound`] of demos (resampled to the nominal's length) around `nominal`.
+fn workspace_bound(demos: &[Demo], nominal: &DMatrix<f64>) -> f64 {
+    let extent = (0..nominal.ncols())
+        .map(|c| nominal.column(c).max() - nominal.column(c).min())
+        .fold(0.0, f64::max);
+    let dev = demos
+        .iter()
+        .flat_map(|d| (0..d.points.nrows()).map(move |t| (d.points.row(t) - nominal.row(t)).norm()))
+        .fold(0.0, f64::max);
+    WORKSPACE_FACTOR * dev + WORKSPACE_MARGIN * extent
+}
+
+/// `mpc` with its offset bounds intersected with `+-bound` in every normal coordinate (the lag
+/// dynamics only: with user dynamics a boxed command does not box the offset, `mpc` as is).
+fn bounded(mpc: &MpcParams, bound: Option<f64>) -> Result<MpcParams> {
+    let Some(b) = bound else {
+        return Ok(mpc.clone());
+    };
+    if !matches!(mpc.dynamics(), crate::mpc::Dynamics::Lag(_)) || !(b > 0.0) {
+        return Ok(mpc.clone());
+    }
+    let (lo, hi) = match mpc.d_bounds() {
+        None => (vec![-b], vec![b]),
+        Some((lo, hi)) => (
+            lo.iter().map(|v| v.max(-b)).collect(),
+            hi.iter().map(|v| v.min(b)).collect(),
+        ),
+    };
+    mpc.clone().with_d_bounds(Some((lo, hi)))
+}
+
+/// Step 6 of [`TaskModel::fit`]: one obstacle of each learnt class on the nominal at each of
+/// [`HOLD_PROBES`]; the message if an unbounded plan leaves `bound` of the nominal.
+fn hold_check(
+    nominal: &DMatrix<f64>,
+    reward: &Reward,
+    mpc: &MpcParams,
+    bound: f64,
+) -> Result<Option<String>> {
+    let t = nominal.nrows();
+    for class in reward.classes() {
+        for s in HOLD_PROBES {
+            let k = ((t - 1) as f64 * s).round() as usize;
+            let o = Obstacle::new(nominal.row(k).iter().cloned().collect(), class.clone());
+            let plan = crate::mpc::plan(nominal, &[o], reward, mpc)?;
+            let worst = (0..t)
+                .map(|i| (plan.path.row(i) - nominal.row(i)).norm())
+                .fold(0.0, f64::max);
+            if !(worst <= bound) {
+                return Ok(Some(format!(
+                    "the learnt reward does not hold the path near the nominal: an obstacle of \
+                     class {class:?} on the nominal at t = {s} pushes the plan {worst:.3e} from it, \
+                     beyond the demos' workspace bound {bound:.3e} (plans are held at the bound; \
+                     the reward's Q may be undetermined: more demos, or demos with obstacles of \
+                     that class near the path)"
+                )));
+            }
+        }
+    }
+    Ok(None)
+}
+
 /// Step 5 of [`TaskModel::fit`]: the DMP of `nominal` (unit duration) in each candidate form
 /// (the given one, or [`CHOSEN_FORMS`]), each with both start rules; every candidate carries the
 /// nominal to each demo's own first and last point, and its in-sample error is the mean squared
@@ -780,6 +861,10 @@ impl TaskModel {
         // 4./5. Imitate: the DMP of the (refined) nominal path over a unit duration, in the form
         //    and with the start rule the demos support best.
         let (dmp, start_rule) = choose_generalisation(&ioc_demos, &mean, &nominal.cov, params)?;
+
+        // 6. The workspace: the offset bound of every plan, and whether the reward holds within it.
+        let offset_bound = workspace_bound(&ioc_demos, &mean);
+        let hold_failure = hold_check(&mean, &reward, &params.mpc, offset_bound)?;
         Ok(TaskModel {
             params: params.clone(),
             mixture: nominal.mixture,
@@ -790,6 +875,8 @@ impl TaskModel {
             report,
             pose,
             start_rule,
+            offset_bound: Some(offset_bound),
+            hold_failure,
         })
     }
 
@@ -880,6 +967,12 @@ impl TaskModel {
         perturbation_weight(&self.nominal_cov, delta)
     }
 
+    /// The MPC settings the model plans with: its own, with the offsets bounded by
+    /// [`TaskModel::offset_bound`] (intersected with the settings' own bounds; lag dynamics).
+    pub fn planning_mpc(&self) -> Result<MpcParams> {
+        bounded(&self.params.mpc, self.offset_bound)
+    }
+
     /// Checks that every obstacle has a learnt class and the model's dimension.
     fn check_obstacles(&self, name: &str, obstacles: &[Obstacle]) -> Result<()> {
         for o in obstacles {
@@ -918,7 +1011,8 @@ impl TaskModel {
     ) -> Result<Plan> {
         self.check_obstacles("obstacles", obstacles)?;
         let nominal = self.nominal_for_with_cancel(start, goal, cancel)?;
-        crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &self.params.mpc, cancel)
+        let mpc = self.planning_mpc()?;
+        crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &mpc, cancel)
     }
 
     /// The orientations in step with [`TaskModel::reproduce`]'s `T` planned points: the nominal

@@ -136,6 +136,16 @@ impl PyTaskModel {
         self.inner.pose.is_some()
     }
 
+    /// The plans' offset bound (None: a model file written before it, unbounded).
+    fn offset_bound(&self) -> Option<f64> {
+        self.inner.offset_bound
+    }
+
+    /// Why the learnt reward cannot hold the path near the nominal, if it cannot.
+    fn hold_failure(&self) -> Option<String> {
+        self.inner.hold_failure.clone()
+    }
+
     /// How a new start carries the nominal: "perturbation" or "frame" (chosen at fit time).
     fn start_rule(&self) -> &'static str {
         self.inner.start_rule.name()
