@@ -287,9 +287,10 @@ def test_model_python_section_must_agree_with_params(model_json):
     d["python"]["mpc"]["horizon"] = 3
     with pytest.raises(ValueError, match=r"disagrees with 'params' at mpc\.horizon \(3 != 10\)"):
         lfd.TaskModel.from_json(json.dumps(d))
+    # the default dmp (None: chosen from the demos) against a DMP given in the python section
     d = json.loads(model_json)
-    d["python"]["dmp"]["params"]["n_basis"] = 7
-    with pytest.raises(ValueError, match="disagrees with 'params' at dmp.n_basis"):
+    d["python"]["dmp"] = lfd.DMP(n_basis=7).to_dict()
+    with pytest.raises(ValueError, match="disagrees with 'params' at dmp"):
         lfd.TaskModel.from_json(json.dumps(d))
     # without the python section the settings are the core's, not the defaults
     d = json.loads(model_json)
@@ -297,7 +298,8 @@ def test_model_python_section_must_agree_with_params(model_json):
     py.pop("coverage", None), py.pop("bic", None)  # fitted state, not settings
     m = lfd.TaskModel.from_json(json.dumps(d))
     got = m.get_params(deep=False)
-    assert {**got, "dmp": got["dmp"].to_dict(), "mpc": got["mpc"].to_dict()} == {**py, "dmp": m.dmp.to_dict()}
+    assert got["dmp"] is None and py["dmp"] is None
+    assert {**got, "mpc": got["mpc"].to_dict()} == py
     assert m.max_iter == 2 and m.exclude_radius == 0.04
 
 
@@ -319,7 +321,7 @@ def test_model_file_wrong_types_are_value_errors(tmp_path, model_json, key, valu
     [("mpc", "horizon", 0, "`horizon`"), ("mpc", "tol", -1.0, "`tol`"),
      ("mpc", "d_bounds", [[0.02], [-0.02]], "`d_bounds`"), ("mpc", "dynamics", {"Lag": 1.0}, "`lag`"),
      ("mpc", "max_iter", 0, "`max_iter`"), (None, "n_components", 0, "`n_components`"),
-     ("dmp", "n_basis", 0, "`n_basis`")],
+     ("fitted dmp", "n_basis", 0, "`n_basis`")],
 )  # fmt: skip
 @pytest.mark.parametrize("with_python_section", [True, False])
 def test_model_file_params_are_validated_on_load(tmp_path, capsys, model_json, section, key, value, needle,
@@ -327,12 +329,15 @@ def test_model_file_params_are_validated_on_load(tmp_path, capsys, model_json, s
     # these settings made the planner panic (horizon 0, tol < 0, d_min > d_max) when a model file
     # was edited: loading now builds them through the same checks as the constructors
     d = json.loads(model_json)
-    (d["params"] if section is None else d["params"][section])[key] = value
+    if section == "fitted dmp":  # the model's DMP (the settings' dmp is null: chosen at fit time)
+        d["dmp"]["params"][key] = value
+    else:
+        (d["params"] if section is None else d["params"][section])[key] = value
     if not with_python_section:
         del d["python"]
     p = tmp_path / "edited.json"
     p.write_text(json.dumps(d))
-    with pytest.raises(ValueError, match=f"edited.json: model format: corrupted .*{needle}"):
+    with pytest.raises(ValueError, match=f"edited.json: model format: .*{needle}"):
         lfd.TaskModel.load(p)
     assert main(["reproduce", str(p)]) == 1
     err = capsys.readouterr().err

@@ -1,6 +1,6 @@
 """A model that cannot send a robot away (issue 23): every plan stays within the demos' workspace.
 
-``offset_bound_`` is twice the largest distance of a training demo from the nominal plus 5% of the
+``offset_bound_`` is twice the largest distance of a training demo from the nominal plus a quarter of the
 nominal's extent (recomputed here in numpy); every plan's offset from its nominal stays within it
 per normal coordinate, whatever the obstacles. A reward that cannot hold the path near the
 nominal (the real case: dVRK needle trials fitted with a far-away marker, the only way to fit
@@ -42,7 +42,7 @@ def test_offset_bound_is_the_documented_formula_and_holds_every_plan(name):
     m = lfd.TaskModel(mpc=sc.mpc, max_iter=20, n_threads=1).fit(sc.train)
     t = m.nominal_.shape[0]
     dev = max(np.linalg.norm(_resampled(d.points, t) - m.nominal_, axis=1).max() for d in sc.train)
-    want = 2.0 * dev + 0.05 * np.ptp(m.nominal_, axis=0).max()
+    want = 2.0 * dev + 0.25 * np.ptp(m.nominal_, axis=0).max()
     np.testing.assert_allclose(m.offset_bound_, want, rtol=1e-12)
     assert m.hold_failure_ is None
     # markers right on the nominal, at many places: the plans' offsets stay within the bound

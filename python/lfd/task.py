@@ -686,7 +686,7 @@ class TaskModel:
     @property
     def offset_bound_(self) -> Optional[float]:
         r"""The largest offset of any plan from its (carried) nominal, per normal coordinate: twice
-        the largest distance of a training demo from the nominal plus 5% of the nominal's extent
+        the largest distance of a training demo from the nominal plus a quarter of the nominal's extent
         (the demos' workspace; intersected with ``mpc``'s own ``d_bounds``; lag dynamics only).
         None for a model file written before it (unbounded)."""
         return self._fitted().offset_bound()

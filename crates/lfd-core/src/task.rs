@@ -115,8 +115,10 @@ const CHOICE_MARGIN: f64 = 0.1;
 /// distance of a training demo from the nominal...
 pub const WORKSPACE_FACTOR: f64 = 2.0;
 /// ... plus this share of the nominal's extent (so that demos without detours, all within noise
-/// of the nominal, still leave room to avoid an obstacle).
-pub const WORKSPACE_MARGIN: f64 = 0.05;
+/// of the nominal, still leave room to avoid an obstacle: a single corridor demo detours 17 mm
+/// around a marker on its path, a quarter of its 260 mm extent is 65 mm; a reward that cannot
+/// hold the path sends plans metres away).
+pub const WORKSPACE_MARGIN: f64 = 0.25;
 /// Where [`TaskModel::fit`] places one obstacle of each learnt class on the nominal (normalised
 /// times) to check that the learnt reward holds the plan within the offset bound.
 const HOLD_PROBES: [f64; 3] = [0.25, 0.5, 0.75];
