@@ -31,6 +31,7 @@ pub use emulate::online;
 pub use emulate::{frame, ioc, mpc, reward};
 
 pub mod io;
+pub mod limits;
 pub mod scores;
 pub mod task;
 pub mod task_pose;
