@@ -57,7 +57,13 @@ def test_task_model_online_static_is_reproduce(corridor_model):
     ref = model.reproduce(start, goal, [lfd.Obstacle(marker, "marker")])
     op = model.online(start, goal)
     assert op.n_samples == ref.shape[0]
-    np.testing.assert_allclose(_run(op, np.array([marker])), ref, rtol=0, atol=1e-9)
+    # the default limits (the demos' peaks x 1.5) do not bind along the path: the same path; the
+    # path ends moving, faster than the limits stop in one tick, so the command brakes past the
+    # goal and returns to it in a few more ticks
+    got = _run(op, np.array([marker]))
+    np.testing.assert_allclose(got[: ref.shape[0]], ref, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(got[-1], ref[-1])
+    assert op.ticks == got.shape[0] - 1 <= ref.shape[0] + 5
     # a 1 kHz control period over 2 s: 2001 samples, along the same carried nominal
     fast = model.online(start, goal, duration=2.0, dt=0.001)
     assert fast.n_samples == 2001
@@ -201,7 +207,7 @@ def test_cli_simulate_writes_the_online_path_and_a_gif(corridor_model, tmp_path,
     p0, v = np.array([[0.13, -0.06]]), np.array([[0.0, 0.05]])
     ref = [op.position]
     while not op.done:
-        ref.append(op.step(p0 + v * (op.sample * dt), v, classes=["marker"]))
+        ref.append(op.step(p0 + v * (op.ticks * dt), v, classes=["marker"]))
     np.testing.assert_allclose(got[:, 1:], np.array(ref), rtol=0, atol=1e-15)
     np.testing.assert_allclose(got[:, 0], np.arange(len(ref)) * dt, rtol=1e-12)
     assert "smallest distance" in capsys.readouterr().out

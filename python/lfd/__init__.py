@@ -18,6 +18,7 @@ from . import gmm as _gmm  # noqa: I001
 # needs matplotlib and is imported on demand).
 from . import io, metrics, model_selection, paper  # noqa: F401
 from . import ioc as _ioc
+from . import limits as _limits
 from . import mpc as _mpc
 from . import online as _online
 from . import task as _task
@@ -28,6 +29,7 @@ from .dmp import *  # noqa: F403
 from .errors import ConvergenceError, LfdError, LfdWarning, LinAlgError, NotFittedError
 from .gmm import *  # noqa: F403
 from .ioc import *  # noqa: F403
+from .limits import *  # noqa: F403
 from .mpc import *  # noqa: F403
 from .online import *  # noqa: F403
 from .task import *  # noqa: F403
@@ -54,6 +56,7 @@ __all__ = [
     *_dmp.__all__,
     *_mpc.__all__,
     *_ioc.__all__,
+    *_limits.__all__,
     *_online.__all__,
     *_task.__all__,
     *_pose.__all__,

@@ -16,7 +16,8 @@ Commands
     the command line gives none.
 ``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o CSV [--duration D] [--plot PNG]``
     Plan the task for a new start, goal and obstacles; write the path as CSV (with ``--duration``
-    a time column, velocities and accelerations too). A model fitted on demos with orientations
+    a time column, velocities and accelerations too, the timing stretched when needed to meet
+    ``--max-speed`` / ``--max-accel``, default the demos' peaks at that duration times 1.5). A model fitted on demos with orientations
     (full pose, docs/pose.md) adds the columns ``qw,qx,qy,qz`` (unit quaternions, sign-continuous,
     in step with the points; with ``--duration`` after the accelerations, followed by the angular
     velocities ``wx,wy,wz``), carried to ``--start-orientation`` / ``--goal-orientation W,X,Y,Z``
@@ -542,6 +543,22 @@ def _duration_arg(text: str) -> float:
     return d
 
 
+def _limit_arg(option: str):
+    """The parser of a speed or acceleration limit (finite, > 0) for ``option``."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (np.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+        return v
+
+    parse.__name__ = option
+    return parse
+
+
 def _views(dim: int) -> list:
     """The 2-D views drawn of a task: (x, y), and (x, z) too in 3-D."""
     return [(0, 1)] if dim == 2 else [(0, 1), (0, 2)]
@@ -563,7 +580,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         )
     if args.plot is not None:
         plt = _need_plt("--plot")
-    result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration)
+    if args.duration is None and (args.max_speed is not None or args.max_accel is not None):
+        raise ValueError(f"{'--max-speed' if args.max_speed is not None else '--max-accel'} needs --duration")
+    result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration,
+                             max_speed=args.max_speed, max_accel=args.max_accel)  # fmt: skip
     names = list("xyz"[:dim])
     if args.duration is None:
         path = np.asarray(result, dtype=float)
@@ -578,7 +598,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         if args.duration is None:
             columns.append(model.reproduce_orientations(so, go))
         else:
-            rot = model.reproduce_orientations(so, go, duration=args.duration)
+            rot = model.reproduce_orientations(so, go, duration=float(result.t[-1]))
             columns += [rot.q, rot.omega]
             header += ["wx", "wy", "wz"]
     _write_csv(args.output, np.column_stack(columns), ",".join(header))
@@ -586,7 +606,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.output != "-":
         what = f"path of {path.shape[0]} points"
         if args.duration is not None:
-            what = f"trajectory of {path.shape[0]} points over {args.duration:g} s"
+            what = f"trajectory of {path.shape[0]} points over {float(result.t[-1]):g} s"
         print(f"{what} written to {args.output}", file=info)
     if args.plot is not None:
         s = model.start_ if start is None else start
@@ -714,17 +734,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if gif:
         _need_plt("lfd simulate -o GIF")
     duration = 1.0 if args.duration is None else args.duration
-    op = model.online(start, goal, duration=duration, dt=args.dt, max_obstacles=max(len(obstacles), 1))
+    op = model.online(start, goal, duration=duration, dt=args.dt, max_obstacles=max(len(obstacles), 1),
+                      max_speed=args.max_speed, max_accel=args.max_accel)  # fmt: skip
     dt = duration / (op.n_samples - 1)
     p0 = np.array([o.position for o in obstacles], dtype=float).reshape(len(obstacles), dim)
     classes = [o.cls for o in obstacles]
     path, where = [op.position], [p0.copy()]
     while not op.done:
-        now = np.ascontiguousarray(p0 + vel * (op.sample * dt))
+        now = np.ascontiguousarray(p0 + vel * (op.ticks * dt))
         path.append(op.step(now, vel, classes=classes))
-        where.append(p0 + vel * (op.sample * dt))
+        where.append(p0 + vel * (op.ticks * dt))
     path, where = np.array(path), np.array(where)
     info = sys.stderr if args.output == "-" else sys.stdout
+    fastest = float(np.max(np.linalg.norm(np.diff(path, axis=0), axis=1))) / dt if len(path) > 1 else 0.0
+    print(f"limits: max speed {op.limits.max_speed:.4g}/s, max accel {op.limits.max_accel:.4g}/s^2; "
+          f"fastest tick {fastest:.4g}/s", file=info)  # fmt: skip
     if len(obstacles):
         clear = float(np.min(np.linalg.norm(path[:, None, :] - where, axis=2)))
         print(f"{path.shape[0]} ticks of {dt * 1e3:.3g} ms; smallest distance to an obstacle {clear:.4g}",
@@ -859,6 +883,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="D",
         help="seconds the motion takes: the CSV gets columns t, positions, velocities, accelerations",
     )
+    r.add_argument("--max-speed", type=_limit_arg("--max-speed"), default=None, metavar="V",
+                   help="with --duration: the largest speed (units/s; default: the demos' peak at D x 1.5)")
+    r.add_argument("--max-accel", type=_limit_arg("--max-accel"), default=None, metavar="A",
+                   help="with --duration: the largest acceleration (units/s^2; default: the demos' x 1.5)")
     r.add_argument("--start-orientation", metavar="W,X,Y,Z",
                    help="start orientation, a unit quaternion (pose models; default: the model's)")
     r.add_argument("--goal-orientation", metavar="W,X,Y,Z",
@@ -898,6 +926,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="seconds the motion takes (default 1)")
     sim.add_argument("--dt", type=_duration_arg, default=None, metavar="DT",
                      help="control period in seconds (default: the model's samples)")
+    sim.add_argument("--max-speed", type=_limit_arg("--max-speed"), default=None, metavar="V",
+                     help="the largest commanded speed (units/s; default: the demos' peak at D x 1.5)")
+    sim.add_argument("--max-accel", type=_limit_arg("--max-accel"), default=None, metavar="A",
+                     help="the largest commanded acceleration (units/s^2; default: the demos' x 1.5)")
     sim.add_argument("-o", "--output", default="-", metavar="PATH.csv|RUN.gif",
                      help="CSV file (default: stdout) or a GIF animation")
     sim.set_defaults(func=_cmd_simulate)  # fmt: skip

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _check, _core
+from .limits import _given
 from .mpc import MPC, Reward, _mpc, _reward
 from .reward import _path
 
@@ -39,17 +40,41 @@ class OnlinePlanner:
         Time between samples (ticks); it scales the obstacles' velocities.
     phase_gain : float, default 1e4
         Phase-stopping gain :math:`\alpha_{err}` (per squared length unit; 0: no phase stopping).
+    max_speed, max_accel : float, optional
+        Limits on the commands, :math:`v_{max}` in path units per second (m/s) and :math:`a_{max}`
+        per second squared, finite and > 0; both or neither (default: the MPC's commands as they
+        are; :meth:`lfd.TaskModel.online` gives the demos' limits). Each tick's command
+        :math:`y_{t+1}` goes through a rate limiter after the MPC step: with :math:`S = v_{max}\,dt`,
+        :math:`h = a_{max}\,dt^2`, the previous step :math:`w = y_t - y_{t-1}` (0 at the start:
+        the actor starts at rest), the MPC's step :math:`f = r_{t+1} - r_t` and lag
+        :math:`g = r_t - y_t`,
+
+        .. math::
+
+            c = g \min(1, \sigma(\lVert g\rVert) / \lVert g\rVert), \quad
+            \sigma(e) = \tfrac{h}{2}\left(\sqrt{1 + 8 e / h} - 1\right), \quad s^* = f + c
+
+        then :math:`s^*` is moved towards :math:`w` until :math:`\lVert s - w\rVert \le h` and
+        :math:`\lVert s\rVert \le S`, and :math:`y_{t+1} = y_t + s` (:math:`= r_{t+1}` when no
+        limit acted). :math:`\sigma(e)` is the step from which braking by :math:`h` per tick
+        stops within :math:`e`, so the command catches up with the MPC over the next ticks and
+        brakes onto the goal. So :math:`\lVert y_{t+1} - y_t\rVert \le v_{max}\,dt` and
+        :math:`\lVert (y_{t+1} - y_t) - (y_t - y_{t-1})\rVert \le a_{max}\,dt^2` at every tick.
 
     Attributes
     ----------
     done : bool
-        Whether the last sample has been reached.
+        Whether the last sample has been reached (with limits: and the command has settled there,
+        at rest; a limited run takes a few more ticks than samples).
     sample : int
         The current sample index.
+    ticks : int
+        Ticks (calls of :meth:`step`) since the start or the last :meth:`reset`.
+    limits : lfd.Limits or None
     phase : float
         The phase :math:`\sigma` in samples.
     position : ndarray (p,)
-        The commanded position at the current sample.
+        The commanded position at the current sample (with limits: the limited command).
 
     Examples
     --------
@@ -64,10 +89,11 @@ class OnlinePlanner:
     """
 
     def __init__(self, nominal, reward: Reward, mpc: MPC | None = None, max_obstacles: int = 16,
-                 dt: float = 1.0, phase_gain: float = 1e4):  # fmt: skip
+                 dt: float = 1.0, phase_gain: float = 1e4, max_speed=None, max_accel=None):  # fmt: skip
         reward = _reward(reward)
         mpc = _mpc(mpc)
         nom = _path(nominal, "nominal", reward.dim)
+        self.limits = _given(max_speed, max_accel, None)
         self._inner = _core.OnlinePlanner(
             nom,
             reward._core_reward(),
@@ -75,6 +101,7 @@ class OnlinePlanner:
             _check.integer("max_obstacles", max_obstacles, None),
             _check.real("dt", dt, finite=False),
             _check.real("phase_gain", phase_gain, finite=False),
+            None if self.limits is None else self.limits._inner,
         )
 
     def step(self, obstacles, velocities=None, actual=None, classes=None, trajectory=None) -> np.ndarray:
@@ -99,7 +126,8 @@ class OnlinePlanner:
         -------
         ndarray (p,)
             The commanded position: the next sample's after an MPC step, the current one's when
-            the tick held (phase stopping) or the path is done.
+            the tick held (phase stopping) or the path is done; with limits, the rate limiter's
+            command towards it.
 
         Raises
         ------
@@ -125,6 +153,10 @@ class OnlinePlanner:
         return self._inner.sample
 
     @property
+    def ticks(self) -> int:
+        return self._inner.ticks
+
+    @property
     def phase(self) -> float:
         return self._inner.phase
 
@@ -138,4 +170,5 @@ class OnlinePlanner:
         return self._inner.n_samples
 
     def __repr__(self) -> str:
-        return f"OnlinePlanner(sample={self.sample} of {self.n_samples - 1}, done={self.done})"
+        lim = "" if self.limits is None else f", {self.limits!r}"
+        return f"OnlinePlanner(sample={self.sample} of {self.n_samples - 1}, done={self.done}{lim})"

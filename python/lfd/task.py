@@ -17,6 +17,8 @@ from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture
 from .io import parse_json
 from .ioc import IOCReport
+from .limits import MARGIN as _MARGIN
+from .limits import Limits, _given, demo_peaks
 from .mpc import MPC, Plan, Reward
 
 __all__ = ["TaskModel", "Trajectory", "OrientationTrajectory", "select_n_components", "AUTO_COMPONENTS"]
@@ -462,6 +464,7 @@ class TaskModel:
         self.refine_rounds = refine_rounds
         self._core = None
         self._coverage = None
+        self._peaks = None
 
     # ---- scikit-learn's estimator contract --------------------------------------------------
 
@@ -619,6 +622,11 @@ class TaskModel:
             "starts": np.array([d.points[0] for d in demos], dtype=float),
             "goals": np.array([d.points[-1] for d in demos], dtype=float),
         }
+        # the demos' largest speed and acceleration per unit duration: the default limits
+        try:
+            self._peaks = demo_peaks(demos)
+        except ValueError:  # demos that stand still: limits_for falls back to the nominal's
+            self._peaks = None
         return self
 
     def _fitted(self):
@@ -771,6 +779,8 @@ class TaskModel:
         obstacles: Sequence[Obstacle] = (),
         return_plan: bool = False,
         duration=None,
+        max_speed=None,
+        max_accel=None,
     ):
         """Plan the task from ``start`` to ``goal`` around ``obstacles``.
 
@@ -790,7 +800,20 @@ class TaskModel:
             xdd)``: the planned path at the times :math:`t_j = j D / (T - 1)` (the DMP's
             timing, learnt over a unit duration, scaled to ``D``) with its velocities and
             accelerations by finite differences, so that velocities scale as :math:`1/D` and
-            accelerations as :math:`1/D^2`. Not with ``return_plan``.
+            accelerations as :math:`1/D^2`. Not with ``return_plan``. The timing meets the speed
+            and acceleration limits (below): when the path at ``D`` would exceed them, the
+            duration is stretched uniformly to the smallest :math:`D'` meeting both,
+
+            .. math:: D' = \max\left(D,\; D\,\frac{v_{path}(D)}{v_{max}},\;
+                      D\sqrt{\frac{a_{path}(D)}{a_{max}}}\right)
+
+            (:math:`v_{path}(D)`, :math:`a_{path}(D)` the largest norms of ``xd`` and ``xdd``
+            at ``D``), with an :class:`lfd.LfdWarning`; ``t`` then ends at :math:`D'` and the
+            geometry ``x`` is the same.
+        max_speed, max_accel : float, optional
+            With ``duration``: the limits :math:`v_{max}` (path units per second, m/s) and
+            :math:`a_{max}` (per second squared), finite and > 0. Default: :meth:`limits_for`
+            ``(D)``, the demos' own largest speed and acceleration at ``D`` times 1.5.
 
         Returns
         -------
@@ -803,7 +826,8 @@ class TaskModel:
             ``COVERAGE_SPREAD = 3`` times the demos' spread (their largest distance from that
             mean) plus ``COVERAGE_EXTENT = 0.25`` times the nominal's extent (its largest
             coordinate range); and when the path's last sample is farther from the goal than
-            ``GOAL_TOLERANCE = 0.001`` of the path's extent.
+            ``GOAL_TOLERANCE = 0.001`` of the path's extent; and when the duration is stretched
+            to meet the limits.
         """
         core = self._fitted()
         p = core.dim()
@@ -811,14 +835,59 @@ class TaskModel:
             duration = _duration(duration)
             if return_plan:
                 raise ValueError("give `duration` or `return_plan`, not both")
+            limits = _given(max_speed, max_accel, self.limits_for(duration))
+        elif max_speed is not None or max_accel is not None:
+            raise ValueError(f"`{'max_speed' if max_speed is not None else 'max_accel'}` limits a timed "
+                             "reproduction: give `duration` too")  # fmt: skip
         pos, cls = _obstacle_arrays(obstacles, "obstacles", p)
         s, g = _point(start, "start"), _point(goal, "goal")
         plan = core.reproduce(s, g, pos, cls)
         path = plan.path
         self._check_request([s], [g], [path])
         if duration is not None:
-            return timed(path, duration)
+            return self._timed_within(path, duration, limits)
         return Plan._from_core(plan) if return_plan else path
+
+    def _timed_within(self, path, duration: float, limits: Limits) -> Trajectory:
+        """``timed(path, D')``, ``D'`` the smallest duration >= ``duration`` meeting ``limits``."""
+        stretched = _core.limited_duration(path, duration, limits._inner)
+        if stretched > duration:
+            v, a = _core.path_peaks(path, duration)
+            warnings.warn(
+                f"the path in {duration:g} s would reach {v:.4g}/s and {a:.4g}/s^2, beyond the limits "
+                f"max_speed={limits.max_speed:.4g}, max_accel={limits.max_accel:.4g}: stretched to "
+                f"{stretched:.6g} s",
+                LfdWarning,
+                stacklevel=3,
+            )
+        return timed(path, stretched)
+
+    def limits_for(self, duration: float = 1.0) -> Limits:
+        r"""The default speed and acceleration limits of the task run in ``duration`` seconds.
+
+        .. math:: v_{max}(D) = m\,\frac{v_1}{D}, \qquad a_{max}(D) = m\,\frac{a_1}{D^2},
+                  \qquad m = 1.5
+
+        with :math:`v_1 = \max_{d, j} \lVert\dot x_{d,j}\rVert`, :math:`a_1 = \max_{d, j}
+        \lVert\ddot x_{d,j}\rVert` the demos' largest speed and acceleration over the unit
+        duration the model learns in (each demo's points equally spaced over :math:`t \in [0, 1]`,
+        the finite differences of :class:`Trajectory`): the demonstrator's own peaks had the
+        demos taken ``D`` seconds, with a 50 % margin for new starts, goals and detours. Models
+        read from files written before the limits (no ``"peaks"``) take the nominal path's peaks.
+
+        Parameters
+        ----------
+        duration : float, default 1
+            Seconds the motion takes (:meth:`reproduce`'s and :meth:`online`'s ``duration``).
+
+        Returns
+        -------
+        lfd.Limits
+        """
+        core = self._fitted()
+        d = _check.real("duration", duration, 0.0, lo_open=True)
+        peaks = self._peaks if self._peaks is not None else _core.path_peaks(core.nominal(), 1.0)
+        return Limits(_MARGIN * peaks[0] / d, _MARGIN * peaks[1] / (d * d))
 
     def reproduce_pose(
         self, start=None, goal=None, obstacles: Sequence[Obstacle] = (), start_orientation=None,
@@ -947,6 +1016,8 @@ class TaskModel:
             d["coverage"] = {k: v.tolist() for k, v in self._coverage.items()}
         if self.bic_ is not None:
             d["bic"] = {str(k): v for k, v in self.bic_.items()}
+        if self._peaks is not None:
+            d["peaks"] = {"speed": self._peaks[0], "accel": self._peaks[1]}
         return d
 
     def to_json(self) -> str:
@@ -1005,6 +1076,10 @@ class TaskModel:
                 bic = py.get("bic")
                 if bic is not None:
                     given.bic_ = {int(k): float(v) for k, v in bic.items()}
+                peaks = py.get("peaks")
+                if peaks is not None:
+                    given._peaks = (float(peaks["speed"]), float(peaks["accel"]))
+                    Limits(*given._peaks)  # positive and finite, else a corrupted file
                 # the settings are checked here, when first built (e.g. `mpc.max_iter` null)
                 given_settings = given._settings()
             except (KeyError, TypeError, IndexError, ValueError) as e:
@@ -1067,7 +1142,7 @@ class TaskModel:
         return f"TaskModel({settings}; {state})"
 
     def online(self, start=None, goal=None, duration=None, dt=None, max_obstacles: int = 16,
-               phase_gain: float = 1e4):  # fmt: skip
+               phase_gain: float = 1e4, max_speed=None, max_accel=None):  # fmt: skip
         """An :class:`lfd.OnlinePlanner` for the task from ``start`` to ``goal``: replanning at
         every control tick around obstacles that move, with the learnt reward and the model's MPC.
 
@@ -1086,6 +1161,10 @@ class TaskModel:
         max_obstacles : int, default 16
         phase_gain : float, default 1e4
             See :class:`lfd.OnlinePlanner`.
+        max_speed, max_accel : float, optional
+            Limits on the commands (path units per second, per second squared; see
+            :class:`lfd.OnlinePlanner`). Default: :meth:`limits_for` ``(duration)``, the demos'
+            own largest speed and acceleration at ``duration`` times 1.5.
 
         Returns
         -------
@@ -1095,6 +1174,7 @@ class TaskModel:
 
         nominal = self.nominal_for(start, goal)
         duration = 1.0 if duration is None else _check.real("duration", duration, 0.0, lo_open=True)
+        limits = _given(max_speed, max_accel, self.limits_for(duration))
         if dt is None:
             step = duration / (nominal.shape[0] - 1)
         else:
@@ -1106,4 +1186,5 @@ class TaskModel:
                 raise ValueError(f"`dt` gives {n} samples over `duration`; at most 10 000 000")
             nominal = _core.resample(nominal, n)
         return OnlinePlanner(nominal, self.reward_, self._mpc(), max_obstacles=max_obstacles,
-                             dt=step, phase_gain=phase_gain)  # fmt: skip
+                             dt=step, phase_gain=phase_gain, max_speed=limits.max_speed,
+                             max_accel=limits.max_accel)  # fmt: skip

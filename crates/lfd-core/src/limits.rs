@@ -43,8 +43,8 @@
 //! At control period `dt`, with `S = v_max dt` (the longest step per tick) and `h = a_max dt^2`
 //! (the largest change of step between ticks), the limiter turns the MPC's commands `r_t` into
 //! commands `y_t` with `|y_{t+1} - y_t| <= S` and `|(y_{t+1} - y_t) - (y_t - y_{t-1})| <= h`,
-//! starting at rest at `y_0 = r_0`. With `w = y_t - y_{t-1}` (0 at the start), the reference's
-//! step `f = r_{t+1} - r_t` and the lag `g = r_t - y_t`:
+//! starting at `y_0 = r_0`. With `w = y_t - y_{t-1}`, the reference's step `f = r_{t+1} - r_t`
+//! and the lag `g = r_t - y_t`:
 //!
 //! ```text
 //! c  = g min(1, sigma(|g|) / |g|),    sigma(e) = h (sqrt(1 + 8 e / h) - 1) / 2
@@ -54,12 +54,16 @@
 //! y_{t+1} = y_t + s          (= r_{t+1} exactly when no limit acted: then it follows the MPC)
 //! ```
 //!
+//! At the first tick `w` is the reference's own first step `f` (scaled to `|w| <= S`): the actor
+//! starts with the path's start velocity, as the timed trajectory of the same path does (a DMP
+//! carries the demos' start velocity; a path that starts at rest starts at rest).
 //! `sigma(e)` is the step from which braking by `h` per tick stops within `e` (`n h` with
 //! `n (n + 1) / 2 h = e`): following it, the step decreases by exactly `h` per tick, so when the
 //! reference stops (the path's end) the command brakes onto it instead of overshooting it and
 //! oscillating (an overshoot of at most `h / 8` for one tick when `n` is not an integer). Both
 //! limits are convex balls containing `w`, so `s` meets both. The limiter has settled when
-//! `y = r` and `w = 0`.
+//! `y = r` and `|w| <= h`: holding the reference from there is a step change within the limit
+//! (the actor stops at the next tick).
 
 use crate::error::{LfdError, Result};
 use crate::trajectory::timed;
@@ -200,6 +204,8 @@ pub struct RateLimiter {
     w: [f64; 3],
     /// The last reference `r_t`.
     r: [f64; 3],
+    /// No tick since the start: `w` is then the reference's first step.
+    fresh: bool,
 }
 
 fn norm(v: &[f64; 3]) -> f64 {
@@ -207,7 +213,7 @@ fn norm(v: &[f64; 3]) -> f64 {
 }
 
 impl RateLimiter {
-    /// A limiter for `p` (1 to 3) coordinates at control period `dt`, at rest at `start`.
+    /// A limiter for `p` (1 to 3) coordinates at control period `dt`, at `start`.
     ///
     /// # Errors
     /// `InvalidParameter` naming `dt` (not finite and `> 0`) or `limits` (`v_max dt` or
@@ -234,18 +240,20 @@ impl RateLimiter {
             y: [0.0; 3],
             w: [0.0; 3],
             r: [0.0; 3],
+            fresh: true,
         };
         out.reset(start);
         Ok(out)
     }
 
-    /// At rest at `start` (the reference there too).
+    /// Back to `start` (the reference there too), before the first tick.
     pub fn reset(&mut self, start: [f64; 3]) {
         let mut s = [0.0; 3];
         s[..self.p].copy_from_slice(&start[..self.p]);
         self.y = s;
         self.r = s;
         self.w = [0.0; 3];
+        self.fresh = true;
     }
 
     /// The limited command `y_t`.
@@ -263,9 +271,10 @@ impl RateLimiter {
         self.change_max
     }
 
-    /// Whether the command is on the reference and at rest.
+    /// Whether the command is on the reference and can stop there at the next tick (its last
+    /// step within `a_max dt^2`: holding the reference is then a step change within the limit).
     pub fn settled(&self) -> bool {
-        self.y == self.r && self.w == [0.0; 3]
+        self.y == self.r && norm(&self.w) <= self.change_max
     }
 
     /// One tick: the limited command towards the reference `r_next` (`r_{t+1}`).
@@ -276,6 +285,13 @@ impl RateLimiter {
         for i in 0..p {
             f[i] = r_next[i] - self.r[i];
             g[i] = self.r[i] - self.y[i];
+        }
+        if self.fresh {
+            self.fresh = false;
+            let k = (smax / norm(&f)).min(1.0);
+            for i in 0..p {
+                self.w[i] = f[i] * k;
+            }
         }
         let mut exact = true;
         let gn = norm(&g);
@@ -410,7 +426,7 @@ mod tests {
                     "case {case} tick {ticks}: step"
                 );
                 assert!(
-                    norm(&ds) <= h * (1.0 + 1e-9) + 1e-15,
+                    ticks == 0 || norm(&ds) <= h * (1.0 + 1e-9) + 1e-15,
                     "case {case} tick {ticks}: change"
                 );
                 prev = s;

@@ -14,6 +14,7 @@ mod data;
 mod dmp;
 mod gmm;
 mod ioc;
+mod limits;
 mod mpc;
 mod online;
 mod progress;
@@ -29,6 +30,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     mpc::register(m)?;
     online::register(m)?;
     ioc::register(m)?;
+    limits::register(m)?;
     task::register(m)?;
     qdmp::register(m)?;
     data::register(m)?;

@@ -1,10 +1,13 @@
 //! Bindings of lfd-core's `online`: `OnlinePlanner` ([`PyOnlinePlanner`]) wraps
 //! [`OnlinePlanner`]. One tick is one call: the arrays are read in place (float64, C order),
-//! their shapes and values are checked by the core, the tick runs with the GIL released.
+//! their shapes and values are checked by the core, the tick runs with the GIL released. With
+//! limits, each tick's command goes through the core's [`RateLimiter`] (`lfd_core::limits`).
 
 use crate::convert::{matrix, Int};
 use crate::error::{guard, run};
+use crate::limits::PyLimits;
 use crate::mpc::{PyMpc, PyReward};
+use lfd_core::limits::RateLimiter;
 use lfd_core::online::OnlinePlanner;
 use numpy::{PyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
@@ -15,6 +18,10 @@ use pyo3::prelude::*;
 pub struct PyOnlinePlanner {
     pub inner: OnlinePlanner,
     classes: Vec<usize>,
+    /// The rate limiter on the commands (with limits).
+    limiter: Option<RateLimiter>,
+    /// Ticks since the start (or the last reset).
+    ticks: usize,
 }
 
 fn array<'py>(name: &str, a: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
@@ -33,9 +40,11 @@ fn values<'a>(a: &'a PyReadonlyArrayDyn<'_, f64>) -> std::borrow::Cow<'a, [f64]>
 #[pymethods]
 impl PyOnlinePlanner {
     /// A planner along `nominal` (T, p) for up to `max_obstacles` obstacles per tick, `dt`
-    /// the time between samples, `phase_gain` the phase-stopping gain.
+    /// the time between samples, `phase_gain` the phase-stopping gain, `limits` the speed and
+    /// acceleration limits of the commands (None: the MPC's commands as they are).
     #[new]
-    #[pyo3(signature = (nominal, reward, mpc, max_obstacles, dt, phase_gain))]
+    #[pyo3(signature = (nominal, reward, mpc, max_obstacles, dt, phase_gain, limits=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         nominal: PyReadonlyArray2<'_, f64>,
@@ -44,16 +53,25 @@ impl PyOnlinePlanner {
         max_obstacles: Int<usize>,
         dt: f64,
         phase_gain: f64,
+        limits: Option<PyRef<'_, PyLimits>>,
     ) -> PyResult<Self> {
         let max_obstacles = max_obstacles.get("max_obstacles")?;
         let nom = matrix(&nominal);
         let (rw, p) = (reward.reward(), mpc.params());
-        let inner = run(py, || {
-            OnlinePlanner::new(&nom, rw, p, max_obstacles, dt)?.with_phase_gain(phase_gain)
+        let lim = limits.map(|l| l.inner);
+        let (inner, limiter) = run(py, || {
+            let op =
+                OnlinePlanner::new(&nom, rw, p, max_obstacles, dt)?.with_phase_gain(phase_gain)?;
+            let rl = lim
+                .map(|l| RateLimiter::new(&l, dt, op.dim(), op.position()))
+                .transpose()?;
+            Ok((op, rl))
         })?;
         Ok(PyOnlinePlanner {
             inner,
             classes: Vec::with_capacity(max_obstacles),
+            limiter,
+            ticks: 0,
         })
     }
 
@@ -99,10 +117,16 @@ impl PyOnlinePlanner {
         let cls = classes.is_some().then_some(&self.classes[..]);
         let inner = &mut self.inner;
         let t = tr.as_ref().map(values);
-        let s = run(py, || {
-            inner.step_predicted(&o, cls, v.as_deref(), t.as_deref(), a.as_deref())
+        let limiter = &mut self.limiter;
+        let x = run(py, || {
+            let s = inner.step_predicted(&o, cls, v.as_deref(), t.as_deref(), a.as_deref())?;
+            let x = match limiter {
+                Some(rl) => rl.follow(&s.position),
+                None => s.position,
+            };
+            Ok(x[..inner.dim()].to_vec())
         })?;
-        let x = guard(|| Ok(s.position[..self.inner.dim()].to_vec()))?;
+        self.ticks += 1;
         Ok(PyArray1::from_vec(py, x))
     }
 
@@ -110,14 +134,36 @@ impl PyOnlinePlanner {
     fn reset(&mut self) -> PyResult<()> {
         guard(|| {
             self.inner.reset();
+            let start = self.inner.position();
+            if let Some(rl) = &mut self.limiter {
+                rl.reset(start);
+            }
+            self.ticks = 0;
             Ok(())
         })
     }
 
-    /// Whether the last sample has been reached.
+    /// Whether the last sample has been reached (with limits: and the command has settled on
+    /// it, at rest).
     #[getter]
     fn done(&self) -> bool {
-        self.inner.done()
+        self.inner.done() && self.limiter.as_ref().is_none_or(|rl| rl.settled())
+    }
+
+    /// Ticks since the start or the last reset (more than the samples when the limiter or
+    /// phase stopping lags).
+    #[getter]
+    fn ticks(&self) -> usize {
+        self.ticks
+    }
+
+    /// The limits' longest step and largest change of step per tick, `(v_max dt, a_max dt^2)`
+    /// (None without limits).
+    #[getter]
+    fn step_limits(&self) -> Option<(f64, f64)> {
+        self.limiter
+            .as_ref()
+            .map(|rl| (rl.step_max(), rl.change_max()))
     }
 
     /// The current sample index.
@@ -135,7 +181,13 @@ impl PyOnlinePlanner {
     /// The commanded position at the current sample (p,).
     #[getter]
     fn position<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = guard(|| Ok(self.inner.position()[..self.inner.dim()].to_vec()))?;
+        let x = guard(|| {
+            let x = match &self.limiter {
+                Some(rl) => rl.position(),
+                None => self.inner.position(),
+            };
+            Ok(x[..self.inner.dim()].to_vec())
+        })?;
         Ok(PyArray1::from_vec(py, x))
     }
 
