@@ -144,7 +144,8 @@ def test_cli_limits(corridor, tmp_path, capsys):
     model.save(path)
     csv = tmp_path / "p.csv"
     lim = model.limits_for(1.0)
-    args = ["reproduce", str(path), "--duration", "1", "--max-speed", f"{0.5 * lim.max_speed!r}", "-o", str(csv)]
+    vmax = f"{0.5 * lim.max_speed!r}"
+    args = ["reproduce", str(path), "--duration", "1", "--max-speed", vmax, "-o", str(csv)]
     assert cli.main(args) == 0
     assert "stretched" in capsys.readouterr().err
     got = np.loadtxt(csv, delimiter=",", skiprows=1)

@@ -17,8 +17,9 @@ Commands
 ``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o CSV [--duration D] [--plot PNG]``
     Plan the task for a new start, goal and obstacles; write the path as CSV (with ``--duration``
     a time column, velocities and accelerations too, the timing stretched when needed to meet
-    ``--max-speed`` / ``--max-accel``, default the demos' peaks at that duration times 1.5). A model fitted on demos with orientations
-    (full pose, docs/pose.md) adds the columns ``qw,qx,qy,qz`` (unit quaternions, sign-continuous,
+    ``--max-speed`` / ``--max-accel``, default the demos' peaks at that duration times 1.5). A
+    model fitted on demos with orientations (full pose, docs/pose.md) adds the columns
+    ``qw,qx,qy,qz`` (unit quaternions, sign-continuous,
     in step with the points; with ``--duration`` after the accelerations, followed by the angular
     velocities ``wx,wy,wz``), carried to ``--start-orientation`` / ``--goal-orientation W,X,Y,Z``
     when given. Warnings (a start or goal far outside the

@@ -39,7 +39,8 @@ MARGIN = 1.5
 
 
 class Limits:
-    r"""Speed and acceleration limits, :math:`\lVert\dot x\rVert \le v_{max}`, :math:`\lVert\ddot x\rVert \le a_{max}`.
+    r"""Speed and acceleration limits: :math:`\lVert\dot x\rVert \le v_{max}` and
+    :math:`\lVert\ddot x\rVert \le a_{max}` (Euclidean norms).
 
     Parameters
     ----------
@@ -65,9 +66,8 @@ class Limits:
     __slots__ = ("_inner",)
 
     def __init__(self, max_speed: float, max_accel: float):
-        self._inner = _core.Limits(
-            _check.real("max_speed", max_speed, finite=False), _check.real("max_accel", max_accel, finite=False)
-        )
+        v = _check.real("max_speed", max_speed, finite=False)
+        self._inner = _core.Limits(v, _check.real("max_accel", max_accel, finite=False))
 
     @property
     def max_speed(self) -> float:

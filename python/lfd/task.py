@@ -782,7 +782,7 @@ class TaskModel:
         max_speed=None,
         max_accel=None,
     ):
-        """Plan the task from ``start`` to ``goal`` around ``obstacles``.
+        r"""Plan the task from ``start`` to ``goal`` around ``obstacles``.
 
         The DMP carries the nominal path to the new start and goal (:meth:`nominal_for`); the MPC
         with the learnt reward plans around the obstacles.
