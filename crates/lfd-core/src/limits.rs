@@ -65,6 +65,8 @@
 //! `y = r` and `|w| <= h`: holding the reference from there is a step change within the limit
 //! (the actor stops at the next tick).
 
+// Index loops over the `p` used entries of fixed-size arrays mirror the formulas above.
+#![allow(clippy::needless_range_loop)]
 use crate::error::{LfdError, Result};
 use crate::trajectory::timed;
 use nalgebra::DMatrix;
