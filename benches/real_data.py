@@ -280,8 +280,9 @@ def _arm_tests(ids, pos, quat, idx):
     return [(ids[i], pos[i], quat[i]) for i in idx]
 
 
-def run_dvrk_loo(path, methods, clock: Clock, held_out: Optional[int] = None) -> dict:
-    """Leave one trial out, per arm: ``{arm: {method: {trial: (mm, deg or None)}}}``."""
+def run_dvrk_loo(path, methods, clock: Clock, held_out: Optional[int] = None, log=print) -> dict:
+    """Leave one trial out, per arm: ``{arm: {method: {trial: (mm, deg or None)}}}`` (the first
+    ``held_out`` trials held out, default all)."""
     res = {}
     for arm in rd.ARMS:
         ids, pos, quat = rd.dvrk_arm(path, arm)
@@ -293,6 +294,8 @@ def run_dvrk_loo(path, methods, clock: Clock, held_out: Optional[int] = None) ->
                           clock, "dvrk")  # fmt: skip
             for key in methods:
                 per[key].update(fold[key])
+            mm = ", ".join(f"{key} {1e3 * fold[key][ids[k]][0]:.2f}" for key in methods)
+            log(f"  {arm} trial {ids[k]} (mm): {mm}")
         res[arm] = _dvrk_units(per)
     return res
 
