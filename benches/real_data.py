@@ -400,7 +400,7 @@ def footnotes(clock: Clock) -> list:
         notes.append(
             f"* provisional: today's TaskModel refuses demos without obstacles, so each of its "
             f"{FALLBACK['fits']} fits had one marker obstacle added to every demo, {FAR:g} extents away "
-            "(no effect on the path)"
+            "(the reproductions are planned without it)"
         )
     warned = {k: n for k, n in clock.warnings.items() if n}
     if warned:
