@@ -23,9 +23,7 @@ Methods (``METHODS``; the peers' parts of a method are movement_primitives 0.9):
 
 - ``task``: ``lfd.TaskModel(n_threads=1)`` with its defaults, fitted on the obstacle-free demos as they
   are (``lfd.Demo(points)``, with ``orientations=`` for dVRK), reproduced with ``reproduce`` (LASA) or
-  ``reproduce_pose`` (dVRK) from the held-out start / goal (pose). While TaskModel refuses demos
-  without obstacles (``ValueError: invalid classes``), one marker obstacle 100 extents away is added
-  to every demo (a footnote says so when it was used);
+  ``reproduce_pose`` (dVRK) from the held-out start / goal (pose);
 - ``dmp``: ``lfd.DMP()`` fitted on the training demos' pointwise mean (sampled at ``dt = 1/(T-1)``,
   duration 1), rolled out from rest from the held-out start to its goal; dVRK: ``lfd.CartesianDMP()`` on
   the mean trial (the position mean and the normalised sign-aligned average of the quaternions);
@@ -78,8 +76,6 @@ import _real_data as rd  # noqa: E402
 #: Shapes and held-out trials of ``--quick``.
 QUICK_SHAPES = ("GShape", "Multi_Models_1", "Sine")
 QUICK_TRIALS = 4
-#: The marker of the TaskModel fallback sits this many extents from the demos.
-FAR = 100.0
 
 
 class Train(NamedTuple):
@@ -106,26 +102,12 @@ def _dt(train: Train) -> float:
 
 # ---- the methods ---------------------------------------------------------------------------------
 
-#: How many TaskModel fits needed the far marker (today's TaskModel refuses obstacle-free demos).
-FALLBACK = {"fits": 0}
-
-
 def _task_fit(train: Train):
-    def demos(obstacles):
-        if train.quat is None:
-            return [lfd.Demo(p, obstacles) for p in train.pos]
-        return [lfd.Demo(p, obstacles, orientations=q) for p, q in zip(train.pos, train.quat)]
-
-    try:
-        return lfd.TaskModel(n_threads=1).fit(demos(()))
-    except ValueError as e:
-        if "obstacle class" not in str(e):
-            raise
-    # fallback until TaskModel accepts demos without obstacles: one marker far from every demo
-    far = train.pos[:, 0].mean(axis=0)
-    far[0] += FAR * rd.extent(train.pos)
-    FALLBACK["fits"] += 1
-    return lfd.TaskModel(n_threads=1).fit(demos([lfd.Obstacle(far, "marker")]))
+    if train.quat is None:
+        demos = [lfd.Demo(p) for p in train.pos]
+    else:
+        demos = [lfd.Demo(p, orientations=q) for p, q in zip(train.pos, train.quat)]
+    return lfd.TaskModel(n_threads=1).fit(demos)
 
 
 def task_model(train: Train) -> Reproduce:
@@ -324,7 +306,7 @@ def _dvrk_units(per: dict) -> dict:
 def _label(key: str, pose: bool) -> str:
     m = METHODS[key]
     label = m.pose_label if pose else m.label
-    return label + ("*" if key == "task" and FALLBACK["fits"] else "")
+    return label
 
 
 def _wins(values: dict, key: str) -> str:
@@ -396,12 +378,6 @@ def dvrk_table(res: dict, clock: Clock, what: str) -> str:
 
 def footnotes(clock: Clock) -> list:
     notes = []
-    if FALLBACK["fits"]:
-        notes.append(
-            f"* provisional: today's TaskModel refuses demos without obstacles, so each of its "
-            f"{FALLBACK['fits']} fits had one marker obstacle added to every demo, {FAR:g} extents away "
-            "(the reproductions are planned without it)"
-        )
     warned = {k: n for k, n in clock.warnings.items() if n}
     if warned:
         notes.append("LfdWarnings (extrapolated starts / goals, missed goals): " + ", ".join(
@@ -478,7 +454,7 @@ def main(argv=None) -> int:
     print(f"\nwall time per method, whole run (fits + reproductions; not a speed claim): {times}; "
           f"whole run {wall:.1f} s")  # fmt: skip
     if args.json is not None:
-        out.update(wall_s=wall, method_s=per_method, fallback_fits=FALLBACK["fits"],
+        out.update(wall_s=wall, method_s=per_method,
                    lfd_warnings={f"{d}:{k}": n for (d, k), n in clock.warnings.items()})  # fmt: skip
         args.json.write_text(json.dumps(out, indent=1))
         print(f"wrote {args.json}")

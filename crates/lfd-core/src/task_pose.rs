@@ -8,6 +8,11 @@
 //!    `reg_covar = 1e-6`), regressed at the nominal path's `T` times `t_i = i / (T - 1)`
 //!    ([`PoseGmm::regress`]): the nominal orientation `qN` (`T x 4`) and its covariance in the
 //!    tangent space at `qN_i` (rotation vectors, rad^2, `T` matrices `3 x 3`);
+//!    with the refinement (`refine_rounds > 0`, the default), `qN` is instead the demos' mean
+//!    orientation at those times (each demo by slerp at equal normalised time, the Karcher mean
+//!    of the demos): the positions' refined nominal is the demos' mean less their detours, and an
+//!    orientation has no detour to take out (on the dVRK trials the GMR's K = 5 components lose
+//!    to the mean: docs/real-data.md);
 //! 2. **imitate**: a quaternion DMP ([`QDmp::fit`]) of `qN` at `dt = 1 / (T - 1)` (unit
 //!    duration, the phase of the position DMP) with the task's DMP settings, in the `"2013"` form
 //!    when those use `"2002"` or `"invariant"` (per-coordinate amplitudes and the start-goal
@@ -95,6 +100,39 @@ pub fn check_orientations(demos: &[Demo], orientations: &[DMatrix<f64>]) -> Resu
         .collect()
 }
 
+/// The unit quaternion a fraction `f` of the way from `a` to `b` along the shortest rotation.
+fn slerp(a: &Quat, b: &Quat, f: f64) -> Quat {
+    let r = quat::log(&quat::mul(&quat::conj(a), b));
+    quat::normalize(&quat::mul(a, &quat::exp(&[f * r[0], f * r[1], f * r[2]])))
+}
+
+/// The demos' mean orientation at the nominal's `t` times `t_i = i / (T - 1)`: each demo's
+/// quaternions (row-major, sign-continuous) at `t_i` by slerp between its neighbouring samples
+/// at equal normalised time, then their Karcher mean (equal weights), sign-continuous; row-major.
+fn mean_orientation(demos: &[Demo], quats: &[Vec<f64>], t: usize) -> Vec<f64> {
+    let times = unit_times(t);
+    let w = vec![1.0; demos.len()];
+    let mut out = Vec::with_capacity(4 * t);
+    let mut at = vec![0.0; 4 * demos.len()];
+    for &ti in &times {
+        for (j, (d, q)) in demos.iter().zip(quats).enumerate() {
+            let n = d.points.nrows();
+            let u = ti * (n - 1) as f64;
+            let k = (u.floor() as usize).min(n.saturating_sub(2));
+            let get = |i: usize| -> Quat { [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]] };
+            let v = if n < 2 {
+                get(0)
+            } else {
+                slerp(&get(k), &get(k + 1), u - k as f64)
+            };
+            at[4 * j..4 * j + 4].copy_from_slice(&v);
+        }
+        out.extend(quat::karcher_mean(&at, &w));
+    }
+    quat::make_continuous(&mut out);
+    out
+}
+
 impl PoseTier {
     /// Fits the orientation tier (see the module docs) for a nominal path of `t` samples;
     /// `orientations` as [`check_orientations`] takes them.
@@ -129,7 +167,14 @@ impl PoseTier {
             POSE_REG_COVAR,
         )?;
         let path = gmm.regress(&unit_times(t))?;
-        let nominal = DMatrix::from_row_slice(t, 4, &path.q);
+        // With the refinement (positions: the demos' mean less their detours), the orientation's
+        // nominal is the demos' mean orientation too (no detour in orientation to take out).
+        let q = if params.refine_rounds() > 0 {
+            mean_orientation(demos, &quats, t)
+        } else {
+            path.q.clone()
+        };
+        let nominal = DMatrix::from_row_slice(t, 4, &q);
         let nominal_cov = path
             .r_cov
             .chunks_exact(9)
@@ -142,7 +187,7 @@ impl PoseTier {
         ) {
             dmp = dmp.with_formulation(Formulation::Pastor2013);
         }
-        let qdmp = QDmp::fit(&dmp, &path.q, 1.0 / (t - 1) as f64)?;
+        let qdmp = QDmp::fit(&dmp, &q, 1.0 / (t - 1) as f64)?;
         Ok(PoseTier {
             nominal,
             nominal_cov: Some(nominal_cov),
