@@ -8,7 +8,10 @@ timed against (``benches/compare_mpc.py``). It follows ``docs/emulate-spec.md`` 
 - offsets ``d_{t+1} = A d_t + B u_t`` (default lag ``A = a I``, ``B = (1 - a) I``), position
   ``x_t = xN_t + N_t d_t``;
 - the reward ``R(x) = -(x - xN)^T Q (x - xN) - sum_j exp(-(x - O_j)^T Rinv_c(j) (x - O_j))``;
-- at each step t the horizon ``H_t = min(Tp, T - 1 - t)`` and ``J(U) = -sum_k R(x_{t+k})``,
+- the terminal weights ``w_s = 1e6 / l^2 * 10^(-12 tau_s / 0.2)``, ``tau_s = (T - 1 - s) / (T - 1)``,
+  over the last 20% of the samples (zero before; ``l`` the nominal's largest coordinate range);
+- at each step t the horizon ``H_t = min(Tp, T - 1 - t)`` and
+  ``J(U) = sum_k (-R(x_{t+k}) + w_{t+k} |d_{t+k}|^2)``,
   minimised by scipy's L-BFGS-B in the box ``[max(-u_max, d_min), min(u_max, d_max)]`` (lag form)
   or ``[-u_max, u_max]`` (user A, B), warm-started from the previous solution shifted by one and
   clipped into the box; a step is converged when the projected gradient's infinity norm is below
@@ -148,6 +151,9 @@ class _Problem:
             if st.d_bounds is not None:
                 raise ValueError("`d_bounds` cannot be combined with a user A, B")
         self.lo, self.hi = lo, hi
+        tau = (self.T - 1 - np.arange(self.T)) / (self.T - 1)
+        w_end = 1e6 / np.max(np.ptp(self.xn, axis=0)) ** 2
+        self.w = np.where(tau <= 0.2, w_end * 10.0 ** (-12.0 * tau / 0.2), 0.0)
         self._cache: dict = {}
 
     def _maps(self, H: int):
@@ -184,7 +190,9 @@ class _Problem:
             e = np.exp(-np.sum(self.Ri * r * r, axis=2))  # (H, J)
             J += float(np.sum(e))
             gx -= 2.0 * np.einsum("kj,jp,kjp->kp", e, self.Ri, r)
-        gd = np.einsum("kpm,kp->km", Nk, gx).reshape(-1)
+        w = self.w[t + 1 : t + 1 + H]
+        J += float(np.sum(w[:, None] * D * D))
+        gd = (np.einsum("kpm,kp->km", Nk, gx) + 2.0 * w[:, None] * D).reshape(-1)
         return J, M.T @ gd
 
     def hessian(self, uflat: np.ndarray, t: int, d_t: np.ndarray) -> np.ndarray:
@@ -204,6 +212,7 @@ class _Problem:
             hx += np.einsum("kj,kjp,kjq->kpq", 4.0 * e, w, w)
             hx[:, range(self.p), range(self.p)] -= 2.0 * np.einsum("kj,jp->kp", e, self.Ri)
         hd = np.einsum("kpm,kpq,kqn->kmn", Nk, hx, Nk)
+        hd += 2.0 * self.w[t + 1 : t + 1 + H, None, None] * np.eye(m)
         Hd = np.zeros((H * m, H * m))
         for k in range(H):
             Hd[k * m : (k + 1) * m, k * m : (k + 1) * m] = hd[k]

@@ -336,17 +336,19 @@ def test_reproduce_warns_when_the_path_misses_its_goal(fitted, monkeypatch):
 
     _, m = fitted
     goal = m.goal_ + np.array([0.01, 0.004])
-    # The DMP reaches the goal (no warning); an obstacle on the goal pushes the plan off it.
+    # The DMP reaches the goal (no warning); so does the plan around an obstacle next to the
+    # goal, inside its response (the MPC's terminal cost), up to a residual far below 0.1% of the
+    # extent: no warning either.
     path, w = _lfd_warnings(lambda: m.reproduce(goal=goal))
     assert np.linalg.norm(path[-1] - goal) <= 1e-3 * np.ptp(path, axis=0).max()
     assert not any("from its goal" in x for x in w)
-    obstacles = [lfd.Obstacle(goal, m.classes_[0])]
+    obstacles = [lfd.Obstacle(goal + [-0.004, 0.002], m.classes_[0])]
     path, w = _lfd_warnings(lambda: m.reproduce(goal=goal, obstacles=obstacles))
     miss = np.linalg.norm(path[-1] - goal)
     extent = np.ptp(path, axis=0).max()
-    # The warning fires exactly when the miss exceeds 0.1% of the path's extent.
-    assert miss > 1e-3 * extent
-    assert any("from its goal" in x for x in w), (miss, extent, w)
+    assert 0.0 < miss < 1e-4 * extent
+    assert not any("from its goal" in x for x in w), (miss, extent, w)
+    # The warning fires exactly when the miss exceeds GOAL_TOLERANCE of the path's extent.
     monkeypatch.setattr(lfd.task, "GOAL_TOLERANCE", 0.5 * miss / extent)
     _, w = _lfd_warnings(lambda: m.reproduce(goal=goal, obstacles=obstacles))
     assert [x for x in w if "from its goal" in x] == [

@@ -24,7 +24,10 @@
 //! ```
 //!
 //! and the stage costs
-//! `c_{t+k}(d) = -R(xN_{t+k} + N_{t+k} d; O(t + k))` are rebuilt for those `H` samples, and
+//! `c_{t+k}(d) = -R(xN_{t+k} + N_{t+k} d; O(t + k)) + w_{t+k} |d|^2` are rebuilt for those `H`
+//! samples (the reward's part; the terminal weights `w_s` are the plan's,
+//! [`crate::mpc::problem`]: zero but over the last fifth of the path, so the last ticks end at
+//! the nominal's end, the goal, around obstacles that stand next to it or move onto it too), and
 //!
 //! ```text
 //! U* = argmin_{lo <= U <= hi} J(U) = sum_{k=1..H} c_{t+k}(D_k),  D_k = A D_{k-1} + B u_{t+k-1}, D_0 = d_t

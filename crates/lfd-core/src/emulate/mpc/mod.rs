@@ -8,13 +8,18 @@
 //! `[max(-u_max, d_min), min(u_max, d_max)]`).
 //!
 //! At each step `t = 0 .. T-2`, with horizon `H = min(Tp, T - 1 - t)`, the planner minimises
-//! `J(U) = -sum_{k=1..H} R(x_{t+k})` over `U = (u_t .. u_{t+H-1})` in the box, applies `u_t` and
-//! repeats; step 0 starts from `U = 0`, later steps from the previous solution shifted by one.
+//! `J(U) = sum_{k=1..H} (-R(x_{t+k}) + w_{t+k} |d_{t+k}|^2)` over `U = (u_t .. u_{t+H-1})` in the
+//! box, applies `u_t` and repeats; step 0 starts from `U = 0`, later steps from the previous
+//! solution shifted by one. The terminal weights `w_s` ([`problem`]) are zero but over the last
+//! fifth of the path, where they rise to `1e6 / l^2` (`l` the path's extent) at the last sample:
+//! every plan ends at the nominal's end (the goal) within about `1e-5 l`, around obstacles near
+//! the goal and inside their response too.
 //!
 //! ## Files
 //! - [`params`]: [`MpcParams`], validated once (the serde mirror of model files included).
-//! - [`problem`]: one step's problem: the stage costs `c_s(d) = -R(xN_s + N_s d)` of the
-//!   reward's normal-coordinate form ([`crate::reward::NormalForm`]), the command box (walls),
+//! - [`problem`]: one step's problem: the stage costs `c_s(d) = -R(xN_s + N_s d) + w_s |d|^2` of
+//!   the reward's normal-coordinate form ([`crate::reward::NormalForm`]) and the terminal
+//!   weights, the command box (walls),
 //!   the horizon cut to the samples left, and the exact gradient and Hessian in `U` by backward
 //!   recursions in `O(H m^2)` and `O(H^2 m^3)`.
 //! - [`solvers`]: projected Newton, its negative-curvature escape, L-BFGS.
@@ -48,7 +53,7 @@ pub mod sensitivity;
 pub mod solvers;
 
 pub use params::{Dynamics, MpcParams, StepSolver, MAX_HORIZON};
-pub use problem::Planner;
+pub use problem::{Planner, TERMINAL_DECADES, TERMINAL_SPAN, TERMINAL_WEIGHT};
 pub use sensitivity::PathSensitivity;
 
 use crate::error::{LfdError, Result};
@@ -392,6 +397,52 @@ mod tests {
             let c = pl.step_cost(t, &[0.0], &[u]).unwrap();
             assert!((c + r).abs() <= 1e-12 * r.abs(), "{c} vs {}", -r);
         }
+        // in the terminal span, plus the terminal term w_s u^2 (|N u| = |u|)
+        for (t, u) in [(23, 0.004), (27, -0.002), (28, 0.003)] {
+            let s = t + 1;
+            let xn: Vec<f64> = (0..2).map(|i| nom[(s, i)]).collect();
+            let n = pl.frame().normal(s, 0);
+            let x: Vec<f64> = (0..2).map(|i| xn[i] + n[i] * u).collect();
+            let want = -rw.value(&x, &xn, &obs).unwrap() + pl.terminal_weight(s) * u * u;
+            let c = pl.step_cost(t, &[0.0], &[u]).unwrap();
+            assert!(pl.terminal_weight(s) > 0.0);
+            assert!((c - want).abs() <= 1e-12 * want.abs(), "{c} vs {want}");
+        }
+    }
+
+    /// The terminal weights follow their formula: `TERMINAL_WEIGHT / l^2` at the last sample
+    /// (`l` the largest coordinate range), `10^-TERMINAL_DECADES` of that at the start of the
+    /// span (`tau = TERMINAL_SPAN`), geometric in `tau` within it, zero before; to 1e-13 relative.
+    #[test]
+    fn terminal_weights_follow_their_formula() {
+        // x range 0.2, y range 0.05: l = 0.2
+        let t_len = 101;
+        let nom = DMatrix::from_fn(t_len, 2, |t, k| {
+            let s = t as f64 / (t_len - 1) as f64;
+            if k == 0 {
+                0.2 * s
+            } else {
+                0.05 * s * s
+            }
+        });
+        let pl = Planner::new(&nom, &[], &marker(), &MpcParams::default()).unwrap();
+        let w_end = TERMINAL_WEIGHT / (0.2 * 0.2);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-13 * b.abs();
+        assert!(close(pl.terminal_weight(t_len - 1), w_end));
+        // tau = 0.2 at s = 80: the span's first sample
+        assert!(close(pl.terminal_weight(80), w_end * 1e-12));
+        assert_eq!(pl.terminal_weight(79), 0.0);
+        for s in 80..t_len {
+            let tau = (t_len - 1 - s) as f64 / (t_len - 1) as f64;
+            let want = w_end * 10f64.powf(-TERMINAL_DECADES * tau / TERMINAL_SPAN);
+            assert!(close(pl.terminal_weight(s), want), "sample {s}");
+        }
+        assert!((0..80).all(|s| pl.terminal_weight(s) == 0.0));
+        // scaling the path by 10 divides the weights by 100
+        let big = Planner::new(&(&nom * 10.0), &[], &marker(), &MpcParams::default()).unwrap();
+        for s in [80, 95, t_len - 1] {
+            assert!(close(big.terminal_weight(s), pl.terminal_weight(s) / 100.0));
+        }
     }
 
     #[test]
@@ -411,34 +462,38 @@ mod tests {
                 .unwrap(),
         ] {
             let pl = Planner::new(&nom, &obs, &marker(), &params).unwrap();
-            let t = 10;
-            let h = pl.step_horizon(t);
-            let u: Vec<f64> = (0..h).map(|i| 0.003 * (i as f64 * 0.7).sin()).collect();
-            let dt = [0.002];
-            let g = pl.step_gradient(t, &dt, &u).unwrap();
-            let hs = pl.step_hessian(t, &dt, &u).unwrap();
-            let eps = 1e-7;
-            for i in 0..h {
-                let mut a = u.clone();
-                let mut b = u.clone();
-                a[i] += eps;
-                b[i] -= eps;
-                let fd = (pl.step_cost(t, &dt, &a).unwrap() - pl.step_cost(t, &dt, &b).unwrap())
-                    / (2.0 * eps);
-                assert!(
-                    (fd - g[i]).abs() < 1e-6 * (1.0 + g[i].abs()),
-                    "{fd} vs {}",
-                    g[i]
-                );
-                let ga = pl.step_gradient(t, &dt, &a).unwrap();
-                let gb = pl.step_gradient(t, &dt, &b).unwrap();
-                for j in 0..h {
-                    let fd = (ga[j] - gb[j]) / (2.0 * eps);
+            // t = 10: inside the path; t = 32: a horizon of 7 reaching the end, through the
+            // terminal span (samples 32 to 39 carry terminal weights)
+            for t in [10, 32] {
+                let h = pl.step_horizon(t);
+                let u: Vec<f64> = (0..h).map(|i| 0.003 * (i as f64 * 0.7).sin()).collect();
+                let dt = [0.002];
+                let g = pl.step_gradient(t, &dt, &u).unwrap();
+                let hs = pl.step_hessian(t, &dt, &u).unwrap();
+                let eps = 1e-7;
+                for i in 0..h {
+                    let mut a = u.clone();
+                    let mut b = u.clone();
+                    a[i] += eps;
+                    b[i] -= eps;
+                    let fd = (pl.step_cost(t, &dt, &a).unwrap()
+                        - pl.step_cost(t, &dt, &b).unwrap())
+                        / (2.0 * eps);
                     assert!(
-                        (fd - hs[(j, i)]).abs() < 1e-5 * (1.0 + hs[(j, i)].abs()),
-                        "H({j},{i}): {fd} vs {}",
-                        hs[(j, i)]
+                        (fd - g[i]).abs() < 1e-6 * (1.0 + g[i].abs()),
+                        "{fd} vs {}",
+                        g[i]
                     );
+                    let ga = pl.step_gradient(t, &dt, &a).unwrap();
+                    let gb = pl.step_gradient(t, &dt, &b).unwrap();
+                    for j in 0..h {
+                        let fd = (ga[j] - gb[j]) / (2.0 * eps);
+                        assert!(
+                            (fd - hs[(j, i)]).abs() < 1e-5 * (1.0 + hs[(j, i)].abs()),
+                            "H({j},{i}): {fd} vs {}",
+                            hs[(j, i)]
+                        );
+                    }
                 }
             }
         }

@@ -6,11 +6,41 @@
 //! offsets follow `D_k = A D_{k-1} + B u_{t+k-1}` from `D_0 = d_t`, and the cost is
 //!
 //! ```text
-//! J(U) = sum_{k=1..H} c_{t+k}(D_k),   c_s(d) = -R(xN_s + N_s d)
+//! J(U) = sum_{k=1..H} c_{t+k}(D_k),   c_s(d) = -R(xN_s + N_s d) + w_s |d|^2
 //! ```
 //!
-//! with the stage cost `c_s` of the reward's normal-coordinate form
-//! ([`crate::reward::NormalForm`], constants computed once per plan). The offsets are a block
+//! with `-R` from the reward's normal-coordinate form ([`crate::reward::NormalForm`], constants
+//! computed once per plan) and the terminal term `w_s |d|^2` on the offsets of the last samples,
+//! which brings the plan back to the nominal's end (the goal):
+//!
+//! ```text
+//! w_s   = (TERMINAL_WEIGHT / l^2) 10^(-TERMINAL_DECADES tau_s / TERMINAL_SPAN)  if tau_s <= TERMINAL_SPAN, else 0
+//! tau_s = (T - 1 - s) / (T - 1)        (the fraction of the path still to go)
+//! ```
+//!
+//! with `TERMINAL_WEIGHT = 1e6`, `TERMINAL_DECADES = 12`, `TERMINAL_SPAN = 0.2` and `l` the
+//! nominal path's extent (its largest coordinate range): `w_{T-1} = 1e6 / l^2` at the last
+//! sample, ten times less every 1/60 of the path before it, `1e-6 / l^2` a fifth of the path
+//! before the end and zero earlier. A plan whose offsets are back to zero before the last fifth
+//! does not change at all. Why a ramp and not a term on the last sample alone: with unbounded
+//! commands every offset is reachable in one step, so the optimum is chosen sample by sample,
+//! and a term on `d_{T-1}` alone leaves the path where the obstacles put it until a jump in the
+//! last sample (measured: up to 42 mm on `benches/goal_miss.py`'s reach). With the ramp, the
+//! offset balances the reward's pull against `w_s`, `2 (Qn_s + w_s) d = N_s^T grad R_E`: it
+//! falls in a logistic curve where `w_s` passes the reward's stiffness (Q's: `Q l^2 ~ 10`, about
+//! 8% of the path before the end). Where the goal lies in an obstacle's response the balance can
+//! have two branches and the return is abrupt (a fold, over a few samples); it happens all the
+//! same.
+//!
+//! The end. At the last sample `2 w_{T-1} d = N^T grad_x R` (the last step's stationarity); an
+//! obstacle term pulls by at most `sqrt(2 r) e^-1/2` (`r` its largest `R_inv` entry along the
+//! normal), so the end misses the goal by `|d| <= 0.43 sqrt(r l^2) 1e-6 l`: about 1e-5 of the
+//! extent for the paper's responses (`r l^2 ~ 700`), 4e-4 of it for a response as narrow as
+//! `l / 1000`. The terminal term outweighs an obstacle's negative curvature at the goal (`2 r e`,
+//! `e` its term there) while `r l^2 e < 1e6`: the goal is reached when it lies inside an
+//! obstacle's learnt response (`e > 1/2`) too. The weights do not depend on the reward's
+//! parameters, so the IOC's sensitivity ([`super::sensitivity`]) takes them in through the
+//! stage Hessians `G_k` (which hold `2 w_s I`) and nothing else. The offsets are a block
 //! lower-triangular linear map of the commands (`dD_k/du_i = A^{k-i} B`, `i < k`), so with the
 //! stage gradients `gD_k` and Hessians `G_k`:
 //!
@@ -69,6 +99,32 @@ pub(crate) fn at_bound(u: f64, b: f64, rel: f64) -> bool {
     b.is_finite() && (u - b).abs() <= rel * (1.0 + b.abs())
 }
 
+/// The terminal weight at the last sample, relative to the path's extent `l`:
+/// `w_{T-1} = TERMINAL_WEIGHT / l^2` (see the module doc).
+pub const TERMINAL_WEIGHT: f64 = 1e6;
+/// The last fraction of the path's samples over which the terminal weight rises.
+pub const TERMINAL_SPAN: f64 = 0.2;
+/// Decades the terminal weight rises by over [`TERMINAL_SPAN`].
+pub const TERMINAL_DECADES: f64 = 12.0;
+
+/// The terminal weights `w_s` of a path of `t_len >= 2` samples and extent `extent > 0`:
+/// `w_s = (TERMINAL_WEIGHT / l^2) 10^(-TERMINAL_DECADES tau_s / TERMINAL_SPAN)` with
+/// `tau_s = (T - 1 - s) / (T - 1)` up to `TERMINAL_SPAN`, zero before.
+fn terminal_weights(t_len: usize, extent: f64) -> Vec<f64> {
+    let w_end = TERMINAL_WEIGHT / (extent * extent);
+    let last = (t_len - 1) as f64;
+    (0..t_len)
+        .map(|s| {
+            let tau = (last - s as f64) / last;
+            if tau <= TERMINAL_SPAN {
+                w_end * 10f64.powf(-TERMINAL_DECADES * tau / TERMINAL_SPAN)
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// A prepared planning problem: one nominal path, one environment, one reward.
 #[derive(Debug, Clone)]
 pub struct Planner {
@@ -79,6 +135,8 @@ pub struct Planner {
     pub(crate) cfg: Checked,
     /// The reward along the path in normal coordinates.
     pub(crate) form: NormalForm<2>,
+    /// The terminal weights `w_s` on the offsets, one per sample (zero before the span).
+    pub(crate) terminal: Vec<f64>,
 }
 
 impl Planner {
@@ -118,6 +176,10 @@ impl Planner {
             .collect();
         let basis: Vec<[[f64; 3]; 2]> = (0..t_len).map(|s| *frame.columns(s)).collect();
         let form = NormalForm::new(reward, &pts, basis, m, &resolved);
+        // The extent is positive: the frame refused a path of repeated points.
+        let extent = (0..p)
+            .map(|i| nominal.column(i).max() - nominal.column(i).min())
+            .fold(0.0, f64::max);
         Ok(Planner {
             reward: reward.clone(),
             frame,
@@ -125,7 +187,16 @@ impl Planner {
             p,
             cfg,
             form,
+            terminal: terminal_weights(t_len, extent),
         })
+    }
+
+    /// The terminal weight `w_s` on the offset at sample `s` (see the module doc).
+    ///
+    /// # Panics
+    /// If `s >= T`.
+    pub fn terminal_weight(&self, s: usize) -> f64 {
+        self.terminal[s]
     }
 
     /// Number of samples `T`.
@@ -158,18 +229,33 @@ impl Planner {
         (self.cfg.lo[i], self.cfg.hi[i])
     }
 
-    /// Stage cost `c_s(d)` with its gradient and (optionally) Hessian (stride 2) in `d`.
+    /// Stage cost `c_s(d)` with its gradient and (optionally) Hessian (stride 2) in `d`, the
+    /// terminal term `w_s |d|^2` included.
     #[inline]
     fn stage(&self, s: usize, d: &[f64; 2], g: &mut [f64; 2], h: Option<&mut [f64; 4]>) -> f64 {
-        match h {
+        let w = self.terminal[s];
+        let m = self.cfg.m;
+        let mut f = match h {
             None => self.form.cost(s, d, g, None),
             Some(h) => {
                 let mut hh = [[0.0; 2]; 2];
                 let f = self.form.cost(s, d, g, Some(&mut hh));
                 *h = [hh[0][0], hh[0][1], hh[1][0], hh[1][1]];
+                if w > 0.0 {
+                    for i in 0..m {
+                        h[i * 2 + i] += 2.0 * w;
+                    }
+                }
                 f
             }
+        };
+        if w > 0.0 {
+            for i in 0..m {
+                g[i] += 2.0 * w * d[i];
+                f += w * d[i] * d[i];
+            }
         }
+        f
     }
 
     /// Cost of step `t` (`order` 0), plus its gradient in `ws.g` (1) and Hessian in `ws.h` (2).

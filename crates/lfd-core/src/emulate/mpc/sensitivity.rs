@@ -12,7 +12,9 @@
 //! ```
 //!
 //! with `M` the block lower-triangular map `dD/dU` (`M^T` applied by the backward recursion
-//! `r_k = delta_k + A^T r_{k+1}`, block `B^T r_k`) and `G_k` the stage Hessians. Only the first
+//! `r_k = delta_k + A^T r_{k+1}`, block `B^T r_k`) and `G_k` the stage Hessians, the terminal
+//! term's `2 w_s I` included (its weights do not depend on theta, so `Gtheta_k` is the reward's
+//! alone; [`super::problem`]). Only the first
 //! command moves the actor: `dd_{t+1}/dtheta = A dd_t/dtheta + B du_t/dtheta`, and
 //! `dx_{t+1}/dtheta = N_{t+1} dd_{t+1}/dtheta`. A reduced Hessian that is not positive definite at
 //! the solution (an optimum that is not strict) makes the derivative undefined:
