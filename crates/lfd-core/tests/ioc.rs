@@ -54,6 +54,61 @@ fn exact_gradient_equals_central_differences_on_both_scenarios() {
     }
 }
 
+/// The loss gradient where every plan's last steps carry the terminal term and the obstacles
+/// sit near the goal (their terms at the goal 0.25 to 0.92): exact (implicit differentiation)
+/// against central differences, relative error below 1e-4 (the bound), with the
+/// corridor's walls and without.
+#[test]
+fn exact_gradient_equals_central_differences_with_obstacles_near_the_goal() {
+    let nom = common::curved(150);
+    let truth = common::corridor_truth();
+    let goal = [nom[(149, 0)], nom[(149, 1)]];
+    let r = truth.r_inv(0);
+    let layouts = [
+        (-0.004, 0.003),
+        (-0.012, -0.004),
+        (-0.03, 0.006),
+        (-0.05, -0.005),
+    ];
+    let mut terms = Vec::new();
+    for mpc in [common::corridor_mpc(), Default::default()] {
+        let demos: Vec<Demo> = layouts
+            .iter()
+            .map(|&(dx, dy)| {
+                let obs = vec![Obstacle::new(vec![goal[0] + dx, goal[1] + dy], "marker")];
+                terms.push((-(r[0] * dx * dx + r[1] * dy * dy)).exp());
+                let p = lfd_core::mpc::plan(&nom, &obs, &truth, &mpc).unwrap();
+                Demo::new(p.path, obs)
+            })
+            .collect();
+        let params = IocParams::new(truth.classes().to_vec())
+            .unwrap()
+            .with_mpc(mpc);
+        let fd = params.clone().with_gradient(GradientMode::FiniteDifference);
+        let theta: Vec<f64> = truth
+            .theta()
+            .iter()
+            .zip([0.25, -0.2, 0.3, -0.25])
+            .map(|(t, s)| t + s)
+            .collect();
+        let a = evaluate(&theta, &demos, std::slice::from_ref(&nom), &params).unwrap();
+        let b = evaluate(&theta, &demos, std::slice::from_ref(&nom), &fd).unwrap();
+        assert_eq!(a.loss, b.loss);
+        let err = rel_err(&a.gradient, &b.gradient);
+        println!("relative error {err:.2e}");
+        assert!(
+            err < 1e-4,
+            "relative error {err}: {:?} vs {:?}",
+            a.gradient,
+            b.gradient
+        );
+    }
+    let (lo, hi) = terms
+        .iter()
+        .fold((1.0f64, 0.0f64), |(l, h), &v| (l.min(v), h.max(v)));
+    assert!(lo < 0.5 && hi > 0.5, "terms at the goal {lo}..{hi}");
+}
+
 #[test]
 fn evaluations_and_fits_do_not_depend_on_the_thread_count() {
     let (nom, demos) = common::corridor(6, 13);

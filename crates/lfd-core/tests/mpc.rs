@@ -765,3 +765,208 @@ fn a_tiny_tolerance_near_the_end_of_the_path_plans_without_panicking() {
         assert!(p.path.iter().all(|v| v.is_finite()));
     }
 }
+
+/// The obstacle term `exp(-(x - O)^T R_inv (x - O))` of one obstacle at `x`.
+fn term_at(rw: &Reward, x: &[f64], o: &Obstacle) -> f64 {
+    let r = rw.r_inv(rw.class_index(&o.class).unwrap());
+    (0..x.len())
+        .map(|i| -r[i] * (x[i] - o.position[i]).powi(2))
+        .sum::<f64>()
+        .exp()
+}
+
+/// The largest coordinate range of a path.
+fn extent(path: &DMatrix<f64>) -> f64 {
+    (0..path.ncols())
+        .map(|i| path.column(i).max() - path.column(i).min())
+        .fold(0.0, f64::max)
+}
+
+/// The goal is reached around obstacles near it, inside their response too (term at the goal
+/// above 1/2): 2-D without and with walls, 3-D, and a command bound. The end is within 1e-4 of the
+/// extent of the nominal's end (the target is 1e-3; the module doc's bound is about 1e-5 here) and
+/// it is the last step's stationary point, `2 w_{T-1} d_{T-1} = N^T grad_x R(x_{T-1})`, with the
+/// public reward's gradient (not the planner's), to 1e-9; the obstacle did move the path near the
+/// end (more than 3 mm in the terminal span), so the end is the terminal term's work.
+#[test]
+fn plans_end_at_the_goal_around_obstacles_near_it() {
+    let rw2 = reward_scaled(1.0);
+    let rw3 = Reward::new(
+        vec![200.0, 150.0, 250.0],
+        vec![("marker".into(), vec![500.0, 700.0, 600.0])],
+    )
+    .unwrap();
+    let nom2 = curved(120);
+    let t3 = 120;
+    let nom3 = DMatrix::from_fn(t3, 3, |t, k| {
+        let s = 2.0 * t as f64 / (t3 - 1) as f64;
+        match k {
+            0 => 0.1 * s,
+            1 => 0.04 * s.sin(),
+            _ => 0.03 * s,
+        }
+    });
+    let end2 = [nom2[(119, 0)], nom2[(119, 1)]];
+    let end3: Vec<f64> = (0..3).map(|k| nom3[(t3 - 1, k)]).collect();
+    let tight = MpcParams::default().with_tol(1e-12).unwrap();
+    // (name, nominal, reward, obstacle, settings, goal inside the obstacle's response)
+    type Case = (
+        &'static str,
+        DMatrix<f64>,
+        Reward,
+        Obstacle,
+        MpcParams,
+        bool,
+    );
+    let cases: Vec<Case> = vec![
+        (
+            "2-D, 4 mm before the goal",
+            nom2.clone(),
+            rw2.clone(),
+            marker(end2[0] - 0.004, end2[1] + 0.002),
+            tight.clone(),
+            true,
+        ),
+        (
+            "2-D, 5 cm before the goal",
+            nom2.clone(),
+            rw2.clone(),
+            marker(end2[0] - 0.05, end2[1] - 0.006),
+            tight.clone(),
+            false,
+        ),
+        (
+            "2-D, walls",
+            nom2.clone(),
+            rw2.clone(),
+            marker(end2[0] - 0.004, end2[1] + 0.002),
+            tight
+                .clone()
+                .with_d_bounds(Some((vec![-0.012], vec![0.012])))
+                .unwrap(),
+            true,
+        ),
+        (
+            "2-D, command bound",
+            nom2.clone(),
+            rw2.clone(),
+            marker(end2[0] - 0.004, end2[1] + 0.002),
+            tight.clone().with_u_max(Some(0.01)).unwrap(),
+            true,
+        ),
+        (
+            "3-D, 3 mm from the goal",
+            nom3.clone(),
+            rw3.clone(),
+            Obstacle::new(
+                vec![end3[0] - 0.002, end3[1] + 0.002, end3[2] - 0.001],
+                "marker",
+            ),
+            tight.clone(),
+            true,
+        ),
+    ];
+    for (name, nom, rw, obs, params, inside) in cases {
+        let t_len = nom.nrows();
+        let p = nom.ncols();
+        let goal: Vec<f64> = (0..p).map(|k| nom[(t_len - 1, k)]).collect();
+        assert_eq!(term_at(&rw, &goal, &obs) > 0.5, inside, "{name}");
+        let pl = Planner::new(&nom, std::slice::from_ref(&obs), &rw, &params).unwrap();
+        let plan = pl.run().unwrap();
+        assert!(plan.converged.iter().all(|&c| c), "{name}");
+        let x: Vec<f64> = (0..p).map(|k| plan.path[(t_len - 1, k)]).collect();
+        let miss = (0..p).map(|k| (x[k] - goal[k]).powi(2)).sum::<f64>().sqrt();
+        println!(
+            "{name}: miss {:.2e} of the extent, term at the goal {:.3}",
+            miss / extent(&nom),
+            term_at(&rw, &goal, &obs)
+        );
+        // the bounds are active where given
+        if name.ends_with("walls") {
+            assert!(plan.offsets.amax() >= 0.012 - 1e-9, "{name}");
+        }
+        if name.ends_with("bound") {
+            assert!(plan.commands.amax() >= 0.01 - 1e-9, "{name}");
+        }
+        assert!(miss < 1e-4 * extent(&nom), "{name}: miss {miss}");
+        let span = (0.8 * (t_len - 1) as f64).ceil() as usize;
+        let moved = (span..t_len)
+            .map(|t| {
+                (0..p - 1)
+                    .map(|l| plan.offsets[(t, l)].abs())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            moved > 3e-3,
+            "{name}: the obstacle moved the path by {moved} only"
+        );
+        // stationarity of the last step: the public reward's gradient along the normal
+        let grad = rw.gradient(&x, &goal, std::slice::from_ref(&obs)).unwrap();
+        let w = pl.terminal_weight(t_len - 1);
+        for l in 0..p - 1 {
+            let n = pl.frame().normal(t_len - 1, l);
+            let pull: f64 = (0..p).map(|i| n[i] * grad[i]).sum();
+            let d = plan.offsets[(t_len - 1, l)];
+            assert!(
+                (2.0 * w * d - pull).abs() <= 1e-9 * (1.0 + pull.abs()),
+                "{name}: 2 w d = {} vs N^T grad R = {pull}",
+                2.0 * w * d
+            );
+        }
+    }
+}
+
+/// `dx/dtheta` with the terminal term in the steps whose horizon reaches the end: an obstacle
+/// near the goal (inside its response, 2-D without and with active walls; 3-D), against central
+/// differences of the closed-loop path, every sample, relative error below 1e-5.
+#[test]
+fn path_derivatives_match_central_differences_near_the_goal() {
+    let nom = curved(100);
+    let end = [nom[(99, 0)], nom[(99, 1)]];
+    let rw = Reward::new(
+        vec![200.0, 150.0],
+        vec![("marker".into(), vec![475.8, 8576.3])],
+    )
+    .unwrap();
+    let obs = [marker(end[0] - 0.01, end[1] + 0.003)];
+    assert!(term_at(&rw, &end, &obs[0]) > 0.5);
+    let tight = MpcParams::default().with_tol(1e-12).unwrap();
+    let (err, p) = path_derivative_error(&nom, &obs, &rw, &tight);
+    assert!(p.offsets.amax() > 0.005, "deflection {}", p.offsets.amax());
+    println!("unbounded: max relative error {err:.2e}");
+    assert!(err < 1e-5, "unbounded: max relative error {err}");
+    let walls = tight
+        .clone()
+        .with_d_bounds(Some((vec![-0.006], vec![0.05])))
+        .unwrap();
+    let (err, p) = path_derivative_error(&nom, &obs, &rw, &walls);
+    assert!(
+        p.offsets.min() <= -0.006 + 1e-12,
+        "the wall should be active"
+    );
+    println!("walls: max relative error {err:.2e}");
+    assert!(err < 1e-5, "walls: max relative error {err}");
+    // 3-D: a rising arc, the obstacle 4 mm from its end
+    let t_len = 120;
+    let arc = DMatrix::from_fn(t_len, 3, |t, k| {
+        let s = 2.0 * t as f64 / (t_len - 1) as f64;
+        match k {
+            0 => 0.1 * s,
+            1 => 0.04 * s.sin(),
+            _ => 0.03 * s,
+        }
+    });
+    let rw3 = Reward::new(
+        vec![200.0, 150.0, 250.0],
+        vec![("cup".into(), vec![3000.0, 2000.0, 4000.0])],
+    )
+    .unwrap();
+    let goal: Vec<f64> = (0..3).map(|k| arc[(t_len - 1, k)]).collect();
+    let o = Obstacle::new(vec![goal[0] - 0.006, goal[1] + 0.003, goal[2]], "cup");
+    assert!(term_at(&rw3, &goal, &o) > 0.5);
+    let (err, p) = path_derivative_error(&arc, &[o], &rw3, &tight);
+    assert!(p.offsets.amax() > 0.003);
+    println!("3-D: max relative error {err:.2e}");
+    assert!(err < 1e-5, "3-D: max relative error {err}");
+}

@@ -400,3 +400,88 @@ fn predicted_trajectory_is_the_prediction() {
             .advanced
     );
 }
+
+/// The last ticks end at the goal: a marker that moves onto the goal while the actor arrives
+/// (2-D, velocities; 3-D, a predicted trajectory), and one standing next to the goal (inside its
+/// response) with phase stopping holding the actor back on the way. The last commanded position
+/// is within 1e-4 of the extent of the nominal's end (the target is 1e-3), and the marker did
+/// move the actor in the last fifth of the path (by more than 2 mm).
+#[test]
+fn the_last_ticks_end_at_the_goal() {
+    let dt = 0.01;
+    for p in [2usize, 3] {
+        let t_len = 150;
+        let nom = if p == 2 {
+            curved(t_len)
+        } else {
+            curved3(t_len)
+        };
+        let rw = marker(p);
+        let params = MpcParams::default();
+        let goal: Vec<f64> = (0..p).map(|k| nom[(t_len - 1, k)]).collect();
+        let extent = (0..p)
+            .map(|k| nom.column(k).max() - nom.column(k).min())
+            .fold(0.0, f64::max);
+        // the marker reaches 3 mm beside the goal at the last sample, from 3 cm beside it
+        let side: Vec<f64> = (0..p).map(|k| if k == 1 { 1.0 } else { 0.0 }).collect();
+        let at = |time: f64| -> Vec<f64> {
+            let left = ((t_len - 1) as f64 * dt - time).max(0.0);
+            let off = 0.003 + 0.03 * left / ((t_len - 1) as f64 * dt);
+            (0..p).map(|k| goal[k] + off * side[k]).collect()
+        };
+        let v: Vec<f64> = (0..p)
+            .map(|k| -0.03 * side[k] / ((t_len - 1) as f64 * dt))
+            .collect();
+        let mut op = OnlinePlanner::new(&nom, &rw, &params, 1, dt).unwrap();
+        let mut moved = 0.0f64;
+        let mut tick = 0;
+        let mut last = [0.0; 3];
+        while !op.done() {
+            let now = at(tick as f64 * dt);
+            let s = if p == 2 {
+                op.step(&now, None, Some(&v), None).unwrap()
+            } else {
+                let traj: Vec<f64> = (1..=10).flat_map(|k| at((tick + k) as f64 * dt)).collect();
+                op.step_with_trajectory(&now, None, &traj, None).unwrap()
+            };
+            if s.sample * 5 >= 4 * (t_len - 1) {
+                moved = moved.max(s.offset[..p - 1].iter().fold(0.0, |m, d| m.max(d.abs())));
+            }
+            last = s.position;
+            tick += 1;
+        }
+        let miss = (0..p)
+            .map(|k| (last[k] - goal[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(miss < 1e-4 * extent, "{p}-D moving: miss {miss}");
+        assert!(
+            moved > 2e-3,
+            "{p}-D moving: the marker moved the actor by {moved}"
+        );
+
+        // standing next to the goal, the actor held back for a while half way
+        let o = at(f64::INFINITY);
+        let mut op = OnlinePlanner::new(&nom, &rw, &params, 1, dt).unwrap();
+        let mut ticks = 0;
+        while !op.done() {
+            let cmd = op.position();
+            let actual: Vec<f64> = if (70..75).contains(&op.sample()) {
+                (0..p).map(|k| cmd[k] - 0.005 * side[k]).collect()
+            } else {
+                cmd[..p].to_vec()
+            };
+            op.step(&o, None, None, Some(&actual)).unwrap();
+            ticks += 1;
+        }
+        assert!(ticks > t_len - 1, "phase stopping held the actor back");
+        let x = op.position();
+        let miss = (0..p).map(|k| (x[k] - goal[k]).powi(2)).sum::<f64>().sqrt();
+        assert!(miss < 1e-4 * extent, "{p}-D standing: miss {miss}");
+        // and it is plan's end
+        let want = plan(&nom, &[Obstacle::new(o.clone(), "marker")], &rw, &params).unwrap();
+        for k in 0..p {
+            assert!((x[k] - want.path[(t_len - 1, k)]).abs() <= 1e-12);
+        }
+    }
+}
