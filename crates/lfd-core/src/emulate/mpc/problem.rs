@@ -111,18 +111,19 @@ pub const TERMINAL_DECADES: f64 = 12.0;
 /// `w_s = (TERMINAL_WEIGHT / l^2) 10^(-TERMINAL_DECADES tau_s / TERMINAL_SPAN)` with
 /// `tau_s = (T - 1 - s) / (T - 1)` up to `TERMINAL_SPAN`, zero before.
 fn terminal_weights(t_len: usize, extent: f64) -> Vec<f64> {
-    let w_end = TERMINAL_WEIGHT / (extent * extent);
     let last = (t_len - 1) as f64;
-    (0..t_len)
-        .map(|s| {
-            let tau = (last - s as f64) / last;
-            if tau <= TERMINAL_SPAN {
-                w_end * 10f64.powf(-TERMINAL_DECADES * tau / TERMINAL_SPAN)
-            } else {
-                0.0
-            }
-        })
-        .collect()
+    // w_{s-1} = w_s 10^(-TERMINAL_DECADES / (TERMINAL_SPAN (T - 1))): one power, not one per sample
+    let ratio = 10f64.powf(-TERMINAL_DECADES / (TERMINAL_SPAN * last));
+    let mut w = vec![0.0; t_len];
+    let mut v = TERMINAL_WEIGHT / (extent * extent);
+    for s in (0..t_len).rev() {
+        if (last - s as f64) / last > TERMINAL_SPAN {
+            break;
+        }
+        w[s] = v;
+        v *= ratio;
+    }
+    w
 }
 
 /// A prepared planning problem: one nominal path, one environment, one reward.
@@ -137,6 +138,8 @@ pub struct Planner {
     pub(crate) form: NormalForm<2>,
     /// The terminal weights `w_s` on the offsets, one per sample (zero before the span).
     pub(crate) terminal: Vec<f64>,
+    /// The first sample with a positive terminal weight.
+    pub(crate) span_start: usize,
 }
 
 impl Planner {
@@ -180,6 +183,7 @@ impl Planner {
         let extent = (0..p)
             .map(|i| nominal.column(i).max() - nominal.column(i).min())
             .fold(0.0, f64::max);
+        let terminal = terminal_weights(t_len, extent);
         Ok(Planner {
             reward: reward.clone(),
             frame,
@@ -187,7 +191,8 @@ impl Planner {
             p,
             cfg,
             form,
-            terminal: terminal_weights(t_len, extent),
+            span_start: terminal.iter().position(|&w| w > 0.0).unwrap_or(t_len),
+            terminal,
         })
     }
 
@@ -233,26 +238,45 @@ impl Planner {
     /// terminal term `w_s |d|^2` included.
     #[inline]
     fn stage(&self, s: usize, d: &[f64; 2], g: &mut [f64; 2], h: Option<&mut [f64; 4]>) -> f64 {
-        let w = self.terminal[s];
-        let m = self.cfg.m;
-        let mut f = match h {
-            None => self.form.cost(s, d, g, None),
+        match h {
+            None => {
+                let f = self.form.cost(s, d, g, None);
+                if s < self.span_start {
+                    return f;
+                }
+                f + self.terminal_term(s, d, g, None)
+            }
             Some(h) => {
                 let mut hh = [[0.0; 2]; 2];
                 let f = self.form.cost(s, d, g, Some(&mut hh));
                 *h = [hh[0][0], hh[0][1], hh[1][0], hh[1][1]];
-                if w > 0.0 {
-                    for i in 0..m {
-                        h[i * 2 + i] += 2.0 * w;
-                    }
+                if s < self.span_start {
+                    return f;
                 }
-                f
+                f + self.terminal_term(s, d, g, Some(h))
             }
-        };
-        if w > 0.0 {
+        }
+    }
+
+    /// `w_s |d|^2`, its gradient `2 w_s d` added to `g` and its Hessian `2 w_s I` to `h`.
+    #[inline]
+    fn terminal_term(
+        &self,
+        s: usize,
+        d: &[f64; 2],
+        g: &mut [f64; 2],
+        h: Option<&mut [f64; 4]>,
+    ) -> f64 {
+        let w = self.terminal[s];
+        let m = self.cfg.m;
+        let mut f = 0.0;
+        for i in 0..m {
+            g[i] += 2.0 * w * d[i];
+            f += w * d[i] * d[i];
+        }
+        if let Some(h) = h {
             for i in 0..m {
-                g[i] += 2.0 * w * d[i];
-                f += w * d[i] * d[i];
+                h[i * 2 + i] += 2.0 * w;
             }
         }
         f
