@@ -11,8 +11,11 @@ with :math:`Q` and every :math:`R_c^{-1}` diagonal and positive. The MPC (eq. 7)
 advance along the nominal path one sample per step and deviate only in the normal space,
 :math:`x_t = x^N_t + N_t d_t`, with offsets following :math:`d_{t+1} = A d_t + B u_t` (default: the
 lag :math:`A = a I`, :math:`B = (1 - a) I`, :math:`a = 0.5`) under boxed commands and offsets. At
-each step it maximises :math:`\sum_{k=1}^{T_p} R(x_{t+k})` over the next commands and applies the
-first. The exact formulation is in ``docs/emulate-spec.md``.
+each step it maximises :math:`\sum_{k=1}^{T_p} \big(R(x_{t+k}) - w_{t+k} \lVert d_{t+k}\rVert^2\big)`
+over the next commands and applies the first. The terminal weights :math:`w_s`, zero but over the
+last fifth of the path where they rise to :math:`10^6 / l^2` at the last sample (:math:`l` the
+path's extent), bring every plan back to the nominal's end (the goal), around obstacles near the
+goal and inside their response too. The exact formulation is in ``docs/emulate-spec.md``.
 
 Reference: Ghalamzan, Paxton, Hager, Bascetta, "An Incremental Approach to Learning Generalizable
 Robot Tasks from Human Demonstration", ICRA 2015, sections III-A and IV.
@@ -56,6 +59,14 @@ class MPC:
     solver : {"newton", "lbfgs"}, default "newton"
         Projected Newton with the exact Hessian, or argmin's L-BFGS followed by a projected-Newton
         refinement (slower; both return the box-constrained optimum).
+
+    Notes
+    -----
+    Every plan ends at its nominal path's end (the goal): the step problem carries a terminal term
+    :math:`w_s \lVert d_s\rVert^2` on the offsets of the last fifth of the path, rising to
+    :math:`10^6 / l^2` at the last sample (:math:`l` the path's largest coordinate range), so the
+    end is within about :math:`10^{-5} l` of the goal, also when the goal lies inside an obstacle's
+    learnt response. It has no setting (``docs/emulate.md``, "The goal").
     """
 
     _PARAMS = ("horizon", "lag", "u_max", "d_bounds", "A", "B", "max_iter", "tol", "solver")
