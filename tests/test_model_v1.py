@@ -34,18 +34,31 @@ def test_a_version_1_file_loads_and_plans_as_when_it_was_written():
     np.testing.assert_array_equal(m.nominal_, ref["nominal"])
     np.testing.assert_array_equal(m.reward_.theta, ref["theta"])
     path = m.reproduce(goal=ref["goal"], obstacles=[lfd.Obstacle(ref["obstacle"], "marker")])
-    # Within a few ulp: the DMP's exponential is the kernels' one since issue 11 (the same algorithm,
-    # evaluated in another order), so single samples differ in the last bit (2.8e-17 m at most).
-    np.testing.assert_allclose(path, ref["path"], rtol=1e-15, atol=1e-18)
-    np.testing.assert_allclose(m.score(_demos())["mse_r"], ref["score_mse_r"], rtol=1e-12, atol=0)
+    _assert_plans_as_written(path, ref)
+    # the demos' plans move in their tails by the terminal term too (below 1e-13 m)
+    np.testing.assert_allclose(m.score(_demos())["mse_r"], ref["score_mse_r"], rtol=1e-9, atol=0)
+
+
+def _assert_plans_as_written(path, ref):
+    """The path as the file's lfd planned it: within a few ulp (the DMP's exponential is the
+    kernels' one since issue 11, the same algorithm evaluated in another order, so single samples
+    differ in the last bit, 2.8e-17 m at most), except in the last fifth, where the MPC's terminal
+    term (issue 23) pulls the plan's residual offsets (up to 7.7e-15 m when the file was written)
+    to the goal."""
+    tail = int(np.ceil(0.8 * (len(path) - 1)))
+    np.testing.assert_allclose(path[:tail], ref["path"][:tail], rtol=1e-15, atol=1e-18)
+    np.testing.assert_allclose(path[tail:], ref["path"][tail:], rtol=0, atol=1e-14)
+    assert np.linalg.norm(path[-1] - ref["goal"]) <= np.linalg.norm(ref["path"][-1] - ref["goal"])
 
 
 def test_a_version_1_file_refits_to_the_same_model():
-    """The file's settings, refitted on the same demos, give the file's model (same maths)."""
+    """The file's settings, refitted on the same demos, give the file's model (same maths; the
+    MPC's terminal term, issue 23, moves the plans' tails by less than 1e-13 m, and theta by
+    3.5e-12 relative)."""
     m = lfd.TaskModel.load(DATA / "task_model_v1.json")
     again = lfd.TaskModel(**m.get_params(deep=False)).fit(_demos())
     np.testing.assert_array_equal(again.nominal_, m.nominal_)
-    np.testing.assert_array_equal(again.reward_.theta, m.reward_.theta)
+    np.testing.assert_allclose(again.reward_.theta, m.reward_.theta, rtol=1e-10, atol=0)
 
 
 def test_a_version_1_file_without_the_python_section_loads_in_the_core():
@@ -80,7 +93,7 @@ def test_a_version_1_file_from_before_the_prior_loads_with_a_report_of_a_fit_wit
     np.testing.assert_array_equal(rep["gn_eigenvectors"], np.reshape(flat, (n, n)).T)
     # the rest of the model is the same
     path = m.reproduce(goal=ref["goal"], obstacles=[lfd.Obstacle(ref["obstacle"], "marker")])
-    np.testing.assert_allclose(path, ref["path"], rtol=1e-15, atol=1e-18)
+    _assert_plans_as_written(path, ref)
     again = lfd.TaskModel.from_json(m.to_json())
     assert again.report_ == rep
 
