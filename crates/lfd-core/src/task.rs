@@ -663,7 +663,7 @@ fn bounded(mpc: &MpcParams, bound: Option<f64>) -> Result<MpcParams> {
     let Some(b) = bound else {
         return Ok(mpc.clone());
     };
-    if !matches!(mpc.dynamics(), crate::mpc::Dynamics::Lag(_)) || !(b > 0.0) {
+    if !matches!(mpc.dynamics(), crate::mpc::Dynamics::Lag(_)) || b.is_nan() || b <= 0.0 {
         return Ok(mpc.clone());
     }
     let (lo, hi) = match mpc.d_bounds() {
@@ -693,7 +693,7 @@ fn hold_check(
             let worst = (0..t)
                 .map(|i| (plan.path.row(i) - nominal.row(i)).norm())
                 .fold(0.0, f64::max);
-            if !(worst <= bound) {
+            if worst.is_nan() || worst > bound {
                 return Ok(Some(format!(
                     "the learnt reward does not hold the path near the nominal: an obstacle of \
                      class {class:?} on the nominal at t = {s} pushes the plan {worst:.3e} from it, \
