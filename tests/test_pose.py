@@ -314,8 +314,30 @@ def test_the_core_writes_the_pose_in_format_version_2(pose_model):
     np.testing.assert_allclose(cov, np.swapaxes(cov, 1, 2), rtol=1e-12, atol=0)  # to round-off
     assert np.linalg.eigvalsh(cov).min() > 0
     _, q_ref, _, r_cov = lfd.nominal_pose(demos, n_components=3, n_steps=len(m.nominal_))
-    np.testing.assert_allclose(m.nominal_orientations_, q_ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(cov, r_cov, rtol=0, atol=1e-12)
+    # with the refinement (the default) the nominal orientation is the demos' mean orientation:
+    # each demo by slerp at the nominal's times, then their Karcher mean (pytransform3d's maps)
+    t = len(m.nominal_)
+    want = []
+    for ti in np.linspace(0, 1, t):
+        at = []
+        for d in demos:
+            q = np.array(d.orientations, dtype=float)
+            for i in range(1, len(q)):  # sign-continuous, as the core makes them
+                if q[i] @ q[i - 1] < 0:
+                    q[i] = -q[i]
+            u = ti * (len(q) - 1)
+            k = min(int(np.floor(u)), len(q) - 2)
+            at.append(pr.quaternion_slerp(q[k], q[k + 1], u - k, shortest_path=True))
+        mean = karcher(at, np.ones(len(at)))
+        want.append(mean if mean[0] >= 0 else -mean)
+    want = np.array(want)
+    want *= np.sign(np.sum(want * m.nominal_orientations_, axis=1))[:, None]
+    np.testing.assert_allclose(m.nominal_orientations_, want, rtol=0, atol=1e-9)
+    # the paper's pipeline (no refinement) keeps the Riemannian GMR of nominal_pose
+    m0 = lfd.TaskModel(n_components=3, exclude_radius=0.01, max_iter=3, mpc=lfd.MPC(horizon=6),
+                       refine_rounds=0).fit(demos)  # fmt: skip
+    np.testing.assert_allclose(m0.nominal_orientations_, q_ref, rtol=0, atol=1e-12)
     # read back through the same checks, bit for bit, and written again the same
     back = lfd.TaskModel.from_json(m.to_json())
     np.testing.assert_array_equal(back.nominal_orientations_, m.nominal_orientations_)

@@ -295,7 +295,7 @@ def test_model_python_section_must_agree_with_params(model_json):
     # without the python section the settings are the core's, not the defaults
     d = json.loads(model_json)
     py = d.pop("python")
-    py.pop("coverage", None), py.pop("bic", None)  # fitted state, not settings
+    py.pop("coverage", None), py.pop("bic", None), py.pop("peaks", None)  # fitted state, not settings
     m = lfd.TaskModel.from_json(json.dumps(d))
     got = m.get_params(deep=False)
     assert got["dmp"] is None and py["dmp"] is None
