@@ -121,6 +121,19 @@ pub fn check_finite<'a>(name: &str, values: impl IntoIterator<Item = &'a f64>) -
     }
 }
 
+/// `v` if it is finite and `> 0`, else [`LfdError::InvalidParameter`] naming `name` (the
+/// positive real settings of the validated parameter types).
+pub fn check_positive(name: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(LfdError::invalid(
+            name,
+            format!("must be positive and finite, got {v}"),
+        ))
+    }
+}
+
 /// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value >= min` (the count
 /// checks of the validated parameter types).
 pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {

@@ -67,7 +67,7 @@
 
 // Index loops over the `p` used entries of fixed-size arrays mirror the formulas above.
 #![allow(clippy::needless_range_loop)]
-use crate::error::{LfdError, Result};
+use crate::error::{check_positive, LfdError, Result};
 use crate::trajectory::timed;
 use nalgebra::DMatrix;
 
@@ -81,17 +81,6 @@ pub struct Limits {
     max_accel: f64,
 }
 
-fn positive(name: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(LfdError::invalid(
-            name,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
 impl Limits {
     /// Limits of `max_speed` (length / s) and `max_accel` (length / s^2), both finite and `> 0`.
     ///
@@ -99,8 +88,8 @@ impl Limits {
     /// [`LfdError::InvalidParameter`] naming `max_speed` or `max_accel`.
     pub fn new(max_speed: f64, max_accel: f64) -> Result<Self> {
         Ok(Limits {
-            max_speed: positive("max_speed", max_speed)?,
-            max_accel: positive("max_accel", max_accel)?,
+            max_speed: check_positive("max_speed", max_speed)?,
+            max_accel: check_positive("max_accel", max_accel)?,
         })
     }
 
@@ -121,7 +110,7 @@ impl Limits {
     /// `InvalidParameter` naming `duration` (not finite and `> 0`), or the limits when the
     /// scaling overflows or underflows.
     pub fn at_duration(&self, duration: f64) -> Result<Self> {
-        let d = positive("duration", duration)?;
+        let d = check_positive("duration", duration)?;
         Limits::new(self.max_speed / d, self.max_accel / (d * d))
     }
 }
@@ -132,7 +121,7 @@ impl Limits {
 /// # Errors
 /// As [`timed`]; a shape error for fewer than 2 samples; `NonFinite` for NaN in `x`.
 pub fn peaks(x: &DMatrix<f64>, duration: f64) -> Result<(f64, f64)> {
-    let d = positive("duration", duration)?;
+    let d = check_positive("duration", duration)?;
     crate::error::check_finite("x", x.iter())?;
     let norm_max = |m: &DMatrix<f64>| {
         m.row_iter()
@@ -221,7 +210,7 @@ impl RateLimiter {
     /// `InvalidParameter` naming `dt` (not finite and `> 0`) or `limits` (`v_max dt` or
     /// `a_max dt^2` not a positive finite number), `p` outside 1 to 3.
     pub fn new(limits: &Limits, dt: f64, p: usize, start: [f64; 3]) -> Result<Self> {
-        let dt = positive("dt", dt)?;
+        let dt = check_positive("dt", dt)?;
         if !(1..=3).contains(&p) {
             return Err(LfdError::invalid("p", format!("must be 1 to 3, got {p}")));
         }

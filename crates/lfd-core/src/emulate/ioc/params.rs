@@ -15,7 +15,7 @@
 //! start converges when `|grad F| < gtol |grad F(theta_start)|`; `fd_step` is the step `h` of
 //! the central differences `(L(theta + h e_k) - L(theta - h e_k)) / 2h`.
 
-use crate::error::{check_at_least, check_finite, LfdError, Result};
+use crate::error::{check_at_least, check_finite, check_positive, LfdError, Result};
 use crate::mpc::MpcParams;
 use crate::numeric::check_threads;
 use crate::reward::Reward;
@@ -81,17 +81,6 @@ fn default_prior_weight() -> f64 {
 
 /// Default of [`IocParams::with_prior_weight`].
 pub const DEFAULT_PRIOR_WEIGHT: f64 = 1e-6;
-
-fn positive(name: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(LfdError::invalid(
-            name,
-            format!("must be positive and finite, got {v}"),
-        ))
-    }
-}
 
 fn check_classes(classes: &[String]) -> Result<()> {
     for (i, c) in classes.iter().enumerate() {
@@ -172,11 +161,11 @@ impl IocParams {
         check_at_least("n_starts", self.n_starts, 1)?;
         check_at_least("max_iter", self.max_iter, 1)?;
         check_init(&self.init)?;
-        positive("fd_step", self.fd_step)?;
-        positive("first_step", self.first_step)?;
+        check_positive("fd_step", self.fd_step)?;
+        check_positive("first_step", self.first_step)?;
         check_start_spread(self.start_spread)?;
-        positive("gtol", self.gtol)?;
-        positive("identifiability_threshold", self.identifiability_threshold)?;
+        check_positive("gtol", self.gtol)?;
+        check_positive("identifiability_threshold", self.identifiability_threshold)?;
         check_prior_weight(self.prior_weight)?;
         check_threads(self.n_threads)
     }
@@ -217,12 +206,12 @@ impl IocParams {
     }
     /// Step of the central differences in log space (`> 0`).
     pub fn with_fd_step(mut self, h: f64) -> Result<Self> {
-        self.fd_step = positive("fd_step", h)?;
+        self.fd_step = check_positive("fd_step", h)?;
         Ok(self)
     }
     /// Length of the first L-BFGS step in log space (`> 0`).
     pub fn with_first_step(mut self, s: f64) -> Result<Self> {
-        self.first_step = positive("first_step", s)?;
+        self.first_step = check_positive("first_step", s)?;
         Ok(self)
     }
     /// Standard deviation of the start perturbations in log space (`>= 0`).
@@ -232,12 +221,12 @@ impl IocParams {
     }
     /// Gradient tolerance relative to the first step's gradient (`> 0`).
     pub fn with_gtol(mut self, g: f64) -> Result<Self> {
-        self.gtol = positive("gtol", g)?;
+        self.gtol = check_positive("gtol", g)?;
         Ok(self)
     }
     /// Relative profile sensitivity below which a component is flagged (`> 0`).
     pub fn with_identifiability_threshold(mut self, t: f64) -> Result<Self> {
-        self.identifiability_threshold = positive("identifiability_threshold", t)?;
+        self.identifiability_threshold = check_positive("identifiability_threshold", t)?;
         Ok(self)
     }
     /// Weight `w` of the log-space prior (`>= 0`; 0 turns it off): the objective is

@@ -14,6 +14,7 @@
 //! Every `with_*` setter checks its value and names it in its error; [`DmpParams::validate`]
 //! re-runs the same setters (after deserialisation), so there is one check per setting.
 
+use crate::error::check_positive;
 use std::fmt;
 use std::str::FromStr;
 
@@ -262,17 +263,6 @@ impl Default for DmpParams {
     }
 }
 
-pub(super) fn positive(name: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(LfdError::invalid(
-            name,
-            format!("must be a finite number > 0, got {v}"),
-        ))
-    }
-}
-
 impl DmpParams {
     /// The defaults with `n_basis` basis functions.
     pub fn new(n_basis: usize) -> Result<Self> {
@@ -304,19 +294,19 @@ impl DmpParams {
 
     /// Spring gain `alpha_z > 0`.
     pub fn with_alpha_z(mut self, v: f64) -> Result<Self> {
-        self.alpha_z = positive("alpha_z", v)?;
+        self.alpha_z = check_positive("alpha_z", v)?;
         Ok(self)
     }
 
     /// Damping ratio gain `beta_z > 0` (`alpha_z / 4` is critically damped).
     pub fn with_beta_z(mut self, v: f64) -> Result<Self> {
-        self.beta_z = positive("beta_z", v)?;
+        self.beta_z = check_positive("beta_z", v)?;
         Ok(self)
     }
 
     /// Phase decay `alpha_s > 0`: `s(tau) = exp(-alpha_s)`.
     pub fn with_alpha_s(mut self, v: f64) -> Result<Self> {
-        self.alpha_s = positive("alpha_s", v)?;
+        self.alpha_s = check_positive("alpha_s", v)?;
         Ok(self)
     }
 

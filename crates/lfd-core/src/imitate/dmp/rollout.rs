@@ -24,8 +24,8 @@ use rayon::prelude::*;
 
 use super::basis::phase;
 use super::integrate::goal_blend;
-use super::params::positive;
 use super::{check_vec, Dmp, Integrator, Trajectory, CANCEL_STEPS};
+use crate::error::check_positive;
 use crate::{LfdError, Result};
 
 /// Rollouts of a batch integrated together as interleaved lanes.
@@ -90,11 +90,11 @@ impl Dmp {
         cancel: crate::error::Cancel<'_>,
     ) -> Result<Profile> {
         let tau = match spec.duration {
-            Some(t) => positive("duration", t)?,
+            Some(t) => check_positive("duration", t)?,
             None => self.duration(),
         };
         let t_end = match spec.t_end {
-            Some(t) => positive("t_end", t)?,
+            Some(t) => check_positive("t_end", t)?,
             None => tau,
         };
         let n_steps = match spec.n_steps {
