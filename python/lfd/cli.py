@@ -536,30 +536,29 @@ def _components(text: str):
     return k
 
 
-def _duration_arg(text: str) -> float:
-    try:
-        d = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a duration in seconds, got {text!r}") from None
-    if not (np.isfinite(d) and d > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
-    return d
-
-
-def _limit_arg(option: str):
-    """The parser of a speed or acceleration limit (finite, > 0) for ``option``."""
+def _positive_arg(name: str, what: str, unit: str):
+    """The parser of a positive finite number (``what``, e.g. "a duration in seconds") for ``name``."""
 
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
         if not (np.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be a positive {unit}, got {text!r}")
         return v
 
-    parse.__name__ = option
+    parse.__name__ = name
     return parse
+
+
+#: Durations (``--duration``, ``--dt``) and limits (``--max-speed``, ``--max-accel``).
+_duration_arg = _positive_arg("duration", "a duration in seconds", "number of seconds")
+
+
+def _limit_arg(option: str):
+    """The parser of a speed or acceleration limit (finite, > 0) for ``option``."""
+    return _positive_arg(option, "a number", "finite number")
 
 
 def _views(dim: int) -> list:

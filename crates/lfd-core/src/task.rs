@@ -729,10 +729,12 @@ fn choose_generalisation(
             .map(|f| DmpParams::default().with_formulation(*f))
             .collect(),
     };
-    let fit = |d: &DmpParams| Dmp::fit(d, rows.as_slice(), t, p, 1.0 / (t - 1) as f64, None, None);
-    let prior = fit(&forms[0])?;
+    let mut fitted: Vec<Dmp> = forms
+        .iter()
+        .map(|d| Dmp::fit(d, rows.as_slice(), t, p, 1.0 / (t - 1) as f64, None, None))
+        .collect::<Result<_>>()?;
     if demos.len() < 3 {
-        return Ok((prior, StartRule::Perturbation));
+        return Ok((fitted.swap_remove(0), StartRule::Perturbation));
     }
     let errors = |dmp: &Dmp, rule: StartRule| -> Result<Vec<f64>> {
         demos
@@ -756,16 +758,11 @@ fn choose_generalisation(
             })
             .collect()
     };
-    let base = errors(&prior, StartRule::Perturbation)?;
+    let base = errors(&fitted[0], StartRule::Perturbation)?;
     let n = base.len() as f64;
     let base_mean = base.iter().sum::<f64>() / n;
-    let mut best: Option<(usize, StartRule, f64)> = None;
-    let mut fitted = vec![Some(prior)];
-    for (k, form) in forms.iter().enumerate() {
-        if k > 0 {
-            fitted.push(Some(fit(form)?));
-        }
-        let dmp = fitted[k].as_ref().expect("fitted above");
+    let mut best: (usize, StartRule, f64) = (0, StartRule::Perturbation, f64::INFINITY);
+    for (k, dmp) in fitted.iter().enumerate() {
         for rule in [StartRule::Perturbation, StartRule::Frame] {
             if k == 0 && rule == StartRule::Perturbation {
                 continue;
@@ -776,15 +773,12 @@ fn choose_generalisation(
             let var = diff.iter().map(|d| (d - mean_d).powi(2)).sum::<f64>() / (n - 1.0);
             let t_stat = mean_d / (var / n).sqrt().max(f64::MIN_POSITIVE);
             let mean_e = e.iter().sum::<f64>() / n;
-            let wins = t_stat > CHOICE_T && mean_e < (1.0 - CHOICE_MARGIN) * base_mean;
-            if wins && best.is_none_or(|(_, _, m)| mean_e < m) {
-                best = Some((k, rule, mean_e));
+            if t_stat > CHOICE_T && mean_e < (1.0 - CHOICE_MARGIN) * base_mean && mean_e < best.2 {
+                best = (k, rule, mean_e);
             }
         }
     }
-    let (k, rule) = best.map_or((0, StartRule::Perturbation), |(k, r, _)| (k, r));
-    let dmp = fitted.swap_remove(k).expect("fitted above");
-    Ok((dmp, rule))
+    Ok((fitted.swap_remove(best.0), best.1))
 }
 
 impl TaskModel {
