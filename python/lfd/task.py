@@ -239,6 +239,25 @@ def _points(v, name: str, n: int):
     return np.ascontiguousarray(np.broadcast_to(a, (n, a.shape[0]))) if a.ndim == 1 else a
 
 
+def _via(via, p: int):
+    """Via-points ``[(t, x), ...]`` as times (k,) and points (k, p), or (None, None)."""
+    if via is None:
+        return None, None
+    if isinstance(via, (str, bytes)) or not hasattr(via, "__len__"):
+        raise TypeError(f"`via` must be a sequence of (t, point) pairs, got {type(via).__name__}")
+    times, points = [], []
+    for k, item in enumerate(via):
+        if isinstance(item, (str, bytes)) or not hasattr(item, "__len__") or len(item) != 2:
+            raise TypeError(f"`via[{k}]` must be a (t, point) pair, got {item!r}")
+        times.append(_check.real(f"via[{k}] time", item[0]))
+        points.append(_check.array(f"via[{k}] point", item[1], 1, finite=True))
+        if points[-1].shape != (p,):
+            raise ValueError(f"`via[{k}] point` must have shape ({p},), got {points[-1].shape}")
+    if not times:
+        return None, None
+    return np.array(times, dtype=float), np.ascontiguousarray(np.vstack(points))
+
+
 def _why(e: BaseException) -> str:
     return f"missing key {e}" if isinstance(e, KeyError) else str(e) or type(e).__name__
 
@@ -735,8 +754,28 @@ class TaskModel:
 
     # ---- using the model ------------------------------------------------------------------
 
-    def nominal_for(self, start=None, goal=None) -> np.ndarray:
-        r"""The nominal path carried to ``start`` and ``goal`` by the DMP, shape (T, p).
+    def nominal_for(self, start=None, goal=None, via=None) -> np.ndarray:
+        r"""The nominal path conditioned on ``start``, ``goal`` and ``via``, shape (T, p).
+
+        **Conditioning** (the core's ``mimic::condition``). The demos' deviations from the
+        nominal :math:`D_i` (their detours around obstacles taken out), flattened to :math:`T p`
+        values, give the prior :math:`\Sigma = (1 - \lambda) S + \lambda \nu I` of a new
+        deviation (:math:`S = \frac1N \sum_i D_i D_i^T`, :math:`\nu = \operatorname{tr} S /
+        (T p)`, the shrinkage :math:`\lambda` = :attr:`shrinkage_`, chosen by leave-one-demo-out at
+        fit time). The requested offsets :math:`o` (start, goal and each via-point minus the
+        nominal there) split into the part the demos explain,
+
+        .. math:: D_s = (1 - \lambda) S L^T A^{-1} o, \qquad A = (1 - \lambda) L S L^T + \lambda \nu I,
+
+        smooth along the whole path, and a residual :math:`o - L D_s` that the DMP carries (start
+        and goal, the rule below) and a clamped cubic spline takes through (via-points: start,
+        goal and their velocities unchanged):
+        :math:`x' = \mathrm{DMP}(x^N \to s - D_s(0),\, g - D_s(1)) + D_s + \mathrm{spline}`.
+        ``via`` is a sequence of ``(t, x)`` pairs, ``t`` strictly inside (0, 1) and increasing,
+        ``x`` of shape (p,); the path passes through ``x`` at normalised time ``t`` (linear
+        interpolation between samples, within 1e-9 of the extent).
+
+        **The DMP rule** for the residual:
 
         With neither given (or both equal to the nominal's own) it is :attr:`nominal_` itself.
         Otherwise the DMP's rollout starts with the nominal's start velocity carried to the new
@@ -759,7 +798,23 @@ class TaskModel:
         start. See docs/accuracy.md.
         """
         core = self._fitted()
-        return core.nominal_for(_point(start, "start"), _point(goal, "goal"))
+        vt, vx = _via(via, core.dim())
+        return core.nominal_for(_point(start, "start"), _point(goal, "goal"), vt, vx)
+
+    def nominal_band(self, via_times=()) -> Optional[np.ndarray]:
+        """The conditioned nominal's band: the covariance (T, p, p) of the deviation the demos
+        explain at each sample, given a start, a goal and via-points at ``via_times`` (its value
+        does not depend on where they are, only when; zero at the observed times up to the
+        shrinkage's share). None for a model read from a file without conditioning."""
+        times = [_check.real(f"via_times[{k}]", t) for k, t in enumerate(via_times)]
+        return self._fitted().nominal_band(times)
+
+    @property
+    def shrinkage_(self) -> Optional[float]:
+        """The shrinkage :math:`\\lambda` of the demos' scatter chosen at fit time (1: the demos
+        explain nothing of a new start and goal, the DMP alone; None: a model file without
+        conditioning)."""
+        return self._fitted().shrinkage()
 
     def _check_request(self, start, goal, paths) -> None:
         """Warn (LfdWarning) for starts/goals outside the demos' coverage and missed goals."""
@@ -810,16 +865,20 @@ class TaskModel:
         duration=None,
         max_speed=None,
         max_accel=None,
+        via=None,
     ):
-        r"""Plan the task from ``start`` to ``goal`` around ``obstacles``.
+        r"""Plan the task from ``start`` to ``goal`` (through ``via``) around ``obstacles``.
 
-        The DMP carries the nominal path to the new start and goal (:meth:`nominal_for`); the MPC
-        with the learnt reward plans around the obstacles.
+        The nominal conditioned on the start, goal and via-points (:meth:`nominal_for`); the MPC
+        with the learnt reward plans around the obstacles (without an obstacle near it, the plan
+        passes through each via-point).
 
         Parameters
         ----------
         start, goal : array_like (p,), optional
             Default: the nominal path's own.
+        via : sequence of (t, array_like (p,)), optional
+            Via-points: the path passes through each point at normalised time ``t`` in (0, 1).
         obstacles : sequence of lfd.Obstacle
             Every class must be one the model learnt (``classes_``).
         return_plan : bool, default False
@@ -870,7 +929,8 @@ class TaskModel:
                              "reproduction: give `duration` too")  # fmt: skip
         pos, cls = _obstacle_arrays(obstacles, "obstacles", p)
         s, g = _point(start, "start"), _point(goal, "goal")
-        plan = core.reproduce(s, g, pos, cls)
+        vt, vx = _via(via, p)
+        plan = core.reproduce(s, g, pos, cls, vt, vx)
         path = plan.path
         self._check_request([s], [g], [path])
         if duration is not None:

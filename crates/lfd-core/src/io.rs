@@ -101,6 +101,10 @@ struct ModelFile {
     /// Why the reward cannot hold the path near the nominal, if it cannot.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     hold_failure: Option<String>,
+    /// The demos' deviations that condition the nominal (absent from files written before it:
+    /// the DMP rule alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    conditioning: Option<crate::mimic::condition::Conditioning>,
     /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
     /// them out of the model and ignores them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -175,6 +179,7 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
         start_rule: model.start_rule,
         offset_bound: model.offset_bound,
         hold_failure: model.hold_failure.clone(),
+        conditioning: model.conditioning.clone(),
         pose: model.pose.as_ref().map(|t| PoseFile {
             nominal: rows(&t.nominal),
             nominal_cov: t.nominal_cov.as_ref().map(|c| c.iter().map(rows).collect()),
@@ -313,6 +318,13 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
             b => b,
         },
         hold_failure: file.hold_failure,
+        conditioning: match file.conditioning {
+            Some(c) => {
+                c.validate(t, p)?;
+                Some(c)
+            }
+            None => None,
+        },
     })
 }
 

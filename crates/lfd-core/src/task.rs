@@ -73,6 +73,7 @@ use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
 use crate::ioc::{IocParams, IocReport, Iteration, Progress, Termination};
+use crate::mimic::condition::{bracket, clamped_spline, Conditioning, Observation};
 use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::reward::{Obstacle, Reward};
@@ -439,6 +440,78 @@ pub struct TaskModel {
     /// `offset_bound` (the plans are then held at the bound; `lfd fit` refuses such a model
     /// unless forced).
     pub hold_failure: Option<String>,
+    /// The demos' deviations from the nominal, on which a new start, goal and via-points
+    /// condition it ([`crate::mimic::condition`]; None in files written before it: the DMP rule
+    /// alone).
+    pub conditioning: Option<Conditioning>,
+}
+
+/// A via-point: the path passes through `point` at normalised time `time` in `(0, 1)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Via {
+    pub time: f64,
+    pub point: Vec<f64>,
+}
+
+/// Iterations of the via-point correction: the spline is exact at the via times, the path's
+/// samples only interpolate it, so the correction is repeated on what the interpolation misses
+/// (it shrinks by the interpolation's relative error each time).
+const VIA_ITERATIONS: usize = 4;
+
+/// Checks via times: finite, strictly inside `(0, 1)`, strictly increasing.
+fn check_via_times(name: &str, times: &[f64]) -> Result<()> {
+    for (k, &u) in times.iter().enumerate() {
+        if !(u.is_finite() && u > 0.0 && u < 1.0) {
+            return Err(LfdError::invalid(
+                name,
+                format!("via-point {k}: its time must lie strictly between 0 and 1, got {u}"),
+            ));
+        }
+        if k > 0 && u <= times[k - 1] {
+            return Err(LfdError::invalid(
+                name,
+                format!(
+                    "via-point {k}: times must increase, got {u} after {}",
+                    times[k - 1]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Row `k` of `m` as a vector.
+fn row_vec(m: &DMatrix<f64>, k: usize) -> Vec<f64> {
+    m.row(k).iter().cloned().collect()
+}
+
+/// Row `u` of `path` by linear interpolation between its samples (normalised time).
+fn at_time(path: &DMatrix<f64>, u: f64) -> Vec<f64> {
+    let (k0, k1, f) = bracket(u, path.nrows());
+    (0..path.ncols())
+        .map(|j| (1.0 - f) * path[(k0, j)] + f * path[(k1, j)])
+        .collect()
+}
+
+/// Takes `path` through `via` with clamped splines of the residuals (start, goal and their
+/// velocities unchanged), [`VIA_ITERATIONS`] times.
+fn through_vias(path: &mut DMatrix<f64>, via: &[Via]) {
+    if via.is_empty() {
+        return;
+    }
+    let (t, p) = path.shape();
+    for _ in 0..VIA_ITERATIONS {
+        for j in 0..p {
+            let knots: Vec<(f64, f64)> = via
+                .iter()
+                .map(|v| (v.time, v.point[j] - at_time(path, v.time)[j]))
+                .collect();
+            let s = clamped_spline(&knots, t);
+            for k in 0..t {
+                path[(k, j)] += s[k];
+            }
+        }
+    }
 }
 
 /// The progress callback shared by the IOC fits of every round (`None` without one).
@@ -463,17 +536,15 @@ fn largest_step(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// One round of the nominal's refinement: the learnt model's plans around `nominal` in the
-/// demos' environments give each demo's detour `plan_i - xN`; the refined nominal is the mean of
-/// the demos with their detours taken out, `(1/N) sum_i (x_i - (plan_i - xN))` (sample by sample,
-/// summed in the demos' order), over the demos whose plan has not jumped
-/// ([`REFINE_JUMP_RATIO`]). `None` when every plan jumped.
-fn refined_nominal(
+/// Each demo with the model's detour around its own obstacles taken out, `x_i - (p_i - xN)`
+/// (`p_i` the plan around the nominal `xN` in demo `i`'s environment); None for a demo whose plan
+/// jumps (a side switch of the planner, [`REFINE_JUMP_RATIO`]).
+fn detour_free(
     demos: &[Demo],
     nominal: &DMatrix<f64>,
     reward: &Reward,
     params: &TaskParams,
-) -> Result<Option<DMatrix<f64>>> {
+) -> Result<Vec<Option<DMatrix<f64>>>> {
     let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
     let plans = crate::mpc::plan_batch(
         std::slice::from_ref(nominal),
@@ -482,17 +553,38 @@ fn refined_nominal(
         &params.mpc,
         params.n_threads,
     )?;
-    let mut sum = DMatrix::zeros(nominal.nrows(), nominal.ncols());
-    let mut kept = 0usize;
-    for (d, plan) in demos.iter().zip(&plans) {
-        if largest_step(&plan.path, nominal) > REFINE_JUMP_RATIO * largest_step(&d.points, nominal)
-        {
-            continue;
-        }
-        sum += &d.points - (&plan.path - nominal);
-        kept += 1;
-    }
-    Ok((kept > 0).then(|| sum / kept as f64))
+    Ok(demos
+        .iter()
+        .zip(&plans)
+        .map(|(d, plan)| {
+            let jumped = largest_step(&plan.path, nominal)
+                > REFINE_JUMP_RATIO * largest_step(&d.points, nominal);
+            (!jumped).then(|| &d.points - (&plan.path - nominal))
+        })
+        .collect())
+}
+
+/// One round of the nominal's refinement: the mean of the [`detour_free`] demos,
+/// `(1/N) sum_i (x_i - (p_i - xN))` sample by sample, summed in the demos' order; None when
+/// every plan jumped.
+fn refined_nominal(
+    demos: &[Demo],
+    nominal: &DMatrix<f64>,
+    reward: &Reward,
+    params: &TaskParams,
+) -> Result<Option<DMatrix<f64>>> {
+    let kept: Vec<DMatrix<f64>> = detour_free(demos, nominal, reward, params)?
+        .into_iter()
+        .flatten()
+        .collect();
+    let n = kept.len();
+    Ok((n > 0).then(|| {
+        kept.into_iter()
+            .fold(DMatrix::zeros(nominal.nrows(), nominal.ncols()), |a, b| {
+                a + b
+            })
+            / n as f64
+    }))
 }
 
 /// Checks that `demos` is non-empty, of one dimension `p = 2` or `3`, with obstacles of that
@@ -858,7 +950,34 @@ impl TaskModel {
         //    and with the start rule the demos support best.
         let (dmp, start_rule) = choose_generalisation(&ioc_demos, &mean, &nominal.cov, params)?;
 
-        // 6. The workspace: the offset bound of every plan, and whether the reward holds within it.
+        // 6. Conditioning: the demos' deviations from the nominal (their detours taken out), with
+        //    the shrinkage that predicts a left-out demo best from its own start and goal.
+        let deviations: Vec<DMatrix<f64>> = detour_free(&ioc_demos, &mean, &reward, params)?
+            .into_iter()
+            .flatten()
+            .map(|d| d - &mean)
+            .collect();
+        let conditioning = if deviations.is_empty() {
+            None
+        } else {
+            let (s0, g0) = (row_vec(&mean, 0), row_vec(&mean, t - 1));
+            Some(Conditioning::fit(&deviations, |_, r0, r1| {
+                let s: Vec<f64> = s0.iter().zip(r0).map(|(a, b)| a + b).collect();
+                let g: Vec<f64> = g0.iter().zip(r1).map(|(a, b)| a + b).collect();
+                let path = carried(
+                    &dmp,
+                    start_rule,
+                    &mean,
+                    &nominal.cov,
+                    Some(&s),
+                    Some(&g),
+                    &crate::error::never,
+                )?;
+                Ok(path - &mean)
+            })?)
+        };
+
+        // 7. The workspace: the offset bound of every plan, and whether the reward holds within it.
         let offset_bound = workspace_bound(&ioc_demos, &mean);
         let hold_failure = hold_check(&mean, &reward, &params.mpc, offset_bound)?;
         Ok(TaskModel {
@@ -873,6 +992,7 @@ impl TaskModel {
             start_rule,
             offset_bound: Some(offset_bound),
             hold_failure,
+            conditioning,
         })
     }
 
@@ -928,21 +1048,112 @@ impl TaskModel {
         goal: Option<&[f64]>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<DMatrix<f64>> {
+        self.nominal_through(start, goal, &[], cancel)
+    }
+
+    /// Checks via-points: `p` finite coordinates each, times strictly inside `(0, 1)`, increasing.
+    fn check_via(&self, name: &str, via: &[Via]) -> Result<()> {
+        for (k, v) in via.iter().enumerate() {
+            self.check_point(&format!("{name}[{k}]"), &v.point)?;
+        }
+        check_via_times(name, &via.iter().map(|v| v.time).collect::<Vec<_>>())
+    }
+
+    /// The nominal conditioned on `start`, `goal` (default: the nominal's own) and `via`
+    /// ([`crate::mimic::condition`]): the demos' deviations explain what they can of the
+    /// requested offsets (a smooth deviation `D_s` along the whole path), the DMP carries the
+    /// nominal to the rest of the start's and goal's offsets ([`TaskModel::nominal_for`]'s rule),
+    /// and a clamped cubic spline per coordinate takes the path through the rest of each
+    /// via-point's (start, goal and their velocities unchanged):
+    ///
+    /// ```text
+    /// xN' = DMP(xN -> s - D_s(0), g - D_s(1)) + D_s + spline(via residuals)
+    /// ```
+    ///
+    /// A model without conditioning (files of older lfds) uses the DMP and the spline alone.
+    pub fn nominal_through(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        via: &[Via],
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<DMatrix<f64>> {
         if let Some(s) = start {
             self.check_point("start", s)?;
         }
         if let Some(g) = goal {
             self.check_point("goal", g)?;
         }
-        carried(
-            &self.dmp,
-            self.start_rule,
-            &self.nominal,
-            &self.nominal_cov,
-            start,
-            goal,
-            cancel,
-        )
+        self.check_via("via", via)?;
+        let t = self.n_samples();
+        let (own_start, own_goal) = (self.start(), self.goal());
+        let s = start.unwrap_or(&own_start);
+        let g = goal.unwrap_or(&own_goal);
+        let carry = |s: &[f64], g: &[f64]| {
+            carried(
+                &self.dmp,
+                self.start_rule,
+                &self.nominal,
+                &self.nominal_cov,
+                Some(s),
+                Some(g),
+                cancel,
+            )
+        };
+        let Some(c) = &self.conditioning else {
+            let mut path = carry(s, g)?;
+            through_vias(&mut path, via);
+            return Ok(path);
+        };
+        let diff =
+            |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x - y).collect() };
+        let mut obs = vec![
+            Observation {
+                time: 0.0,
+                value: diff(s, &own_start),
+            },
+            Observation {
+                time: 1.0,
+                value: diff(g, &own_goal),
+            },
+        ];
+        obs.extend(via.iter().map(|v| Observation {
+            time: v.time,
+            value: diff(&v.point, &at_time(&self.nominal, v.time)),
+        }));
+        let dev = c.condition(&obs)?.deviation;
+        let s2 = diff(s, &row_vec(&dev, 0));
+        let g2 = diff(g, &row_vec(&dev, t - 1));
+        let mut path = carry(&s2, &g2)? + dev;
+        path.row_mut(0).copy_from_slice(s);
+        through_vias(&mut path, via);
+        Ok(path)
+    }
+
+    /// The band of [`TaskModel::nominal_through`]'s conditioned deviation at each sample
+    /// (`T` covariances `p x p`) given observations at the start, the goal and `via_times`
+    /// (none for a model without conditioning).
+    pub fn nominal_band(&self, via_times: &[f64]) -> Result<Option<Vec<DMatrix<f64>>>> {
+        check_via_times("via_times", via_times)?;
+        let mut times = vec![0.0, 1.0];
+        times.extend_from_slice(via_times);
+        Ok(self.conditioning.as_ref().map(|c| c.band(&times)))
+    }
+
+    /// [`TaskModel::reproduce`] through via-points: the plan around `obstacles` of
+    /// [`TaskModel::nominal_through`].
+    pub fn reproduce_through(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        via: &[Via],
+        obstacles: &[Obstacle],
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Plan> {
+        self.check_obstacles("obstacles", obstacles)?;
+        let nominal = self.nominal_through(start, goal, via, cancel)?;
+        let mpc = self.planning_mpc()?;
+        crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &mpc, cancel)
     }
 
     /// How much of a start offset `delta` moves the DMP's frame under the model's start rule: 1
@@ -1005,10 +1216,7 @@ impl TaskModel {
         obstacles: &[Obstacle],
         cancel: crate::error::Cancel<'_>,
     ) -> Result<Plan> {
-        self.check_obstacles("obstacles", obstacles)?;
-        let nominal = self.nominal_for_with_cancel(start, goal, cancel)?;
-        let mpc = self.planning_mpc()?;
-        crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &mpc, cancel)
+        self.reproduce_through(start, goal, &[], obstacles, cancel)
     }
 
     /// The orientations in step with [`TaskModel::reproduce`]'s `T` planned points: the nominal

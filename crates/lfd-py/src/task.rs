@@ -17,7 +17,7 @@ use lfd_core::io;
 use lfd_core::ioc::Iteration;
 use lfd_core::reward::Obstacle;
 use lfd_core::scores::{self, Scores};
-use lfd_core::task::{TaskModel, TaskParams};
+use lfd_core::task::{TaskModel, TaskParams, Via};
 use lfd_core::trajectory::{self, Trajectory};
 use lfd_core::LfdError;
 use numpy::{PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
@@ -25,6 +25,35 @@ use pyo3::prelude::*;
 
 fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
     v.as_ref().map(|a| a.as_array().iter().cloned().collect())
+}
+
+/// Via-points from their times `(k,)` and points `(k, p)` (None: none).
+fn vias(
+    times: &Option<PyReadonlyArray1<'_, f64>>,
+    points: &Option<PyReadonlyArray2<'_, f64>>,
+) -> PyResult<Vec<Via>> {
+    let (Some(t), Some(x)) = (times, points) else {
+        return Ok(Vec::new());
+    };
+    let (t, x) = (t.as_array(), x.as_array());
+    if x.nrows() != t.len() {
+        return Err(PyLfdError::from(LfdError::invalid(
+            "via",
+            format!(
+                "give one point per time: {} times, {} points",
+                t.len(),
+                x.nrows()
+            ),
+        ))
+        .into());
+    }
+    Ok(t.iter()
+        .zip(x.rows())
+        .map(|(&time, r)| Via {
+            time,
+            point: r.iter().cloned().collect(),
+        })
+        .collect())
 }
 
 /// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
@@ -225,19 +254,50 @@ impl PyTaskModel {
         }
     }
 
-    #[pyo3(signature = (start=None, goal=None))]
+    #[pyo3(signature = (start=None, goal=None, via_times=None, via_points=None))]
     fn nominal_for<'py>(
         &self,
         py: Python<'py>,
         start: Option<PyReadonlyArray1<'py, f64>>,
         goal: Option<PyReadonlyArray1<'py, f64>>,
+        via_times: Option<PyReadonlyArray1<'py, f64>>,
+        via_points: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
         let (s, g) = (point(&start), point(&goal));
-        let m = run(py, || self.inner.nominal_for(s.as_deref(), g.as_deref()))?;
+        let via = vias(&via_times, &via_points)?;
+        let m = run(py, || {
+            self.inner
+                .nominal_through(s.as_deref(), g.as_deref(), &via, &lfd_core::error::never)
+        })?;
         Ok(to_array2(py, &m))
     }
 
-    #[pyo3(signature = (start, goal, positions, classes))]
+    /// The conditioned nominal's band (T, p, p) given observations at the start, the goal and
+    /// `via_times`; None for a model without conditioning.
+    #[pyo3(signature = (via_times=None))]
+    fn nominal_band<'py>(
+        &self,
+        py: Python<'py>,
+        via_times: Option<Vec<f64>>,
+    ) -> PyResult<Option<Bound<'py, PyArray3<f64>>>> {
+        let times = via_times.unwrap_or_default();
+        let Some(cov) = run(py, || self.inner.nominal_band(&times))? else {
+            return Ok(None);
+        };
+        let rows: Vec<Vec<Vec<f64>>> = cov
+            .iter()
+            .map(|m| m.row_iter().map(|r| r.iter().cloned().collect()).collect())
+            .collect();
+        Ok(Some(PyArray3::from_vec3(py, &rows)?))
+    }
+
+    /// The shrinkage of the demos' scatter chosen at fit time (None: no conditioning).
+    fn shrinkage(&self) -> Option<f64> {
+        self.inner.conditioning.as_ref().map(|c| c.shrinkage())
+    }
+
+    #[pyo3(signature = (start, goal, positions, classes, via_times=None, via_points=None))]
+    #[allow(clippy::too_many_arguments)]
     fn reproduce<'py>(
         &self,
         py: Python<'py>,
@@ -245,12 +305,15 @@ impl PyTaskModel {
         goal: Option<PyReadonlyArray1<'py, f64>>,
         positions: PyReadonlyArray2<'py, f64>,
         classes: Vec<String>,
+        via_times: Option<PyReadonlyArray1<'py, f64>>,
+        via_points: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<PyPlan> {
         let obstacles = obstacles_from(&positions, &classes)?;
         let (s, g) = (point(&start), point(&goal));
+        let via = vias(&via_times, &via_points)?;
         let plan = run_interruptible(py, |cancel| {
             self.inner
-                .reproduce_with_cancel(s.as_deref(), g.as_deref(), &obstacles, cancel)
+                .reproduce_through(s.as_deref(), g.as_deref(), &via, &obstacles, cancel)
         })?;
         Ok(PyPlan { inner: plan })
     }
