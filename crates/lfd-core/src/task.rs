@@ -799,19 +799,20 @@ fn hold_check(
     Ok(None)
 }
 
-/// Step 5 of [`TaskModel::fit`]: the DMP of `nominal` (unit duration) in each candidate form
-/// (the given one, or [`CHOSEN_FORMS`]), each with both start rules; every candidate carries the
-/// nominal to each demo's own first and last point, and its in-sample error is the mean squared
-/// distance to that demo, `e_i(c)`. The prior, the first form with [`StartRule::Perturbation`],
-/// stays unless a candidate has a paired t-statistic of `e_i(prior) - e_i(c)` above
-/// [`CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the prior's; of those, the one
-/// with the smallest mean wins (fewer than 3 demos: the prior).
+/// Steps 5 and 6 of [`TaskModel::fit`]: the DMP of `nominal` (unit duration) in each candidate
+/// form (the given one, or [`CHOSEN_FORMS`]), each with both start rules; each candidate's
+/// conditioning on the demos' `deviations` ([`Conditioning::fit`], the candidate carrying the
+/// residual) gives each demo's leave-one-out error `e_i(c)`. The prior, the first form with
+/// [`StartRule::Perturbation`], stays unless a candidate has a paired t-statistic of
+/// `e_i(prior) - e_i(c)` above [`CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the
+/// prior's; of those, the one with the smallest mean wins (fewer than 3 demos: the prior, without
+/// conditioning).
 fn choose_generalisation(
-    demos: &[Demo],
+    deviations: &[DMatrix<f64>],
     nominal: &DMatrix<f64>,
     cov: &[DMatrix<f64>],
     params: &TaskParams,
-) -> Result<(Dmp, StartRule)> {
+) -> Result<(Dmp, StartRule, Option<Conditioning>)> {
     let (t, p) = nominal.shape();
     let rows = nominal.transpose();
     let forms: Vec<DmpParams> = match params.dmp() {
@@ -825,52 +826,63 @@ fn choose_generalisation(
         .iter()
         .map(|d| Dmp::fit(d, rows.as_slice(), t, p, 1.0 / (t - 1) as f64, None, None))
         .collect::<Result<_>>()?;
-    if demos.len() < 3 {
-        return Ok((fitted.swap_remove(0), StartRule::Perturbation));
-    }
-    let errors = |dmp: &Dmp, rule: StartRule| -> Result<Vec<f64>> {
-        demos
-            .iter()
-            .map(|d| {
-                let (first, last) = (d.points.row(0), d.points.row(d.points.nrows() - 1));
-                let (s, g): (Vec<f64>, Vec<f64>) = (
-                    first.iter().cloned().collect(),
-                    last.iter().cloned().collect(),
-                );
-                let path = carried(
-                    dmp,
-                    rule,
-                    nominal,
-                    cov,
-                    Some(&s),
-                    Some(&g),
-                    &crate::error::never,
-                )?;
-                crate::scores::mse(&path, &d.points)
-            })
-            .collect()
+    let (s0, g0) = (row_vec(nominal, 0), row_vec(nominal, t - 1));
+    let condition = |dmp: &Dmp, rule: StartRule| -> Result<Option<(Conditioning, Vec<f64>)>> {
+        if deviations.is_empty() {
+            return Ok(None);
+        }
+        Conditioning::fit(deviations, |_, r0, r1| {
+            let s: Vec<f64> = s0.iter().zip(r0).map(|(a, b)| a + b).collect();
+            let g: Vec<f64> = g0.iter().zip(r1).map(|(a, b)| a + b).collect();
+            let path = carried(
+                dmp,
+                rule,
+                nominal,
+                cov,
+                Some(&s),
+                Some(&g),
+                &crate::error::never,
+            )?;
+            Ok(path - nominal)
+        })
+        .map(Some)
     };
-    let base = errors(&fitted[0], StartRule::Perturbation)?;
+    let prior = condition(&fitted[0], StartRule::Perturbation)?;
+    let base: Vec<f64> = prior.as_ref().map(|c| c.1.clone()).unwrap_or_default();
+    if base.len() < 3 {
+        return Ok((
+            fitted.swap_remove(0),
+            StartRule::Perturbation,
+            prior.map(|c| c.0),
+        ));
+    }
     let n = base.len() as f64;
     let base_mean = base.iter().sum::<f64>() / n;
-    let mut best: (usize, StartRule, f64) = (0, StartRule::Perturbation, f64::INFINITY);
+    let mut best: (usize, StartRule, f64, Option<Conditioning>) = (
+        0,
+        StartRule::Perturbation,
+        f64::INFINITY,
+        prior.map(|c| c.0),
+    );
     for (k, dmp) in fitted.iter().enumerate() {
         for rule in [StartRule::Perturbation, StartRule::Frame] {
             if k == 0 && rule == StartRule::Perturbation {
                 continue;
             }
-            let e = errors(dmp, rule)?;
+            let Some((c, e)) = condition(dmp, rule)? else {
+                continue;
+            };
             let diff: Vec<f64> = base.iter().zip(&e).map(|(b, c)| b - c).collect();
             let mean_d = diff.iter().sum::<f64>() / n;
             let var = diff.iter().map(|d| (d - mean_d).powi(2)).sum::<f64>() / (n - 1.0);
             let t_stat = mean_d / (var / n).sqrt().max(f64::MIN_POSITIVE);
             let mean_e = e.iter().sum::<f64>() / n;
             if t_stat > CHOICE_T && mean_e < (1.0 - CHOICE_MARGIN) * base_mean && mean_e < best.2 {
-                best = (k, rule, mean_e);
+                best = (k, rule, mean_e, Some(c));
             }
         }
     }
-    Ok((fitted.swap_remove(best.0), best.1))
+    Ok((fitted.swap_remove(best.0), best.1, best.3))
 }
 
 impl TaskModel {
@@ -946,36 +958,16 @@ impl TaskModel {
             )?;
         }
 
-        // 4./5. Imitate: the DMP of the (refined) nominal path over a unit duration, in the form
-        //    and with the start rule the demos support best.
-        let (dmp, start_rule) = choose_generalisation(&ioc_demos, &mean, &nominal.cov, params)?;
-
-        // 6. Conditioning: the demos' deviations from the nominal (their detours taken out), with
-        //    the shrinkage that predicts a left-out demo best from its own start and goal.
+        // 4.-6. Imitate and condition: the demos' deviations from the (refined) nominal, their
+        //    detours taken out; the DMP of the nominal over a unit duration in the form, with the
+        //    start rule and the conditioning's shrinkage that predict a left-out demo best.
         let deviations: Vec<DMatrix<f64>> = detour_free(&ioc_demos, &mean, &reward, params)?
             .into_iter()
             .flatten()
             .map(|d| d - &mean)
             .collect();
-        let conditioning = if deviations.is_empty() {
-            None
-        } else {
-            let (s0, g0) = (row_vec(&mean, 0), row_vec(&mean, t - 1));
-            Some(Conditioning::fit(&deviations, |_, r0, r1| {
-                let s: Vec<f64> = s0.iter().zip(r0).map(|(a, b)| a + b).collect();
-                let g: Vec<f64> = g0.iter().zip(r1).map(|(a, b)| a + b).collect();
-                let path = carried(
-                    &dmp,
-                    start_rule,
-                    &mean,
-                    &nominal.cov,
-                    Some(&s),
-                    Some(&g),
-                    &crate::error::never,
-                )?;
-                Ok(path - &mean)
-            })?)
-        };
+        let (dmp, start_rule, conditioning) =
+            choose_generalisation(&deviations, &mean, &nominal.cov, params)?;
 
         // 7. The workspace: the offset bound of every plan, and whether the reward holds within it.
         let offset_bound = workspace_bound(&ioc_demos, &mean);
