@@ -239,20 +239,20 @@ def _points(v, name: str, n: int):
     return np.ascontiguousarray(np.broadcast_to(a, (n, a.shape[0]))) if a.ndim == 1 else a
 
 
-def _via(via, p: int):
+def _via(via, p: int, name: str = "via"):
     """Via-points ``[(t, x), ...]`` as times (k,) and points (k, p), or (None, None)."""
     if via is None:
         return None, None
     if isinstance(via, (str, bytes)) or not hasattr(via, "__len__"):
-        raise TypeError(f"`via` must be a sequence of (t, point) pairs, got {type(via).__name__}")
+        raise TypeError(f"`{name}` must be a sequence of (t, point) pairs, got {type(via).__name__}")
     times, points = [], []
     for k, item in enumerate(via):
         if isinstance(item, (str, bytes)) or not hasattr(item, "__len__") or len(item) != 2:
-            raise TypeError(f"`via[{k}]` must be a (t, point) pair, got {item!r}")
-        times.append(_check.real(f"via[{k}] time", item[0]))
-        points.append(_check.array(f"via[{k}] point", item[1], 1, finite=True))
+            raise TypeError(f"`{name}[{k}]` must be a (t, point) pair, got {item!r}")
+        times.append(_check.real(f"{name}[{k}] time", item[0]))
+        points.append(_check.array(f"{name}[{k}] point", item[1], 1, finite=True))
         if points[-1].shape != (p,):
-            raise ValueError(f"`via[{k}] point` must have shape ({p},), got {points[-1].shape}")
+            raise ValueError(f"`{name}[{k}] point` must have shape ({p},), got {points[-1].shape}")
     if not times:
         return None, None
     return np.array(times, dtype=float), np.ascontiguousarray(np.vstack(points))
@@ -980,7 +980,7 @@ class TaskModel:
 
     def reproduce_pose(
         self, start=None, goal=None, obstacles: Sequence[Obstacle] = (), start_orientation=None,
-        goal_orientation=None,
+        goal_orientation=None, via=None, via_orientations=None,
     ):  # fmt: skip
         """Plan the positions as :meth:`reproduce` does, with the orientation in step (full pose).
 
@@ -995,6 +995,12 @@ class TaskModel:
             As for :meth:`reproduce`.
         start_orientation, goal_orientation : array_like (4,), optional
             Unit quaternions (w, x, y, z); default: the nominal orientation's own.
+        via : sequence of (t, array_like (p,)), optional
+            Via-points of the positions (:meth:`reproduce`).
+        via_orientations : sequence of (t, array_like (4,)), optional
+            Via orientations: unit quaternions the orientation passes through at normalised time
+            ``t`` in (0, 1), conditioned as the positions are, in the tangent space of the
+            nominal orientation (:meth:`reproduce_orientations`).
 
         Returns
         -------
@@ -1005,10 +1011,12 @@ class TaskModel:
         core = self._fitted()
         if not core.has_pose():
             raise ValueError("this TaskModel was fitted on demos without orientations: no pose to reproduce")
-        path = self.reproduce(start, goal, obstacles)
-        return path, self.reproduce_orientations(start_orientation, goal_orientation)
+        path = self.reproduce(start, goal, obstacles, via=via)
+        return path, self.reproduce_orientations(start_orientation, goal_orientation,
+                                                 via_orientations=via_orientations)  # fmt: skip
 
-    def reproduce_orientations(self, start_orientation=None, goal_orientation=None, duration=None):
+    def reproduce_orientations(self, start_orientation=None, goal_orientation=None, duration=None,
+                               via_orientations=None):  # fmt: skip
         """The orientations of :meth:`reproduce_pose` alone: the nominal orientation carried to
         ``start_orientation`` / ``goal_orientation`` (unit quaternions (w, x, y, z); default: the
         nominal's own), one per planned point of :meth:`reproduce` (T, 4), whatever its start,
@@ -1018,15 +1026,23 @@ class TaskModel:
         With ``duration`` (seconds, as for :meth:`reproduce`), an :class:`OrientationTrajectory`
         ``(t, q, omega)``: the same quaternions at the times :math:`t_j = j D / (T - 1)` with the
         quaternion DMP's angular velocities (world frame, rad/s) divided by :math:`D`.
+
+        **Conditioning**: the demos' orientation deviations from the nominal in its tangent space,
+        :math:`\delta_i(t) = \log(q^N(t)^{-1} q_i(t))`, condition it on the start, goal and
+        ``via_orientations`` (``(t, q)`` pairs) as :meth:`nominal_for` conditions the positions:
+        :math:`q(t) = c(t) \exp(\delta_s(t))` with :math:`c` the quaternion DMP carrying the
+        nominal to :math:`q_s \exp(-\delta_s(0))`, :math:`q_g \exp(-\delta_s(1))`, then a clamped
+        spline of the via residuals; the angular velocities are then finite differences.
         """
         core = self._fitted()
         if not core.has_pose():
             raise ValueError("this TaskModel was fitted on demos without orientations: no pose to reproduce")
         so = None if start_orientation is None else _check.array("start_orientation", start_orientation, 1)
         go = None if goal_orientation is None else _check.array("goal_orientation", goal_orientation, 1)
+        vt, vq = _via(via_orientations, 4, "via_orientations")
         if duration is None:
-            return core.reproduce_orientations(so, go)[0]
-        q, omega, t = core.reproduce_orientations(so, go, _duration(duration))
+            return core.reproduce_orientations(so, go, None, vt, vq)[0]
+        q, omega, t = core.reproduce_orientations(so, go, _duration(duration), vt, vq)
         return OrientationTrajectory(t, q, omega)
 
     @property

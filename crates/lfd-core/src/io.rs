@@ -57,6 +57,9 @@ struct PoseFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     nominal_cov: Option<Vec<Vec<Vec<f64>>>>,
     qdmp: QDmp,
+    /// The demos' orientation deviations (absent from files written before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    conditioning: Option<crate::mimic::condition::Conditioning>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -184,6 +187,7 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
             nominal: rows(&t.nominal),
             nominal_cov: t.nominal_cov.as_ref().map(|c| c.iter().map(rows).collect()),
             qdmp: t.qdmp.clone(),
+            conditioning: t.conditioning.clone(),
         }),
         python: None,
     };
@@ -352,8 +356,12 @@ fn pose_tier(f: PoseFile, t: usize) -> Result<PoseTier> {
         nominal,
         nominal_cov,
         qdmp: f.qdmp,
+        conditioning: f.conditioning,
     };
     tier.validate(t)?;
+    if let Some(c) = &tier.conditioning {
+        c.validate(t, 3)?;
+    }
     // rows off unit norm by more than 1e-12 (the checks allow 1e-6) are normalised; the others
     // kept as written, so that a saved model reads back bit for bit
     for mut r in tier.nominal.row_iter_mut() {

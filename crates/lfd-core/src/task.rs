@@ -1221,26 +1221,39 @@ impl TaskModel {
         goal: Option<crate::numeric::quat::Quat>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<DMatrix<f64>> {
-        let tr = self.reproduce_orientation_path(start, goal, None, cancel)?;
+        let tr = self.reproduce_orientation_path(start, goal, &[], None, cancel)?;
         Ok(DMatrix::from_row_slice(tr.n_steps, 4, &tr.q))
     }
 
-    /// [`TaskModel::reproduce_orientations`] run in `duration` seconds (default 1, the DMP's own):
-    /// the same quaternions with their times and angular velocities ([`PoseTier::rollout`]).
+    /// [`TaskModel::reproduce_orientations`] through the via orientations `via` (`(time, unit
+    /// quaternion)`, conditioned as the positions are, [`PoseTier::rollout_through`]), run in
+    /// `duration` seconds (default 1, the DMP's own): the quaternions with their times and
+    /// angular velocities.
     pub fn reproduce_orientation_path(
         &self,
         start: Option<crate::numeric::quat::Quat>,
         goal: Option<crate::numeric::quat::Quat>,
+        via: &[(f64, crate::numeric::quat::Quat)],
         duration: Option<f64>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<crate::qdmp::QTrajectory> {
-        match &self.pose {
-            Some(pose) => pose.rollout(start, goal, self.n_samples(), duration, cancel),
-            None => Err(LfdError::invalid(
+        let Some(pose) = &self.pose else {
+            return Err(LfdError::invalid(
                 "orientations",
                 "this task model was fitted on demos without orientations: no pose to reproduce",
-            )),
+            ));
+        };
+        check_via_times(
+            "via_orientations",
+            &via.iter().map(|v| v.0).collect::<Vec<_>>(),
+        )?;
+        let mut checked = Vec::with_capacity(via.len());
+        for (k, (u, q)) in via.iter().enumerate() {
+            let mut v = q.to_vec();
+            crate::numeric::quat::check_unit_rows(&format!("via_orientations[{k}]"), &mut v)?;
+            checked.push((*u, [v[0], v[1], v[2], v[3]]));
         }
+        pose.rollout_through(start, goal, &checked, self.n_samples(), duration, cancel)
     }
 
     /// [`TaskModel::reproduce`] for many (start, goal, environment) triples in parallel

@@ -31,6 +31,7 @@ use nalgebra::DMatrix;
 
 use crate::dmp::Formulation;
 use crate::error::{LfdError, Result};
+use crate::mimic::condition::{bracket, clamped_spline, Conditioning, Observation};
 use crate::mimic::pose::PoseGmm;
 use crate::numeric::quat::{self, Quat};
 use crate::qdmp::{QDmp, QRolloutSpec, QTrajectory};
@@ -51,6 +52,92 @@ pub struct PoseTier {
     pub nominal_cov: Option<Vec<DMatrix<f64>>>,
     /// The quaternion DMP learnt from `nominal`.
     pub qdmp: QDmp,
+    /// The demos' orientation deviations from `nominal` in its tangent space,
+    /// `log(qN(t)^-1 q_i(t))`, on which a new start, goal and via orientations condition it
+    /// ([`crate::mimic::condition`]; None in files of older lfds).
+    pub conditioning: Option<Conditioning>,
+}
+
+/// `q(t) = c(t) exp(r(t))` of a rotation vector `r` in the body frame of `c`.
+fn compose(c: &Quat, r: &[f64]) -> Quat {
+    quat::normalize(&quat::mul(c, &quat::exp(&[r[0], r[1], r[2]])))
+}
+
+/// The body-frame rotation vector from `a` to `b`, `log(a^-1 b)`.
+fn body_log(a: &Quat, b: &Quat) -> Vec<f64> {
+    quat::log(&quat::mul(&quat::conj(a), b)).to_vec()
+}
+
+/// Row `k` of a `n x 4` matrix as a quaternion.
+fn quat_row(m: &DMatrix<f64>, k: usize) -> Quat {
+    [m[(k, 0)], m[(k, 1)], m[(k, 2)], m[(k, 3)]]
+}
+
+/// The quaternion at normalised time `u` of `q` (`n x 4`) by slerp between its neighbours.
+fn quat_at(q: &DMatrix<f64>, u: f64) -> Quat {
+    let (k0, k1, f) = bracket(u, q.nrows());
+    slerp(&quat_row(q, k0), &quat_row(q, k1), f)
+}
+
+/// Takes the orientations of `tr` through `via` with clamped splines of the body-frame residuals
+/// (start, goal and their angular velocities unchanged), repeated as the positions' are.
+fn through_via_orientations(tr: &mut QTrajectory, via: &[(f64, Quat)]) {
+    if via.is_empty() {
+        return;
+    }
+    let n = tr.n_steps;
+    for _ in 0..4 {
+        let q = DMatrix::from_row_slice(n, 4, &tr.q);
+        let res: Vec<Vec<f64>> = via
+            .iter()
+            .map(|(u, qv)| body_log(&quat_at(&q, *u), qv))
+            .collect();
+        let splines: Vec<Vec<f64>> = (0..3)
+            .map(|j| {
+                let knots: Vec<(f64, f64)> =
+                    via.iter().zip(&res).map(|((u, _), r)| (*u, r[j])).collect();
+                clamped_spline(&knots, n)
+            })
+            .collect();
+        for k in 0..n {
+            let qk = quat_row(&q, k);
+            let r = [splines[0][k], splines[1][k], splines[2][k]];
+            tr.q[4 * k..4 * k + 4].copy_from_slice(&compose(&qk, &r));
+        }
+    }
+}
+
+/// The angular velocities (world frame) of `tr`'s quaternions over its unit duration by finite
+/// differences: central inside, one-sided at the ends.
+fn refresh_omega(tr: &mut QTrajectory) {
+    let n = tr.n_steps;
+    if n < 2 {
+        return;
+    }
+    let dt = 1.0 / (n - 1) as f64;
+    let get = |k: usize| -> Quat {
+        [
+            tr.q[4 * k],
+            tr.q[4 * k + 1],
+            tr.q[4 * k + 2],
+            tr.q[4 * k + 3],
+        ]
+    };
+    let mut omega = vec![0.0; 3 * n];
+    for k in 0..n {
+        let (a, b, div) = if k == 0 {
+            (1, 0, dt)
+        } else if k == n - 1 {
+            (n - 1, n - 2, dt)
+        } else {
+            (k + 1, k - 1, 2.0 * dt)
+        };
+        let r = quat::difference(&get(a), &get(b));
+        for j in 0..3 {
+            omega[3 * k + j] = r[j] / div;
+        }
+    }
+    tr.omega = omega;
 }
 
 /// `numpy.linspace(0, 1, n)`: `i * (1 / (n - 1))`, the last exactly 1.
@@ -109,6 +196,17 @@ fn slerp(a: &Quat, b: &Quat, f: f64) -> Quat {
 /// The demos' mean orientation at the nominal's `t` times `t_i = i / (T - 1)`: each demo's
 /// quaternions (row-major, sign-continuous) at `t_i` by slerp between its neighbouring samples
 /// at equal normalised time, then their Karcher mean (equal weights), sign-continuous; row-major.
+/// Demo `q` (row-major, sign-continuous, `n` samples) at normalised time `ti` by slerp.
+fn demo_at(q: &[f64], n: usize, ti: f64) -> Quat {
+    let get = |i: usize| -> Quat { [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]] };
+    if n < 2 {
+        return get(0);
+    }
+    let u = ti * (n - 1) as f64;
+    let k = (u.floor() as usize).min(n - 2);
+    slerp(&get(k), &get(k + 1), u - k as f64)
+}
+
 fn mean_orientation(demos: &[Demo], quats: &[Vec<f64>], t: usize) -> Vec<f64> {
     let times = unit_times(t);
     let w = vec![1.0; demos.len()];
@@ -188,11 +286,45 @@ impl PoseTier {
             dmp = dmp.with_formulation(Formulation::Pastor2013);
         }
         let qdmp = QDmp::fit(&dmp, &q, 1.0 / (t - 1) as f64)?;
-        Ok(PoseTier {
+        let mut tier = PoseTier {
             nominal,
             nominal_cov: Some(nominal_cov),
             qdmp,
-        })
+            conditioning: None,
+        };
+        // The demos' deviations in the nominal's tangent space, conditioned as the positions'
+        // (the shrinkage by leave-one-demo-out, the quaternion DMP carrying the residual).
+        let times = unit_times(t);
+        let deviations: Vec<DMatrix<f64>> = demos
+            .iter()
+            .zip(&quats)
+            .map(|(d, q)| {
+                DMatrix::from_fn(t, 3, |k, j| {
+                    let qi = demo_at(q, d.points.nrows(), times[k]);
+                    body_log(&quat_row(&tier.nominal, k), &qi)[j]
+                })
+            })
+            .collect();
+        let (q0, q1) = (quat_row(&tier.nominal, 0), quat_row(&tier.nominal, t - 1));
+        let (c, _) = Conditioning::fit(&deviations, |_, r0, r1| {
+            let tr = tier.rollout_carried(
+                Some(compose(&q0, r0)),
+                Some(compose(&q1, r1)),
+                t,
+                &crate::error::never,
+            )?;
+            Ok(DMatrix::from_fn(t, 3, |k, j| {
+                let qk = [
+                    tr.q[4 * k],
+                    tr.q[4 * k + 1],
+                    tr.q[4 * k + 2],
+                    tr.q[4 * k + 3],
+                ];
+                body_log(&quat_row(&tier.nominal, k), &qk)[j]
+            }))
+        })?;
+        tier.conditioning = Some(c);
+        Ok(tier)
     }
 
     /// Number of samples `T`.
@@ -213,6 +345,44 @@ impl PoseTier {
         duration: Option<f64>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<QTrajectory> {
+        self.rollout_through(start, goal, &[], n_steps, duration, cancel)
+    }
+
+    /// The quaternion DMP's rollout of the nominal orientation to `start` / `goal`.
+    fn rollout_carried(
+        &self,
+        start: Option<Quat>,
+        goal: Option<Quat>,
+        n_steps: usize,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<QTrajectory> {
+        let spec = QRolloutSpec {
+            start,
+            goal,
+            duration: None,
+            n_steps: Some(n_steps),
+            substeps: None,
+        };
+        self.qdmp.rollout_with_cancel(&spec, cancel)
+    }
+
+    /// [`PoseTier::rollout`] conditioned on `start`, `goal` and the via orientations `via`
+    /// (`(time, unit quaternion)`, times strictly inside `(0, 1)` and increasing, checked by the
+    /// caller), as the positions are ([`crate::task::TaskModel::nominal_through`]): with
+    /// `o = log(qN^-1 q)` at the observed times, the deviation the demos explain `D_s`
+    /// ([`crate::mimic::condition`]), the DMP carrying the nominal to `q_s exp(-D_s(0))`,
+    /// `q_g exp(-D_s(1))`, and `q(t) = c(t) exp(D_s(t))`, then a clamped spline of the via
+    /// residuals `log(q(t_k)^-1 q_k)` (body frame). The angular velocities are then the finite
+    /// differences of the quaternions (`numpy.gradient`'s stencil, world frame).
+    pub fn rollout_through(
+        &self,
+        start: Option<Quat>,
+        goal: Option<Quat>,
+        via: &[(f64, Quat)],
+        n_steps: usize,
+        duration: Option<f64>,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<QTrajectory> {
         if let Some(d) = duration {
             if !(d.is_finite() && d > 0.0) {
                 return Err(LfdError::invalid(
@@ -221,14 +391,59 @@ impl PoseTier {
                 ));
             }
         }
-        let spec = QRolloutSpec {
-            start,
-            goal,
-            duration: None,
-            n_steps: Some(n_steps),
-            substeps: None,
+        let t = self.n_samples();
+        let (q0, q1) = (quat_row(&self.nominal, 0), quat_row(&self.nominal, t - 1));
+        let (s, g) = (start.unwrap_or(q0), goal.unwrap_or(q1));
+        let mut tr = match &self.conditioning {
+            Some(c) if start.is_some() || goal.is_some() || !via.is_empty() => {
+                let mut obs = vec![
+                    Observation {
+                        time: 0.0,
+                        value: body_log(&q0, &s),
+                    },
+                    Observation {
+                        time: 1.0,
+                        value: body_log(&q1, &g),
+                    },
+                ];
+                obs.extend(via.iter().map(|(u, q)| Observation {
+                    time: *u,
+                    value: body_log(&quat_at(&self.nominal, *u), q),
+                }));
+                let dev = c.condition(&obs)?.deviation;
+                let at = |k: usize, n: usize| -> Vec<f64> {
+                    let (k0, k1, f) = bracket(k as f64 / (n - 1) as f64, t);
+                    (0..3)
+                        .map(|j| (1.0 - f) * dev[(k0, j)] + f * dev[(k1, j)])
+                        .collect()
+                };
+                let neg = |v: Vec<f64>| -> Vec<f64> { v.iter().map(|x| -x).collect() };
+                let c0 = compose(&s, &neg(at(0, 2)));
+                let c1 = compose(&g, &neg(at(1, 2)));
+                let mut tr = self.rollout_carried(Some(c0), Some(c1), n_steps, cancel)?;
+                for k in 0..tr.n_steps {
+                    let qk = [
+                        tr.q[4 * k],
+                        tr.q[4 * k + 1],
+                        tr.q[4 * k + 2],
+                        tr.q[4 * k + 3],
+                    ];
+                    tr.q[4 * k..4 * k + 4].copy_from_slice(&compose(&qk, &at(k, tr.n_steps)));
+                }
+                tr.q[0..4].copy_from_slice(&s);
+                through_via_orientations(&mut tr, via);
+                refresh_omega(&mut tr);
+                tr
+            }
+            _ => {
+                let mut tr = self.rollout_carried(start, goal, n_steps, cancel)?;
+                if !via.is_empty() {
+                    through_via_orientations(&mut tr, via);
+                    refresh_omega(&mut tr);
+                }
+                tr
+            }
         };
-        let mut tr = self.qdmp.rollout_with_cancel(&spec, cancel)?;
         if let Some(d) = duration {
             let dt = d / (tr.n_steps - 1) as f64;
             tr.t = (0..tr.n_steps).map(|j| j as f64 * dt).collect();

@@ -197,11 +197,11 @@ fn a_duration_keeps_the_quaternions_and_scales_the_angular_velocities() {
     let goal = Some(quat::exp(&[0.0, 0.2, 1.1]));
     let never = &lfd_core::error::never;
     let unit = m
-        .reproduce_orientation_path(None, goal, None, never)
+        .reproduce_orientation_path(None, goal, &[], None, never)
         .unwrap();
     let d = 2.5;
     let slow = m
-        .reproduce_orientation_path(None, goal, Some(d), never)
+        .reproduce_orientation_path(None, goal, &[], Some(d), never)
         .unwrap();
     assert_eq!(slow.q, unit.q);
     assert_eq!(

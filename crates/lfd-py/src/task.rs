@@ -209,21 +209,38 @@ impl PyTaskModel {
     /// The orientations in step with `reproduce`'s planned points run in `duration` seconds
     /// (default 1): (q (T, 4), omega (T, 3), t (T,)), as `QDmpModel.rollout` (see the core's
     /// `TaskModel::reproduce_orientation_path`).
-    #[pyo3(signature = (start=None, goal=None, duration=None))]
+    #[pyo3(signature = (start=None, goal=None, duration=None, via_times=None, via_orientations=None))]
     fn reproduce_orientations<'py>(
         &self,
         py: Python<'py>,
         start: Option<PyReadonlyArray1<'py, f64>>,
         goal: Option<PyReadonlyArray1<'py, f64>>,
         duration: Option<f64>,
+        via_times: Option<PyReadonlyArray1<'py, f64>>,
+        via_orientations: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<crate::qdmp::QArrays<'py>> {
         let s = crate::qdmp::quat("start_orientation", start).map_err(PyLfdError)?;
         let g = crate::qdmp::quat("goal_orientation", goal).map_err(PyLfdError)?;
+        let via: Vec<(f64, lfd_core::numeric::quat::Quat)> = vias(&via_times, &via_orientations)?
+            .into_iter()
+            .map(|v| {
+                <lfd_core::numeric::quat::Quat>::try_from(v.point.as_slice())
+                    .map(|q| (v.time, q))
+                    .map_err(|_| {
+                        PyLfdError(LfdError::shape(
+                            "via_orientations",
+                            "(k, 4) (w, x, y, z)",
+                            format!("(k, {})", v.point.len()),
+                        ))
+                        .into()
+                    })
+            })
+            .collect::<PyResult<_>>()?;
         let t = self.inner.n_samples();
         let work = guard(|| Ok(self.inner.pose.as_ref().map_or(0, |p| p.rollout_work(t))))?;
         let tr = run_sized(py, work, |cancel| {
             self.inner
-                .reproduce_orientation_path(s, g, duration, cancel)
+                .reproduce_orientation_path(s, g, &via, duration, cancel)
         })?;
         crate::qdmp::trajectory_arrays(py, tr)
     }
