@@ -1117,8 +1117,8 @@ impl TaskModel {
         let s2 = diff(s, &row_vec(&dev, 0));
         let g2 = diff(g, &row_vec(&dev, t - 1));
         let mut path = carry(&s2, &g2)? + dev;
-        path.row_mut(0).copy_from_slice(s);
         through_vias(&mut path, via);
+        path.row_mut(0).copy_from_slice(s);
         Ok(path)
     }
 

@@ -99,9 +99,14 @@ fn through_via_orientations(tr: &mut QTrajectory, via: &[(f64, Quat)]) {
                 clamped_spline(&knots, n)
             })
             .collect();
-        for k in 0..n {
+        for (k, ((a, b), c)) in splines[0]
+            .iter()
+            .zip(&splines[1])
+            .zip(&splines[2])
+            .enumerate()
+        {
             let qk = quat_row(&q, k);
-            let r = [splines[0][k], splines[1][k], splines[2][k]];
+            let r = [*a, *b, *c];
             tr.q[4 * k..4 * k + 4].copy_from_slice(&compose(&qk, &r));
         }
     }
@@ -430,8 +435,8 @@ impl PoseTier {
                     ];
                     tr.q[4 * k..4 * k + 4].copy_from_slice(&compose(&qk, &at(k, tr.n_steps)));
                 }
-                tr.q[0..4].copy_from_slice(&s);
                 through_via_orientations(&mut tr, via);
+                tr.q[0..4].copy_from_slice(&s);
                 refresh_omega(&mut tr);
                 tr
             }

@@ -289,62 +289,9 @@ fn obstacles_in_some_demos_only() {
     assert!(s.pr[2..].iter().all(|p| p.is_nan()));
 }
 
-/// The documented choice of step 5, re-derived from the public pieces: each candidate (form,
-/// start rule) carries the nominal to each demo's own first and last point; the prior (hybrid,
-/// perturbation) stays unless a candidate wins by a paired t-statistic above 2 and a mean at least
-/// 10% lower, and then the lowest mean wins.
-fn expected_choice(m: &TaskModel, demos: &[Demo]) -> (lfd_core::dmp::Formulation, StartRule) {
-    use lfd_core::dmp::{Dmp, DmpParams};
-    let t = m.nominal.nrows();
-    let rows = m.nominal.transpose();
-    let mut cands = vec![];
-    for f in lfd_core::task::CHOSEN_FORMS {
-        let dmp = Dmp::fit(
-            &DmpParams::default().with_formulation(f),
-            rows.as_slice(),
-            t,
-            2,
-            1.0 / (t - 1) as f64,
-            None,
-            None,
-        )
-        .unwrap();
-        for rule in [StartRule::Perturbation, StartRule::Frame] {
-            let c = TaskModel {
-                dmp: dmp.clone(),
-                start_rule: rule,
-                ..m.clone()
-            };
-            let e: Vec<f64> = demos
-                .iter()
-                .map(|d| {
-                    let s: Vec<f64> = d.points.row(0).iter().cloned().collect();
-                    let g: Vec<f64> = d.points.row(t - 1).iter().cloned().collect();
-                    let p = c.nominal_for(Some(&s), Some(&g)).unwrap();
-                    (&p - &d.points).norm_squared() / t as f64
-                })
-                .collect();
-            cands.push((f, rule, e));
-        }
-    }
-    let n = demos.len() as f64;
-    let base = cands[0].2.clone();
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
-    let mut best = (cands[0].0, cands[0].1, f64::INFINITY);
-    for (f, r, e) in &cands[1..] {
-        let d: Vec<f64> = base.iter().zip(e).map(|(b, c)| b - c).collect();
-        let md = mean(&d);
-        let sd = (d.iter().map(|x| (x - md).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
-        if md / (sd / n.sqrt()) > 2.0 && mean(e) < 0.9 * mean(&base) && mean(e) < best.2 {
-            best = (*f, *r, mean(e));
-        }
-    }
-    (best.0, best.1)
-}
-
-/// Demos whose start offsets persist along the motion (decaying linearly to a common goal, as
-/// handwriting does) choose a start rule that moves the frame; demos that differ by noise only
-/// keep the prior. Both choices equal the documented rule re-derived above.
+/// Demos that differ by noise only keep the prior form and start rule; demos whose start
+/// offsets persist along the motion (decaying linearly to a common goal, as handwriting does)
+/// are conditioned on: the demos explain a new start, not the DMP rule.
 #[test]
 fn the_demos_choose_the_form_and_the_start_rule() {
     let persistent: Vec<Demo> = (0..6)
@@ -366,24 +313,38 @@ fn the_demos_choose_the_form_and_the_start_rule() {
         .into_iter()
         .map(|d| Demo::new(d.points, vec![]))
         .collect();
-    for (name, set, want_rule) in [
-        ("persistent", &persistent, Some(StartRule::Frame)),
-        ("noise", &noisy, None),
-    ] {
-        let m = TaskModel::fit(set, &TaskParams::default(), None).unwrap();
-        let (f, r) = expected_choice(&m, set);
-        assert_eq!(
-            (m.dmp.params().formulation(), m.start_rule),
-            (f, r),
-            "{name}"
-        );
-        if let Some(w) = want_rule {
-            assert_eq!(m.start_rule, w, "{name}");
-        }
-        // the file keeps the choice
-        let back = io::from_json(&io::to_json(&m).unwrap(), None).unwrap();
-        assert_eq!(back.start_rule, m.start_rule);
-    }
+    // Noise only: the prior form and rule stay, and the demos explain little of a new start.
+    let m = TaskModel::fit(&noisy, &TaskParams::default(), None).unwrap();
+    assert_eq!(
+        (m.dmp.params().formulation(), m.start_rule),
+        (lfd_core::dmp::Formulation::Hybrid, StartRule::Perturbation)
+    );
+    let back = io::from_json(&io::to_json(&m).unwrap(), None).unwrap();
+    assert_eq!(back.start_rule, m.start_rule);
+    assert_eq!(back.conditioning, m.conditioning);
+    // Offsets that persist along the motion are what the demos know: a left-out demo is
+    // reproduced from its own start and goal to within 1e-6 of the extent (0.2), far below the
+    // DMP rule alone (the same model without its conditioning).
+    let m = TaskModel::fit(&persistent[1..], &TaskParams::default(), None).unwrap();
+    let c = m.conditioning.as_ref().unwrap();
+    assert!(c.shrinkage() <= 0.05, "{}", c.shrinkage());
+    let d = &persistent[0].points;
+    let (s, g): (Vec<f64>, Vec<f64>) = (
+        d.row(0).iter().cloned().collect(),
+        d.row(99).iter().cloned().collect(),
+    );
+    let rms = |p: &nalgebra::DMatrix<f64>| ((p - d).norm_squared() / 100.0).sqrt();
+    let conditioned = rms(&m.nominal_for(Some(&s), Some(&g)).unwrap());
+    let rule_only = TaskModel {
+        conditioning: None,
+        ..m.clone()
+    };
+    let dmp_only = rms(&rule_only.nominal_for(Some(&s), Some(&g)).unwrap());
+    assert!(conditioned < 2e-7, "{conditioned}");
+    assert!(
+        dmp_only > 100.0 * conditioned,
+        "{dmp_only} vs {conditioned}"
+    );
     // a DMP given keeps its form; fewer than 3 demos keep the prior
     let given = TaskParams::default()
         .with_dmp(Some(

@@ -241,7 +241,7 @@ fn a_duration_keeps_the_quaternions_and_scales_the_angular_velocities() {
         }
     }
     let e = m
-        .reproduce_orientation_path(None, None, Some(0.0), never)
+        .reproduce_orientation_path(None, None, &[], Some(0.0), never)
         .unwrap_err();
     assert!(e.to_string().contains("duration"), "{e}");
 }
