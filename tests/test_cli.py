@@ -841,3 +841,72 @@ def test_tune_starts_from_the_walls_of_the_task_file(tmp_path, walled):
     res = run("tune", walled, "--grid", grid, "--cv", "2", "-o", tmp_path / "best.json", "--quiet")
     assert res.returncode == 0, res.stderr  # the grid file's settings win
     assert lfd.TaskModel.load(tmp_path / "best.json").mpc == lfd.MPC(d_bounds=(-0.04, 0.04))
+
+
+# --------------------------------------------------------------------------------------------------
+# via-points: --via T,X,Y[,Z] on reproduce and simulate
+
+
+def _at(path, t):
+    """The path at normalised time ``t`` (linear interpolation between samples)."""
+    u = np.linspace(0.0, 1.0, len(path))
+    return np.array([np.interp(t, u, path[:, j]) for j in range(path.shape[1])])
+
+
+def test_reproduce_through_via_points(tmp_path, files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    via = [(0.3, np.array([0.08, 0.006])), (0.7, np.array([0.18, -0.005]))]
+    res = run("reproduce", files / "model.json", "--via", "0.3,0.08,0.006", "--via", "0.7,0.18,-0.005",
+              "-o", tmp_path / "via.csv", "--plot", tmp_path / "via.png")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    got = np.loadtxt(tmp_path / "via.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(got, model.reproduce(via=via))
+    for t, x in via:
+        assert np.linalg.norm(_at(got, t) - x) < 1e-6
+    assert not np.allclose(got, model.reproduce())
+    assert (tmp_path / "via.png").read_bytes()[:4] == b"\x89PNG"
+    # with a duration and a negative first coordinate (the -0.x value is not taken for an option)
+    res = run("reproduce", files / "model.json", "--via", "0.5,0.13,-0.004", "--duration", "2",
+              "--start", "-0.001,0.0", "-o", tmp_path / "timed.csv")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    got = np.loadtxt(tmp_path / "timed.csv", delimiter=",", skiprows=1)
+    want = model.reproduce(start=[-0.001, 0.0], via=[(0.5, [0.13, -0.004])], duration=2.0)
+    np.testing.assert_array_equal(got[:, 1:3], want.x)
+
+
+def test_reproduce_via_bad_input(files, fitted):
+    m = files / "model.json"
+    for value, needle in (
+        ("0.5,0.13", "T,X,Y"),
+        ("0.5,a,0", "T,X,Y"),
+        ("0.5", "T,X,Y"),
+        ("0.5,0.1,0,0", "2-D"),
+        ("0,0.1,0", "between 0 and 1"),
+        ("1,0.1,0", "between 0 and 1"),
+        ("1.5,0.1,0", "between 0 and 1"),
+        ("0.5,nan,0", "finite"),
+        ("inf,0.1,0", "finite"),
+    ):
+        assert_one_line_error(run("reproduce", m, "--via", value), "--via", needle, code=1)
+    res = run("reproduce", m, "--via", "0.6,0.1,0", "--via", "0.4,0.2,0")
+    assert_one_line_error(res, "--via", "increase", code=1)
+    res = run("reproduce", m, "--via", "0.5,0.1,0", "--via", "0.5,0.2,0")
+    assert_one_line_error(res, "--via", "increase", code=1)
+    assert_one_line_error(run("reproduce", m, "--via"), "--via", code=2)
+    assert_one_line_error(run("simulate", m, "--via", "2,0.1,0"), "--via", code=1)
+
+
+def test_simulate_through_a_via_point(tmp_path, files, fitted):
+    model = lfd.TaskModel.load(files / "model.json")
+    res = run("simulate", files / "model.json", "--via", "0.5,0.13,0.008", "-o", tmp_path / "run.csv")
+    assert res.returncode == 0, res.stderr
+    got = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1)
+    op = model.online(via=[(0.5, [0.13, 0.008])])
+    ref = [op.position]
+    while not op.done:
+        ref.append(op.step(np.zeros((0, 2)), np.zeros((0, 2)), classes=[]))
+    np.testing.assert_allclose(got[:, 1:], np.array(ref), rtol=0, atol=1e-15)
+    # online, the timing along the path is the planner's own: the path (its segments) passes near it
+    a, b = got[:-1, 1:], got[1:, 1:]
+    s = np.clip(np.einsum("ij,ij->i", [0.13, 0.008] - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0, 1)
+    assert np.min(np.linalg.norm(a + s[:, None] * (b - a) - [0.13, 0.008], axis=1)) < 2e-4

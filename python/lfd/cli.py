@@ -15,11 +15,12 @@ Commands
     (see :mod:`lfd.io`) and save it (JSON). The task file's MPC settings (its walls) are used where
     the command line gives none.
 ``lfd reproduce MODEL --start X,Y --goal X,Y --obstacle CLASS:X,Y ... -o CSV [--duration D] [--plot PNG]``
-    Plan the task for a new start, goal and obstacles; write the path as CSV (with ``--duration``
-    a time column, velocities and accelerations too, the timing stretched when needed to meet
-    ``--max-speed`` / ``--max-accel``, default the demos' peaks at that duration times 1.5). A
-    model fitted on demos with orientations (full pose, docs/pose.md) adds the columns
-    ``qw,qx,qy,qz`` (unit quaternions, sign-continuous,
+    Plan the task for a new start, goal and obstacles (``--via T,X,Y[,Z]``, repeatable: through the
+    point at normalised time ``T`` in (0, 1), the times increasing; also for ``lfd simulate``);
+    write the path as CSV (with ``--duration`` a time column, velocities and accelerations too, the
+    timing stretched when needed to meet ``--max-speed`` / ``--max-accel``, default the demos' peaks
+    at that duration times 1.5). A model fitted on demos with orientations (full pose, docs/pose.md)
+    adds the columns ``qw,qx,qy,qz`` (unit quaternions, sign-continuous,
     in step with the points; with ``--duration`` after the accelerations, followed by the angular
     velocities ``wx,wy,wz``), carried to ``--start-orientation`` / ``--goal-orientation W,X,Y,Z``
     when given. Warnings (a start or goal far outside the
@@ -67,7 +68,7 @@ EXIT_INTERRUPTED = 130
 
 _POINT_OPTIONS = (
     "--start", "--goal", "--obstacle", "--velocity", "--start-orientation", "--goal-orientation",
-    "--d-bounds",
+    "--d-bounds", "--via",
 )  # fmt: skip
 _NEGATIVE = re.compile(r"^-[0-9.]")
 
@@ -212,6 +213,32 @@ def _obstacles(texts: Sequence[str], dim: Optional[int] = None) -> list:
             raise ValueError(f"--obstacle: expected CLASS:X,Y (e.g. marker:0.1,0.02), got {text!r}")
         out.append(Obstacle(_point(coords, f"--obstacle {text!r}", dim), cls))
     return out
+
+
+def _via(texts: Sequence[str], dim: Optional[int] = None) -> Optional[list]:
+    """``--via T,X,Y[,Z]`` (repeatable) as ``[(t, point), ...]`` for ``reproduce(via=...)``; None
+    without any. ``t`` is the normalised time, strictly inside (0, 1) and increasing."""
+    out = []
+    for text in texts or ():
+        parts = [p.strip() for p in str(text).split(",")]
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            raise ValueError(f"--via: expected T,X,Y[,Z] (e.g. 0.5,0.1,0.02), got {text!r}") from None
+        if len(values) not in (3, 4):
+            raise ValueError(f"--via: expected T,X,Y[,Z] (a time and 2 or 3 coordinates), got {text!r}")
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"--via: values must be finite, got {text!r}")
+        t, point = values[0], np.array(values[1:], dtype=float)
+        if not 0.0 < t < 1.0:
+            raise ValueError(f"--via: the time T must be strictly between 0 and 1, got {t:g} in {text!r}")
+        if dim is not None and point.size != dim:
+            raise ValueError(f"--via: the model is {dim}-D, got {point.size} coordinates in {text!r}")
+        if out and t <= out[-1][0]:
+            raise ValueError(f"--via: the times must increase in the order given, got {t:g} after "
+                             f"{out[-1][0]:g} in {text!r}")  # fmt: skip
+        out.append((t, point))
+    return out or None
 
 
 def _names(text: Optional[str]) -> Optional[list]:
@@ -572,6 +599,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     start = None if args.start is None else _point(args.start, "--start", dim)
     goal = None if args.goal is None else _point(args.goal, "--goal", dim)
     obstacles = _obstacles(args.obstacle, dim)
+    via = _via(args.via, dim)
     so, go = (None if text is None else _quaternion(text, what)
               for text, what in ((args.start_orientation, "--start-orientation"),
                                  (args.goal_orientation, "--goal-orientation")))  # fmt: skip
@@ -585,7 +613,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.duration is None and (args.max_speed is not None or args.max_accel is not None):
         raise ValueError(f"{'--max-speed' if args.max_speed is not None else '--max-accel'} needs --duration")
     result = model.reproduce(start=start, goal=goal, obstacles=obstacles, duration=args.duration,
-                             max_speed=args.max_speed, max_accel=args.max_accel)  # fmt: skip
+                             max_speed=args.max_speed, max_accel=args.max_accel, via=via)  # fmt: skip
     names = list("xyz"[:dim])
     if args.duration is None:
         path = np.asarray(result, dtype=float)
@@ -614,7 +642,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         s = model.start_ if start is None else start
         g = model.goal_ if goal is None else goal
         views = _views(dim)
-        nominal = np.asarray(model.nominal_for(s, g), dtype=float)
+        nominal = np.asarray(model.nominal_for(s, g, via=via), dtype=float)
         # each panel about as tall as the view's aspect needs, plus room for the legend
         span = [np.ptp(nominal[:, list(v)], axis=0) + 0.06 for v in views]
         heights = [float(np.clip(8.0 * e[1] / max(e[0], 1e-12), 2.0, 7.0)) + 1.8 for e in span]
@@ -727,6 +755,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     start = None if args.start is None else _point(args.start, "--start", dim)
     goal = None if args.goal is None else _point(args.goal, "--goal", dim)
     obstacles = _obstacles(args.obstacle, dim)
+    via = _via(args.via, dim)
     if len(args.velocity) > len(obstacles):
         raise ValueError(f"--velocity: {len(args.velocity)} velocities for {len(obstacles)} obstacles")
     vel = np.zeros((len(obstacles), dim))
@@ -737,7 +766,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         _need_plt("lfd simulate -o GIF")
     duration = 1.0 if args.duration is None else args.duration
     op = model.online(start, goal, duration=duration, dt=args.dt, max_obstacles=max(len(obstacles), 1),
-                      max_speed=args.max_speed, max_accel=args.max_accel)  # fmt: skip
+                      max_speed=args.max_speed, max_accel=args.max_accel, via=via)  # fmt: skip
     dt = duration / (op.n_samples - 1)
     p0 = np.array([o.position for o in obstacles], dtype=float).reshape(len(obstacles), dim)
     classes = [o.cls for o in obstacles]
@@ -758,7 +787,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if gif:
         from . import plot
 
-        plot.animate_online(path, model.nominal_for(start, goal), where, classes, filename=args.output, dt=dt)
+        nominal = model.nominal_for(start, goal, via=via)
+        plot.animate_online(path, nominal, where, classes, filename=args.output, dt=dt)
         print(f"animation: {args.output}", file=info)
     else:
         names = "xyz"[:dim]
@@ -879,6 +909,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CLASS:X,Y",
         help="an obstacle of a learnt class (repeat for more)",
     )
+    r.add_argument("--via", action="append", default=[], metavar="T,X,Y",
+                     help="a via-point: the path passes through X,Y[,Z] at normalised time T in (0, 1) "
+                     "(repeat for more, in increasing T)")
     r.add_argument("-o", "--output", default="-", metavar="PATH.csv", help="CSV file (default: stdout)")
     r.add_argument(
         "--duration",
@@ -924,6 +957,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--goal", metavar="X,Y", help="goal point (default: the model's)")
     sim.add_argument("--obstacle", action="append", default=[], metavar="CLASS:X,Y",
                      help="an obstacle of a learnt class at t = 0 (repeat for more)")
+    sim.add_argument("--via", action="append", default=[], metavar="T,X,Y",
+                     help="a via-point: the path passes through X,Y[,Z] at normalised time T in (0, 1) "
+                     "(repeat for more, in increasing T)")
     sim.add_argument("--velocity", action="append", default=[], metavar="VX,VY",
                      help="velocity of the obstacle given in the same position (m/s; default 0)")
     sim.add_argument("--duration", type=_duration_arg, default=None, metavar="D",

@@ -1231,13 +1231,14 @@ class TaskModel:
         return f"TaskModel({settings}; {state})"
 
     def online(self, start=None, goal=None, duration=None, dt=None, max_obstacles: int = 16,
-               phase_gain: float = 1e4, max_speed=None, max_accel=None):  # fmt: skip
+               phase_gain: float = 1e4, max_speed=None, max_accel=None, via=None):  # fmt: skip
         """An :class:`lfd.OnlinePlanner` for the task from ``start`` to ``goal``: replanning at
         every control tick around obstacles that move, with the learnt reward and the model's MPC.
 
-        The DMP carries the nominal path to ``start`` and ``goal`` (:meth:`nominal_for`), timed
-        over ``duration`` seconds (default 1, the DMP's learnt timing) and resampled in time to
-        one sample per control period ``dt`` (default: the nominal's own ``duration / (T - 1)``).
+        The DMP carries the nominal path to ``start`` and ``goal`` (through ``via``,
+        :meth:`nominal_for`), timed over ``duration`` seconds (default 1, the DMP's learnt timing)
+        and resampled in time to one sample per control period ``dt`` (default: the nominal's own
+        ``duration / (T - 1)``).
 
         Parameters
         ----------
@@ -1245,6 +1246,8 @@ class TaskModel:
             Default: the nominal path's own.
         duration : float, optional
             Seconds the motion takes (default 1).
+        via : sequence of (t, array_like (p,)), optional
+            Via-points of the nominal (:meth:`nominal_for`).
         dt : float, optional
             Control period in seconds; the planner has ``round(duration / dt) + 1`` samples.
         max_obstacles : int, default 16
@@ -1261,7 +1264,7 @@ class TaskModel:
         """
         from .online import OnlinePlanner
 
-        nominal = self.nominal_for(start, goal)
+        nominal = self.nominal_for(start, goal, via)
         duration = 1.0 if duration is None else _check.real("duration", duration, 0.0, lo_open=True)
         limits = _given(max_speed, max_accel, self.limits_for(duration))
         if dt is None:
