@@ -712,11 +712,11 @@ class TaskModelCore:
         self,
         start: np.ndarray | None = None,
         goal: np.ndarray | None = None,
-        via_times: np.ndarray | None = None,
-        via_points: np.ndarray | None = None,
+        via_times: np.ndarray | None = None,  # (k,), strictly inside (0, 1), increasing
+        via_points: np.ndarray | None = None,  # (k, p)
     ) -> np.ndarray: ...
     def nominal_band(self, via_times: list[float] | None = None) -> np.ndarray | None: ...  # (T, p, p)
-    def shrinkage(self) -> float | None: ...  # the conditioning's shrinkage (None: none)
+    def shrinkage(self) -> float | None: ...  # None: a model file without conditioning
     def reproduce(
         self,
         start: np.ndarray | None,
