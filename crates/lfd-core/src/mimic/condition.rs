@@ -34,6 +34,11 @@
 //!
 //! with `D` the `N x T p` matrix of the deviations and `D_t` its `p` columns at sample `t`.
 //!
+//! Offsets beyond the demos' spread are not theirs to explain: with
+//! `m = sqrt(mean_j o_j^2 / s_jj)` (rms standard deviations per observed value, `s_jj` the demos'
+//! second moment of observed value `j`), `D_s` is scaled by `1 - smoothstep((m - 3) / 3)`, all of
+//! it within 3, none beyond 6; the caller's rule carries the rest.
+//!
 //! `lambda` is chosen at fit time by leave-one-demo-out over [`SHRINKAGE_GRID`] (each demo's
 //! deviation predicted from the others' scatter and its own first and last point, the residual
 //! carried by the caller's rule; the least mean squared error wins), so the demos decide how much
@@ -48,6 +53,14 @@ use crate::error::{LfdError, Result};
 
 /// The shrinkage values [`Conditioning::fit`] chooses among (1: no conditioning).
 const SHRINKAGE_GRID: [f64; 9] = [0.0, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0];
+
+/// The offsets the demos' scatter explains, in rms standard deviations per observed value
+/// ([`Conditioning::spread_distance`]): all of `D_s` up to the first, none beyond the second, a
+/// smoothstep between (the caller's rule carries the rest). A held-out demo lies at 0.1-2.3 on
+/// LASA (157 folds), the dVRK trials and the corridor scenario; the sweep scenario's test goals,
+/// which move far beyond the demos' noise, at 8.8-19.7, where the scatter (noise only) would
+/// extrapolate noise (chosen on those cases, docs/real-data.md).
+const SPREAD_RADII: (f64, f64) = (3.0, 6.0);
 
 /// Jitter of `A` (in units of `nu`) that keeps unshrunk conditioning on few demos solvable.
 const JITTER: f64 = 1e-10;
@@ -279,6 +292,20 @@ impl Conditioning {
         z
     }
 
+    /// How far the observed offsets `o` lie from the demos' own, in rms standard deviations per
+    /// observed value: `sqrt(mean_j o_j^2 / (s_jj + eps))`, `s_jj` the demos' second moment of
+    /// observed value `j` (`eps = 1e-9` of their mean, so that a value the demos never vary and
+    /// the request keeps adds nothing).
+    fn spread_distance(&self, z: &DMatrix<f64>, obs: &DVector<f64>) -> f64 {
+        let n = self.n_demos() as f64;
+        let var: Vec<f64> = (0..z.ncols())
+            .map(|j| z.column(j).norm_squared() / n)
+            .collect();
+        let eps = 1e-9 * var.iter().sum::<f64>() / var.len().max(1) as f64 + f64::MIN_POSITIVE;
+        let sum: f64 = obs.iter().zip(&var).map(|(o, v)| o * o / (v + eps)).sum();
+        (sum / obs.len().max(1) as f64).sqrt()
+    }
+
     /// The mean variance `nu` of the deviations.
     fn mean_variance(&self) -> f64 {
         self.deviations.norm_squared() / (self.n_demos() * self.deviations.ncols()) as f64
@@ -317,7 +344,13 @@ impl Conditioning {
         let z = self.observed(&times);
         let mut deviation = DMatrix::zeros(t, p);
         if let Some(chol) = self.system(&z) {
-            let w = chol.solve(&obs);
+            let mut w = chol.solve(&obs);
+            // Beyond the demos' spread their scatter is no guide: the part of the offsets it
+            // explains fades out between the SPREAD_RADII, the rest is the caller's residual.
+            let m = self.spread_distance(&z, &obs);
+            let (lo, hi) = SPREAD_RADII;
+            let u = ((m - lo) / (hi - lo)).clamp(0.0, 1.0);
+            w *= 1.0 - u * u * (3.0 - 2.0 * u);
             let s = self.deviations.transpose()
                 * (&z * w)
                 * ((1.0 - self.shrinkage) / self.n_demos() as f64);
