@@ -103,6 +103,8 @@ class OnlinePlanner:
             _check.real("phase_gain", phase_gain, finite=False),
             None if self.limits is None else self.limits._inner,
         )
+        # set by TaskModel.online: the core model, the start, and the goal and via-points given
+        self._task = None
 
     def step(self, obstacles, velocities=None, actual=None, classes=None, trajectory=None) -> np.ndarray:
         """One control tick: the position commanded for the next tick.
@@ -140,9 +142,151 @@ class OnlinePlanner:
         """
         return self._inner.step(obstacles, velocities, actual, classes, trajectory)
 
+    def _bind_task(self, core, start, goal, via) -> None:
+        """Attach the task model the nominal was conditioned with (:meth:`TaskModel.online`)."""
+        self._task = core
+        self._start, self._goal0 = start, goal
+        self._via0 = list(via)
+        self._goal, self._via = goal, list(via)
+        self._nominal0 = self._inner.nominal
+
+    def set_nominal(self, nominal) -> None:
+        r"""Replace the nominal's samples ahead of the current one (the low-level form of
+        :meth:`retarget`, for a nominal of your own).
+
+        Samples :math:`t + 1 .. T - 1` become ``nominal``'s; its rows :math:`0 .. t` are not
+        read (the past and the present sample stay). The frame, the reward's constants and the
+        terminal weights are recomputed along the new path; the sample, phase and warm start
+        continue, and the offset is re-expressed in the new frame, :math:`d_t' = N_t'^T (x_t -
+        x^N_t)`. For a command without a jump, ``nominal[t + 1]`` should continue from
+        ``self.nominal[t]``.
+
+        Parameters
+        ----------
+        nominal : array_like, shape (T, p)
+            As many samples as the planner's (:attr:`n_samples`).
+
+        Raises
+        ------
+        ValueError
+            Naming ``nominal``: shape, NaN, repeated points, or the planner at its last sample.
+        """
+        nom = _check.array("nominal", nominal, 2, finite=True)
+        self._inner.set_nominal(nom)
+
+    def retarget(self, goal=None, via=None) -> None:
+        r"""Re-condition the motion ahead on a new goal and/or new via-points, mid-motion.
+
+        Only for a planner made by :meth:`lfd.TaskModel.online`. The present state is an
+        observation of the new path: at sample :math:`t` of :math:`T` (normalised time
+        :math:`u_t = t / (T - 1)`) the model's :meth:`~lfd.TaskModel.nominal_for` is asked for a
+        path from the motion's start to the goal that passes through the planner's nominal at
+        :math:`u_t` and one sample earlier, :math:`u_t - \delta` (:math:`\delta` one sample of
+        the coarser of the planner's and the model's), and through the via-points still ahead:
+
+        .. math::
+
+            x^{N\prime} = \mathrm{nominal\_for}ig(s,\ g',\ [(u_t - \delta, x^N(u_t - \delta)),
+            (u_t, x^N_t)] + \mathrm{via}ig)
+
+        resampled to the planner's :math:`T` samples; samples :math:`t + 1 ..` are replaced
+        (:meth:`set_nominal`). The first pin keeps the position, the second the velocity, so the
+        command continues without a jump; sample, phase, offset and the rate limiter continue.
+
+        Parameters
+        ----------
+        goal : array_like, shape (p,), optional
+            The new goal (default: keep the current one).
+        via : sequence of (t, point), optional
+            New via-points: ``t`` the normalised time in (0, 1) of the whole motion (seconds
+            divided by ``duration``), increasing and ahead of the present (``t > sample / (T -
+            1)``), ``point`` of shape (p,). They are added to the via-points still ahead (one at
+            the same time as an earlier one replaces it); those whose time has passed are
+            dropped.
+
+        Raises
+        ------
+        ValueError
+            Naming ``goal`` (shape, NaN, the motion done) or ``via[k]`` (shape, NaN, a time not in
+            (0, 1), not increasing, or passed); and for a planner not made by
+            :meth:`lfd.TaskModel.online`. The planner is then unchanged.
+        TypeError
+            For a ``via`` that is not a sequence of (t, point) pairs.
+        """
+        from .task import _point, _via
+
+        if self._task is None:
+            raise ValueError(
+                "`retarget` needs the task model the nominal came from: make the planner with "
+                "TaskModel.online (or give a new nominal with set_nominal)"
+            )
+        g = self._goal if goal is None else _check.array("goal", goal, 1)
+        times, points = _via(via, self._task.dim())
+        now = self.sample / (self.n_samples - 1)
+        new = []
+        if times is not None:
+            for k, (t, x) in enumerate(zip(times, points)):
+                if not 0.0 < t < 1.0:
+                    raise ValueError(f"`via[{k}]` time must lie strictly between 0 and 1, got {t}")
+                if t <= now:
+                    raise ValueError(
+                        f"`via[{k}]` time {t} has passed: the planner is at normalised time {now:.6g}"
+                        f" (sample {self.sample} of {self.n_samples - 1})"
+                    )
+                if k > 0 and t <= times[k - 1]:
+                    raise ValueError(f"`via[{k}]` times must increase, got {t} after {times[k - 1]}")
+                new.append((float(t), x))
+        kept = [v for v in self._via if v[0] > now and all(v[0] != t for t, _ in new)]
+        ahead = sorted(kept + new, key=lambda v: v[0])
+        vt = np.array([t for t, _ in ahead], dtype=float) if ahead else None
+        vx = np.ascontiguousarray(np.vstack([x for _, x in ahead])) if ahead else None
+        self._inner.retarget(self._task, _point(self._start, "start"), g, vt, vx)
+        self._goal, self._via = g, ahead
+
+    def set_goal(self, goal) -> None:
+        """A new goal mid-motion: :meth:`retarget` ``(goal=goal)`` (the via-points ahead kept).
+
+        Parameters
+        ----------
+        goal : array_like, shape (p,)
+        """
+        self.retarget(goal=goal)
+
+    def add_via(self, t, point) -> None:
+        """A new via-point mid-motion: :meth:`retarget` ``(via=[(t, point)])``.
+
+        Parameters
+        ----------
+        t : float
+            Normalised time in (0, 1) of the whole motion, ahead of the present.
+        point : array_like, shape (p,)
+        """
+        self.retarget(via=[(t, point)])
+
+    @property
+    def goal(self) -> np.ndarray:
+        """The goal now, shape (p,): the nominal's last sample."""
+        return self._inner.nominal[-1]
+
+    @property
+    def via(self) -> list:
+        """The via-points given (to :meth:`lfd.TaskModel.online` or :meth:`retarget`) still
+        ahead, ``[(t, point), ...]``."""
+        now = self.sample / (self.n_samples - 1)
+        return [(t, x.copy()) for t, x in getattr(self, "_via", ()) if t > now]
+
+    @property
+    def nominal(self) -> np.ndarray:
+        """The nominal path (T, p), with the samples ahead as the last re-conditioning left them."""
+        return self._inner.nominal
+
     def reset(self) -> None:
-        """Back to the start: sample 0, phase 0, no warm start."""
+        """Back to the start: sample 0, phase 0, no warm start; a planner made by
+        :meth:`lfd.TaskModel.online` gets its first nominal, goal and via-points back."""
         self._inner.reset()
+        if self._task is not None:
+            self._inner.set_nominal(self._nominal0)
+            self._goal, self._via = self._goal0, list(self._via0)
 
     @property
     def done(self) -> bool:

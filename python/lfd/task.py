@@ -1231,7 +1231,7 @@ class TaskModel:
         return f"TaskModel({settings}; {state})"
 
     def online(self, start=None, goal=None, duration=None, dt=None, max_obstacles: int = 16,
-               phase_gain: float = 1e4, max_speed=None, max_accel=None):  # fmt: skip
+               phase_gain: float = 1e4, max_speed=None, max_accel=None, via=None):  # fmt: skip
         """An :class:`lfd.OnlinePlanner` for the task from ``start`` to ``goal``: replanning at
         every control tick around obstacles that move, with the learnt reward and the model's MPC.
 
@@ -1254,14 +1254,18 @@ class TaskModel:
             Limits on the commands (path units per second, per second squared; see
             :class:`lfd.OnlinePlanner`). Default: :meth:`limits_for` ``(duration)``, the demos'
             own largest speed and acceleration at ``duration`` times 1.5.
+        via : sequence of (t, point), optional
+            Via-points as in :meth:`nominal_for` (``t`` normalised time in (0, 1)).
 
         Returns
         -------
         lfd.OnlinePlanner
+            Its :meth:`~lfd.OnlinePlanner.retarget` (``set_goal``, ``add_via``) re-conditions the
+            motion ahead on a new goal or via-points mid-motion with this model.
         """
         from .online import OnlinePlanner
 
-        nominal = self.nominal_for(start, goal)
+        nominal = self.nominal_for(start, goal, via)
         duration = 1.0 if duration is None else _check.real("duration", duration, 0.0, lo_open=True)
         limits = _given(max_speed, max_accel, self.limits_for(duration))
         if dt is None:
@@ -1274,6 +1278,10 @@ class TaskModel:
             if n > 10_000_000:
                 raise ValueError(f"`dt` gives {n} samples over `duration`; at most 10 000 000")
             nominal = _core.resample(nominal, n)
-        return OnlinePlanner(nominal, self.reward_, self._planning_mpc(), max_obstacles=max_obstacles,
-                             dt=step, phase_gain=phase_gain, max_speed=limits.max_speed,
-                             max_accel=limits.max_accel)  # fmt: skip
+        op = OnlinePlanner(nominal, self.reward_, self._planning_mpc(), max_obstacles=max_obstacles,
+                           dt=step, phase_gain=phase_gain, max_speed=limits.max_speed,
+                           max_accel=limits.max_accel)  # fmt: skip
+        vt, vx = _via(via, self._fitted().dim())
+        vias = [] if vt is None else [(float(t), x) for t, x in zip(vt, vx)]
+        op._bind_task(self._fitted(), _point(start, "start"), _point(goal, "goal"), vias)
+        return op

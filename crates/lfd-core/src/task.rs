@@ -76,6 +76,7 @@ use crate::ioc::{IocParams, IocReport, Iteration, Progress, Termination};
 use crate::mimic::condition::{bracket, clamped_spline, Conditioning, Observation};
 use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
+use crate::online::OnlinePlanner;
 use crate::reward::{Obstacle, Reward};
 use crate::task_pose::PoseTier;
 use nalgebra::{DMatrix, DVector};
@@ -1120,6 +1121,99 @@ impl TaskModel {
         path.row_mut(0).copy_from_slice(s);
         through_vias(&mut path, via);
         Ok(path)
+    }
+
+    /// Re-conditions the motion ahead of an online planner made from this model's nominal
+    /// ([`TaskModel::nominal_through`] resampled to the planner's samples) on a new `goal`
+    /// (default: the model's own) and the via-points `via` still ahead, from the planner's
+    /// present state, without a jump in the command.
+    ///
+    /// At sample `t` of `T` (normalised time `u_t = t / (T - 1)`) the present is an
+    /// observation of the new path: it passes through the planner's nominal at `u_t` and at
+    /// `u_t - delta` (`delta = max(1 / (T - 1), 1 / (T_m - 1))`, one sample of the coarser of
+    /// the planner's and the model's; left out when `u_t - delta <= 0`, and both at `t = 0`),
+    ///
+    /// ```text
+    /// xN' = nominal_through(start, goal', [(u_t - delta, xN(u_t - delta)), (u_t, xN_t)] + via)
+    /// ```
+    ///
+    /// resampled to the `T` samples, and the planner's samples `t + 1 ..` are replaced with it
+    /// ([`OnlinePlanner::set_nominal_ahead`]; sample, phase and offset continue). The pin at
+    /// `u_t` keeps the position: the new sample `t + 1` continues from `xN_t`; the one a sample
+    /// earlier keeps the velocity, `xN'_t - xN'_{t-1} = xN_t - xN_{t-1}` up to the
+    /// interpolation. `start` is the motion's start (the past is conditioned on it as before).
+    ///
+    /// # Errors
+    /// `ValueError`-class errors naming `goal` (shape, NaN, or the motion done: the planner at
+    /// its last sample), `via[k]` (shape, NaN, a time not inside `(0, 1)`, not increasing, or
+    /// passed: `time <= u_t`), `start`, or `planner` (of another dimension). After an error the
+    /// planner is unchanged.
+    pub fn retarget(
+        &self,
+        planner: &mut OnlinePlanner,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        via: &[Via],
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<()> {
+        let p = self.dim();
+        if planner.dim() != p {
+            return Err(LfdError::invalid(
+                "planner",
+                format!(
+                    "plans in {} dimensions, the model's paths have {p}",
+                    planner.dim()
+                ),
+            ));
+        }
+        if let Some(s) = start {
+            self.check_point("start", s)?;
+        }
+        if let Some(g) = goal {
+            self.check_point("goal", g)?;
+        }
+        self.check_via("via", via)?;
+        let (t_len, t) = (planner.len(), planner.sample());
+        if planner.done() {
+            return Err(LfdError::invalid(
+                "goal",
+                format!(
+                    "the motion is done (the planner is at its last sample, {}): nothing ahead \
+                     to re-condition; reset() to start again",
+                    t_len - 1
+                ),
+            ));
+        }
+        let now = t as f64 / (t_len - 1) as f64;
+        for (k, v) in via.iter().enumerate() {
+            if v.time <= now {
+                return Err(LfdError::invalid(
+                    format!("via[{k}]"),
+                    format!(
+                        "its time {} has passed: the planner is at normalised time {now} \
+                         (sample {t} of {})",
+                        v.time,
+                        t_len - 1
+                    ),
+                ));
+            }
+        }
+        let mut obs = Vec::with_capacity(via.len() + 2);
+        if t > 0 {
+            let delta = (1.0 / (t_len - 1) as f64).max(1.0 / (self.n_samples() - 1) as f64);
+            for u in [now - delta, now] {
+                if u > 0.0 {
+                    obs.push(Via {
+                        time: u,
+                        point: planner.nominal_at(u)[..p].to_vec(),
+                    });
+                }
+            }
+        }
+        obs.extend_from_slice(via);
+        let path = self.nominal_through(start, goal, &obs, cancel)?;
+        let path = crate::mimic::nominal::resample_with_cancel(&path, t_len, cancel)?;
+        planner.set_nominal_ahead(&path)
     }
 
     /// The band of [`TaskModel::nominal_through`]'s conditioned deviation at each sample

@@ -7,9 +7,13 @@ use crate::convert::{matrix, Int};
 use crate::error::{guard, run};
 use crate::limits::PyLimits;
 use crate::mpc::{PyMpc, PyReward};
+use crate::task::{point, vias, PyTaskModel};
 use lfd_core::limits::RateLimiter;
 use lfd_core::online::OnlinePlanner;
-use numpy::{PyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 
@@ -128,6 +132,46 @@ impl PyOnlinePlanner {
         })?;
         self.ticks += 1;
         Ok(PyArray1::from_vec(py, x))
+    }
+
+    /// Replaces the nominal's samples ahead of the current one with `nominal`'s (T, p) (the
+    /// core's `set_nominal_ahead`).
+    fn set_nominal(&mut self, py: Python<'_>, nominal: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+        let nom = matrix(&nominal);
+        let inner = &mut self.inner;
+        run(py, || inner.set_nominal_ahead(&nom))
+    }
+
+    /// Re-conditions the motion ahead on `goal` and the via-points ahead with `model` (the
+    /// core's `TaskModel::retarget`).
+    #[pyo3(signature = (model, start=None, goal=None, via_times=None, via_points=None))]
+    fn retarget(
+        &mut self,
+        py: Python<'_>,
+        model: PyRef<'_, PyTaskModel>,
+        start: Option<PyReadonlyArray1<'_, f64>>,
+        goal: Option<PyReadonlyArray1<'_, f64>>,
+        via_times: Option<PyReadonlyArray1<'_, f64>>,
+        via_points: Option<PyReadonlyArray2<'_, f64>>,
+    ) -> PyResult<()> {
+        let (s, g) = (point(&start), point(&goal));
+        let via = vias(&via_times, &via_points)?;
+        let (task, inner) = (&model.inner, &mut self.inner);
+        run(py, || {
+            task.retarget(
+                inner,
+                s.as_deref(),
+                g.as_deref(),
+                &via,
+                &lfd_core::error::never,
+            )
+        })
+    }
+
+    /// The nominal path (T, p), with the samples ahead as the last re-conditioning left them.
+    #[getter]
+    fn nominal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        crate::convert::to_array2(py, &self.inner.nominal())
     }
 
     /// Back to the start.

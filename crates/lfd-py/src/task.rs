@@ -23,12 +23,12 @@ use lfd_core::LfdError;
 use numpy::{PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
+pub(crate) fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
     v.as_ref().map(|a| a.as_array().iter().cloned().collect())
 }
 
 /// Via-points from their times `(k,)` and points `(k, p)` (None: none).
-fn vias(
+pub(crate) fn vias(
     times: &Option<PyReadonlyArray1<'_, f64>>,
     points: &Option<PyReadonlyArray2<'_, f64>>,
 ) -> PyResult<Vec<Via>> {
@@ -123,7 +123,7 @@ fn task_fit(
 /// A fitted task model (the core behind `lfd.TaskModel`).
 #[pyclass(module = "lfd._core", name = "TaskModelCore", frozen)]
 pub struct PyTaskModel {
-    inner: TaskModel,
+    pub(crate) inner: TaskModel,
 }
 
 #[pymethods]

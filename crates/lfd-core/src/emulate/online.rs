@@ -244,6 +244,96 @@ impl OnlinePlanner {
         self.u.iter_mut().for_each(|v| *v = 0.0);
     }
 
+    /// The nominal path `xN` (`T x p`), with the samples ahead as the last
+    /// [`OnlinePlanner::set_nominal_ahead`] left them.
+    pub fn nominal(&self) -> DMatrix<f64> {
+        let p = self.planner.p;
+        DMatrix::from_fn(self.len(), p, |s, i| self.planner.nominal[s][i])
+    }
+
+    /// The nominal at normalised time `u` in `[0, 1]` (clamped), linear between samples:
+    /// `xN(u)` at the index `u (T - 1)` (`p` of 3 used).
+    pub fn nominal_at(&self, u: f64) -> [f64; 3] {
+        let last = self.len() - 1;
+        let s = u.clamp(0.0, 1.0) * last as f64;
+        let i = (s.floor() as usize).min(last - 1);
+        let f = s - i as f64;
+        let (a, b) = (&self.planner.nominal[i], &self.planner.nominal[i + 1]);
+        let mut x = [0.0; 3];
+        for k in 0..self.planner.p {
+            x[k] = (1.0 - f) * a[k] + f * b[k];
+        }
+        x
+    }
+
+    /// Replaces the nominal's samples ahead of the current one, `t + 1 .. T - 1`, with those of
+    /// `nominal` (`T x p`, as many samples as the planner's; its rows `0 ..= t` are not read:
+    /// the past and the present sample stay). The frame `N_s`, the reward's per-sample
+    /// constants and the terminal weights are recomputed along the new path (as
+    /// [`OnlinePlanner::new`] computes them); the sample `t`, the phase, the warm start and the
+    /// commanded position stay. The tangent at `t` is a central difference, so `N_t` turns with
+    /// the new sample `t + 1`: the offset is re-expressed in the new frame,
+    ///
+    /// ```text
+    /// d_t' = N_t'^T (x_t - xN_t)        (x_t = xN_t + N_t d_t the command)
+    /// ```
+    ///
+    /// the point of the new normal plane nearest the command (the command itself when
+    /// `d_t = 0`; otherwise off it by `|tau_t'^T N_t d_t|`, the offset's part along the new
+    /// tangent). For a command without a jump the new sample `t + 1` should continue from `xN_t`
+    /// ([`crate::task::TaskModel::retarget`] conditions the new path on passing through it).
+    /// The obstacle records are rebuilt at the next tick.
+    ///
+    /// Allocates (a new frame and reward constants): a call between ticks, not in one.
+    ///
+    /// # Errors
+    /// `ValueError`-class errors naming `nominal` (shape, NaN, repeated points, or the planner
+    /// at its last sample: nothing ahead to replace). After an error the planner is unchanged.
+    pub fn set_nominal_ahead(&mut self, nominal: &DMatrix<f64>) -> Result<()> {
+        let (t_len, p) = (self.len(), self.planner.p);
+        if nominal.shape() != (t_len, p) {
+            return Err(LfdError::shape(
+                "nominal",
+                format!("({t_len}, {p}) like the planner's nominal"),
+                format!("({}, {})", nominal.nrows(), nominal.ncols()),
+            ));
+        }
+        if self.done() {
+            return Err(LfdError::invalid(
+                "nominal",
+                format!(
+                    "the planner is at its last sample ({}): no samples ahead to replace",
+                    t_len - 1
+                ),
+            ));
+        }
+        let t = self.t;
+        let spliced = DMatrix::from_fn(t_len, p, |s, i| {
+            if s <= t {
+                self.planner.nominal[s][i]
+            } else {
+                nominal[(s, i)]
+            }
+        });
+        let planner = self.planner.along(&spliced)?;
+        let x = self.position();
+        let m = planner.cfg.m;
+        let cols = planner.frame.columns(t);
+        let mut d = [0.0; 2];
+        for l in 0..m {
+            d[l] = (0..p)
+                .map(|i| cols[l][i] * (x[i] - planner.nominal[t][i]))
+                .sum();
+        }
+        self.planner = planner;
+        self.planner
+            .form
+            .reserve_obstacles(self.h_max * self.max_obstacles);
+        self.window = 0..0;
+        self.d = d;
+        Ok(())
+    }
+
     fn position_at(&self, t: usize, d: &[f64; 2]) -> [f64; 3] {
         let cols = self.planner.frame.columns(t);
         let m = self.planner.cfg.m;

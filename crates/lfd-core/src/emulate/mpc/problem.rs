@@ -165,8 +165,45 @@ impl Planner {
         }
         let frame = Frame::new(nominal)?;
         let resolved = reward.resolve("obstacles", obstacles)?;
+        let cfg = params.check(p - 1)?;
+        Ok(Self::build(nominal, frame, &resolved, reward, cfg))
+    }
+
+    /// The same problem (reward, settings) along another nominal path of the same dimension,
+    /// with no obstacle records (the online planner's new nominal,
+    /// [`crate::online::OnlinePlanner::set_nominal_ahead`]).
+    ///
+    /// # Errors
+    /// As [`Planner::new`] for `nominal` (shape, NaN, repeated points).
+    pub(crate) fn along(&self, nominal: &DMatrix<f64>) -> Result<Self> {
+        let p = self.p;
+        if nominal.ncols() != p {
+            return Err(LfdError::shape(
+                "nominal",
+                format!("(T, {p}) like the reward's Q"),
+                format!("({}, {})", nominal.nrows(), nominal.ncols()),
+            ));
+        }
+        let frame = Frame::new(nominal)?;
+        Ok(Self::build(
+            nominal,
+            frame,
+            &[],
+            &self.reward,
+            self.cfg.clone(),
+        ))
+    }
+
+    /// The per-sample constants of a checked problem (`frame` the nominal's).
+    fn build(
+        nominal: &DMatrix<f64>,
+        frame: Frame,
+        resolved: &[crate::reward::Resolved],
+        reward: &Reward,
+        cfg: Checked,
+    ) -> Self {
+        let p = reward.dim();
         let m = p - 1;
-        let cfg = params.check(m)?;
         let t_len = nominal.nrows();
         let pts: Vec<[f64; 3]> = (0..t_len)
             .map(|t| {
@@ -178,13 +215,13 @@ impl Planner {
             })
             .collect();
         let basis: Vec<[[f64; 3]; 2]> = (0..t_len).map(|s| *frame.columns(s)).collect();
-        let form = NormalForm::new(reward, &pts, basis, m, &resolved);
+        let form = NormalForm::new(reward, &pts, basis, m, resolved);
         // The extent is positive: the frame refused a path of repeated points.
         let extent = (0..p)
             .map(|i| nominal.column(i).max() - nominal.column(i).min())
             .fold(0.0, f64::max);
         let terminal = terminal_weights(t_len, extent);
-        Ok(Planner {
+        Planner {
             reward: reward.clone(),
             frame,
             nominal: pts,
@@ -193,7 +230,7 @@ impl Planner {
             form,
             span_start: terminal.iter().position(|&w| w > 0.0).unwrap_or(t_len),
             terminal,
-        })
+        }
     }
 
     /// The terminal weight `w_s` on the offset at sample `s` (see the module doc).
