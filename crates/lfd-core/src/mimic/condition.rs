@@ -81,7 +81,7 @@ impl TryFrom<ConditioningRepr> for Conditioning {
         }
         let n = r.deviations.len();
         let cols = r.deviations.first().map_or(0, |d| d.len());
-        if r.dim == 0 || n == 0 || cols == 0 || cols % r.dim != 0 {
+        if r.dim == 0 || n == 0 || cols == 0 || !cols.is_multiple_of(r.dim) {
             return bad("`deviations` must be N >= 1 rows of T x dim values".into());
         }
         if r.deviations.iter().any(|d| d.len() != cols) {
@@ -288,7 +288,7 @@ impl Conditioning {
     /// information (`lambda = 1` or no scatter).
     fn system(&self, z: &DMatrix<f64>) -> Option<nalgebra::Cholesky<f64, nalgebra::Dyn>> {
         let (lambda, nu) = (self.shrinkage, self.mean_variance());
-        if lambda >= 1.0 || !(nu > 0.0) || !nu.is_finite() {
+        if lambda >= 1.0 || !(nu.is_finite() && nu > 0.0) {
             return None;
         }
         let m = z.ncols();
