@@ -714,9 +714,23 @@ class TaskModelCore:
     def reproduce_orientations(
         self, start: np.ndarray | None = None, goal: np.ndarray | None = None, duration: float | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...  # q (T, 4), omega (T, 3), t (T,)
-    def nominal_for(self, start: np.ndarray | None = None, goal: np.ndarray | None = None) -> np.ndarray: ...
+    def nominal_for(
+        self,
+        start: np.ndarray | None = None,
+        goal: np.ndarray | None = None,
+        via_times: np.ndarray | None = None,  # (k,)
+        via_points: np.ndarray | None = None,  # (k, p)
+    ) -> np.ndarray: ...
+    def nominal_band(self, via_times: list[float] | None = None) -> np.ndarray | None: ...  # (T, p, p)
+    def shrinkage(self) -> float | None: ...
     def reproduce(
-        self, start: np.ndarray | None, goal: np.ndarray | None, positions: np.ndarray, classes: list[str]
+        self,
+        start: np.ndarray | None,
+        goal: np.ndarray | None,
+        positions: np.ndarray,
+        classes: list[str],
+        via_times: np.ndarray | None = None,
+        via_points: np.ndarray | None = None,
     ) -> Plan: ...
     def reproduce_batch(
         self,
