@@ -1275,10 +1275,14 @@ class TaskModel:
             Limits on the commands (path units per second, per second squared; see
             :class:`lfd.OnlinePlanner`). Default: :meth:`limits_for` ``(duration)``, the demos'
             own largest speed and acceleration at ``duration`` times 1.5.
+        via : sequence of (t, point), optional
+            Via-points as in :meth:`nominal_for` (``t`` normalised time in (0, 1)).
 
         Returns
         -------
         lfd.OnlinePlanner
+            Its :meth:`~lfd.OnlinePlanner.retarget` (``set_goal``, ``add_via``) re-conditions the
+            motion ahead on a new goal or via-points mid-motion with this model.
         """
         from .online import OnlinePlanner
 
@@ -1295,6 +1299,10 @@ class TaskModel:
             if n > 10_000_000:
                 raise ValueError(f"`dt` gives {n} samples over `duration`; at most 10 000 000")
             nominal = _core.resample(nominal, n)
-        return OnlinePlanner(nominal, self.reward_, self._planning_mpc(), max_obstacles=max_obstacles,
-                             dt=step, phase_gain=phase_gain, max_speed=limits.max_speed,
-                             max_accel=limits.max_accel)  # fmt: skip
+        op = OnlinePlanner(nominal, self.reward_, self._planning_mpc(), max_obstacles=max_obstacles,
+                           dt=step, phase_gain=phase_gain, max_speed=limits.max_speed,
+                           max_accel=limits.max_accel)  # fmt: skip
+        vt, vx = _via(via, self._fitted().dim())
+        vias = [] if vt is None else [(float(t), x) for t, x in zip(vt, vx)]
+        op._bind_task(self._fitted(), _point(start, "start"), _point(goal, "goal"), vias)
+        return op
