@@ -1019,7 +1019,7 @@ class TaskModel:
 
     def reproduce_orientations(self, start_orientation=None, goal_orientation=None, duration=None,
                                via_orientations=None):  # fmt: skip
-        """The orientations of :meth:`reproduce_pose` alone: the nominal orientation carried to
+        r"""The orientations of :meth:`reproduce_pose` alone: the nominal orientation carried to
         ``start_orientation`` / ``goal_orientation`` (unit quaternions (w, x, y, z); default: the
         nominal's own), one per planned point of :meth:`reproduce` (T, 4), whatever its start,
         goal and obstacles (the orientation follows the progress along the nominal, which the
