@@ -2,6 +2,8 @@
 with its learnt start velocity, so at the demonstrated start and goal it returns the GMR nominal;
 and every DMP form reaches the requested goal."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,14 @@ def _fit(sc, **kw):
     # With no obstacles the MPC's optimum is the nominal whatever the reward, so a short IOC
     # (max_iter=2) checks the same thing as a full fit, in a fraction of the time.
     return lfd.TaskModel(mpc=sc.mpc, exclude_radius=0.03, max_iter=2, seed=0, **kw).fit(list(sc.train))
+
+
+def _rule_only(model):
+    """The model without its conditioning (as a file written before it reads): its nominal_for is
+    the DMP rule alone, which the tests of the start rule below check."""
+    data = json.loads(model.to_json())
+    data.pop("conditioning")
+    return lfd.TaskModel.from_json(json.dumps(data))
 
 
 def _rms(a, b):
@@ -91,7 +101,7 @@ def test_start_within_the_demos_spread_is_a_perturbation(name):
     DMP's frame stays at the nominal's start and the offset decays as the transformation system
     returns from it, ``nominal_for(s0 + d, g) = nominal_for(s0, g) + d e(t)`` (1e-12)."""
     sc = SCENARIOS[name](0)
-    model = _fit(sc)
+    model = _rule_only(_fit(sc))
     s0, T = model.start_, len(model.nominal_)
     sd = np.sqrt(np.diag(model.nominal_cov_[0]))
     goal = model.goal_ + 0.01
@@ -113,7 +123,7 @@ def test_start_beyond_the_demos_spread_moves_the_frame(name):
     """Beyond 6 standard deviations the start is a new one: the DMP's rollout from it (1e-14);
     in between the path changes continuously with the start (no jump along a ray of starts)."""
     sc = SCENARIOS[name](0)
-    model = _fit(sc)
+    model = _rule_only(_fit(sc))
     s0, T = model.start_, len(model.nominal_)
     goal = model.goal_ + 0.01
     u = np.ones(len(s0)) / np.sqrt(len(s0))

@@ -54,13 +54,36 @@ def interpolation(times, t: int, p: int) -> np.ndarray:
     return out
 
 
+def smoothed(d: np.ndarray) -> np.ndarray:
+    """``d`` (T, p) projected by least squares onto 20 Gaussians (centres evenly on [0, 1], width
+    their spacing), a constant and ``u`` (ridge 1e-10 of the Gram matrix's mean diagonal)."""
+    t = len(d)
+    u = np.linspace(0.0, 1.0, t)
+    h = 1.0 / 19
+    phi = np.column_stack([np.ones(t), u, *(np.exp(-((u - c) ** 2) / (2 * h * h)) for c in np.arange(20) * h)])
+    gram = phi.T @ phi
+    gram += 1e-10 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0])
+    return phi @ np.linalg.solve(gram, phi.T @ d)
+
+
+def fade(z: np.ndarray, o: np.ndarray) -> float:
+    """``1 - smoothstep((m - 3) / 3)``, ``m = sqrt(mean_j o_j^2 / (s_jj + eps))`` (the offsets' rms
+    standard deviations under the demos' second moments of the observed values)."""
+    var = np.sum(z**2, axis=0) / len(z)
+    eps = 1e-9 * var.mean() + np.finfo(float).tiny
+    m = np.sqrt(np.mean(o**2 / (var + eps)))
+    x = np.clip((m - 3.0) / 3.0, 0.0, 1.0)
+    return 1.0 - x * x * (3.0 - 2.0 * x)
+
+
 class Reference:
-    """The conditioning rebuilt from obstacle-free demos: ``D_i = x_i - xN``, ``lambda = shrinkage_``."""
+    """The conditioning rebuilt from obstacle-free demos: ``D_i = smoothed(x_i - xN)``,
+    ``lambda = shrinkage_``."""
 
     def __init__(self, model, demos):
         self.nominal = np.asarray(model.nominal_)
         self.t, self.p = self.nominal.shape
-        self.d = np.array([np.asarray(x) - self.nominal for x in demos]).reshape(len(demos), -1)
+        self.d = np.array([smoothed(np.asarray(x) - self.nominal) for x in demos]).reshape(len(demos), -1)
         self.n = len(demos)
         self.lam = float(model.shrinkage_)
         self.nu = float(np.sum(self.d**2)) / (self.n * self.t * self.p)
@@ -87,7 +110,7 @@ class Reference:
         o = np.concatenate([start - self.nominal[0], goal - self.nominal[-1],
                             *(x - at(self.nominal, t) for t, x in via)])  # fmt: skip
         _, z, a = self.system(times)
-        w = np.linalg.solve(a, o)
+        w = np.linalg.solve(a, o) * fade(z, o)
         return ((1.0 - self.lam) / self.n * self.d.T @ (z @ w)).reshape(self.t, self.p)
 
 
@@ -139,10 +162,11 @@ def dvrk_fit():
 # ---- (a) against the closed form ---------------------------------------------------------------
 
 
-def test_the_deviations_are_the_demos_minus_the_nominal(lasa_fits):
+def test_the_deviations_are_the_demos_minus_the_nominal_smoothed(lasa_fits):
     demos, model = lasa_fits["Sshape"]
     stored = np.array(json.loads(model.to_json())["conditioning"]["deviations"])
-    np.testing.assert_array_equal(stored, Reference(model, demos[1:]).d)
+    ref = Reference(model, demos[1:]).d
+    np.testing.assert_allclose(stored, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
 
 @pytest.mark.parametrize("name", ["Sshape", "Worm"])  # shrinkage strictly inside (0, 1)
@@ -163,10 +187,11 @@ def test_band_is_the_closed_form(lasa_fits, name):
 
 def test_band_without_conditioning_is_zero_and_unshrunk_band_is_near_the_closed_form(lasa_fits):
     demos, model = lasa_fits["Angle"]
-    assert model.shrinkage_ == 1.0
-    np.testing.assert_array_equal(model.nominal_band([0.5]), 0.0)
+    np.testing.assert_array_equal(dmp_only(model).nominal_band([0.5]), 0.0)  # lambda = 1
     demos, model = lasa_fits["Multi_Models_1"]  # lambda = 0: A is nearly singular (the jitter keeps it)
-    assert model.shrinkage_ == 0.0
+    data = json.loads(model.to_json())
+    data["conditioning"]["shrinkage"] = 0.0
+    model = lfd.TaskModel.from_json(json.dumps(data))
     want = Reference(model, demos[1:]).band((0.5,))
     np.testing.assert_allclose(model.nominal_band([0.5]), want, rtol=0, atol=1e-3 * np.abs(want).max())
 

@@ -396,6 +396,18 @@ impl PoseTier {
                 ));
             }
         }
+        let unit = |name: &str, q: Option<Quat>| -> Result<Option<Quat>> {
+            q.map(|q| {
+                let mut v = q.to_vec();
+                quat::check_unit_rows(name, &mut v)?;
+                Ok([v[0], v[1], v[2], v[3]])
+            })
+            .transpose()
+        };
+        let (start, goal) = (
+            unit("start_orientation", start)?,
+            unit("goal_orientation", goal)?,
+        );
         let t = self.n_samples();
         let (q0, q1) = (quat_row(&self.nominal, 0), quat_row(&self.nominal, t - 1));
         let (s, g) = (start.unwrap_or(q0), goal.unwrap_or(q1));

@@ -39,6 +39,9 @@
 //! second moment of observed value `j`), `D_s` is scaled by `1 - smoothstep((m - 3) / 3)`, all of
 //! it within 3, none beyond 6; the caller's rule carries the rest.
 //!
+//! The deviations are first projected onto a smooth basis ([`smooth`]): their sample-to-sample
+//! noise says nothing of how the movement changes with its start and goal.
+//!
 //! `lambda` is chosen at fit time by leave-one-demo-out over [`SHRINKAGE_GRID`] (each demo's
 //! deviation predicted from the others' scatter and its own first and last point, the residual
 //! carried by the caller's rule; the least mean squared error wins), so the demos decide how much
@@ -61,6 +64,44 @@ const SHRINKAGE_GRID: [f64; 9] = [0.0, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0
 /// which move far beyond the demos' noise, at 8.8-19.7, where the scatter (noise only) would
 /// extrapolate noise (chosen on those cases, docs/real-data.md).
 const SPREAD_RADII: (f64, f64) = (3.0, 6.0);
+
+/// Gaussian basis functions (plus a constant and a linear term) that the demos' deviations are
+/// projected onto before conditioning ([`smooth`]): the deviations' sample-to-sample noise is no
+/// part of how the movement changes with its start and goal, and conditioned on raw deviations
+/// the nominal would carry it (a jagged path). 20 functions keep features down to a twentieth of
+/// the motion; on the dVRK trials 15, 30 or 60 functions (or none) change the held-out error by
+/// under 1 %.
+const SMOOTH_BASIS: usize = 20;
+
+/// The least-squares projection of each column of `d` (`T x p`) onto [`SMOOTH_BASIS`] Gaussians
+/// `exp(-(u - c_k)^2 / (2 h^2))` (centres `c_k` evenly on `[0, 1]`, `h` their spacing), a
+/// constant and `u`, at the normalised times `u = k / (T - 1)`; `d` itself when `T` is at most
+/// the basis' size.
+pub fn smooth(d: &DMatrix<f64>) -> DMatrix<f64> {
+    let t = d.nrows();
+    let nb = SMOOTH_BASIS + 2;
+    if t <= nb {
+        return d.clone();
+    }
+    let h = 1.0 / (SMOOTH_BASIS - 1) as f64;
+    let phi = DMatrix::from_fn(t, nb, |k, j| {
+        let u = k as f64 / (t - 1) as f64;
+        match j {
+            0 => 1.0,
+            1 => u,
+            _ => {
+                let c = (j - 2) as f64 * h;
+                (-(u - c) * (u - c) / (2.0 * h * h)).exp()
+            }
+        }
+    });
+    let gram = phi.transpose() * &phi;
+    let ridge = 1e-10 * gram.trace() / nb as f64;
+    let Some(chol) = (gram + DMatrix::identity(nb, nb) * ridge).cholesky() else {
+        return d.clone();
+    };
+    &phi * chol.solve(&(phi.transpose() * d))
+}
 
 /// Jitter of `A` (in units of `nu`) that keeps unshrunk conditioning on few demos solvable.
 const JITTER: f64 = 1e-10;
@@ -184,7 +225,8 @@ impl Conditioning {
         })
     }
 
-    /// [`Conditioning::new`] with the shrinkage chosen by leave-one-demo-out over
+    /// [`Conditioning::new`] of the [`smooth`]ed deviations with the shrinkage chosen by
+    /// leave-one-demo-out over
     /// [`SHRINKAGE_GRID`] (module docs). Fold `i` takes the others' mean deviation as its
     /// nominal and centres the others and demo `i` on it. `carry(i, start, goal)` is the caller's
     /// response (`T x p`, a deviation from the nominal) to the residual offsets `start` and
@@ -197,6 +239,8 @@ impl Conditioning {
     where
         F: Fn(usize, &[f64], &[f64]) -> Result<DMatrix<f64>>,
     {
+        let smoothed: Vec<DMatrix<f64>> = deviations.iter().map(smooth).collect();
+        let deviations = &smoothed[..];
         let n = deviations.len();
         if n < 3 {
             return Ok((Conditioning::new(deviations, 1.0)?, Vec::new()));
