@@ -67,12 +67,12 @@ def smoothed(d: np.ndarray) -> np.ndarray:
 
 
 def fade(z: np.ndarray, o: np.ndarray) -> float:
-    """``1 - smoothstep((m - 3) / 3)``, ``m = sqrt(mean_j o_j^2 / (s_jj + eps))`` (the offsets' rms
+    """``1 - smoothstep((m - 2) / 2)``, ``m = sqrt(mean_j o_j^2 / (s_jj + eps))`` (the offsets' rms
     standard deviations under the demos' second moments of the observed values)."""
     var = np.sum(z**2, axis=0) / len(z)
     eps = 1e-9 * var.mean() + np.finfo(float).tiny
     m = np.sqrt(np.mean(o**2 / (var + eps)))
-    x = np.clip((m - 3.0) / 3.0, 0.0, 1.0)
+    x = np.clip((m - 2.0) / 2.0, 0.0, 1.0)
     return 1.0 - x * x * (3.0 - 2.0 * x)
 
 

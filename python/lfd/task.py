@@ -387,13 +387,13 @@ class TaskModel:
         DMP settings (an unfitted :class:`lfd.DMP`, used as given). Default None: **the demos
         choose** the form and how a new start carries the nominal (``start_rule_``). Each of the
         forms ``"hybrid"``, ``"2013"`` and ``"invariant"`` (the DMP's other settings its defaults),
-        with either start rule, carries the nominal to every demo's own first and last point;
-        the prior (hybrid, ``"perturbation"``) stays unless a candidate's in-sample error is
-        lower by a paired t-statistic above 2 over the demos and by at least 10% on the mean,
-        and then the lowest wins (see the core's ``task`` module docs). Demos that differ by
-        noise only (the built-in scenarios) keep the prior; on LASA handwriting and the dVRK
-        needle insertions the frame rule wins, mostly with the 2013 or invariant form
-        (docs/real-data.md). A DMP given keeps its form; the start rule is chosen either way.
+        with either start rule and with the conditioning on the demos (:meth:`nominal_for`, its
+        shrinkage chosen for the candidate), predicts each demo left out from the others and its
+        own first and last point; the prior (hybrid, ``"perturbation"``) stays unless a
+        candidate's leave-one-out error is lower by a paired t-statistic above 2 over the demos
+        and by at least 10% on the mean, and then the lowest wins (see the core's ``task`` module
+        docs). Demos that differ by noise only (the built-in scenarios) keep the prior. A DMP given
+        keeps its form; the start rule is chosen either way.
         The hybrid form scales each coordinate whose demonstrated start-to-goal amplitude spans
         its range as the paper's ``"2002"`` form does and rotates and scales the others with the
         start-to-goal vector as ``"invariant"`` does (chosen from ``benches/accuracy.py``, see

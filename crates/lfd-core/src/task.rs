@@ -24,29 +24,35 @@
 //!    true one falls from 1.6-2.7 mm to 0.8-1.0 mm and the test error to 1.1-1.2 times the noise
 //!    floor (docs/accuracy.md);
 //! 4. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
-//! 5. **the generalisation the demos support** (not in the paper): the demos show how the path
-//!    changes with its start and goal, so they choose how a new start and goal carry the nominal.
-//!    Each candidate `c` — a DMP form (the one given, or [`CHOSEN_FORMS`]: hybrid, 2013,
-//!    invariant) with a [`StartRule`] (perturbation or frame, below) — carries `xN` to each
-//!    demo's own first and last point, with in-sample error `e_i(c) = MSE(xN_c(x_i(0), x_i(T)), x_i)`.
-//!    The prior `c0` (the first form, perturbation rule) stays unless
+//! 5. **conditioning** (not in the paper; [`crate::mimic::condition`]): each demo's deviation
+//!    from `xN` with its detour around its own obstacles taken out, `D_i = x_i - p_i` (`p_i` the
+//!    learnt model's plan around `xN` in demo `i`'s environment; a demo whose plan jumps is left
+//!    out), smoothed; a new start, goal and via-points condition `xN` on them (the part of the
+//!    offsets the demos explain, a deviation `D_s` along the whole path), and the DMP carries
+//!    the rest ([`TaskModel::nominal_through`]);
+//! 6. **the generalisation the demos support** (not in the paper): each candidate `c` — a DMP
+//!    form (the one given, or [`CHOSEN_FORMS`]: hybrid, 2013, invariant) with a [`StartRule`]
+//!    (perturbation or frame, below), and the conditioning's shrinkage chosen for it — predicts
+//!    each demo left out from the others and its own first and last point, error `e_i(c)`
+//!    ([`Conditioning::fit`]). The prior `c0` (the first form, perturbation rule) stays unless
 //!
 //!    ```text
 //!    t(c) = mean(d) / (sd(d) / sqrt(N)) > 2   and   mean(e(c)) < 0.9 mean(e(c0)),   d_i = e_i(c0) - e_i(c)
 //!    ```
 //!
-//!    and then the candidate of least `mean(e(c))` wins (`N < 3`: the prior). Demos that differ
-//!    by noise only (the built-in scenarios) keep the prior; handwriting (LASA), whose starts
-//!    persist along the motion, and the dVRK needle insertions, whose starts and goals vary,
-//!    move the frame, mostly with the 2013 or invariant form (docs/real-data.md).
+//!    and then the candidate of least `mean(e(c))` wins (`N < 3`: the prior, no conditioning).
+//!    Demos that differ by noise only (the built-in scenarios) keep the prior;
+//! 7. **the workspace**: the offset bound of every plan ([`WORKSPACE_FACTOR`]) and whether the
+//!    learnt reward holds the path within it ([`HOLD_PROBES`]).
 //!
 //! With orientations ([`TaskModel::fit_with_orientations`]), the orientation tier
 //! [`crate::task_pose::PoseTier`] is fitted too (after step 1, from the nominal's `T`) and
 //! [`TaskModel::reproduce_orientations`] carries its nominal orientation to a new start and goal
 //! orientation, in step with the planned positions.
 //!
-//! [`TaskModel::reproduce`] carries the nominal path to a new start and goal with the DMP
-//! ([`TaskModel::nominal_for`]) and plans around new obstacles with the learnt reward
+//! [`TaskModel::reproduce`] conditions the nominal path on a new start and goal (and
+//! [`TaskModel::reproduce_through`] on via-points; [`TaskModel::nominal_through`]) and plans
+//! around new obstacles with the learnt reward
 //! ([`crate::mpc::plan`]). [`crate::io`] reads and writes the model as versioned JSON.
 //!
 //! **A start near the demos' starts** ([`StartRule::Perturbation`]; [`StartRule::Frame`] takes

@@ -36,8 +36,8 @@
 //!
 //! Offsets beyond the demos' spread are not theirs to explain: with
 //! `m = sqrt(mean_j o_j^2 / s_jj)` (rms standard deviations per observed value, `s_jj` the demos'
-//! second moment of observed value `j`), `D_s` is scaled by `1 - smoothstep((m - 3) / 3)`, all of
-//! it within 3, none beyond 6; the caller's rule carries the rest.
+//! second moment of observed value `j`), `D_s` is scaled by `1 - smoothstep((m - 2) / 2)`, all of
+//! it within 2, none beyond 4; the caller's rule carries the rest.
 //!
 //! The deviations are first projected onto a smooth basis ([`smooth`]): their sample-to-sample
 //! noise says nothing of how the movement changes with its start and goal.
@@ -59,11 +59,13 @@ const SHRINKAGE_GRID: [f64; 9] = [0.0, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0
 
 /// The offsets the demos' scatter explains, in rms standard deviations per observed value
 /// ([`Conditioning::spread_distance`]): all of `D_s` up to the first, none beyond the second, a
-/// smoothstep between (the caller's rule carries the rest). A held-out demo lies at 0.1-2.3 on
-/// LASA (157 folds), the dVRK trials and the corridor scenario; the sweep scenario's test goals,
-/// which move far beyond the demos' noise, at 8.8-19.7, where the scatter (noise only) would
-/// extrapolate noise (chosen on those cases, docs/real-data.md).
-const SPREAD_RADII: (f64, f64) = (3.0, 6.0);
+/// smoothstep between (the caller's rule carries the rest). A held-out demo lies at 0.74 (median),
+/// 2.27 (99th percentile) and 4.65 (largest) on LASA's 210 folds, at most 2.27 on the dVRK
+/// trials (arm 1) and 2.55 on the corridor scenario; the sweep scenario's test goals, which move
+/// beyond the demos' noise, at 1.0-30 (median 8.3), where the scatter (noise only) extrapolates
+/// noise: a goal at 4.5 conditioned doubles the test error (13.6 mm^2 against 5.1). Chosen on
+/// those cases (benches/accuracy.py, benches/real_data.py; docs/real-data.md).
+const SPREAD_RADII: (f64, f64) = (2.0, 4.0);
 
 /// Gaussian basis functions (plus a constant and a linear term) that the demos' deviations are
 /// projected onto before conditioning ([`smooth`]): the deviations' sample-to-sample noise is no
