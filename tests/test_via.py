@@ -60,7 +60,8 @@ def smoothed(d: np.ndarray) -> np.ndarray:
     t = len(d)
     u = np.linspace(0.0, 1.0, t)
     h = 1.0 / 19
-    phi = np.column_stack([np.ones(t), u, *(np.exp(-((u - c) ** 2) / (2 * h * h)) for c in np.arange(20) * h)])
+    bumps = [np.exp(-((u - c) ** 2) / (2 * h * h)) for c in np.arange(20) * h]
+    phi = np.column_stack([np.ones(t), u, *bumps])
     gram = phi.T @ phi
     gram += 1e-10 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0])
     return phi @ np.linalg.solve(gram, phi.T @ d)
