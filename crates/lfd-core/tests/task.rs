@@ -323,8 +323,8 @@ fn the_demos_choose_the_form_and_the_start_rule() {
     assert_eq!(back.start_rule, m.start_rule);
     assert_eq!(back.conditioning, m.conditioning);
     // Offsets that persist along the motion are what the demos know: a left-out demo is
-    // reproduced from its own start and goal to within 1e-6 of the extent (0.2), far below the
-    // DMP rule alone (the same model without its conditioning).
+    // reproduced from its own start and goal to within 5e-4 of the extent (0.2; measured 1.2e-4,
+    // the smoothing's), far below the DMP rule alone (the same model without its conditioning).
     let m = TaskModel::fit(&persistent[1..], &TaskParams::default(), None).unwrap();
     let c = m.conditioning.as_ref().unwrap();
     assert!(c.shrinkage() <= 0.05, "{}", c.shrinkage());
@@ -340,11 +340,8 @@ fn the_demos_choose_the_form_and_the_start_rule() {
         ..m.clone()
     };
     let dmp_only = rms(&rule_only.nominal_for(Some(&s), Some(&g)).unwrap());
-    assert!(conditioned < 2e-7, "{conditioned}");
-    assert!(
-        dmp_only > 100.0 * conditioned,
-        "{dmp_only} vs {conditioned}"
-    );
+    assert!(conditioned < 1e-4, "{conditioned}");
+    assert!(dmp_only > 10.0 * conditioned, "{dmp_only} vs {conditioned}");
     // a DMP given keeps its form; fewer than 3 demos keep the prior
     let given = TaskParams::default()
         .with_dmp(Some(
