@@ -214,10 +214,10 @@ fn a_duration_keeps_the_quaternions_and_scales_the_angular_velocities() {
     for (a, b) in slow.omega.iter().zip(&unit.omega) {
         assert!((a * d - b).abs() <= 1e-15 * b.abs().max(1.0), "{a} {b}");
     }
-    // the angular velocity is the rate of the quaternions: log(q_k+1 q_k*) / h against
-    // omega_k+1 (the geometric Euler step turns q by the updated omega), within 0.5% of the
-    // largest |omega| (observed 0.18%: the sub-steps' change of omega within a step and the
-    // reach_goal blend of the second half)
+    // the angular velocity is the rate of the quaternions (the conditioned orientations' finite
+    // differences, numpy.gradient's stencil): log(q_k+1 q_k-1*) / 2h inside, to round-off, and
+    // the mean of the two neighbouring steps' rates log(q_k+1 q_k*) / h within 0.5% of the
+    // largest |omega|
     let q = |k: usize| {
         [
             slow.q[4 * k],
@@ -228,16 +228,18 @@ fn a_duration_keeps_the_quaternions_and_scales_the_angular_velocities() {
     };
     let top = slow.omega.iter().fold(0.0f64, |a, b| a.max(b.abs()));
     assert!(top > 0.1, "{top}");
-    for k in 0..n - 1 {
+    for k in 1..n - 1 {
         let h = slow.t[k + 1] - slow.t[k];
-        let r = quat::difference(&q(k + 1), &q(k));
-        for (i, ri) in r.iter().enumerate() {
-            let end = slow.omega[3 * (k + 1) + i];
-            assert!(
-                (ri / h - end).abs() < 5e-3 * top,
-                "{k} {i}: {} {end}",
-                ri / h
-            );
+        let central = quat::difference(&q(k + 1), &q(k - 1));
+        let (a, b) = (
+            quat::difference(&q(k), &q(k - 1)),
+            quat::difference(&q(k + 1), &q(k)),
+        );
+        for i in 0..3 {
+            let w = slow.omega[3 * k + i];
+            assert!((central[i] / (2.0 * h) - w).abs() < 1e-12 * top, "{k} {i}");
+            let mean = 0.5 * (a[i] + b[i]) / h;
+            assert!((mean - w).abs() < 5e-3 * top, "{k} {i}: {mean} {w}");
         }
     }
     let e = m
