@@ -79,7 +79,7 @@ use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
 use crate::ioc::{IocParams, IocReport, Iteration, Progress, Termination};
-use crate::mimic::condition::{bracket, clamped_spline, Conditioning, Observation};
+use crate::mimic::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
 use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::online::OnlinePlanner;
@@ -109,15 +109,6 @@ pub const CHOSEN_FORMS: [Formulation; 3] = [
     Formulation::Pastor2013,
     Formulation::Invariant,
 ];
-
-/// A candidate leaves the prior (the first form with [`StartRule::Perturbation`]) only if its
-/// in-sample error beats the prior's by a paired t-statistic above this over the demos...
-const CHOICE_T: f64 = 2.0;
-/// ... and its mean is below `1 - CHOICE_MARGIN` times the prior's: on the built-in scenarios
-/// (noise-only differences between the demos' starts and goals) the candidates' means lie within
-/// 0.92-1.16 of the prior's, on LASA and the dVRK trials (starts and goals that really vary)
-/// the best candidate's at 0.1-0.9 (docs/real-data.md).
-const CHOICE_MARGIN: f64 = 0.1;
 
 /// The offset bound of every plan ([`TaskModel::offset_bound`]) is this many times the largest
 /// distance of a training demo from the nominal...
@@ -811,7 +802,7 @@ fn hold_check(
 /// conditioning on the demos' `deviations` ([`Conditioning::fit`], the candidate carrying the
 /// residual) gives each demo's leave-one-out error `e_i(c)`. The prior, the first form with
 /// [`StartRule::Perturbation`], stays unless a candidate has a paired t-statistic of
-/// `e_i(prior) - e_i(c)` above [`CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the
+/// `e_i(prior) - e_i(c)` above [`crate::mimic::condition::CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the
 /// prior's; of those, the one with the smallest mean wins (fewer than 3 demos: the prior, without
 /// conditioning).
 fn choose_generalisation(
@@ -864,7 +855,6 @@ fn choose_generalisation(
         ));
     }
     let n = base.len() as f64;
-    let base_mean = base.iter().sum::<f64>() / n;
     let mut best: (usize, StartRule, f64, Option<Conditioning>) = (
         0,
         StartRule::Perturbation,
@@ -879,12 +869,8 @@ fn choose_generalisation(
             let Some((c, e)) = condition(dmp, rule)? else {
                 continue;
             };
-            let diff: Vec<f64> = base.iter().zip(&e).map(|(b, c)| b - c).collect();
-            let mean_d = diff.iter().sum::<f64>() / n;
-            let var = diff.iter().map(|d| (d - mean_d).powi(2)).sum::<f64>() / (n - 1.0);
-            let t_stat = mean_d / (var / n).sqrt().max(f64::MIN_POSITIVE);
             let mean_e = e.iter().sum::<f64>() / n;
-            if t_stat > CHOICE_T && mean_e < (1.0 - CHOICE_MARGIN) * base_mean && mean_e < best.2 {
+            if significant(&base, &e) && mean_e < best.2 {
                 best = (k, rule, mean_e, Some(c));
             }
         }

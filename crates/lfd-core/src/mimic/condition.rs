@@ -54,6 +54,32 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{LfdError, Result};
 
+/// A choice leaves its prior only if the candidate's per-demo errors beat the prior's by a paired
+/// t-statistic above this...
+pub const CHOICE_T: f64 = 2.0;
+/// ... and its mean is below `1 - CHOICE_MARGIN` times the prior's: on the built-in scenarios
+/// (noise-only differences between the demos' starts and goals) the candidates' means lie within
+/// 0.92-1.16 of the prior's, on LASA and the dVRK trials (starts and goals that really vary) the
+/// best candidate's at 0.1-0.9 (docs/real-data.md).
+pub const CHOICE_MARGIN: f64 = 0.1;
+
+/// Whether the per-demo errors `cand` beat `prior` significantly ([`CHOICE_T`], [`CHOICE_MARGIN`]):
+/// `t = mean(d) / (sd(d) / sqrt(N)) > CHOICE_T` with `d_i = prior_i - cand_i`, and
+/// `mean(cand) < (1 - CHOICE_MARGIN) mean(prior)`. Fewer than 3 demos: never.
+pub fn significant(prior: &[f64], cand: &[f64]) -> bool {
+    let n = prior.len() as f64;
+    if prior.len() < 3 || cand.len() != prior.len() {
+        return false;
+    }
+    let diff: Vec<f64> = prior.iter().zip(cand).map(|(b, c)| b - c).collect();
+    let mean_d = diff.iter().sum::<f64>() / n;
+    let var = diff.iter().map(|d| (d - mean_d).powi(2)).sum::<f64>() / (n - 1.0);
+    let t_stat = mean_d / (var / n).sqrt().max(f64::MIN_POSITIVE);
+    let mean_p = prior.iter().sum::<f64>() / n;
+    let mean_c = cand.iter().sum::<f64>() / n;
+    t_stat > CHOICE_T && mean_c < (1.0 - CHOICE_MARGIN) * mean_p
+}
+
 /// The shrinkage values [`Conditioning::fit`] chooses among (1: no conditioning).
 const SHRINKAGE_GRID: [f64; 9] = [0.0, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0];
 
@@ -235,8 +261,9 @@ impl Conditioning {
     /// `goal` (`p` values each; taken at the full nominal, the same for every fold up to the
     /// fold's shift); the error is the mean squared distance of `carry + D_s` to demo `i`'s
     /// centred deviation. Fewer than 3 demos: no conditioning (`lambda = 1`).
-    /// Also returns each demo's leave-one-out error at the chosen shrinkage (empty for fewer
-    /// than 3 demos).
+    /// The shrinkage of least total error is kept only if it beats `lambda = 1` (no conditioning,
+    /// the prior) [`significant`]ly, as the task's choice of DMP form does. Also returns each
+    /// demo's leave-one-out error at the chosen shrinkage (empty for fewer than 3 demos).
     pub fn fit<F>(deviations: &[DMatrix<f64>], carry: F) -> Result<(Conditioning, Vec<f64>)>
     where
         F: Fn(usize, &[f64], &[f64]) -> Result<DMatrix<f64>>,
@@ -281,9 +308,14 @@ impl Conditioning {
         let err: Vec<f64> = (0..SHRINKAGE_GRID.len())
             .map(|g| per.iter().map(|e| e[g]).sum())
             .collect();
-        let best = (0..SHRINKAGE_GRID.len())
+        let none = SHRINKAGE_GRID.len() - 1; // lambda = 1: the caller's rule alone
+        let mut best = (0..SHRINKAGE_GRID.len())
             .min_by(|&a, &b| err[a].total_cmp(&err[b]))
-            .unwrap_or(SHRINKAGE_GRID.len() - 1);
+            .unwrap_or(none);
+        let column = |g: usize| -> Vec<f64> { per.iter().map(|e| e[g]).collect() };
+        if best != none && !significant(&column(none), &column(best)) {
+            best = none;
+        }
         Ok((
             Conditioning::new(deviations, SHRINKAGE_GRID[best])?,
             per.iter().map(|e| e[best]).collect(),
