@@ -170,9 +170,17 @@ def test_the_deviations_are_the_demos_minus_the_nominal_smoothed(lasa_fits):
     np.testing.assert_allclose(stored, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
 
-@pytest.mark.parametrize("name", ["Sshape", "Worm"])  # shrinkage strictly inside (0, 1)
+def with_shrinkage(model, lam: float):
+    """The same model with the conditioning's shrinkage set to ``lam`` (its file edited)."""
+    data = json.loads(model.to_json())
+    data["conditioning"]["shrinkage"] = lam
+    return lfd.TaskModel.from_json(json.dumps(data))
+
+
+@pytest.mark.parametrize("name", ["Sshape", "Worm"])
 def test_band_is_the_closed_form(lasa_fits, name):
     demos, model = lasa_fits[name]
+    model = with_shrinkage(model, 0.3)  # strictly inside (0, 1), whatever the fit chose
     ref = Reference(model, demos[1:])
     assert 0.0 < ref.lam < 1.0, ref.lam
     for via_times in ((), (0.5,), (0.2, 0.61234)):
