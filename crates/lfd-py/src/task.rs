@@ -27,6 +27,18 @@ pub(crate) fn point(v: &Option<PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
     v.as_ref().map(|a| a.as_array().iter().cloned().collect())
 }
 
+/// `T` covariances `p x p` as a `(T, p, p)` array.
+fn covariances<'py>(
+    py: Python<'py>,
+    cov: &[nalgebra::DMatrix<f64>],
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let rows: Vec<Vec<Vec<f64>>> = cov
+        .iter()
+        .map(|m| m.row_iter().map(|r| r.iter().cloned().collect()).collect())
+        .collect();
+    Ok(PyArray3::from_vec3(py, &rows)?)
+}
+
 /// Via-points from their times `(k,)` and points `(k, p)` (None: none).
 pub(crate) fn vias(
     times: &Option<PyReadonlyArray1<'_, f64>>,
@@ -199,11 +211,7 @@ impl PyTaskModel {
         else {
             return Ok(None);
         };
-        let rows: Vec<Vec<Vec<f64>>> = cov
-            .iter()
-            .map(|m| m.row_iter().map(|r| r.iter().cloned().collect()).collect())
-            .collect();
-        Ok(Some(PyArray3::from_vec3(py, &rows)?))
+        Ok(Some(covariances(py, cov)?))
     }
 
     /// The orientations in step with `reproduce`'s planned points run in `duration` seconds
@@ -301,11 +309,7 @@ impl PyTaskModel {
         let Some(cov) = run(py, || self.inner.nominal_band(&times))? else {
             return Ok(None);
         };
-        let rows: Vec<Vec<Vec<f64>>> = cov
-            .iter()
-            .map(|m| m.row_iter().map(|r| r.iter().cloned().collect()).collect())
-            .collect();
-        Ok(Some(PyArray3::from_vec3(py, &rows)?))
+        Ok(Some(covariances(py, &cov)?))
     }
 
     /// The shrinkage of the demos' scatter chosen at fit time (None: no conditioning).

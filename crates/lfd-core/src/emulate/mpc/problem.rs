@@ -142,6 +142,18 @@ pub struct Planner {
     pub(crate) span_start: usize,
 }
 
+/// The frame of `nominal` after checking it has the reward's dimension `p`.
+fn framed(nominal: &DMatrix<f64>, p: usize) -> Result<Frame> {
+    if nominal.ncols() != p {
+        return Err(LfdError::shape(
+            "nominal",
+            format!("(T, {p}) like the reward's Q"),
+            format!("({}, {})", nominal.nrows(), nominal.ncols()),
+        ));
+    }
+    Frame::new(nominal)
+}
+
 impl Planner {
     /// Validates the inputs and precomputes the per-sample constants.
     ///
@@ -156,14 +168,7 @@ impl Planner {
         params: &MpcParams,
     ) -> Result<Self> {
         let p = reward.dim();
-        if nominal.ncols() != p {
-            return Err(LfdError::shape(
-                "nominal",
-                format!("(T, {p}) like the reward's Q"),
-                format!("({}, {})", nominal.nrows(), nominal.ncols()),
-            ));
-        }
-        let frame = Frame::new(nominal)?;
+        let frame = framed(nominal, p)?;
         let resolved = reward.resolve("obstacles", obstacles)?;
         let cfg = params.check(p - 1)?;
         Ok(Self::build(nominal, frame, &resolved, reward, cfg))
@@ -177,14 +182,7 @@ impl Planner {
     /// As [`Planner::new`] for `nominal` (shape, NaN, repeated points).
     pub(crate) fn along(&self, nominal: &DMatrix<f64>) -> Result<Self> {
         let p = self.p;
-        if nominal.ncols() != p {
-            return Err(LfdError::shape(
-                "nominal",
-                format!("(T, {p}) like the reward's Q"),
-                format!("({}, {})", nominal.nrows(), nominal.ncols()),
-            ));
-        }
-        let frame = Frame::new(nominal)?;
+        let frame = framed(nominal, p)?;
         Ok(Self::build(
             nominal,
             frame,
