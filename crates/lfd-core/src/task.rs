@@ -1333,12 +1333,16 @@ impl TaskModel {
             "via_orientations",
             &via.iter().map(|v| v.0).collect::<Vec<_>>(),
         )?;
-        let mut checked = Vec::with_capacity(via.len());
-        for (k, (u, q)) in via.iter().enumerate() {
-            let mut v = q.to_vec();
-            crate::numeric::quat::check_unit_rows(&format!("via_orientations[{k}]"), &mut v)?;
-            checked.push((*u, [v[0], v[1], v[2], v[3]]));
-        }
+        let checked = via
+            .iter()
+            .enumerate()
+            .map(|(k, (u, q))| {
+                Ok((
+                    *u,
+                    crate::qdmp::quat_arg(&format!("via_orientations[{k}]"), q)?,
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?;
         pose.rollout_through(start, goal, &checked, self.n_samples(), duration, cancel)
     }
 

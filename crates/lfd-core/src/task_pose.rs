@@ -34,7 +34,7 @@ use crate::error::{LfdError, Result};
 use crate::mimic::condition::{bracket, clamped_spline, Conditioning, Observation};
 use crate::mimic::pose::PoseGmm;
 use crate::numeric::quat::{self, Quat};
-use crate::qdmp::{QDmp, QRolloutSpec, QTrajectory};
+use crate::qdmp::{quat_arg, QDmp, QRolloutSpec, QTrajectory};
 use crate::task::{Demo, TaskParams};
 
 /// EM iterations, tolerance and covariance regularisation of the pose mixture.
@@ -219,16 +219,7 @@ fn mean_orientation(demos: &[Demo], quats: &[Vec<f64>], t: usize) -> Vec<f64> {
     let mut at = vec![0.0; 4 * demos.len()];
     for &ti in &times {
         for (j, (d, q)) in demos.iter().zip(quats).enumerate() {
-            let n = d.points.nrows();
-            let u = ti * (n - 1) as f64;
-            let k = (u.floor() as usize).min(n.saturating_sub(2));
-            let get = |i: usize| -> Quat { [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]] };
-            let v = if n < 2 {
-                get(0)
-            } else {
-                slerp(&get(k), &get(k + 1), u - k as f64)
-            };
-            at[4 * j..4 * j + 4].copy_from_slice(&v);
+            at[4 * j..4 * j + 4].copy_from_slice(&demo_at(q, d.points.nrows(), ti));
         }
         out.extend(quat::karcher_mean(&at, &w));
     }
@@ -396,14 +387,7 @@ impl PoseTier {
                 ));
             }
         }
-        let unit = |name: &str, q: Option<Quat>| -> Result<Option<Quat>> {
-            q.map(|q| {
-                let mut v = q.to_vec();
-                quat::check_unit_rows(name, &mut v)?;
-                Ok([v[0], v[1], v[2], v[3]])
-            })
-            .transpose()
-        };
+        let unit = |name: &str, q: Option<Quat>| q.map(|q| quat_arg(name, &q)).transpose();
         let (start, goal) = (
             unit("start_orientation", start)?,
             unit("goal_orientation", goal)?,

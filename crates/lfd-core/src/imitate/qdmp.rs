@@ -139,7 +139,8 @@ fn check_formulation(params: &DmpParams) -> Result<()> {
     }
 }
 
-fn quat_arg(name: &str, q: &Quat) -> Result<Quat> {
+/// `q` checked as a unit quaternion (finite, norm within the tolerance) and normalised.
+pub(crate) fn quat_arg(name: &str, q: &Quat) -> Result<Quat> {
     let mut v = q.to_vec();
     quat::check_unit_rows(name, &mut v)?;
     Ok([v[0], v[1], v[2], v[3]])

@@ -297,8 +297,10 @@ impl Conditioning {
                     value: d.row(t - 1).iter().cloned().collect(),
                 },
             ];
+            let mut fold = Conditioning::new(&others, 1.0)?;
             for (g, &lambda) in SHRINKAGE_GRID.iter().enumerate() {
-                let c = Conditioning::new(&others, lambda)?.condition(&ends)?;
+                fold.shrinkage = lambda;
+                let c = fold.condition(&ends)?;
                 let path = carry(i, &c.residuals[0], &c.residuals[1])? + &c.deviation;
                 let e = (&path - &d).map(|v| v * v).sum() / (t * p) as f64;
                 per[i][g] = if e.is_finite() { e } else { f64::INFINITY };
