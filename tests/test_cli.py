@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import lfd
+from conftest import sigint_default
 from lfd import io
 from lfd.paper import experiments, scenarios
 
@@ -268,6 +269,7 @@ def test_ctrl_c_stops_a_fit_cleanly(tmp_path, files):
         stderr=subprocess.PIPE,
         text=True,
         env=ENV,
+        preexec_fn=sigint_default,
     )
     seen = []
     deadline = time.monotonic() + 60

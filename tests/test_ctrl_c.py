@@ -25,6 +25,8 @@ import time
 
 import pytest
 
+from conftest import sigint_default
+
 BOUND_S = 10.0
 #: how long the child may take to report that it is inside the call (a hang guard, not a timing:
 #: the child reports within a second on any machine unless a call keeps the GIL)
@@ -158,7 +160,8 @@ def _readline(proc, timeout: float) -> str:
 @pytest.mark.parametrize("name", sorted(LONG_CALLS))
 def test_long_calls_answer_ctrl_c(name):
     proc = subprocess.Popen(
-        _child(*LONG_CALLS[name]), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        _child(*LONG_CALLS[name]), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=sigint_default,
     )
     try:
         line = proc.stdout.readline().strip()

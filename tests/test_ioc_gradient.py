@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import lfd
+from conftest import sigint_raises
 
 CORRIDOR_TRUTH = lfd.Reward(Q=[200.0, 200.0], R_inv={"marker": [475.8, 8576.3]})
 SWEEP_TRUTH = lfd.Reward(Q=[150.0, 250.0], R_inv={"marker": [600.0, 6000.0], "cup": [2500.0, 20000.0]})
@@ -195,7 +196,7 @@ def test_ctrl_c_interrupts_between_iterations():
     timer = threading.Timer(0.2, _thread.interrupt_main)
     timer.start()
     try:
-        with pytest.raises(KeyboardInterrupt):
+        with sigint_raises(), pytest.raises(KeyboardInterrupt):
             ioc.fit(demos, nom)
     finally:
         timer.cancel()
