@@ -3,8 +3,8 @@
 A grid of 24 candidates (n_components 2-5 x exclude_radius 0 / 0.02 / 0.04 x DMP form invariant /
 2013) times 8 leave-one-out folds (the corridor scenario, seed 0: 192 fits of a TaskModel with 10
 IOC iterations, one thread per fit) on ``serial``, ``threads`` (2 workers) and ``ray`` (a local
-Ray with 2 CPUs), checking that the three give the same fold scores. Rows (the driver's
-``lfd_s`` / ``peer_s`` columns, ratio = peer / lfd):
+Ray with 2 CPUs, joblib's Ray backend), checking that the three give the same fold scores. Rows
+(the driver's ``lfd_s`` / ``peer_s`` columns, ratio = peer / lfd):
 
 - ``tune 24x8 LOO``: the whole search's wall time per backend against serial (ratio = speed-up),
   with fits per second in the note;
@@ -28,7 +28,7 @@ import numpy as np
 
 import lfd
 from lfd import model_selection as ms
-from lfd import scenarios  # the paper's scenarios: lfd.paper.scenarios after issue 11
+from lfd.paper import scenarios
 
 GRID = {
     "n_components": [2, 3, 4, 5],
@@ -60,8 +60,9 @@ def run(quick: bool = False) -> list:
     model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), max_iter=10, n_threads=1,
                           dmp=lfd.DMP(formulation="invariant"))  # fmt: skip
     grid = QUICK_GRID if quick else GRID
-    n_tasks = len(ms.parameter_grid(grid)) * len(demos)
-    what = f"tune {len(ms.parameter_grid(grid))}x{len(demos)} LOO"
+    n_candidates = int(np.prod([len(v) for v in grid.values()]))
+    n_tasks = n_candidates * len(demos)
+    what = f"tune {n_candidates}x{len(demos)} LOO"
     rows, results = [], {}
     for backend in ("serial", "threads", "ray"):
         if backend == "ray":
@@ -75,15 +76,16 @@ def run(quick: bool = False) -> list:
             ms.cross_validate(model, demos[:3], cv=[([0, 1], [2])], backend="ray")  # warm the workers
         n_jobs = None if backend == "serial" else WORKERS
         t0 = time.perf_counter()
-        s = ms.GridSearch(model, grid, cv="loo", backend=backend, n_jobs=n_jobs).fit(demos)
+        s = ms.grid_search(model, grid, demos, cv="loo", backend=backend, n_jobs=n_jobs)
         results[backend] = (time.perf_counter() - t0, s)
     serial_s = results["serial"][0]
     ref = results["serial"][1]
+    splits = [f"split{f}_test_neg_mse_r" for f in range(len(demos))]
     for backend, (secs, s) in results.items():
-        pairs = zip(ref.results_, s.results_)
-        if not all(np.allclose(a["scores"], b["scores"], rtol=1e-12, atol=0) for a, b in pairs):
+        a, b = (np.array([x.cv_results_[k] for k in splits]) for x in (ref, s))
+        if not np.allclose(a, b, rtol=1e-12, atol=0):
             raise AssertionError(f"{backend}: fold scores differ from serial")
-        fit_s = float(np.mean([np.mean(r["fit_time"]) for r in s.results_]))
+        fit_s = float(np.mean(s.cv_results_["mean_fit_time"]))
         rows.append({
             "task": what, "case": backend if backend == "serial" else f"{backend} ({WORKERS})", "lfd_s": secs,
             "peer": "serial", "peer_s": serial_s,

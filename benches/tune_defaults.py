@@ -3,7 +3,7 @@
 ``python benches/tune_defaults.py [--json FILE] [--seeds 0,1,2] [--scenarios corridor,sweep]``
 
 For each scenario and seed: a grid of n_components x exclude_radius x DMP formulation x MPC
-horizon, leave-one-out over the 8 training demos (:class:`lfd.model_selection.GridSearch`,
+horizon, leave-one-out over the 8 training demos (:func:`lfd.model_selection.grid_search`,
 threads backend), the base model being ``lfd.TaskModel(mpc=scenario.mpc, classes=...)`` (the
 scenario's walls and lag; every other setting TaskModel's default). Prints per scenario the
 candidates ranked by their mean LOO MSE_R over the seeds and where the defaults stand.
@@ -21,7 +21,7 @@ import numpy as np
 
 import lfd
 from lfd import model_selection as ms
-from lfd import scenarios  # the paper's scenarios: lfd.paper.scenarios after issue 11
+from lfd.paper import scenarios
 
 GRID = {
     "n_components": [3, 4, 5, 6, 8],
@@ -54,7 +54,9 @@ def main(argv=None) -> int:
         mpc__horizon=[int(h) for h in args.horizons.split(",")],
     )
     out = {"grid": grid, "defaults": DEFAULTS, "runs": []}
-    candidates = ms.parameter_grid(grid)
+    from sklearn.model_selection import ParameterGrid
+
+    candidates = list(ParameterGrid(grid))
     default_index = candidates.index(DEFAULTS) if DEFAULTS in candidates else -1
     for name in args.scenarios.split(","):
         per_seed = []
@@ -63,15 +65,16 @@ def main(argv=None) -> int:
             model = lfd.TaskModel(mpc=sc.mpc, classes=list(sc.classes), n_threads=1,
                                   dmp=lfd.DMP(formulation="invariant"))  # the default DMP, given  # fmt: skip
             t0 = time.perf_counter()
-            s = ms.GridSearch(model, grid, cv="loo", backend="threads", n_jobs=args.jobs, refit=False)
-            s.fit(list(sc.train))
+            s = ms.grid_search(model, grid, list(sc.train), cv="loo", backend="threads", n_jobs=args.jobs)
             secs = time.perf_counter() - t0
-            mse = [r["mean_mse_r"] for r in s.results_]
-            pr = [r["mean_pr"] for r in s.results_]
+            r = s.cv_results_
+            mse = (-r["mean_test_neg_mse_r"]).tolist()
+            pr = r["mean_test_pr"].tolist()
+            n_folds = len(sc.train)
             per_seed.append((mse, pr))
+            folds = np.array([-r[f"split{f}_test_neg_mse_r"] for f in range(n_folds)]).T
             out["runs"].append({"scenario": name, "seed": seed, "seconds": secs, "best": s.best_params_,
-                                "mean_mse_r": mse, "mean_pr": pr,
-                                "mse_r": [r["mse_r"].tolist() for r in s.results_]})  # fmt: skip
+                                "mean_mse_r": mse, "mean_pr": pr, "mse_r": folds.tolist()})  # fmt: skip
             print(f"{name} seed {seed}: {len(candidates)} x {s.n_splits_} fits in {secs:.0f} s; "
                   f"best {s.best_params_} MSE_R {min(mse) * MM2:.3f} mm^2; "
                   f"defaults {mse[default_index] * MM2 if default_index >= 0 else float('nan'):.3f} mm^2",

@@ -1,8 +1,9 @@
-"""lfd.model_selection: cross-validation over demos, grid search, the three backends, scikit-learn, the CLI.
+"""lfd.model_selection: scikit-learn's cross-validation and grid search over demos, three backends, the CLI.
 
-Tiny IOC settings (a few iterations, T = 40) keep every fit well under a second; the references are
-hand-made folds (fit, reproduce in the demo's own environment, numpy MSE), scikit-learn's own
-``cross_val_score`` and ``GridSearchCV``, and the serial backend for the threads and Ray ones.
+Tiny IOC settings (a few iterations, T = 40) keep every fit well under a second. The reference is a
+plain loop: fit a fresh model on each fold's training demos, score it on the held-out demos with
+:meth:`lfd.TaskModel.score` (the one score) and average; every backend must give it at 1e-12. The
+setting names are read from the model's own ``get_params`` (``..n_components``), whatever its parts.
 """
 
 from __future__ import annotations
@@ -13,14 +14,14 @@ import pickle
 import re
 import subprocess
 import sys
-import warnings
 
 import numpy as np
 import pytest
 
 import lfd
-from lfd import io, scenarios  # the paper's scenarios: lfd.paper.scenarios after issue 11
+from lfd import io
 from lfd import model_selection as ms
+from lfd.paper import scenarios
 
 RAY = os.environ.get("LFD_TEST_RAY", "1") != "0"
 
@@ -37,218 +38,208 @@ def demos(sc):
 
 def tiny(sc, **kw):
     """A TaskModel that fits in a fraction of a second (T = 40, 3 IOC iterations, one thread)."""
-    # dmp given (not None): its settings are nested parameters (dmp__formulation) with or without set_params
     settings = dict(n_components=3, n_samples=40, mpc=sc.mpc, max_iter=3, n_threads=1, exclude_radius=0.01,
                     dmp=lfd.DMP(formulation="invariant"))  # fmt: skip
     settings.update(kw)
     return lfd.TaskModel(**settings)
 
 
-def _interp(path, n):
-    t = np.linspace(0.0, 1.0, path.shape[0])
-    s = np.linspace(0.0, 1.0, n)
-    return np.column_stack([np.interp(s, t, path[:, j]) for j in range(path.shape[1])])
+def key(model, name: str) -> str:
+    """The model's setting whose name is or ends with ``name`` (``n_components``, ``gmm__n_components``)."""
+    (k,) = [k for k in model.get_params(deep=True) if k == name or k.endswith("__" + name)][:1]
+    return k
+
+
+def grid(model) -> dict:
+    return {key(model, "n_components"): [2, 3], key(model, "formulation"): ["invariant", "2013"]}
+
+
+def loop(model, params, demos, splits) -> tuple:
+    """The reference: per fold, fit a fresh copy on the training demos and score the held-out ones."""
+    from sklearn.base import clone
+
+    mse, pr = [], []
+    for train, test in splits:
+        m = clone(model).set_params(**params).fit([demos[i] for i in train])
+        s = m.score([demos[i] for i in test])
+        mse.append(-np.mean(s["mse_r"]))
+        pr.append(np.nanmean(s["pr"]) if np.any(np.isfinite(s["pr"])) else np.nan)
+    return np.array(mse), np.array(pr)
+
+
+def kfold(n, k, seed):
+    perm = np.random.default_rng(seed).permutation(n)
+    return [(np.setdiff1d(np.arange(n), f), np.sort(f)) for f in np.array_split(perm, k)]
 
 
 # --------------------------------------------------------------------------------------------------
-# folds and settings (no fits)
+# folds, settings, bad input (no fits)
 
 
-def test_loo_and_kfold_splits():
-    loo = ms._splits("loo", 5, 0)
-    assert [te.tolist() for _, te in loo] == [[0], [1], [2], [3], [4]]
-    assert all(sorted(tr.tolist() + te.tolist()) == list(range(5)) for tr, te in loo)
-    a = ms._splits(3, 8, seed=1)
-    tests = [te.tolist() for _, te in a]
-    assert sorted(i for t in tests for i in t) == list(range(8))  # a partition
-    assert sorted(len(t) for t in tests) == [2, 3, 3]
-    assert all(t == sorted(t) for t in tests)
-    perm = np.random.default_rng(1).permutation(8)
-    assert tests == [sorted(f.tolist()) for f in np.array_split(perm, 3)]
-    assert [te.tolist() for _, te in ms._splits(3, 8, seed=1)] == tests  # deterministic
-    assert [te.tolist() for _, te in ms._splits(3, 8, seed=2)] != tests
-    for tr, te in a:
-        assert not set(tr.tolist()) & set(te.tolist())
+def test_demo_kfold_is_the_seeded_permutation_split():
+    x = np.arange(8)
+    got = list(ms.DemoKFold(3, seed=1).split(x))
+    ref = kfold(8, 3, 1)
+    assert [te.tolist() for _, te in got] == [te.tolist() for _, te in ref]
+    assert sorted(len(te) for _, te in got) == [2, 3, 3]
+    assert sorted(i for _, te in got for i in te) == list(range(8))  # a partition
+    for (tr, te), (rtr, _) in zip(got, ref):
+        assert tr.tolist() == rtr.tolist() and not set(tr) & set(te)
+    assert [te.tolist() for _, te in ms.DemoKFold(3, seed=2).split(x)] != [te.tolist() for _, te in got]
+    assert ms.DemoKFold(3).get_n_splits() == 3
+    from sklearn.model_selection import KFold, LeaveOneOut
+
+    assert isinstance(ms.folds("loo"), LeaveOneOut)
+    kf = KFold(2)
+    assert ms.folds(kf) is kf and ms.folds(4, seed=5).seed == 5
 
 
-def test_sklearn_splitter_and_pairs_are_used_as_given():
-    from sklearn.model_selection import KFold
+def test_task_model_is_a_scikit_learn_estimator(sc):
+    from sklearn.base import clone
 
-    kf = KFold(3, shuffle=True, random_state=4)
-    ours = ms._splits(kf, 7, 0)
-    ref = list(kf.split(np.zeros((7, 1))))
-    assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) for a, b in zip(ours, ref))
-    pairs = [([0, 1], [2]), ([1, 2], [0])]
-    assert [te.tolist() for _, te in ms._splits(pairs, 3, 0)] == [[2], [0]]
+    m = tiny(sc)
+    c = clone(m)
+    assert c is not m and not c.is_fitted
+    k = key(m, "formulation")
+    c.set_params(**{k: "2013", key(m, "horizon"): 4})
+    assert c.get_params()[k] == "2013" and m.get_params()[k] == "invariant"  # nested parts are copies
+    assert m.get_params()[key(m, "horizon")] == sc.mpc.horizon
 
 
 @pytest.mark.parametrize(
-    "cv, exc, needle",
-    [("lo", ValueError, "loo"), (1, ValueError, "[2, 4]"), (5, ValueError, "[2, 4]"),
-     (2.0, TypeError, "cv"), (True, TypeError, "cv"), ([([0], [])], ValueError, "non-empty"),
-     ([([0], [7])], ValueError, "[0, 4)"), ([], ValueError, "no folds"), (object(), TypeError, "splitter")],
+    "kw, exc, needle",
+    [({"cv": "lo"}, ValueError, "`cv`"), ({"cv": 1}, ValueError, "`cv`"), ({"cv": 6}, ValueError, "[2, 5]"),
+     ({"cv": 2.0}, TypeError, "`cv`"), ({"cv": True}, TypeError, "`cv`"),
+     ({"cv": 2, "seed": -1}, ValueError, "`seed`"), ({"cv": 2, "seed": "0"}, TypeError, "`seed`"),
+     ({"backend": "dask"}, ValueError, "`backend`"),
+     ({"backend": "threads", "n_jobs": 0}, ValueError, "`n_jobs`"),
+     ({"backend": "threads", "n_jobs": 1.5}, TypeError, "`n_jobs`"),
+     ({"scoring": "mse"}, ValueError, "`scoring`"), ({"scoring": 3}, TypeError, "`scoring`"),
+     ({"refit": 1}, TypeError, "`refit`")],
 )  # fmt: skip
-def test_bad_cv(cv, exc, needle):
+def test_bad_arguments(sc, demos, kw, exc, needle):
     with pytest.raises(exc, match=re.escape(needle)):
-        ms._splits(cv, 4, 0)
+        ms.grid_search(tiny(sc), {key(tiny(sc), "seed"): [0]}, demos, **kw)
 
 
-def test_parameter_grid_order_and_errors():
-    g = ms.parameter_grid({"n_components": [2, 3], "dmp__formulation": ["invariant", "2013"]})
-    assert g == [
-        {"n_components": 2, "dmp__formulation": "invariant"},
-        {"n_components": 2, "dmp__formulation": "2013"},
-        {"n_components": 3, "dmp__formulation": "invariant"},
-        {"n_components": 3, "dmp__formulation": "2013"},
-    ]
-    assert ms.parameter_grid([{"a": [1]}, {"b": [2, 3]}]) == [{"a": 1}, {"b": 2}, {"b": 3}]
-    with pytest.raises(TypeError, match="must be a list"):
-        ms.parameter_grid({"dmp__formulation": "2013"})
-    with pytest.raises(ValueError, match="no values"):
-        ms.parameter_grid({"n_components": []})
-    with pytest.raises(TypeError, match="dict or a list"):
-        ms.parameter_grid("n_components")
-
-
-def test_with_params_top_level_and_nested(sc):
-    base = tiny(sc)
-    m = ms.with_params(base, {"n_components": 5, "dmp__formulation": "2013", "mpc__horizon": 4})
-    assert type(m) is lfd.TaskModel and m is not base
-    assert m.n_components == 5 and m.dmp.formulation == "2013" and m.mpc.horizon == 4
-    # everything else is kept: the scenario's walls and lag, the tiny IOC settings
-    assert m.mpc.to_dict() == {**sc.mpc.to_dict(), "horizon": 4}
-    assert (m.max_iter, m.n_samples, m.n_threads, m.exclude_radius) == (3, 40, 1, 0.01)
-    assert base.n_components == 3 and base.dmp.formulation == "invariant"
-    assert base.mpc.horizon == sc.mpc.horizon
-    assert m.dmp is not base.dmp and m.mpc is not base.mpc
-    c = ms._clone(base)
-    assert c is not base and _same_params(c, base) and not c.is_fitted
-    assert c.dmp is not base.dmp and c.dmp.get_params() == base.dmp.get_params()
-    with pytest.raises(ValueError, match="'n_comp'"):
-        ms.with_params(base, {"n_comp": 2})
-    with pytest.raises(ValueError, match="not an object with settings"):
-        ms.with_params(base, {"exclude_radius__x": 2})
-    with pytest.raises(ValueError, match="horizon"):
-        ms.with_params(base, {"mpc__horizon": 0}).mpc._params()  # checked by lfd.MPC at first use
-
-
-def test_bad_arguments(sc, demos):
+def test_bad_demos_and_settings(sc, demos):
     m = tiny(sc)
-    with pytest.raises(ValueError, match="backend"):
-        ms.cross_validate(m, demos, backend="dask")
-    with pytest.raises(ValueError, match="n_jobs"):
-        ms.cross_validate(m, demos, backend="threads", n_jobs=0)
-    with pytest.raises(ValueError, match="scoring"):
-        ms.cross_validate(m, demos, scoring="mse")
-    with pytest.raises(TypeError, match="scoring"):
-        ms.cross_validate(m, demos, scoring=3)
-    with pytest.raises(TypeError, match="lfd.Demo"):
-        ms.cross_validate(m, [np.zeros((5, 2))])
-    with pytest.raises(TypeError, match="single Demo"):
-        ms.cross_validate(m, demos[0])
-    with pytest.raises(ValueError, match="error_score"):
-        ms.cross_validate(m, demos, error_score="ignore")
-    with pytest.raises(ValueError, match="'horizon'"):
-        ms.GridSearch(m, {"horizon": [3]}).fit(demos)  # before any fit
+    bad_demos = [(demos[0], TypeError, "single Demo"), ([np.zeros((5, 2))], TypeError, "lfd.Demo"),
+                 (3, TypeError, "`demos`"), ([], ValueError, "`demos` is empty")]  # fmt: skip
+    for bad, exc, needle in bad_demos:
+        with pytest.raises(exc, match=re.escape(needle)):
+            ms.cross_validate(m, bad)
+        with pytest.raises(exc, match=re.escape(needle)):
+            ms.grid_search(m, {key(m, "seed"): [0]}, bad)
+    with pytest.raises(ValueError, match="horizon"):
+        ms.grid_search(m, {"horizon": [3]}, demos)
+    plain = [lfd.Demo(d.points) for d in demos]
+    with pytest.raises(ValueError, match="`scoring`: 'pr' is undefined"):
+        ms.grid_search(m, {key(m, "seed"): [0]}, plain, scoring="pr")
 
 
 # --------------------------------------------------------------------------------------------------
-# cross-validation against hand-made folds
+# cross-validation against the plain loop
 
 
-def test_loo_scores_are_the_held_out_demos_reproduced_in_their_own_environment(sc, demos):
+def test_cross_validate_loo_is_the_plain_loop(sc, demos):
     model = tiny(sc)
     cv = ms.cross_validate(model, demos, cv="loo", return_models=True)
-    keys = {"test_score", "fit_time", "score_time", "test_mse_r", "test_pr", "train", "test", "models"}
-    assert set(cv) >= keys
-    assert cv["test_score"].shape == (5,) and np.all(cv["fit_time"] > 0) and np.all(cv["score_time"] > 0)
-    np.testing.assert_array_equal(cv["test_score"], -cv["test_mse_r"])
+    assert set(cv) >= {"test_neg_mse_r", "test_pr", "fit_time", "score_time", "estimator"}
     assert not model.is_fitted  # the folds fit copies
-    for i in (0, 3):  # two folds by hand: fit on the others, reproduce demo i from its own start to its goal
-        d = demos[i]
-        ref = tiny(sc).fit([demos[j] for j in range(5) if j != i])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", lfd.LfdWarning)
-            path = ref.reproduce(start=d.points[0], goal=d.points[-1], obstacles=list(d.obstacles))
-        assert path.shape == (40, 2) and d.points.shape == (120, 2)  # resampled to the demo's own T
-        x = _interp(path, 120)
-        nominal = _interp(ref.nominal_for(d.points[0], d.points[-1]), 120)
-        mse_r = np.mean(np.sum((d.points - x) ** 2, axis=1))
-        mse_av = np.mean(np.sum((d.points - nominal) ** 2, axis=1))
-        assert cv["test_mse_r"][i] == pytest.approx(mse_r, rel=1e-12, abs=0)
-        assert cv["test_pr"][i] == pytest.approx((mse_av - mse_r) / mse_av * 100, rel=1e-10, abs=1e-10)
-        np.testing.assert_array_equal(cv["models"][i].nominal_, ref.nominal_)
+    mse, pr = loop(model, {}, demos, [(np.delete(np.arange(5), i), [i]) for i in range(5)])
+    np.testing.assert_allclose(cv["test_neg_mse_r"], mse, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(cv["test_pr"], pr, rtol=1e-12, atol=1e-12)
     # a held-out demo is reproduced worse than the training demos are, but far better than chance
-    assert 0 < np.mean(cv["test_mse_r"]) < 1e-3
+    assert 0 < -np.mean(cv["test_neg_mse_r"]) < 1e-3
+    fold0 = cv["estimator"][0]
+    ref = tiny(sc).fit(demos[1:])
+    np.testing.assert_array_equal(fold0.nominal_, ref.nominal_)
 
 
-def test_pr_and_callable_scorings_agree_with_mse_r(sc, demos):
-    folds = [([0, 1, 2], [3, 4]), ([2, 3, 4], [0, 1])]
-    a = ms.cross_validate(tiny(sc), demos, cv=folds, scoring="pr")
-    np.testing.assert_array_equal(a["test_score"], a["test_pr"])
-    def neg_mse(m, held):
-        return -ms.held_out_scores(m, held)["mse_r"].mean()
+def test_kfold_scorers_and_a_sklearn_scorer(sc, demos):
+    from sklearn.model_selection import cross_val_score
 
-    b = ms.cross_validate(tiny(sc), demos, cv=folds, scoring=neg_mse)
-    np.testing.assert_array_equal(b["test_score"], -a["test_mse_r"])
-    assert np.all(np.isnan(b["test_mse_r"]))
-    # the same folds scored by the scorer function (the fold's mean over its two demos)
-    c = ms.cross_validate(tiny(sc), demos, cv=folds, scoring=ms.mse_r_scorer)
-    np.testing.assert_array_equal(c["test_score"], -a["test_mse_r"])
+    model = tiny(sc)
+    a = ms.cross_validate(model, demos, cv=2, seed=3)
+    mse, pr = loop(model, {}, demos, kfold(5, 2, 3))
+    np.testing.assert_allclose(a["test_neg_mse_r"], mse, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(a["test_pr"], pr, rtol=1e-12, atol=1e-12)
+    # the single scorers, in scikit-learn's own cross_val_score on a list of demos
+    b = cross_val_score(model, demos, scoring=ms.mse_r_scorer, cv=ms.DemoKFold(2, 3))
+    np.testing.assert_array_equal(b, a["test_neg_mse_r"])
+    c = ms.cross_validate(model, demos, cv=2, seed=3, scoring=ms.pr_scorer)
+    np.testing.assert_array_equal(c["test_score"], a["test_pr"])
 
 
-def test_a_failing_fold_scores_error_score(sc, demos):
-    m = tiny(sc, n_components=400)  # more components than the 5 x 40 points minus 4: the fit fails
-    with pytest.warns(RuntimeWarning, match="2 of 2 folds failed"):
-        r = ms.cross_validate(m, demos, cv=2, error_score=np.nan)
-    assert np.all(np.isnan(r["test_score"]))
+def test_pr_scorer_needs_an_obstacle(sc, demos):
+    m = tiny(sc).fit(demos)
+    with pytest.raises(ValueError, match="scoring='pr' is undefined"):
+        ms.pr_scorer(m, [lfd.Demo(d.points) for d in demos])
+
+
+def test_a_failing_candidate_scores_error_score(sc, demos):
+    from sklearn.exceptions import FitFailedWarning
+
+    m = tiny(sc)
+    k = key(m, "n_components")
+    with pytest.warns(FitFailedWarning):
+        s = ms.grid_search(m, {k: [3, 400]}, demos, cv=2)  # 400 components > the points: every fit fails
+    assert np.isnan(s.cv_results_["mean_test_neg_mse_r"][1]) and s.best_params_ == {k: 3}
     with pytest.raises((ValueError, lfd.LfdError)):
-        ms.cross_validate(m, demos, cv=2)
+        ms.cross_validate(tiny(sc, n_components=400), demos, cv=2)
 
 
 # --------------------------------------------------------------------------------------------------
-# grid search on three backends
+# grid search on three backends, against the plain loop
 
 
-GRID = {"n_components": [2, 3], "dmp__formulation": ["invariant", "2013"]}
+@pytest.fixture(scope="module")
+def reference(sc, demos):
+    """The plain loop's fold scores of every candidate (grid order) on 2 folds with seed 3."""
+    from sklearn.model_selection import ParameterGrid
+
+    model = tiny(sc)
+    return [loop(model, p, demos, kfold(5, 2, 3)) for p in ParameterGrid(grid(model))]
+
+
+def check_search(s, reference, model):
+    from sklearn.model_selection import ParameterGrid
+
+    r = s.cv_results_
+    assert r["params"] == list(ParameterGrid(grid(model)))
+    for i, (mse, pr) in enumerate(reference):
+        got = [r[f"split{f}_test_neg_mse_r"][i] for f in range(2)]
+        np.testing.assert_allclose(got, mse, rtol=1e-12, atol=0)
+        np.testing.assert_allclose([r[f"split{f}_test_pr"][i] for f in range(2)], pr, rtol=1e-12, atol=1e-12)
+    means = [np.mean(m) for m, _ in reference]
+    assert s.best_index_ == int(np.argmax(means))
+    assert s.best_score_ == pytest.approx(max(means), rel=1e-12)
 
 
 @pytest.fixture(scope="module")
 def serial_search(sc, demos):
-    return ms.GridSearch(tiny(sc), GRID, cv=2, seed=3).fit(demos)
+    return ms.grid_search(tiny(sc), grid(tiny(sc)), demos, cv=2, seed=3)
 
 
-def test_grid_search_picks_the_best_mean_and_refits_it(sc, demos, serial_search):
+def test_grid_search_is_the_plain_loop_and_refits_the_best(sc, demos, serial_search, reference):
     s = serial_search
-    assert isinstance(s.results_, list) and len(s.results_) == 4 and s.n_splits_ == 2
-    means = [r["mean_score"] for r in s.results_]
-    assert s.best_index_ == int(np.argmax(means)) and s.best_score_ == max(means)
-    assert s.best_params_ == ms.parameter_grid(GRID)[s.best_index_]
-    assert sorted(r["rank"] for r in s.results_) == [1, 2, 3, 4]
-    for r, params in zip(s.results_, ms.parameter_grid(GRID)):
-        assert r["params"] == params and r["scores"].shape == (2,) and r["fit_time"].shape == (2,)
-        assert r["mean_score"] == pytest.approx(np.mean(r["scores"]), rel=1e-15)
-        assert r["std_score"] == pytest.approx(np.std(r["scores"]), rel=1e-12, abs=1e-300)
-        assert r["mean_mse_r"] == pytest.approx(-r["mean_score"], rel=1e-15)
-    # each candidate's folds are cross_validate's folds with the same seed
-    cv = ms.cross_validate(ms.with_params(tiny(sc), s.results_[1]["params"]), demos, cv=2, seed=3)
-    np.testing.assert_array_equal(cv["test_score"], s.results_[1]["scores"])
-    ref = ms.with_params(tiny(sc), s.best_params_).fit(demos)
-    np.testing.assert_array_equal(s.best_model_.reproduce(), ref.reproduce())
-    table = s.format_results()
-    assert table.splitlines()[0].split()[:3] == ["rank", "mean", "score"] and "dmp__formulation" in table
-    assert len(table.splitlines()) == 5
+    check_search(s, reference, tiny(sc))
+    ref = tiny(sc).set_params(**s.best_params_).fit(demos)
+    np.testing.assert_array_equal(s.best_estimator_.reproduce(), ref.reproduce())
+    table = ms.format_results(s, unit="m")
+    lines = table.splitlines()
+    assert lines[0].split()[:3] == ["rank", "mean", "score"] and "MSE_R [m^2]" in lines[0] and len(lines) == 5
+    assert lines[1].split()[0] == "1" and f"{-s.best_score_:.4g}" in lines[1]
+    assert key(tiny(sc), "formulation") in lines[0]
 
 
-def test_threads_backend_gives_the_serial_scores(sc, demos, serial_search):
+def test_threads_backend_gives_the_loop_scores(sc, demos, reference):
     calls = []
-    s = ms.GridSearch(tiny(sc), GRID, cv=2, seed=3, backend="threads", n_jobs=2).fit(
-        demos, callback=lambda done, total: calls.append((done, total))
-    )
+    s = ms.grid_search(tiny(sc), grid(tiny(sc)), demos, cv=2, seed=3, backend="threads", n_jobs=2,
+                       callback=lambda done, total: calls.append((done, total)))  # fmt: skip
     assert calls == [(i, 8) for i in range(1, 9)]
-    for a, b in zip(serial_search.results_, s.results_):
-        np.testing.assert_allclose(b["scores"], a["scores"], rtol=1e-12, atol=0)
-    assert s.best_params_ == serial_search.best_params_
+    check_search(s, reference, tiny(sc))
 
 
 @pytest.fixture(scope="module")
@@ -264,90 +255,27 @@ def local_ray():
         ray.shutdown()
 
 
-def test_ray_backend_gives_the_serial_scores_and_pickled_models(sc, demos, serial_search, local_ray):
-    s = ms.GridSearch(tiny(sc), GRID, cv=2, seed=3, backend="ray").fit(demos)
-    for a, b in zip(serial_search.results_, s.results_):
-        np.testing.assert_allclose(b["scores"], a["scores"], rtol=1e-12, atol=0)
-    assert s.best_params_ == serial_search.best_params_
+def test_ray_backend_gives_the_loop_scores_and_pickled_models(sc, demos, reference, local_ray):
+    s = ms.grid_search(tiny(sc), grid(tiny(sc)), demos, cv=2, seed=3, backend="ray", n_jobs=2)
+    check_search(s, reference, tiny(sc))
     # the fold models come back pickled from the workers and plan as the ones fitted here
     folds = [([0, 1, 2, 3], [4])]
     here = ms.cross_validate(tiny(sc), demos, cv=folds, return_models=True)
     there = ms.cross_validate(tiny(sc), demos, cv=folds, return_models=True, backend="ray", n_jobs=1)
-    assert there["test_score"][0] == pytest.approx(here["test_score"][0], rel=1e-12)
+    assert there["test_neg_mse_r"][0] == pytest.approx(here["test_neg_mse_r"][0], rel=1e-12)
     obs = list(demos[4].obstacles)
-    np.testing.assert_allclose(there["models"][0].reproduce(obstacles=obs),
-                               here["models"][0].reproduce(obstacles=obs), rtol=0, atol=1e-12)  # fmt: skip
-
-
-def _same_params(a, b) -> bool:
-    """Equal settings, nested ones included (``dmp__*``); the nested estimators themselves are
-    compared through those, not by identity."""
-    def plain(m):
-        return {k: v for k, v in m.get_params().items() if not hasattr(v, "get_params")}
-
-    return plain(a) == plain(b)
+    np.testing.assert_allclose(there["estimator"][0].reproduce(obstacles=obs),
+                               here["estimator"][0].reproduce(obstacles=obs), rtol=0, atol=1e-12)  # fmt: skip
 
 
 def test_models_pickle(serial_search, sc):
-    m = serial_search.best_model_
+    m = serial_search.best_estimator_
     back = pickle.loads(pickle.dumps(m))
     obs = [lfd.Obstacle([0.13, 0.01], "marker")]
     np.testing.assert_array_equal(back.reproduce(obstacles=obs), m.reproduce(obstacles=obs))
-    assert _same_params(back, m)
     unfitted = pickle.loads(pickle.dumps(tiny(sc)))
-    assert not unfitted.is_fitted and _same_params(unfitted, tiny(sc))
-
-
-# --------------------------------------------------------------------------------------------------
-# scikit-learn's own cross_val_score and GridSearchCV
-
-
-def _sklearn_models(sc):
-    models = [ms.TaskEstimator(tiny(sc))]
-    if ms._has_contract(tiny(sc)):  # TaskModel with scikit-learn's contract (issue 11)
-        models.append(tiny(sc))
-    return models
-
-
-def test_sklearn_cross_val_score_matches_cross_validate(sc, demos):
-    from sklearn.model_selection import KFold, cross_val_score
-
-    kf = KFold(2, shuffle=True, random_state=0)
-    ours = ms.cross_validate(tiny(sc), demos, cv=kf)["test_score"]
-    for est in _sklearn_models(sc):
-        for x in (demos, ms.demos_array(demos)):
-            theirs = cross_val_score(est, x, scoring=ms.mse_r_scorer, cv=kf)
-            np.testing.assert_array_equal(theirs, ours)
-
-
-def test_sklearn_grid_search_cv_matches_grid_search(sc, demos):
-    from sklearn.model_selection import GridSearchCV, KFold
-
-    kf = KFold(2, shuffle=True, random_state=0)
-    grid = {"exclude_radius": [0.0, 0.02]}
-    ours = ms.GridSearch(tiny(sc), grid, cv=kf).fit(demos)
-    gs = GridSearchCV(ms.TaskEstimator(tiny(sc)), {"model__exclude_radius": grid["exclude_radius"]},
-                      scoring=ms.mse_r_scorer, cv=kf)  # fmt: skip
-    gs.fit(demos)
-    for i in range(2):
-        theirs = [gs.cv_results_[f"split{f}_test_score"][i] for f in range(2)]
-        np.testing.assert_array_equal(theirs, ours.results_[i]["scores"])
-    assert gs.best_params_ == {"model__exclude_radius": ours.best_params_["exclude_radius"]}
-    np.testing.assert_array_equal(gs.best_estimator_.model_.reproduce(), ours.best_model_.reproduce())
-
-
-def test_task_estimator_params():
-    from sklearn.base import clone
-
-    est = ms.TaskEstimator(lfd.TaskModel(n_components=2, dmp=lfd.DMP(formulation="invariant"), mpc=lfd.MPC()))
-    p = est.get_params()
-    assert p["model__n_components"] == 2 and p["model__dmp__formulation"] == "invariant"
-    est.set_params(model__mpc__horizon=7, model__n_components=3)
-    assert est.model.mpc.horizon == 7 and est.model.n_components == 3
-    c = clone(est)
-    assert c is not est and c.model is not est.model and _same_params(c.model, est.model)
-    with pytest.raises(ValueError, match="no setting"):
-        est.set_params(n_components=2)
+    assert not unfitted.is_fitted
+    assert unfitted.get_params(deep=False).keys() == tiny(sc).get_params(deep=False).keys()
 
 
 # --------------------------------------------------------------------------------------------------
@@ -356,9 +284,11 @@ def test_task_estimator_params():
 
 def test_cli_tune(tmp_path, demos):
     io.save_demos(tmp_path / "demos.json", demos)
-    base = {"n_samples": 40, "max_iter": 3, "n_threads": 1, "mpc__d_bounds": [-0.02, 0.02]}
-    grid = {"grid": {"n_components": [2, 3]}, "model": base}
-    (tmp_path / "grid.json").write_text(json.dumps(grid))
+    default = lfd.TaskModel(dmp=lfd.DMP(formulation="hybrid"), mpc=lfd.MPC())
+    base = {key(default, "n_samples"): 40, key(default, "max_iter"): 3, key(default, "n_threads"): 1,
+            key(default, "d_bounds"): [-0.02, 0.02]}  # fmt: skip
+    spec = {"grid": {key(default, "n_components"): [2, 3]}, "model": base}
+    (tmp_path / "grid.json").write_text(json.dumps(spec))
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cmd = [sys.executable, "-m", "lfd.cli", "tune", str(tmp_path / "demos.json"),
            "--grid", str(tmp_path / "grid.json"), "--cv", "2", "--backend", "threads",
@@ -366,49 +296,18 @@ def test_cli_tune(tmp_path, demos):
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     out = res.stdout
-    assert "2 candidates x 2 folds" in out and "best: {'n_components':" in out and "rank" in out
+    assert "2 candidates x 2 folds" in out and "rank" in out and "MSE_R [units^2]" in out
     # the progress bar: not a terminal, so a few lines (the first fit, each quarter), not one per fit
     bar = [ln for ln in res.stderr.splitlines() if ln.startswith("tune [")]
     assert 1 <= len(bar) <= 4 and bar[-1].startswith("tune [########################] fit 4/4"), res.stderr
     # the saved model is the best candidate refitted on all demos
-    search = ms.GridSearch(
-        ms.with_params(lfd.TaskModel(dmp=lfd.DMP(formulation="invariant"), mpc=lfd.MPC()), grid["model"]),
-        grid["grid"], cv=2
-    ).fit(demos)
-    assert f"best: {search.best_params_}" in out
+    search = ms.grid_search(default.set_params(**base), spec["grid"], demos, cv=2)
+    assert f"best: {search.best_params_}" in out and "units^2" in out.split("best: ")[1]
     saved = lfd.TaskModel.load(tmp_path / "model.json")
-    np.testing.assert_array_equal(saved.reproduce(), search.best_model_.reproduce())
+    np.testing.assert_array_equal(saved.reproduce(), search.best_estimator_.reproduce())
     # a bad grid is one error line
     (tmp_path / "bad.json").write_text(json.dumps({"horizon": [3]}))
     res = subprocess.run(cmd[:6] + [str(tmp_path / "bad.json"), "-o", str(tmp_path / "m2.json")],
                          capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
     assert res.returncode == 1 and res.stderr.startswith("lfd: error: ") and "horizon" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
-
-
-class _Inner:
-    def __init__(self, a=1, b=2):
-        self.a, self.b = a, b
-
-
-class _Outer:
-    """An estimator with scikit-learn's contract holding an object without set_params."""
-
-    def __init__(self, x=0, inner=None):
-        self.x, self.inner = x, inner
-
-    def get_params(self, deep=True):
-        return {"x": self.x, "inner": self.inner}
-
-    def set_params(self, **params):
-        for k, v in params.items():
-            assert "__" not in k, k
-            setattr(self, k, v)
-        return self
-
-
-def test_with_params_on_an_estimator_with_set_params():
-    o = _Outer(1, _Inner(3, 4))
-    m = ms.with_params(o, {"x": 5, "inner__b": 9})
-    assert (m.x, m.inner.a, m.inner.b) == (5, 3, 9)
-    assert (o.x, o.inner.b) == (1, 4) and m.inner is not o.inner

@@ -486,6 +486,9 @@ def _cv_arg(text: str):
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
+    from sklearn.base import clone
+    from sklearn.model_selection import ParameterGrid
+
     import lfd
 
     from . import model_selection
@@ -497,22 +500,18 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         # the defaults given explicitly, so that dmp__<name> and mpc__<name> have objects to set;
         # the task file's MPC settings (its walls) are the base the grid file's mpc__<name> change
         mpc = lfd.MPC() if task.mpc is None else task.mpc
-        default = lfd.TaskModel(dmp=lfd.DMP(formulation="hybrid"), mpc=mpc)
-        model = model_selection.with_params(default, base)
+        model = lfd.TaskModel(dmp=lfd.DMP(formulation="hybrid"), mpc=mpc).set_params(**base)
     except (TypeError, ValueError) as e:
-        raise ValueError(f"{args.grid}: 'model': {_one_line(e)}".replace("`param_grid`: ", "")) from None
+        raise ValueError(f"{args.grid}: 'model': {_one_line(e)}") from None
     try:
-        candidates = model_selection.parameter_grid(grid)
-        for c in candidates:
-            model_selection.with_params(model, c)
+        candidates = list(ParameterGrid(grid))
+        for c in candidates:  # a bad setting name fails here, before any fit
+            clone(model).set_params(**c)
     except (TypeError, ValueError) as e:
-        raise ValueError(f"{args.grid}: {_one_line(e)}".replace("`param_grid`", "grid")) from None
+        raise ValueError(f"{args.grid}: {_one_line(e)}") from None
     out_dir = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(out_dir):
         raise FileNotFoundError(f"{args.output}: the folder {out_dir} does not exist")
-    search = model_selection.GridSearch(
-        model, grid, cv=args.cv, scoring=args.scoring, backend=args.backend, n_jobs=args.jobs, seed=args.seed
-    )
     n_folds = len(demos) if args.cv == "loo" else args.cv
     print(f"tuning on {len(demos)} demos from {_source(args.demos, task)}: {len(candidates)} candidates x "
           f"{n_folds} folds ({args.backend})")  # fmt: skip
@@ -520,20 +519,25 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                          value="fits/s")  # fmt: skip
     t0 = time.perf_counter()
     try:
-        search.fit(demos, callback=lambda done, total: progress(done, done / (time.perf_counter() - t0)))
+        search = model_selection.grid_search(
+            model, grid, demos, cv=args.cv, scoring=args.scoring, backend=args.backend, n_jobs=args.jobs,
+            seed=args.seed, callback=lambda done, total: progress(done, done / (time.perf_counter() - t0)),
+        )
     except KeyboardInterrupt:
         progress.close()
         stopped = f"the search was stopped after {progress.iteration} fits; no model written"
         raise _Interrupted(stopped) from None
+    if progress.iteration < progress.total:  # a Ray search (or a failed fit) reports at the end
+        progress(progress.total, progress.total / (time.perf_counter() - t0))
     progress.close()
     seconds = time.perf_counter() - t0
-    print(search.format_results())
-    best = search.results_[search.best_index_]
-    pr = best["mean_pr"]
+    print(model_selection.format_results(search, unit="units"))
+    r, i = search.cv_results_, search.best_index_
+    pr = r["mean_test_pr"][i]
     pr_text = "Pr undefined: no obstacles" if math.isnan(pr) else f"Pr {pr:.1f} %"
     print(f"best: {search.best_params_} (mean score {search.best_score_:.6g}, "
-          f"MSE_R {best['mean_mse_r']:.4g}, {pr_text})")  # fmt: skip
-    search.best_model_.save(args.output)
+          f"MSE_R {-r['mean_test_neg_mse_r'][i]:.4g} units^2, {pr_text})")  # fmt: skip
+    search.best_estimator_.save(args.output)
     print(f"search time {seconds:.1f} s; best model (refitted on all demos) written to {args.output}")
     return 0
 
