@@ -178,6 +178,7 @@ def test_pr_scorer_needs_an_obstacle(sc, demos):
         ms.pr_scorer(m, [lfd.Demo(d.points) for d in demos])
 
 
+@pytest.mark.filterwarnings("ignore:One or more of the test scores are non-finite")
 def test_a_failing_candidate_scores_error_score(sc, demos):
     from sklearn.exceptions import FitFailedWarning
 
@@ -248,7 +249,8 @@ def local_ray():
     if not RAY:
         pytest.skip("LFD_TEST_RAY=0")
     started = not ray.is_initialized()
-    if started:
+    if started:  # a loaded machine starts Ray's agents slowly: give them two minutes, not Ray's default
+        os.environ.setdefault("RAY_agent_register_timeout_ms", "120000")
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     if started:
