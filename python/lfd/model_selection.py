@@ -71,7 +71,16 @@ SCORINGS = {"mse_r": "neg_mse_r", "pr": "pr"}
 
 
 def demos_array(demos) -> np.ndarray:
-    """The demos as a 1-D object array (D,), which scikit-learn indexes as ``X[train]``."""
+    """The demos as an object array, which scikit-learn indexes as ``X[train]``.
+
+    Parameters
+    ----------
+    demos : sequence of lfd.Demo, length D
+
+    Returns
+    -------
+    ndarray of object, shape (D,)
+    """
     if isinstance(demos, Demo):
         raise TypeError("`demos` must be a list of lfd.Demo, got a single Demo")
     try:
@@ -89,9 +98,22 @@ def demos_array(demos) -> np.ndarray:
 
 
 def scores(model, demos, y=None) -> dict:
-    """``{"neg_mse_r", "pr"}``: a fitted model's fold scores on held-out ``demos`` (see the module).
+    """A fitted model's fold scores on held-out demos (see the module): scikit-learn's multi-metric scorer.
 
-    A scikit-learn multi-metric scorer ``(estimator, X, y)``; ``y`` is ignored.
+    Parameters
+    ----------
+    model : lfd.TaskModel
+        Fitted (on the fold's training demos).
+    demos : sequence of lfd.Demo, length D
+        The held-out demos (a list or :func:`demos_array`'s array).
+    y : None
+        Ignored (scikit-learn's scorer signature).
+
+    Returns
+    -------
+    dict
+        ``neg_mse_r``: minus the mean of ``model.score(demos)["mse_r"]`` (D,); ``pr``: the mean of
+        its ``pr`` over the demos with obstacles (NaN if none has one).
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LfdWarning)
@@ -128,6 +150,13 @@ class DemoKFold:
 
     A scikit-learn splitter (``split(X)``, ``get_n_splits()``): fold sizes differ by at most one,
     the indices are sorted within each fold.
+
+    Parameters
+    ----------
+    n_splits : int
+        K >= 2 (and at most the number of demos, checked by :meth:`split`).
+    seed : int, default 0
+        Seed (>= 0) of the permutation.
     """
 
     def __init__(self, n_splits: int, seed: int = 0):
@@ -152,7 +181,9 @@ class DemoKFold:
 
 
 def folds(cv="loo", seed: int = 0):
-    """The splitter of ``cv``: ``"loo"`` (LeaveOneOut), ``k`` (:class:`DemoKFold`), or ``cv`` as given."""
+    """The splitter of ``cv``: ``"loo"`` (scikit-learn's LeaveOneOut), an int K
+    (:class:`DemoKFold` ``(K, seed)``), or ``cv`` as given (a scikit-learn splitter or an iterable
+    of (train, test) index arrays)."""
     if isinstance(cv, str):
         if cv != "loo":
             raise ValueError(f"`cv` must be 'loo', a number of folds or a splitter, got {cv!r}")
@@ -166,8 +197,16 @@ def folds(cv="loo", seed: int = 0):
 
 @contextlib.contextmanager
 def parallel(name: str = "serial", n_jobs=None):
-    """A context in which scikit-learn's searches run on ``name`` (``"serial"``, ``"threads"``,
-    ``"ray"``) with ``n_jobs`` workers (default: every CPU), :class:`lfd.LfdWarning` silenced."""
+    """A context in which scikit-learn's searches run on a backend, :class:`lfd.LfdWarning` silenced.
+
+    Parameters
+    ----------
+    name : {"serial", "threads", "ray"}, default "serial"
+        joblib's ``sequential``, ``threading`` or Ray's backend (``ray.util.joblib``; a local Ray
+        is started when none is running).
+    n_jobs : int, optional
+        Workers (>= 1; default: every CPU, or the Ray cluster's). Ignored by ``"serial"``.
+    """
     import joblib
 
     if not isinstance(name, str) or name not in BACKENDS:
@@ -192,12 +231,31 @@ def parallel(name: str = "serial", n_jobs=None):
 
 def cross_validate(model, demos, cv="loo", scoring=scores, backend: str = "serial", n_jobs=None,
                    seed: int = 0, error_score="raise", return_models: bool = False) -> dict:  # fmt: skip
-    """Cross-validate ``model`` (an unfitted :class:`lfd.TaskModel`) over ``demos``.
+    """Cross-validate ``model`` over ``demos`` (scikit-learn's ``cross_validate``).
 
-    scikit-learn's :func:`~sklearn.model_selection.cross_validate` on :func:`folds` ``(cv, seed)``
-    with :func:`scores` (or ``scoring``, any scikit-learn scoring) on ``backend``. Returns its dict
-    of arrays (F,): ``test_neg_mse_r``, ``test_pr``, ``fit_time``, ``score_time`` (and
-    ``estimator``, the fitted fold models, with ``return_models``).
+    Parameters
+    ----------
+    model : lfd.TaskModel
+        The settings to score (unfitted; each fold fits a clone).
+    demos : sequence of lfd.Demo, length D
+    cv : "loo", int or splitter, default "loo"
+        See :func:`folds`.
+    scoring : callable, default :func:`scores`
+        Any scikit-learn scoring.
+    backend, n_jobs
+        See :func:`parallel`.
+    seed : int, default 0
+        Seed of the K-fold permutation.
+    error_score : "raise" or float, default "raise"
+        scikit-learn's: a failing fold raises, or scores this number.
+    return_models : bool, default False
+        Also return the fitted fold models (``estimator``).
+
+    Returns
+    -------
+    dict of arrays, shape (F,) for F folds
+        ``test_neg_mse_r``, ``test_pr`` (with :func:`scores`), ``fit_time``, ``score_time``
+        (seconds) and ``estimator`` with ``return_models``.
     """
     from sklearn import model_selection
 
@@ -235,10 +293,31 @@ def grid_search(model, param_grid, demos, cv="loo", scoring="mse_r", backend: st
                 seed: int = 0, error_score=math.nan, refit: bool = True, callback=None):  # fmt: skip
     """Every candidate of ``param_grid`` cross-validated over ``demos``; the best refitted.
 
-    scikit-learn's :class:`~sklearn.model_selection.GridSearchCV` of ``model`` with :func:`scores`,
-    the best by ``scoring`` (``"mse_r"``, ``"pr"``, or a scikit-learn scorer), on :func:`folds`
-    ``(cv, seed)`` and ``backend``; ``callback(done, total)`` after each fold scored in this
-    process. Returns the fitted GridSearchCV (``cv_results_``, ``best_params_``, ``best_estimator_``).
+    Parameters
+    ----------
+    model : lfd.TaskModel
+        The base settings (unfitted; every candidate is a clone with its settings).
+    param_grid : dict or list of dicts
+        scikit-learn's ``{setting: [values]}``, nested settings as ``<part>__<name>``.
+    demos : sequence of lfd.Demo, length D
+    cv, seed
+        See :func:`folds`; every candidate uses the same folds.
+    scoring : "mse_r", "pr" or callable, default "mse_r"
+        What the best maximises: :func:`scores`' ``neg_mse_r`` or ``pr``, or a scikit-learn scorer.
+    backend, n_jobs
+        See :func:`parallel`.
+    error_score : float, default nan
+        The score of a failing (candidate, fold).
+    refit : bool, default True
+        Fit the best candidate on all demos (``best_estimator_``).
+    callback : callable, optional
+        ``callback(done, total)`` after each fold scored in this process (serial, threads).
+
+    Returns
+    -------
+    sklearn.model_selection.GridSearchCV
+        Fitted: ``cv_results_`` (``mean_test_neg_mse_r``, ``split0_test_pr``, ... per candidate),
+        ``best_index_``, ``best_params_``, ``best_score_``, ``best_estimator_``.
     """
     from sklearn.model_selection import GridSearchCV, ParameterGrid
 
@@ -265,7 +344,11 @@ def grid_search(model, param_grid, demos, cv="loo", scoring="mse_r", backend: st
 
 
 def format_results(search, unit: str = "units") -> str:
-    """A :func:`grid_search`'s candidates as a text table, best first (MSE_R in ``unit`` squared)."""
+    """A fitted :func:`grid_search`'s candidates as a text table, best first.
+
+    Columns: rank, mean score and its spread over the folds, mean MSE_R (in ``unit`` squared, the
+    demos' length unit), mean Pr, mean fit time, the settings.
+    """
     r = search.cv_results_
     key = search.refit if isinstance(search.refit, str) else "score"
     key = "neg_mse_r" if key == "score" and "rank_test_neg_mse_r" in r else key
