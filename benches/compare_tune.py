@@ -9,10 +9,10 @@ Ray with 2 CPUs, joblib's Ray backend), checking that the three give the same fo
 - ``tune 24x8 LOO``: the whole search's wall time per backend against serial (ratio = speed-up),
   with fits per second in the note;
 - ``ray task round trip``: ``ray.get(f.remote())`` of a task that does nothing (median);
-- ``ray fit overhead``: one fold's fit + score as a Ray task (a whole ``cross_validate`` call:
-  ``ray.put`` of the demos, model and scorer, the task, the result back) against the same in this
-  process (medians); the note gives the round trip minus the fit + score time measured inside the
-  worker: the overhead per Ray task of an lfd fit.
+- ``ray fit overhead``: one fold's fit + score as a Ray task (a whole ``cross_validate`` call on
+  joblib's Ray backend: its pool of Ray actors, the model, demos and scorer pickled, the task, the
+  result back) against the same in this process (medians); the note gives the round trip minus the
+  fit + score time measured inside the worker: the overhead per call of an lfd fit on Ray.
 
 Run alone (``python benches/compare_tune.py [--quick]``) it prints the same rows. ``--quick``: 8
 candidates x 4 folds.
@@ -102,7 +102,7 @@ def run(quick: bool = False) -> list:
         inside = []
 
         def remote_fold():
-            r = ms.cross_validate(model, demos, cv=fold, backend="ray", n_jobs=1)
+            r = ms.cross_validate(model, demos, cv=fold, backend="ray", n_jobs=WORKERS)  # 1: in this process
             inside.append(r["fit_time"][0] + r["score_time"][0])
 
         def local_fold():

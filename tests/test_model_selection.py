@@ -263,7 +263,8 @@ def test_ray_backend_gives_the_loop_scores_and_pickled_models(sc, demos, referen
     # the fold models come back pickled from the workers and plan as the ones fitted here
     folds = [([0, 1, 2, 3], [4])]
     here = ms.cross_validate(tiny(sc), demos, cv=folds, return_models=True)
-    there = ms.cross_validate(tiny(sc), demos, cv=folds, return_models=True, backend="ray", n_jobs=1)
+    # n_jobs=2: with one worker joblib would run the fold in this process
+    there = ms.cross_validate(tiny(sc), demos, cv=folds, return_models=True, backend="ray", n_jobs=2)
     assert there["test_neg_mse_r"][0] == pytest.approx(here["test_neg_mse_r"][0], rel=1e-12)
     obs = list(demos[4].obstacles)
     np.testing.assert_allclose(there["estimator"][0].reproduce(obstacles=obs),

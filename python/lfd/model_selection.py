@@ -205,7 +205,8 @@ def parallel(name: str = "serial", n_jobs=None):
         joblib's ``sequential``, ``threading`` or Ray's backend (``ray.util.joblib``; a local Ray
         is started when none is running).
     n_jobs : int, optional
-        Workers (>= 1; default: every CPU, or the Ray cluster's). Ignored by ``"serial"``.
+        Workers (>= 1; default: every CPU, or the Ray cluster's). Ignored by ``"serial"``; with
+        ``n_jobs=1`` joblib runs the fits in this process whatever the backend.
     """
     import joblib
 
