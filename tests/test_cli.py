@@ -83,11 +83,19 @@ def test_entry_point_is_installed():
     assert res.returncode == 0 and res.stdout.strip() == f"lfd {lfd.__version__}"
 
 
-def test_help_lists_the_commands():
-    res = run("--help")
-    assert res.returncode == 0
-    for c in ("demo", "fit", "reproduce", "plot"):
-        assert c in res.stdout
+COMMANDS = ("demo", "fit", "reproduce", "plot", "simulate", "tune")
+
+
+def test_help_and_bare_lfd_list_every_command_with_one_line():
+    from lfd import cli
+
+    for res in (run("--help"), run()):  # bare lfd prints the help on stdout and exits 0
+        assert res.returncode == 0 and res.stderr == "", res.stderr
+        lines = res.stdout.splitlines()
+        for c in COMMANDS:
+            line = next(ln for ln in lines if ln.split()[:1] == [c])
+            assert line.split(None, 1)[1] == cli._COMMANDS[c][1], line  # its one-line description
+    assert run().stdout == run("--help").stdout
 
 
 # --------------------------------------------------------------------------------------------------
@@ -99,8 +107,11 @@ def test_demo_prints_the_results_and_writes_the_figure(tmp_path):
     assert res.returncode == 0, res.stderr
     out = res.stdout
     for needle in (
-        "MSE_R [mm^2]",
-        "MSE_av [mm^2]",
+        "lengths in m",
+        "MSE_R [m^2]",
+        "MSE_av [m^2]",
+        "test MSE_R [m^2]",
+        "train MSE_R [m^2]",
         "Pr [%]",
         "training",
         "test",
@@ -125,7 +136,9 @@ def test_demo_without_matplotlib_skips_the_figure(tmp_path):
     code = "import sys; sys.modules['matplotlib'] = None; from lfd.cli import main; sys.exit(main())"
     res = run("demo", "sweep", "--quiet", cwd=tmp_path, prefix=[sys.executable, "-c", code])
     assert res.returncode == 0, res.stderr
-    assert "matplotlib is not installed" in res.stdout and "R_inv[cup]_x" in res.stdout
+    assert "R_inv[cup]_x" in res.stdout and "matplotlib" not in res.stdout
+    assert res.stderr.splitlines() == ["lfd: warning: the figure needs matplotlib: pip install 'lfd[plot]'; "
+                                       "no figure written"], res.stderr  # fmt: skip
     assert not list(tmp_path.iterdir())
 
 
@@ -256,7 +269,8 @@ def test_fit_bad_arguments(tmp_path, files):
         run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--lag", "1.5"), "lag", code=1
     )
     assert_one_line_error(run("fit"), "DEMOS", code=2)
-    assert_one_line_error(run(), "command", code=2)
+    res = run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--walls", "0.02", "--d-bounds", "-1,1")
+    assert_one_line_error(res, "--d-bounds", "not allowed with argument --walls", code=2)
     assert_one_line_error(run("bake"), "bake", code=2)
 
 
@@ -771,7 +785,7 @@ def walled(files, scenario):
 def test_fit_uses_the_walls_of_the_task_file(tmp_path, files, fitted, walled):
     res = run("fit", walled, "-o", tmp_path / "m.json", "--exclude-radius", "0.03", "--quiet")
     assert res.returncode == 0, res.stderr
-    assert "mpc: horizon 10, lag 0.5, walls (offset bounds) -0.02 to 0.02 (the task file's)" in res.stdout
+    assert "mpc: horizon 10, lag 0.5, walls (offset bounds) -0.02 to 0.02 m (the task file's)" in res.stdout
     # the same model as --walls 0.02 on the file without walls
     np.testing.assert_array_equal(_theta(tmp_path / "m.json"), _theta(files / "model.json"))
     assert lfd.TaskModel.load(tmp_path / "m.json").mpc == lfd.MPC(d_bounds=(-0.02, 0.02))
@@ -784,8 +798,8 @@ def test_the_command_line_wins_over_the_task_file(tmp_path, walled):
     res = run("fit", walled, "-o", tmp_path / "w.json", "--walls", "0.05", "--horizon", "6",
               "--max-iter", "2", "--quiet")  # fmt: skip
     assert res.returncode == 0, res.stderr
-    want = "mpc: horizon 6, lag 0.5, walls (offset bounds) -0.05 to 0.05 (the task file's; the command line's"
-    assert f"{want} --horizon, --walls)" in res.stdout, res.stdout
+    want = "mpc: horizon 6, lag 0.5, walls (offset bounds) -0.05 to 0.05 m (the task file's; the command"
+    assert f"{want} line's --horizon, --walls)" in res.stdout, res.stdout
     assert lfd.TaskModel.load(tmp_path / "w.json").mpc == lfd.MPC(horizon=6, d_bounds=(-0.05, 0.05))
     res = run("fit", walled, "-o", tmp_path / "d.json", "--d-bounds", "-0.01,0.03", "--lag", "0.3",
               "--max-iter", "2", "--quiet")  # fmt: skip
@@ -876,24 +890,24 @@ def test_reproduce_through_via_points(tmp_path, files, fitted):
 
 def test_reproduce_via_bad_input(files, fitted):
     m = files / "model.json"
-    for value, needle in (
-        ("0.5,0.13", "T,X,Y"),
-        ("0.5,a,0", "T,X,Y"),
-        ("0.5", "T,X,Y"),
+    for value, needle in (  # the text: the command line's; the values: the core's (`via`)
+        ("0.5,0.13", "--via: expected T,X,Y"),
+        ("0.5,a,0", "--via: expected T,X,Y"),
+        ("0.5", "--via: expected T,X,Y"),
         ("0.5,0.1,0,0", "2-D"),
-        ("0,0.1,0", "between 0 and 1"),
+        ("0,0.1,0", "`via`: via-point 0: its time must lie strictly between 0 and 1"),
         ("1,0.1,0", "between 0 and 1"),
         ("1.5,0.1,0", "between 0 and 1"),
-        ("0.5,nan,0", "finite"),
-        ("inf,0.1,0", "finite"),
+        ("0.5,nan,0", "--via: the numbers must be finite"),
+        ("inf,0.1,0", "--via: the numbers must be finite"),
     ):
-        assert_one_line_error(run("reproduce", m, "--via", value), "--via", needle, code=1)
+        assert_one_line_error(run("reproduce", m, "--via", value), "via", needle, code=1)
     res = run("reproduce", m, "--via", "0.6,0.1,0", "--via", "0.4,0.2,0")
-    assert_one_line_error(res, "--via", "increase", code=1)
+    assert_one_line_error(res, "`via`", "via-point 1: times must increase", code=1)
     res = run("reproduce", m, "--via", "0.5,0.1,0", "--via", "0.5,0.2,0")
-    assert_one_line_error(res, "--via", "increase", code=1)
+    assert_one_line_error(res, "`via`", "increase", code=1)
     assert_one_line_error(run("reproduce", m, "--via"), "--via", code=2)
-    assert_one_line_error(run("simulate", m, "--via", "2,0.1,0"), "--via", code=1)
+    assert_one_line_error(run("simulate", m, "--via", "2,0.1,0"), "via", "between 0 and 1", code=1)
 
 
 def test_simulate_through_a_via_point(tmp_path, files, fitted):
@@ -910,3 +924,63 @@ def test_simulate_through_a_via_point(tmp_path, files, fitted):
     a, b = got[:-1, 1:], got[1:, 1:]
     s = np.clip(np.einsum("ij,ij->i", [0.13, 0.008] - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0, 1)
     assert np.min(np.linalg.norm(a + s[:, None] * (b - a) - [0.13, 0.008], axis=1)) < 2e-4
+
+
+# --------------------------------------------------------------------------------------------------
+# issue 25: one voice (every warning one format, the lengths' unit named); simulate's orientations
+
+
+def test_every_warning_of_a_command_prints_as_one_lfd_warning_line(capsys):
+    import warnings
+    from types import SimpleNamespace
+
+    from lfd import cli
+
+    def command(args):
+        warnings.warn("a library's\n  warning", UserWarning, stacklevel=1)  # not lfd's: the same format
+        warnings.warn("lfd's own", lfd.LfdWarning, stacklevel=1)
+        cli._warn("the command's")
+        return 0
+
+    assert cli._run_command(SimpleNamespace(func=command)) == 0
+    assert capsys.readouterr().err.splitlines() == [
+        "lfd: warning: a library's warning", "lfd: warning: lfd's own", "lfd: warning: the command's",
+    ]  # fmt: skip
+
+
+def test_simulate_names_the_units_and_writes_a_pose_models_orientations(tmp_path, files, fitted, pose_files):
+    import re
+
+    res = run("simulate", files / "model.json", "--obstacle", "marker:0.13,-0.06", "--velocity", "0,0.05",
+              "-o", tmp_path / "run.csv")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    number = r"[0-9.e+-]+"
+    lines = res.stdout.splitlines()
+    limits = rf"limits: max speed {number} m/s, max accel {number} m/s\^2; fastest tick {number} m/s"
+    assert re.fullmatch(limits, lines[0]), lines[0]
+    assert re.fullmatch(rf"\d+ ticks of {number} ms; smallest distance to an obstacle {number} m", lines[1])
+    assert (tmp_path / "run.csv").read_text().splitlines()[0] == "t,x,y"
+    d, _ = pose_files
+    model = lfd.TaskModel.load(d / "pose-model.json")
+    goal_q = np.array([np.cos(0.7), 0.0, 0.0, np.sin(0.7)])
+    res = run("simulate", d / "pose-model.json", "--goal-orientation",
+              ",".join(repr(float(v)) for v in goal_q), "-o", tmp_path / "pose.csv")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "pose.csv").read_text().splitlines()[0] == "t,x,y,qw,qx,qy,qz"
+    got = np.loadtxt(tmp_path / "pose.csv", delimiter=",", skiprows=1)
+    op = model.online()  # the positions are the online run's, the orientations follow its phase
+    ref, phases = [op.position], [op.phase]
+    while not op.done:
+        ref.append(op.step(np.zeros((0, 2)), np.zeros((0, 2)), classes=[]))
+        phases.append(op.phase)
+    np.testing.assert_allclose(got[:, 1:3], np.array(ref), rtol=0, atol=1e-15)
+    q, want = got[:, 3:], model.reproduce_orientations(goal_orientation=goal_q)
+    assert np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-12
+    assert np.all(np.sum(q[1:] * q[:-1], axis=1) > 0)  # sign-continuous
+    at_samples = [(k, int(ph)) for k, ph in enumerate(phases) if ph == int(ph)]
+    assert len(at_samples) >= len(want) // 2
+    for k, i in at_samples:  # a tick at sample i of the nominal has the orientation of sample i
+        assert _angle(q[k], want[i]) < 1e-9
+    assert _angle(q[0], model.nominal_orientations_[0]) < 1e-12 and _angle(q[-1], goal_q) < 1e-3
+    res = run("simulate", files / "model.json", "--goal-orientation", "1,0,0,0")
+    assert_one_line_error(res, "--goal-orientation", "without orientations", code=1)

@@ -153,7 +153,7 @@ def test_cli_limits(corridor, tmp_path, capsys):
     assert v <= 0.5 * lim.max_speed * (1 + 1e-9) and got[-1, 0] > 1.0
     args = ["simulate", str(path), "--obstacle", "marker:0.13,-0.08", "--velocity", "0,0.15", "--dt", "0.005"]
     assert cli.main([*args, "--max-speed", "0.3", "-o", str(csv)]) == 0
-    assert "limits: max speed 0.3/s" in capsys.readouterr().out
+    assert "limits: max speed 0.3 m/s" in capsys.readouterr().out
     got = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert np.linalg.norm(np.diff(got[:, 1:], axis=0), axis=1).max() <= 0.3 * 0.005 + 1e-12
     for opt in ("--max-speed", "--max-accel"):

@@ -374,12 +374,12 @@ fn lbfgs_run(
                 (None, Some(TerminationReason::MaxItersReached)) => {
                     (Termination::MaxIterations, None)
                 }
-                (None, Some(t)) => (Termination::LineSearchFailed, Some(t.text().to_string())),
-                (None, None) => (Termination::LineSearchFailed, None),
+                // argmin's own reason names its internals: lfd's wording instead (describe)
+                (None, _) => (Termination::LineSearchFailed, None),
             };
             Ok((total, status, detail))
         }
-        Err(e) => {
+        Err(_) => {
             // The run aborted (the observer or a cost evaluation returned an error): count the
             // iterations this start recorded.
             let this = state.start.load(Ordering::SeqCst);
@@ -391,11 +391,7 @@ fn lbfgs_run(
             match state.take_stop() {
                 Some(StopReason::Callback) => Ok((total, Termination::Callback, None)),
                 Some(StopReason::Error(e)) => Err(e),
-                None => Ok((
-                    total,
-                    Termination::LineSearchFailed,
-                    Some(format!("line search failed: {e}")),
-                )),
+                None => Ok((total, Termination::LineSearchFailed, None)),
             }
         }
     }

@@ -139,7 +139,9 @@ impl Termination {
             (Termination::MaxIterations, _) => "maximum iterations reached".to_string(),
             (Termination::Callback, _) => "stopped by the callback".to_string(),
             (Termination::ZeroGradient, _) => "zero gradient at the start".to_string(),
-            (Termination::LineSearchFailed, None) => "stopped".to_string(),
+            (Termination::LineSearchFailed, None) => "stopped: no step along the search direction \
+                lowers the loss (more starts or more demos may help)"
+                .to_string(),
             (Termination::LineSearchFailed, Some(d)) => d.to_string(),
             (Termination::TrialPointFailed, d) => format!(
                 "a trial point of the line search could not be evaluated ({})",
@@ -541,5 +543,17 @@ mod tests {
             Termination::of_description("line search failed: no descent"),
             Termination::LineSearchFailed
         );
+    }
+
+    #[test]
+    fn a_failed_line_search_reads_in_lfds_words() {
+        // what failed and what to try, no solver internals (argmin's line-search names)
+        let text = Termination::LineSearchFailed.describe(None, 1);
+        assert!(text.starts_with("stopped: no step along the search direction lowers the loss"));
+        assert!(
+            text.contains("more starts or more demos may help"),
+            "{text}"
+        );
+        assert!(!text.contains("MoreThuente") && !text.contains("Condition violated"));
     }
 }
