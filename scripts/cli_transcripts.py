@@ -1,8 +1,9 @@
 """Regenerate the transcripts of docs/cli.md from real runs of the ``lfd`` command line.
 
 Every block between ``<!-- transcript: NAME -->`` and ``<!-- end -->`` in docs/cli.md is replaced
-by what the commands of ``TRANSCRIPTS[NAME]`` print (``$ lfd ...`` and its output, stdout then
-stderr), run in order in one scratch folder (later commands use the files earlier ones wrote).
+by what the commands of ``TRANSCRIPTS[NAME]`` print (``$ lfd ...`` and its output, stdout and
+stderr in the order printed), run in order in one scratch folder (later commands use the files
+earlier ones wrote).
 The block ``errors`` is the table of error messages, each from a run of its command line.
 
     python scripts/cli_transcripts.py [docs/cli.md]     # rewrites the file in place
@@ -24,8 +25,8 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", COLUMNS="100")
 
-#: name: [(command line after "lfd", what to show)]; show: "all" (stdout then stderr), "stdout",
-#: "stderr", or a regular expression: the lines of stdout+stderr it matches, "..." for the others.
+#: name: [(command line after "lfd", what to show)]; show: "all" (stdout and stderr as printed),
+#: "stdout", "stderr", or a regular expression: the lines of the output it matches, "..." for the others.
 TRANSCRIPTS = {
     "bare": [("", "all")],
     "demo": [("demo --no-figure", "stdout")],
@@ -71,12 +72,15 @@ ERRORS = [
 _RUNS: dict = {}
 
 
-def lfd(args: str, cwd: str) -> subprocess.CompletedProcess:
-    """One run of ``lfd ARGS`` in ``cwd`` (a command line shown twice, e.g. stdout and stderr, runs once)."""
-    if args not in _RUNS:
+def lfd(args: str, cwd: str, merged: bool = False) -> subprocess.CompletedProcess:
+    """One run of ``lfd ARGS`` in ``cwd`` (``merged``: stderr into stdout, in the order printed; a
+    command line shown twice, e.g. its stdout and its stderr, runs once)."""
+    if (args, merged) not in _RUNS:
         cmd = [sys.executable, "-m", "lfd.cli", *args.split()]
-        _RUNS[args] = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=ENV, timeout=600)
-    return _RUNS[args]
+        err = subprocess.STDOUT if merged else subprocess.PIPE
+        _RUNS[args, merged] = subprocess.run(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=err, text=True,
+                                             env=ENV, timeout=600)  # fmt: skip
+    return _RUNS[args, merged]
 
 
 def files(folder: str) -> None:
@@ -93,8 +97,9 @@ def files(folder: str) -> None:
             with open(os.path.join(folder, name, f"trial{i + 1:02d}.csv"), "w") as f:
                 f.write("\n".join(["t,x,y", *rows]) + "\n")
     with open(os.path.join(folder, "trials", "obstacles.csv"), "w") as f:
-        f.write("demo,class,x,y\n" + "".join(f"trial{i + 1:02d},{o.cls},{o.position[0]!r},{o.position[1]!r}\n"
-                                           for i, d in enumerate(sc.train) for o in d.obstacles))  # fmt: skip
+        rows = [f"trial{i + 1:02d},{o.cls},{float(o.position[0])!r},{float(o.position[1])!r}"
+                for i, d in enumerate(sc.train) for o in d.obstacles]  # fmt: skip
+        f.write("\n".join(["demo,class,x,y", *rows]) + "\n")
     bad = os.path.join(folder, "badcsv", "trial02.csv")
     lines = open(bad).read().splitlines()
     lines[6] = lines[6].rsplit(",", 1)[0] + ",abc"
@@ -115,10 +120,10 @@ def files(folder: str) -> None:
 def transcript(steps, folder: str) -> str:
     out = []
     for args, show in steps:
-        res = lfd(args, folder)
+        res = lfd(args, folder, merged=show not in ("stdout", "stderr"))
         if res.returncode != 0:
-            raise SystemExit(f"lfd {args}: exit {res.returncode}\n{res.stderr}")
-        text = {"stdout": res.stdout, "stderr": res.stderr}.get(show, res.stdout + res.stderr)
+            raise SystemExit(f"lfd {args}: exit {res.returncode}\n{res.stdout}{res.stderr}")
+        text = res.stderr if show == "stderr" else res.stdout
         lines = text.splitlines()
         if show not in ("all", "stdout", "stderr"):
             kept = [ln if re.search(show, ln) else "..." for ln in lines]
@@ -161,7 +166,7 @@ def main(argv=None) -> int:
             body = "```text\n" + transcript(TRANSCRIPTS[name], folder) + "\n```"
             return f"<!-- transcript: {name} -->\n{body}\n<!-- end -->"
 
-        new = re.sub(r"<!-- transcript: (\S+) -->\n.*?\n<!-- end -->", block, doc, flags=re.S)
+        new = re.sub(r"<!-- transcript: (\S+) -->\n(?:(?!<!-- end -->)[^\n]*\n)*<!-- end -->", block, doc)
     if check:
         timing = re.compile(r"[0-9.]+ s\b")
         return int(timing.sub("", new) != timing.sub("", doc))

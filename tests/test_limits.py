@@ -160,4 +160,4 @@ def test_cli_limits(corridor, tmp_path, capsys):
         assert cli.main([*args, opt, "0", "-o", str(csv)]) == 2
         assert opt in capsys.readouterr().err
     assert cli.main(["reproduce", str(path), "--max-accel", "1", "-o", str(csv)]) == 1
-    assert "--duration" in capsys.readouterr().err
+    assert "`max_accel` limits a timed reproduction: give `duration` too" in capsys.readouterr().err

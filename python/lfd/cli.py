@@ -107,7 +107,7 @@ class _Progress:
         self.stream = sys.stderr if stream is None else stream
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.iteration, self.loss, self.t0 = 0, float("nan"), time.perf_counter()
-        self._drawn, self._printed, self._text = False, 0, ""
+        self._printed, self._text = 0, ""  # the last iteration written without a terminal; the bar
 
     def _milestone(self, it: int) -> bool:
         if it <= 1:
@@ -119,35 +119,27 @@ class _Progress:
     def _write(self, text: str) -> None:
         self.stream.write(text)
         self.stream.flush()
+        self._printed = self.iteration
 
     def __call__(self, iteration, loss):
         self.iteration, self.loss = int(iteration), float(loss)
-        if not self.enabled:
-            return None
-        bar, count = "", f"{self.unit} {self.iteration}"
-        if self.total:
-            filled = int(round(self.width * min(self.iteration, self.total) / self.total))
-            bar = "[" + "#" * filled + "." * (self.width - filled) + "] "
-            count += f"/{self.total}"
-        elapsed = time.perf_counter() - self.t0
-        self._text = f"{self.label} {bar}{count}  {self.value} {self.loss:.6g}  {elapsed:.1f} s"
-        if self.tty:
-            self._write("\r" + self._text + "\033[K")
-        elif self._milestone(self.iteration):
-            self._write(self._text + "\n")
-            self._printed = self.iteration
-        else:
-            return None
-        self._drawn = True
-        return None
+        if self.enabled:
+            bar, count = "", f"{self.unit} {self.iteration}"
+            if self.total:
+                filled = int(round(self.width * min(self.iteration, self.total) / self.total))
+                bar, count = "[" + "#" * filled + "." * (self.width - filled) + "] ", f"{count}/{self.total}"
+            elapsed = time.perf_counter() - self.t0
+            self._text = f"{self.label} {bar}{count}  {self.value} {self.loss:.6g}  {elapsed:.1f} s"
+            if self.tty:
+                self._write("\r" + self._text + "\033[K")
+            elif self._milestone(self.iteration):
+                self._write(self._text + "\n")
 
     def close(self):
-        if self.enabled and self.tty and self._drawn:
-            self._write("\n")
-        elif self.enabled and not self.tty and self._text and self._printed != self.iteration:
-            self._write(self._text + "\n")
-            self._printed = self.iteration
-        self._drawn = False
+        """Ends the bar: a new line on a terminal, else the last iteration if not yet written."""
+        if self.enabled and self._text and (self.tty or self._printed != self.iteration):
+            self._write("\n" if self.tty else self._text + "\n")
+            self._text = "" if self.tty else self._text
 
 
 @contextlib.contextmanager
@@ -321,14 +313,6 @@ def _plan_inputs(args, model) -> SimpleNamespace:
     return SimpleNamespace(dim=dim, point=point, start=point(args.start, "--start"),
                            goal=point(args.goal, "--goal"), obstacles=_obstacles(args.obstacle, dim),
                            via=[(v[0], v[1:]) for v in via] or None, **q)  # fmt: skip
-
-
-def _load_model(path: str):
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"{path}: no such model file")
-    if os.path.isdir(path):
-        raise IsADirectoryError(f"{path}: is a directory, not a model file")
-    return TaskModel.load(path)
 
 
 def _read_task(paths: Sequence[str]) -> io.Task:
@@ -540,11 +524,9 @@ def _orientation_columns(model, p, duration: Optional[float] = None, phase=None)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    model = _load_model(args.model)
+    model = TaskModel.load(args.model)
     p = _plan_inputs(args, model)
     plt = None if args.plot is None else _plt("--plot")
-    if args.duration is None and (args.max_speed is not None or args.max_accel is not None):
-        raise ValueError(f"{'--max-speed' if args.max_speed is not None else '--max-accel'} needs --duration")
     result = model.reproduce(start=p.start, goal=p.goal, obstacles=p.obstacles, duration=args.duration,
                              max_speed=args.max_speed, max_accel=args.max_accel, via=p.via)  # fmt: skip
     names = list("xyz"[: p.dim])
@@ -596,7 +578,7 @@ def _example_obstacles(model) -> list:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    model = _load_model(args.model)
+    model = TaskModel.load(args.model)
     dim = int(np.asarray(model.nominal_).shape[1])
     plt = _plt("lfd plot")
     out = _writable(args.output or (os.path.splitext(args.model)[0] + ".png"))
@@ -641,7 +623,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    model = _load_model(args.model)
+    model = TaskModel.load(args.model)
     p = _plan_inputs(args, model)
     n = len(p.obstacles)
     if len(args.velocity) > n:
