@@ -263,7 +263,7 @@ def test_fit_bad_arguments(tmp_path, files):
         run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--frobnicate"), "--frobnicate", code=2
     )
     assert_one_line_error(
-        run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--walls", "-0.01"), "--walls", code=1
+        run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--walls", "-0.01"), "--walls", code=2
     )
     assert_one_line_error(
         run("fit", files / "demos.json", "-o", tmp_path / "m.json", "--lag", "1.5"), "lag", code=1

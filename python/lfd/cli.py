@@ -265,6 +265,7 @@ _components = _typed("auto", int, "a number of components or 'auto'", word="auto
 _cv_arg = _typed("loo", int, "a number of folds or 'loo'", word="loo")
 _duration_arg = _typed("duration", float, "a positive number of seconds", _positive)
 _limit_arg = _typed("limit", float, "a positive finite number", _positive)
+_length_arg = _typed("length", float, f"a positive length in {UNIT}", _positive)
 _classes = _typed("classes", lambda t: [c.strip() for c in t.split(",") if c.strip()],
                   "comma-separated class names", bool)  # fmt: skip
 
@@ -381,8 +382,6 @@ def _fit_mpc(args: argparse.Namespace, task: io.Task) -> tuple:
     given = {o: (k, v) for o, k, v in (("--horizon", "horizon", args.horizon), ("--lag", "lag", args.lag),
                                        ("--u-max", "u_max", args.u_max)) if v is not None}  # fmt: skip
     if args.walls is not None:
-        if not args.walls > 0:
-            raise ValueError(f"--walls: must be a positive distance, got {args.walls}")
         given["--walls"] = ("d_bounds", (-args.walls, args.walls))
     elif args.d_bounds is not None:
         bounds = _numbers(args.d_bounds, "--d-bounds", 2, "D_MIN,D_MAX (e.g. -0.02,0.02)")
@@ -699,10 +698,8 @@ _PLAN = (
     (["--via"], dict(action="append", default=[], metavar="T,X,Y",
                      help="a via-point: the path passes through X,Y[,Z] at normalised time T in (0, 1) "
                      "(repeat for more, in increasing T)")),
-    (["--start-orientation"], dict(metavar="W,X,Y,Z", help="start orientation, a unit quaternion (pose "
-                                   "models; default: the model's)")),
-    (["--goal-orientation"], dict(metavar="W,X,Y,Z", help="goal orientation, a unit quaternion (pose "
-                                  "models; default: the model's)")),
+    (["--start-orientation"], dict(metavar="W,X,Y,Z", help="unit quaternion (pose model; default: its own)")),
+    (["--goal-orientation"], dict(metavar="W,X,Y,Z", help="unit quaternion (pose model; default: its own)")),
     (["--duration"], dict(type=_duration_arg, metavar="D", help="seconds the motion takes (reproduce: the "
                           "CSV gets columns t, positions, velocities, accelerations; simulate: default 1)")),
     (["--max-speed"], dict(type=_limit_arg, metavar="V", help=f"the largest speed ({_SPEED}; default: the "
@@ -764,7 +761,7 @@ def build_parser() -> argparse.ArgumentParser:
     f("--horizon", type=_INT, help="MPC horizon (default: the task file's, else 10)")
     f("--lag", type=float, help="MPC first-order lag (default: the task file's, else 0.5)")
     walls = c["fit"].add_mutually_exclusive_group()
-    walls.add_argument("--walls", type=float, metavar="W", help=f"offset bounds +-W ({UNIT}) about the "
+    walls.add_argument("--walls", type=_length_arg, metavar="W", help=f"offset bounds +-W ({UNIT}) about the "
                        "nominal path (default: the task file's walls, else none)")
     walls.add_argument("--d-bounds", metavar="LO,HI",
                        help=f"offset bounds (d_min, d_max) ({UNIT}; default: the task file's, else none)")
