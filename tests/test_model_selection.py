@@ -299,13 +299,13 @@ def test_cli_tune(tmp_path, demos):
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     out = res.stdout
-    assert "2 candidates x 2 folds" in out and "rank" in out and "MSE_R [units^2]" in out
+    assert "2 candidates x 2 folds" in out and "rank" in out and "MSE_R [m^2]" in out
     # the progress bar: not a terminal, so a few lines (the first fit, each quarter), not one per fit
     bar = [ln for ln in res.stderr.splitlines() if ln.startswith("tune [")]
     assert 1 <= len(bar) <= 4 and bar[-1].startswith("tune [########################] fit 4/4"), res.stderr
     # the saved model is the best candidate refitted on all demos
     search = ms.grid_search(default.set_params(**base), spec["grid"], demos, cv=2)
-    assert f"best: {search.best_params_}" in out and "units^2" in out.split("best: ")[1]
+    assert f"best: {search.best_params_}" in out and "m^2" in out.split("best: ")[1]
     saved = lfd.TaskModel.load(tmp_path / "model.json")
     np.testing.assert_array_equal(saved.reproduce(), search.best_estimator_.reproduce())
     # a bad grid is one error line

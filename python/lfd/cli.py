@@ -499,12 +499,12 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         progress(progress.total, progress.total / (time.perf_counter() - t0))
     progress.close()
     seconds = time.perf_counter() - t0
-    print(model_selection.format_results(search, unit="units"))
+    print(model_selection.format_results(search, unit=UNIT))
     r, i = search.cv_results_, search.best_index_
     pr = r["mean_test_pr"][i]
     pr_text = "Pr undefined: no obstacles" if math.isnan(pr) else f"Pr {pr:.1f} %"
     print(f"best: {search.best_params_} (mean score {search.best_score_:.6g}, "
-          f"MSE_R {-r['mean_test_neg_mse_r'][i]:.4g} units^2, {pr_text})")  # fmt: skip
+          f"MSE_R {_length(-r['mean_test_neg_mse_r'][i], '^2')}, {pr_text})")  # fmt: skip
     search.best_estimator_.save(args.output)
     print(f"search time {seconds:.1f} s; best model (refitted on all demos) written to {args.output}")
     return 0
