@@ -47,3 +47,15 @@ def test_a_method_before_fit_raises_not_fitted_caught_as_attribute_error(call):
         assert isinstance(e, lfd.NotFittedError)
     else:
         pytest.fail("no AttributeError")
+
+
+@pytest.mark.parametrize("name", ["A", "B"])
+@pytest.mark.parametrize("bad", [np.zeros((1, 1, 1)), np.zeros((2, 1, 1, 1))])
+def test_mpc_dynamics_of_a_wrong_ndim_name_the_argument_and_shape(name, bad):
+    # issue 25, Deliver 9: a 3-D `A` raised "TypeError: 'ndarray' object is not an instance of
+    # 'ndarray'"; it is a ValueError naming the argument and the shape
+    args = {"A": 0.5 * np.eye(1), "B": 0.5 * np.eye(1), name: bad}
+    shape = ", ".join(map(str, bad.shape))
+    want = rf"`{name}` must be a 2-D \(m, m\) array, got ndim {bad.ndim} \(shape \({shape}\)\)"
+    with pytest.raises(ValueError, match=want):
+        lfd.MPC(**args).to_dict()

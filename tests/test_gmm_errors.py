@@ -180,3 +180,17 @@ def test_regress_bad_in_dims_and_inputs(fitted):
 def test_sample_bad_count(fitted):
     with pytest.raises(ValueError, match="`n_samples`"):
         fitted.sample(0)
+
+
+@pytest.mark.parametrize("method", ["predict", "predict_proba", "score", "score_samples", "aic", "bic"])
+def test_zero_samples_raise_as_in_scikit_learn(fitted, X, method):
+    # issue 25, Deliver 9: on 0 samples scikit-learn raises ValueError (check_array's
+    # ensure_min_samples=1); lfd did return an empty array or NaN
+    from sklearn.mixture import GaussianMixture as SkGaussianMixture
+
+    empty = np.empty((0, X.shape[1]))
+    sk = SkGaussianMixture(3, random_state=0).fit(X)
+    with pytest.raises(ValueError):
+        getattr(sk, method)(empty)
+    with pytest.raises(ValueError, match=r"`X`.*\(0, 3\)"):
+        getattr(fitted, method)(empty)

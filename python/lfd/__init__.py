@@ -44,20 +44,7 @@ for _name in ("scenarios", "experiments", "baselines"):
 del _name
 
 __all__ = [
-    "__version__",
-    "Demo",
-    "Obstacle",
-    "LfdError",
-    "LinAlgError",
-    "ConvergenceError",
-    "NotFittedError",
+    "__version__", "Demo", "Obstacle", "LfdError", "LinAlgError", "ConvergenceError", "NotFittedError",
     "LfdWarning",
-    *_gmm.__all__,
-    *_dmp.__all__,
-    *_mpc.__all__,
-    *_ioc.__all__,
-    *_limits.__all__,
-    *_online.__all__,
-    *_task.__all__,
-    *_pose.__all__,
-]
+    *(n for m in (_gmm, _dmp, _mpc, _ioc, _limits, _online, _task, _pose) for n in m.__all__),
+]  # fmt: skip

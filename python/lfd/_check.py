@@ -15,6 +15,8 @@ or *shape* raises :class:`ValueError`, and both name the argument in backticks.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import numbers
 from typing import Optional, Sequence, Union
@@ -25,7 +27,6 @@ __all__ = [
     "INT_MAX",
     "SEED_MAX",
     "array",
-    "choice",
     "integer",
     "real",
     "seed",
@@ -127,14 +128,6 @@ def string(name: str, v) -> str:
     return v
 
 
-def choice(name: str, v, options: Sequence[str]) -> str:
-    """``v`` if it is one of ``options`` (TypeError for a non-str, ValueError otherwise)."""
-    v = string(name, v)
-    if v not in options:
-        raise ValueError(f"`{name}` must be one of {', '.join(map(repr, options))}; got {v!r}")
-    return v
-
-
 def _from_objects(name: str, a: np.ndarray) -> np.ndarray:
     """An object array whose every element is a real number (e.g. ints beyond int64) as floats."""
     flat = a.reshape(-1)
@@ -217,3 +210,30 @@ def store(obj, args: dict) -> None:
     for name, value in args.items():
         if name not in ("self", "__class__"):
             setattr(obj, name, value)
+
+
+class Params:
+    """scikit-learn's ``get_params`` / ``set_params`` over the constructor's arguments.
+
+    A subclass's ``__init__`` (explicit signature, no ``*args``) stores its arguments unchanged
+    with :func:`store`; they are checked where they are used (``fit``, ...).
+    """
+
+    @classmethod
+    @functools.cache
+    def _param_names(cls) -> tuple:
+        return tuple(inspect.signature(cls.__init__).parameters)[1:]
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments, as given (``deep`` is unused)."""
+        return {k: getattr(self, k) for k in self._param_names()}
+
+    def set_params(self, **params):
+        """Sets constructor arguments (checked at the next use); returns ``self``."""
+        names = self._param_names()
+        for k, v in params.items():
+            if k not in names:
+                name = type(self).__name__
+                raise ValueError(f"invalid parameter `{k}` for {name}; valid: {', '.join(names)}")
+            setattr(self, k, v)
+        return self

@@ -82,29 +82,40 @@ class Conditional:
     def cov(self) -> NDArray[np.float64]: ...
 
 class GmmParams:
-    """Validated settings of a mixture fit, built and checked once by the core."""
+    """Validated settings of a mixture fit, built and checked once by the core (``None``: the
+    core's default, read back by the properties)."""
 
     def __init__(
         self,
-        n_components: int,
+        n_components: int | None = None,
         *,
-        covariance_type: str = "full",
-        tol: float = 1e-3,
-        reg_covar: float = 1e-6,
-        max_iter: int = 100,
-        n_init: int = 1,
-        init_params: str = "kmeans",
+        covariance_type: str | None = None,
+        tol: float | None = None,
+        reg_covar: float | None = None,
+        max_iter: int | None = None,
+        n_init: int | None = None,
+        init_params: str | None = None,
         weights_init: NDArray[np.float64] | None = None,
         means_init: NDArray[np.float64] | None = None,
         covariances_init: NDArray[np.float64] | None = None,
         precisions_init: NDArray[np.float64] | None = None,
-        seed: int = 0,
+        seed: int | None = None,
         n_threads: int | None = None,
     ) -> None: ...
     @property
     def n_components(self) -> int: ...
     @property
     def covariance_type(self) -> str: ...
+    @property
+    def tol(self) -> float: ...
+    @property
+    def reg_covar(self) -> float: ...
+    @property
+    def max_iter(self) -> int: ...
+    @property
+    def n_init(self) -> int: ...
+    @property
+    def init_params(self) -> str: ...
     @property
     def seed(self) -> int: ...
     @property
@@ -142,12 +153,12 @@ class NominalParams:
 
     def __init__(
         self,
-        n_components: int,
+        n_components: int | None = None,
         *,
-        exclude_radius: float = 0.0,
-        soft_exclusion: bool = False,
+        exclude_radius: float | None = None,
+        soft_exclusion: bool | None = None,
         n_samples: int | None = None,
-        seed: int = 0,
+        seed: int | None = None,
         n_threads: int | None = None,
     ) -> None: ...
     @property
@@ -371,22 +382,30 @@ class Reward:
     ) -> np.ndarray: ...
 
 class Mpc:
+    """Validated MPC settings (``None``: the core's default, read back by the properties)."""
+
     def __init__(
         self,
         *,
-        horizon: int,
-        lag: float,
-        u_max: float | None,
-        d_min: list[float] | None,
-        d_max: list[float] | None,
-        a: np.ndarray | None,
-        b: np.ndarray | None,
-        max_iter: int,
-        tol: float,
-        solver: str,
+        horizon: int | None = None,
+        lag: float | None = None,
+        u_max: float | None = None,
+        d_min: list[float] | None = None,
+        d_max: list[float] | None = None,
+        a: np.ndarray | None = None,
+        b: np.ndarray | None = None,
+        max_iter: int | None = None,
+        tol: float | None = None,
+        solver: str | None = None,
     ) -> None: ...
     @property
     def horizon(self) -> int: ...
+    @property
+    def lag(self) -> float | None: ...
+    @property
+    def u_max(self) -> float | None: ...
+    @property
+    def d_bounds(self) -> tuple[list[float], list[float]] | None: ...
     @property
     def max_iter(self) -> int: ...
     @property
@@ -489,7 +508,7 @@ def limited_duration(x: NDArray[np.float64], duration: float, limits: Limits) ->
 
 # ---- ioc -------------------------------------------------------------------
 # Demos as (points (T, p), obstacle positions (n, p), obstacle classes); nominals as a list of
-# one (T, p) array or one per demo; the MPC settings as the dict of lfd.MPC._core().
+# one (T, p) array or one per demo; the MPC settings as an Mpc.
 
 class IocParams:
     """The core's IocParams, checked once by its setters; None keeps the core's default."""

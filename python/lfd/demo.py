@@ -146,3 +146,28 @@ class Demo:
 
 def _demo_with_orientations(points, obstacles, orientations) -> Demo:
     return Demo(points, obstacles, orientations=orientations)
+
+
+def _demo_list(demos, arrays: bool = False) -> list:
+    """``demos`` as a non-empty list of :class:`Demo` (``arrays``: (T, p) arrays are made Demos).
+
+    TypeError for a single demo, a non-sequence or an item of another type; ValueError for an
+    empty sequence or (``arrays``) an invalid array, naming ``demos``.
+    """
+    if isinstance(demos, (Demo, str, bytes)) or (isinstance(demos, np.ndarray) and demos.ndim != 3):
+        raise TypeError(f"`demos` must be a sequence of lfd.Demo, got a single {type(demos).__name__}")
+    try:
+        items = list(demos)
+    except TypeError:
+        raise TypeError(f"`demos` must be a sequence of lfd.Demo, got {type(demos).__name__}") from None
+    if not items:
+        raise ValueError("`demos` is empty: give at least one demonstration")
+    for i, d in enumerate(items):
+        if arrays and isinstance(d, (np.ndarray, list, tuple)):
+            try:
+                items[i] = Demo(d)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"`demos`[{i}]: {e}") from None
+        elif not isinstance(d, Demo):
+            raise TypeError(f"`demos` must hold lfd.Demo objects, got {type(d).__name__} at index {i}")
+    return items

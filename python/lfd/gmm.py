@@ -19,21 +19,10 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import _check, _core
-from .demo import Demo
+from .demo import Demo, _demo_list
 from .errors import NotFittedError
 
 __all__ = ["GaussianMixture", "NominalPath", "nominal_path"]
-
-_PARAMS = (
-    "n_components", "covariance_type", "tol", "reg_covar", "max_iter", "n_init", "init_params",
-    "weights_init", "means_init", "precisions_init", "covariances_init", "seed", "n_threads",
-)  # fmt: skip
-
-
-def _X(name: str, X) -> np.ndarray:
-    """``X`` as a float64 2-D array (types and ndim here; shapes and values in the core)."""
-    return _check.array(name, X, 2)
-
 
 def _full(name: str, v, cov_type):
     """User-given covariances / precisions as (K, d, d) matrices: "diag" ones are given as (K, d)
@@ -41,16 +30,7 @@ def _full(name: str, v, cov_type):
     if v is None:
         return None
     a = _check.array(name, v, 2 if cov_type == "diag" else 3)
-    if cov_type == "diag":
-        out = np.zeros(a.shape + a.shape[-1:])
-        idx = np.arange(a.shape[1])
-        out[:, idx, idx] = a
-        return out
-    return a
-
-
-def _opt_array(name: str, v, ndim: int):
-    return None if v is None else _check.array(name, v, ndim)
+    return np.array([np.diag(r) for r in a]).reshape(a.shape + a.shape[-1:]) if cov_type == "diag" else a
 
 
 def _int(name: str, v, optional: bool = False, hi: int = _check.INT_MAX):
@@ -59,7 +39,7 @@ def _int(name: str, v, optional: bool = False, hi: int = _check.INT_MAX):
     return _check.integer(name, v, None, hi, optional=optional)
 
 
-class GaussianMixture:
+class GaussianMixture(_check.Params):
     r"""A Gaussian mixture fitted by expectation-maximisation (Rust core, parallel E-step).
 
     The density is :math:`p(x) = \sum_{k=1}^{K} \pi_k \mathcal{N}(x; \mu_k, \Sigma_k)`. Each EM
@@ -145,33 +125,7 @@ class GaussianMixture:
         seed: int = 0,
         n_threads: Optional[int] = None,
     ):
-        self.n_components = n_components
-        self.covariance_type = covariance_type
-        self.tol = tol
-        self.reg_covar = reg_covar
-        self.max_iter = max_iter
-        self.n_init = n_init
-        self.init_params = init_params
-        self.weights_init = weights_init
-        self.means_init = means_init
-        self.precisions_init = precisions_init
-        self.covariances_init = covariances_init
-        self.seed = seed
-        self.n_threads = n_threads
-
-    # ---- scikit-learn's estimator protocol ----------------------------------------------------
-
-    def get_params(self, deep: bool = True) -> dict:
-        """The constructor's arguments, as stored (scikit-learn's ``get_params``)."""
-        return {k: getattr(self, k) for k in _PARAMS}
-
-    def set_params(self, **params) -> "GaussianMixture":
-        """Sets constructor arguments (checked at the next ``fit``); returns ``self``."""
-        for k, v in params.items():
-            if k not in _PARAMS:
-                raise ValueError(f"invalid parameter `{k}` for GaussianMixture; valid: {', '.join(_PARAMS)}")
-            setattr(self, k, v)
-        return self
+        _check.store(self, locals())
 
     def __sklearn_tags__(self):
         """scikit-learn's estimator tags, read by its ``check_estimator`` (scikit-learn is an
@@ -187,16 +141,14 @@ class GaussianMixture:
         """The settings as the core's validated ``GmmParams`` (TypeError for a wrong type,
         ValueError naming the argument for a wrong value)."""
         ct = _check.string("covariance_type", self.covariance_type)
+        arrays = {k: None if getattr(self, k) is None else _check.array(k, getattr(self, k), n)
+                  for k, n in (("weights_init", 1), ("means_init", 2))}  # fmt: skip
         return _core.GmmParams(
-            _int("n_components", self.n_components),
-            covariance_type=ct,
+            _int("n_components", self.n_components), covariance_type=ct,
             tol=_check.real("tol", self.tol, finite=False),
             reg_covar=_check.real("reg_covar", self.reg_covar, finite=False),
-            max_iter=_int("max_iter", self.max_iter),
-            n_init=_int("n_init", self.n_init),
-            init_params=_check.string("init_params", self.init_params),
-            weights_init=_opt_array("weights_init", self.weights_init, 1),
-            means_init=_opt_array("means_init", self.means_init, 2),
+            max_iter=_int("max_iter", self.max_iter), n_init=_int("n_init", self.n_init),
+            init_params=_check.string("init_params", self.init_params), **arrays,
             covariances_init=_full("covariances_init", self.covariances_init, ct),
             precisions_init=_full("precisions_init", self.precisions_init, ct),
             seed=_int("seed", self.seed, hi=_check.SEED_MAX),
@@ -233,7 +185,7 @@ class GaussianMixture:
             The likelihood became non-finite.
         """
         params = self._core_params()
-        X = _X("X", X)
+        X = _check.array("X", X, 2)
         w = None if sample_weight is None else _check.array("sample_weight", sample_weight, 1)
         f = params.fit(X, w)
         self._set_fitted(f.mixture, f.converged, f.n_iter, f.lower_bound, f.lower_bounds)
@@ -298,30 +250,30 @@ class GaussianMixture:
 
     def score_samples(self, X) -> np.ndarray:
         """Log-likelihood :math:`\\log p(x_i)` of every row of ``X``, shape (n_samples,)."""
-        return self._fitted().score_samples(_X("X", X), self.n_threads)
+        return self._fitted().score_samples(_check.array("X", X, 2), self.n_threads)
 
     def score(self, X, y=None) -> float:
         """Mean log-likelihood of the rows of ``X``."""
-        return self._fitted().score(_X("X", X), None, self.n_threads)
+        return self._fitted().score(_check.array("X", X, 2), None, self.n_threads)
 
     def predict_proba(self, X) -> np.ndarray:
         """Responsibilities :math:`r_{ik}`, shape (n_samples, K); each row sums to 1."""
-        return self._fitted().predict_proba(_X("X", X), self.n_threads)
+        return self._fitted().predict_proba(_check.array("X", X, 2), self.n_threads)
 
     def predict(self, X) -> np.ndarray:
         """The most probable component of every row of ``X``, shape (n_samples,)."""
-        return self._fitted().predict(_X("X", X), self.n_threads)
+        return self._fitted().predict(_check.array("X", X, 2), self.n_threads)
 
     def _n_parameters(self) -> int:
         return int(self._fitted().n_parameters())
 
     def bic(self, X) -> float:
         """Bayesian information criterion :math:`-2 n L + p \\ln n` on ``X`` (lower is better)."""
-        return self._fitted().bic(_X("X", X), self.n_threads)
+        return self._fitted().bic(_check.array("X", X, 2), self.n_threads)
 
     def aic(self, X) -> float:
         """Akaike information criterion :math:`-2 n L + 2 p` on ``X`` (lower is better)."""
-        return self._fitted().aic(_X("X", X), self.n_threads)
+        return self._fitted().aic(_check.array("X", X, 2), self.n_threads)
 
     def sample(self, n_samples: int = 1, seed: Optional[int] = None):
         """Random samples of the mixture.
@@ -402,11 +354,8 @@ class GaussianMixture:
         gm._set_fitted(mix, False, 0, -np.inf, [])
         return gm
 
-    def _params(self) -> dict:
-        return self.get_params()
-
     def __getstate__(self):
-        state = {"params": self._params(), "fitted": None}
+        state = {"params": self.get_params(), "fitted": None}
         if getattr(self, "_mix", None) is not None:
             state["fitted"] = dict(
                 weights=self._mix.weights, means=self._mix.means, covariances=self._mix.covariances,
@@ -456,13 +405,8 @@ class NominalPath(tuple):
         self.n_excluded = int(n_excluded)
         return self
 
-    @property
-    def mean(self) -> np.ndarray:
-        return self[0]
-
-    @property
-    def cov(self) -> np.ndarray:
-        return self[1]
+    mean = property(lambda self: self[0], doc="The GMR mean at the sample times, (T, p).")
+    cov = property(lambda self: self[1], doc="The GMR covariance at the sample times, (T, p, p).")
 
     def __reduce__(self):
         return (NominalPath, (self[0], self[1], self.times, self.gmm, self.n_excluded))
@@ -511,27 +455,7 @@ def nominal_path(
         Unpacks as ``mean, cov = nominal_path(demos)``; also has ``times``, ``gmm`` and
         ``n_excluded``.
     """
-    if isinstance(demos, (Demo, np.ndarray)) and not (isinstance(demos, np.ndarray) and demos.ndim == 3):
-        raise TypeError("`demos` must be a sequence of lfd.Demo objects, not a single demo")
-    try:
-        items = list(demos)
-    except TypeError:
-        raise TypeError(
-            f"`demos` must be a sequence of lfd.Demo objects, got {type(demos).__name__}"
-        ) from None
-    if not items:
-        raise ValueError("`demos` is empty; give at least one demonstration")
-    ds = []
-    for i, d in enumerate(items):
-        if isinstance(d, Demo):
-            ds.append(d)
-        elif isinstance(d, (np.ndarray, list, tuple)):
-            try:
-                ds.append(Demo(d))
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"`demos`[{i}]: {e}") from None
-        else:
-            raise TypeError(f"`demos` must hold lfd.Demo objects, got {type(d).__name__} at index {i}")
+    ds = _demo_list(demos, arrays=True)
     p = ds[0].dim
     for i, d in enumerate(ds):
         if d.dim != p:

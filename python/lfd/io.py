@@ -100,6 +100,7 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
+from . import _core
 from .demo import Demo, Obstacle
 from .errors import LfdError
 from .mpc import MPC
@@ -209,10 +210,10 @@ def _mpc_from_data(d) -> MPC:
     """The ``"mpc"`` entry of a task file as an :class:`lfd.MPC` (its settings checked now)."""
     if not isinstance(d, dict):
         raise ValueError(f"'mpc' must be an object of lfd.MPC settings, got {type(d).__name__}")
-    unknown = sorted(set(d) - set(MPC._PARAMS))
+    unknown = sorted(set(d) - set(MPC._param_names()))
     if unknown:
         names = ", ".join(map(repr, unknown))
-        raise ValueError(f"'mpc': unknown setting(s) {names} (lfd.MPC has {', '.join(MPC._PARAMS)})")
+        raise ValueError(f"'mpc': unknown setting(s) {names} (lfd.MPC has {', '.join(MPC._param_names())})")
     try:
         mpc = MPC(**d)
         mpc.to_dict()  # checks every setting
@@ -405,11 +406,7 @@ def _unit_continuous(path: str, q: np.ndarray, lines: list) -> np.ndarray:
             f"{path}: line {lines[k]}, columns qw,qx,qy,qz: the quaternion has norm {norm[k]:.6g}, not 1 "
             f"(within {_QUAT_NORM_TOL:g}): not a unit quaternion (w, x, y, z)"
         )
-    q = q / norm[:, None]
-    for k in range(1, len(q)):
-        if q[k] @ q[k - 1] < 0.0:
-            q[k] = -q[k]
-    return q
+    return _core.unit_quaternions(q / norm[:, None])
 
 
 def _slerp(t: np.ndarray, q: np.ndarray, tu: np.ndarray) -> np.ndarray:

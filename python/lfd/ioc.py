@@ -17,14 +17,12 @@ Reference: Ghalamzan, Paxton, Hager, Bascetta, ICRA 2015, section III-B.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from . import _check, _core
-from .demo import Demo
+from .demo import _demo_list
 from .errors import NotFittedError
-from .mpc import MPC, Reward, _is_path_like, _path
+from .mpc import MPC, Reward, _mpc, _paths
 
 __all__ = ["IOC", "IOCReport"]
 
@@ -162,31 +160,7 @@ class IOCReport:
         )
 
 
-def _demos(demos) -> list:
-    """``demos`` checked to be a non-empty sequence of lfd.Demo."""
-    if isinstance(demos, Demo):
-        raise TypeError("`demos` must be a sequence of lfd.Demo, got a single Demo")
-    if isinstance(demos, (str, bytes)) or not isinstance(demos, Sequence):
-        raise TypeError(f"`demos` must be a sequence of lfd.Demo, got {type(demos).__name__}")
-    if len(demos) == 0:
-        raise ValueError("`demos` is empty: give at least one demonstration")
-    for i, d in enumerate(demos):
-        if not isinstance(d, Demo):
-            raise TypeError(f"`demos[{i}]` must be an lfd.Demo, got {type(d).__name__}")
-    return list(demos)
-
-
-def _nominals(nominal, n_demos: int):
-    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and _is_path_like(nominal[0]):
-        noms = [_path(n, f"nominal[{i}]") for i, n in enumerate(nominal)]
-        if len(noms) != n_demos:
-            raise ValueError(f"`nominal`: give one path or one per demo ({n_demos}), got {len(noms)}")
-    else:
-        noms = [_path(nominal, "nominal")]
-    return noms
-
-
-class IOC:
+class IOC(_check.Params):
     r"""Inverse optimal control of the emulate tier's reward (eq. 6).
 
     Parameters
@@ -255,51 +229,13 @@ class IOC:
         identifiability_threshold: float = 1e-2,
         prior_weight: float = 1e-6,
     ):
-        # scikit-learn's contract: store the arguments unchanged; fit checks them (in the core).
-        self.classes = classes
-        self.mpc = mpc
-        self.n_starts = n_starts
-        self.seed = seed
-        self.max_iter = max_iter
-        self.gradient = gradient
-        self.init = init
-        self.n_threads = n_threads
-        self.first_step = first_step
-        self.start_spread = start_spread
-        self.fd_step = fd_step
-        self.gtol = gtol
-        self.identifiability_threshold = identifiability_threshold
-        self.prior_weight = prior_weight
-
-    _PARAMS = (
-        "classes", "mpc", "n_starts", "seed", "max_iter", "gradient", "init", "n_threads",
-        "first_step", "start_spread", "fd_step", "gtol", "identifiability_threshold", "prior_weight",
-    )  # fmt: skip
-
-    def get_params(self, deep: bool = True) -> dict:
-        """The constructor's arguments, as given (scikit-learn's estimator API)."""
-        return {k: getattr(self, k) for k in self._PARAMS}
-
-    def set_params(self, **params) -> IOC:
-        """Sets constructor arguments (checked by the next :meth:`fit`); returns self."""
-        for k, v in params.items():
-            if k not in self._PARAMS:
-                raise ValueError(f"invalid parameter {k!r} for IOC; valid ones: {', '.join(self._PARAMS)}")
-            setattr(self, k, v)
-        return self
-
-    def _mpc(self) -> MPC:
-        if self.mpc is None:
-            return MPC()
-        if not isinstance(self.mpc, MPC):
-            raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(self.mpc).__name__}")
-        return self.mpc
+        _check.store(self, locals())  # unchanged (scikit-learn's contract); fit checks them
 
     def _params(self) -> _core.IocParams:
         """The core settings, built and checked once (by the core)."""
         params = _core.IocParams(
             self.classes,
-            self._mpc()._params(),
+            _mpc(self.mpc)._params(),
             n_starts=self.n_starts,
             seed=self.seed,
             max_iter=self.max_iter,
@@ -319,19 +255,16 @@ class IOC:
     @staticmethod
     def _theta(value, classes, name: str):
         """Log-parameters from an lfd.Reward (packed by the core, in the order of ``classes``) or
-        an array of them (checked by the core)."""
+        a 1-D array of them (types here; length and values checked by the core)."""
         if isinstance(value, Reward):
             return _core.reward_to_theta(value._core_reward(), list(classes), name)
-        if isinstance(value, (str, bytes)):
-            raise TypeError(f"`{name}` must be an lfd.Reward or a 1-D array of log-parameters")
-        # as float64 without silent coercion (complex, strings: TypeError); values checked by the core
-        return _check.array(name, value).tolist()
+        return _check.array(name, value, 1)
 
     @staticmethod
     def _prepare(demos, nominal):
         """The core's Demos and the nominal path(s), of one dimension."""
-        demos = _demos(demos)
-        noms = _nominals(nominal, len(demos))
+        demos = _demo_list(demos)
+        noms = _paths(nominal, len(demos), "demo")
         p = noms[0].shape[1]
         for i, d in enumerate(demos):
             if d.dim != p:
@@ -399,12 +332,7 @@ class IOC:
         if gradient is not None:
             params = params.with_gradient(gradient)
         dm, noms = self._prepare(demos, nominal)
-        if reward is None:
-            raise TypeError("`reward` must be an lfd.Reward or log-parameters")
-        theta = np.asarray(self._theta(reward, params.classes, "reward"), dtype=float)
-        if theta.ndim != 1:
-            raise ValueError(f"`reward` must be an lfd.Reward or 1-D log-parameters, got shape {theta.shape}")
-        ev = _core.ioc_evaluate(theta, dm, noms, params)
+        ev = _core.ioc_evaluate(self._theta(reward, params.classes, "reward"), dm, noms, params)
         return ev.loss, ev.gradient, ev.jtj
 
     def initial_theta(self, demos, nominal) -> np.ndarray:

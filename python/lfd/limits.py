@@ -69,13 +69,8 @@ class Limits:
         v = _check.real("max_speed", max_speed, finite=False)
         self._inner = _core.Limits(v, _check.real("max_accel", max_accel, finite=False))
 
-    @property
-    def max_speed(self) -> float:
-        return self._inner.max_speed
-
-    @property
-    def max_accel(self) -> float:
-        return self._inner.max_accel
+    max_speed = property(lambda self: self._inner.max_speed, doc=":math:`v_{max}`.")
+    max_accel = property(lambda self: self._inner.max_accel, doc=":math:`a_{max}`.")
 
     def __iter__(self):
         return iter((self.max_speed, self.max_accel))

@@ -35,7 +35,7 @@ __all__ = ["Reward", "MPC", "Plan", "plan", "plan_batch", "path_normals"]
 
 
 
-class MPC:
+class MPC(_check.Params):
     r"""Settings of the receding-horizon planner (the paper's eq. 7).
 
     Parameters
@@ -69,8 +69,6 @@ class MPC:
     learnt response. It has no setting (``docs/emulate.md``, "The goal").
     """
 
-    _PARAMS = ("horizon", "lag", "u_max", "d_bounds", "A", "B", "max_iter", "tol", "solver")
-
     def __init__(
         self,
         horizon: int = 10,
@@ -83,27 +81,7 @@ class MPC:
         tol: float = 1e-8,
         solver: str = "newton",
     ):
-        self.horizon = horizon
-        self.lag = lag
-        self.u_max = u_max
-        self.d_bounds = d_bounds
-        self.A = A
-        self.B = B
-        self.max_iter = max_iter
-        self.tol = tol
-        self.solver = solver
-
-    def get_params(self, deep: bool = True) -> dict:
-        """The constructor's arguments, as given (scikit-learn's estimator contract)."""
-        return {k: getattr(self, k) for k in self._PARAMS}
-
-    def set_params(self, **params) -> MPC:
-        """Sets constructor arguments (checked at the next use); returns ``self``."""
-        for k, v in params.items():
-            if k not in self._PARAMS:
-                raise ValueError(f"invalid parameter {k!r} for MPC; valid: {', '.join(self._PARAMS)}")
-            setattr(self, k, v)
-        return self
+        _check.store(self, locals())
 
     def _bounds(self):
         """``d_bounds`` as two 1-D float arrays (or ``None``); the values are the core's to check."""
@@ -112,22 +90,15 @@ class MPC:
         d = self.d_bounds
         if isinstance(d, (str, bytes)) or not isinstance(d, Sequence) or len(d) != 2:
             raise TypeError("`d_bounds` must be a pair (d_min, d_max)")
-        lo = np.atleast_1d(_check.array("d_bounds", d[0])).astype(float)
-        hi = np.atleast_1d(_check.array("d_bounds", d[1])).astype(float)
+        lo, hi = (np.atleast_1d(_check.array("d_bounds", v)) for v in d)
         if lo.ndim != 1 or hi.ndim != 1:
             raise ValueError("`d_bounds`: d_min and d_max must be scalars or 1-D sequences")
         return lo, hi
 
     def _dynamics(self):
-        """``A``, ``B`` as 2-D float arrays (or ``None``)."""
-        if (self.A is None) != (self.B is None):
-            missing = "A" if self.A is None else "B"
-            raise ValueError(f"`{missing}` is required: give `A` and `B` together")
-        if self.A is None:
-            return None, None
-        a = np.ascontiguousarray(np.atleast_2d(_check.array("A", self.A)), dtype=float)
-        b = np.ascontiguousarray(np.atleast_2d(_check.array("B", self.B)), dtype=float)
-        return a, b
+        """``A``, ``B`` as 2-D float arrays (or ``None``; both or neither: the core's check)."""
+        return tuple(None if getattr(self, k) is None else np.atleast_2d(_check.array(k, getattr(self, k)))
+                     for k in "AB")  # fmt: skip
 
     def _params(self):
         """The core settings (``lfd._core.Mpc``), built and checked once by the core.
@@ -135,7 +106,7 @@ class MPC:
         Rebuilt only when an argument changed (``set_params`` or attribute assignment); the
         argument at fault is named in the ValueError (TypeError for a wrong type).
         """
-        key = tuple(id(getattr(self, k)) for k in self._PARAMS)
+        key = tuple(id(getattr(self, k)) for k in self._param_names())
         cached = self.__dict__.get("_core_params")
         if cached is not None and cached[0] == key:
             return cached[1]
@@ -146,52 +117,23 @@ class MPC:
             lag=_check.real("lag", self.lag, finite=False),
             u_max=_check.real("u_max", self.u_max, optional=True, finite=False),
             d_min=None if bounds is None else bounds[0].tolist(),
-            d_max=None if bounds is None else bounds[1].tolist(),
-            a=a,
-            b=b,
+            d_max=None if bounds is None else bounds[1].tolist(), a=a, b=b,
             max_iter=_check.integer("max_iter", self.max_iter, None),
-            tol=_check.real("tol", self.tol, finite=False),
-            solver=_check.string("solver", self.solver),
-        )
+            tol=_check.real("tol", self.tol, finite=False), solver=_check.string("solver", self.solver),
+        )  # fmt: skip
         self.__dict__["_core_params"] = (key, obj)
         return obj
 
-    def _core(self) -> dict:
-        """The settings as a plain dict (checked by the core first): the base of :meth:`to_dict`."""
-        self._params()
-        bounds = self._bounds()
-        a, b = self._dynamics()
-        d = {
-            "horizon": int(self.horizon),
-            "lag": float(self.lag),
-            "u_max": None if self.u_max is None else float(self.u_max),
-            "max_iter": int(self.max_iter),
-            "tol": float(self.tol),
-            "solver": self.solver,
-        }
-        if a is not None:
-            d["A"] = a
-            d["B"] = b
-        if bounds is not None:
-            d["d_min"] = bounds[0].tolist()
-            d["d_max"] = bounds[1].tolist()
-        return d
-
     def to_dict(self) -> dict:
         """Plain-data form (lists), for model files (the settings are checked first)."""
-        d = self._core()
-        bounds = self._bounds()
+        c = self._params()
+        bounds, (a, b) = self._bounds(), self._dynamics()
         return {
-            "horizon": d["horizon"],
-            "lag": d["lag"],
-            "u_max": d["u_max"],
+            "horizon": c.horizon, "lag": float(self.lag), "u_max": c.u_max,
             "d_bounds": None if bounds is None else [v.tolist() for v in bounds],
-            "A": None if "A" not in d else d["A"].tolist(),
-            "B": None if "B" not in d else d["B"].tolist(),
-            "max_iter": d["max_iter"],
-            "tol": d["tol"],
-            "solver": d["solver"],
-        }
+            "A": None if a is None else a.tolist(), "B": None if b is None else b.tolist(),
+            "max_iter": c.max_iter, "tol": c.tol, "solver": c.solver,
+        }  # fmt: skip
 
     @classmethod
     def from_dict(cls, d: Mapping) -> MPC:
@@ -205,15 +147,15 @@ class MPC:
 
     def __reduce__(self):
         # the constructor's arguments as given (scikit-learn's contract survives a pickle)
-        return (MPC._restore, (self.get_params(),))
-
-    @classmethod
-    def _restore(cls, params: dict) -> MPC:
-        return cls(**params)
+        return (_restore, (self.get_params(),))
 
     def __repr__(self) -> str:
         items = ", ".join(f"{k}={v!r}" for k, v in self.to_dict().items() if v is not None)
         return f"MPC({items})"
+
+
+def _restore(params: dict) -> MPC:
+    return MPC(**params)
 
 
 class Plan:
@@ -259,6 +201,16 @@ def _mpc(mpc) -> MPC:
     if not isinstance(mpc, MPC):
         raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
     return mpc
+
+
+def _paths(nominal, n: int, per: str, p: int | None = None) -> list:
+    """``nominal`` as a list of (T, p) paths: one path, or a list of ``n`` (one per ``per``)."""
+    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and _is_path_like(nominal[0]):
+        noms = [_path(x, f"nominal[{i}]", p) for i, x in enumerate(nominal)]
+        if len(noms) != n:
+            raise ValueError(f"`nominal`: give one path or one per {per} ({n}), got {len(noms)}")
+        return noms
+    return [_path(nominal, "nominal", p)]
 
 
 def _reward(reward) -> Reward:
@@ -313,14 +265,7 @@ def plan_batch(nominal, environments, reward: Reward, mpc: MPC | None = None, n_
     n_threads = _check.threads("n_threads", n_threads)
     if isinstance(environments, (str, bytes)) or not isinstance(environments, Sequence):
         raise TypeError("`environments` must be a sequence of obstacle lists")
-    if isinstance(nominal, (list, tuple)) and len(nominal) > 0 and _is_path_like(nominal[0]):
-        noms = [_path(n, f"nominal[{i}]", reward.dim) for i, n in enumerate(nominal)]
-        if len(noms) != len(environments):
-            raise ValueError(
-                f"`nominal`: give one path or one per environment ({len(environments)}), got {len(noms)}"
-            )
-    else:
-        noms = [_path(nominal, "nominal", reward.dim)]
+    noms = _paths(nominal, len(environments), "environment", reward.dim)
     envs = [_obstacles(e, f"environments[{i}]", reward.dim) for i, e in enumerate(environments)]
     out = _core.plan_batch(noms, envs, reward._core_reward(), mpc._params(), n_threads)
     return [Plan._from_core(d) for d in out]

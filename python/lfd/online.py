@@ -288,30 +288,12 @@ class OnlinePlanner:
             self._inner.set_nominal(self._nominal0)
             self._goal, self._via = self._goal0, list(self._via0)
 
-    @property
-    def done(self) -> bool:
-        return self._inner.done
-
-    @property
-    def sample(self) -> int:
-        return self._inner.sample
-
-    @property
-    def ticks(self) -> int:
-        return self._inner.ticks
-
-    @property
-    def phase(self) -> float:
-        return self._inner.phase
-
-    @property
-    def position(self) -> np.ndarray:
-        return self._inner.position
-
-    @property
-    def n_samples(self) -> int:
-        """Number of samples T of the nominal path."""
-        return self._inner.n_samples
+    done = property(lambda self: self._inner.done, doc="Whether the motion is done.")
+    sample = property(lambda self: self._inner.sample, doc="The current sample index.")
+    ticks = property(lambda self: self._inner.ticks, doc="Ticks since the start or the last reset.")
+    phase = property(lambda self: self._inner.phase, doc="The phase in samples.")
+    position = property(lambda self: self._inner.position, doc="The commanded position (p,).")
+    n_samples = property(lambda self: self._inner.n_samples, doc="Number of samples T of the nominal path.")
 
     def __repr__(self) -> str:
         lim = "" if self.limits is None else f", {self.limits!r}"

@@ -68,15 +68,15 @@ def _axes(ax):
     return ax
 
 
-def _draw_obstacles(ax, obstacles, radius: float, seen: set, view=(0, 1)):
+def _draw_obstacles(ax, obstacles, radius: float, seen: set, view, scale: float):
     from matplotlib.patches import Circle
 
     for o in obstacles:
         colour = CLASS_COLOURS.get(o.cls, "tab:purple")
         label = None if o.cls in seen else o.cls
         seen.add(o.cls)
-        ax.add_patch(Circle(np.asarray(o.position)[list(view)], radius, color=colour, alpha=0.35, label=label,
-                            lw=0))
+        centre = np.asarray(o.position)[list(view)] * scale
+        ax.add_patch(Circle(centre, radius * scale, color=colour, alpha=0.35, label=label, lw=0))
 
 
 def demos_and_nominal(train, test, nominal, ax=None, obstacle_radius: float = 0.005, scale: float = 100.0,
@@ -99,28 +99,16 @@ def demos_and_nominal(train, test, nominal, ax=None, obstacle_radius: float = 0.
     for i, d in enumerate(train):
         label = "training" if i == 0 else None
         ax.plot(*(d.points[:, v] * scale).T, "-", color="tab:red", lw=1, label=label)
-        _draw_obstacles(ax, [_scaled(o, scale) for o in d.obstacles], obstacle_radius * scale, seen, v)
+        _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
     for i, d in enumerate(test):
         ax.plot(*(d.points[:, v] * scale).T, "--", color="tab:blue", lw=1, label="test" if i == 0 else None)
-        _draw_obstacles(ax, [_scaled(o, scale) for o in d.obstacles], obstacle_radius * scale, seen, v)
+        _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
     nominal = np.asarray(nominal)
     ax.plot(*(nominal[:, v] * scale).T, "-", color="black", lw=3, label="GMR nominal")
     ax.set_aspect("equal")
     _labels(ax, v, scale)
     ax.legend(loc="best", fontsize=8)
     return ax
-
-
-class _Scaled:
-    __slots__ = ("position", "cls")
-
-    def __init__(self, position, cls):
-        self.position = position
-        self.cls = cls
-
-
-def _scaled(o, scale):
-    return _Scaled(np.asarray(o.position) * scale, o.cls)
 
 
 def _band(nominal: np.ndarray, view, margin: float, n_along: int, n_across: int):
@@ -160,16 +148,9 @@ def reward_terms(reward, x, xn, obstacles):
     :math:`-\sum_j \exp(-(x - O_j)^T R_{c(j)}^{-1} (x - O_j))`; their sum is
     :meth:`lfd.Reward.value`.
     """
-    x = np.asarray(x, dtype=float)
-    xn = np.asarray(xn, dtype=float)
-    q = np.asarray(reward.Q, dtype=float)
-    tracking = -np.sum(q * (x - xn) ** 2, axis=1)
-    obstacle = np.zeros(x.shape[0])
-    r_inv = reward.R_inv
-    for o in obstacles:
-        d = x - np.asarray(o.position, dtype=float)
-        obstacle -= np.exp(-np.sum(np.asarray(r_inv[o.cls], dtype=float) * d * d, axis=1))
-    return tracking, obstacle
+    # the core's eq. (5): without obstacles, and at x^N = x (no tracking term)
+    tracking = np.array([reward.value(a, b) for a, b in zip(x, xn)])
+    return tracking, np.array([reward.value(a, a, obstacles) for a in x])
 
 
 def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160, margin: float = 0.03,

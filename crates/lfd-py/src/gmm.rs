@@ -344,36 +344,45 @@ pub struct PyGmmParams {
 inner_getters!(PyGmmParams |p, py| {
     n_components -> usize = p.n_components();
     covariance_type -> &'static str = p.covariance_type().as_str();
+    tol -> f64 = p.tol();
+    reg_covar -> f64 = p.reg_covar();
+    max_iter -> usize = p.max_iter();
+    n_init -> usize = p.n_init();
+    init_params -> &'static str = match p.init() {
+        InitMethod::KMeans => "kmeans",
+        InitMethod::Random => "random",
+    };
     seed -> u64 = p.seed();
     n_threads -> Option<usize> = p.n_threads();
 }
+    /// Settings from `lfd.GaussianMixture`'s arguments; `None` keeps the core's default
+    /// (`GmmParams::default()`, read back by the getters).
     #[new]
     #[pyo3(signature = (
-        n_components, *, covariance_type = "full", tol = 1e-3, reg_covar = 1e-6,
-        max_iter = Int::new(100), n_init = Int::new(1), init_params = "kmeans", weights_init = None,
-        means_init = None, covariances_init = None, precisions_init = None, seed = Int::new(0),
-        n_threads = None
+        n_components = None, *, covariance_type = None, tol = None, reg_covar = None,
+        max_iter = None, n_init = None, init_params = None, weights_init = None, means_init = None,
+        covariances_init = None, precisions_init = None, seed = None, n_threads = None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn py_new(
-        n_components: Int<usize>,
-        covariance_type: &str,
-        tol: f64,
-        reg_covar: f64,
-        max_iter: Int<usize>,
-        n_init: Int<usize>,
-        init_params: &str,
+        n_components: Option<Int<usize>>,
+        covariance_type: Option<&str>,
+        tol: Option<f64>,
+        reg_covar: Option<f64>,
+        max_iter: Option<Int<usize>>,
+        n_init: Option<Int<usize>>,
+        init_params: Option<&str>,
         weights_init: Option<PyReadonlyArray1<'_, f64>>,
         means_init: Option<PyReadonlyArray2<'_, f64>>,
         covariances_init: Option<PyReadonlyArray3<'_, f64>>,
         precisions_init: Option<PyReadonlyArray3<'_, f64>>,
-        seed: Int<u64>,
+        seed: Option<Int<u64>>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<Self> {
-        let n_components = n_components.get("n_components")?;
-        let max_iter = max_iter.get("max_iter")?;
-        let n_init = n_init.get("n_init")?;
-        let seed = seed.get("seed")?;
+        let n_components = opt_int(n_components, "n_components")?;
+        let max_iter = opt_int(max_iter, "max_iter")?;
+        let n_init = opt_int(n_init, "n_init")?;
+        let seed = opt_int(seed, "seed")?;
         let n_threads = opt_int(n_threads, "n_threads")?;
         let cinit = match (covariances_init, precisions_init) {
             (Some(c), None) => Some(InitCovariances::Covariances(matrices(&c))),
@@ -386,18 +395,35 @@ inner_getters!(PyGmmParams |p, py| {
             }
         };
         let inner = guard(|| {
-            GmmParams::new(n_components)
-                .and_then(|p| Ok(p.with_covariance_type(CovarianceType::parse(covariance_type)?)))
-                .and_then(|p| p.with_tol(tol))
-                .and_then(|p| p.with_reg_covar(reg_covar))
-                .map(|p| p.with_max_iter(max_iter))
-                .and_then(|p| p.with_n_init(n_init))
-                .and_then(|p| Ok(p.with_init(InitMethod::parse(init_params)?)))
-                .and_then(|p| p.with_weights_init(weights_init.as_ref().map(vector)))
-                .and_then(|p| p.with_means_init(means_init.as_ref().map(matrix)))
-                .and_then(|p| p.with_covariances_init(cinit))
-                .map(|p| p.with_seed(seed))
-                .and_then(|p| p.with_n_threads(n_threads))
+            let mut p = GmmParams::default();
+            if let Some(k) = n_components {
+                p = p.with_n_components(k)?;
+            }
+            if let Some(t) = covariance_type {
+                p = p.with_covariance_type(CovarianceType::parse(t)?);
+            }
+            if let Some(v) = tol {
+                p = p.with_tol(v)?;
+            }
+            if let Some(v) = reg_covar {
+                p = p.with_reg_covar(v)?;
+            }
+            if let Some(v) = max_iter {
+                p = p.with_max_iter(v);
+            }
+            if let Some(v) = n_init {
+                p = p.with_n_init(v)?;
+            }
+            if let Some(v) = init_params {
+                p = p.with_init(InitMethod::parse(v)?);
+            }
+            if let Some(v) = seed {
+                p = p.with_seed(v);
+            }
+            p.with_weights_init(weights_init.as_ref().map(vector))?
+                .with_means_init(means_init.as_ref().map(matrix))?
+                .with_covariances_init(cinit)?
+                .with_n_threads(n_threads)
         })?;
         Ok(PyGmmParams { inner })
     }
@@ -493,31 +519,39 @@ inner_getters!(PyNominalParams |p, py| {
 }
     #[new]
     #[pyo3(signature = (
-        n_components, *, exclude_radius = 0.0, soft_exclusion = false, n_samples = None,
-        seed = Int::new(0), n_threads = None
+        n_components = None, *, exclude_radius = None, soft_exclusion = None, n_samples = None,
+        seed = None, n_threads = None
     ))]
     fn py_new(
-        n_components: Int<usize>,
-        exclude_radius: f64,
-        soft_exclusion: bool,
+        n_components: Option<Int<usize>>,
+        exclude_radius: Option<f64>,
+        soft_exclusion: Option<bool>,
         n_samples: Option<Int<usize>>,
-        seed: Int<u64>,
+        seed: Option<Int<u64>>,
         n_threads: Option<Int<usize>>,
     ) -> PyResult<Self> {
-        let (n_components, seed) = (n_components.get("n_components")?, seed.get("seed")?);
+        let n_components = opt_int(n_components, "n_components")?;
+        let seed = opt_int(seed, "seed")?;
         let n_samples = opt_int(n_samples, "n_samples")?;
         let n_threads = opt_int(n_threads, "n_threads")?;
-        let gmm = guard(|| {
-            GmmParams::new(n_components)
-                .map(|p| p.with_seed(seed))
-                .and_then(|p| p.with_n_threads(n_threads))
-        })?;
+        // `None` keeps the core's default (`GmmParams::default()`, `NominalParams::new`)
         let inner = guard(|| {
-            NominalParams::new(n_components)
-                .map(|p| p.with_gmm(gmm))
-                .and_then(|p| p.with_exclude_radius(exclude_radius))
-                .map(|p| p.with_soft_exclusion(soft_exclusion))
-                .and_then(|p| p.with_n_samples(n_samples))
+            let mut gmm = GmmParams::default();
+            if let Some(k) = n_components {
+                gmm = gmm.with_n_components(k)?;
+            }
+            if let Some(s) = seed {
+                gmm = gmm.with_seed(s);
+            }
+            let gmm = gmm.with_n_threads(n_threads)?;
+            let mut p = NominalParams::new(gmm.n_components())?.with_gmm(gmm);
+            if let Some(r) = exclude_radius {
+                p = p.with_exclude_radius(r)?;
+            }
+            if let Some(soft) = soft_exclusion {
+                p = p.with_soft_exclusion(soft);
+            }
+            p.with_n_samples(n_samples)
         })?;
         Ok(PyNominalParams { inner })
     }

@@ -232,38 +232,35 @@ impl PyMpc {
 
 #[pymethods]
 impl PyMpc {
-    /// Settings from the arguments of `lfd.MPC` (d_bounds split into `d_min`, `d_max`).
+    /// Settings from the arguments of `lfd.MPC` (d_bounds split into `d_min`, `d_max`); `None`
+    /// keeps the core's default (`MpcParams::default()`, read back by the getters).
     #[new]
-    #[pyo3(signature = (*, horizon, lag, u_max, d_min, d_max, a, b, max_iter, tol, solver))]
+    #[pyo3(signature = (*, horizon=None, lag=None, u_max=None, d_min=None, d_max=None, a=None,
+        b=None, max_iter=None, tol=None, solver=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        horizon: Int<usize>,
-        lag: f64,
+        horizon: Option<Int<usize>>,
+        lag: Option<f64>,
         u_max: Option<f64>,
         d_min: Option<Vec<f64>>,
         d_max: Option<Vec<f64>>,
-        a: Option<PyReadonlyArray2<'_, f64>>,
-        b: Option<PyReadonlyArray2<'_, f64>>,
-        max_iter: Int<usize>,
-        tol: f64,
-        solver: &str,
+        a: Option<PyReadonlyArrayDyn<'_, f64>>,
+        b: Option<PyReadonlyArrayDyn<'_, f64>>,
+        max_iter: Option<Int<usize>>,
+        tol: Option<f64>,
+        solver: Option<&str>,
     ) -> PyResult<Self> {
-        let (horizon, max_iter) = (horizon.get("horizon")?, max_iter.get("max_iter")?);
-        let mut p = guard(|| {
-            MpcParams::default()
-                .with_horizon(horizon)
-                .and_then(|p| p.with_lag(lag))
-        })?;
-        match (a, b) {
-            (Some(a), Some(b)) => p = guard(|| p.with_linear(&matrix(&a), &matrix(&b)))?,
-            (None, None) => {}
+        let (horizon, max_iter) = (opt_int(horizon, "horizon")?, opt_int(max_iter, "max_iter")?);
+        let linear = match (a, b) {
+            (Some(a), Some(b)) => Some((square(&a, "A")?, square(&b, "B")?)),
+            (None, None) => None,
             (Some(_), None) => {
                 return Err(PyValueError::new_err("`B` is required when `A` is given"))
             }
             (None, Some(_)) => {
                 return Err(PyValueError::new_err("`A` is required when `B` is given"))
             }
-        }
+        };
         let bounds = match (d_min, d_max) {
             (Some(lo), Some(hi)) => Some((lo, hi)),
             (None, None) => None,
@@ -273,20 +270,57 @@ impl PyMpc {
                 ))
             }
         };
-        let p = guard(|| {
-            p.with_u_max(u_max)
-                .and_then(|p| p.with_d_bounds(bounds))
-                .and_then(|p| p.with_max_iter(max_iter))
-                .and_then(|p| p.with_tol(tol))
-                .and_then(|p| Ok(p.with_solver(StepSolver::from_name(solver)?)))
+        let inner = guard(|| {
+            let mut p = MpcParams::default();
+            if let Some(h) = horizon {
+                p = p.with_horizon(h)?;
+            }
+            if let Some(l) = lag {
+                p = p.with_lag(l)?;
+            }
+            if let Some((a, b)) = &linear {
+                p = p.with_linear(a, b)?;
+            }
+            p = p.with_u_max(u_max)?.with_d_bounds(bounds)?;
+            if let Some(m) = max_iter {
+                p = p.with_max_iter(m)?;
+            }
+            if let Some(t) = tol {
+                p = p.with_tol(t)?;
+            }
+            if let Some(s) = solver {
+                p = p.with_solver(StepSolver::from_name(s)?);
+            }
+            Ok(p)
         })?;
-        Ok(PyMpc { inner: p })
+        Ok(PyMpc { inner })
     }
 
     /// Prediction horizon.
     #[getter]
     fn horizon(&self) -> usize {
         self.inner.horizon()
+    }
+
+    /// The lag `a` of the offsets (None with user dynamics `A`, `B`).
+    #[getter]
+    fn lag(&self) -> Option<f64> {
+        match self.inner.dynamics() {
+            mpc::Dynamics::Lag(a) => Some(*a),
+            mpc::Dynamics::Linear { .. } => None,
+        }
+    }
+
+    /// Command bound (None: unbounded).
+    #[getter]
+    fn u_max(&self) -> Option<f64> {
+        self.inner.u_max()
+    }
+
+    /// Offset bounds `(d_min, d_max)` (None: unbounded).
+    #[getter]
+    fn d_bounds(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.inner.d_bounds().cloned()
     }
 
     /// Iteration cap per step.
@@ -306,6 +340,23 @@ impl PyMpc {
     fn solver(&self) -> &'static str {
         self.inner.solver().name()
     }
+}
+
+/// A user dynamics matrix (`A` or `B`) as an nalgebra matrix: a 2-D array, else `ValueError`
+/// naming `name` and the shape (squareness and values are the core's to check).
+fn square(a: &PyReadonlyArrayDyn<'_, f64>, name: &str) -> PyResult<DMatrix<f64>> {
+    let shape = a.shape();
+    if shape.len() != 2 {
+        let dims: Vec<String> = shape.iter().map(|n| n.to_string()).collect();
+        let comma = if dims.len() == 1 { "," } else { "" };
+        return Err(PyValueError::new_err(format!(
+            "`{name}` must be a 2-D (m, m) array, got ndim {} (shape ({}{comma}))",
+            dims.len(),
+            dims.join(", ")
+        )));
+    }
+    let v = a.as_array();
+    Ok(DMatrix::from_fn(shape[0], shape[1], |i, j| v[[i, j]]))
 }
 
 /// A closed-loop plan.

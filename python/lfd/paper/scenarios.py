@@ -52,6 +52,7 @@ from typing import Optional
 
 import numpy as np
 
+from .. import _core
 from ..demo import Demo, Obstacle
 from ..errors import ConvergenceError
 from ..mpc import MPC, Reward, path_normals, plan_batch
@@ -204,13 +205,6 @@ def _left_normals(path: np.ndarray) -> np.ndarray:
 def _xy_normals(path: np.ndarray) -> np.ndarray:
     """Unit horizontal normals (T, 3): the left normal of the xy projection, zero z (3-D paths)."""
     return np.column_stack([_left_normals(path[:, :2]), np.zeros(len(path))])
-
-
-def _resample(path: np.ndarray, n: int) -> np.ndarray:
-    """Linear interpolation of ``path`` (T, p) at ``n`` equally spaced normalised times."""
-    t0 = np.linspace(0.0, 1.0, path.shape[0])
-    t1 = np.linspace(0.0, 1.0, int(n))
-    return np.column_stack([np.interp(t1, t0, path[:, j]) for j in range(path.shape[1])])
 
 
 def _arc_length(path: np.ndarray) -> np.ndarray:
@@ -366,7 +360,7 @@ def _finish(name, seed, noise, mismatch, reward, mpc, classes, slots, n_train, w
         else:
             clean = np.array(plan.path, dtype=float)
         if lengths is not None:
-            clean = _resample(clean, lengths[k])
+            clean = _core.resample(np.ascontiguousarray(clean), lengths[k])  # the library's resampling
         pts, rms, off = _noisy(noise_rng, clean, float(noise), clean.shape[0])
         demos.append(Demo(pts, lay.obstacles))
         clean.setflags(write=False)

@@ -209,10 +209,10 @@ impl GaussianMixture {
     }
 
     fn check_x(&self, x: &DMatrix<f64>) -> Result<()> {
-        if x.ncols() != self.dim() {
+        if x.ncols() != self.dim() || x.nrows() == 0 {
             return Err(LfdError::shape(
                 "X",
-                format!("(n, {})", self.dim()),
+                format!("(n, {}) with n >= 1", self.dim()),
                 format!("({}, {})", x.nrows(), x.ncols()),
             ));
         }

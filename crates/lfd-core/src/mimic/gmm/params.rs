@@ -103,6 +103,13 @@ pub struct GmmParams {
     pub(super) kmeans_max_iter: usize,
 }
 
+/// The paper's mixture: `n_components = 4` (Sec. V-A) with the defaults above.
+impl Default for GmmParams {
+    fn default() -> Self {
+        GmmParams::new(4).expect("4 components are valid")
+    }
+}
+
 impl GmmParams {
     /// Parameters for `n_components >= 1` components with the defaults above.
     pub fn new(n_components: usize) -> Result<Self> {
