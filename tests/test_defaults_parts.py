@@ -8,6 +8,7 @@ default changed on one side only fails here.
 
 import inspect
 
+import numpy as np
 import pytest
 
 import lfd
@@ -103,3 +104,12 @@ def test_the_python_defaults_build_the_core_defaults(make):
     assert names
     for k in names:
         assert getattr(p, k) == getattr(bare, k), k
+
+
+def test_online_planner_phase_gain_default_is_the_cores():
+    d = _defaults(lfd.OnlinePlanner)
+    nominal = np.c_[np.linspace(0.0, 0.2, 11), np.zeros(11)]
+    reward = lfd.Reward([200.0, 200.0], {"marker": [475.8, 8576.3]})
+    core = _core.OnlinePlanner(nominal, reward._core_reward(), _core.Mpc(), d["max_obstacles"], d["dt"])
+    assert d["phase_gain"] == core.phase_gain
+    assert lfd.OnlinePlanner(nominal, reward)._inner.phase_gain == core.phase_gain

@@ -11,6 +11,17 @@ from . import _check, _core
 __all__ = ["Obstacle", "Demo"]
 
 
+def _path(value, name: str, p: int | None = None, *, finite: bool = False, copy: bool = False) -> np.ndarray:
+    """``value`` as a C-contiguous float64 (T, p) array, T >= 2 and p = 2 or 3 (or the given ``p``):
+    TypeError for a wrong type, ValueError naming ``name`` for a wrong shape (or, with ``finite``,
+    NaN or infinite values)."""
+    arr = _check.array(name, value, 2, finite=finite, copy=copy)
+    if arr.shape[1] not in (2, 3) or (p is not None and arr.shape[1] != p) or arr.shape[0] < 2:
+        want = "p = 2 or 3" if p is None else f"p = {p} (the reward's)"
+        raise ValueError(f"`{name}` must be a (T, p) array with T >= 2 and {want}, got shape {arr.shape}")
+    return arr
+
+
 class Obstacle:
     """A static object of a named class in a demonstration's environment.
 
@@ -30,14 +41,9 @@ class Obstacle:
             raise TypeError(f"`cls` must be a str, got {type(cls).__name__}")
         if not cls:
             raise ValueError("`cls` must be a non-empty class name")
-        pos = _check.array("position", position, copy=True)
-        if pos.ndim > 1:
-            raise ValueError(f"`position` must be a 1-D point, got an array of ndim {pos.ndim}")
-        pos = pos.reshape(-1)
+        pos = _check.array("position", position, (0, 1), finite=True, copy=True).reshape(-1)
         if pos.size not in (2, 3):
             raise ValueError(f"`position` must have 2 or 3 coordinates, got {pos.size}")
-        if not np.all(np.isfinite(pos)):
-            raise ValueError("`position` contains NaN or infinite values")
         pos.setflags(write=False)
         self.position = pos
         self.cls = cls
@@ -79,15 +85,7 @@ class Demo:
     __slots__ = ("points", "obstacles", "orientations")
 
     def __init__(self, points, obstacles: Iterable[Obstacle] = (), *, orientations=None):
-        pts = _check.array("points", points, copy=True)
-        if pts.ndim != 2:
-            raise ValueError(f"`points` must be a 2-D array of shape (T, p), got ndim {pts.ndim}")
-        if pts.shape[1] not in (2, 3):
-            raise ValueError(f"`points` must have p = 2 or 3 columns, got shape {pts.shape}")
-        if pts.shape[0] < 2:
-            raise ValueError(f"`points` needs at least 2 samples, got {pts.shape[0]}")
-        if not np.all(np.isfinite(pts)):
-            raise ValueError("`points` contains NaN or infinite values")
+        pts = _path(points, "points", finite=True, copy=True)
         try:
             obs = tuple(obstacles)
         except TypeError:

@@ -237,7 +237,12 @@ class GaussianMixture(_check.Params):
             _check.array("weights", weights, 1), _check.array("means", means, 2),
             _full("covariances", covariances, ct), ct,
         )  # fmt: skip
-        gm = cls(mix.n_components, covariance_type=covariance_type, **kwargs)
+        return cls._unfitted(mix, kwargs)
+
+    @classmethod
+    def _unfitted(cls, mix, kwargs: dict) -> "GaussianMixture":
+        """A mixture holding the core mixture ``mix``, as if fitted without EM."""
+        gm = cls(mix.n_components, covariance_type=mix.covariance_type, **kwargs)
         gm._set_fitted(mix, False, 0, -np.inf, [])
         return gm
 
@@ -347,12 +352,7 @@ class GaussianMixture(_check.Params):
     @classmethod
     def from_json(cls, s: str, **kwargs) -> "GaussianMixture":
         """A mixture from :meth:`to_json`'s output (validated); ``kwargs`` as in the constructor."""
-        if not isinstance(s, str):
-            raise TypeError(f"`s` must be a str, got {type(s).__name__}")
-        mix = _core.Mixture.from_json(s)
-        gm = cls(mix.n_components, covariance_type=mix.covariance_type, **kwargs)
-        gm._set_fitted(mix, False, 0, -np.inf, [])
-        return gm
+        return cls._unfitted(_core.Mixture.from_json(_check.string("s", s)), kwargs)
 
     def __getstate__(self):
         state = {"params": self.get_params(), "fitted": None}
@@ -456,10 +456,6 @@ def nominal_path(
         ``n_excluded``.
     """
     ds = _demo_list(demos, arrays=True)
-    p = ds[0].dim
-    for i, d in enumerate(ds):
-        if d.dim != p:
-            raise ValueError(f"`demos`: demo {i} has dimension {d.dim}, demo 0 has {p}")
     params = _core.NominalParams(
         _int("n_components", n_components),
         exclude_radius=_check.real("exclude_radius", exclude_radius, finite=False),
@@ -467,9 +463,7 @@ def nominal_path(
         n_samples=_int("n_samples", n_samples, optional=True),
         n_threads=_int("n_threads", n_threads, optional=True),
     )
-    pts = [np.ascontiguousarray(d.points, dtype=float) for d in ds]
-    obs = [[np.asarray(o.position, dtype=float) for o in d.obstacles] for d in ds]
-    r = _core.nominal_path(pts, obs, params)
+    r = _core.nominal_path([d.points for d in ds], [[o.position for o in d.obstacles] for d in ds], params)
     lbs = r.lower_bounds
     gm = GaussianMixture(params.n_components, seed=seed, n_threads=n_threads)
     gm._set_fitted(r.mixture, r.converged, r.n_iter, lbs[-1] if len(lbs) else -np.inf, lbs)

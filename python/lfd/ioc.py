@@ -57,6 +57,8 @@ class IOCReport:
         direction, also after restarts from the best point with shorter steps; usually a flat
         minimum) or ``"trial_point_failed"`` (a trial point could not be evaluated, also after
         restarts; the result may not be a minimum: :attr:`failed` is True).
+    failed : bool
+        Whether the fit ended without a usable optimum (``status == "trial_point_failed"``).
     prior_weight, prior_lambda : float
         The log-space prior's weight ``w`` and its curvature scale
         :math:`\\lambda = w\\,\\ell^2` (:math:`\\ell` the nominal path's largest coordinate range).
@@ -107,6 +109,7 @@ class IOCReport:
         self.iterations = list(core.iterations)
         self.loss_history = core.loss_history
         self.starts = list(core.starts)
+        self.failed = core.failed  # no usable optimum (status "trial_point_failed"), the core's rule
         for key in self._FIELDS:
             setattr(self, key, getattr(core, key))
 
@@ -127,11 +130,6 @@ class IOCReport:
         out["starts"] = [{k: plain(getattr(st, k)) for k in self._START} for st in self.starts]
         out["n_iterations"] = self.n_iterations
         return out
-
-    @property
-    def failed(self) -> bool:
-        """Whether the fit ended without a usable optimum (``status == "trial_point_failed"``)."""
-        return self.status == "trial_point_failed"
 
     @property
     def n_iterations(self) -> int:
@@ -264,11 +262,7 @@ class IOC(_check.Params):
     def _prepare(demos, nominal):
         """The core's Demos and the nominal path(s), of one dimension."""
         demos = _demo_list(demos)
-        noms = _paths(nominal, len(demos), "demo")
-        p = noms[0].shape[1]
-        for i, d in enumerate(demos):
-            if d.dim != p:
-                raise ValueError(f"`demos[{i}]` has p = {d.dim}, the nominal path has p = {p}")
+        noms = _paths(nominal, len(demos), "demo")  # the dimensions: the core's check
         return [d._to_core() for d in demos], noms
 
     def fit(self, demos, nominal, callback=None) -> Reward:

@@ -28,7 +28,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from . import _check, _core
-from .reward import Reward, _is_path_like, _obstacles, _path
+from .demo import _path
+from .reward import Reward, _is_path_like, _obstacles
 
 __all__ = ["Reward", "MPC", "Plan", "plan", "plan_batch", "path_normals"]
 
@@ -239,7 +240,7 @@ def plan(nominal, obstacles, reward: Reward, mpc: MPC | None = None) -> Plan:
     """
     reward = _reward(reward)
     mpc = _mpc(mpc)
-    nom = _path(nominal, "nominal", reward.dim)
+    nom = _check.array("nominal", nominal, 2)  # its shape: the core's check
     pos, cls = _obstacles(obstacles, "obstacles", reward.dim)
     return Plan._from_core(_core.plan(nom, pos, cls, reward._core_reward(), mpc._params()))
 

@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import _check, _core
+from .demo import _path
 from .limits import _given
 from .mpc import MPC, Reward, _mpc, _reward
-from .reward import _path
 
 __all__ = ["OnlinePlanner"]
 

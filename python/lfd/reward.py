@@ -28,17 +28,6 @@ def _point(value, name: str) -> np.ndarray:
     return _check.array(name, value, 1)
 
 
-def _path(value, name: str, p: int | None = None) -> np.ndarray:
-    arr = _check.array(name, value)
-    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
-        raise ValueError(f"`{name}` must be a (T, p) array with p = 2 or 3, got shape {arr.shape}")
-    if p is not None and arr.shape[1] != p:
-        raise ValueError(f"`{name}` has p = {arr.shape[1]} columns, but the reward has p = {p}")
-    if arr.shape[0] < 2:
-        raise ValueError(f"`{name}` needs at least 2 samples, got {arr.shape[0]}")
-    return np.ascontiguousarray(arr)
-
-
 def _is_path_like(value) -> bool:
     """Whether ``value`` has two dimensions (one (T, p) path rather than a list of them)."""
     try:

@@ -47,7 +47,7 @@ impl PyOnlinePlanner {
     /// the time between samples, `phase_gain` the phase-stopping gain, `limits` the speed and
     /// acceleration limits of the commands (None: the MPC's commands as they are).
     #[new]
-    #[pyo3(signature = (nominal, reward, mpc, max_obstacles, dt, phase_gain, limits=None))]
+    #[pyo3(signature = (nominal, reward, mpc, max_obstacles, dt, phase_gain=None, limits=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -56,7 +56,7 @@ impl PyOnlinePlanner {
         mpc: PyRef<'_, PyMpc>,
         max_obstacles: Int<usize>,
         dt: f64,
-        phase_gain: f64,
+        phase_gain: Option<f64>,
         limits: Option<PyRef<'_, PyLimits>>,
     ) -> PyResult<Self> {
         let max_obstacles = max_obstacles.get("max_obstacles")?;
@@ -64,8 +64,11 @@ impl PyOnlinePlanner {
         let (rw, p) = (reward.reward(), mpc.params());
         let lim = limits.map(|l| l.inner);
         let (inner, limiter) = run(py, || {
-            let op =
-                OnlinePlanner::new(&nom, rw, p, max_obstacles, dt)?.with_phase_gain(phase_gain)?;
+            // `None` keeps the core's default gain
+            let mut op = OnlinePlanner::new(&nom, rw, p, max_obstacles, dt)?;
+            if let Some(g) = phase_gain {
+                op = op.with_phase_gain(g)?;
+            }
             let rl = lim
                 .map(|l| RateLimiter::new(&l, dt, op.dim(), op.position()))
                 .transpose()?;
@@ -189,6 +192,12 @@ impl PyOnlinePlanner {
 
     /// Whether the last sample has been reached (with limits: and the command has settled on
     /// it, at rest).
+    /// The phase-stopping gain (`alpha_err`).
+    #[getter]
+    fn phase_gain(&self) -> f64 {
+        self.inner.phase_gain()
+    }
+
     #[getter]
     fn done(&self) -> bool {
         self.inner.done() && self.limiter.as_ref().is_none_or(|rl| rl.settled())
