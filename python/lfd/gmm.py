@@ -13,7 +13,6 @@ obstacles are left out of the fit.
 
 from __future__ import annotations
 
-import numbers
 from typing import Optional, Sequence
 
 import numpy as np
@@ -329,10 +328,8 @@ class GaussianMixture(_check.Params):
         University (2004); Calinon et al. (2007).
         """
         mix = self._fitted()
-        if isinstance(in_dims, (numbers.Integral, np.integer)) and not isinstance(in_dims, (bool, np.bool_)):
-            in_dims = [in_dims]
-        elif isinstance(in_dims, (str, bytes)) or not hasattr(in_dims, "__iter__"):
-            raise TypeError(f"`in_dims` must be an int or a sequence of ints, got {type(in_dims).__name__}")
+        if isinstance(in_dims, (str, bytes)) or not hasattr(in_dims, "__iter__"):
+            in_dims = [in_dims]  # one input dimension (an int: checked below)
         dims = [_check.integer("in_dims", v, 0) for v in in_dims]
         x = _check.array("X_in", X_in)
         if x.ndim == 1 and len(dims) == 1:

@@ -101,7 +101,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from . import _core
-from .demo import Demo, Obstacle
+from .demo import Demo, Obstacle, _demo_list
 from .errors import LfdError
 from .mpc import MPC
 
@@ -658,12 +658,7 @@ def save_demos(path: PathLike, demos: Sequence[Demo], *, mpc: Optional[MPC] = No
         If ``demos`` is empty or ``mpc`` has invalid settings.
     """
     path = _path("path", path)
-    demos = list(demos)
-    for d in demos:
-        if not isinstance(d, Demo):
-            raise TypeError(f"`demos` must hold lfd.Demo objects, got {type(d).__name__}")
-    if not demos:
-        raise ValueError("`demos` must hold at least one lfd.Demo")
+    demos = _demo_list(demos)
     if mpc is not None and not isinstance(mpc, MPC):
         raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
     settings = None if mpc is None else _mpc_to_data(mpc)

@@ -17,6 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
+from . import _core
+
 __all__ = [
     "demos_and_nominal",
     "animate_online",
@@ -127,10 +129,8 @@ def _band(nominal: np.ndarray, view, margin: float, n_along: int, n_across: int)
     arc, nom = arc[keep], nominal[keep]
     st = np.linspace(0.0, arc[-1], n_along)
     xn = np.column_stack([np.interp(st, arc, nom[:, c]) for c in range(nom.shape[1])])
-    tangent = np.gradient(xn[:, list(view)], st, axis=0)
-    speed = np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
-    tangent = tangent / speed
-    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    normal = _core.path_normals(np.ascontiguousarray(xn[:, list(view)]))[:, :, 0]  # the planner's
+    tangent = np.column_stack([normal[:, 1], -normal[:, 0]])  # (the left normal of the unit tangent)
     dtan = np.gradient(tangent, st, axis=0)
     curv = np.abs(dtan[:, 0] * tangent[:, 1] - dtan[:, 1] * tangent[:, 0])
     reach = min(margin, 0.9 / max(float(np.max(curv[2:-2], initial=0.0)), 1e-300))

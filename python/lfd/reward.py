@@ -37,13 +37,10 @@ def _is_path_like(value) -> bool:
 
 
 def _obstacles(obstacles, name: str, p: int) -> tuple[np.ndarray, list[str]]:
-    if isinstance(obstacles, Obstacle):
-        obstacles = [obstacles]
-    if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, (Sequence, tuple, list)):
-        try:
-            obstacles = list(obstacles)
-        except TypeError:
-            raise TypeError(f"`{name}` must be a sequence of lfd.Obstacle") from None
+    try:
+        obstacles = [obstacles] if isinstance(obstacles, Obstacle) else list(obstacles)
+    except TypeError:
+        raise TypeError(f"`{name}` must be a sequence of lfd.Obstacle") from None
     pos = np.zeros((len(obstacles), p))
     cls = []
     for j, o in enumerate(obstacles):
