@@ -100,7 +100,8 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from .demo import Demo, Obstacle
+from . import _core
+from .demo import Demo, Obstacle, _demo_list
 from .errors import LfdError
 from .mpc import MPC
 
@@ -209,10 +210,10 @@ def _mpc_from_data(d) -> MPC:
     """The ``"mpc"`` entry of a task file as an :class:`lfd.MPC` (its settings checked now)."""
     if not isinstance(d, dict):
         raise ValueError(f"'mpc' must be an object of lfd.MPC settings, got {type(d).__name__}")
-    unknown = sorted(set(d) - set(MPC._PARAMS))
+    unknown = sorted(set(d) - set(MPC._param_names()))
     if unknown:
         names = ", ".join(map(repr, unknown))
-        raise ValueError(f"'mpc': unknown setting(s) {names} (lfd.MPC has {', '.join(MPC._PARAMS)})")
+        raise ValueError(f"'mpc': unknown setting(s) {names} (lfd.MPC has {', '.join(MPC._param_names())})")
     try:
         mpc = MPC(**d)
         mpc.to_dict()  # checks every setting
@@ -405,11 +406,7 @@ def _unit_continuous(path: str, q: np.ndarray, lines: list) -> np.ndarray:
             f"{path}: line {lines[k]}, columns qw,qx,qy,qz: the quaternion has norm {norm[k]:.6g}, not 1 "
             f"(within {_QUAT_NORM_TOL:g}): not a unit quaternion (w, x, y, z)"
         )
-    q = q / norm[:, None]
-    for k in range(1, len(q)):
-        if q[k] @ q[k - 1] < 0.0:
-            q[k] = -q[k]
-    return q
+    return _core.unit_quaternions(q / norm[:, None])
 
 
 def _slerp(t: np.ndarray, q: np.ndarray, tu: np.ndarray) -> np.ndarray:
@@ -661,12 +658,7 @@ def save_demos(path: PathLike, demos: Sequence[Demo], *, mpc: Optional[MPC] = No
         If ``demos`` is empty or ``mpc`` has invalid settings.
     """
     path = _path("path", path)
-    demos = list(demos)
-    for d in demos:
-        if not isinstance(d, Demo):
-            raise TypeError(f"`demos` must hold lfd.Demo objects, got {type(d).__name__}")
-    if not demos:
-        raise ValueError("`demos` must hold at least one lfd.Demo")
+    demos = _demo_list(demos)
     if mpc is not None and not isinstance(mpc, MPC):
         raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
     settings = None if mpc is None else _mpc_to_data(mpc)
