@@ -29,7 +29,7 @@ fn start(x: &DMatrix<f64>, k: usize) -> GmmParams {
     let init = GmmParams::new(k)
         .unwrap()
         .with_max_iter(0)
-        .fit(x, None)
+        .fit(x, None, &lfd_core::error::never)
         .unwrap()
         .mixture;
     GmmParams::new(k)
@@ -58,7 +58,7 @@ fn bench_em(c: &mut Criterion) {
             let p = start(&x, k);
             g.throughput(Throughput::Elements((n * 10) as u64));
             g.bench_with_input(BenchmarkId::new(format!("K{k}"), n), &x, |b, x| {
-                b.iter(|| p.fit(x, None).unwrap())
+                b.iter(|| p.fit(x, None, &lfd_core::error::never).unwrap())
             });
         }
     }
@@ -75,7 +75,7 @@ fn bench_gmr(c: &mut Criterion) {
         let mix = GmmParams::new(k)
             .unwrap()
             .with_max_iter(20)
-            .fit(&x, None)
+            .fit(&x, None, &lfd_core::error::never)
             .unwrap()
             .mixture;
         let gmr = Gmr::new(&mix, &[0]).unwrap();

@@ -59,7 +59,16 @@ fn bench(c: &mut Criterion) {
                 BenchmarkId::new(format!("{solver:?}"), format!("{n}_obstacles")),
                 &obs,
                 |b, obs| {
-                    b.iter(|| plan(black_box(&nom), black_box(obs), &rw, &params).expect("plan"))
+                    b.iter(|| {
+                        plan(
+                            black_box(&nom),
+                            black_box(obs),
+                            &rw,
+                            &params,
+                            &lfd_core::error::never,
+                        )
+                        .expect("plan")
+                    })
                 },
             );
         }

@@ -550,6 +550,7 @@ fn detour_free(
         reward,
         &params.mpc,
         params.n_threads,
+        &crate::error::never,
     )?;
     Ok(demos
         .iter()
@@ -779,7 +780,7 @@ fn hold_check(
         for s in HOLD_PROBES {
             let k = ((t - 1) as f64 * s).round() as usize;
             let o = Obstacle::new(nominal.row(k).iter().cloned().collect(), class.clone());
-            let plan = crate::mpc::plan(nominal, &[o], reward, mpc)?;
+            let plan = crate::mpc::plan(nominal, &[o], reward, mpc, &crate::error::never)?;
             let worst = (0..t)
                 .map(|i| (plan.path.row(i) - nominal.row(i)).norm())
                 .fold(0.0, f64::max);
@@ -911,7 +912,7 @@ impl TaskModel {
         // 1. Mimic.
         let points: Vec<DMatrix<f64>> = demos.iter().map(|d| d.points.clone()).collect();
         let obstacles: Vec<Vec<DVector<f64>>> = demos.iter().map(obstacle_positions).collect();
-        let nominal = nominal_path(&points, &obstacles, &params.nominal)?;
+        let nominal = nominal_path(&points, &obstacles, &params.nominal, &crate::error::never)?;
         let t = nominal.mean.nrows();
         let pose = orientations
             .map(|o| PoseTier::fit(demos, o, params, t))
@@ -920,7 +921,12 @@ impl TaskModel {
         // 2. Emulate: IOC around the nominal path, with the demos at the nominal's length.
         let ioc_demos: Vec<Demo> = demos
             .iter()
-            .map(|d| Ok(Demo::new(resample(&d.points, t)?, d.obstacles.clone())))
+            .map(|d| {
+                Ok(Demo::new(
+                    resample(&d.points, t, &crate::error::never)?,
+                    d.obstacles.clone(),
+                ))
+            })
             .collect::<Result<_>>()?;
         let ioc = params.ioc(classes)?;
         let progress = progress.map(|f| Arc::new(Mutex::new(f)));
@@ -1204,7 +1210,7 @@ impl TaskModel {
         }
         obs.extend_from_slice(via);
         let path = self.nominal_through(start, goal, &obs, cancel)?;
-        let path = crate::mimic::nominal::resample_with_cancel(&path, t_len, cancel)?;
+        let path = crate::mimic::nominal::resample(&path, t_len, cancel)?;
         planner.set_nominal_ahead(&path)
     }
 
@@ -1231,7 +1237,7 @@ impl TaskModel {
         self.check_obstacles("obstacles", obstacles)?;
         let nominal = self.nominal_through(start, goal, via, cancel)?;
         let mpc = self.planning_mpc()?;
-        crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &mpc, cancel)
+        crate::mpc::plan(&nominal, obstacles, &self.reward, &mpc, cancel)
     }
 
     /// How much of a start offset `delta` moves the DMP's frame under the model's start rule: 1
@@ -1450,7 +1456,7 @@ impl TaskModel {
                     ),
                 ));
             }
-            let pts = resample(&d.points, t)?;
+            let pts = resample(&d.points, t, &crate::error::never)?;
             let nominal = self.nominal_for(Some(&starts[i]), Some(&goal_list[i]))?;
             let r = crate::scores::mse(&pl.path, &pts)?;
             let av = crate::scores::mse(&nominal, &pts)?;

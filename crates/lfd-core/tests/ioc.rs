@@ -77,7 +77,8 @@ fn exact_gradient_equals_central_differences_with_obstacles_near_the_goal() {
             .map(|&(dx, dy)| {
                 let obs = vec![Obstacle::new(vec![goal[0] + dx, goal[1] + dy], "marker")];
                 terms.push((-(r[0] * dx * dx + r[1] * dy * dy)).exp());
-                let p = lfd_core::mpc::plan(&nom, &obs, &truth, &mpc).unwrap();
+                let p =
+                    lfd_core::mpc::plan(&nom, &obs, &truth, &mpc, &lfd_core::error::never).unwrap();
                 Demo::new(p.path, obs)
             })
             .collect();

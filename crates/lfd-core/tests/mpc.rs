@@ -61,7 +61,14 @@ fn an_obstacle_deflects_the_path_smoothly_to_the_free_side_and_it_returns() {
     // starts and ends outside it.
     let nom = straight(300, 0.4);
     let obs = [marker(0.2, 0.004)];
-    let p = plan(&nom, &obs, &reward_scaled(1.0), &MpcParams::default()).unwrap();
+    let p = plan(
+        &nom,
+        &obs,
+        &reward_scaled(1.0),
+        &MpcParams::default(),
+        &lfd_core::error::never,
+    )
+    .unwrap();
     let d = column(&p.offsets, 0);
     let dmin = d.iter().cloned().fold(f64::INFINITY, f64::min);
     let dmax = d.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -91,6 +98,7 @@ fn an_obstacle_deflects_the_path_smoothly_to_the_free_side_and_it_returns() {
         &[marker(0.2, -0.004)],
         &reward_scaled(1.0),
         &MpcParams::default(),
+        &lfd_core::error::never,
     )
     .unwrap();
     assert!((&q.offsets + &p.offsets).amax() < 1e-12);
@@ -105,7 +113,14 @@ fn bounds_are_never_crossed() {
         .unwrap()
         .with_u_max(Some(0.012))
         .unwrap();
-    let p = plan(&nom, &obs, &reward_scaled(1.0), &params).unwrap();
+    let p = plan(
+        &nom,
+        &obs,
+        &reward_scaled(1.0),
+        &params,
+        &lfd_core::error::never,
+    )
+    .unwrap();
     let d = column(&p.offsets, 0);
     let u = column(&p.commands, 0);
     let dmin = d.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -114,7 +129,14 @@ fn bounds_are_never_crossed() {
     assert!(u.iter().all(|&v| (-0.012..=0.012).contains(&v)));
     assert!(p.converged.iter().all(|&c| c));
     // without the wall the path goes further
-    let free = plan(&nom, &obs, &reward_scaled(1.0), &MpcParams::default()).unwrap();
+    let free = plan(
+        &nom,
+        &obs,
+        &reward_scaled(1.0),
+        &MpcParams::default(),
+        &lfd_core::error::never,
+    )
+    .unwrap();
     assert!(free.offsets.min() < -0.012);
 }
 
@@ -130,6 +152,7 @@ fn narrower_obstacle_responses_give_smaller_clearance() {
             &[marker(o[0], o[1])],
             &reward_scaled(f),
             &MpcParams::default(),
+            &lfd_core::error::never,
         )
         .unwrap();
         let dev = p.offsets.amax();
@@ -368,9 +391,17 @@ fn three_d_plan_on_a_straight_path_equals_the_2d_plan_in_its_plane() {
         &[Obstacle::new(vec![0.08, 0.0, 0.003], "marker")],
         &rw3,
         &MpcParams::default(),
+        &lfd_core::error::never,
     )
     .unwrap();
-    let p2 = plan(&nom2, &[marker(0.08, 0.003)], &rw2, &MpcParams::default()).unwrap();
+    let p2 = plan(
+        &nom2,
+        &[marker(0.08, 0.003)],
+        &rw2,
+        &MpcParams::default(),
+        &lfd_core::error::never,
+    )
+    .unwrap();
     assert_eq!(p3.offsets.ncols(), 2);
     for t in 0..t_len {
         assert!(p3.offsets[(t, 0)].abs() < 1e-12);
@@ -401,7 +432,14 @@ fn three_d_plan_around_a_helix_avoids_an_obstacle() {
     )
     .unwrap();
     let obs = [Obstacle::new(o.clone(), "cup")];
-    let p = plan(&nom, &obs, &rw, &MpcParams::default()).unwrap();
+    let p = plan(
+        &nom,
+        &obs,
+        &rw,
+        &MpcParams::default(),
+        &lfd_core::error::never,
+    )
+    .unwrap();
     assert!(p.converged.iter().all(|&c| c));
     let before = min_distance(&nom, &o);
     let after = min_distance(&p.path, &o);
@@ -432,12 +470,13 @@ fn newton_and_argmin_lbfgs_give_the_same_plan() {
             .with_d_bounds(Some((vec![-0.005], vec![0.005])))
             .unwrap(),
     ] {
-        let a = plan(&nom, &obs, &rw, &params).unwrap();
+        let a = plan(&nom, &obs, &rw, &params, &lfd_core::error::never).unwrap();
         let b = plan(
             &nom,
             &obs,
             &rw,
             &params.clone().with_solver(StepSolver::Lbfgs),
+            &lfd_core::error::never,
         )
         .unwrap();
         assert!(b.converged.iter().all(|&c| c));
@@ -457,7 +496,14 @@ fn user_dynamics_are_followed() {
         .unwrap()
         .with_u_max(Some(0.02))
         .unwrap();
-    let p = plan(&nom, &obs, &reward_scaled(1.0), &params).unwrap();
+    let p = plan(
+        &nom,
+        &obs,
+        &reward_scaled(1.0),
+        &params,
+        &lfd_core::error::never,
+    )
+    .unwrap();
     for t in 0..79 {
         let expected = 0.3 * p.offsets[(t, 0)] + 0.6 * p.commands[(t, 0)];
         assert!((p.offsets[(t + 1, 0)] - expected).abs() < 1e-15);
@@ -479,18 +525,42 @@ fn batch_plans_are_the_serial_plans_in_order() {
         .collect();
     let rw = reward_scaled(1.0);
     let params = MpcParams::default();
-    let one = plan_batch(std::slice::from_ref(&nom), &envs, &rw, &params, Some(1)).unwrap();
-    let two = plan_batch(std::slice::from_ref(&nom), &envs, &rw, &params, Some(2)).unwrap();
+    let one = plan_batch(
+        std::slice::from_ref(&nom),
+        &envs,
+        &rw,
+        &params,
+        Some(1),
+        &lfd_core::error::never,
+    )
+    .unwrap();
+    let two = plan_batch(
+        std::slice::from_ref(&nom),
+        &envs,
+        &rw,
+        &params,
+        Some(2),
+        &lfd_core::error::never,
+    )
+    .unwrap();
     for (i, env) in envs.iter().enumerate() {
-        let serial = plan(&nom, env, &rw, &params).unwrap();
+        let serial = plan(&nom, env, &rw, &params, &lfd_core::error::never).unwrap();
         assert_eq!(one[i], serial);
         assert_eq!(two[i], serial);
     }
-    let e = plan_batch(&[nom.clone(), nom.clone()], &envs, &rw, &params, None).unwrap_err();
+    let e = plan_batch(
+        &[nom.clone(), nom.clone()],
+        &envs,
+        &rw,
+        &params,
+        None,
+        &lfd_core::error::never,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("nominal"));
     let mut bad = envs.clone();
     bad[3] = vec![Obstacle::new(vec![0.1, 0.0], "cup")];
-    let e = plan_batch(&[nom], &bad, &rw, &params, Some(2)).unwrap_err();
+    let e = plan_batch(&[nom], &bad, &rw, &params, Some(2), &lfd_core::error::never).unwrap_err();
     assert!(e.to_string().contains("environments[3]"), "{e}");
 }
 
@@ -500,23 +570,39 @@ fn bad_input_is_rejected_with_the_argument_named() {
     let rw = reward_scaled(1.0);
     let p = MpcParams::default();
     let name = |e: LfdError| e.to_string();
-    assert!(
-        name(plan(&nom, &[Obstacle::new(vec![0.1, 0.0], "cup")], &rw, &p).unwrap_err())
-            .contains("`obstacles`")
-    );
+    assert!(name(
+        plan(
+            &nom,
+            &[Obstacle::new(vec![0.1, 0.0], "cup")],
+            &rw,
+            &p,
+            &lfd_core::error::never
+        )
+        .unwrap_err()
+    )
+    .contains("`obstacles`"));
     assert!(name(
         plan(
             &nom,
             &[Obstacle::new(vec![0.1, 0.0, 0.0], "marker")],
             &rw,
-            &p
+            &p,
+            &lfd_core::error::never
         )
         .unwrap_err()
     )
     .contains("obstacles[0]"));
-    assert!(
-        name(plan(&nom, &[marker(f64::NAN, 0.0)], &rw, &p).unwrap_err()).contains("`obstacles`")
-    );
+    assert!(name(
+        plan(
+            &nom,
+            &[marker(f64::NAN, 0.0)],
+            &rw,
+            &p,
+            &lfd_core::error::never
+        )
+        .unwrap_err()
+    )
+    .contains("`obstacles`"));
     assert!(name(MpcParams::default().with_horizon(0).unwrap_err()).contains("`horizon`"));
     assert!(name(MpcParams::default().with_lag(1.0).unwrap_err()).contains("`lag`"));
     assert!(name(MpcParams::default().with_lag(-0.1).unwrap_err()).contains("`lag`"));
@@ -564,13 +650,16 @@ fn bad_input_is_rejected_with_the_argument_named() {
             &DMatrix::identity(2, 2),
         )
         .unwrap();
-    assert!(name(plan(&nom, &[], &rw, &p2).unwrap_err()).contains("`A`"));
+    assert!(name(plan(&nom, &[], &rw, &p2, &lfd_core::error::never).unwrap_err()).contains("`A`"));
     let p1 = MpcParams::default()
         .with_linear(&one(0.5), &one(0.5))
         .unwrap()
         .with_d_bounds(Some((vec![-0.01], vec![0.01])))
         .unwrap();
-    assert!(name(plan(&nom, &[], &rw, &p1).unwrap_err()).contains("`d_bounds`"));
+    assert!(
+        name(plan(&nom, &[], &rw, &p1, &lfd_core::error::never).unwrap_err())
+            .contains("`d_bounds`")
+    );
     assert!(name(
         MpcParams::default()
             .with_d_bounds(Some((vec![0.01], vec![0.02])))
@@ -582,13 +671,19 @@ fn bad_input_is_rejected_with_the_argument_named() {
     for k in 0..2 {
         rep[(1, k)] = rep[(0, k)];
     }
-    assert!(name(plan(&rep, &[], &rw, &p).unwrap_err()).contains("`nominal`"));
+    assert!(
+        name(plan(&rep, &[], &rw, &p, &lfd_core::error::never).unwrap_err()).contains("`nominal`")
+    );
     // dimension mismatch of nominal and reward
     let nom3 = DMatrix::zeros(20, 3);
-    assert!(name(plan(&nom3, &[], &rw, &p).unwrap_err()).contains("`nominal`"));
+    assert!(
+        name(plan(&nom3, &[], &rw, &p, &lfd_core::error::never).unwrap_err()).contains("`nominal`")
+    );
     let mut nan = straight(20, 0.2);
     nan[(3, 1)] = f64::INFINITY;
-    assert!(name(plan(&nan, &[], &rw, &p).unwrap_err()).contains("`nominal`"));
+    assert!(
+        name(plan(&nan, &[], &rw, &p, &lfd_core::error::never).unwrap_err()).contains("`nominal`")
+    );
 }
 
 /// Largest error of dx/dtheta (implicit differentiation) against central differences of the
@@ -613,7 +708,9 @@ fn path_derivative_error(
             let mut th = theta.clone();
             th[k] += delta;
             let r = Reward::from_theta(&th, &classes, dim).unwrap();
-            plan(nom, obs, &r, params).unwrap().path
+            plan(nom, obs, &r, params, &lfd_core::error::never)
+                .unwrap()
+                .path
         };
         let fd = (path_at(h) - path_at(-h)) / (2.0 * h);
         let col_scale = fd.amax();
@@ -689,12 +786,33 @@ fn obstacle_on_the_path_picks_a_side_deterministically() {
     let nom = straight(300, 0.4);
     let rw = reward_scaled(1.0);
     let params = MpcParams::default();
-    let on = plan(&nom, &[marker(0.2, 0.0)], &rw, &params).unwrap();
+    let on = plan(
+        &nom,
+        &[marker(0.2, 0.0)],
+        &rw,
+        &params,
+        &lfd_core::error::never,
+    )
+    .unwrap();
     assert!(on.offsets.max() > 0.015 && on.offsets.min() > -1e-12);
     assert!(on.converged.iter().all(|&c| c));
     for eps in [1e-6, 1e-4] {
-        let up = plan(&nom, &[marker(0.2, eps)], &rw, &params).unwrap();
-        let down = plan(&nom, &[marker(0.2, -eps)], &rw, &params).unwrap();
+        let up = plan(
+            &nom,
+            &[marker(0.2, eps)],
+            &rw,
+            &params,
+            &lfd_core::error::never,
+        )
+        .unwrap();
+        let down = plan(
+            &nom,
+            &[marker(0.2, -eps)],
+            &rw,
+            &params,
+            &lfd_core::error::never,
+        )
+        .unwrap();
         assert!(
             up.offsets.max() < 1e-12 && up.offsets.min() < -0.015,
             "eps {eps}"
@@ -706,7 +824,14 @@ fn obstacle_on_the_path_picks_a_side_deterministically() {
             vec![("marker".into(), vec![475.8, 8576.3])],
         )
         .unwrap();
-        let up2 = plan(&nom, &[marker(0.2, eps)], &rw2, &params).unwrap();
+        let up2 = plan(
+            &nom,
+            &[marker(0.2, eps)],
+            &rw2,
+            &params,
+            &lfd_core::error::never,
+        )
+        .unwrap();
         assert!((&up2.offsets - &up.offsets).amax() < 1e-6);
     }
 }
@@ -737,6 +862,7 @@ fn a_tiny_tolerance_near_the_end_of_the_path_plans_without_panicking() {
             &[marker(o[0], o[1])],
             &reward_scaled(1.0),
             &params.clone().with_solver(solver),
+            &lfd_core::error::never,
         )
         .unwrap();
         assert_eq!(p.path.nrows(), t_len);
@@ -761,7 +887,7 @@ fn a_tiny_tolerance_near_the_end_of_the_path_plans_without_panicking() {
             vec![nom3[(t_obs, 0)], nom3[(t_obs, 1)] + 0.003, nom3[(t_obs, 2)]],
             "marker",
         );
-        let p = plan(&nom3, &[o3], &rw3, &params).unwrap();
+        let p = plan(&nom3, &[o3], &rw3, &params, &lfd_core::error::never).unwrap();
         assert!(p.path.iter().all(|v| v.is_finite()));
     }
 }
@@ -872,7 +998,7 @@ fn plans_end_at_the_goal_around_obstacles_near_it() {
         let goal: Vec<f64> = (0..p).map(|k| nom[(t_len - 1, k)]).collect();
         assert_eq!(term_at(&rw, &goal, &obs) > 0.5, inside, "{name}");
         let pl = Planner::new(&nom, std::slice::from_ref(&obs), &rw, &params).unwrap();
-        let plan = pl.run().unwrap();
+        let plan = pl.run(&lfd_core::error::never).unwrap();
         assert!(plan.converged.iter().all(|&c| c), "{name}");
         let x: Vec<f64> = (0..p).map(|k| plan.path[(t_len - 1, k)]).collect();
         let miss = (0..p).map(|k| (x[k] - goal[k]).powi(2)).sum::<f64>().sqrt();

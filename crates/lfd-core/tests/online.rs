@@ -93,7 +93,7 @@ fn static_obstacles_give_the_plan() {
     for (nom, obs, params) in cases {
         let p = nom.ncols();
         let rw = marker(p);
-        let reference = plan(&nom, &obs, &rw, &params).unwrap();
+        let reference = plan(&nom, &obs, &rw, &params, &lfd_core::error::never).unwrap();
         let pos = flat(&obs);
         let classes: Vec<usize> = obs
             .iter()
@@ -188,6 +188,7 @@ fn replanning_keeps_clearance_around_a_moving_marker() {
         &[Obstacle::new(crossing.to_vec(), "marker")],
         &rw,
         &params,
+        &lfd_core::error::never,
     )
     .unwrap();
     let learnt = (0..t_len)
@@ -196,7 +197,14 @@ fn replanning_keeps_clearance_around_a_moving_marker() {
     assert!(learnt > 0.005, "learnt clearance {learnt}");
 
     // plan once around the marker at t = 0
-    let once = plan(&nom, &[Obstacle::new(o0.to_vec(), "marker")], &rw, &params).unwrap();
+    let once = plan(
+        &nom,
+        &[Obstacle::new(o0.to_vec(), "marker")],
+        &rw,
+        &params,
+        &lfd_core::error::never,
+    )
+    .unwrap();
     let once_clear = (0..t_len)
         .map(|t| dist(&[once.path[(t, 0)], once.path[(t, 1)]], &at(t as f64 * dt)))
         .fold(f64::INFINITY, f64::min);
@@ -479,7 +487,14 @@ fn the_last_ticks_end_at_the_goal() {
         let miss = (0..p).map(|k| (x[k] - goal[k]).powi(2)).sum::<f64>().sqrt();
         assert!(miss < 1e-4 * extent, "{p}-D standing: miss {miss}");
         // and it is plan's end
-        let want = plan(&nom, &[Obstacle::new(o.clone(), "marker")], &rw, &params).unwrap();
+        let want = plan(
+            &nom,
+            &[Obstacle::new(o.clone(), "marker")],
+            &rw,
+            &params,
+            &lfd_core::error::never,
+        )
+        .unwrap();
         for k in 0..p {
             assert!((x[k] - want.path[(t_len - 1, k)]).abs() <= 1e-12);
         }

@@ -407,7 +407,7 @@ fn long_calls_stop_at_the_cancel_hook() {
         .with_tol(0.0)
         .unwrap();
     let c = CancelAt::new(5);
-    let r = p.fit_with_cancel(&x, None, &c.hook());
+    let r = p.fit(&x, None, &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
     // Polled before each iteration and inside the E-step: it stops at the first poll after the
     // hook turned true (the E-step's chunk poll is confirmed by the one after it).
@@ -415,8 +415,8 @@ fn long_calls_stop_at_the_cancel_hook() {
     assert!((5..=6).contains(&polls), "{polls}");
     // Without cancelling, the same fit with the hook equals the plain one.
     let p = GmmParams::new(3).unwrap().with_max_iter(20);
-    let a = p.fit(&x, None).unwrap();
-    let b = p.fit_with_cancel(&x, None, &never).unwrap();
+    let a = p.fit(&x, None, &lfd_core::error::never).unwrap();
+    let b = p.fit(&x, None, &never).unwrap();
     assert_eq!(a.mixture, b.mixture);
 
     // Sampling: polled every SAMPLE_BLOCK samples; the hook does not change the draw.
@@ -458,14 +458,14 @@ fn long_calls_stop_at_the_cancel_hook() {
     // k-means++ seeding (seconds on millions of points): polled before every candidate's pass.
     let c = CancelAt::new(3);
     let mut rng = lfd_core::numeric::SplitMix64::new(0);
-    let r = lfd_core::kmeans::kmeans_plusplus_with_cancel(&x, None, 3, &mut rng, &c.hook());
+    let r = lfd_core::kmeans::kmeans_plusplus(&x, None, 3, &mut rng, &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
     assert_eq!(c.polls.load(Ordering::Relaxed), 3);
     let mut r1 = lfd_core::numeric::SplitMix64::new(0);
     let mut r2 = lfd_core::numeric::SplitMix64::new(0);
     assert_eq!(
-        lfd_core::kmeans::kmeans_plusplus(&x, None, 3, &mut r1).unwrap(),
-        lfd_core::kmeans::kmeans_plusplus_with_cancel(&x, None, 3, &mut r2, &never).unwrap()
+        lfd_core::kmeans::kmeans_plusplus(&x, None, 3, &mut r1, &lfd_core::error::never).unwrap(),
+        lfd_core::kmeans::kmeans_plusplus(&x, None, 3, &mut r2, &never).unwrap()
     );
 
     // Nominal path: through the EM.
@@ -478,7 +478,7 @@ fn long_calls_stop_at_the_cancel_hook() {
             .unwrap(),
     );
     let c = CancelAt::new(4);
-    let r = nominal::nominal_path_with_cancel(&pts, &[], &np, &c.hook());
+    let r = nominal::nominal_path(&pts, &[], &np, &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
 
     // MPC: polled once per step, also by every plan of a batch.
@@ -490,18 +490,18 @@ fn long_calls_stop_at_the_cancel_hook() {
     .unwrap();
     let env = vec![Obstacle::new(vec![0.1, 0.012], "marker")];
     let c = CancelAt::new(7);
-    let r = mpc::plan_with_cancel(&nom, &env, &reward, &MpcParams::default(), &c.hook());
+    let r = mpc::plan(&nom, &env, &reward, &MpcParams::default(), &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
     assert_eq!(c.polls.load(Ordering::Relaxed), 7);
     // Inside a step too (before every Newton iteration): a 2-sample nominal has one step, whose
     // poll is the first; the second is in its solver.
     let two = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.1, 0.0]);
     let c = CancelAt::new(2);
-    let r = mpc::plan_with_cancel(&two, &env, &reward, &MpcParams::default(), &c.hook());
+    let r = mpc::plan(&two, &env, &reward, &MpcParams::default(), &c.hook());
     assert_eq!(r.err(), Some(LfdError::Interrupted));
     let envs = vec![env.clone(); 4];
     let c = CancelAt::new(10);
-    let r = mpc::plan_batch_with_cancel(
+    let r = mpc::plan_batch(
         std::slice::from_ref(&nom),
         &envs,
         &reward,
@@ -510,8 +510,15 @@ fn long_calls_stop_at_the_cancel_hook() {
         &c.hook(),
     );
     assert_eq!(r.err(), Some(LfdError::Interrupted));
-    let a = mpc::plan(&nom, &env, &reward, &MpcParams::default()).unwrap();
-    let b = mpc::plan_with_cancel(&nom, &env, &reward, &MpcParams::default(), &never).unwrap();
+    let a = mpc::plan(
+        &nom,
+        &env,
+        &reward,
+        &MpcParams::default(),
+        &lfd_core::error::never,
+    )
+    .unwrap();
+    let b = mpc::plan(&nom, &env, &reward, &MpcParams::default(), &never).unwrap();
     assert_eq!(a, b);
 }
 
@@ -532,31 +539,37 @@ fn passes_over_all_points_poll_every_block_of_rows() {
         .unwrap();
     let np = NominalParams::new(2).unwrap().with_gmm(gmm.clone());
     let c = CancelAt::new(usize::MAX);
-    let r = nominal::nominal_path_with_cancel(std::slice::from_ref(&demo), &[], &np, &c.hook());
+    let r = nominal::nominal_path(std::slice::from_ref(&demo), &[], &np, &c.hook());
     let polls = c.polls.load(Ordering::Relaxed);
     assert!(polls >= 10 * (n / block), "{polls}");
     // the hook does not change the result
     assert_eq!(
         r.unwrap(),
-        nominal::nominal_path(std::slice::from_ref(&demo), &[], &np).unwrap()
+        nominal::nominal_path(
+            std::slice::from_ref(&demo),
+            &[],
+            &np,
+            &lfd_core::error::never
+        )
+        .unwrap()
     );
     // and every poll stops the call, in stacking (poll 2) as in k-means (poll 20)
     for at in [1, 2, 8, 20] {
         let c = CancelAt::new(at);
-        let r = nominal::nominal_path_with_cancel(std::slice::from_ref(&demo), &[], &np, &c.hook());
+        let r = nominal::nominal_path(std::slice::from_ref(&demo), &[], &np, &c.hook());
         assert_eq!(r.err(), Some(LfdError::Interrupted));
         assert_eq!(c.polls.load(Ordering::Relaxed), at);
     }
     // a fit on the points directly: the same passes
     let x = DMatrix::from_fn(n, 3, |i, j| ((i * 7 + j * 13) % 101) as f64 / 101.0);
     let c = CancelAt::new(usize::MAX);
-    gmm.fit_with_cancel(&x, None, &c.hook()).unwrap();
+    gmm.fit(&x, None, &c.hook()).unwrap();
     let polls = c.polls.load(Ordering::Relaxed);
     assert!(polls >= 8 * (n / block), "{polls}");
     // weights of 0 leave points out: the copy of the others polls too
     let w: Vec<f64> = (0..n).map(|i| (i % 2) as f64).collect();
     let c = CancelAt::new(usize::MAX);
-    gmm.fit_with_cancel(&x, Some(&w), &c.hook()).unwrap();
+    gmm.fit(&x, Some(&w), &c.hook()).unwrap();
     assert!(c.polls.load(Ordering::Relaxed) >= polls / 2 + 3 * (n / block) / 2);
 }
 

@@ -160,6 +160,7 @@ fn a_refinement_round_is_the_documented_mean_and_refit() {
         &m0.reward,
         base.mpc(),
         None,
+        &lfd_core::error::never,
     )
     .unwrap();
     let step = |a: &nalgebra::DMatrix<f64>| {

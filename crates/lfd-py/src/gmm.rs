@@ -414,7 +414,7 @@ inner_getters!(PyGmmParams |p, py| {
         let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
         let work = guard(|| Ok(self.inner.fit_work(x.nrows(), x.ncols())))?;
         let inner = run_sized(py, work, |cancel| {
-            self.inner.fit_with_cancel(&x, w.as_deref(), cancel)
+            self.inner.fit(&x, w.as_deref(), cancel)
         })?;
         Ok(PyGmmFit { inner })
     }
@@ -472,7 +472,7 @@ fn kmeans(
     let x = matrix(&x);
     let w: Option<Vec<f64>> = sample_weight.map(|w| w.as_array().iter().cloned().collect());
     let inner = run_interruptible(py, |cancel| {
-        core_kmeans::kmeans_with_cancel(&x, w.as_deref(), &p, cancel)
+        core_kmeans::kmeans(&x, w.as_deref(), &p, cancel)
     })?;
     Ok(PyKMeans { inner })
 }
@@ -592,7 +592,7 @@ fn nominal_path(
                 (None, None) => unreachable!("a demo is either contiguous or copied"),
             });
         }
-        nominal::nominal_path_with_cancel(&d, &o, &params.inner, cancel)
+        nominal::nominal_path(&d, &o, &params.inner, cancel)
     })?;
     Ok(PyNominalPath { inner })
 }
@@ -606,7 +606,7 @@ fn resample<'py>(
     t: usize,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let x = matrix(&points);
-    let out = run_interruptible(py, |cancel| nominal::resample_with_cancel(&x, t, cancel))?;
+    let out = run_interruptible(py, |cancel| nominal::resample(&x, t, cancel))?;
     Ok(crate::convert::to_array2(py, &out))
 }
 
@@ -640,7 +640,7 @@ fn select_n_components(
 ) -> PyResult<PySelection> {
     let (d, o) = demos_from(&demos, &obstacles);
     let inner = run_interruptible(py, |cancel| {
-        select::select_n_components_with_cancel(&d, &o, &params.inner, &candidates, cancel)
+        select::select_n_components(&d, &o, &params.inner, &candidates, cancel)
     })?;
     Ok(PySelection { inner })
 }

@@ -369,9 +369,7 @@ fn plan(
     let nom = matrix(&nominal);
     let (rw, p) = (&reward.inner, &mpc.inner);
     let work = guard(|| Ok(mpc::plan_work(nom.nrows(), obs.len(), p)))?;
-    let inner = run_sized(py, work, |cancel| {
-        mpc::plan_with_cancel(&nom, &obs, rw, p, cancel)
-    })?;
+    let inner = run_sized(py, work, |cancel| mpc::plan(&nom, &obs, rw, p, cancel))?;
     Ok(PyPlan { inner })
 }
 
@@ -394,7 +392,7 @@ fn plan_batch<'py>(
         .collect::<PyResult<Vec<_>>>()?;
     let (rw, p) = (&reward.inner, &mpc.inner);
     let result = run_interruptible(py, |cancel| {
-        mpc::plan_batch_with_cancel(&noms, &envs, rw, p, n_threads, cancel)
+        mpc::plan_batch(&noms, &envs, rw, p, n_threads, cancel)
     })?;
     Ok(result.into_iter().map(|inner| PyPlan { inner }).collect())
 }

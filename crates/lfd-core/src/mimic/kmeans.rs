@@ -152,20 +152,10 @@ fn check_inputs(
 
 /// k-means++ seeding: indices of the `k` chosen points (in the order chosen).
 ///
-/// Fails with [`LfdError::InvalidParameter`] (naming `n_clusters`) when the points of positive
-/// weight have fewer than `k` distinct positions.
+/// `cancel` is polled before every candidate's pass over the points (`k (2 + ln k)` passes in
+/// all: seconds for millions of points). Fails with [`LfdError::InvalidParameter`] (naming
+/// `n_clusters`) when the points of positive weight have fewer than `k` distinct positions.
 pub fn kmeans_plusplus(
-    x: &DMatrix<f64>,
-    weights: Option<&[f64]>,
-    k: usize,
-    rng: &mut SplitMix64,
-) -> Result<Vec<usize>> {
-    kmeans_plusplus_with_cancel(x, weights, k, rng, &crate::error::never)
-}
-
-/// [`kmeans_plusplus`] with a cancellation hook, polled before every candidate's pass over the
-/// points (`k (2 + ln k)` passes in all: seconds for millions of points).
-pub fn kmeans_plusplus_with_cancel(
     x: &DMatrix<f64>,
     weights: Option<&[f64]>,
     k: usize,
@@ -280,15 +270,10 @@ fn assign(
 /// Weighted k-means (k-means++ seeding, then Lloyd iterations), see the module docs.
 ///
 /// `x` is `(n, d)`, one point per row; `weights` (length `n`, finite, `>= 0`, not all 0) default
-/// to 1. Fails on non-finite input, bad shapes, or fewer distinct positive-weight points than
-/// clusters.
-pub fn kmeans(x: &DMatrix<f64>, weights: Option<&[f64]>, params: &KMeansParams) -> Result<KMeans> {
-    kmeans_with_cancel(x, weights, params, &crate::error::never)
-}
-
-/// [`kmeans`] with a cancellation hook, polled in the seeding (see
-/// [`kmeans_plusplus_with_cancel`]) and before every Lloyd iteration.
-pub fn kmeans_with_cancel(
+/// to 1; `cancel` is polled in the seeding (see [`kmeans_plusplus`]) and before every Lloyd
+/// iteration. Fails on non-finite input, bad shapes, or fewer distinct positive-weight points
+/// than clusters.
+pub fn kmeans(
     x: &DMatrix<f64>,
     weights: Option<&[f64]>,
     params: &KMeansParams,
@@ -299,7 +284,7 @@ pub fn kmeans_with_cancel(
     let (n, d) = x.shape();
 
     let mut rng = SplitMix64::new(params.seed);
-    let seeds = kmeans_plusplus_with_cancel(x, Some(&w), k, &mut rng, cancel)?;
+    let seeds = kmeans_plusplus(x, Some(&w), k, &mut rng, cancel)?;
 
     let mut centers = DMatrix::from_fn(k, d, |c, j| x[(seeds[c], j)]);
 
@@ -408,7 +393,13 @@ mod tests {
     fn finds_separated_blobs() {
         let centres = [[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]];
         let x = blobs(1, 50, &centres, 0.5);
-        let km = kmeans(&x, None, &KMeansParams::new(3).unwrap()).unwrap();
+        let km = kmeans(
+            &x,
+            None,
+            &KMeansParams::new(3).unwrap(),
+            &crate::error::never,
+        )
+        .unwrap();
         assert!(km.converged);
         // every blob is one cluster
         for c in 0..3 {
@@ -445,7 +436,13 @@ mod tests {
         let mut w = vec![1.0; 81];
         w[80] = 0.0;
         for seed in 0..20 {
-            let km = kmeans(&x, Some(&w), &KMeansParams::new(2).unwrap().with_seed(seed)).unwrap();
+            let km = kmeans(
+                &x,
+                Some(&w),
+                &KMeansParams::new(2).unwrap().with_seed(seed),
+                &crate::error::never,
+            )
+            .unwrap();
             assert!(km.centers.iter().all(|v| v.abs() < 20.0));
         }
     }
@@ -459,24 +456,50 @@ mod tests {
             1.0,
         );
         let p = KMeansParams::new(4).unwrap().with_seed(42);
-        assert_eq!(kmeans(&x, None, &p).unwrap(), kmeans(&x, None, &p).unwrap());
+        assert_eq!(
+            kmeans(&x, None, &p, &crate::error::never).unwrap(),
+            kmeans(&x, None, &p, &crate::error::never).unwrap()
+        );
     }
 
     #[test]
     fn degenerate_and_bad_inputs() {
         let x = DMatrix::from_element(10, 2, 1.0);
-        let e = kmeans(&x, None, &KMeansParams::new(2).unwrap()).unwrap_err();
+        let e = kmeans(
+            &x,
+            None,
+            &KMeansParams::new(2).unwrap(),
+            &crate::error::never,
+        )
+        .unwrap_err();
         assert!(matches!(e, LfdError::InvalidParameter { ref name, .. } if name == "n_clusters"));
         let mut x = blobs(4, 5, &[[0.0, 0.0]], 1.0);
-        let e = kmeans(&x, None, &KMeansParams::new(6).unwrap()).unwrap_err();
+        let e = kmeans(
+            &x,
+            None,
+            &KMeansParams::new(6).unwrap(),
+            &crate::error::never,
+        )
+        .unwrap_err();
         assert!(matches!(e, LfdError::InvalidParameter { ref name, .. } if name == "n_clusters"));
-        let e = kmeans(&x, Some(&[0.0; 5]), &KMeansParams::new(1).unwrap()).unwrap_err();
+        let e = kmeans(
+            &x,
+            Some(&[0.0; 5]),
+            &KMeansParams::new(1).unwrap(),
+            &crate::error::never,
+        )
+        .unwrap_err();
         assert!(
             matches!(e, LfdError::InvalidParameter { ref name, .. } if name == "sample_weight")
         );
         x[(0, 0)] = f64::NAN;
         assert!(matches!(
-            kmeans(&x, None, &KMeansParams::new(1).unwrap()),
+            kmeans(
+                &x,
+                None,
+                &KMeansParams::new(1).unwrap(),
+                &crate::error::never
+            ),
             Err(LfdError::NonFinite { .. })
         ));
         assert!(KMeansParams::new(0).is_err());

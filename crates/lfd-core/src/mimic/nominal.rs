@@ -18,12 +18,8 @@ use crate::{LfdError, Result};
 /// Resamples a path of `T_d >= 2` samples (rows of `points`, equally spaced in time) to `t >= 2`
 /// samples by linear interpolation in normalised time: sample `j` sits at `s = j (T_d - 1)/(t - 1)`
 /// of the original index axis. The index arithmetic is exact, so `t = T_d` returns the input.
-pub fn resample(points: &DMatrix<f64>, t: usize) -> Result<DMatrix<f64>> {
-    resample_with_cancel(points, t, &crate::error::never)
-}
-
-/// [`resample`] polling `cancel` every [`crate::error::POLL_ROWS`] output samples.
-pub fn resample_with_cancel(
+/// `cancel` is polled every [`crate::error::POLL_ROWS`] output samples.
+pub fn resample(
     points: &DMatrix<f64>,
     t: usize,
     cancel: crate::error::Cancel<'_>,
@@ -190,19 +186,10 @@ pub struct NominalPath {
 /// The nominal path of a set of demonstrations (see the module docs).
 ///
 /// `demos`: `D >= 1` paths, each `T_d x p` (`T_d >= 2`, the same `p` for all). `obstacles`:
-/// either empty (no obstacles) or one list per demo of obstacle positions (length `p`).
+/// either empty (no obstacles) or one list per demo of obstacle positions (length `p`). `cancel`
+/// is polled between EM iterations. The stacked `(t, x)` points (`D T (1 + p)` values) are
+/// reserved up front: a `n_samples` that cannot be allocated fails with [`LfdError::Memory`].
 pub fn nominal_path(
-    demos: &[DMatrix<f64>],
-    obstacles: &[Vec<DVector<f64>>],
-    params: &NominalParams,
-) -> Result<NominalPath> {
-    nominal_path_with_cancel(demos, obstacles, params, &crate::error::never)
-}
-
-/// [`nominal_path`] with a cancellation hook (polled between EM iterations). The stacked
-/// `(t, x)` points (`D T (1 + p)` values) are reserved up front: a `n_samples` that cannot be
-/// allocated fails with [`LfdError::Memory`].
-pub fn nominal_path_with_cancel(
     demos: &[DMatrix<f64>],
     obstacles: &[Vec<DVector<f64>>],
     params: &NominalParams,
@@ -315,7 +302,7 @@ pub(crate) fn stack(
     let times = DVector::from_fn(t, |j, _| j as f64 / (t - 1) as f64);
     let r2 = params.exclude_radius * params.exclude_radius;
     for (di, demo) in demos.iter().enumerate() {
-        let rs = resample_with_cancel(demo, t, cancel)?;
+        let rs = resample(demo, t, cancel)?;
         for j in 0..t {
             if j % crate::error::POLL_ROWS == 0 {
                 crate::error::poll(cancel)?;
@@ -365,7 +352,7 @@ pub(crate) fn fit_stacked(
     cancel: crate::error::Cancel<'_>,
 ) -> Result<gmm::GmmFit> {
     let weighted = st.w.iter().any(|&v| v < 1.0);
-    gmm::fit_with_cancel(
+    gmm::fit(
         &st.x,
         if weighted { Some(&st.w) } else { None },
         gmm_params,
@@ -395,8 +382,8 @@ mod tests {
     #[test]
     fn resample_is_exact_on_equal_length_and_linear_otherwise() {
         let pts = DMatrix::from_fn(11, 2, |i, j| (i * i) as f64 + j as f64);
-        assert_eq!(resample(&pts, 11).unwrap(), pts);
-        let r = resample(&pts, 21).unwrap();
+        assert_eq!(resample(&pts, 11, &crate::error::never).unwrap(), pts);
+        let r = resample(&pts, 21, &crate::error::never).unwrap();
         for j in 0..21 {
             let s = j as f64 / 2.0;
             let (i0, f) = (s.floor() as usize, s - s.floor());
@@ -424,7 +411,13 @@ mod tests {
                 })
             })
             .collect();
-        let np = nominal_path(&demos, &[], &NominalParams::new(3).unwrap()).unwrap();
+        let np = nominal_path(
+            &demos,
+            &[],
+            &NominalParams::new(3).unwrap(),
+            &crate::error::never,
+        )
+        .unwrap();
         assert_eq!(np.mean.nrows(), 50);
         for j in 0..50 {
             let s = j as f64 / 49.0;
@@ -444,6 +437,7 @@ mod tests {
                 .unwrap()
                 .with_exclude_radius(0.1)
                 .unwrap(),
+            &crate::error::never,
         )
         .unwrap();
         assert!(np2.n_excluded > 0 && np2.n_excluded < 50);
@@ -454,6 +448,7 @@ mod tests {
                 .unwrap()
                 .with_exclude_radius(100.0)
                 .unwrap(),
+            &crate::error::never,
         );
         assert!(all.is_ok(), "only demo 0 has the obstacle");
         let obs_all = vec![vec![DVector::from_vec(vec![1.0, 0.5])]; 3];
@@ -464,6 +459,7 @@ mod tests {
                 .unwrap()
                 .with_exclude_radius(100.0)
                 .unwrap(),
+            &crate::error::never,
         );
         assert!(
             matches!(e, Err(LfdError::InvalidParameter { ref name, .. }) if name == "exclude_radius")
@@ -478,6 +474,7 @@ mod tests {
                 .with_exclude_radius(r)
                 .unwrap()
                 .with_soft_exclusion(true),
+            &crate::error::never,
         )
         .unwrap();
         assert_eq!(soft.n_excluded, 0);
@@ -485,7 +482,7 @@ mod tests {
         let mut x = DMatrix::zeros(3 * t, 3);
         let mut w = vec![1.0; 3 * t];
         for (di, demo) in demos.iter().enumerate() {
-            let d = resample(demo, t).unwrap();
+            let d = resample(demo, t, &crate::error::never).unwrap();
             for j in 0..t {
                 x[(di * t + j, 0)] = j as f64 / (t - 1) as f64;
                 x[(di * t + j, 1)] = d[(j, 0)];
@@ -497,7 +494,13 @@ mod tests {
             }
         }
         assert!(w.iter().any(|&v| v < 0.5));
-        let direct = gmm::fit(&x, Some(&w), NominalParams::new(3).unwrap().gmm()).unwrap();
+        let direct = gmm::fit(
+            &x,
+            Some(&w),
+            NominalParams::new(3).unwrap().gmm(),
+            &crate::error::never,
+        )
+        .unwrap();
         let tq = DMatrix::from_fn(t, 1, |j, _| j as f64 / (t - 1) as f64);
         let want = regress(&direct.mixture, &[0], &tq).unwrap().mean_matrix();
         assert!((&soft.mean - &want).abs().max() < 1e-12);

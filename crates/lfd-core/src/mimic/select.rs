@@ -35,18 +35,8 @@ pub struct Selection {
 
 /// Chooses the number of components of the nominal path's mixture by BIC (see the module docs).
 /// `demos`, `obstacles` and `params` as for [`super::nominal::nominal_path`]; `params`'s own
-/// number of components is replaced by each candidate.
+/// number of components is replaced by each candidate. `cancel` is polled between EM iterations.
 pub fn select_n_components(
-    demos: &[DMatrix<f64>],
-    obstacles: &[Vec<DVector<f64>>],
-    params: &NominalParams,
-    candidates: &[usize],
-) -> Result<Selection> {
-    select_n_components_with_cancel(demos, obstacles, params, candidates, &crate::error::never)
-}
-
-/// [`select_n_components`] with a cancellation hook (polled between EM iterations).
-pub fn select_n_components_with_cancel(
     demos: &[DMatrix<f64>],
     obstacles: &[Vec<DVector<f64>>],
     params: &NominalParams,
@@ -115,7 +105,14 @@ mod tests {
     fn bic_is_the_formula_on_each_fitted_mixture() {
         let d = demos();
         let params = NominalParams::new(4).unwrap().with_seed(3);
-        let sel = select_n_components(&d, &[], &params, &[0, 1, 3, 6, 10_000]).unwrap();
+        let sel = select_n_components(
+            &d,
+            &[],
+            &params,
+            &[0, 1, 3, 6, 10_000],
+            &crate::error::never,
+        )
+        .unwrap();
         assert_eq!(sel.candidates, vec![1, 3, 6]);
         let st = stack(&d, &[], &params, &crate::error::never).unwrap();
         for (&k, &b) in sel.candidates.iter().zip(&sel.bic) {
@@ -123,6 +120,7 @@ mod tests {
                 &d,
                 &[],
                 &NominalParams::new(k).unwrap().with_seed(3),
+                &crate::error::never,
             )
             .unwrap();
             let ll = np.mixture.score_samples(&st.x).unwrap();
@@ -148,9 +146,9 @@ mod tests {
             .with_exclude_radius(0.3)
             .unwrap()
             .with_soft_exclusion(true);
-        let sel = select_n_components(&d, &obs, &params, &[2]).unwrap();
+        let sel = select_n_components(&d, &obs, &params, &[2], &crate::error::never).unwrap();
         let st = stack(&d, &obs, &params, &crate::error::never).unwrap();
-        let fit = gmm::fit(&st.x, Some(&st.w), params.gmm()).unwrap();
+        let fit = gmm::fit(&st.x, Some(&st.w), params.gmm(), &crate::error::never).unwrap();
         let ll = fit.mixture.score_samples(&st.x).unwrap();
         let s: f64 = ll.iter().zip(&st.w).map(|(l, w)| w * l).sum();
         let wsum: f64 = st.w.iter().sum();
@@ -161,7 +159,13 @@ mod tests {
 
     #[test]
     fn no_usable_candidate_is_an_error() {
-        let e = select_n_components(&demos(), &[], &NominalParams::new(2).unwrap(), &[0]);
+        let e = select_n_components(
+            &demos(),
+            &[],
+            &NominalParams::new(2).unwrap(),
+            &[0],
+            &crate::error::never,
+        );
         assert!(
             matches!(e, Err(LfdError::InvalidParameter { ref name, .. }) if name == "candidates")
         );
@@ -174,6 +178,7 @@ mod tests {
             &[],
             &NominalParams::new(2).unwrap().with_gmm(given),
             &[3],
+            &crate::error::never,
         );
         assert!(
             matches!(e, Err(LfdError::InvalidParameter { ref name, .. }) if name == "n_components")

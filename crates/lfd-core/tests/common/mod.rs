@@ -56,7 +56,7 @@ pub fn corridor(n: usize, seed: u64) -> (DMatrix<f64>, Vec<Demo>) {
         let side = if rng.next_f64() < 0.5 { -1.0 } else { 1.0 };
         let y = 0.01 * (x * 10.0).sin() + side * (0.004 + 0.012 * rng.next_f64());
         let obs = vec![Obstacle::new(vec![x, y], "marker")];
-        let p = plan(&nom, &obs, &truth, &mpc).expect("plan");
+        let p = plan(&nom, &obs, &truth, &mpc, &lfd_core::error::never).expect("plan");
         if jumps(&p.offsets, 0.003) {
             continue;
         }
@@ -111,7 +111,7 @@ pub fn sweep(n: usize, seed: u64) -> (DMatrix<f64>, Vec<Demo>) {
                 class,
             ));
         }
-        let p = plan(&nom, &obs, &truth, &mpc).expect("plan");
+        let p = plan(&nom, &obs, &truth, &mpc, &lfd_core::error::never).expect("plan");
         if jumps(&p.offsets, 0.003) {
             continue;
         }

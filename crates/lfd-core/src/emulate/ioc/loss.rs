@@ -191,7 +191,7 @@ impl<'a> Data<'a> {
     fn path(&self, d: usize, reward: &Reward, mpc: &MpcParams) -> Result<DMatrix<f64>> {
         let demo = &self.demos[d];
         Ok(Planner::new(self.nominal(d), &demo.obstacles, reward, mpc)?
-            .run()?
+            .run(&crate::error::never)?
             .path)
     }
 }

@@ -95,13 +95,8 @@ pub struct StepSolution {
 }
 
 impl Planner {
-    /// The closed-loop plan.
-    pub fn run(&self) -> Result<Plan> {
-        Ok(self.run_inner(false, None, &crate::error::never)?.0)
-    }
-
-    /// [`Planner::run`] with a cancellation hook, polled once per MPC step.
-    pub fn run_with_cancel(&self, cancel: crate::error::Cancel<'_>) -> Result<Plan> {
+    /// The closed-loop plan; `cancel` is polled once per MPC step.
+    pub fn run(&self, cancel: crate::error::Cancel<'_>) -> Result<Plan> {
         Ok(self.run_inner(false, None, cancel)?.0)
     }
 
@@ -248,49 +243,23 @@ pub fn plan_work(t_len: usize, n_obstacles: usize, params: &MpcParams) -> usize 
         / 1000
 }
 
-/// The closed-loop MPC path around `nominal` (`T x p`) in the environment `obstacles`.
+/// The closed-loop MPC path around `nominal` (`T x p`) in the environment `obstacles`;
+/// `cancel` is polled once per MPC step.
 pub fn plan(
-    nominal: &DMatrix<f64>,
-    obstacles: &[Obstacle],
-    reward: &Reward,
-    params: &MpcParams,
-) -> Result<Plan> {
-    Planner::new(nominal, obstacles, reward, params)?.run()
-}
-
-/// [`plan`] with a cancellation hook, polled once per MPC step.
-pub fn plan_with_cancel(
     nominal: &DMatrix<f64>,
     obstacles: &[Obstacle],
     reward: &Reward,
     params: &MpcParams,
     cancel: crate::error::Cancel<'_>,
 ) -> Result<Plan> {
-    Planner::new(nominal, obstacles, reward, params)?.run_with_cancel(cancel)
+    Planner::new(nominal, obstacles, reward, params)?.run(cancel)
 }
 
 /// Plans for many environments in parallel (rayon; `n_threads = None`: the global pool).
 /// `nominals` holds one path shared by all environments or one per environment. Results are in
 /// the order of `environments`; the first failing environment (in that order) gives the error.
+/// `cancel` is polled once per MPC step by every plan.
 pub fn plan_batch(
-    nominals: &[DMatrix<f64>],
-    environments: &[Vec<Obstacle>],
-    reward: &Reward,
-    params: &MpcParams,
-    n_threads: Option<usize>,
-) -> Result<Vec<Plan>> {
-    plan_batch_with_cancel(
-        nominals,
-        environments,
-        reward,
-        params,
-        n_threads,
-        &crate::error::never,
-    )
-}
-
-/// [`plan_batch`] with a cancellation hook, polled once per MPC step by every plan.
-pub fn plan_batch_with_cancel(
     nominals: &[DMatrix<f64>],
     environments: &[Vec<Obstacle>],
     reward: &Reward,
@@ -321,7 +290,7 @@ pub fn plan_batch_with_cancel(
                 } else {
                     &nominals[i]
                 };
-                plan_with_cancel(nom, env, reward, params, cancel).map_err(|e| match e {
+                plan(nom, env, reward, params, cancel).map_err(|e| match e {
                     LfdError::InvalidParameter { name, reason } if name == "obstacles" => {
                         LfdError::invalid(format!("environments[{i}]"), reason)
                     }
@@ -358,7 +327,14 @@ mod tests {
     #[test]
     fn no_obstacle_gives_the_nominal_exactly() {
         let nom = straight(50, 0.2);
-        let plan = plan(&nom, &[], &marker(), &MpcParams::default()).unwrap();
+        let plan = plan(
+            &nom,
+            &[],
+            &marker(),
+            &MpcParams::default(),
+            &crate::error::never,
+        )
+        .unwrap();
         assert!(plan.offsets.iter().all(|&v| v == 0.0));
         assert_eq!(plan.path, nom);
         assert!(plan.converged.iter().all(|&c| c));

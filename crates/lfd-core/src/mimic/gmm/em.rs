@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::kernels::{estep, n_stats, prepare};
 use super::model::{check_symmetric, GaussianMixture};
 use super::params::{init_cov_parts, CovarianceType, GmmParams, InitCovariances, InitMethod};
-use crate::kmeans::{kmeans_with_cancel, KMeansParams};
+use crate::kmeans::{kmeans, KMeansParams};
 use crate::mimic::input::{check_points, check_weights};
 use crate::numeric::{cholesky_checked, SplitMix64};
 use crate::{LfdError, Result};
@@ -176,17 +176,12 @@ pub(super) fn advice(reg: f64) -> String {
 /// Fits a Gaussian mixture to the rows of `x` (`n x d`) by EM, see the module docs.
 ///
 /// `sample_weight` (length `n`, finite, `>= 0`, not all 0) default to 1; points of weight 0 are
-/// removed first. Errors: [`LfdError::Shape`] / [`LfdError::NonFinite`] /
+/// removed first. `cancel` is polled before every EM iteration (one poll per pass over the data,
+/// nothing inside the E-step). Errors: [`LfdError::Shape`] / [`LfdError::NonFinite`] /
 /// [`LfdError::InvalidParameter`] for bad input (naming the argument), [`LfdError::LinAlg`] when a
 /// covariance is not positive definite, [`LfdError::Convergence`] when the likelihood becomes
-/// non-finite.
-pub fn fit(x: &DMatrix<f64>, sample_weight: Option<&[f64]>, params: &GmmParams) -> Result<GmmFit> {
-    fit_with_cancel(x, sample_weight, params, &crate::error::never)
-}
-
-/// [`fit`] with a cancellation hook, polled before every EM iteration (one poll per pass over
-/// the data, nothing inside the E-step): [`LfdError::Interrupted`] when it returns true.
-pub fn fit_with_cancel(
+/// non-finite, [`LfdError::Interrupted`] when `cancel` returns true.
+pub fn fit(
     x: &DMatrix<f64>,
     sample_weight: Option<&[f64]>,
     params: &GmmParams,
@@ -424,7 +419,7 @@ pub(super) fn initial_resp(
                 .map_err(|_| LfdError::invalid("n_components", "must be at least 1"))?
                 .with_max_iter(params.kmeans_max_iter)?
                 .with_seed(rng.next_u64());
-            let km = kmeans_with_cancel(x, w, &kp, cancel).map_err(|e| match e {
+            let km = kmeans(x, w, &kp, cancel).map_err(|e| match e {
                 LfdError::InvalidParameter { name, reason } if name == "n_clusters" => {
                     LfdError::invalid("n_components", reason)
                 }

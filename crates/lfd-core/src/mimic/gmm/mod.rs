@@ -43,7 +43,7 @@ pub mod model;
 pub mod params;
 
 pub use crate::numeric::{simd_kernels, CHUNK};
-pub use em::{fit, fit_with_cancel, GmmFit};
+pub use em::{fit, GmmFit};
 pub use model::{GaussianMixture, SAMPLE_BLOCK};
 pub use params::{CovarianceType, GmmParams, InitCovariances, InitMethod};
 

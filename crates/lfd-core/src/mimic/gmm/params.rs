@@ -14,7 +14,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::em::{fit, fit_with_cancel, GmmFit};
+use super::em::{fit, GmmFit};
 use crate::{LfdError, Result};
 
 /// Shape of the component covariances.
@@ -308,11 +308,6 @@ impl GmmParams {
         self.n_threads
     }
 
-    /// Fits a mixture to the rows of `x` (`n x d`) with optional sample weights; see [`fit`].
-    pub fn fit(&self, x: &DMatrix<f64>, sample_weight: Option<&[f64]>) -> Result<GmmFit> {
-        fit(x, sample_weight, self)
-    }
-
     /// The worst-case work of a fit to `n` points of dimension `d`, in units of about 0.1 us:
     /// every k-means and EM iteration of every initialisation, each a pass costing about
     /// `(n + 10 (d + 1)) K (d + 1)^2 / 100` (an E-step or a Lloyd pass measures ~0.5 ns per
@@ -334,15 +329,15 @@ impl GmmParams {
         per_pass.saturating_add(10).saturating_mul(passes)
     }
 
-    /// [`GmmParams::fit`] with a cancellation hook polled once per EM iteration (see
-    /// [`fit_with_cancel`]).
-    pub fn fit_with_cancel(
+    /// Fits a mixture to the rows of `x` (`n x d`) with optional sample weights, polling
+    /// `cancel` once per EM iteration; see [`fit`].
+    pub fn fit(
         &self,
         x: &DMatrix<f64>,
         sample_weight: Option<&[f64]>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<GmmFit> {
-        fit_with_cancel(x, sample_weight, self, cancel)
+        fit(x, sample_weight, self, cancel)
     }
 }
 

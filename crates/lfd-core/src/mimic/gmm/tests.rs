@@ -20,7 +20,7 @@ fn one_component_is_the_weighted_sample_gaussian() {
     let x = data(1, 500, 3);
     let w: Vec<f64> = (0..500).map(|i| 0.5 + (i % 5) as f64).collect();
     let p = GmmParams::new(1).unwrap().with_reg_covar(1e-3).unwrap();
-    let f = p.fit(&x, Some(&w)).unwrap();
+    let f = p.fit(&x, Some(&w), &crate::error::never).unwrap();
     let ws: f64 = w.iter().sum();
     let nn = ws + 10.0 * f64::EPSILON;
     let mean: Vec<f64> = (0..3)
@@ -50,7 +50,7 @@ fn fixed_and_generic_kernels_agree() {
         let f = GmmParams::new(3)
             .unwrap()
             .with_max_iter(3)
-            .fit(&x, None)
+            .fit(&x, None, &crate::error::never)
             .unwrap();
         let g = &f.mixture;
         let (ll1, s1) = estep(&g.prepared, &x, None, false, &crate::error::never);
@@ -74,9 +74,13 @@ fn threads_do_not_change_the_result() {
         .clone()
         .with_n_threads(Some(1))
         .unwrap()
-        .fit(&x, None)
+        .fit(&x, None, &crate::error::never)
         .unwrap();
-    let b = p.with_n_threads(Some(2)).unwrap().fit(&x, None).unwrap();
+    let b = p
+        .with_n_threads(Some(2))
+        .unwrap()
+        .fit(&x, None, &crate::error::never)
+        .unwrap();
     assert_eq!(a, b);
 }
 
@@ -89,7 +93,7 @@ fn likelihood_never_decreases_and_resp_sum_to_one() {
         .unwrap()
         .with_max_iter(60)
         .with_init(InitMethod::Random)
-        .fit(&x, None)
+        .fit(&x, None, &crate::error::never)
         .unwrap();
     for w in f.lower_bounds.windows(2) {
         assert!(w[1] >= w[0] - 1e-12 * w[0].abs(), "{} then {}", w[0], w[1]);
@@ -116,13 +120,19 @@ fn zero_weights_equal_removal() {
     let keep: Vec<usize> = (0..900).filter(|&i| w[i] > 0.0).collect();
     let xs = DMatrix::from_fn(keep.len(), 3, |i, j| x[(keep[i], j)]);
     let p = GmmParams::new(3).unwrap().with_seed(11);
-    assert_eq!(p.fit(&x, Some(&w)).unwrap(), p.fit(&xs, None).unwrap());
+    assert_eq!(
+        p.fit(&x, Some(&w), &crate::error::never).unwrap(),
+        p.fit(&xs, None, &crate::error::never).unwrap()
+    );
 }
 
 #[test]
 fn serde_round_trip() {
     let x = data(6, 400, 2);
-    let f = GmmParams::new(2).unwrap().fit(&x, None).unwrap();
+    let f = GmmParams::new(2)
+        .unwrap()
+        .fit(&x, None, &crate::error::never)
+        .unwrap();
     let s = serde_json::to_string(&f.mixture).unwrap();
     let g: GaussianMixture = serde_json::from_str(&s).unwrap();
     assert_eq!(g, f.mixture);
@@ -135,33 +145,39 @@ fn bad_inputs_are_errors() {
     let mut x = data(7, 50, 2);
     let p = GmmParams::new(2).unwrap();
     assert!(matches!(
-        p.fit(&x, Some(&[1.0; 3])),
+        p.fit(&x, Some(&[1.0; 3]), &crate::error::never),
         Err(LfdError::Shape { .. })
     ));
     let mut w = vec![1.0; 50];
     w[3] = -1.0;
     assert!(
-        matches!(p.fit(&x, Some(&w)), Err(LfdError::InvalidParameter { ref name, .. }) if name == "sample_weight")
+        matches!(p.fit(&x, Some(&w), &crate::error::never), Err(LfdError::InvalidParameter { ref name, .. }) if name == "sample_weight")
     );
     assert!(
-        matches!(p.fit(&x, Some(&[0.0; 50])), Err(LfdError::InvalidParameter { ref name, .. }) if name == "sample_weight")
+        matches!(p.fit(&x, Some(&[0.0; 50]), &crate::error::never), Err(LfdError::InvalidParameter { ref name, .. }) if name == "sample_weight")
     );
     let mut w = vec![0.0; 50];
     w[0] = 1.0;
     assert!(
-        matches!(p.fit(&x, Some(&w)), Err(LfdError::InvalidParameter { ref name, .. }) if name == "n_components")
+        matches!(p.fit(&x, Some(&w), &crate::error::never), Err(LfdError::InvalidParameter { ref name, .. }) if name == "n_components")
     );
     assert!(GmmParams::new(0).is_err());
     assert!(GmmParams::new(1).unwrap().with_reg_covar(-1.0).is_err());
     // collinear data without regularisation
     let xl = DMatrix::from_fn(40, 2, |i, j| (i as f64) * (j as f64 + 1.0));
     let p0 = GmmParams::new(1).unwrap().with_reg_covar(0.0).unwrap();
-    assert!(matches!(p0.fit(&xl, None), Err(LfdError::LinAlg { .. })));
+    assert!(matches!(
+        p0.fit(&xl, None, &crate::error::never),
+        Err(LfdError::LinAlg { .. })
+    ));
     // all points equal
     let xe = DMatrix::from_element(30, 2, 0.5);
     assert!(
-        matches!(p.fit(&xe, None), Err(LfdError::InvalidParameter { ref name, .. }) if name == "n_components")
+        matches!(p.fit(&xe, None, &crate::error::never), Err(LfdError::InvalidParameter { ref name, .. }) if name == "n_components")
     );
     x[(1, 1)] = f64::INFINITY;
-    assert!(matches!(p.fit(&x, None), Err(LfdError::NonFinite { .. })));
+    assert!(matches!(
+        p.fit(&x, None, &crate::error::never),
+        Err(LfdError::NonFinite { .. })
+    ));
 }

@@ -60,7 +60,11 @@ fn threads_do_not_change_the_regression() {
         let t = (i % 500) as f64 / 499.0;
         [t, (4.0 * t).sin(), t * t][j] + 0.05 * rng.next_normal()
     });
-    let g = GmmParams::new(6).unwrap().fit(&x, None).unwrap().mixture;
+    let g = GmmParams::new(6)
+        .unwrap()
+        .fit(&x, None, &crate::error::never)
+        .unwrap()
+        .mixture;
     let q = DMatrix::from_fn(20_000, 1, |i, _| i as f64 / 19_999.0);
     let gm = Gmr::new(&g, &[0]).unwrap();
     let one = crate::numeric::with_threads(Some(1), || gm.predict(&q))
