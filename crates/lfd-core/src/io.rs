@@ -59,7 +59,7 @@ struct PoseFile {
     qdmp: QDmp,
     /// The demos' orientation deviations (absent from files written before it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    conditioning: Option<crate::mimic::condition::Conditioning>,
+    conditioning: Option<crate::condition::Conditioning>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -107,7 +107,7 @@ struct ModelFile {
     /// The demos' deviations that condition the nominal (absent from files written before it:
     /// the DMP rule alone).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    conditioning: Option<crate::mimic::condition::Conditioning>,
+    conditioning: Option<crate::condition::Conditioning>,
     /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
     /// them out of the model and ignores them).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -1,7 +1,7 @@
 //! `task`: the three tiers as one model.
 //!
 //! [`TaskModel::fit`] runs
-//! 1. **mimic**: [`crate::mimic::nominal::nominal_path`] over all demos (resampled to a common length `T`,
+//! 1. **mimic**: [`crate::nominal::nominal_path`] over all demos (resampled to a common length `T`,
 //!    points near an obstacle of their demo left out or, with `soft_exclusion`, down-weighted),
 //!    the GMR nominal path `xN` (`T x p`);
 //! 2. **emulate**: inverse optimal control ([`crate::ioc`]) of the reward around `xN`, with the
@@ -24,7 +24,7 @@
 //!    true one falls from 1.6-2.7 mm to 0.8-1.0 mm and the test error to 1.1-1.2 times the noise
 //!    floor (docs/accuracy.md);
 //! 4. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
-//! 5. **conditioning** (not in the paper; [`crate::mimic::condition`]): each demo's deviation
+//! 5. **conditioning** (not in the paper; [`crate::condition`]): each demo's deviation
 //!    from `xN` with its detour around its own obstacles taken out, `D_i = x_i - p_i` (`p_i` the
 //!    learnt model's plan around `xN` in demo `i`'s environment; a demo whose plan jumps is left
 //!    out), smoothed; a new start, goal and via-points condition `xN` on them (the part of the
@@ -79,8 +79,8 @@ use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
 use crate::ioc::{IocParams, IocReport, Iteration, Progress, Termination};
-use crate::mimic::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
-use crate::mimic::nominal::{nominal_path, resample, NominalParams};
+use crate::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
+use crate::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
 use crate::online::OnlinePlanner;
 use crate::reward::{Obstacle, Reward};
@@ -439,7 +439,7 @@ pub struct TaskModel {
     /// unless forced).
     pub hold_failure: Option<String>,
     /// The demos' deviations from the nominal, on which a new start, goal and via-points
-    /// condition it ([`crate::mimic::condition`]; None in files written before it: the DMP rule
+    /// condition it ([`crate::condition`]; None in files written before it: the DMP rule
     /// alone).
     pub conditioning: Option<Conditioning>,
 }
@@ -803,7 +803,7 @@ fn hold_check(
 /// conditioning on the demos' `deviations` ([`Conditioning::fit`], the candidate carrying the
 /// residual) gives each demo's leave-one-out error `e_i(c)`. The prior, the first form with
 /// [`StartRule::Perturbation`], stays unless a candidate has a paired t-statistic of
-/// `e_i(prior) - e_i(c)` above [`crate::mimic::condition::CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the
+/// `e_i(prior) - e_i(c)` above [`crate::condition::CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the
 /// prior's; of those, the one with the smallest mean wins (fewer than 3 demos: the prior, without
 /// conditioning).
 fn choose_generalisation(
@@ -1051,7 +1051,7 @@ impl TaskModel {
     }
 
     /// The nominal conditioned on `start`, `goal` (default: the nominal's own) and `via`
-    /// ([`crate::mimic::condition`]): the demos' deviations explain what they can of the
+    /// ([`crate::condition`]): the demos' deviations explain what they can of the
     /// requested offsets (a smooth deviation `D_s` along the whole path), the DMP carries the
     /// nominal to the rest of the start's and goal's offsets ([`TaskModel::nominal_for`]'s rule),
     /// and a clamped cubic spline per coordinate takes the path through the rest of each
@@ -1210,7 +1210,7 @@ impl TaskModel {
         }
         obs.extend_from_slice(via);
         let path = self.nominal_through(start, goal, &obs, cancel)?;
-        let path = crate::mimic::nominal::resample(&path, t_len, cancel)?;
+        let path = crate::nominal::resample(&path, t_len, cancel)?;
         planner.set_nominal_ahead(&path)
     }
 

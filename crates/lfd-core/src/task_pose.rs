@@ -31,8 +31,8 @@ use nalgebra::DMatrix;
 
 use crate::dmp::Formulation;
 use crate::error::{LfdError, Result};
-use crate::mimic::condition::{bracket, clamped_spline, Conditioning, Observation};
-use crate::mimic::pose::PoseGmm;
+use crate::condition::{bracket, clamped_spline, Conditioning, Observation};
+use crate::pose::PoseGmm;
 use crate::numeric::quat::{self, Quat};
 use crate::qdmp::{quat_arg, QDmp, QRolloutSpec, QTrajectory};
 use crate::task::{Demo, TaskParams};
@@ -54,7 +54,7 @@ pub struct PoseTier {
     pub qdmp: QDmp,
     /// The demos' orientation deviations from `nominal` in its tangent space,
     /// `log(qN(t)^-1 q_i(t))`, on which a new start, goal and via orientations condition it
-    /// ([`crate::mimic::condition`]; None in files of older lfds).
+    /// ([`crate::condition`]; None in files of older lfds).
     pub conditioning: Option<Conditioning>,
 }
 
@@ -366,7 +366,7 @@ impl PoseTier {
     /// (`(time, unit quaternion)`, times strictly inside `(0, 1)` and increasing, checked by the
     /// caller), as the positions are ([`crate::task::TaskModel::nominal_through`]): with
     /// `o = log(qN^-1 q)` at the observed times, the deviation the demos explain `D_s`
-    /// ([`crate::mimic::condition`]), the DMP carrying the nominal to `q_s exp(-D_s(0))`,
+    /// ([`crate::condition`]), the DMP carrying the nominal to `q_s exp(-D_s(0))`,
     /// `q_g exp(-D_s(1))`, and `q(t) = c(t) exp(D_s(t))`, then a clamped spline of the via
     /// residuals `log(q(t_k)^-1 q_k)` (body frame). The angular velocities are then the finite
     /// differences of the quaternions (`numpy.gradient`'s stencil, world frame).

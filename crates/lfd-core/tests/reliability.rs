@@ -9,7 +9,7 @@ use lfd_core::error::never;
 use lfd_core::gmm::{CovarianceType, GaussianMixture, GmmParams};
 use lfd_core::gmr;
 use lfd_core::io;
-use lfd_core::mimic::nominal::{self, NominalParams};
+use lfd_core::nominal::{self, NominalParams};
 use lfd_core::mpc::{self, MpcParams, MAX_HORIZON};
 use lfd_core::numeric::MAX_THREADS;
 use lfd_core::reward::{Obstacle, Reward};

@@ -5,7 +5,7 @@
 use crate::convert::{matrix, to_array2};
 use crate::error::guard;
 use crate::mpc::obstacles_from;
-use lfd_core::data::Demo;
+use lfd_core::ioc::Demo;
 use numpy::{PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 

@@ -14,7 +14,7 @@
 //!   the nominal pose path.
 //! * `input`: the checks of the points and weights that k-means and the mixture share.
 
-pub mod condition;
+pub(crate) mod condition;
 pub mod gmm;
 pub mod gmr;
 mod input;

@@ -20,18 +20,21 @@
 //! Nothing here knows about a tier; add here only what two or more tiers (or two concepts of one
 //! tier) need.
 
-pub mod chol;
-pub mod exp;
-pub mod lse;
-pub mod pool;
+pub(crate) mod chol;
+pub(crate) mod exp;
+pub(crate) mod lse;
+pub(crate) mod pool;
 pub mod quat;
-pub mod rng;
-pub mod simd;
-pub mod small;
+pub(crate) mod rng;
+pub(crate) mod simd;
+pub(crate) mod small;
 
-pub use chol::cholesky_checked;
-pub use exp::{exp_neg, ln_pos, madd};
-pub use lse::{log_sum_exp, normalise_chunk};
-pub use pool::{build_pool, check_threads, per_chunk, with_threads, MAX_THREADS};
+pub use pool::{with_threads, MAX_THREADS};
 pub use rng::SplitMix64;
-pub use simd::{lanes, simd_kernels, store, sum_lanes, Lanes, CHUNK, LANES};
+pub use simd::simd_kernels;
+
+pub(crate) use chol::cholesky_checked;
+pub(crate) use exp::{exp_neg, madd};
+pub(crate) use lse::{log_sum_exp, normalise_chunk};
+pub(crate) use pool::{build_pool, check_threads, per_chunk};
+pub(crate) use simd::{lanes, store, sum_lanes, Lanes, CHUNK, LANES};

@@ -53,11 +53,11 @@
 //!
 //! Settings are [`IocParams`] ([`params`]), checked once by their setters.
 
-pub mod driver;
-pub mod loss;
+pub(crate) mod driver;
+pub(crate) mod loss;
 mod objective;
-pub mod params;
-pub mod report;
+pub(crate) mod params;
+pub(crate) mod report;
 
 pub use crate::data::Demo;
 pub use driver::{fit, initial_theta, start_points, Progress, MAX_RESTARTS};

@@ -47,10 +47,10 @@
 
 // Index loops over small fixed-size arrays mirror the formulas in the module docs.
 #![allow(clippy::needless_range_loop)]
-pub mod params;
-pub mod problem;
-pub mod sensitivity;
-pub mod solvers;
+pub(crate) mod params;
+pub(crate) mod problem;
+pub(crate) mod sensitivity;
+pub(crate) mod solvers;
 
 pub use params::{Dynamics, MpcParams, StepSolver, MAX_HORIZON};
 pub use problem::{Planner, TERMINAL_DECADES, TERMINAL_SPAN, TERMINAL_WEIGHT};

@@ -37,12 +37,11 @@
 //! [`GaussianMixture`]: densities, posteriors, sampling, BIC/AIC), [`kernels`] (the blocked,
 //! vectorised log-density and E-step kernels), [`em`] (initialisation and the EM loop, [`fit`]).
 
-pub mod em;
-pub mod kernels;
-pub mod model;
-pub mod params;
+pub(crate) mod em;
+pub(crate) mod kernels;
+pub(crate) mod model;
+pub(crate) mod params;
 
-pub use crate::numeric::{simd_kernels, CHUNK};
 pub use em::{fit, GmmFit};
 pub use model::{GaussianMixture, SAMPLE_BLOCK};
 pub use params::{CovarianceType, GmmParams, InitCovariances, InitMethod};

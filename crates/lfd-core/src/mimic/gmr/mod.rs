@@ -21,7 +21,7 @@
 //! inputs. With `S_II = L L^T` and `B = L^{-1} S_IO`, the gain is `S_OI S_II^{-1} = B^T L^{-1}` and
 //! `S_k = S_OO - B^T B`, symmetric by construction.
 //!
-//! The nominal path of the mimic tier, built on this, lives in [`crate::mimic::nominal`].
+//! The nominal path of the mimic tier, built on this, lives in [`crate::nominal`].
 //!
 //! Files: this one (the types, `Gmr::new`, `Gmr::predict` and the far-query fallback),
 //! `kernels.rs` (the chunk kernels: `h_k` in log space, the means and covariances, with
