@@ -99,12 +99,12 @@ impl LfdError {
     }
 
     /// Shorthand for [`LfdError::NonFinite`].
-    pub fn non_finite(name: impl Into<String>) -> Self {
+    pub(crate) fn non_finite(name: impl Into<String>) -> Self {
         LfdError::NonFinite { name: name.into() }
     }
 
     /// Shorthand for [`LfdError::LinAlg`].
-    pub fn linalg(context: impl Into<String>, reason: impl Into<String>) -> Self {
+    pub(crate) fn linalg(context: impl Into<String>, reason: impl Into<String>) -> Self {
         LfdError::LinAlg {
             context: context.into(),
             reason: reason.into(),
@@ -113,7 +113,10 @@ impl LfdError {
 }
 
 /// Fails with [`LfdError::NonFinite`] if any value is NaN or infinite.
-pub fn check_finite<'a>(name: &str, values: impl IntoIterator<Item = &'a f64>) -> Result<()> {
+pub(crate) fn check_finite<'a>(
+    name: &str,
+    values: impl IntoIterator<Item = &'a f64>,
+) -> Result<()> {
     if values.into_iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
@@ -123,7 +126,7 @@ pub fn check_finite<'a>(name: &str, values: impl IntoIterator<Item = &'a f64>) -
 
 /// `v` if it is finite and `> 0`, else [`LfdError::InvalidParameter`] naming `name` (the
 /// positive real settings of the validated parameter types).
-pub fn check_positive(name: &str, v: f64) -> Result<f64> {
+pub(crate) fn check_positive(name: &str, v: f64) -> Result<f64> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
@@ -136,7 +139,7 @@ pub fn check_positive(name: &str, v: f64) -> Result<f64> {
 
 /// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value >= min` (the count
 /// checks of the validated parameter types).
-pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
+pub(crate) fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
     if value < min {
         return Err(LfdError::invalid(
             name,
@@ -148,7 +151,7 @@ pub fn check_at_least(name: &str, value: usize, min: usize) -> Result<()> {
 
 /// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value <= max` (the bounded
 /// counts of the validated parameter types).
-pub fn check_at_most(name: &str, value: usize, max: usize) -> Result<()> {
+pub(crate) fn check_at_most(name: &str, value: usize, max: usize) -> Result<()> {
     if value > max {
         return Err(LfdError::invalid(
             name,
@@ -160,7 +163,7 @@ pub fn check_at_most(name: &str, value: usize, max: usize) -> Result<()> {
 
 /// Fails with [`LfdError::InvalidParameter`] naming `name` unless `value` is finite and `>= 0`
 /// (the tolerance and radius checks of the validated parameter types).
-pub fn check_non_negative(name: &str, value: f64) -> Result<()> {
+pub(crate) fn check_non_negative(name: &str, value: f64) -> Result<()> {
     if !(value.is_finite() && value >= 0.0) {
         return Err(LfdError::invalid(
             name,
@@ -198,7 +201,7 @@ pub fn try_zeros(what: &str, n: usize) -> Result<Vec<f64>> {
 /// Fails with [`LfdError::Memory`] naming `what` if `bytes` cannot be reserved now (the
 /// reservation is released at once and never touched: a cheap probe, before a computation
 /// that will allocate that much in several buffers, so that it fails before any work).
-pub fn check_alloc(what: &str, bytes: usize) -> Result<()> {
+pub(crate) fn check_alloc(what: &str, bytes: usize) -> Result<()> {
     let mut probe: Vec<u8> = Vec::new();
     try_reserve_for(&mut probe, what, bytes)
 }
@@ -251,7 +254,7 @@ pub fn poll(cancel: Cancel<'_>) -> Result<()> {
 pub const POLL_ROWS: usize = 1 << 16;
 
 /// [`check_finite`] of a slice, polling `cancel` every `16 * POLL_ROWS` values.
-pub fn check_finite_polled(name: &str, values: &[f64], cancel: Cancel<'_>) -> Result<()> {
+pub(crate) fn check_finite_polled(name: &str, values: &[f64], cancel: Cancel<'_>) -> Result<()> {
     for block in values.chunks(16 * POLL_ROWS) {
         poll(cancel)?;
         check_finite(name, block)?;

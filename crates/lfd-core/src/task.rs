@@ -73,15 +73,15 @@
 //! scenarios (seeds 0-7) the test error from each demo's own first point falls to 0.88-1.09 times
 //! that from the nominal's start (1.54 at worst before; docs/accuracy.md).
 
+use crate::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
 use crate::dmp::perturbation::offset_response;
 use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
 use crate::ioc::{IocParams, IocReport, Iteration, Progress, Termination};
-use crate::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
-use crate::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
+use crate::nominal::{nominal_path, resample, NominalParams};
 use crate::online::OnlinePlanner;
 use crate::reward::{Obstacle, Reward};
 use crate::task_pose::PoseTier;

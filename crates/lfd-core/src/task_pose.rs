@@ -29,11 +29,11 @@
 
 use nalgebra::DMatrix;
 
+use crate::condition::{bracket, clamped_spline, Conditioning, Observation};
 use crate::dmp::Formulation;
 use crate::error::{LfdError, Result};
-use crate::condition::{bracket, clamped_spline, Conditioning, Observation};
-use crate::pose::PoseGmm;
 use crate::numeric::quat::{self, Quat};
+use crate::pose::PoseGmm;
 use crate::qdmp::{quat_arg, QDmp, QRolloutSpec, QTrajectory};
 use crate::task::{Demo, TaskParams};
 

@@ -12,8 +12,8 @@ use lfd_core::gmm::{
 use lfd_core::gmr::{Conditional, Gmr};
 use lfd_core::kmeans::{self as core_kmeans, KMeans, KMeansParams};
 use lfd_core::nominal::{self, NominalParams, NominalPath};
-use lfd_core::select::{self, Selection};
 use lfd_core::numeric::with_threads;
+use lfd_core::select::{self, Selection};
 use nalgebra::{DMatrix, DVector};
 use numpy::ndarray::{Array2, Array3};
 use numpy::{

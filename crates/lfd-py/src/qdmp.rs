@@ -1,8 +1,8 @@
 //! Bindings of lfd-core's `qdmp` (the quaternion DMP): `_core.qdmp_fit(orientations, dt, params)`
 //! returns a `_core.QDmpModel`; `_core.PoseGmm` (the Riemannian mixture of `mimic::pose`).
 
-use lfd_core::pose::{PoseGmm, PosePath};
 use lfd_core::numeric::quat::Quat;
+use lfd_core::pose::{PoseGmm, PosePath};
 use lfd_core::qdmp::{QDmp, QRolloutSpec, QTrajectory};
 use lfd_core::LfdError;
 use numpy::ndarray::{Array2, Array3};

@@ -161,11 +161,6 @@ impl Frame {
         &self.normals[t][k][..self.p]
     }
 
-    /// `N_t` as a `p x m` matrix.
-    pub fn basis(&self, t: usize) -> DMatrix<f64> {
-        DMatrix::from_fn(self.p, self.p - 1, |i, k| self.normals[t][k][i])
-    }
-
     /// The normal columns of `N_t` as fixed arrays (internal fast path).
     pub(crate) fn columns(&self, t: usize) -> &[[f64; 3]; 2] {
         &self.normals[t]

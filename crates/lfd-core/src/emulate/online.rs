@@ -185,11 +185,6 @@ impl OnlinePlanner {
         Ok(self)
     }
 
-    /// The phase-stopping gain `alpha_err`.
-    pub fn phase_gain(&self) -> f64 {
-        self.phase_gain
-    }
-
     /// Spatial dimension `p`.
     pub fn dim(&self) -> usize {
         self.planner.p
@@ -202,17 +197,7 @@ impl OnlinePlanner {
 
     /// Always false (a nominal path has at least two samples).
     pub fn is_empty(&self) -> bool {
-        self.planner.is_empty()
-    }
-
-    /// The most obstacles a tick takes.
-    pub fn max_obstacles(&self) -> usize {
-        self.max_obstacles
-    }
-
-    /// Time between samples.
-    pub fn dt(&self) -> f64 {
-        self.dt
+        self.planner.len() == 0
     }
 
     /// The current sample `t` (0 .. T - 1).
@@ -253,7 +238,7 @@ impl OnlinePlanner {
 
     /// The nominal at normalised time `u` in `[0, 1]` (clamped), linear between samples:
     /// `xN(u)` at the index `u (T - 1)` (`p` of 3 used).
-    pub fn nominal_at(&self, u: f64) -> [f64; 3] {
+    pub(crate) fn nominal_at(&self, u: f64) -> [f64; 3] {
         let last = self.len() - 1;
         let s = u.clamp(0.0, 1.0) * last as f64;
         let i = (s.floor() as usize).min(last - 1);
@@ -441,11 +426,6 @@ impl OnlinePlanner {
             out.push(c);
         }
         Ok(())
-    }
-
-    /// The reward.
-    pub fn reward(&self) -> &Reward {
-        &self.planner.reward
     }
 
     /// Checks and stores this tick's obstacles (no allocation: the buffers have room for

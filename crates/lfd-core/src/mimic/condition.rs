@@ -66,7 +66,7 @@ pub const CHOICE_MARGIN: f64 = 0.1;
 /// Whether the per-demo errors `cand` beat `prior` significantly ([`CHOICE_T`], [`CHOICE_MARGIN`]):
 /// `t = mean(d) / (sd(d) / sqrt(N)) > CHOICE_T` with `d_i = prior_i - cand_i`, and
 /// `mean(cand) < (1 - CHOICE_MARGIN) mean(prior)`. Fewer than 3 demos: never.
-pub fn significant(prior: &[f64], cand: &[f64]) -> bool {
+pub(crate) fn significant(prior: &[f64], cand: &[f64]) -> bool {
     let n = prior.len() as f64;
     if prior.len() < 3 || cand.len() != prior.len() {
         return false;
@@ -105,7 +105,7 @@ const SMOOTH_BASIS: usize = 20;
 /// `exp(-(u - c_k)^2 / (2 h^2))` (centres `c_k` evenly on `[0, 1]`, `h` their spacing), a
 /// constant and `u`, at the normalised times `u = k / (T - 1)`; `d` itself when `T` is at most
 /// the basis' size.
-pub fn smooth(d: &DMatrix<f64>) -> DMatrix<f64> {
+pub(crate) fn smooth(d: &DMatrix<f64>) -> DMatrix<f64> {
     let t = d.nrows();
     let nb = SMOOTH_BASIS + 2;
     if t <= nb {
@@ -212,7 +212,7 @@ pub struct Conditioned {
 }
 
 /// The two samples around normalised time `u` of a path of `t` samples and the share of the second.
-pub fn bracket(u: f64, t: usize) -> (usize, usize, f64) {
+pub(crate) fn bracket(u: f64, t: usize) -> (usize, usize, f64) {
     let x = u.clamp(0.0, 1.0) * (t - 1) as f64;
     let k0 = (x.floor() as usize).min(t - 1);
     let k1 = (k0 + 1).min(t - 1);
@@ -221,7 +221,7 @@ pub fn bracket(u: f64, t: usize) -> (usize, usize, f64) {
 
 impl Conditioning {
     /// Deviations (`N` matrices `T x p`) with shrinkage `lambda` in `[0, 1]`.
-    pub fn new(deviations: &[DMatrix<f64>], shrinkage: f64) -> Result<Conditioning> {
+    pub(crate) fn new(deviations: &[DMatrix<f64>], shrinkage: f64) -> Result<Conditioning> {
         let first = deviations
             .first()
             .ok_or_else(|| LfdError::invalid("deviations", "give at least one deviation"))?;
@@ -329,23 +329,18 @@ impl Conditioning {
         self.shrinkage
     }
 
-    /// The dimension `p`.
-    pub fn dim(&self) -> usize {
-        self.dim
-    }
-
     /// The number of samples `T`.
-    pub fn n_samples(&self) -> usize {
+    pub(crate) fn n_samples(&self) -> usize {
         self.deviations.ncols() / self.dim
     }
 
     /// The number of demos `N`.
-    pub fn n_demos(&self) -> usize {
+    pub(crate) fn n_demos(&self) -> usize {
         self.deviations.nrows()
     }
 
     /// Checks a conditioning read from a file against a model of `t` samples in `p` dimensions.
-    pub fn validate(&self, t: usize, p: usize) -> Result<()> {
+    pub(crate) fn validate(&self, t: usize, p: usize) -> Result<()> {
         if self.dim != p || self.n_samples() != t {
             return Err(LfdError::Format(format!(
                 "`conditioning` is for {} samples in {} dimensions, the model has {t} in {p}",
@@ -406,7 +401,7 @@ impl Conditioning {
 
     /// Conditions the deviation on `observations` (module docs): its smooth part `T x p` and the
     /// residual of each observation.
-    pub fn condition(&self, observations: &[Observation]) -> Result<Conditioned> {
+    pub(crate) fn condition(&self, observations: &[Observation]) -> Result<Conditioned> {
         let (t, p) = (self.n_samples(), self.dim);
         for (k, o) in observations.iter().enumerate() {
             if o.value.len() != p || !(0.0..=1.0).contains(&o.time) {
@@ -457,7 +452,7 @@ impl Conditioning {
 
     /// The band: the conditioned covariance of the smooth part at each sample (`T` matrices
     /// `p x p`, module docs); the unconditioned `(1 - lambda) S_tt` with no observation.
-    pub fn band(&self, times: &[f64]) -> Vec<DMatrix<f64>> {
+    pub(crate) fn band(&self, times: &[f64]) -> Vec<DMatrix<f64>> {
         let (t, p, n) = (self.n_samples(), self.dim, self.n_demos());
         let keep = 1.0 - self.shrinkage.min(1.0);
         let mut m = DMatrix::identity(n, n) * (keep / n as f64);
@@ -482,7 +477,7 @@ impl Conditioning {
 /// acceleration) correction that takes a path through via-point residuals without moving its
 /// start, its goal or their velocities. `knots` are `(time, value)` with times strictly inside
 /// `(0, 1)` and increasing.
-pub fn clamped_spline(knots: &[(f64, f64)], t: usize) -> Vec<f64> {
+pub(crate) fn clamped_spline(knots: &[(f64, f64)], t: usize) -> Vec<f64> {
     let mut xs = vec![0.0];
     let mut ys = vec![0.0];
     for &(u, v) in knots {

@@ -67,23 +67,6 @@ impl KMeansParams {
         self.seed = seed;
         self
     }
-
-    /// Number of clusters.
-    pub fn n_clusters(&self) -> usize {
-        self.n_clusters
-    }
-    /// Maximum number of Lloyd iterations.
-    pub fn max_iter(&self) -> usize {
-        self.max_iter
-    }
-    /// Relative tolerance.
-    pub fn tol(&self) -> f64 {
-        self.tol
-    }
-    /// Seed.
-    pub fn seed(&self) -> u64 {
-        self.seed
-    }
 }
 
 /// The result of [`kmeans`].

@@ -111,7 +111,7 @@ impl NominalParams {
         Ok(self)
     }
     /// Seed of the GMM fit.
-    pub fn with_seed(mut self, seed: u64) -> Self {
+    pub(crate) fn with_seed(mut self, seed: u64) -> Self {
         self.gmm = self.gmm.with_seed(seed);
         self
     }

@@ -14,7 +14,7 @@ pub const PIVOT_RTOL: f64 = 1e-14;
 
 /// Cholesky factor of a covariance with a relative pivot check; `Err(reason)` when it is not
 /// (numerically) positive definite or has non-finite entries.
-pub fn cholesky_checked(cov: &DMatrix<f64>) -> std::result::Result<DMatrix<f64>, String> {
+pub(crate) fn cholesky_checked(cov: &DMatrix<f64>) -> std::result::Result<DMatrix<f64>, String> {
     if cov.iter().any(|v| !v.is_finite()) {
         return Err("the covariance has non-finite entries".into());
     }

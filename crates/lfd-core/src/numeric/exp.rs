@@ -21,7 +21,7 @@
 
 /// `a * b + c`, fused (one rounding) when `F` (only in kernels compiled with FMA enabled).
 #[inline(always)]
-pub fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
+pub(crate) fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
     if F {
         a.mul_add(b, c)
     } else {
@@ -32,13 +32,13 @@ pub fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
 /// `exp(x)` for `x <= 0` with unfused arithmetic; see the module docs (relative error below
 /// `5e-16`, exactly 0 below -600).
 #[inline(always)]
-pub fn exp_neg(x: f64) -> f64 {
+pub(crate) fn exp_neg(x: f64) -> f64 {
     exp_neg_g::<false>(x)
 }
 
 /// [`exp_neg`] with fused multiply-adds when `F`.
 #[inline(always)]
-pub fn exp_neg_g<const F: bool>(x: f64) -> f64 {
+pub(crate) fn exp_neg_g<const F: bool>(x: f64) -> f64 {
     const LOG2E: f64 = std::f64::consts::LOG2_E;
     const LN2HI: f64 = 6.931_471_803_691_238e-1;
     const LN2LO: f64 = 1.908_214_929_270_587_7e-10;
@@ -75,16 +75,17 @@ pub fn exp_neg_g<const F: bool>(x: f64) -> f64 {
     }
 }
 
+#[cfg(test)]
 /// `ln(s)` for finite normal `s > 0` with unfused arithmetic; see the module docs (relative
 /// error below `4e-16`).
 #[inline(always)]
-pub fn ln_pos(s: f64) -> f64 {
+pub(crate) fn ln_pos(s: f64) -> f64 {
     ln_pos_g::<false>(s)
 }
 
 /// [`ln_pos`] with fused multiply-adds when `F`.
 #[inline(always)]
-pub fn ln_pos_g<const F: bool>(s: f64) -> f64 {
+pub(crate) fn ln_pos_g<const F: bool>(s: f64) -> f64 {
     const MANT: u64 = (1u64 << 52) - 1;
     const ONE: u64 = 1023u64 << 52;
     const LN2HI: f64 = 6.931_471_803_691_238e-1;

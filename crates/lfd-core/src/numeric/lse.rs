@@ -16,7 +16,7 @@ use super::exp::exp_neg_g;
 use super::simd::{lanes, store, CHUNK, LANES};
 
 /// Numerically stable `ln(sum(exp(v)))`; `-inf` for an empty slice or all `-inf`.
-pub fn log_sum_exp(v: &[f64]) -> f64 {
+pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
     let m = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     if !m.is_finite() {
         return m;
@@ -28,7 +28,7 @@ pub fn log_sum_exp(v: &[f64]) -> f64 {
 /// their sum `s` (see the module docs), over the first `nb` blocks of [`LANES`] samples. Fused
 /// multiply-adds in the exponential when `F`.
 #[inline(always)]
-pub fn normalise_chunk<const F: bool>(
+pub(crate) fn normalise_chunk<const F: bool>(
     nb: usize,
     lp: &mut [[f64; CHUNK]],
     mx: &mut [f64; CHUNK],

@@ -22,7 +22,7 @@ use crate::{LfdError, Result};
 pub const MAX_THREADS: usize = 256;
 
 /// Fails unless a thread count is `None` (all cores) or in `1 ..= MAX_THREADS` (256).
-pub fn check_threads(n_threads: Option<usize>) -> Result<()> {
+pub(crate) fn check_threads(n_threads: Option<usize>) -> Result<()> {
     match n_threads {
         Some(0) => Err(LfdError::invalid(
             "n_threads",
@@ -34,7 +34,7 @@ pub fn check_threads(n_threads: Option<usize>) -> Result<()> {
 }
 
 /// A rayon pool of `n_threads` threads (`None`: no pool, use the global one). Checks the count.
-pub fn build_pool(n_threads: Option<usize>) -> Result<Option<rayon::ThreadPool>> {
+pub(crate) fn build_pool(n_threads: Option<usize>) -> Result<Option<rayon::ThreadPool>> {
     check_threads(n_threads)?;
     n_threads
         .map(|n| {
@@ -58,7 +58,7 @@ pub fn with_threads<R: Send>(n_threads: Option<usize>, f: impl FnOnce() -> R + S
 
 /// Runs `f(start, end)` on the fixed chunks of [`CHUNK`] items of `0..n` in parallel and returns
 /// the results in chunk order (on the caller's thread when there is one chunk or one thread).
-pub fn per_chunk<T: Send>(n: usize, f: impl Fn(usize, usize) -> T + Sync) -> Vec<T> {
+pub(crate) fn per_chunk<T: Send>(n: usize, f: impl Fn(usize, usize) -> T + Sync) -> Vec<T> {
     let n_chunks = n.div_ceil(CHUNK);
     let one = |c: usize| f(c * CHUNK, ((c + 1) * CHUNK).min(n));
     if n_chunks == 1 || rayon::current_num_threads() == 1 {
@@ -77,7 +77,7 @@ const CANCELLABLE_POLL: std::time::Duration = std::time::Duration::from_millis(1
 /// (the helper, which cannot be stopped inside the job, finishes in the background and its
 /// result is dropped). Without a thread to be had the job runs here, without polls. `what`
 /// names the job in the error of a helper that panicked.
-pub fn cancellable<T: Send + 'static>(
+pub(crate) fn cancellable<T: Send + 'static>(
     what: &str,
     job: impl FnOnce() -> T + Send + 'static,
     cancel: crate::error::Cancel<'_>,

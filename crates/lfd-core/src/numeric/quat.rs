@@ -40,7 +40,7 @@ pub const UNIT_TOL: f64 = 1e-6;
 
 /// The Hamilton product `a b` (rotation `b` first, then `a`).
 #[inline]
-pub fn mul(a: &Quat, b: &Quat) -> Quat {
+pub(crate) fn mul(a: &Quat, b: &Quat) -> Quat {
     [
         a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
         a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
@@ -51,7 +51,7 @@ pub fn mul(a: &Quat, b: &Quat) -> Quat {
 
 /// The conjugate `(w, -x, -y, -z)`.
 #[inline]
-pub fn conj(q: &Quat) -> Quat {
+pub(crate) fn conj(q: &Quat) -> Quat {
     [q[0], -q[1], -q[2], -q[3]]
 }
 
@@ -63,7 +63,7 @@ pub fn norm(q: &Quat) -> f64 {
 
 /// `q / |q|`.
 #[inline]
-pub fn normalize(q: &Quat) -> Quat {
+pub(crate) fn normalize(q: &Quat) -> Quat {
     let n = norm(q);
     [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 }
@@ -76,7 +76,7 @@ pub fn dot(a: &Quat, b: &Quat) -> f64 {
 
 /// The log map: the rotation vector `theta u` (`theta in [0, pi]`) of the unit quaternion `q`.
 #[inline]
-pub fn log(q: &Quat) -> [f64; 3] {
+pub(crate) fn log(q: &Quat) -> [f64; 3] {
     // The representative with w >= 0 gives the shortest rotation.
     let s = if q[0] < 0.0 { -1.0 } else { 1.0 };
     let (w, v) = (s * q[0], [s * q[1], s * q[2], s * q[3]]);
@@ -118,8 +118,9 @@ pub fn angle(a: &Quat, b: &Quat) -> f64 {
     (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()
 }
 
+#[cfg(test)]
 /// Rotates the vector `v` by the unit quaternion `q` (`q (0, v) q*`).
-pub fn rotate(q: &Quat, v: &[f64; 3]) -> [f64; 3] {
+pub(crate) fn rotate(q: &Quat, v: &[f64; 3]) -> [f64; 3] {
     let p = mul(&mul(q, &[0.0, v[0], v[1], v[2]]), &conj(q));
     [p[1], p[2], p[3]]
 }
@@ -164,7 +165,7 @@ pub fn check_unit_rows(name: &str, q: &mut [f64]) -> Result<()> {
 
 /// The weighted Karcher mean of the unit quaternions `q` (rows of 4) with weights `w >= 0`
 /// (normalised here; at least one positive): see the module docs. At most 100 iterations.
-pub fn karcher_mean(q: &[f64], w: &[f64]) -> Quat {
+pub(crate) fn karcher_mean(q: &[f64], w: &[f64]) -> Quat {
     let n = w.len();
     let total: f64 = w.iter().sum();
     let at = |i: usize| -> Quat { [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]] };

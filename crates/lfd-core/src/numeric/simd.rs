@@ -28,7 +28,7 @@ pub type Lanes = [f64; LANES];
 
 /// Sum of the lanes in a fixed (pairwise) order.
 #[inline(always)]
-pub fn sum_lanes(a: &Lanes) -> f64 {
+pub(crate) fn sum_lanes(a: &Lanes) -> f64 {
     let mut v = *a;
     let mut w = LANES;
     while w > 1 {
@@ -42,7 +42,7 @@ pub fn sum_lanes(a: &Lanes) -> f64 {
 
 /// Lanes `LANES b .. LANES (b + 1)` of a chunk row.
 #[inline(always)]
-pub fn lanes(a: &[f64; CHUNK], b: usize) -> Lanes {
+pub(crate) fn lanes(a: &[f64; CHUNK], b: usize) -> Lanes {
     let i = b * LANES;
     let mut v = [0.0; LANES];
     v.copy_from_slice(&a[i..i + LANES]);
@@ -51,7 +51,7 @@ pub fn lanes(a: &[f64; CHUNK], b: usize) -> Lanes {
 
 /// Writes block `b` of a chunk row.
 #[inline(always)]
-pub fn store(a: &mut [f64; CHUNK], b: usize, v: Lanes) {
+pub(crate) fn store(a: &mut [f64; CHUNK], b: usize, v: Lanes) {
     let i = b * LANES;
     a[i..i + LANES].copy_from_slice(&v);
 }
@@ -99,14 +99,14 @@ pub fn simd_kernels() -> &'static str {
 /// Whether the AVX-512F + FMA kernels are to be used (detected at run time, capped by
 /// `LFD_SIMD`).
 #[cfg(all(target_arch = "x86_64", lfd_avx512))]
-pub fn has_avx512() -> bool {
+pub(crate) fn has_avx512() -> bool {
     simd_level() >= 2
 }
 
 /// Whether the AVX2 + FMA kernels (or wider) are to be used (detected at run time, capped by
 /// `LFD_SIMD`).
 #[cfg(target_arch = "x86_64")]
-pub fn has_avx2_fma() -> bool {
+pub(crate) fn has_avx2_fma() -> bool {
     simd_level() >= 1
 }
 

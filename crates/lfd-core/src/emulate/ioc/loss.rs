@@ -42,7 +42,7 @@ pub struct Evaluation {
 
 impl Evaluation {
     /// Root-mean-square residual per coordinate, `sqrt(L / n_residuals)`.
-    pub fn rms_residual(&self) -> f64 {
+    pub(crate) fn rms_residual(&self) -> f64 {
         (self.loss / self.n_residuals.max(1) as f64).sqrt()
     }
 }

@@ -154,9 +154,10 @@ impl IocParams {
         })
     }
 
+    #[cfg(test)]
     /// Runs every setter's check over this value (for one that did not come through the setters,
     /// e.g. deserialised).
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         check_classes(&self.classes)?;
         check_at_least("n_starts", self.n_starts, 1)?;
         check_at_least("max_iter", self.max_iter, 1)?;
@@ -246,10 +247,6 @@ impl IocParams {
     /// The classes learnt.
     pub fn classes(&self) -> &[String] {
         &self.classes
-    }
-    /// MPC settings.
-    pub fn mpc(&self) -> &MpcParams {
-        &self.mpc
     }
     /// Number of starts.
     pub fn n_starts(&self) -> usize {

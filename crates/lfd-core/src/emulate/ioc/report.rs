@@ -89,7 +89,7 @@ impl Termination {
 
     /// Whether the line search stopped the run (so that a restart from the best point with a
     /// shorter first step may help).
-    pub fn is_line_search_failure(self) -> bool {
+    pub(crate) fn is_line_search_failure(self) -> bool {
         matches!(
             self,
             Termination::TrialPointFailed | Termination::LineSearchFailed
@@ -112,7 +112,7 @@ impl Termination {
     /// The status a termination text of a report written before the status existed names:
     /// the texts of [`Termination::describe`] and the older ones (`"line search stopped: a
     /// trial point failed (...)"`); any other text was a line search that stopped.
-    pub fn of_description(text: &str) -> Self {
+    pub(crate) fn of_description(text: &str) -> Self {
         if text.starts_with("converged") {
             Termination::Converged
         } else if text == "maximum iterations reached" {
@@ -132,7 +132,7 @@ impl Termination {
 
     /// The human-readable reason of a start that ended this way after `restarts` restarts;
     /// `detail` qualifies it (the error of the failed trial point, the line search's reason).
-    pub fn describe(self, detail: Option<&str>, restarts: usize) -> String {
+    pub(crate) fn describe(self, detail: Option<&str>, restarts: usize) -> String {
         let text = match (self, detail) {
             (Termination::Converged, None) => "converged".to_string(),
             (Termination::Converged, Some(d)) => format!("converged ({d})"),
@@ -201,7 +201,7 @@ pub struct Identifiability {
 impl Identifiability {
     /// The decomposition of the Gauss-Newton matrix `jtj`, flagging components whose relative
     /// sensitivity is below `threshold`.
-    pub fn of(jtj: &DMatrix<f64>, threshold: f64) -> Self {
+    pub(crate) fn of(jtj: &DMatrix<f64>, threshold: f64) -> Self {
         let n = jtj.nrows();
         let eig = jtj.clone().symmetric_eigen();
         let mut order: Vec<usize> = (0..n).collect();
@@ -344,7 +344,7 @@ fn upgrade(v: &mut Value) {
 impl IocReport {
     /// A report read from its stored form (a model file's `"report"`), of today's form or an
     /// older one (the module docs say how the missing fields read).
-    pub fn from_stored(mut v: Value) -> Result<Self, serde_json::Error> {
+    pub(crate) fn from_stored(mut v: Value) -> Result<Self, serde_json::Error> {
         upgrade(&mut v);
         serde_json::from_value(v)
     }

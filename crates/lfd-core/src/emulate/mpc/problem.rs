@@ -240,18 +240,8 @@ impl Planner {
     }
 
     /// Number of samples `T`.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.nominal.len()
-    }
-
-    /// Always false.
-    pub fn is_empty(&self) -> bool {
-        self.nominal.is_empty()
-    }
-
-    /// Normal dimension `m`.
-    pub fn normal_dim(&self) -> usize {
-        self.cfg.m
     }
 
     /// The frame along the nominal path.
@@ -260,7 +250,7 @@ impl Planner {
     }
 
     /// Horizon of step `t`: `min(Tp, T - 1 - t)`.
-    pub fn step_horizon(&self, t: usize) -> usize {
+    pub(crate) fn step_horizon(&self, t: usize) -> usize {
         self.cfg.horizon.min(self.len() - 1 - t)
     }
 

@@ -37,11 +37,6 @@ pub struct PathSensitivity {
 }
 
 impl PathSensitivity {
-    /// Number of parameters.
-    pub fn n_theta(&self) -> usize {
-        self.n_theta
-    }
-
     /// `dx_t/dtheta` at sample `t` (`p x n_theta`).
     pub fn at(&self, t: usize) -> DMatrix<f64> {
         let (p, n) = (self.p, self.n_theta);
@@ -49,7 +44,7 @@ impl PathSensitivity {
     }
 
     /// Row `i` of `dx_t/dtheta` (`n_theta` values).
-    pub fn row(&self, t: usize, i: usize) -> &[f64] {
+    pub(crate) fn row(&self, t: usize, i: usize) -> &[f64] {
         let (p, n) = (self.p, self.n_theta);
         &self.data[(t * p + i) * n..(t * p + i + 1) * n]
     }

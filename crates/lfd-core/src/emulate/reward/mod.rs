@@ -237,7 +237,7 @@ impl Reward {
     }
 
     /// Number of parameters `p (1 + K)`.
-    pub fn n_theta(&self) -> usize {
+    pub(crate) fn n_theta(&self) -> usize {
         self.dim() * (1 + self.classes.len())
     }
 

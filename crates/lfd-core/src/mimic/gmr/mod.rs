@@ -53,11 +53,11 @@ pub struct Conditional {
 
 impl Conditional {
     /// The means as an `n x d_out` matrix.
-    pub fn mean_matrix(&self) -> DMatrix<f64> {
+    pub(crate) fn mean_matrix(&self) -> DMatrix<f64> {
         DMatrix::from_row_slice(self.n, self.d_out, &self.mean)
     }
     /// The covariance of query `i`.
-    pub fn cov_matrix(&self, i: usize) -> DMatrix<f64> {
+    pub(crate) fn cov_matrix(&self, i: usize) -> DMatrix<f64> {
         let o = self.d_out;
         DMatrix::from_row_slice(o, o, &self.cov[i * o * o..(i + 1) * o * o])
     }
@@ -177,10 +177,6 @@ impl Gmr {
     /// Input dimensions.
     pub fn in_dims(&self) -> &[usize] {
         &self.in_dims
-    }
-    /// Output dimensions (the others, in increasing order).
-    pub fn out_dims(&self) -> &[usize] {
-        &self.out_dims
     }
 
     /// Conditional mean and covariance for every row of `x_in` (`n x d_in`), computed in
