@@ -345,11 +345,11 @@ fn lbfgs_run(
     let budget = ctx.params.max_iter - done;
     let linesearch = MoreThuenteLineSearch::new()
         .with_bounds(f64::EPSILON.sqrt(), 20.0)
-        .map_err(|e| LfdError::invalid("first_step", e.to_string()))?;
+        .map_err(|_| LfdError::invalid("first_step", "gives no valid line-search step bounds"))?;
     // The tolerance stays relative to the start's gradient across restarts.
     let solver = LBFGS::new(linesearch, 7)
         .with_tolerance_grad(ctx.params.gtol * g0norm * scale)
-        .map_err(|e| LfdError::invalid("gtol", e.to_string()))?;
+        .map_err(|_| LfdError::invalid("gtol", "must be finite and >= 0"))?;
     let observer = Observer {
         state: state.clone(),
         scale,
@@ -374,7 +374,7 @@ fn lbfgs_run(
                 (None, Some(TerminationReason::MaxItersReached)) => {
                     (Termination::MaxIterations, None)
                 }
-                (None, Some(t)) => (Termination::LineSearchFailed, Some(t.text().to_string())),
+                (None, Some(t)) => (Termination::LineSearchFailed, Some(solver_reason(t.text()))),
                 (None, None) => (Termination::LineSearchFailed, None),
             };
             Ok((total, status, detail))
@@ -394,9 +394,61 @@ fn lbfgs_run(
                 None => Ok((
                     total,
                     Termination::LineSearchFailed,
-                    Some(format!("line search failed: {e}")),
+                    Some(solver_reason(&e.to_string())),
                 )),
             }
         }
+    }
+}
+
+/// lfd's wording of why argmin's L-BFGS or its More-Thuente line search stopped (`raw`, argmin's
+/// own text, names solver internals): what failed and what to try.
+fn solver_reason(raw: &str) -> String {
+    let what = if raw.contains("descent direction") {
+        "the line search stopped: L-BFGS's direction no longer decreased the loss (its curvature \
+         memory no longer fits the loss, usually near a minimum where the loss is flat to rounding)"
+    } else {
+        "the line search stopped: no step along L-BFGS's direction decreased the loss"
+    };
+    format!(
+        "{what}; the fit keeps the best point found. If it is poor, try more starts (n_starts), \
+         another init or seed, or a larger gtol"
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn argmins_line_search_errors_read_in_lfds_words() {
+        // the texts argmin 0.11 gives: the error of the line search and L-BFGS's exit reason
+        let err = argmin::core::Error::from(argmin::core::ArgminError::ConditionViolated {
+            text: "`MoreThuenteLineSearch`: Search direction must be a descent direction.".into(),
+        });
+        let exit = argmin::core::TerminationReason::SolverExit(format!(
+            "Line search terminated with: '{err}'"
+        ));
+        for raw in [err.to_string(), exit.text().to_string()] {
+            assert!(raw.contains("MoreThuenteLineSearch"), "{raw}");
+            let text = solver_reason(&raw);
+            assert!(!text.contains("MoreThuente") && !text.contains("Condition violated"));
+            assert!(
+                text.starts_with("the line search stopped: L-BFGS's direction"),
+                "{text}"
+            );
+            assert!(text.contains("n_starts"), "{text}");
+            // still read back as a line search that stopped
+            assert_eq!(
+                Termination::of_description(
+                    &Termination::LineSearchFailed.describe(Some(&text), 0)
+                ),
+                Termination::LineSearchFailed
+            );
+        }
+        let other = solver_reason("Line search terminated with: 'something else'");
+        assert!(
+            other.starts_with("the line search stopped: no step") && !other.contains("something")
+        );
     }
 }
