@@ -74,7 +74,7 @@ use crate::reward::{Prediction, Resolved, Reward};
 use nalgebra::DMatrix;
 
 /// Default phase-stopping gain `alpha_err`.
-pub const DEFAULT_PHASE_GAIN: f64 = 1e4;
+pub(crate) const DEFAULT_PHASE_GAIN: f64 = 1e4;
 
 /// The outcome of one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -56,12 +56,12 @@ use crate::error::{LfdError, Result};
 
 /// A choice leaves its prior only if the candidate's per-demo errors beat the prior's by a paired
 /// t-statistic above this...
-pub const CHOICE_T: f64 = 2.0;
+pub(crate) const CHOICE_T: f64 = 2.0;
 /// ... and its mean is below `1 - CHOICE_MARGIN` times the prior's: on the built-in scenarios
 /// (noise-only differences between the demos' starts and goals) the candidates' means lie within
 /// 0.92-1.16 of the prior's, on LASA and the dVRK trials (starts and goals that really vary) the
 /// best candidate's at 0.1-0.9 (docs/real-data.md).
-pub const CHOICE_MARGIN: f64 = 0.1;
+pub(crate) const CHOICE_MARGIN: f64 = 0.1;
 
 /// Whether the per-demo errors `cand` beat `prior` significantly ([`CHOICE_T`], [`CHOICE_MARGIN`]):
 /// `t = mean(d) / (sd(d) / sqrt(N)) > CHOICE_T` with `d_i = prior_i - cand_i`, and

@@ -10,7 +10,7 @@
 use nalgebra::DMatrix;
 
 /// A Cholesky pivot `L_jj^2` at most this fraction of `Sigma_jj` is treated as singular.
-pub const PIVOT_RTOL: f64 = 1e-14;
+pub(crate) const PIVOT_RTOL: f64 = 1e-14;
 
 /// Cholesky factor of a covariance with a relative pivot check; `Err(reason)` when it is not
 /// (numerically) positive definite or has non-finite entries.

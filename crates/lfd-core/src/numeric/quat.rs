@@ -32,11 +32,11 @@ use crate::{LfdError, Result};
 pub type Quat = [f64; 4];
 
 /// The identity rotation.
-pub const IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
+pub(crate) const IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
 
 /// Inputs whose norm differs from 1 by more than this are refused as not unit quaternions
 /// ([`check_unit_rows`]); those within it are normalised.
-pub const UNIT_TOL: f64 = 1e-6;
+pub(crate) const UNIT_TOL: f64 = 1e-6;
 
 /// The Hamilton product `a b` (rotation `b` first, then `a`).
 #[inline]

@@ -19,9 +19,9 @@
 //! only (a few ulp per operation).
 
 /// Samples per chunk of the blocked kernels (fixed, so that results do not depend on threads).
-pub const CHUNK: usize = 128;
+pub(crate) const CHUNK: usize = 128;
 /// Samples per block (one vector operation's worth of `f64`, twice over for AVX-512).
-pub const LANES: usize = 8;
+pub(crate) const LANES: usize = 8;
 
 /// One block of [`LANES`] samples.
 pub type Lanes = [f64; LANES];

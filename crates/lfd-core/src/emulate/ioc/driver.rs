@@ -37,7 +37,7 @@ use std::time::Instant;
 
 /// Restarts of L-BFGS from the best point, with a first step ten times shorter each, after a
 /// line search that failed.
-pub const MAX_RESTARTS: usize = 3;
+pub(crate) const MAX_RESTARTS: usize = 3;
 /// A trial point with a log-parameter beyond this (a weight beyond `e^300`) counts as failed.
 pub(super) const LOG_LIMIT: f64 = 300.0;
 /// `kappa = r c^2` of the clearance-based start.
@@ -169,7 +169,7 @@ fn clearance_init(data: &Data<'_>) -> Vec<f64> {
 }
 
 /// The starts: `init`, then `n_starts - 1` seeded normal perturbations of it in log space.
-pub fn start_points(init: &[f64], params: &IocParams) -> Vec<Vec<f64>> {
+pub(crate) fn start_points(init: &[f64], params: &IocParams) -> Vec<Vec<f64>> {
     let mut rng = SplitMix64::new(params.seed);
     (0..params.n_starts)
         .map(|s| {

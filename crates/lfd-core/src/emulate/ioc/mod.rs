@@ -60,7 +60,7 @@ pub(crate) mod params;
 pub(crate) mod report;
 
 pub use crate::data::Demo;
-pub use driver::{fit, initial_theta, start_points, Progress, MAX_RESTARTS};
+pub use driver::{fit, initial_theta, Progress};
 pub use loss::{evaluate, Evaluation};
-pub use params::{reward_theta, GradientMode, IocParams, DEFAULT_PRIOR_WEIGHT};
+pub use params::{reward_theta, GradientMode, IocParams};
 pub use report::{Identifiability, IocReport, Iteration, StartReport, Termination};

@@ -80,7 +80,7 @@ fn default_prior_weight() -> f64 {
 }
 
 /// Default of [`IocParams::with_prior_weight`].
-pub const DEFAULT_PRIOR_WEIGHT: f64 = 1e-6;
+pub(crate) const DEFAULT_PRIOR_WEIGHT: f64 = 1e-6;
 
 fn check_classes(classes: &[String]) -> Result<()> {
     for (i, c) in classes.iter().enumerate() {

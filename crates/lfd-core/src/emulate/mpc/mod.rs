@@ -53,7 +53,7 @@ pub(crate) mod sensitivity;
 pub(crate) mod solvers;
 
 pub use params::{Dynamics, MpcParams, StepSolver, MAX_HORIZON};
-pub use problem::{Planner, TERMINAL_DECADES, TERMINAL_SPAN, TERMINAL_WEIGHT};
+pub use problem::Planner;
 pub use sensitivity::PathSensitivity;
 
 use crate::error::{LfdError, Result};
@@ -305,6 +305,7 @@ pub fn plan_batch(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use problem::{TERMINAL_DECADES, TERMINAL_SPAN, TERMINAL_WEIGHT};
 
     fn straight(t_len: usize, length: f64) -> DMatrix<f64> {
         DMatrix::from_fn(t_len, 2, |t, k| {

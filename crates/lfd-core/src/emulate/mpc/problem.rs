@@ -101,11 +101,11 @@ pub(crate) fn at_bound(u: f64, b: f64, rel: f64) -> bool {
 
 /// The terminal weight at the last sample, relative to the path's extent `l`:
 /// `w_{T-1} = TERMINAL_WEIGHT / l^2` (see the module doc).
-pub const TERMINAL_WEIGHT: f64 = 1e6;
+pub(crate) const TERMINAL_WEIGHT: f64 = 1e6;
 /// The last fraction of the path's samples over which the terminal weight rises.
-pub const TERMINAL_SPAN: f64 = 0.2;
+pub(crate) const TERMINAL_SPAN: f64 = 0.2;
 /// Decades the terminal weight rises by over [`TERMINAL_SPAN`].
-pub const TERMINAL_DECADES: f64 = 12.0;
+pub(crate) const TERMINAL_DECADES: f64 = 12.0;
 
 /// The terminal weights `w_s` of a path of `t_len >= 2` samples and extent `extent > 0`:
 /// `w_s = (TERMINAL_WEIGHT / l^2) 10^(-TERMINAL_DECADES tau_s / TERMINAL_SPAN)` with
