@@ -1,7 +1,7 @@
 //! `task`: the three tiers as one model.
 //!
 //! [`TaskModel::fit`] runs
-//! 1. **mimic**: [`crate::mimic::nominal::nominal_path`] over all demos (resampled to a common length `T`,
+//! 1. **mimic**: [`crate::nominal::nominal_path`] over all demos (resampled to a common length `T`,
 //!    points near an obstacle of their demo left out or, with `soft_exclusion`, down-weighted),
 //!    the GMR nominal path `xN` (`T x p`);
 //! 2. **emulate**: inverse optimal control ([`crate::ioc`]) of the reward around `xN`, with the
@@ -24,7 +24,7 @@
 //!    true one falls from 1.6-2.7 mm to 0.8-1.0 mm and the test error to 1.1-1.2 times the noise
 //!    floor (docs/accuracy.md);
 //! 4. **imitate**: a [`Dmp`] learnt from `xN` sampled at `dt = 1 / (T - 1)` (duration 1);
-//! 5. **conditioning** (not in the paper; [`crate::mimic::condition`]): each demo's deviation
+//! 5. **conditioning** (not in the paper; [`crate::condition`]): each demo's deviation
 //!    from `xN` with its detour around its own obstacles taken out, `D_i = x_i - p_i` (`p_i` the
 //!    learnt model's plan around `xN` in demo `i`'s environment; a demo whose plan jumps is left
 //!    out), smoothed; a new start, goal and via-points condition `xN` on them (the part of the
@@ -73,15 +73,15 @@
 //! scenarios (seeds 0-7) the test error from each demo's own first point falls to 0.88-1.09 times
 //! that from the nominal's start (1.54 at worst before; docs/accuracy.md).
 
+use crate::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
 use crate::dmp::perturbation::offset_response;
 use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
 use crate::ioc::{IocParams, IocReport, Iteration, Progress, Termination};
-use crate::mimic::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
-use crate::mimic::nominal::{nominal_path, resample, NominalParams};
 use crate::mpc::{MpcParams, Plan};
+use crate::nominal::{nominal_path, resample, NominalParams};
 use crate::online::OnlinePlanner;
 use crate::reward::{Obstacle, Reward};
 use crate::task_pose::PoseTier;
@@ -439,7 +439,7 @@ pub struct TaskModel {
     /// unless forced).
     pub hold_failure: Option<String>,
     /// The demos' deviations from the nominal, on which a new start, goal and via-points
-    /// condition it ([`crate::mimic::condition`]; None in files written before it: the DMP rule
+    /// condition it ([`crate::condition`]; None in files written before it: the DMP rule
     /// alone).
     pub conditioning: Option<Conditioning>,
 }
@@ -550,6 +550,7 @@ fn detour_free(
         reward,
         &params.mpc,
         params.n_threads,
+        &crate::error::never,
     )?;
     Ok(demos
         .iter()
@@ -779,7 +780,7 @@ fn hold_check(
         for s in HOLD_PROBES {
             let k = ((t - 1) as f64 * s).round() as usize;
             let o = Obstacle::new(nominal.row(k).iter().cloned().collect(), class.clone());
-            let plan = crate::mpc::plan(nominal, &[o], reward, mpc)?;
+            let plan = crate::mpc::plan(nominal, &[o], reward, mpc, &crate::error::never)?;
             let worst = (0..t)
                 .map(|i| (plan.path.row(i) - nominal.row(i)).norm())
                 .fold(0.0, f64::max);
@@ -802,7 +803,7 @@ fn hold_check(
 /// conditioning on the demos' `deviations` ([`Conditioning::fit`], the candidate carrying the
 /// residual) gives each demo's leave-one-out error `e_i(c)`. The prior, the first form with
 /// [`StartRule::Perturbation`], stays unless a candidate has a paired t-statistic of
-/// `e_i(prior) - e_i(c)` above [`crate::mimic::condition::CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the
+/// `e_i(prior) - e_i(c)` above [`crate::condition::CHOICE_T`] and a mean error below `1 - CHOICE_MARGIN` times the
 /// prior's; of those, the one with the smallest mean wins (fewer than 3 demos: the prior, without
 /// conditioning).
 fn choose_generalisation(
@@ -911,7 +912,7 @@ impl TaskModel {
         // 1. Mimic.
         let points: Vec<DMatrix<f64>> = demos.iter().map(|d| d.points.clone()).collect();
         let obstacles: Vec<Vec<DVector<f64>>> = demos.iter().map(obstacle_positions).collect();
-        let nominal = nominal_path(&points, &obstacles, &params.nominal)?;
+        let nominal = nominal_path(&points, &obstacles, &params.nominal, &crate::error::never)?;
         let t = nominal.mean.nrows();
         let pose = orientations
             .map(|o| PoseTier::fit(demos, o, params, t))
@@ -920,7 +921,12 @@ impl TaskModel {
         // 2. Emulate: IOC around the nominal path, with the demos at the nominal's length.
         let ioc_demos: Vec<Demo> = demos
             .iter()
-            .map(|d| Ok(Demo::new(resample(&d.points, t)?, d.obstacles.clone())))
+            .map(|d| {
+                Ok(Demo::new(
+                    resample(&d.points, t, &crate::error::never)?,
+                    d.obstacles.clone(),
+                ))
+            })
             .collect::<Result<_>>()?;
         let ioc = params.ioc(classes)?;
         let progress = progress.map(|f| Arc::new(Mutex::new(f)));
@@ -1045,7 +1051,7 @@ impl TaskModel {
     }
 
     /// The nominal conditioned on `start`, `goal` (default: the nominal's own) and `via`
-    /// ([`crate::mimic::condition`]): the demos' deviations explain what they can of the
+    /// ([`crate::condition`]): the demos' deviations explain what they can of the
     /// requested offsets (a smooth deviation `D_s` along the whole path), the DMP carries the
     /// nominal to the rest of the start's and goal's offsets ([`TaskModel::nominal_for`]'s rule),
     /// and a clamped cubic spline per coordinate takes the path through the rest of each
@@ -1204,7 +1210,7 @@ impl TaskModel {
         }
         obs.extend_from_slice(via);
         let path = self.nominal_through(start, goal, &obs, cancel)?;
-        let path = crate::mimic::nominal::resample_with_cancel(&path, t_len, cancel)?;
+        let path = crate::nominal::resample(&path, t_len, cancel)?;
         planner.set_nominal_ahead(&path)
     }
 
@@ -1231,7 +1237,7 @@ impl TaskModel {
         self.check_obstacles("obstacles", obstacles)?;
         let nominal = self.nominal_through(start, goal, via, cancel)?;
         let mpc = self.planning_mpc()?;
-        crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &mpc, cancel)
+        crate::mpc::plan(&nominal, obstacles, &self.reward, &mpc, cancel)
     }
 
     /// How much of a start offset `delta` moves the DMP's frame under the model's start rule: 1
@@ -1450,7 +1456,7 @@ impl TaskModel {
                     ),
                 ));
             }
-            let pts = resample(&d.points, t)?;
+            let pts = resample(&d.points, t, &crate::error::never)?;
             let nominal = self.nominal_for(Some(&starts[i]), Some(&goal_list[i]))?;
             let r = crate::scores::mse(&pl.path, &pts)?;
             let av = crate::scores::mse(&nominal, &pts)?;

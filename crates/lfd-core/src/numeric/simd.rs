@@ -19,16 +19,16 @@
 //! only (a few ulp per operation).
 
 /// Samples per chunk of the blocked kernels (fixed, so that results do not depend on threads).
-pub const CHUNK: usize = 128;
+pub(crate) const CHUNK: usize = 128;
 /// Samples per block (one vector operation's worth of `f64`, twice over for AVX-512).
-pub const LANES: usize = 8;
+pub(crate) const LANES: usize = 8;
 
 /// One block of [`LANES`] samples.
 pub type Lanes = [f64; LANES];
 
 /// Sum of the lanes in a fixed (pairwise) order.
 #[inline(always)]
-pub fn sum_lanes(a: &Lanes) -> f64 {
+pub(crate) fn sum_lanes(a: &Lanes) -> f64 {
     let mut v = *a;
     let mut w = LANES;
     while w > 1 {
@@ -42,7 +42,7 @@ pub fn sum_lanes(a: &Lanes) -> f64 {
 
 /// Lanes `LANES b .. LANES (b + 1)` of a chunk row.
 #[inline(always)]
-pub fn lanes(a: &[f64; CHUNK], b: usize) -> Lanes {
+pub(crate) fn lanes(a: &[f64; CHUNK], b: usize) -> Lanes {
     let i = b * LANES;
     let mut v = [0.0; LANES];
     v.copy_from_slice(&a[i..i + LANES]);
@@ -51,7 +51,7 @@ pub fn lanes(a: &[f64; CHUNK], b: usize) -> Lanes {
 
 /// Writes block `b` of a chunk row.
 #[inline(always)]
-pub fn store(a: &mut [f64; CHUNK], b: usize, v: Lanes) {
+pub(crate) fn store(a: &mut [f64; CHUNK], b: usize, v: Lanes) {
     let i = b * LANES;
     a[i..i + LANES].copy_from_slice(&v);
 }
@@ -99,14 +99,14 @@ pub fn simd_kernels() -> &'static str {
 /// Whether the AVX-512F + FMA kernels are to be used (detected at run time, capped by
 /// `LFD_SIMD`).
 #[cfg(all(target_arch = "x86_64", lfd_avx512))]
-pub fn has_avx512() -> bool {
+pub(crate) fn has_avx512() -> bool {
     simd_level() >= 2
 }
 
 /// Whether the AVX2 + FMA kernels (or wider) are to be used (detected at run time, capped by
 /// `LFD_SIMD`).
 #[cfg(target_arch = "x86_64")]
-pub fn has_avx2_fma() -> bool {
+pub(crate) fn has_avx2_fma() -> bool {
     simd_level() >= 1
 }
 

@@ -37,7 +37,7 @@ use std::time::Instant;
 
 /// Restarts of L-BFGS from the best point, with a first step ten times shorter each, after a
 /// line search that failed.
-pub const MAX_RESTARTS: usize = 3;
+pub(crate) const MAX_RESTARTS: usize = 3;
 /// A trial point with a log-parameter beyond this (a weight beyond `e^300`) counts as failed.
 pub(super) const LOG_LIMIT: f64 = 300.0;
 /// `kappa = r c^2` of the clearance-based start.
@@ -169,7 +169,7 @@ fn clearance_init(data: &Data<'_>) -> Vec<f64> {
 }
 
 /// The starts: `init`, then `n_starts - 1` seeded normal perturbations of it in log space.
-pub fn start_points(init: &[f64], params: &IocParams) -> Vec<Vec<f64>> {
+pub(crate) fn start_points(init: &[f64], params: &IocParams) -> Vec<Vec<f64>> {
     let mut rng = SplitMix64::new(params.seed);
     (0..params.n_starts)
         .map(|s| {
@@ -345,11 +345,11 @@ fn lbfgs_run(
     let budget = ctx.params.max_iter - done;
     let linesearch = MoreThuenteLineSearch::new()
         .with_bounds(f64::EPSILON.sqrt(), 20.0)
-        .map_err(|e| LfdError::invalid("first_step", e.to_string()))?;
+        .map_err(|_| LfdError::invalid("first_step", "gives no valid line-search step bounds"))?;
     // The tolerance stays relative to the start's gradient across restarts.
     let solver = LBFGS::new(linesearch, 7)
         .with_tolerance_grad(ctx.params.gtol * g0norm * scale)
-        .map_err(|e| LfdError::invalid("gtol", e.to_string()))?;
+        .map_err(|_| LfdError::invalid("gtol", "must be finite and >= 0"))?;
     let observer = Observer {
         state: state.clone(),
         scale,
@@ -374,8 +374,8 @@ fn lbfgs_run(
                 (None, Some(TerminationReason::MaxItersReached)) => {
                     (Termination::MaxIterations, None)
                 }
-                // argmin's own reason names its internals: lfd's wording instead (describe)
-                (None, _) => (Termination::LineSearchFailed, None),
+                (None, Some(t)) => (Termination::LineSearchFailed, Some(solver_reason(t.text()))),
+                (None, None) => (Termination::LineSearchFailed, None),
             };
             Ok((total, status, detail))
         }
@@ -391,8 +391,64 @@ fn lbfgs_run(
             match state.take_stop() {
                 Some(StopReason::Callback) => Ok((total, Termination::Callback, None)),
                 Some(StopReason::Error(e)) => Err(e),
-                None => Ok((total, Termination::LineSearchFailed, None)),
+                None => Ok((
+                    total,
+                    Termination::LineSearchFailed,
+                    Some(solver_reason(&e.to_string())),
+                )),
             }
         }
+    }
+}
+
+/// lfd's wording of why argmin's L-BFGS or its More-Thuente line search stopped (`raw`, argmin's
+/// own text, names solver internals): what failed and what to try.
+fn solver_reason(raw: &str) -> String {
+    let what = if raw.contains("descent direction") {
+        "the line search stopped: L-BFGS's direction no longer decreased the loss (its curvature \
+         memory no longer fits the loss, usually near a minimum where the loss is flat to rounding)"
+    } else {
+        "the line search stopped: no step along L-BFGS's direction decreased the loss"
+    };
+    format!(
+        "{what}; the fit keeps the best point found. If it is poor, try more starts (n_starts), \
+         another init or seed, or a larger gtol"
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn argmins_line_search_errors_read_in_lfds_words() {
+        // the texts argmin 0.11 gives: the error of the line search and L-BFGS's exit reason
+        let err = argmin::core::Error::from(argmin::core::ArgminError::ConditionViolated {
+            text: "`MoreThuenteLineSearch`: Search direction must be a descent direction.".into(),
+        });
+        let exit = argmin::core::TerminationReason::SolverExit(format!(
+            "Line search terminated with: '{err}'"
+        ));
+        for raw in [err.to_string(), exit.text().to_string()] {
+            assert!(raw.contains("MoreThuenteLineSearch"), "{raw}");
+            let text = solver_reason(&raw);
+            assert!(!text.contains("MoreThuente") && !text.contains("Condition violated"));
+            assert!(
+                text.starts_with("the line search stopped: L-BFGS's direction"),
+                "{text}"
+            );
+            assert!(text.contains("n_starts"), "{text}");
+            // still read back as a line search that stopped
+            assert_eq!(
+                Termination::of_description(
+                    &Termination::LineSearchFailed.describe(Some(&text), 0)
+                ),
+                Termination::LineSearchFailed
+            );
+        }
+        let other = solver_reason("Line search terminated with: 'something else'");
+        assert!(
+            other.starts_with("the line search stopped: no step") && !other.contains("something")
+        );
     }
 }

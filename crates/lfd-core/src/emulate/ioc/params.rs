@@ -80,7 +80,7 @@ fn default_prior_weight() -> f64 {
 }
 
 /// Default of [`IocParams::with_prior_weight`].
-pub const DEFAULT_PRIOR_WEIGHT: f64 = 1e-6;
+pub(crate) const DEFAULT_PRIOR_WEIGHT: f64 = 1e-6;
 
 fn check_classes(classes: &[String]) -> Result<()> {
     for (i, c) in classes.iter().enumerate() {
@@ -154,9 +154,10 @@ impl IocParams {
         })
     }
 
+    #[cfg(test)]
     /// Runs every setter's check over this value (for one that did not come through the setters,
     /// e.g. deserialised).
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         check_classes(&self.classes)?;
         check_at_least("n_starts", self.n_starts, 1)?;
         check_at_least("max_iter", self.max_iter, 1)?;
@@ -246,10 +247,6 @@ impl IocParams {
     /// The classes learnt.
     pub fn classes(&self) -> &[String] {
         &self.classes
-    }
-    /// MPC settings.
-    pub fn mpc(&self) -> &MpcParams {
-        &self.mpc
     }
     /// Number of starts.
     pub fn n_starts(&self) -> usize {

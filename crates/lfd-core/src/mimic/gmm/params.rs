@@ -14,7 +14,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::em::{fit, fit_with_cancel, GmmFit};
+use super::em::{fit, GmmFit};
 use crate::{LfdError, Result};
 
 /// Shape of the component covariances.
@@ -135,7 +135,7 @@ impl GmmParams {
 
     /// The same settings for `n_components >= 1` components. Fails naming `n_components` when
     /// given initial weights, means or covariances (sized for the current `K`) would not fit.
-    pub fn with_n_components(mut self, n_components: usize) -> Result<Self> {
+    pub(crate) fn with_n_components(mut self, n_components: usize) -> Result<Self> {
         crate::error::check_at_least("n_components", n_components, 1)?;
         let given = self.weights_init.is_some()
             || self.means_init.is_some()
@@ -286,26 +286,6 @@ impl GmmParams {
     pub fn covariance_type(&self) -> CovarianceType {
         self.covariance_type
     }
-    /// Convergence threshold.
-    pub fn tol(&self) -> f64 {
-        self.tol
-    }
-    /// Diagonal regularisation.
-    pub fn reg_covar(&self) -> f64 {
-        self.reg_covar
-    }
-    /// Maximum EM iterations.
-    pub fn max_iter(&self) -> usize {
-        self.max_iter
-    }
-    /// Number of initialisations.
-    pub fn n_init(&self) -> usize {
-        self.n_init
-    }
-    /// Initialisation method.
-    pub fn init(&self) -> InitMethod {
-        self.init
-    }
     /// Seed.
     pub fn seed(&self) -> u64 {
         self.seed
@@ -313,11 +293,6 @@ impl GmmParams {
     /// Threads.
     pub fn n_threads(&self) -> Option<usize> {
         self.n_threads
-    }
-
-    /// Fits a mixture to the rows of `x` (`n x d`) with optional sample weights; see [`fit`].
-    pub fn fit(&self, x: &DMatrix<f64>, sample_weight: Option<&[f64]>) -> Result<GmmFit> {
-        fit(x, sample_weight, self)
     }
 
     /// The worst-case work of a fit to `n` points of dimension `d`, in units of about 0.1 us:
@@ -341,15 +316,15 @@ impl GmmParams {
         per_pass.saturating_add(10).saturating_mul(passes)
     }
 
-    /// [`GmmParams::fit`] with a cancellation hook polled once per EM iteration (see
-    /// [`fit_with_cancel`]).
-    pub fn fit_with_cancel(
+    /// Fits a mixture to the rows of `x` (`n x d`) with optional sample weights, polling
+    /// `cancel` once per EM iteration; see [`fit`].
+    pub fn fit(
         &self,
         x: &DMatrix<f64>,
         sample_weight: Option<&[f64]>,
         cancel: crate::error::Cancel<'_>,
     ) -> Result<GmmFit> {
-        fit_with_cancel(x, sample_weight, self, cancel)
+        fit(x, sample_weight, self, cancel)
     }
 }
 
