@@ -379,7 +379,7 @@ fn lbfgs_run(
             };
             Ok((total, status, detail))
         }
-        Err(_) => {
+        Err(e) => {
             // The run aborted (the observer or a cost evaluation returned an error): count the
             // iterations this start recorded.
             let this = state.start.load(Ordering::SeqCst);
