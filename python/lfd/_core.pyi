@@ -673,23 +673,58 @@ class Demo:
     @property
     def n_obstacles(self) -> int: ...
 
+class TaskParams:
+    """The task's settings (the core's ``TaskParams``); an argument left out keeps the core's
+    default (``TaskParams()`` shows them all)."""
+
+    def __new__(
+        cls,
+        *,
+        n_components: int | str | None = None,  # or "auto": chosen by BIC at fit time
+        exclude_radius: float | None = None,
+        soft_exclusion: bool | None = None,
+        n_samples: int | None = None,  # None: the first demo's length
+        seed: int | None = None,
+        dmp: DmpParams | None = None,  # None: the form the demos support best
+        mpc: Mpc | None = None,
+        classes: list[str] | None = None,  # None: every class in the demos
+        n_starts: int | None = None,
+        max_iter: int | None = None,
+        n_threads: int | None = None,  # None: all cores
+        refine_rounds: int | None = None,
+    ) -> TaskParams: ...
+    @property
+    def n_components(self) -> int | str: ...
+    @property
+    def exclude_radius(self) -> float: ...
+    @property
+    def soft_exclusion(self) -> bool: ...
+    @property
+    def n_samples(self) -> int | None: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def dmp(self) -> DmpParams | None: ...
+    @property
+    def mpc(self) -> Mpc: ...
+    @property
+    def classes(self) -> list[str] | None: ...
+    @property
+    def n_starts(self) -> int: ...
+    @property
+    def max_iter(self) -> int: ...
+    @property
+    def n_threads(self) -> int | None: ...
+    @property
+    def refine_rounds(self) -> int: ...
+    def mpc_args(self) -> dict: ...  # lfd.MPC's arguments
+
 def task_fit(
     demos: list[Demo],
+    params: TaskParams,
     *,
-    n_components: int,
-    exclude_radius: float,
-    n_samples: int | None,
-    seed: int,
-    dmp: DmpParams | None,  # None: the form the demos support best
-    mpc: Mpc,
-    classes: list[str] | None,
-    n_starts: int,
-    max_iter: int,
-    n_threads: int | None = None,
     callback: Callable[[int, float], object] | None = None,  # True stops; an exception aborts
-    soft_exclusion: bool = False,
     orientations: list[np.ndarray] | None = None,  # one (T_d, 4) per demo: the pose tier
-    refine_rounds: int | None = None,  # None: 0 (the paper's pipeline)
 ) -> TaskModelCore: ...
 
 class TaskModelCore:
@@ -709,6 +744,10 @@ class TaskModelCore:
     def start_rule(self) -> str: ...  # "perturbation" or "frame" (chosen at fit time)
     def offset_bound(self) -> float | None: ...  # the plans' offset bound (None: unbounded)
     def hold_failure(self) -> str | None: ...  # why the reward cannot hold the path, if it cannot
+    def params(self) -> TaskParams: ...  # the settings it was fitted with
+    def bic(self) -> dict[int, float] | None: ...  # n_components="auto": BIC per K tried
+    def coverage(self) -> tuple[np.ndarray, np.ndarray] | None: ...  # demos' starts, goals (D, p)
+    def peaks(self) -> tuple[float, float] | None: ...  # demos' peak speed, accel (unit duration)
     def pose_nominal(self) -> np.ndarray | None: ...  # (T, 4) unit quaternions
     def pose_nominal_cov(self) -> np.ndarray | None: ...  # (T, 3, 3), rad^2
     def reproduce_orientations(

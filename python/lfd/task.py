@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from typing import Callable, NamedTuple, Optional, Sequence
@@ -15,10 +14,9 @@ from .dmp import _PARAM_NAMES as _DMP_PARAM_NAMES
 from .dmp import DMP
 from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture
-from .io import parse_json
 from .ioc import IOCReport
 from .limits import MARGIN as _MARGIN
-from .limits import Limits, _given, demo_peaks
+from .limits import Limits, _given
 from .mpc import MPC, Plan, Reward
 
 __all__ = ["TaskModel", "Trajectory", "OrientationTrajectory", "select_n_components", "AUTO_COMPONENTS"]
@@ -213,20 +211,6 @@ def _orientations(demos) -> Optional[list]:
     return None
 
 
-def _legacy_pose(data: dict, py) -> None:
-    """Files of the lfd before format version 2 kept the pose tier in the Python-only section
-    (``"python": {"pose": {"qdmp": ..., "nominal": ...}}``, version 1); move it to the core's
-    ``pose`` section (version 2), which the core reads through its own checks."""
-    if not isinstance(py, dict) or py.get("pose") is None:
-        return
-    old = py["pose"]
-    if "pose" in data or not isinstance(old, dict) or set(old) != {"qdmp", "nominal"}:
-        raise ValueError("model format: corrupted 'pose' (the 'python' section's pose of older files)")
-    if data.get("version") == 1:
-        data["version"] = 2
-    data["pose"] = {"nominal": old["nominal"], "qdmp": old["qdmp"]}
-
-
 def _point(v, name: str):
     """A start or goal as a 1-D array (its length and values are checked by the core)."""
     return None if v is None else _check.array(name, v, 1)
@@ -256,80 +240,6 @@ def _via(via, p: int, name: str = "via"):
     if not times:
         return None, None
     return np.array(times, dtype=float), np.ascontiguousarray(np.vstack(points))
-
-
-def _why(e: BaseException) -> str:
-    return f"missing key {e}" if isinstance(e, KeyError) else str(e) or type(e).__name__
-
-
-def _settings_from_core(params) -> dict:
-    """The constructor's arguments from the core's ``params`` section of a model file."""
-    if not isinstance(params, dict) or not isinstance(params.get("mpc"), dict):
-        raise TypeError("'params' and 'params.mpc' must be objects")
-    mpc = params["mpc"]
-    solvers = {"ProjectedNewton": "newton", "Lbfgs": "lbfgs"}
-    if mpc["solver"] not in solvers:
-        raise ValueError(f"unknown solver {mpc['solver']!r}")
-    kw = dict(
-        horizon=mpc["horizon"], u_max=mpc["u_max"], d_bounds=mpc["d_bounds"],
-        max_iter=mpc["max_iter"], tol=mpc["tol"], solver=solvers[mpc["solver"]],
-    )  # fmt: skip
-    dyn = mpc["dynamics"]
-    if not isinstance(dyn, dict) or len(dyn) != 1:
-        raise TypeError("'params.mpc.dynamics' must be {\"Lag\": a} or {\"Linear\": {...}}")
-    if "Lag" in dyn:
-        kw["lag"] = dyn["Lag"]
-    else:
-        lin = dyn["Linear"]
-        k = _check.integer("params.mpc.dynamics.Linear.k", lin["k"], 1, 3)
-        kw["A"] = np.reshape(_check.array("A", lin["a"]), (k, k))
-        kw["B"] = np.reshape(_check.array("B", lin["b"]), (k, k))
-    if params["dmp"] is None:
-        dmp = None  # chosen from the demos at fit time
-    elif not isinstance(params["dmp"], dict):
-        raise TypeError("'params.dmp' must be an object or null")
-    else:
-        # the core writes `start_compensation` only when on (absent: a model fitted without it)
-        dmp = DMP(**{"start_compensation": False, **params["dmp"]})
-    return dict(
-        n_components=params["n_components"], exclude_radius=params["exclude_radius"],
-        n_samples=params["n_samples"], dmp=dmp, mpc=MPC(**kw),
-        classes=params["classes"], n_starts=params["n_starts"], max_iter=params["max_iter"],
-        seed=params["seed"], n_threads=params["n_threads"],
-        soft_exclusion=params.get("soft_exclusion", False),
-        # absent from files written before the refinement: a model fitted without it
-        refine_rounds=params.get("refine_rounds", 0),
-    )  # fmt: skip
-
-
-def _comparable(settings: dict) -> dict:
-    """``get_params()`` without what a model file's core section does not record."""
-    out = dict(settings)
-    if settings["dmp"] is not None:
-        out["dmp"] = {k: v for k, v in settings["dmp"]["params"].items() if k != "n_threads"}
-    mpc = dict(settings["mpc"])
-    if mpc.get("A") is not None:
-        mpc.pop("lag")  # ignored with user dynamics
-    out["mpc"] = mpc
-    return out
-
-
-def _first_difference(a, b, where: str = "") -> Optional[str]:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
-            d = _first_difference(a.get(k), b.get(k), f"{where}.{k}" if where else k)
-            if d is not None:
-                return d
-        return None
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        if len(a) != len(b):
-            return f"{where} ({list(a)!r} != {list(b)!r})"
-        for i, (x, y) in enumerate(zip(a, b)):
-            d = _first_difference(x, y, f"{where}[{i}]")
-            if d is not None:
-                return d
-        return None
-    return None if a == b else f"{where} ({a!r} != {b!r})"
 
 
 class TaskModel:
@@ -482,8 +392,6 @@ class TaskModel:
         self.soft_exclusion = soft_exclusion
         self.refine_rounds = refine_rounds
         self._core = None
-        self._coverage = None
-        self._peaks = None
 
     # ---- scikit-learn's estimator contract --------------------------------------------------
 
@@ -556,32 +464,28 @@ class TaskModel:
             raise TypeError("`classes` must be a sequence of class names (str)")
         return classes
 
-    def _checked(self) -> dict:
-        """The settings of :meth:`fit`, checked: the types here (a bool is not an int, a str is
-        not a class list), the values again in the core."""
+    def _params(self):
+        """The settings of :meth:`fit` as the core's ``TaskParams``: the types checked here
+        (TypeError naming the argument), the values by the core (ValueError naming it)."""
         k = self.n_components
-        if isinstance(k, str):
-            if k != "auto":
-                raise ValueError(f"`n_components` must be an int >= 1 or \"auto\", got {k!r}")
-        else:
-            k = int(_check.integer("n_components", k, 1))
+        if not isinstance(k, str):
+            k = _check.integer("n_components", k, None)
         if not isinstance(self.soft_exclusion, (bool, np.bool_)):
             raise TypeError(f"`soft_exclusion` must be a bool, got {type(self.soft_exclusion).__name__}")
-        n_samples = _check.integer("n_samples", self.n_samples, 3, optional=True)
-        classes = self._classes()
-        return dict(
+        dmp = self._dmp()
+        return _core.TaskParams(
             n_components=k,
-            exclude_radius=_check.real("exclude_radius", self.exclude_radius, 0.0),
-            n_samples=None if n_samples is None else int(n_samples),
-            dmp=self._dmp(),
-            mpc=self._mpc(),
-            classes=None if classes is None else list(classes),
-            n_starts=int(_check.integer("n_starts", self.n_starts, 1)),
-            max_iter=int(_check.integer("max_iter", self.max_iter, 1)),
-            seed=int(_check.seed("seed", self.seed)),
-            n_threads=_check.threads("n_threads", self.n_threads),
+            exclude_radius=_check.real("exclude_radius", self.exclude_radius, finite=False),
             soft_exclusion=bool(self.soft_exclusion),
-            refine_rounds=int(_check.integer("refine_rounds", self.refine_rounds, 0)),
+            n_samples=_check.integer("n_samples", self.n_samples, None, optional=True),
+            seed=_check.integer("seed", self.seed, None),
+            dmp=None if dmp is None else dmp._core_params(),
+            mpc=self._mpc()._params(),
+            classes=self._classes(),
+            n_starts=_check.integer("n_starts", self.n_starts, None),
+            max_iter=_check.integer("max_iter", self.max_iter, None),
+            n_threads=_check.integer("n_threads", self.n_threads, None, optional=True),
+            refine_rounds=_check.integer("refine_rounds", self.refine_rounds, None),
         )
 
     # ---- fitting --------------------------------------------------------------------------
@@ -610,42 +514,13 @@ class TaskModel:
         """
         if callback is not None and not callable(callback):
             raise TypeError("`callback` must be callable")
-        c = self._checked()
+        params = self._params()
         demos, core_demos = _demos_arg(demos)
-        k, bic = c["n_components"], None
-        if k == "auto":
-            k, bic = select_n_components(
-                demos, c["exclude_radius"], c["n_samples"], c["seed"], n_threads=c["n_threads"],
-                soft_exclusion=c["soft_exclusion"],
-            )
         self._core = _core.task_fit(
-            core_demos,
-            n_components=k,
-            exclude_radius=c["exclude_radius"],
-            n_samples=c["n_samples"],
-            seed=c["seed"],
-            dmp=None if c["dmp"] is None else c["dmp"]._core_params(),
-            mpc=c["mpc"]._params(),
-            classes=c["classes"],
-            n_starts=c["n_starts"],
-            max_iter=c["max_iter"],
-            n_threads=c["n_threads"],
-            callback=callback,
-            soft_exclusion=c["soft_exclusion"],
-            refine_rounds=c["refine_rounds"],
+            core_demos, params, callback=callback,
             # full pose (docs/pose.md): the orientation tier when every demo has orientations
             orientations=_orientations(demos),
-        )
-        self.bic_ = bic
-        self._coverage = {
-            "starts": np.array([d.points[0] for d in demos], dtype=float),
-            "goals": np.array([d.points[-1] for d in demos], dtype=float),
-        }
-        # the demos' largest speed and acceleration per unit duration: the default limits
-        try:
-            self._peaks = demo_peaks(demos)
-        except ValueError:  # demos that stand still: limits_for falls back to the nominal's
-            self._peaks = None
+        )  # fmt: skip
         failure = self._core.hold_failure()
         if failure is not None:
             warnings.warn(failure, LfdWarning, stacklevel=2)
@@ -685,10 +560,13 @@ class TaskModel:
 
     @property
     def coverage_(self):
-        self._fitted()
-        if self._coverage is None:
-            return None
-        return {k: v.copy() for k, v in self._coverage.items()}
+        cov = self._fitted().coverage()
+        return None if cov is None else {"starts": cov[0], "goals": cov[1]}
+
+    @property
+    def bic_(self) -> Optional[dict]:
+        """``{K: BIC}`` of every candidate ``n_components="auto"`` tried (None with a K given)."""
+        return self._fitted().bic()
 
     @property
     def reward_(self):
@@ -819,8 +697,9 @@ class TaskModel:
     def _check_request(self, start, goal, paths) -> None:
         """Warn (LfdWarning) for starts/goals outside the demos' coverage and missed goals."""
         core = self._fitted()
-        if self._coverage is not None:
-            starts, goals = self._coverage["starts"], self._coverage["goals"]
+        cov = core.coverage()
+        if cov is not None:
+            starts, goals = cov
         else:
             starts, goals = core.start()[None, :], core.goal()[None, :]
         extent = _extent(core.nominal())
@@ -977,7 +856,8 @@ class TaskModel:
         """
         core = self._fitted()
         d = _check.real("duration", duration, 0.0, lo_open=True)
-        peaks = self._peaks if self._peaks is not None else _core.path_peaks(core.nominal(), 1.0)
+        peaks = core.peaks()
+        peaks = peaks if peaks is not None else _core.path_peaks(core.nominal(), 1.0)
         return Limits(_MARGIN * peaks[0] / d, _MARGIN * peaks[1] / (d * d))
 
     def reproduce_pose(
@@ -1099,43 +979,16 @@ class TaskModel:
 
     # ---- persistence ----------------------------------------------------------------------
 
-    def _settings(self) -> dict:
-        """The settings the model was fitted with, as a JSON-able dict (a model file's "python")."""
-        classes = self._classes()
-        return {
-            "n_components": self.n_components,
-            "exclude_radius": self.exclude_radius,
-            "n_samples": self.n_samples,
-            "dmp": None if self._dmp() is None else self._dmp().to_dict(),
-            "mpc": self._mpc().to_dict(),
-            "classes": None if classes is None else list(classes),
-            "n_starts": self.n_starts,
-            "max_iter": self.max_iter,
-            "seed": self.seed,
-            "n_threads": self.n_threads,
-            "soft_exclusion": self.soft_exclusion,
-            "refine_rounds": self.refine_rounds,
-        }
-
-    def _python_dict(self) -> dict:
-        d = self._settings()
-        if self._coverage is not None:
-            d["coverage"] = {k: v.tolist() for k, v in self._coverage.items()}
-        if self.bic_ is not None:
-            d["bic"] = {str(k): v for k, v in self.bic_.items()}
-        if self._peaks is not None:
-            d["peaks"] = {"speed": self._peaks[0], "accel": self._peaks[1]}
-        return d
-
     def to_json(self) -> str:
         """The fitted model in lfd's versioned JSON format (``"format": "lfd-task-model"``)."""
-        core = json.loads(self._fitted().to_json())
-        core["python"] = self._python_dict()
-        return json.dumps(core)
+        return self._fitted().to_json()
 
     @classmethod
     def from_json(cls, s: str, classes: Optional[Sequence[str]] = None) -> TaskModel:
-        """Read a model from :meth:`to_json`'s string; ``classes`` checks the learnt classes."""
+        """Read a model from :meth:`to_json`'s string; ``classes`` checks the learnt classes.
+
+        The settings are the file's ``params`` (the core reads every format version and
+        migrates older files, ``lfd_core::io``)."""
         if isinstance(s, (bytes, bytearray)):
             try:
                 s = bytes(s).decode("utf-8")
@@ -1143,67 +996,19 @@ class TaskModel:
                 raise ValueError(f"model format: not UTF-8 text (byte {e.start})") from None
         if not isinstance(s, str):
             raise TypeError(f"`s` must be a str, got {type(s).__name__}")
-        data = parse_json(s, "model format: ")
-        if not isinstance(data, dict):
-            raise ValueError("model format: not an lfd task model")
-        py = data.pop("python", None)
-        _legacy_pose(data, py)
-        try:
-            core_json = json.dumps(data)
-        except (RecursionError, ValueError) as e:
-            raise ValueError(f"model format: not an lfd task model ({type(e).__name__})") from None
-        core = _core.TaskModelCore.from_json(core_json, None if classes is None else list(classes))
-        # The core's "params" are the settings the model plans with; the "python" section (the
-        # constructor's arguments) must agree with them.
-        try:
-            obj = cls(**_settings_from_core(data["params"]))
-        except (KeyError, TypeError, IndexError, ValueError) as e:
-            raise ValueError(f"model format: corrupted 'params' ({_why(e)})") from None
-        if py is not None:
-            try:
-                given = cls(
-                    n_components=py["n_components"],
-                    exclude_radius=py["exclude_radius"],
-                    n_samples=py["n_samples"],
-                    dmp=None if py["dmp"] is None else DMP.from_dict(py["dmp"]),
-                    mpc=MPC.from_dict(py["mpc"]),
-                    classes=py["classes"],
-                    n_starts=py["n_starts"],
-                    max_iter=py["max_iter"],
-                    seed=py["seed"],
-                    n_threads=py["n_threads"],
-                    soft_exclusion=py.get("soft_exclusion", False),
-                    refine_rounds=py.get("refine_rounds", 0),
-                )
-                cov = py.get("coverage")
-                if cov is not None:
-                    given._coverage = {
-                        k: np.array(cov[k], dtype=float).reshape(-1, core.dim()) for k in ("starts", "goals")
-                    }
-                bic = py.get("bic")
-                if bic is not None:
-                    given.bic_ = {int(k): float(v) for k, v in bic.items()}
-                peaks = py.get("peaks")
-                if peaks is not None:
-                    given._peaks = (float(peaks["speed"]), float(peaks["accel"]))
-                    Limits(*given._peaks)  # positive and finite, else a corrupted file
-                # the settings are checked here, when first built (e.g. `mpc.max_iter` null)
-                given_settings = given._settings()
-            except (KeyError, TypeError, IndexError, ValueError) as e:
-                raise ValueError(f"model format: corrupted settings ({_why(e)})") from None
-            recorded = obj._settings()
-            if given.n_components == "auto":
-                recorded["n_components"] = "auto"  # the file's params hold the K it chose
-            where = _first_difference(_comparable(given_settings), _comparable(recorded))
-            if where is not None:
-                raise ValueError(
-                    "model format: corrupted settings: the 'python' section disagrees with 'params' "
-                    f"at {where}"
-                )
-            obj = given
+        if classes is not None:
+            classes = _sequence(classes, "classes", "class names (str)")
+        core = _core.TaskModelCore.from_json(s, classes)
+        p = core.params()
+        dmp = p.dmp
+        obj = cls(
+            n_components=p.n_components, exclude_radius=p.exclude_radius, n_samples=p.n_samples,
+            dmp=None if dmp is None else DMP(**{k: getattr(dmp, k) for k in _DMP_PARAM_NAMES}),
+            mpc=MPC(**p.mpc_args()), classes=p.classes, n_starts=p.n_starts, max_iter=p.max_iter,
+            seed=p.seed, n_threads=p.n_threads, soft_exclusion=p.soft_exclusion,
+            refine_rounds=p.refine_rounds,
+        )  # fmt: skip
         obj._core = core
-        if not hasattr(obj, "bic_"):
-            obj.bic_ = None
         return obj
 
     def save(self, path) -> None:

@@ -20,11 +20,20 @@
 //!     "nominal_cov": [[[...]], ...],          // T matrices 3 x 3 (optional)
 //!     "qdmp": { "forcing": {...}, "start": [w, x, y, z], "goal": [w, x, y, z] }
 //!   },
-//!   "python": {...}                           // optional: lfd.TaskModel's settings (Python only)
+//!   "bic": [[1, -523.1], ...],                // optional: BIC(K) when n_components was "auto"
+//!   "coverage": { "starts": [[...]], "goals": [[...]] },  // optional: the demos' ends
+//!   "peaks": { "speed": 1.2, "accel": 9.8 }   // optional: the demos' peaks per unit duration
 //! }
 //! ```
 //! Version 2 adds the optional `pose` section ([`crate::task_pose::PoseTier`]); this build writes
 //! version 2 and reads versions 1 (no `pose`) and 2, with or without `pose`.
+//!
+//! **Migrations** (all of them here). Files written by the Python package before the settings
+//! were kept once hold a `"python"` section: its copy of the settings is dropped (`params` is
+//! the one source; `"n_components": "auto"` there becomes `params`'), its `bic`, `coverage` and
+//! `peaks` move to the top-level fields, and its `pose` (the orientation tier of version 1 files
+//! written before the core had it) moves to `pose`, the file becoming version 2. Fields added
+//! after version 1 take their serde defaults (the behaviour of the files written before them).
 //!
 //! Floats are written with the shortest representation that reads back to the same bits, so a
 //! saved and loaded model reproduces bit for bit. A reader refuses other formats, other
@@ -108,10 +117,76 @@ struct ModelFile {
     /// the DMP rule alone).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     conditioning: Option<crate::mimic::condition::Conditioning>,
-    /// The Python wrapper's constructor settings (written by `lfd.TaskModel.save`; Rust keeps
-    /// them out of the model and ignores them).
+    /// `BIC(K)` per candidate `K` when `n_components` was `"auto"`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    python: Option<serde_json::Value>,
+    bic: Option<Vec<(usize, f64)>>,
+    /// The demos' first and last points (absent from files written before them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    coverage: Option<crate::task::Coverage>,
+    /// The demos' peak speed and acceleration per unit duration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    peaks: Option<Peaks>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Peaks {
+    speed: f64,
+    accel: f64,
+}
+
+/// Moves what the `"python"` section of older files held into the core's fields (module docs);
+/// the rest of it (a second copy of the settings) is dropped.
+fn migrate_python_section(value: &mut serde_json::Value) -> Result<()> {
+    let bad = |why: &str| Err(LfdError::Format(format!("corrupted `python` section: {why}")));
+    let Some(obj) = value.as_object_mut() else {
+        return Ok(());
+    };
+    let Some(py) = obj.remove("python") else {
+        return Ok(());
+    };
+    let serde_json::Value::Object(mut py) = py else {
+        return bad("not an object");
+    };
+    if let Some(old) = py.remove("pose").filter(|v| !v.is_null()) {
+        let keys: Option<Vec<&String>> = old.as_object().map(|o| o.keys().collect());
+        if obj.contains_key("pose")
+            || keys.map(|mut k| {
+                k.sort();
+                k != ["nominal", "qdmp"]
+            }) != Some(false)
+        {
+            return bad("its `pose` must be {\"nominal\", \"qdmp\"}, in a file without `pose`");
+        }
+        if obj.get("version").and_then(|v| v.as_u64()) == Some(1) {
+            obj.insert("version".into(), 2.into());
+        }
+        obj.insert("pose".into(), old);
+    }
+    if py.get("n_components").and_then(|v| v.as_str()) == Some("auto") {
+        if let Some(params) = obj.get_mut("params").and_then(|p| p.as_object_mut()) {
+            params.insert("n_components".into(), "auto".into());
+        }
+    }
+    if let Some(bic) = py.remove("bic").filter(|v| !v.is_null()) {
+        let Some(m) = bic.as_object() else {
+            return bad("its `bic` must be an object {K: BIC}");
+        };
+        let mut pairs = Vec::with_capacity(m.len());
+        for (k, v) in m {
+            match (k.parse::<usize>(), v.as_f64()) {
+                (Ok(k), Some(b)) => pairs.push(serde_json::json!([k, b])),
+                _ => return bad("its `bic` must map numbers of components to numbers"),
+            }
+        }
+        obj.entry("bic").or_insert(pairs.into());
+    }
+    for key in ["coverage", "peaks"] {
+        if let Some(v) = py.remove(key).filter(|v| !v.is_null()) {
+            obj.entry(key).or_insert(v);
+        }
+    }
+    Ok(())
 }
 
 /// The report in any of its stored forms ([`IocReport::from_stored`]).
@@ -189,7 +264,9 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
             qdmp: t.qdmp.clone(),
             conditioning: t.conditioning.clone(),
         }),
-        python: None,
+        bic: model.bic.clone(),
+        coverage: model.coverage.clone(),
+        peaks: model.peaks.map(|(speed, accel)| Peaks { speed, accel }),
     };
     serde_json::to_string(&file)
         .map_err(|e| LfdError::Format(format!("cannot write the model: {e}")))
@@ -198,7 +275,7 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
 /// Reads a model from JSON. With `expect_classes`, a model whose learnt classes differ (as a
 /// set) is refused.
 pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel> {
-    let value: serde_json::Value =
+    let mut value: serde_json::Value =
         serde_json::from_str(s).map_err(|e| LfdError::Format(format!("not valid JSON ({e})")))?;
     let format = value.get("format").and_then(|v| v.as_str());
     if format != Some(MODEL_FORMAT) {
@@ -219,6 +296,7 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
             )));
         }
     };
+    migrate_python_section(&mut value)?;
     let file: ModelFile = serde_json::from_value(value)
         .map_err(|e| LfdError::Format(format!("corrupted model file: {e}")))?;
     let p = file.dim;
@@ -329,7 +407,35 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
             }
             None => None,
         },
+        bic: file.bic,
+        coverage: match file.coverage {
+            Some(c) => Some(checked_coverage(c, p)?),
+            None => None,
+        },
+        peaks: match file.peaks {
+            Some(Peaks { speed, accel }) => {
+                if !(speed.is_finite() && speed > 0.0 && accel.is_finite() && accel > 0.0) {
+                    return Err(LfdError::Format(format!(
+                        "`peaks` must be positive and finite, got {speed} and {accel}"
+                    )));
+                }
+                Some((speed, accel))
+            }
+            None => None,
+        },
     })
+}
+
+/// The demos' ends: as many starts as goals (at least one), `p` finite values each.
+fn checked_coverage(c: crate::task::Coverage, p: usize) -> Result<crate::task::Coverage> {
+    if c.starts.is_empty() || c.starts.len() != c.goals.len() {
+        return Err(LfdError::Format(
+            "`coverage` needs as many starts as goals, at least one".into(),
+        ));
+    }
+    matrix("coverage.starts", &c.starts, p)?;
+    matrix("coverage.goals", &c.goals, p)?;
+    Ok(c)
 }
 
 /// The `pose` section of a model of `t` samples, checked as [`from_json`] checks the positions.

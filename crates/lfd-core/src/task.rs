@@ -98,6 +98,11 @@ pub use crate::ioc::Demo;
 /// ([`TaskModel::generalisation_weight`]).
 pub const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
 
+/// The numbers of components `n_components = "auto"` chooses among by BIC
+/// ([`TaskParams::with_auto_components`]): 1 to 10, twice the 5 that leave-one-out
+/// cross-validation picks on the built-in scenarios (docs/model-selection.md).
+const AUTO_CANDIDATES: std::ops::RangeInclusive<usize> = 1..=10;
+
 /// Largest number of rounds of the nominal's refinement ([`TaskParams::with_refine_rounds`]).
 pub const MAX_REFINE_ROUNDS: usize = 10;
 
@@ -173,6 +178,9 @@ impl StartRule {
 pub struct TaskParams {
     /// The mimic tier's settings (components, exclusion, common length, seed).
     nominal: NominalParams,
+    /// `n_components = "auto"`: the K of [`AUTO_CANDIDATES`] of least BIC
+    /// ([`crate::mimic::select`]), chosen at fit time.
+    auto_components: bool,
     seed: u64,
     /// `None`: the form the demos support best ([`TaskModel::fit`], step 5).
     dmp: Option<DmpParams>,
@@ -188,7 +196,8 @@ pub struct TaskParams {
 /// checked by [`TaskParams::try_from`]. It stays so that version 1 files keep loading.
 #[derive(Serialize, Deserialize)]
 struct TaskParamsRepr {
-    n_components: usize,
+    /// A number, or `"auto"`.
+    n_components: ComponentsRepr,
     exclude_radius: f64,
     /// Absent from model files written before it existed: `false`, their behaviour.
     #[serde(default)]
@@ -207,11 +216,28 @@ struct TaskParamsRepr {
     refine_rounds: usize,
 }
 
+/// `n_components` in a model file: a number or `"auto"`.
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum ComponentsRepr {
+    K(usize),
+    Named(AutoName),
+}
+
+#[derive(Serialize, Deserialize)]
+enum AutoName {
+    #[serde(rename = "auto")]
+    Auto,
+}
+
 impl TryFrom<TaskParamsRepr> for TaskParams {
     type Error = LfdError;
     fn try_from(r: TaskParamsRepr) -> Result<Self> {
-        TaskParams::default()
-            .with_n_components(r.n_components)?
+        let p = match r.n_components {
+            ComponentsRepr::K(k) => TaskParams::default().with_n_components(k)?,
+            ComponentsRepr::Named(AutoName::Auto) => TaskParams::default().with_auto_components(),
+        };
+        p
             .with_exclude_radius(r.exclude_radius)?
             .with_soft_exclusion(r.soft_exclusion)
             .with_n_samples(r.n_samples)?
@@ -229,7 +255,11 @@ impl TryFrom<TaskParamsRepr> for TaskParams {
 impl From<TaskParams> for TaskParamsRepr {
     fn from(p: TaskParams) -> Self {
         TaskParamsRepr {
-            n_components: p.n_components(),
+            n_components: if p.auto_components {
+                ComponentsRepr::Named(AutoName::Auto)
+            } else {
+                ComponentsRepr::K(p.n_components())
+            },
             exclude_radius: p.exclude_radius(),
             soft_exclusion: p.soft_exclusion(),
             n_samples: p.n_samples(),
@@ -249,6 +279,7 @@ impl Default for TaskParams {
     fn default() -> Self {
         TaskParams {
             nominal: NominalParams::new(5).expect("5 components are valid"),
+            auto_components: false,
             seed: 0,
             dmp: None,
             mpc: MpcParams::default(),
@@ -266,7 +297,14 @@ impl TaskParams {
     pub fn with_n_components(mut self, k: usize) -> Result<Self> {
         let gmm = GmmParams::new(k)?.with_seed(self.seed);
         self.nominal = self.nominal.with_gmm(gmm);
+        self.auto_components = false;
         Ok(self)
+    }
+    /// `n_components = "auto"`: the K in [`AUTO_CANDIDATES`] of least BIC over the demos' points
+    /// ([`crate::mimic::select`], with the mimic tier's other settings), chosen at fit time.
+    pub fn with_auto_components(mut self) -> Self {
+        self.auto_components = true;
+        self
     }
     /// Radius around each obstacle within which demo points are left out of the GMM (finite,
     /// `>= 0`; [`NominalParams::with_exclude_radius`]'s check).
@@ -353,7 +391,12 @@ impl TaskParams {
     pub fn nominal(&self) -> &NominalParams {
         &self.nominal
     }
-    /// Number of GMM components.
+    /// Whether the number of components is chosen by BIC at fit time
+    /// ([`TaskParams::with_auto_components`]).
+    pub fn auto_components(&self) -> bool {
+        self.auto_components
+    }
+    /// Number of GMM components (with `auto_components`, the default's until a fit chose one).
     pub fn n_components(&self) -> usize {
         self.nominal.gmm().n_components()
     }
@@ -393,6 +436,14 @@ impl TaskParams {
             .with_max_iter(self.max_iter)?
             .with_seed(self.seed)
             .with_n_threads(self.n_threads)
+    }
+    /// IOC starting points.
+    pub fn n_starts(&self) -> usize {
+        self.n_starts
+    }
+    /// IOC iterations per start.
+    pub fn max_iter(&self) -> usize {
+        self.max_iter
     }
     /// Classes to learn, if given.
     pub fn classes(&self) -> Option<&[String]> {
@@ -442,6 +493,24 @@ pub struct TaskModel {
     /// condition it ([`crate::mimic::condition`]; None in files written before it: the DMP rule
     /// alone).
     pub conditioning: Option<Conditioning>,
+    /// `BIC(K)` of every candidate tried when `n_components = "auto"` chose `K`
+    /// ([`crate::mimic::select`]; None with a number of components given).
+    pub bic: Option<Vec<(usize, f64)>>,
+    /// The demos' first and last points, against which a requested start and goal are checked
+    /// (None: a file written before them; the nominal's own start and goal stand in).
+    pub coverage: Option<Coverage>,
+    /// The demos' largest speed and acceleration over a unit duration
+    /// ([`crate::limits::demo_peaks`]; None: demos that stand still, or a file written before
+    /// them: the nominal's own peaks stand in).
+    pub peaks: Option<(f64, f64)>,
+}
+
+/// The demos' first (`starts`) and last (`goals`) points, one row of `p` values per demo.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Coverage {
+    pub starts: Vec<Vec<f64>>,
+    pub goals: Vec<Vec<f64>>,
 }
 
 /// A via-point: the path passes through `point` at normalised time `time` in `(0, 1)`.
@@ -908,9 +977,26 @@ impl TaskModel {
             None => classes_in(demos),
         };
 
-        // 1. Mimic.
+        // 1. Mimic (the number of components chosen by BIC first with `auto_components`).
         let points: Vec<DMatrix<f64>> = demos.iter().map(|d| d.points.clone()).collect();
         let obstacles: Vec<Vec<DVector<f64>>> = demos.iter().map(obstacle_positions).collect();
+        let (params, bic) = &match params.auto_components {
+            false => (params.clone(), None),
+            true => {
+                let candidates: Vec<usize> = AUTO_CANDIDATES.collect();
+                let sel = crate::mimic::select::select_n_components(
+                    &points,
+                    &obstacles,
+                    &params.nominal,
+                    &candidates,
+                )?;
+                let chosen = params
+                    .clone()
+                    .with_n_components(sel.n_components)?
+                    .with_auto_components();
+                (chosen, Some(sel.candidates.into_iter().zip(sel.bic).collect()))
+            }
+        };
         let nominal = nominal_path(&points, &obstacles, &params.nominal)?;
         let t = nominal.mean.nrows();
         let pose = orientations
@@ -978,6 +1064,15 @@ impl TaskModel {
             offset_bound: Some(offset_bound),
             hold_failure,
             conditioning,
+            bic: bic.clone(),
+            coverage: Some(Coverage {
+                starts: demos.iter().map(|d| row_vec(&d.points, 0)).collect(),
+                goals: demos
+                    .iter()
+                    .map(|d| row_vec(&d.points, d.points.nrows() - 1))
+                    .collect(),
+            }),
+            peaks: crate::limits::demo_peaks(&points).ok(),
         })
     }
 

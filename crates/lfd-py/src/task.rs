@@ -68,57 +68,205 @@ pub(crate) fn vias(
         .collect())
 }
 
-/// Fits a task model (mimic, imitate, emulate). `callback(iteration, loss)` is called after
-/// each IOC iteration with the GIL held; returning True stops the fit (see crate::progress).
+/// The task's settings (the core's `TaskParams`), built once by the core's setters: an argument
+/// left out (None) keeps the core's default, which the object built with no argument shows.
+#[pyclass(module = "lfd._core", name = "TaskParams", frozen)]
+pub struct PyTaskParams {
+    pub(crate) inner: TaskParams,
+}
+
+#[pymethods]
+impl PyTaskParams {
+    #[new]
+    #[pyo3(signature = (*, n_components=None, exclude_radius=None, soft_exclusion=None, n_samples=None, seed=None, dmp=None, mpc=None, classes=None, n_starts=None, max_iter=None, n_threads=None, refine_rounds=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        n_components: Option<&Bound<'_, PyAny>>,
+        exclude_radius: Option<f64>,
+        soft_exclusion: Option<bool>,
+        n_samples: Option<Int<usize>>,
+        seed: Option<Int<u64>>,
+        dmp: Option<PyRef<'_, crate::dmp::PyDmpParams>>,
+        mpc: Option<PyRef<'_, PyMpc>>,
+        classes: Option<Vec<String>>,
+        n_starts: Option<Int<usize>>,
+        max_iter: Option<Int<usize>>,
+        n_threads: Option<Int<usize>>,
+        refine_rounds: Option<Int<usize>>,
+    ) -> PyResult<Self> {
+        let auto = match n_components {
+            Some(k) if k.is_instance_of::<pyo3::types::PyString>() => {
+                if k.extract::<String>()? != "auto" {
+                    return Err(PyLfdError(LfdError::invalid(
+                        "n_components",
+                        format!("must be a number >= 1 or \"auto\", got {k}"),
+                    ))
+                    .into());
+                }
+                true
+            }
+            _ => false,
+        };
+        let k = match n_components {
+            Some(k) if !auto => Some(k.extract::<Int<usize>>()?.get("n_components")?),
+            _ => None,
+        };
+        let (n_samples, n_threads) = (
+            opt_int(n_samples, "n_samples")?,
+            opt_int(n_threads, "n_threads")?,
+        );
+        let seed = opt_int(seed, "seed")?;
+        let (n_starts, max_iter) = (opt_int(n_starts, "n_starts")?, opt_int(max_iter, "max_iter")?);
+        let refine_rounds = opt_int(refine_rounds, "refine_rounds")?;
+        let (dmp, mpc) = (dmp.map(|d| d.inner.clone()), mpc.map(|m| m.inner.clone()));
+        let inner = guard(|| {
+            let mut p = TaskParams::default();
+            if let Some(s) = seed {
+                p = p.with_seed(s);
+            }
+            if let Some(k) = k {
+                p = p.with_n_components(k)?;
+            }
+            if auto {
+                p = p.with_auto_components();
+            }
+            if let Some(r) = exclude_radius {
+                p = p.with_exclude_radius(r)?;
+            }
+            if let Some(s) = soft_exclusion {
+                p = p.with_soft_exclusion(s);
+            }
+            if let Some(m) = mpc {
+                p = p.with_mpc(m);
+            }
+            if let Some(n) = n_starts {
+                p = p.with_n_starts(n)?;
+            }
+            if let Some(n) = max_iter {
+                p = p.with_max_iter(n)?;
+            }
+            if let Some(n) = refine_rounds {
+                p = p.with_refine_rounds(n)?;
+            }
+            p.with_n_samples(n_samples)?
+                .with_dmp(dmp)?
+                .with_classes(classes)?
+                .with_n_threads(n_threads)
+        })?;
+        Ok(PyTaskParams { inner })
+    }
+
+    #[getter]
+    fn exclude_radius(&self) -> f64 {
+        self.inner.exclude_radius()
+    }
+
+    #[getter]
+    fn soft_exclusion(&self) -> bool {
+        self.inner.soft_exclusion()
+    }
+
+    #[getter]
+    fn n_samples(&self) -> Option<usize> {
+        self.inner.n_samples()
+    }
+
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.seed()
+    }
+
+    #[getter]
+    fn classes(&self) -> Option<Vec<String>> {
+        self.inner.classes().map(|c| c.to_vec())
+    }
+
+    #[getter]
+    fn n_starts(&self) -> usize {
+        self.inner.n_starts()
+    }
+
+    #[getter]
+    fn max_iter(&self) -> usize {
+        self.inner.max_iter()
+    }
+
+    #[getter]
+    fn n_threads(&self) -> Option<usize> {
+        self.inner.n_threads()
+    }
+
+    #[getter]
+    fn refine_rounds(&self) -> usize {
+        self.inner.refine_rounds()
+    }
+
+    /// The number of mixture components, or "auto" (chosen by BIC at fit time).
+    #[getter]
+    fn n_components<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        if self.inner.auto_components() {
+            Ok("auto".into_pyobject(py)?.into_any())
+        } else {
+            Ok(self.inner.n_components().into_pyobject(py)?.into_any())
+        }
+    }
+
+    /// The DMP settings given, or None (the form chosen from the demos).
+    #[getter]
+    fn dmp(&self) -> Option<crate::dmp::PyDmpParams> {
+        self.inner
+            .dmp()
+            .map(|d| crate::dmp::PyDmpParams { inner: d.clone() })
+    }
+
+    /// The MPC settings.
+    #[getter]
+    fn mpc(&self) -> PyMpc {
+        PyMpc {
+            inner: self.inner.mpc().clone(),
+        }
+    }
+
+    /// The MPC settings as `lfd.MPC`'s arguments (`A`, `B` with user dynamics, `lag` otherwise).
+    fn mpc_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        use lfd_core::mpc::Dynamics;
+        let m = self.inner.mpc();
+        let d = pyo3::types::PyDict::new(py);
+        d.set_item("horizon", m.horizon())?;
+        match m.dynamics() {
+            Dynamics::Lag(a) => d.set_item("lag", *a)?,
+            Dynamics::Linear { k, a, b } => {
+                let square = |v: &[f64]| nalgebra::DMatrix::from_row_slice(*k, *k, v);
+                d.set_item("A", to_array2(py, &square(a)))?;
+                d.set_item("B", to_array2(py, &square(b)))?;
+            }
+        }
+        d.set_item("u_max", m.u_max())?;
+        d.set_item("d_bounds", m.d_bounds().map(|(lo, hi)| (lo.clone(), hi.clone())))?;
+        d.set_item("max_iter", m.max_iter())?;
+        d.set_item("tol", m.tol())?;
+        d.set_item("solver", m.solver().name())?;
+        Ok(d)
+    }
+}
+
+
+/// Fits a task model (mimic, imitate, emulate) with `params`. `callback(iteration, loss)` is
+/// called after each IOC iteration with the GIL held; returning True stops the fit (see
+/// crate::progress).
 #[pyfunction]
-#[pyo3(signature = (demos, *, n_components, exclude_radius, n_samples, seed, dmp, mpc, classes, n_starts, max_iter, n_threads=None, callback=None, soft_exclusion=false, orientations=None, refine_rounds=None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (demos, params, *, callback=None, orientations=None))]
 fn task_fit(
     py: Python<'_>,
     demos: Vec<PyRef<'_, PyDemo>>,
-    n_components: Int<usize>,
-    exclude_radius: f64,
-    n_samples: Option<Int<usize>>,
-    seed: Int<u64>,
-    dmp: Option<PyRef<'_, crate::dmp::PyDmpParams>>,
-    mpc: PyRef<'_, PyMpc>,
-    classes: Option<Vec<String>>,
-    n_starts: Int<usize>,
-    max_iter: Int<usize>,
-    n_threads: Option<Int<usize>>,
+    params: PyRef<'_, PyTaskParams>,
     callback: Option<Py<PyAny>>,
-    soft_exclusion: bool,
     orientations: Option<Vec<PyReadonlyArray2<'_, f64>>>,
-    refine_rounds: Option<Int<usize>>,
 ) -> PyResult<PyTaskModel> {
-    let refine_rounds = opt_int(refine_rounds, "refine_rounds")?.unwrap_or(0);
     let orientations: Option<Vec<nalgebra::DMatrix<f64>>> =
         orientations.map(|o| o.iter().map(matrix).collect());
-    let n_components = n_components.get("n_components")?;
-    let n_samples = opt_int(n_samples, "n_samples")?;
-    let seed = seed.get("seed")?;
     let demos = demos_of(&demos);
-    let dmp_params = dmp.map(|d| d.inner.clone());
-    let n_threads = opt_int(n_threads, "n_threads")?;
-    let (n_starts, max_iter) = (n_starts.get("n_starts")?, max_iter.get("max_iter")?);
-    let params = guard(|| {
-        TaskParams::default()
-            .with_n_components(n_components)
-            .and_then(|p| p.with_exclude_radius(exclude_radius))
-            .and_then(|p| p.with_n_samples(n_samples))
-            .and_then(|p| p.with_dmp(dmp_params))
-            .and_then(|p| p.with_classes(classes))
-            .and_then(|p| p.with_n_threads(n_threads))
-            .and_then(|p| p.with_n_starts(n_starts))
-            .and_then(|p| p.with_max_iter(max_iter))
-            .and_then(|p| p.with_refine_rounds(refine_rounds))
-            .map(|p| {
-                p.with_seed(seed)
-                    .with_soft_exclusion(soft_exclusion)
-                    .with_mpc(mpc.inner.clone())
-            })
-    })?;
-
+    let params = params.inner.clone();
     // `callback(iteration, loss)`: True stops, an exception (Ctrl-C included) aborts and is
     // raised here (crate::progress).
     let (progress, watch) = crate::progress::adapt(callback, |py, it: &Iteration| {
@@ -175,6 +323,38 @@ impl PyTaskModel {
     /// Whether the model has the orientation tier (full pose).
     fn has_pose(&self) -> bool {
         self.inner.pose.is_some()
+    }
+
+    /// The settings it was fitted with (or read from the model file).
+    fn params(&self) -> PyTaskParams {
+        PyTaskParams {
+            inner: self.inner.params.clone(),
+        }
+    }
+
+    /// `{K: BIC}` when `n_components` was "auto", else None.
+    fn bic(&self) -> Option<std::collections::BTreeMap<usize, f64>> {
+        self.inner.bic.as_ref().map(|b| b.iter().cloned().collect())
+    }
+
+    /// The demos' first and last points `(starts (D, p), goals (D, p))` (None: an older file).
+    fn coverage<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Option<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)>> {
+        let Some(c) = &self.inner.coverage else {
+            return Ok(None);
+        };
+        Ok(Some((
+            numpy::PyArray2::from_vec2(py, &c.starts)?,
+            numpy::PyArray2::from_vec2(py, &c.goals)?,
+        )))
+    }
+
+    /// The demos' peak speed and acceleration per unit duration (None: demos that stand still,
+    /// or an older file).
+    fn peaks(&self) -> Option<(f64, f64)> {
+        self.inner.peaks
     }
 
     /// The plans' offset bound (None: a model file written before it, unbounded).
@@ -489,6 +669,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scores_mse, m)?)?;
     m.add_function(wrap_pyfunction!(scores_precision, m)?)?;
     m.add_function(wrap_pyfunction!(timed, m)?)?;
+    m.add_class::<PyTaskParams>()?;
     m.add_class::<PyTaskModel>()?;
     m.add_class::<PyScores>()?;
     m.add_class::<PyTrajectory>()?;
