@@ -303,7 +303,7 @@ def test_the_core_writes_the_pose_in_format_version_2(pose_model):
     demos, m = pose_model
     data = json.loads(m.to_json())
     assert data["version"] == 2
-    assert "pose" not in data["python"]  # the core's section, not the Python-only one
+    assert "python" not in data  # the core's section, no Python-only one
     pose = data["pose"]
     np.testing.assert_array_equal(np.array(pose["nominal"]), m.nominal_orientations_)
     assert set(pose["qdmp"]) == {"forcing", "start", "goal"}
@@ -343,8 +343,7 @@ def test_the_core_writes_the_pose_in_format_version_2(pose_model):
     np.testing.assert_array_equal(back.nominal_orientations_, m.nominal_orientations_)
     np.testing.assert_array_equal(back.nominal_orientation_cov_, cov)
     assert back.to_json() == m.to_json()
-    # in the core alone (no Python section) the pose loads too
-    del data["python"]
+    # in the core alone the pose loads too
     core_only = lfd.TaskModel.from_json(json.dumps(data))
     np.testing.assert_array_equal(core_only.reproduce_orientations(), m.reproduce_orientations())
 
@@ -410,7 +409,7 @@ def test_a_version_1_file_with_the_python_sections_pose_loads_and_plans_as_writt
     np.testing.assert_allclose(q, ref["orientations"], rtol=0, atol=1e-15)
     # saved again, it is a version 2 file with the pose in the core's section
     again = json.loads(m.to_json())
-    assert again["version"] == 2 and "pose" in again and "pose" not in again["python"]
+    assert again["version"] == 2 and "pose" in again and "python" not in again
     back = lfd.TaskModel.from_json(m.to_json())
     np.testing.assert_array_equal(back.reproduce_orientations(), m.reproduce_orientations())
     # a corrupted old-style pose is refused

@@ -282,30 +282,23 @@ def test_npz_member_read_errors_are_caught(tmp_path):
         load_demos(q)
 
 
-def test_model_python_section_must_agree_with_params(model_json):
+def test_model_files_python_section_is_migrated_and_its_settings_ignored(model_json):
+    # files of older lfd kept a second copy of the settings in a "python" section: `params` is
+    # the one source (lfd_core::io migrates the rest of the section)
     d = json.loads(model_json)
-    d["python"]["mpc"]["horizon"] = 3
-    with pytest.raises(ValueError, match=r"disagrees with 'params' at mpc\.horizon \(3 != 10\)"):
-        lfd.TaskModel.from_json(json.dumps(d))
-    # the default dmp (None: chosen from the demos) against a DMP given in the python section
-    d = json.loads(model_json)
-    d["python"]["dmp"] = lfd.DMP(n_basis=7).to_dict()
-    with pytest.raises(ValueError, match="disagrees with 'params' at dmp"):
-        lfd.TaskModel.from_json(json.dumps(d))
-    # without the python section the settings are the core's, not the defaults
-    d = json.loads(model_json)
-    py = d.pop("python")
-    py.pop("coverage", None), py.pop("bic", None), py.pop("peaks", None)  # fitted state, not settings
+    assert "python" not in d
+    want = lfd.TaskModel.from_json(model_json).get_params(deep=False)
+    d["python"] = {"mpc": {"horizon": 3}, "dmp": lfd.DMP(n_basis=7).to_dict(), "max_iter": 9}
     m = lfd.TaskModel.from_json(json.dumps(d))
     got = m.get_params(deep=False)
-    assert got["dmp"] is None and py["dmp"] is None
-    assert {**got, "mpc": got["mpc"].to_dict()} == py
+    assert got["dmp"] is None and got["mpc"].horizon == 10
+    assert {**got, "mpc": got["mpc"].to_dict()} == {**want, "mpc": want["mpc"].to_dict()}
     assert m.max_iter == 2 and m.exclude_radius == 0.04
 
 
 @pytest.mark.parametrize(
     "key, value",
-    [("python", 1e308), ("python", []), ("python", {"mpc": 1}), ("nominal", 1e308), ("params", "x")],
+    [("python", 1e308), ("python", []), ("python", {"coverage": 1}), ("nominal", 1e308), ("params", "x")],
 )
 def test_model_file_wrong_types_are_value_errors(tmp_path, model_json, key, value):
     d = json.loads(model_json)
@@ -333,8 +326,8 @@ def test_model_file_params_are_validated_on_load(tmp_path, capsys, model_json, s
         d["dmp"]["params"][key] = value
     else:
         (d["params"] if section is None else d["params"][section])[key] = value
-    if not with_python_section:
-        del d["python"]
+    if with_python_section:  # an older file's second copy of the settings (ignored)
+        d["python"] = {"n_components": 5}
     p = tmp_path / "edited.json"
     p.write_text(json.dumps(d))
     with pytest.raises(ValueError, match=f"edited.json: model format: .*{needle}"):
@@ -368,15 +361,14 @@ def test_core_nominal_path_copies_contiguous_and_strided_demos_alike():
 
 
 @pytest.mark.parametrize("key, value", [("max_iter", None), ("horizon", "10"), ("tol", [1e-6])])
-def test_model_file_python_mpc_section_of_the_wrong_type_is_a_value_error(tmp_path, model_json, key, value):
-    # found by the long fuzz profile: a null `python.mpc.max_iter` was checked only when the
-    # settings were compared, outside the loader's error handling, and escaped as TypeError
+def test_model_file_python_mpc_section_of_the_wrong_type_is_ignored(tmp_path, model_json, key, value):
+    # found by the long fuzz profile: a null `python.mpc.max_iter` escaped as TypeError; the
+    # section's settings are now an older file's copy that the core drops (`params` is the one source)
     d = json.loads(model_json)
-    d["python"]["mpc"][key] = value
+    d["python"] = {"mpc": {key: value}}
     p = tmp_path / "model.json"
     p.write_text(json.dumps(d))
-    with pytest.raises(ValueError, match=f"model.json: model format: corrupted settings .*`{key}`"):
-        lfd.TaskModel.load(p)
+    assert lfd.TaskModel.load(p).mpc == lfd.TaskModel.from_json(model_json).mpc
 
 
 @pytest.mark.parametrize("kind", ["guard", "run", "interruptible"])

@@ -321,7 +321,7 @@ def test_reproduce_warns_for_a_start_or_goal_outside_the_demos(fitted, monkeypat
     assert len(w) == 1 and w[0].startswith("goal 1 ")
     # A model loaded from a file without the coverage uses the nominal's own ends.
     data = json.loads(m.to_json())
-    del data["python"]["coverage"]
+    del data["coverage"]
     old = lfd.TaskModel.from_json(json.dumps(data))
     assert old.coverage_ is None
     _, w = _lfd_warnings(lambda: old.reproduce(goal=old.goal_ + [0.0, 0.26 * extent]))
@@ -439,7 +439,6 @@ def test_soft_exclusion_down_weights_points_near_obstacles(fitted, tmp_path):
     np.testing.assert_array_equal(back.nominal_, m.nominal_)
     data = json.loads(hard.to_json())
     assert data["params"].pop("soft_exclusion") is False
-    del data["python"]["soft_exclusion"]
     old = lfd.TaskModel.from_json(json.dumps(data))
     assert not old.soft_exclusion
     np.testing.assert_array_equal(old.reproduce(), hard.reproduce())

@@ -677,8 +677,8 @@ class TaskParams:
     """The task's settings (the core's ``TaskParams``); an argument left out keeps the core's
     default (``TaskParams()`` shows them all)."""
 
-    def __new__(
-        cls,
+    def __init__(
+        self,
         *,
         n_components: int | str | None = None,  # or "auto": chosen by BIC at fit time
         exclude_radius: float | None = None,
@@ -692,7 +692,7 @@ class TaskParams:
         max_iter: int | None = None,
         n_threads: int | None = None,  # None: all cores
         refine_rounds: int | None = None,
-    ) -> TaskParams: ...
+    ) -> None: ...
     @property
     def n_components(self) -> int | str: ...
     @property
