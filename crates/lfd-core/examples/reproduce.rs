@@ -38,7 +38,7 @@ fn run() -> Result<String, String> {
     }
     let model = io::load(std::path::Path::new(&path), None).map_err(|e| e.to_string())?;
     let plan = model
-        .reproduce(None, goal.as_deref(), &obstacles)
+        .reproduce(None, goal.as_deref(), &obstacles, &lfd_core::error::never)
         .map_err(|e| e.to_string())?;
     let mut out = String::new();
     for r in plan.path.row_iter() {

@@ -138,7 +138,11 @@ struct Peaks {
 /// Moves what the `"python"` section of older files held into the core's fields (module docs);
 /// the rest of it (a second copy of the settings) is dropped.
 fn migrate_python_section(value: &mut serde_json::Value) -> Result<()> {
-    let bad = |why: &str| Err(LfdError::Format(format!("corrupted `python` section: {why}")));
+    let bad = |why: &str| {
+        Err(LfdError::Format(format!(
+            "corrupted `python` section: {why}"
+        )))
+    };
     let Some(obj) = value.as_object_mut() else {
         return Ok(());
     };

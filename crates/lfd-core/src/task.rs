@@ -96,7 +96,7 @@ pub use crate::ioc::Demo;
 /// Mahalanobis distances (under the GMR covariance at the nominal's first sample) of a start
 /// offset below which it is a perturbation and above which it is a new start
 /// ([`TaskModel::generalisation_weight`]).
-pub const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
+const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
 
 /// The numbers of components `n_components = "auto"` chooses among by BIC
 /// ([`TaskParams::with_auto_components`]): 1 to 10, twice the 5 that leave-one-out
@@ -104,12 +104,12 @@ pub const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
 const AUTO_CANDIDATES: std::ops::RangeInclusive<usize> = 1..=10;
 
 /// Largest number of rounds of the nominal's refinement ([`TaskParams::with_refine_rounds`]).
-pub const MAX_REFINE_ROUNDS: usize = 10;
+const MAX_REFINE_ROUNDS: usize = 10;
 
 /// The DMP forms [`TaskModel::fit`] chooses among when no DMP is given (step 5): the hybrid form
 /// first (the prior, kept unless the demos show another generalising better), then the 2013 and
 /// the invariant forms.
-pub const CHOSEN_FORMS: [Formulation; 3] = [
+const CHOSEN_FORMS: [Formulation; 3] = [
     Formulation::Hybrid,
     Formulation::Pastor2013,
     Formulation::Invariant,
@@ -117,12 +117,12 @@ pub const CHOSEN_FORMS: [Formulation; 3] = [
 
 /// The offset bound of every plan ([`TaskModel::offset_bound`]) is this many times the largest
 /// distance of a training demo from the nominal...
-pub const WORKSPACE_FACTOR: f64 = 2.0;
+const WORKSPACE_FACTOR: f64 = 2.0;
 /// ... plus this share of the nominal's extent (so that demos without detours, all within noise
 /// of the nominal, still leave room to avoid an obstacle: a single corridor demo detours 17 mm
 /// around a marker on its path, a quarter of its 260 mm extent is 65 mm; a reward that cannot
 /// hold the path sends plans metres away).
-pub const WORKSPACE_MARGIN: f64 = 0.25;
+const WORKSPACE_MARGIN: f64 = 0.25;
 /// Where [`TaskModel::fit`] places one obstacle of each learnt class on the nominal (normalised
 /// times) to check that the learnt reward holds the plan within the offset bound.
 const HOLD_PROBES: [f64; 3] = [0.25, 0.5, 0.75];
@@ -237,8 +237,7 @@ impl TryFrom<TaskParamsRepr> for TaskParams {
             ComponentsRepr::K(k) => TaskParams::default().with_n_components(k)?,
             ComponentsRepr::Named(AutoName::Auto) => TaskParams::default().with_auto_components(),
         };
-        p
-            .with_exclude_radius(r.exclude_radius)?
+        p.with_exclude_radius(r.exclude_radius)?
             .with_soft_exclusion(r.soft_exclusion)
             .with_n_samples(r.n_samples)?
             .with_seed(r.seed)
@@ -593,7 +592,7 @@ fn shared_progress(f: &Option<Arc<Mutex<Progress>>>) -> Option<Progress> {
 /// A plan whose detour changes by more than this many times the demo's own largest step from the
 /// nominal in one step has jumped (a side switch of the planner) and predicts no detour: its
 /// demo is left out of the refinement's mean.
-pub const REFINE_JUMP_RATIO: f64 = 4.0;
+const REFINE_JUMP_RATIO: f64 = 4.0;
 
 /// The largest step `max_t |(a - b)_{t+1} - (a - b)_t|` of the difference of two paths.
 fn largest_step(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
@@ -994,7 +993,10 @@ impl TaskModel {
                     .clone()
                     .with_n_components(sel.n_components)?
                     .with_auto_components();
-                (chosen, Some(sel.candidates.into_iter().zip(sel.bic).collect()))
+                (
+                    chosen,
+                    Some(sel.candidates.into_iter().zip(sel.bic).collect()),
+                )
             }
         };
         let nominal = nominal_path(&points, &obstacles, &params.nominal)?;
@@ -1371,18 +1373,9 @@ impl TaskModel {
         Ok(())
     }
 
-    /// Plans the task from `start` to `goal` (default: the nominal's) around `obstacles`.
+    /// Plans the task from `start` to `goal` (default: the nominal's) around `obstacles`
+    /// ([`TaskModel::reproduce_through`] without via-points; `cancel` polled once per MPC step).
     pub fn reproduce(
-        &self,
-        start: Option<&[f64]>,
-        goal: Option<&[f64]>,
-        obstacles: &[Obstacle],
-    ) -> Result<Plan> {
-        self.reproduce_with_cancel(start, goal, obstacles, &crate::error::never)
-    }
-
-    /// [`TaskModel::reproduce`] with a cancellation hook (polled once per MPC step).
-    pub fn reproduce_with_cancel(
         &self,
         start: Option<&[f64]>,
         goal: Option<&[f64]>,
@@ -1442,26 +1435,9 @@ impl TaskModel {
     }
 
     /// [`TaskModel::reproduce`] for many (start, goal, environment) triples in parallel
-    /// (`n_threads = None`: rayon's global pool). Results are in input order.
+    /// (`n_threads = None`: rayon's global pool; `cancel` polled once per MPC step by every
+    /// plan). Results are in input order.
     pub fn reproduce_batch(
-        &self,
-        starts: &[Vec<f64>],
-        goals: &[Vec<f64>],
-        environments: &[Vec<Obstacle>],
-        n_threads: Option<usize>,
-    ) -> Result<Vec<Plan>> {
-        self.reproduce_batch_with_cancel(
-            starts,
-            goals,
-            environments,
-            n_threads,
-            &crate::error::never,
-        )
-    }
-
-    /// [`TaskModel::reproduce_batch`] with a cancellation hook (polled once per MPC step by
-    /// every plan).
-    pub fn reproduce_batch_with_cancel(
         &self,
         starts: &[Vec<f64>],
         goals: &[Vec<f64>],
@@ -1488,12 +1464,7 @@ impl TaskModel {
             (0..n)
                 .into_par_iter()
                 .map(|i| {
-                    self.reproduce_with_cancel(
-                        Some(&starts[i]),
-                        Some(&goals[i]),
-                        &environments[i],
-                        cancel,
-                    )
+                    self.reproduce(Some(&starts[i]), Some(&goals[i]), &environments[i], cancel)
                 })
                 .collect()
         })?;
@@ -1533,7 +1504,13 @@ impl TaskModel {
             None => vec![own_goal; demos.len()],
         };
         let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
-        let plans = self.reproduce_batch(&starts, &goal_list, &envs, self.params.n_threads)?;
+        let plans = self.reproduce_batch(
+            &starts,
+            &goal_list,
+            &envs,
+            self.params.n_threads,
+            &crate::error::never,
+        )?;
         for (i, (d, pl)) in demos.iter().zip(&plans).enumerate() {
             if d.points.ncols() != self.dim() {
                 return Err(LfdError::invalid(

@@ -589,11 +589,23 @@ fn reproduce_batch_checks_every_start_and_goal() {
     let m = TaskModel::fit(&demos(), &params, None).unwrap();
     let envs = vec![vec![]];
     let e = m
-        .reproduce_batch(&[vec![f64::INFINITY, 0.0]], &[m.goal()], &envs, None)
+        .reproduce_batch(
+            &[vec![f64::INFINITY, 0.0]],
+            &[m.goal()],
+            &envs,
+            None,
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("starts[0]"), "{e}");
     let e = m
-        .reproduce_batch(&[m.start()], &[vec![0.0]], &envs, None)
+        .reproduce_batch(
+            &[m.start()],
+            &[vec![0.0]],
+            &envs,
+            None,
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("goals[0]"), "{e}");
 }

@@ -21,11 +21,15 @@ fn json_round_trip_reproduces_bit_for_bit() {
     let m = fitted();
     let obs = vec![Obstacle::new(vec![0.1, 0.012], "marker")];
     let goal = [m.goal()[0] + 0.01, m.goal()[1] - 0.01];
-    let a = m.reproduce(None, Some(&goal), &obs).unwrap();
+    let a = m
+        .reproduce(None, Some(&goal), &obs, &lfd_core::error::never)
+        .unwrap();
     let s = io::to_json(&m).unwrap();
     let back = io::from_json(&s, None).unwrap();
     assert_eq!(back, m);
-    let b = back.reproduce(None, Some(&goal), &obs).unwrap();
+    let b = back
+        .reproduce(None, Some(&goal), &obs, &lfd_core::error::never)
+        .unwrap();
     assert_eq!(a.path, b.path);
     // Writing again gives the same text.
     assert_eq!(io::to_json(&back).unwrap(), s);
@@ -70,10 +74,17 @@ fn foreign_and_corrupted_files_are_refused() {
 fn reproduce_refuses_unknown_classes_and_bad_points() {
     let m = fitted();
     let e = m
-        .reproduce(None, None, &[Obstacle::new(vec![0.1, 0.0], "cup")])
+        .reproduce(
+            None,
+            None,
+            &[Obstacle::new(vec![0.1, 0.0], "cup")],
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("cup"), "{e}");
-    assert!(m.reproduce(Some(&[0.0, 0.0, 0.0]), None, &[]).is_err());
+    assert!(m
+        .reproduce(Some(&[0.0, 0.0, 0.0]), None, &[], &lfd_core::error::never)
+        .is_err());
     assert!(m.nominal_for(None, Some(&[f64::NAN, 0.0])).is_err());
     assert!(TaskModel::fit(&[], &TaskParams::default(), None).is_err());
 }
@@ -92,10 +103,17 @@ fn batch_equals_single_reproductions() {
     let starts = vec![m.start(); 3];
     let goals = vec![m.goal(), vec![0.21, 0.01], vec![0.19, -0.01]];
     for threads in [Some(1), Some(2)] {
-        let batch = m.reproduce_batch(&starts, &goals, &envs, threads).unwrap();
+        let batch = m
+            .reproduce_batch(&starts, &goals, &envs, threads, &lfd_core::error::never)
+            .unwrap();
         for i in 0..3 {
             let one = m
-                .reproduce(Some(&starts[i]), Some(&goals[i]), &envs[i])
+                .reproduce(
+                    Some(&starts[i]),
+                    Some(&goals[i]),
+                    &envs[i],
+                    &lfd_core::error::never,
+                )
                 .unwrap();
             assert_eq!(batch[i].path, one.path);
         }
@@ -258,17 +276,26 @@ fn demos_without_obstacles_fit_to_their_mean() {
     mean /= demos.len() as f64;
     assert!(rms(&m.nominal, &mean) < 1e-15, "{}", rms(&m.nominal, &mean));
     // with a GMR nominal (no refinement) the plan is that nominal exactly
-    let plan = m0.reproduce(None, None, &[]).unwrap();
+    let plan = m0
+        .reproduce(None, None, &[], &lfd_core::error::never)
+        .unwrap();
     assert!(rms(&plan.path, &m0.nominal) < 1e-15);
     let goal = vec![0.21, 0.004];
-    let plan = m.reproduce(None, Some(&goal), &[]).unwrap();
+    let plan = m
+        .reproduce(None, Some(&goal), &[], &lfd_core::error::never)
+        .unwrap();
     let carried = m.nominal_for(None, Some(&goal)).unwrap();
     assert!(rms(&plan.path, &carried) < 1e-15);
     let s = m.score(&demos, None).unwrap();
     assert!(s.pr.iter().all(|p| p.is_nan()));
     assert!(s.mse_r.iter().zip(&s.mse_av).all(|(r, a)| r == a));
     let e = m
-        .reproduce(None, None, &[Obstacle::new(vec![0.1, 0.0], "marker")])
+        .reproduce(
+            None,
+            None,
+            &[Obstacle::new(vec![0.1, 0.0], "marker")],
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("no response to class"), "{e}");
 }

@@ -125,8 +125,12 @@ fn version_2_round_trip_is_bit_for_bit_and_version_1_still_loads() {
     );
     let obs = vec![Obstacle::new(vec![0.1, 0.01], "marker")];
     assert_eq!(
-        back.reproduce(None, None, &obs).unwrap().path,
-        m.reproduce(None, None, &obs).unwrap().path
+        back.reproduce(None, None, &obs, &lfd_core::error::never)
+            .unwrap()
+            .path,
+        m.reproduce(None, None, &obs, &lfd_core::error::never)
+            .unwrap()
+            .path
     );
 
     // a version 2 file without pose, and a version 1 file (never a pose), load

@@ -116,7 +116,10 @@ impl PyTaskParams {
             opt_int(n_threads, "n_threads")?,
         );
         let seed = opt_int(seed, "seed")?;
-        let (n_starts, max_iter) = (opt_int(n_starts, "n_starts")?, opt_int(max_iter, "max_iter")?);
+        let (n_starts, max_iter) = (
+            opt_int(n_starts, "n_starts")?,
+            opt_int(max_iter, "max_iter")?,
+        );
         let refine_rounds = opt_int(refine_rounds, "refine_rounds")?;
         let (dmp, mpc) = (dmp.map(|d| d.inner.clone()), mpc.map(|m| m.inner.clone()));
         let inner = guard(|| {
@@ -242,14 +245,16 @@ impl PyTaskParams {
             }
         }
         d.set_item("u_max", m.u_max())?;
-        d.set_item("d_bounds", m.d_bounds().map(|(lo, hi)| (lo.clone(), hi.clone())))?;
+        d.set_item(
+            "d_bounds",
+            m.d_bounds().map(|(lo, hi)| (lo.clone(), hi.clone())),
+        )?;
         d.set_item("max_iter", m.max_iter())?;
         d.set_item("tol", m.tol())?;
         d.set_item("solver", m.solver().name())?;
         Ok(d)
     }
 }
-
 
 /// Fits a task model (mimic, imitate, emulate) with `params`. `callback(iteration, loss)` is
 /// called after each IOC iteration with the GIL held; returning True stops the fit (see
@@ -341,7 +346,12 @@ impl PyTaskModel {
     fn coverage<'py>(
         &self,
         py: Python<'py>,
-    ) -> PyResult<Option<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)>> {
+    ) -> PyResult<
+        Option<(
+            Bound<'py, numpy::PyArray2<f64>>,
+            Bound<'py, numpy::PyArray2<f64>>,
+        )>,
+    > {
         let Some(c) = &self.inner.coverage else {
             return Ok(None);
         };
@@ -541,8 +551,7 @@ impl PyTaskModel {
             .map(|(p, c)| obstacles_from(p, c))
             .collect::<PyResult<_>>()?;
         let plans = run_interruptible(py, |cancel| {
-            self.inner
-                .reproduce_batch_with_cancel(&s, &g, &envs, n_threads, cancel)
+            self.inner.reproduce_batch(&s, &g, &envs, n_threads, cancel)
         })?;
         Ok(plans.into_iter().map(|inner| PyPlan { inner }).collect())
     }
