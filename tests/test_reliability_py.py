@@ -298,7 +298,7 @@ def test_model_files_python_section_is_migrated_and_its_settings_ignored(model_j
 
 @pytest.mark.parametrize(
     "key, value",
-    [("python", 1e308), ("python", []), ("python", {"coverage": 1}), ("nominal", 1e308), ("params", "x")],
+    [("python", 1e308), ("python", []), ("python", {"pose": 1}), ("nominal", 1e308), ("params", "x")],
 )
 def test_model_file_wrong_types_are_value_errors(tmp_path, model_json, key, value):
     d = json.loads(model_json)

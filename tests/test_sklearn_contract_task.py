@@ -42,8 +42,10 @@ def test_init_stores_its_arguments_unchanged():
     # nothing is checked before fit: bad values are stored, then refused by fit
     bad = lfd.TaskModel(n_components=0, exclude_radius=-1.0, mpc="fast")
     assert bad.n_components == 0 and bad.mpc == "fast"
-    with pytest.raises(ValueError, match="n_components"):
+    with pytest.raises(TypeError, match="mpc"):  # types are checked first (in Python)
         bad.fit(_demos())
+    with pytest.raises(ValueError, match="n_components"):  # then the values (by the core)
+        lfd.TaskModel(n_components=0, exclude_radius=-1.0).fit(_demos())
 
 
 def test_clone_round_trip_gives_equal_unfitted_params():

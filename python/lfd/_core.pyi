@@ -744,6 +744,7 @@ class TaskModelCore:
     def start_rule(self) -> str: ...  # "perturbation" or "frame" (chosen at fit time)
     def offset_bound(self) -> float | None: ...  # the plans' offset bound (None: unbounded)
     def hold_failure(self) -> str | None: ...  # why the reward cannot hold the path, if it cannot
+    def planning_mpc_args(self) -> dict: ...  # lfd.MPC's arguments, offsets within offset_bound
     def params(self) -> TaskParams: ...  # the settings it was fitted with
     def bic(self) -> dict[int, float] | None: ...  # n_components="auto": BIC per K tried
     def coverage(self) -> tuple[np.ndarray, np.ndarray] | None: ...  # demos' starts, goals (D, p)

@@ -604,15 +604,9 @@ class TaskModel:
         return self._fitted().hold_failure()
 
     def _planning_mpc(self):
-        """``mpc`` with the offsets bounded by :attr:`offset_bound_` (the core's reproduce does
-        the same for its plans)."""
-        mpc, bound = self._mpc(), self._fitted().offset_bound()
-        if bound is None or mpc.A is not None:
-            return mpc
-        lo, hi = (-np.inf, np.inf) if mpc.d_bounds is None else mpc.d_bounds
-        lo = np.maximum(np.asarray(lo, dtype=float), -bound)
-        hi = np.minimum(np.asarray(hi, dtype=float), bound)
-        return MPC(**{**mpc.get_params(deep=False), "d_bounds": (lo.tolist(), hi.tolist())})
+        """``mpc`` with the offsets bounded by :attr:`offset_bound_` (the core's, as its
+        reproduce plans)."""
+        return MPC(**self._fitted().planning_mpc_args())
 
     @property
     def start_rule_(self) -> str:

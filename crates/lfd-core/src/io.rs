@@ -279,14 +279,20 @@ pub fn to_json(model: &TaskModel) -> Result<String> {
 /// Reads a model from JSON. With `expect_classes`, a model whose learnt classes differ (as a
 /// set) is refused.
 pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel> {
-    let mut value: serde_json::Value =
-        serde_json::from_str(s).map_err(|e| LfdError::Format(format!("not valid JSON ({e})")))?;
+    let mut value: serde_json::Value = serde_json::from_str(s).map_err(|e| {
+        let deep = e.to_string().starts_with("recursion limit");
+        LfdError::Format(match deep {
+            true => format!("not valid JSON (nested too deeply: {e})"),
+            false => format!("not valid JSON ({e})"),
+        })
+    })?;
     let format = value.get("format").and_then(|v| v.as_str());
     if format != Some(MODEL_FORMAT) {
         return Err(LfdError::Format(format!(
             "not an lfd task model (expected \"format\": \"{MODEL_FORMAT}\")"
         )));
     }
+    migrate_python_section(&mut value)?;
     let version = match value.get("version").and_then(|v| v.as_u64()) {
         Some(v) if MODEL_VERSIONS.contains(&v) => v,
         _ => {
@@ -300,7 +306,6 @@ pub fn from_json(s: &str, expect_classes: Option<&[String]>) -> Result<TaskModel
             )));
         }
     };
-    migrate_python_section(&mut value)?;
     let file: ModelFile = serde_json::from_value(value)
         .map_err(|e| LfdError::Format(format!("corrupted model file: {e}")))?;
     let p = file.dim;

@@ -1334,7 +1334,7 @@ impl TaskModel {
     /// How much of a start offset `delta` moves the DMP's frame under the model's start rule: 1
     /// for [`StartRule::Frame`], [`TaskModel::generalisation_weight`] for
     /// [`StartRule::Perturbation`].
-    pub fn frame_weight(&self, delta: &[f64]) -> f64 {
+    pub(crate) fn frame_weight(&self, delta: &[f64]) -> f64 {
         frame_weight(self.start_rule, &self.nominal_cov, delta)
     }
 
@@ -1345,7 +1345,7 @@ impl TaskModel {
     /// standard deviations of the demos' starts the offset is a perturbation, beyond 6 a new
     /// start; a model learnt from one demo (or from demos with one start) has `S0 = 0`, so every
     /// offset moves the frame.
-    pub fn generalisation_weight(&self, delta: &[f64]) -> f64 {
+    pub(crate) fn generalisation_weight(&self, delta: &[f64]) -> f64 {
         perturbation_weight(&self.nominal_cov, delta)
     }
 

@@ -160,7 +160,10 @@ fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
 
 /// Checks the demos' orientations (one `T_d x 4` matrix per demo, finite unit quaternions) and
 /// returns them row-major, normalised and sign-continuous per demo.
-pub fn check_orientations(demos: &[Demo], orientations: &[DMatrix<f64>]) -> Result<Vec<Vec<f64>>> {
+pub(crate) fn check_orientations(
+    demos: &[Demo],
+    orientations: &[DMatrix<f64>],
+) -> Result<Vec<Vec<f64>>> {
     if orientations.len() != demos.len() {
         return Err(LfdError::invalid(
             "orientations",
@@ -324,7 +327,7 @@ impl PoseTier {
     }
 
     /// Number of samples `T`.
-    pub fn n_samples(&self) -> usize {
+    pub(crate) fn n_samples(&self) -> usize {
         self.nominal.nrows()
     }
 
@@ -333,7 +336,7 @@ impl PoseTier {
     /// run in `duration` seconds (default 1): the same quaternions `q_j`, at the times
     /// `t_j = j D / (n - 1)` (as [`crate::trajectory::timed`] times the positions), with the
     /// DMP's angular velocities divided by `D` (`omega_D(t) = omega_1(t / D) / D`).
-    pub fn rollout(
+    pub(crate) fn rollout(
         &self,
         start: Option<Quat>,
         goal: Option<Quat>,
@@ -370,7 +373,7 @@ impl PoseTier {
     /// `q_g exp(-D_s(1))`, and `q(t) = c(t) exp(D_s(t))`, then a clamped spline of the via
     /// residuals `log(q(t_k)^-1 q_k)` (body frame). The angular velocities are then the finite
     /// differences of the quaternions (`numpy.gradient`'s stencil, world frame).
-    pub fn rollout_through(
+    pub(crate) fn rollout_through(
         &self,
         start: Option<Quat>,
         goal: Option<Quat>,
@@ -465,7 +468,7 @@ impl PoseTier {
     /// Checks a tier read from a file for a model of `t` samples ([`LfdError::Format`]): `T x 4`
     /// unit quaternions, `T` covariances `3 x 3` if any (checked by the caller), a valid
     /// quaternion DMP of `T` samples.
-    pub fn validate(&self, t: usize) -> Result<()> {
+    pub(crate) fn validate(&self, t: usize) -> Result<()> {
         let bad = |m: String| Err(LfdError::Format(format!("`pose`: {m}")));
         if self.nominal.nrows() != t || self.nominal.ncols() != 4 {
             return bad(format!(

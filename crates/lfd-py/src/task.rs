@@ -232,28 +232,35 @@ impl PyTaskParams {
 
     /// The MPC settings as `lfd.MPC`'s arguments (`A`, `B` with user dynamics, `lag` otherwise).
     fn mpc_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-        use lfd_core::mpc::Dynamics;
-        let m = self.inner.mpc();
-        let d = pyo3::types::PyDict::new(py);
-        d.set_item("horizon", m.horizon())?;
-        match m.dynamics() {
-            Dynamics::Lag(a) => d.set_item("lag", *a)?,
-            Dynamics::Linear { k, a, b } => {
-                let square = |v: &[f64]| nalgebra::DMatrix::from_row_slice(*k, *k, v);
-                d.set_item("A", to_array2(py, &square(a)))?;
-                d.set_item("B", to_array2(py, &square(b)))?;
-            }
-        }
-        d.set_item("u_max", m.u_max())?;
-        d.set_item(
-            "d_bounds",
-            m.d_bounds().map(|(lo, hi)| (lo.clone(), hi.clone())),
-        )?;
-        d.set_item("max_iter", m.max_iter())?;
-        d.set_item("tol", m.tol())?;
-        d.set_item("solver", m.solver().name())?;
-        Ok(d)
+        mpc_args(py, self.inner.mpc())
     }
+}
+
+/// MPC settings as `lfd.MPC`'s arguments (`A`, `B` with user dynamics, `lag` otherwise).
+fn mpc_args<'py>(
+    py: Python<'py>,
+    m: &lfd_core::mpc::MpcParams,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use lfd_core::mpc::Dynamics;
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("horizon", m.horizon())?;
+    match m.dynamics() {
+        Dynamics::Lag(a) => d.set_item("lag", *a)?,
+        Dynamics::Linear { k, a, b } => {
+            let square = |v: &[f64]| nalgebra::DMatrix::from_row_slice(*k, *k, v);
+            d.set_item("A", to_array2(py, &square(a)))?;
+            d.set_item("B", to_array2(py, &square(b)))?;
+        }
+    }
+    d.set_item("u_max", m.u_max())?;
+    d.set_item(
+        "d_bounds",
+        m.d_bounds().map(|(lo, hi)| (lo.clone(), hi.clone())),
+    )?;
+    d.set_item("max_iter", m.max_iter())?;
+    d.set_item("tol", m.tol())?;
+    d.set_item("solver", m.solver().name())?;
+    Ok(d)
 }
 
 /// Fits a task model (mimic, imitate, emulate) with `params`. `callback(iteration, loss)` is
@@ -328,6 +335,13 @@ impl PyTaskModel {
     /// Whether the model has the orientation tier (full pose).
     fn has_pose(&self) -> bool {
         self.inner.pose.is_some()
+    }
+
+    /// The MPC settings the model plans with (its own, the offsets bounded by `offset_bound`),
+    /// as `lfd.MPC`'s arguments.
+    fn planning_mpc_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let m = guard(|| self.inner.planning_mpc())?;
+        mpc_args(py, &m)
     }
 
     /// The settings it was fitted with (or read from the model file).
