@@ -95,7 +95,7 @@ pub use crate::ioc::Demo;
 
 /// Mahalanobis distances (under the GMR covariance at the nominal's first sample) of a start
 /// offset below which it is a perturbation and above which it is a new start
-/// ([`TaskModel::generalisation_weight`]).
+/// ([`TaskModel::nominal_for`], the module docs).
 const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
 
 /// The numbers of components `n_components = "auto"` chooses among by BIC
@@ -710,7 +710,13 @@ fn classes_in(demos: &[Demo]) -> Vec<String> {
     c
 }
 
-/// [`TaskModel::generalisation_weight`] of a start offset `delta` under the GMR covariances `cov`.
+/// How much of a start offset `delta` moves the DMP's frame (1) rather than being a
+/// perturbation the DMP returns from (0): `smoothstep((m - 3) / 3)` of the Mahalanobis distance
+/// `m = sqrt(delta^T (S0 + eps I)^-1 delta)` under the GMR covariance at the first sample `S0`
+/// (the demos' spread at the start, `cov[0]`), `eps = 1e-12 tr(S0) + 1e-300`. Within 3 standard
+/// deviations of the demos' starts the offset is a perturbation, beyond 6 a new start; a model
+/// learnt from one demo (or from demos with one start) has `S0 = 0`, so every offset moves the
+/// frame.
 fn perturbation_weight(cov: &[DMatrix<f64>], delta: &[f64]) -> f64 {
     let Some(s0) = cov.first() else {
         return 1.0;
@@ -950,18 +956,10 @@ impl TaskModel {
     /// Fits the three tiers to `demos` (see the module docs). `progress` is called after each
     /// IOC iteration (see [`crate::ioc::fit`]) of the first fit and of each refinement round's;
     /// asking to stop ends the fit after that round.
+    ///
+    /// With `orientations` (one `T_d x 4` matrix of unit quaternions `(w, x, y, z)` per demo,
+    /// checked first) the model gains the orientation tier ([`PoseTier::fit`]).
     pub fn fit(
-        demos: &[Demo],
-        params: &TaskParams,
-        progress: Option<Progress>,
-    ) -> Result<TaskModel> {
-        Self::fit_with_orientations(demos, None, params, progress)
-    }
-
-    /// [`TaskModel::fit`] with the demos' orientations (one `T_d x 4` matrix of unit quaternions
-    /// `(w, x, y, z)` per demo, checked first): the model gains the orientation tier
-    /// ([`PoseTier::fit`]).
-    pub fn fit_with_orientations(
         demos: &[Demo],
         orientations: Option<&[DMatrix<f64>]>,
         params: &TaskParams,
@@ -1119,7 +1117,7 @@ impl TaskModel {
     /// ([`RolloutSpec::learnt_start_velocity`]), not from rest, so that near the demonstrated
     /// start and goal it stays close to the nominal (within 0.2 mm rms on the scenarios). A start
     /// within the demos' spread of the nominal's is a perturbation the rollout returns from
-    /// (module docs, [`TaskModel::generalisation_weight`]).
+    /// (module docs).
     pub fn nominal_for(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<DMatrix<f64>> {
         self.nominal_for_with_cancel(start, goal, &crate::error::never)
     }
@@ -1331,24 +1329,6 @@ impl TaskModel {
         crate::mpc::plan_with_cancel(&nominal, obstacles, &self.reward, &mpc, cancel)
     }
 
-    /// How much of a start offset `delta` moves the DMP's frame under the model's start rule: 1
-    /// for [`StartRule::Frame`], [`TaskModel::generalisation_weight`] for
-    /// [`StartRule::Perturbation`].
-    pub(crate) fn frame_weight(&self, delta: &[f64]) -> f64 {
-        frame_weight(self.start_rule, &self.nominal_cov, delta)
-    }
-
-    /// How much of a start offset `delta` moves the DMP's frame (1) rather than being a
-    /// perturbation the DMP returns from (0): `smoothstep((m - 3) / 3)` of the Mahalanobis
-    /// distance `m = sqrt(delta^T (S0 + eps I)^-1 delta)` under the GMR covariance at the first
-    /// sample `S0` (the demos' spread at the start), `eps = 1e-12 tr(S0) + 1e-300`. Within 3
-    /// standard deviations of the demos' starts the offset is a perturbation, beyond 6 a new
-    /// start; a model learnt from one demo (or from demos with one start) has `S0 = 0`, so every
-    /// offset moves the frame.
-    pub(crate) fn generalisation_weight(&self, delta: &[f64]) -> f64 {
-        perturbation_weight(&self.nominal_cov, delta)
-    }
-
     /// The MPC settings the model plans with: its own, with the offsets bounded by
     /// [`TaskModel::offset_bound`] (intersected with the settings' own bounds; lag dynamics).
     pub fn planning_mpc(&self) -> Result<MpcParams> {
@@ -1387,7 +1367,7 @@ impl TaskModel {
 
     /// The orientations in step with [`TaskModel::reproduce`]'s `T` planned points: the nominal
     /// orientation carried to `start` / `goal` (unit quaternions; default: the nominal's own) by
-    /// the quaternion DMP ([`PoseTier::rollout`]), `T x 4`. A model without orientations
+    /// the quaternion DMP, `T x 4`. A model without orientations
     /// refuses it.
     pub fn reproduce_orientations(
         &self,

@@ -331,22 +331,6 @@ impl PoseTier {
         self.nominal.nrows()
     }
 
-    /// The nominal orientation carried by the quaternion DMP to `start` / `goal` (unit
-    /// quaternions; default: the nominal's own), `n_steps` samples over the unit duration, then
-    /// run in `duration` seconds (default 1): the same quaternions `q_j`, at the times
-    /// `t_j = j D / (n - 1)` (as [`crate::trajectory::timed`] times the positions), with the
-    /// DMP's angular velocities divided by `D` (`omega_D(t) = omega_1(t / D) / D`).
-    pub(crate) fn rollout(
-        &self,
-        start: Option<Quat>,
-        goal: Option<Quat>,
-        n_steps: usize,
-        duration: Option<f64>,
-        cancel: crate::error::Cancel<'_>,
-    ) -> Result<QTrajectory> {
-        self.rollout_through(start, goal, &[], n_steps, duration, cancel)
-    }
-
     /// The quaternion DMP's rollout of the nominal orientation to `start` / `goal`.
     fn rollout_carried(
         &self,

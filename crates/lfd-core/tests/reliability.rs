@@ -29,7 +29,7 @@ fn model_json() -> String {
         .unwrap()
         .with_dmp(Some(lfd_core::dmp::DmpParams::default()))
         .unwrap();
-    let m = TaskModel::fit(&demos(), &params, None).unwrap();
+    let m = TaskModel::fit(&demos(), None, &params, None).unwrap();
     io::to_json(&m).unwrap()
 }
 
@@ -586,7 +586,7 @@ fn work_estimates_grow_with_the_request() {
 #[test]
 fn reproduce_batch_checks_every_start_and_goal() {
     let params = TaskParams::default().with_max_iter(2).unwrap();
-    let m = TaskModel::fit(&demos(), &params, None).unwrap();
+    let m = TaskModel::fit(&demos(), None, &params, None).unwrap();
     let envs = vec![vec![]];
     let e = m
         .reproduce_batch(

@@ -13,7 +13,7 @@ fn demos() -> Vec<Demo> {
 
 fn fitted() -> TaskModel {
     let params = TaskParams::default().with_max_iter(5).unwrap();
-    TaskModel::fit(&demos(), &params, None).unwrap()
+    TaskModel::fit(&demos(), None, &params, None).unwrap()
 }
 
 #[test]
@@ -86,7 +86,7 @@ fn reproduce_refuses_unknown_classes_and_bad_points() {
         .reproduce(Some(&[0.0, 0.0, 0.0]), None, &[], &lfd_core::error::never)
         .is_err());
     assert!(m.nominal_for(None, Some(&[f64::NAN, 0.0])).is_err());
-    assert!(TaskModel::fit(&[], &TaskParams::default(), None).is_err());
+    assert!(TaskModel::fit(&[], None, &TaskParams::default(), None).is_err());
 }
 
 #[test]
@@ -169,8 +169,20 @@ fn rms(a: &nalgebra::DMatrix<f64>, b: &nalgebra::DMatrix<f64>) -> f64 {
 fn a_refinement_round_is_the_documented_mean_and_refit() {
     let (_, demos) = common::sweep(6, 3);
     let base = TaskParams::default().with_max_iter(30).unwrap();
-    let m0 = TaskModel::fit(&demos, &base.clone().with_refine_rounds(0).unwrap(), None).unwrap();
-    let m1 = TaskModel::fit(&demos, &base.clone().with_refine_rounds(1).unwrap(), None).unwrap();
+    let m0 = TaskModel::fit(
+        &demos,
+        None,
+        &base.clone().with_refine_rounds(0).unwrap(),
+        None,
+    )
+    .unwrap();
+    let m1 = TaskModel::fit(
+        &demos,
+        None,
+        &base.clone().with_refine_rounds(1).unwrap(),
+        None,
+    )
+    .unwrap();
     let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
     let plans = lfd_core::mpc::plan_batch(
         std::slice::from_ref(&m0.nominal),
@@ -227,9 +239,14 @@ fn refinement_brings_the_nominal_back_to_the_true_one() {
     for seed in [3, 4] {
         let (truth, demos) = common::sweep(6, seed);
         let base = TaskParams::default().with_max_iter(30).unwrap();
-        let m0 =
-            TaskModel::fit(&demos, &base.clone().with_refine_rounds(0).unwrap(), None).unwrap();
-        let m2 = TaskModel::fit(&demos, &base, None).unwrap();
+        let m0 = TaskModel::fit(
+            &demos,
+            None,
+            &base.clone().with_refine_rounds(0).unwrap(),
+            None,
+        )
+        .unwrap();
+        let m2 = TaskModel::fit(&demos, None, &base, None).unwrap();
         let (e0, e2) = (rms(&m0.nominal, &truth), rms(&m2.nominal, &truth));
         eprintln!("seed {seed}: GMR {e0:.3e} refined {e2:.3e}");
         assert!(e2 < 0.4 * e0, "seed {seed}: {e2} vs {e0}"); // measured 0.28 and 0.34
@@ -252,9 +269,10 @@ fn demos_without_obstacles_fit_to_their_mean() {
         .into_iter()
         .map(|d| Demo::new(d.points, vec![]))
         .collect();
-    let m = TaskModel::fit(&demos, &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&demos, None, &TaskParams::default(), None).unwrap();
     let m0 = TaskModel::fit(
         &demos,
+        None,
         &TaskParams::default().with_refine_rounds(0).unwrap(),
         None,
     )
@@ -309,7 +327,7 @@ fn obstacles_in_some_demos_only() {
         d.obstacles.clear();
     }
     let params = TaskParams::default().with_max_iter(5).unwrap();
-    let m = TaskModel::fit(&demos, &params, None).unwrap();
+    let m = TaskModel::fit(&demos, None, &params, None).unwrap();
     assert_eq!(m.reward.classes(), ["marker".to_string()]);
     let s = m.score(&demos, None).unwrap();
     assert!(s.pr[..2].iter().all(|p| p.is_finite()));
@@ -341,7 +359,7 @@ fn the_demos_choose_the_form_and_the_start_rule() {
         .map(|d| Demo::new(d.points, vec![]))
         .collect();
     // Noise only: the prior form and rule stay, and the demos explain little of a new start.
-    let m = TaskModel::fit(&noisy, &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&noisy, None, &TaskParams::default(), None).unwrap();
     assert_eq!(
         (m.dmp.params().formulation(), m.start_rule),
         (lfd_core::dmp::Formulation::Hybrid, StartRule::Perturbation)
@@ -352,7 +370,7 @@ fn the_demos_choose_the_form_and_the_start_rule() {
     // Offsets that persist along the motion are what the demos know: a left-out demo is
     // reproduced from its own start and goal to within 5e-4 of the extent (0.2; measured 1.2e-4,
     // the smoothing's), far below the DMP rule alone (the same model without its conditioning).
-    let m = TaskModel::fit(&persistent[1..], &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&persistent[1..], None, &TaskParams::default(), None).unwrap();
     let c = m.conditioning.as_ref().unwrap();
     assert!(c.shrinkage() <= 0.05, "{}", c.shrinkage());
     let d = &persistent[0].points;
@@ -376,12 +394,12 @@ fn the_demos_choose_the_form_and_the_start_rule() {
                 .with_formulation(lfd_core::dmp::Formulation::Ijspeert2002),
         ))
         .unwrap();
-    let m = TaskModel::fit(&persistent, &given, None).unwrap();
+    let m = TaskModel::fit(&persistent, None, &given, None).unwrap();
     assert_eq!(
         m.dmp.params().formulation(),
         lfd_core::dmp::Formulation::Ijspeert2002
     );
-    let m = TaskModel::fit(&persistent[..2], &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&persistent[..2], None, &TaskParams::default(), None).unwrap();
     assert_eq!(m.start_rule, StartRule::Perturbation);
     assert_eq!(
         m.dmp.params().formulation(),

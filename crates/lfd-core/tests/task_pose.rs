@@ -39,7 +39,7 @@ fn fitted() -> (Vec<Demo>, TaskModel) {
         .unwrap()
         .with_max_iter(3)
         .unwrap();
-    let m = TaskModel::fit_with_orientations(&demos, Some(&q), &params, None).unwrap();
+    let m = TaskModel::fit(&demos, Some(&q), &params, None).unwrap();
     (demos, m)
 }
 
@@ -62,7 +62,7 @@ fn the_pose_tier_follows_the_demos_and_reaches_a_new_goal_orientation() {
         assert!(quat::angle(&row(&pose.nominal, i), &want) < 0.03, "{i}");
     }
     // positions are fitted as without orientations
-    let plain = TaskModel::fit(&demos, &m.params, None).unwrap();
+    let plain = TaskModel::fit(&demos, None, &m.params, None).unwrap();
     assert_eq!(plain.nominal, m.nominal);
     assert_eq!(plain.reward, m.reward);
     assert!(plain.pose.is_none());
@@ -90,7 +90,7 @@ fn bad_orientations_are_refused_before_the_fit() {
     let demos = common::wiggly_demos(2, 30);
     let params = TaskParams::default().with_max_iter(1).unwrap();
     let mut q = orientations(&demos);
-    let fit = |q: &[DMatrix<f64>]| TaskModel::fit_with_orientations(&demos, Some(q), &params, None);
+    let fit = |q: &[DMatrix<f64>]| TaskModel::fit(&demos, Some(q), &params, None);
     let e = fit(&q[..1]).unwrap_err();
     assert!(e.to_string().contains("one per demo"), "{e}");
     q[1][(3, 0)] = 2.0;

@@ -285,7 +285,7 @@ fn task_fit(
         (it.iteration, it.loss).into_pyobject(py)
     });
     let result = run_raw(py, || {
-        TaskModel::fit_with_orientations(&demos, orientations.as_deref(), &params, Some(progress))
+        TaskModel::fit(&demos, orientations.as_deref(), &params, Some(progress))
     })?;
     Ok(PyTaskModel {
         inner: watch.finish(result)?,
