@@ -45,7 +45,7 @@
 //! 7. **the workspace**: the offset bound of every plan ([`WORKSPACE_FACTOR`]) and whether the
 //!    learnt reward holds the path within it ([`HOLD_PROBES`]).
 //!
-//! With orientations ([`TaskModel::fit_with_orientations`]), the orientation tier
+//! With orientations (the `orientations` of [`TaskModel::fit`]), the orientation tier
 //! [`crate::task_pose::PoseTier`] is fitted too (after step 1, from the nominal's `T`) and
 //! [`TaskModel::reproduce_orientations`] carries its nominal orientation to a new start and goal
 //! orientation, in step with the planned positions.
