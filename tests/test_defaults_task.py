@@ -94,8 +94,9 @@ def test_values_are_checked_by_the_core_naming_the_argument(kw, needle):
 @pytest.mark.parametrize(
     "kw, needle",
     [({"n_components": 2.0}, "n_components"), ({"exclude_radius": "0"}, "exclude_radius"),
-     ({"soft_exclusion": 1}, "soft_exclusion"), ({"n_starts": True}, "n_starts"), ({"classes": "ab"}, "classes"),
-     ({"dmp": "hybrid"}, "dmp"), ({"mpc": {}}, "mpc"), ({"seed": np.float64(1)}, "seed")],
+     ({"soft_exclusion": 1}, "soft_exclusion"), ({"n_starts": True}, "n_starts"),
+     ({"classes": "ab"}, "classes"), ({"dmp": "hybrid"}, "dmp"), ({"mpc": {}}, "mpc"),
+     ({"seed": np.float64(1)}, "seed")],
 )  # fmt: skip
 def test_types_are_checked_in_python_naming_the_argument(kw, needle):
     sc = lfd.paper.scenarios.corridor(seed=0)
