@@ -292,6 +292,12 @@ fn task_fit(
     })
 }
 
+/// Two `(D, p)` arrays.
+type Pair<'py> = (
+    Bound<'py, numpy::PyArray2<f64>>,
+    Bound<'py, numpy::PyArray2<f64>>,
+);
+
 /// A fitted task model (the core behind `lfd.TaskModel`).
 #[pyclass(module = "lfd._core", name = "TaskModelCore", frozen)]
 pub struct PyTaskModel {
@@ -357,15 +363,7 @@ impl PyTaskModel {
     }
 
     /// The demos' first and last points `(starts (D, p), goals (D, p))` (None: an older file).
-    fn coverage<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<
-        Option<(
-            Bound<'py, numpy::PyArray2<f64>>,
-            Bound<'py, numpy::PyArray2<f64>>,
-        )>,
-    > {
+    fn coverage<'py>(&self, py: Python<'py>) -> PyResult<Option<Pair<'py>>> {
         let Some(c) = &self.inner.coverage else {
             return Ok(None);
         };
