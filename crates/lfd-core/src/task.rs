@@ -45,7 +45,7 @@
 //! 7. **the workspace**: the offset bound of every plan ([`WORKSPACE_FACTOR`]) and whether the
 //!    learnt reward holds the path within it ([`HOLD_PROBES`]).
 //!
-//! With orientations ([`TaskModel::fit_with_orientations`]), the orientation tier
+//! With orientations (the `orientations` of [`TaskModel::fit`]), the orientation tier
 //! [`crate::task_pose::PoseTier`] is fitted too (after step 1, from the nominal's `T`) and
 //! [`TaskModel::reproduce_orientations`] carries its nominal orientation to a new start and goal
 //! orientation, in step with the planned positions.
@@ -95,16 +95,21 @@ pub use crate::ioc::Demo;
 
 /// Mahalanobis distances (under the GMR covariance at the nominal's first sample) of a start
 /// offset below which it is a perturbation and above which it is a new start
-/// ([`TaskModel::generalisation_weight`]).
-pub const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
+/// ([`TaskModel::nominal_for`], the module docs).
+const PERTURBATION_RADII: (f64, f64) = (3.0, 6.0);
+
+/// The numbers of components `n_components = "auto"` chooses among by BIC
+/// ([`TaskParams::with_auto_components`]): 1 to 10, twice the 5 that leave-one-out
+/// cross-validation picks on the built-in scenarios (docs/model-selection.md).
+const AUTO_CANDIDATES: std::ops::RangeInclusive<usize> = 1..=10;
 
 /// Largest number of rounds of the nominal's refinement ([`TaskParams::with_refine_rounds`]).
-pub const MAX_REFINE_ROUNDS: usize = 10;
+const MAX_REFINE_ROUNDS: usize = 10;
 
 /// The DMP forms [`TaskModel::fit`] chooses among when no DMP is given (step 5): the hybrid form
 /// first (the prior, kept unless the demos show another generalising better), then the 2013 and
 /// the invariant forms.
-pub const CHOSEN_FORMS: [Formulation; 3] = [
+const CHOSEN_FORMS: [Formulation; 3] = [
     Formulation::Hybrid,
     Formulation::Pastor2013,
     Formulation::Invariant,
@@ -112,12 +117,12 @@ pub const CHOSEN_FORMS: [Formulation; 3] = [
 
 /// The offset bound of every plan ([`TaskModel::offset_bound`]) is this many times the largest
 /// distance of a training demo from the nominal...
-pub const WORKSPACE_FACTOR: f64 = 2.0;
+const WORKSPACE_FACTOR: f64 = 2.0;
 /// ... plus this share of the nominal's extent (so that demos without detours, all within noise
 /// of the nominal, still leave room to avoid an obstacle: a single corridor demo detours 17 mm
 /// around a marker on its path, a quarter of its 260 mm extent is 65 mm; a reward that cannot
 /// hold the path sends plans metres away).
-pub const WORKSPACE_MARGIN: f64 = 0.25;
+const WORKSPACE_MARGIN: f64 = 0.25;
 /// Where [`TaskModel::fit`] places one obstacle of each learnt class on the nominal (normalised
 /// times) to check that the learnt reward holds the plan within the offset bound.
 const HOLD_PROBES: [f64; 3] = [0.25, 0.5, 0.75];
@@ -173,6 +178,9 @@ impl StartRule {
 pub struct TaskParams {
     /// The mimic tier's settings (components, exclusion, common length, seed).
     nominal: NominalParams,
+    /// `n_components = "auto"`: the K of [`AUTO_CANDIDATES`] of least BIC
+    /// ([`crate::mimic::select`]), chosen at fit time.
+    auto_components: bool,
     seed: u64,
     /// `None`: the form the demos support best ([`TaskModel::fit`], step 5).
     dmp: Option<DmpParams>,
@@ -188,7 +196,8 @@ pub struct TaskParams {
 /// checked by [`TaskParams::try_from`]. It stays so that version 1 files keep loading.
 #[derive(Serialize, Deserialize)]
 struct TaskParamsRepr {
-    n_components: usize,
+    /// A number, or `"auto"`.
+    n_components: ComponentsRepr,
     exclude_radius: f64,
     /// Absent from model files written before it existed: `false`, their behaviour.
     #[serde(default)]
@@ -207,12 +216,28 @@ struct TaskParamsRepr {
     refine_rounds: usize,
 }
 
+/// `n_components` in a model file: a number or `"auto"`.
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum ComponentsRepr {
+    K(usize),
+    Named(AutoName),
+}
+
+#[derive(Serialize, Deserialize)]
+enum AutoName {
+    #[serde(rename = "auto")]
+    Auto,
+}
+
 impl TryFrom<TaskParamsRepr> for TaskParams {
     type Error = LfdError;
     fn try_from(r: TaskParamsRepr) -> Result<Self> {
-        TaskParams::default()
-            .with_n_components(r.n_components)?
-            .with_exclude_radius(r.exclude_radius)?
+        let p = match r.n_components {
+            ComponentsRepr::K(k) => TaskParams::default().with_n_components(k)?,
+            ComponentsRepr::Named(AutoName::Auto) => TaskParams::default().with_auto_components(),
+        };
+        p.with_exclude_radius(r.exclude_radius)?
             .with_soft_exclusion(r.soft_exclusion)
             .with_n_samples(r.n_samples)?
             .with_seed(r.seed)
@@ -229,7 +254,11 @@ impl TryFrom<TaskParamsRepr> for TaskParams {
 impl From<TaskParams> for TaskParamsRepr {
     fn from(p: TaskParams) -> Self {
         TaskParamsRepr {
-            n_components: p.n_components(),
+            n_components: if p.auto_components {
+                ComponentsRepr::Named(AutoName::Auto)
+            } else {
+                ComponentsRepr::K(p.n_components())
+            },
             exclude_radius: p.exclude_radius(),
             soft_exclusion: p.soft_exclusion(),
             n_samples: p.n_samples(),
@@ -249,6 +278,7 @@ impl Default for TaskParams {
     fn default() -> Self {
         TaskParams {
             nominal: NominalParams::new(5).expect("5 components are valid"),
+            auto_components: false,
             seed: 0,
             dmp: None,
             mpc: MpcParams::default(),
@@ -266,7 +296,14 @@ impl TaskParams {
     pub fn with_n_components(mut self, k: usize) -> Result<Self> {
         let gmm = GmmParams::new(k)?.with_seed(self.seed);
         self.nominal = self.nominal.with_gmm(gmm);
+        self.auto_components = false;
         Ok(self)
+    }
+    /// `n_components = "auto"`: the K in [`AUTO_CANDIDATES`] of least BIC over the demos' points
+    /// ([`crate::mimic::select`], with the mimic tier's other settings), chosen at fit time.
+    pub fn with_auto_components(mut self) -> Self {
+        self.auto_components = true;
+        self
     }
     /// Radius around each obstacle within which demo points are left out of the GMM (finite,
     /// `>= 0`; [`NominalParams::with_exclude_radius`]'s check).
@@ -353,7 +390,12 @@ impl TaskParams {
     pub fn nominal(&self) -> &NominalParams {
         &self.nominal
     }
-    /// Number of GMM components.
+    /// Whether the number of components is chosen by BIC at fit time
+    /// ([`TaskParams::with_auto_components`]).
+    pub fn auto_components(&self) -> bool {
+        self.auto_components
+    }
+    /// Number of GMM components (with `auto_components`, the default's until a fit chose one).
     pub fn n_components(&self) -> usize {
         self.nominal.gmm().n_components()
     }
@@ -393,6 +435,14 @@ impl TaskParams {
             .with_max_iter(self.max_iter)?
             .with_seed(self.seed)
             .with_n_threads(self.n_threads)
+    }
+    /// IOC starting points.
+    pub fn n_starts(&self) -> usize {
+        self.n_starts
+    }
+    /// IOC iterations per start.
+    pub fn max_iter(&self) -> usize {
+        self.max_iter
     }
     /// Classes to learn, if given.
     pub fn classes(&self) -> Option<&[String]> {
@@ -442,6 +492,24 @@ pub struct TaskModel {
     /// condition it ([`crate::condition`]; None in files written before it: the DMP rule
     /// alone).
     pub conditioning: Option<Conditioning>,
+    /// `BIC(K)` of every candidate tried when `n_components = "auto"` chose `K`
+    /// ([`crate::mimic::select`]; None with a number of components given).
+    pub bic: Option<Vec<(usize, f64)>>,
+    /// The demos' first and last points, against which a requested start and goal are checked
+    /// (None: a file written before them; the nominal's own start and goal stand in).
+    pub coverage: Option<Coverage>,
+    /// The demos' largest speed and acceleration over a unit duration
+    /// ([`crate::limits::demo_peaks`]; None: demos that stand still, or a file written before
+    /// them: the nominal's own peaks stand in).
+    pub peaks: Option<(f64, f64)>,
+}
+
+/// The demos' first (`starts`) and last (`goals`) points, one row of `p` values per demo.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Coverage {
+    pub starts: Vec<Vec<f64>>,
+    pub goals: Vec<Vec<f64>>,
 }
 
 /// A via-point: the path passes through `point` at normalised time `time` in `(0, 1)`.
@@ -524,7 +592,7 @@ fn shared_progress(f: &Option<Arc<Mutex<Progress>>>) -> Option<Progress> {
 /// A plan whose detour changes by more than this many times the demo's own largest step from the
 /// nominal in one step has jumped (a side switch of the planner) and predicts no detour: its
 /// demo is left out of the refinement's mean.
-pub const REFINE_JUMP_RATIO: f64 = 4.0;
+const REFINE_JUMP_RATIO: f64 = 4.0;
 
 /// The largest step `max_t |(a - b)_{t+1} - (a - b)_t|` of the difference of two paths.
 fn largest_step(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
@@ -643,7 +711,13 @@ fn classes_in(demos: &[Demo]) -> Vec<String> {
     c
 }
 
-/// [`TaskModel::generalisation_weight`] of a start offset `delta` under the GMR covariances `cov`.
+/// How much of a start offset `delta` moves the DMP's frame (1) rather than being a
+/// perturbation the DMP returns from (0): `smoothstep((m - 3) / 3)` of the Mahalanobis distance
+/// `m = sqrt(delta^T (S0 + eps I)^-1 delta)` under the GMR covariance at the first sample `S0`
+/// (the demos' spread at the start, `cov[0]`), `eps = 1e-12 tr(S0) + 1e-300`. Within 3 standard
+/// deviations of the demos' starts the offset is a perturbation, beyond 6 a new start; a model
+/// learnt from one demo (or from demos with one start) has `S0 = 0`, so every offset moves the
+/// frame.
 fn perturbation_weight(cov: &[DMatrix<f64>], delta: &[f64]) -> f64 {
     let Some(s0) = cov.first() else {
         return 1.0;
@@ -883,18 +957,10 @@ impl TaskModel {
     /// Fits the three tiers to `demos` (see the module docs). `progress` is called after each
     /// IOC iteration (see [`crate::ioc::fit`]) of the first fit and of each refinement round's;
     /// asking to stop ends the fit after that round.
+    ///
+    /// With `orientations` (one `T_d x 4` matrix of unit quaternions `(w, x, y, z)` per demo,
+    /// checked first) the model gains the orientation tier ([`PoseTier::fit`]).
     pub fn fit(
-        demos: &[Demo],
-        params: &TaskParams,
-        progress: Option<Progress>,
-    ) -> Result<TaskModel> {
-        Self::fit_with_orientations(demos, None, params, progress)
-    }
-
-    /// [`TaskModel::fit`] with the demos' orientations (one `T_d x 4` matrix of unit quaternions
-    /// `(w, x, y, z)` per demo, checked first): the model gains the orientation tier
-    /// ([`PoseTier::fit`]).
-    pub fn fit_with_orientations(
         demos: &[Demo],
         orientations: Option<&[DMatrix<f64>]>,
         params: &TaskParams,
@@ -909,9 +975,30 @@ impl TaskModel {
             None => classes_in(demos),
         };
 
-        // 1. Mimic.
+        // 1. Mimic (the number of components chosen by BIC first with `auto_components`).
         let points: Vec<DMatrix<f64>> = demos.iter().map(|d| d.points.clone()).collect();
         let obstacles: Vec<Vec<DVector<f64>>> = demos.iter().map(obstacle_positions).collect();
+        let (params, bic) = &match params.auto_components {
+            false => (params.clone(), None),
+            true => {
+                let candidates: Vec<usize> = AUTO_CANDIDATES.collect();
+                let sel = crate::select::select_n_components(
+                    &points,
+                    &obstacles,
+                    &params.nominal,
+                    &candidates,
+                    &crate::error::never,
+                )?;
+                let chosen = params
+                    .clone()
+                    .with_n_components(sel.n_components)?
+                    .with_auto_components();
+                (
+                    chosen,
+                    Some(sel.candidates.into_iter().zip(sel.bic).collect()),
+                )
+            }
+        };
         let nominal = nominal_path(&points, &obstacles, &params.nominal, &crate::error::never)?;
         let t = nominal.mean.nrows();
         let pose = orientations
@@ -984,6 +1071,15 @@ impl TaskModel {
             offset_bound: Some(offset_bound),
             hold_failure,
             conditioning,
+            bic: bic.clone(),
+            coverage: Some(Coverage {
+                starts: demos.iter().map(|d| row_vec(&d.points, 0)).collect(),
+                goals: demos
+                    .iter()
+                    .map(|d| row_vec(&d.points, d.points.nrows() - 1))
+                    .collect(),
+            }),
+            peaks: crate::limits::demo_peaks(&points).ok(),
         })
     }
 
@@ -1028,7 +1124,7 @@ impl TaskModel {
     /// ([`RolloutSpec::learnt_start_velocity`]), not from rest, so that near the demonstrated
     /// start and goal it stays close to the nominal (within 0.2 mm rms on the scenarios). A start
     /// within the demos' spread of the nominal's is a perturbation the rollout returns from
-    /// (module docs, [`TaskModel::generalisation_weight`]).
+    /// (module docs).
     pub fn nominal_for(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<DMatrix<f64>> {
         self.nominal_for_with_cancel(start, goal, &crate::error::never)
     }
@@ -1240,24 +1336,6 @@ impl TaskModel {
         crate::mpc::plan(&nominal, obstacles, &self.reward, &mpc, cancel)
     }
 
-    /// How much of a start offset `delta` moves the DMP's frame under the model's start rule: 1
-    /// for [`StartRule::Frame`], [`TaskModel::generalisation_weight`] for
-    /// [`StartRule::Perturbation`].
-    pub fn frame_weight(&self, delta: &[f64]) -> f64 {
-        frame_weight(self.start_rule, &self.nominal_cov, delta)
-    }
-
-    /// How much of a start offset `delta` moves the DMP's frame (1) rather than being a
-    /// perturbation the DMP returns from (0): `smoothstep((m - 3) / 3)` of the Mahalanobis
-    /// distance `m = sqrt(delta^T (S0 + eps I)^-1 delta)` under the GMR covariance at the first
-    /// sample `S0` (the demos' spread at the start), `eps = 1e-12 tr(S0) + 1e-300`. Within 3
-    /// standard deviations of the demos' starts the offset is a perturbation, beyond 6 a new
-    /// start; a model learnt from one demo (or from demos with one start) has `S0 = 0`, so every
-    /// offset moves the frame.
-    pub fn generalisation_weight(&self, delta: &[f64]) -> f64 {
-        perturbation_weight(&self.nominal_cov, delta)
-    }
-
     /// The MPC settings the model plans with: its own, with the offsets bounded by
     /// [`TaskModel::offset_bound`] (intersected with the settings' own bounds; lag dynamics).
     pub fn planning_mpc(&self) -> Result<MpcParams> {
@@ -1282,18 +1360,9 @@ impl TaskModel {
         Ok(())
     }
 
-    /// Plans the task from `start` to `goal` (default: the nominal's) around `obstacles`.
+    /// Plans the task from `start` to `goal` (default: the nominal's) around `obstacles`
+    /// ([`TaskModel::reproduce_through`] without via-points; `cancel` polled once per MPC step).
     pub fn reproduce(
-        &self,
-        start: Option<&[f64]>,
-        goal: Option<&[f64]>,
-        obstacles: &[Obstacle],
-    ) -> Result<Plan> {
-        self.reproduce_with_cancel(start, goal, obstacles, &crate::error::never)
-    }
-
-    /// [`TaskModel::reproduce`] with a cancellation hook (polled once per MPC step).
-    pub fn reproduce_with_cancel(
         &self,
         start: Option<&[f64]>,
         goal: Option<&[f64]>,
@@ -1305,7 +1374,7 @@ impl TaskModel {
 
     /// The orientations in step with [`TaskModel::reproduce`]'s `T` planned points: the nominal
     /// orientation carried to `start` / `goal` (unit quaternions; default: the nominal's own) by
-    /// the quaternion DMP ([`PoseTier::rollout`]), `T x 4`. A model without orientations
+    /// the quaternion DMP, `T x 4`. A model without orientations
     /// refuses it.
     pub fn reproduce_orientations(
         &self,
@@ -1353,26 +1422,9 @@ impl TaskModel {
     }
 
     /// [`TaskModel::reproduce`] for many (start, goal, environment) triples in parallel
-    /// (`n_threads = None`: rayon's global pool). Results are in input order.
+    /// (`n_threads = None`: rayon's global pool; `cancel` polled once per MPC step by every
+    /// plan). Results are in input order.
     pub fn reproduce_batch(
-        &self,
-        starts: &[Vec<f64>],
-        goals: &[Vec<f64>],
-        environments: &[Vec<Obstacle>],
-        n_threads: Option<usize>,
-    ) -> Result<Vec<Plan>> {
-        self.reproduce_batch_with_cancel(
-            starts,
-            goals,
-            environments,
-            n_threads,
-            &crate::error::never,
-        )
-    }
-
-    /// [`TaskModel::reproduce_batch`] with a cancellation hook (polled once per MPC step by
-    /// every plan).
-    pub fn reproduce_batch_with_cancel(
         &self,
         starts: &[Vec<f64>],
         goals: &[Vec<f64>],
@@ -1399,12 +1451,7 @@ impl TaskModel {
             (0..n)
                 .into_par_iter()
                 .map(|i| {
-                    self.reproduce_with_cancel(
-                        Some(&starts[i]),
-                        Some(&goals[i]),
-                        &environments[i],
-                        cancel,
-                    )
+                    self.reproduce(Some(&starts[i]), Some(&goals[i]), &environments[i], cancel)
                 })
                 .collect()
         })?;
@@ -1444,7 +1491,13 @@ impl TaskModel {
             None => vec![own_goal; demos.len()],
         };
         let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
-        let plans = self.reproduce_batch(&starts, &goal_list, &envs, self.params.n_threads)?;
+        let plans = self.reproduce_batch(
+            &starts,
+            &goal_list,
+            &envs,
+            self.params.n_threads,
+            &crate::error::never,
+        )?;
         for (i, (d, pl)) in demos.iter().zip(&plans).enumerate() {
             if d.points.ncols() != self.dim() {
                 return Err(LfdError::invalid(

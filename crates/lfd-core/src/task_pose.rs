@@ -160,7 +160,10 @@ fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
 
 /// Checks the demos' orientations (one `T_d x 4` matrix per demo, finite unit quaternions) and
 /// returns them row-major, normalised and sign-continuous per demo.
-pub fn check_orientations(demos: &[Demo], orientations: &[DMatrix<f64>]) -> Result<Vec<Vec<f64>>> {
+pub(crate) fn check_orientations(
+    demos: &[Demo],
+    orientations: &[DMatrix<f64>],
+) -> Result<Vec<Vec<f64>>> {
     if orientations.len() != demos.len() {
         return Err(LfdError::invalid(
             "orientations",
@@ -324,24 +327,8 @@ impl PoseTier {
     }
 
     /// Number of samples `T`.
-    pub fn n_samples(&self) -> usize {
+    pub(crate) fn n_samples(&self) -> usize {
         self.nominal.nrows()
-    }
-
-    /// The nominal orientation carried by the quaternion DMP to `start` / `goal` (unit
-    /// quaternions; default: the nominal's own), `n_steps` samples over the unit duration, then
-    /// run in `duration` seconds (default 1): the same quaternions `q_j`, at the times
-    /// `t_j = j D / (n - 1)` (as [`crate::trajectory::timed`] times the positions), with the
-    /// DMP's angular velocities divided by `D` (`omega_D(t) = omega_1(t / D) / D`).
-    pub fn rollout(
-        &self,
-        start: Option<Quat>,
-        goal: Option<Quat>,
-        n_steps: usize,
-        duration: Option<f64>,
-        cancel: crate::error::Cancel<'_>,
-    ) -> Result<QTrajectory> {
-        self.rollout_through(start, goal, &[], n_steps, duration, cancel)
     }
 
     /// The quaternion DMP's rollout of the nominal orientation to `start` / `goal`.
@@ -370,7 +357,7 @@ impl PoseTier {
     /// `q_g exp(-D_s(1))`, and `q(t) = c(t) exp(D_s(t))`, then a clamped spline of the via
     /// residuals `log(q(t_k)^-1 q_k)` (body frame). The angular velocities are then the finite
     /// differences of the quaternions (`numpy.gradient`'s stencil, world frame).
-    pub fn rollout_through(
+    pub(crate) fn rollout_through(
         &self,
         start: Option<Quat>,
         goal: Option<Quat>,
@@ -465,7 +452,7 @@ impl PoseTier {
     /// Checks a tier read from a file for a model of `t` samples ([`LfdError::Format`]): `T x 4`
     /// unit quaternions, `T` covariances `3 x 3` if any (checked by the caller), a valid
     /// quaternion DMP of `T` samples.
-    pub fn validate(&self, t: usize) -> Result<()> {
+    pub(crate) fn validate(&self, t: usize) -> Result<()> {
         let bad = |m: String| Err(LfdError::Format(format!("`pose`: {m}")));
         if self.nominal.nrows() != t || self.nominal.ncols() != 4 {
             return bad(format!(

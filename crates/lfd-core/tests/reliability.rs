@@ -29,7 +29,7 @@ fn model_json() -> String {
         .unwrap()
         .with_dmp(Some(lfd_core::dmp::DmpParams::default()))
         .unwrap();
-    let m = TaskModel::fit(&demos(), &params, None).unwrap();
+    let m = TaskModel::fit(&demos(), None, &params, None).unwrap();
     io::to_json(&m).unwrap()
 }
 
@@ -599,14 +599,26 @@ fn work_estimates_grow_with_the_request() {
 #[test]
 fn reproduce_batch_checks_every_start_and_goal() {
     let params = TaskParams::default().with_max_iter(2).unwrap();
-    let m = TaskModel::fit(&demos(), &params, None).unwrap();
+    let m = TaskModel::fit(&demos(), None, &params, None).unwrap();
     let envs = vec![vec![]];
     let e = m
-        .reproduce_batch(&[vec![f64::INFINITY, 0.0]], &[m.goal()], &envs, None)
+        .reproduce_batch(
+            &[vec![f64::INFINITY, 0.0]],
+            &[m.goal()],
+            &envs,
+            None,
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("starts[0]"), "{e}");
     let e = m
-        .reproduce_batch(&[m.start()], &[vec![0.0]], &envs, None)
+        .reproduce_batch(
+            &[m.start()],
+            &[vec![0.0]],
+            &envs,
+            None,
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("goals[0]"), "{e}");
 }

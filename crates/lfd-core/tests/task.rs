@@ -13,7 +13,7 @@ fn demos() -> Vec<Demo> {
 
 fn fitted() -> TaskModel {
     let params = TaskParams::default().with_max_iter(5).unwrap();
-    TaskModel::fit(&demos(), &params, None).unwrap()
+    TaskModel::fit(&demos(), None, &params, None).unwrap()
 }
 
 #[test]
@@ -21,11 +21,15 @@ fn json_round_trip_reproduces_bit_for_bit() {
     let m = fitted();
     let obs = vec![Obstacle::new(vec![0.1, 0.012], "marker")];
     let goal = [m.goal()[0] + 0.01, m.goal()[1] - 0.01];
-    let a = m.reproduce(None, Some(&goal), &obs).unwrap();
+    let a = m
+        .reproduce(None, Some(&goal), &obs, &lfd_core::error::never)
+        .unwrap();
     let s = io::to_json(&m).unwrap();
     let back = io::from_json(&s, None).unwrap();
     assert_eq!(back, m);
-    let b = back.reproduce(None, Some(&goal), &obs).unwrap();
+    let b = back
+        .reproduce(None, Some(&goal), &obs, &lfd_core::error::never)
+        .unwrap();
     assert_eq!(a.path, b.path);
     // Writing again gives the same text.
     assert_eq!(io::to_json(&back).unwrap(), s);
@@ -70,12 +74,19 @@ fn foreign_and_corrupted_files_are_refused() {
 fn reproduce_refuses_unknown_classes_and_bad_points() {
     let m = fitted();
     let e = m
-        .reproduce(None, None, &[Obstacle::new(vec![0.1, 0.0], "cup")])
+        .reproduce(
+            None,
+            None,
+            &[Obstacle::new(vec![0.1, 0.0], "cup")],
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("cup"), "{e}");
-    assert!(m.reproduce(Some(&[0.0, 0.0, 0.0]), None, &[]).is_err());
+    assert!(m
+        .reproduce(Some(&[0.0, 0.0, 0.0]), None, &[], &lfd_core::error::never)
+        .is_err());
     assert!(m.nominal_for(None, Some(&[f64::NAN, 0.0])).is_err());
-    assert!(TaskModel::fit(&[], &TaskParams::default(), None).is_err());
+    assert!(TaskModel::fit(&[], None, &TaskParams::default(), None).is_err());
 }
 
 #[test]
@@ -92,10 +103,17 @@ fn batch_equals_single_reproductions() {
     let starts = vec![m.start(); 3];
     let goals = vec![m.goal(), vec![0.21, 0.01], vec![0.19, -0.01]];
     for threads in [Some(1), Some(2)] {
-        let batch = m.reproduce_batch(&starts, &goals, &envs, threads).unwrap();
+        let batch = m
+            .reproduce_batch(&starts, &goals, &envs, threads, &lfd_core::error::never)
+            .unwrap();
         for i in 0..3 {
             let one = m
-                .reproduce(Some(&starts[i]), Some(&goals[i]), &envs[i])
+                .reproduce(
+                    Some(&starts[i]),
+                    Some(&goals[i]),
+                    &envs[i],
+                    &lfd_core::error::never,
+                )
                 .unwrap();
             assert_eq!(batch[i].path, one.path);
         }
@@ -151,8 +169,20 @@ fn rms(a: &nalgebra::DMatrix<f64>, b: &nalgebra::DMatrix<f64>) -> f64 {
 fn a_refinement_round_is_the_documented_mean_and_refit() {
     let (_, demos) = common::sweep(6, 3);
     let base = TaskParams::default().with_max_iter(30).unwrap();
-    let m0 = TaskModel::fit(&demos, &base.clone().with_refine_rounds(0).unwrap(), None).unwrap();
-    let m1 = TaskModel::fit(&demos, &base.clone().with_refine_rounds(1).unwrap(), None).unwrap();
+    let m0 = TaskModel::fit(
+        &demos,
+        None,
+        &base.clone().with_refine_rounds(0).unwrap(),
+        None,
+    )
+    .unwrap();
+    let m1 = TaskModel::fit(
+        &demos,
+        None,
+        &base.clone().with_refine_rounds(1).unwrap(),
+        None,
+    )
+    .unwrap();
     let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
     let plans = lfd_core::mpc::plan_batch(
         std::slice::from_ref(&m0.nominal),
@@ -210,9 +240,14 @@ fn refinement_brings_the_nominal_back_to_the_true_one() {
     for seed in [3, 4] {
         let (truth, demos) = common::sweep(6, seed);
         let base = TaskParams::default().with_max_iter(30).unwrap();
-        let m0 =
-            TaskModel::fit(&demos, &base.clone().with_refine_rounds(0).unwrap(), None).unwrap();
-        let m2 = TaskModel::fit(&demos, &base, None).unwrap();
+        let m0 = TaskModel::fit(
+            &demos,
+            None,
+            &base.clone().with_refine_rounds(0).unwrap(),
+            None,
+        )
+        .unwrap();
+        let m2 = TaskModel::fit(&demos, None, &base, None).unwrap();
         let (e0, e2) = (rms(&m0.nominal, &truth), rms(&m2.nominal, &truth));
         eprintln!("seed {seed}: GMR {e0:.3e} refined {e2:.3e}");
         assert!(e2 < 0.4 * e0, "seed {seed}: {e2} vs {e0}"); // measured 0.28 and 0.34
@@ -235,9 +270,10 @@ fn demos_without_obstacles_fit_to_their_mean() {
         .into_iter()
         .map(|d| Demo::new(d.points, vec![]))
         .collect();
-    let m = TaskModel::fit(&demos, &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&demos, None, &TaskParams::default(), None).unwrap();
     let m0 = TaskModel::fit(
         &demos,
+        None,
         &TaskParams::default().with_refine_rounds(0).unwrap(),
         None,
     )
@@ -259,17 +295,26 @@ fn demos_without_obstacles_fit_to_their_mean() {
     mean /= demos.len() as f64;
     assert!(rms(&m.nominal, &mean) < 1e-15, "{}", rms(&m.nominal, &mean));
     // with a GMR nominal (no refinement) the plan is that nominal exactly
-    let plan = m0.reproduce(None, None, &[]).unwrap();
+    let plan = m0
+        .reproduce(None, None, &[], &lfd_core::error::never)
+        .unwrap();
     assert!(rms(&plan.path, &m0.nominal) < 1e-15);
     let goal = vec![0.21, 0.004];
-    let plan = m.reproduce(None, Some(&goal), &[]).unwrap();
+    let plan = m
+        .reproduce(None, Some(&goal), &[], &lfd_core::error::never)
+        .unwrap();
     let carried = m.nominal_for(None, Some(&goal)).unwrap();
     assert!(rms(&plan.path, &carried) < 1e-15);
     let s = m.score(&demos, None).unwrap();
     assert!(s.pr.iter().all(|p| p.is_nan()));
     assert!(s.mse_r.iter().zip(&s.mse_av).all(|(r, a)| r == a));
     let e = m
-        .reproduce(None, None, &[Obstacle::new(vec![0.1, 0.0], "marker")])
+        .reproduce(
+            None,
+            None,
+            &[Obstacle::new(vec![0.1, 0.0], "marker")],
+            &lfd_core::error::never,
+        )
         .unwrap_err();
     assert!(e.to_string().contains("no response to class"), "{e}");
 }
@@ -283,7 +328,7 @@ fn obstacles_in_some_demos_only() {
         d.obstacles.clear();
     }
     let params = TaskParams::default().with_max_iter(5).unwrap();
-    let m = TaskModel::fit(&demos, &params, None).unwrap();
+    let m = TaskModel::fit(&demos, None, &params, None).unwrap();
     assert_eq!(m.reward.classes(), ["marker".to_string()]);
     let s = m.score(&demos, None).unwrap();
     assert!(s.pr[..2].iter().all(|p| p.is_finite()));
@@ -315,7 +360,7 @@ fn the_demos_choose_the_form_and_the_start_rule() {
         .map(|d| Demo::new(d.points, vec![]))
         .collect();
     // Noise only: the prior form and rule stay, and the demos explain little of a new start.
-    let m = TaskModel::fit(&noisy, &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&noisy, None, &TaskParams::default(), None).unwrap();
     assert_eq!(
         (m.dmp.params().formulation(), m.start_rule),
         (lfd_core::dmp::Formulation::Hybrid, StartRule::Perturbation)
@@ -326,7 +371,7 @@ fn the_demos_choose_the_form_and_the_start_rule() {
     // Offsets that persist along the motion are what the demos know: a left-out demo is
     // reproduced from its own start and goal to within 5e-4 of the extent (0.2; measured 1.2e-4,
     // the smoothing's), far below the DMP rule alone (the same model without its conditioning).
-    let m = TaskModel::fit(&persistent[1..], &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&persistent[1..], None, &TaskParams::default(), None).unwrap();
     let c = m.conditioning.as_ref().unwrap();
     assert!(c.shrinkage() <= 0.05, "{}", c.shrinkage());
     let d = &persistent[0].points;
@@ -350,12 +395,12 @@ fn the_demos_choose_the_form_and_the_start_rule() {
                 .with_formulation(lfd_core::dmp::Formulation::Ijspeert2002),
         ))
         .unwrap();
-    let m = TaskModel::fit(&persistent, &given, None).unwrap();
+    let m = TaskModel::fit(&persistent, None, &given, None).unwrap();
     assert_eq!(
         m.dmp.params().formulation(),
         lfd_core::dmp::Formulation::Ijspeert2002
     );
-    let m = TaskModel::fit(&persistent[..2], &TaskParams::default(), None).unwrap();
+    let m = TaskModel::fit(&persistent[..2], None, &TaskParams::default(), None).unwrap();
     assert_eq!(m.start_rule, StartRule::Perturbation);
     assert_eq!(
         m.dmp.params().formulation(),
