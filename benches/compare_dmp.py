@@ -7,9 +7,8 @@ peer against lfd configured to do the same work:
   ``rk4-cython`` step) against ``lfd.DMP.movement_primitives_compatible(n)`` (ridge least squares,
   overlap 0.8, the same RK4 step; its rollout equals movement_primitives' within 1e-6);
 - pydmps 0.2 (``DMPs_discrete.imitate_path`` / ``rollout``: 2002 form, LWR, Euler at dt = 1 ms)
-  against ``lfd.DMP(n, formulation="2002", regression="lwr", integrator="euler")``;
-- lfd's defaults with ``regression="rollout"`` (the weights fitted to the rollout from rest) against
-  movement_primitives' imitate, with both rollouts' rms distance to the path from rest;
+  against ``lfd.DMP(n, formulation="2002", regression="lwr")`` with its integrator set to Euler
+  (a fixed core field since issue 25, set here as a model file records it);
 - lfd's defaults (least squares with the start compensation): a fit and its first rollout from rest
   (which computes the compensation's gains) against movement_primitives' imitate + open_loop, with
   both rollouts' rms distance to the path;
@@ -22,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import warnings
 
 import numpy as np
@@ -70,14 +70,7 @@ def run(quick: bool) -> list[dict]:
                              peer_s=mp_fit, note=note))  # fmt: skip
             rows.append(dict(task="dmp rollout", case=case, lfd_s=lfd_roll, peer=f"mp ({step})",
                              peer_s=mp_roll, note=note))  # fmt: skip
-            # lfd's defaults with the rollout-matched regression, for the closeness from rest
-            lr = lfd.DMP(n, regression="rollout")
-            lr_fit = median_time(lambda lr=lr: lr.fit(y, dt), repeat=rep, number=5)
             rms = lambda a: float(np.sqrt(np.mean(np.sum((a - y) ** 2, axis=1))))  # noqa: E731
-            note = (f"regression='rollout'; rms from rest lfd {rms(lr.rollout()[0]):.1e}, "
-                    f"mp {rms(md.open_loop(step_function=step)[1][:N]):.1e}")  # fmt: skip
-            rows.append(dict(task="dmp imitate (rollout-matched)", case=case, lfd_s=lr_fit,
-                             peer="movement_primitives", peer_s=mp_fit, note=note))  # fmt: skip
             # lfd's defaults (least squares, start compensation): fit + the first rollout from rest
             # (which computes the compensation's gains) against imitate + open_loop
             ldef = lfd.DMP(n)
@@ -93,7 +86,8 @@ def run(quick: bool) -> list[dict]:
             rows.append(dict(task="dmp fit + first rollout (defaults)", case=case, lfd_s=ldef_s,
                              peer="mp imitate + open_loop", peer_s=mp_both_s, note=note))  # fmt: skip
         if pyd is not None:
-            ld = lfd.DMP(n, formulation="2002", regression="lwr", integrator="euler")
+            core = json.loads(lfd._core.DmpParams(n_basis=n, formulation="2002", regression="lwr").to_json())
+            ld = lfd.DMP._from_params({**core, "integrator": "euler"})
             lfd_fit2 = median_time(lambda ld=ld: ld.fit(y, dt), repeat=rep, number=5)
             lfd_roll2 = median_time(lambda ld=ld: ld.rollout(), repeat=rep, number=5)
             with warnings.catch_warnings():

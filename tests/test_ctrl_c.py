@@ -49,7 +49,9 @@ LONG_CALLS = {
     ),
     "dmp_rollout_3d_substeps": (
         "",
-        "lfd.DMP(n_basis=100, substeps=100).fit(np.linspace(0, 1, 50)[:, None] * [1.0, 2.0, 3.0], "
+        # substeps is a fixed core field (issue 25): set as a model file records it
+        "lfd.DMP._from_params({**__import__('json').loads(lfd._core.DmpParams(n_basis=100).to_json()), "
+        "'substeps': 100}).fit(np.linspace(0, 1, 50)[:, None] * [1.0, 2.0, 3.0], "
         "dt=0.02).rollout(n_steps=999_000)",
     ),
     "dmp_rollout_20m_steps": (
@@ -61,12 +63,6 @@ LONG_CALLS = {
     "dmp_fit_least_squares": (
         "t = np.linspace(0, 1, 200_000); P = np.column_stack([np.sin(3 * t), t * t, np.cos(2 * t)])",
         "lfd.DMP(n_basis=3000, regression='ls').fit(P, dt=t[1])",
-    ),
-    # the rollout-matched fit: 2000 response lanes over 100 000 samples, the Gram accumulated per
-    # block of samples (polled), then the dense solve on a helper thread
-    "dmp_fit_rollout": (
-        "t = np.linspace(0, 1, 100_000); P = np.column_stack([np.sin(3 * t), t * t])",
-        "lfd.DMP(n_basis=2000, regression='rollout').fit(P, dt=t[1])",
     ),
     "nominal_path_20_demos": (
         "BIG_DEMOS = [lfd.Demo(np.random.default_rng(i).normal(size=(200_000, 2))) for i in range(20)]",

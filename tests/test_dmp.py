@@ -25,6 +25,13 @@ def fitted(demo, **kw):
     return lfd.DMP(**kw).fit(pos, dt)
 
 
+def fixed(n_basis=100, **fields):
+    """An unfitted DMP whose fixed core fields (overlap, widths, integrator, substeps, reach_goal,
+    rest_at_end, start_compensation) are set as a model file may record them."""
+    params = {**json.loads(lfd._core.DmpParams(n_basis=n_basis).to_json()), **fields}
+    return lfd.DMP._from_params(params)
+
+
 def loop_path(n=400):
     """A 2-D path whose y coordinate returns to its start (g == y0 in dimension 1)."""
     t = np.linspace(0.0, 1.0, n)
@@ -36,8 +43,8 @@ def loop_path(n=400):
 
 
 def test_fit_exposes_weights_and_parameters(demo):
-    m = fitted(demo, n_basis=40, formulation="2002", overlap=0.6)
     pos, dt = demo
+    m = fixed(40, formulation="2002", overlap=0.6).fit(pos, dt)
     assert m.weights_.shape == (2, 40) and np.all(np.isfinite(m.weights_))
     assert m.centers_.shape == (40,) and m.centers_[0] == 1.0
     assert math.isclose(m.centers_[-1], 0.01, rel_tol=1e-12)
@@ -46,8 +53,8 @@ def test_fit_exposes_weights_and_parameters(demo):
     np.testing.assert_array_equal(m.goal_, pos[-1])
     assert (m.n_samples_, m.n_dims_, m.dt_) == (1000, 2, dt)
     assert math.isclose(m.duration_, 999 * dt, rel_tol=1e-15)
-    assert (m.n_basis, m.formulation, m.alpha_z, m.beta_z) == (40, "2002", 25.0, None)
-    assert m.get_params()["overlap"] == 0.6
+    assert (m.n_basis, m.formulation, m.alpha_z, m.beta_z) == (40, "2002", 25.0, 6.25)
+    assert m.to_dict()["params"]["overlap"] == 0.6
     y, yd, ydd = m.rollout()
     assert y.shape == yd.shape == ydd.shape == (1000, 2)
     t, *_ = m.rollout(return_times=True)
@@ -79,7 +86,7 @@ def compensation_forcing(m, t, tau, start, goal, v=0.0):
 
 def test_the_transformation_system_holds_at_every_sample(demo):
     """ydd = (alpha_z (beta_z (g - y) - tau yd) + h(s) + h_c(s)) / tau^2 with the documented h per
-    form and the start compensation h_c (a rollout from rest; zero with start_compensation=False)."""
+    form and the start compensation h_c (a rollout from rest; zero in a file fitted without it)."""
     pos, dt = demo
     start, goal, tau = pos[0] + [2.0, -1.0], pos[-1] + [5.0, 3.0], 1.7
     u, w = pos[-1] - pos[0], goal - start
@@ -87,7 +94,7 @@ def test_the_transformation_system_holds_at_every_sample(demo):
     rot = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
     sim = np.linalg.norm(w) / np.linalg.norm(u) * rot
     for form, comp in itertools.product(("2013", "2002", "plain", "invariant"), (True, False)):
-        m = lfd.DMP(30, formulation=form, reach_goal=False, start_compensation=comp).fit(pos, dt)
+        m = fixed(30, formulation=form, reach_goal=False, start_compensation=comp).fit(pos, dt)
         assert len(m.compensation_gains_) == (6 if comp else 0)
         t, y, yd, ydd = m.rollout(start, goal, duration=tau, return_times=True)
         s = m.phase(t, duration=tau)
@@ -127,52 +134,14 @@ def test_batch_equals_single_rollouts_and_thread_counts_agree(demo):
 
 def test_euler_with_substeps_converges_to_rk4(demo):
     ref = fitted(demo, n_basis=50).rollout()[0]
-    errs = [np.abs(fitted(demo, n_basis=50, integrator="euler", substeps=k).rollout()[0] - ref).max()
+    errs = [np.abs(fixed(50, integrator="euler", substeps=k).fit(*demo).rollout()[0] - ref).max()
             for k in (1, 4, 16)]  # fmt: skip
     assert errs[0] > errs[1] > errs[2]
     assert errs[2] < 0.25 * errs[0] and errs[2] < 0.05  # mm: first order in the step
 
 
-@pytest.mark.parametrize(
-    "kw",
-    [dict(), dict(formulation="2002", reach_goal=False), dict(formulation="invariant", integrator="euler")],
-)
-@pytest.mark.parametrize("regression", ["rollout", "rollout-learnt"])
-def test_rollout_matched_weights_are_numpys_least_squares_on_the_rollout(demo, regression, kw):
-    """The rollout is affine in the weights; its responses, measured by rolling out the fitted model
-    with each weight moved (through to_dict / from_dict), give numpy's least-squares weights, which
-    the fit (ridge 0) reproduces; the rollout is then at least as close as "ls"'s and "lwr"'s."""
-    pos, dt = demo
-    pos, dt = pos[::4], 4 * dt  # 250 samples
-    nb = 12
-    learnt = "learnt" if regression == "rollout-learnt" else None
-    m = lfd.DMP(nb, regression=regression, ridge=0.0, **kw).fit(pos, dt)
-    y = m.rollout(start_velocity=learnt)[0]
-    d = m.to_dict()
-    w = np.array(d["model"]["weights"])
-    zero = json.loads(json.dumps(d))
-    zero["model"]["weights"] = np.zeros_like(w).tolist()
-    y_free = lfd.DMP.from_dict(zero).rollout(start_velocity=learnt)[0]
-    cols = []
-    for i in range(nb):
-        one = json.loads(json.dumps(zero))
-        one["model"]["weights"] = np.tile(np.eye(nb)[i], (2, 1)).tolist()
-        cols.append(lfd.DMP.from_dict(one).rollout(start_velocity=learnt)[0] - y_free)
-    for dim in range(2):
-        S = np.column_stack([c[:, dim] for c in cols])
-        ref = np.linalg.lstsq(S, pos[:, dim] - y_free[:, dim], rcond=None)[0]
-        np.testing.assert_allclose(w[dim], ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
-        np.testing.assert_allclose(y_free[:, dim] + S @ w[dim], y[:, dim], rtol=0, atol=1e-9 * np.ptp(pos))
-    err = np.sum((y - pos) ** 2)
-    for other in ("ls", "lwr"):
-        o = lfd.DMP(nb, regression=other, ridge=0.0, **kw).fit(pos, dt)
-        assert err <= np.sum((o.rollout(start_velocity=learnt)[0] - pos) ** 2)
-    again = lfd.DMP.from_dict(json.loads(json.dumps(d)))
-    assert again.regression == regression and again.to_dict()["params"] == d["params"]
-
-
 def test_pickle_and_dict_round_trip(demo):
-    m = fitted(demo, n_basis=25, formulation="2002", widths=np.full(25, 900.0), regression="ls", ridge=1e-3)
+    m = fixed(25, formulation="2002", widths=[900.0] * 25, ridge=1e-3).fit(*demo)
     y = m.rollout(goal=[1.0, 2.0])[0]
     for other in (pickle.loads(pickle.dumps(m)), lfd.DMP.from_dict(json.loads(json.dumps(m.to_dict())))):
         assert other.to_dict()["params"] == m.to_dict()["params"]
@@ -193,6 +162,9 @@ def test_from_dict_rejects_malformed_input(demo):
         lfd.DMP.from_dict({**d, "version": 99})
     with pytest.raises(ValueError, match="other parameters"):
         lfd.DMP.from_dict({**d, "params": {**d["params"], "alpha_z": 30.0}})
+    # a file fitted with the removed rollout-matched regression fails, naming the value
+    with pytest.raises(ValueError, match="unknown variant `rollout`"):
+        lfd.DMP.from_dict({**d, "params": {**d["params"], "regression": "rollout"}})
     bad = json.loads(json.dumps(d))
     bad["model"]["weights"][0] = bad["model"]["weights"][0][:-1]
     with pytest.raises(ValueError, match="weights"):
@@ -350,11 +322,10 @@ def test_other_rollout_arguments(demo):
 
 def test_bad_parameters_and_derivatives(demo):
     for kw, name in [
-        (dict(formulation="1999"), "formulation"), (dict(integrator="leapfrog"), "integrator"),
-        (dict(regression="svm"), "regression"), (dict(overlap=1.5), "overlap"),
+        (dict(formulation="1999"), "formulation"), (dict(regression="svm"), "regression"),
+        (dict(regression="rollout"), "regression"),
         (dict(alpha_z=0.0), "alpha_z"), (dict(beta_z=-1.0), "beta_z"), (dict(alpha_s=np.inf), "alpha_s"),
-        (dict(ridge=-1.0), "ridge"), (dict(substeps=0), "substeps"),
-        (dict(n_basis=3, widths=[1.0]), "widths"), (dict(n_threads=0), "n_threads"),
+        (dict(ridge=-1.0), "ridge"), (dict(n_threads=0), "n_threads"),
     ]:  # fmt: skip
         with pytest.raises(ValueError, match=f"`{name}`"):
             lfd.DMP(**kw).fit(*demo)
@@ -374,7 +345,7 @@ def test_coarse_output_steps_are_refined(demo):
     # 1e-5 of the path's units (extent ~1): past tau the forcing is switched off within ~tau / 6,
     # which the coarse grid's sub-steps (h = tau / 50) resolve to a few 1e-6.
     np.testing.assert_allclose(coarse[-1], fine[-1], rtol=0, atol=1e-5)
-    mp = fitted(demo, n_basis=10, integrator="rk4-mp")
+    mp = lfd.DMP.movement_primitives_compatible(10).fit(*demo)
     with pytest.raises(lfd.ConvergenceError):
         mp.rollout(n_steps=200, t_end=1e5)
 

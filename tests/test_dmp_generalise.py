@@ -4,8 +4,8 @@
   corridor scenario's GMR nominal within 0.2 mm rms (seeds 0-2, every form); to a new start and
   goal the 2002 rollout is exactly the image ``y0' + D (y - y0)`` and the invariant one
   ``y0' + s R (y - y0)`` (2-D and 3-D, 1e-10 of the extent).
-- ``reach_goal`` (default): the last sample is the goal to round-off, for every form, integrator and
-  output grid.
+- the goal correction: the last sample is the goal to round-off, for every form, integrator (the
+  fixed RK4 and a file's Euler) and output grid.
 - The hybrid form (the task model's default) is the documented row-by-row blend of the 2002
   scaling and the similarity, and its rollout to a new start and goal is the exact image.
 - Moving the start or goal by delta moves the invariant, hybrid and 2013 rollouts by about delta (rms),
@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -24,6 +25,14 @@ import lfd
 
 FORMS = ("2002", "2013", "plain", "invariant", "hybrid")
 
+
+
+def fixed(n_basis=100, **fields):
+    """An unfitted DMP whose fixed core fields (not settings: integrator, reach_goal, rest_at_end,
+    start_compensation, ...) are set as a model file may record them."""
+    kw = {k: fields.pop(k) for k in ("formulation", "regression", "ridge") if k in fields}
+    params = {**json.loads(lfd._core.DmpParams(n_basis=n_basis, **kw).to_json()), **fields}
+    return lfd.DMP._from_params(params)
 
 def rms(a, b):
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
@@ -56,7 +65,7 @@ def test_learnt_start_velocity_reproduces_the_corridor_nominal(seed):
         # From rest it catches up at the start of the movement (the start compensation);
         # without the compensation it lags the nominal, which starts at ~0.17 m/s.
         assert rms(m.rollout()[0], y) < 2e-4, (form, rms(m.rollout()[0], y))
-        lag = lfd.DMP(formulation=form, start_compensation=False).fit(y, dt).rollout()[0]
+        lag = fixed(formulation=form, start_compensation=False).fit(y, dt).rollout()[0]
         assert rms(lag, y) > 5 * rms(out, y)
 
 
@@ -66,7 +75,7 @@ def test_every_form_reaches_the_requested_goal():
     start, goal = pos[0] + [0.05, -0.1], pos[-1] + [0.2, 0.1]
     for form in FORMS:
         for integrator in ("rk4", "euler"):
-            m = lfd.DMP(50, formulation=form, integrator=integrator).fit(pos, dt)
+            m = fixed(50, formulation=form, integrator=integrator).fit(pos, dt)
             for kw in (dict(), dict(start=start, goal=goal), dict(start=start, goal=goal, n_steps=7),
                        dict(goal=goal, duration=2.5, start_velocity="learnt")):  # fmt: skip
                 y, yd, _ = m.rollout(**kw)
@@ -82,7 +91,7 @@ def test_every_form_reaches_the_requested_goal():
             late = m.rollout(goal=goal, t_end=3 * m.duration_)[0]
             assert np.abs(late[-1] - goal).max() < 1e-5 * extent
     # Without it the plain DMP stops short of its goal (the issue's 1.37 mm).
-    m = lfd.DMP(50, reach_goal=False, rest_at_end=True, regression="lwr", ridge=0.0).fit(pos, dt)
+    m = fixed(50, reach_goal=False, rest_at_end=True, regression="lwr", ridge=0.0).fit(pos, dt)
     assert np.abs(m.rollout()[0][-1] - pos[-1]).max() > 1e-3 * extent
 
 
@@ -92,7 +101,7 @@ def test_goal_correction_is_the_documented_blend():
     pos, dt = curve()
     goal = pos[-1] + [0.1, -0.05]
     m = lfd.DMP(40).fit(pos, dt)
-    raw = lfd.DMP(40, reach_goal=False).fit(pos, dt)
+    raw = fixed(40, reach_goal=False).fit(pos, dt)
     # (started with the learnt velocity: no start compensation, whose gains depend on reach_goal)
     t, y, yd, ydd = m.rollout(goal=goal, return_times=True, start_velocity="learnt")
     _, y0, yd0, ydd0 = raw.rollout(goal=goal, return_times=True, start_velocity="learnt")
@@ -245,14 +254,15 @@ def test_start_velocity_argument_and_old_files():
         m.rollout(start_velocity="demo")
     with pytest.raises(ValueError, match="`start`"):
         m.transformed_start_velocity(start=[1.0])
-    with pytest.raises(TypeError, match="`reach_goal`"):
-        lfd.DMP(reach_goal="yes").fit(pos, dt)
+    with pytest.raises(TypeError, match="reach_goal"):
+        lfd.DMP(reach_goal=True)  # not a setting (issue 25)
     # A version-1 dict from before reach_goal / rest_at_end loads, with the values such files
     # were fitted with (final velocity zeroed) and the goal correction on.
-    old = lfd.DMP(20, regression="lwr", ridge=0.0, rest_at_end=True).fit(pos, dt).to_dict()
+    old = fixed(20, regression="lwr", ridge=0.0, rest_at_end=True).fit(pos, dt).to_dict()
     for k in ("reach_goal", "rest_at_end"):
         del old["params"][k]
         del old["model"]["params"][k]
     back = lfd.DMP.from_dict(old)
-    assert back.reach_goal and back.rest_at_end
+    full = back.to_dict()["params"]
+    assert full["reach_goal"] and full["rest_at_end"]
     assert np.abs(back.rollout()[0][-1] - pos[-1]).max() < 1e-12

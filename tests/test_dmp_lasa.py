@@ -18,6 +18,8 @@ shapes (``test_all_30_shapes_against_movement_primitives``).
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -35,11 +37,13 @@ def cases(name):
     return {"mean": (mean, mean_dt), "demo0": (demos[0][0], demos[0][2])}
 
 
-def measure(pos, dt, **kw):
+def measure(pos, dt, **fields):
     """(rmse/extent from rest, rmse/extent with the demo's start velocity, end error, end speed,
-    end error after 3 tau, end speed after 3 tau), lengths in the data's units (mm)."""
+    end error after 3 tau, end speed after 3 tau), lengths in the data's units (mm). ``fields``:
+    fixed core fields (a model file's, e.g. ``start_compensation=False``)."""
     extent = np.ptp(pos, axis=0).max()
-    m = lfd.DMP(**kw).fit(pos, dt)
+    core = json.loads(lfd._core.DmpParams().to_json())
+    m = (lfd.DMP._from_params({**core, **fields}) if fields else lfd.DMP()).fit(pos, dt)
     y0, _, _ = m.rollout()
     y, yd, _ = m.rollout(start_velocity=m.start_velocity_)
     ys, yds, _ = m.rollout(start_velocity=m.start_velocity_, t_end=3 * m.duration_)
@@ -119,13 +123,8 @@ def test_all_30_shapes_against_movement_primitives(n_basis):
     0.125x, Multi_Models_2 with 50 basis functions; 0.069x, Worm with 100; without the
     compensation it was behind on 10 / 5 of the 30, the shapes whose demo means start fastest).
     With the learnt start velocity it is closer by 5x or more as well (8x at the least,
-    Multi_Models_2 with 50).
-
-    The rollout-matched regression fits the weights to the rollout from rest itself: from rest it
-    is closer than movement_primitives on every shape, by 10x or more (PShape at the worst, 0.085x
-    with 50 basis functions, 0.064x with 100); "rollout-learnt", matched to the rollout with the
-    learnt start velocity, is as close when started so."""
-    rows = vs_movement_primitives(n_basis, ("ls", "rollout", "rollout-learnt"))
+    Multi_Models_2 with 50)."""
+    rows = vs_movement_primitives(n_basis)
     assert len(rows) == 30
     mp = np.array([r[1] for r in rows])
     ls_rest, ls_learnt = np.array([r[2]["ls"] for r in rows]).T
@@ -134,34 +133,24 @@ def test_all_30_shapes_against_movement_primitives(n_basis):
     # from rest as close as with the learnt start velocity, up to the compensation's span
     assert np.all(ls_rest < 3.0 * ls_learnt), [(r[0], a / b) for r, a, b in zip(rows, ls_rest, ls_learnt)]
     assert np.all(ls_learnt < 0.2 * mp), [r[0] for r, a, b in zip(rows, ls_learnt, mp) if a >= 0.2 * b]
-    rollout = np.array([r[2]["rollout"][0] for r in rows])
-    assert np.all(rollout < 0.1 * mp), [(r[0], round(a / b, 3)) for r, a, b in zip(rows, rollout, mp)]
-    learnt = np.array([r[2]["rollout-learnt"][1] for r in rows])
-    assert np.all(learnt < 0.1 * mp), [(r[0], round(a / b, 3)) for r, a, b in zip(rows, learnt, mp)]
 
 
 if __name__ == "__main__":  # the per-shape tables of docs/imitate.md
     import sys
 
     if "--vs-mp" in sys.argv:
-        # from rest: "ls" (the default, least squares on the forcing), "rollout" (fitted to the
-        # rollout from rest), movement_primitives; with the learnt start velocity: "ls" and
-        # "rollout-learnt" (fitted to the rollout started so)
+        # from rest: lfd's default (least squares, the start compensation) and movement_primitives;
+        # lfd with the learnt start velocity
         for nb in (50, 100):
-            rows = vs_movement_primitives(nb, ("ls", "rollout", "rollout-learnt"))
+            rows = vs_movement_primitives(nb)
             print(f"n_basis={nb}: RMSE / extent, mean of the 7 demos")
-            print(f"{'':16} {'from rest':^30} {'learnt start velocity':^20}")
-            print(f"{'shape':16} {'ls':>9} {'rollout':>9} {'mp':>9} {'ls':>9} {'r-learnt':>9}")
+            print(f"{'shape':16} {'lfd rest':>9} {'mp':>9} {'lfd learnt':>10}")
             for name, b, ours in rows:
-                (a, c), ar, cr = ours["ls"], ours["rollout"][0], ours["rollout-learnt"][1]
-                mark = "" if a <= b else "  (mp closer than ls)"
-                print(
-                    f"{name:16} {100 * a:8.3f}% {100 * ar:8.3f}% {100 * b:8.3f}% {100 * c:8.3f}% "
-                    f"{100 * cr:8.3f}%{mark}"
-                )
-            for reg in ("ls", "rollout"):
-                behind = sum(ours[reg][0] > b for _, b, ours in rows)
-                print(f"lfd {reg!r} from rest behind movement_primitives on {behind} of {len(rows)} shapes")
+                a, c = ours["ls"]
+                mark = "" if a <= b else "  (mp closer)"
+                print(f"{name:16} {100 * a:8.3f}% {100 * b:8.3f}% {100 * c:9.3f}%{mark}")
+            behind = sum(ours["ls"][0] > b for _, b, ours in rows)
+            print(f"lfd from rest behind movement_primitives on {behind} of {len(rows)} shapes")
             print()
         sys.exit(0)
     print(

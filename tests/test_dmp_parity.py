@@ -15,6 +15,7 @@ functions) to 3e-8 (100, where the normal equations have condition numbers near 
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -69,6 +70,13 @@ def test_new_start_and_goal_equal_movement_primitives(smooth):
     assert np.abs(other.rollout(start=start, goal=goal)[0] - y_ref).max() > 0.1
 
 
+def mp_with(n_basis, smooth, **fields):
+    """movement_primitives_compatible() with other fixed core fields, as a model file may record
+    them (the integrator and sub-steps are not settings)."""
+    core = json.loads(lfd._core.DmpParams.movement_primitives_compatible(n_basis, smooth).to_json())
+    return lfd.DMP._from_params({**core, **fields})
+
+
 def test_euler_equals_movement_primitives_euler():
     """LASA positions re-timed at dt = 4 ms, a multiple of movement_primitives' int_dt = 1 ms."""
     pos = lasa_demos("GShape")[0][0][::5]
@@ -76,11 +84,7 @@ def test_euler_equals_movement_primitives_euler():
     start, goal = pos[0] + [3.0, -2.0], pos[-1] + [5.0, 7.0]
     for smooth in (False, True):
         _, y_ref = mp_rollout(pos, dt, 20, smooth, start, goal, step="euler-cython")
-        m = lfd.DMP(
-            20, formulation="2013" if smooth else "plain", alpha_s=-math.log(0.01), overlap=0.8,
-            regression="ls", ridge=0.0, integrator="euler", substeps=4, reach_goal=False, rest_at_end=True,
-            start_compensation=False,
-        ).fit(pos, dt)  # fmt: skip
+        m = mp_with(20, smooth, integrator="euler", substeps=4).fit(pos, dt)
         y, _, _ = m.rollout(start=start, goal=goal)
         assert np.abs(y - y_ref).max() < TOL
 
@@ -90,8 +94,6 @@ def test_rk4_mp_is_the_late_forcing_step():
     on a 1000-sample LASA demo the difference is small but far above round-off."""
     pos, _, dt = lasa_demos("Angle")[0]
     _, y_ref = mp_rollout(pos, dt, 10, False)
-    kw = dict(n_basis=10, formulation="plain", overlap=0.8, regression="ls", ridge=0.0,
-              alpha_s=-math.log(0.01), reach_goal=False, rest_at_end=True)  # fmt: skip
-    y = lfd.DMP(**kw, integrator="rk4").fit(pos, dt).rollout()[0]
+    y = mp_with(10, False, integrator="rk4").fit(pos, dt).rollout()[0]
     diff = np.abs(y - y_ref).max()
     assert 1e-3 < diff < 0.5, diff

@@ -21,9 +21,8 @@ import lfd
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 
 ARGS = dict(
-    n_basis=17, formulation="2002", alpha_z=30.0, beta_z=None, alpha_s=None, overlap=0.6,
-    widths=None, integrator="euler", substeps=2, regression="lwr", ridge=1e-5, n_threads=1,
-    reach_goal=False, rest_at_end=True, start_compensation=False,
+    n_basis=17, formulation="2002", alpha_z=30.0, beta_z=None, alpha_s=None, regression="lwr",
+    ridge=1e-5, n_threads=1,
 )  # fmt: skip
 
 
@@ -59,7 +58,7 @@ def test_clone_round_trip():
 
 def test_set_params_then_fit_equals_constructing_with_them():
     path, dt = _path()
-    new = dict(n_basis=23, formulation="invariant", beta_z=5.0, regression="ls", integrator="rk4")
+    new = dict(n_basis=23, formulation="invariant", beta_z=5.0, regression="ls")
     a = lfd.DMP(**ARGS)
     assert a.set_params(**new) is a
     a.fit(path, dt)
@@ -78,17 +77,13 @@ def test_set_params_then_fit_equals_constructing_with_them():
         (dict(n_basis=0), "n_basis", ValueError),
         (dict(n_basis=2.5), "n_basis", TypeError),
         (dict(formulation="1999"), "formulation", ValueError),
-        (dict(integrator="leapfrog"), "integrator", ValueError),
         (dict(regression="svm"), "regression", ValueError),
         (dict(alpha_z=-1.0), "alpha_z", ValueError),
         (dict(beta_z=0.0), "beta_z", ValueError),
         (dict(alpha_s=math.inf), "alpha_s", ValueError),
-        (dict(overlap=1.0), "overlap", ValueError),
-        (dict(n_basis=3, widths=[1.0]), "widths", ValueError),
-        (dict(substeps=0), "substeps", ValueError),
         (dict(ridge=-1.0), "ridge", ValueError),
-        (dict(reach_goal="yes"), "reach_goal", TypeError),
-        (dict(rest_at_end=1), "rest_at_end", TypeError),
+        (dict(regression="rollout"), "regression", ValueError),
+        (dict(formulation=2013), "formulation", TypeError),
         (dict(n_threads=0), "n_threads", ValueError),
     ],
 )
@@ -131,11 +126,20 @@ def test_version_1_file_saved_by_an_earlier_lfd_loads():
     t = np.linspace(0.0, 1.0, 60)
     path = np.column_stack([np.sin(3 * t), t**2])
     # (the file predates the start compensation: it loads with it off)
-    assert m.start_compensation is False and len(m.compensation_gains_) == 0
-    fresh = lfd.DMP(n_basis=12, formulation="2002", regression="lwr", start_compensation=False)
+    assert len(m.compensation_gains_) == 0
+    fresh = lfd.DMP(n_basis=12, formulation="2002", regression="lwr")
     fresh.fit(path, t[1])
+    assert len(fresh.compensation_gains_) == 6
     # A few ulp (weights up to 2.5e4; the exponential is the kernels' one since issue 11).
     np.testing.assert_allclose(m.weights_, fresh.weights_, rtol=2e-15, atol=0)
-    np.testing.assert_allclose(m.rollout()[0], fresh.rollout()[0], rtol=0, atol=1e-12)
-    # written back unchanged, with the parameter added since and the value it was read with
-    assert m.to_dict() == {**d, "params": {**d["params"], "start_compensation": False}}
+    # started as the demonstration does, the compensation is zero: the same rollout
+    learnt = dict(start_velocity="learnt")
+    np.testing.assert_allclose(m.rollout(**learnt)[0], fresh.rollout(**learnt)[0], rtol=0, atol=1e-12)
+    # written back unchanged (the core writes the compensation's flag only when on)
+    assert m.to_dict() == d
+    # and kept through pickling, though not a setting
+    import pickle
+
+    again = pickle.loads(pickle.dumps(m))
+    np.testing.assert_array_equal(again.rollout()[0], m.rollout()[0])
+    assert again.to_dict() == d

@@ -58,7 +58,8 @@ def test_reproduce_at_the_demonstrated_start_and_goal_is_the_gmr_nominal(name, s
     kw = dict(start=start, goal=goal, duration=1.0, n_steps=len(nominal))
     rest, _, _ = model.dmp_.rollout(**kw)
     assert _rms(rest, nominal) < 2e-4
-    lag = lfd.DMP(**{**model.dmp_.get_params(), "start_compensation": False})
+    fitted = {k: v for k, v in model.dmp_.to_dict()["params"].items() if k != "n_threads"}
+    lag = lfd.DMP._from_params({**fitted, "start_compensation": False})  # a fixed field (issue 25)
     lag.fit(nominal, 1.0 / (len(nominal) - 1))
     assert _rms(lag.rollout(**kw)[0], nominal) > 2.0 * _rms(carried, nominal)
 

@@ -45,14 +45,23 @@ demonstrated start velocity carried to the new start and goal. For ``"2002"``
 to :math:`(y_0', g')` is then exactly :math:`y_0' + A (y - y_0)`, the image of the rollout to the
 demonstrated start and goal; ``"2013"`` and ``"plain"`` keep the velocity unchanged.
 
-**Reaching the goal** (``reach_goal=True``, the default). The end error
+**Reaching the goal.** The end error
 :math:`e = g - y(\tau)` of the integration is blended out over the second half of the movement
 (:math:`y + \sigma(t) e` with the quintic :math:`\sigma` from 0 at :math:`\tau/2` to 1 at
 :math:`\tau`, zero slope and curvature at both ends), and past :math:`\tau` the correction and the
 forcing decay together at the system's own rate; the last sample is the goal to round-off.
 
-**The end of the demonstration** (``rest_at_end=False``, the default): the one-sided differences
-at the last sample are kept, so a path that arrives moving is fitted as it is.
+**The start.** A rollout started at another velocity than the demonstration's (from rest, the
+default) catches up over the first few percent of the movement (the start compensation, see
+:class:`DMP`); ``start_velocity="learnt"`` starts it as the demonstration does.
+
+**The end of the demonstration**: the one-sided differences at the last sample are kept, so a
+path that arrives moving is fitted as it is.
+
+**Fixed settings** (issue 25). The basis overlap (0.5), the integrator (classical RK4, sub-stepped
+where the output step is coarse), the goal correction, the start compensation and the end rule
+above are not settings: :meth:`DMP.movement_primitives_compatible` sets them to
+movement_primitives' values, and a model file keeps the ones it was fitted with.
 
 References
 ----------
@@ -66,8 +75,6 @@ Computation 25(2), 2013.
 from __future__ import annotations
 
 import json
-import math
-
 import numpy as np
 
 from . import _check, _core
@@ -77,15 +84,8 @@ __all__ = ["DMP"]
 
 _FORMAT = "lfd.DMP"
 _VERSION = 1
-_PARAM_NAMES = (
-    "n_basis", "formulation", "alpha_z", "beta_z", "alpha_s", "overlap", "widths",
-    "integrator", "substeps", "regression", "ridge", "reach_goal", "rest_at_end",
-    "start_compensation",
-)  # fmt: skip
-#: Parameters added after version 1 files were first written, with the value such files get
-#: (their models were fitted with the final velocity set to zero, and rolled out without the
-#: start compensation).
-_LATER_PARAMS = {"reach_goal": True, "rest_at_end": True, "start_compensation": False}
+#: The settings (the constructor's arguments but ``n_threads``); the core holds their defaults.
+_PARAM_NAMES = ("n_basis", "formulation", "alpha_z", "beta_z", "alpha_s", "regression", "ridge")
 
 
 def _real(name, v, optional=False):
@@ -121,54 +121,28 @@ class DMP:
         Damper gain :math:`\beta_z > 0`; default :math:`\alpha_z / 4` (critically damped).
     alpha_s : float, optional
         Phase decay :math:`\alpha_s > 0`; default :math:`-\ln 0.01` (the phase is 0.01 at the end).
-    overlap : float, default 0.5
-        Value in (0, 1) each Gaussian takes at its neighbour's centre; sets the widths
-        :math:`h_i = -\ln(\text{overlap}) / (c_{i+1} - c_i)^2` (the last copies its neighbour).
-    widths : array_like, shape (n_basis,), optional
-        Explicit widths :math:`h_i > 0` instead of ``overlap``.
-    integrator : {"rk4", "euler", "rk4-mp"}, default "rk4"
-        Classical RK4; semi-implicit Euler (phase at the end of each sub-step); or
-        movement_primitives' RK4 step, which evaluates the forcing term one step late (parity only).
-    substeps : int, default 1
-        Minimum integration sub-steps per output step. ``"rk4"`` and ``"euler"`` take more when
-        needed for :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`
-        (:math:`h \le \tau / 50` with the default gains); ``"rk4-mp"`` takes exactly ``substeps``.
-    regression : {"ls", "lwr", "rollout", "rollout-learnt"}, default "ls"
+    regression : {"ls", "lwr"}, default "ls"
         Global ridge least squares on the normalised features (close fits), or locally weighted
         regression (each weight its own weighted fit,
         :math:`w_i = \sum_k \psi_i s_k f_k / (\sum_k \psi_i s_k^2 + \text{ridge})`; smoother but
-        10-30x further from the demonstration), or the rollout-matched least squares: the rollout
-        is affine in the weights, :math:`y_d = y_{\text{free},d} + k_d S w_d` (:math:`S_{ki}` the
-        response of the discrete rollout, with this integrator and goal correction, to basis
-        :math:`i` alone; :math:`k_d` the form's forcing scale), and
-        :math:`w_d = \arg\min \lVert S w - (y_d - y_{\text{free},d}) / k_d \rVert^2 +
-        \text{ridge}\, \frac{\operatorname{tr} S^T S}{\operatorname{tr} X^T X} \lVert w \rVert^2`
-        (:math:`X` the features of ``"ls"``), so that the default rollout itself is the
-        closest to the demonstration. ``"rollout"`` matches the rollout from rest (the default
-        :meth:`rollout`), ``"rollout-learnt"`` the one with ``start_velocity="learnt"``. It costs
-        :math:`O(n\,n_{\text{basis}}^2)`.
+        10-30x further from the demonstration).
     ridge : float, default 1e-6
         Ridge coefficient (>= 0).
     n_threads : int, optional
         Threads for :meth:`rollout_batch` (default: all cores, or ``RAYON_NUM_THREADS``).
-    reach_goal : bool, default True
-        Blend the integration's end error out so that rollouts end at their goal (module docstring).
-    rest_at_end : bool, default False
-        Set the final finite-difference velocity and acceleration to zero when fitting (as
-        movement_primitives and pydmps do); by default a path that arrives moving is fitted as is.
-    start_compensation : bool, default True
-        A rollout started at another velocity than its weights were fitted for (from rest, the
-        default, for ``"ls"`` and ``"lwr"``, which fit the demonstration's own start velocity)
-        catches up at the start of the movement instead of lagging the demonstration at the
-        system's slow rate: the forcing gets the term
-        :math:`h_c = (\tau_d v_{\text{ref}} - \tau v) \sum_{i<6} k_i \phi_i(t/\tau)`, six
-        Gaussian kicks :math:`\phi_i(u) = e^{-(u - i\sigma)^2 / 2\sigma^2}`,
-        :math:`\sigma = \max(0.01, 2/(n-1))` (zero beyond :math:`8\sigma`), with
-        :math:`k = \arg\min \lVert S k - E \rVert^2`, :math:`E` the discrete rollout's response
-        to a unit start velocity (in normalised time) and :math:`S` its responses to the kicks.
-        :math:`v_{\text{ref}}` is ``start_velocity="learnt"``'s velocity (zero for
-        ``"rollout"``) and :math:`\tau_d` the demonstrated duration, so a rollout started so is
-        unchanged. See docs/imitate.md.
+
+    Notes
+    -----
+    **The start compensation.** A rollout started at another velocity than its weights were
+    fitted for (the demonstration's own start velocity; from rest is the default) catches up at
+    the start of the movement instead of lagging the demonstration at the system's slow rate: the
+    forcing gets the term :math:`h_c = (\tau_d v_{\text{ref}} - \tau v) \sum_{i<6} k_i \phi_i(t/\tau)`,
+    six Gaussian kicks :math:`\phi_i(u) = e^{-(u - i\sigma)^2 / 2\sigma^2}`,
+    :math:`\sigma = \max(0.01, 2/(n-1))` (zero beyond :math:`8\sigma`), with
+    :math:`k = \arg\min \lVert S k - E \rVert^2`, :math:`E` the discrete rollout's response to a
+    unit start velocity (in normalised time) and :math:`S` its responses to the kicks.
+    :math:`v_{\text{ref}}` is ``start_velocity="learnt"``'s velocity and :math:`\tau_d` the
+    demonstrated duration, so a rollout started so is unchanged. See docs/imitate.md.
 
     Attributes
     ----------
@@ -179,8 +153,8 @@ class DMP:
     start_velocity_ : ndarray, shape (d,)
         The demonstration's initial velocity.
     compensation_gains_ : ndarray, shape (6,)
-        Gains :math:`k_i` of the start compensation's kicks (empty with
-        ``start_compensation=False``).
+        Gains :math:`k_i` of the start compensation's kicks (empty for
+        :meth:`movement_primitives_compatible`, which has none).
     degenerate_ : ndarray of bool, shape (d,)
         2002 form: dimensions whose forcing is unscaled because the demo has :math:`g = y_0`.
     dt_, duration_ : float
@@ -195,16 +169,9 @@ class DMP:
         alpha_z=25.0,
         beta_z=None,
         alpha_s=None,
-        overlap=0.5,
-        widths=None,
-        integrator="rk4",
-        substeps=1,
         regression="ls",
         ridge=1e-6,
         n_threads=None,
-        reach_goal=True,
-        rest_at_end=False,
-        start_compensation=True,
     ):
         # scikit-learn's contract: store the arguments unchanged; fit() checks them (the core).
         _check.store(self, locals())
@@ -215,71 +182,64 @@ class DMP:
 
         Its formulation (``"2013"`` with ``smooth_scaling``, else ``"plain"``), gains
         (:math:`\\alpha_z = 25, \\beta_z = 6.25`, :math:`\\alpha_s = -\\ln 0.01`), basis (overlap 0.8),
-        fit (ridge least squares, pseudo-inverse) and RK4 step (``"rk4-mp"``), without lfd's goal
-        correction (``reach_goal=False``): ``rollout()`` equals its ``open_loop()`` after
-        ``imitate(T, Y)`` with ``T = arange(n) * dt``.
+        fit (ridge least squares with ``ridge=0``, pseudo-inverse), its RK4 step (which evaluates
+        the forcing one step late) and its end rule (final velocity and acceleration zeroed),
+        without lfd's goal correction and start compensation: ``rollout()`` equals its
+        ``open_loop()`` after ``imitate(T, Y)`` with ``T = arange(n) * dt``. The fixed settings
+        are the core's (``_core.DmpParams.movement_primitives_compatible``); they are kept by
+        :meth:`to_dict` and pickling, not by ``sklearn.base.clone``.
         """
-        return cls(
-            n_basis=n_basis,
-            formulation="2013" if smooth_scaling else "plain",
-            alpha_z=25.0,
-            beta_z=6.25,
-            alpha_s=-math.log(0.01),
-            overlap=0.8,
-            integrator="rk4-mp",
-            substeps=1,
-            regression="ls",
-            ridge=0.0,
-            n_threads=n_threads,
-            reach_goal=False,
-            rest_at_end=True,
-            start_compensation=False,
+        base = _core.DmpParams.movement_primitives_compatible(
+            _check.integer("n_basis", n_basis, None), _flag("smooth_scaling", smooth_scaling)
         )
+        return cls._from_core(base, n_threads)
+
+    @classmethod
+    def _from_core(cls, core, n_threads=None) -> DMP:
+        """A DMP with every setting of the core's ``core`` (a ``_core.DmpParams``), the fixed
+        ones included (the task model's fitted DMP, a model file)."""
+        obj = cls(**{k: getattr(core, k) for k in _PARAM_NAMES}, n_threads=n_threads)
+        obj._base = core
+        return obj
+
+    @classmethod
+    def _from_params(cls, params: dict, n_threads=None) -> DMP:
+        """A DMP from a model file's ``params`` (every core field; fields added after a file was
+        written take the values it was fitted with). ValueError when malformed."""
+        if not isinstance(params, dict):
+            raise TypeError(f"`params` must be a dict, got {type(params).__name__}")
+        return cls._from_core(_core.DmpParams.from_json(json.dumps(params)), n_threads)
 
     def _core_params(self):
         """The core settings (``lfd._core.DmpParams``), built and checked once by the core.
 
-        Types are checked here (TypeError naming the argument), values by the core's setters
-        (ValueError naming the argument). Rebuilt only when an argument changed (``set_params``
-        or attribute assignment).
+        Types are checked here (TypeError naming the argument), values and defaults by the
+        core (ValueError naming the argument). Rebuilt only when an argument changed
+        (``set_params`` or attribute assignment).
         """
-        return self._built()[1]
-
-    def _settings(self) -> dict:
-        """The resolved settings (``beta_z`` and ``alpha_s`` filled in) as plain data, checked
-        by the core first: what a model file records."""
-        return dict(self._built()[0])
-
-    def _built(self):
-        args = tuple(getattr(self, k) for k in _PARAM_NAMES)
+        args = (*(getattr(self, k) for k in _PARAM_NAMES), self.__dict__.get("_base"))
         key = tuple(map(id, args))
         cached = self.__dict__.get("_core_params_cache")
         if cached is not None and cached[0] == key:
             return cached[2]
-        alpha_z = _real("alpha_z", self.alpha_z)
-        beta_z = _real("beta_z", self.beta_z, optional=True)
-        alpha_s = _real("alpha_s", self.alpha_s, optional=True)
-        widths = self.widths
-        p = dict(
+        built = _core.DmpParams(
             n_basis=_check.integer("n_basis", self.n_basis, None),
             formulation=_check.string("formulation", self.formulation),
-            alpha_z=alpha_z,
-            beta_z=alpha_z / 4.0 if beta_z is None else beta_z,
-            alpha_s=-math.log(0.01) if alpha_s is None else alpha_s,
-            overlap=_real("overlap", self.overlap),
-            widths=None if widths is None else [float(x) for x in _check.array("widths", widths, 1)],
-            integrator=_check.string("integrator", self.integrator),
-            substeps=_check.integer("substeps", self.substeps, None),
+            alpha_z=_real("alpha_z", self.alpha_z),
+            beta_z=_real("beta_z", self.beta_z, optional=True),
+            alpha_s=_real("alpha_s", self.alpha_s, optional=True),
             regression=_check.string("regression", self.regression),
             ridge=_real("ridge", self.ridge),
-            reach_goal=_flag("reach_goal", self.reach_goal),
-            rest_at_end=_flag("rest_at_end", self.rest_at_end),
-            start_compensation=_flag("start_compensation", self.start_compensation),
+            base=args[-1],
         )
-        built = (p, _core.DmpParams(**p))
         # the arguments are kept alive with their ids, so an id cannot be reused by another value
         self.__dict__["_core_params_cache"] = (key, args, built)
         return built
+
+    def _settings(self) -> dict:
+        """Every core setting (defaults resolved, the fixed ones included) as plain data, checked
+        by the core first: what a model file records."""
+        return json.loads(self._core_params().to_json())
 
     def _n_threads(self):
         return _check.threads("n_threads", self.n_threads)
@@ -310,21 +270,19 @@ class DMP:
         dt : float
             Sample spacing (> 0).
         velocities, accelerations : array_like, shape like ``path``, optional
-            Replace the finite differences (central inside, one-sided at the ends; the final
-            velocity and acceleration are set to zero).
+            Replace the finite differences (central inside, one-sided at the ends).
 
         Returns
         -------
         self
         """
-        settings, params = self._built()
+        params = self._core_params()
         self._n_threads()
         p = self._path("path", path)
         dt = _real("dt", dt)
         v = None if velocities is None else self._path("velocities", velocities)
         a = None if accelerations is None else self._path("accelerations", accelerations)
         self._model = _core.dmp_fit(p, dt, params, v, a)
-        self._model_params = dict(settings)
         return self
 
     @staticmethod
@@ -385,7 +343,7 @@ class DMP:
         -------
         y, yd, ydd : ndarray, shape (n_steps, d)
             Positions, velocities and accelerations (the transformation system evaluated at each
-            sample's state and time, plus the goal correction's derivatives when ``reach_goal``).
+            sample's state and time, plus the goal correction's derivatives).
         """
         m = self._fitted()
         s = None if start is None else _check.array("start", start, 1)
@@ -455,22 +413,17 @@ class DMP:
     def phase(self, t, duration=None):
         r"""The phase :math:`s(t) = \exp(-\alpha_s t / \tau)` (``duration`` defaults to the demo's).
 
-        ``t`` must be finite; ValueError when :math:`-\alpha_s t / \tau` is too large for the
-        phase to be a float (a negative ``t`` with a tiny ``duration``).
+        Computed by the core. ``t`` (any shape) must be finite; ValueError when
+        :math:`-\alpha_s t / \tau` is too large for the phase to be a float (a negative ``t`` with
+        a tiny ``duration``).
+
+        Returns
+        -------
+        ndarray, shape like ``t``
         """
-        tau = self._fitted().duration if duration is None else _real("duration", duration)
-        alpha_s = self._model_params["alpha_s"]
-        if not (tau > 0 and np.isfinite(tau)):
-            raise ValueError(f"`duration` must be finite and > 0, got {tau}")
-        t = _check.array("t", t, finite=True)
-        with np.errstate(over="ignore"):
-            s = np.exp(-alpha_s * t / tau)
-        if not np.all(np.isfinite(s)):
-            raise ValueError(
-                f"`t` / `duration`: the phase exp(-alpha_s t / duration) overflows at "
-                f"t = {float(t.min())!r}, duration = {tau!r} (give t >= 0 or a longer duration)"
-            )
-        return s
+        m = self._fitted()
+        t = _check.array("t", t)
+        return m.phase(t.ravel(), _real("duration", duration, optional=True)).reshape(t.shape)
 
     # ---- fitted attributes ---------------------------------------------------------------
 
@@ -482,7 +435,7 @@ class DMP:
     start_velocity_ = property(lambda self: self._fitted().start_velocity, doc="Demo initial velocity.")
     compensation_gains_ = property(
         lambda self: self._fitted().compensation,
-        doc="Gains k_i of the start compensation's kicks, shape (6,) (empty with start_compensation=False).",
+        doc="Gains k_i of the start compensation's kicks, shape (6,) (empty: no compensation).",
     )
     degenerate_ = property(
         lambda self: np.array(self._fitted().degenerate, dtype=bool),
@@ -514,7 +467,12 @@ class DMP:
 
     @classmethod
     def from_dict(cls, d) -> DMP:
-        """Rebuild a DMP from :meth:`to_dict`'s form (ValueError if it is malformed)."""
+        """Rebuild a DMP from :meth:`to_dict`'s form (ValueError if it is malformed).
+
+        The ``params`` of every earlier file load (the core maps fields added later to the values
+        those files were fitted with); a file fitted with a removed option fails with the core's
+        error naming it.
+        """
         if not isinstance(d, dict):
             raise TypeError(f"`d` must be a dict, got {type(d).__name__}")
         if d.get("format") != _FORMAT:
@@ -522,38 +480,39 @@ class DMP:
         if d.get("version") != _VERSION:
             raise ValueError(f"`d` has unsupported version {d.get('version')!r} (expected {_VERSION})")
         params = d.get("params")
-        if isinstance(params, dict):
-            params = {**{k: v for k, v in _LATER_PARAMS.items() if k not in params}, **params}
-        if not isinstance(params, dict) or set(params) != {*_PARAM_NAMES, "n_threads"}:
-            raise ValueError(f"`d['params']` must hold exactly the keys {[*_PARAM_NAMES, 'n_threads']}")
-        obj = cls(**params)
+        if not isinstance(params, dict) or "n_threads" not in params:
+            raise ValueError("`d['params']` must be a dict of the DMP's settings and `n_threads`")
+        params = dict(params)
+        n_threads = params.pop("n_threads")
+        obj = cls._from_params(params, n_threads)
         core = obj._settings()  # a file's settings are checked on load, fitted or not
         obj._n_threads()
         model = d.get("model")
         if model is not None:
             obj._model = _core.DmpModel.from_json(json.dumps(model))
-            obj._model_params = core
-            # the core writes `start_compensation` only when on
-            fitted = {"start_compensation": False, **json.loads(obj._model.to_json())["params"]}
-            if fitted != core:
+            if json.loads(obj._model.params.to_json()) != core:
                 raise ValueError("`d['model']` was fitted with other parameters than `d['params']`")
         return obj
 
     def __reduce__(self):
-        # the constructor's arguments as given (``beta_z=None`` stays None), and the fit if any
-        return (DMP._restore, (self.get_params(), self.to_dict() if self.is_fitted else None))
+        # the constructor's arguments as given (``beta_z=None`` stays None), the fixed settings
+        # of movement_primitives_compatible or a file, and the fit if any
+        base = self.__dict__.get("_base")
+        fitted = self.to_dict() if self.is_fitted else None
+        return (DMP._restore, (self.get_params(), None if base is None else base.to_json(), fitted))
 
     @classmethod
-    def _restore(cls, params: dict, fitted) -> DMP:
+    def _restore(cls, params: dict, base, fitted) -> DMP:
         obj = cls(**params)
+        if base is not None:
+            obj._base = _core.DmpParams.from_json(base)
         if fitted is not None:
-            done = cls.from_dict(fitted)
-            obj._model, obj._model_params = done._model, done._model_params
+            obj._model = cls.from_dict(fitted)._model
         return obj
 
     def __repr__(self) -> str:
         state = "fitted" if self.is_fitted else "not fitted"
         return (
             f"DMP(n_basis={self.n_basis}, formulation={self.formulation!r}, "
-            f"integrator={self.integrator!r}, regression={self.regression!r}; {state})"
+            f"regression={self.regression!r}; {state})"
         )

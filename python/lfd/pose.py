@@ -54,15 +54,14 @@ class CartesianDMP:
 
     Parameters
     ----------
-    n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps,
-    regression, ridge, n_threads, reach_goal, rest_at_end, start_compensation
+    n_basis, formulation, alpha_z, beta_z, alpha_s, regression, ridge, n_threads
         As for :class:`lfd.DMP`, shared by the position and the orientation (``formulation`` must
-        be ``"2013"`` or ``"plain"``; ``integrator`` and ``start_compensation`` apply to the
-        position only: the orientation starts with the learnt angular velocity or from rest as
+        be ``"2013"`` or ``"plain"``; the position's integrator and start compensation do not
+        apply to the orientation, which starts with the learnt angular velocity or from rest as
         asked, uncompensated).
     orientation_substeps : int, optional
-        Euler sub-steps of the orientation per output step (default: at least ``substeps``, more
-        when the output step is coarse, :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`).
+        Euler sub-steps of the orientation per output step (default: at least one, more when the
+        output step is coarse, :math:`h \max(\alpha_z, \sqrt{\alpha_z\beta_z}) / \tau \le 0.5`).
         movement_primitives integrates with ``int_dt = 1 ms``: ``dt / int_dt`` sub-steps.
 
     Attributes
@@ -87,17 +86,10 @@ class CartesianDMP:
         alpha_z=25.0,
         beta_z=None,
         alpha_s=None,
-        overlap=0.5,
-        widths=None,
-        integrator="rk4",
-        substeps=1,
         regression="ls",
         ridge=1e-6,
         n_threads=None,
-        reach_goal=True,
-        rest_at_end=False,
         orientation_substeps=None,
-        start_compensation=True,
     ):
         # as DMP: the arguments stored unchanged, checked by fit (scikit-learn's contract)
         _check.store(self, locals())
@@ -112,8 +104,10 @@ class CartesianDMP:
         ``open_loop()`` after ``imitate(T, Y)`` with ``T = arange(n) * dt`` and
         ``execution_time = T[-1]``.
         """
-        p = DMP.movement_primitives_compatible(n_basis, smooth_scaling).get_params()
-        return cls(**p, orientation_substeps=orientation_substeps)
+        pos = DMP.movement_primitives_compatible(n_basis, smooth_scaling)
+        obj = cls(**pos.get_params(), orientation_substeps=orientation_substeps)
+        obj._base = pos._base  # the fixed settings (see DMP.movement_primitives_compatible)
+        return obj
 
     def get_params(self, deep: bool = True) -> dict:
         """The constructor's arguments, as given (``deep`` is unused)."""
@@ -146,6 +140,7 @@ class CartesianDMP:
         self
         """
         pos = DMP(**{k: getattr(self, k) for k in (*_PARAM_NAMES, "n_threads")})
+        pos._base = self.__dict__.get("_base")
         _check.integer("orientation_substeps", self.orientation_substeps, 1, optional=True)
         p = _check.array("points", points, 2)
         q = _check.array("orientations", orientations, 2)

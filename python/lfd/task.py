@@ -11,7 +11,6 @@ import numpy as np
 
 from . import _check, _core
 from .demo import Demo, Obstacle
-from .dmp import _PARAM_NAMES as _DMP_PARAM_NAMES
 from .dmp import DMP
 from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture
@@ -289,8 +288,7 @@ def _settings_from_core(params) -> dict:
     elif not isinstance(params["dmp"], dict):
         raise TypeError("'params.dmp' must be an object or null")
     else:
-        # the core writes `start_compensation` only when on (absent: a model fitted without it)
-        dmp = DMP(**{"start_compensation": False, **params["dmp"]})
+        dmp = DMP._from_params(params["dmp"])  # the core maps the fields of earlier files
     return dict(
         n_components=params["n_components"], exclude_radius=params["exclude_radius"],
         n_samples=params["n_samples"], dmp=dmp, mpc=MPC(**kw),
@@ -747,9 +745,9 @@ class TaskModel:
         model = self._fitted().dmp()
         fitted = model.params  # the settings it was fitted with, resolved (beta_z, alpha_s)
         given = self._dmp()
-        dmp = DMP(**{k: getattr(fitted, k) for k in _DMP_PARAM_NAMES}, n_threads=given and given.n_threads)
+        dmp = DMP._from_core(fitted, given and given.n_threads)
         dmp._n_threads()
-        dmp._model, dmp._model_params = model, dmp._settings()
+        dmp._model = model
         return dmp
 
     # ---- using the model ------------------------------------------------------------------

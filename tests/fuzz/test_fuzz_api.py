@@ -161,24 +161,18 @@ def test_nominal_path(demos, k, r, seed, n):
     form=mostly(st.sampled_from(["2013", "2002", "plain"]), st.sampled_from(["x", 2013])),
     az=mostly(st.floats(1.0, 50.0), reals()),
     bz=opt(mostly(st.floats(1.0, 20.0), reals())),
-    overlap=mostly(st.floats(0.05, 0.95), reals()),
-    integ=mostly(st.sampled_from(["rk4", "euler", "rk4-mp"]), st.sampled_from([None, "rk5"])),
-    sub=mostly(st.integers(1, 4), sizes(-1, 4)),
     reg=mostly(st.sampled_from(["lwr", "ls"]), st.sampled_from([1, "svd"])),
     ridge=mostly(st.floats(0.0, 1.0), reals()),
     path=st.one_of(paths(2), paths(1), arrays()),
     dt=st.one_of(st.floats(1e-3, 0.1), st.sampled_from([0.0, -1.0, math.nan, math.inf, 1e-300])),
 )
-def test_dmp_fit(n_basis, form, az, bz, overlap, integ, sub, reg, ridge, path, dt):
+def test_dmp_fit(n_basis, form, az, bz, reg, ridge, path, dt):
     ok, d = check(
         lfd.DMP,
         n_basis=n_basis,
         formulation=form,
         alpha_z=az,
         beta_z=bz,
-        overlap=overlap,
-        integrator=integ,
-        substeps=sub,
         regression=reg,
         ridge=ridge,
     )

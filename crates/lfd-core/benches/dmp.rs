@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the imitate tier: fit (default and rollout-matched) and rollout of a 1000-sample 2-D path with 10,
+//! Criterion benchmarks of the imitate tier: fit and rollout of a 1000-sample 2-D path with 10,
 //! 50 and 100 basis functions, and a batch of 1000 rollouts.
 //! Run briefly: `cargo bench -p lfd-core --bench dmp`.
 
@@ -6,7 +6,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use lfd_core::dmp::{Dmp, DmpParams, ForcingRegression, RolloutSpec};
+use lfd_core::dmp::{Dmp, DmpParams, FitData, RolloutSpec};
 
 fn path(n: usize) -> (Vec<f64>, f64) {
     let dt = 1.0 / (n - 1) as f64;
@@ -29,34 +29,22 @@ fn bench(c: &mut Criterion) {
     for nb in [10usize, 50, 100] {
         let params = DmpParams::new(nb).expect("valid n_basis");
         g.bench_with_input(BenchmarkId::new("fit", nb), &nb, |b, _| {
-            b.iter(|| Dmp::fit(&params, black_box(&p), n, 2, dt, None, None))
+            b.iter(|| Dmp::fit(&params, FitData { path: black_box(&p), n, dim: 2, dt, velocities: None, accelerations: None }, &lfd_core::error::never))
         });
-        let matched = params.clone().with_regression(ForcingRegression::Rollout);
-        g.bench_with_input(BenchmarkId::new("fit_rollout", nb), &nb, |b, _| {
-            b.iter(|| Dmp::fit(&matched, black_box(&p), n, 2, dt, None, None))
-        });
-        let m = Dmp::fit(&params, &p, n, 2, dt, None, None).expect("fit");
+        let m = Dmp::fit(&params, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &lfd_core::error::never).expect("fit");
         let spec = RolloutSpec::default();
         g.bench_with_input(BenchmarkId::new("rollout", nb), &nb, |b, _| {
-            b.iter(|| m.rollout(black_box(&spec)))
+            b.iter(|| m.rollout(black_box(&spec), &lfd_core::error::never))
         });
     }
-    let m = Dmp::fit(
-        &DmpParams::new(50).expect("valid"),
-        &p,
-        n,
-        2,
-        dt,
-        None,
-        None,
-    )
+    let m = Dmp::fit(&DmpParams::new(50).expect("valid"), FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &lfd_core::error::never)
     .expect("fit");
     let batch = 1000;
     let starts: Vec<f64> = (0..batch * 2).map(|i| (i as f64 * 0.37).sin()).collect();
     let goals: Vec<f64> = starts.iter().map(|s| s + 1.0).collect();
     let spec = RolloutSpec::default();
     g.bench_function("rollout_batch_1000/50", |b| {
-        b.iter(|| m.rollout_batch(black_box(&starts), &goals, batch, &spec, None))
+        b.iter(|| m.rollout_batch(black_box(&starts), &goals, batch, &spec, None, &lfd_core::error::never))
     });
     g.finish();
 }

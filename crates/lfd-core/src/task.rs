@@ -74,7 +74,7 @@
 //! that from the nominal's start (1.54 at worst before; docs/accuracy.md).
 
 use crate::dmp::perturbation::offset_response;
-use crate::dmp::{Dmp, DmpParams, Formulation, RolloutSpec};
+use crate::dmp::{Dmp, DmpParams, FitData, Formulation, RolloutSpec};
 use crate::error::{LfdError, Result};
 use crate::gmm::GaussianMixture;
 use crate::gmm::GmmParams;
@@ -718,7 +718,7 @@ fn carried(
             learnt_start_velocity: true,
             ..RolloutSpec::default()
         };
-        let tr = dmp.rollout_with_cancel(&spec, cancel)?;
+        let tr = dmp.rollout(&spec, cancel)?;
         DMatrix::from_row_slice(tr.n_steps, tr.dim, &tr.y)
     };
     if w < 1.0 {
@@ -822,7 +822,7 @@ fn choose_generalisation(
     };
     let mut fitted: Vec<Dmp> = forms
         .iter()
-        .map(|d| Dmp::fit(d, rows.as_slice(), t, p, 1.0 / (t - 1) as f64, None, None))
+        .map(|d| Dmp::fit(d, FitData { path: rows.as_slice(), n: t, dim: p, dt: 1.0 / (t - 1) as f64, velocities: None, accelerations: None }, &crate::error::never))
         .collect::<Result<_>>()?;
     let (s0, g0) = (row_vec(nominal, 0), row_vec(nominal, t - 1));
     let condition = |dmp: &Dmp, rule: StartRule| -> Result<Option<(Conditioning, Vec<f64>)>> {

@@ -359,7 +359,7 @@ impl PoseTier {
             n_steps: Some(n_steps),
             substeps: None,
         };
-        self.qdmp.rollout_with_cancel(&spec, cancel)
+        self.qdmp.rollout(&spec, cancel)
     }
 
     /// [`PoseTier::rollout`] conditioned on `start`, `goal` and the via orientations `via`

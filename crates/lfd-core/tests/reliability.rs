@@ -4,7 +4,7 @@
 
 mod common;
 
-use lfd_core::dmp::{Dmp, DmpParams, ForcingRegression, RolloutSpec};
+use lfd_core::dmp::{Dmp, DmpParams, FitData, ForcingRegression, RolloutSpec};
 use lfd_core::error::never;
 use lfd_core::gmm::{CovarianceType, GaussianMixture, GmmParams};
 use lfd_core::gmr;
@@ -309,15 +309,7 @@ fn smooth_path(n: usize) -> Vec<f64> {
 #[test]
 fn forcing_far_outside_the_phase_range_is_finite_or_an_error() {
     let n = 200;
-    let dmp = Dmp::fit(
-        &DmpParams::default(),
-        &smooth_path(n),
-        n,
-        2,
-        0.01,
-        None,
-        None,
-    )
+    let dmp = Dmp::fit(&DmpParams::default(), FitData { path: &smooth_path(n), n, dim: 2, dt: 0.01, velocities: None, accelerations: None }, &never)
     .unwrap();
     let w = dmp.weights();
     // The nearest basis function in h_i (s - c_i)^2 takes all the weight: F(s) = s w_i.
@@ -356,7 +348,7 @@ fn huge_requests_fail_with_memory_errors_not_aborts() {
     let p = DmpParams::new(100_000)
         .unwrap()
         .with_regression(ForcingRegression::LeastSquares);
-    match Dmp::fit(&p, &path, n, 2, 0.001, None, None) {
+    match Dmp::fit(&p, FitData { path: &path, n, dim: 2, dt: 0.001, velocities: None, accelerations: None }, &never) {
         Err(LfdError::Memory { what, bytes }) => {
             assert!(what.contains("n_basis"), "{what}");
             assert!(bytes >= 80_000_000_000);
@@ -368,13 +360,13 @@ fn huge_requests_fail_with_memory_errors_not_aborts() {
         Err(LfdError::Memory { what, .. }) => assert!(what.contains("n_samples")),
         other => panic!("expected a memory error, got {:?}", other.map(|_| ())),
     }
-    let dmp = Dmp::fit(&DmpParams::default(), &path, n, 2, 0.001, None, None).unwrap();
+    let dmp = Dmp::fit(&DmpParams::default(), FitData { path: &path, n, dim: 2, dt: 0.001, velocities: None, accelerations: None }, &never).unwrap();
     let spec = RolloutSpec {
         n_steps: Some(usize::MAX / 2),
         ..RolloutSpec::default()
     };
     assert!(matches!(
-        dmp.rollout(&spec),
+        dmp.rollout(&spec, &never),
         Err(LfdError::InvalidParameter { .. })
     ));
 }
@@ -434,15 +426,7 @@ fn long_calls_stop_at_the_cancel_hook() {
 
     // Rollout: polled every CANCEL_STEPS output steps.
     let m = 200;
-    let dmp = Dmp::fit(
-        &DmpParams::default(),
-        &smooth_path(m),
-        m,
-        2,
-        0.01,
-        None,
-        None,
-    )
+    let dmp = Dmp::fit(&DmpParams::default(), FitData { path: &smooth_path(m), n: m, dim: 2, dt: 0.01, velocities: None, accelerations: None }, &never)
     .unwrap();
     let spec = RolloutSpec {
         n_steps: Some(10 * lfd_core::dmp::CANCEL_STEPS),
@@ -450,7 +434,7 @@ fn long_calls_stop_at_the_cancel_hook() {
     };
     let c = CancelAt::new(3);
     assert_eq!(
-        dmp.rollout_with_cancel(&spec, &c.hook()).err(),
+        dmp.rollout(&spec, &c.hook()).err(),
         Some(LfdError::Interrupted)
     );
     assert_eq!(c.polls.load(Ordering::Relaxed), 3);

@@ -2,7 +2,7 @@
 //! dt, params)` returns a `_core.DmpModel`.
 
 use lfd_core::dmp::{
-    Dmp, DmpParams, FitData, ForcingRegression, Formulation, Integrator, RolloutSpec, Trajectory,
+    Dmp, DmpParams, FitData, ForcingRegression, Formulation, RolloutSpec, Trajectory,
 };
 use lfd_core::LfdError;
 use numpy::ndarray::{Array2, Array3};
@@ -17,43 +17,10 @@ fn count(name: &str, v: i64) -> Result<usize, LfdError> {
     usize::try_from(v).map_err(|_| LfdError::invalid(name, format!("must be at least 1, got {v}")))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn build_params(
-    n_basis: i64,
-    formulation: &str,
-    alpha_z: f64,
-    beta_z: f64,
-    alpha_s: f64,
-    overlap: f64,
-    widths: Option<Vec<f64>>,
-    integrator: &str,
-    substeps: i64,
-    regression: &str,
-    ridge: f64,
-    reach_goal: bool,
-    rest_at_end: bool,
-    start_compensation: bool,
-) -> Result<DmpParams, LfdError> {
-    DmpParams::new(count("n_basis", n_basis)?)?
-        .with_formulation(Formulation::parse(formulation)?)
-        .with_alpha_z(alpha_z)?
-        .with_beta_z(beta_z)?
-        .with_alpha_s(alpha_s)?
-        .with_overlap(overlap)?
-        .with_widths(widths)?
-        .with_integrator(Integrator::parse(integrator)?)
-        .with_substeps(count("substeps", substeps)?)?
-        .with_regression(ForcingRegression::parse(regression)?)
-        .with_ridge(ridge)
-        .map(|p| {
-            p.with_reach_goal(reach_goal)
-                .with_rest_at_end(rest_at_end)
-                .with_start_compensation(start_compensation)
-        })
-}
-
 /// DMP settings (`lfd._core.DmpParams`), built and checked once by the core's `with_*` setters
-/// (ValueError naming the first bad argument).
+/// (ValueError naming the first bad argument). The defaults are the core's (`DmpParams::default`,
+/// `beta_z = alpha_z / 4` and `alpha_s = -ln 0.01` when not given). `base` gives the fixed fields
+/// (those of `movement_primitives_compatible` or of a model file); the arguments replace the rest.
 #[pyclass(module = "lfd._core", name = "DmpParams", frozen)]
 pub struct PyDmpParams {
     pub inner: DmpParams,
@@ -62,45 +29,55 @@ pub struct PyDmpParams {
 #[pymethods]
 impl PyDmpParams {
     #[new]
-    #[pyo3(signature = (*, n_basis, formulation, alpha_z, beta_z, alpha_s, overlap, widths, integrator, substeps, regression, ridge, reach_goal=true, rest_at_end=false, start_compensation=false))]
+    #[pyo3(signature = (*, n_basis=None, formulation=None, alpha_z=None, beta_z=None, alpha_s=None, regression=None, ridge=None, base=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        n_basis: Int<i64>,
-        formulation: &str,
-        alpha_z: f64,
-        beta_z: f64,
-        alpha_s: f64,
-        overlap: f64,
-        widths: Option<Vec<f64>>,
-        integrator: &str,
-        substeps: Int<i64>,
-        regression: &str,
-        ridge: f64,
-        reach_goal: bool,
-        rest_at_end: bool,
-        start_compensation: bool,
+        n_basis: Option<Int<i64>>,
+        formulation: Option<&str>,
+        alpha_z: Option<f64>,
+        beta_z: Option<f64>,
+        alpha_s: Option<f64>,
+        regression: Option<&str>,
+        ridge: Option<f64>,
+        base: Option<PyRef<'_, PyDmpParams>>,
     ) -> PyResult<Self> {
-        let (n_basis, substeps) = (n_basis.get("n_basis")?, substeps.get("substeps")?);
+        let n_basis = opt_int(n_basis, "n_basis")?;
+        let base = base.map_or_else(DmpParams::default, |b| b.inner.clone());
         let inner = guard(|| {
-            build_params(
-                n_basis,
-                formulation,
-                alpha_z,
-                beta_z,
-                alpha_s,
-                overlap,
-                widths,
-                integrator,
-                substeps,
-                regression,
-                ridge,
-                reach_goal,
-                rest_at_end,
-                start_compensation,
-            )
+            let d = DmpParams::default();
+            let n_basis = n_basis.map_or(Ok(d.n_basis()), |n| count("n_basis", n))?;
+            let formulation = formulation.map_or(Ok(d.formulation()), Formulation::parse)?;
+            let regression = regression.map_or(Ok(d.regression()), ForcingRegression::parse)?;
+            base.with_n_basis(n_basis)?
+                .with_formulation(formulation)
+                .with_gains(alpha_z.unwrap_or(d.alpha_z()), beta_z, alpha_s)?
+                .with_regression(regression)
+                .with_ridge(ridge.unwrap_or(d.ridge()))
         })?;
         Ok(PyDmpParams { inner })
     }
+
+    /// movement_primitives' DMP (v0.9) with `n_basis` basis functions (`DmpParams::movement_primitives_compatible`).
+    #[staticmethod]
+    fn movement_primitives_compatible(n_basis: Int<i64>, smooth_scaling: bool) -> PyResult<Self> {
+        let n = n_basis.get("n_basis")?;
+        let inner = guard(|| DmpParams::movement_primitives_compatible(count("n_basis", n)?, smooth_scaling))?;
+        Ok(PyDmpParams { inner })
+    }
+
+    /// Every field, as model files record them.
+    fn to_json(&self) -> PyResult<String> {
+        guard(|| self.inner.to_json())
+    }
+
+    /// Reads `to_json`'s form or that of an earlier file (ValueError when malformed).
+    #[staticmethod]
+    fn from_json(s: &str) -> PyResult<Self> {
+        Ok(PyDmpParams {
+            inner: guard(|| DmpParams::from_json(s))?,
+        })
+    }
+
     #[getter]
     fn n_basis(&self) -> usize {
         self.inner.n_basis()
@@ -122,40 +99,12 @@ impl PyDmpParams {
         self.inner.alpha_s()
     }
     #[getter]
-    fn overlap(&self) -> f64 {
-        self.inner.overlap()
-    }
-    #[getter]
-    fn widths(&self) -> Option<Vec<f64>> {
-        self.inner.widths().map(<[f64]>::to_vec)
-    }
-    #[getter]
-    fn integrator(&self) -> &'static str {
-        self.inner.integrator().as_str()
-    }
-    #[getter]
-    fn substeps(&self) -> usize {
-        self.inner.substeps()
-    }
-    #[getter]
     fn regression(&self) -> &'static str {
         self.inner.regression().as_str()
     }
     #[getter]
     fn ridge(&self) -> f64 {
         self.inner.ridge()
-    }
-    #[getter]
-    fn reach_goal(&self) -> bool {
-        self.inner.reach_goal()
-    }
-    #[getter]
-    fn rest_at_end(&self) -> bool {
-        self.inner.rest_at_end()
-    }
-    #[getter]
-    fn start_compensation(&self) -> bool {
-        self.inner.start_compensation()
     }
 }
 
@@ -210,7 +159,7 @@ fn dmp_fit(
     };
     let work = params.fit_work(n, d);
     let inner = run_sized(py, work, |cancel| {
-        Dmp::fit_with_cancel(params, data, cancel)
+        Dmp::fit(params, data, cancel)
     })?;
     Ok(PyDmp { inner })
 }
@@ -297,7 +246,7 @@ impl PyDmp {
         spec.goal = vec1(goal);
         let work = guard(|| Ok(self.inner.rollout_work(&spec)))?;
         let tr: Trajectory = run_sized(py, work, |cancel| {
-            self.inner.rollout_with_cancel(&spec, cancel)
+            self.inner.rollout(&spec, cancel)
         })?;
         let (n, d) = (tr.n_steps, tr.dim);
         Ok((
@@ -354,10 +303,10 @@ impl PyDmp {
             |cancel| -> Result<(Vec<Trajectory>, Vec<f64>), LfdError> {
                 let trs = self
                     .inner
-                    .rollout_batch_with_cancel(&s, &g, bs, &spec, n_threads, cancel)?;
+                    .rollout_batch(&s, &g, bs, &spec, n_threads, cancel)?;
                 let t = match trs.first() {
                     Some(t) => t.t.clone(),
-                    None => self.inner.rollout_with_cancel(&spec, cancel)?.t,
+                    None => self.inner.rollout(&spec, cancel)?.t,
                 };
                 Ok((trs, t))
             },
@@ -446,7 +395,7 @@ impl PyDmp {
     }
     #[getter]
     fn compensation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let k = guard(|| self.inner.compensation())?;
+        let k = guard(|| self.inner.compensation(&lfd_core::error::never))?;
         Ok(PyArray1::from_slice(py, k))
     }
     #[getter]
@@ -465,6 +414,20 @@ impl PyDmp {
     fn duration(&self) -> f64 {
         self.inner.duration()
     }
+    /// The phase `s(t) = exp(-alpha_s t / duration)` at the times `t` (`duration` defaults to the
+    /// demonstration's; ValueError naming `t` / `duration` when it is not finite).
+    #[pyo3(signature = (t, duration=None))]
+    fn phase<'py>(
+        &self,
+        py: Python<'py>,
+        t: PyReadonlyArray1<'py, f64>,
+        duration: Option<f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let t: Vec<f64> = t.as_array().iter().cloned().collect();
+        let s = guard(|| self.inner.phase(&t, duration))?;
+        Ok(PyArray1::from_vec(py, s))
+    }
+
     /// The settings it was fitted with.
     #[getter]
     fn params(&self) -> PyDmpParams {

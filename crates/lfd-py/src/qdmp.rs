@@ -104,7 +104,7 @@ impl PyQDmp {
         };
         let work = guard(|| Ok(self.inner.rollout_work(&spec)))?;
         let tr: QTrajectory = run_sized(py, work, |cancel| {
-            self.inner.rollout_with_cancel(&spec, cancel)
+            self.inner.rollout(&spec, cancel)
         })?;
         trajectory_arrays(py, tr)
     }

@@ -52,7 +52,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dmp::integrate::goal_blend;
-use crate::dmp::{Dmp, DmpParams, Formulation, CANCEL_STEPS, MAX_TOTAL_SUBSTEPS};
+use crate::dmp::{Dmp, DmpParams, FitData, Formulation, CANCEL_STEPS, MAX_TOTAL_SUBSTEPS};
 use crate::numeric::quat::{self, Quat};
 use crate::{LfdError, Result};
 
@@ -198,7 +198,7 @@ impl QDmp {
         }
         let vel: Vec<f64> = omega.iter().flatten().copied().collect();
         let acc: Vec<f64> = domega.iter().flatten().copied().collect();
-        let forcing = Dmp::fit(params, &p, n, 3, dt, Some(&vel), Some(&acc))?;
+        let forcing = Dmp::fit(params, FitData { path: &p, n, dim: 3, dt, velocities: Some(&vel), accelerations: Some(&acc) }, &crate::error::never)?;
         Ok(QDmp {
             forcing,
             start,
@@ -260,13 +260,9 @@ impl QDmp {
             .saturating_mul(spec.substeps.unwrap_or(self.params().substeps()).max(1))
     }
 
-    /// Rolls out to a new start / goal orientation and duration (see [`QRolloutSpec`]).
-    pub fn rollout(&self, spec: &QRolloutSpec) -> Result<QTrajectory> {
-        self.rollout_with_cancel(spec, &crate::error::never)
-    }
-
-    /// [`QDmp::rollout`] with a cancellation hook, polled every [`CANCEL_STEPS`] output steps.
-    pub fn rollout_with_cancel(
+    /// Rolls out to a new start / goal orientation and duration (see [`QRolloutSpec`]),
+    /// polling `cancel` every [`CANCEL_STEPS`] output steps.
+    pub fn rollout(
         &self,
         spec: &QRolloutSpec,
         cancel: crate::error::Cancel<'_>,
@@ -427,7 +423,7 @@ mod tests {
         let (q, dt) = test_orientations(301, q0);
         let params = DmpParams::new(30).unwrap();
         let m = QDmp::fit(&params, &q, dt).unwrap();
-        let tr = m.rollout(&QRolloutSpec::default()).unwrap();
+        let tr = m.rollout(&QRolloutSpec::default(), &crate::error::never).unwrap();
         assert_eq!(tr.n_steps, 301);
         let err = (0..301)
             .map(|k| angle(&row(&tr.q, k), &row(&q, k)))
@@ -445,7 +441,7 @@ mod tests {
                     goal: Some(g),
                     duration: Some(2.0),
                     ..Default::default()
-                })
+                }, &crate::error::never)
                 .unwrap();
             assert_eq!(tr.n_steps, 301);
             assert!(angle(&row(&tr.q, 0), &s) < 1e-15);
@@ -484,7 +480,7 @@ mod tests {
                 goal: Some(g),
                 ..Default::default()
             };
-            let base = QDmp::fit(&params, &q, dt).unwrap().rollout(&spec).unwrap();
+            let base = QDmp::fit(&params, &q, dt).unwrap().rollout(&spec, &crate::error::never).unwrap();
             for left in [true, false] {
                 let m = QDmp::fit(&params, &rot(&q, left), dt).unwrap();
                 let (s2, g2) = if left {
@@ -497,7 +493,7 @@ mod tests {
                         start: Some(s2),
                         goal: Some(g2),
                         ..Default::default()
-                    })
+                    }, &crate::error::never)
                     .unwrap();
                 let want = rot(&base.q, left);
                 let err = (0..tr.n_steps)
@@ -546,7 +542,7 @@ mod tests {
             .rollout(&QRolloutSpec {
                 goal: Some([1.0, 1.0, 0.0, 0.0]),
                 ..Default::default()
-            })
+            }, &crate::error::never)
             .unwrap_err();
         assert!(e.to_string().contains("`goal_orientation`"));
         let json = serde_json::to_string(&m).unwrap();

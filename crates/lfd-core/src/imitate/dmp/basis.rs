@@ -27,6 +27,30 @@ pub(super) fn phase(alpha_s: f64, t: f64, tau: f64) -> f64 {
     exp_neg(-(alpha_s * t / tau))
 }
 
+impl Dmp {
+    /// The phase `s(t) = exp(-alpha_s t / tau)` at the times `t`, `tau` the `duration` (default:
+    /// the demonstration's). `t` must be finite and `duration` finite and > 0; an error naming `t`
+    /// when `-alpha_s t / tau` overflows (a negative `t` with a tiny duration).
+    pub fn phase(&self, t: &[f64], duration: Option<f64>) -> Result<Vec<f64>> {
+        let tau = match duration {
+            Some(d) => crate::error::check_positive("duration", d)?,
+            None => self.duration(),
+        };
+        crate::error::check_finite("t", t)?;
+        let s: Vec<f64> = t.iter().map(|&t| phase(self.params.alpha_s, t, tau)).collect();
+        match t.iter().zip(&s).find(|(_, s)| !s.is_finite()) {
+            Some((t, _)) => Err(LfdError::invalid(
+                "t",
+                format!(
+                    "the phase exp(-alpha_s t / duration) overflows at t = {t:?}, duration = \
+                     {tau:?} (give t >= 0 or a longer duration)"
+                ),
+            )),
+            None => Ok(s),
+        }
+    }
+}
+
 impl DmpParams {
     /// Basis centres `c_i = exp(-alpha_s i / (n - 1))` (`[1]` for one basis function).
     pub fn centers(&self) -> Vec<f64> {

@@ -2,8 +2,7 @@
 //! catches up at the start of the movement.
 //!
 //! The weights of `"ls"` and `"lwr"` reproduce the demonstration when the rollout starts as the
-//! demonstration does, with its start velocity `v0` (`"rollout-learnt"` likewise; `"rollout"` is
-//! matched to a start from rest). A rollout from rest then lags a demonstration that starts
+//! demonstration does, with its start velocity `v0`. A rollout from rest then lags a demonstration that starts
 //! moving (most LASA demos do), by the homogeneous response of the transformation system to the
 //! missing velocity, which decays only at the system's own rate `alpha_z / (2 tau)`.
 //!
@@ -27,8 +26,8 @@
 //! six Gaussian kicks in the first 5% of the movement ([`KERNELS`], [`width`]; `n` the
 //! demonstrated samples, so that the integration step resolves them), with `S` the responses to
 //! them, all of them the *discrete* responses of the default rollout's integrator, sub-steps and
-//! goal correction (`y + sigma (g - y(tau))`) on the demonstration's samples in unit time, as in
-//! [`super::matched`]. `k` depends on the hyper-parameters and the number of samples only, not on
+//! goal correction (`y + sigma (g - y(tau))`) on the demonstration's samples in unit time, (the
+//! step's matrices of `Step`). `k` depends on the hyper-parameters and the number of samples only, not on
 //! the data, nor on the forcing's basis: the kicks act where the lag is made, whatever the number
 //! of basis functions. `v_ref` is the reference start velocity of the regression carried to the
 //! rollout's start and goal (the learnt start velocity of
@@ -48,9 +47,63 @@
 //! the demonstrated velocity over the first few percent of the movement.
 
 use super::integrate::goal_blend;
-use super::matched::Step;
-use super::{Dmp, DmpParams, ForcingRegression};
+use super::{Dmp, DmpParams, Integrator};
 use crate::Result;
+
+/// One integration step of `ydd = (-alpha_z beta_z y - alpha_z tau yd + u) / tau^2` from `(y, v)`
+/// with the inputs `u` at the step's grid points, with the same operations as the rollout's loop.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Step {
+    pub(super) integrator: Integrator,
+    pub(super) h: f64,
+    pub(super) az: f64,
+    pub(super) bz: f64,
+    pub(super) tau: f64,
+}
+
+impl Step {
+    fn apply(&self, y: f64, v: f64, u: [f64; 3]) -> (f64, f64) {
+        let (az, bz, tau, h) = (self.az, self.bz, self.tau, self.h);
+        let inv_tau2 = 1.0 / (tau * tau);
+        let acc = |yy: f64, vv: f64, uu: f64| (az * (bz * (-yy) - tau * vv) + uu) * inv_tau2;
+        match self.integrator {
+            Integrator::Euler => {
+                let vn = v + h * acc(y, v, u[1]);
+                (y + h * vn, vn)
+            }
+            Integrator::Rk4 | Integrator::Rk4Mp => {
+                let (hh, h6) = (0.5 * h, h / 6.0);
+                let k0 = acc(y, v, u[0]);
+                let c1 = v + hh * k0;
+                let k1 = acc(y + hh * v, c1, u[1]);
+                let c2 = v + hh * k1;
+                let k2 = acc(y + hh * c1, c2, u[1]);
+                let c3 = v + h * k2;
+                let k3 = acc(y + h * c2, c3, u[2]);
+                (
+                    y + h * (v + h6 * (k0 + k1 + k2)),
+                    v + h6 * (k0 + 2.0 * k1 + 2.0 * k2 + k3),
+                )
+            }
+        }
+    }
+
+    /// The step as `x' = A x + sum_m b_m u_m`: `A` row-major 2 x 2, `b_m` as (y, v) pairs.
+    fn linear(&self) -> ([f64; 4], [[f64; 2]; 3]) {
+        let (a0, a1) = (
+            self.apply(1.0, 0.0, [0.0; 3]),
+            self.apply(0.0, 1.0, [0.0; 3]),
+        );
+        let mut b = [[0.0; 2]; 3];
+        for (m, bm) in b.iter_mut().enumerate() {
+            let mut u = [0.0; 3];
+            u[m] = 1.0;
+            let r = self.apply(0.0, 0.0, u);
+            *bm = [r.0, r.1];
+        }
+        ([a0.0, a1.0, a0.1, a1.1], b)
+    }
+}
 
 /// The number of Gaussian kicks.
 pub const KERNELS: usize = 6;
@@ -168,22 +221,16 @@ impl Dmp {
     /// The start velocity the weights were fitted for, in phase time (`tau v`): the learnt
     /// start velocity carried to the start `st` and goal `go` as
     /// [`RolloutSpec::learnt_start_velocity`](super::RolloutSpec) does, times the demonstrated
-    /// duration (so that rollouts of every duration follow the same path), or zero for the
-    /// `"rollout"` regression (matched to a start from rest).
+    /// duration (so that rollouts of every duration follow the same path).
     pub(super) fn reference_phase_velocity(&self, st: &[f64], go: &[f64]) -> Vec<f64> {
-        match self.params.regression {
-            ForcingRegression::Rollout => vec![0.0; self.dim()],
-            _ => {
-                let tau = self.duration();
-                let mut v = self.frame_map(st, go).apply(&self.start_velocity);
-                v.iter_mut().for_each(|x| *x *= tau);
-                v
-            }
-        }
+        let tau = self.duration();
+        let mut v = self.frame_map(st, go).apply(&self.start_velocity);
+        v.iter_mut().for_each(|x| *x *= tau);
+        v
     }
 
     /// Whether rollouts compensate their start velocity (module docs).
-    pub fn compensates_start(&self) -> bool {
+    pub(super) fn compensates_start(&self) -> bool {
         self.params.start_compensation
     }
 
@@ -191,14 +238,7 @@ impl Dmp {
     /// call and kept with the model: they depend on the hyper-parameters and the number of
     /// samples only, and a model rolled out only at its reference velocity (the task model's)
     /// never needs them.
-    pub fn compensation(&self) -> Result<&[f64]> {
-        self.compensation_with_cancel(&crate::error::never)
-    }
-
-    pub(super) fn compensation_with_cancel(
-        &self,
-        cancel: crate::error::Cancel<'_>,
-    ) -> Result<&[f64]> {
+    pub fn compensation(&self, cancel: crate::error::Cancel<'_>) -> Result<&[f64]> {
         if !self.params.start_compensation {
             return Ok(&[]);
         }
@@ -292,18 +332,18 @@ mod tests {
                     .with_formulation(form)
                     .with_integrator(integ);
                 let off = on.clone().with_start_compensation(false);
-                let m = Dmp::fit(&on, &p, n, 2, dt, None, None).unwrap();
-                let m0 = Dmp::fit(&off, &p, n, 2, dt, None, None).unwrap();
-                assert_eq!(m.compensation().unwrap().len(), KERNELS);
-                assert!(m0.compensation().unwrap().is_empty());
+                let m = Dmp::fit(&on, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+                let m0 = Dmp::fit(&off, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+                assert_eq!(m.compensation(&crate::error::never).unwrap().len(), KERNELS);
+                assert!(m0.compensation(&crate::error::never).unwrap().is_empty());
                 for (st, go) in [
                     (&p[..2], &p[2 * n - 2..]),
                     (&[0.3, -0.2][..], &[2.0, 1.5][..]),
                 ] {
-                    let learnt = m.rollout(&spec(st, go, true)).unwrap();
-                    assert_eq!(learnt, m0.rollout(&spec(st, go, true)).unwrap());
-                    let rest = m.rollout(&spec(st, go, false)).unwrap();
-                    let lag = m0.rollout(&spec(st, go, false)).unwrap();
+                    let learnt = m.rollout(&spec(st, go, true), &crate::error::never).unwrap();
+                    assert_eq!(learnt, m0.rollout(&spec(st, go, true), &crate::error::never).unwrap());
+                    let rest = m.rollout(&spec(st, go, false), &crate::error::never).unwrap();
+                    let lag = m0.rollout(&spec(st, go, false), &crate::error::never).unwrap();
                     let (e, e0) = (rms(&rest.y, &learnt.y), rms(&lag.y, &learnt.y));
                     let case = (form, integ, st[0]);
                     assert!(e < 0.02 * e0 && e0 > 1e-2, "{case:?}: {e} vs {e0}");
@@ -332,19 +372,19 @@ mod tests {
                 .with_formulation(form)
                 .with_integrator(integ)
                 .with_reach_goal(reach);
-            let m = Dmp::fit(&params, &p, n, 2, dt, None, None).unwrap();
+            let m = Dmp::fit(&params, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
             let with = |k: Vec<f64>| {
                 let mut q = m.clone();
                 q.compensation = GainsCache(std::sync::OnceLock::from(k));
-                q.rollout(&RolloutSpec::default()).unwrap().y
+                q.rollout(&RolloutSpec::default(), &crate::error::never).unwrap().y
             };
-            let rest = m.rollout(&RolloutSpec::default()).unwrap().y;
+            let rest = m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap().y;
             let learnt = RolloutSpec {
                 learnt_start_velocity: true,
                 ..Default::default()
             };
             let r: Vec<f64> = {
-                let b = m.rollout(&learnt).unwrap().y;
+                let b = m.rollout(&learnt, &crate::error::never).unwrap().y;
                 rest.iter().zip(&b).map(|(x, y)| x - y).collect()
             };
             let rn = r.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -360,7 +400,7 @@ mod tests {
             // and the compensation does reduce the lag (the residual is not the whole response)
             let lag: f64 = zero
                 .iter()
-                .zip(&m.rollout(&learnt).unwrap().y)
+                .zip(&m.rollout(&learnt, &crate::error::never).unwrap().y)
                 .map(|(a, b)| (a - b).powi(2))
                 .sum::<f64>()
                 .sqrt();
@@ -377,16 +417,8 @@ mod tests {
             let dt = 1.0 / (n - 1) as f64;
             let (p, _) = moving_path(n, 1.0);
             let on = DmpParams::new(30).unwrap();
-            let m = Dmp::fit(&on, &p, n, 2, dt, None, None).unwrap();
-            let m0 = Dmp::fit(
-                &on.clone().with_start_compensation(false),
-                &p,
-                n,
-                2,
-                dt,
-                None,
-                None,
-            )
+            let m = Dmp::fit(&on, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+            let m0 = Dmp::fit(&on.clone().with_start_compensation(false), FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never)
             .unwrap();
             let spec = RolloutSpec {
                 start: Some(vec![0.1, 0.2]),
@@ -396,7 +428,7 @@ mod tests {
                 learnt_start_velocity: true,
                 ..Default::default()
             };
-            assert_eq!(m.rollout(&spec).unwrap(), m0.rollout(&spec).unwrap(), "{n}");
+            assert_eq!(m.rollout(&spec, &crate::error::never).unwrap(), m0.rollout(&spec, &crate::error::never).unwrap(), "{n}");
             assert!(m.compensation.0.get().is_none(), "{n}");
         }
     }
@@ -407,19 +439,19 @@ mod tests {
     fn durations_and_batches_agree() {
         let n = 301;
         let (p, dt) = moving_path(n, 1.5);
-        let m = Dmp::fit(&DmpParams::new(50).unwrap(), &p, n, 2, dt, None, None).unwrap();
-        let a = m.rollout(&RolloutSpec::default()).unwrap();
+        let m = Dmp::fit(&DmpParams::new(50).unwrap(), FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+        let a = m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap();
         let slow = RolloutSpec {
             duration: Some(6.0),
             n_steps: Some(n),
             ..Default::default()
         };
-        let b = m.rollout(&slow).unwrap();
+        let b = m.rollout(&slow, &crate::error::never).unwrap();
         assert!(rms(&a.y, &b.y) < 1e-6, "{}", rms(&a.y, &b.y));
         let starts = [0.0, 0.0, 0.5, -0.5, p[0], p[1]];
         let goals = [1.0, 2.0, 2.0, 0.0, p[2 * n - 2], p[2 * n - 1]];
         let batch = m
-            .rollout_batch(&starts, &goals, 3, &RolloutSpec::default(), Some(2))
+            .rollout_batch(&starts, &goals, 3, &RolloutSpec::default(), Some(2), &crate::error::never)
             .unwrap();
         for (j, tr) in batch.iter().enumerate() {
             let single = m
@@ -427,7 +459,7 @@ mod tests {
                     &starts[2 * j..2 * j + 2],
                     &goals[2 * j..2 * j + 2],
                     false,
-                ))
+                ), &crate::error::never)
                 .unwrap();
             assert_eq!(&single, tr);
         }
@@ -438,14 +470,14 @@ mod tests {
     #[test]
     fn files_say_whether_it_is_on() {
         let (p, dt) = moving_path(50, 1.0);
-        let m = Dmp::fit(&DmpParams::new(12).unwrap(), &p, 50, 2, dt, None, None).unwrap();
+        let m = Dmp::fit(&DmpParams::new(12).unwrap(), FitData { path: &p, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
         let s = m.to_json().unwrap();
         assert!(s.contains("\"start_compensation\":true"));
         let back = Dmp::from_json(&s).unwrap();
         assert!(back.compensates_start());
         assert_eq!(
-            back.rollout(&RolloutSpec::default()).unwrap(),
-            m.rollout(&RolloutSpec::default()).unwrap()
+            back.rollout(&RolloutSpec::default(), &crate::error::never).unwrap(),
+            m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap()
         );
         let old = Dmp::from_json(&s.replace(",\"start_compensation\":true", "")).unwrap();
         assert!(!old.compensates_start());

@@ -16,9 +16,6 @@
 //! * global ridge least squares on the normalised features ([`ForcingRegression::LeastSquares`], as
 //!   movement_primitives does), `w = (X^T X + ridge I)^-1 X^T f` with
 //!   `x_ki = s_k psi_i(s_k) / sum_j psi_j(s_k)` (pseudo-inverse when singular);
-//! * rollout-matched least squares ([`ForcingRegression::Rollout`], `RolloutLearnt`): the weights
-//!   that bring the discrete default rollout itself closest to the demonstration, see
-//!   [`super::matched`].
 //!
 //! **The end of the demonstration** (`rest_at_end`, default off): the finite-difference
 //! velocity and acceleration at the last sample are kept (one-sided). A demonstration that arrives
@@ -27,7 +24,6 @@
 //! they are set to zero and the rollout lags the demonstration over its last samples.
 
 use super::basis::{phase, Basis, EXP_CUTOFF};
-use super::matched::Matched;
 use super::{hybrid_weights, Dmp, DmpParams, ForcingRegression, Formulation, DEGENERATE_AMPLITUDE};
 use crate::numeric::exp_neg;
 use crate::{LfdError, Result};
@@ -46,7 +42,7 @@ fn gradient(x: &[f64], n: usize, dim: usize, dt: f64) -> Vec<f64> {
     g
 }
 
-/// The demonstration [`Dmp::fit_with_cancel`] learns from: `path` row-major `(n, dim)` sampled
+/// The demonstration [`Dmp::fit`] learns from: `path` row-major `(n, dim)` sampled
 /// every `dt`, optionally with its velocities and accelerations (same shape).
 #[derive(Debug, Clone, Copy)]
 pub struct FitData<'a> {
@@ -68,44 +64,18 @@ impl DmpParams {
         let solve = match self.regression {
             ForcingRegression::LeastSquares => nb.saturating_mul(nb).saturating_mul(nb) / 30,
             ForcingRegression::Lwr => nb,
-            ForcingRegression::Rollout | ForcingRegression::RolloutLearnt => {
-                // The responses (n x n_basis lanes), their dense Gram matrix and the solve.
-                let n_nb = n.saturating_mul(nb);
-                n_nb.saturating_add(n_nb.saturating_mul(nb) / 100)
-                    .saturating_add(nb.saturating_mul(nb).saturating_mul(nb) / 30)
-            }
         };
         passes.saturating_add(solve)
     }
 }
 
 impl Dmp {
-    /// Learns a DMP from `path` (row-major `(n, dim)`, `n >= 2`) sampled every `dt`.
-    /// `velocities` / `accelerations` (same shape) replace the finite differences.
-    pub fn fit(
-        params: &DmpParams,
-        path: &[f64],
-        n: usize,
-        dim: usize,
-        dt: f64,
-        velocities: Option<&[f64]>,
-        accelerations: Option<&[f64]>,
-    ) -> Result<Dmp> {
-        let data = FitData {
-            path,
-            n,
-            dim,
-            dt,
-            velocities,
-            accelerations,
-        };
-        Self::fit_with_cancel(params, data, &crate::error::never)
-    }
-
-    /// [`Dmp::fit`] polling `cancel` between blocks of samples, between basis functions and
-    /// around the least-squares solve: [`LfdError::Interrupted`] when it returns true.
+    /// Learns a DMP from `data.path` (row-major `(n, dim)`, `n >= 2`) sampled every `dt`;
+    /// `velocities` / `accelerations` (same shape) replace the finite differences. Polls `cancel`
+    /// between blocks of samples, between basis functions and around the least-squares solve:
+    /// [`LfdError::Interrupted`] when it returns true.
     #[allow(clippy::needless_range_loop)]
-    pub fn fit_with_cancel(
+    pub fn fit(
         params: &DmpParams,
         data: FitData<'_>,
         cancel: crate::error::Cancel<'_>,
@@ -250,38 +220,6 @@ impl Dmp {
             ForcingRegression::Lwr => lwr(&basis, &phase, &target, dim, params.ridge, cancel)?,
             ForcingRegression::LeastSquares => {
                 least_squares(&basis, &phase, &target, dim, params.ridge, cancel)?
-            }
-            ForcingRegression::Rollout | ForcingRegression::RolloutLearnt => {
-                // h = k F - c s: the forcing scale and goal-shift coefficient of each dimension.
-                let scale: Vec<f64> = (0..dim)
-                    .map(|d| match params.formulation {
-                        Formulation::Ijspeert2002 if !degenerate[d] => goal[d] - start[d],
-                        _ => 1.0,
-                    })
-                    .collect();
-                let shift: Vec<f64> = (0..dim)
-                    .map(|d| match params.formulation {
-                        Formulation::Pastor2013 => az * bz * (goal[d] - start[d]),
-                        _ => 0.0,
-                    })
-                    .collect();
-                let v0 = match params.regression {
-                    ForcingRegression::RolloutLearnt => vel[..dim].to_vec(),
-                    _ => vec![0.0; dim],
-                };
-                Matched {
-                    params,
-                    path,
-                    n,
-                    dim,
-                    tau,
-                    start: &start,
-                    goal: &goal,
-                    v0: &v0,
-                    scale: &scale,
-                    shift: &shift,
-                }
-                .fit(&basis, cancel)?
             }
         };
         if weights.iter().flatten().any(|w| !w.is_finite()) {
@@ -467,8 +405,8 @@ mod tests {
             (ForcingRegression::LeastSquares, 1e-3),
         ] {
             let params = DmpParams::new(60).unwrap().with_regression(reg);
-            let m = Dmp::fit(&params, &p, 501, 2, dt, None, None).unwrap();
-            let tr = m.rollout(&RolloutSpec::default()).unwrap();
+            let m = Dmp::fit(&params, FitData { path: &p, n: 501, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+            let tr = m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap();
             let rmse = (tr
                 .y
                 .iter()
@@ -482,7 +420,7 @@ mod tests {
                 .rollout(&RolloutSpec {
                     t_end: Some(4.0),
                     ..Default::default()
-                })
+                }, &crate::error::never)
                 .unwrap();
             let last = settle.n_steps - 1;
             for d in 0..2 {

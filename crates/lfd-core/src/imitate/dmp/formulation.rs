@@ -37,12 +37,22 @@
 //! reproduced as is in that dimension (translated with the start) instead of dividing by zero.
 //! A new goal equal to the new start in a non-degenerate dimension gives a zero forcing term
 //! there (the dimension moves straight to its goal), as the 2002 definition says.
+//!
+//! **Heuristic constants** (private; issue 25). `DEGENERATE_AMPLITUDE = 1e-6`: the relative
+//! amplitude below which `g - y0` is round-off of a closed path, not a movement to scale by (the
+//! 2002 division would amplify it by up to 1e6; a LASA demo's smallest real amplitude is ~1e-2 of
+//! its extent, so any threshold between would do). `HYBRID_RHO = (1/4, 1/2)`: the hybrid form's
+//! weight of the 2002 scaling rises from 0 at `rho_d = 1/4` to 1 at `rho_d = 1/2`; the values
+//! were chosen on `benches/accuracy.py` (issue 14: the 2002 scaling where the amplitude spans at
+//! least half the coordinate's range, the similarity where it is under a quarter, smooth in
+//! between so that no demo set sits on a switch); the task model's form choice
+//! (`choose_generalisation`) picks the hybrid form on those numbers.
 
 use super::{Dmp, Formulation};
 use crate::Result;
 
 /// A 2002 dimension is degenerate when `|g - y0| <= DEGENERATE_AMPLITUDE * extent`.
-pub const DEGENERATE_AMPLITUDE: f64 = 1e-6;
+pub(super) const DEGENERATE_AMPLITUDE: f64 = 1e-6;
 
 /// The linear map carrying a demonstration to a new start and goal (see `Dmp::frame_map`).
 pub(super) enum FrameMap {
@@ -81,7 +91,7 @@ impl FrameMap {
 /// rotation taking the direction of `u` to that of `w` (the rotation in the plane they span,
 /// the identity on its orthogonal complement; for opposite directions a half turn in the plane of
 /// `u` and the coordinate axis least aligned with it). In 1-D, `A = w / u`. `u` must be non-zero.
-pub fn similarity(u: &[f64], w: &[f64]) -> Vec<f64> {
+pub(super) fn similarity(u: &[f64], w: &[f64]) -> Vec<f64> {
     let dim = u.len();
     if dim == 1 {
         return vec![w[0] / u[0]];
@@ -128,13 +138,13 @@ pub fn similarity(u: &[f64], w: &[f64]) -> Vec<f64> {
 
 /// Half and full weight of a coordinate's 2002 scaling in the hybrid form: `rho_d = |g - y0|_d /
 /// range_d` of `1/4` and `1/2` (see the module docs).
-pub const HYBRID_RHO: (f64, f64) = (0.25, 0.5);
+const HYBRID_RHO: (f64, f64) = (0.25, 0.5);
 
 /// The hybrid form's weight of each coordinate's 2002 scaling, from the demonstrated amplitude
 /// `span_d = (g - y0)_d` and the coordinate's range along the path: `smoothstep((rho - 1/4) /
 /// (1/4))` with `rho = |span| / range`, and 0 where `|span| <= min_span` (a coordinate that does
 /// not move, up to [`DEGENERATE_AMPLITUDE`] of the path's extent, is never scaled).
-pub fn hybrid_weights(span: &[f64], range: &[f64], min_span: f64) -> Vec<f64> {
+pub(super) fn hybrid_weights(span: &[f64], range: &[f64], min_span: f64) -> Vec<f64> {
     let (lo, hi) = HYBRID_RHO;
     span.iter()
         .zip(range)
@@ -153,7 +163,7 @@ pub fn hybrid_weights(span: &[f64], range: &[f64], min_span: f64) -> Vec<f64> {
 /// The hybrid map (row-major): row `d` is `w_d (w / u)_d e_d^T + (1 - w_d)` times the row of
 /// [`similarity`]`(u, w)`, so that `A u = w`. `u` must be non-zero, and non-zero in every
 /// coordinate of positive weight.
-pub fn hybrid(u: &[f64], w: &[f64], weights: &[f64]) -> Vec<f64> {
+pub(super) fn hybrid(u: &[f64], w: &[f64], weights: &[f64]) -> Vec<f64> {
     let dim = u.len();
     let mut m = similarity(u, w);
     for (d, &om) in weights.iter().enumerate() {
@@ -280,7 +290,7 @@ mod tests {
         let params = DmpParams::new(40)
             .unwrap()
             .with_formulation(Formulation::Hybrid);
-        let m = Dmp::fit(&params, &p, n, 2, 1.0 / (n - 1) as f64, None, None).unwrap();
+        let m = Dmp::fit(&params, FitData { path: &p, n, dim: 2, dt: 1.0 / (n - 1) as f64, velocities: None, accelerations: None }, &crate::error::never).unwrap();
         assert_eq!(m.scale_weights(), &[1.0, 0.0]);
         let spec = |st: &[f64], go: &[f64]| RolloutSpec {
             start: Some(st.to_vec()),
@@ -288,12 +298,12 @@ mod tests {
             learnt_start_velocity: true,
             ..Default::default()
         };
-        let y = m.rollout(&spec(&p[..2], &p[2 * n - 2..])).unwrap().y;
+        let y = m.rollout(&spec(&p[..2], &p[2 * n - 2..]), &crate::error::never).unwrap().y;
         let (st, go) = ([0.1, -0.3], [1.4, 0.2]);
         let a = hybrid(&[1.0, p[2 * n - 1] - p[1]], &[1.3, 0.5], m.scale_weights());
         assert_eq!(a[1], 0.0); // the monotone coordinate's row is the 2002 scaling alone
         assert!((a[0] - 1.3).abs() < 1e-12);
-        let y2 = m.rollout(&spec(&st, &go)).unwrap().y;
+        let y2 = m.rollout(&spec(&st, &go), &crate::error::never).unwrap().y;
         for k in 0..n {
             let u = [y[2 * k] - p[0], y[2 * k + 1] - p[1]];
             for d in 0..2 {
@@ -304,7 +314,7 @@ mod tests {
         // The file form keeps the weights; other forms write none.
         let back = Dmp::from_json(&m.to_json().unwrap()).unwrap();
         assert_eq!(back, m);
-        let plain = Dmp::fit(&DmpParams::new(40).unwrap(), &p, n, 2, 0.005, None, None).unwrap();
+        let plain = Dmp::fit(&DmpParams::new(40).unwrap(), FitData { path: &p, n, dim: 2, dt: 0.005, velocities: None, accelerations: None }, &crate::error::never).unwrap();
         assert!(!plain.to_json().unwrap().contains("scale_weights"));
         let bad = m
             .to_json()

@@ -17,7 +17,6 @@
 //! * [`formulation`]: the five forms of `h(s)` (2002, 2013, plain, invariant, hybrid), the
 //!   [`similarity`] of the invariant form, the map of the hybrid one and the exact images of a learnt rollout;
 //! * [`fit`]: the target forcing of a demonstration and its regression ([`Dmp::fit`]);
-//! * [`matched`]: the rollout-matched regression (weights fitted to the discrete rollout);
 //! * [`compensation`]: the start compensation (a rollout from rest catches up with the
 //!   demonstration over the first few percent of the movement);
 //! * [`rollout`]: [`RolloutSpec`], the integration grid and the (batch) rollouts;
@@ -32,20 +31,21 @@ use serde::{Deserialize, Serialize};
 
 use crate::{LfdError, Result};
 
-pub mod basis;
-pub mod compensation;
-pub mod fit;
-pub mod formulation;
-pub mod integrate;
-pub mod matched;
-pub mod params;
-pub mod perturbation;
-pub mod rollout;
+mod basis;
+mod compensation;
+mod fit;
+mod formulation;
+pub(crate) mod integrate;
+mod params;
+pub(crate) mod perturbation;
+mod rollout;
 
 pub use fit::FitData;
-pub use formulation::{hybrid, hybrid_weights, similarity, DEGENERATE_AMPLITUDE, HYBRID_RHO};
-pub use params::{DmpParams, ForcingRegression, Formulation, Integrator};
-pub use rollout::{RolloutSpec, MAX_TOTAL_SUBSTEPS};
+use formulation::{hybrid_weights, DEGENERATE_AMPLITUDE};
+pub use params::{DmpParams, ForcingRegression, Formulation};
+pub(crate) use params::Integrator;
+pub use rollout::RolloutSpec;
+pub(crate) use rollout::MAX_TOTAL_SUBSTEPS;
 
 /// Rollouts poll their cancellation hook every this many output steps.
 pub const CANCEL_STEPS: usize = 4096;
@@ -236,7 +236,7 @@ mod tests {
     #[test]
     fn json_round_trip_is_exact_and_checked() {
         let (p, dt) = path(80);
-        let m = Dmp::fit(&DmpParams::new(12).unwrap(), &p, 80, 2, dt, None, None).unwrap();
+        let m = Dmp::fit(&DmpParams::new(12).unwrap(), FitData { path: &p, n: 80, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
         let s = m.to_json().unwrap();
         assert_eq!(Dmp::from_json(&s).unwrap(), m);
         let broken = s.replace("\"n_basis\":12", "\"n_basis\":13");

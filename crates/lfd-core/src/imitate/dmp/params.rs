@@ -1,18 +1,28 @@
 //! The DMP's hyper-parameters: [`DmpParams`] and its option enums, each checked once.
 //!
-//! * [`Formulation`] (`"2002"`, `"2013"`, `"plain"`, `"invariant"`): the transformation system,
-//!   see [`super::formulation`].
-//! * [`Integrator`] (`"euler"`, `"rk4"`, `"rk4-mp"`): how a rollout is integrated, see
-//!   [`super::rollout`].
-//! * [`ForcingRegression`] (`"lwr"`, `"ls"`, `"rollout"`, `"rollout-learnt"`): how the forcing weights are learnt, see [`super::fit`].
+//! The settings (issue 25: the ones a benchmark, the task model or the paper needs):
+//!
+//! * [`Formulation`] (`"2013"`, `"2002"`, `"plain"`, `"invariant"`, `"hybrid"`): the
+//!   transformation system, see [`super::formulation`];
 //! * gains `alpha_z, beta_z > 0` of `tau dz/dt = alpha_z (beta_z (g - y) - z) + h(s)`
-//!   (`beta_z = alpha_z / 4` is critically damped), phase decay `alpha_s > 0`
-//!   (`s(tau) = exp(-alpha_s)`), basis `n_basis >= 1` with `overlap` in `(0, 1)` or explicit
-//!   `widths > 0` (see [`super::basis`]), `substeps >= 1`, `ridge >= 0`, and the flags
-//!   `reach_goal` and `rest_at_end`.
+//!   (`beta_z = alpha_z / 4`, critically damped, unless given) and phase decay `alpha_s > 0`
+//!   (`s(tau) = exp(-alpha_s)`; default `-ln 0.01`), [`DmpParams::with_gains`];
+//! * `n_basis >= 1` Gaussians (see [`super::basis`]);
+//! * [`ForcingRegression`] (`"ls"`, `"lwr"`) and its `ridge >= 0`, see [`super::fit`].
+//!
+//! The other fields are fixed: the basis `overlap` 0.5, the RK4 integrator with `substeps = 1`
+//! (more where the output step is coarse), the goal correction `reach_goal` on, `rest_at_end`
+//! off and the start compensation on. [`DmpParams::movement_primitives_compatible`] sets them
+//! to movement_primitives' values (overlap 0.8, its late RK4 step `"rk4-mp"`, no goal
+//! correction, the final velocity zeroed, no compensation), and model files keep whatever they
+//! were fitted with (`widths`, `"euler"`, `substeps`: the serde form is unchanged, so every
+//! file written before issue 25 loads and rolls out as it did). A file fitted with the removed
+//! rollout-matched regression (`"rollout"`, `"rollout-learnt"`) fails to load with serde's
+//! "unknown variant" error naming the value: its weights mean something no rollout of this
+//! version reproduces.
 //!
 //! Every `with_*` setter checks its value and names it in its error; [`DmpParams::validate`]
-//! re-runs the same setters (after deserialisation), so there is one check per setting.
+//! re-runs the same checks (after deserialisation), so there is one check per setting.
 
 use crate::error::check_positive;
 use std::fmt;
@@ -76,7 +86,7 @@ impl Formulation {
 
     /// Whether the forcing vector is transformed by a full matrix `A` per rollout (the
     /// invariant and hybrid forms; learnt unscaled).
-    pub fn full_map(&self) -> bool {
+    pub(crate) fn full_map(&self) -> bool {
         matches!(self, Formulation::Invariant | Formulation::Hybrid)
     }
 }
@@ -107,32 +117,10 @@ impl Integrator {
         }
     }
 
-    /// Parses `"euler"`, `"rk4"` or `"rk4-mp"`.
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "euler" => Ok(Integrator::Euler),
-            "rk4" => Ok(Integrator::Rk4),
-            "rk4-mp" => Ok(Integrator::Rk4Mp),
-            _ => Err(LfdError::invalid(
-                "integrator",
-                format!("must be \"euler\", \"rk4\" or \"rk4-mp\", got {s:?}"),
-            )),
-        }
-    }
-
-    /// The name accepted by [`Integrator::parse`].
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Integrator::Euler => "euler",
-            Integrator::Rk4 => "rk4",
-            Integrator::Rk4Mp => "rk4-mp",
-        }
-    }
 }
 
 /// How the forcing weights are learnt (named apart from `gmr::Regression`, an unrelated type:
-/// the fitted conditional of a mixture). Spelt `"lwr"` / `"ls"` / `"rollout"` / `"rollout-learnt"`
-/// in files and in Python.
+/// the fitted conditional of a mixture). Spelt `"lwr"` / `"ls"` in files and in Python.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ForcingRegression {
     /// Locally weighted regression: each weight its own weighted fit,
@@ -143,29 +131,17 @@ pub enum ForcingRegression {
     /// `w = (X^T X + ridge I)^-1 X^T f` (pseudo-inverse when singular).
     #[serde(rename = "ls")]
     LeastSquares,
-    /// Rollout-matched ridge least squares: the weights that bring the default rollout from rest
-    /// (the discrete one, with the model's integrator and goal correction) closest to the
-    /// demonstration, `min ||S w - (y - y_free) / k||^2 + ridge tr(S^T S) / tr(X^T X) ||w||^2`
-    /// (see `super::matched`).
-    #[serde(rename = "rollout")]
-    Rollout,
-    /// As [`ForcingRegression::Rollout`], matched to the rollout started with the learnt start
-    /// velocity (`RolloutSpec::learnt_start_velocity`) instead of from rest.
-    #[serde(rename = "rollout-learnt")]
-    RolloutLearnt,
 }
 
 impl ForcingRegression {
-    /// Parses `"lwr"`, `"ls"`, `"rollout"` or `"rollout-learnt"`.
+    /// Parses `"lwr"` or `"ls"`.
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "lwr" => Ok(ForcingRegression::Lwr),
             "ls" => Ok(ForcingRegression::LeastSquares),
-            "rollout" => Ok(ForcingRegression::Rollout),
-            "rollout-learnt" => Ok(ForcingRegression::RolloutLearnt),
             _ => Err(LfdError::invalid(
                 "regression",
-                format!("must be \"lwr\", \"ls\", \"rollout\" or \"rollout-learnt\", got {s:?}"),
+                format!("must be \"ls\" or \"lwr\", got {s:?}"),
             )),
         }
     }
@@ -175,8 +151,6 @@ impl ForcingRegression {
         match self {
             ForcingRegression::Lwr => "lwr",
             ForcingRegression::LeastSquares => "ls",
-            ForcingRegression::Rollout => "rollout",
-            ForcingRegression::RolloutLearnt => "rollout-learnt",
         }
     }
 }
@@ -198,11 +172,13 @@ macro_rules! option_strings {
         }
     )*};
 }
-option_strings!(Formulation, Integrator, ForcingRegression);
+option_strings!(Formulation, ForcingRegression);
 
 /// Validated DMP hyper-parameters. Build with [`DmpParams::default`] or [`DmpParams::new`] and
-/// the `with_*` setters; every setter checks its value.
+/// the `with_*` setters; every setter checks its value. The serde form holds every field (the
+/// fixed ones too), as files have since version 1; an unknown field is an error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DmpParams {
     pub(super) n_basis: usize,
     pub(super) formulation: Formulation,
@@ -292,27 +268,43 @@ impl DmpParams {
         self
     }
 
-    /// Spring gain `alpha_z > 0`.
-    pub fn with_alpha_z(mut self, v: f64) -> Result<Self> {
-        self.alpha_z = check_positive("alpha_z", v)?;
+    /// Spring gain `alpha_z > 0`, damper gain `beta_z > 0` (default `alpha_z / 4`: critically
+    /// damped) and phase decay `alpha_s > 0` (default `-ln 0.01`: the phase is 0.01 at the end of
+    /// the movement, `s(tau) = exp(-alpha_s)`).
+    pub fn with_gains(
+        mut self,
+        alpha_z: f64,
+        beta_z: Option<f64>,
+        alpha_s: Option<f64>,
+    ) -> Result<Self> {
+        self.alpha_z = check_positive("alpha_z", alpha_z)?;
+        self.beta_z = check_positive("beta_z", beta_z.unwrap_or(alpha_z / 4.0))?;
+        self.alpha_s = check_positive("alpha_s", alpha_s.unwrap_or(-(0.01f64.ln())))?;
         Ok(self)
     }
 
-    /// Damping ratio gain `beta_z > 0` (`alpha_z / 4` is critically damped).
-    pub fn with_beta_z(mut self, v: f64) -> Result<Self> {
-        self.beta_z = check_positive("beta_z", v)?;
-        Ok(self)
-    }
-
-    /// Phase decay `alpha_s > 0`: `s(tau) = exp(-alpha_s)`.
-    pub fn with_alpha_s(mut self, v: f64) -> Result<Self> {
-        self.alpha_s = check_positive("alpha_s", v)?;
-        Ok(self)
+    /// movement_primitives' DMP (v0.9) with its defaults and `n_basis` basis functions: the
+    /// `"2013"` form with `smooth_scaling`, else `"plain"`; the default gains; overlap 0.8; ridge
+    /// 0 (its least squares, pseudo-inverse); its RK4 step (`"rk4-mp"`, one step per sample); the
+    /// final velocity and acceleration zeroed; no goal correction and no start compensation.
+    /// A rollout equals its `open_loop()` after `imitate(T, Y)`.
+    pub fn movement_primitives_compatible(n_basis: usize, smooth_scaling: bool) -> Result<Self> {
+        let mut p = DmpParams::new(n_basis)?.with_formulation(match smooth_scaling {
+            true => Formulation::Pastor2013,
+            false => Formulation::Plain,
+        });
+        p.overlap = 0.8;
+        p.integrator = Integrator::Rk4Mp;
+        p.ridge = 0.0;
+        p.reach_goal = false;
+        p.rest_at_end = true;
+        p.start_compensation = false;
+        Ok(p)
     }
 
     /// Value in `(0, 1)` each Gaussian takes at its neighbour's centre (sets the widths
     /// `h_i = -ln(overlap) / (c_{i+1} - c_i)^2`, the last one copying its neighbour's).
-    pub fn with_overlap(mut self, v: f64) -> Result<Self> {
+    pub(crate) fn with_overlap(mut self, v: f64) -> Result<Self> {
         if !(v.is_finite() && v > 0.0 && v < 1.0) {
             return Err(LfdError::invalid(
                 "overlap",
@@ -324,7 +316,7 @@ impl DmpParams {
     }
 
     /// Explicit widths `h_i > 0` (one per basis function), or `None` for widths from `overlap`.
-    pub fn with_widths(mut self, widths: Option<Vec<f64>>) -> Result<Self> {
+    pub(crate) fn with_widths(mut self, widths: Option<Vec<f64>>) -> Result<Self> {
         if let Some(w) = &widths {
             if w.len() != self.n_basis {
                 return Err(LfdError::shape(
@@ -344,15 +336,16 @@ impl DmpParams {
         Ok(self)
     }
 
+    #[cfg(test)]
     /// The integration scheme.
-    pub fn with_integrator(mut self, i: Integrator) -> Self {
+    pub(crate) fn with_integrator(mut self, i: Integrator) -> Self {
         self.integrator = i;
         self
     }
 
     /// Minimum integration sub-steps per output step (>= 1; `euler` / `rk4` take more when the
     /// output step is coarse, see `Dmp::rollout`).
-    pub fn with_substeps(mut self, n: usize) -> Result<Self> {
+    pub(crate) fn with_substeps(mut self, n: usize) -> Result<Self> {
         crate::error::check_at_least("substeps", n, 1)?;
         self.substeps = n;
         Ok(self)
@@ -376,37 +369,51 @@ impl DmpParams {
         Ok(self)
     }
 
+    #[cfg(test)]
     /// Whether rollouts blend their end error out so that they end at the goal (see the module
     /// docs, "Reaching the goal").
-    pub fn with_reach_goal(mut self, on: bool) -> Self {
+    pub(crate) fn with_reach_goal(mut self, on: bool) -> Self {
         self.reach_goal = on;
         self
     }
 
+    #[cfg(test)]
     /// Whether [`Dmp::fit`] sets the final velocity and acceleration of the finite differences to
     /// zero (as movement_primitives and pydmps do) instead of keeping the one-sided differences:
     /// a demonstration that arrives moving (a GMR nominal path, LASA demos) is then fitted as if
     /// it stopped in its last sample, and the rollout lags it at the end.
-    pub fn with_rest_at_end(mut self, on: bool) -> Self {
+    pub(crate) fn with_rest_at_end(mut self, on: bool) -> Self {
         self.rest_at_end = on;
         self
     }
 
+    #[cfg(test)]
     /// Whether [`Dmp::fit`] learns the start compensation ([`super::compensation`]): a rollout
     /// started at another velocity than the one its weights were fitted for (from rest, for
     /// `"ls"`) catches up over the first few percent of the movement instead of lagging the demonstration.
-    pub fn with_start_compensation(mut self, on: bool) -> Self {
+    pub(crate) fn with_start_compensation(mut self, on: bool) -> Self {
         self.start_compensation = on;
         self
     }
 
+    /// Serialises to the model files' form (every field).
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string(self).map_err(|e| LfdError::Format(e.to_string()))
+    }
+
+    /// Reads [`DmpParams::to_json`]'s form (and that of every earlier file: fields added later
+    /// take the values those files were fitted with), checking every field.
+    pub fn from_json(s: &str) -> Result<DmpParams> {
+        let p: DmpParams = serde_json::from_str(s).map_err(|e| LfdError::Format(e.to_string()))?;
+        p.validate().map_err(|e| LfdError::Format(format!("params: {e}")))?;
+        Ok(p)
+    }
+
     /// Re-checks every field (used after deserialisation).
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let p = DmpParams::default()
             .with_n_basis(self.n_basis)?
-            .with_alpha_z(self.alpha_z)?
-            .with_beta_z(self.beta_z)?
-            .with_alpha_s(self.alpha_s)?
+            .with_gains(self.alpha_z, Some(self.beta_z), Some(self.alpha_s))?
             .with_overlap(self.overlap)?
             .with_widths(self.widths.clone())?
             .with_substeps(self.substeps)?
@@ -435,20 +442,8 @@ impl DmpParams {
     pub fn alpha_s(&self) -> f64 {
         self.alpha_s
     }
-    /// Neighbour overlap of the Gaussians.
-    pub fn overlap(&self) -> f64 {
-        self.overlap
-    }
-    /// Explicit widths, if any.
-    pub fn widths(&self) -> Option<&[f64]> {
-        self.widths.as_deref()
-    }
-    /// The integrator.
-    pub fn integrator(&self) -> Integrator {
-        self.integrator
-    }
     /// Sub-steps per output step.
-    pub fn substeps(&self) -> usize {
+    pub(crate) fn substeps(&self) -> usize {
         self.substeps
     }
     /// The regression method.
@@ -460,16 +455,12 @@ impl DmpParams {
         self.ridge
     }
     /// Whether rollouts are corrected to end at the goal.
-    pub fn reach_goal(&self) -> bool {
+    pub(crate) fn reach_goal(&self) -> bool {
         self.reach_goal
     }
     /// Whether the fit zeroes the final velocity and acceleration.
-    pub fn rest_at_end(&self) -> bool {
+    pub(crate) fn rest_at_end(&self) -> bool {
         self.rest_at_end
-    }
-    /// Whether rollouts compensate their start velocity.
-    pub fn start_compensation(&self) -> bool {
-        self.start_compensation
     }
 }
 
@@ -481,10 +472,11 @@ mod tests {
     fn params_validate_with_named_errors() {
         let e = DmpParams::new(0).unwrap_err();
         assert!(e.to_string().contains("`n_basis`"));
+        let gains = |a, b, s| DmpParams::default().with_gains(a, b, s).err();
         for (name, r) in [
-            ("alpha_z", DmpParams::default().with_alpha_z(-1.0).err()),
-            ("beta_z", DmpParams::default().with_beta_z(f64::NAN).err()),
-            ("alpha_s", DmpParams::default().with_alpha_s(0.0).err()),
+            ("alpha_z", gains(-1.0, None, None)),
+            ("beta_z", gains(25.0, Some(f64::NAN), None)),
+            ("alpha_s", gains(25.0, None, Some(0.0))),
             ("overlap", DmpParams::default().with_overlap(1.0).err()),
             ("ridge", DmpParams::default().with_ridge(-1e-3).err()),
             ("substeps", DmpParams::default().with_substeps(0).err()),
@@ -502,7 +494,10 @@ mod tests {
             );
         }
         assert!(Formulation::parse("1999").is_err());
-        assert_eq!(Integrator::parse("rk4-mp").unwrap(), Integrator::Rk4Mp);
+        // The gains' defaults are the core's: critically damped, phase 0.01 at the end.
+        let p = DmpParams::default().with_gains(40.0, None, None).unwrap();
+        assert_eq!((p.beta_z(), p.alpha_s()), (10.0, -(0.01f64.ln())));
+        assert_eq!(p, DmpParams::default().with_gains(40.0, Some(10.0), None).unwrap());
     }
 
     #[test]
@@ -512,17 +507,38 @@ mod tests {
             // The model-file spelling (serde) is the option string.
             assert_eq!(serde_json::to_string(&r).unwrap(), format!("\"{r}\""));
         }
-        assert_eq!(
-            "ls".parse::<ForcingRegression>().unwrap(),
-            ForcingRegression::LeastSquares
-        );
-        for f in ["2002", "2013", "plain", "invariant"] {
+        for f in ["2002", "2013", "plain", "invariant", "hybrid"] {
             assert_eq!(f.parse::<Formulation>().unwrap().to_string(), f);
         }
-        for i in ["euler", "rk4", "rk4-mp"] {
-            assert_eq!(i.parse::<Integrator>().unwrap().to_string(), i);
+        for (i, s) in [
+            (Integrator::Euler, "euler"),
+            (Integrator::Rk4, "rk4"),
+            (Integrator::Rk4Mp, "rk4-mp"),
+        ] {
+            assert_eq!(serde_json::to_string(&i).unwrap(), format!("\"{s}\""));
         }
-        let e = "qr".parse::<ForcingRegression>().unwrap_err();
+        let e = "rollout".parse::<ForcingRegression>().unwrap_err();
         assert!(e.to_string().contains("`regression`"), "{e}");
+    }
+
+    #[test]
+    fn files_keep_their_fields_and_removed_options_fail_clearly() {
+        // Every field is written, the fixed ones too; a file of an earlier version (without the
+        // later fields) loads with the values it was fitted with.
+        let p = DmpParams::movement_primitives_compatible(7, false).unwrap();
+        assert_eq!(DmpParams::from_json(&p.to_json().unwrap()).unwrap(), p);
+        let mut v: serde_json::Value = serde_json::from_str(&DmpParams::default().to_json().unwrap()).unwrap();
+        let m = v.as_object_mut().unwrap();
+        for k in ["reach_goal", "rest_at_end", "start_compensation"] {
+            m.remove(k);
+        }
+        let old = DmpParams::from_json(&v.to_string()).unwrap();
+        assert!(old.reach_goal() && old.rest_at_end() && !old.start_compensation());
+        v["regression"] = "rollout".into();
+        let e = DmpParams::from_json(&v.to_string()).unwrap_err().to_string();
+        assert!(e.contains("unknown variant `rollout`"), "{e}");
+        v["regression"] = "ls".into();
+        v["integratr"] = "rk4".into();
+        assert!(DmpParams::from_json(&v.to_string()).is_err());
     }
 }

@@ -46,7 +46,7 @@ fn homogeneous(params: &DmpParams, t: f64, tau: f64) -> f64 {
 
 /// The weight `(e(t) - e(tau)) / (1 - e(tau))` of a start offset at time `t` of a rollout of
 /// duration `tau` (module docs): 1 at `t = 0` with zero slope, 0 at `t = tau`.
-pub fn offset_response(params: &DmpParams, t: f64, tau: f64) -> f64 {
+pub(crate) fn offset_response(params: &DmpParams, t: f64, tau: f64) -> f64 {
     let end = homogeneous(params, tau, tau);
     if (1.0 - end).abs() < 1e-12 {
         // no damping to speak of: the offset falls linearly to zero instead
@@ -64,11 +64,7 @@ mod tests {
     #[test]
     fn solves_the_homogeneous_system() {
         for (a, b) in [(25.0, 6.25), (25.0, 2.0), (25.0, 20.0), (10.0, 2.5)] {
-            let p = DmpParams::default()
-                .with_alpha_z(a)
-                .unwrap()
-                .with_beta_z(b)
-                .unwrap();
+            let p = DmpParams::default().with_gains(a, Some(b), None).unwrap();
             let tau = 0.8;
             let h = 1e-4;
             assert!((homogeneous(&p, 0.0, tau) - 1.0).abs() < 1e-15);

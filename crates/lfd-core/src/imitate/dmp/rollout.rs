@@ -32,7 +32,7 @@ use crate::{LfdError, Result};
 const CHUNK: usize = 8;
 
 /// Largest number of integration sub-steps of one rollout (guards against absurd allocations).
-pub const MAX_TOTAL_SUBSTEPS: usize = 100_000_000;
+pub(crate) const MAX_TOTAL_SUBSTEPS: usize = 100_000_000;
 
 /// Where a rollout goes and for how long. `None` fields take the demonstration's values.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -154,7 +154,7 @@ impl Dmp {
         let mut f = self.forcing_unchecked(&self.basis(), &s, cancel)?;
         let mut c = match compensate {
             true => {
-                let k = self.compensation_with_cancel(cancel)?;
+                let k = self.compensation(cancel)?;
                 self.compensation_profile(k, h / per as f64 / tau, grid)
             }
             false => Vec::new(),
@@ -302,14 +302,10 @@ impl Dmp {
     /// Rolls the DMP out to a new start, goal and duration (see [`RolloutSpec`]). `euler` and
     /// `rk4` take at least `substeps` sub-steps per output step, more when needed for
     /// `h max(alpha_z, sqrt(alpha_z beta_z)) / tau <= 0.5`; `rk4-mp` takes exactly `substeps`.
-    pub fn rollout(&self, spec: &RolloutSpec) -> Result<Trajectory> {
-        self.rollout_with_cancel(spec, &crate::error::never)
-    }
-
-    /// [`Dmp::rollout`] with a cancellation hook, polled every [`CANCEL_STEPS`] output steps.
-    /// The buffers a rollout needs (forcing grid and output) are checked up front: a `n_steps`
-    /// too large to allocate fails with [`LfdError::Memory`] before any work.
-    pub fn rollout_with_cancel(
+    /// `cancel` is polled every [`CANCEL_STEPS`] output steps. The buffers a rollout needs
+    /// (forcing grid and output) are checked up front: a `n_steps` too large to allocate fails
+    /// with [`LfdError::Memory`] before any work.
+    pub fn rollout(
         &self,
         spec: &RolloutSpec,
         cancel: crate::error::Cancel<'_>,
@@ -346,21 +342,9 @@ impl Dmp {
     /// parallel on `n_threads` threads (`None`: rayon's global pool). Every rollout shares the
     /// duration, steps and forcing profile; results are in input order and do not depend on the
     /// thread count. `spec.start` / `spec.goal` are ignored; `learnt_start_velocity` gives each
-    /// rollout the learnt start velocity carried to its own start and goal.
+    /// rollout the learnt start velocity carried to its own start and goal. `cancel` is polled
+    /// by every rollout every [`CANCEL_STEPS`] output steps.
     pub fn rollout_batch(
-        &self,
-        starts: &[f64],
-        goals: &[f64],
-        batch: usize,
-        spec: &RolloutSpec,
-        n_threads: Option<usize>,
-    ) -> Result<Vec<Trajectory>> {
-        self.rollout_batch_with_cancel(starts, goals, batch, spec, n_threads, &crate::error::never)
-    }
-
-    /// [`Dmp::rollout_batch`] with a cancellation hook (polled by every rollout every
-    /// [`CANCEL_STEPS`] output steps).
-    pub fn rollout_batch_with_cancel(
         &self,
         starts: &[f64],
         goals: &[f64],
@@ -431,12 +415,12 @@ mod tests {
     #[test]
     fn batch_equals_single_rollouts_for_any_thread_count() {
         let (p, dt) = path(201);
-        let m = Dmp::fit(&DmpParams::new(30).unwrap(), &p, 201, 2, dt, None, None).unwrap();
+        let m = Dmp::fit(&DmpParams::new(30).unwrap(), FitData { path: &p, n: 201, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
         let starts = [0.0, 0.0, 1.0, -1.0, 2.0, 0.5];
         let goals = [1.0, 1.0, 0.0, 0.0, -1.0, 3.0];
         let spec = RolloutSpec::default();
-        let one = m.rollout_batch(&starts, &goals, 3, &spec, Some(1)).unwrap();
-        let two = m.rollout_batch(&starts, &goals, 3, &spec, Some(2)).unwrap();
+        let one = m.rollout_batch(&starts, &goals, 3, &spec, Some(1), &crate::error::never).unwrap();
+        let two = m.rollout_batch(&starts, &goals, 3, &spec, Some(2), &crate::error::never).unwrap();
         assert_eq!(one, two);
         for b in 0..3 {
             let single = m
@@ -444,7 +428,7 @@ mod tests {
                     start: Some(starts[2 * b..2 * b + 2].to_vec()),
                     goal: Some(goals[2 * b..2 * b + 2].to_vec()),
                     ..Default::default()
-                })
+                }, &crate::error::never)
                 .unwrap();
             assert_eq!(single, one[b]);
         }
@@ -457,24 +441,24 @@ mod tests {
         let mut bad = p.clone();
         bad[7] = f64::NAN;
         assert!(matches!(
-            Dmp::fit(&params, &bad, 50, 2, dt, None, None),
+            Dmp::fit(&params, FitData { path: &bad, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never),
             Err(LfdError::NonFinite { .. })
         ));
-        assert!(Dmp::fit(&params, &p[..2], 1, 2, dt, None, None).is_err());
-        assert!(Dmp::fit(&params, &p, 50, 2, 0.0, None, None).is_err());
-        let m = Dmp::fit(&params, &p, 50, 2, dt, None, None).unwrap();
+        assert!(Dmp::fit(&params, FitData { path: &p[..2], n: 1, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).is_err());
+        assert!(Dmp::fit(&params, FitData { path: &p, n: 50, dim: 2, dt: 0.0, velocities: None, accelerations: None }, &crate::error::never).is_err());
+        let m = Dmp::fit(&params, FitData { path: &p, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
         let e = m
             .rollout(&RolloutSpec {
                 goal: Some(vec![1.0]),
                 ..Default::default()
-            })
+            }, &crate::error::never)
             .unwrap_err();
         assert!(e.to_string().contains("`goal`"));
         let e = m
             .rollout(&RolloutSpec {
                 duration: Some(-1.0),
                 ..Default::default()
-            })
+            }, &crate::error::never)
             .unwrap_err();
         assert!(e.to_string().contains("`duration`"));
         // rk4 refines a coarse output step by itself ...
@@ -486,27 +470,19 @@ mod tests {
             n_steps: Some(51), // h = tau / 50 without sub-steps, as the coarse grid's
             ..Default::default()
         };
-        let (a, b) = (m.rollout(&coarse).unwrap(), m.rollout(&fine).unwrap());
+        let (a, b) = (m.rollout(&coarse, &crate::error::never).unwrap(), m.rollout(&fine, &crate::error::never).unwrap());
         for d in 0..2 {
             assert!((a.y[2 * 2 + d] - b.y[50 * 2 + d]).abs() < 1e-12);
         }
         // ... rk4-mp does not: a far too coarse step diverges, a ConvergenceError, not inf/NaN.
-        let mp = Dmp::fit(
-            &params.clone().with_integrator(Integrator::Rk4Mp),
-            &p,
-            50,
-            2,
-            dt,
-            None,
-            None,
-        )
+        let mp = Dmp::fit(&params.clone().with_integrator(Integrator::Rk4Mp), FitData { path: &p, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never)
         .unwrap();
         let e = mp
             .rollout(&RolloutSpec {
                 n_steps: Some(200),
                 t_end: Some(1e5),
                 ..Default::default()
-            })
+            }, &crate::error::never)
             .unwrap_err();
         assert!(matches!(e, LfdError::Convergence { .. }));
     }
