@@ -27,24 +27,71 @@ fn bench(c: &mut Criterion) {
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(1));
     for nb in [10usize, 50, 100] {
-        let params = DmpParams::new(nb).expect("valid n_basis");
+        let params = DmpParams::default()
+            .with_n_basis(nb)
+            .expect("valid n_basis");
         g.bench_with_input(BenchmarkId::new("fit", nb), &nb, |b, _| {
-            b.iter(|| Dmp::fit(&params, FitData { path: black_box(&p), n, dim: 2, dt, velocities: None, accelerations: None }, &lfd_core::error::never))
+            b.iter(|| {
+                Dmp::fit(
+                    &params,
+                    FitData {
+                        path: black_box(&p),
+                        n,
+                        dim: 2,
+                        dt,
+                        velocities: None,
+                        accelerations: None,
+                    },
+                    &lfd_core::error::never,
+                )
+            })
         });
-        let m = Dmp::fit(&params, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &lfd_core::error::never).expect("fit");
+        let m = Dmp::fit(
+            &params,
+            FitData {
+                path: &p,
+                n,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None,
+            },
+            &lfd_core::error::never,
+        )
+        .expect("fit");
         let spec = RolloutSpec::default();
         g.bench_with_input(BenchmarkId::new("rollout", nb), &nb, |b, _| {
             b.iter(|| m.rollout(black_box(&spec), &lfd_core::error::never))
         });
     }
-    let m = Dmp::fit(&DmpParams::new(50).expect("valid"), FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &lfd_core::error::never)
+    let m = Dmp::fit(
+        &DmpParams::default().with_n_basis(50).expect("valid"),
+        FitData {
+            path: &p,
+            n,
+            dim: 2,
+            dt,
+            velocities: None,
+            accelerations: None,
+        },
+        &lfd_core::error::never,
+    )
     .expect("fit");
     let batch = 1000;
     let starts: Vec<f64> = (0..batch * 2).map(|i| (i as f64 * 0.37).sin()).collect();
     let goals: Vec<f64> = starts.iter().map(|s| s + 1.0).collect();
     let spec = RolloutSpec::default();
     g.bench_function("rollout_batch_1000/50", |b| {
-        b.iter(|| m.rollout_batch(black_box(&starts), &goals, batch, &spec, None, &lfd_core::error::never))
+        b.iter(|| {
+            m.rollout_batch(
+                black_box(&starts),
+                &goals,
+                batch,
+                &spec,
+                None,
+                &lfd_core::error::never,
+            )
+        })
     });
     g.finish();
 }

@@ -822,7 +822,20 @@ fn choose_generalisation(
     };
     let mut fitted: Vec<Dmp> = forms
         .iter()
-        .map(|d| Dmp::fit(d, FitData { path: rows.as_slice(), n: t, dim: p, dt: 1.0 / (t - 1) as f64, velocities: None, accelerations: None }, &crate::error::never))
+        .map(|d| {
+            Dmp::fit(
+                d,
+                FitData {
+                    path: rows.as_slice(),
+                    n: t,
+                    dim: p,
+                    dt: 1.0 / (t - 1) as f64,
+                    velocities: None,
+                    accelerations: None,
+                },
+                &crate::error::never,
+            )
+        })
         .collect::<Result<_>>()?;
     let (s0, g0) = (row_vec(nominal, 0), row_vec(nominal, t - 1));
     let condition = |dmp: &Dmp, rule: StartRule| -> Result<Option<(Conditioning, Vec<f64>)>> {

@@ -309,7 +309,18 @@ fn smooth_path(n: usize) -> Vec<f64> {
 #[test]
 fn forcing_far_outside_the_phase_range_is_finite_or_an_error() {
     let n = 200;
-    let dmp = Dmp::fit(&DmpParams::default(), FitData { path: &smooth_path(n), n, dim: 2, dt: 0.01, velocities: None, accelerations: None }, &never)
+    let dmp = Dmp::fit(
+        &DmpParams::default(),
+        FitData {
+            path: &smooth_path(n),
+            n,
+            dim: 2,
+            dt: 0.01,
+            velocities: None,
+            accelerations: None,
+        },
+        &never,
+    )
     .unwrap();
     let w = dmp.weights();
     // The nearest basis function in h_i (s - c_i)^2 takes all the weight: F(s) = s w_i.
@@ -345,10 +356,22 @@ fn forcing_far_outside_the_phase_range_is_finite_or_an_error() {
 fn huge_requests_fail_with_memory_errors_not_aborts() {
     let n = 1000;
     let path = smooth_path(n);
-    let p = DmpParams::new(100_000)
+    let p = DmpParams::default()
+        .with_n_basis(100_000)
         .unwrap()
         .with_regression(ForcingRegression::LeastSquares);
-    match Dmp::fit(&p, FitData { path: &path, n, dim: 2, dt: 0.001, velocities: None, accelerations: None }, &never) {
+    match Dmp::fit(
+        &p,
+        FitData {
+            path: &path,
+            n,
+            dim: 2,
+            dt: 0.001,
+            velocities: None,
+            accelerations: None,
+        },
+        &never,
+    ) {
         Err(LfdError::Memory { what, bytes }) => {
             assert!(what.contains("n_basis"), "{what}");
             assert!(bytes >= 80_000_000_000);
@@ -360,7 +383,19 @@ fn huge_requests_fail_with_memory_errors_not_aborts() {
         Err(LfdError::Memory { what, .. }) => assert!(what.contains("n_samples")),
         other => panic!("expected a memory error, got {:?}", other.map(|_| ())),
     }
-    let dmp = Dmp::fit(&DmpParams::default(), FitData { path: &path, n, dim: 2, dt: 0.001, velocities: None, accelerations: None }, &never).unwrap();
+    let dmp = Dmp::fit(
+        &DmpParams::default(),
+        FitData {
+            path: &path,
+            n,
+            dim: 2,
+            dt: 0.001,
+            velocities: None,
+            accelerations: None,
+        },
+        &never,
+    )
+    .unwrap();
     let spec = RolloutSpec {
         n_steps: Some(usize::MAX / 2),
         ..RolloutSpec::default()
@@ -426,7 +461,18 @@ fn long_calls_stop_at_the_cancel_hook() {
 
     // Rollout: polled every CANCEL_STEPS output steps.
     let m = 200;
-    let dmp = Dmp::fit(&DmpParams::default(), FitData { path: &smooth_path(m), n: m, dim: 2, dt: 0.01, velocities: None, accelerations: None }, &never)
+    let dmp = Dmp::fit(
+        &DmpParams::default(),
+        FitData {
+            path: &smooth_path(m),
+            n: m,
+            dim: 2,
+            dt: 0.01,
+            velocities: None,
+            accelerations: None,
+        },
+        &never,
+    )
     .unwrap();
     let spec = RolloutSpec {
         n_steps: Some(10 * lfd_core::dmp::CANCEL_STEPS),

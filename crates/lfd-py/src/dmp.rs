@@ -46,8 +46,9 @@ impl PyDmpParams {
         let inner = guard(|| {
             let d = DmpParams::default();
             let n_basis = n_basis.map_or(Ok(d.n_basis()), |n| count("n_basis", n))?;
-            let formulation = formulation.map_or(Ok(d.formulation()), Formulation::parse)?;
-            let regression = regression.map_or(Ok(d.regression()), ForcingRegression::parse)?;
+            let formulation = formulation.map_or(Ok(d.formulation()), str::parse::<Formulation>)?;
+            let regression =
+                regression.map_or(Ok(d.regression()), str::parse::<ForcingRegression>)?;
             base.with_n_basis(n_basis)?
                 .with_formulation(formulation)
                 .with_gains(alpha_z.unwrap_or(d.alpha_z()), beta_z, alpha_s)?
@@ -61,7 +62,9 @@ impl PyDmpParams {
     #[staticmethod]
     fn movement_primitives_compatible(n_basis: Int<i64>, smooth_scaling: bool) -> PyResult<Self> {
         let n = n_basis.get("n_basis")?;
-        let inner = guard(|| DmpParams::movement_primitives_compatible(count("n_basis", n)?, smooth_scaling))?;
+        let inner = guard(|| {
+            DmpParams::movement_primitives_compatible(count("n_basis", n)?, smooth_scaling)
+        })?;
         Ok(PyDmpParams { inner })
     }
 
@@ -83,8 +86,8 @@ impl PyDmpParams {
         self.inner.n_basis()
     }
     #[getter]
-    fn formulation(&self) -> &'static str {
-        self.inner.formulation().as_str()
+    fn formulation(&self) -> String {
+        self.inner.formulation().to_string()
     }
     #[getter]
     fn alpha_z(&self) -> f64 {
@@ -99,8 +102,8 @@ impl PyDmpParams {
         self.inner.alpha_s()
     }
     #[getter]
-    fn regression(&self) -> &'static str {
-        self.inner.regression().as_str()
+    fn regression(&self) -> String {
+        self.inner.regression().to_string()
     }
     #[getter]
     fn ridge(&self) -> f64 {
@@ -158,9 +161,7 @@ fn dmp_fit(
         accelerations: acc.as_ref().map(|v| v.0.as_slice()),
     };
     let work = params.fit_work(n, d);
-    let inner = run_sized(py, work, |cancel| {
-        Dmp::fit(params, data, cancel)
-    })?;
+    let inner = run_sized(py, work, |cancel| Dmp::fit(params, data, cancel))?;
     Ok(PyDmp { inner })
 }
 
@@ -245,9 +246,7 @@ impl PyDmp {
         spec.start = vec1(start);
         spec.goal = vec1(goal);
         let work = guard(|| Ok(self.inner.rollout_work(&spec)))?;
-        let tr: Trajectory = run_sized(py, work, |cancel| {
-            self.inner.rollout(&spec, cancel)
-        })?;
+        let tr: Trajectory = run_sized(py, work, |cancel| self.inner.rollout(&spec, cancel))?;
         let (n, d) = (tr.n_steps, tr.dim);
         Ok((
             arr2(py, n, d, tr.y)?,

@@ -103,9 +103,7 @@ impl PyQDmp {
             substeps: opt_int(substeps, "substeps")?,
         };
         let work = guard(|| Ok(self.inner.rollout_work(&spec)))?;
-        let tr: QTrajectory = run_sized(py, work, |cancel| {
-            self.inner.rollout(&spec, cancel)
-        })?;
+        let tr: QTrajectory = run_sized(py, work, |cancel| self.inner.rollout(&spec, cancel))?;
         trajectory_arrays(py, tr)
     }
 
@@ -113,7 +111,7 @@ impl PyQDmp {
     #[getter]
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let w = self.inner.weights();
-        let nb = self.inner.params().n_basis();
+        let nb = w.first().map_or(0, Vec::len);
         arr2(py, w.len(), nb, w.iter().flatten().cloned().collect())
     }
     #[getter]

@@ -133,7 +133,7 @@ fn check_formulation(params: &DmpParams) -> Result<()> {
             format!(
                 "the quaternion DMP supports \"plain\" (Ude et al. 2014) and \"2013\" (with the \
                  goal-shift term), got {:?}",
-                f.as_str()
+                f.to_string()
             ),
         )),
     }
@@ -198,7 +198,18 @@ impl QDmp {
         }
         let vel: Vec<f64> = omega.iter().flatten().copied().collect();
         let acc: Vec<f64> = domega.iter().flatten().copied().collect();
-        let forcing = Dmp::fit(params, FitData { path: &p, n, dim: 3, dt, velocities: Some(&vel), accelerations: Some(&acc) }, &crate::error::never)?;
+        let forcing = Dmp::fit(
+            params,
+            FitData {
+                path: &p,
+                n,
+                dim: 3,
+                dt,
+                velocities: Some(&vel),
+                accelerations: Some(&acc),
+            },
+            &crate::error::never,
+        )?;
         Ok(QDmp {
             forcing,
             start,
@@ -207,7 +218,7 @@ impl QDmp {
     }
 
     /// The hyper-parameters (shared with the position DMP).
-    pub fn params(&self) -> &DmpParams {
+    pub(crate) fn params(&self) -> &DmpParams {
         self.forcing.params()
     }
     /// Forcing weights, 3 rows of `n_basis`.
@@ -423,7 +434,9 @@ mod tests {
         let (q, dt) = test_orientations(301, q0);
         let params = DmpParams::new(30).unwrap();
         let m = QDmp::fit(&params, &q, dt).unwrap();
-        let tr = m.rollout(&QRolloutSpec::default(), &crate::error::never).unwrap();
+        let tr = m
+            .rollout(&QRolloutSpec::default(), &crate::error::never)
+            .unwrap();
         assert_eq!(tr.n_steps, 301);
         let err = (0..301)
             .map(|k| angle(&row(&tr.q, k), &row(&q, k)))
@@ -436,12 +449,15 @@ mod tests {
         for (reach, lo, hi) in [(true, 0.0, 1e-12), (false, 1e-3, 0.2)] {
             let m = QDmp::fit(&params.clone().with_reach_goal(reach), &q, dt).unwrap();
             let tr = m
-                .rollout(&QRolloutSpec {
-                    start: Some(s),
-                    goal: Some(g),
-                    duration: Some(2.0),
-                    ..Default::default()
-                }, &crate::error::never)
+                .rollout(
+                    &QRolloutSpec {
+                        start: Some(s),
+                        goal: Some(g),
+                        duration: Some(2.0),
+                        ..Default::default()
+                    },
+                    &crate::error::never,
+                )
                 .unwrap();
             assert_eq!(tr.n_steps, 301);
             assert!(angle(&row(&tr.q, 0), &s) < 1e-15);
@@ -480,7 +496,10 @@ mod tests {
                 goal: Some(g),
                 ..Default::default()
             };
-            let base = QDmp::fit(&params, &q, dt).unwrap().rollout(&spec, &crate::error::never).unwrap();
+            let base = QDmp::fit(&params, &q, dt)
+                .unwrap()
+                .rollout(&spec, &crate::error::never)
+                .unwrap();
             for left in [true, false] {
                 let m = QDmp::fit(&params, &rot(&q, left), dt).unwrap();
                 let (s2, g2) = if left {
@@ -489,11 +508,14 @@ mod tests {
                     (mul(&s, &r), mul(&g, &r))
                 };
                 let tr = m
-                    .rollout(&QRolloutSpec {
-                        start: Some(s2),
-                        goal: Some(g2),
-                        ..Default::default()
-                    }, &crate::error::never)
+                    .rollout(
+                        &QRolloutSpec {
+                            start: Some(s2),
+                            goal: Some(g2),
+                            ..Default::default()
+                        },
+                        &crate::error::never,
+                    )
                     .unwrap();
                 let want = rot(&base.q, left);
                 let err = (0..tr.n_steps)
@@ -539,10 +561,13 @@ mod tests {
         assert!(e.to_string().contains("`formulation`"));
         let m = QDmp::fit(&p, &q, dt).unwrap();
         let e = m
-            .rollout(&QRolloutSpec {
-                goal: Some([1.0, 1.0, 0.0, 0.0]),
-                ..Default::default()
-            }, &crate::error::never)
+            .rollout(
+                &QRolloutSpec {
+                    goal: Some([1.0, 1.0, 0.0, 0.0]),
+                    ..Default::default()
+                },
+                &crate::error::never,
+            )
             .unwrap_err();
         assert!(e.to_string().contains("`goal_orientation`"));
         let json = serde_json::to_string(&m).unwrap();

@@ -37,7 +37,10 @@ impl Dmp {
             None => self.duration(),
         };
         crate::error::check_finite("t", t)?;
-        let s: Vec<f64> = t.iter().map(|&t| phase(self.params.alpha_s, t, tau)).collect();
+        let s: Vec<f64> = t
+            .iter()
+            .map(|&t| phase(self.params.alpha_s, t, tau))
+            .collect();
         match t.iter().zip(&s).find(|(_, s)| !s.is_finite()) {
             Some((t, _)) => Err(LfdError::invalid(
                 "t",

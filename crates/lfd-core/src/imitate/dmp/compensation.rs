@@ -106,14 +106,14 @@ impl Step {
 }
 
 /// The number of Gaussian kicks.
-pub const KERNELS: usize = 6;
+pub(super) const KERNELS: usize = 6;
 
 /// The kicks are zero beyond this many widths from their centres.
-pub const CUTOFF: f64 = 8.0;
+const CUTOFF: f64 = 8.0;
 
 /// The kicks' width `sigma` (and spacing) in normalised time for a demonstration of `n` samples:
 /// `max(0.01, 2 / (n - 1))`.
-pub fn width(n: usize) -> f64 {
+pub(super) fn width(n: usize) -> f64 {
     (2.0 / (n.max(2) - 1) as f64).max(0.01)
 }
 
@@ -332,18 +332,52 @@ mod tests {
                     .with_formulation(form)
                     .with_integrator(integ);
                 let off = on.clone().with_start_compensation(false);
-                let m = Dmp::fit(&on, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
-                let m0 = Dmp::fit(&off, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+                let m = Dmp::fit(
+                    &on,
+                    FitData {
+                        path: &p,
+                        n,
+                        dim: 2,
+                        dt,
+                        velocities: None,
+                        accelerations: None,
+                    },
+                    &crate::error::never,
+                )
+                .unwrap();
+                let m0 = Dmp::fit(
+                    &off,
+                    FitData {
+                        path: &p,
+                        n,
+                        dim: 2,
+                        dt,
+                        velocities: None,
+                        accelerations: None,
+                    },
+                    &crate::error::never,
+                )
+                .unwrap();
                 assert_eq!(m.compensation(&crate::error::never).unwrap().len(), KERNELS);
                 assert!(m0.compensation(&crate::error::never).unwrap().is_empty());
                 for (st, go) in [
                     (&p[..2], &p[2 * n - 2..]),
                     (&[0.3, -0.2][..], &[2.0, 1.5][..]),
                 ] {
-                    let learnt = m.rollout(&spec(st, go, true), &crate::error::never).unwrap();
-                    assert_eq!(learnt, m0.rollout(&spec(st, go, true), &crate::error::never).unwrap());
-                    let rest = m.rollout(&spec(st, go, false), &crate::error::never).unwrap();
-                    let lag = m0.rollout(&spec(st, go, false), &crate::error::never).unwrap();
+                    let learnt = m
+                        .rollout(&spec(st, go, true), &crate::error::never)
+                        .unwrap();
+                    assert_eq!(
+                        learnt,
+                        m0.rollout(&spec(st, go, true), &crate::error::never)
+                            .unwrap()
+                    );
+                    let rest = m
+                        .rollout(&spec(st, go, false), &crate::error::never)
+                        .unwrap();
+                    let lag = m0
+                        .rollout(&spec(st, go, false), &crate::error::never)
+                        .unwrap();
                     let (e, e0) = (rms(&rest.y, &learnt.y), rms(&lag.y, &learnt.y));
                     let case = (form, integ, st[0]);
                     assert!(e < 0.02 * e0 && e0 > 1e-2, "{case:?}: {e} vs {e0}");
@@ -372,13 +406,30 @@ mod tests {
                 .with_formulation(form)
                 .with_integrator(integ)
                 .with_reach_goal(reach);
-            let m = Dmp::fit(&params, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+            let m = Dmp::fit(
+                &params,
+                FitData {
+                    path: &p,
+                    n,
+                    dim: 2,
+                    dt,
+                    velocities: None,
+                    accelerations: None,
+                },
+                &crate::error::never,
+            )
+            .unwrap();
             let with = |k: Vec<f64>| {
                 let mut q = m.clone();
                 q.compensation = GainsCache(std::sync::OnceLock::from(k));
-                q.rollout(&RolloutSpec::default(), &crate::error::never).unwrap().y
+                q.rollout(&RolloutSpec::default(), &crate::error::never)
+                    .unwrap()
+                    .y
             };
-            let rest = m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap().y;
+            let rest = m
+                .rollout(&RolloutSpec::default(), &crate::error::never)
+                .unwrap()
+                .y;
             let learnt = RolloutSpec {
                 learnt_start_velocity: true,
                 ..Default::default()
@@ -417,8 +468,31 @@ mod tests {
             let dt = 1.0 / (n - 1) as f64;
             let (p, _) = moving_path(n, 1.0);
             let on = DmpParams::new(30).unwrap();
-            let m = Dmp::fit(&on, FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
-            let m0 = Dmp::fit(&on.clone().with_start_compensation(false), FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never)
+            let m = Dmp::fit(
+                &on,
+                FitData {
+                    path: &p,
+                    n,
+                    dim: 2,
+                    dt,
+                    velocities: None,
+                    accelerations: None,
+                },
+                &crate::error::never,
+            )
+            .unwrap();
+            let m0 = Dmp::fit(
+                &on.clone().with_start_compensation(false),
+                FitData {
+                    path: &p,
+                    n,
+                    dim: 2,
+                    dt,
+                    velocities: None,
+                    accelerations: None,
+                },
+                &crate::error::never,
+            )
             .unwrap();
             let spec = RolloutSpec {
                 start: Some(vec![0.1, 0.2]),
@@ -428,7 +502,11 @@ mod tests {
                 learnt_start_velocity: true,
                 ..Default::default()
             };
-            assert_eq!(m.rollout(&spec, &crate::error::never).unwrap(), m0.rollout(&spec, &crate::error::never).unwrap(), "{n}");
+            assert_eq!(
+                m.rollout(&spec, &crate::error::never).unwrap(),
+                m0.rollout(&spec, &crate::error::never).unwrap(),
+                "{n}"
+            );
             assert!(m.compensation.0.get().is_none(), "{n}");
         }
     }
@@ -439,8 +517,22 @@ mod tests {
     fn durations_and_batches_agree() {
         let n = 301;
         let (p, dt) = moving_path(n, 1.5);
-        let m = Dmp::fit(&DmpParams::new(50).unwrap(), FitData { path: &p, n, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
-        let a = m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap();
+        let m = Dmp::fit(
+            &DmpParams::new(50).unwrap(),
+            FitData {
+                path: &p,
+                n,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
+        .unwrap();
+        let a = m
+            .rollout(&RolloutSpec::default(), &crate::error::never)
+            .unwrap();
         let slow = RolloutSpec {
             duration: Some(6.0),
             n_steps: Some(n),
@@ -451,15 +543,21 @@ mod tests {
         let starts = [0.0, 0.0, 0.5, -0.5, p[0], p[1]];
         let goals = [1.0, 2.0, 2.0, 0.0, p[2 * n - 2], p[2 * n - 1]];
         let batch = m
-            .rollout_batch(&starts, &goals, 3, &RolloutSpec::default(), Some(2), &crate::error::never)
+            .rollout_batch(
+                &starts,
+                &goals,
+                3,
+                &RolloutSpec::default(),
+                Some(2),
+                &crate::error::never,
+            )
             .unwrap();
         for (j, tr) in batch.iter().enumerate() {
             let single = m
-                .rollout(&spec(
-                    &starts[2 * j..2 * j + 2],
-                    &goals[2 * j..2 * j + 2],
-                    false,
-                ), &crate::error::never)
+                .rollout(
+                    &spec(&starts[2 * j..2 * j + 2], &goals[2 * j..2 * j + 2], false),
+                    &crate::error::never,
+                )
                 .unwrap();
             assert_eq!(&single, tr);
         }
@@ -470,14 +568,28 @@ mod tests {
     #[test]
     fn files_say_whether_it_is_on() {
         let (p, dt) = moving_path(50, 1.0);
-        let m = Dmp::fit(&DmpParams::new(12).unwrap(), FitData { path: &p, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+        let m = Dmp::fit(
+            &DmpParams::new(12).unwrap(),
+            FitData {
+                path: &p,
+                n: 50,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
+        .unwrap();
         let s = m.to_json().unwrap();
         assert!(s.contains("\"start_compensation\":true"));
         let back = Dmp::from_json(&s).unwrap();
         assert!(back.compensates_start());
         assert_eq!(
-            back.rollout(&RolloutSpec::default(), &crate::error::never).unwrap(),
-            m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap()
+            back.rollout(&RolloutSpec::default(), &crate::error::never)
+                .unwrap(),
+            m.rollout(&RolloutSpec::default(), &crate::error::never)
+                .unwrap()
         );
         let old = Dmp::from_json(&s.replace(",\"start_compensation\":true", "")).unwrap();
         assert!(!old.compensates_start());

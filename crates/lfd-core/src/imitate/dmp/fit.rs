@@ -405,8 +405,22 @@ mod tests {
             (ForcingRegression::LeastSquares, 1e-3),
         ] {
             let params = DmpParams::new(60).unwrap().with_regression(reg);
-            let m = Dmp::fit(&params, FitData { path: &p, n: 501, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
-            let tr = m.rollout(&RolloutSpec::default(), &crate::error::never).unwrap();
+            let m = Dmp::fit(
+                &params,
+                FitData {
+                    path: &p,
+                    n: 501,
+                    dim: 2,
+                    dt,
+                    velocities: None,
+                    accelerations: None,
+                },
+                &crate::error::never,
+            )
+            .unwrap();
+            let tr = m
+                .rollout(&RolloutSpec::default(), &crate::error::never)
+                .unwrap();
             let rmse = (tr
                 .y
                 .iter()
@@ -417,10 +431,13 @@ mod tests {
                 .sqrt();
             assert!(rmse < bound, "{reg:?}: rmse {rmse}");
             let settle = m
-                .rollout(&RolloutSpec {
-                    t_end: Some(4.0),
-                    ..Default::default()
-                }, &crate::error::never)
+                .rollout(
+                    &RolloutSpec {
+                        t_end: Some(4.0),
+                        ..Default::default()
+                    },
+                    &crate::error::never,
+                )
                 .unwrap();
             let last = settle.n_steps - 1;
             for d in 0..2 {

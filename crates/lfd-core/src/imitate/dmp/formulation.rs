@@ -228,7 +228,7 @@ impl Dmp {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dmp::{DmpParams, RolloutSpec};
+    use crate::dmp::{DmpParams, FitData, RolloutSpec};
 
     #[test]
     fn hybrid_weights_are_the_smoothstep_of_the_amplitude_over_the_range() {
@@ -290,17 +290,32 @@ mod tests {
         let params = DmpParams::new(40)
             .unwrap()
             .with_formulation(Formulation::Hybrid);
-        let m = Dmp::fit(&params, FitData { path: &p, n, dim: 2, dt: 1.0 / (n - 1) as f64, velocities: None, accelerations: None }, &crate::error::never).unwrap();
-        assert_eq!(m.scale_weights(), &[1.0, 0.0]);
+        let m = Dmp::fit(
+            &params,
+            FitData {
+                path: &p,
+                n,
+                dim: 2,
+                dt: 1.0 / (n - 1) as f64,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
+        .unwrap();
+        assert_eq!(&m.scale_weights, &[1.0, 0.0]);
         let spec = |st: &[f64], go: &[f64]| RolloutSpec {
             start: Some(st.to_vec()),
             goal: Some(go.to_vec()),
             learnt_start_velocity: true,
             ..Default::default()
         };
-        let y = m.rollout(&spec(&p[..2], &p[2 * n - 2..]), &crate::error::never).unwrap().y;
+        let y = m
+            .rollout(&spec(&p[..2], &p[2 * n - 2..]), &crate::error::never)
+            .unwrap()
+            .y;
         let (st, go) = ([0.1, -0.3], [1.4, 0.2]);
-        let a = hybrid(&[1.0, p[2 * n - 1] - p[1]], &[1.3, 0.5], m.scale_weights());
+        let a = hybrid(&[1.0, p[2 * n - 1] - p[1]], &[1.3, 0.5], &m.scale_weights);
         assert_eq!(a[1], 0.0); // the monotone coordinate's row is the 2002 scaling alone
         assert!((a[0] - 1.3).abs() < 1e-12);
         let y2 = m.rollout(&spec(&st, &go), &crate::error::never).unwrap().y;
@@ -314,7 +329,19 @@ mod tests {
         // The file form keeps the weights; other forms write none.
         let back = Dmp::from_json(&m.to_json().unwrap()).unwrap();
         assert_eq!(back, m);
-        let plain = Dmp::fit(&DmpParams::new(40).unwrap(), FitData { path: &p, n, dim: 2, dt: 0.005, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+        let plain = Dmp::fit(
+            &DmpParams::new(40).unwrap(),
+            FitData {
+                path: &p,
+                n,
+                dim: 2,
+                dt: 0.005,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
+        .unwrap();
         assert!(!plain.to_json().unwrap().contains("scale_weights"));
         let bad = m
             .to_json()

@@ -42,8 +42,8 @@ mod rollout;
 
 pub use fit::FitData;
 use formulation::{hybrid_weights, DEGENERATE_AMPLITUDE};
-pub use params::{DmpParams, ForcingRegression, Formulation};
 pub(crate) use params::Integrator;
+pub use params::{DmpParams, ForcingRegression, Formulation};
 pub use rollout::RolloutSpec;
 pub(crate) use rollout::MAX_TOTAL_SUBSTEPS;
 
@@ -135,10 +135,6 @@ impl Dmp {
     pub fn degenerate(&self) -> &[bool] {
         &self.degenerate
     }
-    /// Hybrid form: each coordinate's weight of the 2002 scaling (empty for the other forms).
-    pub fn scale_weights(&self) -> &[f64] {
-        &self.scale_weights
-    }
     /// Sample spacing of the demonstration.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -165,7 +161,7 @@ impl Dmp {
     }
 
     /// Checks the consistency of a deserialised model.
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         self.params
             .validate()
             .map_err(|e| LfdError::Format(format!("params: {e}")))?;
@@ -236,7 +232,19 @@ mod tests {
     #[test]
     fn json_round_trip_is_exact_and_checked() {
         let (p, dt) = path(80);
-        let m = Dmp::fit(&DmpParams::new(12).unwrap(), FitData { path: &p, n: 80, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+        let m = Dmp::fit(
+            &DmpParams::new(12).unwrap(),
+            FitData {
+                path: &p,
+                n: 80,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
+        .unwrap();
         let s = m.to_json().unwrap();
         assert_eq!(Dmp::from_json(&s).unwrap(), m);
         let broken = s.replace("\"n_basis\":12", "\"n_basis\":13");

@@ -56,8 +56,8 @@ pub enum Formulation {
 }
 
 impl Formulation {
-    /// Parses `"2002"`, `"2013"`, `"plain"`, `"invariant"` or `"hybrid"`.
-    pub fn parse(s: &str) -> Result<Self> {
+    /// Parses `"2002"`, `"2013"`, `"plain"`, `"invariant"` or `"hybrid"` (through `FromStr`).
+    fn parse(s: &str) -> Result<Self> {
         match s {
             "2002" => Ok(Formulation::Ijspeert2002),
             "2013" => Ok(Formulation::Pastor2013),
@@ -73,8 +73,8 @@ impl Formulation {
         }
     }
 
-    /// The name accepted by [`Formulation::parse`].
-    pub fn as_str(&self) -> &'static str {
+    /// The name accepted by [`Formulation::parse`] (through `Display`).
+    fn as_str(&self) -> &'static str {
         match self {
             Formulation::Ijspeert2002 => "2002",
             Formulation::Pastor2013 => "2013",
@@ -116,7 +116,6 @@ impl Integrator {
             Integrator::Rk4Mp => (2, 2, 2),
         }
     }
-
 }
 
 /// How the forcing weights are learnt (named apart from `gmr::Regression`, an unrelated type:
@@ -134,8 +133,8 @@ pub enum ForcingRegression {
 }
 
 impl ForcingRegression {
-    /// Parses `"lwr"` or `"ls"`.
-    pub fn parse(s: &str) -> Result<Self> {
+    /// Parses `"lwr"` or `"ls"` (through `FromStr`).
+    fn parse(s: &str) -> Result<Self> {
         match s {
             "lwr" => Ok(ForcingRegression::Lwr),
             "ls" => Ok(ForcingRegression::LeastSquares),
@@ -146,8 +145,8 @@ impl ForcingRegression {
         }
     }
 
-    /// The name accepted by [`ForcingRegression::parse`].
-    pub fn as_str(&self) -> &'static str {
+    /// The name accepted by [`ForcingRegression::parse`] (through `Display`).
+    fn as_str(&self) -> &'static str {
         match self {
             ForcingRegression::Lwr => "lwr",
             ForcingRegression::LeastSquares => "ls",
@@ -241,7 +240,7 @@ impl Default for DmpParams {
 
 impl DmpParams {
     /// The defaults with `n_basis` basis functions.
-    pub fn new(n_basis: usize) -> Result<Self> {
+    pub(crate) fn new(n_basis: usize) -> Result<Self> {
         DmpParams::default().with_n_basis(n_basis)
     }
 
@@ -378,16 +377,6 @@ impl DmpParams {
     }
 
     #[cfg(test)]
-    /// Whether [`Dmp::fit`] sets the final velocity and acceleration of the finite differences to
-    /// zero (as movement_primitives and pydmps do) instead of keeping the one-sided differences:
-    /// a demonstration that arrives moving (a GMR nominal path, LASA demos) is then fitted as if
-    /// it stopped in its last sample, and the rollout lags it at the end.
-    pub(crate) fn with_rest_at_end(mut self, on: bool) -> Self {
-        self.rest_at_end = on;
-        self
-    }
-
-    #[cfg(test)]
     /// Whether [`Dmp::fit`] learns the start compensation ([`super::compensation`]): a rollout
     /// started at another velocity than the one its weights were fitted for (from rest, for
     /// `"ls"`) catches up over the first few percent of the movement instead of lagging the demonstration.
@@ -405,7 +394,8 @@ impl DmpParams {
     /// take the values those files were fitted with), checking every field.
     pub fn from_json(s: &str) -> Result<DmpParams> {
         let p: DmpParams = serde_json::from_str(s).map_err(|e| LfdError::Format(e.to_string()))?;
-        p.validate().map_err(|e| LfdError::Format(format!("params: {e}")))?;
+        p.validate()
+            .map_err(|e| LfdError::Format(format!("params: {e}")))?;
         Ok(p)
     }
 
@@ -497,7 +487,12 @@ mod tests {
         // The gains' defaults are the core's: critically damped, phase 0.01 at the end.
         let p = DmpParams::default().with_gains(40.0, None, None).unwrap();
         assert_eq!((p.beta_z(), p.alpha_s()), (10.0, -(0.01f64.ln())));
-        assert_eq!(p, DmpParams::default().with_gains(40.0, Some(10.0), None).unwrap());
+        assert_eq!(
+            p,
+            DmpParams::default()
+                .with_gains(40.0, Some(10.0), None)
+                .unwrap()
+        );
     }
 
     #[test]
@@ -527,15 +522,18 @@ mod tests {
         // later fields) loads with the values it was fitted with.
         let p = DmpParams::movement_primitives_compatible(7, false).unwrap();
         assert_eq!(DmpParams::from_json(&p.to_json().unwrap()).unwrap(), p);
-        let mut v: serde_json::Value = serde_json::from_str(&DmpParams::default().to_json().unwrap()).unwrap();
+        let mut v: serde_json::Value =
+            serde_json::from_str(&DmpParams::default().to_json().unwrap()).unwrap();
         let m = v.as_object_mut().unwrap();
         for k in ["reach_goal", "rest_at_end", "start_compensation"] {
             m.remove(k);
         }
         let old = DmpParams::from_json(&v.to_string()).unwrap();
-        assert!(old.reach_goal() && old.rest_at_end() && !old.start_compensation());
+        assert!(old.reach_goal() && old.rest_at_end() && !old.start_compensation);
         v["regression"] = "rollout".into();
-        let e = DmpParams::from_json(&v.to_string()).unwrap_err().to_string();
+        let e = DmpParams::from_json(&v.to_string())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown variant `rollout`"), "{e}");
         v["regression"] = "ls".into();
         v["integratr"] = "rk4".into();

@@ -415,20 +415,39 @@ mod tests {
     #[test]
     fn batch_equals_single_rollouts_for_any_thread_count() {
         let (p, dt) = path(201);
-        let m = Dmp::fit(&DmpParams::new(30).unwrap(), FitData { path: &p, n: 201, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+        let m = Dmp::fit(
+            &DmpParams::new(30).unwrap(),
+            FitData {
+                path: &p,
+                n: 201,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
+        .unwrap();
         let starts = [0.0, 0.0, 1.0, -1.0, 2.0, 0.5];
         let goals = [1.0, 1.0, 0.0, 0.0, -1.0, 3.0];
         let spec = RolloutSpec::default();
-        let one = m.rollout_batch(&starts, &goals, 3, &spec, Some(1), &crate::error::never).unwrap();
-        let two = m.rollout_batch(&starts, &goals, 3, &spec, Some(2), &crate::error::never).unwrap();
+        let one = m
+            .rollout_batch(&starts, &goals, 3, &spec, Some(1), &crate::error::never)
+            .unwrap();
+        let two = m
+            .rollout_batch(&starts, &goals, 3, &spec, Some(2), &crate::error::never)
+            .unwrap();
         assert_eq!(one, two);
         for b in 0..3 {
             let single = m
-                .rollout(&RolloutSpec {
-                    start: Some(starts[2 * b..2 * b + 2].to_vec()),
-                    goal: Some(goals[2 * b..2 * b + 2].to_vec()),
-                    ..Default::default()
-                }, &crate::error::never)
+                .rollout(
+                    &RolloutSpec {
+                        start: Some(starts[2 * b..2 * b + 2].to_vec()),
+                        goal: Some(goals[2 * b..2 * b + 2].to_vec()),
+                        ..Default::default()
+                    },
+                    &crate::error::never,
+                )
                 .unwrap();
             assert_eq!(single, one[b]);
         }
@@ -441,24 +460,77 @@ mod tests {
         let mut bad = p.clone();
         bad[7] = f64::NAN;
         assert!(matches!(
-            Dmp::fit(&params, FitData { path: &bad, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never),
+            Dmp::fit(
+                &params,
+                FitData {
+                    path: &bad,
+                    n: 50,
+                    dim: 2,
+                    dt,
+                    velocities: None,
+                    accelerations: None
+                },
+                &crate::error::never
+            ),
             Err(LfdError::NonFinite { .. })
         ));
-        assert!(Dmp::fit(&params, FitData { path: &p[..2], n: 1, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).is_err());
-        assert!(Dmp::fit(&params, FitData { path: &p, n: 50, dim: 2, dt: 0.0, velocities: None, accelerations: None }, &crate::error::never).is_err());
-        let m = Dmp::fit(&params, FitData { path: &p, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never).unwrap();
+        assert!(Dmp::fit(
+            &params,
+            FitData {
+                path: &p[..2],
+                n: 1,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None
+            },
+            &crate::error::never
+        )
+        .is_err());
+        assert!(Dmp::fit(
+            &params,
+            FitData {
+                path: &p,
+                n: 50,
+                dim: 2,
+                dt: 0.0,
+                velocities: None,
+                accelerations: None
+            },
+            &crate::error::never
+        )
+        .is_err());
+        let m = Dmp::fit(
+            &params,
+            FitData {
+                path: &p,
+                n: 50,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
+        .unwrap();
         let e = m
-            .rollout(&RolloutSpec {
-                goal: Some(vec![1.0]),
-                ..Default::default()
-            }, &crate::error::never)
+            .rollout(
+                &RolloutSpec {
+                    goal: Some(vec![1.0]),
+                    ..Default::default()
+                },
+                &crate::error::never,
+            )
             .unwrap_err();
         assert!(e.to_string().contains("`goal`"));
         let e = m
-            .rollout(&RolloutSpec {
-                duration: Some(-1.0),
-                ..Default::default()
-            }, &crate::error::never)
+            .rollout(
+                &RolloutSpec {
+                    duration: Some(-1.0),
+                    ..Default::default()
+                },
+                &crate::error::never,
+            )
             .unwrap_err();
         assert!(e.to_string().contains("`duration`"));
         // rk4 refines a coarse output step by itself ...
@@ -470,19 +542,36 @@ mod tests {
             n_steps: Some(51), // h = tau / 50 without sub-steps, as the coarse grid's
             ..Default::default()
         };
-        let (a, b) = (m.rollout(&coarse, &crate::error::never).unwrap(), m.rollout(&fine, &crate::error::never).unwrap());
+        let (a, b) = (
+            m.rollout(&coarse, &crate::error::never).unwrap(),
+            m.rollout(&fine, &crate::error::never).unwrap(),
+        );
         for d in 0..2 {
             assert!((a.y[2 * 2 + d] - b.y[50 * 2 + d]).abs() < 1e-12);
         }
         // ... rk4-mp does not: a far too coarse step diverges, a ConvergenceError, not inf/NaN.
-        let mp = Dmp::fit(&params.clone().with_integrator(Integrator::Rk4Mp), FitData { path: &p, n: 50, dim: 2, dt, velocities: None, accelerations: None }, &crate::error::never)
+        let mp = Dmp::fit(
+            &params.clone().with_integrator(Integrator::Rk4Mp),
+            FitData {
+                path: &p,
+                n: 50,
+                dim: 2,
+                dt,
+                velocities: None,
+                accelerations: None,
+            },
+            &crate::error::never,
+        )
         .unwrap();
         let e = mp
-            .rollout(&RolloutSpec {
-                n_steps: Some(200),
-                t_end: Some(1e5),
-                ..Default::default()
-            }, &crate::error::never)
+            .rollout(
+                &RolloutSpec {
+                    n_steps: Some(200),
+                    t_end: Some(1e5),
+                    ..Default::default()
+                },
+                &crate::error::never,
+            )
             .unwrap_err();
         assert!(matches!(e, LfdError::Convergence { .. }));
     }
