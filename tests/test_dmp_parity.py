@@ -16,7 +16,6 @@ functions) to 3e-8 (100, where the normal equations have condition numbers near 
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest

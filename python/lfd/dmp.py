@@ -75,6 +75,7 @@ Computation 25(2), 2013.
 from __future__ import annotations
 
 import json
+
 import numpy as np
 
 from . import _check, _core

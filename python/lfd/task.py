@@ -396,7 +396,7 @@ class TaskModel:
         its range as the paper's ``"2002"`` form does and rotates and scales the others with the
         start-to-goal vector as ``"invariant"`` does (chosen from ``benches/accuracy.py``, see
         docs/accuracy.md). Rollouts start with the nominal's start velocity carried to the new
-        start and goal (``start_velocity="learnt"``) and reach the goal (``reach_goal=True``).
+        start and goal (``start_velocity="learnt"``) and reach the goal (the DMP's goal correction).
     mpc : lfd.MPC, optional
         MPC settings (default ``lfd.MPC()``).
     classes : sequence of str, optional

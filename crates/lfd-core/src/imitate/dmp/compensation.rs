@@ -29,9 +29,9 @@
 //! goal correction (`y + sigma (g - y(tau))`) on the demonstration's samples in unit time, (the
 //! step's matrices of `Step`). `k` depends on the hyper-parameters and the number of samples only, not on
 //! the data, nor on the forcing's basis: the kicks act where the lag is made, whatever the number
-//! of basis functions. `v_ref` is the reference start velocity of the regression carried to the
+//! of basis functions. `v_ref` is the start velocity the weights were fitted for carried to the
 //! rollout's start and goal (the learnt start velocity of
-//! [`RolloutSpec::learnt_start_velocity`](super::RolloutSpec), or zero for `"rollout"`), so a
+//! [`RolloutSpec::learnt_start_velocity`](super::RolloutSpec)), so a
 //! rollout of the demonstrated duration started at `v_ref` is unchanged (bit for bit) and one
 //! started at any other velocity, from rest by default, follows it after the first 13% of the
 //! movement, closely before (a rollout of another duration `tau` follows the demonstration's

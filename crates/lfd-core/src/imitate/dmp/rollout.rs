@@ -205,7 +205,7 @@ impl Dmp {
 }
 
 impl super::DmpParams {
-    /// [`Dmp::min_substeps`] (the rollout-matched fit integrates on the rollout's grid).
+    /// [`Dmp::min_substeps`] (the start compensation's gains integrate on the rollout's grid).
     pub(super) fn min_substeps(&self, ratio: f64) -> usize {
         let p = self;
         if p.integrator == Integrator::Rk4Mp {
