@@ -43,7 +43,7 @@ impl Dmp {
             .collect();
         match t.iter().zip(&s).find(|(_, s)| !s.is_finite()) {
             Some((t, _)) => Err(LfdError::invalid(
-                "t",
+                "t` / `duration",
                 format!(
                     "the phase exp(-alpha_s t / duration) overflows at t = {t:?}, duration = \
                      {tau:?} (give t >= 0 or a longer duration)"
