@@ -10,7 +10,6 @@ import numpy as np
 
 from . import _check, _core
 from .demo import Demo, Obstacle
-from .dmp import _PARAM_NAMES as _DMP_PARAM_NAMES
 from .dmp import DMP
 from .errors import LfdWarning, NotFittedError
 from .gmm import GaussianMixture
@@ -308,7 +307,7 @@ class TaskModel:
         its range as the paper's ``"2002"`` form does and rotates and scales the others with the
         start-to-goal vector as ``"invariant"`` does (chosen from ``benches/accuracy.py``, see
         docs/accuracy.md). Rollouts start with the nominal's start velocity carried to the new
-        start and goal (``start_velocity="learnt"``) and reach the goal (``reach_goal=True``).
+        start and goal (``start_velocity="learnt"``) and reach the goal (the DMP's goal correction).
     mpc : lfd.MPC, optional
         MPC settings (default ``lfd.MPC()``).
     classes : sequence of str, optional
@@ -619,9 +618,9 @@ class TaskModel:
         model = self._fitted().dmp()
         fitted = model.params  # the settings it was fitted with, resolved (beta_z, alpha_s)
         given = self._dmp()
-        dmp = DMP(**{k: getattr(fitted, k) for k in _DMP_PARAM_NAMES}, n_threads=given and given.n_threads)
+        dmp = DMP._from_core(fitted, given and given.n_threads)
         dmp._n_threads()
-        dmp._model, dmp._model_params = model, dmp._settings()
+        dmp._model = model
         return dmp
 
     # ---- using the model ------------------------------------------------------------------
@@ -997,7 +996,7 @@ class TaskModel:
         dmp = p.dmp
         obj = cls(
             n_components=p.n_components, exclude_radius=p.exclude_radius, n_samples=p.n_samples,
-            dmp=None if dmp is None else DMP(**{k: getattr(dmp, k) for k in _DMP_PARAM_NAMES}),
+            dmp=None if dmp is None else DMP._from_core(dmp, dmp.n_threads),
             mpc=MPC(**p.mpc_args()), classes=p.classes, n_starts=p.n_starts, max_iter=p.max_iter,
             seed=p.seed, n_threads=p.n_threads, soft_exclusion=p.soft_exclusion,
             refine_rounds=p.refine_rounds,
