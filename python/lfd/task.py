@@ -996,7 +996,7 @@ class TaskModel:
         dmp = p.dmp
         obj = cls(
             n_components=p.n_components, exclude_radius=p.exclude_radius, n_samples=p.n_samples,
-            dmp=None if dmp is None else DMP._from_core(dmp, dmp.n_threads),
+            dmp=None if dmp is None else DMP._from_core(dmp),
             mpc=MPC(**p.mpc_args()), classes=p.classes, n_starts=p.n_starts, max_iter=p.max_iter,
             seed=p.seed, n_threads=p.n_threads, soft_exclusion=p.soft_exclusion,
             refine_rounds=p.refine_rounds,
