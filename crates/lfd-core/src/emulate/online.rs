@@ -185,6 +185,11 @@ impl OnlinePlanner {
         Ok(self)
     }
 
+    /// The phase-stopping gain `alpha_err`.
+    pub fn phase_gain(&self) -> f64 {
+        self.phase_gain
+    }
+
     /// Spatial dimension `p`.
     pub fn dim(&self) -> usize {
         self.planner.p

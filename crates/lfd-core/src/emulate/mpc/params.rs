@@ -303,11 +303,16 @@ impl MpcParams {
         self.horizon
     }
     /// Dynamics.
-    pub(crate) fn dynamics(&self) -> &Dynamics {
+    pub fn dynamics(&self) -> &Dynamics {
         &self.dynamics
     }
     /// Offset bounds.
-    pub(crate) fn d_bounds(&self) -> Option<&(Vec<f64>, Vec<f64>)> {
+    /// Command bound.
+    pub fn u_max(&self) -> Option<f64> {
+        self.u_max
+    }
+    /// Offset bounds.
+    pub fn d_bounds(&self) -> Option<&(Vec<f64>, Vec<f64>)> {
         self.d_bounds.as_ref()
     }
     /// Iteration cap per step.

@@ -135,7 +135,7 @@ impl GmmParams {
 
     /// The same settings for `n_components >= 1` components. Fails naming `n_components` when
     /// given initial weights, means or covariances (sized for the current `K`) would not fit.
-    pub(crate) fn with_n_components(mut self, n_components: usize) -> Result<Self> {
+    pub fn with_n_components(mut self, n_components: usize) -> Result<Self> {
         crate::error::check_at_least("n_components", n_components, 1)?;
         let given = self.weights_init.is_some()
             || self.means_init.is_some()
@@ -285,6 +285,26 @@ impl GmmParams {
     /// Covariance type.
     pub fn covariance_type(&self) -> CovarianceType {
         self.covariance_type
+    }
+    /// Convergence tolerance on the mean log-likelihood.
+    pub fn tol(&self) -> f64 {
+        self.tol
+    }
+    /// Diagonal regularisation.
+    pub fn reg_covar(&self) -> f64 {
+        self.reg_covar
+    }
+    /// Maximum EM iterations.
+    pub fn max_iter(&self) -> usize {
+        self.max_iter
+    }
+    /// Number of initialisations.
+    pub fn n_init(&self) -> usize {
+        self.n_init
+    }
+    /// Initialisation method.
+    pub fn init(&self) -> InitMethod {
+        self.init
     }
     /// Seed.
     pub fn seed(&self) -> u64 {
