@@ -203,17 +203,6 @@ def _info(args):
     return sys.stderr if args.output == "-" else sys.stdout
 
 
-def _plt(what: str):
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise ImportError(f"{what} needs matplotlib: pip install 'lfd[plot]'") from None
-    return plt
-
-
 def _save(plt, fig, path: str, stream=None) -> None:
     fig.savefig(_writable(path), dpi=100, bbox_inches="tight")
     plt.close(fig)
@@ -363,7 +352,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"(the movement_primitives coupling baseline: python -m lfd.paper.experiments {args.scenario})")
     if figure is not None:
         try:
-            plt = _plt("the figure")
+            plt = plot._plt("the figure needs")
             _save(plt, experiments.summary_figure(exp), figure)
         except ImportError as e:
             _warn(f"{e}; no figure written")
@@ -477,27 +466,20 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             clone(model).set_params(**c)
     except (TypeError, ValueError) as e:
         raise ValueError(f"{args.grid}: {_one_line(e)}") from None
-    out_dir = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(out_dir):
-        raise FileNotFoundError(f"{args.output}: the folder {out_dir} does not exist")
+    _writable(args.output)
     n_folds = len(demos) if args.cv == "loo" else args.cv
     print(f"tuning on {len(demos)} demos from {_source(args.demos, task)}: {len(candidates)} candidates x "
           f"{n_folds} folds ({args.backend})")  # fmt: skip
-    progress = _Progress(len(candidates) * n_folds, enabled=not args.quiet, label="tune", unit="fit",
-                         value="fits/s")  # fmt: skip
+    bar = _Progress(len(candidates) * n_folds, enabled=not args.quiet, label="tune", unit="fit",
+                    value="fits/s")  # fmt: skip
     t0 = time.perf_counter()
-    try:
+    with _running(bar, "the search was stopped after {p.iteration} fits; no model written") as progress:
         search = model_selection.grid_search(
             model, grid, demos, cv=args.cv, scoring=args.scoring, backend=args.backend, n_jobs=args.jobs,
             seed=args.seed, callback=lambda done, total: progress(done, done / (time.perf_counter() - t0)),
         )
-    except KeyboardInterrupt:
-        progress.close()
-        stopped = f"the search was stopped after {progress.iteration} fits; no model written"
-        raise _Interrupted(stopped) from None
-    if progress.iteration < progress.total:  # a Ray search (or a failed fit) reports at the end
-        progress(progress.total, progress.total / (time.perf_counter() - t0))
-    progress.close()
+        if progress.iteration < progress.total:  # a Ray search (or a failed fit) reports at the end
+            progress(progress.total, progress.total / (time.perf_counter() - t0))
     seconds = time.perf_counter() - t0
     print(model_selection.format_results(search, unit=UNIT))
     r, i = search.cv_results_, search.best_index_
@@ -529,7 +511,7 @@ def _orientation_columns(model, p, duration: Optional[float] = None, phase=None)
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     model = TaskModel.load(args.model)
     p = _plan_inputs(args, model)
-    plt = None if args.plot is None else _plt("--plot")
+    plt = None if args.plot is None else plot._plt("--plot needs")
     result = model.reproduce(start=p.start, goal=p.goal, obstacles=p.obstacles, duration=args.duration,
                              max_speed=args.max_speed, max_accel=args.max_accel, via=p.via)  # fmt: skip
     names = list("xyz"[: p.dim])
@@ -583,7 +565,7 @@ def _example_obstacles(model) -> list:
 def _cmd_plot(args: argparse.Namespace) -> int:
     model = TaskModel.load(args.model)
     dim = int(np.asarray(model.nominal_).shape[1])
-    plt = _plt("lfd plot")
+    plt = plot._plt("lfd plot needs")
     out = _writable(args.output or (os.path.splitext(args.model)[0] + ".png"))
     demos = io.load_demos(args.demos) if args.demos else []
     obstacles = _obstacles(args.obstacle, dim) if args.obstacle else _example_obstacles(model)
@@ -600,11 +582,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     names = ", ".join(o.cls for o in obstacles) or "none"
     for row, view in zip(rows, [(0, 1)] if dim == 2 else [(0, 1), (0, 2)]):
         v, suffix = list(view), _view_name(view, dim)
-        if demos:
-            plot.demos_and_nominal(demos, [], nominal, ax=row[0], axes=view)
-        else:
-            row[0].plot(*(nominal[:, v] * 100).T, "-", color="black", lw=3, label="GMR nominal")
-            row[0].set(aspect="equal", xlabel=f"{'xyz'[v[0]]} [cm]", ylabel=f"{'xyz'[v[1]]} [cm]")
+        plot.demos_and_nominal(demos, [], nominal, ax=row[0], axes=view)
         # the GMR spread across the path in this view: +-2 sigma along the in-view normal
         pn = nominal[:, v]
         normal = path_normals(pn)[:, :, 0]
@@ -636,7 +614,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         vel[j] = p.point(text, f"--velocity {text!r}")
     gif = args.output.lower().endswith(".gif")
     if gif:
-        _plt("lfd simulate -o GIF")
+        plot._plt("lfd simulate -o GIF needs")
     duration = 1.0 if args.duration is None else args.duration
     op = model.online(p.start, p.goal, duration=duration, dt=args.dt, max_obstacles=max(n, 1),
                       max_speed=args.max_speed, max_accel=args.max_accel, via=p.via)  # fmt: skip

@@ -157,26 +157,47 @@ class Task:
 def _demo_from_json(i: int, d) -> Demo:
     if not isinstance(d, dict) or "points" not in d:
         raise ValueError(f"demo {i}: expected an object with a 'points' list")
-    raw = d.get("obstacles", [])
-    if not isinstance(raw, list):
-        raise ValueError(f"demo {i}: 'obstacles' must be a list of objects, got {type(raw).__name__}")
+    for key, what in (("obstacles", "objects"), ("points", "points"), ("orientations", "rows")):
+        v = d.get(key, [])
+        if not isinstance(v, list) and not (v is None and key == "orientations"):
+            raise ValueError(f"demo {i}: {key!r} must be a list of {what}, got {type(v).__name__}")
     obstacles = []
-    for j, o in enumerate(raw):
+    for j, o in enumerate(d.get("obstacles", [])):
         if not isinstance(o, dict) or "position" not in o or "class" not in o:
             raise ValueError(f"demo {i}, obstacle {j}: expected an object with 'class' and 'position'")
-        try:
-            obstacles.append(Obstacle(o["position"], o["class"]))
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"demo {i}, obstacle {j}: {e}") from None
-    if not isinstance(d["points"], list):
-        raise ValueError(f"demo {i}: 'points' must be a list of points, got {type(d['points']).__name__}")
-    quats = d.get("orientations")
-    if quats is not None and not isinstance(quats, list):
-        raise ValueError(f"demo {i}: 'orientations' must be a list of rows, got {type(quats).__name__}")
+        obstacles.append(_obstacle(f"demo {i}, obstacle {j}", o["position"], o["class"]))
     try:
-        return Demo(d["points"], obstacles, orientations=quats)
+        return Demo(d["points"], obstacles, orientations=d.get("orientations"))
     except (TypeError, ValueError) as e:
         raise ValueError(f"demo {i}: {e}") from None
+
+
+def _obstacle(where: str, position, cls) -> Obstacle:
+    """``Obstacle(position, cls)``, its TypeError or ValueError a ValueError starting with ``where``."""
+    try:
+        return Obstacle(position, cls)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
+def _text(path: str, what: str, encoding: str = "utf-8") -> str:
+    """The text of the file ``path``; ValueError naming the file (a ``what``) when it is not UTF-8."""
+    with open(path, "rb") as f:
+        raw = f.read()
+    try:
+        return raw.decode(encoding)
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a {what}: not UTF-8 text (byte {e.start})") from None
+
+
+def _version(v, what: str, newer: str = "", ok: bool = True) -> int:
+    """``v`` if it is a task file version this lfd reads (and ``ok``); ValueError otherwise."""
+    if not ok or type(v) is not int or v not in DEMOS_VERSIONS:
+        raise ValueError(
+            f"{what} version {v!r} is not supported "
+            f"(this lfd reads versions {' and '.join(map(str, DEMOS_VERSIONS))}{newer})"
+        )
+    return v
 
 
 def read_json(path: str, what: str):
@@ -185,13 +206,7 @@ def read_json(path: str, what: str):
     Every way a file can be damaged (not UTF-8, truncated, bit flips, nesting too deep for the
     parser, numbers too long) raises ValueError naming the file.
     """
-    with open(path, "rb") as f:
-        raw = f.read()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not a {what}: not UTF-8 text (byte {e.start})") from None
-    return parse_json(text, f"{path}: ")
+    return parse_json(_text(path, what), f"{path}: ")
 
 
 def parse_json(text, prefix: str = ""):
@@ -222,20 +237,11 @@ def _mpc_from_data(d) -> MPC:
     return mpc
 
 
-def _mpc_to_data(mpc: MPC) -> dict:
-    return {k: v for k, v in mpc.to_dict().items() if v is not None}
-
-
 def _load_json(path: str) -> Task:
     data = read_json(path, "task file")
     if not isinstance(data, dict) or data.get("format") != DEMOS_FORMAT:
         raise ValueError(f"{path}: not an lfd task file (expected \"format\": \"{DEMOS_FORMAT}\")")
-    version = data.get("version")
-    if type(version) is not int or version not in DEMOS_VERSIONS:
-        raise ValueError(
-            f"{path}: task file version {version!r} is not supported "
-            f"(this lfd reads versions {' and '.join(map(str, DEMOS_VERSIONS))}; a newer lfd may read it)"
-        )
+    _version(data.get("version"), f"{path}: task file", "; a newer lfd may read it")
     demos = data.get("demos")
     if not isinstance(demos, list) or not demos:
         raise ValueError(f"{path}: 'demos' must be a non-empty list")
@@ -265,11 +271,7 @@ def _read_npz(path: str) -> dict:
 def _npz_settings(z: dict) -> Optional[MPC]:
     if "version" in z:
         v = z["version"]
-        if v.shape != () or v.dtype.kind not in "iu" or int(v) not in DEMOS_VERSIONS:
-            raise ValueError(
-                f"task archive version {v.tolist()!r} is not supported "
-                f"(this lfd reads versions {' and '.join(map(str, DEMOS_VERSIONS))})"
-            )
+        _version(v.tolist(), "task archive", ok=v.shape == () and v.dtype.kind in "iu")
     if "mpc" not in z:
         return None
     text = z["mpc"]
@@ -303,11 +305,7 @@ def _load_npz(path: str) -> Task:
                     raise ValueError(
                         f"'classes_{i}' has {len(cls)} entries, 'obstacles_{i}' has shape {pos.shape}"
                     )
-                for j, (p, c) in enumerate(zip(pos, cls)):
-                    try:
-                        obstacles.append(Obstacle(p, str(c)))
-                    except (TypeError, ValueError) as e:
-                        raise ValueError(f"obstacle {j}: {e}") from None
+                obstacles = [_obstacle(f"obstacle {j}", p, str(c)) for j, (p, c) in enumerate(zip(pos, cls))]
             demos.append(Demo(z[f"points_{i}"], obstacles, orientations=z.get(f"orientations_{i}")))
         except (TypeError, ValueError) as e:
             raise ValueError(f"{path}: demo {i}: {e}") from None
@@ -335,13 +333,7 @@ def _is_obstacles_file(path: str) -> bool:
 
 def _read_csv_table(path: str, what: str):
     """The header (stripped, lower-case names) and the data rows ``(line, cells)`` of a CSV file."""
-    with open(path, "rb") as f:
-        raw = f.read()
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not a {what}: not UTF-8 text (byte {e.start})") from None
-    reader = csv.reader(_stdio.StringIO(text, newline=""))
+    reader = csv.reader(_stdio.StringIO(_text(path, what, "utf-8-sig"), newline=""))
     header, rows = None, []
     try:
         for cells in reader:
@@ -461,7 +453,7 @@ def _demo_from_csv(path: str) -> Demo:
         raise ValueError(f"{path}: {e}") from None
 
 
-def _obstacles_from_csv(path: str, files: list, demos: list, folder_files: set) -> None:
+def _obstacles_from_csv(path: str, files: list, demos: list, folder_files: list) -> None:
     """Adds the obstacles of ``obstacles.csv`` (``path``) to ``demos`` (read from ``files``), in place."""
     dim = demos[0].dim
     header, rows = _read_csv_table(path, "obstacles file")
@@ -491,11 +483,8 @@ def _obstacles_from_csv(path: str, files: list, demos: list, folder_files: set) 
                     f"{path}: line {line}, column 'demo': {ref!r} is neither the stem of a demo file "
                     f"({known}) nor an index 0 to {len(demos) - 1}"
                 )
-        cls = cells[columns["class"]].strip()
-        try:
-            extra[i].append(Obstacle([v[c][r] for c in names], cls))
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"{path}: line {line}: {e}") from None
+        position, cls = [v[c][r] for c in names], cells[columns["class"]].strip()
+        extra[i].append(_obstacle(f"{path}: line {line}", position, cls))
     for i, obs in enumerate(extra):
         if obs:
             d = demos[i]
@@ -512,9 +501,8 @@ def _load_csv(files: list, source: str) -> Task:
     if not files:
         raise ValueError(f"{source}: no CSV demo file")
     demos = [_demo_from_csv(f) for f in files]
-    dims = {d.dim for d in demos}
-    if len(dims) > 1:
-        k = next(i for i, d in enumerate(demos) if d.dim != demos[0].dim)
+    k = next((i for i, d in enumerate(demos) if d.dim != demos[0].dim), None)
+    if k is not None:
         raise ValueError(
             f"{source}: the demos mix dimensions: {files[0]} has {demos[0].dim}-D positions, "
             f"{files[k]} {demos[k].dim}-D (a z column in some files only)"
@@ -528,11 +516,21 @@ def _load_csv(files: list, source: str) -> Task:
             "give the demo files of one folder"
         )
     if with_obstacles:
-        folder = os.path.dirname(files[0])
-        obstacles = os.path.join(folder, _OBSTACLES_CSV)
-        folder_files = {os.path.abspath(f) for f in _csv_folder_files(with_obstacles[0])}
-        _obstacles_from_csv(obstacles, files, demos, folder_files)
+        obstacles = os.path.join(os.path.dirname(files[0]), _OBSTACLES_CSV)
+        _obstacles_from_csv(obstacles, files, demos, _csv_folder_files(with_obstacles[0]))
     return Task(demos, None, tuple(files))
+
+
+def _load_csv_files(paths: list) -> Task:
+    """The CSV demo files ``paths``, given one by one (in this order)."""
+    for p in paths:
+        if not _is_csv(p):
+            raise ValueError(f"{p}: not a .csv file (several files are read as CSV demos, one per file)")
+        if not os.path.exists(p):
+            raise FileNotFoundError(f"{p}: no such file")
+        if _is_obstacles_file(p):
+            raise ValueError(f"{p}: holds the obstacles of the CSV demos of its folder, not a demo")
+    return _load_csv(paths, paths[0])
 
 
 def _has_magic(path: str) -> bool:
@@ -580,16 +578,9 @@ def load_task(path) -> Task:
         paths = [_path("path", p) for p in path]
         if not paths:
             raise ValueError("`path`: an empty list of files")
-        if len(paths) == 1:
-            return load_task(paths[0])
-        for p in paths:
-            if not _is_csv(p):
-                raise ValueError(f"{p}: not a .csv file (several files are read as CSV demos, one per file)")
-            if not os.path.exists(p):
-                raise FileNotFoundError(f"{p}: no such file")
-            if _is_obstacles_file(p):
-                raise ValueError(f"{p}: holds the obstacles of the CSV demos of its folder, not a demo")
-        return _load_csv(paths, paths[0])
+        if len(paths) > 1:
+            return _load_csv_files(paths)
+        path = paths[0]
     path = _path("path", path)
     if os.path.isdir(path):
         files = _csv_folder_files(path)
@@ -605,11 +596,7 @@ def load_task(path) -> Task:
         raise FileNotFoundError(f"{path}: no such file")
     if path.endswith(".npz"):
         return _load_npz(path)
-    if _is_csv(path):
-        if _is_obstacles_file(path):
-            raise ValueError(f"{path}: holds the obstacles of the CSV demos of its folder, not a demo")
-        return _load_csv([path], path)
-    return _load_json(path)
+    return _load_csv_files([path]) if _is_csv(path) else _load_json(path)
 
 
 def load_demos(path) -> list[Demo]:
@@ -661,7 +648,7 @@ def save_demos(path: PathLike, demos: Sequence[Demo], *, mpc: Optional[MPC] = No
     demos = _demo_list(demos)
     if mpc is not None and not isinstance(mpc, MPC):
         raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
-    settings = None if mpc is None else _mpc_to_data(mpc)
+    settings = None if mpc is None else {k: v for k, v in mpc.to_dict().items() if v is not None}
     if path.endswith(".npz"):
         arrays = {}
         if settings is not None:

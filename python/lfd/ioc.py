@@ -231,21 +231,9 @@ class IOC(_check.Params):
 
     def _params(self) -> _core.IocParams:
         """The core settings, built and checked once (by the core)."""
-        params = _core.IocParams(
-            self.classes,
-            _mpc(self.mpc)._params(),
-            n_starts=self.n_starts,
-            seed=self.seed,
-            max_iter=self.max_iter,
-            gradient=self.gradient,
-            n_threads=self.n_threads,
-            first_step=self.first_step,
-            start_spread=self.start_spread,
-            fd_step=self.fd_step,
-            gtol=self.gtol,
-            identifiability_threshold=self.identifiability_threshold,
-            prior_weight=self.prior_weight,
-        )
+        # every other setting as given: the core checks it (init, a Reward or theta, is set below)
+        settings = {k: getattr(self, k) for k in self._param_names() if k not in ("classes", "mpc", "init")}
+        params = _core.IocParams(self.classes, _mpc(self.mpc)._params(), **settings)
         if self.init is not None:
             params = params.with_init(self._theta(self.init, params.classes, "init"))
         return params

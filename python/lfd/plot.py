@@ -51,14 +51,15 @@ def _labels(ax, view, scale):
     ax.set_ylabel(_NAMES[view[1]] + unit)
 
 
-def _plt():
+def _plt(what: str = "lfd's figures need"):
+    """matplotlib's pyplot on the Agg backend; ImportError saying ``what`` matplotlib when it is missing."""
     try:
         import matplotlib
 
         matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError("lfd's figures need matplotlib: pip install 'lfd[plot]'") from e
+        raise ImportError(f"{what} matplotlib: pip install 'lfd[plot]'") from e
     return plt
 
 

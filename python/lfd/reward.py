@@ -23,11 +23,6 @@ from .demo import Obstacle
 __all__ = ["Reward"]
 
 
-def _point(value, name: str) -> np.ndarray:
-    """A point as a 1-D array (its length is checked by the core)."""
-    return _check.array(name, value, 1)
-
-
 def _is_path_like(value) -> bool:
     """Whether ``value`` has two dimensions (one (T, p) path rather than a list of them)."""
     try:
@@ -161,10 +156,10 @@ class Reward:
         return self
 
     def _eval(self, what, x, nominal_point, obstacles):
-        p = self.dim
-        pos, cls = _obstacles(obstacles, "obstacles", p)
-        xn = _point(nominal_point, "nominal_point")
-        return getattr(self._obj, what)(_point(x, "x"), xn, pos, cls)
+        pos, cls = _obstacles(obstacles, "obstacles", self.dim)
+        # the lengths: the core's check
+        xn, x = _check.array("nominal_point", nominal_point, 1), _check.array("x", x, 1)
+        return getattr(self._obj, what)(x, xn, pos, cls)
 
     def value(self, x, nominal_point, obstacles=()) -> float:
         """:math:`R(x)` at a point ``x`` (p,) with nominal point ``nominal_point`` (p,)."""
@@ -201,12 +196,8 @@ class Reward:
         return cls(d["Q"], d.get("R_inv", {}))
 
     def __eq__(self, other) -> bool:
-        return (
-            isinstance(other, Reward)
-            and np.array_equal(self._q, other._q)
-            and list(self._r) == list(other._r)
-            and all(np.array_equal(self._r[c], other._r[c]) for c in self._r)
-        )
+        same_classes = isinstance(other, Reward) and self.classes == other.classes  # in the same order
+        return same_classes and self.to_dict() == other.to_dict()
 
     def __hash__(self):
         return hash((tuple(self._q.tolist()), tuple((c, tuple(v.tolist())) for c, v in self._r.items())))
