@@ -533,10 +533,6 @@ def _load_csv_files(paths: list) -> Task:
     return _load_csv(paths, paths[0])
 
 
-def _has_magic(path: str) -> bool:
-    return any(c in path for c in "*?[")
-
-
 # --------------------------------------------------------------------------------------------------
 # the public functions
 
@@ -588,7 +584,7 @@ def load_task(path) -> Task:
             raise ValueError(f"{path}: a folder without CSV demo files (*.csv, one demo per file)")
         return _load_csv(files, path)
     if not os.path.exists(path):
-        if _has_magic(path):
+        if any(c in path for c in "*?["):  # a glob pattern
             files = sorted(f for f in glob.glob(path) if os.path.isfile(f) and not _is_obstacles_file(f))
             if not files:
                 raise ValueError(f"{path}: the pattern matches no file")
@@ -650,10 +646,7 @@ def save_demos(path: PathLike, demos: Sequence[Demo], *, mpc: Optional[MPC] = No
         raise TypeError(f"`mpc` must be an lfd.MPC or None, got {type(mpc).__name__}")
     settings = None if mpc is None else {k: v for k, v in mpc.to_dict().items() if v is not None}
     if path.endswith(".npz"):
-        arrays = {}
-        if settings is not None:
-            arrays["version"] = np.array(2)
-            arrays["mpc"] = np.array(json.dumps(settings))
+        arrays = {} if settings is None else {"version": np.array(2), "mpc": np.array(json.dumps(settings))}
         for i, d in enumerate(demos):
             arrays[f"points_{i}"] = np.asarray(d.points)
             if d.obstacles:

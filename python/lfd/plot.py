@@ -99,13 +99,10 @@ def demos_and_nominal(train, test, nominal, ax=None, obstacle_radius: float = 0.
     ax = _axes(ax)
     v = list(_view(axes))
     seen: set = set()
-    for i, d in enumerate(train):
-        label = "training" if i == 0 else None
-        ax.plot(*(d.points[:, v] * scale).T, "-", color="tab:red", lw=1, label=label)
-        _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
-    for i, d in enumerate(test):
-        ax.plot(*(d.points[:, v] * scale).T, "--", color="tab:blue", lw=1, label="test" if i == 0 else None)
-        _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
+    for demos, style, colour, name in ((train, "-", "tab:red", "training"), (test, "--", "tab:blue", "test")):
+        for i, d in enumerate(demos):
+            ax.plot(*(d.points[:, v] * scale).T, style, color=colour, lw=1, label=name if i == 0 else None)
+            _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
     nominal = np.asarray(nominal)
     ax.plot(*(nominal[:, v] * scale).T, "-", color="black", lw=3, label="GMR nominal")
     ax.set_aspect("equal")
