@@ -564,13 +564,13 @@ def _example_obstacles(model) -> list:
 
 def _cmd_plot(args: argparse.Namespace) -> int:
     model = TaskModel.load(args.model)
-    dim = int(np.asarray(model.nominal_).shape[1])
+    nominal, cov = np.asarray(model.nominal_, dtype=float), np.asarray(model.nominal_cov_, dtype=float)
+    dim = nominal.shape[1]
     plt = plot._plt("lfd plot needs")
     out = _writable(args.output or (os.path.splitext(args.model)[0] + ".png"))
     demos = io.load_demos(args.demos) if args.demos else []
     obstacles = _obstacles(args.obstacle, dim) if args.obstacle else _example_obstacles(model)
     path = np.asarray(model.reproduce(obstacles=obstacles), dtype=float)
-    nominal, cov = np.asarray(model.nominal_, dtype=float), np.asarray(model.nominal_cov_, dtype=float)
     extent = np.ptp(nominal[:, :2], axis=0)
     narrow = max(extent) > 5.0 * max(min(extent), 1e-12)
     if dim == 3:  # one column per view (x-y, x-z), one row per panel

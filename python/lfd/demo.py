@@ -52,11 +52,8 @@ class Obstacle:
         return f"Obstacle(position={self.position.tolist()!r}, cls={self.cls!r})"
 
     def __eq__(self, other) -> bool:
-        return (
-            isinstance(other, Obstacle)
-            and self.cls == other.cls
-            and np.array_equal(self.position, other.position)
-        )
+        same_class = isinstance(other, Obstacle) and self.cls == other.cls
+        return same_class and np.array_equal(self.position, other.position)
 
     def __hash__(self) -> int:
         return hash((self.cls, tuple(self.position.tolist())))
