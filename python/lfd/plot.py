@@ -208,12 +208,10 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
     for o in obstacles:
         colour = CLASS_COLOURS.get(o.cls, "tab:purple")
         ax.plot(*(np.asarray(o.position)[list(v)] * scale), "o", color=colour, ms=7, mec="black")
-    if start is not None:
-        ax.plot(*(np.asarray(start, dtype=float)[list(v)] * scale), "^", color="white", mec="black", ms=10,
-                label="start")
-    if goal is not None:
-        ax.plot(*(np.asarray(goal, dtype=float)[list(v)] * scale), "*", color="yellow", mec="black", ms=14,
-                label="goal")
+    for at, mark, c, ms, label in ((start, "^", "white", 10, "start"), (goal, "*", "yellow", 14, "goal")):
+        if at is not None:
+            ax.plot(*(np.asarray(at, dtype=float)[list(v)] * scale), mark, color=c, mec="black", ms=ms,
+                    label=label)  # fmt: skip
     ax.set_aspect("equal")
     _labels(ax, v, scale)
     ax.legend(loc="best", fontsize=8)
