@@ -51,14 +51,15 @@ def _labels(ax, view, scale):
     ax.set_ylabel(_NAMES[view[1]] + unit)
 
 
-def _plt():
+def _plt(what: str = "lfd's figures need"):
+    """matplotlib's pyplot on the Agg backend; ImportError saying ``what`` matplotlib when it is missing."""
     try:
         import matplotlib
 
         matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError("lfd's figures need matplotlib: pip install 'lfd[plot]'") from e
+        raise ImportError(f"{what} matplotlib: pip install 'lfd[plot]'") from e
     return plt
 
 
@@ -98,13 +99,10 @@ def demos_and_nominal(train, test, nominal, ax=None, obstacle_radius: float = 0.
     ax = _axes(ax)
     v = list(_view(axes))
     seen: set = set()
-    for i, d in enumerate(train):
-        label = "training" if i == 0 else None
-        ax.plot(*(d.points[:, v] * scale).T, "-", color="tab:red", lw=1, label=label)
-        _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
-    for i, d in enumerate(test):
-        ax.plot(*(d.points[:, v] * scale).T, "--", color="tab:blue", lw=1, label="test" if i == 0 else None)
-        _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
+    for demos, style, colour, name in ((train, "-", "tab:red", "training"), (test, "--", "tab:blue", "test")):
+        for i, d in enumerate(demos):
+            ax.plot(*(d.points[:, v] * scale).T, style, color=colour, lw=1, label=name if i == 0 else None)
+            _draw_obstacles(ax, d.obstacles, obstacle_radius, seen, v, scale)
     nominal = np.asarray(nominal)
     ax.plot(*(nominal[:, v] * scale).T, "-", color="black", lw=3, label="GMR nominal")
     ax.set_aspect("equal")
@@ -210,12 +208,10 @@ def reward_map(reward, nominal, obstacles, path=None, ax=None, n_grid: int = 160
     for o in obstacles:
         colour = CLASS_COLOURS.get(o.cls, "tab:purple")
         ax.plot(*(np.asarray(o.position)[list(v)] * scale), "o", color=colour, ms=7, mec="black")
-    if start is not None:
-        ax.plot(*(np.asarray(start, dtype=float)[list(v)] * scale), "^", color="white", mec="black", ms=10,
-                label="start")
-    if goal is not None:
-        ax.plot(*(np.asarray(goal, dtype=float)[list(v)] * scale), "*", color="yellow", mec="black", ms=14,
-                label="goal")
+    for at, mark, c, ms, label in ((start, "^", "white", 10, "start"), (goal, "*", "yellow", 14, "goal")):
+        if at is not None:
+            ax.plot(*(np.asarray(at, dtype=float)[list(v)] * scale), mark, color=c, mec="black", ms=ms,
+                    label=label)  # fmt: skip
     ax.set_aspect("equal")
     _labels(ax, v, scale)
     ax.legend(loc="best", fontsize=8)
