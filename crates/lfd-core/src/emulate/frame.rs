@@ -152,7 +152,8 @@ impl Frame {
     }
 
     /// Unit tangent at sample `t` (`p` entries).
-    pub fn tangent(&self, t: usize) -> &[f64] {
+    #[cfg(test)]
+    pub(crate) fn tangent(&self, t: usize) -> &[f64] {
         &self.tangents[t][..self.p]
     }
 

@@ -114,7 +114,7 @@ impl Planner {
     /// # Errors
     /// [`LfdError::LinAlg`] if a step's reduced Hessian is not positive definite at the
     /// solution (the step's optimum is not strict, so its derivative is undefined).
-    pub fn run_with_sensitivity(&self) -> Result<(Plan, PathSensitivity)> {
+    pub(crate) fn run_with_sensitivity(&self) -> Result<(Plan, PathSensitivity)> {
         let (plan, sens) = self.run_inner(true, None, &crate::error::never)?;
         let sens = sens.ok_or_else(|| LfdError::linalg("MPC sensitivity", "not computed"))?;
         Ok((plan, sens))
@@ -301,6 +301,10 @@ pub fn plan_batch(
     })?;
     results.into_iter().collect()
 }
+
+// The planner's behaviour (must-show 2-5, path derivatives), tested through its internals.
+#[cfg(test)]
+mod behaviour;
 
 #[cfg(test)]
 mod tests {

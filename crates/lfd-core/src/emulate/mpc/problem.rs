@@ -235,7 +235,8 @@ impl Planner {
     ///
     /// # Panics
     /// If `s >= T`.
-    pub fn terminal_weight(&self, s: usize) -> f64 {
+    #[cfg(test)]
+    pub(crate) fn terminal_weight(&self, s: usize) -> f64 {
         self.terminal[s]
     }
 
@@ -255,7 +256,8 @@ impl Planner {
     }
 
     /// Lower and upper bound of command component `i`.
-    pub fn command_bounds(&self, i: usize) -> (f64, f64) {
+    #[cfg(test)]
+    pub(crate) fn command_bounds(&self, i: usize) -> (f64, f64) {
         (self.cfg.lo[i], self.cfg.hi[i])
     }
 
@@ -385,14 +387,16 @@ impl Planner {
     }
 
     /// Cost `J(U)` of step `t` from offset `d_t` (for checks; `u` has `H m` entries).
-    pub fn step_cost(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<f64> {
+    #[cfg(test)]
+    pub(crate) fn step_cost(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<f64> {
         let (h, dt) = self.check_step(t, d_t, u)?;
         let mut ws = Work::new(h * self.cfg.m, h);
         Ok(self.eval(t, h, &dt, u, &mut ws, 0))
     }
 
     /// Gradient of `J` in `U` at step `t`.
-    pub fn step_gradient(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<Vec<f64>> {
+    #[cfg(test)]
+    pub(crate) fn step_gradient(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<Vec<f64>> {
         let (h, dt) = self.check_step(t, d_t, u)?;
         let n = h * self.cfg.m;
         let mut ws = Work::new(n, h);
@@ -401,7 +405,8 @@ impl Planner {
     }
 
     /// Hessian of `J` in `U` at step `t` (`n x n`).
-    pub fn step_hessian(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<DMatrix<f64>> {
+    #[cfg(test)]
+    pub(crate) fn step_hessian(&self, t: usize, d_t: &[f64], u: &[f64]) -> Result<DMatrix<f64>> {
         let (h, dt) = self.check_step(t, d_t, u)?;
         let n = h * self.cfg.m;
         let mut ws = Work::new(n, h);

@@ -25,7 +25,6 @@
 use super::problem::{at_bound, Planner, Work};
 use crate::error::{LfdError, Result};
 use crate::numeric::small::{cholesky, cholesky_solve};
-use nalgebra::DMatrix;
 
 /// Derivatives of a closed-loop path with respect to the reward's log-parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,9 +37,10 @@ pub struct PathSensitivity {
 
 impl PathSensitivity {
     /// `dx_t/dtheta` at sample `t` (`p x n_theta`).
-    pub fn at(&self, t: usize) -> DMatrix<f64> {
+    #[cfg(test)]
+    pub(crate) fn at(&self, t: usize) -> nalgebra::DMatrix<f64> {
         let (p, n) = (self.p, self.n_theta);
-        DMatrix::from_fn(p, n, |i, k| self.data[(t * p + i) * n + k])
+        nalgebra::DMatrix::from_fn(p, n, |i, k| self.data[(t * p + i) * n + k])
     }
 
     /// Row `i` of `dx_t/dtheta` (`n_theta` values).

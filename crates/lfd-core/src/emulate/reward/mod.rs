@@ -232,7 +232,7 @@ impl Reward {
     }
 
     /// Index of a class by name.
-    pub fn class_index(&self, name: &str) -> Option<usize> {
+    pub(crate) fn class_index(&self, name: &str) -> Option<usize> {
         self.classes.iter().position(|c| c == name)
     }
 

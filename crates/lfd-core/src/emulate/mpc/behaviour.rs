@@ -1,9 +1,9 @@
 //! Behaviour of the receding-horizon MPC (issue 4, must-show 2-5) and of its path derivatives.
 
-use lfd_core::mpc::{plan, plan_batch, MpcParams, Plan, Planner, StepSolver};
-use lfd_core::numeric::SplitMix64;
-use lfd_core::reward::{Obstacle, Reward};
-use lfd_core::LfdError;
+use crate::mpc::{plan, plan_batch, MpcParams, Plan, Planner, StepSolver};
+use crate::numeric::SplitMix64;
+use crate::reward::{Obstacle, Reward};
+use crate::LfdError;
 use nalgebra::DMatrix;
 
 fn straight(t_len: usize, length: f64) -> DMatrix<f64> {
@@ -66,7 +66,7 @@ fn an_obstacle_deflects_the_path_smoothly_to_the_free_side_and_it_returns() {
         &obs,
         &reward_scaled(1.0),
         &MpcParams::default(),
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     let d = column(&p.offsets, 0);
@@ -98,7 +98,7 @@ fn an_obstacle_deflects_the_path_smoothly_to_the_free_side_and_it_returns() {
         &[marker(0.2, -0.004)],
         &reward_scaled(1.0),
         &MpcParams::default(),
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     assert!((&q.offsets + &p.offsets).amax() < 1e-12);
@@ -118,7 +118,7 @@ fn bounds_are_never_crossed() {
         &obs,
         &reward_scaled(1.0),
         &params,
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     let d = column(&p.offsets, 0);
@@ -134,7 +134,7 @@ fn bounds_are_never_crossed() {
         &obs,
         &reward_scaled(1.0),
         &MpcParams::default(),
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     assert!(free.offsets.min() < -0.012);
@@ -152,7 +152,7 @@ fn narrower_obstacle_responses_give_smaller_clearance() {
             &[marker(o[0], o[1])],
             &reward_scaled(f),
             &MpcParams::default(),
-            &lfd_core::error::never,
+            &crate::error::never,
         )
         .unwrap();
         let dev = p.offsets.amax();
@@ -391,7 +391,7 @@ fn three_d_plan_on_a_straight_path_equals_the_2d_plan_in_its_plane() {
         &[Obstacle::new(vec![0.08, 0.0, 0.003], "marker")],
         &rw3,
         &MpcParams::default(),
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     let p2 = plan(
@@ -399,7 +399,7 @@ fn three_d_plan_on_a_straight_path_equals_the_2d_plan_in_its_plane() {
         &[marker(0.08, 0.003)],
         &rw2,
         &MpcParams::default(),
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     assert_eq!(p3.offsets.ncols(), 2);
@@ -432,14 +432,7 @@ fn three_d_plan_around_a_helix_avoids_an_obstacle() {
     )
     .unwrap();
     let obs = [Obstacle::new(o.clone(), "cup")];
-    let p = plan(
-        &nom,
-        &obs,
-        &rw,
-        &MpcParams::default(),
-        &lfd_core::error::never,
-    )
-    .unwrap();
+    let p = plan(&nom, &obs, &rw, &MpcParams::default(), &crate::error::never).unwrap();
     assert!(p.converged.iter().all(|&c| c));
     let before = min_distance(&nom, &o);
     let after = min_distance(&p.path, &o);
@@ -470,13 +463,13 @@ fn newton_and_argmin_lbfgs_give_the_same_plan() {
             .with_d_bounds(Some((vec![-0.005], vec![0.005])))
             .unwrap(),
     ] {
-        let a = plan(&nom, &obs, &rw, &params, &lfd_core::error::never).unwrap();
+        let a = plan(&nom, &obs, &rw, &params, &crate::error::never).unwrap();
         let b = plan(
             &nom,
             &obs,
             &rw,
             &params.clone().with_solver(StepSolver::Lbfgs),
-            &lfd_core::error::never,
+            &crate::error::never,
         )
         .unwrap();
         assert!(b.converged.iter().all(|&c| c));
@@ -501,7 +494,7 @@ fn user_dynamics_are_followed() {
         &obs,
         &reward_scaled(1.0),
         &params,
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     for t in 0..79 {
@@ -531,7 +524,7 @@ fn batch_plans_are_the_serial_plans_in_order() {
         &rw,
         &params,
         Some(1),
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     let two = plan_batch(
@@ -540,11 +533,11 @@ fn batch_plans_are_the_serial_plans_in_order() {
         &rw,
         &params,
         Some(2),
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     for (i, env) in envs.iter().enumerate() {
-        let serial = plan(&nom, env, &rw, &params, &lfd_core::error::never).unwrap();
+        let serial = plan(&nom, env, &rw, &params, &crate::error::never).unwrap();
         assert_eq!(one[i], serial);
         assert_eq!(two[i], serial);
     }
@@ -554,13 +547,13 @@ fn batch_plans_are_the_serial_plans_in_order() {
         &rw,
         &params,
         None,
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap_err();
     assert!(e.to_string().contains("nominal"));
     let mut bad = envs.clone();
     bad[3] = vec![Obstacle::new(vec![0.1, 0.0], "cup")];
-    let e = plan_batch(&[nom], &bad, &rw, &params, Some(2), &lfd_core::error::never).unwrap_err();
+    let e = plan_batch(&[nom], &bad, &rw, &params, Some(2), &crate::error::never).unwrap_err();
     assert!(e.to_string().contains("environments[3]"), "{e}");
 }
 
@@ -576,7 +569,7 @@ fn bad_input_is_rejected_with_the_argument_named() {
             &[Obstacle::new(vec![0.1, 0.0], "cup")],
             &rw,
             &p,
-            &lfd_core::error::never
+            &crate::error::never
         )
         .unwrap_err()
     )
@@ -587,7 +580,7 @@ fn bad_input_is_rejected_with_the_argument_named() {
             &[Obstacle::new(vec![0.1, 0.0, 0.0], "marker")],
             &rw,
             &p,
-            &lfd_core::error::never
+            &crate::error::never
         )
         .unwrap_err()
     )
@@ -598,7 +591,7 @@ fn bad_input_is_rejected_with_the_argument_named() {
             &[marker(f64::NAN, 0.0)],
             &rw,
             &p,
-            &lfd_core::error::never
+            &crate::error::never
         )
         .unwrap_err()
     )
@@ -650,15 +643,14 @@ fn bad_input_is_rejected_with_the_argument_named() {
             &DMatrix::identity(2, 2),
         )
         .unwrap();
-    assert!(name(plan(&nom, &[], &rw, &p2, &lfd_core::error::never).unwrap_err()).contains("`A`"));
+    assert!(name(plan(&nom, &[], &rw, &p2, &crate::error::never).unwrap_err()).contains("`A`"));
     let p1 = MpcParams::default()
         .with_linear(&one(0.5), &one(0.5))
         .unwrap()
         .with_d_bounds(Some((vec![-0.01], vec![0.01])))
         .unwrap();
     assert!(
-        name(plan(&nom, &[], &rw, &p1, &lfd_core::error::never).unwrap_err())
-            .contains("`d_bounds`")
+        name(plan(&nom, &[], &rw, &p1, &crate::error::never).unwrap_err()).contains("`d_bounds`")
     );
     assert!(name(
         MpcParams::default()
@@ -672,17 +664,17 @@ fn bad_input_is_rejected_with_the_argument_named() {
         rep[(1, k)] = rep[(0, k)];
     }
     assert!(
-        name(plan(&rep, &[], &rw, &p, &lfd_core::error::never).unwrap_err()).contains("`nominal`")
+        name(plan(&rep, &[], &rw, &p, &crate::error::never).unwrap_err()).contains("`nominal`")
     );
     // dimension mismatch of nominal and reward
     let nom3 = DMatrix::zeros(20, 3);
     assert!(
-        name(plan(&nom3, &[], &rw, &p, &lfd_core::error::never).unwrap_err()).contains("`nominal`")
+        name(plan(&nom3, &[], &rw, &p, &crate::error::never).unwrap_err()).contains("`nominal`")
     );
     let mut nan = straight(20, 0.2);
     nan[(3, 1)] = f64::INFINITY;
     assert!(
-        name(plan(&nan, &[], &rw, &p, &lfd_core::error::never).unwrap_err()).contains("`nominal`")
+        name(plan(&nan, &[], &rw, &p, &crate::error::never).unwrap_err()).contains("`nominal`")
     );
 }
 
@@ -708,7 +700,7 @@ fn path_derivative_error(
             let mut th = theta.clone();
             th[k] += delta;
             let r = Reward::from_theta(&th, &classes, dim).unwrap();
-            plan(nom, obs, &r, params, &lfd_core::error::never)
+            plan(nom, obs, &r, params, &crate::error::never)
                 .unwrap()
                 .path
         };
@@ -791,7 +783,7 @@ fn obstacle_on_the_path_picks_a_side_deterministically() {
         &[marker(0.2, 0.0)],
         &rw,
         &params,
-        &lfd_core::error::never,
+        &crate::error::never,
     )
     .unwrap();
     assert!(on.offsets.max() > 0.015 && on.offsets.min() > -1e-12);
@@ -802,7 +794,7 @@ fn obstacle_on_the_path_picks_a_side_deterministically() {
             &[marker(0.2, eps)],
             &rw,
             &params,
-            &lfd_core::error::never,
+            &crate::error::never,
         )
         .unwrap();
         let down = plan(
@@ -810,7 +802,7 @@ fn obstacle_on_the_path_picks_a_side_deterministically() {
             &[marker(0.2, -eps)],
             &rw,
             &params,
-            &lfd_core::error::never,
+            &crate::error::never,
         )
         .unwrap();
         assert!(
@@ -829,7 +821,7 @@ fn obstacle_on_the_path_picks_a_side_deterministically() {
             &[marker(0.2, eps)],
             &rw2,
             &params,
-            &lfd_core::error::never,
+            &crate::error::never,
         )
         .unwrap();
         assert!((&up2.offsets - &up.offsets).amax() < 1e-6);
@@ -862,7 +854,7 @@ fn a_tiny_tolerance_near_the_end_of_the_path_plans_without_panicking() {
             &[marker(o[0], o[1])],
             &reward_scaled(1.0),
             &params.clone().with_solver(solver),
-            &lfd_core::error::never,
+            &crate::error::never,
         )
         .unwrap();
         assert_eq!(p.path.nrows(), t_len);
@@ -887,7 +879,7 @@ fn a_tiny_tolerance_near_the_end_of_the_path_plans_without_panicking() {
             vec![nom3[(t_obs, 0)], nom3[(t_obs, 1)] + 0.003, nom3[(t_obs, 2)]],
             "marker",
         );
-        let p = plan(&nom3, &[o3], &rw3, &params, &lfd_core::error::never).unwrap();
+        let p = plan(&nom3, &[o3], &rw3, &params, &crate::error::never).unwrap();
         assert!(p.path.iter().all(|v| v.is_finite()));
     }
 }
@@ -998,7 +990,7 @@ fn plans_end_at_the_goal_around_obstacles_near_it() {
         let goal: Vec<f64> = (0..p).map(|k| nom[(t_len - 1, k)]).collect();
         assert_eq!(term_at(&rw, &goal, &obs) > 0.5, inside, "{name}");
         let pl = Planner::new(&nom, std::slice::from_ref(&obs), &rw, &params).unwrap();
-        let plan = pl.run(&lfd_core::error::never).unwrap();
+        let plan = pl.run(&crate::error::never).unwrap();
         assert!(plan.converged.iter().all(|&c| c), "{name}");
         let x: Vec<f64> = (0..p).map(|k| plan.path[(t_len - 1, k)]).collect();
         let miss = (0..p).map(|k| (x[k] - goal[k]).powi(2)).sum::<f64>().sqrt();
