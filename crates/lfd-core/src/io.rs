@@ -6,7 +6,7 @@
 //!   "version": 2,
 //!   "lfd_version": "0.1.0",
 //!   "dim": 2,
-//!   "params": { "n_components": 4, "exclude_radius": 0.0, "n_samples": null, "seed": 0,
+//!   "params": { "n_components": 5, "exclude_radius": 0.0, "n_samples": null, "seed": 0,
 //!               "dmp": {...}, "mpc": {...}, "classes": null, "ioc": {...} },
 //!   "mixture": { "covariance_type": "full", "weights": [...], "means": [[...]],
 //!                "covariances": [[[...]]] },

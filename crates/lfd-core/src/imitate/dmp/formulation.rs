@@ -136,7 +136,7 @@ pub(super) fn similarity(u: &[f64], w: &[f64]) -> Vec<f64> {
     m
 }
 
-/// Half and full weight of a coordinate's 2002 scaling in the hybrid form: `rho_d = |g - y0|_d /
+/// Zero and full weight of a coordinate's 2002 scaling in the hybrid form: `rho_d = |g - y0|_d /
 /// range_d` of `1/4` and `1/2` (see the module docs).
 const HYBRID_RHO: (f64, f64) = (0.25, 0.5);
 
