@@ -102,7 +102,7 @@ SLOW = {
     "test_dmp_parity.py::test_open_loop_equals_movement_primitives": "long rollouts in both libraries",
     "test_via.py::test_dvrk_reproduction_passes_through_via_points": "a pose fit on the dVRK trials",
     "test_via.py::test_via_point_away_from_obstacles_keeps_the_clearance": "a scenario fit",
-    "test_model_selection.py::test_ray_backend_gives_the_serial_scores_and_pickled_models": "starts Ray",
+    "test_model_selection.py::test_ray_backend_gives_the_loop_scores_and_pickled_models": "starts Ray",
     "test_model_selection.py::test_cli_tune": "CLI subprocess, a grid of fits",
     "test_online.py::test_cli_simulate_writes_the_online_path_and_a_gif": "CLI subprocess",
     **{

@@ -2,8 +2,9 @@
 
 Tiny IOC settings (a few iterations, T = 40) keep every fit well under a second. The reference is a
 plain loop: fit a fresh model on each fold's training demos, score it on the held-out demos with
-:meth:`lfd.TaskModel.score` (the one score) and average; every backend must give it at 1e-12. The
-setting names are read from the model's own ``get_params`` (``..n_components``), whatever its parts.
+:meth:`lfd.TaskModel.score` (the one score, from each demo's own start) and average; every backend
+must give it at 1e-12. The setting names are read from the model's own ``get_params``
+(``..n_components``), whatever its parts.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import pickle
 import re
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -61,7 +63,7 @@ def loop(model, params, demos, splits) -> tuple:
     mse, pr = [], []
     for train, test in splits:
         m = clone(model).set_params(**params).fit([demos[i] for i in train])
-        s = m.score([demos[i] for i in test])
+        s = m.score([demos[i] for i in test], start="demo")
         mse.append(-np.mean(s["mse_r"]))
         pr.append(np.nanmean(s["pr"]) if np.any(np.isfinite(s["pr"])) else np.nan)
     return np.array(mse), np.array(pr)
@@ -70,6 +72,57 @@ def loop(model, params, demos, splits) -> tuple:
 def kfold(n, k, seed):
     perm = np.random.default_rng(seed).permutation(n)
     return [(np.setdiff1d(np.arange(n), f), np.sort(f)) for f in np.array_split(perm, k)]
+
+
+def held_out_reference(model, demos) -> dict:
+    """The held-out score re-derived in numpy (as model selection scored before it moved to the core):
+    each demo reproduced from its own first to its own last point around its own obstacles, the path
+    and the nominal for that start and goal resampled (linearly in normalised time) to the demo's
+    samples, then MSE_R, MSE_av and Pr (NaN without obstacles) per demo."""
+
+    def resample(path, n):
+        src, dst = np.linspace(0.0, 1.0, len(path)), np.linspace(0.0, 1.0, n)
+        return np.column_stack([np.interp(dst, src, path[:, j]) for j in range(path.shape[1])])
+
+    out = {"mse_r": [], "mse_av": [], "pr": []}
+    for d in demos:
+        x = d.points
+        start, goal = x[0], x[-1]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", lfd.LfdWarning)
+            path = resample(model.reproduce(start=start, goal=goal, obstacles=list(d.obstacles)), len(x))
+        nominal = resample(model.nominal_for(start, goal), len(x))
+        r = np.mean(np.sum((path - x) ** 2, axis=1))
+        av = np.mean(np.sum((nominal - x) ** 2, axis=1))
+        out["mse_r"].append(r)
+        out["mse_av"].append(av)
+        out["pr"].append((av - r) / av * 100.0 if d.obstacles else np.nan)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def test_held_out_score_starts_from_each_demos_own_ends(sc, demos):
+    """``score(start="demo")``, model selection's score, is the numpy re-derivation at 1e-9, on demos
+    of another length than the model's T; the DMP forms then score apart (from the nominal's start
+    they tie: the regression this fixes)."""
+    held_out = list(sc.test) + demos[:1]
+    short = [lfd.Demo(d.points[::2], list(d.obstacles)) for d in held_out]
+    by_form = {}
+    for form in ("invariant", "2013"):
+        m = tiny(sc, dmp=lfd.DMP(formulation=form)).fit(demos[1:])
+        for ds in (held_out, short):
+            got = m.score(ds, start="demo")
+            ref = held_out_reference(m, ds)
+            for k in ("mse_r", "mse_av", "pr"):
+                np.testing.assert_allclose(got[k], ref[k], rtol=1e-9, atol=0)
+        by_form[form] = (m.score(held_out, start="demo")["mse_r"], m.score(held_out)["mse_r"])
+        assert ms.scores(m, held_out)["neg_mse_r"] == -np.mean(by_form[form][0])
+    assert not np.allclose(by_form["invariant"][0], by_form["2013"][0], rtol=1e-3)
+    with pytest.raises(ValueError, match="start"):
+        m.score(held_out, start="own")
+    with pytest.raises(TypeError, match="start"):
+        m.score(held_out, start=1)
+    with pytest.raises(ValueError, match="goals"):
+        m.score(held_out, goals=[m.goal_] * len(held_out), start="demo")
 
 
 # --------------------------------------------------------------------------------------------------

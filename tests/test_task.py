@@ -296,10 +296,13 @@ def test_lfd_warning_is_a_user_warning():
     assert issubclass(lfd.LfdWarning, UserWarning)
 
 
-def test_reproduce_warns_for_a_start_or_goal_outside_the_demos(fitted, monkeypatch):
-    import lfd.task
+def _coverage(fn):
+    """``fn()`` and its coverage warnings (the goal-miss ones left out)."""
+    out, w = _lfd_warnings(fn)
+    return out, [x for x in w if "from its goal" not in x]
 
-    monkeypatch.setattr(lfd.task, "GOAL_TOLERANCE", 1e9)  # the coverage warning alone
+
+def test_reproduce_warns_for_a_start_or_goal_outside_the_demos(fitted):
     demos, m = fitted
     cov = m.coverage_
     np.testing.assert_array_equal(cov["starts"], [d.points[0] for d in demos])
@@ -308,32 +311,32 @@ def test_reproduce_warns_for_a_start_or_goal_outside_the_demos(fitted, monkeypat
     centre = cov["goals"].mean(axis=0)
     spread = np.linalg.norm(cov["goals"] - centre, axis=1).max()
     limit = 3.0 * spread + 0.25 * extent
-    _, w = _lfd_warnings(lambda: m.reproduce())
+    _, w = _coverage(lambda: m.reproduce())
     assert w == []
-    _, w = _lfd_warnings(lambda: m.reproduce(goal=centre + [0.0, 0.95 * limit]))
+    _, w = _coverage(lambda: m.reproduce(goal=centre + [0.0, 0.95 * limit]))
     assert w == []
-    _, w = _lfd_warnings(lambda: m.reproduce(goal=centre + [0.0, 1.05 * limit]))
+    _, w = _coverage(lambda: m.reproduce(goal=centre + [0.0, 1.05 * limit]))
     assert len(w) == 1 and w[0].startswith("goal") and "beyond what they cover" in w[0]
     s_centre = cov["starts"].mean(axis=0)
-    _, w = _lfd_warnings(lambda: m.reproduce(start=s_centre - [2 * extent, 0.0]))
+    _, w = _coverage(lambda: m.reproduce(start=s_centre - [2 * extent, 0.0]))
     assert len(w) == 1 and w[0].startswith("start")
-    _, w = _lfd_warnings(lambda: m.reproduce_batch(m.start_, [m.goal_, centre + [0.0, 2 * limit]], [[], []]))
+    _, w = _coverage(lambda: m.reproduce_batch(m.start_, [m.goal_, centre + [0.0, 2 * limit]], [[], []]))
     assert len(w) == 1 and w[0].startswith("goal 1 ")
     # A model loaded from a file without the coverage uses the nominal's own ends.
     data = json.loads(m.to_json())
     del data["coverage"]
     old = lfd.TaskModel.from_json(json.dumps(data))
     assert old.coverage_ is None
-    _, w = _lfd_warnings(lambda: old.reproduce(goal=old.goal_ + [0.0, 0.26 * extent]))
+    _, w = _coverage(lambda: old.reproduce(goal=old.goal_ + [0.0, 0.26 * extent]))
     assert len(w) == 1 and w[0].startswith("goal")
     for back in (lfd.TaskModel.from_json(m.to_json()), pickle.loads(pickle.dumps(m))):
         for k in ("starts", "goals"):
             np.testing.assert_array_equal(back.coverage_[k], cov[k])
 
 
-def test_reproduce_warns_when_the_path_misses_its_goal(fitted, monkeypatch):
-    import lfd.task
-
+def test_reproduce_warns_when_the_path_misses_its_goal(fitted):
+    """The core warns (``Plan.warnings``, the texts of the LfdWarnings); its threshold (0.1% of the
+    path's extent) and text are tested at the threshold in the core (``task::warning_tests``)."""
     _, m = fitted
     goal = m.goal_ + np.array([0.01, 0.004])
     # The DMP reaches the goal (no warning); so does the plan around an obstacle next to the
@@ -348,16 +351,10 @@ def test_reproduce_warns_when_the_path_misses_its_goal(fitted, monkeypatch):
     extent = np.ptp(path, axis=0).max()
     assert 0.0 < miss < 1e-4 * extent
     assert not any("from its goal" in x for x in w), (miss, extent, w)
-    # The warning fires exactly when the miss exceeds GOAL_TOLERANCE of the path's extent.
-    monkeypatch.setattr(lfd.task, "GOAL_TOLERANCE", 0.5 * miss / extent)
-    _, w = _lfd_warnings(lambda: m.reproduce(goal=goal, obstacles=obstacles))
-    assert [x for x in w if "from its goal" in x] == [
-        f"the planned path ends {miss:.3g} from its goal, more than {0.5 * miss / extent:g} of its extent "
-        f"{extent:.3g}"
-    ]
-    monkeypatch.setattr(lfd.task, "GOAL_TOLERANCE", 2.0 * miss / extent)
-    _, w = _lfd_warnings(lambda: m.reproduce(goal=goal, obstacles=obstacles))
-    assert not any("from its goal" in x for x in w)
+    # The warnings are the plan's: a far goal's coverage text, raised once as an LfdWarning.
+    far = m.goal_ + [0.0, 10.0 * extent]
+    plan, w = _lfd_warnings(lambda: m.reproduce(goal=far, return_plan=True))
+    assert plan.warnings == w and len(w) >= 1 and w[0].startswith("goal [")
 
 
 # --------------------------------------------------------------------------------------------------

@@ -14,7 +14,8 @@ specific to demos: the scorers, the K-fold split of the demos and the backends;
 
 Scores of a fold
 ----------------
-The fitted model :math:`M_f` scores the held-out demos itself (:meth:`lfd.TaskModel.score`,
+The fitted model :math:`M_f` scores the held-out demos itself (:meth:`lfd.TaskModel.score`
+with ``start="demo"``: each demo reproduced from its own first point to its own last point,
 section V's :math:`\mathrm{MSE}_{R,d}` and :math:`Pr_d` per demo :math:`d \in V_f`, the one
 definition of the scores). A fold's scores are, as in scikit-learn, *greater is better*:
 
@@ -112,12 +113,12 @@ def scores(model, demos, y=None) -> dict:
     Returns
     -------
     dict
-        ``neg_mse_r``: minus the mean of ``model.score(demos)["mse_r"]`` (D,); ``pr``: the mean of
-        its ``pr`` over the demos with obstacles (NaN if none has one).
+        ``neg_mse_r``: minus the mean of ``model.score(demos, start="demo")["mse_r"]`` (D,);
+        ``pr``: the mean of its ``pr`` over the demos with obstacles (NaN if none has one).
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LfdWarning)
-        s = model.score(list(demos))
+        s = model.score(list(demos), start="demo")
     pr = np.asarray(s["pr"], dtype=float)
     pr = pr[~np.isnan(pr)]
     return {"neg_mse_r": -float(np.mean(s["mse_r"])), "pr": float(np.mean(pr)) if pr.size else math.nan}

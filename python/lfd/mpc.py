@@ -174,21 +174,24 @@ class Plan:
         Solver iterations of each step.
     converged : ndarray of bool, shape (T - 1,)
         Whether each step met the projected-gradient tolerance.
+    warnings : list of str
+        What :meth:`lfd.TaskModel.reproduce` warned of (empty from :func:`plan`).
     """
 
-    __slots__ = ("path", "offsets", "commands", "iterations", "converged")
+    __slots__ = ("path", "offsets", "commands", "iterations", "converged", "warnings")
 
-    def __init__(self, path, offsets, commands, iterations, converged):
+    def __init__(self, path, offsets, commands, iterations, converged, warnings=()):
         self.path = path
         self.offsets = offsets
         self.commands = commands
         self.iterations = iterations
         self.converged = converged
+        self.warnings = list(warnings)
 
     @classmethod
     def _from_core(cls, d) -> Plan:
         """From a core plan (``lfd._core.Plan``)."""
-        return cls(d.path, d.offsets, d.commands, d.iterations, d.converged)
+        return cls(d.path, d.offsets, d.commands, d.iterations, d.converged, d.warnings)
 
     def __repr__(self) -> str:
         t, p = self.path.shape

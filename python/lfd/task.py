@@ -27,16 +27,8 @@ _PARAM_NAMES = (
 )  # fmt: skip
 
 #: The range of K that ``n_components="auto"`` searches (:func:`select_n_components`).
+# The core's private ``task::AUTO_CANDIDATES`` (1..=10) has no binding: keep the two in step.
 AUTO_COMPONENTS = range(1, 11)
-
-#: ``reproduce`` warns when a start (goal) is farther from the demos' mean start (goal) than
-#: ``COVERAGE_SPREAD`` times their spread plus ``COVERAGE_EXTENT`` times the nominal's extent.
-COVERAGE_SPREAD = 3.0
-COVERAGE_EXTENT = 0.25
-
-#: ``reproduce`` warns when the path's last sample is farther from the goal than this fraction of
-#: the path's extent.
-GOAL_TOLERANCE = 1e-3
 
 
 class Trajectory(NamedTuple):
@@ -99,11 +91,6 @@ def timed(x, duration: float) -> Trajectory:
     """
     tr = _core.timed(_check.array("x", x, 2), _duration(duration))
     return Trajectory(tr.t, tr.x, tr.xd, tr.xdd)
-
-
-def _extent(x) -> float:
-    """The largest coordinate range of a path (the unit of every relative tolerance here)."""
-    return float(np.max(np.ptp(np.asarray(x, dtype=float), axis=0)))
 
 
 # ---- n_components="auto": the BIC over K ---------------------------------------------------------
@@ -687,46 +674,12 @@ class TaskModel:
         conditioning)."""
         return self._fitted().shrinkage()
 
-    def _check_request(self, start, goal, paths) -> None:
-        """Warn (LfdWarning) for starts/goals outside the demos' coverage and missed goals."""
-        core = self._fitted()
-        cov = core.coverage()
-        if cov is not None:
-            starts, goals = cov
-        else:
-            starts, goals = core.start()[None, :], core.goal()[None, :]
-        extent = _extent(core.nominal())
-        for what, points, ref in (("start", start, starts), ("goal", goal, goals)):
-            centre = ref.mean(axis=0)
-            spread = float(np.max(np.linalg.norm(ref - centre, axis=1)))
-            limit = COVERAGE_SPREAD * spread + COVERAGE_EXTENT * extent
-            for i, v in enumerate(points):
-                if v is None:
-                    continue
-                dist = float(np.linalg.norm(v - centre))
-                if dist > limit:
-                    where = "" if len(points) == 1 else f" {i}"
-                    warnings.warn(
-                        f"{what}{where} {np.round(v, 6).tolist()} is {dist:.4g} from the demos' mean "
-                        f"{what}, beyond what they cover ({COVERAGE_SPREAD:g} x their spread "
-                        f"{spread:.3g} + {COVERAGE_EXTENT:g} x the extent {extent:.3g} = {limit:.4g}); "
-                        "the reproduction is an extrapolation",
-                        LfdWarning,
-                        stacklevel=3,
-                    )
-        own_goal = core.goal()
-        for i, (g, path) in enumerate(zip(goal, paths)):
-            g = own_goal if g is None else g
-            miss = float(np.linalg.norm(path[-1] - g))
-            ext = _extent(path)
-            if miss > GOAL_TOLERANCE * ext:
-                where = "" if len(paths) == 1 else f" {i}"
-                warnings.warn(
-                    f"the planned path{where} ends {miss:.3g} from its goal, more than "
-                    f"{GOAL_TOLERANCE:g} of its extent {ext:.3g}",
-                    LfdWarning,
-                    stacklevel=3,
-                )
+    @staticmethod
+    def _warn(plans) -> None:
+        """The core's warnings of each plan (coverage, missed goal) as :class:`lfd.LfdWarning`."""
+        for plan in plans:
+            for text in plan.warnings:
+                warnings.warn(text, LfdWarning, stacklevel=3)
 
     def reproduce(
         self,
@@ -784,11 +737,11 @@ class TaskModel:
         Warns
         -----
         LfdWarning
-            When ``start`` (``goal``) is farther from the demos' mean start (goal) than
-            ``COVERAGE_SPREAD = 3`` times the demos' spread (their largest distance from that
-            mean) plus ``COVERAGE_EXTENT = 0.25`` times the nominal's extent (its largest
-            coordinate range); and when the path's last sample is farther from the goal than
-            ``GOAL_TOLERANCE = 0.001`` of the path's extent; and when the duration is stretched
+            The core's warnings (``lfd_core::task``): when ``start`` (``goal``) is farther from
+            the demos' mean start (goal) than 3 times the demos' spread (their largest distance
+            from that mean) plus 0.25 times the nominal's extent (its largest coordinate range);
+            and when the path's last sample is farther from the goal than 0.001 of the path's
+            extent. And when the duration is stretched
             to meet the limits.
         """
         core = self._fitted()
@@ -806,7 +759,7 @@ class TaskModel:
         vt, vx = _via(via, p)
         plan = core.reproduce(s, g, pos, cls, vt, vx)
         path = plan.path
-        self._check_request([s], [g], [path])
+        self._warn([plan])
         if duration is not None:
             return self._timed_within(path, duration, limits)
         return Plan._from_core(plan) if return_plan else path
@@ -950,24 +903,42 @@ class TaskModel:
         envs = [_obstacle_arrays(e, f"environments[{i}]", p) for i, e in enumerate(environments)]
         s, g = _points(starts, "starts", n), _points(goals, "goals", n)
         plans = core.reproduce_batch(s, g, envs, self.n_threads)
-        paths = [plan.path for plan in plans]
-        self._check_request(list(s), list(g), paths)
-        return paths
+        self._warn(plans)
+        return [plan.path for plan in plans]
 
-    def score(self, demos: Sequence[Demo], goals=None) -> dict:
-        """Section V's scores per demo: ``{"mse_r", "mse_av", "pr"}``, arrays of shape (D,).
+    def score(self, demos: Sequence[Demo], goals=None, start: str = "nominal") -> dict:
+        r"""Section V's scores per demo: ``{"mse_r", "mse_av", "pr"}``, arrays of shape (D,).
 
-        Each demo (resampled to T) is reproduced in its environment from the nominal's start to
-        ``goals[i]`` (default: the nominal's goal). ``MSE_R`` is the mean squared distance of the
-        reproduction to the demo, ``MSE_av`` that of the nominal path for that goal, and
-        ``Pr = (MSE_av - MSE_R) / MSE_av * 100``, NaN for a demo without obstacles (Pr measures
-        the learnt obstacle response; without an obstacle it is undefined).
+        Each demo :math:`x` is reproduced in its own environment: with ``start="nominal"`` from
+        the nominal's start to ``goals[i]`` (default: the nominal's goal), the demo resampled to
+        the model's T samples; with ``start="demo"`` from the demo's own first point to its own
+        last point (no ``goals``), the reproduction :math:`y^R` and the nominal :math:`y^{av}`
+        conditioned on that start and goal resampled to the demo's own :math:`T_d` samples
+        (linear in normalised time; model selection's held-out score). Then
+
+        .. math::
+
+            \mathrm{MSE}_R = \frac{1}{T}\sum_i \lVert x_i - y^R_i\rVert^2, \qquad
+            \mathrm{MSE}_{av} = \frac{1}{T}\sum_i \lVert x_i - y^{av}_i\rVert^2, \qquad
+            Pr = \frac{\mathrm{MSE}_{av} - \mathrm{MSE}_R}{\mathrm{MSE}_{av}} \times 100,
+
+        ``Pr`` NaN for a demo without obstacles (it measures the learnt obstacle response;
+        without an obstacle it is undefined) and 0 when :math:`\mathrm{MSE}_{av} = 0`.
+
+        Parameters
+        ----------
+        demos : sequence of lfd.Demo, length D
+        goals : array_like (D, p), optional
+            With ``start="nominal"`` only.
+        start : {"nominal", "demo"}, default "nominal"
         """
         core = self._fitted()
         demos, core_demos = _demos_arg(demos)
         if goals is not None:
             goals = _points(goals, "goals", len(demos))
-        s = core.score(core_demos, goals)
+        if not isinstance(start, str):
+            raise TypeError(f"`start` must be a str, got {type(start).__name__}")
+        s = core.score(core_demos, goals, start)
         return {"mse_r": s.mse_r, "mse_av": s.mse_av, "pr": s.pr}
 
     # ---- persistence ----------------------------------------------------------------------

@@ -12,6 +12,14 @@
 //! error that the learnt obstacle response removes (100: exact, 0: no better than the nominal,
 //! negative: worse). [`crate::task::TaskModel::score`] and Python's `lfd.metrics` compute them
 //! here.
+//!
+//! Where a demo's reproduction starts ([`ScoreFrom`]): from the nominal's start `x_1^av` to
+//! the goal given (default the nominal's goal `x_T^av`), the demo resampled to the model's `T`
+//! samples ([`ScoreFrom::Nominal`], the paper's setting: one start, many environments); or from
+//! the demo's own first point `x_1` to its own last point `x_T` ([`ScoreFrom::Demo`], model
+//! selection: a held-out demo with its own start and goal), the reproduction and the nominal
+//! conditioned on that start and goal resampled to the demo's own `T` samples (linear in
+//! normalised time).
 
 use crate::error::{LfdError, Result};
 use nalgebra::DMatrix;
@@ -26,6 +34,33 @@ pub struct Scores {
     /// `Pr = (MSE_av - MSE_R) / MSE_av * 100`, per demo (NaN for a demo without obstacles,
     /// where it is undefined: [`crate::task::TaskModel::score`]).
     pub pr: Vec<f64>,
+}
+
+/// Where [`crate::task::TaskModel::score`] starts each demo's reproduction (see the module).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ScoreFrom {
+    /// From the nominal's start to the goal given (default: the nominal's goal), on the model's
+    /// `T` samples.
+    #[default]
+    Nominal,
+    /// From the demo's own first point to its own last point, on the demo's own samples.
+    Demo,
+}
+
+impl TryFrom<&str> for ScoreFrom {
+    type Error = LfdError;
+
+    /// `"nominal"` or `"demo"`; [`LfdError::Invalid`] (named `start`) otherwise.
+    fn try_from(name: &str) -> Result<Self> {
+        match name {
+            "nominal" => Ok(ScoreFrom::Nominal),
+            "demo" => Ok(ScoreFrom::Demo),
+            _ => Err(LfdError::invalid(
+                "start",
+                format!("must be 'nominal' or 'demo', got {name:?}"),
+            )),
+        }
+    }
 }
 
 /// `MSE = 1/T sum_i |x_i - y_i|^2` of two paths of the same shape (`T >= 1` rows).
@@ -72,5 +107,13 @@ mod tests {
         assert_eq!(precision(0.0, 4.0), 100.0);
         assert_eq!(precision(8.0, 4.0), -100.0);
         assert_eq!(precision(1.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn score_from_names() {
+        assert_eq!(ScoreFrom::try_from("demo").unwrap(), ScoreFrom::Demo);
+        assert_eq!(ScoreFrom::try_from("nominal").unwrap(), ScoreFrom::Nominal);
+        let e = ScoreFrom::try_from("own").unwrap_err().to_string();
+        assert!(e.contains("start") && e.contains("'demo'"), "{e}");
     }
 }

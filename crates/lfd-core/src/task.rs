@@ -72,6 +72,13 @@
 //! back within a tenth of the motion instead of the whole path shifted: on the built-in
 //! scenarios (seeds 0-7) the test error from each demo's own first point falls to 0.88-1.09 times
 //! that from the nominal's start (1.54 at worst before; docs/accuracy.md).
+//!
+//! **Warnings** ([`Plan::warnings`], which Python raises as `lfd.LfdWarning`): a reproduction
+//! whose start (goal) lies farther from the demos' mean start (goal) than `COVERAGE_SPREAD = 3`
+//! times their spread plus `COVERAGE_EXTENT = 0.25` times the nominal's extent extrapolates (the
+//! three spreads hold the demos' own scatter, the share of the extent a single demo); a plan
+//! whose last sample is farther from its goal than `GOAL_TOLERANCE = 1e-3` of the path's extent
+//! misses it (the DMP reaches its goal exactly; the MPC's terminal cost keeps a plan near one).
 
 use crate::condition::{bracket, clamped_spline, significant, Conditioning, Observation};
 use crate::dmp::perturbation::offset_response;
@@ -123,6 +130,19 @@ const WORKSPACE_FACTOR: f64 = 2.0;
 /// around a marker on its path, a quarter of its 260 mm extent is 65 mm; a reward that cannot
 /// hold the path sends plans metres away).
 const WORKSPACE_MARGIN: f64 = 0.25;
+/// A requested start (goal) farther from the demos' mean start (goal) than this many times
+/// their spread (their largest distance from that mean)...
+const COVERAGE_SPREAD: f64 = 3.0;
+/// ... plus this share of the nominal's extent (its largest coordinate range) is beyond what
+/// the demos cover: [`TaskModel::reproduce`] warns that the reproduction extrapolates (three
+/// spreads hold the demos' own scatter; the share of the extent leaves room for a single demo,
+/// whose spread is 0).
+const COVERAGE_EXTENT: f64 = 0.25;
+/// A plan whose last sample is farther from its goal than this share of the path's extent
+/// misses the goal ([`TaskModel::reproduce`] warns): a DMP reaches its goal exactly and the
+/// MPC's terminal cost keeps a plan around an obstacle next to the goal within 1e-4 of it.
+const GOAL_TOLERANCE: f64 = 1e-3;
+
 /// Where [`TaskModel::fit`] places one obstacle of each learnt class on the nominal (normalised
 /// times) to check that the learnt reward holds the plan within the offset bound.
 const HOLD_PROBES: [f64; 3] = [0.25, 0.5, 0.75];
@@ -455,7 +475,7 @@ impl TaskParams {
 }
 
 /// Per-demo scores of section V of the paper (see [`crate::scores`]).
-pub use crate::scores::Scores;
+pub use crate::scores::{ScoreFrom, Scores};
 
 /// A fitted task model: the nominal path and its mixture, the DMP and the learnt reward.
 #[derive(Debug, Clone, PartialEq)]
@@ -544,6 +564,71 @@ fn check_via_times(name: &str, times: &[f64]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The largest coordinate range of a path (the unit of the warnings' relative tolerances).
+fn extent(path: &DMatrix<f64>) -> f64 {
+    (0..path.ncols())
+        .map(|j| {
+            let c = path.column(j);
+            c.max() - c.min()
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Euclidean distance of two points.
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// `x` as Python's `format(x, f".{prec}g")` writes it (the warnings' texts are lfd's, in
+/// Python and Rust alike).
+fn fmt_g(x: f64, prec: usize) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    if x == 0.0 {
+        return "0".into();
+    }
+    let sci = format!("{:.*e}", prec - 1, x);
+    let (mantissa, exp) = sci.split_once('e').unwrap_or((&sci, "0"));
+    let exp: i32 = exp.parse().unwrap_or(0);
+    let strip = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if exp < -4 || exp >= prec as i32 {
+        let sign = if exp < 0 { '-' } else { '+' };
+        format!("{}e{sign}{:02}", strip(mantissa.to_string()), exp.abs())
+    } else {
+        let decimals = (prec as i32 - 1 - exp).max(0) as usize;
+        strip(format!("{:.*}", decimals, x))
+    }
+}
+
+/// `x` as Python's `repr(float)` writes it (shortest round trip).
+fn py_repr(x: f64) -> String {
+    let a = x.abs();
+    if a != 0.0 && !(1e-4..1e16).contains(&a) {
+        let s = format!("{x:e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let e: i32 = e.parse().unwrap_or(0);
+        let sign = if e < 0 { '-' } else { '+' };
+        return format!("{m}e{sign}{:02}", e.abs());
+    }
+    let s = format!("{x}");
+    if s.contains('.') || s.contains("inf") || s.contains("NaN") {
+        s
+    } else {
+        format!("{s}.0")
+    }
 }
 
 /// Row `k` of `m` as a vector.
@@ -1343,10 +1428,89 @@ impl TaskModel {
         obstacles: &[Obstacle],
         cancel: crate::error::Cancel<'_>,
     ) -> Result<Plan> {
+        self.plan_through(start, goal, via, obstacles, None, cancel)
+    }
+
+    /// [`TaskModel::reproduce_through`] with its warnings, `label` naming the request in a
+    /// batch.
+    fn plan_through(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        via: &[Via],
+        obstacles: &[Obstacle],
+        label: Option<usize>,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Plan> {
         self.check_obstacles("obstacles", obstacles)?;
         let nominal = self.nominal_through(start, goal, via, cancel)?;
         let mpc = self.planning_mpc()?;
-        crate::mpc::plan(&nominal, obstacles, &self.reward, &mpc, cancel)
+        let mut plan = crate::mpc::plan(&nominal, obstacles, &self.reward, &mpc, cancel)?;
+        plan.warnings = self.request_warnings(start, goal, &plan.path, label);
+        Ok(plan)
+    }
+
+    /// The warnings of a reproduction (see [`TaskModel::reproduce`]): a start or goal beyond
+    /// the demos' coverage, a path missing its goal.
+    fn request_warnings(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+        path: &DMatrix<f64>,
+        label: Option<usize>,
+    ) -> Vec<String> {
+        let where_ = label.map(|i| format!(" {i}")).unwrap_or_default();
+        let mut out = Vec::new();
+        let nominal_extent = extent(&self.nominal);
+        let (starts, goals) = match &self.coverage {
+            Some(c) => (c.starts.clone(), c.goals.clone()),
+            None => (vec![self.start()], vec![self.goal()]),
+        };
+        for (what, v, reference) in [("start", start, starts), ("goal", goal, goals)] {
+            let Some(v) = v else { continue };
+            let n = reference.len() as f64;
+            let centre: Vec<f64> = (0..v.len())
+                .map(|j| reference.iter().map(|r| r[j]).sum::<f64>() / n)
+                .collect();
+            let spread = reference
+                .iter()
+                .map(|r| distance(r, &centre))
+                .fold(0.0, f64::max);
+            let limit = COVERAGE_SPREAD * spread + COVERAGE_EXTENT * nominal_extent;
+            let dist = distance(v, &centre);
+            if dist > limit {
+                let point: Vec<String> = v
+                    .iter()
+                    .map(|x| py_repr((x * 1e6).round_ties_even() / 1e6))
+                    .collect();
+                out.push(format!(
+                    "{what}{where_} [{}] is {} from the demos' mean {what}, beyond what they cover \
+                     ({} x their spread {} + {} x the extent {} = {}); the reproduction is an \
+                     extrapolation",
+                    point.join(", "),
+                    fmt_g(dist, 4),
+                    fmt_g(COVERAGE_SPREAD, 6),
+                    fmt_g(spread, 3),
+                    fmt_g(COVERAGE_EXTENT, 6),
+                    fmt_g(nominal_extent, 3),
+                    fmt_g(limit, 4),
+                ));
+            }
+        }
+        let own_goal = self.goal();
+        let g = goal.unwrap_or(&own_goal);
+        let last = row_vec(path, path.nrows() - 1);
+        let miss = distance(&last, g);
+        let ext = extent(path);
+        if miss > GOAL_TOLERANCE * ext {
+            out.push(format!(
+                "the planned path{where_} ends {} from its goal, more than {} of its extent {}",
+                fmt_g(miss, 3),
+                fmt_g(GOAL_TOLERANCE, 6),
+                fmt_g(ext, 3),
+            ));
+        }
+        out
     }
 
     /// The MPC settings the model plans with: its own, with the offsets bounded by
@@ -1464,18 +1628,30 @@ impl TaskModel {
             (0..n)
                 .into_par_iter()
                 .map(|i| {
-                    self.reproduce(Some(&starts[i]), Some(&goals[i]), &environments[i], cancel)
+                    let label = (n > 1).then_some(i);
+                    let (s, g) = (Some(&starts[i][..]), Some(&goals[i][..]));
+                    self.plan_through(s, g, &[], &environments[i], label, cancel)
                 })
                 .collect()
         })?;
         results.into_iter().collect()
     }
 
-    /// Section V's scores of `demos` (each resampled to `T`): the reproduction in each demo's
-    /// environment from the nominal's start to `goals[i]` (default: the nominal's goal). `Pr` is
-    /// NaN for a demo without obstacles: it measures how much of the nominal's error the learnt
-    /// obstacle response removes, and there is no response to measure.
-    pub fn score(&self, demos: &[Demo], goals: Option<&[Vec<f64>]>) -> Result<Scores> {
+    /// Section V's scores of `demos` ([`crate::scores`]): each demo is reproduced in its own
+    /// environment, from the nominal's start to `goals[i]` (default: the nominal's goal) with
+    /// the demo resampled to `T` ([`ScoreFrom::Nominal`]), or from the demo's own first point to
+    /// its own last point with the reproduction and the nominal conditioned on them resampled to
+    /// the demo's own samples ([`ScoreFrom::Demo`]; no `goals` then). `MSE_av` is that of the
+    /// nominal for the same start and goal. `Pr` is NaN for a demo without obstacles: it
+    /// measures how much of the nominal's error the learnt obstacle response removes, and
+    /// there is no response to measure. `cancel` is polled by every plan.
+    pub fn score(
+        &self,
+        demos: &[Demo],
+        goals: Option<&[Vec<f64>]>,
+        from: ScoreFrom,
+        cancel: crate::error::Cancel<'_>,
+    ) -> Result<Scores> {
         if demos.is_empty() {
             return Err(LfdError::invalid(
                 "demos",
@@ -1483,6 +1659,12 @@ impl TaskModel {
             ));
         }
         if let Some(g) = goals {
+            if from == ScoreFrom::Demo {
+                return Err(LfdError::invalid(
+                    "goals",
+                    "each demo's own last point is its goal with start='demo': give no goals",
+                ));
+            }
             if g.len() != demos.len() {
                 return Err(LfdError::invalid(
                     "goals",
@@ -1490,28 +1672,7 @@ impl TaskModel {
                 ));
             }
         }
-        let t = self.n_samples();
-        let start = self.start();
-        let own_goal = self.goal();
-        let mut scores = Scores {
-            mse_r: Vec::with_capacity(demos.len()),
-            mse_av: Vec::with_capacity(demos.len()),
-            pr: Vec::with_capacity(demos.len()),
-        };
-        let starts: Vec<Vec<f64>> = vec![start; demos.len()];
-        let goal_list: Vec<Vec<f64>> = match goals {
-            Some(g) => g.to_vec(),
-            None => vec![own_goal; demos.len()],
-        };
-        let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
-        let plans = self.reproduce_batch(
-            &starts,
-            &goal_list,
-            &envs,
-            self.params.n_threads,
-            &crate::error::never,
-        )?;
-        for (i, (d, pl)) in demos.iter().zip(&plans).enumerate() {
+        for (i, d) in demos.iter().enumerate() {
             if d.points.ncols() != self.dim() {
                 return Err(LfdError::invalid(
                     "demos",
@@ -1522,9 +1683,57 @@ impl TaskModel {
                     ),
                 ));
             }
-            let pts = resample(&d.points, t, &crate::error::never)?;
+            if d.points.nrows() < 2 {
+                return Err(LfdError::invalid(
+                    "demos",
+                    format!("demo {i} has {} samples, give at least 2", d.points.nrows()),
+                ));
+            }
+        }
+        let (starts, goal_list): (Vec<Vec<f64>>, Vec<Vec<f64>>) = match from {
+            ScoreFrom::Nominal => (
+                vec![self.start(); demos.len()],
+                match goals {
+                    Some(g) => g.to_vec(),
+                    None => vec![self.goal(); demos.len()],
+                },
+            ),
+            ScoreFrom::Demo => demos
+                .iter()
+                .map(|d| {
+                    (
+                        row_vec(&d.points, 0),
+                        row_vec(&d.points, d.points.nrows() - 1),
+                    )
+                })
+                .unzip(),
+        };
+        let envs: Vec<Vec<Obstacle>> = demos.iter().map(|d| d.obstacles.clone()).collect();
+        let plans =
+            self.reproduce_batch(&starts, &goal_list, &envs, self.params.n_threads, cancel)?;
+        let mut scores = Scores {
+            mse_r: Vec::with_capacity(demos.len()),
+            mse_av: Vec::with_capacity(demos.len()),
+            pr: Vec::with_capacity(demos.len()),
+        };
+        for (i, (d, pl)) in demos.iter().zip(&plans).enumerate() {
             let nominal = self.nominal_for(Some(&starts[i]), Some(&goal_list[i]))?;
-            let r = crate::scores::mse(&pl.path, &pts)?;
+            let (path, nominal, pts) = match from {
+                ScoreFrom::Nominal => (
+                    pl.path.clone(),
+                    nominal,
+                    resample(&d.points, self.n_samples(), cancel)?,
+                ),
+                ScoreFrom::Demo => {
+                    let td = d.points.nrows();
+                    (
+                        resample(&pl.path, td, cancel)?,
+                        resample(&nominal, td, cancel)?,
+                        d.points.clone(),
+                    )
+                }
+            };
+            let r = crate::scores::mse(&path, &pts)?;
             let av = crate::scores::mse(&nominal, &pts)?;
             scores.mse_r.push(r);
             scores.mse_av.push(av);
@@ -1536,5 +1745,98 @@ impl TaskModel {
             });
         }
         Ok(scores)
+    }
+}
+
+#[cfg(test)]
+mod warning_tests {
+    use super::*;
+
+    /// Four demos along a wiggly arc (the integration tests' `wiggly_demos`), 40 samples.
+    fn fitted() -> TaskModel {
+        let demos: Vec<Demo> = (0..4)
+            .map(|i| {
+                let pts = DMatrix::from_fn(40, 2, |k, c| {
+                    let s = k as f64 / 39.0;
+                    let wiggle = 4e-4 * ((7.0 * s + i as f64) * 3.1).sin();
+                    if c == 0 {
+                        0.2 * s
+                    } else {
+                        0.015 * (std::f64::consts::PI * s).sin() + wiggle
+                    }
+                });
+                Demo::new(pts, vec![])
+            })
+            .collect();
+        let params = TaskParams::default().with_max_iter(2).unwrap();
+        TaskModel::fit(&demos, None, &params, None).unwrap()
+    }
+
+    #[test]
+    fn python_number_formats() {
+        assert_eq!(fmt_g(3.0, 6), "3");
+        assert_eq!(fmt_g(0.25, 6), "0.25");
+        assert_eq!(fmt_g(1e-3, 6), "0.001");
+        assert_eq!(fmt_g(1.23456e-5, 3), "1.23e-05");
+        assert_eq!(fmt_g(0.0123456, 4), "0.01235");
+        assert_eq!(fmt_g(123456.0, 4), "1.235e+05");
+        assert_eq!(fmt_g(0.26, 3), "0.26");
+        assert_eq!(py_repr(0.1), "0.1");
+        assert_eq!(py_repr(-0.0), "-0.0");
+        assert_eq!(py_repr(2.0), "2.0");
+        assert_eq!(py_repr(1e-6), "1e-06");
+        assert_eq!(py_repr(-1.5e-5), "-1.5e-05");
+    }
+
+    /// The goal-miss warning fires exactly above `GOAL_TOLERANCE` of the path's extent, with
+    /// its text; the coverage warning exactly beyond its limit.
+    #[test]
+    fn warnings_fire_at_their_thresholds() {
+        let m = fitted();
+        let mut path = m.nominal.clone();
+        let ext = extent(&path);
+        let goal = row_vec(&path, path.nrows() - 1);
+        assert!(m.request_warnings(None, None, &path, None).is_empty());
+        let last = path.nrows() - 1;
+        path[(last, 1)] += 0.999 * GOAL_TOLERANCE * ext;
+        assert!(m
+            .request_warnings(None, Some(&goal), &path, None)
+            .is_empty());
+        path[(last, 1)] += 0.002 * GOAL_TOLERANCE * ext;
+        let miss = 1.001 * GOAL_TOLERANCE * ext;
+        let w = m.request_warnings(None, Some(&goal), &path, Some(2));
+        let ext2 = extent(&path);
+        assert_eq!(
+            w,
+            [format!(
+                "the planned path 2 ends {} from its goal, more than 0.001 of its extent {}",
+                fmt_g(miss, 3),
+                fmt_g(ext2, 3)
+            )]
+        );
+        let cov = m.coverage.clone().unwrap();
+        let n = cov.goals.len() as f64;
+        let centre: Vec<f64> = (0..2)
+            .map(|j| cov.goals.iter().map(|g| g[j]).sum::<f64>() / n)
+            .collect();
+        let spread = cov
+            .goals
+            .iter()
+            .map(|g| distance(g, &centre))
+            .fold(0.0, f64::max);
+        let limit = COVERAGE_SPREAD * spread + COVERAGE_EXTENT * extent(&m.nominal);
+        let plan = m.nominal.clone();
+        for (f, fires) in [(0.99, false), (1.01, true)] {
+            let g = [centre[0], centre[1] + f * limit];
+            let w = m.request_warnings(None, Some(&g), &plan, None);
+            let cover: Vec<_> = w
+                .iter()
+                .filter(|t| t.contains("beyond what they cover"))
+                .collect();
+            assert_eq!(cover.len(), fires as usize, "{w:?}");
+            if fires {
+                assert!(cover[0].starts_with("goal ["), "{}", cover[0]);
+            }
+        }
     }
 }

@@ -4,7 +4,7 @@ mod common;
 
 use lfd_core::io;
 use lfd_core::reward::Obstacle;
-use lfd_core::task::{Demo, StartRule, TaskModel, TaskParams};
+use lfd_core::task::{Demo, ScoreFrom, StartRule, TaskModel, TaskParams};
 use lfd_core::LfdError;
 
 fn demos() -> Vec<Demo> {
@@ -305,7 +305,9 @@ fn demos_without_obstacles_fit_to_their_mean() {
         .unwrap();
     let carried = m.nominal_for(None, Some(&goal)).unwrap();
     assert!(rms(&plan.path, &carried) < 1e-15);
-    let s = m.score(&demos, None).unwrap();
+    let s = m
+        .score(&demos, None, ScoreFrom::Nominal, &lfd_core::error::never)
+        .unwrap();
     assert!(s.pr.iter().all(|p| p.is_nan()));
     assert!(s.mse_r.iter().zip(&s.mse_av).all(|(r, a)| r == a));
     let e = m
@@ -330,7 +332,9 @@ fn obstacles_in_some_demos_only() {
     let params = TaskParams::default().with_max_iter(5).unwrap();
     let m = TaskModel::fit(&demos, None, &params, None).unwrap();
     assert_eq!(m.reward.classes(), ["marker".to_string()]);
-    let s = m.score(&demos, None).unwrap();
+    let s = m
+        .score(&demos, None, ScoreFrom::Nominal, &lfd_core::error::never)
+        .unwrap();
     assert!(s.pr[..2].iter().all(|p| p.is_finite()));
     assert!(s.pr[2..].iter().all(|p| p.is_nan()));
 }

@@ -379,6 +379,8 @@ inner_getters!(PyPlan |v, py| {
     );
     /// Whether each step converged (T - 1,).
     converged -> Bound<'py, PyArray1<bool>> = PyArray1::from_slice(py, &v.converged);
+    /// What the task model's reproduction warns of (texts; empty from the MPC alone).
+    warnings -> Vec<String> = v.warnings.clone();
 });
 
 /// Normal bases along a path: array (T, p, m).

@@ -16,7 +16,7 @@ use crate::mpc::{obstacles_from, PyMpc, PyPlan, PyReward};
 use lfd_core::io;
 use lfd_core::ioc::Iteration;
 use lfd_core::reward::Obstacle;
-use lfd_core::scores::{self, Scores};
+use lfd_core::scores::{self, ScoreFrom, Scores};
 use lfd_core::task::{TaskModel, TaskParams, Via};
 use lfd_core::trajectory::{self, Trajectory};
 use lfd_core::LfdError;
@@ -568,14 +568,16 @@ impl PyTaskModel {
         Ok(plans.into_iter().map(|inner| PyPlan { inner }).collect())
     }
 
-    /// Section V's scores per demo.
-    #[pyo3(signature = (demos, goals=None))]
+    /// Section V's scores per demo, from the nominal's start or each demo's own (`start`).
+    #[pyo3(signature = (demos, goals=None, start="nominal"))]
     fn score<'py>(
         &self,
         py: Python<'py>,
         demos: Vec<PyRef<'py, PyDemo>>,
         goals: Option<PyReadonlyArray2<'py, f64>>,
+        start: &str,
     ) -> PyResult<PyScores> {
+        let from = ScoreFrom::try_from(start).map_err(PyLfdError)?;
         let demos = demos_of(&demos);
         let goals: Option<Vec<Vec<f64>>> = goals.map(|g| {
             matrix(&g)
@@ -583,7 +585,9 @@ impl PyTaskModel {
                 .map(|r| r.iter().cloned().collect())
                 .collect()
         });
-        let inner = run(py, || self.inner.score(&demos, goals.as_deref()))?;
+        let inner = run_interruptible(py, |cancel| {
+            self.inner.score(&demos, goals.as_deref(), from, cancel)
+        })?;
         Ok(PyScores { inner })
     }
 

@@ -77,6 +77,10 @@ pub struct Plan {
     pub iterations: Vec<usize>,
     /// Whether each step met the projected-gradient tolerance (`T - 1`).
     pub converged: Vec<bool>,
+    /// What a task model's reproduction warns of (a start or goal beyond the demos' coverage,
+    /// a missed goal: [`crate::task::TaskModel::reproduce`]); empty from the MPC alone.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 /// Outcome of one step's solve.
@@ -204,6 +208,7 @@ impl Planner {
             commands,
             iterations,
             converged,
+            warnings: Vec::new(),
         };
         let sens = want_sens.then_some(PathSensitivity {
             p,
