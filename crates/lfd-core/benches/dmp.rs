@@ -34,31 +34,13 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 Dmp::fit(
                     &params,
-                    FitData {
-                        path: black_box(&p),
-                        n,
-                        dim: 2,
-                        dt,
-                        velocities: None,
-                        accelerations: None,
-                    },
+                    FitData::new(black_box(&p), n, 2, dt),
                     &lfd_core::error::never,
                 )
             })
         });
-        let m = Dmp::fit(
-            &params,
-            FitData {
-                path: &p,
-                n,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None,
-            },
-            &lfd_core::error::never,
-        )
-        .expect("fit");
+        let m =
+            Dmp::fit(&params, FitData::new(&p, n, 2, dt), &lfd_core::error::never).expect("fit");
         let spec = RolloutSpec::default();
         g.bench_with_input(BenchmarkId::new("rollout", nb), &nb, |b, _| {
             b.iter(|| m.rollout(black_box(&spec), &lfd_core::error::never))
@@ -66,14 +48,7 @@ fn bench(c: &mut Criterion) {
     }
     let m = Dmp::fit(
         &DmpParams::default().with_n_basis(50).expect("valid"),
-        FitData {
-            path: &p,
-            n,
-            dim: 2,
-            dt,
-            velocities: None,
-            accelerations: None,
-        },
+        FitData::new(&p, n, 2, dt),
         &lfd_core::error::never,
     )
     .expect("fit");

@@ -985,14 +985,7 @@ fn choose_generalisation(
         .map(|d| {
             Dmp::fit(
                 d,
-                FitData {
-                    path: rows.as_slice(),
-                    n: t,
-                    dim: p,
-                    dt: 1.0 / (t - 1) as f64,
-                    velocities: None,
-                    accelerations: None,
-                },
+                FitData::new(rows.as_slice(), t, p, 1.0 / (t - 1) as f64),
                 &crate::error::never,
             )
         })

@@ -311,14 +311,7 @@ fn forcing_far_outside_the_phase_range_is_finite_or_an_error() {
     let n = 200;
     let dmp = Dmp::fit(
         &DmpParams::default(),
-        FitData {
-            path: &smooth_path(n),
-            n,
-            dim: 2,
-            dt: 0.01,
-            velocities: None,
-            accelerations: None,
-        },
+        FitData::new(&smooth_path(n), n, 2, 0.01),
         &never,
     )
     .unwrap();
@@ -360,18 +353,7 @@ fn huge_requests_fail_with_memory_errors_not_aborts() {
         .with_n_basis(100_000)
         .unwrap()
         .with_regression(ForcingRegression::LeastSquares);
-    match Dmp::fit(
-        &p,
-        FitData {
-            path: &path,
-            n,
-            dim: 2,
-            dt: 0.001,
-            velocities: None,
-            accelerations: None,
-        },
-        &never,
-    ) {
+    match Dmp::fit(&p, FitData::new(&path, n, 2, 0.001), &never) {
         Err(LfdError::Memory { what, bytes }) => {
             assert!(what.contains("n_basis"), "{what}");
             assert!(bytes >= 80_000_000_000);
@@ -385,14 +367,7 @@ fn huge_requests_fail_with_memory_errors_not_aborts() {
     }
     let dmp = Dmp::fit(
         &DmpParams::default(),
-        FitData {
-            path: &path,
-            n,
-            dim: 2,
-            dt: 0.001,
-            velocities: None,
-            accelerations: None,
-        },
+        FitData::new(&path, n, 2, 0.001),
         &never,
     )
     .unwrap();
@@ -463,14 +438,7 @@ fn long_calls_stop_at_the_cancel_hook() {
     let m = 200;
     let dmp = Dmp::fit(
         &DmpParams::default(),
-        FitData {
-            path: &smooth_path(m),
-            n: m,
-            dim: 2,
-            dt: 0.01,
-            velocities: None,
-            accelerations: None,
-        },
+        FitData::new(&smooth_path(m), m, 2, 0.01),
         &never,
     )
     .unwrap();

@@ -332,32 +332,8 @@ mod tests {
                     .with_formulation(form)
                     .with_integrator(integ);
                 let off = on.clone().with_start_compensation(false);
-                let m = Dmp::fit(
-                    &on,
-                    FitData {
-                        path: &p,
-                        n,
-                        dim: 2,
-                        dt,
-                        velocities: None,
-                        accelerations: None,
-                    },
-                    &crate::error::never,
-                )
-                .unwrap();
-                let m0 = Dmp::fit(
-                    &off,
-                    FitData {
-                        path: &p,
-                        n,
-                        dim: 2,
-                        dt,
-                        velocities: None,
-                        accelerations: None,
-                    },
-                    &crate::error::never,
-                )
-                .unwrap();
+                let m = Dmp::fit(&on, FitData::new(&p, n, 2, dt), &crate::error::never).unwrap();
+                let m0 = Dmp::fit(&off, FitData::new(&p, n, 2, dt), &crate::error::never).unwrap();
                 assert_eq!(m.compensation(&crate::error::never).unwrap().len(), KERNELS);
                 assert!(m0.compensation(&crate::error::never).unwrap().is_empty());
                 for (st, go) in [
@@ -406,19 +382,7 @@ mod tests {
                 .with_formulation(form)
                 .with_integrator(integ)
                 .with_reach_goal(reach);
-            let m = Dmp::fit(
-                &params,
-                FitData {
-                    path: &p,
-                    n,
-                    dim: 2,
-                    dt,
-                    velocities: None,
-                    accelerations: None,
-                },
-                &crate::error::never,
-            )
-            .unwrap();
+            let m = Dmp::fit(&params, FitData::new(&p, n, 2, dt), &crate::error::never).unwrap();
             let with = |k: Vec<f64>| {
                 let mut q = m.clone();
                 q.compensation = GainsCache(std::sync::OnceLock::from(k));
@@ -468,29 +432,10 @@ mod tests {
             let dt = 1.0 / (n - 1) as f64;
             let (p, _) = moving_path(n, 1.0);
             let on = DmpParams::new(30).unwrap();
-            let m = Dmp::fit(
-                &on,
-                FitData {
-                    path: &p,
-                    n,
-                    dim: 2,
-                    dt,
-                    velocities: None,
-                    accelerations: None,
-                },
-                &crate::error::never,
-            )
-            .unwrap();
+            let m = Dmp::fit(&on, FitData::new(&p, n, 2, dt), &crate::error::never).unwrap();
             let m0 = Dmp::fit(
                 &on.clone().with_start_compensation(false),
-                FitData {
-                    path: &p,
-                    n,
-                    dim: 2,
-                    dt,
-                    velocities: None,
-                    accelerations: None,
-                },
+                FitData::new(&p, n, 2, dt),
                 &crate::error::never,
             )
             .unwrap();
@@ -519,14 +464,7 @@ mod tests {
         let (p, dt) = moving_path(n, 1.5);
         let m = Dmp::fit(
             &DmpParams::new(50).unwrap(),
-            FitData {
-                path: &p,
-                n,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None,
-            },
+            FitData::new(&p, n, 2, dt),
             &crate::error::never,
         )
         .unwrap();
@@ -570,14 +508,7 @@ mod tests {
         let (p, dt) = moving_path(50, 1.0);
         let m = Dmp::fit(
             &DmpParams::new(12).unwrap(),
-            FitData {
-                path: &p,
-                n: 50,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None,
-            },
+            FitData::new(&p, 50, 2, dt),
             &crate::error::never,
         )
         .unwrap();

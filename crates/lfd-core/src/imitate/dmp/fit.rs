@@ -54,6 +54,20 @@ pub struct FitData<'a> {
     pub accelerations: Option<&'a [f64]>,
 }
 
+impl<'a> FitData<'a> {
+    /// A path alone (no demonstrated velocities or accelerations: finite differences).
+    pub fn new(path: &'a [f64], n: usize, dim: usize, dt: f64) -> Self {
+        FitData {
+            path,
+            n,
+            dim,
+            dt,
+            velocities: None,
+            accelerations: None,
+        }
+    }
+}
+
 impl DmpParams {
     /// A rough worst-case cost of [`Dmp::fit`] on an `n x dim` path, in units of about 0.1 us
     /// (the bindings run calls below a threshold without a Ctrl-C watcher): the passes over the
@@ -405,19 +419,7 @@ mod tests {
             (ForcingRegression::LeastSquares, 1e-3),
         ] {
             let params = DmpParams::new(60).unwrap().with_regression(reg);
-            let m = Dmp::fit(
-                &params,
-                FitData {
-                    path: &p,
-                    n: 501,
-                    dim: 2,
-                    dt,
-                    velocities: None,
-                    accelerations: None,
-                },
-                &crate::error::never,
-            )
-            .unwrap();
+            let m = Dmp::fit(&params, FitData::new(&p, 501, 2, dt), &crate::error::never).unwrap();
             let tr = m
                 .rollout(&RolloutSpec::default(), &crate::error::never)
                 .unwrap();

@@ -292,14 +292,7 @@ mod tests {
             .with_formulation(Formulation::Hybrid);
         let m = Dmp::fit(
             &params,
-            FitData {
-                path: &p,
-                n,
-                dim: 2,
-                dt: 1.0 / (n - 1) as f64,
-                velocities: None,
-                accelerations: None,
-            },
+            FitData::new(&p, n, 2, 1.0 / (n - 1) as f64),
             &crate::error::never,
         )
         .unwrap();
@@ -331,14 +324,7 @@ mod tests {
         assert_eq!(back, m);
         let plain = Dmp::fit(
             &DmpParams::new(40).unwrap(),
-            FitData {
-                path: &p,
-                n,
-                dim: 2,
-                dt: 0.005,
-                velocities: None,
-                accelerations: None,
-            },
+            FitData::new(&p, n, 2, 0.005),
             &crate::error::never,
         )
         .unwrap();

@@ -234,14 +234,7 @@ mod tests {
         let (p, dt) = path(80);
         let m = Dmp::fit(
             &DmpParams::new(12).unwrap(),
-            FitData {
-                path: &p,
-                n: 80,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None,
-            },
+            FitData::new(&p, 80, 2, dt),
             &crate::error::never,
         )
         .unwrap();

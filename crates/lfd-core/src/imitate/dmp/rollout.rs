@@ -417,14 +417,7 @@ mod tests {
         let (p, dt) = path(201);
         let m = Dmp::fit(
             &DmpParams::new(30).unwrap(),
-            FitData {
-                path: &p,
-                n: 201,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None,
-            },
+            FitData::new(&p, 201, 2, dt),
             &crate::error::never,
         )
         .unwrap();
@@ -460,59 +453,17 @@ mod tests {
         let mut bad = p.clone();
         bad[7] = f64::NAN;
         assert!(matches!(
-            Dmp::fit(
-                &params,
-                FitData {
-                    path: &bad,
-                    n: 50,
-                    dim: 2,
-                    dt,
-                    velocities: None,
-                    accelerations: None
-                },
-                &crate::error::never
-            ),
+            Dmp::fit(&params, FitData::new(&bad, 50, 2, dt), &crate::error::never),
             Err(LfdError::NonFinite { .. })
         ));
         assert!(Dmp::fit(
             &params,
-            FitData {
-                path: &p[..2],
-                n: 1,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None
-            },
+            FitData::new(&p[..2], 1, 2, dt),
             &crate::error::never
         )
         .is_err());
-        assert!(Dmp::fit(
-            &params,
-            FitData {
-                path: &p,
-                n: 50,
-                dim: 2,
-                dt: 0.0,
-                velocities: None,
-                accelerations: None
-            },
-            &crate::error::never
-        )
-        .is_err());
-        let m = Dmp::fit(
-            &params,
-            FitData {
-                path: &p,
-                n: 50,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None,
-            },
-            &crate::error::never,
-        )
-        .unwrap();
+        assert!(Dmp::fit(&params, FitData::new(&p, 50, 2, 0.0), &crate::error::never).is_err());
+        let m = Dmp::fit(&params, FitData::new(&p, 50, 2, dt), &crate::error::never).unwrap();
         let e = m
             .rollout(
                 &RolloutSpec {
@@ -552,14 +503,7 @@ mod tests {
         // ... rk4-mp does not: a far too coarse step diverges, a ConvergenceError, not inf/NaN.
         let mp = Dmp::fit(
             &params.clone().with_integrator(Integrator::Rk4Mp),
-            FitData {
-                path: &p,
-                n: 50,
-                dim: 2,
-                dt,
-                velocities: None,
-                accelerations: None,
-            },
+            FitData::new(&p, 50, 2, dt),
             &crate::error::never,
         )
         .unwrap();
